@@ -1,0 +1,223 @@
+"""BDFT model structures, SA/OSFA averaging and the discrete-time realisation a canceller runs.
+
+Structures (``structure`` names used in config and in the exported JSON):
+
+- ``gain_msd_delay``: Eq. 4 of Part I,
+  H(s) = G * omega^2 / (s^2 + 2 zeta omega s + omega^2) * exp(-s tau),
+  G [mm/(m/s^2)], omega [rad/s], zeta [-], tau [s]. Input: cabin acceleration [m/s^2];
+  output: finger position on the screen [mm].
+- ``mass_spring_damper_delay``: Eq. 5.3 of Chapter 5,
+  H(s) = G / (m s^2 + b s + k) * exp(-s tau), with the limits of Table 5-3.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+from scipy import signal
+
+STRUCTURES: dict[str, tuple[str, ...]] = {
+    "gain_msd_delay": ("G", "omega", "zeta", "tau"),
+    "mass_spring_damper_delay": ("G", "m", "b", "k", "tau"),
+}
+
+UNITS = {
+    "G": "mm/(m/s^2)",
+    "omega": "rad/s",
+    "zeta": "-",
+    "tau": "s",
+    "m": "kg",
+    "b": "kg/s",
+    "k": "kg/s^2",
+}
+
+
+def gain_msd_delay_response(
+    omega: np.ndarray, G: float, omega_n: float, zeta: float, tau: float
+) -> np.ndarray:
+    """Frequency response of Eq. 4 at ``omega`` [rad/s], in mm/(m/s^2).
+
+    H(j w) = G * omega_n^2 / ((j w)^2 + 2 zeta omega_n (j w) + omega_n^2) * exp(-j w tau).
+    """
+    s = 1j * np.asarray(omega, dtype=float)
+    return G * omega_n**2 / (s**2 + 2.0 * zeta * omega_n * s + omega_n**2) * np.exp(-s * tau)
+
+
+def mass_spring_damper_delay_response(
+    omega: np.ndarray, G: float, m: float, b: float, k: float, tau: float
+) -> np.ndarray:
+    """Frequency response of Eq. 5.3 at ``omega`` [rad/s]: G / (m s^2 + b s + k) * exp(-s tau)."""
+    s = 1j * np.asarray(omega, dtype=float)
+    return G / (m * s**2 + b * s + k) * np.exp(-s * tau)
+
+
+def frequency_response(structure: str, params, omega: np.ndarray) -> np.ndarray:
+    """H(j omega) of ``structure`` with ``params`` (a sequence in the order of STRUCTURES, or a
+    mapping by name)."""
+    values = parameter_vector(structure, params)
+    if structure == "gain_msd_delay":
+        return gain_msd_delay_response(omega, *values)
+    if structure == "mass_spring_damper_delay":
+        return mass_spring_damper_delay_response(omega, *values)
+    raise ValueError(f"unknown model structure {structure!r}; known: {sorted(STRUCTURES)}")
+
+
+def parameter_vector(structure: str, params) -> np.ndarray:
+    """Parameters as a float vector in the order of ``STRUCTURES[structure]``."""
+    names = STRUCTURES[structure]
+    if hasattr(params, "keys"):
+        return np.array([float(params[n]) for n in names])
+    values = np.asarray(params, dtype=float)
+    if values.shape != (len(names),):
+        raise ValueError(f"{structure} needs parameters {names}, got {values!r}")
+    return values
+
+
+def rational_part(structure: str, params) -> tuple[np.ndarray, np.ndarray]:
+    """Numerator and denominator (descending powers of s) of H(s) without the delay."""
+    v = parameter_vector(structure, params)
+    if structure == "gain_msd_delay":
+        G, w, z, _ = v
+        return np.array([G * w**2]), np.array([1.0, 2.0 * z * w, w**2])
+    if structure == "mass_spring_damper_delay":
+        G, m, b, k, _ = v
+        return np.array([G]), np.array([m, b, k])
+    raise ValueError(f"unknown model structure {structure!r}")
+
+
+def delay_of(structure: str, params) -> float:
+    """The model delay tau [s]."""
+    return float(parameter_vector(structure, params)[-1])
+
+
+def equivalent_second_order(structure: str, params) -> dict[str, float]:
+    """Express any structure as G [mm/(m/s^2)] (static gain), omega, zeta, tau.
+
+    For Eq. 5.3, G/(m s^2 + b s + k) = (G/k) * (k/m) / (s^2 + (b/m) s + k/m): static gain G/k,
+    omega = sqrt(k/m), zeta = b / (2 sqrt(k m)).
+    """
+    v = parameter_vector(structure, params)
+    if structure == "gain_msd_delay":
+        return dict(zip(("G", "omega", "zeta", "tau"), map(float, v), strict=True))
+    G, m, b, k, tau = v
+    return {
+        "G": G / k if k > 0 else math.inf,
+        "omega": math.sqrt(k / m) if m > 0 else math.inf,
+        "zeta": b / (2.0 * math.sqrt(k * m)) if k * m > 0 else math.inf,
+        "tau": float(tau),
+    }
+
+
+def thiran_allpass(fractional_delay: float) -> tuple[np.ndarray, np.ndarray]:
+    """First-order Thiran all-pass H(z) = (eta + z^-1) / (1 + eta z^-1) of a delay in samples.
+
+    eta = (1 - d) / (1 + d); maximally flat group delay d at DC, stable for d > -1 and accurate
+    for 0.5 <= d < 1.5 (Thiran 1971; Valimaki & Laakso 2000, Eq. 40).
+    """
+    d = float(fractional_delay)
+    eta = (1.0 - d) / (1.0 + d)
+    return np.array([eta, 1.0]), np.array([1.0, eta])
+
+
+def discretise(structure: str, params, sampling_frequency_hz: float) -> dict:
+    """Discrete-time realisation at the logging rate that a real-time canceller runs.
+
+    The rational part is mapped with the bilinear (Tustin) transform
+    (``scipy.signal.cont2discrete``); the delay tau * fs samples is an integer number of
+    samples ``delay_samples`` plus a first-order Thiran all-pass for the remaining 0.5-1.5
+    samples, folded into ``b`` and ``a``. The output is
+    y[n] = sum_i b[i] x[n - delay_samples - i] - sum_{i>0} a[i] y[n - i].
+    """
+    fs = float(sampling_frequency_hz)
+    num, den = rational_part(structure, params)
+    bz, az, _ = signal.cont2discrete((num, den), 1.0 / fs, method="bilinear")
+    bz = np.atleast_1d(np.squeeze(bz))
+    az = np.atleast_1d(np.squeeze(az))
+    total_delay = delay_of(structure, params) * fs
+    if total_delay >= 0.5:
+        integer = int(math.floor(total_delay - 0.5))
+    else:
+        integer = 0
+    fractional = total_delay - integer
+    tb, ta = thiran_allpass(fractional)
+    b = np.convolve(bz, tb)
+    a = np.convolve(az, ta)
+    b, a = b / a[0], a / a[0]
+    return {
+        "sampling_frequency_hz": fs,
+        "method": "bilinear transform + integer delay + first-order Thiran all-pass",
+        "b": [float(x) for x in b],
+        "a": [float(x) for x in a],
+        "delay_samples": integer,
+        "thiran_fractional_delay_samples": float(fractional),
+    }
+
+
+def discrete_frequency_response(realisation: dict, omega: np.ndarray) -> np.ndarray:
+    """Frequency response of a realisation from :func:`discretise` at ``omega`` [rad/s]."""
+    fs = realisation["sampling_frequency_hz"]
+    w = np.asarray(omega, dtype=float) / fs
+    _, h = signal.freqz(realisation["b"], realisation["a"], worN=w)
+    return h * np.exp(-1j * w * realisation["delay_samples"])
+
+
+def apply_realisation(realisation: dict, x: np.ndarray) -> np.ndarray:
+    """Run a realisation causally over ``x`` (zero initial state): what the canceller outputs."""
+    x = np.asarray(x, dtype=float)
+    d = int(realisation["delay_samples"])
+    delayed = np.concatenate([np.zeros(d), x[: x.size - d]]) if d else x
+    return signal.lfilter(realisation["b"], realisation["a"], delayed)
+
+
+def subject_average(run_parameters: pd.DataFrame, parameters: tuple[str, ...]) -> pd.DataFrame:
+    """SA models (Section III.B.3): mean of a participant's run parameters per condition."""
+    grouped = run_parameters.groupby(["participant_id", "condition"], sort=True)
+    sa = grouped[list(parameters)].mean().reset_index()
+    sa["n_runs"] = grouped.size().to_numpy()
+    sa.insert(0, "level", "SA")
+    return sa
+
+
+def one_size_fits_all(sa: pd.DataFrame, parameters: tuple[str, ...]) -> pd.DataFrame:
+    """OSFA models (Section III.B.3): mean of the participants' SA parameters per condition."""
+    grouped = sa.groupby("condition", sort=True)
+    osfa = grouped[list(parameters)].mean().reset_index()
+    osfa["n_runs"] = grouped.size().to_numpy()
+    osfa.insert(0, "participant_id", "all")
+    osfa.insert(0, "level", "OSFA")
+    return osfa
+
+
+def model_document(
+    level: str,
+    participant_id: str,
+    condition: str,
+    structure: str,
+    params,
+    sampling_frequency_hz: float,
+    input_column: str,
+    output_column: str,
+) -> dict:
+    """The JSON document of one model that a real-time canceller loads."""
+    names = STRUCTURES[structure]
+    values = parameter_vector(structure, params)
+    return {
+        "level": level,
+        "participant_id": participant_id,
+        "condition": condition,
+        "structure": structure,
+        "input": input_column,
+        "output": output_column,
+        "parameters": {n: float(v) for n, v in zip(names, values, strict=True)},
+        "units": {n: UNITS[n] for n in names},
+        "discrete": discretise(structure, values, sampling_frequency_hz),
+    }
+
+
+def write_model_document(doc: dict, path: str) -> None:
+    with open(path, "w") as fh:
+        json.dump(doc, fh, indent=2, sort_keys=True)
+        fh.write("\n")

@@ -1,0 +1,1 @@
+# Stage: report (see docs/ARCHITECTURE.md). Rules are added by the stage's owner.

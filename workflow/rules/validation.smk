@@ -1,0 +1,1 @@
+# Stage: validation (see docs/ARCHITECTURE.md). Rules are added by the stage's owner.

@@ -1,0 +1,191 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+title: bdft-repro configuration
+description: >
+  Configuration of the bdft-repro workflow. Every analysis setting has the thesis' value as
+  default; unknown keys are errors.
+type: object
+additionalProperties: false
+required: [cohorts]
+properties:
+  cohorts:
+    description: Mapping from a cohort name to its source (raw_dir or simulate).
+    type: object
+    minProperties: 1
+    propertyNames: {pattern: "^[A-Za-z0-9][A-Za-z0-9_.-]*$"}
+    additionalProperties:
+      type: object
+      additionalProperties: false
+      properties:
+        raw_dir:
+          description: Directory of existing per-run logs in the layout of spec section 2.
+          type: string
+        simulate:
+          $ref: "#/$defs/simulate"
+        description: {type: string}
+      oneOf:
+        - required: [raw_dir]
+        - required: [simulate]
+  run_cohorts:
+    description: Names of the cohorts to analyse (default all).
+    type: array
+    items: {type: string}
+  on_invalid_run:
+    description: error stops the run; exclude drops the run and lists it in qc/excluded_runs.tsv.
+    type: string
+    enum: [error, exclude]
+    default: error
+  signals:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      measurement_time_s: {type: number, exclusiveMinimum: 0, default: 81.92}
+      disturbance_k6_amplitude_m: {type: number, exclusiveMinimum: 0, default: 7.568e-3}
+  sessions:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      identification: {type: string, pattern: "^ses-[A-Za-z0-9]+$", default: ses-1}
+      evaluation: {type: string, pattern: "^ses-[A-Za-z0-9]+$", default: ses-2}
+  conditions:
+    description: Analysed conditions; each maps a motion axis to the screen input along it.
+    type: object
+    default:
+      HOR: {motion_axis: y, acceleration: accel_y, input: touch_y, target: target_y}
+      VER: {motion_axis: z, acceleration: accel_z, input: touch_z, target: target_z}
+    additionalProperties:
+      type: object
+      additionalProperties: false
+      required: [motion_axis, acceleration, input, target]
+      properties:
+        motion_axis: {type: string, enum: [y, z]}
+        acceleration: {type: string, enum: [accel_y, accel_z]}
+        input: {type: string, enum: [touch_y, touch_z]}
+        target: {type: string, enum: [target_y, target_z]}
+  frf:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      remnant_bins_each_side:
+        description: Neighbouring non-excited bins on each side of a line used to estimate the remnant.
+        type: integer
+        minimum: 1
+        default: 3
+  model:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      structure:
+        type: string
+        enum: [gain_msd_delay, mass_spring_damper_delay]
+        default: gain_msd_delay
+      structures:
+        type: object
+        default:
+          gain_msd_delay:
+            parameters: [G, omega, zeta, tau]
+            lower: [0.0, 0.0, 0.0, 0.0]
+            upper: [35.0, 15.0, 2.0, 2.0]
+            initial: [20.0, 6.0, 0.6, 0.1]
+          mass_spring_damper_delay:
+            parameters: [G, m, b, k, tau]
+            lower: [0.0, 0.0, 0.0, 0.0, 0.0]
+            upper: [30.0, 4.0, 12.0, 40.0, 2.0]
+            initial: [15.0, 2.0, 2.0, 30.0, 0.1]
+        additionalProperties:
+          type: object
+          additionalProperties: false
+          required: [parameters, lower, upper, initial]
+          properties:
+            parameters: {type: array, items: {type: string}}
+            lower: {type: array, items: {type: number}}
+            upper: {type: array, items: {type: number}}
+            initial: {type: array, items: {type: number}}
+  fit:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      n_starts: {description: Starts of the multi-start optimiser., type: integer, minimum: 1, default: 12}
+      seed: {type: integer, default: 0}
+      bound_tolerance:
+        description: A parameter within this fraction of its range from a bound is flagged as at the bound.
+        type: number
+        default: 0.001
+      low_vaf_pct: {description: Runs whose own-model VAF is below this are listed in the report., type: number, default: 70.0}
+  step:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      dwell_s: {type: number, exclusiveMinimum: 0, default: 3.0}
+      endpoint_window_s: {description: Last part of each dwell used for the endpoint SD., type: number, exclusiveMinimum: 0, default: 1.5}
+  cancellation:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      gain_sweep_points: {type: integer, minimum: 3, default: 41}
+      gain_sweep_max_factor:
+        description: The sweep runs from G = 0 to this factor times the OSFA gain.
+        type: number
+        minimum: 1.0
+        default: 1.25
+      delay_mismatch_ms:
+        type: array
+        items: {type: number}
+        default: [-50, -40, -30, -20, -10, 0, 10, 20, 30, 40, 50]
+      adaptive_forgetting:
+        description: Forgetting factor of the recursive least-squares adaptive canceller.
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+        default: 0.999
+      colour_scale_pct:
+        description: Heat-map colour scale of Tables 5-4 to 5-11 (min, mid, max).
+        type: array
+        items: {type: number}
+        default: [-80, -60, 20]
+  stats:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      h1_expected_reduction_pct: {type: number, default: 88.0}
+      alpha: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.05}
+      n_bootstrap: {type: integer, minimum: 100, default: 5000}
+      seed: {type: integer, default: 1}
+  qc:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      screen_width_mm: {description: "1024 px x 0.297 mm/px", type: number, default: 304.128}
+      screen_height_mm: {description: "768 px x 0.297 mm/px", type: number, default: 228.096}
+      max_abs_accel:
+        description: "Largest plausible logged cabin acceleration [m/s^2]."
+        type: number
+        default: 50.0
+      time_rtol: {description: Relative tolerance on the sampling interval., type: number, default: 1.0e-6}
+$defs:
+  simulate:
+    description: Design and seed of the built-in simulator of the thesis' experiment (bdft.simulate).
+    type: object
+    additionalProperties: false
+    required: [seed]
+    properties:
+      design:
+        type: string
+        enum: [khoshnewiszadeh2020, mobertz2017]
+        default: khoshnewiszadeh2020
+      seed: {type: integer, minimum: 0}
+      n_participants: {type: integer, minimum: 1, default: 18}
+      runs_per_condition: {type: integer, minimum: 1}
+      evaluation_session: {type: boolean, default: true}
+      options:
+        description: Simulator settings (spreads, operator, step task); see bdft.simulate.DEFAULTS.
+        type: object
+        default: {}
