@@ -14,7 +14,7 @@ PARTICIPANT_DIR = re.compile(r"^sub-[A-Za-z0-9]+$")
 wildcard_constraints:
     cohort=r"[A-Za-z0-9][A-Za-z0-9_.-]*",
     participant=r"sub-[A-Za-z0-9]+",
-    condition=r"HOR|VER",
+    condition=r"[A-Za-z0-9_]+",
 
 
 def run_cohorts():
