@@ -59,8 +59,8 @@ properties:
       additionalProperties: false
       required: [motion_axis, acceleration, input, target]
       properties:
-        motion_axis: {type: string, enum: [y, z]}
-        acceleration: {type: string, enum: [accel_y, accel_z]}
+        motion_axis: {type: string, enum: [x, y, z]}
+        acceleration: {type: string, enum: [accel_x, accel_y, accel_z]}
         input: {type: string, enum: [touch_y, touch_z]}
         target: {type: string, enum: [target_y, target_z]}
   frf:
