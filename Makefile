@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 
 all: $(STAMP)
 	$(BIN)/snakemake --cores $(CORES) --profile workflow/profiles/default
-	$(BIN)/snakemake --cores 1 --profile workflow/profiles/default --report results/snakemake-report.html
+	$(BIN)/snakemake --cores 1 --profile workflow/profiles/default --report results/khoshnewiszadeh2020/snakemake-report.html
 
 install: $(STAMP)
 
