@@ -1,24 +1,71 @@
-"""Raw-data contract of spec section 2: reading a cohort's per-run logs into tidy tables.
+"""Raw-data contract of spec section 2: reading and validating a cohort's per-run logs.
 
-Validation of a cohort (every check of issue 2, item 5) lives here too; every problem is
-raised as :class:`RawDataError`, whose message starts with the offending file.
+Validation checks every item of issue 2, item 5. Each problem is raised as a
+:class:`RawDataError` whose message starts with the offending file and says in plain words
+what is wrong. Two kinds:
+
+- :class:`CohortError`: structure of the cohort (``participants.tsv``, sessions files, directory
+  and file names, identifiers, participants without logs). Always stops the workflow.
+- :class:`RunError`: a problem inside one run (its log or sidecar). Stops the workflow with
+  ``on_invalid_run: error``; with ``exclude`` the run is kept in the run index with status
+  ``excluded`` and the problem as its ``reason``.
+
+The two entry points are :func:`scan_cohort` (cohort level, reads only the small tables and the
+directory listing) and :func:`validate_participant_runs` (every log of one participant, read
+fully).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import re
+import zlib
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 LOG_COLUMNS = ("time", "target_y", "target_z", "accel_y", "accel_z", "touch_y", "touch_z", "contact")
+SIDECAR_KEYS = ("SamplingFrequency", "TaskName", "MotionAxis", "Training", "MeasurementWindow")
+TASKS = ("pursuit", "step")
+AXES = ("y", "z", "none", "x")  # x (surge) is the Chapter 5 extension; it needs column accel_x
+PARTICIPANT_COLUMNS = (
+    "participant_id", "age", "sex", "height_cm", "weight_kg", "handedness", "touchscreen_years",
+)
+SESSION_COLUMNS = ("session_id", "acq_date")
+IDENTIFIER = re.compile(r"^[A-Za-z0-9]+$")
+LOG_SUFFIX = "_beh.tsv.gz"
+SIDECAR_SUFFIX = "_beh.json"
 
 RUN_FILE = re.compile(
     r"^(?P<participant>sub-[A-Za-z0-9]+)_(?P<session>ses-[A-Za-z0-9]+)_task-(?P<task>[A-Za-z0-9]+)"
     r"_acq-(?P<axis>[A-Za-z0-9]+)_run-(?P<run>[0-9]{2,})_beh\.(?P<ext>tsv\.gz|json)$"
 )
+# The same shape with any characters in the entities: tells a bad identifier from a bad name.
+LOOSE_RUN_FILE = re.compile(
+    r"^sub-(?P<participant>.*)_ses-(?P<session>.*)_task-(?P<task>.*)"
+    r"_acq-(?P<axis>.*)_run-(?P<run>.*)_beh\.(?P<ext>tsv\.gz|json)$"
+)
+NAME_PATTERN = "sub-<ID>_ses-<S>_task-<TASK>_acq-<AXIS>_run-<RR>_beh.tsv.gz (or .json)"
+
+RUN_INDEX_COLUMNS = (
+    "participant_id", "session", "task", "axis", "run", "condition", "training",
+    "log_path", "sidecar_path", "sampling_frequency", "window_start", "window_end",
+    "step_dwell", "step_endpoints", "n_samples", "status", "reason", "invalid_file",
+)
+EXCLUDED_COLUMNS = ("participant_id", "session", "run", "file", "reason")
+
+DEFAULT_SETTINGS = {
+    "qc": {"screen_width_mm": 304.128, "screen_height_mm": 228.096, "max_abs_accel": 50.0,
+           "time_rtol": 1.0e-6},
+    "signals": {"measurement_time_s": 81.92},
+    "conditions": {
+        "HOR": {"motion_axis": "y", "acceleration": "accel_y", "input": "touch_y", "target": "target_y"},
+        "VER": {"motion_axis": "z", "acceleration": "accel_z", "input": "touch_z", "target": "target_z"},
+    },
+}
 
 
 class RawDataError(ValueError):
@@ -30,21 +77,40 @@ class RawDataError(ValueError):
         super().__init__(f"{self.path}: {problem}")
 
 
+class CohortError(RawDataError):
+    """A structural problem of the cohort: stops the workflow whatever ``on_invalid_run`` says."""
+
+
+class RunError(RawDataError):
+    """A problem inside one run: stops the workflow, or excludes the run with ``exclude``."""
+
+
+# --------------------------------------------------------------------------------------------
+# Reading
+
+
 def read_sidecar(path) -> dict:
-    """Read a run's ``_beh.json`` sidecar."""
+    """Read a run's ``_beh.json`` sidecar (a JSON object)."""
     try:
         with open(path) as fh:
-            return json.load(fh)
+            document = json.load(fh)
     except json.JSONDecodeError as exc:
-        raise RawDataError(path, f"invalid JSON ({exc.msg} at line {exc.lineno})") from None
+        raise RunError(path, f"invalid JSON ({exc.msg} at line {exc.lineno})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RunError(path, f"cannot read the sidecar ({exc})") from None
+    if not isinstance(document, dict):
+        raise RunError(path, "invalid sidecar: the JSON is not an object of key/value pairs")
+    return document
 
 
 def read_run(path) -> pd.DataFrame:
     """Read a run log (``_beh.tsv.gz``): one row per sample, the columns of spec section 2."""
     try:
-        return pd.read_csv(path, sep="\t", compression="gzip")
-    except (OSError, EOFError, pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise RawDataError(path, f"cannot read the log ({exc})") from None
+        return pd.read_csv(path, sep="\t", compression="gzip", engine="c")
+    except pd.errors.EmptyDataError:
+        raise RunError(path, "the log is empty (no header row)") from None
+    except (OSError, EOFError, zlib.error, pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise RunError(path, f"cannot read the log as gzip-compressed TSV ({exc})") from None
 
 
 def window_slice(sampling_frequency: float, window: tuple[float, float]) -> slice:
@@ -61,7 +127,15 @@ def measurement_window(run: pd.DataFrame, sampling_frequency: float, window) -> 
 
 def load_run_index(path) -> pd.DataFrame:
     """Read a run index written by validation (``qc/participants/<id>.tsv`` or ``qc/run_index.tsv``)."""
-    index = pd.read_csv(path, sep="\t", dtype={"participant_id": str, "session": str})
+    index = pd.read_csv(
+        path, sep="\t",
+        dtype={"participant_id": str, "session": str, "task": str, "axis": str,
+               "condition": str, "status": str, "reason": str, "step_endpoints": str},
+        keep_default_na=False, na_values=[""],
+    )
+    if "training" in index and index["training"].dtype != bool:
+        index["training"] = index["training"].map({True: True, False: False, "True": True,
+                                                   "False": False})
     return index
 
 
@@ -84,3 +158,557 @@ def parse_run_filename(path) -> dict | None:
     entities = match.groupdict()
     entities["run"] = int(entities["run"])
     return entities
+
+
+# --------------------------------------------------------------------------------------------
+# File names and the directory tree
+
+
+def _is_hidden(path: Path) -> bool:
+    return path.name.startswith(".")
+
+
+def is_run_file(path) -> bool:
+    """Whether ``path`` looks like a run file (log or sidecar) by its suffix."""
+    name = Path(path).name
+    return name.endswith(LOG_SUFFIX) or name.endswith(SIDECAR_SUFFIX)
+
+
+def check_identifier(path, kind: str, label: str) -> None:
+    """Raise a :class:`CohortError` unless ``label`` (e.g. ``01`` of ``sub-01``) is letters and digits."""
+    if not IDENTIFIER.match(label):
+        raise CohortError(path, f"{kind} identifier '{label}' is not plain letters and digits")
+
+
+def run_file_entities(path) -> dict:
+    """Entities of a run file name; a :class:`CohortError` saying what is wrong with a bad name."""
+    name = Path(path).name
+    entities = parse_run_filename(name)
+    if entities is None:
+        loose = LOOSE_RUN_FILE.match(name)
+        if loose is None:
+            raise CohortError(path, f"file name does not match the pattern {NAME_PATTERN}")
+        for kind in ("participant", "session", "task", "axis"):
+            check_identifier(path, kind, loose[kind])
+        raise CohortError(path, f"run number '{loose['run']}' is not two or more digits "
+                                f"(file names must match {NAME_PATTERN})")
+    if entities["task"] not in TASKS:
+        raise CohortError(path, f"task '{entities['task']}' in the file name is not one of "
+                                f"{', '.join(TASKS)}")
+    if entities["axis"] not in AXES:
+        raise CohortError(path, f"acq '{entities['axis']}' in the file name is not a motion axis "
+                                f"({', '.join(AXES)})")
+    if entities["run"] < 1:
+        raise CohortError(path, "run numbers start at 01")
+    return entities
+
+
+def list_participant_runs(participant_dir, participant_id: str) -> pd.DataFrame:
+    """The run files of one participant, paired into one row per run (structural checks only).
+
+    Checks that every run file lies in ``<sub>/<ses>/beh/``, that its name matches the pattern
+    and agrees with its directories, and that run numbers are unique within a session. Returns
+    participant_id, session, task, axis, run, log_path, sidecar_path (None when missing).
+    """
+    root = Path(participant_dir)
+    check_identifier(root, "participant", participant_id.removeprefix("sub-"))
+    if not root.is_dir():
+        raise CohortError(root, "participant directory does not exist")
+    runs: dict[tuple, dict] = {}
+    for path in sorted(p for p in root.rglob("*") if p.is_file()):
+        rel = path.relative_to(root)
+        if any(part.startswith(".") for part in rel.parts):
+            continue
+        if len(rel.parts) >= 2 and rel.parts[0].startswith("ses-"):
+            check_identifier(root / rel.parts[0], "session", rel.parts[0].removeprefix("ses-"))
+        if not is_run_file(path):
+            if len(rel.parts) == 3 and rel.parts[1] == "beh":
+                raise CohortError(path, f"file name does not match the pattern {NAME_PATTERN}")
+            continue
+        if len(rel.parts) != 3 or rel.parts[1] != "beh" or not rel.parts[0].startswith("ses-"):
+            raise CohortError(path, f"run file is not in {participant_id}/ses-<S>/beh/")
+        entities = run_file_entities(path)
+        if entities["participant"] != participant_id:
+            raise CohortError(path, f"file name says {entities['participant']} but the file is "
+                                    f"in the directory of {participant_id}")
+        if entities["session"] != rel.parts[0]:
+            raise CohortError(path, f"file name says {entities['session']} but the file is in "
+                                    f"the directory of {rel.parts[0]}")
+        key = (entities["session"], entities["run"])
+        entry = runs.setdefault(key, {"participant_id": participant_id,
+                                      "session": entities["session"], "task": entities["task"],
+                                      "axis": entities["axis"], "run": entities["run"],
+                                      "log_path": None, "sidecar_path": None})
+        if (entry["task"], entry["axis"]) != (entities["task"], entities["axis"]):
+            other = entry["log_path"] or entry["sidecar_path"]
+            raise CohortError(path, f"run {entities['run']:02d} of {entities['session']} "
+                                    f"appears twice (also {Path(other).name})")
+        slot = "log_path" if entities["ext"] == "tsv.gz" else "sidecar_path"
+        entry[slot] = str(path)
+    columns = ["participant_id", "session", "task", "axis", "run", "log_path", "sidecar_path"]
+    table = pd.DataFrame(list(runs.values()), columns=columns)
+    return table.sort_values(["session", "run"], kind="stable").reset_index(drop=True)
+
+
+# --------------------------------------------------------------------------------------------
+# Cohort level
+
+
+def _read_table(path, required: tuple[str, ...], what: str) -> pd.DataFrame:
+    """A small TSV read as text, with its required columns checked."""
+    path = Path(path)
+    if not path.is_file():
+        raise CohortError(path, f"{what} is missing")
+    try:
+        table = pd.read_csv(path, sep="\t", dtype=str, keep_default_na=False)
+    except (pd.errors.EmptyDataError, pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise CohortError(path, f"cannot read {what} as TSV ({exc})") from None
+    missing = [c for c in required if c not in table.columns]
+    if missing:
+        raise CohortError(path, f"{what} lacks the required column(s) {', '.join(missing)} "
+                                f"(it has: {', '.join(map(str, table.columns))})")
+    return table
+
+
+def _check_unique(path, values: pd.Series, what: str) -> None:
+    dup = values[values.duplicated()]
+    if len(dup):
+        raise CohortError(path, f"{what} '{dup.iloc[0]}' is listed more than once")
+
+
+def read_participants(raw_dir) -> pd.DataFrame:
+    """``participants.tsv`` of a cohort, checked: required columns, identifiers, no duplicates."""
+    path = Path(raw_dir) / "participants.tsv"
+    table = _read_table(path, PARTICIPANT_COLUMNS, "participants.tsv")
+    for pid in table["participant_id"]:
+        if not pid.startswith("sub-"):
+            raise CohortError(path, f"participant_id '{pid}' does not start with sub-")
+        check_identifier(path, "participant", pid.removeprefix("sub-"))
+    _check_unique(path, table["participant_id"], "participant_id")
+    return table
+
+
+def read_sessions(participant_dir, participant_id: str) -> pd.DataFrame:
+    """``sub-<ID>_sessions.tsv`` of one participant, checked (columns, identifiers, dates)."""
+    path = Path(participant_dir) / f"{participant_id}_sessions.tsv"
+    table = _read_table(path, SESSION_COLUMNS, "the sessions file")
+    for sid in table["session_id"]:
+        if not sid.startswith("ses-"):
+            raise CohortError(path, f"session_id '{sid}' does not start with ses-")
+        check_identifier(path, "session", sid.removeprefix("ses-"))
+    _check_unique(path, table["session_id"], "session_id")
+    dates = table["acq_date"]
+    bad = dates[(dates != "n/a") & pd.to_datetime(dates, format="%Y-%m-%d", errors="coerce").isna()]
+    if len(bad):
+        raise CohortError(path, f"acq_date '{bad.iloc[0]}' is not a date YYYY-MM-DD (or n/a)")
+    table.insert(0, "participant_id", participant_id)
+    return table
+
+
+def participant_dirs(raw_dir) -> list[str]:
+    """Names of the ``sub-*`` entries of a cohort; a bad identifier is a :class:`CohortError`."""
+    root = Path(raw_dir)
+    if not root.is_dir():
+        raise CohortError(root, "cohort directory (raw_dir) does not exist")
+    names = []
+    for entry in sorted(root.iterdir()):
+        if not entry.name.startswith("sub-"):
+            continue
+        check_identifier(entry, "participant", entry.name.removeprefix("sub-"))
+        if not entry.is_dir():
+            raise CohortError(entry, "expected a participant directory, found a file")
+        names.append(entry.name)
+    return names
+
+
+def scan_cohort(raw_dir, sessions_required=("ses-1",)):
+    """Cohort-level checks of spec section 2; returns (participants, sessions, files) tables.
+
+    Checks ``participants.tsv`` and every sessions file (present, required columns, plain
+    identifiers), that the participants with logs are exactly those of ``participants.tsv``, that
+    the session directories with logs are exactly those of the sessions files, that every
+    participant has the sessions in ``sessions_required``, and the names of all run files.
+    Run contents are not read (see :func:`validate_participant_runs`). Every problem raises
+    :class:`CohortError`.
+    """
+    root = Path(raw_dir)
+    table = read_participants(root)
+    dirs = participant_dirs(root)
+    listed = set(table["participant_id"])
+    for name in dirs:
+        if name not in listed:
+            raise CohortError(root / name, f"participant {name} has logs but is not listed in "
+                                           f"{root / 'participants.tsv'}")
+    for pid in table["participant_id"]:
+        if pid not in dirs:
+            raise CohortError(root / "participants.tsv",
+                              f"participant {pid} is listed but has no directory {root / pid}")
+    if not dirs:
+        raise CohortError(root, "the cohort has no participant directories (sub-<ID>/)")
+    sessions, files = [], []
+    for pid in dirs:
+        sessions_table = read_sessions(root / pid, pid)
+        runs = list_participant_runs(root / pid, pid)
+        if runs.empty:
+            raise CohortError(root / pid, f"participant {pid} has no run logs")
+        _check_sessions(root / pid, pid, sessions_table, runs, sessions_required)
+        sessions.append(sessions_table)
+        files.append(runs)
+    sessions_df = pd.concat(sessions, ignore_index=True)
+    files_df = pd.concat(files, ignore_index=True)
+    participants_df = _participant_summary(table, files_df)
+    return participants_df, sessions_df, files_df
+
+
+def _check_sessions(participant_dir: Path, pid: str, sessions: pd.DataFrame, runs: pd.DataFrame,
+                    required) -> None:
+    """Sessions with logs == sessions of the sessions file; the required sessions are there."""
+    path = participant_dir / f"{pid}_sessions.tsv"
+    with_logs = set(runs["session"])
+    listed = set(sessions["session_id"])
+    for session in sorted(with_logs - listed):
+        raise CohortError(participant_dir / session,
+                          f"session {session} has logs but is not listed in {path.name}")
+    for session in sorted(listed - with_logs):
+        raise CohortError(path, f"session {session} is listed but has no logs in "
+                                f"{participant_dir / session / 'beh'}")
+    for session in required:
+        if session not in with_logs:
+            raise CohortError(participant_dir, f"participant {pid} has no logs of the required "
+                                               f"session {session}")
+
+
+def _participant_summary(table: pd.DataFrame, files: pd.DataFrame) -> pd.DataFrame:
+    """One row per participant: participant_id, n_logs, sessions, then participants.tsv columns."""
+    n_logs = files.groupby("participant_id")["log_path"].count()
+    sessions = files.groupby("participant_id")["session"].agg(lambda s: ",".join(sorted(set(s))))
+    summary = pd.DataFrame({
+        "participant_id": table["participant_id"],
+        "n_logs": table["participant_id"].map(n_logs).fillna(0).astype(int),
+        "sessions": table["participant_id"].map(sessions),
+    })
+    extra = table.drop(columns=["participant_id"])
+    out = pd.concat([summary, extra], axis=1)
+    return out.sort_values("participant_id", kind="stable").reset_index(drop=True)
+
+
+# --------------------------------------------------------------------------------------------
+# Run level: the sidecar
+
+
+@dataclass(frozen=True)
+class Sidecar:
+    """The checked fields of a run's sidecar."""
+
+    sampling_frequency: float
+    task_name: str
+    motion_axis: str | None
+    training: bool
+    window: tuple[float, float]
+    step_dwell: float | None
+    step_endpoints: list | None
+    extra: dict
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def check_sidecar(path, document: dict, entities: dict) -> Sidecar:
+    """Check a sidecar's keys and types and that it agrees with the file name's entities."""
+    missing = [k for k in SIDECAR_KEYS if k not in document]
+    if missing:
+        raise RunError(path, f"missing sidecar key(s) {', '.join(missing)}")
+    fs = document["SamplingFrequency"]
+    if not _is_number(fs) or fs <= 0:
+        raise RunError(path, f"SamplingFrequency {fs!r} is not a positive number of Hz")
+    task = document["TaskName"]
+    if not isinstance(task, str) or task.casefold() != entities["task"]:
+        raise RunError(path, f"TaskName {task!r} contradicts the file name (task-{entities['task']})")
+    axis = document["MotionAxis"]
+    expected = None if entities["axis"] == "none" else entities["axis"]
+    if axis != expected:
+        raise RunError(path, f"MotionAxis {json.dumps(axis)} contradicts the file name "
+                             f"(acq-{entities['axis']} means MotionAxis {json.dumps(expected)})")
+    training = document["Training"]
+    if not isinstance(training, bool):
+        raise RunError(path, f"Training {training!r} is not true or false")
+    window = document["MeasurementWindow"]
+    if (not isinstance(window, list) or len(window) != 2
+            or not all(_is_number(v) for v in window)):
+        raise RunError(path, f"MeasurementWindow {json.dumps(window)} is not [start_s, end_s]")
+    if not window[0] < window[1]:
+        raise RunError(path, f"MeasurementWindow {json.dumps(window)} ends before it starts")
+    dwell = document.get("StepDwell")
+    if dwell is not None and (not _is_number(dwell) or dwell <= 0):
+        raise RunError(path, f"StepDwell {dwell!r} is not a positive number of seconds")
+    endpoints = document.get("StepEndpoints")
+    if endpoints is not None and not (
+            isinstance(endpoints, list)
+            and all(isinstance(p, list) and len(p) == 2 and all(_is_number(v) for v in p)
+                    for p in endpoints)):
+        raise RunError(path, "StepEndpoints is not a list of [y, z] positions in mm")
+    known = {*SIDECAR_KEYS, "StepDwell", "StepEndpoints"}
+    extra = {k: v for k, v in document.items() if k not in known}
+    return Sidecar(float(fs), task, axis, training, (float(window[0]), float(window[1])),
+                   None if dwell is None else float(dwell), endpoints, extra)
+
+
+# --------------------------------------------------------------------------------------------
+# Run level: the samples
+
+
+def _where(time: np.ndarray | None, index: int) -> str:
+    """'at time 12.34 s' for a sample, or its data row when the time column is unusable."""
+    if time is not None and index < len(time) and np.isfinite(time[index]):
+        return f"at time {time[index]:.10g} s"
+    return f"in data row {index + 1}"
+
+
+def required_columns(axis: str) -> tuple[str, ...]:
+    """Columns a log of motion axis ``axis`` must have (accel_x for the surge extension)."""
+    return (*LOG_COLUMNS, "accel_x") if axis == "x" else LOG_COLUMNS
+
+
+def check_columns(path, run: pd.DataFrame, columns) -> None:
+    """Every required column present and numeric."""
+    missing = [c for c in columns if c not in run.columns]
+    if missing:
+        raise RunError(path, f"missing column(s) {', '.join(missing)} "
+                             f"(the log has: {', '.join(map(str, run.columns))})")
+    if run.empty:
+        raise RunError(path, "the log has no samples (only a header row)")
+    for column in columns:
+        values = run[column]
+        if pd.api.types.is_numeric_dtype(values) and not pd.api.types.is_bool_dtype(values):
+            continue
+        bad = pd.to_numeric(values, errors="coerce").isna() & values.notna()
+        first = int(np.flatnonzero(bad.to_numpy())[0]) if bad.any() else 0
+        raise RunError(path, f"column {column} is not numeric: {int(bad.sum())} value(s) such "
+                             f"as {str(values.iloc[first])!r} in data row {first + 1}")
+
+
+def check_finite(path, data: dict[str, np.ndarray], time: np.ndarray) -> None:
+    """No NaN or inf in any required column."""
+    for column, values in data.items():
+        finite = np.isfinite(values)
+        if finite.all():
+            continue
+        n_nan = int(np.isnan(values).sum())
+        n_inf = int((~finite).sum()) - n_nan
+        first = int(np.flatnonzero(~finite)[0])
+        what = " and ".join(f"{n} {label}" for n, label in ((n_nan, "NaN"), (n_inf, "inf")) if n)
+        where = _where(time if column != "time" else None, first)
+        raise RunError(path, f"column {column} has {what} value(s) (first {where})")
+
+
+def check_time(path, time: np.ndarray, fs: float, rtol: float) -> None:
+    """``time`` is i/fs from 0: no duplicated or missing samples, uniform, at the sidecar's rate.
+
+    Sample i may deviate from i/fs by ``rtol`` times its elapsed intervals (a relative
+    tolerance on the mean sampling interval), plus the same share of one interval.
+    """
+    step = 1.0 / fs
+    k = np.arange(len(time))
+    if np.all(np.abs(time - k * step) <= rtol * (k + 1) * step):
+        return
+    if len(time) < 2:
+        raise RunError(path, f"time starts at {time[0]:.10g} s, not at 0")
+    dt = np.diff(time)
+    backwards = np.flatnonzero(dt < 0)
+    if len(backwards):
+        raise RunError(path, f"time is not increasing: it goes back {_where(time, int(backwards[0]) + 1)}")
+    median = float(np.median(dt))
+    if abs(median - step) > rtol * step and median > 0:
+        raise RunError(path, f"time is sampled at {1.0 / median:.6g} Hz, not at the sidecar's "
+                             f"SamplingFrequency of {fs:.6g} Hz")
+    duplicated = np.flatnonzero(dt < 0.5 * step)
+    if len(duplicated):
+        raise RunError(path, f"{len(duplicated)} duplicated sample(s) (first "
+                             f"{_where(time, int(duplicated[0]) + 1)})")
+    gaps = np.flatnonzero(dt > 1.5 * step)
+    if len(gaps):
+        n_missing = int(np.round(dt[gaps] / step).sum()) - len(gaps)
+        raise RunError(path, f"missing samples: {n_missing} sample(s) missing in {len(gaps)} gap(s) "
+                             f"(first after time {time[gaps[0]]:.10g} s)")
+    if abs(time[0]) > rtol * step:
+        raise RunError(path, f"time starts at {time[0]:.10g} s, not at 0")
+    worst = int(np.argmax(np.abs(dt - step)))
+    raise RunError(path, f"time is not uniform: the interval {_where(time, worst)} is "
+                         f"{dt[worst]:.10g} s, not 1/SamplingFrequency = {step:.10g} s")
+
+
+def check_window(path, n_samples: int, fs: float, window: tuple[float, float], task: str,
+                 measurement_time: float, rtol: float) -> slice:
+    """The measurement window lies inside the run (and lasts ``measurement_time`` for pursuit)."""
+    duration = n_samples / fs
+    span = f"[{window[0]:.10g}, {window[1]:.10g}] s"
+    if window[0] < 0 or window[0] * fs >= n_samples:
+        raise RunError(path, f"measurement window {span} lies outside the run "
+                             f"(0 to {duration:.10g} s)")
+    samples = window_slice(fs, window)
+    if samples.stop > n_samples:
+        raise RunError(path, f"run is shorter than its measurement window {span}: {n_samples} "
+                             f"samples ({duration:.10g} s)")
+    length = window[1] - window[0]
+    if task == "pursuit" and abs(length - measurement_time) > max(rtol * measurement_time, 0.5 / fs):
+        raise RunError(path, f"measurement window {span} lasts {length:.10g} s, but pursuit "
+                             f"runs are analysed over {measurement_time:.10g} s "
+                             f"(signals.measurement_time_s)")
+    return samples
+
+
+def check_values(path, data: dict[str, np.ndarray], time: np.ndarray, qc: dict) -> None:
+    """Values a touchscreen and the motion base can produce: on screen, contact 0/1, accel bounded."""
+    half = {"y": qc["screen_width_mm"] / 2.0, "z": qc["screen_height_mm"] / 2.0}
+    limits = {f"{kind}_{ax}": half[ax] for kind in ("touch", "target") for ax in ("y", "z")}
+    for column, limit in limits.items():
+        outside = np.abs(data[column]) > limit
+        if outside.any():
+            first = int(np.flatnonzero(outside)[0])
+            raise RunError(path, f"column {column} is off the screen (|{column}| > {limit:.10g} mm) "
+                                 f"for {int(outside.sum())} sample(s) (first {_where(time, first)}: "
+                                 f"{data[column][first]:.10g} mm)")
+    contact = data["contact"]
+    bad = (contact != 0) & (contact != 1)
+    if bad.any():
+        first = int(np.flatnonzero(bad)[0])
+        raise RunError(path, f"column contact has {int(bad.sum())} value(s) other than 0 or 1 "
+                             f"(first {_where(time, first)}: {contact[first]:.10g})")
+    for column in (c for c in data if c.startswith("accel_")):
+        large = np.abs(data[column]) > qc["max_abs_accel"]
+        if large.any():
+            first = int(np.flatnonzero(large)[0])
+            raise RunError(path, f"column {column} exceeds {qc['max_abs_accel']:.10g} m/s^2 "
+                                 f"(qc.max_abs_accel) for {int(large.sum())} sample(s) "
+                                 f"(first {_where(time, first)}: {data[column][first]:.10g} m/s^2)")
+
+
+def check_contact_in_window(path, contact: np.ndarray, time: np.ndarray, samples: slice) -> None:
+    """The finger stays on the screen (contact == 1) throughout the measurement window."""
+    off = np.flatnonzero(contact[samples] == 0)
+    if len(off):
+        first = samples.start + int(off[0])
+        raise RunError(path, f"finger off the screen (contact = 0) for {len(off)} sample(s) inside "
+                             f"the measurement window (first {_where(time, first)})")
+
+
+# --------------------------------------------------------------------------------------------
+# Run level: one run, one participant
+
+
+def condition_of(axis: str, conditions: dict) -> str | None:
+    """Name of the first config condition whose motion_axis is ``axis``; 'none' for no motion."""
+    if axis == "none":
+        return "none"
+    for name, spec in conditions.items():
+        if spec["motion_axis"] == axis:
+            return name
+    return None
+
+
+def _run_row(run: dict, conditions: dict) -> dict:
+    """The run index row of ``run`` before its files are read (entities and paths)."""
+    row = dict.fromkeys(RUN_INDEX_COLUMNS)
+    row.update({k: run[k] for k in ("participant_id", "session", "task", "axis", "run",
+                                    "log_path", "sidecar_path")})
+    row["condition"] = condition_of(run["axis"], conditions)
+    row.update(status="ok", reason="", invalid_file="")
+    return row
+
+
+def _sidecar_fields(sidecar: Sidecar) -> dict:
+    fields = {
+        "training": sidecar.training, "sampling_frequency": sidecar.sampling_frequency,
+        "window_start": sidecar.window[0], "window_end": sidecar.window[1],
+        "step_dwell": sidecar.step_dwell,
+        "step_endpoints": None if sidecar.step_endpoints is None else json.dumps(sidecar.step_endpoints),
+    }
+    for key, value in sidecar.extra.items():
+        scalar = value is None or isinstance(value, str | int | float | bool)
+        fields[f"sidecar_{key}"] = value if scalar else json.dumps(value)
+    return fields
+
+
+def validate_run(run: dict, settings: dict, row: dict) -> dict:
+    """Read one run (log fully, sidecar) and check it; fills and returns its index ``row``.
+
+    ``run`` is a row of :func:`list_participant_runs`. Raises :class:`RunError` on the first
+    problem found.
+    """
+    log_path, sidecar_path = run["log_path"], run["sidecar_path"]
+    if sidecar_path is None:
+        raise RunError(log_path, f"log without sidecar (expected {Path(log_path).name.removesuffix(LOG_SUFFIX)}{SIDECAR_SUFFIX})")
+    if log_path is None:
+        raise RunError(sidecar_path, f"sidecar without log (expected {Path(sidecar_path).name.removesuffix(SIDECAR_SUFFIX)}{LOG_SUFFIX})")
+    sidecar = check_sidecar(sidecar_path, read_sidecar(sidecar_path), run)
+    row.update(_sidecar_fields(sidecar))
+    qc = settings["qc"]
+    table = read_run(log_path)
+    columns = required_columns(run["axis"])
+    check_columns(log_path, table, columns)
+    data = {c: table[c].to_numpy(dtype=float) for c in columns}
+    time = data["time"]
+    row["n_samples"] = len(time)
+    check_finite(log_path, data, time)
+    check_time(log_path, time, sidecar.sampling_frequency, qc["time_rtol"])
+    samples = check_window(log_path, len(time), sidecar.sampling_frequency, sidecar.window,
+                           run["task"], settings["signals"]["measurement_time_s"], qc["time_rtol"])
+    check_values(log_path, data, time, qc)
+    check_contact_in_window(log_path, data["contact"], time, samples)
+    return row
+
+
+def _settings(settings: dict | None) -> dict:
+    """``settings`` (config sections qc, signals, conditions) with defaults for missing keys."""
+    settings = settings or {}
+    return {section: {**DEFAULT_SETTINGS[section], **(settings.get(section) or {})}
+            if section != "conditions" else (settings.get(section) or DEFAULT_SETTINGS[section])
+            for section in DEFAULT_SETTINGS}
+
+
+def validate_participant_runs(participant_dir, participant_id: str, settings: dict | None = None,
+                              on_invalid: str = "error") -> pd.DataFrame:
+    """Check every run of one participant (logs read fully); return its run index.
+
+    ``settings`` holds the config sections ``qc``, ``signals`` and ``conditions``.
+    ``on_invalid`` is ``error`` (the first run problem raises :class:`RunError`) or ``exclude``
+    (the run gets status ``excluded`` and the problem as ``reason``; ``invalid_file`` names the
+    file). Structural problems raise :class:`CohortError` in both modes. Rows are sorted by
+    session and run.
+    """
+    if on_invalid not in ("error", "exclude"):
+        raise ValueError(f"on_invalid must be 'error' or 'exclude', not {on_invalid!r}")
+    settings = _settings(settings)
+    runs = list_participant_runs(participant_dir, participant_id)
+    if runs.empty:
+        raise CohortError(participant_dir, f"participant {participant_id} has no run logs")
+    rows = []
+    for run in runs.to_dict("records"):
+        row = _run_row(run, settings["conditions"])
+        try:
+            rows.append(validate_run(run, settings, row))
+        except RunError as exc:
+            if on_invalid == "error":
+                raise
+            row.update(status="excluded", reason=exc.problem, invalid_file=Path(exc.path).name)
+            rows.append(row)
+    index = pd.DataFrame(rows)
+    extra = sorted(c for c in index.columns if c not in RUN_INDEX_COLUMNS)
+    index = index[[*RUN_INDEX_COLUMNS, *extra]]
+    return index.sort_values(["participant_id", "session", "run"], kind="stable").reset_index(drop=True)
+
+
+def excluded_runs(index: pd.DataFrame) -> pd.DataFrame:
+    """The excluded runs of a run index: participant_id, session, run, file, reason."""
+    excluded = index[index["status"] == "excluded"]
+    table = pd.DataFrame({
+        "participant_id": excluded["participant_id"], "session": excluded["session"],
+        "run": excluded["run"], "file": excluded["invalid_file"], "reason": excluded["reason"],
+    }, columns=list(EXCLUDED_COLUMNS))
+    return table.sort_values(["participant_id", "session", "run"], kind="stable").reset_index(drop=True)
+
+
+def write_tsv(table: pd.DataFrame, path) -> None:
+    """Write a table as the workflow's TSV (docs/ARCHITECTURE.md conventions)."""
+    table.to_csv(path, sep="\t", index=False, float_format="%.10g")
