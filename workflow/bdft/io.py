@@ -712,3 +712,20 @@ def excluded_runs(index: pd.DataFrame) -> pd.DataFrame:
 def write_tsv(table: pd.DataFrame, path) -> None:
     """Write a table as the workflow's TSV (docs/ARCHITECTURE.md conventions)."""
     table.to_csv(path, sep="\t", index=False, float_format="%.10g")
+
+
+def combine_run_indexes(indexes: list[pd.DataFrame], participants: list[str]) -> pd.DataFrame:
+    """The cohort's run index: the participants' indexes joined, checked against the cohort list.
+
+    ``participants`` are the participant_ids of ``qc/cohort.tsv``; each must have exactly its
+    own index. Extra (``sidecar_*``) columns of different participants are united.
+    """
+    combined = pd.concat(indexes, ignore_index=True) if indexes else pd.DataFrame(
+        columns=list(RUN_INDEX_COLUMNS))
+    found = sorted(set(combined["participant_id"]))
+    if found != sorted(participants):
+        raise CohortError("qc/cohort.tsv", f"participants of the run indexes ({', '.join(found)}) "
+                                           f"differ from the cohort's ({', '.join(sorted(participants))})")
+    extra = sorted(c for c in combined.columns if c not in RUN_INDEX_COLUMNS)
+    combined = combined[[*RUN_INDEX_COLUMNS, *extra]]
+    return combined.sort_values(["participant_id", "session", "run"], kind="stable").reset_index(drop=True)
