@@ -1,0 +1,437 @@
+"""bdft.report: formatting, summaries, the rendered page; and the page in a headless browser.
+
+The browser tests render ``index.html`` in Debian's chromium (selenium + chromedriver) and fail
+on a broken image, a console error or a missing section. They skip with a visible reason when
+the browser is not installed (``.ci/run`` installs it).
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from bdft import report
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMEDRIVER = Path("/usr/bin/chromedriver")
+SCREENSHOT_DIR = Path(os.environ.get("BDFT_SCREENSHOT_DIR", "results/test-screenshots"))
+REQUIRED_IDS = ("provenance",) + report.SECTION_IDS
+
+CONFIG = {
+    "cohorts": {"fake": {"simulate": {"design": "khoshnewiszadeh2020", "seed": 11,
+                                      "n_participants": 3}}},
+    "run_cohorts": ["fake"],
+    "on_invalid_run": "exclude",
+    "conditions": {"HOR": {"motion_axis": "y"}, "VER": {"motion_axis": "z"}},
+    "fit": {"low_vaf_pct": 70.0, "bound_tolerance": 0.001},
+    "model": {"structure": "gain_msd_delay", "structures": {"gain_msd_delay": {
+        "parameters": ["G", "omega", "zeta", "tau"], "lower": [0, 0, 0, 0],
+        "upper": [35, 15, 2, 2], "initial": [20, 6, 0.6, 0.1]}}},
+    "stats": {"alpha": 0.05},
+}
+
+
+# --------------------------------------------------------------------------------------------
+# Fixture tables: a fake cohort with the columns of spec section 4 and ARCHITECTURE.md
+# --------------------------------------------------------------------------------------------
+
+
+def _png(title: str, seed: int) -> bytes:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rng = np.random.default_rng(seed)
+    fig, ax = plt.subplots(figsize=(6, 3.5), dpi=80)
+    ax.plot(np.cumsum(rng.normal(size=100)))
+    ax.set_title(title)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", metadata={"Software": None})
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def _write(df: pd.DataFrame, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    df.to_csv(path, sep="\t", index=False, float_format="%.10g")
+
+
+def write_fake_cohort(root: Path, cohort: str = "fake", evaluation: bool = True) -> Path:
+    """Write fake stage tables and figures under ``root/results/<cohort>``; return that dir."""
+    rng = np.random.default_rng(3)
+    base = root / "results" / cohort
+    subs = ["sub-01", "sub-02", "sub-03"]
+    conds = ["HOR", "VER"]
+    idx = []
+    for s in subs:
+        for ses, n in (("ses-1", 4), ("ses-2", 4 if evaluation else 0)):
+            for c, axis in (("HOR", "y"), ("VER", "z")):
+                for r in range(1, n + 1):
+                    idx.append(dict(participant_id=s, session=ses, task="pursuit", axis=axis,
+                                    run=r, condition=c, training=r == 1, status="ok", reason=""))
+    idx[5]["status"], idx[5]["reason"] = "excluded", "time column not uniform"
+    _write(pd.DataFrame(idx), base / "qc/run_index.tsv")
+    _write(pd.DataFrame([dict(participant_id="sub-01", session="ses-1", run=6,
+                              file="sub-01_ses-1_task-pursuit_acq-y_run-06_beh.tsv.gz",
+                              reason="time column not uniform")]), base / "qc/excluded_runs.tsv")
+    runs = []
+    for s in subs:
+        for c in conds:
+            for r in range(2, 5):
+                runs.append(dict(participant_id=s, session="ses-1", run=r, condition=c,
+                                 G=rng.uniform(15, 35), omega=rng.uniform(5, 8),
+                                 zeta=rng.uniform(0.5, 1.0), tau=rng.uniform(0.05, 0.1),
+                                 vaf=rng.uniform(60, 97)))
+    rp = pd.DataFrame(runs)
+    _write(rp, base / "identification/run_parameters.tsv")
+    for s in subs:
+        f = rp[rp.participant_id == s].copy()
+        for p in ("G", "omega", "zeta", "tau"):
+            f[f"se_{p}"] = 0.1
+            f[f"at_bound_{p}"] = False
+        f.loc[f.index[0], "G"] = 35.0
+        f.loc[f.index[0], "at_bound_G"] = True
+        _write(f, base / f"identification/participants/{s}_fits.tsv")
+    mv = []
+    for row in runs:
+        for m, d in (("run", 0), ("SA", -2), ("OSFA", -6)):
+            mv.append(dict(participant_id=row["participant_id"], session="ses-1", run=row["run"],
+                           condition=row["condition"], model=m, vaf=row["vaf"] + d))
+    _write(pd.DataFrame(mv), base / "identification/model_vaf.tsv")
+    models = rp.groupby(["participant_id", "condition"])[["G", "omega", "zeta", "tau"]].mean()
+    models = models.reset_index().assign(level="SA")
+    osfa = models.groupby("condition")[["G", "omega", "zeta", "tau"]].mean().reset_index()
+    osfa = osfa.assign(level="OSFA", participant_id="all")
+    _write(pd.concat([models, osfa]), base / "identification/models.tsv")
+    _write(pd.DataFrame([dict(condition=c, parameter=p, relative_spread_pct=rng.uniform(10, 25))
+                         for c in conds for p in ("G", "omega", "zeta", "tau")]),
+           base / "identification/relative_spread.tsv")
+    figs = {"identification": ["vaf_by_model", "parameters"],
+            "stats": ["correlation_scatter", "session_change"]}
+    if evaluation:
+        figs["cancellation"] = ["pursuit_reduction", "psd", "step_endpoint_sd",
+                                "gain_sweep", "step_trace_sub-01"]
+        pu = []
+        for s in subs:
+            for c in conds:
+                for r in range(2, 5):
+                    for m, mu in (("SA", 90), ("OSFA", 86)):
+                        pu.append(dict(participant_id=s, session="ses-2", run=r, condition=c,
+                                       model=m, reduction_pct=mu + rng.normal(0, 3),
+                                       bdft_ratio_pct=rng.uniform(2, 10)))
+        _write(pd.DataFrame(pu), base / "cancellation/pursuit.tsv")
+        st = []
+        for s in subs:
+            for c in conds:
+                for e in range(1, 5):
+                    for k, mu in (("nomotion", 1.5), ("off", 3.5), ("SA", 7), ("OSFA", 7.2)):
+                        st.append(dict(participant_id=s, run=2, condition=c, endpoint=e,
+                                       cancellation=k, sd_mm=mu + rng.normal(0, 0.3)))
+        _write(pd.DataFrame(st), base / "cancellation/step_endpoints.tsv")
+        gs = [dict(condition=c, G=g, sd_mm=3.5 - 0.4 * np.sin(np.pi * g / 20) + g * 0.05)
+              for c in conds for g in np.linspace(0, 30, 11)]
+        _write(pd.DataFrame(gs), base / "cancellation/gain_sweep.tsv")
+        _write(pd.DataFrame([dict(condition="HOR", model="SA", delay_ms=d, reduction_pct=90 - abs(d) / 2)
+                             for d in (-20, 0, 20)]), base / "cancellation/delay_sensitivity.tsv")
+        hyp = [dict(hypothesis=h, condition=c, estimate=e, ci_low=e - 2, ci_high=e + 2,
+                    statistic=12.0, p_value=p, test="wilcoxon", verdict=v)
+               for h, e, p, v in (("H1", 90.1, 0.2, "accepted"), ("H2", 3.5, 0.0004, "accepted"),
+                                  ("H3", 2.1, 0.01, "accepted"))
+               for c in conds]
+        _write(pd.DataFrame(hyp), base / "stats/hypotheses.tsv")
+        _write(pd.DataFrame([dict(term="model[T.SA]", estimate=3.4, se=0.8, p_value=1e-5)]),
+               base / "stats/mixed_model.tsv")
+        _write(pd.DataFrame([dict(participant_id=s, condition=c, days=7, change_pct=1.0)
+                             for s in subs for c in conds]), base / "stats/session_change.tsv")
+    _write(pd.DataFrame([dict(variable="bdft_ratio", parameter="G", condition=c, n=3,
+                              r=0.7, ci_low=0.1, ci_high=0.9, p_value=0.03, p_holm=0.2)
+                         for c in conds]), base / "stats/correlations.tsv")
+    _write(pd.DataFrame([dict(condition=c, parameter=p, bias_pct=0.5, rmse_rel_pct=4.0)
+                         for c in conds for p in ("G", "tau")]),
+           base / "validation/recovery_summary.tsv")
+    for stage, names in figs.items():
+        for i, n in enumerate(names):
+            f = base / stage / "figures" / f"{n}.png"
+            f.parent.mkdir(parents=True, exist_ok=True)
+            f.write_bytes(_png(n, i))
+    return base
+
+
+def write_fake_paper(directory: Path) -> Path:
+    """Thesis tables in the shape resources/paper is expected to have."""
+    directory.mkdir(parents=True, exist_ok=True)
+    _write(pd.DataFrame([dict(condition="HOR", G=19.27, omega=13.08, zeta=18.19, tau=11.71,
+                              source="Table 3"),
+                         dict(condition="VER", G=25.42, omega=22.18, zeta=16.63, tau=15.25,
+                              source="Table 3")]), directory / "table3_relative_spread.tsv")
+    _write(pd.DataFrame([
+        dict(quantity="pursuit reduction median", condition="HOR", model="SA", value=90.0,
+             source="IV.B"),
+        dict(quantity="pursuit reduction median", condition="VER", model="OSFA", value=85.0,
+             source="IV.B"),
+        dict(quantity="vaf median", condition="HOR", model="SA", qualifier=">", value=90.0,
+             source="IV.A.1"),
+        dict(quantity="H2 verdict", condition="both", model="", value="partially accepted",
+             source="V"),
+    ]), directory / "reported_values.tsv")
+    return directory
+
+
+def fake_context(tmp_path: Path, evaluation: bool = True, paper: bool = True
+                 ) -> report.ReportContext:
+    base = write_fake_cohort(tmp_path, evaluation=evaluation)
+    paths = {str(p.relative_to(base).with_suffix("")): p for p in base.rglob("*.tsv")}
+    paths.pop("identification/participants/sub-01_fits", None)
+    paths = {k: v for k, v in paths.items() if "/participants/" not in k}
+    paths["identification/fits"] = sorted(base.glob("identification/participants/*_fits.tsv"))
+    config = dict(CONFIG)
+    return report.ReportContext(
+        cohort="fake", config=config, tables=report.load_tables(paths),
+        figures=report.load_figures([base / s / "figures" for s in
+                                     ("identification", "cancellation", "stats")]),
+        paper=report.load_paper(write_fake_paper(tmp_path / "paper")) if paper else {},
+        has_evaluation=evaluation, versions=report.software_versions(),
+        generated=report.report_date(environ={"SOURCE_DATE_EPOCH": "1700000000"}),
+        config_digest=report.config_digest(config),
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Unit tests
+# --------------------------------------------------------------------------------------------
+
+
+def test_fmt_value_decimals_and_specials():
+    assert report.fmt_value(float("nan")) == "–"
+    assert report.fmt_value(0.00001, "p_value") == "< 0.001"
+    assert report.fmt_value(0.04321, "p_value") == "0.043"
+    assert report.fmt_value(19.2678, "G") == "19.27"
+    assert report.fmt_value(0.07777, "tau") == "0.078"
+    assert report.fmt_value(91.234, "vaf") == "91.2"
+    assert report.fmt_value(4.0, "run") == "4"
+    assert report.fmt_value(True) == "yes"
+    assert report.fmt_value(np.int64(3)) == "3"
+
+
+def test_table_html_escapes_and_marks_numbers():
+    df = pd.DataFrame({"participant_id": ["<sub-01>&"], "G": [1.23456]})
+    out = report.table_html(df, paper_columns=["G"])
+    assert "&lt;sub-01&gt;&amp;" in out and "<sub-01>" not in out
+    assert 'class="num paper"' in out and "1.23" in out
+    assert "G [mm/(m/s²)]" in out
+
+
+def test_table_html_truncates_with_note():
+    out = report.table_html(pd.DataFrame({"x": range(10)}), max_rows=3)
+    assert out.count("<tr>") == 4 and "7 more rows" in out
+
+
+def test_config_digest_is_canonical():
+    a = {"b": 1, "a": {"y": [1, 2], "x": "s"}}
+    b = {"a": {"x": "s", "y": [1, 2]}, "b": 1}
+    assert report.config_digest(a) == report.config_digest(b)
+    assert report.config_digest(a) != report.config_digest({**a, "b": 2})
+    assert re.fullmatch(r"[0-9a-f]{64}", report.config_digest(a))
+
+
+def test_report_date_prefers_source_date_epoch(tmp_path):
+    f = tmp_path / "x"
+    f.write_text("x")
+    os.utime(f, (86400, 86400))
+    assert report.report_date([f], environ={"SOURCE_DATE_EPOCH": "0"}) == "1970-01-01 00:00 UTC"
+    assert report.report_date([f], environ={}) == "1970-01-02 00:00 UTC"
+
+
+def test_software_versions_lists_the_stack():
+    v = report.software_versions()
+    assert set(v) == {"python", "numpy", "scipy", "pandas", "statsmodels", "snakemake", "bdft"}
+
+
+def test_fits_at_bound_and_low_vaf():
+    fits = pd.DataFrame({"participant_id": ["sub-01", "sub-02"], "session": ["ses-1"] * 2,
+                         "run": [1, 2], "condition": ["HOR", "VER"], "G": [35.0, 20.0],
+                         "tau": [0.1, 0.0], "vaf": [80.0, 50.0],
+                         "at_bound_G": [True, False], "at_bound_tau": ["False", "True"]})
+    b = report.fits_at_bound(fits)
+    assert list(b["at bound"]) == ["G", "tau"] and "G = 35.00" in b["values"].iloc[0]
+    low = report.low_vaf_runs(fits, 70.0)
+    assert list(low["participant_id"]) == ["sub-02"]
+    assert report.fits_at_bound(fits.drop(columns=["at_bound_G", "at_bound_tau"])).empty
+
+
+def test_design_table_counts():
+    idx = pd.DataFrame({"participant_id": ["sub-01"] * 3, "session": ["ses-1"] * 3,
+                        "task": ["pursuit"] * 3, "condition": ["HOR"] * 3,
+                        "training": [True, False, False], "status": ["ok", "ok", "excluded"]})
+    d = report.design_table(idx).iloc[0]
+    assert (d["analysed runs"], d["training runs"], d["excluded runs"]) == (1, 1, 1)
+
+
+def test_gain_sweep_optimum():
+    sweep = pd.DataFrame({"condition": ["HOR"] * 4, "G": [0.0, 5.0, 10.0, 20.0],
+                          "sd_mm": [4.0, 3.5, 3.8, 6.0]})
+    o = report.gain_sweep_optimum(sweep).iloc[0]
+    assert o["G"] == 5.0 and o["decrease_pct"] == pytest.approx(12.5)
+
+
+def test_compare_wide_paper_table_and_missing():
+    cohort = pd.DataFrame({"condition": ["HOR", "VER"], "parameter": ["G", "G"],
+                           "relative_spread_pct": [20.0, 30.0]})
+    paper = pd.DataFrame({"condition": ["HOR"], "G": [19.27], "source": ["Table 3"]})
+    out = report.compare(cohort, paper, ["condition", "parameter"], "relative_spread_pct", "t")
+    assert list(out["t"]) == ["19.27", report.NOT_TRANSCRIBED]
+    none = report.compare(cohort, None, ["condition"], "x", "t")
+    assert set(none["t"]) == {report.NOT_TRANSCRIBED}
+
+
+def test_paper_value_lookup():
+    df = pd.DataFrame({"quantity": ["vaf median", "pursuit reduction median"],
+                       "condition": ["HOR", "HOR"], "model": ["SA", "SA"],
+                       "qualifier": [">", ""], "value": [90.0, 88.0], "source": ["a", "b"]})
+    assert report.paper_value(df, "vaf", "median", "sa", "hor") == "> 90"
+    assert report.paper_value(df, "pursuit", "HOR") == "88"
+    assert report.paper_value(df, "step") == report.NOT_TRANSCRIBED
+    assert report.paper_value(None, "x") == report.NOT_TRANSCRIBED
+
+
+def test_appendix_b_summary_wide():
+    df = pd.DataFrame({"subject": [1, 1], "run": [1, 2], "G_HOR": [20.0, 30.0],
+                       "w_VER": [5.0, np.nan]})
+    s = report.appendix_b_summary(df).set_index(["condition", "parameter"])
+    assert s.loc[("HOR", "G"), "median"] == 25.0 and s.loc[("VER", "omega"), "n"] == 1
+
+
+def test_figure_section_assignment():
+    assert report.figure_section("identification", "gain.png") == "identification"
+    assert report.figure_section("cancellation", "gain_sweep_HOR.png") == "gain-sweep"
+    assert report.figure_section("cancellation", "step_trace.png") == "step"
+    assert report.figure_section("cancellation", "psd.png") == "pursuit"
+    assert report.figure_section("stats", "h2_mixed.png") == "hypotheses"
+    assert report.figure_section("stats", "scatter_C1.png") == "between-subject"
+
+
+def test_render_report_sections_images_and_determinism(tmp_path):
+    ctx = fake_context(tmp_path)
+    html_text = report.render_report(ctx)
+    for sid in REQUIRED_IDS:
+        assert f'<section id="{sid}">' in html_text
+    assert html_text.count("data:image/png;base64,") == 9
+    assert not re.search(r'<img[^>]+src="(?!data:)', html_text)
+    assert "<script" not in html_text and "http://" not in html_text
+    assert "https://" not in html_text
+    assert report.PAPER_LABEL in html_text and "19.27" in html_text  # Table 3, as printed
+    assert "&gt; 90" in html_text  # thesis VAF with its qualifier
+    assert "time column not uniform" in html_text  # excluded run listed
+    assert "Fits at a bound" in html_text and "G = 35.00" in html_text
+    assert "Simulator check" in html_text
+    assert "1 run(s) have a parameter at a bound" not in html_text  # three fits at the bound
+    assert "3 run(s) have a parameter at a bound" in html_text
+    assert report.render_report(fake_context(tmp_path / "again")) == html_text
+
+
+def test_render_without_evaluation_or_paper(tmp_path):
+    ctx = fake_context(tmp_path, evaluation=False, paper=False)
+    html_text = report.render_report(ctx)
+    assert html_text.count(report.SKIPPED_NO_EVALUATION) >= 4
+    assert report.NOT_TRANSCRIBED in html_text
+    for sid in REQUIRED_IDS:
+        assert f'id="{sid}"' in html_text
+
+
+def test_render_with_no_tables_at_all():
+    ctx = report.ReportContext(cohort="empty", config={"cohorts": {"empty": {"raw_dir": "/x"}}})
+    html_text = report.render_report(ctx)
+    assert "raw logs in /x" in html_text and "not available" in html_text
+
+
+# --------------------------------------------------------------------------------------------
+# Headless browser
+# --------------------------------------------------------------------------------------------
+
+
+def browser_check(page: Path, screenshot: Path) -> dict:
+    """Open ``page`` in headless chromium; return broken images, console errors, section ids.
+
+    Saves a full-page screenshot to ``screenshot``. Skips when chromium is not installed.
+    """
+    missing = [str(p) for p in (CHROMIUM, CHROMEDRIVER) if not p.exists()]
+    if missing:
+        pytest.skip(f"chromium not installed: {', '.join(missing)} missing "
+                    "(apt-get install chromium chromium-driver)")
+    webdriver = pytest.importorskip("selenium.webdriver")
+    from selenium.webdriver.chrome.service import Service
+
+    opts = webdriver.ChromeOptions()
+    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--no-first-run",
+              "--disable-background-networking", "--disable-component-update", "--disable-sync",
+              "--disable-dev-shm-usage", "--window-size=1280,1000"):
+        opts.add_argument(a)
+    opts.binary_location = str(CHROMIUM)
+    opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    driver = webdriver.Chrome(service=Service(str(CHROMEDRIVER)), options=opts)
+    try:
+        driver.get(page.resolve().as_uri())
+        result = {
+            "broken": driver.execute_script(
+                "return [...document.images].filter(i => !(i.complete && i.naturalWidth > 0))"
+                ".map(i => i.src.slice(0, 60))"),
+            "n_images": driver.execute_script("return document.images.length"),
+            "ids": driver.execute_script(
+                "return [...document.querySelectorAll('section[id]')].map(s => s.id)"),
+            "external": driver.execute_script(
+                "return performance.getEntriesByType('resource').map(e => e.name)"
+                ".filter(n => !n.startsWith('data:'))"),
+            "console": [e for e in driver.get_log("browser") if e.get("level") == "SEVERE"],
+            "overflow": driver.execute_script(
+                "return document.documentElement.scrollWidth > window.innerWidth + 1"),
+        }
+        height = driver.execute_script("return document.documentElement.scrollHeight")
+        driver.set_window_size(1280, min(int(height) + 50, 30000))
+        screenshot.parent.mkdir(parents=True, exist_ok=True)
+        driver.save_screenshot(str(screenshot))
+        return result
+    finally:
+        driver.quit()
+
+
+def assert_reads_well(result: dict, expect_images: int | None = None) -> None:
+    assert not result["broken"], f"broken images: {result['broken']}"
+    assert not result["console"], f"console errors: {result['console']}"
+    assert not result["external"], f"external requests: {result['external']}"
+    missing = [s for s in REQUIRED_IDS if s not in result["ids"]]
+    assert not missing, f"missing sections: {missing}"
+    assert not result["overflow"], "page wider than the window (horizontal scrolling)"
+    if expect_images is not None:
+        assert result["n_images"] == expect_images
+
+
+@pytest.mark.browser
+def test_fixture_report_in_browser(tmp_path):
+    page = tmp_path / "index.html"
+    page.write_text(report.render_report(fake_context(tmp_path)), encoding="utf-8")
+    shot = tmp_path / "fixture_report.png"
+    result = browser_check(page, shot)
+    assert_reads_well(result, expect_images=9)
+    assert shot.stat().st_size > 10_000
+    SCREENSHOT_DIR.mkdir(parents=True, exist_ok=True)
+    shutil.copy(shot, SCREENSHOT_DIR / "fixture_report.png")
+
+
+@pytest.mark.slow
+@pytest.mark.browser
+def test_tiny_workflow_report_in_browser(tiny_workflow, tmp_path):
+    page = tiny_workflow / "results" / "tiny" / "report" / "index.html"
+    assert page.exists(), "the tiny workflow wrote no report/index.html"
+    shot = tmp_path / "tiny_report.png"
+    result = browser_check(page, shot)
+    assert_reads_well(result)
+    assert result["n_images"] > 0, "the tiny workflow's report has no figures"
+    SCREENSHOT_DIR.mkdir(parents=True, exist_ok=True)
+    shutil.copy(shot, SCREENSHOT_DIR / "tiny_report.png")

@@ -1,0 +1,1208 @@
+"""The self-contained HTML reproduction report (``results/<cohort>/report/index.html``).
+
+A researcher reads this page instead of the results chapter of the thesis (Part I, Section IV):
+provenance of the cohort, then one section per stage in the thesis' order, each with its
+figures, this cohort's numbers beside the thesis' values transcribed in ``resources/paper/``
+and a one-line verdict. Fits at a bound, runs with a low VAF and excluded runs are listed.
+
+Design:
+
+- ``render_report(context) -> str`` is pure: a :class:`ReportContext` of DataFrames and PNG
+  bytes in, one HTML string out (figures inlined as base64 data URIs, CSS inline, no
+  JavaScript, no external request). Same context -> identical HTML.
+- The ``section_*`` builders take the context and return an HTML fragment; small helpers
+  (``fmt_value``, ``table_html``, ``figure_html``) format numbers and escape all text with
+  :func:`html.escape`.
+- I/O (reading the tables, the figures, the versions, the date) is in the ``load_*`` /
+  ``report_date`` / ``software_versions`` helpers, used by ``workflow/scripts/html_report.py``.
+
+Thesis values are read from whatever ``resources/paper/*.tsv`` exists and are labelled
+"thesis (paper)"; a missing file or value is shown as "not transcribed". The only content that
+comes from a simulator's truth is the recovery summary, shown in a box labelled as a simulator
+check.
+"""
+
+from __future__ import annotations
+
+import base64
+import datetime as _dt
+import hashlib
+import html
+import json
+import math
+import os
+import re
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+NOT_TRANSCRIBED = "not transcribed"
+PAPER_LABEL = "thesis (paper)"
+SKIPPED_NO_EVALUATION = "skipped: this cohort has no evaluation session"
+PAPER_CLASS = ' class="paper"'
+
+#: Sections in the thesis' order: (id, title, thesis section).
+SECTIONS: tuple[tuple[str, str, str], ...] = (
+    ("identification", "BDFT identification", "IV.A.1-2, Fig. 11-12, Table 3"),
+    ("pursuit", "Cancellation: pursuit task", "IV.B, Fig. 13-15"),
+    ("step", "Cancellation: step task", "IV.C.1, Fig. 16-17"),
+    ("gain-sweep", "Step task: gain sweep", "IV.C.2, Fig. 18"),
+    ("between-subject", "Between-subject variability", "IV.A.3, Table 4, App. C"),
+    ("hypotheses", "Hypotheses H1-H3", "III.G, V"),
+)
+SECTION_IDS = tuple(s[0] for s in SECTIONS)
+EVALUATION_SECTIONS = ("pursuit", "step", "gain-sweep", "hypotheses")
+
+#: Python distributions whose versions are listed under provenance.
+VERSIONED = ("python", "numpy", "scipy", "pandas", "statsmodels", "snakemake", "bdft-repro")
+
+#: Column -> header with unit.
+HEADERS = {
+    "participant_id": "participant",
+    "G": "G [mm/(m/s²)]",
+    "omega": "ω [rad/s]",
+    "zeta": "ζ [-]",
+    "tau": "τ [s]",
+    "m": "m [kg]",
+    "b": "b [kg/s]",
+    "k": "k [kg/s²]",
+    "vaf": "VAF [%]",
+    "reduction_pct": "reduction [%]",
+    "bdft_ratio_pct": "σ²u_fd/σ²u [%]",
+    "relative_spread_pct": "relative spread [%]",
+    "sd_mm": "endpoint SD [mm]",
+    "p_value": "p",
+    "p_holm": "p (Holm)",
+    "ci_low": "CI low",
+    "ci_high": "CI high",
+    "n": "n",
+}
+
+#: Column -> decimals (columns not listed: see :func:`fmt_value`).
+DECIMALS = {
+    "G": 2, "omega": 2, "zeta": 2, "tau": 3, "vaf": 1, "sd_mm": 2, "r": 2,
+    "reduction_pct": 1, "bdft_ratio_pct": 1, "relative_spread_pct": 1,
+}
+
+#: Figure file-name keywords -> section, for the cancellation and stats figure directories.
+FIGURE_KEYWORDS: tuple[tuple[str, str], ...] = (
+    ("gain", "gain-sweep"),
+    ("step", "step"),
+    ("endpoint", "step"),
+    ("trace", "step"),
+    ("hypothes", "hypotheses"),
+    ("h1", "hypotheses"),
+    ("h2", "hypotheses"),
+    ("h3", "hypotheses"),
+    ("mixed", "hypotheses"),
+)
+
+#: Tokens that select the rows of reported_values.tsv shown in each section.
+SECTION_TOKENS = {
+    "identification": ("vaf", "identification", "parameter", "iqr", "validation"),
+    "pursuit": ("pursuit", "reduction"),
+    "step": ("step", "endpoint"),
+    "gain-sweep": ("gain", "sweep", "optimum"),
+    "between-subject": ("correlation", "between", "session", "days"),
+    "hypotheses": ("h1", "h2", "h3", "hypothesis", "verdict"),
+}
+
+CSS = """
+body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,Helvetica,Arial,sans-serif;
+ margin:0;color:#1d2733;background:#f6f7f9;line-height:1.45;font-size:15px}
+main{max-width:1180px;margin:0 auto;padding:24px 28px 60px}
+header.top{background:#1f3a5f;color:#fff;padding:22px 28px}
+header.top h1{margin:0 0 4px;font-size:24px} header.top p{margin:0;opacity:.85}
+nav{background:#fff;border-bottom:1px solid #d8dde3;padding:8px 28px;font-size:14px}
+nav a{margin-right:16px;color:#1f3a5f;text-decoration:none} nav a:hover{text-decoration:underline}
+section{background:#fff;border:1px solid #d8dde3;border-radius:6px;margin:22px 0;padding:6px 22px 18px}
+h2{font-size:20px;border-bottom:2px solid #1f3a5f;padding-bottom:4px}
+h2 small{font-weight:normal;color:#5b6775;font-size:13px;margin-left:8px}
+h3{font-size:16px;margin:20px 0 6px;color:#1f3a5f}
+table{border-collapse:collapse;font-size:13px;margin:6px 0 10px;background:#fff}
+th,td{border:1px solid #d8dde3;padding:3px 8px;vertical-align:top}
+th{background:#eef1f5;text-align:left;font-weight:600}
+td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
+td.paper,th.paper{background:#fff8e6}
+caption{caption-side:top;text-align:left;font-size:12px;color:#5b6775;padding:2px 0}
+.tablewrap{overflow-x:auto;max-width:100%}
+.pair{display:flex;flex-wrap:wrap;gap:24px;align-items:flex-start}
+.pair>div{flex:1 1 420px;min-width:0}
+.verdict{border-left:5px solid #1f3a5f;background:#eef3fa;padding:8px 12px;margin:12px 0;font-weight:600}
+.verdict.bad{border-color:#b03a2e;background:#fbeeee}
+.verdict.skip{border-color:#8a8f96;background:#f1f2f4;color:#4a525b}
+.note{color:#5b6775;font-size:13px}
+.flag{border-left:5px solid #c77c0e;background:#fff6e6;padding:6px 12px;margin:10px 0}
+.validation{border:2px dashed #6a4c93;background:#f6f1fb;border-radius:6px;padding:4px 18px 12px;margin:22px 0}
+.validation h2{border-color:#6a4c93}
+.figs{display:grid;grid-template-columns:repeat(auto-fill,minmax(460px,1fr));gap:16px;margin:10px 0}
+figure{margin:0;border:1px solid #e3e6ea;border-radius:4px;padding:6px;background:#fff}
+figure img{display:block;max-width:100%;height:auto;margin:0 auto}
+figcaption{font-size:12px;color:#5b6775;margin-top:4px}
+dl.kv{display:grid;grid-template-columns:max-content 1fr;gap:3px 16px;margin:8px 0}
+dl.kv dt{font-weight:600;color:#3b4856} dl.kv dd{margin:0;word-break:break-all}
+details summary{cursor:pointer;color:#1f3a5f;font-size:13px;margin:6px 0}
+code{font-size:12px;background:#f1f3f6;padding:0 3px;border-radius:3px}
+"""
+
+
+@dataclass
+class ReportContext:
+    """Everything the report shows; built by the rule script, rendered by :func:`render_report`.
+
+    ``tables`` maps a key such as ``"identification/run_parameters"`` (path under the cohort's
+    results without ``.tsv``) to a DataFrame; a stage that did not produce a table simply has
+    no key. ``figures`` maps a section id to ``(name, png_bytes)`` pairs. ``paper`` maps the
+    stem of a ``resources/paper/*.tsv`` file to its DataFrame.
+    """
+
+    cohort: str
+    config: dict
+    tables: dict[str, pd.DataFrame] = field(default_factory=dict)
+    figures: dict[str, list[tuple[str, bytes]]] = field(default_factory=dict)
+    paper: dict[str, pd.DataFrame] = field(default_factory=dict)
+    has_evaluation: bool = True
+    versions: dict[str, str] = field(default_factory=dict)
+    generated: str = ""
+    config_digest: str = ""
+
+    def table(self, key: str) -> pd.DataFrame | None:
+        """The table ``key`` or None when it was not produced."""
+        return self.tables.get(key)
+
+    @property
+    def source(self) -> dict:
+        return self.config.get("cohorts", {}).get(self.cohort, {})
+
+    @property
+    def simulated(self) -> bool:
+        return "simulate" in self.source
+
+
+# --------------------------------------------------------------------------------------------
+# Formatting helpers
+# --------------------------------------------------------------------------------------------
+
+
+def esc(value) -> str:
+    """HTML-escape ``str(value)``."""
+    return html.escape(str(value), quote=True)
+
+
+def fmt_p(p) -> str:
+    """A p-value: three significant digits, ``< 0.001`` below that."""
+    if p is None or (isinstance(p, float) and math.isnan(p)):
+        return "–"
+    p = float(p)
+    if p < 0.001:
+        return "< 0.001"
+    return f"{p:.3f}"
+
+
+def column_decimals(column: str, values: Sequence | pd.Series | None = None) -> int | None:
+    """Decimals of a numeric column: from :data:`DECIMALS`, else from the column's magnitude.
+
+    One number of decimals per column keeps a table's digits aligned. None: integers.
+    """
+    if column in DECIMALS:
+        return DECIMALS[column]
+    if column.startswith("se_") and column[3:] in DECIMALS:
+        return DECIMALS[column[3:]] + 1
+    if column.endswith("_pct"):
+        return 1
+    if values is None:
+        return None
+    arr = pd.to_numeric(pd.Series(values), errors="coerce").to_numpy(dtype=float)
+    arr = arr[np.isfinite(arr)]
+    if arr.size == 0 or np.all(arr == np.round(arr)):
+        return None
+    a = float(np.median(np.abs(arr)))
+    return 1 if a >= 100 else 2 if a >= 1 else 3
+
+
+def fmt_value(value, column: str = "", decimals: int | None = None) -> str:
+    """A table cell as text: sensible decimals per column, integers as integers, NaN as a dash.
+
+    ``decimals`` overrides the column's default (:func:`column_decimals`).
+    """
+    if value is None:
+        return "–"
+    if isinstance(value, bool | np.bool_):
+        return "yes" if value else "no"
+    if isinstance(value, int | np.integer):
+        return str(int(value))
+    if isinstance(value, float | np.floating):
+        v = float(value)
+        if math.isnan(v):
+            return "–"
+        if math.isinf(v):
+            return "∞" if v > 0 else "-∞"
+        if column.startswith("p_") or column in ("p", "pvalue"):
+            return fmt_p(v)
+        if column in ("run", "n", "session_days", "days") and v.is_integer():
+            return str(int(v))
+        if decimals is None:
+            decimals = column_decimals(column)
+        if decimals is None:
+            a = abs(v)
+            decimals = 0 if v.is_integer() and a < 1e6 else 1 if a >= 100 else 2 if a >= 1 else 3
+        return f"{v:.{decimals}f}"
+    return str(value)
+
+
+def header(column: str) -> str:
+    """Column header with its unit."""
+    if column in HEADERS:
+        return HEADERS[column]
+    if column.startswith("se_") and column[3:] in HEADERS:
+        return "SE " + HEADERS[column[3:]]
+    return column.replace("_", " ")
+
+
+def is_numeric_column(series: pd.Series) -> bool:
+    return pd.api.types.is_numeric_dtype(series) and not pd.api.types.is_bool_dtype(series)
+
+
+def table_html(df: pd.DataFrame | None, columns: Sequence[str] | None = None, *,
+               caption: str = "", paper_columns: Iterable[str] = (), max_rows: int = 60,
+               headers: dict[str, str] | None = None, empty: str = "none",
+               decimals: dict[str, int] | None = None, align_right: Iterable[str] = ()) -> str:
+    """A DataFrame as an escaped HTML table.
+
+    ``paper_columns`` are shaded as thesis values (shown as transcribed); rows beyond
+    ``max_rows`` are summarised in a note (the full table is in the TSV next to the report).
+    ``decimals`` overrides the decimals of columns (default :func:`column_decimals`).
+    """
+    if df is None:
+        return f'<p class="note">{esc(empty)}</p>'
+    if columns is not None:
+        df = df[[c for c in columns if c in df.columns]]
+    if df.empty:
+        return f'<p class="note">{esc(empty)}</p>'
+    paper_columns = set(paper_columns)
+    headers = headers or {}
+    cols = list(df.columns)
+    head = "".join(
+        f"<th{PAPER_CLASS if c in paper_columns else ''}>{esc(headers.get(c, header(c)))}</th>"
+        for c in cols
+    )
+    numeric = {c: is_numeric_column(df[c]) or c in set(align_right) for c in cols}
+    decimals = dict(decimals or {})
+    for c in cols:
+        if is_numeric_column(df[c]) and c not in decimals and c not in paper_columns:
+            decimals[c] = column_decimals(c, df[c])
+    rows = []
+    for record in df.head(max_rows).itertuples(index=False, name=None):
+        cells = []
+        for c, v in zip(cols, record, strict=True):
+            classes = []
+            if numeric[c]:
+                classes.append("num")
+            if c in paper_columns:
+                classes.append("paper")
+            cls = f' class="{" ".join(classes)}"' if classes else ""
+            text = fmt_paper(v) if c in paper_columns else fmt_value(v, c, decimals.get(c))
+            cells.append(f"<td{cls}>{esc(text)}</td>")
+        rows.append("<tr>" + "".join(cells) + "</tr>")
+    more = ""
+    if len(df) > max_rows:
+        more = f'<p class="note">… {len(df) - max_rows} more rows in the TSV file.</p>'
+    cap = f"<caption>{esc(caption)}</caption>" if caption else ""
+    return (f'<div class="tablewrap"><table>{cap}<thead><tr>{head}</tr></thead>'
+            f'<tbody>{"".join(rows)}</tbody></table></div>{more}')
+
+
+def fmt_paper(value) -> str:
+    """A transcribed thesis value as printed: numbers without padding (19.27, 90), text as is."""
+    if isinstance(value, str):
+        try:
+            value = float(value)
+        except ValueError:
+            return value
+    if isinstance(value, bool | np.bool_):
+        return fmt_value(value)
+    if isinstance(value, int | np.integer | float | np.floating):
+        if math.isnan(float(value)):
+            return "–"
+        return f"{float(value):.6g}"
+    return str(value)
+
+
+def png_data_uri(png: bytes) -> str:
+    """A PNG as a ``data:`` URI."""
+    return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
+
+
+def figure_caption(name: str) -> str:
+    """Readable caption from a figure file name (``vaf_by_model.png`` -> ``vaf by model``)."""
+    stem = Path(name).stem
+    return re.sub(r"[_\-]+", " ", stem).strip()
+
+
+def figure_html(name: str, png: bytes) -> str:
+    """One inlined figure with its file name as caption."""
+    cap = figure_caption(name)
+    return (f'<figure><img src="{png_data_uri(png)}" alt="{esc(cap)}">'
+            f"<figcaption>{esc(cap)} <code>{esc(name)}</code></figcaption></figure>")
+
+
+def figures_html(figures: Sequence[tuple[str, bytes]]) -> str:
+    """A grid of figures, or a note when the stage wrote none."""
+    if not figures:
+        return '<p class="note">No figures were produced for this stage.</p>'
+    return '<div class="figs">' + "".join(figure_html(n, b) for n, b in figures) + "</div>"
+
+
+def verdict_html(text: str, kind: str = "") -> str:
+    """The one-line verdict of a section (``kind``: '', 'bad' or 'skip')."""
+    cls = f"verdict {kind}".strip()
+    return f'<p class="{cls}">Verdict: {esc(text)}</p>'
+
+
+def pair_html(left_title: str, left: str, right_title: str, right: str) -> str:
+    """Two blocks side by side (this cohort | thesis), wrapping on narrow screens."""
+    return (f'<div class="pair"><div><h3>{esc(left_title)}</h3>{left}</div>'
+            f'<div><h3>{esc(right_title)}</h3>{right}</div></div>')
+
+
+def section_html(section_id: str, body: str) -> str:
+    title, ref = next((t, r) for s, t, r in SECTIONS if s == section_id)
+    return (f'<section id="{esc(section_id)}"><h2>{esc(title)}'
+            f"<small>thesis {esc(ref)}</small></h2>{body}</section>")
+
+
+# --------------------------------------------------------------------------------------------
+# Summaries of the cohort's tables (pure)
+# --------------------------------------------------------------------------------------------
+
+
+def median_iqr(df: pd.DataFrame, by: Sequence[str], value: str) -> pd.DataFrame:
+    """n, median, q25, q75 and range of ``value`` per group ``by``; empty frame if absent."""
+    if df is None or value not in df.columns or not set(by) <= set(df.columns):
+        return pd.DataFrame()
+    g = df.dropna(subset=[value]).groupby(list(by), sort=True)[value]
+    out = pd.DataFrame({
+        "n": g.size(),
+        "median": g.median(),
+        "q25": g.quantile(0.25),
+        "q75": g.quantile(0.75),
+        "min": g.min(),
+        "max": g.max(),
+    }).reset_index()
+    out["IQR"] = out["q75"] - out["q25"]
+    return out
+
+
+STAT_COLUMNS = ("median", "q25", "q75", "IQR", "min", "max", "mean", "std")
+MODEL_ORDER = ("run", "SA", "OSFA")
+
+
+def stat_decimals(value: str) -> dict[str, int]:
+    """Decimals of the summary columns of :func:`median_iqr` for the quantity ``value``."""
+    d = column_decimals(value)
+    return {c: d for c in STAT_COLUMNS} if d is not None else {}
+
+
+def format_stats_by_row(df: pd.DataFrame, parameter_column: str = "parameter") -> pd.DataFrame:
+    """Summary statistics as text with the decimals of each row's parameter (G 2, tau 3, ...)."""
+    out = df.copy()
+    for c in STAT_COLUMNS:
+        if c in out.columns:
+            out[c] = [fmt_value(v, str(p)) for v, p in zip(out[c], out[parameter_column],
+                                                           strict=True)]
+    return out
+
+
+def sort_levels(df: pd.DataFrame, config: dict, model_column: str = "model",
+                order: Sequence[str] = MODEL_ORDER) -> pd.DataFrame:
+    """Rows in config condition order, then ``order`` of the model (or cancellation) column."""
+    if df.empty:
+        return df
+    conds = {c: i for i, c in enumerate(condition_order(df["condition"], config))}
+    levels = {m: i for i, m in enumerate(order)}
+    key = df["condition"].map(conds) * 1000
+    if model_column in df.columns:
+        key = key + df[model_column].map(levels).fillna(len(order))
+    return df.iloc[np.argsort(key.to_numpy(), kind="stable")].reset_index(drop=True)
+
+
+def condition_order(values: Iterable[str], config: dict) -> list[str]:
+    """Conditions in config order, unknown ones after them (sorted)."""
+    configured = list(config.get("conditions", {}) or {})
+    values = list(dict.fromkeys(values))
+    return [c for c in configured if c in values] + sorted(v for v in values if v not in configured)
+
+
+def fits_at_bound(fits: pd.DataFrame | None) -> pd.DataFrame:
+    """Runs with any ``at_bound_<param>`` true: identifiers, the parameters at a bound, values."""
+    if fits is None or fits.empty:
+        return pd.DataFrame()
+    flags = [c for c in fits.columns if c.startswith("at_bound_")]
+    if not flags:
+        return pd.DataFrame()
+    flag_values = fits[flags].apply(_as_bool)
+    hit = flag_values.any(axis=1)
+    rows = []
+    ids = [c for c in ("participant_id", "session", "run", "condition") if c in fits.columns]
+    for i in fits.index[hit]:
+        params = [c[len("at_bound_"):] for c in flags if flag_values.at[i, c]]
+        values = ", ".join(
+            f"{p} = {fmt_value(fits.at[i, p], p)}" for p in params if p in fits.columns
+        )
+        row = {c: fits.at[i, c] for c in ids}
+        row["at bound"] = ", ".join(params)
+        row["values"] = values
+        if "vaf" in fits.columns:
+            row["vaf"] = fits.at[i, "vaf"]
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _as_bool(series: pd.Series) -> pd.Series:
+    if pd.api.types.is_bool_dtype(series):
+        return series
+    return series.astype(str).str.strip().str.lower().isin(("true", "1", "yes"))
+
+
+def low_vaf_runs(run_parameters: pd.DataFrame | None, threshold: float) -> pd.DataFrame:
+    """Identification runs whose own-model VAF is below ``threshold`` %."""
+    if run_parameters is None or "vaf" not in run_parameters.columns:
+        return pd.DataFrame()
+    low = run_parameters[run_parameters["vaf"] < threshold]
+    cols = [c for c in ("participant_id", "session", "run", "condition", "G", "omega", "zeta",
+                        "tau", "vaf") if c in low.columns]
+    return low[cols].sort_values(cols[:4]).reset_index(drop=True)
+
+
+def design_table(run_index: pd.DataFrame | None) -> pd.DataFrame:
+    """Runs found per session, task and condition: analysed, training, excluded."""
+    if run_index is None or run_index.empty:
+        return pd.DataFrame()
+    df = run_index.copy()
+    for c in ("session", "task", "condition"):
+        if c not in df.columns:
+            df[c] = "?"
+    df["condition"] = df["condition"].fillna("none")
+    training = _as_bool(df["training"]) if "training" in df.columns else pd.Series(False, df.index)
+    status = df["status"].astype(str) if "status" in df.columns else pd.Series("ok", df.index)
+    df["_analysed"] = (~training) & (status == "ok")
+    df["_training"] = training & (status == "ok")
+    df["_excluded"] = status != "ok"
+    g = df.groupby(["session", "task", "condition"], sort=True)
+    out = pd.DataFrame({
+        "participants": g["participant_id"].nunique() if "participant_id" in df else g.size(),
+        "analysed runs": g["_analysed"].sum().astype(int),
+        "training runs": g["_training"].sum().astype(int),
+        "excluded runs": g["_excluded"].sum().astype(int),
+    }).reset_index()
+    return out
+
+
+def gain_sweep_optimum(sweep: pd.DataFrame | None) -> pd.DataFrame:
+    """Per condition: the gain with the smallest endpoint SD and its decrease w.r.t. G = 0."""
+    if sweep is None or not {"condition", "G", "sd_mm"} <= set(sweep.columns):
+        return pd.DataFrame()
+    rows = []
+    for cond, d in sweep.groupby("condition", sort=True):
+        d = d.sort_values("G")
+        best = d.loc[d["sd_mm"].idxmin()]
+        off = d.loc[d["G"].abs().idxmin()]
+        decrease = 100.0 * (off["sd_mm"] - best["sd_mm"]) / off["sd_mm"] if off["sd_mm"] else np.nan
+        rows.append({"condition": cond, "G": float(best["G"]), "sd_mm": float(best["sd_mm"]),
+                     "sd_off_mm": float(off["sd_mm"]), "decrease_pct": float(decrease)})
+    return pd.DataFrame(rows)
+
+
+# --------------------------------------------------------------------------------------------
+# Thesis values (resources/paper)
+# --------------------------------------------------------------------------------------------
+
+VALUE_COLUMNS = ("value", "median", "estimate", "reported", "r", "relative_spread_pct")
+QUALIFIER_COLUMNS = ("qualifier", "relation", "comparator", "operator")
+
+
+def _tokens(text: str) -> set[str]:
+    return set(re.findall(r"[a-z0-9]+", str(text).lower()))
+
+
+def _row_tokens(row: pd.Series) -> set[str]:
+    tokens: set[str] = set()
+    for col, v in row.items():
+        if col in ("source", "page", "note", "notes", "comment") or isinstance(v, float | int):
+            continue
+        tokens |= _tokens(v)
+    return tokens
+
+
+def paper_rows(df: pd.DataFrame | None, terms: Iterable[str], *, any_of: bool = False
+               ) -> pd.DataFrame:
+    """Rows of a thesis table whose text cells contain every (or any) term as a word."""
+    if df is None or df.empty:
+        return pd.DataFrame()
+    terms = [t.lower() for t in terms]
+    toks = df.apply(_row_tokens, axis=1)
+    test = any if any_of else all
+    mask = toks.apply(lambda t: test(term in t for term in terms))
+    return df[mask.astype(bool)]
+
+
+def paper_value(df: pd.DataFrame | None, *terms: str) -> str:
+    """The thesis value of the first row matching all ``terms``, as text; else 'not transcribed'.
+
+    A row's value is its first present column of :data:`VALUE_COLUMNS` (or its low-high range
+    when only a range is given); a qualifier column (e.g. ``>``) is prefixed.
+    """
+    rows = paper_rows(df, terms)
+    if rows.empty:
+        return NOT_TRANSCRIBED
+    row = rows.iloc[0]
+    qualifier = ""
+    for c in QUALIFIER_COLUMNS:
+        if c in row.index and isinstance(row[c], str) and row[c].strip():
+            qualifier = row[c].strip() + " "
+    for c in VALUE_COLUMNS:
+        if c in row.index and not _missing(row[c]):
+            return qualifier + fmt_paper(row[c])
+    lo = next((row[c] for c in ("low", "min", "range_low", "lower") if c in row.index), None)
+    hi = next((row[c] for c in ("high", "max", "range_high", "upper") if c in row.index), None)
+    if not _missing(lo) and not _missing(hi):
+        return f"{qualifier}{fmt_paper(lo)}–{fmt_paper(hi)}"
+    return NOT_TRANSCRIBED
+
+
+def _missing(v) -> bool:
+    return v is None or (isinstance(v, float) and math.isnan(v)) or (isinstance(v, str) and not v)
+
+
+def paper_long(df: pd.DataFrame | None, value_name: str = "value") -> pd.DataFrame:
+    """A thesis table in long form: key columns (text) + ``value_name``.
+
+    Wide tables (one numeric column per parameter, e.g. Table 3 as condition | G | omega ...)
+    are melted with the numeric column names as ``parameter``.
+    """
+    if df is None or df.empty:
+        return pd.DataFrame()
+    df = df.drop(columns=[c for c in ("source", "page", "note", "notes") if c in df.columns])
+    for c in VALUE_COLUMNS:
+        if c in df.columns and is_numeric_column(df[c]):
+            return df.rename(columns={c: value_name})
+    keys = [c for c in df.columns if not is_numeric_column(df[c])]
+    return df.melt(id_vars=keys, var_name="parameter", value_name=value_name)
+
+
+def compare(cohort: pd.DataFrame, paper: pd.DataFrame | None, keys: Sequence[str],
+            value: str, paper_value_name: str = PAPER_LABEL) -> pd.DataFrame:
+    """``cohort`` with a thesis column joined on the ``keys`` the thesis table also has.
+
+    Missing thesis values become 'not transcribed'.
+    """
+    out = cohort.copy()
+    long = paper_long(paper, "_paper")
+    shared = [k for k in keys if k in long.columns and k in out.columns]
+    if long.empty or not shared or "_paper" not in long.columns:
+        out[paper_value_name] = NOT_TRANSCRIBED
+        return out
+    long = long[shared + ["_paper"]].copy()
+    for k in shared:
+        long[k] = long[k].astype(str)
+    long = long.drop_duplicates(subset=shared)
+    keyed = out[shared].astype(str)
+    merged = keyed.merge(long, on=shared, how="left")
+    out[paper_value_name] = [
+        NOT_TRANSCRIBED if _missing(v) else fmt_paper(v) for v in merged["_paper"]
+    ]
+    return out
+
+
+def appendix_b_summary(df: pd.DataFrame | None) -> pd.DataFrame:
+    """Median of the Appendix B per-run estimates per condition and parameter (long form).
+
+    Accepts the wide transcription (``G_HOR``, ``w_VER``, ...) or a long one with
+    ``condition`` and parameter columns.
+    """
+    if df is None or df.empty:
+        return pd.DataFrame()
+    rename = {"w": "omega", "z": "zeta", "t": "tau", "G": "G"}
+    rows = []
+    wide = [c for c in df.columns if re.match(r"^(G|w|z|t|omega|zeta|tau)_[A-Za-z0-9]+$", c)]
+    if wide:
+        for c in wide:
+            p, cond = c.split("_", 1)
+            vals = pd.to_numeric(df[c], errors="coerce").dropna()
+            rows.append({"condition": cond, "parameter": rename.get(p, p),
+                         "median": float(vals.median()) if len(vals) else np.nan,
+                         "n": int(len(vals))})
+    elif "condition" in df.columns:
+        for p in ("G", "omega", "zeta", "tau"):
+            if p in df.columns:
+                for cond, d in df.groupby("condition"):
+                    vals = pd.to_numeric(d[p], errors="coerce").dropna()
+                    rows.append({"condition": cond, "parameter": p, "median": vals.median(),
+                                 "n": int(len(vals))})
+    return pd.DataFrame(rows)
+
+
+def paper_section_details(ctx: ReportContext, section_id: str) -> str:
+    """All transcribed thesis values of ``reported_values.tsv`` that belong to a section."""
+    reported = ctx.paper.get("reported_values")
+    if reported is None:
+        return f'<p class="note">{esc(PAPER_LABEL)}: reported_values.tsv {NOT_TRANSCRIBED}.</p>'
+    rows = paper_rows(reported, SECTION_TOKENS.get(section_id, ()), any_of=True)
+    if rows.empty:
+        return f'<p class="note">{esc(PAPER_LABEL)}: no reported values transcribed for this section.</p>'
+    return ("<details><summary>All transcribed thesis values for this section "
+            f"({len(rows)} rows of reported_values.tsv)</summary>"
+            + table_html(rows, caption=PAPER_LABEL, paper_columns=rows.columns)
+            + "</details>")
+
+
+# --------------------------------------------------------------------------------------------
+# Sections
+# --------------------------------------------------------------------------------------------
+
+
+def section_provenance(ctx: ReportContext) -> str:
+    """Source, design found, excluded runs, software versions, config digest, date."""
+    src = ctx.source
+    items: list[tuple[str, str]] = [("cohort", ctx.cohort)]
+    if "raw_dir" in src:
+        items.append(("source", f"raw logs in {src['raw_dir']}"))
+    elif "simulate" in src:
+        sim = src["simulate"]
+        items.append(("source", "built-in simulator (bdft.simulate)"))
+        items.append(("simulator design", str(sim.get("design", "khoshnewiszadeh2020"))))
+        items.append(("simulator seed", str(sim.get("seed"))))
+        items.append(("participants simulated", str(sim.get("n_participants", "default"))))
+        if sim.get("options"):
+            items.append(("simulator options", json.dumps(sim["options"], sort_keys=True)))
+    if src.get("description"):
+        items.append(("description", src["description"]))
+    items.append(("evaluation session", "yes" if ctx.has_evaluation else "no"))
+    model = ctx.config.get("model", {})
+    if model.get("structure"):
+        items.append(("model structure", model["structure"]))
+    items.append(("config digest (sha256 of canonical JSON)", ctx.config_digest or "–"))
+    items.append(("generated", ctx.generated or "–"))
+    kv = '<dl class="kv">' + "".join(f"<dt>{esc(k)}</dt><dd>{esc(v)}</dd>" for k, v in items)
+    kv += "</dl>"
+
+    run_index = ctx.table("qc/run_index")
+    design = design_table(run_index)
+    if run_index is not None and "participant_id" in run_index.columns:
+        found = sorted(run_index["participant_id"].astype(str).unique())
+        sessions = sorted(run_index["session"].astype(str).unique()) if "session" in run_index else []
+        design_intro = (f"<p>{len(found)} participants ({esc(', '.join(found))}); sessions "
+                        f"{esc(', '.join(sessions) or '–')}; {len(run_index)} runs in the run index.</p>")
+    else:
+        design_intro = '<p class="note">qc/run_index.tsv not available.</p>'
+    excluded = ctx.table("qc/excluded_runs")
+    if excluded is None or excluded.empty:
+        excl = "<p>No run was excluded.</p>"
+    else:
+        excl = (f'<div class="flag">{len(excluded)} run(s) excluded (config on_invalid_run = '
+                f'{esc(ctx.config.get("on_invalid_run", "error"))}):</div>' + table_html(excluded))
+    versions = pd.DataFrame(sorted(ctx.versions.items()), columns=["software", "version"])
+    body = (
+        kv
+        + "<h3>Design found (qc/run_index.tsv)</h3>" + design_intro
+        + table_html(design, empty="no runs")
+        + "<h3>Excluded runs (qc/excluded_runs.tsv)</h3>" + excl
+        + "<h3>Software</h3>" + table_html(versions, empty="unknown")
+    )
+    return f'<section id="provenance"><h2>Provenance</h2>{body}</section>'
+
+
+def section_identification(ctx: ReportContext) -> str:
+    """Fig. 11 (VAF of SA/OSFA), Fig. 12 (parameters), Table 3; fits at a bound, low VAF."""
+    parts = [figures_html(ctx.figures.get("identification", []))]
+    reported = ctx.paper.get("reported_values")
+    model_vaf = ctx.table("identification/model_vaf")
+    vaf = median_iqr(model_vaf, ["condition", "model"], "vaf")
+    verdict, kind = "identification tables not available", "bad"
+    if not vaf.empty:
+        vaf = sort_levels(vaf, ctx.config)
+        vaf["thesis median"] = [
+            paper_value(reported, "vaf", "median", str(r.model), str(r.condition))
+            for r in vaf.itertuples()
+        ]
+        vaf["thesis IQR"] = [
+            paper_value(reported, "vaf", "iqr", str(r.model), str(r.condition))
+            for r in vaf.itertuples()
+        ]
+        parts.append("<h3>Model validation (Fig. 11): VAF [%] per run</h3>")
+        parts.append(table_html(
+            vaf, ["condition", "model", "n", "median", "q25", "q75", "IQR", "min", "max",
+                  "thesis median", "thesis IQR"],
+            paper_columns=["thesis median", "thesis IQR"], decimals=stat_decimals("vaf"),
+            caption=f"this cohort vs {PAPER_LABEL}; VAF of the disturbance-frequency part of the input"))
+        med = vaf.set_index(["model", "condition"])["median"]
+        sa = med.xs("SA", level="model") if "SA" in med.index.get_level_values(0) else pd.Series()
+        osfa = med.xs("OSFA", level="model") if "OSFA" in med.index.get_level_values(0) else pd.Series()
+        bits = []
+        for cond in condition_order(vaf["condition"], ctx.config):
+            s = f"{cond}: SA {fmt_value(sa.get(cond, np.nan), 'vaf')} %"
+            s += f", OSFA {fmt_value(osfa.get(cond, np.nan), 'vaf')} %"
+            bits.append(s)
+        better = all(sa.get(c, np.nan) >= osfa.get(c, np.nan) for c in sa.index)
+        verdict = ("median VAF " + "; ".join(bits)
+                   + (" — SA fits at least as well as OSFA, as in the thesis (SA > 90 %, OSFA 85–90 %)"
+                      if better else " — OSFA fits better than SA somewhere, unlike the thesis"))
+        kind = "" if better else "bad"
+
+    run_params = ctx.table("identification/run_parameters")
+    if run_params is not None:
+        params = [p for p in ("G", "omega", "zeta", "tau", "vaf") if p in run_params.columns]
+        long = run_params.melt(id_vars=["condition"], value_vars=params, var_name="parameter")
+        summary = median_iqr(long, ["condition", "parameter"], "value")
+        summary = sort_levels(summary, ctx.config, "parameter", params)
+        summary = format_stats_by_row(summary)
+        summary["parameter"] = summary["parameter"].map(header)
+        paper_b = appendix_b_summary(ctx.paper.get("appendix_b_parameters"))
+        if not paper_b.empty:
+            paper_b = paper_b.assign(parameter=paper_b["parameter"].map(header))
+            summary = compare(summary, paper_b.rename(columns={"median": "value"}),
+                              ["condition", "parameter"], "", "thesis median (App. B)")
+        else:
+            summary["thesis median (App. B)"] = NOT_TRANSCRIBED
+        parts.append("<h3>Per-run parameter estimates (Fig. 12, Appendix B)</h3>")
+        parts.append(table_html(
+            summary.drop(columns=["IQR"]), paper_columns=["thesis median (App. B)"],
+            align_right=STAT_COLUMNS,
+            headers={"median": "median", "q25": "q25", "q75": "q75"},
+            caption=f"identification runs of this cohort vs the per-run estimates of Appendix B ({PAPER_LABEL})"))
+
+    models = ctx.table("identification/models")
+    if models is not None:
+        cols = [c for c in ("level", "participant_id", "condition", "G", "omega", "zeta", "tau")
+                if c in models.columns]
+        sort = [c for c in ("level", "condition", "participant_id") if c in models.columns]
+        parts.append("<details><summary>SA and OSFA model parameters "
+                     f"(identification/models.tsv, {len(models)} models)</summary>"
+                     + table_html(models.sort_values(sort)[cols], max_rows=200) + "</details>")
+
+    spread = ctx.table("identification/relative_spread")
+    if spread is not None:
+        table3 = compare(spread, ctx.paper.get("table3_relative_spread"),
+                         ["condition", "parameter"], "relative_spread_pct",
+                         "thesis Table 3 [%]")
+        table3["parameter"] = table3["parameter"].map(header)
+        parts.append("<h3>Relative spread of the SA parameters (Table 3)</h3>")
+        parts.append(table_html(table3, paper_columns=["thesis Table 3 [%]"],
+                                caption=f"SD / mean of the SA parameters; {PAPER_LABEL} shaded"))
+
+    fit_cfg = ctx.config.get("fit", {})
+    structure = ctx.config.get("model", {}).get("structure", "gain_msd_delay")
+    limits = ctx.config.get("model", {}).get("structures", {}).get(structure)
+    if limits:
+        lim = pd.DataFrame({"parameter": limits["parameters"], "lower": limits["lower"],
+                            "upper": limits["upper"], "initial": limits["initial"]})
+        lim = compare(lim, ctx.paper.get("table2_fit_limits"), ["parameter"], "",
+                      "thesis Table 2")
+        lim["parameter"] = lim["parameter"].map(header)
+        parts.append("<details><summary>Fit limits used (config model.structures; Table 2)"
+                     "</summary>" + table_html(lim, paper_columns=["thesis Table 2"]) + "</details>")
+
+    at_bound = fits_at_bound(ctx.table("identification/fits"))
+    parts.append("<h3>Fits at a bound</h3>")
+    if ctx.table("identification/fits") is None:
+        parts.append('<p class="note">identification/participants/*_fits.tsv not available.</p>')
+    elif at_bound.empty:
+        parts.append("<p>No fitted parameter is at a bound of the fit limits.</p>")
+    else:
+        parts.append(f'<div class="flag">{len(at_bound)} run(s) have a parameter at a bound '
+                     f"(tolerance {esc(fit_cfg.get('bound_tolerance', 0.001))} of the range); "
+                     "their estimates are limited by the fit, not by the data.</div>")
+        parts.append(table_html(at_bound, max_rows=200))
+
+    threshold = float(fit_cfg.get("low_vaf_pct", 70.0))
+    low = low_vaf_runs(run_params, threshold)
+    parts.append(f"<h3>Runs with VAF below {esc(fmt_value(threshold))} % (config fit.low_vaf_pct)</h3>")
+    if run_params is None:
+        parts.append('<p class="note">identification/run_parameters.tsv not available.</p>')
+    elif low.empty:
+        parts.append("<p>None.</p>")
+    else:
+        parts.append(f'<div class="flag">{len(low)} run(s) with a low VAF:</div>')
+        parts.append(table_html(low, max_rows=200))
+    parts.append(paper_section_details(ctx, "identification"))
+    parts.append(verdict_html(verdict, kind))
+    return section_html("identification", "".join(parts))
+
+
+def _skipped(ctx: ReportContext, section_id: str) -> str | None:
+    if ctx.has_evaluation:
+        return None
+    body = verdict_html(SKIPPED_NO_EVALUATION, "skip")
+    table = ctx.table("stats/hypotheses") if section_id == "hypotheses" else None
+    if table is not None and not table.empty:
+        body += table_html(table)
+    return section_html(section_id, body)
+
+
+def extra_tables_html(ctx: ReportContext, prefix: str, names: Sequence[str] | None = None) -> str:
+    """Further tables of a stage (e.g. cross-run matrices) in collapsed blocks."""
+    keys = sorted(k for k in ctx.tables if k.startswith(prefix))
+    if names is not None:
+        keys = [k for k in keys if any(k.endswith(n) or Path(k).name.startswith(n) for n in names)]
+    out = []
+    for k in keys:
+        df = ctx.tables[k]
+        out.append(f"<details><summary>{esc(k)}.tsv ({len(df)} rows)</summary>"
+                   + table_html(df, max_rows=80) + "</details>")
+    return "".join(out)
+
+
+def section_pursuit(ctx: ReportContext) -> str:
+    """Eq. 6 reduction of the pursuit task per condition and model (Fig. 14)."""
+    skipped = _skipped(ctx, "pursuit")
+    if skipped:
+        return skipped
+    parts = [figures_html(ctx.figures.get("pursuit", []))]
+    reported = ctx.paper.get("reported_values")
+    pursuit = ctx.table("cancellation/pursuit")
+    verdict, kind = "cancellation/pursuit.tsv not available", "bad"
+    if pursuit is not None and not pursuit.empty:
+        red = sort_levels(median_iqr(pursuit, ["condition", "model"], "reduction_pct"), ctx.config)
+        red["thesis median"] = [
+            paper_value(reported, "pursuit", "median", str(r.model), str(r.condition))
+            for r in red.itertuples()
+        ]
+        parts.append("<h3>BDFT reduction (Eq. 6) [%] per evaluation run</h3>")
+        parts.append(table_html(
+            red, ["condition", "model", "n", "median", "q25", "q75", "min", "max", "thesis median"],
+            paper_columns=["thesis median"], decimals=stat_decimals("reduction_pct"),
+            caption=f"this cohort vs {PAPER_LABEL} (Fig. 14)"))
+        if {"participant_id", "condition", "model"} <= set(pursuit.columns):
+            per = (pursuit.groupby(["participant_id", "condition", "model"])["reduction_pct"]
+                   .agg(["mean", "std", "count"]).reset_index())
+            wide = per.pivot_table(index="participant_id", columns=["condition", "model"],
+                                   values="mean")
+            wide = wide[sorted(wide.columns, key=lambda cm: (
+                condition_order(per["condition"], ctx.config).index(cm[0]),
+                MODEL_ORDER.index(cm[1]) if cm[1] in MODEL_ORDER else 9))]
+            wide.columns = [f"{c} {m} mean [%]" for c, m in wide.columns]
+            wide = wide.reset_index()
+            parts.append("<details><summary>Per participant: mean reduction across runs (Fig. 14)"
+                         "</summary>" + table_html(wide, max_rows=200, decimals=dict.fromkeys(wide.columns, 1))
+                         + "</details>")
+            poor = per[per["mean"] < 50]
+            if not poor.empty:
+                parts.append(f'<div class="flag">{len(poor)} participant/condition/model '
+                             "combination(s) with a mean reduction below 50 %:</div>")
+                parts.append(table_html(poor.rename(columns={"mean": "reduction_pct"})))
+        if "bdft_ratio_pct" in pursuit.columns:
+            ratio = median_iqr(pursuit.drop_duplicates(
+                [c for c in ("participant_id", "session", "run", "condition") if c in pursuit]),
+                ["condition"], "bdft_ratio_pct")
+            parts.append("<h3>BDFT share σ²u_fd/σ²u [%] of the evaluation runs</h3>")
+            parts.append(table_html(ratio, ["condition", "n", "median", "q25", "q75", "min", "max"],
+                                    decimals=stat_decimals("bdft_ratio_pct")))
+        med = red.set_index(["condition", "model"])["median"]
+        bits = [f"{c} {m} {fmt_value(v, 'reduction_pct')} %" for (c, m), v in med.items()]
+        ok = bool((med >= 80).all())
+        verdict = ("median reduction " + ", ".join(bits)
+                   + (" — effective cancellation (thesis: SA ≈ 90 %, OSFA 85–88 %)" if ok
+                      else " — below the thesis' ≥ 85 % for at least one condition/model"))
+        kind = "" if ok else "bad"
+    delay = ctx.table("cancellation/delay_sensitivity")
+    if delay is not None:
+        parts.append("<details><summary>Delay mismatch sensitivity "
+                     "(cancellation/delay_sensitivity.tsv)</summary>"
+                     + table_html(delay, max_rows=120) + "</details>")
+    parts.append(extra_tables_html(ctx, "cancellation/cross_run"))
+    parts.append(paper_section_details(ctx, "pursuit"))
+    parts.append(verdict_html(verdict, kind))
+    return section_html("pursuit", "".join(parts))
+
+
+CANCELLATION_ORDER = ("nomotion", "off", "SA", "OSFA")
+
+
+def section_step(ctx: ReportContext) -> str:
+    """Endpoint SD of the step task per condition and cancellation (Fig. 17)."""
+    skipped = _skipped(ctx, "step")
+    if skipped:
+        return skipped
+    parts = [figures_html(ctx.figures.get("step", []))]
+    reported = ctx.paper.get("reported_values")
+    step = ctx.table("cancellation/step_endpoints")
+    verdict, kind = "cancellation/step_endpoints.tsv not available", "bad"
+    if step is not None and not step.empty:
+        # Fig. 17: per participant and endpoint, averaged across runs; then the median.
+        keys = [c for c in ("participant_id", "condition", "endpoint", "cancellation") if c in step]
+        per = step.groupby(keys)["sd_mm"].mean().reset_index()
+        sd = median_iqr(per, ["condition", "cancellation"], "sd_mm")
+        sd = sort_levels(sd, ctx.config, "cancellation", CANCELLATION_ORDER)
+        sd["thesis median [mm]"] = [
+            paper_value(reported, "step", str(r.cancellation), str(r.condition))
+            for r in sd.itertuples()
+        ]
+        parts.append("<h3>Endpoint SD [mm] (last part of each dwell)</h3>")
+        parts.append(table_html(
+            sd, ["condition", "cancellation", "n", "median", "q25", "q75", "min", "max",
+                 "thesis median [mm]"],
+            paper_columns=["thesis median [mm]"], decimals=stat_decimals("sd_mm"),
+            headers={"median": "median [mm]", "q25": "q25 [mm]", "q75": "q75 [mm]",
+                     "min": "min [mm]", "max": "max [mm]"},
+            caption=f"n = participant × endpoint means across runs; {PAPER_LABEL} shaded"))
+        med = sd.set_index(["condition", "cancellation"])["median"]
+        bits, worse = [], []
+        for cond in condition_order(sd["condition"], ctx.config):
+            off = med.get((cond, "off"), np.nan)
+            for m in ("SA", "OSFA"):
+                v = med.get((cond, m), np.nan)
+                if not np.isnan(v) and not np.isnan(off) and off > 0:
+                    bits.append(f"{cond} {m}/off = {v / off:.2f}")
+                    worse.append(v > off)
+        if bits:
+            harmful = all(worse)
+            verdict = ("endpoint SD ratio with/without cancellation: " + ", ".join(bits)
+                       + (" — cancellation increases the endpoint variation, as in the thesis "
+                          "(≈ 2× HOR, ≈ 2× VER)" if harmful else
+                          " — cancellation does not increase the endpoint variation everywhere, "
+                          "unlike the thesis"))
+            kind = "" if harmful else "bad"
+        else:
+            verdict = "no 'off' reference in step_endpoints.tsv"
+    parts.append(paper_section_details(ctx, "step"))
+    parts.append(verdict_html(verdict, kind))
+    return section_html("step", "".join(parts))
+
+
+def section_gain_sweep(ctx: ReportContext) -> str:
+    """Endpoint SD against the OSFA gain (Fig. 18): optimum and its decrease vs off."""
+    skipped = _skipped(ctx, "gain-sweep")
+    if skipped:
+        return skipped
+    parts = [figures_html(ctx.figures.get("gain-sweep", []))]
+    reported = ctx.paper.get("reported_values")
+    opt = gain_sweep_optimum(ctx.table("cancellation/gain_sweep"))
+    verdict, kind = "cancellation/gain_sweep.tsv not available", "bad"
+    if not opt.empty:
+        opt["thesis optimal G"] = [paper_value(reported, "gain", "optimum", c) for c in opt["condition"]]
+        opt["thesis decrease [%]"] = [paper_value(reported, "gain", "decrease", c)
+                                      for c in opt["condition"]]
+        parts.append("<h3>Optimal OSFA gain (minimum of the mean endpoint SD)</h3>")
+        parts.append(table_html(
+            opt, paper_columns=["thesis optimal G", "thesis decrease [%]"],
+            headers={"G": "optimal G [mm/(m/s²)]", "sd_mm": "SD at optimum [mm]",
+                     "sd_off_mm": "SD at G = 0 (off) [mm]", "decrease_pct": "decrease vs off [%]"},
+            caption=f"from cancellation/gain_sweep.tsv; {PAPER_LABEL} shaded (Fig. 18: HOR G = 5, VER G = 3, 12 %)"))
+        bits = [f"{r.condition} G = {r.G:.1f} mm/(m/s²) ({r.decrease_pct:.0f} % below off)"
+                for r in opt.itertuples()]
+        verdict = ("optimum " + ", ".join(bits)
+                   + " — a reduced gain helps little on the step task, "
+                   "as in the thesis (≈ 12 %)" if (opt["decrease_pct"] < 30).all() else
+                   "optimum " + ", ".join(bits) + " — larger benefit than the thesis' ≈ 12 %")
+        kind = ""
+    optimum = ctx.table("cancellation/gain_optimum")
+    if optimum is not None:
+        parts.append("<h3>cancellation/gain_optimum.tsv</h3>" + table_html(optimum))
+    parts.append(paper_section_details(ctx, "gain-sweep"))
+    parts.append(verdict_html(verdict, kind))
+    return section_html("gain-sweep", "".join(parts))
+
+
+def section_between_subject(ctx: ReportContext) -> str:
+    """Table 4 correlations with the thesis' r; session change (App. C)."""
+    parts = [figures_html(ctx.figures.get("between-subject", []))]
+    corr = ctx.table("stats/correlations")
+    verdict, kind = "stats/correlations.tsv not available", "bad"
+    if corr is not None and not corr.empty:
+        keys = [c for c in corr.columns if not is_numeric_column(corr[c])]
+        table = compare(corr, ctx.paper.get("table4_correlations"), keys, "r", "thesis r (Table 4)")
+        parts.append("<h3>Pearson correlations (Table 4)</h3>")
+        parts.append(table_html(table, paper_columns=["thesis r (Table 4)"], max_rows=120,
+                                caption=f"this cohort; {PAPER_LABEL} r shaded"))
+        pcol = "p_holm" if "p_holm" in corr.columns else "p_value" if "p_value" in corr else None
+        alpha = float(ctx.config.get("stats", {}).get("alpha", 0.05))
+        if pcol and "r" in corr.columns:
+            sig = corr[(corr[pcol] < alpha) & (corr["r"] < 0.999)]
+            verdict = (f"{len(sig)} of {len(corr)} correlations significant at α = {alpha:g} "
+                       f"({header(pcol)}); the thesis finds only BDFT share ~ G strong "
+                       "(r = 0.77 HOR, 0.67 VER) and weak anthropometric correlations")
+        else:
+            verdict = f"{len(corr)} correlations computed"
+        kind = ""
+    change = ctx.table("stats/session_change")
+    if change is not None:
+        if ctx.has_evaluation:
+            parts.append("<h3>Change of BDFT between sessions (Fig. 15, C-7, C-8)</h3>"
+                         + table_html(change, max_rows=80))
+        else:
+            parts.append(f'<p class="note">Session change: {SKIPPED_NO_EVALUATION}.</p>')
+    parts.append(paper_section_details(ctx, "between-subject"))
+    parts.append(verdict_html(verdict, kind))
+    return section_html("between-subject", "".join(parts))
+
+
+def section_hypotheses(ctx: ReportContext) -> str:
+    """H1-H3: estimate, CI, p, verdict beside the thesis' verdicts."""
+    skipped = _skipped(ctx, "hypotheses")
+    if skipped:
+        return skipped
+    parts = [figures_html(ctx.figures.get("hypotheses", []))] if ctx.figures.get("hypotheses") else []
+    hyp = ctx.table("stats/hypotheses")
+    reported = ctx.paper.get("reported_values")
+    verdict, kind = "stats/hypotheses.tsv not available", "bad"
+    if hyp is not None and not hyp.empty:
+        hyp = hyp.copy()
+        hyp["thesis verdict"] = [
+            paper_value(reported, str(h).lower(), "verdict") for h in hyp["hypothesis"]
+        ]
+        first = ["hypothesis", "condition", "estimate", "ci_low", "ci_high", "p_value", "verdict",
+                 "thesis verdict"]
+        cols = [c for c in first if c in hyp.columns] + [c for c in hyp.columns if c not in first]
+        parts.append("<h3>Tests (stats/hypotheses.tsv)</h3>")
+        parts.append(table_html(hyp[cols], paper_columns=["thesis verdict"],
+                                caption=f"this cohort; {PAPER_LABEL} verdict shaded"))
+        summary = (hyp.groupby("hypothesis")["verdict"]
+                   .apply(lambda v: "/".join(sorted(set(map(str, v))))))
+        verdict = "; ".join(f"{h} {v}" for h, v in summary.items())
+        verdict += " (thesis: H1 accepted, H2 partially accepted, H3 accepted)"
+        kind = ""
+    mixed = ctx.table("stats/mixed_model")
+    if mixed is not None:
+        parts.append("<h3>Linear mixed model for H2 (stats/mixed_model.tsv)</h3>"
+                     + table_html(mixed))
+    parts.append(paper_section_details(ctx, "hypotheses"))
+    parts.append(verdict_html(verdict, kind))
+    return section_html("hypotheses", "".join(parts))
+
+
+def section_validation(ctx: ReportContext) -> str:
+    """Simulated cohorts: the recovery summary, the only truth-derived content."""
+    rec = ctx.table("validation/recovery_summary")
+    if not ctx.simulated or rec is None:
+        return ""
+    return ('<div class="validation" id="validation"><h2>Simulator check: parameter recovery</h2>'
+            '<p class="note">This box compares the estimates with the simulator\'s true parameters '
+            "(validation/recovery_summary.tsv). It checks the pipeline on simulated data and is "
+            "not a result of the experiment; a real cohort has no such box.</p>"
+            + table_html(rec, max_rows=80) + "</div>")
+
+
+def render_report(ctx: ReportContext) -> str:
+    """The whole report as one self-contained HTML document."""
+    nav = "".join(f'<a href="#{s}">{esc(t)}</a>' for s, t, _ in SECTIONS)
+    nav = '<a href="#provenance">Provenance</a>' + nav
+    if ctx.simulated and ctx.table("validation/recovery_summary") is not None:
+        nav += '<a href="#validation">Simulator check</a>'
+    body = [
+        section_provenance(ctx),
+        section_validation(ctx),
+        section_identification(ctx),
+        section_pursuit(ctx),
+        section_step(ctx),
+        section_gain_sweep(ctx),
+        section_between_subject(ctx),
+        section_hypotheses(ctx),
+    ]
+    title = f"BDFT reproduction report: {ctx.cohort}"
+    intro = ("Reproduction of Khoshnewiszadeh (2020), Part I Section IV, for this cohort. "
+             f"Values marked “{PAPER_LABEL}” are transcribed from the thesis (resources/paper/).")
+    return (
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+        '<meta name="viewport" content="width=device-width, initial-scale=1">'
+        f"<title>{esc(title)}</title><style>{CSS}</style></head><body>"
+        f'<header class="top"><h1>{esc(title)}</h1><p>{esc(intro)}</p></header>'
+        f"<nav>{nav}</nav><main>{''.join(body)}"
+        f'<p class="note">Generated {esc(ctx.generated)} by bdft-repro; config digest '
+        f"<code>{esc(ctx.config_digest[:16])}</code>.</p></main></body></html>\n"
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# I/O helpers used by the rule script
+# --------------------------------------------------------------------------------------------
+
+
+def config_digest(config: dict) -> str:
+    """sha256 of the canonical JSON of the config (sorted keys, compact separators)."""
+    text = json.dumps(config, sort_keys=True, separators=(",", ":"), default=str,
+                      ensure_ascii=False)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def software_versions() -> dict[str, str]:
+    """Versions of python and the scientific stack (``bdft`` is the bdft-repro distribution)."""
+    import platform
+
+    out = {"python": platform.python_version()}
+    for name in VERSIONED[1:]:
+        try:
+            out["bdft" if name == "bdft-repro" else name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out["bdft" if name == "bdft-repro" else name] = "not installed"
+    return out
+
+
+def report_date(paths: Iterable[str | os.PathLike] = (), environ: dict | None = None) -> str:
+    """Generation date (UTC, ISO): from SOURCE_DATE_EPOCH if set, else the newest input mtime."""
+    environ = os.environ if environ is None else environ
+    epoch = environ.get("SOURCE_DATE_EPOCH")
+    if epoch:
+        ts = int(epoch)
+    else:
+        mtimes = [os.path.getmtime(p) for p in paths if os.path.exists(p)]
+        ts = int(max(mtimes)) if mtimes else 0
+    return _dt.datetime.fromtimestamp(ts, tz=_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
+
+
+def read_tsv(path: str | os.PathLike) -> pd.DataFrame:
+    """A TSV with identifiers kept as text."""
+    return pd.read_csv(path, sep="\t", dtype={"participant_id": str, "session": str,
+                                              "condition": str, "model": str})
+
+
+def load_tables(paths: dict[str, str | os.PathLike | Sequence]) -> dict[str, pd.DataFrame]:
+    """Read ``{key: path}``; a key with a list of paths is their concatenation; missing files
+    are left out."""
+    out: dict[str, pd.DataFrame] = {}
+    for key, p in paths.items():
+        files = [p] if isinstance(p, str | os.PathLike) else list(p)
+        frames = [read_tsv(f) for f in files if os.path.exists(f)]
+        if frames:
+            out[key] = pd.concat(frames, ignore_index=True)
+    return out
+
+
+def figure_section(stage_dir: str, name: str) -> str:
+    """Section of a figure from its stage directory and its file name."""
+    if stage_dir == "identification":
+        return "identification"
+    lower = Path(name).stem.lower()
+    for word, section in FIGURE_KEYWORDS:
+        if word in lower:
+            if stage_dir == "cancellation" and section == "hypotheses":
+                continue
+            return section
+    return "pursuit" if stage_dir == "cancellation" else "between-subject"
+
+
+def load_figures(paths: Iterable[str | os.PathLike]) -> dict[str, list[tuple[str, bytes]]]:
+    """PNG files (or directories of them) under ``<stage>/figures/`` grouped by section."""
+    files: list[Path] = []
+    for p in paths:
+        p = Path(p)
+        if p.is_dir():
+            files += sorted(p.rglob("*.png"))
+        elif p.suffix.lower() == ".png" and p.exists():
+            files.append(p)
+    out: dict[str, list[tuple[str, bytes]]] = {}
+    for f in sorted(set(files), key=lambda f: (f.parent.parent.name, f.name)):
+        stage = f.parent.parent.name if f.parent.name == "figures" else f.parent.name
+        out.setdefault(figure_section(stage, f.name), []).append((f.name, f.read_bytes()))
+    return out
+
+
+def load_paper(directory: str | os.PathLike) -> dict[str, pd.DataFrame]:
+    """Every ``resources/paper/*.tsv`` by file stem."""
+    d = Path(directory)
+    if not d.is_dir():
+        return {}
+    return {f.stem: pd.read_csv(f, sep="\t") for f in sorted(d.glob("*.tsv"))}
