@@ -1,1 +1,203 @@
-# Stage: cancellation (see docs/ARCHITECTURE.md). Rules are added by the stage's owner.
+# Stage: cancellation (see docs/ARCHITECTURE.md): Eq. 1, Eq. 6 and Eq. 5.8.
+#
+# Per participant, `extract_evaluation` reads that participant's evaluation-session logs once
+# and writes compact features; every cohort-level rule reads only those features and the
+# identification tables, so adding a participant reruns one extraction plus the aggregates.
+
+CANCELLATION_FIGURES = {
+    # name: (report category, label, caption file)
+    "psd": ("Pursuit cancellation", "Fig. 13 PSD raw vs cancelled", "cancellation_psd.rst"),
+    "reduction": ("Pursuit cancellation", "Fig. 14 reduction per participant", "cancellation_reduction.rst"),
+    "bdft_sessions": ("Pursuit cancellation", "Fig. 15 BDFT share per session", "cancellation_bdft_sessions.rst"),
+    "delay": ("Pursuit cancellation", "Delay-mismatch sensitivity", "cancellation_delay.rst"),
+    "step_trace": ("Step task", "Fig. 16 step time trace", "cancellation_step_trace.rst"),
+    "endpoint_sd": ("Step task", "Fig. 17 endpoint SD", "cancellation_endpoint_sd.rst"),
+    "gain_sweep": ("Gain sweep", "Fig. 18 OSFA gain sweep", "cancellation_gain_sweep.rst"),
+}
+CROSS_RUN_FIGURE = {
+    "cross_run": ("Pursuit cancellation", "Cross-run matrices (Tables 5-4..5-11)", "cancellation_cross_run.rst"),
+}
+
+
+def cancellation_figure(name):
+    category, label, caption = {**CANCELLATION_FIGURES, **CROSS_RUN_FIGURE}[name]
+    return report(
+        f"results/{{cohort}}/cancellation/figures/{{condition}}/{name}.png",
+        caption=f"../../report/{caption}",
+        category=category,
+        subcategory="{condition}",
+        labels={"figure": label, "condition": "{condition}"},
+    )
+
+
+def cancellation_targets(cohort):
+    """Every output of the cancellation stage for ``cohort`` (tables and figures)."""
+    base = f"results/{cohort}/cancellation"
+    targets = [f"{base}/cross_run.tsv", f"{base}/cross_run_mean.tsv"]
+    names = ["cross_run"]
+    if has_evaluation(cohort):
+        targets += [
+            f"{base}/pursuit.tsv", f"{base}/delay_sensitivity.tsv", f"{base}/pursuit_psd.tsv",
+            f"{base}/bdft_sessions.tsv", f"{base}/step_endpoints.tsv", f"{base}/gain_sweep.tsv",
+            f"{base}/gain_optimum.tsv", f"{base}/step_trace.tsv",
+        ]
+        names += list(CANCELLATION_FIGURES)
+    targets += [
+        f"{base}/figures/{condition}/{name}.png" for condition in conditions() for name in names
+    ]
+    return targets
+
+
+rule extract_evaluation:
+    input:
+        validated=validated,
+        index="results/{cohort}/qc/participants/{participant}.tsv",
+        raw=participant_raw_inputs,
+    output:
+        features="results/{cohort}/cancellation/participants/{participant}_evaluation.npz",
+    log:
+        "logs/{cohort}/cancellation/extract_evaluation_{participant}.log",
+    benchmark:
+        "benchmarks/{cohort}/cancellation/extract_evaluation_{participant}.tsv"
+    params:
+        session=config["sessions"]["evaluation"],
+        conditions=config["conditions"],
+        step=config["step"],
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    script:
+        "../scripts/extract_evaluation.py"
+
+
+rule cross_run_matrices:
+    input:
+        validated=validated,
+        frf=for_each_participant(
+            "results/{cohort}/identification/participants/{participant}_frf.tsv"
+        ),
+        fits=for_each_participant(
+            "results/{cohort}/identification/participants/{participant}_fits.tsv"
+        ),
+        models="results/{cohort}/identification/models.tsv",
+    output:
+        long="results/{cohort}/cancellation/cross_run.tsv",
+        mean="results/{cohort}/cancellation/cross_run_mean.tsv",
+    log:
+        "logs/{cohort}/cancellation/cross_run_matrices.log",
+    params:
+        structure=config["model"]["structure"],
+        conditions=list(config["conditions"]),
+        session=config["sessions"]["identification"],
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    script:
+        "../scripts/cross_run_matrices.py"
+
+
+rule cancel_pursuit:
+    input:
+        validated=validated,
+        features=for_each_participant(
+            "results/{cohort}/cancellation/participants/{participant}_evaluation.npz"
+        ),
+        fits=for_each_participant(
+            "results/{cohort}/identification/participants/{participant}_fits.tsv"
+        ),
+        models="results/{cohort}/identification/models.tsv",
+    output:
+        pursuit="results/{cohort}/cancellation/pursuit.tsv",
+        delay="results/{cohort}/cancellation/delay_sensitivity.tsv",
+        psd="results/{cohort}/cancellation/pursuit_psd.tsv",
+        sessions="results/{cohort}/cancellation/bdft_sessions.tsv",
+    log:
+        "logs/{cohort}/cancellation/cancel_pursuit.log",
+    benchmark:
+        "benchmarks/{cohort}/cancellation/cancel_pursuit.tsv"
+    params:
+        structure=config["model"]["structure"],
+        conditions=config["conditions"],
+        measurement_time_s=config["signals"]["measurement_time_s"],
+        cancellation=config["cancellation"],
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=30,
+    script:
+        "../scripts/cancel_pursuit.py"
+
+
+rule cancel_step:
+    input:
+        validated=validated,
+        features=for_each_participant(
+            "results/{cohort}/cancellation/participants/{participant}_evaluation.npz"
+        ),
+        models="results/{cohort}/identification/models.tsv",
+    output:
+        endpoints="results/{cohort}/cancellation/step_endpoints.tsv",
+        sweep="results/{cohort}/cancellation/gain_sweep.tsv",
+        optimum="results/{cohort}/cancellation/gain_optimum.tsv",
+        trace="results/{cohort}/cancellation/step_trace.tsv",
+    log:
+        "logs/{cohort}/cancellation/cancel_step.log",
+    benchmark:
+        "benchmarks/{cohort}/cancellation/cancel_step.tsv"
+    params:
+        structure=config["model"]["structure"],
+        conditions=config["conditions"],
+        cancellation=config["cancellation"],
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=30,
+    script:
+        "../scripts/cancel_step.py"
+
+
+rule plot_cancellation:
+    input:
+        validated=validated,
+        pursuit="results/{cohort}/cancellation/pursuit.tsv",
+        delay="results/{cohort}/cancellation/delay_sensitivity.tsv",
+        psd="results/{cohort}/cancellation/pursuit_psd.tsv",
+        sessions="results/{cohort}/cancellation/bdft_sessions.tsv",
+        endpoints="results/{cohort}/cancellation/step_endpoints.tsv",
+        sweep="results/{cohort}/cancellation/gain_sweep.tsv",
+        optimum="results/{cohort}/cancellation/gain_optimum.tsv",
+        trace="results/{cohort}/cancellation/step_trace.tsv",
+    output:
+        **{name: cancellation_figure(name) for name in CANCELLATION_FIGURES},
+    log:
+        "logs/{cohort}/cancellation/plot_cancellation_{condition}.log",
+    params:
+        colour_scale=config["cancellation"]["colour_scale_pct"],
+        step=config["step"],
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    script:
+        "../scripts/plot_cancellation.py"
+
+
+rule plot_cross_run:
+    # Identification session only: cohorts without an evaluation session get it too.
+    input:
+        validated=validated,
+        cross_run="results/{cohort}/cancellation/cross_run_mean.tsv",
+    output:
+        cross_run=cancellation_figure("cross_run"),
+    log:
+        "logs/{cohort}/cancellation/plot_cross_run_{condition}.log",
+    params:
+        colour_scale=config["cancellation"]["colour_scale_pct"],
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    script:
+        "../scripts/plot_cancellation.py"

@@ -1,0 +1,242 @@
+"""Figures of the cancellation stage (Part I Fig. 13-18, Tables 5-4..5-11 as heat maps).
+
+Every function draws one condition and returns the matplotlib Figure; callers save it.
+"""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from matplotlib.colors import LinearSegmentedColormap, TwoSlopeNorm  # noqa: E402
+
+COLOURS = {
+    "raw": "#2ca02c", "SA": "#1f77b4", "OSFA": "#ff7f0e", "adaptive": "#7f7f7f",
+    "target": "#9467bd", "off": "#bcbd22", "nomotion": "#8c564b",
+}
+LABELS = {
+    "raw": "raw input u", "SA": "cancelled, SA", "OSFA": "cancelled, OSFA",
+    "adaptive": "cancelled, adaptive (RLS)", "off": "motion, cancellation off",
+    "nomotion": "no motion",
+}
+MODELS = ("SA", "OSFA", "adaptive")
+
+
+def _finish(fig, ax, title):
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def psd_figure(psd: pd.DataFrame, condition: str):
+    """Fig. 13: subject-averaged power of raw and cancelled input per DFT bin."""
+    d = psd[psd["condition"] == condition].sort_values("omega")
+    fig, ax = plt.subplots(figsize=(8, 4.8))
+    lines = d[d["is_disturbance"].astype(bool)]
+    targets = d[d["is_target"].astype(bool)]
+    for name in ("raw", *[m for m in MODELS if m in d]):
+        ax.plot(d["omega"], d[name], color=COLOURS[name], lw=0.6, alpha=0.55)
+        ax.plot(lines["omega"], lines[name], "o", color=COLOURS[name], ms=5,
+                label=LABELS[name] + " (at disturbance lines)")
+    ax.plot(targets["omega"], targets["raw"], "^", color=COLOURS["target"], ms=8,
+            label="raw input at target lines")
+    for w in lines["omega"]:
+        ax.axvline(w, color="k", lw=0.4, ls=":", alpha=0.5)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("frequency ω [rad/s] (dotted: disturbance lines)")
+    ax.set_ylabel("power per DFT bin [mm²]")
+    n = int(d["n_participants"].max()) if "n_participants" in d and len(d) else 0
+    ax.legend(fontsize=7, loc="lower left")
+    return _finish(fig, ax, f"{condition}: input power, mean of {n} participants (evaluation)")
+
+
+def reduction_figure(pursuit: pd.DataFrame, condition: str):
+    """Fig. 14: per-participant mean reduction (Eq. 6) with the across-run SD band."""
+    d = pursuit[pursuit["condition"] == condition]
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    pids = sorted(d["participant_id"].unique())
+    x = np.arange(len(pids))
+    for model in [m for m in MODELS if m in set(d["model"])]:
+        g = d[d["model"] == model].groupby("participant_id")["reduction_pct"]
+        mean = g.mean().reindex(pids)
+        sd = g.std(ddof=1).reindex(pids).fillna(0.0)
+        median = float(np.median(mean.dropna()))
+        ax.plot(x, mean, "o-", color=COLOURS[model], ms=4,
+                label=f"{model} (median of participant means {median:.1f} %)")
+        ax.fill_between(x, mean - sd, mean + sd, color=COLOURS[model], alpha=0.2)
+    ax.set_xticks(x, [p.replace("sub-", "") for p in pids], fontsize=8)
+    ax.set_xlabel("participant")
+    ax.set_ylabel("reduction of disturbance-line variance, Eq. 6 [%]")
+    lo = np.nanmin(d["reduction_pct"]) if len(d) else 0.0
+    ax.set_ylim(max(min(lo - 5, 50.0), -100.0), 100.0)
+    ax.legend(fontsize=8, loc="lower left")
+    return _finish(fig, ax, f"{condition}: pursuit cancellation (band: ±1 SD across runs)")
+
+
+def bdft_sessions_figure(sessions: pd.DataFrame, condition: str):
+    """Fig. 15: BDFT share sigma^2_u_fd/sigma^2_u, identification vs evaluation session."""
+    d = sessions[sessions["condition"] == condition].dropna()
+    fig, ax = plt.subplots(figsize=(5.5, 5.2))
+    ax.scatter(d["identification_pct"], d["evaluation_pct"], color=COLOURS["SA"], zorder=3)
+    for _, r in d.iterrows():
+        ax.annotate(r["participant_id"].replace("sub-", ""),
+                    (r["identification_pct"], r["evaluation_pct"]), fontsize=7,
+                    xytext=(3, 3), textcoords="offset points")
+    vals = np.concatenate([d["identification_pct"], d["evaluation_pct"]]) if len(d) else [0, 1]
+    lo, hi = float(np.min(vals)), float(np.max(vals))
+    pad = 0.08 * (hi - lo or 1.0)
+    ax.plot([lo - pad, hi + pad], [lo - pad, hi + pad], "k--", lw=0.8, label="equal BDFT")
+    ax.set_xlim(lo - pad, hi + pad)
+    ax.set_ylim(lo - pad, hi + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("σ²u_fd/σ²u, identification session [%]")
+    ax.set_ylabel("σ²u_fd/σ²u, evaluation session [%]")
+    ax.legend(fontsize=8, loc="upper left")
+    return _finish(fig, ax, f"{condition}: BDFT share per participant (mean of runs)")
+
+
+def delay_figure(delay: pd.DataFrame, condition: str):
+    """Pursuit reduction against the model-delay mismatch (median and IQR of participants)."""
+    d = delay[delay["condition"] == condition]
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for model in [m for m in MODELS if m in set(d["model"])]:
+        per = d[d["model"] == model].groupby(["delay_mismatch_ms", "participant_id"])[
+            "reduction_pct"].mean().groupby("delay_mismatch_ms")
+        q = per.quantile([0.25, 0.5, 0.75]).unstack()
+        ax.plot(q.index, q[0.5], "o-", color=COLOURS[model], label=f"{model}: median")
+        ax.fill_between(q.index, q[0.25], q[0.75], color=COLOURS[model], alpha=0.2,
+                        label=f"{model}: interquartile range")
+    ax.axvline(0, color="k", lw=0.6)
+    ax.set_xlabel("model delay minus identified delay [ms]")
+    ax.set_ylabel("reduction, Eq. 6 [%] (participant means)")
+    ax.legend(fontsize=8)
+    return _finish(fig, ax, f"{condition}: sensitivity of the pursuit cancellation to the delay")
+
+
+def colour_map(scale) -> tuple[LinearSegmentedColormap, TwoSlopeNorm]:
+    """The thesis' heat-map scale: dark green at min, light at mid, red at max (Tables 5-4..)."""
+    lo, mid, hi = (float(v) for v in scale)
+    cmap = LinearSegmentedColormap.from_list(
+        "thesis", [(0.0, "#006d2c"), (0.5, "#f7fcb9"), (1.0, "#d7301f")]
+    )
+    return cmap, TwoSlopeNorm(vmin=lo, vcenter=mid, vmax=hi)
+
+
+def cross_run_figure(mean: pd.DataFrame, condition: str, scale):
+    """Tables 5-4..5-11 as heat maps: Eq. 5.8 averaged across participants, two orderings."""
+    d = mean[mean["condition"] == condition]
+    cmap, norm = colour_map(scale)
+    fig, axes = plt.subplots(1, 2, figsize=(13, 6.2))
+    titles = {"share": "ordered by feedthrough share σ²e_fd/σ²e (1 = highest)",
+              "run": "ordered by run (1 = first run)"}
+    image = None
+    for ax, ordering in zip(axes, ("share", "run"), strict=True):
+        m = d[d["ordering"] == ordering].pivot(index="row", columns="column", values="change_pct")
+        rows = sorted(m.index, key=lambda r: (not r.isdigit(), int(r) if r.isdigit() else r == "OSFA"))
+        m = m.reindex(rows)
+        image = ax.imshow(m.to_numpy(float), cmap=cmap, norm=norm, aspect="auto")
+        for i in range(m.shape[0]):
+            for j in range(m.shape[1]):
+                v = m.iat[i, j]
+                if np.isfinite(v):
+                    ax.text(j, i, f"{v:.1f}", ha="center", va="center", fontsize=7)
+        ax.set_xticks(range(m.shape[1]), [str(c) for c in m.columns])
+        ax.set_yticks(range(m.shape[0]),
+                      [f"model {r}" if r.isdigit() else f"{r} model" for r in m.index])
+        ax.set_xlabel("cancelled run")
+        ax.set_title(titles[ordering], fontsize=10)
+    n = int(d["n_participants"].max()) if len(d) else 0
+    fig.suptitle(f"{condition}: change of the disturbance part of the error variance, Eq. 5.8 [%]"
+                 f" (mean of {n} participants; -100 % = perfect cancellation)")
+    fig.tight_layout()
+    if image is not None:
+        cb = fig.colorbar(image, ax=axes, shrink=0.8)
+        cb.set_label(f"Δσ²e_fd [%] (scale {scale[0]:g} / {scale[1]:g} / {scale[2]:g})")
+    return fig
+
+
+def step_trace_figure(trace: pd.DataFrame, condition: str, dwell_s: float, n_windows: int = 3):
+    """Fig. 16: a typical step run: target, raw and cancelled input, shaded endpoint windows."""
+    d = trace[trace["condition"] == condition].sort_values("time")
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    if d.empty:
+        return _finish(fig, ax, f"{condition}: no step runs")
+    t = d["time"].to_numpy()
+    marker = d["endpoint"].to_numpy()
+    inside = marker > 0
+    starts = np.flatnonzero(inside & ~np.concatenate([[False], inside[:-1]]))
+    stops = np.flatnonzero(inside & ~np.concatenate([inside[1:], [False]]))
+    first = min(1, max(len(starts) - n_windows, 0))
+    chosen = list(zip(starts, stops, strict=True))[first:first + n_windows]
+    t0 = t[chosen[0][0]] - dwell_s / 2 - 0.25 if chosen else t[0]
+    t1 = t[chosen[-1][1]] + 0.25 if chosen else t[-1]
+    sel = (t >= t0) & (t <= t1)
+    ax.plot(t[sel], d["target"].to_numpy()[sel], color=COLOURS["target"], lw=1.5, label="target")
+    ax.plot(t[sel], d["raw"].to_numpy()[sel], color=COLOURS["off"], lw=1.2, label="raw input u")
+    for name in ("SA", "OSFA"):
+        if name in d:
+            ax.plot(t[sel], d[name].to_numpy()[sel], color=COLOURS[name], lw=0.9,
+                    label=f"cancelled input, {name}")
+    for k, (a, b) in enumerate(chosen):
+        ax.axvspan(t[a], t[b], color="grey", alpha=0.2, label="endpoint window" if k == 0 else None)
+    ax.set_xlim(t0, t1)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("screen position [mm]")
+    ax.legend(fontsize=8, loc="best")
+    pid, run = d["participant_id"].iloc[0], int(d["run"].iloc[0])
+    return _finish(fig, ax, f"{condition}: step task, {pid} run {run} (typical participant)")
+
+
+def endpoint_sd_figure(endpoints: pd.DataFrame, condition: str):
+    """Fig. 17: endpoint SD per location (participant means over runs), per cancellation."""
+    d = endpoints[endpoints["condition"] == condition]
+    per = d.groupby(["cancellation", "endpoint", "participant_id"])["sd_mm"].mean().reset_index()
+    order = [c for c in ("nomotion", "off", "SA", "OSFA", "adaptive") if c in set(per["cancellation"])]
+    locations = sorted(per["endpoint"].unique())
+    fig, ax = plt.subplots(figsize=(9, 4.8))
+    width = 0.8 / max(len(order), 1)
+    for i, c in enumerate(order):
+        data = [per[(per["cancellation"] == c) & (per["endpoint"] == e)]["sd_mm"].to_numpy()
+                for e in locations]
+        pos = np.arange(len(locations)) + (i - (len(order) - 1) / 2) * width
+        colour = COLOURS["raw" if c == "off" else c] if c != "nomotion" else COLOURS["nomotion"]
+        bp = ax.boxplot(data, positions=pos, widths=width * 0.85, patch_artist=True,
+                        medianprops={"color": "k"}, flierprops={"markersize": 3})
+        for box in bp["boxes"]:
+            box.set_facecolor(colour)
+            box.set_alpha(0.7)
+        med = np.median(np.concatenate(data)) if data else np.nan
+        ax.plot([], [], "s", color=colour, label=f"{LABELS.get(c, c)} (median {med:.2f} mm)")
+    ax.set_xticks(range(len(locations)), [f"endpoint {e}" for e in locations])
+    ax.set_ylabel("SD of the input in the endpoint windows [mm]")
+    ax.legend(fontsize=8, loc="upper left")
+    return _finish(fig, ax, f"{condition}: step-task endpoint variation (participant means)")
+
+
+def gain_sweep_figure(sweep: pd.DataFrame, optimum: pd.DataFrame, condition: str):
+    """Fig. 18: mean endpoint SD against the OSFA gain G, band: SD across runs."""
+    d = sweep[sweep["condition"] == condition].sort_values("G")
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    ax.plot(d["G"], d["sd_mm"], color=COLOURS["OSFA"], lw=1.5, label="mean endpoint SD")
+    band = d["sd_across_runs_mm"].fillna(0.0)
+    ax.fill_between(d["G"], d["sd_mm"] - band, d["sd_mm"] + band, color=COLOURS["OSFA"],
+                    alpha=0.2, label="±1 SD across runs")
+    opt = optimum[optimum["condition"] == condition]
+    if len(opt):
+        o = opt.iloc[0]
+        ax.plot(o["G_opt"], o["sd_opt_mm"], "kv", ms=8,
+                label=f"optimum G = {o['G_opt']:.2f} ({o['change_vs_off_pct']:+.1f} % vs off)")
+        ax.axhline(o["sd_off_mm"], color=COLOURS["raw"], ls="--", lw=0.8,
+                   label=f"cancellation off ({o['sd_off_mm']:.2f} mm)")
+    osfa_g = d.loc[(d["G_factor"] - 1.0).abs().idxmin(), "G"] if len(d) else np.nan
+    ax.axvline(osfa_g, color="grey", ls=":", label=f"identified OSFA G = {osfa_g:.2f}")
+    ax.set_xlabel("G of the OSFA model [mm/(m/s²)]")
+    ax.set_ylabel("mean endpoint SD [mm]")
+    ax.legend(fontsize=8, loc="upper left")
+    return _finish(fig, ax, f"{condition}: step task, OSFA gain sweep")
