@@ -692,3 +692,31 @@ def evaluate_hypotheses(pursuit: pd.DataFrame | None, steps: pd.DataFrame | None
     rows += h2_rows(means, conditions, fit, alpha, n_bootstrap, seed)
     rows += h3_rows(step_means(steps), means, conditions, alpha, n_bootstrap, seed)
     return hypotheses_table(rows), mixed_model_table(fit)
+
+
+# --------------------------------------------------------------------------- between-subject
+
+
+SESSION_CHANGE_COLUMNS = ["participant_id", "condition", "bdft_identification_pct",
+                          "bdft_evaluation_pct", "bdft_change_pct", "days_between"]
+
+
+def between_subject_analysis(
+    people: pd.DataFrame, sessions: pd.DataFrame, sa_models: pd.DataFrame, fits: pd.DataFrame,
+    pursuit: pd.DataFrame | None, conditions: Sequence[str], identification: str,
+    evaluation: str, alpha: float = 0.05,
+) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    """Table 4 and Appendix C from the cohort's tables; returns (between, correlations, change).
+
+    ``people``: :func:`read_participants`; ``sessions``: :func:`read_sessions`; ``sa_models``:
+    ``identification/models.tsv``; ``fits``: the per-run identification fits (with
+    ``bdft_ratio_pct``); ``pursuit``: ``cancellation/pursuit.tsv`` or None without an evaluation
+    session. The BDFT share of a session is the mean over the participant's runs of that session.
+    """
+    ident = session_bdft(fits, identification)
+    ev = session_bdft(pursuit, evaluation) if pursuit is not None else None
+    days = days_between_sessions(sessions, identification, evaluation) if ev is not None else None
+    between = between_subject_table(people, sa_models, ident, ev, days, conditions)
+    correlations = correlation_table(between, conditions, identification, evaluation, alpha)
+    change = between[SESSION_CHANGE_COLUMNS].copy()
+    return between, correlations, change

@@ -1,1 +1,152 @@
-# Stage: stats (see docs/ARCHITECTURE.md). Rules are added by the stage's owner.
+# Stage: statistics (Part I, Sections III.G, IV.A.3 and V; Appendix C). See docs/ARCHITECTURE.md.
+# Every analysis works on per-participant means across runs: one value per participant and
+# condition (and model or cancellation level), the participant being the sampled unit.
+
+
+# The Appendix C figures of a cohort, as patterns with {cohort} (e.g. for the HTML report).
+STATS_FIGURES = [
+    f"results/{{cohort}}/stats/figures/{name}_{condition}.png"
+    for condition in conditions()
+    for name in ("bdft_identification", "bdft_evaluation", "parameters", "session_change")
+]
+
+
+# Between-subject variability (IV.A.3, Table 4). Per participant and condition, the BDFT share
+# sigma^2_u_fd / sigma^2_u is the mean over the identification runs; the SA parameters come from
+# identification/models.tsv; BMI = weight / height^2 [kg/m^2]. Pearson r with a two-sided p and a
+# 95 % Fisher-z confidence interval for every pair of Table 4, and a Holm correction over the
+# table (both conditions). With an evaluation session, also the evaluation-day BDFT against the
+# anthropometric measures (Figs. C-2, C-4) and the change of BDFT between the sessions against
+# the days between them (Figs. C-7, C-8, session dates from sub-XX_sessions.tsv).
+rule between_subject_stats:
+    input:
+        # the evaluation-session BDFT share; nothing when the cohort has no evaluation session
+        unpack(
+            lambda wc: (
+                {"pursuit": f"results/{wc.cohort}/cancellation/pursuit.tsv"}
+                if has_evaluation(wc.cohort)
+                else {}
+            )
+        ),
+        validated=validated,
+        raw=cohort_raw_inputs,
+        models="results/{cohort}/identification/models.tsv",
+        fits=for_each_participant(
+            "results/{cohort}/identification/participants/{participant}_fits.tsv"
+        ),
+    output:
+        correlations="results/{cohort}/stats/correlations.tsv",
+        session_change="results/{cohort}/stats/session_change.tsv",
+        between="results/{cohort}/stats/between_subject.tsv",
+    params:
+        raw_dir=lambda wildcards: raw_dir(wildcards.cohort),
+        conditions=conditions(),
+        sessions=config["sessions"],
+        stats=config["stats"],
+    log:
+        "results/{cohort}/logs/between_subject_stats/between_subject_stats.log",
+    benchmark:
+        "results/{cohort}/benchmarks/between_subject_stats/between_subject_stats.tsv"
+    threads: 1
+    conda:
+        "../envs/bdft.yaml"
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    script:
+        "../scripts/between_subject_stats.py"
+
+
+# Hypotheses H1-H3 (III.G), on per-participant means across the evaluation runs.
+# H1: median pursuit reduction (Eq. 6) per condition and model with a seeded percentile bootstrap
+# CI, one-sided one-sample Wilcoxon signed-rank test against config stats.h1_expected_reduction_pct.
+# H2: one-sided paired Wilcoxon SA vs OSFA per condition, and a linear mixed model
+# reduction ~ model * condition + (1 | participant) (REML) for the SA - OSFA difference and the
+# between- vs within-participant variance. H3: step-task endpoint SD with cancellation (SA, OSFA)
+# vs cancellation off: paired two-sided Wilcoxon and the median ratio SD_model / SD_off with a
+# bootstrap CI. Decision rules: bdft.stats.h1_rows, h2_rows, h3_rows. Without an evaluation
+# session every row is "not tested" and no cancellation table is needed.
+rule test_hypotheses:
+    input:
+        # the cancellation tables; nothing when the cohort has no evaluation session
+        unpack(
+            lambda wc: (
+                {
+                    "pursuit": f"results/{wc.cohort}/cancellation/pursuit.tsv",
+                    "steps": f"results/{wc.cohort}/cancellation/step_endpoints.tsv",
+                }
+                if has_evaluation(wc.cohort)
+                else {}
+            )
+        ),
+        validated=validated,
+    output:
+        hypotheses="results/{cohort}/stats/hypotheses.tsv",
+        mixed_model="results/{cohort}/stats/mixed_model.tsv",
+    params:
+        conditions=conditions(),
+        stats=config["stats"],
+    log:
+        "results/{cohort}/logs/test_hypotheses/test_hypotheses.log",
+    benchmark:
+        "results/{cohort}/benchmarks/test_hypotheses/test_hypotheses.tsv"
+    threads: 1
+    conda:
+        "../envs/bdft.yaml"
+    resources:
+        mem_mb=1000,
+        runtime=15,
+    script:
+        "../scripts/test_hypotheses.py"
+
+
+# Appendix C, per condition: the Eq. C.1-normalised scatter plots (C-1 to C-6), each point
+# labelled with the participant's number and each panel with its Pearson r, and the change of
+# BDFT between sessions against the days between them (C-7, C-8).
+rule plot_stats:
+    input:
+        between="results/{cohort}/stats/between_subject.tsv",
+        correlations="results/{cohort}/stats/correlations.tsv",
+    output:
+        bdft_identification=report(
+            "results/{cohort}/stats/figures/bdft_identification_{condition}.png",
+            caption="../../report/stats_bdft_identification.rst",
+            category="Between-subject variability",
+            subcategory="{condition}",
+            labels={"figure": "BDFT vs anthropometrics", "session": "identification"},
+        ),
+        bdft_evaluation=report(
+            "results/{cohort}/stats/figures/bdft_evaluation_{condition}.png",
+            caption="../../report/stats_bdft_evaluation.rst",
+            category="Between-subject variability",
+            subcategory="{condition}",
+            labels={"figure": "BDFT vs anthropometrics", "session": "evaluation"},
+        ),
+        parameters=report(
+            "results/{cohort}/stats/figures/parameters_{condition}.png",
+            caption="../../report/stats_parameters.rst",
+            category="Between-subject variability",
+            subcategory="{condition}",
+            labels={"figure": "SA parameters vs BDFT and anthropometrics", "session": "identification"},
+        ),
+        session_change=report(
+            "results/{cohort}/stats/figures/session_change_{condition}.png",
+            caption="../../report/stats_session_change.rst",
+            category="Between-subject variability",
+            subcategory="{condition}",
+            labels={"figure": "BDFT change vs days between sessions", "session": "both"},
+        ),
+    params:
+        sessions=config["sessions"],
+    log:
+        "results/{cohort}/logs/plot_stats/{condition}.log",
+    benchmark:
+        "results/{cohort}/benchmarks/plot_stats/{condition}.tsv"
+    threads: 1
+    conda:
+        "../envs/bdft.yaml"
+    resources:
+        mem_mb=1500,
+        runtime=10,
+    script:
+        "../scripts/plot_stats.py"

@@ -1,0 +1,171 @@
+"""Figures of the between-subject analysis: Appendix C, Figures C-1 to C-8.
+
+Scatter plots of Eq. C.1-normalised variables (each variable scaled to [0, 1] over the
+participants of one condition), every point labelled with the participant's number, and each
+panel annotated with the Pearson r of the *unnormalised* data (normalisation is affine and does
+not change r) from ``stats/correlations.tsv``.
+"""
+
+from __future__ import annotations
+
+import re
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from bdft.stats import ANTHROPOMETRICS, PARAMETERS, min_max_normalise  # noqa: E402
+
+LABELS = {
+    "bdft_identification_pct": r"BDFT $\sigma^2_{u_{fd}}/\sigma^2_u$",
+    "bdft_evaluation_pct": r"BDFT $\sigma^2_{u_{fd}}/\sigma^2_u$",
+    "height_cm": "height",
+    "weight_kg": "weight",
+    "bmi": "BMI",
+    "G": r"$G_{BDFT}$",
+    "omega": r"$\omega_{BDFT}$",
+    "zeta": r"$\zeta_{BDFT}$",
+    "tau": r"$\tau_{BDFT}$",
+}
+POINT_COLOUR = "#1f77b4"
+
+
+def participant_label(participant_id: str) -> str:
+    """'sub-07' -> '7' (the thesis labels points by participant number); other ids unchanged."""
+    tail = re.sub(r"^sub-", "", participant_id)
+    return str(int(tail)) if tail.isdigit() else tail
+
+
+def correlation_text(correlations: pd.DataFrame, condition: str, x: str, y: str) -> str:
+    """'r = 0.77 [0.47, 0.91] / p = 0.0002, Holm p = 0.007, n = 18' for the pair (either order),
+    with a trailing ' *' when significant after the Holm correction; or the reason for NaN."""
+    c = correlations[(correlations["condition"] == condition)
+                     & (((correlations["x"] == x) & (correlations["y"] == y))
+                        | ((correlations["x"] == y) & (correlations["y"] == x)))]
+    if c.empty:
+        return ""
+    row = c.iloc[0]
+    if np.isnan(row["r"]):
+        return str(row["reason"]) if isinstance(row["reason"], str) else "r not computed"
+    star = " *" if bool(row["significant_holm"]) else ""
+    return (f"r = {row['r']:.2f} [{row['ci_low']:.2f}, {row['ci_high']:.2f}]{star}\n"
+            f"p = {row['p_value']:.2g}, Holm p = {row['p_holm']:.2g}, n = {int(row['n'])}")
+
+
+def scatter_labelled(ax, x, y, labels, note: str = "") -> None:
+    """Points (x, y) in [0, 1]^2, each labelled, with ``note`` in the upper-left corner."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    ok = ~(np.isnan(x) | np.isnan(y))
+    ax.scatter(x[ok], y[ok], s=18, color=POINT_COLOUR, zorder=3)
+    for xi, yi, label in zip(x[ok], y[ok], np.asarray(labels)[ok], strict=True):
+        ax.annotate(label, (xi, yi), xytext=(3, 2), textcoords="offset points", fontsize=7)
+    ax.set_xlim(-0.08, 1.12)
+    ax.set_ylim(-0.08, 1.3)
+    ax.set_xticks([0, 0.5, 1])
+    ax.set_yticks([0, 0.5, 1])
+    ax.grid(True, alpha=0.3)
+    if not ok.any():
+        ax.text(0.5, 0.5, "no complete pairs", ha="center", va="center", transform=ax.transAxes)
+    if note:
+        significant = "*" in note
+        ax.text(0.02, 0.98, note, ha="left", va="top", fontsize=7, transform=ax.transAxes,
+                fontweight="bold" if significant else "normal",
+                bbox={"facecolor": "#fde9e7" if significant else "white",
+                      "edgecolor": "0.8", "alpha": 0.9, "pad": 2})
+
+
+def _no_data(fig, message: str):
+    fig.text(0.5, 0.5, message, ha="center", va="center", fontsize=12, wrap=True)
+    return fig
+
+
+def bdft_vs_anthropometrics(between: pd.DataFrame, correlations: pd.DataFrame, condition: str,
+                            bdft: str, session_label: str):
+    """Figures C-1 to C-4: normalised BDFT share (``bdft`` column) against height, weight, BMI."""
+    data = between[between["condition"] == condition].sort_values("participant_id")
+    fig, axes = plt.subplots(1, len(ANTHROPOMETRICS), figsize=(11, 3.9), sharey=True,
+                             layout="constrained")
+    fig.suptitle(f"BDFT share vs anthropometric measures, {session_label}, condition {condition} "
+                 "(Eq. C.1-normalised)")
+    if data[bdft].isna().all():
+        for ax in axes:
+            ax.set_axis_off()
+        return _no_data(fig, f"No {session_label} BDFT for this cohort")
+    labels = data["participant_id"].map(participant_label).to_numpy()
+    y = min_max_normalise(data[bdft])
+    for ax, measure in zip(axes, ANTHROPOMETRICS, strict=True):
+        scatter_labelled(ax, min_max_normalise(data[measure]), y, labels,
+                         correlation_text(correlations, condition, measure, bdft))
+        ax.set_xlabel(f"normalised {LABELS[measure]} [-]")
+    axes[0].set_ylabel(f"normalised {LABELS[bdft]} [-]")
+    return fig
+
+
+def parameters_vs_bdft(between: pd.DataFrame, correlations: pd.DataFrame, condition: str):
+    """Figures C-5/C-6: normalised SA parameters against BDFT share and anthropometric measures."""
+    data = between[between["condition"] == condition].sort_values("participant_id")
+    columns = ["bdft_identification_pct", *ANTHROPOMETRICS]
+    fig, axes = plt.subplots(len(PARAMETERS), len(columns), figsize=(11, 10.5), sharex=True,
+                             sharey=True, layout="constrained")
+    fig.suptitle(f"SA model parameters vs BDFT share (identification session) and anthropometric "
+                 f"measures, condition {condition} (Eq. C.1-normalised)")
+    labels = data["participant_id"].map(participant_label).to_numpy()
+    for i, parameter in enumerate(PARAMETERS):
+        y = min_max_normalise(data[parameter])
+        for j, column in enumerate(columns):
+            ax = axes[i, j]
+            scatter_labelled(ax, min_max_normalise(data[column]), y, labels,
+                             correlation_text(correlations, condition, column, parameter))
+            if i == len(PARAMETERS) - 1:
+                ax.set_xlabel(f"normalised {LABELS[column]} [-]")
+            if j == 0:
+                ax.set_ylabel(f"normalised {LABELS[parameter]} [-]")
+    return fig
+
+
+def session_change(between: pd.DataFrame, correlations: pd.DataFrame, condition: str,
+                   sessions: tuple[str, str]):
+    """Figures C-7/C-8: BDFT change between sessions [percentage points] vs days between them.
+
+    Positive: more feedthrough on the identification day (``sessions[0]``) than on the
+    evaluation day (``sessions[1]``).
+    """
+    data = between[between["condition"] == condition].sort_values("participant_id")
+    fig, ax = plt.subplots(figsize=(6.4, 4.6), layout="constrained")
+    ax.set_title(f"Change of BDFT between sessions vs days between them, condition {condition}",
+                 fontsize=10)
+    if data["bdft_change_pct"].isna().all():
+        ax.set_axis_off()
+        return _no_data(fig, "No evaluation session (or no session dates) in this cohort")
+    x, y = data["days_between"].to_numpy(float), data["bdft_change_pct"].to_numpy(float)
+    ok = ~(np.isnan(x) | np.isnan(y))
+    ax.axhline(0.0, color="0.4", lw=0.8, zorder=1)
+    ax.scatter(x[ok], y[ok], s=22, color=POINT_COLOUR, zorder=3)
+    for xi, yi, label in zip(x[ok], y[ok], data["participant_id"].map(participant_label)[ok],
+                             strict=True):
+        ax.annotate(label, (xi, yi), xytext=(4, 2), textcoords="offset points", fontsize=8)
+    if ok.sum() >= 2 and np.ptp(x[ok]) > 0:
+        slope, intercept = np.polyfit(x[ok], y[ok], 1)
+        grid = np.linspace(x[ok].min(), x[ok].max(), 2)
+        ax.plot(grid, intercept + slope * grid, color="C1", lw=1.2, label="least-squares line")
+        ax.legend(loc="upper right", fontsize=8)
+    note = correlation_text(correlations, condition, "days_between", "bdft_change_pct")
+    ax.text(0.02, 0.98, note, ha="left", va="top", fontsize=8, transform=ax.transAxes,
+            bbox={"facecolor": "white", "edgecolor": "0.8", "alpha": 0.9, "pad": 2})
+    low, high = np.nanmin(y), np.nanmax(y)
+    span = max(high - low, 1e-9)
+    ax.set_ylim(min(low, 0) - 0.1 * span, max(high, 0) + 0.45 * span)
+    ax.set_xlabel(f"days between {sessions[0]} and {sessions[1]} [d]")
+    ax.set_ylabel(r"$\Delta$ BDFT $\sigma^2_{u_{fd}}/\sigma^2_u$" f" = {sessions[0]} - {sessions[1]}"
+                  "\n[percentage points; > 0: more feedthrough in " f"{sessions[0]}]")
+    ax.grid(True, alpha=0.3)
+    return fig
+
+
+def save(fig, path) -> None:
+    """Write ``fig`` as PNG (150 dpi, fixed metadata for reproducible bytes) and close it."""
+    fig.savefig(path, dpi=150, metadata={"Software": None})
+    plt.close(fig)

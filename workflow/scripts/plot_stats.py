@@ -1,0 +1,24 @@
+"""Appendix C figures of one condition: thin wrapper around bdft.figures.stats."""
+
+import pandas as pd
+from bdft.figures import stats as figures
+from bdft.runtime import rule_logging
+
+with rule_logging(snakemake) as log:
+    condition = snakemake.wildcards.condition
+    sessions = snakemake.params.sessions
+    between = pd.read_csv(snakemake.input.between, sep="\t", dtype={"participant_id": str})
+    correlations = pd.read_csv(snakemake.input.correlations, sep="\t")
+    correlations["reason"] = correlations["reason"].fillna("")
+    out = snakemake.output
+    figures.save(figures.bdft_vs_anthropometrics(
+        between, correlations, condition, "bdft_identification_pct",
+        f"identification session ({sessions['identification']})"), out.bdft_identification)
+    figures.save(figures.bdft_vs_anthropometrics(
+        between, correlations, condition, "bdft_evaluation_pct",
+        f"evaluation session ({sessions['evaluation']})"), out.bdft_evaluation)
+    figures.save(figures.parameters_vs_bdft(between, correlations, condition), out.parameters)
+    figures.save(figures.session_change(
+        between, correlations, condition,
+        (sessions["identification"], sessions["evaluation"])), out.session_change)
+    log.info("condition %s: wrote %d figures", condition, len(out))

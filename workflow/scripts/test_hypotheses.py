@@ -1,0 +1,26 @@
+"""Hypotheses H1-H3 (Part I, III.G): thin wrapper around bdft.stats.evaluate_hypotheses."""
+
+import pandas as pd
+from bdft import stats
+from bdft.runtime import rule_logging
+
+
+def read_tsv(path):
+    return pd.read_csv(path, sep="\t", dtype={"participant_id": str, "session": str})
+
+
+with rule_logging(snakemake) as log:
+    p = snakemake.params
+    names = snakemake.input.keys()
+    pursuit = read_tsv(snakemake.input.pursuit) if "pursuit" in names else None
+    steps = read_tsv(snakemake.input.steps) if "steps" in names else None
+    log.info("evaluation data: %s", pursuit is not None and steps is not None)
+    hypotheses, mixed = stats.evaluate_hypotheses(
+        pursuit, steps, p.conditions, expected_pct=p.stats["h1_expected_reduction_pct"],
+        alpha=p.stats["alpha"], n_bootstrap=p.stats["n_bootstrap"], seed=p.stats["seed"],
+    )
+    for _, row in hypotheses.iterrows():
+        log.info("%s %s %s: %s (estimate %s, p %s)", row["hypothesis"], row["condition"],
+                 row["model"], row["verdict"], row["estimate"], row["p_value"])
+    hypotheses.to_csv(snakemake.output.hypotheses, sep="\t", index=False, float_format="%.10g")
+    mixed.to_csv(snakemake.output.mixed_model, sep="\t", index=False, float_format="%.10g")
