@@ -1,0 +1,201 @@
+"""Issue 7, item 6: incremental reruns and cohorts of other shapes, end to end.
+
+- Adding a participant's logs to an analysed raw_dir cohort schedules (``snakemake --dry-run``)
+  only that participant's per-participant jobs plus the cohort-level aggregates; running it
+  leaves every other participant's outputs untouched.
+- A cohort with 8 identification runs per condition, and one without an evaluation session,
+  run through the whole DAG.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import yaml
+from conftest import TINY_CONFIG, snakemake
+
+PARTICIPANT = re.compile(r"sub-[A-Za-z0-9]+")
+RULE_LINE = re.compile(r"^(?:local)?rule (\w+):$")
+
+
+def parse_dry_run(stdout: str) -> list[dict]:
+    """Jobs of a ``snakemake --dry-run`` listing: rule, wildcards, outputs, reason."""
+    jobs: list[dict] = []
+    job = None
+    for line in stdout.splitlines():
+        m = RULE_LINE.match(line.strip()) if not line.startswith("    ") else None
+        if m:
+            job = {"rule": m.group(1), "wildcards": {}, "output": [], "reason": ""}
+            jobs.append(job)
+            continue
+        if job is None or not line.startswith("    "):
+            if not line.startswith("    "):
+                job = None
+            continue
+        key, _, value = line.strip().partition(": ")
+        if key == "wildcards":
+            job["wildcards"] = dict(kv.split("=", 1) for kv in value.split(", "))
+        elif key == "output":
+            job["output"] = value.split(", ")
+        elif key == "reason":
+            job["reason"] = value
+    return jobs
+
+
+def job_participant(job: dict) -> str | None:
+    """The participant a job is about: its wildcard, else the participant its outputs name."""
+    if "participant" in job["wildcards"]:
+        return job["wildcards"]["participant"]
+    named = {p for out in job["output"] for p in PARTICIPANT.findall(out)}
+    return named.pop() if len(named) == 1 else None
+
+
+def base_config() -> dict:
+    """The analysis settings of the tiny test cohort (small bootstrap and sweep)."""
+    cfg = yaml.safe_load(TINY_CONFIG.read_text())
+    cfg.pop("cohorts")
+    cfg.pop("run_cohorts")
+    return cfg
+
+
+def write_config(path: Path, cohorts: dict) -> Path:
+    path.write_text(yaml.safe_dump({**base_config(), "cohorts": cohorts,
+                                    "run_cohorts": list(cohorts)}))
+    return path
+
+
+def simulate_raw(tmp: Path, name: str, simulate: dict) -> Path:
+    """Raw logs of a simulated cohort (only the simulate rule runs); returns the raw dir."""
+    config = write_config(tmp / f"{name}.yaml", {name: {"simulate": simulate}})
+    snakemake(tmp, f"results/{name}/raw", configfile=config)
+    return tmp / "results" / name / "raw"
+
+
+def copy_participants(source: Path, dest: Path, keep: list[str]) -> None:
+    """A raw dir holding only ``keep`` of ``source``'s participants (logs and table rows)."""
+    dest.mkdir(parents=True, exist_ok=True)
+    for p in keep:
+        shutil.copytree(source / p, dest / p)
+    table = pd.read_csv(source / "participants.tsv", sep="\t", dtype=str, keep_default_na=False)
+    table[table["participant_id"].isin(keep)].to_csv(dest / "participants.tsv", sep="\t",
+                                                      index=False)
+
+
+def outputs_by_participant(workdir: Path, cohort: str) -> dict[str, dict[Path, int]]:
+    """mtime (ns) of every file under results/<cohort>/ whose path names one participant."""
+    found: dict[str, dict[Path, int]] = {}
+    for path in (workdir / "results" / cohort).rglob("*"):
+        names = set(PARTICIPANT.findall(str(path.relative_to(workdir / "results" / cohort))))
+        if path.is_file() and len(names) == 1:
+            found.setdefault(names.pop(), {})[path] = path.stat().st_mtime_ns
+    return found
+
+
+def test_parse_dry_run():
+    listing = """Building DAG of jobs...
+[Sun Dec 13 13:25:29 2026]
+rule identify_participant:
+    input: results/c/qc/participants/sub-03.tsv
+    output: results/c/identification/participants/sub-03_frf.tsv, results/c/x/sub-03_fits.tsv
+    jobid: 2
+    reason: Missing output files: results/c/identification/participants/sub-03_fits.tsv
+    wildcards: cohort=c, participant=sub-03
+    resources: tmpdir=/tmp, mem_mb=500, mem=500 MB, mem_mib=477
+[Sun Dec 13 13:25:29 2026]
+localrule build_models:
+    output: results/c/identification/models.tsv
+    jobid: 4
+    reason: Input files updated by another job: results/c/x/sub-03_fits.tsv
+    wildcards: cohort=c
+Job stats:
+job      count
+"""
+    jobs = parse_dry_run(listing)
+    assert [j["rule"] for j in jobs] == ["identify_participant", "build_models"]
+    assert jobs[0]["wildcards"] == {"cohort": "c", "participant": "sub-03"}
+    assert job_participant(jobs[0]) == "sub-03"
+    assert job_participant(jobs[1]) is None
+
+
+@pytest.mark.slow
+def test_adding_a_participant_reruns_only_its_jobs_and_the_aggregates(tmp_path):
+    sim = simulate_raw(tmp_path / "sim", "sim3", {"seed": 11, "n_participants": 3})
+    everyone = sorted(p.name for p in sim.glob("sub-*"))
+    old, new = everyone[:2], everyone[2]
+    raw = tmp_path / "raw"
+    copy_participants(sim, raw, old)
+    work = tmp_path / "work"
+    config = write_config(tmp_path / "grow.yaml", {"grow": {"raw_dir": str(raw)}})
+
+    snakemake(work, configfile=config)
+    before = outputs_by_participant(work, "grow")
+    assert set(before) == set(old)
+    per_participant_rules = {
+        j["rule"] for j in parse_dry_run(
+            snakemake(work, "--dry-run", "--forceall", configfile=config).stdout)
+        if job_participant(j) in old
+    }
+    assert per_participant_rules, "no per-participant jobs in the DAG"
+    assert not parse_dry_run(snakemake(work, "--dry-run", configfile=config).stdout), \
+        "the analysed cohort is not up to date"
+
+    # the new participant's logs arrive: its directory and its row of participants.tsv
+    shutil.copytree(sim / new, raw / new)
+    table = pd.read_csv(sim / "participants.tsv", sep="\t", dtype=str, keep_default_na=False)
+    table[table["participant_id"].isin(everyone)].to_csv(raw / "participants.tsv", sep="\t",
+                                                          index=False)
+
+    jobs = parse_dry_run(snakemake(work, "--dry-run", configfile=config).stdout)
+    scheduled = {(j["rule"], job_participant(j)) for j in jobs}
+    others = sorted(f"{rule} {p}" for rule, p in scheduled if p in old)
+    assert not others, f"jobs of the participants already analysed were scheduled: {others}"
+    new_rules = {rule for rule, p in scheduled if p == new}
+    assert new_rules == per_participant_rules, (
+        f"the new participant's jobs {sorted(new_rules)} differ from the per-participant "
+        f"rules {sorted(per_participant_rules)}")
+    aggregates = {rule for rule, p in scheduled if p is None}
+    assert aggregates, "no cohort-level aggregate was scheduled"
+
+    snakemake(work, configfile=config)
+    after = outputs_by_participant(work, "grow")
+    for p in old:
+        changed = sorted(str(f.relative_to(work)) for f, t in before[p].items()
+                         if after[p].get(f) != t)
+        assert not changed, f"{p}'s outputs were rewritten: {changed}"
+    assert after[new], "nothing was written for the new participant"
+    assert not parse_dry_run(snakemake(work, "--dry-run", configfile=config).stdout)
+
+
+@pytest.mark.slow
+def test_cohort_with_eight_runs_per_condition(tmp_path):
+    config = write_config(tmp_path / "eight.yaml", {
+        "eight": {"simulate": {"seed": 8, "n_participants": 2, "runs_per_condition": 8}}})
+    snakemake(tmp_path, configfile=config)
+    base = tmp_path / "results" / "eight"
+    runs = pd.read_csv(base / "identification" / "run_parameters.tsv", sep="\t")
+    per_cell = runs.groupby(["participant_id", "condition"]).size()
+    assert set(per_cell) == {8}, per_cell.to_dict()
+    assert set(runs["participant_id"]) == {"sub-01", "sub-02"}
+    assert (base / "cancellation" / "pursuit.tsv").exists()
+    assert (base / "report" / "index.html").exists()
+
+
+@pytest.mark.slow
+def test_cohort_without_evaluation_session(tmp_path):
+    config = write_config(tmp_path / "idonly.yaml", {
+        "idonly": {"simulate": {"seed": 9, "n_participants": 2, "evaluation_session": False}}})
+    snakemake(tmp_path, configfile=config)
+    base = tmp_path / "results" / "idonly"
+    assert not list((base / "raw").glob("sub-*/ses-2")), "the simulator wrote an evaluation day"
+    runs = pd.read_csv(base / "identification" / "run_parameters.tsv", sep="\t")
+    assert set(runs["participant_id"]) == {"sub-01", "sub-02"}
+    assert not list(base.glob("cancellation/*.tsv")), "evaluation stages ran without a session"
+    hypotheses = pd.read_csv(base / "stats" / "hypotheses.tsv", sep="\t")
+    assert {"H1", "H2", "H3"} <= set(hypotheses["hypothesis"])
+    report = (base / "report" / "index.html").read_text()
+    assert re.search(r"evaluation session", report, re.IGNORECASE), \
+        "the report does not say that the evaluation session is missing"
