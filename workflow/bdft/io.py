@@ -502,26 +502,35 @@ def check_finite(path, data: dict[str, np.ndarray], time: np.ndarray) -> None:
         raise RunError(path, f"column {column} has {what} value(s) (first {where})")
 
 
+def _on_grid(time: np.ndarray, start: float, step: float, rtol: float) -> bool:
+    """Whether sample i is ``start + i*step``, within ``rtol`` of the i+1 intervals elapsed."""
+    k = np.arange(len(time))
+    return bool(np.all(np.abs(time - (start + k * step)) <= rtol * (k + 1) * step))
+
+
 def check_time(path, time: np.ndarray, fs: float, rtol: float) -> None:
     """``time`` is i/fs from 0: no duplicated or missing samples, uniform, at the sidecar's rate.
 
-    Sample i may deviate from i/fs by ``rtol`` times its elapsed intervals (a relative
-    tolerance on the mean sampling interval), plus the same share of one interval.
+    Sample i may deviate from i/fs by ``rtol`` times the i+1 intervals elapsed (a relative
+    tolerance on the mean sampling interval). When it does not, the message says why: another
+    rate, an offset start, time going back, duplicated or missing samples, or jitter.
     """
     step = 1.0 / fs
-    k = np.arange(len(time))
-    if np.all(np.abs(time - k * step) <= rtol * (k + 1) * step):
+    if _on_grid(time, 0.0, step, rtol):
         return
     if len(time) < 2:
+        raise RunError(path, f"time starts at {time[0]:.10g} s, not at 0")
+    actual = (time[-1] - time[0]) / (len(time) - 1)
+    if actual > 0 and _on_grid(time, time[0], actual, rtol):  # uniform, but not as expected
+        if abs(actual - step) > rtol * step:
+            raise RunError(path, f"time is sampled at {1.0 / actual:.6g} Hz, not at the sidecar's "
+                                 f"SamplingFrequency of {fs:.6g} Hz")
         raise RunError(path, f"time starts at {time[0]:.10g} s, not at 0")
     dt = np.diff(time)
     backwards = np.flatnonzero(dt < 0)
     if len(backwards):
-        raise RunError(path, f"time is not increasing: it goes back {_where(time, int(backwards[0]) + 1)}")
-    median = float(np.median(dt))
-    if abs(median - step) > rtol * step and median > 0:
-        raise RunError(path, f"time is sampled at {1.0 / median:.6g} Hz, not at the sidecar's "
-                             f"SamplingFrequency of {fs:.6g} Hz")
+        raise RunError(path, f"time is not increasing: it goes back "
+                             f"{_where(time, int(backwards[0]) + 1)}")
     duplicated = np.flatnonzero(dt < 0.5 * step)
     if len(duplicated):
         raise RunError(path, f"{len(duplicated)} duplicated sample(s) (first "
@@ -529,30 +538,31 @@ def check_time(path, time: np.ndarray, fs: float, rtol: float) -> None:
     gaps = np.flatnonzero(dt > 1.5 * step)
     if len(gaps):
         n_missing = int(np.round(dt[gaps] / step).sum()) - len(gaps)
-        raise RunError(path, f"missing samples: {n_missing} sample(s) missing in {len(gaps)} gap(s) "
-                             f"(first after time {time[gaps[0]]:.10g} s)")
-    if abs(time[0]) > rtol * step:
-        raise RunError(path, f"time starts at {time[0]:.10g} s, not at 0")
+        raise RunError(path, f"missing samples: {n_missing} sample(s) missing in {len(gaps)} "
+                             f"gap(s) (first after time {time[gaps[0]]:.10g} s)")
     worst = int(np.argmax(np.abs(dt - step)))
     raise RunError(path, f"time is not uniform: the interval {_where(time, worst)} is "
                          f"{dt[worst]:.10g} s, not 1/SamplingFrequency = {step:.10g} s")
 
 
-def check_window(path, n_samples: int, fs: float, window: tuple[float, float], task: str,
-                 measurement_time: float, rtol: float) -> slice:
-    """The measurement window lies inside the run (and lasts ``measurement_time`` for pursuit)."""
+def check_window(log_path, sidecar_path, n_samples: int, fs: float, window: tuple[float, float],
+                 task: str, measurement_time: float, rtol: float) -> slice:
+    """The measurement window lies inside the run (and lasts ``measurement_time`` for pursuit).
+
+    A truncated run names the log; a window outside the run or of the wrong length, the sidecar.
+    """
     duration = n_samples / fs
     span = f"[{window[0]:.10g}, {window[1]:.10g}] s"
     if window[0] < 0 or window[0] * fs >= n_samples:
-        raise RunError(path, f"measurement window {span} lies outside the run "
-                             f"(0 to {duration:.10g} s)")
+        raise RunError(sidecar_path, f"measurement window {span} lies outside the run (its log "
+                                     f"spans 0 to {duration:.10g} s)")
     samples = window_slice(fs, window)
     if samples.stop > n_samples:
-        raise RunError(path, f"run is shorter than its measurement window {span}: {n_samples} "
-                             f"samples ({duration:.10g} s)")
+        raise RunError(log_path, f"run is shorter than its measurement window {span}: "
+                                 f"{n_samples} samples ({duration:.10g} s)")
     length = window[1] - window[0]
     if task == "pursuit" and abs(length - measurement_time) > max(rtol * measurement_time, 0.5 / fs):
-        raise RunError(path, f"measurement window {span} lasts {length:.10g} s, but pursuit "
+        raise RunError(sidecar_path, f"measurement window {span} lasts {length:.10g} s, but pursuit "
                              f"runs are analysed over {measurement_time:.10g} s "
                              f"(signals.measurement_time_s)")
     return samples
@@ -652,7 +662,7 @@ def validate_run(run: dict, settings: dict, row: dict) -> dict:
     row["n_samples"] = len(time)
     check_finite(log_path, data, time)
     check_time(log_path, time, sidecar.sampling_frequency, qc["time_rtol"])
-    samples = check_window(log_path, len(time), sidecar.sampling_frequency, sidecar.window,
+    samples = check_window(log_path, sidecar_path, len(time), sidecar.sampling_frequency, sidecar.window,
                            run["task"], settings["signals"]["measurement_time_s"], qc["time_rtol"])
     check_values(log_path, data, time, qc)
     check_contact_in_window(log_path, data["contact"], time, samples)
@@ -685,6 +695,8 @@ def validate_participant_runs(participant_dir, participant_id: str, settings: di
         raise CohortError(participant_dir, f"participant {participant_id} has no run logs")
     rows = []
     for run in runs.to_dict("records"):
+        run = {k: (None if v is None or (isinstance(v, float) and math.isnan(v)) else v)
+               for k, v in run.items()}
         row = _run_row(run, settings["conditions"])
         try:
             rows.append(validate_run(run, settings, row))
