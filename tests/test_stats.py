@@ -1,0 +1,328 @@
+"""bdft.stats on constructed cohorts whose answer is known by construction."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from bdft import stats
+
+CONDITIONS = ["HOR", "VER"]
+
+
+def pursuit_cohort(n=18, sa=90.0, osfa=87.0, spread=2.0, noise=0.5, seed=0, runs=4,
+                   sa_by_condition=None):
+    """Pursuit table (spec section 4): each participant's OSFA reduction ~ N(osfa, spread) (the
+    same in both conditions, as a participant effect); SA adds ``sa - osfa`` (or
+    ``sa_by_condition[c] - osfa``); run noise N(0, noise)."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for i in range(1, n + 1):
+        participant = rng.normal(0, spread)
+        for condition in CONDITIONS:
+            base = osfa + participant
+            target_sa = (sa_by_condition or {}).get(condition, sa)
+            for run in range(1, runs + 1):
+                for model, level in (("SA", base + target_sa - osfa), ("OSFA", base)):
+                    rows.append({"participant_id": f"sub-{i:02d}", "session": "ses-2", "run": run,
+                                 "condition": condition, "model": model,
+                                 "reduction_pct": level + rng.normal(0, noise),
+                                 "bdft_ratio_pct": 10.0})
+    return pd.DataFrame(rows)
+
+
+def step_cohort(n=18, ratio=2.0, seed=0, runs=2):
+    """Step endpoints (spec section 4): SD off ~ 3 mm per participant, SA and OSFA ``ratio`` times."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for i in range(1, n + 1):
+        for condition in CONDITIONS:
+            off = 3.0 + rng.normal(0, 0.3)
+            for run in range(1, runs + 1):
+                for endpoint in range(1, 5):
+                    for level, f in (("nomotion", 0.7), ("off", 1.0), ("SA", ratio),
+                                     ("OSFA", ratio)):
+                        rows.append({"participant_id": f"sub-{i:02d}", "run": run,
+                                     "condition": condition, "endpoint": endpoint,
+                                     "cancellation": level,
+                                     "sd_mm": off * f * (1 + rng.normal(0, 0.02))})
+    return pd.DataFrame(rows)
+
+
+def run_hypotheses(pursuit, steps, **kwargs):
+    kwargs.setdefault("n_bootstrap", 500)
+    return stats.evaluate_hypotheses(pursuit, steps, CONDITIONS, **kwargs)
+
+
+def row(table, hypothesis, condition, model=None):
+    sel = (table["hypothesis"] == hypothesis) & (table["condition"] == condition)
+    if model is not None:
+        sel &= table["model"] == model
+    assert sel.sum() == 1, table[["hypothesis", "condition", "model"]]
+    return table[sel].iloc[0]
+
+
+# ----------------------------------------------------------------------------- Eq. C.1, BMI
+
+
+def test_min_max_normalise_eq_c1():
+    np.testing.assert_allclose(stats.min_max_normalise([2.0, 4.0, 6.0, 3.0]), [0, 0.5, 1, 0.25])
+    out = stats.min_max_normalise([1.0, np.nan, 3.0])
+    assert out[0] == 0 and out[2] == 1 and np.isnan(out[1])
+    assert np.isnan(stats.min_max_normalise([5.0, 5.0])).all()
+
+
+def test_bmi_is_weight_over_height_squared():
+    np.testing.assert_allclose(stats.body_mass_index([80.0, 72.25], [200.0, 170.0]), [20.0, 25.0])
+
+
+# ----------------------------------------------------------------------------- correlations
+
+
+def test_holm_matches_hand_computation():
+    # sorted p: 0.01, 0.03, 0.04 (m = 3): 3*0.01 = 0.03; 2*0.03 = 0.06; max(1*0.04, 0.06) = 0.06
+    adjusted, reject = stats.holm([0.01, 0.04, 0.03, np.nan], alpha=0.05)
+    np.testing.assert_allclose(adjusted[:3], [0.03, 0.06, 0.06])
+    assert np.isnan(adjusted[3])
+    assert reject.tolist() == [True, False, False, False]
+
+
+def test_pearson_r_p_and_fisher_z_interval():
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=20)
+    y = x + rng.normal(size=20)
+    out = stats.pearson(x, y)
+    r = np.corrcoef(x, y)[0, 1]
+    assert out["r"] == pytest.approx(r)
+    half = 1.959963984540054 / math.sqrt(20 - 3)
+    assert out["ci_low"] == pytest.approx(math.tanh(math.atanh(r) - half))
+    assert out["ci_high"] == pytest.approx(math.tanh(math.atanh(r) + half))
+    assert out["n"] == 20 and out["reason"] == ""
+
+
+def test_pearson_small_n_is_nan_with_reason():
+    out = stats.pearson([1.0, 2.0, 3.0], [2.0, 1.0, np.nan])
+    assert out["n"] == 2 and np.isnan(out["r"]) and "n = 2" in out["reason"]
+    assert "constant" in stats.pearson([1.0] * 5, [1.0, 2, 3, 4, 5])["reason"]
+
+
+def between_tables(n=12, seed=2):
+    """Anthropometrics, SA models and identification fits where BDFT share = 0.5 G exactly."""
+    rng = np.random.default_rng(seed)
+    pids = [f"sub-{i:02d}" for i in range(1, n + 1)]
+    people = pd.DataFrame({"participant_id": pids, "height_cm": rng.normal(178, 8, n),
+                           "weight_kg": rng.normal(75, 9, n)})
+    people["bmi"] = stats.body_mass_index(people["weight_kg"], people["height_cm"])
+    models, fits = [], []
+    for pid in pids:
+        for condition in CONDITIONS:
+            g = rng.uniform(10, 30)
+            models.append({"level": "SA", "participant_id": pid, "condition": condition, "G": g,
+                           "omega": rng.normal(7, 1), "zeta": rng.normal(0.8, 0.1),
+                           "tau": rng.normal(0.08, 0.01)})
+            for run, dev in enumerate((-1.0, 1.0)):  # runs average to exactly 0.5 G
+                fits.append({"participant_id": pid, "session": "ses-1", "run": run + 1,
+                             "condition": condition, "bdft_ratio_pct": 0.5 * g + dev})
+    models.append({"level": "OSFA", "participant_id": "all", "condition": "HOR", "G": 20.0,
+                   "omega": 7.0, "zeta": 0.8, "tau": 0.08})
+    return people, pd.DataFrame(models), pd.DataFrame(fits)
+
+
+def test_table4_bdft_share_vs_gain_and_session_change():
+    people, models, fits = between_tables()
+    pursuit = fits.assign(session="ses-2", bdft_ratio_pct=fits["bdft_ratio_pct"] - 2.0,
+                          model="SA")
+    sessions = pd.DataFrame({
+        "participant_id": np.repeat(people["participant_id"], 2),
+        "session_id": ["ses-1", "ses-2"] * len(people),
+        "acq_date": pd.to_datetime(["2019-10-01", "2019-10-08"] * len(people)),
+    })
+    between, corr, change = stats.between_subject_analysis(
+        people, sessions, models, fits, pursuit, CONDITIONS, "ses-1", "ses-2")
+    g = corr[(corr["analysis"] == "table4") & (corr["x"] == "bdft_identification_pct")
+             & (corr["y"] == "G")]
+    assert len(g) == 2 and np.allclose(g["r"], 1.0)
+    # 19 pairs of Table 4 per condition (the diagonal left out), 3 + 1 further per condition
+    assert (corr["analysis"] == "table4").sum() == 2 * 19
+    assert len(corr) == 2 * (19 + 3 + 1)
+    np.testing.assert_allclose(change["bdft_change_pct"], 2.0)
+    np.testing.assert_allclose(change["days_between"], 7.0)
+    # the change is constant, so its correlation with the (constant) days is undefined
+    assert (corr.loc[corr["analysis"] == "session_change", "reason"] != "").all()
+    hor = between[between["condition"] == "HOR"].set_index("participant_id")
+    sa = models[(models["level"] == "SA") & (models["condition"] == "HOR")].set_index(
+        "participant_id")
+    np.testing.assert_allclose(hor["bdft_identification_pct"], 0.5 * sa.loc[hor.index, "G"])
+
+
+def test_between_subject_without_evaluation_session():
+    people, models, fits = between_tables(n=6)
+    between, corr, change = stats.between_subject_analysis(
+        people, pd.DataFrame(columns=["participant_id", "session_id", "acq_date"]), models,
+        fits, None, CONDITIONS, "ses-1", "ses-2")
+    assert change["bdft_evaluation_pct"].isna().all()
+    assert (corr.loc[corr["analysis"] == "table4", "reason"] == "").all()
+    assert corr.loc[corr["analysis"] != "table4", "r"].isna().all()
+
+
+def test_read_participants_and_sessions(tmp_path):
+    pd.DataFrame({"participant_id": ["sub-02", "sub-01"], "age": [30, 25], "sex": ["M", "F"],
+                  "height_cm": [180.0, 160.0], "weight_kg": [81.0, 64.0],
+                  "handedness": ["R", "R"], "touchscreen_years": [5, 3]}).to_csv(
+        tmp_path / "participants.tsv", sep="\t", index=False)
+    (tmp_path / "sub-01").mkdir()
+    pd.DataFrame({"session_id": ["ses-1", "ses-2"], "acq_date": ["2019-10-01", "2019-10-15"]}
+                 ).to_csv(tmp_path / "sub-01" / "sub-01_sessions.tsv", sep="\t", index=False)
+    people = stats.read_participants(tmp_path)
+    assert people["participant_id"].tolist() == ["sub-01", "sub-02"]
+    np.testing.assert_allclose(people["bmi"], [25.0, 25.0])
+    sessions = stats.read_sessions(tmp_path, people["participant_id"])
+    days = stats.days_between_sessions(sessions, "ses-1", "ses-2")
+    assert days.to_dict() == {"sub-01": 14.0}
+
+
+# ----------------------------------------------------------------------------- H1
+
+
+def test_h1_known_median_is_accepted():
+    # every participant's runs average to their level; medians 90 (SA) and 88.5 (OSFA) by design
+    hyp, _ = run_hypotheses(pursuit_cohort(sa=90.0, osfa=88.5, spread=1.0, noise=0.0),
+                            step_cohort())
+    for condition in CONDITIONS:
+        sa = row(hyp, "H1", condition, "SA")
+        assert sa["estimate"] == pytest.approx(90.0, abs=0.8)
+        assert sa["ci_low"] <= sa["estimate"] <= sa["ci_high"]
+        assert sa["verdict"] == "accepted" and sa["n"] == 18
+    assert row(hyp, "H1", "both")["verdict"] == "accepted"
+
+
+def test_h1_median_exactly_known():
+    # 5 participants with reductions 80, 85, 90, 95, 99 (no run noise): median 90
+    pursuit = pursuit_cohort(n=5, spread=0.0, noise=0.0)
+    levels = dict(zip([f"sub-0{i}" for i in range(1, 6)], [80.0, 85.0, 90.0, 95.0, 99.0],
+                      strict=True))
+    pursuit["reduction_pct"] = pursuit["participant_id"].map(levels)
+    hyp, _ = run_hypotheses(pursuit, step_cohort(n=5))
+    assert row(hyp, "H1", "HOR", "SA")["estimate"] == 90.0
+
+
+def test_h1_clearly_below_expectation_is_rejected():
+    hyp, _ = run_hypotheses(pursuit_cohort(sa=80.0, osfa=75.0, spread=1.0), step_cohort())
+    r = row(hyp, "H1", "VER", "OSFA")
+    assert r["verdict"] == "rejected" and r["p_value"] < 0.01 and r["ci_high"] < 88
+    assert row(hyp, "H1", "both")["verdict"] == "rejected"
+
+
+# ----------------------------------------------------------------------------- H2
+
+
+def test_h2_sa_beats_osfa_by_set_margin_is_supported():
+    hyp, mixed = run_hypotheses(pursuit_cohort(sa=91.0, osfa=88.0, noise=0.3), step_cohort())
+    for condition in CONDITIONS:
+        r = row(hyp, "H2", condition)
+        assert r["verdict"] == "accepted" and r["p_value"] < 1e-3
+        assert r["estimate"] == pytest.approx(3.0, abs=0.5)
+    both = row(hyp, "H2", "both")
+    assert both["verdict"] == "accepted"
+    assert both["ci_low"] < 3.0 < both["ci_high"]
+    contrast = mixed.set_index("term").loc["SA - OSFA (both)"]
+    assert contrast["estimate"] == pytest.approx(3.0, abs=0.3)
+    # participants differ (spread 2) much more than runs (noise 0.3): between > within variance
+    var = mixed[mixed["kind"] == "variance"].set_index("term")["estimate"]
+    assert var["between-participant (random intercept)"] > var["within-participant (residual)"]
+
+
+def test_h2_equal_models_are_not_supported():
+    hyp, mixed = run_hypotheses(pursuit_cohort(sa=88.0, osfa=88.0, noise=1.0, seed=4),
+                                step_cohort())
+    assert row(hyp, "H2", "HOR")["verdict"] == "rejected"
+    assert row(hyp, "H2", "VER")["verdict"] == "rejected"
+    both = row(hyp, "H2", "both")
+    assert both["verdict"] == "rejected"
+    assert both["ci_low"] < 0 < both["ci_high"]
+
+
+def test_h2_better_in_one_condition_only_is_partially_accepted():
+    pursuit = pursuit_cohort(sa_by_condition={"HOR": 91.0, "VER": 88.0}, osfa=88.0, noise=0.5,
+                             seed=5)
+    hyp, _ = run_hypotheses(pursuit, step_cohort())
+    assert row(hyp, "H2", "HOR")["verdict"] == "accepted"
+    assert row(hyp, "H2", "VER")["verdict"] == "rejected"
+    assert row(hyp, "H2", "both")["verdict"] == "partially accepted"
+
+
+def test_h2_some_participants_worse_under_sa_is_partially_accepted():
+    pursuit = pursuit_cohort(sa=91.0, osfa=88.0, noise=0.3)
+    worse = (pursuit["participant_id"] == "sub-18") & (pursuit["model"] == "SA") & (
+        pursuit["condition"] == "HOR")
+    pursuit.loc[worse, "reduction_pct"] -= 15.0  # the thesis' Subject 18 in HOR
+    hyp, _ = run_hypotheses(pursuit, step_cohort())
+    assert row(hyp, "H2", "HOR")["verdict"] == "accepted"
+    both = row(hyp, "H2", "both")
+    assert both["verdict"] == "partially accepted"
+    assert "sub-18 (HOR)" in both["detail"]
+
+
+# ----------------------------------------------------------------------------- H3
+
+
+def test_h3_cancellation_doubling_endpoint_sd_is_accepted():
+    hyp, _ = run_hypotheses(pursuit_cohort(), step_cohort(ratio=2.0))
+    for condition in CONDITIONS:
+        for model in stats.MODELS:
+            r = row(hyp, "H3", condition, model)
+            assert r["estimate"] == pytest.approx(2.0, abs=0.05)
+            assert r["ci_low"] >= 1 and r["verdict"] == "accepted"
+    assert row(hyp, "H3", "both")["verdict"] == "accepted"
+
+
+def test_h3_cancellation_halving_endpoint_sd_is_rejected():
+    hyp, _ = run_hypotheses(pursuit_cohort(), step_cohort(ratio=0.5))
+    assert row(hyp, "H3", "HOR", "SA")["ci_high"] < 1
+    assert row(hyp, "H3", "both")["verdict"] == "rejected"
+
+
+def test_h3_rejected_when_pursuit_cancellation_is_not_large_either():
+    hyp, _ = run_hypotheses(pursuit_cohort(sa=20.0, osfa=15.0), step_cohort(ratio=2.0))
+    assert row(hyp, "H3", "both")["verdict"] == "rejected"
+
+
+# ----------------------------------------------------------------------------- edge cases
+
+
+def test_no_evaluation_session_is_not_tested():
+    hyp, mixed = run_hypotheses(None, None)
+    assert set(hyp["verdict"]) == {"not tested"}
+    assert hyp["estimate"].isna().all() and hyp["p_value"].isna().all()
+    assert set(hyp["hypothesis"]) == {"H1", "H2", "H3"}
+    assert {"HOR", "VER", "both"} <= set(hyp["condition"])
+    assert (mixed["reason"] == "no evaluation session in this cohort").all()
+
+
+def test_two_participants_give_nan_with_reasons_not_errors():
+    hyp, mixed = run_hypotheses(pursuit_cohort(n=2), step_cohort(n=2))
+    assert set(hyp["verdict"]) == {"not tested"}
+    tested = hyp[hyp["condition"] != "both"]
+    assert tested["p_value"].isna().all()
+    assert tested["detail"].str.contains("n = 2 < 3").all()
+    assert mixed["reason"].str.contains("mixed model not fitted").all()
+
+
+def test_hypotheses_table_is_deterministic_and_complete():
+    first, _ = run_hypotheses(pursuit_cohort(), step_cohort(), seed=3)
+    second, _ = run_hypotheses(pursuit_cohort(), step_cohort(), seed=3)
+    pd.testing.assert_frame_equal(first, second)
+    for column in ["hypothesis", "condition", "estimate", "ci_low", "ci_high", "p_value",
+                   "verdict"]:
+        assert column in first
+    assert set(first["verdict"]) <= {"accepted", "partially accepted", "rejected", "not tested"}
+    keys = first[["hypothesis", "condition", "model"]].apply(tuple, axis=1).tolist()
+    assert keys == sorted(keys)
+
+
+def test_signed_rank_reports_assumption_checks():
+    out = stats.signed_rank(np.array([1.0, 2.0, 2.5, 3.0, 4.0, 5.5, 6.0]), "greater")
+    assert out["p_value"] < 0.05 and 0 <= out["shapiro_p"] <= 1
+    assert "skewness" in out["assumptions"] and "Shapiro-Wilk" in out["assumptions"]
