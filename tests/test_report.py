@@ -114,10 +114,10 @@ def write_fake_cohort(root: Path, cohort: str = "fake", evaluation: bool = True)
                          for c in conds for p in ("G", "omega", "zeta", "tau")]),
            base / "identification/relative_spread.tsv")
     figs = {"identification": ["vaf_by_model", "parameters"],
-            "stats": ["correlation_scatter", "session_change"]}
+            "stats": ["bdft_identification_HOR", "session_change_HOR"]}
     if evaluation:
-        figs["cancellation"] = ["pursuit_reduction", "psd", "step_endpoint_sd",
-                                "gain_sweep", "step_trace_sub-01"]
+        figs["cancellation"] = ["HOR/psd", "VER/psd", "HOR/reduction", "HOR/endpoint_sd",
+                                "HOR/gain_sweep", "HOR/step_trace"]
         pu = []
         for s in subs:
             for c in conds:
@@ -140,19 +140,23 @@ def write_fake_cohort(root: Path, cohort: str = "fake", evaluation: bool = True)
         _write(pd.DataFrame(gs), base / "cancellation/gain_sweep.tsv")
         _write(pd.DataFrame([dict(condition="HOR", model="SA", delay_ms=d, reduction_pct=90 - abs(d) / 2)
                              for d in (-20, 0, 20)]), base / "cancellation/delay_sensitivity.tsv")
-        hyp = [dict(hypothesis=h, condition=c, estimate=e, ci_low=e - 2, ci_high=e + 2,
-                    statistic=12.0, p_value=p, test="wilcoxon", verdict=v)
+        hyp = [dict(hypothesis=h, condition=c, model="SA", estimand="median", estimate=e,
+                    ci_low=e - 2, ci_high=e + 2, p_value=p, verdict=v, test="wilcoxon",
+                    alternative="greater", statistic=12.0, n=3, shapiro_p=0.5,
+                    assumptions="symmetric differences", detail="")
                for h, e, p, v in (("H1", 90.1, 0.2, "accepted"), ("H2", 3.5, 0.0004, "accepted"),
                                   ("H3", 2.1, 0.01, "accepted"))
-               for c in conds]
+               for c in [*conds, "both"]]
         _write(pd.DataFrame(hyp), base / "stats/hypotheses.tsv")
         _write(pd.DataFrame([dict(term="model[T.SA]", estimate=3.4, se=0.8, p_value=1e-5)]),
                base / "stats/mixed_model.tsv")
         _write(pd.DataFrame([dict(participant_id=s, condition=c, days=7, change_pct=1.0)
                              for s in subs for c in conds]), base / "stats/session_change.tsv")
-    _write(pd.DataFrame([dict(variable="bdft_ratio", parameter="G", condition=c, n=3,
-                              r=0.7, ci_low=0.1, ci_high=0.9, p_value=0.03, p_holm=0.2)
-                         for c in conds]), base / "stats/correlations.tsv")
+    _write(pd.DataFrame([dict(analysis="table4", session="ses-1", condition=c,
+                              x="bdft_identification_pct", y=y, n=3, r=0.7, p_value=0.03,
+                              ci_low=0.1, ci_high=0.9, p_holm=0.2, significant_holm=False,
+                              reason="")
+                         for c in conds for y in ("G", "tau")]), base / "stats/correlations.tsv")
     _write(pd.DataFrame([dict(condition=c, parameter=p, bias_pct=0.5, rmse_rel_pct=4.0)
                          for c in conds for p in ("G", "tau")]),
            base / "validation/recovery_summary.tsv")
@@ -165,22 +169,32 @@ def write_fake_cohort(root: Path, cohort: str = "fake", evaluation: bool = True)
 
 
 def write_fake_paper(directory: Path) -> Path:
-    """Thesis tables in the shape resources/paper is expected to have."""
+    """A few thesis tables in the schema of resources/paper/README.md."""
     directory.mkdir(parents=True, exist_ok=True)
-    _write(pd.DataFrame([dict(condition="HOR", G=19.27, omega=13.08, zeta=18.19, tau=11.71,
-                              source="Table 3"),
-                         dict(condition="VER", G=25.42, omega=22.18, zeta=16.63, tau=15.25,
-                              source="Table 3")]), directory / "table3_relative_spread.tsv")
+    _write(pd.DataFrame([dict(condition=c, parameter=p, relative_spread_pct=v, source="Table 3")
+                         for c, vals in (("HOR", (19.27, 13.08, 18.19, 11.71)),
+                                         ("VER", (25.42, 22.18, 16.63, 15.25)))
+                         for p, v in zip(("G", "omega", "zeta", "tau"), vals, strict=True)]),
+           directory / "table3_relative_spread.tsv")
+    na = float("nan")
     _write(pd.DataFrame([
-        dict(quantity="pursuit reduction median", condition="HOR", model="SA", value=90.0,
-             source="IV.B"),
-        dict(quantity="pursuit reduction median", condition="VER", model="OSFA", value=85.0,
-             source="IV.B"),
-        dict(quantity="vaf median", condition="HOR", model="SA", qualifier=">", value=90.0,
-             source="IV.A.1"),
-        dict(quantity="H2 verdict", condition="both", model="", value="partially accepted",
-             source="V"),
+        dict(quantity="pursuit_reduction_median_pct", condition="HOR", model="SA", value=90.0,
+             value_low=na, value_high=na, unit="%", relation="=", source="IV.B", quote="q"),
+        dict(quantity="pursuit_reduction_median_pct", condition="VER", model="OSFA", value=85.0,
+             value_low=na, value_high=na, unit="%", relation="=", source="IV.B", quote="q"),
+        dict(quantity="vaf_median_pct", condition="both", model="SA", value=90.0,
+             value_low=na, value_high=na, unit="%", relation=">", source="IV.A.1", quote="q"),
+        dict(quantity="vaf_median_pct", condition="both", model="OSFA", value=na,
+             value_low=85, value_high=90, unit="%", relation="range", source="IV.A.1", quote="q"),
     ]), directory / "reported_values.tsv")
+    _write(pd.DataFrame([dict(row_variable="fd_variance_share", column_variable="G",
+                              condition=c, r=r, source="Table 4")
+                         for c, r in (("HOR", 0.77), ("VER", 0.67))]),
+           directory / "table4_correlations.tsv")
+    _write(pd.DataFrame([dict(hypothesis=h, condition="both", verdict=v, source="V")
+                         for h, v in (("H1", "accepted"), ("H2", "partially accepted"),
+                                      ("H3", "accepted"))]),
+           directory / "hypotheses_verdicts.tsv")
     return directory
 
 
@@ -292,12 +306,17 @@ def test_compare_wide_paper_table_and_missing():
 
 
 def test_paper_value_lookup():
-    df = pd.DataFrame({"quantity": ["vaf median", "pursuit reduction median"],
-                       "condition": ["HOR", "HOR"], "model": ["SA", "SA"],
-                       "qualifier": [">", ""], "value": [90.0, 88.0], "source": ["a", "b"]})
-    assert report.paper_value(df, "vaf", "median", "sa", "hor") == "> 90"
-    assert report.paper_value(df, "pursuit", "HOR") == "88"
-    assert report.paper_value(df, "step") == report.NOT_TRANSCRIBED
+    na = float("nan")
+    df = pd.DataFrame({"quantity": ["vaf_median_pct", "vaf_median_pct", "x_pct", "x_pct"],
+                       "condition": ["both", "both", "both", "VER"],
+                       "model": ["SA", "OSFA", "-", "-"], "value": [90.0, na, 7.0, 8.0],
+                       "value_low": [na, 85, na, na], "value_high": [na, 90, na, na],
+                       "relation": [">", "range", "≈", "="], "source": ["a"] * 4})
+    assert report.paper_value(df, "vaf_median_pct", "HOR", "SA") == "> 90"
+    assert report.paper_value(df, "vaf_median_pct", "VER", "OSFA") == "85–90"
+    assert report.paper_value(df, "x_pct", "HOR") == "≈ 7"
+    assert report.paper_value(df, "x_pct", "VER") == "8"  # the condition's own row wins
+    assert report.paper_value(df, "vaf_median_pct", "HOR", "run") == report.NOT_TRANSCRIBED
     assert report.paper_value(None, "x") == report.NOT_TRANSCRIBED
 
 
@@ -315,6 +334,22 @@ def test_figure_section_assignment():
     assert report.figure_section("cancellation", "psd.png") == "pursuit"
     assert report.figure_section("stats", "h2_mixed.png") == "hypotheses"
     assert report.figure_section("stats", "scatter_C1.png") == "between-subject"
+    assert report.figure_section("cancellation", "HOR/endpoint_sd.png") == "step"
+
+
+def test_figure_names_and_captions(tmp_path):
+    for rel in ("cancellation/figures/VER/psd.png", "cancellation/figures/HOR/psd.png",
+                "stats/figures/session_change_HOR.png", "identification/figures/vaf.png"):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_bytes(b"png")
+    figs = report.load_figures([tmp_path / s / "figures" for s in
+                                ("cancellation", "stats", "identification")])
+    assert [n for n, _ in figs["pursuit"]] == ["HOR/psd.png", "VER/psd.png"]
+    assert [n for n, _ in figs["between-subject"]] == ["session_change_HOR.png"]
+    assert report.figure_caption("HOR/psd.png").startswith("Fig. 13")
+    assert report.figure_caption("HOR/psd.png").endswith("(HOR)")
+    assert report.figure_caption("session_change_VER.png").endswith("(VER)")
+    assert report.figure_caption("my_plot.png") == "my plot"
 
 
 def test_render_report_sections_images_and_determinism(tmp_path):
@@ -322,12 +357,14 @@ def test_render_report_sections_images_and_determinism(tmp_path):
     html_text = report.render_report(ctx)
     for sid in REQUIRED_IDS:
         assert f'<section id="{sid}">' in html_text
-    assert html_text.count("data:image/png;base64,") == 9
+    assert html_text.count("data:image/png;base64,") == 10
     assert not re.search(r'<img[^>]+src="(?!data:)', html_text)
     assert "<script" not in html_text and "http://" not in html_text
     assert "https://" not in html_text
     assert report.PAPER_LABEL in html_text and "19.27" in html_text  # Table 3, as printed
-    assert "&gt; 90" in html_text  # thesis VAF with its qualifier
+    assert "&gt; 90" in html_text and "85–90" in html_text  # thesis VAF with its relation
+    assert "0.77" in html_text  # Table 4 r
+    assert "partially accepted" in html_text  # thesis verdict of H2
     assert "time column not uniform" in html_text  # excluded run listed
     assert "Fits at a bound" in html_text and "G = 35.00" in html_text
     assert "Simulator check" in html_text
@@ -343,6 +380,18 @@ def test_render_without_evaluation_or_paper(tmp_path):
     assert report.NOT_TRANSCRIBED in html_text
     for sid in REQUIRED_IDS:
         assert f'id="{sid}"' in html_text
+
+
+def test_render_with_the_repository_paper_tables(tmp_path):
+    paper_dir = Path(__file__).resolve().parents[1] / "resources" / "paper"
+    if not (paper_dir / "reported_values.tsv").exists():
+        pytest.skip("resources/paper/reported_values.tsv not in this checkout")
+    ctx = fake_context(tmp_path)
+    ctx.paper = report.load_paper(paper_dir)
+    html_text = report.render_report(ctx)
+    assert "19.27" in html_text and "&gt; 90" in html_text and "0.77" in html_text
+    assert "partially accepted" in html_text
+    assert "Appendix B" in html_text
 
 
 def test_render_with_no_tables_at_all():
@@ -418,7 +467,7 @@ def test_fixture_report_in_browser(tmp_path):
     page.write_text(report.render_report(fake_context(tmp_path)), encoding="utf-8")
     shot = tmp_path / "fixture_report.png"
     result = browser_check(page, shot)
-    assert_reads_well(result, expect_images=9)
+    assert_reads_well(result, expect_images=10)
     assert shot.stat().st_size > 10_000
     SCREENSHOT_DIR.mkdir(parents=True, exist_ok=True)
     shutil.copy(shot, SCREENSHOT_DIR / "fixture_report.png")

@@ -101,15 +101,19 @@ FIGURE_KEYWORDS: tuple[tuple[str, str], ...] = (
     ("mixed", "hypotheses"),
 )
 
-#: Tokens that select the rows of reported_values.tsv shown in each section.
-SECTION_TOKENS = {
-    "identification": ("vaf", "identification", "parameter", "iqr", "validation"),
-    "pursuit": ("pursuit", "reduction"),
-    "step": ("step", "endpoint"),
-    "gain-sweep": ("gain", "sweep", "optimum"),
-    "between-subject": ("correlation", "between", "session", "days"),
-    "hypotheses": ("h1", "h2", "h3", "hypothesis", "verdict"),
+#: Prefixes of the reported_values.tsv quantities shown in each section.
+SECTION_QUANTITIES = {
+    "identification": ("vaf_", "omega_median", "zeta_median", "tau_hor"),
+    "pursuit": ("pursuit_reduction",),
+    "step": ("step_",),
+    "gain-sweep": ("gain_sweep",),
+    "between-subject": ("days_between", "participant_"),
+    "hypotheses": ("pursuit_reduction_expected",),
 }
+
+#: Table 4 variable names of resources/paper -> the names of stats/correlations.tsv.
+TABLE4_NAMES = {"fd_variance_share": "bdft_identification_pct", "height": "height_cm",
+                "weight": "weight_kg", "bmi": "bmi"}
 
 CSS = """
 body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,Helvetica,Arial,sans-serif;
@@ -338,9 +342,21 @@ def png_data_uri(png: bytes) -> str:
 
 
 def figure_caption(name: str) -> str:
-    """Readable caption from a figure file name (``vaf_by_model.png`` -> ``vaf by model``)."""
-    stem = Path(name).stem
-    return re.sub(r"[_\-]+", " ", stem).strip()
+    """Readable caption of a figure from its name (``HOR/psd.png`` -> ``Fig. 13: ... (HOR)``).
+
+    Known figures get their thesis caption (:data:`FIGURE_CAPTIONS`); others their file name
+    with underscores as spaces. A condition (subdirectory or ``_HOR`` suffix) is appended.
+    """
+    path = Path(name)
+    stem = path.stem
+    condition = path.parent.name if str(path.parent) not in ("", ".") else ""
+    m = re.match(r"^(.*)_([A-Z][A-Z0-9_]*)$", stem)
+    if not condition and m:
+        stem, condition = m.group(1), m.group(2)
+    text = next((c for w, c in FIGURE_CAPTIONS if w in stem.lower()), None)
+    if text is None:
+        text = re.sub(r"[_\-]+", " ", stem).strip()
+    return f"{text} ({condition})" if condition else text
 
 
 def figure_html(name: str, png: bytes) -> str:
@@ -521,57 +537,48 @@ def gain_sweep_optimum(sweep: pd.DataFrame | None) -> pd.DataFrame:
 # Thesis values (resources/paper)
 # --------------------------------------------------------------------------------------------
 
-VALUE_COLUMNS = ("value", "median", "estimate", "reported", "r", "relative_spread_pct")
-QUALIFIER_COLUMNS = ("qualifier", "relation", "comparator", "operator")
+VALUE_COLUMNS = ("value", "median", "r", "relative_spread_pct", "share_pct")
+RELATION_PREFIX = {"=": "", "≈": "≈ ", ">": "> ", "≥": "≥ ", "<": "< ", "≤": "≤ "}
 
 
-def _tokens(text: str) -> set[str]:
-    return set(re.findall(r"[a-z0-9]+", str(text).lower()))
+def format_reported(row: pd.Series) -> str:
+    """A row of ``reported_values.tsv`` as text: ``90``, ``≈ 7``, ``> 90``, ``85–90``."""
+    relation = str(row.get("relation", "=")).strip()
+    if relation == "range" or _missing(row.get("value")):
+        lo, hi = row.get("value_low"), row.get("value_high")
+        if _missing(lo) or _missing(hi):
+            return NOT_TRANSCRIBED
+        return f"{fmt_paper(lo)}–{fmt_paper(hi)}"
+    return RELATION_PREFIX.get(relation, relation + " ") + fmt_paper(row["value"])
 
 
-def _row_tokens(row: pd.Series) -> set[str]:
-    tokens: set[str] = set()
-    for col, v in row.items():
-        if col in ("source", "page", "note", "notes", "comment") or isinstance(v, float | int):
-            continue
-        tokens |= _tokens(v)
-    return tokens
+def reported_rows(df: pd.DataFrame | None, quantity: str, condition: str | None = None,
+                  model: str | None = None) -> pd.DataFrame:
+    """Rows of ``reported_values.tsv`` for a quantity key (spec: resources/paper/README.md).
 
-
-def paper_rows(df: pd.DataFrame | None, terms: Iterable[str], *, any_of: bool = False
-               ) -> pd.DataFrame:
-    """Rows of a thesis table whose text cells contain every (or any) term as a word."""
-    if df is None or df.empty:
-        return pd.DataFrame()
-    terms = [t.lower() for t in terms]
-    toks = df.apply(_row_tokens, axis=1)
-    test = any if any_of else all
-    mask = toks.apply(lambda t: test(term in t for term in terms))
-    return df[mask.astype(bool)]
-
-
-def paper_value(df: pd.DataFrame | None, *terms: str) -> str:
-    """The thesis value of the first row matching all ``terms``, as text; else 'not transcribed'.
-
-    A row's value is its first present column of :data:`VALUE_COLUMNS` (or its low-high range
-    when only a range is given); a qualifier column (e.g. ``>``) is prefixed.
+    ``condition`` also matches the thesis' ``both`` (a statement for HOR and VER) and ``model``
+    matches exactly; a row for the very condition wins over a ``both`` row.
     """
-    rows = paper_rows(df, terms)
+    if df is None or df.empty or "quantity" not in df.columns:
+        return pd.DataFrame()
+    rows = df[df["quantity"].astype(str) == quantity]
+    if condition is not None and "condition" in rows.columns:
+        cond = rows["condition"].astype(str)
+        rows = rows[cond.isin([condition, "both"])]
+        rows = rows.iloc[np.argsort((rows["condition"].astype(str) != condition).to_numpy(),
+                                    kind="stable")]
+    if model is not None and "model" in rows.columns:
+        rows = rows[rows["model"].astype(str) == model]
+    return rows
+
+
+def paper_value(df: pd.DataFrame | None, quantity: str, condition: str | None = None,
+                model: str | None = None) -> str:
+    """The thesis value of a quantity as text, or 'not transcribed'."""
+    rows = reported_rows(df, quantity, condition, model)
     if rows.empty:
         return NOT_TRANSCRIBED
-    row = rows.iloc[0]
-    qualifier = ""
-    for c in QUALIFIER_COLUMNS:
-        if c in row.index and isinstance(row[c], str) and row[c].strip():
-            qualifier = row[c].strip() + " "
-    for c in VALUE_COLUMNS:
-        if c in row.index and not _missing(row[c]):
-            return qualifier + fmt_paper(row[c])
-    lo = next((row[c] for c in ("low", "min", "range_low", "lower") if c in row.index), None)
-    hi = next((row[c] for c in ("high", "max", "range_high", "upper") if c in row.index), None)
-    if not _missing(lo) and not _missing(hi):
-        return f"{qualifier}{fmt_paper(lo)}–{fmt_paper(hi)}"
-    return NOT_TRANSCRIBED
+    return format_reported(rows.iloc[0])
 
 
 def _missing(v) -> bool:
@@ -618,6 +625,22 @@ def compare(cohort: pd.DataFrame, paper: pd.DataFrame | None, keys: Sequence[str
     return out
 
 
+def fit_limits_compare(limits: pd.DataFrame, paper: pd.DataFrame | None
+                       ) -> tuple[pd.DataFrame, list[str]]:
+    """Config fit limits (parameter, lower, upper, initial) beside the thesis' Table 2."""
+    cols = ["lower", "upper", "initial"]
+    names = [f"thesis {c}" for c in cols]
+    out = limits.copy()
+    if paper is None or "parameter" not in paper.columns:
+        out["thesis Table 2"] = NOT_TRANSCRIBED
+        return out, ["thesis Table 2"]
+    p = paper.set_index(paper["parameter"].astype(str))
+    for c, n in zip(cols, names, strict=True):
+        out[n] = [fmt_paper(p.at[k, c]) if k in p.index and c in p.columns else NOT_TRANSCRIBED
+                  for k in out["parameter"].astype(str)]
+    return out, names
+
+
 def appendix_b_summary(df: pd.DataFrame | None) -> pd.DataFrame:
     """Median of the Appendix B per-run estimates per condition and parameter (long form).
 
@@ -647,16 +670,21 @@ def appendix_b_summary(df: pd.DataFrame | None) -> pd.DataFrame:
 
 
 def paper_section_details(ctx: ReportContext, section_id: str) -> str:
-    """All transcribed thesis values of ``reported_values.tsv`` that belong to a section."""
+    """All values of ``reported_values.tsv`` that belong to a section, with their quotes."""
     reported = ctx.paper.get("reported_values")
-    if reported is None:
+    if reported is None or "quantity" not in reported.columns:
         return f'<p class="note">{esc(PAPER_LABEL)}: reported_values.tsv {NOT_TRANSCRIBED}.</p>'
-    rows = paper_rows(reported, SECTION_TOKENS.get(section_id, ()), any_of=True)
+    prefixes = SECTION_QUANTITIES.get(section_id, ())
+    rows = reported[reported["quantity"].astype(str).str.startswith(prefixes)]
     if rows.empty:
-        return f'<p class="note">{esc(PAPER_LABEL)}: no reported values transcribed for this section.</p>'
-    return ("<details><summary>All transcribed thesis values for this section "
-            f"({len(rows)} rows of reported_values.tsv)</summary>"
-            + table_html(rows, caption=PAPER_LABEL, paper_columns=rows.columns)
+        return (f'<p class="note">{esc(PAPER_LABEL)}: no reported values transcribed for this '
+                "section.</p>")
+    rows = rows.assign(thesis=[format_reported(r) for _, r in rows.iterrows()])
+    cols = [c for c in ("quantity", "condition", "model", "thesis", "unit", "source", "quote")
+            if c in rows.columns]
+    return ("<details><summary>All values the thesis reports for this section "
+            f"({len(rows)} rows of resources/paper/reported_values.tsv)</summary>"
+            + table_html(rows[cols], caption=PAPER_LABEL, paper_columns=cols, max_rows=100)
             + "</details>")
 
 
@@ -726,11 +754,11 @@ def section_identification(ctx: ReportContext) -> str:
     if not vaf.empty:
         vaf = sort_levels(vaf, ctx.config)
         vaf["thesis median"] = [
-            paper_value(reported, "vaf", "median", str(r.model), str(r.condition))
+            paper_value(reported, "vaf_median_pct", str(r.condition), str(r.model))
             for r in vaf.itertuples()
         ]
         vaf["thesis IQR"] = [
-            paper_value(reported, "vaf", "iqr", str(r.model), str(r.condition))
+            paper_value(reported, "vaf_iqr_pct", str(r.condition), str(r.model))
             for r in vaf.itertuples()
         ]
         parts.append("<h3>Model validation (Fig. 11): VAF [%] per run</h3>")
@@ -748,9 +776,11 @@ def section_identification(ctx: ReportContext) -> str:
             s += f", OSFA {fmt_value(osfa.get(cond, np.nan), 'vaf')} %"
             bits.append(s)
         better = all(sa.get(c, np.nan) >= osfa.get(c, np.nan) for c in sa.index)
+        thesis = (f"thesis: SA {paper_value(reported, 'vaf_median_pct', 'HOR', 'SA')} %, "
+                  f"OSFA {paper_value(reported, 'vaf_median_pct', 'HOR', 'OSFA')} %")
         verdict = ("median VAF " + "; ".join(bits)
-                   + (" — SA fits at least as well as OSFA, as in the thesis (SA > 90 %, OSFA 85–90 %)"
-                      if better else " — OSFA fits better than SA somewhere, unlike the thesis"))
+                   + (f" — SA fits at least as well as OSFA, as in the thesis ({thesis})"
+                      if better else f" — OSFA fits better than SA somewhere, unlike the thesis ({thesis})"))
         kind = "" if better else "bad"
 
     run_params = ctx.table("identification/run_parameters")
@@ -800,11 +830,12 @@ def section_identification(ctx: ReportContext) -> str:
     if limits:
         lim = pd.DataFrame({"parameter": limits["parameters"], "lower": limits["lower"],
                             "upper": limits["upper"], "initial": limits["initial"]})
-        lim = compare(lim, ctx.paper.get("table2_fit_limits"), ["parameter"], "",
-                      "thesis Table 2")
+        lim, paper_cols = fit_limits_compare(
+            lim, ctx.paper.get("table2_fit_limits" if structure == "gain_msd_delay"
+                               else "table5_3_fit_limits"))
         lim["parameter"] = lim["parameter"].map(header)
         parts.append("<details><summary>Fit limits used (config model.structures; Table 2)"
-                     "</summary>" + table_html(lim, paper_columns=["thesis Table 2"]) + "</details>")
+                     "</summary>" + table_html(lim, paper_columns=paper_cols) + "</details>")
 
     at_bound = fits_at_bound(ctx.table("identification/fits"))
     parts.append("<h3>Fits at a bound</h3>")
@@ -868,7 +899,7 @@ def section_pursuit(ctx: ReportContext) -> str:
     if pursuit is not None and not pursuit.empty:
         red = sort_levels(median_iqr(pursuit, ["condition", "model"], "reduction_pct"), ctx.config)
         red["thesis median"] = [
-            paper_value(reported, "pursuit", "median", str(r.model), str(r.condition))
+            paper_value(reported, "pursuit_reduction_median_pct", str(r.condition), str(r.model))
             for r in red.itertuples()
         ]
         parts.append("<h3>BDFT reduction (Eq. 6) [%] per evaluation run</h3>")
@@ -903,10 +934,15 @@ def section_pursuit(ctx: ReportContext) -> str:
                                     decimals=stat_decimals("bdft_ratio_pct")))
         med = red.set_index(["condition", "model"])["median"]
         bits = [f"{c} {m} {fmt_value(v, 'reduction_pct')} %" for (c, m), v in med.items()]
-        ok = bool((med >= 80).all())
+        expected = float(ctx.config.get("stats", {}).get("h1_expected_reduction_pct", 88.0))
+        ok = bool((med >= expected).all())
+        thesis = ", ".join(
+            f"{c} {m} {paper_value(reported, 'pursuit_reduction_median_pct', str(c), str(m))} %"
+            for c, m in med.index)
         verdict = ("median reduction " + ", ".join(bits)
-                   + (" — effective cancellation (thesis: SA ≈ 90 %, OSFA 85–88 %)" if ok
-                      else " — below the thesis' ≥ 85 % for at least one condition/model"))
+                   + (f" — every median reaches the expected {expected:g} %" if ok
+                      else f" — below the expected {expected:g} % for at least one condition/model")
+                   + f" (thesis: {thesis})")
         kind = "" if ok else "bad"
     delay = ctx.table("cancellation/delay_sensitivity")
     if delay is not None:
@@ -938,7 +974,8 @@ def section_step(ctx: ReportContext) -> str:
         sd = median_iqr(per, ["condition", "cancellation"], "sd_mm")
         sd = sort_levels(sd, ctx.config, "cancellation", CANCELLATION_ORDER)
         sd["thesis median [mm]"] = [
-            paper_value(reported, "step", str(r.cancellation), str(r.condition))
+            paper_value(reported, "step_endpoint_sd_median_mm", str(r.condition),
+                        str(r.cancellation))
             for r in sd.itertuples()
         ]
         parts.append("<h3>Endpoint SD [mm] (last part of each dwell)</h3>")
@@ -950,7 +987,7 @@ def section_step(ctx: ReportContext) -> str:
                      "min": "min [mm]", "max": "max [mm]"},
             caption=f"n = participant × endpoint means across runs; {PAPER_LABEL} shaded"))
         med = sd.set_index(["condition", "cancellation"])["median"]
-        bits, worse = [], []
+        bits, worse, thesis = [], [], []
         for cond in condition_order(sd["condition"], ctx.config):
             off = med.get((cond, "off"), np.nan)
             for m in ("SA", "OSFA"):
@@ -958,13 +995,16 @@ def section_step(ctx: ReportContext) -> str:
                 if not np.isnan(v) and not np.isnan(off) and off > 0:
                     bits.append(f"{cond} {m}/off = {v / off:.2f}")
                     worse.append(v > off)
+                    thesis.append(f"{cond} {m} " + paper_value(
+                        reported, "step_endpoint_sd_ratio_on_over_off", cond, m))
         if bits:
             harmful = all(worse)
             verdict = ("endpoint SD ratio with/without cancellation: " + ", ".join(bits)
-                       + (" — cancellation increases the endpoint variation, as in the thesis "
-                          "(≈ 2× HOR, ≈ 2× VER)" if harmful else
+                       + (" — cancellation increases the endpoint variation, as in the thesis"
+                          if harmful else
                           " — cancellation does not increase the endpoint variation everywhere, "
-                          "unlike the thesis"))
+                          "unlike the thesis")
+                       + f" (thesis ratio: {', '.join(thesis)})")
             kind = "" if harmful else "bad"
         else:
             verdict = "no 'off' reference in step_endpoints.tsv"
@@ -983,21 +1023,24 @@ def section_gain_sweep(ctx: ReportContext) -> str:
     opt = gain_sweep_optimum(ctx.table("cancellation/gain_sweep"))
     verdict, kind = "cancellation/gain_sweep.tsv not available", "bad"
     if not opt.empty:
-        opt["thesis optimal G"] = [paper_value(reported, "gain", "optimum", c) for c in opt["condition"]]
-        opt["thesis decrease [%]"] = [paper_value(reported, "gain", "decrease", c)
-                                      for c in opt["condition"]]
+        opt["thesis optimal G"] = [paper_value(reported, "gain_sweep_optimal_gain", c, "OSFA")
+                                   for c in opt["condition"]]
+        opt["thesis decrease [%]"] = [
+            paper_value(reported, "gain_sweep_sd_decrease_vs_off_pct", c, "OSFA")
+            for c in opt["condition"]]
         parts.append("<h3>Optimal OSFA gain (minimum of the mean endpoint SD)</h3>")
         parts.append(table_html(
             opt, paper_columns=["thesis optimal G", "thesis decrease [%]"],
             headers={"G": "optimal G [mm/(m/s²)]", "sd_mm": "SD at optimum [mm]",
                      "sd_off_mm": "SD at G = 0 (off) [mm]", "decrease_pct": "decrease vs off [%]"},
-            caption=f"from cancellation/gain_sweep.tsv; {PAPER_LABEL} shaded (Fig. 18: HOR G = 5, VER G = 3, 12 %)"))
-        bits = [f"{r.condition} G = {r.G:.1f} mm/(m/s²) ({r.decrease_pct:.0f} % below off)"
+            caption=f"OSFA model with the gain swept; from cancellation/gain_sweep.tsv; {PAPER_LABEL} shaded"))
+        bits = [f"{r.condition} G = {r.G:.1f} mm/(m/s²) ({r.decrease_pct:.1f} % below off)"
                 for r in opt.itertuples()]
-        verdict = ("optimum " + ", ".join(bits)
-                   + " — a reduced gain helps little on the step task, "
-                   "as in the thesis (≈ 12 %)" if (opt["decrease_pct"] < 30).all() else
-                   "optimum " + ", ".join(bits) + " — larger benefit than the thesis' ≈ 12 %")
+        thesis = ", ".join(
+            f"{c} G = {g}, {d} % below off"
+            for c, g, d in zip(opt["condition"], opt["thesis optimal G"],
+                               opt["thesis decrease [%]"], strict=True))
+        verdict = "optimum " + ", ".join(bits) + f" (thesis: {thesis})"
         kind = ""
     optimum = ctx.table("cancellation/gain_optimum")
     if optimum is not None:
@@ -1012,21 +1055,38 @@ def section_between_subject(ctx: ReportContext) -> str:
     parts = [figures_html(ctx.figures.get("between-subject", []))]
     corr = ctx.table("stats/correlations")
     verdict, kind = "stats/correlations.tsv not available", "bad"
+    alpha = float(ctx.config.get("stats", {}).get("alpha", 0.05))
     if corr is not None and not corr.empty:
-        keys = [c for c in corr.columns if not is_numeric_column(corr[c])]
-        table = compare(corr, ctx.paper.get("table4_correlations"), keys, "r", "thesis r (Table 4)")
-        parts.append("<h3>Pearson correlations (Table 4)</h3>")
-        parts.append(table_html(table, paper_columns=["thesis r (Table 4)"], max_rows=120,
-                                caption=f"this cohort; {PAPER_LABEL} r shaded"))
-        pcol = "p_holm" if "p_holm" in corr.columns else "p_value" if "p_value" in corr else None
-        alpha = float(ctx.config.get("stats", {}).get("alpha", 0.05))
-        if pcol and "r" in corr.columns:
-            sig = corr[(corr[pcol] < alpha) & (corr["r"] < 0.999)]
-            verdict = (f"{len(sig)} of {len(corr)} correlations significant at α = {alpha:g} "
-                       f"({header(pcol)}); the thesis finds only BDFT share ~ G strong "
-                       "(r = 0.77 HOR, 0.67 VER) and weak anthropometric correlations")
+        table4 = corr[corr["analysis"] == "table4"] if "analysis" in corr.columns else corr
+        others = corr[corr["analysis"] != "table4"] if "analysis" in corr.columns else None
+        table4 = table4_compare(table4, ctx.paper.get("table4_correlations"))
+        cols = ["condition", "x", "y", "n", "r", "ci_low", "ci_high", "p_value", "p_holm",
+                "thesis r (Table 4)", "reason"]
+        cols = [c for c in cols if c in table4.columns
+                and not (c == "reason" and table4[c].isna().all())]
+        parts.append("<h3>Pearson correlations (Table 4), identification session</h3>")
+        parts.append(table_html(
+            table4[cols], paper_columns=["thesis r (Table 4)"], max_rows=120,
+            headers={"x": "row variable", "y": "column variable", "ci_low": "r CI low",
+                     "ci_high": "r CI high"},
+            decimals={"ci_low": 2, "ci_high": 2},
+            caption=f"95 % Fisher-z CI, Holm-corrected p over the table; {PAPER_LABEL} r shaded"))
+        if others is not None and not others.empty:
+            oc = [c for c in ("analysis", "session", "condition", "x", "y", "n", "r", "ci_low",
+                              "ci_high", "p_value", "p_holm", "reason") if c in others.columns]
+            parts.append("<h3>Evaluation-day BDFT and change between sessions (App. C)</h3>"
+                         + table_html(others[oc], decimals={"ci_low": 2, "ci_high": 2},
+                                      headers={"x": "x", "y": "y"}))
+        if "significant_holm" in table4.columns:
+            sig = table4[_as_bool(table4["significant_holm"])]
+            names = [f"{r.x} ~ {r.y} {r.condition} (r = {r.r:.2f})" for r in sig.itertuples()]
+            verdict = (f"{len(sig)} of {len(table4)} Table 4 correlations significant after Holm "
+                       f"(α = {alpha:g})" + (": " + "; ".join(names) if names else "")
+                       + " — the thesis reports a strong BDFT share ~ G relation (r = "
+                       + paper_r(ctx.paper.get("table4_correlations"), "fd_variance_share", "G")
+                       + ") and weak anthropometric ones")
         else:
-            verdict = f"{len(corr)} correlations computed"
+            verdict = f"{len(table4)} correlations computed"
         kind = ""
     change = ctx.table("stats/session_change")
     if change is not None:
@@ -1047,24 +1107,33 @@ def section_hypotheses(ctx: ReportContext) -> str:
         return skipped
     parts = [figures_html(ctx.figures.get("hypotheses", []))] if ctx.figures.get("hypotheses") else []
     hyp = ctx.table("stats/hypotheses")
-    reported = ctx.paper.get("reported_values")
     verdict, kind = "stats/hypotheses.tsv not available", "bad"
     if hyp is not None and not hyp.empty:
         hyp = hyp.copy()
-        hyp["thesis verdict"] = [
-            paper_value(reported, str(h).lower(), "verdict") for h in hyp["hypothesis"]
-        ]
-        first = ["hypothesis", "condition", "estimate", "ci_low", "ci_high", "p_value", "verdict",
-                 "thesis verdict"]
-        cols = [c for c in first if c in hyp.columns] + [c for c in hyp.columns if c not in first]
+        thesis = thesis_verdicts(ctx.paper.get("hypotheses_verdicts"))
+        hyp["thesis verdict"] = [thesis.get(str(h), NOT_TRANSCRIBED) if str(c) == "both" else ""
+                                 for h, c in zip(hyp["hypothesis"], hyp["condition"], strict=True)]
+        first = ["hypothesis", "condition", "model", "estimand", "estimate", "ci_low", "ci_high",
+                 "p_value", "n", "verdict", "thesis verdict"]
+        cols = [c for c in first if c in hyp.columns]
         parts.append("<h3>Tests (stats/hypotheses.tsv)</h3>")
         parts.append(table_html(hyp[cols], paper_columns=["thesis verdict"],
-                                caption=f"this cohort; {PAPER_LABEL} verdict shaded"))
-        summary = (hyp.groupby("hypothesis")["verdict"]
+                                caption="the row with condition 'both' is the hypothesis' verdict; "
+                                f"{PAPER_LABEL} verdict shaded"))
+        detail = [c for c in ("hypothesis", "condition", "model", "test", "alternative",
+                              "statistic", "shapiro_p", "assumptions", "detail") if c in hyp.columns]
+        if len(detail) > 3:
+            parts.append("<details><summary>Tests, assumption checks and details</summary>"
+                         + table_html(hyp[detail]) + "</details>")
+        overall = hyp[hyp["condition"].astype(str) == "both"] if "condition" in hyp else hyp
+        if overall.empty:
+            overall = hyp
+        summary = (overall.groupby("hypothesis")["verdict"]
                    .apply(lambda v: "/".join(sorted(set(map(str, v))))))
-        verdict = "; ".join(f"{h} {v}" for h, v in summary.items())
-        verdict += " (thesis: H1 accepted, H2 partially accepted, H3 accepted)"
-        kind = ""
+        verdict = "; ".join(
+            f"{h} {v} (thesis: {thesis.get(str(h), NOT_TRANSCRIBED)})" for h, v in summary.items())
+        agree = all(str(v) == thesis.get(str(h)) for h, v in summary.items())
+        kind = "" if agree else "bad"
     mixed = ctx.table("stats/mixed_model")
     if mixed is not None:
         parts.append("<h3>Linear mixed model for H2 (stats/mixed_model.tsv)</h3>"
@@ -1072,6 +1141,44 @@ def section_hypotheses(ctx: ReportContext) -> str:
     parts.append(paper_section_details(ctx, "hypotheses"))
     parts.append(verdict_html(verdict, kind))
     return section_html("hypotheses", "".join(parts))
+
+
+def thesis_verdicts(df: pd.DataFrame | None) -> dict[str, str]:
+    """Hypothesis -> the thesis' verdict (``hypotheses_verdicts.tsv``, condition 'both')."""
+    if df is None or not {"hypothesis", "verdict"} <= set(df.columns):
+        return {}
+    if "condition" in df.columns:
+        both = df[df["condition"].astype(str) == "both"]
+        df = both if not both.empty else df
+    return {str(h): str(v) for h, v in zip(df["hypothesis"], df["verdict"], strict=True)}
+
+
+def table4_compare(corr: pd.DataFrame, paper: pd.DataFrame | None) -> pd.DataFrame:
+    """Table 4 rows of stats/correlations.tsv with the thesis' r (resources/paper names mapped)."""
+    out = corr.copy()
+    if paper is None or not {"row_variable", "column_variable", "condition", "r"} <= set(paper):
+        out["thesis r (Table 4)"] = NOT_TRANSCRIBED
+        return out
+    key = {(TABLE4_NAMES.get(str(a), str(a)), TABLE4_NAMES.get(str(b), str(b)), str(c)): r
+           for a, b, c, r in zip(paper["row_variable"], paper["column_variable"],
+                                 paper["condition"], paper["r"], strict=True)}
+    if not {"x", "y", "condition"} <= set(out.columns):
+        out["thesis r (Table 4)"] = NOT_TRANSCRIBED
+        return out
+    keys = zip(out["x"].astype(str), out["y"].astype(str), out["condition"].astype(str),
+               strict=True)
+    out["thesis r (Table 4)"] = [fmt_paper(key[k]) if k in key else NOT_TRANSCRIBED for k in keys]
+    return out
+
+
+def paper_r(paper: pd.DataFrame | None, row: str, column: str) -> str:
+    """The thesis' Table 4 r of (row, column) per condition, e.g. '0.77 HOR, 0.67 VER'."""
+    if paper is None or "row_variable" not in paper.columns:
+        return NOT_TRANSCRIBED
+    sel = paper[(paper["row_variable"] == row) & (paper["column_variable"] == column)]
+    if sel.empty:
+        return NOT_TRANSCRIBED
+    return ", ".join(f"{fmt_paper(r)} {c}" for r, c in zip(sel["r"], sel["condition"], strict=True))
 
 
 def section_validation(ctx: ReportContext) -> str:
@@ -1171,6 +1278,28 @@ def load_tables(paths: dict[str, str | os.PathLike | Sequence]) -> dict[str, pd.
     return out
 
 
+#: Figure names in the thesis' order within a section (substring of the file name).
+FIGURE_ORDER = ("vaf", "param", "spread", "psd", "reduction", "bdft_sessions", "delay",
+                "cross_run", "step_trace", "endpoint", "gain", "bdft_identification",
+                "bdft_evaluation", "parameters", "session_change")
+
+#: Readable captions of the figures the stage rules write (substring of the name -> caption).
+FIGURE_CAPTIONS = (
+    ("psd", "Fig. 13: PSD of the screen input, raw and cancelled"),
+    ("reduction", "Fig. 14: BDFT reduction (Eq. 6) per participant"),
+    ("bdft_sessions", "Fig. 15: BDFT share in the identification and evaluation sessions"),
+    ("delay", "Sensitivity of the reduction to a delay mismatch"),
+    ("cross_run", "Cross-run cancellation matrices (Tables 5-4 to 5-11)"),
+    ("step_trace", "Fig. 16: step-task time trace"),
+    ("endpoint_sd", "Fig. 17: endpoint SD of the step task"),
+    ("gain_sweep", "Fig. 18: endpoint SD against the OSFA gain"),
+    ("bdft_identification", "App. C: identification-day BDFT share vs anthropometrics"),
+    ("bdft_evaluation", "App. C: evaluation-day BDFT share vs anthropometrics"),
+    ("session_change", "App. C: BDFT change vs days between sessions"),
+    ("parameters", "App. C: SA parameters vs BDFT share and anthropometrics"),
+)
+
+
 def figure_section(stage_dir: str, name: str) -> str:
     """Section of a figure from its stage directory and its file name."""
     if stage_dir == "identification":
@@ -1184,8 +1313,27 @@ def figure_section(stage_dir: str, name: str) -> str:
     return "pursuit" if stage_dir == "cancellation" else "between-subject"
 
 
+def figure_sort_key(name: str) -> tuple:
+    """Thesis order, then name, then condition (HOR before VER: side by side in the grid)."""
+    stem = Path(name).stem.lower()
+    rank = next((i for i, w in enumerate(FIGURE_ORDER) if w in stem), len(FIGURE_ORDER))
+    return (rank, Path(name).name, str(Path(name).parent))
+
+
+def stage_and_name(path: Path) -> tuple[str, str]:
+    """(stage, name) of ``.../<stage>/figures/[sub/]file.png``: name keeps the subdirectory."""
+    parts = path.parts
+    if "figures" in parts:
+        i = len(parts) - 1 - parts[::-1].index("figures")
+        return (parts[i - 1] if i > 0 else "", "/".join(parts[i + 1:]))
+    return (path.parent.name, path.name)
+
+
 def load_figures(paths: Iterable[str | os.PathLike]) -> dict[str, list[tuple[str, bytes]]]:
-    """PNG files (or directories of them) under ``<stage>/figures/`` grouped by section."""
+    """PNG files (or directories of them) under ``<stage>/figures/`` grouped by section.
+
+    A figure's name is its path below ``figures/`` (e.g. ``HOR/psd.png``).
+    """
     files: list[Path] = []
     for p in paths:
         p = Path(p)
@@ -1194,9 +1342,9 @@ def load_figures(paths: Iterable[str | os.PathLike]) -> dict[str, list[tuple[str
         elif p.suffix.lower() == ".png" and p.exists():
             files.append(p)
     out: dict[str, list[tuple[str, bytes]]] = {}
-    for f in sorted(set(files), key=lambda f: (f.parent.parent.name, f.name)):
-        stage = f.parent.parent.name if f.parent.name == "figures" else f.parent.name
-        out.setdefault(figure_section(stage, f.name), []).append((f.name, f.read_bytes()))
+    named = {stage_and_name(f): f for f in files}
+    for (stage, name) in sorted(named, key=lambda sn: (sn[0], figure_sort_key(sn[1]))):
+        out.setdefault(figure_section(stage, name), []).append((name, named[stage, name].read_bytes()))
     return out
 
 
