@@ -507,9 +507,9 @@ def extract_evaluation_features(index: pd.DataFrame, session: str, conditions: M
             arrays[f"{key}_u"] = u.astype(np.float32)
             arrays[f"{key}_a"] = a.astype(np.float32)
             if task == "pursuit":
-                arrays[f"{key}_U"] = window_spectrum(u, win)
-                arrays[f"{key}_A"] = window_spectrum(a, win)
-                arrays[f"{key}_T"] = window_spectrum(target, win)
+                arrays[f"{key}_U"] = window_spectrum(u, win).astype(np.complex64)
+                arrays[f"{key}_A"] = window_spectrum(a, win).astype(np.complex64)
+                arrays[f"{key}_T"] = window_spectrum(target, win).astype(np.complex64)
             else:
                 sidecar = read_sidecar(r["sidecar_path"])
                 dwell = sidecar.get("StepDwell") or (
@@ -549,7 +549,11 @@ def read_evaluation_features(path) -> list[dict]:
                 k = f"{row['key']}_{name}"
                 if k in files:
                     arr = z[k]
-                    row[name] = arr.astype(float) if arr.dtype == np.float32 else arr
+                    if arr.dtype == np.float32:
+                        arr = arr.astype(float)
+                    elif arr.dtype == np.complex64:
+                        arr = arr.astype(complex)
+                    row[name] = arr
     return table
 
 

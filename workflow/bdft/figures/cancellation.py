@@ -71,7 +71,7 @@ def reduction_figure(pursuit: pd.DataFrame, condition: str):
                 label=f"{model} (median of participant means {median:.1f} %)")
         ax.fill_between(x, mean - sd, mean + sd, color=COLOURS[model], alpha=0.2)
     ax.set_xticks(x, [p.replace("sub-", "") for p in pids], fontsize=8)
-    ax.set_xlabel("participant")
+    ax.set_xlabel("participant (sub-…)")
     ax.set_ylabel("reduction of disturbance-line variance, Eq. 6 [%]")
     lo = np.nanmin(d["reduction_pct"]) if len(d) else 0.0
     ax.set_ylim(max(min(lo - 5, 50.0), -100.0), 100.0)
@@ -145,11 +145,14 @@ def cross_run_figure(mean: pd.DataFrame, condition: str, scale):
             for j in range(m.shape[1]):
                 v = m.iat[i, j]
                 if np.isfinite(v):
-                    ax.text(j, i, f"{v:.1f}", ha="center", va="center", fontsize=7)
+                    r, g, b, _ = cmap(norm(v))
+                    light = 0.299 * r + 0.587 * g + 0.114 * b > 0.5
+                    ax.text(j, i, f"{v:.1f}", ha="center", va="center", fontsize=8,
+                            color="black" if light else "white")
         ax.set_xticks(range(m.shape[1]), [str(c) for c in m.columns])
         ax.set_yticks(range(m.shape[0]),
                       [f"model {r}" if r.isdigit() else f"{r} model" for r in m.index])
-        ax.set_xlabel("cancelled run")
+        ax.set_xlabel("cancelled run" + (" (position by share)" if ordering == "share" else ""))
         ax.set_title(titles[ordering], fontsize=10)
     n = int(d["n_participants"].max()) if len(d) else 0
     fig.suptitle(f"{condition}: change of the disturbance part of the error variance, Eq. 5.8 [%]"
@@ -179,9 +182,9 @@ def step_trace_figure(trace: pd.DataFrame, condition: str, dwell_s: float, n_win
     sel = (t >= t0) & (t <= t1)
     ax.plot(t[sel], d["target"].to_numpy()[sel], color=COLOURS["target"], lw=1.5, label="target")
     ax.plot(t[sel], d["raw"].to_numpy()[sel], color=COLOURS["off"], lw=1.2, label="raw input u")
-    for name in ("SA", "OSFA"):
+    for name, style in (("SA", "-"), ("OSFA", "--")):
         if name in d:
-            ax.plot(t[sel], d[name].to_numpy()[sel], color=COLOURS[name], lw=0.9,
+            ax.plot(t[sel], d[name].to_numpy()[sel], style, color=COLOURS[name], lw=1.0,
                     label=f"cancelled input, {name}")
     for k, (a, b) in enumerate(chosen):
         ax.axvspan(t[a], t[b], color="grey", alpha=0.2, label="endpoint window" if k == 0 else None)
@@ -199,7 +202,7 @@ def endpoint_sd_figure(endpoints: pd.DataFrame, condition: str):
     per = d.groupby(["cancellation", "endpoint", "participant_id"])["sd_mm"].mean().reset_index()
     order = [c for c in ("nomotion", "off", "SA", "OSFA", "adaptive") if c in set(per["cancellation"])]
     locations = sorted(per["endpoint"].unique())
-    fig, ax = plt.subplots(figsize=(9, 4.8))
+    fig, ax = plt.subplots(figsize=(11, 4.8))
     width = 0.8 / max(len(order), 1)
     for i, c in enumerate(order):
         data = [per[(per["cancellation"] == c) & (per["endpoint"] == e)]["sd_mm"].to_numpy()
@@ -215,7 +218,8 @@ def endpoint_sd_figure(endpoints: pd.DataFrame, condition: str):
         ax.plot([], [], "s", color=colour, label=f"{LABELS.get(c, c)} (median {med:.2f} mm)")
     ax.set_xticks(range(len(locations)), [f"endpoint {e}" for e in locations])
     ax.set_ylabel("SD of the input in the endpoint windows [mm]")
-    ax.legend(fontsize=8, loc="upper left")
+    ax.set_ylim(bottom=0)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     return _finish(fig, ax, f"{condition}: step-task endpoint variation (participant means)")
 
 

@@ -1,0 +1,191 @@
+"""Unit tests of bdft.cancel (Eq. 1, Eq. 6, Eq. 5.8, step endpoints, gain sweep, adaptive)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from bdft import cancel, models, signals
+from scipy import signal as sg
+
+FS = 100.0
+DURATION = 90.0
+T_M = signals.MEASUREMENT_TIME_S
+STRUCTURE = "gain_msd_delay"
+TRUE = {"G": 20.0, "omega": 7.0, "zeta": 0.7, "tau": 0.045}
+N = int(DURATION * FS)
+TIME = np.arange(N) / FS
+WINDOW = slice(int(round((DURATION - T_M) * FS)), int(round((DURATION - T_M) * FS)) + 8192)
+LINES = signals.disturbance_bins()
+
+
+def _lag(x, tc):
+    b, a = sg.bilinear([1.0], [tc * tc, 2 * tc, 1.0], FS)
+    return sg.lfilter(b, a, x)
+
+
+def simulate_pursuit(params=TRUE, remnant_mm=0.0, seed=0):
+    """A pursuit run: cognitive tracking of the Table 1 target + exact steady-state feedthrough
+    H(j w) of ``params`` at the disturbance lines + optional band-limited remnant."""
+    table = signals.disturbance_table()
+    a = signals.disturbance_acceleration(TIME, table)
+    H = models.frequency_response(STRUCTURE, params, table["omega"].to_numpy())
+    u_fd = -signals.multisine(TIME, table["accel_amplitude"].to_numpy() * np.abs(H),
+                              table["omega"].to_numpy(), table["phase"].to_numpy() + np.angle(H))
+    target = signals.target_signal(TIME, "y")
+    rng = np.random.default_rng(seed)
+    noise = _lag(rng.standard_normal(N), 0.2)
+    noise *= remnant_mm / noise.std() if remnant_mm else 0.0
+    return _lag(target, 0.15) + u_fd + noise, a
+
+
+def reductions(u, a, params):
+    U, A = cancel.window_spectrum(u, WINDOW), cancel.window_spectrum(a, WINDOW)
+    fd = cancel.pursuit_reduction_frequency_domain(U, A, LINES, 8192, FS, STRUCTURE, params)
+    td = cancel.pursuit_reduction_time_domain(
+        u, a, WINDOW, LINES, models.discretise(STRUCTURE, params, FS))
+    return fd, td
+
+
+def test_true_model_removes_the_disturbance_line_variance():
+    u, a = simulate_pursuit()
+    fd, td = reductions(u, a, TRUE)
+    # noise-free run, true model: issue 5 item 7 asks for >= 99.9 % in both implementations
+    assert fd >= 99.9
+    assert td >= 99.9
+
+
+def test_zero_model_gives_zero_reduction():
+    u, a = simulate_pursuit(remnant_mm=2.0)
+    fd, td = reductions(u, a, {**TRUE, "G": 0.0})
+    assert fd == pytest.approx(0.0, abs=1e-9)
+    assert td == pytest.approx(0.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("model", [
+    {"G": 17.0, "omega": 6.5, "zeta": 0.8, "tau": 0.035},
+    {"G": 24.0, "omega": 8.0, "zeta": 0.6, "tau": 0.06},
+    {"G": 20.0, "omega": 7.0, "zeta": 0.7, "tau": 0.045},
+])
+def test_time_and_frequency_domain_agree_on_a_realistic_run(model):
+    u, a = simulate_pursuit(remnant_mm=3.0, seed=3)
+    fd, td = reductions(u, a, model)
+    assert 50.0 < fd < 100.0
+    assert abs(fd - td) < 0.5  # percentage points (issue 5 item 1)
+
+
+def test_eq_5_8_is_minus_eq_6_and_share():
+    u, a = simulate_pursuit(remnant_mm=3.0)
+    U, A = cancel.window_spectrum(u, WINDOW), cancel.window_spectrum(a, WINDOW)
+    omega = cancel.bin_omega(8192, FS)[LINES]
+    U_can = cancel.cancelled_spectrum(U[LINES], A[LINES],
+                                      models.frequency_response(STRUCTURE, TRUE, omega))
+    eq6 = cancel.feedthrough_variance_reduction(U[LINES], U_can)
+    eq58 = cancel.feedthrough_error_variance_change(-U[LINES], -U_can)
+    assert eq58 == pytest.approx(-eq6, rel=1e-12)
+    # share: the line variance over the window variance, from the normalised DFT
+    share = cancel.feedthrough_share(U, LINES)
+    assert share == pytest.approx(100 * cancel.line_variance(U[LINES]) / np.var(u[WINDOW]),
+                                  rel=1e-9)
+
+
+def test_cross_run_matrix_own_model_is_best_and_positions():
+    rows, fits = [], []
+    for run, g in ((9, 15.0), (10, 20.0), (11, 25.0)):
+        p = {**TRUE, "G": g}
+        u, a = simulate_pursuit(p)
+        U, A = cancel.window_spectrum(u, WINDOW), cancel.window_spectrum(a, WINDOW)
+        for n in LINES:
+            rows.append({"run": run, "n": n, "omega": n * 2 * np.pi / T_M, "U_re": U[n].real,
+                         "U_im": U[n].imag, "A_re": A[n].real, "A_im": A[n].imag})
+        fits.append({"run": run, **p, "var_e": 100.0, "var_e_fd": g / 10})
+    m = cancel.cross_run_matrix(pd.DataFrame(rows), pd.DataFrame(fits), {**TRUE, "G": 20.0},
+                                None, STRUCTURE)
+    own = m[m["model"] == m["run"].astype(str)]
+    assert (own["change_pct"] < -99.9).all()
+    assert len(m) == 3 * 3 + 3  # three run models and the SA row, any number of runs works
+    # a model with half the gain leaves a quarter of the variance: -75 %
+    cell = m[(m["model"] == "9") & (m["run"] == 11)]["change_pct"].iloc[0]
+    assert cell == pytest.approx(100 * ((25 - 15) ** 2 / 25**2 - 1), abs=0.1)
+    pos = cancel.order_positions(m)
+    assert pos.loc[pos["run"] == 11, "share_position"].unique().tolist() == [1]
+    assert pos.loc[pos["run"] == 9, "run_position"].unique().tolist() == [1]
+
+
+def _step_run(feedthrough_params=None, noise_mm=0.3, seed=0):
+    """Step run: target jumps between 4 endpoints every 3 s; input follows with a lag."""
+    rng = np.random.default_rng(seed)
+    endpoints = np.array([[-80.0, 60.0], [80.0, 60.0], [-80.0, -60.0], [80.0, -60.0]])
+    seq = np.resize(np.arange(4), 30)
+    target = np.repeat(endpoints[seq], int(3 * FS), axis=0)[:N]
+    a = signals.disturbance_acceleration(TIME)
+    u = _lag(target[:, 0], 0.12) + noise_mm * _lag(rng.standard_normal(N), 0.05) / 0.3
+    if feedthrough_params is not None:
+        u = u + models.apply_realisation(models.discretise(STRUCTURE, feedthrough_params, FS), a)
+    windows = cancel.endpoint_windows(target, FS, 3.0, 1.5, endpoints.tolist())
+    return u, a, windows
+
+
+def test_endpoint_windows_are_the_last_part_of_each_dwell():
+    _, _, w = _step_run()
+    assert w.shape == (30, 3)
+    assert (w[:, 1] - w[:, 0] == 150).all()
+    assert (w[:, 1] % 300 == 0).all()  # each ends at a jump (or the end of the run)
+    assert w[:8, 2].tolist() == [0, 1, 2, 3, 0, 1, 2, 3]
+    # no jumps: cut by StepDwell
+    flat = np.zeros((N, 2))
+    w2 = cancel.endpoint_windows(flat, FS, 3.0, 1.5, [[0.0, 0.0]])
+    assert w2.shape == (30, 3)
+
+
+def test_step_without_feedthrough_cancellation_only_adds_error():
+    u, a, w = _step_run(feedthrough_params=None)
+    off = cancel.mean_endpoint_sd(u, w)
+    for params in (TRUE, {"G": 12.0, "omega": 8.0, "zeta": 0.9, "tau": 0.03}):
+        y = models.apply_realisation(models.discretise(STRUCTURE, params, FS), a)
+        assert cancel.mean_endpoint_sd(u - y, w) > off
+
+
+def test_gain_sweep_optimum_on_a_constructed_case():
+    osfa = {"G": 20.0, "omega": 7.0, "zeta": 0.7, "tau": 0.045}
+    true_gain = 6.0  # the step-task feedthrough has 30 % of the OSFA gain
+    u, a, w = _step_run(feedthrough_params={**osfa, "G": true_gain})
+    y = models.apply_realisation(models.discretise(STRUCTURE, osfa, FS), a)
+    gains = cancel.gain_sweep_grid(osfa["G"], 1.25, 51)
+    sds = cancel.gain_sweep_sd(u, y, osfa["G"], gains, w)
+    sweep = pd.DataFrame({"condition": "HOR", "G": gains, "sd_mm": sds})
+    opt = cancel.gain_optimum(sweep).iloc[0]
+    step = gains[1] - gains[0]
+    assert abs(opt["G_opt"] - true_gain) <= step + 1e-9
+    assert opt["change_vs_off_pct"] < -50.0
+    assert sds[0] == pytest.approx(cancel.mean_endpoint_sd(u, w))
+
+
+def test_adaptive_canceller_is_causal_and_improves_a_mistuned_prior():
+    u, a = simulate_pursuit(remnant_mm=2.0)
+    prior = {"G": 14.0, "omega": 7.5, "zeta": 0.8, "tau": 0.035}
+    real = models.discretise(STRUCTURE, prior, FS)
+    u_can, theta = cancel.adaptive_cancel(u, a, real, 0.999)
+    U = cancel.window_spectrum(u, WINDOW)[LINES]
+    adaptive = cancel.feedthrough_variance_reduction(U, cancel.window_spectrum(u_can, WINDOW)[LINES])
+    fixed = cancel.pursuit_reduction_time_domain(u, a, WINDOW, LINES, real)
+    assert adaptive > fixed + 2.0
+    # a prior that differs only in G: the gain factor converges to the ratio of the gains
+    _, theta = cancel.adaptive_cancel(u, a, models.discretise(STRUCTURE, {**TRUE, "G": 14.0}, FS),
+                                      0.999)
+    assert np.median(theta[WINDOW, 0]) == pytest.approx(TRUE["G"] / 14.0, rel=0.05)
+    # causality: changing the future does not change the past output
+    u2 = u.copy()
+    u2[5000:] += 100.0
+    u_can2, _ = cancel.adaptive_cancel(u2, a, real, 0.999)
+    np.testing.assert_array_equal(u_can2[:5000], u_can[:5000])
+
+
+def test_delay_mismatch_lowers_the_reduction():
+    u, a = simulate_pursuit()
+    U, A = cancel.window_spectrum(u, WINDOW), cancel.window_spectrum(a, WINDOW)
+    red = [cancel.pursuit_reduction_frequency_domain(
+        U, A, LINES, 8192, FS, STRUCTURE, cancel.delay_mismatched(STRUCTURE, TRUE, dm / 1000))
+        for dm in (-50, -20, 0, 20, 50)]
+    assert red[2] == max(red)
+    assert red[0] < red[1] < red[2] > red[3] > red[4]
