@@ -19,33 +19,36 @@ CROSS_RUN_FIGURE = {
 }
 
 
-def cancellation_figure(name):
-    category, label, caption = {**CANCELLATION_FIGURES, **CROSS_RUN_FIGURE}[name]
-    return report(
+# Figures as report() outputs with {cohort} and {condition}.
+CANCELLATION_REPORT = {
+    name: report(
         f"results/{{cohort}}/cancellation/figures/{{condition}}/{name}.png",
         caption=f"../../report/{caption}",
         category=category,
         subcategory="{condition}",
         labels={"figure": label, "condition": "{condition}"},
     )
+    for name, (category, label, caption) in {**CANCELLATION_FIGURES, **CROSS_RUN_FIGURE}.items()
+}
 
-
-def cancellation_targets(cohort):
-    """Every output of the cancellation stage for ``cohort`` (tables and figures)."""
-    base = f"results/{cohort}/cancellation"
-    targets = [f"{base}/cross_run.tsv", f"{base}/cross_run_mean.tsv"]
-    names = ["cross_run"]
-    if has_evaluation(cohort):
-        targets += [
-            f"{base}/pursuit.tsv", f"{base}/delay_sensitivity.tsv", f"{base}/pursuit_psd.tsv",
-            f"{base}/bdft_sessions.tsv", f"{base}/step_endpoints.tsv", f"{base}/gain_sweep.tsv",
-            f"{base}/gain_optimum.tsv", f"{base}/step_trace.tsv",
-        ]
-        names += list(CANCELLATION_FIGURES)
-    targets += [
-        f"{base}/figures/{condition}/{name}.png" for condition in conditions() for name in names
-    ]
-    return targets
+# Every output of the stage, as patterns with {cohort} (e.g. for the report or rule all):
+# CANCELLATION_OUTPUTS always (identification session only), CANCELLATION_EVALUATION_OUTPUTS
+# when has_evaluation(cohort).
+CANCELLATION_OUTPUTS = [
+    "results/{cohort}/cancellation/cross_run.tsv",
+    "results/{cohort}/cancellation/cross_run_mean.tsv",
+] + [f"results/{{cohort}}/cancellation/figures/{c}/cross_run.png" for c in conditions()]
+CANCELLATION_EVALUATION_OUTPUTS = [
+    f"results/{{cohort}}/cancellation/{name}.tsv"
+    for name in (
+        "pursuit", "delay_sensitivity", "pursuit_psd", "bdft_sessions", "step_endpoints",
+        "gain_sweep", "gain_optimum", "step_trace",
+    )
+] + [
+    f"results/{{cohort}}/cancellation/figures/{c}/{name}.png"
+    for c in conditions()
+    for name in CANCELLATION_FIGURES
+]
 
 
 rule extract_evaluation:
@@ -56,14 +59,16 @@ rule extract_evaluation:
     output:
         features="results/{cohort}/cancellation/participants/{participant}_evaluation.npz",
     log:
-        "logs/{cohort}/cancellation/extract_evaluation_{participant}.log",
+        "results/{cohort}/logs/extract_evaluation/{participant}.log",
     benchmark:
-        "benchmarks/{cohort}/cancellation/extract_evaluation_{participant}.tsv"
+        "results/{cohort}/benchmarks/extract_evaluation/{participant}.tsv"
     params:
         session=config["sessions"]["evaluation"],
         conditions=config["conditions"],
         step=config["step"],
     threads: 1
+    conda:
+        "../envs/bdft.yaml"
     resources:
         mem_mb=1000,
         runtime=10,
@@ -85,12 +90,14 @@ rule cross_run_matrices:
         long="results/{cohort}/cancellation/cross_run.tsv",
         mean="results/{cohort}/cancellation/cross_run_mean.tsv",
     log:
-        "logs/{cohort}/cancellation/cross_run_matrices.log",
+        "results/{cohort}/logs/cross_run_matrices/cross_run_matrices.log",
     params:
         structure=config["model"]["structure"],
         conditions=list(config["conditions"]),
         session=config["sessions"]["identification"],
     threads: 1
+    conda:
+        "../envs/bdft.yaml"
     resources:
         mem_mb=1000,
         runtime=10,
@@ -114,15 +121,17 @@ rule cancel_pursuit:
         psd="results/{cohort}/cancellation/pursuit_psd.tsv",
         sessions="results/{cohort}/cancellation/bdft_sessions.tsv",
     log:
-        "logs/{cohort}/cancellation/cancel_pursuit.log",
+        "results/{cohort}/logs/cancel_pursuit/cancel_pursuit.log",
     benchmark:
-        "benchmarks/{cohort}/cancellation/cancel_pursuit.tsv"
+        "results/{cohort}/benchmarks/cancel_pursuit/cancel_pursuit.tsv"
     params:
         structure=config["model"]["structure"],
         conditions=config["conditions"],
         measurement_time_s=config["signals"]["measurement_time_s"],
         cancellation=config["cancellation"],
     threads: 1
+    conda:
+        "../envs/bdft.yaml"
     resources:
         mem_mb=2000,
         runtime=30,
@@ -143,14 +152,16 @@ rule cancel_step:
         optimum="results/{cohort}/cancellation/gain_optimum.tsv",
         trace="results/{cohort}/cancellation/step_trace.tsv",
     log:
-        "logs/{cohort}/cancellation/cancel_step.log",
+        "results/{cohort}/logs/cancel_step/cancel_step.log",
     benchmark:
-        "benchmarks/{cohort}/cancellation/cancel_step.tsv"
+        "results/{cohort}/benchmarks/cancel_step/cancel_step.tsv"
     params:
         structure=config["model"]["structure"],
         conditions=config["conditions"],
         cancellation=config["cancellation"],
     threads: 1
+    conda:
+        "../envs/bdft.yaml"
     resources:
         mem_mb=2000,
         runtime=30,
@@ -170,13 +181,15 @@ rule plot_cancellation:
         optimum="results/{cohort}/cancellation/gain_optimum.tsv",
         trace="results/{cohort}/cancellation/step_trace.tsv",
     output:
-        **{name: cancellation_figure(name) for name in CANCELLATION_FIGURES},
+        **{name: CANCELLATION_REPORT[name] for name in CANCELLATION_FIGURES},
     log:
-        "logs/{cohort}/cancellation/plot_cancellation_{condition}.log",
+        "results/{cohort}/logs/plot_cancellation/{condition}.log",
     params:
         colour_scale=config["cancellation"]["colour_scale_pct"],
         step=config["step"],
     threads: 1
+    conda:
+        "../envs/bdft.yaml"
     resources:
         mem_mb=1000,
         runtime=10,
@@ -190,12 +203,14 @@ rule plot_cross_run:
         validated=validated,
         cross_run="results/{cohort}/cancellation/cross_run_mean.tsv",
     output:
-        cross_run=cancellation_figure("cross_run"),
+        cross_run=CANCELLATION_REPORT["cross_run"],
     log:
-        "logs/{cohort}/cancellation/plot_cross_run_{condition}.log",
+        "results/{cohort}/logs/plot_cross_run/{condition}.log",
     params:
         colour_scale=config["cancellation"]["colour_scale_pct"],
     threads: 1
+    conda:
+        "../envs/bdft.yaml"
     resources:
         mem_mb=1000,
         runtime=10,
