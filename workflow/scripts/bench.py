@@ -1,0 +1,466 @@
+"""`make bench`: how fast the workflow is on this machine (issue 7, item 3).
+
+Measures, each in a fresh directory (nothing is reused from results/ of the repository):
+
+  a  cold `make all` without the install: the default workflow (simulation of the 18-participant
+     cohort, the whole DAG) plus the Snakemake report, as the Makefile runs them;
+  f  reading the 18 participants' raw logs once (pandas.read_csv of every _beh.tsv.gz);
+  b  analysis only: the raw logs of (a) as a raw_dir cohort, every result table, no figures or
+     report (the tables of final_targets() in workflow/rules/common.smk);
+  c  one participant's between-session identification with `bdft identify RAW_DIR sub-01`;
+  d  the incremental rerun after adding a participant to the cohort analysed in (b) (its logs
+     and its participants.tsv row), against a full run of the enlarged cohort from scratch,
+     and whether both wrote the same tables;
+  g  identification of every run of an independent simulated cohort by the workflow against a
+     plain script that loops over the runs, reads each log, computes the FRF and calls
+     bdft.fit.fit_frf once per run (the `plain-identification` subcommand of this file);
+  e  scaling: the default workflow on simulated cohorts of 18, 90 and 180 participants: wall
+     time, and per rule the jobs, their summed and longest wall time (.snakemake/metadata) and
+     their peak memory (max_rss of the rules' `benchmark:` files).
+
+Writes results/bench/bench.tsv (one row per measurement), results/bench/rules.tsv (per rule and
+cohort size), results/bench/scaling.png and results/bench/bench.md (the Markdown table for the
+README), and prints the Markdown table at the end.
+
+    python workflow/scripts/bench.py            # everything (about 20 min on 2 cores)
+    python workflow/scripts/bench.py --quick    # scaling on 18 participants only
+    python workflow/scripts/bench.py --sizes 18 36 --keep --workdir /tmp/bench
+"""
+
+from __future__ import annotations
+
+import argparse
+import base64
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pandas as pd
+import yaml
+
+REPO = Path(__file__).resolve().parents[2]
+BIN = Path(sys.executable).parent
+SNAKEMAKE = str(BIN / "snakemake")
+BDFT = str(BIN / "bdft")
+DEFAULT_CONFIG = REPO / "config.yaml"
+OUT = REPO / "results" / "bench"
+ENV = dict(os.environ, PYTHONHASHSEED="0", MPLBACKEND="Agg")
+SKIP_TABLE = re.compile(r"(^|/)(benchmarks|logs)/")
+
+
+# --- running things -------------------------------------------------------------------------
+
+class Timed:
+    """Wall time [s] and peak resident memory [MB] of one finished command."""
+
+    def __init__(self, seconds: float, max_rss_mb: float, stdout: str):
+        self.seconds, self.max_rss_mb, self.stdout = seconds, max_rss_mb, stdout
+
+
+def run(cmd: list[str], log: Path, cwd: Path | None = None) -> Timed:
+    """Run ``cmd``, output to ``log``; wall time and the peak RSS of its largest process.
+
+    os.wait4 reports the command's rusage including its waited-for descendants, so ru_maxrss
+    is the largest resident set of any process in its tree (KiB on Linux).
+    """
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with open(log, "w") as out:
+        start = time.perf_counter()
+        proc = subprocess.Popen(cmd, cwd=cwd, env=ENV, stdout=out, stderr=subprocess.STDOUT,
+                                text=True)
+        _, status, usage = os.wait4(proc.pid, 0)
+        seconds = time.perf_counter() - start
+        proc.returncode = os.waitstatus_to_exitcode(status)
+    text = log.read_text()
+    if proc.returncode != 0:
+        sys.exit(f"bench: command failed ({proc.returncode}): {' '.join(cmd)}\n"
+                 f"{text[-4000:]}\n(full log: {log})")
+    return Timed(seconds, usage.ru_maxrss / 1024, text)
+
+
+def snakemake(workdir: Path, config: Path, *targets: str, extra: tuple[str, ...] = (),
+              cores: int = 2, name: str = "run") -> Timed:
+    cmd = [SNAKEMAKE, "--snakefile", str(REPO / "Snakefile"), "--directory", str(workdir),
+           "--configfile", str(config), "--profile", str(REPO / "workflow/profiles/default"),
+           "--cores", str(cores), "--nolock", *extra, *targets]
+    return run(cmd, workdir / "bench-logs" / f"{name}.log")
+
+
+def write_config(path: Path, cohorts: dict) -> Path:
+    """The default config with other cohorts."""
+    cfg = yaml.safe_load(DEFAULT_CONFIG.read_text())
+    cfg["cohorts"] = cohorts
+    cfg["run_cohorts"] = list(cohorts)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    return path
+
+
+def default_cohort() -> tuple[str, dict]:
+    cfg = yaml.safe_load(DEFAULT_CONFIG.read_text())
+    name = (cfg.get("run_cohorts") or list(cfg["cohorts"]))[0]
+    return name, cfg["cohorts"][name]["simulate"]
+
+
+def analysis_config() -> dict:
+    """The config sections the simulator needs, with the schema's defaults filled in."""
+    from snakemake.utils import validate
+
+    cfg = yaml.safe_load(DEFAULT_CONFIG.read_text())
+    validate(cfg, str(REPO / "workflow/schemas/config.schema.yaml"))
+    return {k: cfg[k] for k in ("signals", "conditions", "sessions", "step")}
+
+
+def simulate(raw: Path, truth: Path, n: int, seed: int) -> float:
+    """A simulated cohort written straight by bdft.simulate (no workflow); seconds taken."""
+    from bdft.simulate import simulate_cohort
+
+    start = time.perf_counter()
+    simulate_cohort({"seed": seed, "n_participants": n}, raw, truth, analysis_config())
+    return time.perf_counter() - start
+
+
+def table_targets(cohort: str, evaluation: bool = True) -> list[str]:
+    """The result tables of final_targets() (common.smk), without the report and figures."""
+    base = f"results/{cohort}"
+    tables = [f"{base}/qc/run_index.tsv"] + [
+        f"{base}/identification/{t}.tsv"
+        for t in ("run_parameters", "model_vaf", "models", "relative_spread")]
+    if evaluation:
+        tables += [f"{base}/cancellation/{t}.tsv"
+                   for t in ("pursuit", "step_endpoints", "gain_sweep")]
+    return tables + [f"{base}/stats/hypotheses.tsv"]
+
+
+def result_tables(workdir: Path, cohort: str) -> dict[str, bytes]:
+    root = workdir / "results" / cohort
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*.tsv"))
+            if not SKIP_TABLE.search(str(p.relative_to(root)))}
+
+
+def participants_of(raw: Path) -> list[str]:
+    return sorted(p.name for p in raw.glob("sub-*") if p.is_dir())
+
+
+def copy_cohort(source: Path, dest: Path, keep: list[str]) -> None:
+    dest.mkdir(parents=True)
+    for p in keep:
+        shutil.copytree(source / p, dest / p)
+    add_rows(source, dest, keep)
+
+
+def add_rows(source: Path, dest: Path, keep: list[str]) -> None:
+    table = pd.read_csv(source / "participants.tsv", sep="\t", dtype=str, keep_default_na=False)
+    table[table["participant_id"].isin(keep)].to_csv(dest / "participants.tsv", sep="\t",
+                                                      index=False)
+
+
+# --- per-job figures -------------------------------------------------------------------------
+
+def benchmark_patterns() -> list[tuple[str, re.Pattern]]:
+    """(rule, regex of its benchmark path) from the `benchmark:` directives of the rules."""
+    patterns = []
+    for smk in sorted((REPO / "workflow/rules").glob("*.smk")):
+        rule = None
+        lines = smk.read_text().splitlines()
+        for i, line in enumerate(lines):
+            m = re.match(r"^(?:rule|checkpoint) (\w+):", line)
+            if m:
+                rule = m.group(1)
+            elif rule and line.strip() == "benchmark:" and i + 1 < len(lines):
+                m = re.match(r"""\s*(?:\w+\()?["']([^"']+)["']""", lines[i + 1])
+                if m:
+                    parts = re.split(r"(\{[^}]+\})", m.group(1))
+                    regex = "".join("[^/]+" if p.startswith("{") else re.escape(p)
+                                    for p in parts)
+                    patterns.append((rule, re.compile(regex + "$")))
+    return patterns
+
+
+def job_table(workdir: Path) -> pd.DataFrame:
+    """One row per job of the runs in ``workdir``: rule, wall time, and max_rss if benchmarked."""
+    jobs = {}
+    for f in (workdir / ".snakemake" / "metadata").glob("*"):
+        try:
+            meta = json.loads(f.read_text())
+        except (OSError, ValueError):
+            continue
+        if meta.get("starttime") is None or meta.get("endtime") is None:
+            continue
+        key = (meta["rule"], meta.get("job_hash"), meta["starttime"])
+        jobs[key] = {"rule": meta["rule"], "seconds": meta["endtime"] - meta["starttime"],
+                     "output": base64.b64decode(f.name.encode() + b"==").decode(errors="replace")}
+    table = pd.DataFrame(list(jobs.values()), columns=["rule", "seconds", "output"])
+    rss = []
+    patterns = benchmark_patterns()
+    for f in workdir.rglob("*.tsv"):
+        rel = str(f.relative_to(workdir))
+        if "benchmarks" not in rel:
+            continue
+        rule = next((r for r, rx in patterns if rx.match(rel)), None)
+        if rule is None:
+            continue
+        bench = pd.read_csv(f, sep="\t")
+        rss.append({"rule": rule, "max_rss_mb": pd.to_numeric(bench["max_rss"],
+                                                              errors="coerce").max()})
+    rss = pd.DataFrame(rss, columns=["rule", "max_rss_mb"])
+    per_rule = table.groupby("rule").agg(jobs=("seconds", "size"),
+                                         total_s=("seconds", "sum"),
+                                         max_s=("seconds", "max"))
+    per_rule["max_rss_mb"] = rss.groupby("rule")["max_rss_mb"].max()
+    per_rule["benchmarked_jobs"] = rss.groupby("rule").size()
+    return per_rule.reset_index()
+
+
+# --- the plain baseline of (g) -----------------------------------------------------------------
+
+def plain_identification(raw: Path, out: Path) -> None:
+    """One run at a time: read the log, compute the FRF, fit Eq. 5 with the package's fit.
+
+    What a researcher would write without the workflow: no validation, no parallelism, no
+    batching; the same settings as the workflow (config defaults) and the same functions.
+    """
+    import numpy as np
+    from bdft import frf, io, signals
+    from bdft.fit import FitSettings, fit_frf
+    from snakemake.utils import validate
+
+    cfg = yaml.safe_load(DEFAULT_CONFIG.read_text())
+    validate(cfg, str(REPO / "workflow/schemas/config.schema.yaml"))
+    settings = FitSettings.from_config(cfg)
+    session = cfg["sessions"]["identification"]
+    by_axis = {c["motion_axis"]: (name, c) for name, c in cfg["conditions"].items()}
+    rows = []
+    for log in sorted(raw.glob(f"sub-*/{session}/beh/*_task-pursuit_*_beh.tsv.gz")):
+        ident = io.parse_run_filename(log)
+        sidecar = io.read_sidecar(str(log).replace("_beh.tsv.gz", "_beh.json"))
+        if sidecar.get("Training") or ident["axis"] not in by_axis:
+            continue
+        condition, c = by_axis[ident["axis"]]
+        fs = float(sidecar["SamplingFrequency"])
+        window = io.measurement_window(io.read_run(log), fs, sidecar["MeasurementWindow"])
+        lines, _ = frf.analyse_window(
+            window[c["input"]].to_numpy(), window[c["acceleration"]].to_numpy(),
+            window[c["target"]].to_numpy(), *line_bins(signals, cfg, c["motion_axis"]),
+            cfg["frf"]["remnant_bins_each_side"])
+        omega = lines["n"].to_numpy() * 2 * np.pi / cfg["signals"]["measurement_time_s"]
+        H = lines["H_re"].to_numpy() + 1j * lines["H_im"].to_numpy()
+        fit = fit_frf(omega, H, lines["H_sd"].to_numpy(), settings)
+        rows.append({"participant_id": ident["participant_id"], "session": session,
+                     "run": ident["run"], "condition": condition,
+                     **dict(zip(fit.names, fit.params, strict=True)), "cost": fit.cost})
+    pd.DataFrame(rows).to_csv(out, sep="\t", index=False, float_format="%.10g")
+
+
+def line_bins(signals, cfg, axis):
+    """Disturbance bins of the axis and every forcing bin (excluded from the remnant)."""
+    raise NotImplementedError  # filled in from bdft.signals once identification has landed
+
+
+# --- the bench ---------------------------------------------------------------------------------
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="scaling on 18 participants only")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[18, 90, 180],
+                    help="cohort sizes of the scaling runs (default 18 90 180)")
+    ap.add_argument("--cores", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--workdir", type=Path, help="where the runs go (default a temp dir)")
+    ap.add_argument("--keep", action="store_true", help="keep the run directories")
+    ap.add_argument("--only", default="afbcdge", help="letters of the measurements to make")
+    args = ap.parse_args(argv)
+    sizes = [18] if args.quick else args.sizes
+    root = args.workdir or Path(tempfile.mkdtemp(prefix="bdft-bench-"))
+    root.mkdir(parents=True, exist_ok=True)
+    OUT.mkdir(parents=True, exist_ok=True)
+    cohort, sim = default_cohort()
+    rows: list[dict] = []
+    per_rule: list[pd.DataFrame] = []
+
+    def record(key, what, seconds, **extra):
+        rows.append({"key": key, "measurement": what, "seconds": round(seconds, 2), **extra})
+        print(f"[bench] {key}: {what}: {seconds:.1f} s "
+              + " ".join(f"{k}={v}" for k, v in extra.items()), flush=True)
+
+    # a: cold make all (the workflow, then the Snakemake report), default cohort of 18
+    cold = root / "cold"
+    wf = snakemake(cold, DEFAULT_CONFIG, cores=args.cores, name="all")
+    rep = snakemake(cold, DEFAULT_CONFIG, cores=1, name="report",
+                    extra=("--report", "results/snakemake-report.html"))
+    n18 = len(participants_of(cold / "results" / cohort / "raw"))
+    record("a", f"cold make all ({n18} participants, simulation + DAG + report)",
+           wf.seconds + rep.seconds, workflow_s=round(wf.seconds, 1),
+           report_s=round(rep.seconds, 1), max_rss_mb=round(max(wf.max_rss_mb, rep.max_rss_mb)))
+    scaling = {n18: (wf, job_table(cold))}
+    raw18 = cold / "results" / cohort / "raw"
+
+    # f: reading the raw logs once
+    logs = sorted(raw18.rglob("*_beh.tsv.gz"))
+    start = time.perf_counter()
+    samples = sum(len(pd.read_csv(p, sep="\t")) for p in logs)
+    read_s = time.perf_counter() - start
+    record("f", f"read {len(logs)} raw logs once (pandas)", read_s, samples=samples,
+           mb=round(sum(p.stat().st_size for p in logs) / 1e6, 1))
+
+    # b: analysis only, raw logs -> tables, on a copy of (a)'s logs
+    grow = root / "grow"
+    raw_grow = root / "raw-grow"
+    copy_cohort(raw18, raw_grow, participants_of(raw18))
+    grow_cfg = write_config(root / "grow.yaml", {"grow": {"raw_dir": str(raw_grow)}})
+    ana = snakemake(grow, grow_cfg, *table_targets("grow"), cores=args.cores, name="tables")
+    record("b", f"analysis only ({n18} participants, raw logs to every table)", ana.seconds,
+           ratio_to_read=round(ana.seconds / read_s, 2), max_rss_mb=round(ana.max_rss_mb))
+
+    # c: one participant's identification from the command line
+    if "c" in args.only:
+        c = run([BDFT, "identify", str(raw18), "sub-01", "--output", str(root / "identify")],
+                root / "bench-logs" / "identify.log")
+        record("c", "bdft identify RAW_DIR sub-01 (between-session identification)",
+               c.seconds, max_rss_mb=round(c.max_rss_mb))
+
+    # d: add a participant to the analysed cohort (b), against a full run of N + 1
+    if "d" in args.only:
+        snakemake(grow, grow_cfg, cores=args.cores, name="rest")  # figures and report of N
+        extra_raw = root / "sim-plus-one" / "raw"
+        simulate(extra_raw, root / "sim-plus-one" / "truth", n18 + 1, int(sim["seed"]) + 1)
+        new = participants_of(extra_raw)[-1]
+        shutil.copytree(extra_raw / new, raw_grow / new)
+        table = pd.concat([pd.read_csv(raw_grow / "participants.tsv", sep="\t", dtype=str),
+                           pd.read_csv(extra_raw / "participants.tsv", sep="\t", dtype=str)
+                           .query("participant_id == @new")])
+        table.to_csv(raw_grow / "participants.tsv", sep="\t", index=False)
+        inc = snakemake(grow, grow_cfg, cores=args.cores, name="incremental")
+        full = root / "full-plus-one"
+        full_run = snakemake(full, grow_cfg, cores=args.cores, name="full")
+        a_tables, b_tables = result_tables(grow, "grow"), result_tables(full, "grow")
+        same = sum(a_tables.get(k) == v for k, v in b_tables.items())
+        record("d", f"incremental rerun after adding {new} (all outputs)", inc.seconds,
+               full_run_s=round(full_run.seconds, 1),
+               ratio_to_full=round(inc.seconds / full_run.seconds, 2),
+               jobs=int(job_table(grow).pipe(lambda t: t["jobs"].sum())),
+               tables_identical=f"{same}/{len(b_tables)}")
+
+    # g: identification of an independent cohort: workflow vs one run at a time
+    if "g" in args.only:
+        indep_raw = root / "indep" / "raw"
+        simulate(indep_raw, root / "indep" / "truth", n18, int(sim["seed"]) + 100)
+        indep = root / "indep-run"
+        cfg = write_config(root / "indep.yaml", {"indep": {"raw_dir": str(indep_raw)}})
+        snakemake(indep, cfg, "results/indep/qc/validation.ok", cores=args.cores,
+                  name="validate")
+        fits = [f"results/indep/identification/participants/{p}_fits.tsv"
+                for p in participants_of(indep_raw)]
+        wf_id = snakemake(indep, cfg, *fits, cores=args.cores, name="identify")
+        plain = run([sys.executable, __file__, "plain-identification", str(indep_raw),
+                     str(root / "plain_fits.tsv")], root / "bench-logs" / "plain.log")
+        agreement = compare_fits(indep, fits, root / "plain_fits.tsv")
+        record("g", f"identification of an independent cohort ({n18} participants), workflow",
+               wf_id.seconds, plain_script_s=round(plain.seconds, 1),
+               speedup=round(plain.seconds / wf_id.seconds, 2), **agreement)
+
+    # e: scaling
+    if "e" in args.only:
+        for n in sizes:
+            if n in scaling:
+                continue
+            name = f"scale{n}"
+            cfg = write_config(root / f"{name}.yaml",
+                               {name: {"simulate": {**sim, "n_participants": n}}})
+            t = snakemake(root / name, cfg, cores=args.cores, name="all")
+            scaling[n] = (t, job_table(root / name))
+            if not args.keep:
+                shutil.rmtree(root / name / "results" / name / "raw")
+        for n, (t, jobs) in sorted(scaling.items()):
+            record("e", f"default workflow, {n} participants", t.seconds, participants=n,
+                   per_participant_s=round(t.seconds / n, 2),
+                   max_job_rss_mb=round(jobs["max_rss_mb"].max()),
+                   jobs=int(jobs["jobs"].sum()))
+            per_rule.append(jobs.assign(participants=n))
+        rules = pd.concat(per_rule)
+        rules.to_csv(OUT / "rules.tsv", sep="\t", index=False, float_format="%.4g")
+        plot_scaling(scaling, rules, OUT / "scaling.png")
+
+    table = pd.DataFrame(rows)
+    table.to_csv(OUT / "bench.tsv", sep="\t", index=False)
+    md = markdown(table, args.cores)
+    (OUT / "bench.md").write_text(md)
+    print("\n" + md)
+    if per_rule:
+        print(rules_markdown(pd.concat(per_rule)))
+    if not args.keep and args.workdir is None:
+        shutil.rmtree(root)
+    else:
+        print(f"[bench] runs kept in {root}")
+
+
+def compare_fits(workdir: Path, fits: list[str], plain: Path) -> dict:
+    keys = ["participant_id", "session", "run", "condition"]
+    wf = pd.concat([pd.read_csv(workdir / f, sep="\t") for f in fits])
+    pl = pd.read_csv(plain, sep="\t")
+    both = wf.merge(pl, on=keys, suffixes=("", "_plain"))
+    params = [c for c in pl.columns if c not in keys and c != "cost"]
+    worst = max((both[p] - both[f"{p}_plain"]).abs().div(both[p].abs() + 1e-12).max()
+                for p in params)
+    return {"runs": len(pl), "runs_matched": len(both), "max_rel_param_diff": f"{worst:.1e}"}
+
+
+def plot_scaling(scaling: dict, rules: pd.DataFrame, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sizes = sorted(scaling)
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    wall = [scaling[n][0].seconds for n in sizes]
+    ax1.plot(sizes, wall, "o-", label="measured")
+    ax1.plot([0, sizes[-1]], [0, wall[0] / sizes[0] * sizes[-1]], "--", color="grey",
+             label=f"linear from {sizes[0]}")
+    ax1.set(xlabel="participants", ylabel="wall time [s]", title="default workflow, 2 cores")
+    ax1.legend()
+    peak = rules.pivot_table(index="participants", columns="rule", values="max_rss_mb")
+    for rule in peak.columns:
+        ax2.plot(peak.index, peak[rule], "o-", label=rule)
+    ax2.set(xlabel="participants", ylabel="peak memory of a job [MB]",
+            title="max_rss per rule (benchmark files)")
+    ax2.set_ylim(bottom=0)
+    ax2.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+def markdown(table: pd.DataFrame, cores: int) -> str:
+    def extras(row):
+        skip = {"key", "measurement", "seconds"}
+        return ", ".join(f"{k} {row[k]}" for k in table.columns
+                         if k not in skip and pd.notna(row[k]))
+
+    lines = [f"Measured by `make bench` on this machine ({cores} cores).", "",
+             "| | measurement | wall time [s] | details |", "|---|---|---:|---|"]
+    for _, row in table.iterrows():
+        lines.append(f"| {row['key']} | {row['measurement']} | {row['seconds']:.1f} | "
+                     f"{extras(row)} |")
+    return "\n".join(lines) + "\n"
+
+
+def rules_markdown(rules: pd.DataFrame) -> str:
+    lines = ["| participants | rule | jobs | summed job time [s] | longest job [s] | "
+             "peak memory of a job [MB] |", "|---:|---|---:|---:|---:|---:|"]
+    for _, r in rules.sort_values(["participants", "rule"]).iterrows():
+        rss = "n/a" if pd.isna(r["max_rss_mb"]) else f"{r['max_rss_mb']:.0f}"
+        lines.append(f"| {r['participants']} | {r['rule']} | {r['jobs']} | {r['total_s']:.1f} "
+                     f"| {r['max_s']:.1f} | {rss} |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 4 and sys.argv[1] == "plain-identification":
+        plain_identification(Path(sys.argv[2]), Path(sys.argv[3]))
+    else:
+        main()
