@@ -65,6 +65,40 @@ def frequency_response(structure: str, params, omega: np.ndarray) -> np.ndarray:
     raise ValueError(f"unknown model structure {structure!r}; known: {sorted(STRUCTURES)}")
 
 
+def model_jacobian(structure: str, params, omega: np.ndarray) -> np.ndarray:
+    """Derivatives dH(j omega)/d theta of ``structure``, shape (len(omega), n_parameters).
+
+    Eq. 4: with D = s^2 + 2 zeta w s + w^2 and E = exp(-s tau):
+    dH/dG = w^2 E / D, dH/dw = 2 G w E (s^2 + zeta w s) / D^2, dH/dzeta = -2 G w^3 s E / D^2,
+    dH/dtau = -s H. Eq. 5.3: with D = m s^2 + b s + k: dH/dG = E / D, dH/dm = -s^2 H / D,
+    dH/db = -s H / D, dH/dk = -H / D, dH/dtau = -s H. Complex, in the units of H per unit of
+    the parameter.
+    """
+    v = parameter_vector(structure, params)
+    s = 1j * np.asarray(omega, dtype=float)
+    if structure == "gain_msd_delay":
+        G, w, z, tau = v
+        E = np.exp(-s * tau)
+        D = s**2 + 2.0 * z * w * s + w**2
+        base = w**2 * E / D
+        H = G * base
+        return np.column_stack(
+            [
+                base,
+                2.0 * G * w * E * (s**2 + z * w * s) / D**2,
+                -2.0 * G * w**3 * s * E / D**2,
+                -s * H,
+            ]
+        )
+    if structure == "mass_spring_damper_delay":
+        G, m, b, k, tau = v
+        E = np.exp(-s * tau)
+        D = m * s**2 + b * s + k
+        H = G * E / D
+        return np.column_stack([E / D, -(s**2) * H / D, -s * H / D, -H / D, -s * H])
+    raise ValueError(f"unknown model structure {structure!r}; known: {sorted(STRUCTURES)}")
+
+
 def parameter_vector(structure: str, params) -> np.ndarray:
     """Parameters as a float vector in the order of ``STRUCTURES[structure]``."""
     names = STRUCTURES[structure]
@@ -172,6 +206,40 @@ def apply_realisation(realisation: dict, x: np.ndarray) -> np.ndarray:
     return signal.lfilter(realisation["b"], realisation["a"], delayed)
 
 
+SPEC_PARAMETERS = ("G", "omega", "zeta", "tau")
+"""Parameters every spec table carries (for Eq. 5.3 via :func:`equivalent_second_order`)."""
+
+KEYS = ("participant_id", "session", "run", "condition")
+
+
+def native_columns(structure: str) -> dict[str, str]:
+    """Column names of a structure's own parameters in the spec tables.
+
+    Eq. 4's parameters are the spec columns themselves. Eq. 5.3's ``G`` (a force-like gain,
+    not the static gain) would clash with the spec's G [mm/(m/s^2)], so its own parameters are
+    written as ``msd_G, msd_m, msd_b, msd_k, msd_tau`` next to the equivalent G, omega, zeta, tau.
+    """
+    names = STRUCTURES[structure]
+    if structure == "gain_msd_delay":
+        return {n: n for n in names}
+    return {n: f"msd_{n}" for n in names}
+
+
+def with_spec_parameters(table: pd.DataFrame, structure: str) -> pd.DataFrame:
+    """``table`` (one row per model with the structure's own parameter columns) with the spec
+    columns G, omega, zeta, tau added (Eq. 5.3: equivalent second-order values) and the own
+    parameters renamed by :func:`native_columns`."""
+    out = table.copy()
+    names = STRUCTURES[structure]
+    if structure == "gain_msd_delay":
+        return out
+    eq = [equivalent_second_order(structure, row) for row in out[list(names)].to_dict("records")]
+    out = out.rename(columns=native_columns(structure))
+    for p in SPEC_PARAMETERS:
+        out[p] = [e[p] for e in eq]
+    return out
+
+
 def subject_average(run_parameters: pd.DataFrame, parameters: tuple[str, ...]) -> pd.DataFrame:
     """SA models (Section III.B.3): mean of a participant's run parameters per condition."""
     grouped = run_parameters.groupby(["participant_id", "condition"], sort=True)
@@ -182,13 +250,100 @@ def subject_average(run_parameters: pd.DataFrame, parameters: tuple[str, ...]) -
 
 
 def one_size_fits_all(sa: pd.DataFrame, parameters: tuple[str, ...]) -> pd.DataFrame:
-    """OSFA models (Section III.B.3): mean of the participants' SA parameters per condition."""
+    """OSFA models (Section III.B.3): mean of the participants' SA parameters per condition
+    (each participant weighs the same, whatever their number of runs)."""
     grouped = sa.groupby("condition", sort=True)
     osfa = grouped[list(parameters)].mean().reset_index()
-    osfa["n_runs"] = grouped.size().to_numpy()
+    osfa["n_participants"] = grouped.size().to_numpy()
+    osfa["n_runs"] = grouped["n_runs"].sum().to_numpy() if "n_runs" in sa else np.nan
     osfa.insert(0, "participant_id", "all")
     osfa.insert(0, "level", "OSFA")
     return osfa
+
+
+def relative_spread(sa: pd.DataFrame, parameters=SPEC_PARAMETERS) -> pd.DataFrame:
+    """Table 3: relative spread of the SA parameters across participants per condition [%].
+
+    relative_spread_pct = 100 * SD / mean of the participants' SA values, with the sample SD
+    (ddof = 1; the thesis does not say which SD it used). Also returns mean, sd, n_participants.
+    """
+    rows = []
+    for condition, grp in sa.groupby("condition", sort=True):
+        for p in parameters:
+            values = grp[p].to_numpy(dtype=float)
+            mean = float(np.mean(values))
+            sd = float(np.std(values, ddof=1)) if values.size > 1 else float("nan")
+            rows.append({"condition": condition, "parameter": p,
+                         "relative_spread_pct": 100.0 * sd / mean if mean else float("nan"),
+                         "mean": mean, "sd": sd, "n_participants": int(values.size)})
+    return pd.DataFrame(rows, columns=["condition", "parameter", "relative_spread_pct", "mean",
+                                       "sd", "n_participants"])
+
+
+def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str) -> dict[str, pd.DataFrame]:
+    """Run, SA and OSFA models of a cohort and the VAF of each on every identification run.
+
+    ``frf``, ``fits``: the concatenated per-participant tables of ``identify_participant``
+    (docs/ARCHITECTURE.md). Returns the spec section 4 tables ``run_parameters``, ``models``,
+    ``model_vaf``, ``relative_spread`` plus ``sa`` and ``osfa`` in the structure's own
+    parameters (for the JSON documents). VAF: :func:`bdft.fit.variance_accounted_for` on the
+    run's disturbance lines.
+    """
+    from bdft.fit import variance_accounted_for
+
+    names = STRUCTURES[structure]
+    if len(fits) and set(fits["structure"]) != {structure}:
+        raise ValueError(f"fits of structures {sorted(set(fits['structure']))}, "
+                         f"expected {structure}; rerun identify_participant")
+    fits = fits.sort_values(list(KEYS)).reset_index(drop=True)
+    run_parameters = with_spec_parameters(fits, structure)
+    lead = [*KEYS, *SPEC_PARAMETERS, "vaf"]
+    run_parameters = run_parameters[lead + [c for c in run_parameters.columns if c not in lead]]
+
+    sa = subject_average(fits, names)
+    osfa = one_size_fits_all(sa, names)
+    models = pd.concat([with_spec_parameters(sa, structure),
+                        with_spec_parameters(osfa, structure)], ignore_index=True)
+    lead = ["level", "participant_id", "condition", *SPEC_PARAMETERS]
+    models = models[lead + [c for c in models.columns if c not in lead]]
+    models = models.sort_values(["level", "condition", "participant_id"],
+                                key=lambda c: c.map({"SA": 0, "OSFA": 1}) if c.name == "level"
+                                else c).reset_index(drop=True)
+
+    sa_idx = sa.set_index(["participant_id", "condition"])
+    osfa_idx = osfa.set_index("condition")
+    vaf_rows = []
+    for key, lines in frf.groupby(list(KEYS), sort=True):
+        ids = dict(zip(KEYS, key, strict=True))
+        omega = lines["omega"].to_numpy(dtype=float)
+        U = lines["U_re"].to_numpy() + 1j * lines["U_im"].to_numpy()
+        A = lines["A_re"].to_numpy() + 1j * lines["A_im"].to_numpy()
+        own = fits[(fits["participant_id"] == ids["participant_id"])
+                   & (fits["session"] == ids["session"]) & (fits["run"] == ids["run"])
+                   & (fits["condition"] == ids["condition"])]
+        candidates = {
+            "run": own.iloc[0][list(names)] if len(own) else None,
+            "SA": sa_idx.loc[(ids["participant_id"], ids["condition"])][list(names)],
+            "OSFA": osfa_idx.loc[ids["condition"]][list(names)],
+        }
+        for level, params in candidates.items():
+            if params is None:
+                continue
+            H = frequency_response(structure, params.to_dict(), omega)
+            vaf_rows.append({**ids, "model": level, "vaf": variance_accounted_for(U, A, H)})
+    model_vaf = pd.DataFrame(vaf_rows, columns=[*KEYS, "model", "vaf"])
+    order = {"run": 0, "SA": 1, "OSFA": 2}
+    model_vaf = model_vaf.sort_values(
+        [*KEYS, "model"], key=lambda c: c.map(order) if c.name == "model" else c
+    ).reset_index(drop=True)
+    return {
+        "run_parameters": run_parameters,
+        "models": models,
+        "model_vaf": model_vaf,
+        "relative_spread": relative_spread(with_spec_parameters(sa, structure)),
+        "sa": sa,
+        "osfa": osfa,
+    }
 
 
 def model_document(

@@ -1,0 +1,547 @@
+"""Parametric BDFT models fitted to the FRF: Eq. 4/5.3 with the cost of Eq. 5 (Part I III.B.2).
+
+The thesis minimised Eq. 5 with MATLAB's interior-point ``fmincon`` from the initial values of
+Table 2. Here (:func:`fit_frf`):
+
+1. Starts: the Table 2 initial values, a grid over natural frequency x delay (the delay-phase
+   trade-off: a delay can be traded for an extra 2 pi of phase at the highest lines, a classic
+   local minimum) with the gain set from the lowest line, and ``n_starts`` uniform random
+   points inside the bounds (``numpy.random.default_rng(seed)``: deterministic).
+2. From every start (all at once, vectorised) a bounded Levenberg-Marquardt fit (projected
+   steps, analytic Jacobian) of the relative complex errors e_k = (H_hat_k - H_k) / H_hat_k,
+   i.e. of the smooth sum of |e_k|^2.
+3. The ``n_refine`` best distinct solutions are refined on the exact Eq. 5 cost
+   J = sum_k |e_k| by majorise-minimise (iteratively reweighted least squares):
+   |e| <= (|e|^2 / |e0| + |e0|) / 2, so each weighted least-squares solve of
+   sum |e_k|^2 / |e0_k| cannot increase J. The best one is polished by the same iteration with
+   scipy's bounded trust-region-reflective solver (``least_squares(method="trf")``). (Taking residuals
+   sqrt(|e_k|) instead makes the sum of squares exactly J, but Gauss-Newton on a square-root
+   residual overshoots by a factor of two at every step and converges badly.)
+
+Parameters within ``bound_tolerance`` x (upper - lower) of a bound are flagged. Standard
+errors are linearised (:func:`linearised_covariance`), VAF as in :func:`variance_accounted_for`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+from scipy.optimize import least_squares
+
+from bdft import frf, io, signals
+from bdft.models import STRUCTURES, frequency_response, model_jacobian
+
+_TOL = 1e-10
+"""Relative decrease of J below which the Eq. 5 refinement stops."""
+_MM_EPS = 1e-10
+"""Floor of |e_k| in the majorise-minimise weights (relative error, dimensionless)."""
+
+
+@dataclass(frozen=True)
+class FitSettings:
+    """Bounds and optimiser settings of one model structure (config ``model`` and ``fit``)."""
+
+    structure: str
+    lower: tuple[float, ...]
+    upper: tuple[float, ...]
+    initial: tuple[float, ...]
+    n_starts: int = 12
+    seed: int = 0
+    bound_tolerance: float = 1e-3
+    mm_iterations: int = 100
+    n_refine: int = 3
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return STRUCTURES[self.structure]
+
+    @classmethod
+    def from_config(cls, config: dict) -> FitSettings:
+        """Settings from a (schema-validated) workflow config."""
+        structure = config["model"]["structure"]
+        spec = config["model"]["structures"][structure]
+        if tuple(spec["parameters"]) != STRUCTURES[structure]:
+            raise ValueError(
+                f"model.structures.{structure}.parameters must be {list(STRUCTURES[structure])}"
+            )
+        fit = config.get("fit", {})
+        return cls(
+            structure=structure,
+            lower=tuple(map(float, spec["lower"])),
+            upper=tuple(map(float, spec["upper"])),
+            initial=tuple(map(float, spec["initial"])),
+            n_starts=int(fit.get("n_starts", 12)),
+            seed=int(fit.get("seed", 0)),
+            bound_tolerance=float(fit.get("bound_tolerance", 1e-3)),
+        )
+
+
+@dataclass
+class FitResult:
+    structure: str
+    params: np.ndarray
+    se: np.ndarray
+    at_bound: np.ndarray
+    cost: float
+    n_starts: int
+    n_starts_converged: int
+    names: tuple[str, ...] = field(default=())
+
+    def as_dict(self) -> dict:
+        out: dict = {}
+        for i, name in enumerate(self.names):
+            out[name] = float(self.params[i])
+        for i, name in enumerate(self.names):
+            out[f"se_{name}"] = float(self.se[i])
+        for i, name in enumerate(self.names):
+            out[f"at_bound_{name}"] = bool(self.at_bound[i])
+        out["cost"] = float(self.cost)
+        out["n_starts"] = int(self.n_starts)
+        out["n_starts_converged"] = int(self.n_starts_converged)
+        return out
+
+
+def relative_error(H_hat: np.ndarray, H_model: np.ndarray) -> np.ndarray:
+    """Relative complex error of each line, e_k = (H_hat_k - H_k) / H_hat_k [-] (Eq. 5)."""
+    H_hat = np.asarray(H_hat)
+    return (H_hat - np.asarray(H_model)) / H_hat
+
+
+def relative_error_cost(H_hat: np.ndarray, H_model: np.ndarray) -> float:
+    """Cost of Eq. 5: J = sum_k |(H_hat(j w_k) - H(j w_k | theta)) / H_hat(j w_k)| [-].
+
+    ``H_hat``: FRF of Eq. 3 at the disturbance lines; ``H_model``: model response there (both
+    complex, mm/(m/s^2)). The sum runs over the N_d = 10 lines.
+    """
+    return float(np.sum(np.abs(relative_error(H_hat, H_model))))
+
+
+def variance_accounted_for(U_line: np.ndarray, A_line: np.ndarray, H_model: np.ndarray) -> float:
+    """VAF [%] of the disturbance-frequency part of the input explained by a model.
+
+    VAF = (1 - sum_k |U_k - H(j w_k) A_k|^2 / sum_k |U_k|^2) * 100 over the disturbance lines
+    k, with U_k, A_k the DFT line amplitudes of input and acceleration. sum_k |U_k|^2 / 2 is
+    the variance of u at the disturbance frequencies (Parseval), sum_k |U_k - H A_k|^2 / 2 the
+    variance of the model's residual there; 100 % means the model reproduces that part of u.
+    """
+    U_line = np.asarray(U_line)
+    resid = U_line - np.asarray(H_model) * np.asarray(A_line)
+    return float(100.0 * (1.0 - np.sum(np.abs(resid) ** 2) / np.sum(np.abs(U_line) ** 2)))
+
+
+def _stack(z: np.ndarray) -> np.ndarray:
+    """Complex vector/matrix (K, ...) -> real (2K, ...): real parts then imaginary parts."""
+    return np.concatenate([z.real, z.imag], axis=0)
+
+
+def _starts(settings: FitSettings, omega: np.ndarray, H_hat: np.ndarray) -> np.ndarray:
+    """Start points: Table 2 initial, an omega x tau grid, and seeded random points."""
+    lo = np.array(settings.lower)
+    hi = np.array(settings.upper)
+    span = hi - lo
+    gain0 = float(np.abs(H_hat[0]))  # static gain estimate from the lowest line
+    starts = [np.array(settings.initial)]
+    omegas = (3.0, 6.0, 10.0)
+    taus = (0.02, 0.08, 0.15, 0.3)
+    for w in omegas:
+        for tau in taus:
+            if settings.structure == "gain_msd_delay":
+                starts.append(np.array([gain0, w, settings.initial[2], tau]))
+            else:  # mass_spring_damper_delay: G/k static gain, sqrt(k/m), b/(2 sqrt(km))
+                k = min(hi[3], 0.9 * hi[0] / max(gain0, 1e-9))
+                m = k / w**2
+                b = 2.0 * 0.7 * np.sqrt(k * m)
+                starts.append(np.array([gain0 * k, m, b, k, tau]))
+    rng = np.random.default_rng(settings.seed)
+    starts += list(lo + span * rng.random((settings.n_starts, lo.size)))
+    inner_lo = lo + 1e-6 * span
+    inner_hi = hi - 1e-6 * span
+    return np.clip(np.array(starts), inner_lo, inner_hi)
+
+
+def _batch_model(structure: str, X: np.ndarray, omega: np.ndarray, jac: bool = True):
+    """Responses (S, K) and Jacobians (S, K, P) of S parameter vectors X (S, P) at once.
+
+    The same formulas as :func:`bdft.models.frequency_response` and
+    :func:`bdft.models.model_jacobian`, broadcast over the rows of X.
+    """
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        return _batch_model_unguarded(structure, X, omega, jac)
+
+
+def _batch_model_unguarded(structure, X, omega, jac):
+    s = 1j * omega[None, :]
+    cols = [X[:, i : i + 1] for i in range(X.shape[1])]
+    if structure == "gain_msd_delay":
+        G, w, z, tau = cols
+        E = np.exp(-s * tau)
+        D = s**2 + 2.0 * z * w * s + w**2
+        base = w**2 * E / D
+        H = G * base
+        if not jac:
+            return H, None
+        dH = np.stack(
+            [base, 2.0 * G * w * E * (s**2 + z * w * s) / D**2, -2.0 * G * w**3 * s * E / D**2,
+             -s * H],
+            axis=-1,
+        )
+        return H, dH
+    if structure == "mass_spring_damper_delay":
+        G, m, b, k, tau = cols
+        E = np.exp(-s * tau)
+        D = m * s**2 + b * s + k
+        H = G * E / D
+        if not jac:
+            return H, None
+        dH = np.stack([E / D, -(s**2) * H / D, -s * H / D, -H / D, -s * H], axis=-1)
+        return H, dH
+    raise ValueError(f"unknown model structure {structure!r}")
+
+
+def _batch_lm(structure, omega, H_hat, X, lo, hi, W, iterations, lam=None):
+    """Projected Levenberg-Marquardt on sum_k W_k |e_k|^2 for every row of X at once.
+
+    A trust-region method for box bounds: steps that leave the box are projected onto it and
+    accepted only when the weighted cost falls (else the damping grows). Used to screen many
+    starts and for the inner solves of the Eq. 5 refinement; returns (X, cost, damping).
+    """
+    X = X.copy()
+    S, P = X.shape
+    sw = np.sqrt(W)  # (S, K)
+    lam = np.full(S, 1e-3) if lam is None else lam.copy()
+
+    def evaluate(X):
+        H, dH = _batch_model(structure, X, omega)
+        e = sw * (H_hat - H) / H_hat
+        return e, dH
+
+    e, dH = evaluate(X)
+    cost = np.sum(np.abs(e) ** 2, axis=1)
+    cost = np.where(np.isfinite(cost), cost, np.inf)
+    eye = np.eye(P)
+    for _ in range(iterations):
+        Jc = -(sw / H_hat)[:, :, None] * dH  # de/dtheta (S, K, P)
+        Jr = np.concatenate([Jc.real, Jc.imag], axis=1)
+        r = np.concatenate([e.real, e.imag], axis=1)
+        JtJ = np.einsum("skp,skq->spq", Jr, Jr)
+        g = np.einsum("skp,sk->sp", Jr, r)
+        diag = np.maximum(np.einsum("spp->sp", JtJ), 1e-12)
+        A = JtJ + lam[:, None, None] * diag[:, :, None] * eye
+        with np.errstate(invalid="ignore", over="ignore"):
+            try:
+                step = np.linalg.solve(A, -g[:, :, None])[:, :, 0]
+            except np.linalg.LinAlgError:
+                step = -g / (diag * (1.0 + lam[:, None]))
+            step = np.where(np.isfinite(step), step, 0.0)
+            X_new = np.clip(X + step, lo, hi)
+            e_new, dH_new = evaluate(X_new)
+            cost_new = np.sum(np.abs(e_new) ** 2, axis=1)
+        better = np.isfinite(cost_new) & (cost_new < cost)
+        X[better] = X_new[better]
+        e[better] = e_new[better]
+        dH[better] = dH_new[better]
+        cost = np.where(better, cost_new, cost)
+        lam = np.where(better, np.maximum(lam / 3.0, 1e-12), np.minimum(lam * 4.0, 1e12))
+        if np.all(lam >= 1e12) or np.all(cost == 0.0):
+            break
+    return X, cost, lam
+
+
+def _solve(structure, omega, H_hat, x0, lo, hi, weights, max_nfev=None):
+    """Bounded trust-region-reflective least squares (scipy ``trf``) of sqrt(w_k) e_k."""
+    sw = np.sqrt(weights)
+
+    def fun(x):
+        return _stack(sw * relative_error(H_hat, frequency_response(structure, x, omega)))
+
+    def jac(x):
+        return _stack(-(sw / H_hat)[:, None] * model_jacobian(structure, x, omega))
+
+    x0 = np.clip(x0, lo + 1e-12 * (hi - lo), hi - 1e-12 * (hi - lo))
+    return least_squares(
+        fun, x0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac",
+        xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=max_nfev,
+    )
+
+
+def _eq5_costs(structure, omega, H_hat, X):
+    H, _ = _batch_model(structure, X, omega, jac=False)
+    return np.sum(np.abs((H_hat - H) / H_hat), axis=1)
+
+
+def _mm_step(structure, omega, H_hat, X, lo, hi, lam):
+    """One majorise-minimise step of Eq. 5 for every row of X (weights from the current X)."""
+    H, _ = _batch_model(structure, X, omega, jac=False)
+    W = 1.0 / np.maximum(np.abs((H_hat - H) / H_hat), _MM_EPS)
+    X, _, lam = _batch_lm(structure, omega, H_hat, X, lo, hi, W, 2, lam)
+    return X, lam
+
+
+def _refine_eq5(structure, omega, H_hat, X0, lo, hi, iterations):
+    """Majorise-minimise refinement of the rows of X0 on the Eq. 5 cost; returns (X, J).
+
+    Each step minimises sum_k |e_k|^2 / max(|e0_k|, eps), a majoriser of J at the current
+    errors e0, by projected Levenberg-Marquardt steps. Near an optimum where a line's error
+    goes to zero (typical of a sum of moduli) the plain iteration converges linearly and
+    slowly, so it is accelerated by SQUAREM extrapolation (Varadhan & Roland 2008, scheme S3):
+    an extrapolated point is kept only when its cost is lower, so J never increases.
+    """
+    X = X0.copy()
+    J = _eq5_costs(structure, omega, H_hat, X)
+    lam = np.full(len(X), 1e-3)
+    active = np.ones(len(X), dtype=bool)
+    for it in range(iterations):
+        a = np.flatnonzero(active)
+        Xa, la = X[a], lam[a]
+        X1, la = _mm_step(structure, omega, H_hat, Xa, lo, hi, la)
+        X2, la = _mm_step(structure, omega, H_hat, X1, lo, hi, la)
+        r = X1 - Xa
+        v = X2 - X1 - r
+        nr = np.linalg.norm(r, axis=1)
+        nv = np.linalg.norm(v, axis=1)
+        alpha = np.minimum(np.where(nv > 0, -nr / np.maximum(nv, 1e-300), -1.0), -1.0)
+        Xe = np.clip(Xa - 2.0 * alpha[:, None] * r + (alpha**2)[:, None] * v, lo, hi)
+        Xe, la = _mm_step(structure, omega, H_hat, Xe, lo, hi, la)
+        Je = _eq5_costs(structure, omega, H_hat, Xe)
+        J2 = _eq5_costs(structure, omega, H_hat, X2)
+        use_e = np.isfinite(Je) & (Je < J2)
+        X_new = np.where(use_e[:, None], Xe, X2)
+        J_new = np.where(use_e, Je, J2)
+        better = J_new < J[a]
+        gain = np.where(better, J[a] - J_new, 0.0)
+        X[a[better]] = X_new[better]
+        J[a[better]] = J_new[better]
+        lam[a] = la
+        active[a[gain <= _TOL * np.maximum(J[a], 1e-300)]] = False
+        # a candidate far above the best one after a few steps is another basin: drop it
+        if it >= 3:
+            active &= J <= 1.05 * J.min()
+        if not active.any():
+            break
+    return X, J
+
+
+def _polish_eq5(structure, omega, H_hat, x, lo, hi, iterations=5):
+    """Final majorise-minimise steps on Eq. 5 with scipy's bounded trf solver."""
+    J = relative_error_cost(H_hat, frequency_response(structure, x, omega))
+    for _ in range(iterations):
+        if J == 0.0:
+            break
+        e = np.abs(relative_error(H_hat, frequency_response(structure, x, omega)))
+        res = _solve(structure, omega, H_hat, x, lo, hi, 1.0 / np.maximum(e, _MM_EPS), 100)
+        J_new = relative_error_cost(H_hat, frequency_response(structure, res.x, omega))
+        if not J_new < J:
+            break
+        done = J - J_new <= 1e-12 * J
+        x, J = res.x, J_new
+        if done:
+            break
+    return x, J
+
+
+def linearised_covariance(
+    structure: str, params: np.ndarray, omega: np.ndarray, H_hat: np.ndarray, H_sd: np.ndarray
+) -> np.ndarray:
+    """Covariance of the fitted parameters from the per-line FRF SDs (linearised).
+
+    The estimate is treated as the least-squares fit of the relative errors e_k (step 2 of the
+    module docstring) linearised at the solution: with J_e = de/dtheta (stacked real and
+    imaginary parts) and the FRF noise delta_k (circular complex, E|delta_k|^2 = H_sd_k^2),
+    e_k moves by delta_k H_k / H_hat_k^2, so Sigma_e = diag(H_sd_k^2 |H_k|^2 / |H_hat_k|^4 / 2)
+    per real component and Cov = (J_e' J_e)^-1 J_e' Sigma_e J_e (J_e' J_e)^-1 (sandwich).
+    Returns NaN where J_e' J_e is numerically singular (e.g. the redundant Eq. 5.3 parameters,
+    whose common scaling the FRF cannot see).
+    """
+    H_model = frequency_response(structure, params, omega)
+    Je = _stack(-model_jacobian(structure, params, omega) / H_hat[:, None])
+    sig = np.asarray(H_sd) * np.abs(H_model) / np.abs(H_hat) ** 2 / np.sqrt(2.0)
+    sig2 = np.concatenate([sig, sig]) ** 2
+    JtJ = Je.T @ Je
+    n = JtJ.shape[0]
+    if np.linalg.cond(JtJ) > 1e12:
+        return np.full((n, n), np.nan)
+    inv = np.linalg.inv(JtJ)
+    meat = Je.T @ (sig2[:, None] * Je)
+    return inv @ meat @ inv
+
+
+def fit_frf(
+    omega: np.ndarray, H_hat: np.ndarray, H_sd: np.ndarray | None, settings: FitSettings
+) -> FitResult:
+    """Fit ``settings.structure`` to an FRF by minimising Eq. 5 (see the module docstring).
+
+    ``omega`` [rad/s], ``H_hat`` complex FRF [mm/(m/s^2)] and ``H_sd`` its SD per line (or
+    None: no standard errors). Deterministic for given settings.
+    """
+    omega = np.asarray(omega, dtype=float)
+    H_hat = np.asarray(H_hat, dtype=complex)
+    structure = settings.structure
+    lo = np.array(settings.lower)
+    hi = np.array(settings.upper)
+    span = hi - lo
+    X0 = _starts(settings, omega, H_hat)
+    # 2. screen every start on the smooth relative-error cost
+    X, _, _ = _batch_lm(structure, omega, H_hat, X0, lo, hi, np.ones((len(X0), omega.size)), 80)
+    costs = _eq5_costs(structure, omega, H_hat, X)
+    costs = np.where(np.isfinite(costs), costs, np.inf)
+    best_l2 = costs.min()
+    n_conv = int(np.sum(costs <= best_l2 * 1.01 + 1e-12))
+    # 3. refine the best distinct solutions on Eq. 5 itself
+    chosen: list[np.ndarray] = []
+    for i in np.argsort(costs, kind="stable"):
+        if all(np.max(np.abs(X[i] - c) / span) > 1e-3 for c in chosen):
+            chosen.append(X[i])
+        if len(chosen) == settings.n_refine:
+            break
+    Xr, Jr = _refine_eq5(structure, omega, H_hat, np.array(chosen), lo, hi,
+                         settings.mm_iterations)
+    x, J = _polish_eq5(structure, omega, H_hat, Xr[int(np.argmin(Jr))], lo, hi)
+    tol = settings.bound_tolerance * span
+    at_bound = (x - lo <= tol) | (hi - x <= tol)
+    if H_sd is None:
+        se = np.full(x.size, np.nan)
+    else:
+        cov = linearised_covariance(structure, x, omega, H_hat, np.asarray(H_sd, dtype=float))
+        se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    return FitResult(
+        structure=structure, params=x, se=se, at_bound=at_bound, cost=J,
+        n_starts=len(X0), n_starts_converged=n_conv, names=settings.names,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# One participant's identification runs: FRF (Eq. 3) and fit (Eq. 5) of each
+
+
+@dataclass(frozen=True)
+class IdentificationSettings:
+    """Everything the identification of a run needs from the workflow config."""
+
+    fit: FitSettings
+    conditions: dict
+    session: str = "ses-1"
+    remnant_bins_each_side: int = 3
+    measurement_time_s: float = signals.MEASUREMENT_TIME_S
+
+    @classmethod
+    def from_config(cls, config: dict) -> IdentificationSettings:
+        return cls(
+            fit=FitSettings.from_config(config),
+            conditions=dict(config["conditions"]),
+            session=config.get("sessions", {}).get("identification", "ses-1"),
+            remnant_bins_each_side=int(config.get("frf", {}).get("remnant_bins_each_side", 3)),
+            measurement_time_s=float(
+                config.get("signals", {}).get("measurement_time_s", signals.MEASUREMENT_TIME_S)
+            ),
+        )
+
+
+def identification_runs(index: pd.DataFrame, settings: IdentificationSettings) -> pd.DataFrame:
+    """The runs to identify: validated, non-training pursuit runs of the identification session
+    whose motion axis is that of a configured condition; one row per (run, condition).
+
+    ``index`` is a run index (qc/participants/<id>.tsv or the like); the returned table has its
+    columns plus ``condition`` (the config's name), ``acceleration``, ``input``, ``target``.
+    """
+    runs = io.analysable_runs(index, settings.session, "pursuit")
+    parts = []
+    for name, spec in settings.conditions.items():
+        sel = runs[runs["axis"] == spec["motion_axis"]].copy()
+        sel["condition"] = name
+        sel["acceleration"] = spec["acceleration"]
+        sel["input"] = spec["input"]
+        sel["target"] = spec["target"]
+        parts.append(sel)
+    if not parts:
+        return runs.iloc[0:0]
+    out = pd.concat(parts, ignore_index=True)
+    return out.sort_values(["participant_id", "session", "run", "condition"]).reset_index(drop=True)
+
+
+def excited_bins() -> np.ndarray:
+    """Bins of every forcing line: the disturbance and the targets of both screen axes."""
+    return np.union1d(signals.disturbance_bins(), signals.target_bins(None))
+
+
+def identify_run(
+    log: pd.DataFrame, run: dict, settings: IdentificationSettings
+) -> tuple[pd.DataFrame, dict]:
+    """FRF and fit of one run in one condition.
+
+    ``log``: the run's samples (spec section 2); ``run``: a row of
+    :func:`identification_runs` (sampling_frequency, window_start, window_end, acceleration,
+    input, target, identifiers). Returns (per-line FRF table, fit row).
+    """
+    fs = float(run["sampling_frequency"])
+    window = io.window_slice(fs, (float(run["window_start"]), float(run["window_end"])))
+    n = window.stop - window.start
+    duration = n / fs
+    if abs(duration - settings.measurement_time_s) > 0.5 / fs:
+        raise ValueError(
+            f"{run.get('log_path', 'run')}: measurement window of {duration:g} s, but the "
+            f"forcing functions have period {settings.measurement_time_s:g} s"
+        )
+    if window.stop > len(log):
+        raise ValueError(f"{run.get('log_path', 'run')}: the window ends after the log")
+    seg = log.iloc[window]
+    bins = signals.disturbance_bins()
+    lines, summary = frf.analyse_window(
+        seg[run["input"]].to_numpy(dtype=float),
+        seg[run["acceleration"]].to_numpy(dtype=float),
+        seg[run["target"]].to_numpy(dtype=float),
+        bins, excited_bins(), settings.remnant_bins_each_side,
+    )
+    omega = bins * 2.0 * np.pi / duration
+    H_hat = lines["H_re"].to_numpy() + 1j * lines["H_im"].to_numpy()
+    result = fit_frf(omega, H_hat, lines["H_sd"].to_numpy(), settings.fit)
+    U = lines["U_re"].to_numpy() + 1j * lines["U_im"].to_numpy()
+    A = lines["A_re"].to_numpy() + 1j * lines["A_im"].to_numpy()
+    H_model = frequency_response(settings.fit.structure, result.params, omega)
+    ids = {k: run[k] for k in ("participant_id", "session", "run", "condition")}
+    lines.insert(0, "omega", omega)
+    for i, (k, v) in enumerate(ids.items()):
+        lines.insert(i, k, v)
+    lines = lines[[*ids, "k", "n", "omega", *[c for c in lines.columns
+                                               if c not in (*ids, "k", "n", "omega")]]]
+    row = {**ids, "structure": settings.fit.structure, **result.as_dict(),
+           "vaf": variance_accounted_for(U, A, H_model), **summary,
+           "sampling_frequency": fs, "n_samples": n}
+    return lines, row
+
+
+def identify_participant(
+    runs: pd.DataFrame, settings: IdentificationSettings, read=io.read_run, log=None
+) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Identify every row of ``runs`` (from :func:`identification_runs`).
+
+    Each log is read once even when it serves two conditions. Returns (FRF table, fits table)
+    in the formats of docs/ARCHITECTURE.md, rows sorted.
+    """
+    frf_parts, fit_rows = [], []
+    cache: dict[str, pd.DataFrame] = {}
+    for run in runs.to_dict("records"):
+        path = run["log_path"]
+        if path not in cache:
+            cache = {path: read(path)}
+        lines, row = identify_run(cache[path], run, settings)
+        if log is not None:
+            log.info(
+                "%s %s run %d %s: J = %.4f, VAF = %.1f %%, %s, %d/%d starts at the optimum",
+                row["participant_id"], row["session"], row["run"], row["condition"],
+                row["cost"], row["vaf"],
+                ", ".join(f"{n} = {row[n]:.4g}" for n in settings.fit.names),
+                row["n_starts_converged"], row["n_starts"],
+            )
+        frf_parts.append(lines)
+        fit_rows.append(row)
+    keys = ["participant_id", "session", "run", "condition"]
+    if frf_parts:
+        frf_table = pd.concat(frf_parts, ignore_index=True).sort_values([*keys, "k"])
+    else:
+        frf_table = pd.DataFrame(columns=[*keys, "k", "n", "omega"])
+    fits = pd.DataFrame(fit_rows, columns=None if fit_rows else keys)
+    if fit_rows:
+        fits = fits.sort_values(keys)
+    return frf_table.reset_index(drop=True), fits.reset_index(drop=True)
