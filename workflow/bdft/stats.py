@@ -189,7 +189,7 @@ def pearson(x, y, confidence: float = 0.95) -> dict:
     out = {"n": int(x.size), "r": np.nan, "p_value": np.nan, "ci_low": np.nan, "ci_high": np.nan,
            "reason": ""}
     if x.size < MIN_N_CORRELATION:
-        out["reason"] = f"n = {x.size} < {MIN_N_CORRELATION} (Fisher-z CI needs n > 3)"
+        out["reason"] = f"r not computed: n = {x.size} < {MIN_N_CORRELATION} (Fisher-z CI needs n > 3)"
     elif np.ptp(x) == 0 or np.ptp(y) == 0:
         out["reason"] = "a variable is constant"
     else:
