@@ -262,7 +262,7 @@ def test_h2_some_participants_worse_under_sa_is_partially_accepted():
     assert row(hyp, "H2", "HOR")["verdict"] == "accepted"
     both = row(hyp, "H2", "both")
     assert both["verdict"] == "partially accepted"
-    assert "sub-18 (HOR)" in both["detail"]
+    assert "sub-18 (HOR, -" in both["detail"]
 
 
 # ----------------------------------------------------------------------------- H3

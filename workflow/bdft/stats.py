@@ -521,8 +521,10 @@ def h2_rows(means: pd.DataFrame, conditions: Sequence[str], fit: dict, alpha: fl
         d = (pairs["SA"] - pairs["OSFA"]).to_numpy(float)
         test = signed_rank(d, "greater")
         low, high, ci_reason = bootstrap_ci(d, np.median, n_bootstrap, seed)
-        worse = pairs.loc[d < 0, "participant_id"].tolist()
-        worse_all += [f"{p} ({condition})" for p in worse]
+        worse_pairs = [(pid, diff) for pid, diff in zip(pairs["participant_id"], d, strict=True)
+                       if diff < 0]
+        worse = [f"{pid} ({diff:+.1f} pp)" for pid, diff in worse_pairs]
+        worse_all += [f"{pid} ({condition}, {diff:+.1f} pp)" for pid, diff in worse_pairs]
         if test["reason"]:
             verdict = NOT_TESTED
         else:
