@@ -1,0 +1,137 @@
+"""Rules of the cancellation stage on the tiny two-participant cohort, one test per rule."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import yaml
+from bdft import cancel, io, models, signals
+from conftest import TINY_CONFIG
+
+BASE = "results/tiny"
+OUT = f"{BASE}/cancellation"
+TINY = yaml.safe_load(TINY_CONFIG.read_text())
+CONDITIONS = list(TINY.get("conditions") or ["HOR", "VER"])
+STRUCTURE = (TINY.get("model") or {}).get("structure", "gain_msd_delay")
+SWEEP_POINTS = TINY["cancellation"]["gain_sweep_points"]
+PARTICIPANTS = ("sub-01", "sub-02")
+
+
+def read(workdir, name):
+    return pd.read_csv(workdir / OUT / name, sep="\t")
+
+
+def test_extract_evaluation(run_rule):
+    target = f"{OUT}/participants/sub-01_evaluation.npz"
+    workdir = run_rule("extract_evaluation", [target])
+    runs = cancel.read_evaluation_features(workdir / target)
+    index = io.load_run_index(workdir / BASE / "qc/participants/sub-01.tsv")
+    evaluation = index[(index["session"] == "ses-2") & (index["status"] == "ok")
+                       & ~index["training"].astype(bool)]
+    for task in ("pursuit", "step"):
+        motion = evaluation[(evaluation["task"] == task) & (evaluation["axis"] != "none")]
+        got = [r for r in runs if r["task"] == task and r["kind"] == "motion"]
+        assert sorted(r["run"] for r in got) == sorted(motion["run"])
+    pursuit = [r for r in runs if r["task"] == "pursuit"][0]
+    assert pursuit["U"].size == 8192 // 2 + 1 and pursuit["u"].size > 8192
+    step = [r for r in runs if r["task"] == "step" and r["kind"] == "motion"][0]
+    widths = step["windows"][:, 1] - step["windows"][:, 0]
+    fs = step["sampling_frequency"]
+    assert np.all(widths == round(TINY.get("step", {}).get("endpoint_window_s", 1.5) * fs))
+    nomotion = [r for r in runs if r["kind"] == "nomotion"]
+    assert {r["condition"] for r in nomotion} == set(CONDITIONS)
+    assert all(np.all(r["a"] == 0) for r in nomotion)
+
+
+def test_cross_run_matrices(run_rule):
+    workdir = run_rule("cross_run_matrices", [f"{OUT}/cross_run.tsv", f"{OUT}/cross_run_mean.tsv"])
+    long = read(workdir, "cross_run.tsv")
+    assert set(long["participant_id"]) == set(PARTICIPANTS)
+    assert set(long["condition"]) == set(CONDITIONS)
+    for (_, _), d in long.groupby(["participant_id", "condition"]):
+        runs = d["run"].nunique()
+        # every run model plus SA and OSFA cancels every run
+        assert len(d) == (runs + 2) * runs
+        own = d[d["model"].astype(str) == d["run"].astype(str)]
+        assert len(own) == runs and (own["change_pct"] < 0).all()
+    mean = read(workdir, "cross_run_mean.tsv")
+    assert set(mean["ordering"]) == {"run", "share"}
+    assert mean["n_participants"].max() == len(PARTICIPANTS)
+
+
+def test_cancel_pursuit(run_rule):
+    targets = [f"{OUT}/{n}.tsv" for n in ("pursuit", "delay_sensitivity", "pursuit_psd",
+                                          "bdft_sessions")]
+    workdir = run_rule("cancel_pursuit", targets)
+    pursuit = read(workdir, "pursuit.tsv")
+    assert set(pursuit["model"]) == {"SA", "OSFA", "adaptive"}
+    fixed = pursuit[pursuit["model"] != "adaptive"]
+    # the two implementations of Eq. 1 agree (issue 5 item 1)
+    assert (fixed["reduction_pct"] - fixed["reduction_td_pct"]).abs().max() < 0.5
+    # independent recomputation from the raw logs and models.tsv (numpy FFT, Eq. 4 by hand)
+    index = io.load_run_index(workdir / BASE / "qc/run_index.tsv")
+    table = pd.read_csv(workdir / BASE / "identification/models.tsv", sep="\t")
+    conditions = TINY.get("conditions") or {
+        "HOR": {"acceleration": "accel_y", "input": "touch_y"},
+        "VER": {"acceleration": "accel_z", "input": "touch_z"}}
+    lines = signals.disturbance_bins()
+    for _, row in fixed.iterrows():
+        r = index[(index["participant_id"] == row["participant_id"]) & (index["session"] == "ses-2")
+                  & (index["task"] == "pursuit") & (index["run"] == row["run"])].iloc[0]
+        log = io.read_run(workdir / r["log_path"]) if not str(r["log_path"]).startswith("/") \
+            else io.read_run(r["log_path"])
+        w = io.window_slice(r["sampling_frequency"], (r["window_start"], r["window_end"]))
+        c = conditions[row["condition"]]
+        U = np.fft.rfft(log[c["input"]].to_numpy()[w])[lines]
+        A = np.fft.rfft(log[c["acceleration"]].to_numpy()[w])[lines]
+        m = table[(table["level"] == row["model"]) & (table["condition"] == row["condition"])]
+        if row["model"] == "SA":
+            m = m[m["participant_id"] == row["participant_id"]]
+        omega = 2 * np.pi * lines / (w.stop - w.start) * r["sampling_frequency"]
+        H = models.frequency_response(STRUCTURE, m.iloc[0], omega)
+        expected = 100 * (1 - np.sum(np.abs(U - H * A) ** 2) / np.sum(np.abs(U) ** 2))
+        assert abs(row["reduction_pct"] - expected) < 1.0
+    delay = read(workdir, "delay_sensitivity.tsv")
+    assert len(delay["delay_mismatch_ms"].unique()) == 11
+    psd = read(workdir, "pursuit_psd.tsv")
+    assert psd["is_disturbance"].sum() == 10 * len(CONDITIONS)
+    sessions = read(workdir, "bdft_sessions.tsv")
+    assert len(sessions) == len(PARTICIPANTS) * len(CONDITIONS)
+
+
+def test_cancel_step(run_rule):
+    targets = [f"{OUT}/{n}.tsv" for n in ("step_endpoints", "gain_sweep", "gain_optimum",
+                                          "step_trace")]
+    workdir = run_rule("cancel_step", targets)
+    ep = read(workdir, "step_endpoints.tsv")
+    assert set(ep["cancellation"]) == {"nomotion", "off", "SA", "OSFA", "adaptive"}
+    assert (ep["sd_mm"] > 0).all()
+    sweep = read(workdir, "gain_sweep.tsv")
+    assert sweep.groupby("condition").size().eq(SWEEP_POINTS).all()
+    assert (sweep.groupby("condition")["G"].min() == 0).all()
+    # G = 0 is cancellation off: the same mean endpoint SD as the off rows
+    off = ep[ep["cancellation"] == "off"].groupby(["condition", "participant_id", "run"])[
+        "sd_mm"].mean().groupby(["condition", "participant_id"]).mean().groupby("condition").mean()
+    at_zero = sweep[sweep["G"] == 0].set_index("condition")["sd_mm"]
+    np.testing.assert_allclose(at_zero.sort_index(), off.sort_index(), rtol=1e-9)
+    optimum = read(workdir, "gain_optimum.tsv")
+    assert set(optimum["condition"]) == set(CONDITIONS)
+    assert (optimum["change_vs_off_pct"] <= 0).all()
+    trace = read(workdir, "step_trace.tsv")
+    assert set(trace["condition"]) == set(CONDITIONS)
+
+
+def test_plot_cancellation(run_rule):
+    targets = [f"{OUT}/figures/{c}/{n}.png" for c in CONDITIONS
+               for n in ("psd", "reduction", "bdft_sessions", "delay", "step_trace",
+                         "endpoint_sd", "gain_sweep")]
+    workdir = run_rule("plot_cancellation", targets)
+    for t in targets:
+        assert (workdir / t).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_plot_cross_run(run_rule):
+    targets = [f"{OUT}/figures/{c}/cross_run.png" for c in CONDITIONS]
+    workdir = run_rule("plot_cross_run", targets)
+    for t in targets:
+        assert (workdir / t).stat().st_size > 10_000
