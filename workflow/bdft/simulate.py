@@ -1,0 +1,987 @@
+"""Cohort simulator of the experiment of Part I (Sections III.A-E) and of a Mobertz-like design.
+
+Writes a cohort in the raw-data contract of spec section 2 and, in a separate directory, the
+truth (true parameters per run, the realised design, seeds). See docs/simulator.md for what is
+modelled and where every parameter comes from.
+
+Signal model of one pursuit run (all linear parts synthesised exactly in steady state; every
+multisine sits on the DFT grid of the measurement window, Eq. 2):
+
+    touch(t) = Q[ T(s) f_t(t) + H_BDFT(s) a(t) + H_cross(s) a(t) + r(t) ]
+
+- ``f_t``: Table 1 target of the screen axis (mirror realisation = pursuit-run order mod 4).
+- ``a``: logged cabin acceleration of the run's motion axis (Table 1 disturbance, 2nd derivative).
+- ``T(s)``: closed-loop target response of the quasi-linear pursuit operator (Fig. 2), with
+  feedforward, error feedback, visual delay, neuromuscular lag and screen latency.
+- ``H_BDFT(s)``: Eq. 4 with the run's truth parameters; the *whole* path from logged
+  acceleration to logged touch, i.e. closed-loop BDFT including the operator's error-feedback
+  correction, motion-system delay, biomechanical delay and screen latency (their sum is tau).
+- ``r``: remnant, Gaussian noise through a remnant filter and the closed-loop sensitivity.
+- ``Q``: quantisation of the touch position to the pixel pitch (0.297 mm).
+
+Units: time s, frequency rad/s, screen positions mm, acceleration m/s^2, G mm/(m/s^2).
+"""
+
+from __future__ import annotations
+
+import copy
+import gzip
+import io
+import json
+import math
+import os
+from concurrent.futures import ProcessPoolExecutor
+from datetime import date, timedelta
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import models, signals
+
+PARAMS = ("G", "omega", "zeta", "tau")
+AXES = ("x", "y", "z")
+SCREEN_AXES = ("y", "z")
+MAIN_CHANNEL = {"x": "z", "y": "y", "z": "z"}
+"""Screen axis with the strongest feedthrough of each motion axis (Table 5-2)."""
+
+# --------------------------------------------------------------------------------------------
+# Appendix B: per-run BDFT estimates of the identification session (Table B-1 .. B-18),
+# checked against the seed text. Columns: subject, run, G_HOR, G_VER, w_HOR, w_VER, z_HOR,
+# z_VER, t_HOR, t_VER. NA marks entries that cannot be read (see APPENDIX_B_IMPUTATION).
+# Subject 5: the table is damaged; two complete rows (here runs 1 and 2) and two further rows
+# of which only the HOR gain (24.18, 20.81) and the integer part of the VER gain (15., 17.)
+# can be read. Subject 8: no Run 1 in the source.
+# --------------------------------------------------------------------------------------------
+_APPENDIX_B = """\
+1 1 28.97 25.62 5.08 4.88 0.67 0.77 0.10 0.06
+1 2 33.86 21.05 4.79 5.41 0.78 0.86 0.10 0.06
+1 3 22.30 32.25 5.47 4.60 0.55 1.00 0.09 0.07
+1 4 24.57 17.28 4.99 7.08 0.67 1.03 0.10 0.09
+2 1 25.74 31.41 6.46 4.93 0.59 0.83 0.08 0.06
+2 2 34.68 23.60 6.29 6.77 0.72 1.16 0.09 0.09
+2 3 24.75 22.23 6.89 6.05 0.70 1.07 0.09 0.07
+2 4 34.17 23.15 5.83 6.48 0.82 1.38 0.09 0.08
+3 1 32.85 21.08 6.09 6.99 0.91 1.21 0.10 0.09
+3 2 29.69 20.56 6.16 5.82 0.81 0.82 0.10 0.06
+3 3 24.18 16.69 6.78 8.11 0.81 1.23 0.09 0.09
+3 4 21.46 16.47 6.79 7.16 0.83 0.96 0.11 0.09
+4 1 35.00 18.74 7.34 7.26 0.78 0.96 0.11 0.07
+4 2 31.59 18.14 7.44 8.82 0.67 1.02 0.11 0.08
+4 3 35.00 16.43 7.16 8.23 0.67 0.86 0.10 0.08
+4 4 31.08 18.44 7.76 8.60 0.72 0.96 0.11 0.09
+5 1 19.62 14.39 9.07 15.00 0.92 1.53 0.09 0.11
+5 2 12.60 12.54 10.52 9.79 0.61 0.81 0.11 0.08
+5 3 24.18 NA NA NA NA NA NA NA
+5 4 20.81 NA NA NA NA NA NA NA
+6 1 24.76 12.54 5.82 7.77 0.90 1.23 0.07 0.07
+6 2 25.12 15.08 7.12 6.20 1.24 0.79 0.08 0.05
+6 3 25.67 13.63 6.16 8.96 0.90 1.38 0.07 0.08
+6 4 33.14 12.97 5.79 7.07 1.19 1.06 0.07 0.06
+7 1 34.69 29.31 6.31 6.00 0.74 1.12 0.10 0.07
+7 2 35.00 22.04 6.26 7.44 0.76 1.09 0.11 0.08
+7 3 34.68 22.66 6.30 7.05 0.71 0.93 0.10 0.07
+7 4 35.00 25.91 6.22 6.32 0.83 1.04 0.11 0.06
+8 1 NA NA NA NA NA NA NA NA
+8 2 22.57 24.83 7.76 5.58 0.82 0.95 0.13 0.06
+8 3 32.56 30.34 6.78 5.35 0.87 1.12 0.12 0.07
+8 4 23.19 19.04 6.85 7.54 0.62 1.00 0.11 0.08
+9 1 20.65 9.16 6.49 8.94 0.66 0.99 0.08 0.08
+9 2 17.22 9.18 6.44 6.95 0.50 0.64 0.08 0.06
+9 3 15.81 20.84 7.38 5.96 0.47 0.91 0.09 0.07
+9 4 19.89 10.36 7.08 6.45 0.68 0.42 0.10 0.05
+10 1 27.80 25.24 6.04 4.76 0.54 0.92 0.10 0.07
+10 2 27.80 29.64 6.06 4.98 0.66 0.93 0.11 0.08
+10 3 30.23 21.25 6.09 5.80 0.71 0.92 0.10 0.07
+10 4 28.86 21.60 6.37 5.65 0.68 0.91 0.11 0.07
+11 1 18.18 23.51 7.25 4.83 0.49 0.54 0.09 0.04
+11 2 24.91 19.65 6.30 5.90 0.61 0.51 0.10 0.04
+11 3 22.50 21.03 7.26 5.92 0.80 0.69 0.11 0.06
+11 4 24.06 19.54 6.68 5.99 0.70 0.56 0.12 0.05
+12 1 35.00 16.21 7.31 7.14 0.86 0.75 0.11 0.07
+12 2 24.48 15.66 7.70 7.44 0.63 0.90 0.10 0.08
+12 3 30.63 17.94 7.29 9.34 0.79 1.27 0.10 0.09
+12 4 18.46 10.57 8.23 7.46 0.54 0.61 0.11 0.07
+13 1 32.87 24.57 6.08 5.00 0.59 0.95 0.11 0.07
+13 2 35.00 19.47 6.07 5.93 0.54 0.79 0.12 0.07
+13 3 29.66 20.74 6.32 6.47 0.56 1.21 0.12 0.09
+13 4 29.13 19.75 6.61 5.62 0.57 0.72 0.12 0.07
+14 1 28.41 23.22 6.08 6.06 0.57 1.08 0.10 0.09
+14 2 32.48 20.30 5.56 6.31 0.50 0.88 0.10 0.09
+14 3 22.10 23.22 6.78 5.86 0.53 0.89 0.10 0.09
+14 4 33.70 24.18 5.61 5.69 0.70 0.81 0.10 0.09
+15 1 31.75 25.59 5.67 4.84 0.63 0.68 0.10 0.07
+15 2 25.42 30.01 6.58 5.43 0.68 0.93 0.11 0.08
+15 3 25.02 29.27 6.04 6.59 0.55 1.05 0.10 0.10
+15 4 26.13 29.55 7.52 6.06 0.74 1.08 0.13 0.09
+16 1 15.63 24.79 7.36 8.36 0.47 0.91 0.10 0.08
+16 2 18.75 19.12 8.03 9.62 0.56 0.76 0.10 0.09
+16 3 15.51 18.38 7.88 9.47 0.45 0.79 0.10 0.10
+16 4 18.39 23.80 8.69 8.95 0.58 0.96 0.12 0.09
+17 1 22.97 12.53 6.71 7.07 0.62 1.11 0.09 0.07
+17 2 22.85 10.37 6.50 7.51 0.70 1.03 0.09 0.07
+17 3 22.31 8.69 6.99 8.07 0.67 1.00 0.08 0.07
+17 4 21.89 7.95 7.23 6.87 0.77 0.58 0.09 0.04
+18 1 34.70 23.64 6.44 6.99 0.60 1.30 0.11 0.10
+18 2 35.00 24.26 6.65 7.08 0.59 1.38 0.11 0.10
+18 3 34.31 21.34 6.78 7.56 0.60 1.34 0.11 0.10
+18 4 30.99 20.58 7.02 6.80 0.65 0.99 0.11 0.08
+"""
+
+APPENDIX_B_IMPUTATION = {
+    "subject 5, runs 3-4": (
+        "G_HOR as printed (24.18, 20.81); G_VER from the readable integer part plus half a unit "
+        "(15.5, 17.5); omega, zeta, tau of both conditions: the mean of the participant's "
+        "readable runs 1-2"
+    ),
+    "subject 8, run 1": "every parameter: the mean of the participant's runs 2-4",
+}
+_SUBJECT5_VER_GAIN = {3: 15.5, 4: 17.5}
+
+
+def appendix_b(impute: bool = True) -> pd.DataFrame:
+    """Appendix B as a long table: subject, run, condition (HOR/VER), G, omega, zeta, tau.
+
+    With ``impute`` the damaged or missing entries of subjects 5 and 8 are filled in as
+    described in :data:`APPENDIX_B_IMPUTATION`; the column ``imputed`` flags those rows.
+    """
+    cols = ["subject", "run", "G_HOR", "G_VER", "w_HOR", "w_VER", "z_HOR", "z_VER",
+            "t_HOR", "t_VER"]
+    wide = pd.read_csv(io.StringIO(_APPENDIX_B), sep=" ", names=cols, na_values="NA")
+    rows = []
+    for cond in ("HOR", "VER"):
+        part = wide[["subject", "run"]].copy()
+        part["condition"] = cond
+        for p, short in zip(PARAMS, ("G", "w", "z", "t"), strict=True):
+            part[p] = wide[f"{short}_{cond}"]
+        rows.append(part)
+    long = pd.concat(rows, ignore_index=True)
+    long["imputed"] = long[list(PARAMS)].isna().any(axis=1)
+    if impute:
+        for (subject, cond), grp in long.groupby(["subject", "condition"]):
+            complete = grp.dropna(subset=list(PARAMS))
+            means = complete[list(PARAMS)].mean()
+            for idx in grp.index[grp["imputed"]]:
+                run = long.at[idx, "run"]
+                for p in PARAMS:
+                    if pd.isna(long.at[idx, p]):
+                        value = means[p]
+                        if subject == 5 and cond == "VER" and p == "G":
+                            value = _SUBJECT5_VER_GAIN[run]
+                        long.at[idx, p] = value
+    return long.sort_values(["subject", "condition", "run"]).reset_index(drop=True)
+
+
+def population_statistics(table: pd.DataFrame | None = None) -> pd.DataFrame:
+    """Per condition and parameter: mean, between-participant SD (of the participant means) and
+    pooled within-participant SD of Appendix B (imputed rows excluded). Also the coefficients of
+    variation ``cv_between`` and ``cv_within`` (SD / mean)."""
+    table = appendix_b() if table is None else table
+    table = table[~table["imputed"]]
+    out = []
+    for cond, grp in table.groupby("condition"):
+        means = grp.groupby("subject")[list(PARAMS)].mean()
+        within = grp.groupby("subject")[list(PARAMS)].var(ddof=1).mean() ** 0.5
+        for p in PARAMS:
+            m = float(grp[p].mean())
+            out.append({"condition": cond, "parameter": p, "mean": m,
+                        "sd_between": float(means[p].std(ddof=1)),
+                        "sd_within": float(within[p]),
+                        "cv_between": float(means[p].std(ddof=1)) / m,
+                        "cv_within": float(within[p]) / m})
+    return pd.DataFrame(out)
+
+
+# --------------------------------------------------------------------------------------------
+# Options
+# --------------------------------------------------------------------------------------------
+
+DEFAULTS: dict = {
+    # Where the session-1 BDFT parameters come from: "appendix_b" (per-run values of the thesis;
+    # participants beyond 18 and runs beyond 4 per condition are drawn from the population) or
+    # "population" (every participant from a distribution fitted to Appendix B).
+    "parameter_source": "appendix_b",
+    "population": {
+        "between_scale": 1.0,      # multiplies Appendix B's between-participant CV
+        "within_scale": 1.0,       # multiplies Appendix B's pooled within-participant CV
+        # G multiplier 1 + effect * (weight_kg - 78.45) / 12.70 (per SD of weight); 0 = none,
+        # as the thesis found no relation (Table 4).
+        "anthropometric_effect": 0.0,
+    },
+    "session2": {
+        "within_scale": 0.5,       # run-to-run spread on day 2, times Appendix B's within CV
+        "gain_change_mean": -0.12,  # mean relative change of G from day 1 to day 2 (Fig. 15)
+        "gain_change_sd": 0.08,    # between-participant SD of that change
+        # participant-specific relative change of G (Fig. 15: subject 18 much less in HOR)
+        "gain_change_override": {"sub-18": {"HOR": -0.45}},
+    },
+    "cross_axis_gain": 0.3,        # G of the off-axis screen input relative to the main one
+    "surge": {                     # Mobertz-like design only (axis x)
+        "ver_gain_ratio": 0.6,     # surge -> vertical input: G relative to heave -> vertical
+        "hor_gain_ratio": 0.35,    # surge -> horizontal input: G relative to sway -> horizontal
+    },
+    "days_between_sessions": [3, 14],
+    "first_session_date": "2020-01-13",
+    "participants": {
+        "age_mean": 27.0, "age_sd": 4.77, "height_mean": 179.71, "height_sd": 7.32,
+        "weight_mean": 78.45, "weight_sd": 12.70, "touch_years_mean": 9.10,
+        "touch_years_sd": 2.45, "female_fraction": 3 / 18, "left_fraction": 1 / 18,
+    },
+    "apparatus": {
+        "sampling_frequency": 100,
+        "run_duration_s": 90.0,
+        "pixel_pitch_mm": 0.297,
+        "motion_delay_s": 0.030,       # SRS motion-system delay (Berkouwer et al. 2005)
+        "drag_latency_rest_s": 0.080,  # Fig. 9: drag latency at (near) zero finger speed
+        "drag_latency_fast_s": 0.070,  # Fig. 9: at and above the saturation speed
+        "drag_latency_speed_mm_s": 250.0,  # finger speed at which the latency reaches fast
+        "pursuit_latency_s": 0.073,    # Fig. 9 at the mean pursuit target speed
+    },
+    "operator": {
+        "visual_delay_s": 0.25,        # McRuer & Jex 1967; 0.2-0.3 s
+        "visual_delay_sd_s": 0.02,
+        "crossover_rad_s": 2.5,        # error-loop crossover (McRuer & Jex 1967)
+        "crossover_sd_rad_s": 0.3,
+        "lag_time_constant_s": 2.0,    # T_L of the lag equaliser K/(T_L s + 1), Y_c = K
+        "feedforward_gain": 0.9,       # pursuit feedforward (Drop et al. 2013)
+        "feedforward_delay_s": 0.0,    # predictable target: anticipation cancels the delay
+        "nms_omega_rad_s": 10.5,       # neuromuscular system (Pool et al. 2008; Zaal 2009)
+        "nms_zeta": 0.35,
+        "remnant_rms_mm": 5.0,         # rms of the remnant in the logged input (calibrated)
+        "remnant_axis_scale": {"y": 1.0, "z": 1.0},
+        "remnant_rms_cv": 0.25,        # between-participant CV of the remnant rms
+        "remnant_break_rad_s": 2.0,    # remnant filter 1/(s/w_r + 1) (Levison et al. 1969)
+    },
+    "step": {
+        "reaction_time_s": [0.25, 0.40],
+        "movement_time_s": [0.75, 1.10],  # reach + reaction 1.0-1.5 s (Section III.A.2)
+        "overshoot_fraction": 0.03,    # of the jump; Fig. 16: small overshoot
+        "overshoot_sd": 0.015,
+        "overshoot_time_s": 0.20,
+        "aim_sd_mm": 1.8,              # per-dwell endpoint offset
+        "drift_sd_mm": 1.4,            # Ornstein-Uhlenbeck drift during the hold
+        "drift_time_s": 1.0,
+        "tremor_sd_mm": 0.15,          # 8-12 Hz physiological tremor
+        "axis_scale": {"y": 1.2, "z": 0.5},  # vertical hold steadier than horizontal
+        # Hold feedthrough: own, much lower gain relative to the pursuit G and other dynamics
+        # (pressed and rolled fingertip, Discussion). Calibrated to Fig. 17-18.
+        "hold_gain_ratio": {"HOR": 0.15, "VER": 0.085},
+        "hold_omega_rad_s": 9.0,
+        "hold_zeta": 0.9,
+        "hold_blend_time_s": 0.3,      # pursuit-like feedthrough fades into the hold one
+    },
+    "gzip_level": 1,
+    "n_jobs": 1,
+}
+
+DESIGNS = ("khoshnewiszadeh2020", "mobertz2017")
+
+
+def resolve_options(overrides: dict | None) -> dict:
+    """DEFAULTS deep-updated with ``overrides``; an unknown key raises ``ValueError``."""
+    options = copy.deepcopy(DEFAULTS)
+
+    def merge(base: dict, new: dict, path: str) -> None:
+        for key, value in new.items():
+            where = f"{path}.{key}" if path else key
+            if key not in base:
+                raise ValueError(
+                    f"unknown simulator option {where!r}; known at this level: {sorted(base)}")
+            if isinstance(base[key], dict) and key not in ("gain_change_override",):
+                if not isinstance(value, dict):
+                    raise ValueError(f"simulator option {where!r} must be a mapping")
+                merge(base[key], value, where)
+            else:
+                base[key] = copy.deepcopy(value)
+
+    merge(options, overrides or {}, "")
+    if options["parameter_source"] not in ("appendix_b", "population"):
+        raise ValueError("simulator option parameter_source must be appendix_b or population")
+    return options
+
+
+# --------------------------------------------------------------------------------------------
+# Participants and design
+# --------------------------------------------------------------------------------------------
+
+
+def _rng(seed: int, *keys: int) -> np.random.Generator:
+    """Independent generator for one entity: adding a participant changes no other's draws."""
+    return np.random.default_rng([int(seed), *map(int, keys)])
+
+
+def participant_ids(n: int) -> list[str]:
+    """sub-01 .. sub-NN (the naming the DAG expects)."""
+    return [f"sub-{i:02d}" for i in range(1, n + 1)]
+
+
+def _standardise(x: np.ndarray, mean: float, sd: float) -> np.ndarray:
+    """Shift and scale a sample to exactly ``mean`` and ``sd`` (n >= 3), else plain draws."""
+    if x.size < 3:
+        return mean + sd * x
+    return mean + sd * (x - x.mean()) / x.std(ddof=1)
+
+
+def draw_participants(n: int, seed: int, opts: dict) -> pd.DataFrame:
+    """participants.tsv (Section III.D): age, sex, height, weight, handedness, touchscreen years.
+
+    Drawn normal and standardised to the reported means and SDs; 3/18 female and 1/18
+    left-handed (at least one of each for n >= 18). BMI = weight / height^2 follows.
+    """
+    p = opts["participants"]
+    rng = _rng(seed, 0)
+    z = rng.standard_normal((4, n))
+    n_female = int(round(p["female_fraction"] * n))
+    n_left = max(int(round(p["left_fraction"] * n)), 1 if n >= 18 else 0)
+    sex = np.array(["M"] * n, dtype=object)
+    sex[rng.permutation(n)[:n_female]] = "F"
+    hand = np.array(["R"] * n, dtype=object)
+    hand[rng.permutation(n)[:n_left]] = "L"
+    height = np.round(_standardise(z[1], p["height_mean"], p["height_sd"]), 0)
+    weight = np.round(_standardise(z[2], p["weight_mean"], p["weight_sd"]), 1)
+    df = pd.DataFrame({
+        "participant_id": participant_ids(n),
+        "age": np.round(_standardise(z[0], p["age_mean"], p["age_sd"])).astype(int),
+        "sex": sex,
+        "height_cm": height,
+        "weight_kg": weight,
+        "handedness": hand,
+        "touchscreen_years": np.clip(
+            np.round(_standardise(z[3], p["touch_years_mean"], p["touch_years_sd"])), 0, None
+        ).astype(int),
+    })
+    df["bmi"] = np.round(df["weight_kg"] / (df["height_cm"] / 100.0) ** 2, 2)
+    return df
+
+
+WILLIAMS_6 = (
+    (0, 1, 5, 2, 4, 3), (1, 2, 0, 3, 5, 4), (2, 3, 1, 4, 0, 5),
+    (3, 4, 2, 5, 1, 0), (4, 5, 3, 0, 2, 1), (5, 0, 4, 1, 3, 2),
+)
+"""Balanced (Williams) Latin square of six conditions: every condition follows every other once."""
+
+
+def williams_square(n: int) -> list[list[int]]:
+    """Balanced Latin square of ``n`` treatments (Williams 1949); for odd n, 2n rows."""
+    first = [0]
+    lo, hi = 1, n - 1
+    for i in range(1, n):
+        if i % 2:
+            first.append(lo)
+            lo += 1
+        else:
+            first.append(hi)
+            hi -= 1
+    rows = [[(c + r) % n for c in first] for r in range(n)]
+    if n % 2:
+        rows += [row[::-1] for row in rows]
+    return rows
+
+
+def build_design(design: str, n_participants: int, seed: int, runs_per_condition: int | None,
+                 evaluation_session: bool, sessions: dict) -> pd.DataFrame:
+    """The realised run order of every participant (Fig. 10; Chapter 5 for mobertz2017).
+
+    Columns: participant_id, session, run (order in the session, from 1), task, axis
+    (x/y/z/none), training, realisation (pursuit target mirror 0-3, or step sequence seed).
+    """
+    if design not in DESIGNS:
+        raise ValueError(f"unknown design {design!r}; known: {DESIGNS}")
+    ses1, ses2 = sessions["identification"], sessions["evaluation"]
+    rows = []
+    for p_index, pid in enumerate(participant_ids(n_participants), start=1):
+        rng = _rng(seed, p_index, 1)
+        if design == "khoshnewiszadeh2020":
+            reps = runs_per_condition or 4
+            s1 = [("pursuit", a, True) for a in rng.permutation(["y"] * 4 + ["z"] * 4)]
+            s1 += [("pursuit", a, False) for a in rng.permutation(["y"] * reps + ["z"] * reps)]
+            eval_axes = ["y", "z", "none"]
+        else:
+            reps = runs_per_condition or 8
+            s1 = [("pursuit", "none", True), ("pursuit", "none", True)]
+            square = williams_square(3)
+            offset = int(rng.integers(len(square)))
+            for rep in range(reps):
+                order = square[(offset + rep) % len(square)]
+                s1 += [("pursuit", AXES[i], False) for i in order]
+            eval_axes = ["x", "y", "z", "none"]
+        plan = [(ses1, s1)]
+        if evaluation_session:
+            conds = [(task, a) for task in ("pursuit", "step") for a in eval_axes]
+            square = williams_square(len(conds))
+            row0 = (p_index - 1) % len(square)
+            s2 = [("pursuit", "none", True), ("step", "none", True)]
+            for rep in range(runs_per_condition or 4):
+                s2 += [(*conds[i], False) for i in square[(row0 + rep) % len(square)]]
+            plan.append((ses2, s2))
+        for session, runs in plan:
+            n_pursuit = 0
+            for order, (task, axis, training) in enumerate(runs, start=1):
+                realisation = n_pursuit % 4 if task == "pursuit" else order
+                n_pursuit += task == "pursuit"
+                rows.append({"participant_id": pid, "session": session, "run": order,
+                             "task": task, "axis": str(axis), "training": bool(training),
+                             "realisation": int(realisation)})
+    return pd.DataFrame(rows)
+
+
+# --------------------------------------------------------------------------------------------
+# BDFT truth
+# --------------------------------------------------------------------------------------------
+
+
+def _lognormal(rng, mean, cv, size=None):
+    """Positive draw with the given mean and coefficient of variation (log-normal)."""
+    s2 = np.log1p(np.square(cv))
+    return np.asarray(mean) * np.exp(rng.normal(-s2 / 2, np.sqrt(s2), size))
+
+
+def participant_parameters(p_index: int, seed: int, opts: dict, weight_z: float,
+                           stats: pd.DataFrame, source_table: pd.DataFrame) -> dict:
+    """Session-1 per-run parameters of one participant: {condition: DataFrame of runs 1..}.
+
+    From Appendix B (subject = participant index) when the source is ``appendix_b`` and the
+    participant exists there; else drawn: participant mean ~ log-normal around the Appendix B
+    mean with the between-participant CV, runs around it with the within CV. The optional
+    anthropometric effect multiplies G by 1 + effect * z(weight).
+    """
+    rng = _rng(seed, p_index, 2)
+    pop = opts["population"]
+    out = {}
+    for cond in ("HOR", "VER"):
+        st = stats[stats["condition"] == cond].set_index("parameter")
+        rows = source_table[(source_table["subject"] == p_index)
+                            & (source_table["condition"] == cond)]
+        if opts["parameter_source"] == "appendix_b" and len(rows):
+            runs = rows[list(PARAMS)].reset_index(drop=True)
+        else:
+            mean = {p: float(_lognormal(rng, st.at[p, "mean"],
+                                        st.at[p, "cv_between"] * pop["between_scale"]))
+                    for p in PARAMS}
+            runs = pd.DataFrame({p: _lognormal(rng, mean[p],
+                                               st.at[p, "cv_within"] * pop["within_scale"], 4)
+                                 for p in PARAMS})
+        runs["G"] = runs["G"] * max(1.0 + pop["anthropometric_effect"] * weight_z, 0.05)
+        out[cond] = runs
+    return out
+
+
+def draw_runs(rng, mean: dict, cv_within: dict, n: int, gain_factor: float = 1.0) -> pd.DataFrame:
+    """``n`` runs around a participant mean (log-normal, within CV); G times ``gain_factor``."""
+    df = pd.DataFrame({p: _lognormal(rng, mean[p], cv_within[p], n) for p in PARAMS})
+    df["G"] *= gain_factor
+    return df
+
+
+# --------------------------------------------------------------------------------------------
+# Operator (Fig. 2), apparatus, synthesis
+# --------------------------------------------------------------------------------------------
+
+
+def nms_response(omega, omega_nms: float, zeta_nms: float) -> np.ndarray:
+    """Neuromuscular lag H_nms = w^2 / (s^2 + 2 zeta w s + w^2) at ``omega`` [rad/s]."""
+    s = 1j * np.asarray(omega, dtype=float)
+    return omega_nms**2 / (s**2 + 2 * zeta_nms * omega_nms * s + omega_nms**2)
+
+
+def operator_loop(omega, op: dict, latency_s: float) -> dict[str, np.ndarray]:
+    """Closed-loop responses of the quasi-linear pursuit operator (Fig. 2) at ``omega``.
+
+    Error path H_e = K_e e^{-s tau_v} / (T_L s + 1) H_nms, with K_e such that |H_e| = 1 at the
+    crossover frequency (crossover model, McRuer & Jex 1967); feedforward
+    H_ff = K_ff e^{-s tau_ff} H_nms; the operator sees the registered touch, delayed by the
+    screen latency L: loop L(s) = e^{-sL} H_e. Returns ``target`` T = e^{-sL}(H_ff+H_e)/(1+L(s)),
+    ``sensitivity`` S = e^{-sL}/(1+L(s)) (what an operator-output noise becomes in the log) and
+    ``loop``.
+    """
+    w = np.asarray(omega, dtype=float)
+    s = 1j * w
+    wc = op["crossover_rad_s"]
+    TL = op["lag_time_constant_s"]
+    K = abs(1j * wc * TL + 1) / abs(nms_response(wc, op["nms_omega_rad_s"], op["nms_zeta"]))
+    nms = nms_response(w, op["nms_omega_rad_s"], op["nms_zeta"])
+    He = K * np.exp(-s * op["visual_delay_s"]) / (TL * s + 1) * nms
+    Hff = op["feedforward_gain"] * np.exp(-s * op["feedforward_delay_s"]) * nms
+    lat = np.exp(-s * latency_s)
+    loop = lat * He
+    return {"target": lat * (Hff + He) / (1 + loop), "sensitivity": lat / (1 + loop),
+            "loop": loop}
+
+
+def line_phasors(amplitude, phase) -> np.ndarray:
+    """Complex amplitudes c of a multisine sum_k A sin(w t + phi) = Im(sum_k c_k e^{j w t})."""
+    return np.asarray(amplitude, dtype=float) * np.exp(1j * np.asarray(phase, dtype=float))
+
+
+def synthesise(t: np.ndarray, omega: np.ndarray, phasor: np.ndarray) -> np.ndarray:
+    """Steady-state sum of sines Im(sum_k c_k e^{j w_k t}) (Eq. 2 with complex amplitudes)."""
+    arg = np.multiply.outer(np.asarray(t, dtype=float), np.asarray(omega, dtype=float))
+    return np.sin(arg) @ phasor.real + np.cos(arg) @ phasor.imag
+
+
+def filtered_noise(rng, n: int, fs: float, shape, rms: float) -> np.ndarray:
+    """Gaussian noise of ``n`` samples with amplitude spectrum ``shape(omega)``, scaled to ``rms``.
+
+    Synthesised in the frequency domain (independent complex Gaussian bins times the filter
+    response, inverse real FFT); zero mean.
+    """
+    k = np.arange(n // 2 + 1)
+    w = 2 * np.pi * k * fs / n
+    spec = (rng.standard_normal(k.size) + 1j * rng.standard_normal(k.size)) * shape(w)
+    spec[0] = 0.0
+    x = np.fft.irfft(spec, n)
+    sd = x.std()
+    return x * (rms / sd) if sd > 0 else x
+
+
+def quantise(x_mm: np.ndarray, pitch_mm: float) -> np.ndarray:
+    """Touch registration on the pixel grid: integer pixel index (the logged mm = index*pitch)."""
+    return np.rint(np.asarray(x_mm) / pitch_mm).astype(np.int64)
+
+
+def drag_latency(speed_mm_s: np.ndarray, app: dict) -> np.ndarray:
+    """Drag latency [s] as a function of finger speed (Fig. 9): 80 ms at rest, 70 ms fast."""
+    frac = np.clip(np.asarray(speed_mm_s) / app["drag_latency_speed_mm_s"], 0.0, 1.0)
+    return app["drag_latency_rest_s"] - (
+        app["drag_latency_rest_s"] - app["drag_latency_fast_s"]) * frac
+
+
+def delay_split(tau: float, app: dict, latency_s: float) -> dict[str, float]:
+    """Split of the total BDFT delay tau [s]: motion system + biomechanics + screen.
+
+    tau_motion (command -> cabin) and tau_screen (finger -> registered touch) are apparatus
+    values; the biomechanical delay is the remainder tau - tau_motion - tau_screen (negative when
+    the lumped second-order model's phase already covers the biomechanical lag, see
+    docs/simulator.md).
+    """
+    motion = app["motion_delay_s"]
+    return {"tau_motion": motion, "tau_screen": latency_s, "tau_bio": tau - motion - latency_s}
+
+
+def minimum_jerk(s: np.ndarray) -> np.ndarray:
+    """Minimum-jerk position profile 10 s^3 - 15 s^4 + 6 s^5 for s in [0, 1] (Flash & Hogan 1985)."""
+    s = np.clip(s, 0.0, 1.0)
+    return s**3 * (10 - 15 * s + 6 * s**2)
+
+
+STEP_HALF_MM = 148.5 / 2
+STEP_ENDPOINTS = ((-STEP_HALF_MM, STEP_HALF_MM), (STEP_HALF_MM, STEP_HALF_MM),
+                  (STEP_HALF_MM, -STEP_HALF_MM), (-STEP_HALF_MM, -STEP_HALF_MM))
+"""Four endpoints on a square 500 px (148.5 mm) apart, centred on the screen (Fig. 4) [mm]."""
+
+
+def step_sequence(rng, n_dwell: int) -> np.ndarray:
+    """Endpoint index of every dwell: start anywhere, each jump to one of the other three."""
+    seq = np.empty(n_dwell, dtype=int)
+    seq[0] = rng.integers(4)
+    for i in range(1, n_dwell):
+        seq[i] = (seq[i - 1] + rng.integers(1, 4)) % 4
+    return seq
+
+
+def step_voluntary(t: np.ndarray, seq: np.ndarray, dwell: float, rng, st: dict,
+                   app: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Voluntary finger path (y, z) [mm] of the step task, registered with the drag latency.
+
+    Each jump: reaction time, minimum-jerk movement, overshoot o D (t/T) e^{1-t/T} decaying
+    after arrival, and a per-dwell aiming offset. The screen registers the finger with a
+    speed-dependent latency (Fig. 9), applied by evaluating the path at t - L(v(t)).
+    """
+    ends = np.array(STEP_ENDPOINTS)[seq]
+    n_dwell = len(seq)
+    rt = rng.uniform(*st["reaction_time_s"], n_dwell)
+    mt = rng.uniform(*st["movement_time_s"], n_dwell)
+    over = rng.normal(st["overshoot_fraction"], st["overshoot_sd"], n_dwell)
+    scale = np.array([st["axis_scale"]["y"], st["axis_scale"]["z"]])
+    aim = rng.normal(0.0, st["aim_sd_mm"], (n_dwell, 2)) * scale
+    targets = ends + aim
+
+    def path(tt):
+        k = np.clip((tt // dwell).astype(int), 0, n_dwell - 1)
+        t0 = k * dwell + rt[k]
+        prev = np.where(k[:, None] > 0, targets[np.maximum(k - 1, 0)], targets[0])
+        jump = targets[k] - prev
+        prog = minimum_jerk((tt - t0) / mt[k])
+        after = np.clip(tt - t0 - mt[k], 0.0, None) / st["overshoot_time_s"]
+        bump = after * np.exp(1.0 - after)
+        return prev + jump * (prog + over[k] * bump)[:, None], t0 + mt[k]
+
+    pos, arrival = path(t)
+    speed = np.hypot(*np.gradient(pos, t, axis=0).T)
+    registered, _ = path(t - drag_latency(speed, app))
+    return registered, arrival
+
+
+# --------------------------------------------------------------------------------------------
+# Writing (vectorised fixed-point formatting; gzip without timestamp)
+# --------------------------------------------------------------------------------------------
+
+
+def _fixed_point_chars(q: np.ndarray, decimals: int) -> tuple[np.ndarray, np.ndarray]:
+    """ASCII digits of integers ``q`` (value = q / 10^decimals) as a (n, width) uint8 array and
+    the mask of characters to keep (sign, significant integer digits, point, decimals)."""
+    q = np.asarray(q, dtype=np.int64)
+    neg = q < 0
+    a = np.abs(q)
+    n_int = max(int(np.max(a, initial=0) // 10**decimals), 0)
+    int_digits = max(len(str(n_int)), 1)
+    total = int_digits + decimals
+    powers = 10 ** np.arange(total - 1, -1, -1, dtype=np.int64)
+    digits = (a[:, None] // powers[None, :]) % 10
+    chars = np.empty((q.size, 1 + total + (decimals > 0)), dtype=np.uint8)
+    keep = np.zeros(chars.shape, dtype=bool)
+    chars[:, 0] = ord("-")
+    keep[:, 0] = neg & (a > 0)
+    int_part = a // 10**decimals
+    chars[:, 1:1 + int_digits] = digits[:, :int_digits] + 48
+    # integer digit at power 10^p (p = int_digits-1 .. 0) is shown if int_part >= 10^p or p == 0
+    pw = 10 ** np.arange(int_digits - 1, -1, -1, dtype=np.int64)
+    keep[:, 1:1 + int_digits] = (int_part[:, None] >= pw[None, :]) | (pw[None, :] == 1)
+    if decimals:
+        chars[:, 1 + int_digits] = ord(".")
+        keep[:, 1 + int_digits] = True
+        chars[:, 2 + int_digits:] = digits[:, int_digits:] + 48
+        keep[:, 2 + int_digits:] = True
+    return chars, keep
+
+
+def format_table(columns: dict[str, tuple[np.ndarray, int]]) -> bytes:
+    """Tab-separated text of integer fixed-point columns {name: (q, decimals)}, header first.
+
+    Fully vectorised (no per-value Python formatting): every value becomes a fixed-width row of
+    characters with a keep-mask; flattening the kept characters row-major yields the table.
+    """
+    blocks, masks = [], []
+    names = list(columns)
+    n = len(next(iter(columns.values()))[0])
+    for i, name in enumerate(names):
+        q, decimals = columns[name]
+        chars, keep = _fixed_point_chars(q, decimals)
+        sep = np.full((n, 1), ord("\t" if i < len(names) - 1 else "\n"), dtype=np.uint8)
+        blocks += [chars, sep]
+        masks += [keep, np.ones((n, 1), dtype=bool)]
+    body = np.concatenate(blocks, axis=1)[np.concatenate(masks, axis=1)]
+    return ("\t".join(names) + "\n").encode() + body.tobytes()
+
+
+def gzip_bytes(data: bytes, level: int) -> bytes:
+    """gzip with mtime=0 and no file name: identical input gives identical bytes."""
+    buf = io.BytesIO()
+    with gzip.GzipFile(filename="", fileobj=buf, mode="wb", compresslevel=level, mtime=0) as gz:
+        gz.write(data)
+    return buf.getvalue()
+
+
+def write_tsv(df: pd.DataFrame, path) -> None:
+    """Small tables: the project's TSV convention (docs/ARCHITECTURE.md)."""
+    df.to_csv(path, sep="\t", index=False, float_format="%.10g")
+
+
+# --------------------------------------------------------------------------------------------
+# One participant
+# --------------------------------------------------------------------------------------------
+
+
+def _condition_names(conditions: dict) -> dict[tuple[str, str], str]:
+    """(motion axis, screen axis) -> configured condition name."""
+    return {(c["motion_axis"], c["input"].split("_")[1]): name for name, c in conditions.items()}
+
+
+def _channels(axis: str, base: dict[str, dict], opts: dict) -> dict:
+    """Feedthrough parameters of both screen axes for a run with motion ``axis``.
+
+    ``base`` holds the run's HOR and VER parameters. Sway -> touch_y: HOR; heave -> touch_z:
+    VER; the off-axis input gets the cross-axis gain; surge -> touch_z: VER dynamics with
+    ``surge.ver_gain_ratio`` G, surge -> touch_y: HOR dynamics with ``surge.hor_gain_ratio``.
+    Returns {screen axis: (params, source condition)}.
+    """
+    cross = opts["cross_axis_gain"]
+    if axis == "y":
+        chans = {"y": (dict(base["HOR"]), "HOR"),
+                 "z": ({**base["VER"], "G": cross * base["VER"]["G"]}, "VER")}
+    elif axis == "z":
+        chans = {"z": (dict(base["VER"]), "VER"),
+                 "y": ({**base["HOR"], "G": cross * base["HOR"]["G"]}, "HOR")}
+    elif axis == "x":
+        su = opts["surge"]
+        chans = {"z": ({**base["VER"], "G": su["ver_gain_ratio"] * base["VER"]["G"]}, "VER"),
+                 "y": ({**base["HOR"], "G": su["hor_gain_ratio"] * base["HOR"]["G"]}, "HOR")}
+    else:
+        chans = {}
+    return chans
+
+
+def simulate_participant(job: dict) -> list[dict]:
+    """Simulate and write every run of one participant; return its truth rows."""
+    opts, app, op_defaults, st = job["options"], job["options"]["apparatus"], \
+        job["options"]["operator"], job["options"]["step"]
+    seed, p_index, pid = job["seed"], job["p_index"], job["participant_id"]
+    fs = float(app["sampling_frequency"])
+    n = int(round(app["run_duration_s"] * fs))
+    t = np.arange(n) / fs
+    tm = job["measurement_time_s"]
+    window = [round(app["run_duration_s"] - tm, 6), float(app["run_duration_s"])]
+    pitch = app["pixel_pitch_mm"]
+    # time = i / fs exactly: i/100 has two decimals; other rates are written to 1 us
+    time_column = ((np.arange(n, dtype=np.int64), 2) if fs == 100
+                   else (np.rint(t * 1e6).astype(np.int64), 6))
+    dist = signals.disturbance_table(job["k6_amplitude"], tm)
+    w_d = dist["omega"].to_numpy()
+    # a(t) = -sum A w^2 sin(w t + phi): complex amplitudes of the acceleration lines
+    accel_phasor = -line_phasors(dist["accel_amplitude"], dist["phase"])
+    accel_axis = synthesise(t, w_d, accel_phasor)
+    tgt = {a: signals.target_table(a, tm) for a in SCREEN_AXES}
+    rng_p = _rng(seed, p_index, 3)
+    op = dict(op_defaults)
+    op["visual_delay_s"] = float(op_defaults["visual_delay_s"]
+                                 + rng_p.normal(0, op_defaults["visual_delay_sd_s"]))
+    op["crossover_rad_s"] = float(max(op_defaults["crossover_rad_s"]
+                                      + rng_p.normal(0, op_defaults["crossover_sd_rad_s"]), 1.0))
+    remnant_rms = float(_lognormal(rng_p, op_defaults["remnant_rms_mm"],
+                                   op_defaults["remnant_rms_cv"]))
+    latency = app["pursuit_latency_s"]
+    loop_t = {a: operator_loop(tgt[a]["omega"].to_numpy(), op, latency)["target"]
+              for a in SCREEN_AXES}
+    w_r = op["remnant_break_rad_s"]
+
+    def remnant_shape(w):
+        return np.abs(operator_loop(w, op, latency)["sensitivity"] / (1j * w / w_r + 1))
+
+    cond_name = _condition_names(job["conditions"])
+    runs_s1 = job["session1_parameters"]
+    stats = job["stats"].set_index(["condition", "parameter"])
+    s2 = opts["session2"]
+    mean1 = {c: runs_s1[c][list(PARAMS)].mean().to_dict() for c in ("HOR", "VER")}
+    cv_w = {c: {p: stats.at[(c, p), "cv_within"] for p in PARAMS} for c in ("HOR", "VER")}
+    rng_g = _rng(seed, p_index, 4)
+    change = {c: float(rng_g.normal(s2["gain_change_mean"], s2["gain_change_sd"]))
+              for c in ("HOR", "VER")}
+    for c, v in (s2["gain_change_override"].get(pid) or {}).items():
+        change[c] = float(v)
+
+    design = job["design"]
+    ses1 = job["sessions"]["identification"]
+    truth_rows = []
+    used = {c: 0 for c in ("HOR", "VER")}
+    beh_root = Path(job["raw_dir"]) / pid
+    files = {}
+    for row in design.itertuples(index=False):
+        rng_run = _rng(seed, p_index, 5, job["session_index"][row.session], row.run)
+        # --- the run's BDFT parameters (HOR and VER sets; both screen axes use them)
+        base = {}
+        main = {"y": "HOR", "z": "VER"}.get(row.axis)
+        for c in ("HOR", "VER"):
+            if row.session == ses1:
+                if c == main and not row.training and used[c] < len(runs_s1[c]):
+                    base[c] = runs_s1[c].iloc[used[c]][list(PARAMS)].to_dict()
+                    used[c] += 1
+                else:
+                    base[c] = draw_runs(rng_run, mean1[c], cv_w[c], 1).iloc[0].to_dict()
+            else:
+                cv2 = {p: v * s2["within_scale"] for p, v in cv_w[c].items()}
+                base[c] = draw_runs(rng_run, mean1[c], cv2, 1, 1.0 + change[c]).iloc[0].to_dict()
+        chans = _channels(row.axis, base, opts)
+        accel = {a: np.zeros(n) for a in job["accel_axes"]}
+        if row.axis != "none":
+            accel[row.axis] = accel_axis
+        touch = {}
+        extra = {}
+        target = {}
+        if row.task == "pursuit":
+            sign = signals.MIRROR_SIGNS[row.realisation % 4]
+            for i, a in enumerate(SCREEN_AXES):
+                tb = tgt[a]
+                ph = sign[i] * line_phasors(tb["amplitude_mm"], tb["phase"])
+                target[a] = synthesise(t, tb["omega"].to_numpy(), ph)
+                u = synthesise(t, tb["omega"].to_numpy(), loop_t[a] * ph)
+                if a in chans:
+                    H = models.gain_msd_delay_response(w_d, *(chans[a][0][p] for p in PARAMS))
+                    u = u + synthesise(t, w_d, H * accel_phasor)
+                u = u + filtered_noise(rng_run, n, fs, remnant_shape,
+                                       remnant_rms * op["remnant_axis_scale"][a])
+                touch[a] = u
+        else:
+            dwell = job["dwell_s"]
+            n_dwell = int(math.ceil(app["run_duration_s"] / dwell))
+            seq = step_sequence(rng_run, n_dwell)
+            ends = np.array(STEP_ENDPOINTS)[seq]
+            k = np.minimum((t // dwell).astype(int), n_dwell - 1)
+            target = {"y": ends[k, 0], "z": ends[k, 1]}
+            vol, arrival = step_voluntary(t, seq, dwell, rng_run, st, app)
+            blend = np.exp(-np.clip(t - arrival, 0.0, None) / st["hold_blend_time_s"])
+            for i, a in enumerate(SCREEN_AXES):
+                scale = st["axis_scale"][a]
+                u = vol[:, i].copy()
+                if a in chans:
+                    p_run, src = chans[a]
+                    H_p = models.gain_msd_delay_response(w_d, *(p_run[p] for p in PARAMS))
+                    hold = {"G": p_run["G"] * st["hold_gain_ratio"][src],
+                            "omega": st["hold_omega_rad_s"], "zeta": st["hold_zeta"],
+                            "tau": p_run["tau"]}
+                    H_h = models.gain_msd_delay_response(w_d, *(hold[p] for p in PARAMS))
+                    b_p = synthesise(t, w_d, H_p * accel_phasor)
+                    b_h = synthesise(t, w_d, H_h * accel_phasor)
+                    u = u + blend * b_p + (1 - blend) * b_h
+                    extra[a] = hold
+                drift_w = 1.0 / st["drift_time_s"]
+                u = u + filtered_noise(rng_run, n, fs, lambda w, c=drift_w: 1 / np.abs(1j * w + c),
+                                       st["drift_sd_mm"] * scale)
+                u = u + filtered_noise(
+                    rng_run, n, fs,
+                    lambda w: ((w > 2 * np.pi * 8) & (w < 2 * np.pi * 12)).astype(float),
+                    st["tremor_sd_mm"] * scale)
+                touch[a] = u
+        # --- write the log and sidecar
+        ses_dir = beh_root / row.session / "beh"
+        ses_dir.mkdir(parents=True, exist_ok=True)
+        stem = (f"{pid}_{row.session}_task-{row.task}_acq-{row.axis}_run-{row.run:02d}_beh")
+        cols = {"time": time_column}
+        for a in SCREEN_AXES:
+            cols[f"target_{a}"] = (np.rint(target[a] * 1e4).astype(np.int64), 4)
+        for a in job["accel_axes"]:
+            cols[f"accel_{a}"] = (np.rint(accel[a] * 1e6).astype(np.int64), 6)
+        pitch_um = int(round(pitch * 1000))
+        for a in SCREEN_AXES:
+            cols[f"touch_{a}"] = (quantise(touch[a], pitch) * pitch_um, 3)
+        cols["contact"] = (np.ones(n, dtype=np.int64), 0)
+        order = ["time", "target_y", "target_z"] + [f"accel_{a}" for a in job["accel_axes"]] \
+            + ["touch_y", "touch_z", "contact"]
+        data = gzip_bytes(format_table({c: cols[c] for c in order}), int(opts["gzip_level"]))
+        (ses_dir / f"{stem}.tsv.gz").write_bytes(data)
+        sidecar = {
+            "SamplingFrequency": int(fs) if float(fs).is_integer() else fs,
+            "TaskName": row.task,
+            "MotionAxis": None if row.axis == "none" else row.axis,
+            "Training": bool(row.training),
+            "MeasurementWindow": window,
+            "TaskDescription": ("multisine pursuit dragging task (Table 1)" if row.task ==
+                                "pursuit" else "step (drag between four endpoints, Fig. 4)"),
+        }
+        if row.task == "pursuit":
+            sidecar["TargetMirror"] = list(signals.MIRROR_SIGNS[row.realisation % 4])
+        else:
+            sidecar["StepDwell"] = float(job["dwell_s"])
+            sidecar["StepEndpoints"] = [list(e) for e in STEP_ENDPOINTS]
+        (ses_dir / f"{stem}.json").write_text(json.dumps(sidecar, indent=2) + "\n")
+        files[stem] = True
+        # --- truth rows: one per screen channel of a moving run, one "none" row otherwise
+        common = {"participant_id": pid, "session": row.session, "run": row.run,
+                  "task": row.task, "axis": row.axis, "training": bool(row.training),
+                  "visual_delay_s": op["visual_delay_s"], "crossover_rad_s": op["crossover_rad_s"],
+                  "remnant_rms_mm": remnant_rms,
+                  "session_gain_change": change.get("HOR") if row.session != ses1 else 0.0}
+        if not chans:
+            truth_rows.append({**common, "condition": "none", "input": "",
+                               **{p: np.nan for p in PARAMS}})
+        for a, (prm, src) in sorted(chans.items()):
+            name = cond_name.get((row.axis, a), f"{row.axis.upper()}_TO_{a.upper()}")
+            split = delay_split(prm["tau"], app, latency if row.task == "pursuit"
+                                else app["drag_latency_rest_s"])
+            r = {**common, "condition": name, "input": f"touch_{a}", **prm, **split,
+                 "session_gain_change": change[src] if row.session != ses1 else 0.0}
+            if a in extra:
+                r.update({f"step_hold_{p}": extra[a][p] for p in PARAMS})
+            truth_rows.append(r)
+    return truth_rows
+
+
+# --------------------------------------------------------------------------------------------
+# Public API
+# --------------------------------------------------------------------------------------------
+
+
+def simulate_cohort(sim_config: dict, raw_dir, truth_dir, analysis_config: dict) -> None:
+    """Write a simulated cohort (spec section 2) to ``raw_dir`` and its truth to ``truth_dir``.
+
+    ``sim_config``: the cohort's ``simulate`` block (design, seed, n_participants,
+    runs_per_condition, evaluation_session, options -> overrides of :data:`DEFAULTS`).
+    ``analysis_config``: the config sections ``signals``, ``conditions``, ``sessions``, ``step``.
+    Truth: ``run_parameters.tsv`` (one row per run and screen input channel), ``design.tsv``,
+    ``participants_truth`` columns in run_parameters, ``simulation.json`` (seed, options).
+    """
+    raw_dir, truth_dir = Path(raw_dir).resolve(), Path(truth_dir).resolve()
+    if truth_dir == raw_dir or raw_dir in truth_dir.parents:
+        raise ValueError(f"the truth directory {truth_dir} must not be inside the raw directory")
+    opts = resolve_options(sim_config.get("options"))
+    design_name = sim_config.get("design", "khoshnewiszadeh2020")
+    seed = int(sim_config["seed"])
+    n = int(sim_config.get("n_participants", 18))
+    rpc = sim_config.get("runs_per_condition")
+    evaluation = bool(sim_config.get("evaluation_session", True))
+    sig = analysis_config.get("signals", {}) or {}
+    sessions = {"identification": "ses-1", "evaluation": "ses-2",
+                **(analysis_config.get("sessions") or {})}
+    conditions = analysis_config.get("conditions") or {
+        "HOR": {"motion_axis": "y", "input": "touch_y"},
+        "VER": {"motion_axis": "z", "input": "touch_z"}}
+    step_cfg = analysis_config.get("step") or {}
+    tm = float(sig.get("measurement_time_s", signals.MEASUREMENT_TIME_S))
+    k6 = float(sig.get("disturbance_k6_amplitude_m", signals.K6_AMPLITUDE_CORRECTED_M))
+    if tm > opts["apparatus"]["run_duration_s"]:
+        raise ValueError("measurement_time_s is longer than the run")
+
+    design = build_design(design_name, n, seed, rpc, evaluation, sessions)
+    people = draw_participants(n, seed, opts)
+    table = appendix_b()
+    stats = population_statistics(table)
+    uses_x = design_name == "mobertz2017" or any(
+        c["motion_axis"] == "x" for c in conditions.values())
+    accel_axes = ("x", "y", "z") if uses_x else ("y", "z")
+    days = opts["days_between_sessions"]
+    first = date.fromisoformat(opts["first_session_date"])
+
+    raw_dir.mkdir(parents=True, exist_ok=True)
+    truth_dir.mkdir(parents=True, exist_ok=True)
+    write_tsv(people, raw_dir / "participants.tsv")
+    session_index = {s: i for i, s in enumerate(sorted(design["session"].unique()), start=1)}
+    jobs = []
+    for p_index, pid in enumerate(participant_ids(n), start=1):
+        rng = _rng(seed, p_index, 6)
+        d1 = first + timedelta(days=int((p_index - 1) // 2 * 2 + rng.integers(0, 2)))
+        dates = [{"session_id": sessions["identification"], "acq_date": d1.isoformat()}]
+        if evaluation:
+            d2 = d1 + timedelta(days=int(rng.integers(days[0], days[1] + 1)))
+            dates.append({"session_id": sessions["evaluation"], "acq_date": d2.isoformat()})
+        (raw_dir / pid).mkdir(parents=True, exist_ok=True)
+        write_tsv(pd.DataFrame(dates), raw_dir / pid / f"{pid}_sessions.tsv")
+        wz = (people.at[p_index - 1, "weight_kg"] - opts["participants"]["weight_mean"]) \
+            / opts["participants"]["weight_sd"]
+        jobs.append({
+            "options": opts, "seed": seed, "p_index": p_index, "participant_id": pid,
+            "design": design[design["participant_id"] == pid], "raw_dir": str(raw_dir),
+            "session1_parameters": participant_parameters(p_index, seed, opts, wz, stats, table),
+            "stats": stats, "sessions": sessions, "session_index": session_index,
+            "conditions": conditions, "measurement_time_s": tm, "k6_amplitude": k6,
+            "dwell_s": float(step_cfg.get("dwell_s", 3.0)), "accel_axes": accel_axes,
+        })
+    n_jobs = max(1, int(opts["n_jobs"]))
+    if n_jobs > 1 and n > 1:
+        with ProcessPoolExecutor(max_workers=min(n_jobs, n)) as pool:
+            results = list(pool.map(simulate_participant, jobs))
+    else:
+        results = [simulate_participant(j) for j in jobs]
+    truth = pd.DataFrame([r for rows in results for r in rows])
+    lead = ["participant_id", "session", "run", "task", "axis", "condition", *PARAMS]
+    truth = truth[lead + [c for c in truth.columns if c not in lead]]
+    truth = truth.sort_values(["participant_id", "session", "run", "condition"])
+    write_tsv(truth, truth_dir / "run_parameters.tsv")
+    design = design.assign(
+        file=[f"{r.participant_id}/{r.session}/beh/{r.participant_id}_{r.session}_task-{r.task}"
+              f"_acq-{r.axis}_run-{r.run:02d}_beh.tsv.gz" for r in design.itertuples()])
+    write_tsv(design, truth_dir / "design.tsv")
+    write_tsv(people, truth_dir / "participants.tsv")
+    doc = {
+        "seed": seed, "design": design_name, "n_participants": n,
+        "runs_per_condition": rpc, "evaluation_session": evaluation,
+        "options": opts, "sessions": sessions, "conditions": conditions,
+        "measurement_time_s": tm, "disturbance_k6_amplitude_m": k6,
+        "appendix_b_imputation": APPENDIX_B_IMPUTATION,
+        "rng": "numpy.random.default_rng([seed, participant_index, stream, ...])",
+        "delay_split": "tau = tau_motion + tau_bio + tau_screen (columns of run_parameters.tsv)",
+    }
+    (truth_dir / "simulation.json").write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
+
+
+def cpu_count() -> int:
+    """CPUs available to this process."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
