@@ -189,3 +189,66 @@ def test_delay_mismatch_lowers_the_reduction():
         for dm in (-50, -20, 0, 20, 50)]
     assert red[2] == max(red)
     assert red[0] < red[1] < red[2] > red[3] > red[4]
+
+
+def test_features_round_trip_and_cohort_tables(tmp_path):
+    """Hand-made evaluation logs -> npz features -> pursuit and step tables."""
+    import json
+
+    from bdft import io
+
+    conditions = {"HOR": {"motion_axis": "y", "acceleration": "accel_y", "input": "touch_y",
+                          "target": "target_y"}}
+    rows = []
+
+    def write(task, axis, run, u, a, target_yz, extra):
+        df = pd.DataFrame({"time": TIME, "target_y": target_yz[:, 0], "target_z": target_yz[:, 1],
+                           "accel_y": a, "accel_z": 0.0, "touch_y": u, "touch_z": 0.0,
+                           "contact": 1})
+        log = tmp_path / f"sub-01_ses-2_task-{task}_acq-{axis}_run-{run:02d}_beh.tsv.gz"
+        side = log.with_name(log.name.replace(".tsv.gz", ".json"))
+        df.to_csv(log, sep="\t", index=False, compression="gzip")
+        window = [DURATION - T_M, DURATION] if task == "pursuit" else [0.0, DURATION]
+        side.write_text(json.dumps({"SamplingFrequency": FS, "MeasurementWindow": window, **extra}))
+        rows.append({"participant_id": "sub-01", "session": "ses-2", "task": task, "axis": axis,
+                     "run": run, "condition": "HOR" if axis == "y" else "none",
+                     "training": False, "log_path": str(log), "sidecar_path": str(side),
+                     "sampling_frequency": FS, "window_start": window[0],
+                     "window_end": window[1], "status": "ok"})
+
+    u, a = simulate_pursuit(remnant_mm=1.0)
+    target = np.column_stack([signals.target_signal(TIME, "y"), signals.target_signal(TIME, "z")])
+    write("pursuit", "y", 1, u, a, target, {})
+    step_u, step_a, _ = _step_run(feedthrough_params={**TRUE, "G": 5.0})
+    endpoints = [[-80.0, 60.0], [80.0, 60.0], [-80.0, -60.0], [80.0, -60.0]]
+    step_target = np.repeat(np.array(endpoints)[np.resize(np.arange(4), 30)], 300, axis=0)
+    extra = {"StepDwell": 3.0, "StepEndpoints": endpoints}
+    write("step", "y", 2, step_u, step_a, step_target, extra)
+    write("step", "none", 3, step_u - models.apply_realisation(
+        models.discretise(STRUCTURE, {**TRUE, "G": 5.0}, FS), step_a), 0 * step_a, step_target,
+        extra)
+    arrays = cancel.extract_evaluation_features(pd.DataFrame(rows), "ses-2", conditions, 3.0, 1.5,
+                                                io.read_run, io.read_sidecar)
+    path = tmp_path / "sub-01_evaluation.npz"
+    cancel.write_evaluation_features(path, arrays)
+    runs = cancel.read_evaluation_features(path)
+    assert sorted((r["task"], r["kind"]) for r in runs) == [
+        ("pursuit", "motion"), ("step", "motion"), ("step", "nomotion")]
+    table = pd.DataFrame([
+        {"level": "SA", "participant_id": "sub-01", "condition": "HOR", **TRUE},
+        {"level": "OSFA", "participant_id": "all", "condition": "HOR", **TRUE, "G": 25.0},
+    ])
+    pursuit, delay, psd = cancel.pursuit_tables(
+        {"sub-01": runs}, table, STRUCTURE, conditions, T_M, LINES, {"HOR": signals.target_bins("y")},
+        0.999, [-20, 0, 20])
+    sa = pursuit[pursuit["model"] == "SA"].iloc[0]
+    assert sa["reduction_pct"] > 99.0  # the true model; float32 storage costs < 1 pp
+    assert abs(sa["reduction_pct"] - sa["reduction_td_pct"]) < 0.5
+    assert len(delay) == 2 * 3 and psd["is_target"].sum() == 3
+    ep, sweep, optimum, trace = cancel.step_tables({"sub-01": runs}, table, STRUCTURE, conditions,
+                                                   0.999, 1.25, 26)
+    off = ep[ep["cancellation"] == "off"]["sd_mm"].mean()
+    nomotion = ep[ep["cancellation"] == "nomotion"]["sd_mm"].mean()
+    assert nomotion < off  # the no-motion run is the motion run without its feedthrough
+    assert optimum.iloc[0]["G_opt"] == pytest.approx(5.0, abs=25.0 * 1.25 / 25 + 1e-9)
+    assert set(trace["condition"]) == {"HOR"}
