@@ -114,10 +114,17 @@ def write_fake_cohort(root: Path, cohort: str = "fake", evaluation: bool = True)
                          for c in conds for p in ("G", "omega", "zeta", "tau")]),
            base / "identification/relative_spread.tsv")
     figs = {"identification": ["vaf_by_model", "parameters"],
-            "stats": ["bdft_identification_HOR", "session_change_HOR"]}
+            "stats": [f"{n}_{c}" for n in ("bdft_identification", "bdft_evaluation",
+                                           "parameters", "session_change") for c in conds]}
     if evaluation:
-        figs["cancellation"] = ["HOR/psd", "VER/psd", "HOR/reduction", "HOR/endpoint_sd",
-                                "HOR/gain_sweep", "HOR/step_trace"]
+        figs["cancellation"] = [f"{c}/{n}" for c in conds for n in (
+            "psd", "reduction", "bdft_sessions", "delay", "cross_run", "step_trace",
+            "endpoint_sd", "gain_sweep")]
+        _write(pd.DataFrame([dict(condition=c, G=3.0, sd_mm=3.47, sd_off_mm=3.5)
+                             for c in conds]), base / "cancellation/gain_optimum.tsv")
+        _write(pd.DataFrame([dict(condition=c, model=m, reduction_pct=80.0)
+                             for c in conds for m in ("SA", "OSFA")]),
+               base / "cancellation/cross_run_mean.tsv")
         pu = []
         for s in subs:
             for c in conds:
@@ -357,7 +364,7 @@ def test_render_report_sections_images_and_determinism(tmp_path):
     html_text = report.render_report(ctx)
     for sid in REQUIRED_IDS:
         assert f'<section id="{sid}">' in html_text
-    assert html_text.count("data:image/png;base64,") == 10
+    assert html_text.count("data:image/png;base64,") == 26
     assert not re.search(r'<img[^>]+src="(?!data:)', html_text)
     assert "<script" not in html_text and "http://" not in html_text
     assert "https://" not in html_text
@@ -467,7 +474,7 @@ def test_fixture_report_in_browser(tmp_path):
     page.write_text(report.render_report(fake_context(tmp_path)), encoding="utf-8")
     shot = tmp_path / "fixture_report.png"
     result = browser_check(page, shot)
-    assert_reads_well(result, expect_images=10)
+    assert_reads_well(result, expect_images=26)
     assert shot.stat().st_size > 10_000
     SCREENSHOT_DIR.mkdir(parents=True, exist_ok=True)
     shutil.copy(shot, SCREENSHOT_DIR / "fixture_report.png")

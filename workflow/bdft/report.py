@@ -385,6 +385,14 @@ def pair_html(left_title: str, left: str, right_title: str, right: str) -> str:
             f'<div><h3>{esc(right_title)}</h3>{right}</div></div>')
 
 
+def assemble(verdict: str, kind: str, parts: Sequence[str],
+             figures: Sequence[tuple[str, bytes]], optional: bool = False, main: int = 2) -> str:
+    """A section body: the verdict first, the main comparison table (the first ``main`` parts),
+    the figures, then the rest (details and lists). ``optional``: no note when no figures."""
+    figs = "" if optional and not figures else figures_html(figures)
+    return verdict_html(verdict, kind) + "".join(parts[:main]) + figs + "".join(parts[main:])
+
+
 def section_html(section_id: str, body: str) -> str:
     title, ref = next((t, r) for s, t, r in SECTIONS if s == section_id)
     return (f'<section id="{esc(section_id)}"><h2>{esc(title)}'
@@ -746,7 +754,7 @@ def section_provenance(ctx: ReportContext) -> str:
 
 def section_identification(ctx: ReportContext) -> str:
     """Fig. 11 (VAF of SA/OSFA), Fig. 12 (parameters), Table 3; fits at a bound, low VAF."""
-    parts = [figures_html(ctx.figures.get("identification", []))]
+    parts: list[str] = []
     reported = ctx.paper.get("reported_values")
     model_vaf = ctx.table("identification/model_vaf")
     vaf = median_iqr(model_vaf, ["condition", "model"], "vaf")
@@ -860,8 +868,7 @@ def section_identification(ctx: ReportContext) -> str:
         parts.append(f'<div class="flag">{len(low)} run(s) with a low VAF:</div>')
         parts.append(table_html(low, max_rows=200))
     parts.append(paper_section_details(ctx, "identification"))
-    parts.append(verdict_html(verdict, kind))
-    return section_html("identification", "".join(parts))
+    return section_html("identification", assemble(verdict, kind, parts, ctx.figures.get("identification", [])))
 
 
 def _skipped(ctx: ReportContext, section_id: str) -> str | None:
@@ -892,7 +899,7 @@ def section_pursuit(ctx: ReportContext) -> str:
     skipped = _skipped(ctx, "pursuit")
     if skipped:
         return skipped
-    parts = [figures_html(ctx.figures.get("pursuit", []))]
+    parts: list[str] = []
     reported = ctx.paper.get("reported_values")
     pursuit = ctx.table("cancellation/pursuit")
     verdict, kind = "cancellation/pursuit.tsv not available", "bad"
@@ -951,8 +958,7 @@ def section_pursuit(ctx: ReportContext) -> str:
                      + table_html(delay, max_rows=120) + "</details>")
     parts.append(extra_tables_html(ctx, "cancellation/cross_run"))
     parts.append(paper_section_details(ctx, "pursuit"))
-    parts.append(verdict_html(verdict, kind))
-    return section_html("pursuit", "".join(parts))
+    return section_html("pursuit", assemble(verdict, kind, parts, ctx.figures.get("pursuit", [])))
 
 
 CANCELLATION_ORDER = ("nomotion", "off", "SA", "OSFA")
@@ -963,7 +969,7 @@ def section_step(ctx: ReportContext) -> str:
     skipped = _skipped(ctx, "step")
     if skipped:
         return skipped
-    parts = [figures_html(ctx.figures.get("step", []))]
+    parts: list[str] = []
     reported = ctx.paper.get("reported_values")
     step = ctx.table("cancellation/step_endpoints")
     verdict, kind = "cancellation/step_endpoints.tsv not available", "bad"
@@ -1009,8 +1015,7 @@ def section_step(ctx: ReportContext) -> str:
         else:
             verdict = "no 'off' reference in step_endpoints.tsv"
     parts.append(paper_section_details(ctx, "step"))
-    parts.append(verdict_html(verdict, kind))
-    return section_html("step", "".join(parts))
+    return section_html("step", assemble(verdict, kind, parts, ctx.figures.get("step", [])))
 
 
 def section_gain_sweep(ctx: ReportContext) -> str:
@@ -1018,7 +1023,7 @@ def section_gain_sweep(ctx: ReportContext) -> str:
     skipped = _skipped(ctx, "gain-sweep")
     if skipped:
         return skipped
-    parts = [figures_html(ctx.figures.get("gain-sweep", []))]
+    parts: list[str] = []
     reported = ctx.paper.get("reported_values")
     opt = gain_sweep_optimum(ctx.table("cancellation/gain_sweep"))
     verdict, kind = "cancellation/gain_sweep.tsv not available", "bad"
@@ -1046,13 +1051,12 @@ def section_gain_sweep(ctx: ReportContext) -> str:
     if optimum is not None:
         parts.append("<h3>cancellation/gain_optimum.tsv</h3>" + table_html(optimum))
     parts.append(paper_section_details(ctx, "gain-sweep"))
-    parts.append(verdict_html(verdict, kind))
-    return section_html("gain-sweep", "".join(parts))
+    return section_html("gain-sweep", assemble(verdict, kind, parts, ctx.figures.get("gain-sweep", [])))
 
 
 def section_between_subject(ctx: ReportContext) -> str:
     """Table 4 correlations with the thesis' r; session change (App. C)."""
-    parts = [figures_html(ctx.figures.get("between-subject", []))]
+    parts: list[str] = []
     corr = ctx.table("stats/correlations")
     verdict, kind = "stats/correlations.tsv not available", "bad"
     alpha = float(ctx.config.get("stats", {}).get("alpha", 0.05))
@@ -1096,8 +1100,7 @@ def section_between_subject(ctx: ReportContext) -> str:
         else:
             parts.append(f'<p class="note">Session change: {SKIPPED_NO_EVALUATION}.</p>')
     parts.append(paper_section_details(ctx, "between-subject"))
-    parts.append(verdict_html(verdict, kind))
-    return section_html("between-subject", "".join(parts))
+    return section_html("between-subject", assemble(verdict, kind, parts, ctx.figures.get("between-subject", [])))
 
 
 def section_hypotheses(ctx: ReportContext) -> str:
@@ -1105,7 +1108,7 @@ def section_hypotheses(ctx: ReportContext) -> str:
     skipped = _skipped(ctx, "hypotheses")
     if skipped:
         return skipped
-    parts = [figures_html(ctx.figures.get("hypotheses", []))] if ctx.figures.get("hypotheses") else []
+    parts: list[str] = []
     hyp = ctx.table("stats/hypotheses")
     verdict, kind = "stats/hypotheses.tsv not available", "bad"
     if hyp is not None and not hyp.empty:
@@ -1139,8 +1142,7 @@ def section_hypotheses(ctx: ReportContext) -> str:
         parts.append("<h3>Linear mixed model for H2 (stats/mixed_model.tsv)</h3>"
                      + table_html(mixed))
     parts.append(paper_section_details(ctx, "hypotheses"))
-    parts.append(verdict_html(verdict, kind))
-    return section_html("hypotheses", "".join(parts))
+    return section_html("hypotheses", assemble(verdict, kind, parts, ctx.figures.get("hypotheses", []), optional=True))
 
 
 def thesis_verdicts(df: pd.DataFrame | None) -> dict[str, str]:

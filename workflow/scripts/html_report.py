@@ -1,0 +1,42 @@
+"""Rule html_report: read the cohort's tables and figures, render the self-contained page."""
+
+import os
+from pathlib import Path
+
+from bdft import report
+from bdft.runtime import rule_logging
+
+with rule_logging(snakemake) as log:
+    cohort = snakemake.params.cohort
+    base = Path("results") / cohort
+    tables = {}
+    for path in snakemake.input.tables:
+        key = str(Path(path).relative_to(base).with_suffix(""))
+        tables[key] = path
+    tables["identification/fits"] = list(snakemake.input.fits)
+    loaded = report.load_tables(tables)
+    log.info("tables: %s", ", ".join(sorted(loaded)))
+    figures = report.load_figures(snakemake.input.figures)
+    log.info("figures: %s", {k: len(v) for k, v in sorted(figures.items())})
+    paper_dirs = {os.path.dirname(p) for p in snakemake.input.paper}
+    paper = {}
+    for d in sorted(paper_dirs):
+        paper.update(report.load_paper(d))
+    log.info("thesis tables: %s", ", ".join(sorted(paper)) or "none")
+
+    config = dict(snakemake.config)
+    inputs = [p for p in snakemake.input if os.path.isfile(p)]
+    context = report.ReportContext(
+        cohort=cohort,
+        config=config,
+        tables=loaded,
+        figures=figures,
+        paper=paper,
+        has_evaluation=bool(snakemake.params.has_evaluation),
+        versions=report.software_versions(),
+        generated=report.report_date(inputs),
+        config_digest=report.config_digest(config),
+    )
+    html_text = report.render_report(context)
+    Path(snakemake.output.html).write_text(html_text, encoding="utf-8")
+    log.info("wrote %s (%d bytes)", snakemake.output.html, len(html_text))
