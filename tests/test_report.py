@@ -357,6 +357,15 @@ def test_figure_names_and_captions(tmp_path):
     assert report.figure_caption("HOR/psd.png").endswith("(HOR)")
     assert report.figure_caption("session_change_VER.png").endswith("(VER)")
     assert report.figure_caption("my_plot.png") == "my plot"
+    assert report.figure_caption("bode/VER/sub-02.png").endswith("sub-02 (VER)")
+
+
+def test_per_participant_figures_are_collapsed():
+    out = report.figures_html([("vaf.png", b"a"), ("bode/HOR/sub-01.png", b"b"),
+                               ("bode/VER/sub-01.png", b"c")])
+    assert out.count("<figure>") == 3 and out.count("<details>") == 1
+    assert out.index("vaf.png") < out.index("<details>") < out.index("bode/HOR/sub-01.png")
+    assert "Per-participant figures" in out and "(2)" in out
 
 
 def test_render_report_sections_images_and_determinism(tmp_path):

@@ -350,12 +350,17 @@ def figure_caption(name: str) -> str:
     path = Path(name)
     stem = path.stem
     condition = path.parent.name if str(path.parent) not in ("", ".") else ""
+    participant = ""
+    if re.match(r"^sub-[A-Za-z0-9]+$", stem):  # <group>/<condition>/<participant>.png
+        participant, stem = stem, (path.parts[0] if len(path.parts) > 2 else stem)
     m = re.match(r"^(.*)_([A-Z][A-Z0-9_]*)$", stem)
     if not condition and m:
         stem, condition = m.group(1), m.group(2)
     text = next((c for w, c in FIGURE_CAPTIONS if w in stem.lower()), None)
     if text is None:
         text = re.sub(r"[_\-]+", " ", stem).strip()
+    if participant:
+        text = f"{text}, {participant}"
     return f"{text} ({condition})" if condition else text
 
 
@@ -366,11 +371,33 @@ def figure_html(name: str, png: bytes) -> str:
             f"<figcaption>{esc(cap)} <code>{esc(name)}</code></figcaption></figure>")
 
 
+def figure_group(name: str) -> str:
+    """'' for a figure shown in the section, else the group of per-participant figures
+    (the first directory of ``group/<condition>/<participant>.png``)."""
+    parts = Path(name).parts
+    return parts[0] if len(parts) > 2 else ""
+
+
 def figures_html(figures: Sequence[tuple[str, bytes]]) -> str:
-    """A grid of figures, or a note when the stage wrote none."""
+    """A grid of figures, or a note when the stage wrote none.
+
+    Per-participant figures (``group/<condition>/<participant>.png``) are collapsed per group.
+    """
     if not figures:
         return '<p class="note">No figures were produced for this stage.</p>'
-    return '<div class="figs">' + "".join(figure_html(n, b) for n, b in figures) + "</div>"
+    main = [(n, b) for n, b in figures if not figure_group(n)]
+    out = ""
+    if main:
+        out += '<div class="figs">' + "".join(figure_html(n, b) for n, b in main) + "</div>"
+    groups: dict[str, list] = {}
+    for n, b in figures:
+        if figure_group(n):
+            groups.setdefault(figure_group(n), []).append((n, b))
+    for g, figs in groups.items():
+        out += (f"<details><summary>Per-participant figures: {esc(figure_caption(g))} "
+                f"({len(figs)})</summary><div class=\"figs\">"
+                + "".join(figure_html(n, b) for n, b in figs) + "</div></details>")
+    return out
 
 
 def verdict_html(text: str, kind: str = "") -> str:
@@ -1287,6 +1314,8 @@ FIGURE_ORDER = ("vaf", "param", "spread", "psd", "reduction", "bdft_sessions", "
 
 #: Readable captions of the figures the stage rules write (substring of the name -> caption).
 FIGURE_CAPTIONS = (
+    ("bode", "Fig. 6: Bode plot of the FRF and the fitted models"),
+    ("vaf", "Fig. 11: VAF of the run, SA and OSFA models"),
     ("psd", "Fig. 13: PSD of the screen input, raw and cancelled"),
     ("reduction", "Fig. 14: BDFT reduction (Eq. 6) per participant"),
     ("bdft_sessions", "Fig. 15: BDFT share in the identification and evaluation sessions"),
