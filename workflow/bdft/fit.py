@@ -28,7 +28,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
-from scipy.optimize import least_squares
 
 from bdft import frf, io, signals
 from bdft.models import STRUCTURES, frequency_response, model_jacobian
@@ -50,7 +49,7 @@ class FitSettings:
     n_starts: int = 12
     seed: int = 0
     bound_tolerance: float = 1e-3
-    mm_iterations: int = 100
+    mm_iterations: int = 50
     n_refine: int = 3
 
     @property
@@ -251,6 +250,8 @@ def _batch_lm(structure, omega, H_hat, X, lo, hi, W, iterations, lam=None):
 
 def _solve(structure, omega, H_hat, x0, lo, hi, weights, max_nfev=None):
     """Bounded trust-region-reflective least squares (scipy ``trf``) of sqrt(w_k) e_k."""
+    from scipy.optimize import least_squares  # imported when first needed (start-up time)
+
     sw = np.sqrt(weights)
 
     def fun(x):

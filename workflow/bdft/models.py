@@ -17,7 +17,6 @@ import math
 
 import numpy as np
 import pandas as pd
-from scipy import signal
 
 STRUCTURES: dict[str, tuple[str, ...]] = {
     "gain_msd_delay": ("G", "omega", "zeta", "tau"),
@@ -156,6 +155,33 @@ def thiran_allpass(fractional_delay: float) -> tuple[np.ndarray, np.ndarray]:
     return np.array([eta, 1.0]), np.array([1.0, eta])
 
 
+def bilinear_transform(num, den, sampling_frequency_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """Tustin map of H(s) = num(s)/den(s) (descending powers) to H(z), s = 2 fs (z-1)/(z+1).
+
+    Same result as ``scipy.signal.cont2discrete(..., method="bilinear")`` (tested), written out
+    so that the between-sessions command does not pay scipy.signal's import time. Returns
+    (b, a) in descending powers of z (ascending powers of z^-1), not normalised.
+    """
+    num = np.atleast_1d(np.asarray(num, dtype=float))
+    den = np.atleast_1d(np.asarray(den, dtype=float))
+    order = max(num.size, den.size) - 1
+    c = 2.0 * float(sampling_frequency_hz)
+    zm1 = np.array([1.0, -1.0])
+    zp1 = np.array([1.0, 1.0])
+
+    def mapped(poly):
+        out = np.zeros(order + 1)
+        deg = poly.size - 1
+        for i, coef in enumerate(poly):
+            p = deg - i  # power of s
+            term = coef * c**p * np.polynomial.polynomial.polypow(zm1[::-1], p)[::-1]
+            term = np.convolve(term, np.polynomial.polynomial.polypow(zp1, order - p)[::-1])
+            out += term
+        return out
+
+    return mapped(num), mapped(den)
+
+
 def discretise(structure: str, params, sampling_frequency_hz: float) -> dict:
     """Discrete-time realisation at the logging rate that a real-time canceller runs.
 
@@ -167,9 +193,7 @@ def discretise(structure: str, params, sampling_frequency_hz: float) -> dict:
     """
     fs = float(sampling_frequency_hz)
     num, den = rational_part(structure, params)
-    bz, az, _ = signal.cont2discrete((num, den), 1.0 / fs, method="bilinear")
-    bz = np.atleast_1d(np.squeeze(bz))
-    az = np.atleast_1d(np.squeeze(az))
+    bz, az = bilinear_transform(num, den, fs)
     total_delay = delay_of(structure, params) * fs
     if total_delay >= 0.5:
         integer = int(math.floor(total_delay - 0.5))
@@ -192,6 +216,8 @@ def discretise(structure: str, params, sampling_frequency_hz: float) -> dict:
 
 def discrete_frequency_response(realisation: dict, omega: np.ndarray) -> np.ndarray:
     """Frequency response of a realisation from :func:`discretise` at ``omega`` [rad/s]."""
+    from scipy import signal
+
     fs = realisation["sampling_frequency_hz"]
     w = np.asarray(omega, dtype=float) / fs
     _, h = signal.freqz(realisation["b"], realisation["a"], worN=w)
@@ -200,6 +226,8 @@ def discrete_frequency_response(realisation: dict, omega: np.ndarray) -> np.ndar
 
 def apply_realisation(realisation: dict, x: np.ndarray) -> np.ndarray:
     """Run a realisation causally over ``x`` (zero initial state): what the canceller outputs."""
+    from scipy import signal
+
     x = np.asarray(x, dtype=float)
     d = int(realisation["delay_samples"])
     delayed = np.concatenate([np.zeros(d), x[: x.size - d]]) if d else x

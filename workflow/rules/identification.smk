@@ -1,1 +1,115 @@
-# Stage: identification (see docs/ARCHITECTURE.md). Rules are added by the stage's owner.
+# Stage: identification (Part I Section III.B, Chapter 5 Section 5-3-1; docs/ARCHITECTURE.md).
+#
+# Per participant, `identify_participant` reads that participant's identification-session logs
+# once; the cohort-level rules read only the small per-participant tables, so adding a
+# participant reruns one identification plus the aggregates.
+
+
+# III.B.1-2: for every non-training pursuit run of the identification session whose motion axis
+# is that of a configured condition, the DFT of the 81.92 s measurement window gives the FRF of
+# Eq. 3 (input over acceleration) at the ten disturbance lines, the remnant from neighbouring
+# free bins gives each FRF point an SD, and Eq. 4 (or Eq. 5.3) is fitted with the cost of
+# Eq. 5 within the bounds of Table 2 (Table 5-3) from several starts.
+rule identify_participant:
+    input:
+        validated=validated,
+        index="results/{cohort}/qc/participants/{participant}.tsv",
+        raw=participant_raw_inputs,
+    output:
+        frf="results/{cohort}/identification/participants/{participant}_frf.tsv",
+        fits="results/{cohort}/identification/participants/{participant}_fits.tsv",
+    log:
+        "results/{cohort}/logs/identify_participant/{participant}.log",
+    benchmark:
+        "results/{cohort}/benchmarks/identify_participant/{participant}.tsv"
+    params:
+        structure=config["model"]["structure"],
+        session=config["sessions"]["identification"],
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=15,
+    script:
+        "../scripts/identify_participant.py"
+
+
+# III.B.3: the subject-average (SA) model of a participant is the mean of their run parameters
+# per condition, the one-size-fits-all (OSFA) model the mean of the SA parameters. Each run's
+# VAF is computed for its own, its participant's SA and the OSFA model (Fig. 11); Table 3 is the
+# relative spread of the SA parameters. Every SA and OSFA model is also written as a JSON
+# document with a discrete-time realisation at the logging rate for a real-time canceller.
+rule build_models:
+    input:
+        validated=validated,
+        frf=for_each_participant(
+            "results/{cohort}/identification/participants/{participant}_frf.tsv"
+        ),
+        fits=for_each_participant(
+            "results/{cohort}/identification/participants/{participant}_fits.tsv"
+        ),
+    output:
+        run_parameters="results/{cohort}/identification/run_parameters.tsv",
+        models="results/{cohort}/identification/models.tsv",
+        model_vaf="results/{cohort}/identification/model_vaf.tsv",
+        relative_spread="results/{cohort}/identification/relative_spread.tsv",
+        json_dir=directory("results/{cohort}/identification/models"),
+    log:
+        "results/{cohort}/logs/build_models/build_models.log",
+    params:
+        structure=config["model"]["structure"],
+        conditions=config["conditions"],
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    script:
+        "../scripts/build_models.py"
+
+
+# Fig. 6 (Bode plot of each participant's FRF points with error bars and their SA and OSFA
+# models, one per participant and condition), Fig. 11 (VAF of SA and OSFA models per condition)
+# and Fig. 12 (SA parameters per condition, OSFA values as red diamonds).
+rule plot_identification:
+    input:
+        frf=for_each_participant(
+            "results/{cohort}/identification/participants/{participant}_frf.tsv"
+        ),
+        models="results/{cohort}/identification/models.tsv",
+        model_vaf="results/{cohort}/identification/model_vaf.tsv",
+        run_parameters="results/{cohort}/identification/run_parameters.tsv",
+    output:
+        bode=report(
+            directory("results/{cohort}/identification/figures/bode"),
+            patterns=["{condition}/{participant}.png"],
+            caption="../../report/identification_bode.rst",
+            category="Identification",
+            subcategory="{condition}",
+            labels={"participant": "{participant}", "figure": "Fig. 6 Bode plot"},
+        ),
+        vaf=report(
+            "results/{cohort}/identification/figures/vaf.png",
+            caption="../../report/identification_vaf.rst",
+            category="Identification",
+            subcategory="All conditions",
+            labels={"participant": "all", "figure": "Fig. 11 VAF of SA and OSFA models"},
+        ),
+        parameters=report(
+            "results/{cohort}/identification/figures/parameters.png",
+            caption="../../report/identification_parameters.rst",
+            category="Identification",
+            subcategory="All conditions",
+            labels={"participant": "all", "figure": "Fig. 12 SA parameters"},
+        ),
+    log:
+        "results/{cohort}/logs/plot_identification/plot_identification.log",
+    benchmark:
+        "results/{cohort}/benchmarks/plot_identification/plot_identification.tsv"
+    params:
+        structure=config["model"]["structure"],
+        conditions=list(config["conditions"]),
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=20,
+    script:
+        "../scripts/plot_identification.py"

@@ -1,0 +1,184 @@
+"""Figures of the identification stage: Fig. 6 (Bode plot), Fig. 11 (VAF), Fig. 12 (parameters),
+and the recovery scatter of the validation stage.
+
+Every function returns a matplotlib Figure; callers save it. Colours as in the thesis: SA blue,
+OSFA orange, OSFA parameter markers red diamonds.
+"""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from bdft import models  # noqa: E402
+
+COLOURS = {"SA": "#1f77b4", "OSFA": "#ff7f0e", "run": "#7f7f7f"}
+PARAMETER_LABELS = {
+    "G": r"$G_{BDFT}$ [mm/(m/s$^2$)]",
+    "omega": r"$\omega_{BDFT}$ [rad/s]",
+    "zeta": r"$\zeta_{BDFT}$ [-]",
+    "tau": r"$\tau_{BDFT}$ [s]",
+}
+
+
+def bode_figure(
+    frf: pd.DataFrame,
+    sa_params: dict | None,
+    osfa_params: dict | None,
+    structure: str,
+    participant_id: str,
+    condition: str,
+):
+    """Fig. 6: FRF points of a participant's runs in one condition (error bars: +-1 SD) with
+    the SA and OSFA model responses; magnitude (log-log) and phase [deg]."""
+    fig, (ax_m, ax_p) = plt.subplots(2, 1, figsize=(7.5, 6.6), sharex=True)
+    runs = sorted(frf["run"].unique())
+    cmap = plt.get_cmap("Greys")
+    omega_all = frf["omega"].to_numpy(dtype=float)
+    w = np.logspace(np.log10(omega_all.min() / 1.5), np.log10(omega_all.max() * 1.5), 400)
+    curves = {}
+    for level, params in (("SA", sa_params), ("OSFA", osfa_params)):
+        if params is not None:
+            curves[level] = models.frequency_response(structure, params, w)
+    # the phase of the data is unwrapped along frequency and placed on the branch of the SA
+    # model (or OSFA), so that points and curves are comparable
+    ref_level = "SA" if "SA" in curves else ("OSFA" if curves else None)
+    ref_phase = {lvl: np.unwrap(np.angle(h)) for lvl, h in curves.items()}
+    for i, run in enumerate(runs):
+        d = frf[frf["run"] == run].sort_values("omega")
+        om = d["omega"].to_numpy(dtype=float)
+        H = d["H_re"].to_numpy() + 1j * d["H_im"].to_numpy()
+        sd = d["H_sd"].to_numpy(dtype=float)
+        mag = np.abs(H)
+        phase = np.unwrap(np.angle(H))
+        if ref_level is not None:
+            ref = np.interp(om, w, ref_phase[ref_level])
+            phase = phase - 2 * np.pi * np.round(np.median(phase - ref) / (2 * np.pi))
+        # +-1 SD of the complex point: radius sd around H in magnitude, asin(sd/|H|) in phase
+        lo = np.maximum(mag - sd, mag * 1e-3)
+        dphase = np.degrees(np.arcsin(np.clip(sd / mag, 0.0, 1.0)))
+        colour = cmap(0.45 + 0.5 * i / max(len(runs) - 1, 1))
+        om = om * (1.0 + 0.025 * (i - (len(runs) - 1) / 2))  # small offset: runs side by side
+        ax_m.errorbar(om, mag, yerr=[mag - lo, sd], fmt="o", ms=4, color=colour, capsize=2,
+                      lw=0.8, label=f"FRF run {run}")
+        ax_p.errorbar(om, np.degrees(phase), yerr=dphase, fmt="o", ms=4, color=colour,
+                      capsize=2, lw=0.8)
+    for level, h in curves.items():
+        ax_m.plot(w, np.abs(h), color=COLOURS[level], lw=2, label=f"{level} model", zorder=1)
+        ax_p.plot(w, np.degrees(ref_phase[level]), color=COLOURS[level], lw=2, zorder=1)
+    ax_m.set_xscale("log")
+    ax_m.set_yscale("log")
+    ax_m.set_ylabel(r"$|H_{BDFT}|$ [mm/(m/s$^2$)]")
+    ax_p.set_ylabel(r"$\angle H_{BDFT}$ [deg]")
+    ax_p.set_xlabel(r"$\omega$ [rad/s]")
+    for ax in (ax_m, ax_p):
+        ax.grid(True, which="both", alpha=0.3)
+    ax_m.legend(fontsize=8, ncol=2, loc="lower left")
+    ax_m.set_title(f"{participant_id}, {condition}: FRF (error bars 1 SD) and models")
+    fig.tight_layout()
+    return fig
+
+
+def _box(ax, data, positions, colour, width=0.3):
+    # every observation is drawn as a dot on top, so outliers are not drawn a second time
+    bp = ax.boxplot(data, positions=positions, widths=width, patch_artist=True,
+                    showfliers=False, medianprops={"color": "black"})
+    for patch in bp["boxes"]:
+        patch.set_facecolor(colour)
+        patch.set_alpha(0.6)
+    return bp
+
+
+def vaf_figure(model_vaf: pd.DataFrame, conditions: list[str]):
+    """Fig. 11: VAF of the SA and OSFA models on every identification run, per condition."""
+    fig, ax = plt.subplots(figsize=(3.0 + 1.6 * len(conditions), 4.6))
+    rng = np.random.default_rng(0)
+    for j, level in enumerate(("SA", "OSFA")):
+        offset = (j - 0.5) * 0.36
+        data, pos = [], []
+        for i, cond in enumerate(conditions):
+            v = model_vaf[(model_vaf["condition"] == cond) & (model_vaf["model"] == level)]
+            data.append(v["vaf"].to_numpy(dtype=float))
+            pos.append(i + offset)
+        _box(ax, data, pos, COLOURS[level])
+        for p, d in zip(pos, data, strict=True):
+            ax.scatter(p + rng.uniform(-0.07, 0.07, d.size), d, s=6, color="black", alpha=0.4,
+                       zorder=3)
+        ax.plot([], [], "s", color=COLOURS[level], alpha=0.6, ms=10, label=f"{level} model")
+    ax.set_xticks(range(len(conditions)), conditions)
+    ax.set_xlim(-0.6, len(conditions) - 0.4)
+    ax.set_ylabel("VAF [%] (disturbance-frequency part of the input)")
+    all_vaf = model_vaf[model_vaf["model"].isin(["SA", "OSFA"])]["vaf"]
+    if len(all_vaf):
+        ax.set_ylim(max(min(all_vaf.min() - 3, 80.0), -100.0), 100.5)
+    ax.grid(True, axis="y", alpha=0.3)
+    ax.legend(loc="lower left", fontsize=8)
+    ax.set_title("Fig. 11: model validation (one point per run)", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def parameter_figure(model_table: pd.DataFrame, conditions: list[str]):
+    """Fig. 12: box plots of the SA parameters per condition, OSFA values as red diamonds."""
+    fig, axes = plt.subplots(1, 4, figsize=(12, 3.8))
+    sa = model_table[model_table["level"] == "SA"]
+    osfa = model_table[model_table["level"] == "OSFA"].set_index("condition")
+    rng = np.random.default_rng(0)
+    for ax, p in zip(axes, models.SPEC_PARAMETERS, strict=True):
+        data = [sa[sa["condition"] == c][p].to_numpy(dtype=float) for c in conditions]
+        _box(ax, data, list(range(len(conditions))), COLOURS["SA"], width=0.5)
+        for i, d in enumerate(data):
+            ax.scatter(i + rng.uniform(-0.1, 0.1, d.size), d, s=8, color="black", alpha=0.4,
+                       zorder=3)
+        for i, c in enumerate(conditions):
+            if c in osfa.index:
+                ax.plot(i, osfa.at[c, p], "D", color="red", ms=8, zorder=4,
+                        label="OSFA" if i == 0 else None)
+        ax.set_xticks(range(len(conditions)), conditions)
+        ax.set_ylabel(PARAMETER_LABELS[p])
+        ax.grid(True, axis="y", alpha=0.3)
+    axes[0].plot([], [], "s", color=COLOURS["SA"], alpha=0.6, ms=10,
+                 label="SA models (dots: participants)")
+    fig.suptitle("Fig. 12: SA model parameters (boxes) and OSFA values (red diamonds)",
+                 fontsize=10)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=2, fontsize=8, frameon=False)
+    return fig
+
+
+def recovery_figure(recovery: pd.DataFrame, summary: pd.DataFrame):
+    """Estimate vs truth per parameter, one point per run, coloured by condition."""
+    fig, axes = plt.subplots(1, 4, figsize=(13, 3.8))
+    conds = sorted(recovery["condition"].unique())
+    colours = plt.get_cmap("tab10")
+    summ = summary.set_index("parameter")
+    for ax, p in zip(axes, models.SPEC_PARAMETERS, strict=True):
+        t = recovery[f"{p}_true"].to_numpy(dtype=float)
+        e = recovery[f"{p}_estimate"].to_numpy(dtype=float)
+        for i, c in enumerate(conds):
+            sel = (recovery["condition"] == c).to_numpy()
+            ax.scatter(t[sel], e[sel], s=10, color=colours(i), alpha=0.7, label=c)
+        lo = np.nanmin(np.r_[t, e])
+        hi = np.nanmax(np.r_[t, e])
+        pad = 0.05 * (hi - lo if hi > lo else 1.0)
+        ax.plot([lo - pad, hi + pad], [lo - pad, hi + pad], "k--", lw=1)
+        ax.set_xlim(lo - pad, hi + pad)
+        ax.set_ylim(lo - pad, hi + pad)
+        ax.set_aspect("equal", adjustable="box")
+        ax.set_xlabel(f"true {PARAMETER_LABELS[p]}")
+        ax.set_ylabel("estimate")
+        if p in summ.index:
+            row = summ.loc[p]
+            ax.set_title(f"median |err| {row['median_abs_error']:.3g} {row['unit']}\n"
+                         f"(limit {row['threshold']:g}: {'pass' if row['pass'] else 'FAIL'})",
+                         fontsize=9)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    return fig
