@@ -231,6 +231,7 @@ DEFAULTS: dict = {
         "sampling_frequency": 100,
         "run_duration_s": 90.0,
         "pixel_pitch_mm": 0.297,
+        "screen_px": [1024, 768],      # Iiyama ProLite TF1534MC: touches are clipped to it
         "motion_delay_s": 0.030,       # SRS motion-system delay (Berkouwer et al. 2005)
         "drag_latency_rest_s": 0.080,  # Fig. 9: drag latency at (near) zero finger speed
         "drag_latency_fast_s": 0.070,  # Fig. 9: at and above the saturation speed
@@ -242,8 +243,8 @@ DEFAULTS: dict = {
         "visual_delay_sd_s": 0.02,
         "crossover_rad_s": 2.5,        # error-loop crossover (McRuer & Jex 1967)
         "crossover_sd_rad_s": 0.3,
-        "lag_time_constant_s": 2.0,    # T_L of the lag equaliser K/(T_L s + 1), Y_c = K
-        "feedforward_gain": 0.9,       # pursuit feedforward (Drop et al. 2013)
+        "lag_time_constant_s": 1.0,    # T_L of the lag equaliser K/(T_L s + 1), Y_c = K
+        "feedforward_gain": 0.8,       # pursuit feedforward (Drop et al. 2013)
         "feedforward_delay_s": 0.0,    # predictable target: anticipation cancels the delay
         "nms_omega_rad_s": 10.5,       # neuromuscular system (Pool et al. 2008; Zaal 2009)
         "nms_zeta": 0.35,
@@ -841,8 +842,10 @@ def simulate_participant(job: dict) -> list[dict]:
         for a in job["accel_axes"]:
             cols[f"accel_{a}"] = (np.rint(accel[a] * 1e6).astype(np.int64), 6)
         pitch_um = int(round(pitch * 1000))
-        for a in SCREEN_AXES:
-            cols[f"touch_{a}"] = (quantise(touch[a], pitch) * pitch_um, 3)
+        for i, a in enumerate(SCREEN_AXES):
+            half_px = int(app["screen_px"][i] * 0.297 / pitch) // 2
+            px = np.clip(quantise(touch[a], pitch), -half_px, half_px)
+            cols[f"touch_{a}"] = (px * pitch_um, 3)
         cols["contact"] = (np.ones(n, dtype=np.int64), 0)
         order = ["time", "target_y", "target_z"] + [f"accel_{a}" for a in job["accel_axes"]] \
             + ["touch_y", "touch_z", "contact"]

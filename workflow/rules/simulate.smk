@@ -1,1 +1,38 @@
-# Stage: simulate (see docs/ARCHITECTURE.md). Rules are added by the stage's owner.
+# Stage: simulate (see docs/ARCHITECTURE.md and docs/simulator.md). Only simulated cohorts: the
+# DAG requests results/{cohort}/raw only for cohorts whose source is `simulate:`.
+
+
+def simulate_params(wildcards):
+    """The cohort's simulate block (design, seed, options)."""
+    source = config["cohorts"][wildcards.cohort]
+    if "simulate" not in source:
+        raise ValueError(f"cohort {wildcards.cohort} is not simulated (it has raw_dir)")
+    return source["simulate"]
+
+
+# The simulated cohort in the raw-data contract (spec section 2) and, beside it, its truth
+# (true parameters per run, realised design, seed and options); only validation reads truth/.
+rule simulate_cohort:
+    output:
+        raw=directory("results/{cohort}/raw"),
+        truth=directory("results/{cohort}/truth"),
+    params:
+        simulate=simulate_params,
+        analysis={
+            "signals": config.get("signals", {}),
+            "conditions": config.get("conditions", {}),
+            "sessions": config.get("sessions", {}),
+            "step": config.get("step", {}),
+        },
+    log:
+        "results/{cohort}/logs/simulate_cohort/simulate_cohort.log",
+    benchmark:
+        "results/{cohort}/benchmarks/simulate_cohort.tsv"
+    threads: 2
+    conda:
+        "../envs/bdft.yaml"
+    resources:
+        mem_mb=1500,
+        runtime=20,
+    script:
+        "../scripts/simulate_cohort.py"
