@@ -85,7 +85,7 @@ HEADERS = {
 #: Column -> decimals (columns not listed: see :func:`fmt_value`).
 DECIMALS = {
     "G": 2, "omega": 2, "zeta": 2, "tau": 3, "vaf": 1, "sd_mm": 2, "r": 2,
-    "reduction_pct": 1, "bdft_ratio_pct": 1, "relative_spread_pct": 1,
+    "reduction_pct": 1, "bdft_ratio_pct": 2, "relative_spread_pct": 1,
 }
 
 #: Figure file-name keywords -> section, for the cancellation and stats figure directories.
@@ -145,6 +145,7 @@ caption{caption-side:top;text-align:left;font-size:12px;color:#5b6775;padding:2p
 .validation h2{border-color:#6a4c93}
 .figs{display:grid;grid-template-columns:repeat(auto-fill,minmax(460px,1fr));gap:16px;margin:10px 0}
 figure{margin:0;border:1px solid #e3e6ea;border-radius:4px;padding:6px;background:#fff}
+figure.wide{grid-column:1/-1}
 figure img{display:block;max-width:100%;height:auto;margin:0 auto}
 figcaption{font-size:12px;color:#5b6775;margin-top:4px}
 dl.kv{display:grid;grid-template-columns:max-content 1fr;gap:3px 16px;margin:8px 0}
@@ -341,7 +342,7 @@ def png_data_uri(png: bytes) -> str:
     return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
 
 
-def figure_caption(name: str) -> str:
+def figure_caption(name: str, section: str = "") -> str:
     """Readable caption of a figure from its name (``HOR/psd.png`` -> ``Fig. 13: ... (HOR)``).
 
     Known figures get their thesis caption (:data:`FIGURE_CAPTIONS`); others their file name
@@ -356,7 +357,9 @@ def figure_caption(name: str) -> str:
     m = re.match(r"^(.*)_([A-Z][A-Z0-9_]*)$", stem)
     if not condition and m:
         stem, condition = m.group(1), m.group(2)
-    text = next((c for w, c in FIGURE_CAPTIONS if w in stem.lower()), None)
+    text = next((c for w, c in FIGURE_CAPTIONS if w == f"{section}:{stem.lower()}"), None)
+    if text is None:
+        text = next((c for w, c in FIGURE_CAPTIONS if ":" not in w and w in stem.lower()), None)
     if text is None:
         text = re.sub(r"[_\-]+", " ", stem).strip()
     if participant:
@@ -364,10 +367,19 @@ def figure_caption(name: str) -> str:
     return f"{text} ({condition})" if condition else text
 
 
-def figure_html(name: str, png: bytes) -> str:
-    """One inlined figure with its file name as caption."""
-    cap = figure_caption(name)
-    return (f'<figure><img src="{png_data_uri(png)}" alt="{esc(cap)}">'
+def png_size(png: bytes) -> tuple[int, int]:
+    """(width, height) of a PNG from its IHDR chunk; (0, 0) if it is not a PNG."""
+    if len(png) < 24 or png[:8] != b"\x89PNG\r\n\x1a\n":
+        return (0, 0)
+    return (int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big"))
+
+
+def figure_html(name: str, png: bytes, section: str = "") -> str:
+    """One inlined figure with its caption; a wide figure (aspect > 1.9) spans the grid."""
+    cap = figure_caption(name, section)
+    w, h = png_size(png)
+    wide = ' class="wide"' if h and w / h > 1.9 else ""
+    return (f'<figure{wide}><img src="{png_data_uri(png)}" alt="{esc(cap)}">'
             f"<figcaption>{esc(cap)} <code>{esc(name)}</code></figcaption></figure>")
 
 
@@ -378,7 +390,7 @@ def figure_group(name: str) -> str:
     return parts[0] if len(parts) > 2 else ""
 
 
-def figures_html(figures: Sequence[tuple[str, bytes]]) -> str:
+def figures_html(figures: Sequence[tuple[str, bytes]], section: str = "") -> str:
     """A grid of figures, or a note when the stage wrote none.
 
     Per-participant figures (``group/<condition>/<participant>.png``) are collapsed per group.
@@ -388,7 +400,8 @@ def figures_html(figures: Sequence[tuple[str, bytes]]) -> str:
     main = [(n, b) for n, b in figures if not figure_group(n)]
     out = ""
     if main:
-        out += '<div class="figs">' + "".join(figure_html(n, b) for n, b in main) + "</div>"
+        out += ('<div class="figs">' + "".join(figure_html(n, b, section) for n, b in main)
+                + "</div>")
     groups: dict[str, list] = {}
     for n, b in figures:
         if figure_group(n):
@@ -396,7 +409,7 @@ def figures_html(figures: Sequence[tuple[str, bytes]]) -> str:
     for g, figs in groups.items():
         out += (f"<details><summary>Per-participant figures: {esc(figure_caption(g))} "
                 f"({len(figs)})</summary><div class=\"figs\">"
-                + "".join(figure_html(n, b) for n, b in figs) + "</div></details>")
+                + "".join(figure_html(n, b, section) for n, b in figs) + "</div></details>")
     return out
 
 
@@ -413,10 +426,11 @@ def pair_html(left_title: str, left: str, right_title: str, right: str) -> str:
 
 
 def assemble(verdict: str, kind: str, parts: Sequence[str],
-             figures: Sequence[tuple[str, bytes]], optional: bool = False, main: int = 2) -> str:
+             figures: Sequence[tuple[str, bytes]], optional: bool = False, main: int = 2,
+             section: str = "") -> str:
     """A section body: the verdict first, the main comparison table (the first ``main`` parts),
     the figures, then the rest (details and lists). ``optional``: no note when no figures."""
-    figs = "" if optional and not figures else figures_html(figures)
+    figs = "" if optional and not figures else figures_html(figures, section)
     return verdict_html(verdict, kind) + "".join(parts[:main]) + figs + "".join(parts[main:])
 
 
@@ -448,7 +462,7 @@ def median_iqr(df: pd.DataFrame, by: Sequence[str], value: str) -> pd.DataFrame:
     return out
 
 
-STAT_COLUMNS = ("median", "q25", "q75", "IQR", "min", "max", "mean", "std")
+STAT_COLUMNS = ("median", "q25", "q75", "IQR", "min", "max", "mean", "std", "sd")
 MODEL_ORDER = ("run", "SA", "OSFA")
 
 
@@ -854,9 +868,10 @@ def section_identification(ctx: ReportContext) -> str:
         table3 = compare(spread, ctx.paper.get("table3_relative_spread"),
                          ["condition", "parameter"], "relative_spread_pct",
                          "thesis Table 3 [%]")
+        table3 = format_stats_by_row(table3)
         table3["parameter"] = table3["parameter"].map(header)
         parts.append("<h3>Relative spread of the SA parameters (Table 3)</h3>")
-        parts.append(table_html(table3, paper_columns=["thesis Table 3 [%]"],
+        parts.append(table_html(table3, paper_columns=["thesis Table 3 [%]"], align_right=STAT_COLUMNS,
                                 caption=f"SD / mean of the SA parameters; {PAPER_LABEL} shaded"))
 
     fit_cfg = ctx.config.get("fit", {})
@@ -895,7 +910,7 @@ def section_identification(ctx: ReportContext) -> str:
         parts.append(f'<div class="flag">{len(low)} run(s) with a low VAF:</div>')
         parts.append(table_html(low, max_rows=200))
     parts.append(paper_section_details(ctx, "identification"))
-    return section_html("identification", assemble(verdict, kind, parts, ctx.figures.get("identification", [])))
+    return section_html("identification", assemble(verdict, kind, parts, ctx.figures.get("identification", []), section="identification"))
 
 
 def _skipped(ctx: ReportContext, section_id: str) -> str | None:
@@ -967,6 +982,9 @@ def section_pursuit(ctx: ReportContext) -> str:
             parts.append(table_html(ratio, ["condition", "n", "median", "q25", "q75", "min", "max"],
                                     decimals=stat_decimals("bdft_ratio_pct")))
         med = red.set_index(["condition", "model"])["median"]
+        # H1/H2 concern the SA and OSFA models; other cancellers (e.g. adaptive) are extras
+        thesis_models = med.index.get_level_values("model").isin(["SA", "OSFA"])
+        med = med[thesis_models] if thesis_models.any() else med
         bits = [f"{c} {m} {fmt_value(v, 'reduction_pct')} %" for (c, m), v in med.items()]
         expected = float(ctx.config.get("stats", {}).get("h1_expected_reduction_pct", 88.0))
         ok = bool((med >= expected).all())
@@ -985,7 +1003,7 @@ def section_pursuit(ctx: ReportContext) -> str:
                      + table_html(delay, max_rows=120) + "</details>")
     parts.append(extra_tables_html(ctx, "cancellation/cross_run"))
     parts.append(paper_section_details(ctx, "pursuit"))
-    return section_html("pursuit", assemble(verdict, kind, parts, ctx.figures.get("pursuit", [])))
+    return section_html("pursuit", assemble(verdict, kind, parts, ctx.figures.get("pursuit", []), section="pursuit"))
 
 
 CANCELLATION_ORDER = ("nomotion", "off", "SA", "OSFA")
@@ -1042,7 +1060,7 @@ def section_step(ctx: ReportContext) -> str:
         else:
             verdict = "no 'off' reference in step_endpoints.tsv"
     parts.append(paper_section_details(ctx, "step"))
-    return section_html("step", assemble(verdict, kind, parts, ctx.figures.get("step", [])))
+    return section_html("step", assemble(verdict, kind, parts, ctx.figures.get("step", []), section="step"))
 
 
 def section_gain_sweep(ctx: ReportContext) -> str:
@@ -1078,7 +1096,7 @@ def section_gain_sweep(ctx: ReportContext) -> str:
     if optimum is not None:
         parts.append("<h3>cancellation/gain_optimum.tsv</h3>" + table_html(optimum))
     parts.append(paper_section_details(ctx, "gain-sweep"))
-    return section_html("gain-sweep", assemble(verdict, kind, parts, ctx.figures.get("gain-sweep", [])))
+    return section_html("gain-sweep", assemble(verdict, kind, parts, ctx.figures.get("gain-sweep", []), section="gain-sweep"))
 
 
 def section_between_subject(ctx: ReportContext) -> str:
@@ -1108,7 +1126,12 @@ def section_between_subject(ctx: ReportContext) -> str:
             parts.append("<h3>Evaluation-day BDFT and change between sessions (App. C)</h3>"
                          + table_html(others[oc], decimals={"ci_low": 2, "ci_high": 2},
                                       headers={"x": "x", "y": "y"}))
-        if "significant_holm" in table4.columns:
+        computed = table4["r"].notna().sum() if "r" in table4.columns else 0
+        if computed == 0:
+            reason = (str(table4["reason"].dropna().iloc[0]) if "reason" in table4.columns
+                      and table4["reason"].notna().any() else "no data")
+            verdict, kind = f"Table 4 correlations not computed ({reason})", "skip"
+        elif "significant_holm" in table4.columns:
             sig = table4[_as_bool(table4["significant_holm"])]
             names = [f"{r.x} ~ {r.y} {r.condition} (r = {r.r:.2f})" for r in sig.itertuples()]
             verdict = (f"{len(sig)} of {len(table4)} Table 4 correlations significant after Holm "
@@ -1118,7 +1141,8 @@ def section_between_subject(ctx: ReportContext) -> str:
                        + ") and weak anthropometric ones")
         else:
             verdict = f"{len(table4)} correlations computed"
-        kind = ""
+        if computed:
+            kind = ""
     change = ctx.table("stats/session_change")
     if change is not None:
         if ctx.has_evaluation:
@@ -1127,7 +1151,7 @@ def section_between_subject(ctx: ReportContext) -> str:
         else:
             parts.append(f'<p class="note">Session change: {SKIPPED_NO_EVALUATION}.</p>')
     parts.append(paper_section_details(ctx, "between-subject"))
-    return section_html("between-subject", assemble(verdict, kind, parts, ctx.figures.get("between-subject", [])))
+    return section_html("between-subject", assemble(verdict, kind, parts, ctx.figures.get("between-subject", []), section="between-subject"))
 
 
 def section_hypotheses(ctx: ReportContext) -> str:
@@ -1169,7 +1193,7 @@ def section_hypotheses(ctx: ReportContext) -> str:
         parts.append("<h3>Linear mixed model for H2 (stats/mixed_model.tsv)</h3>"
                      + table_html(mixed))
     parts.append(paper_section_details(ctx, "hypotheses"))
-    return section_html("hypotheses", assemble(verdict, kind, parts, ctx.figures.get("hypotheses", []), optional=True))
+    return section_html("hypotheses", assemble(verdict, kind, parts, ctx.figures.get("hypotheses", []), section="hypotheses", optional=True))
 
 
 def thesis_verdicts(df: pd.DataFrame | None) -> dict[str, str]:
@@ -1314,6 +1338,7 @@ FIGURE_ORDER = ("vaf", "param", "spread", "psd", "reduction", "bdft_sessions", "
 
 #: Readable captions of the figures the stage rules write (substring of the name -> caption).
 FIGURE_CAPTIONS = (
+    ("identification:parameters", "Fig. 12: SA parameters (boxes) and OSFA values (red diamonds)"),
     ("bode", "Fig. 6: Bode plot of the FRF and the fitted models"),
     ("vaf", "Fig. 11: VAF of the run, SA and OSFA models"),
     ("psd", "Fig. 13: PSD of the screen input, raw and cancelled"),

@@ -70,12 +70,34 @@ def _published_figures(stage, cohort):
     return [f for f in files if f.startswith(prefix) and f.endswith(".png")]
 
 
+def _strip_constraints(pattern):
+    """``results/{cohort,[a-z]+}/x`` -> ``results/{cohort}/x`` (rules store constrained patterns)."""
+    out, depth, skipping = [], 0, False
+    for ch in pattern:
+        if ch == "{":
+            depth += 1
+            if depth == 1:
+                out.append(ch)
+                continue
+        elif ch == "}":
+            depth -= 1
+            if depth == 0:
+                skipping = False
+                out.append(ch)
+                continue
+        elif ch == "," and depth == 1:
+            skipping = True
+        if not skipping:
+            out.append(ch)
+    return "".join(out)
+
+
 def _rule_figures(stage, cohort):
     """Figure outputs of the workflow's rules under results/{cohort}/<stage>/figures/."""
     files = []
     for r in workflow.rules:
         for o in r.output:
-            pattern = str(o)
+            pattern = _strip_constraints(str(o))
             if pattern.startswith(f"results/{{cohort}}/{stage}/figures/") and (
                 pattern.endswith(".png") or o.is_directory
             ):
