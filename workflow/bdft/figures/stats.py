@@ -16,8 +16,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from bdft.stats import ANTHROPOMETRICS, PARAMETERS, min_max_normalise  # noqa: E402
+from bdft.stats import (  # noqa: E402
+    ANTHROPOMETRICS,
+    MIN_N_CORRELATION,
+    PARAMETERS,
+    min_max_normalise,
+)
 
 LABELS = {
     "bdft_identification_pct": r"BDFT $\sigma^2_{u_{fd}}/\sigma^2_u$",
@@ -147,7 +153,7 @@ def session_change(between: pd.DataFrame, correlations: pd.DataFrame, condition:
     for xi, yi, label in zip(x[ok], y[ok], data["participant_id"].map(participant_label)[ok],
                              strict=True):
         ax.annotate(label, (xi, yi), xytext=(4, 2), textcoords="offset points", fontsize=8)
-    if ok.sum() >= 2 and np.ptp(x[ok]) > 0:
+    if ok.sum() >= MIN_N_CORRELATION and np.ptp(x[ok]) > 0:  # no line through 2-3 points
         slope, intercept = np.polyfit(x[ok], y[ok], 1)
         grid = np.linspace(x[ok].min(), x[ok].max(), 2)
         ax.plot(grid, intercept + slope * grid, color="C1", lw=1.2, label="least-squares line")
@@ -158,6 +164,7 @@ def session_change(between: pd.DataFrame, correlations: pd.DataFrame, condition:
     low, high = np.nanmin(y), np.nanmax(y)
     span = max(high - low, 1e-9)
     ax.set_ylim(min(low, 0) - 0.1 * span, max(high, 0) + 0.45 * span)
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel(f"days between {sessions[0]} and {sessions[1]} [d]")
     ax.set_ylabel(r"$\Delta$ BDFT $\sigma^2_{u_{fd}}/\sigma^2_u$" f" = {sessions[0]} - {sessions[1]}"
                   "\n[percentage points; > 0: more feedthrough in " f"{sessions[0]}]")
