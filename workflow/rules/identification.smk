@@ -26,6 +26,8 @@ rule identify_participant:
         structure=config["model"]["structure"],
         session=config["sessions"]["identification"],
     threads: 1
+    conda:
+        "../envs/bdft.yaml"
     resources:
         mem_mb=1000,
         runtime=15,
@@ -59,6 +61,8 @@ rule build_models:
         structure=config["model"]["structure"],
         conditions=config["conditions"],
     threads: 1
+    conda:
+        "../envs/bdft.yaml"
     resources:
         mem_mb=1000,
         runtime=10,
@@ -108,6 +112,8 @@ rule plot_identification:
         structure=config["model"]["structure"],
         conditions=list(config["conditions"]),
     threads: 1
+    conda:
+        "../envs/bdft.yaml"
     resources:
         mem_mb=2000,
         runtime=20,

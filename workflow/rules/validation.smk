@@ -35,6 +35,8 @@ rule recovery_check:
     params:
         thresholds=RECOVERY_THRESHOLDS,
     threads: 1
+    conda:
+        "../envs/bdft.yaml"
     resources:
         mem_mb=1000,
         runtime=10,

@@ -1,0 +1,124 @@
+"""Rules identify_participant, build_models, plot_identification and recovery_check on the tiny
+two-participant cohort, one test per rule (tests/conftest.py's run_rule)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+from bdft import fit, io, models
+from conftest import TINY_CONFIG
+
+BASE = "results/tiny"
+OUT = f"{BASE}/identification"
+TINY = yaml.safe_load(TINY_CONFIG.read_text())
+CONDITIONS = list(TINY.get("conditions") or ["HOR", "VER"])
+PARTICIPANTS = ("sub-01", "sub-02")
+NAMES = models.STRUCTURES[(TINY.get("model") or {}).get("structure", "gain_msd_delay")]
+
+
+def read(path):
+    return pd.read_csv(path, sep="\t", dtype={"participant_id": str, "session": str})
+
+
+def test_identify_participant(run_rule):
+    targets = [f"{OUT}/participants/sub-01_frf.tsv", f"{OUT}/participants/sub-01_fits.tsv"]
+    workdir = run_rule("identify_participant", targets)
+    frf = read(workdir / targets[0])
+    fits = read(workdir / targets[1])
+    index = io.load_run_index(workdir / BASE / "qc/participants/sub-01.tsv")
+    ok = index[(index["status"] == "ok") & ~index["training"].astype(bool)
+               & (index["session"] == "ses-1") & (index["task"] == "pursuit")
+               & (index["axis"] != "none")]
+    assert len(fits) == len(ok) > 0
+    assert set(fits["condition"]) == set(CONDITIONS)
+    for column in ("U_re", "U_im", "A_re", "A_im", "H_re", "H_im", "H_sd", "remnant_var",
+                   "omega", "k", "n"):
+        assert column in frf
+    assert (frf.groupby(["run", "condition"]).size() == 10).all()
+    for column in (*NAMES, *(f"se_{n}" for n in NAMES), *(f"at_bound_{n}" for n in NAMES),
+                   "cost", "vaf", "var_u", "var_u_fd", "var_e", "var_e_fd", "bdft_ratio_pct",
+                   "n_starts_converged"):
+        assert column in fits
+    # the FRF points are U/A of the lines written next to them
+    H = (frf["U_re"] + 1j * frf["U_im"]) / (frf["A_re"] + 1j * frf["A_im"])
+    np.testing.assert_allclose(H, frf["H_re"] + 1j * frf["H_im"], rtol=1e-8)
+    # each fit's cost is Eq. 5 of its parameters on its FRF
+    for row in fits.itertuples():
+        d = frf[(frf["run"] == row.run) & (frf["condition"] == row.condition)]
+        H_model = models.frequency_response("gain_msd_delay", [getattr(row, n) for n in NAMES],
+                                            d["omega"].to_numpy())
+        H_hat = (d["H_re"] + 1j * d["H_im"]).to_numpy()
+        assert fit.relative_error_cost(H_hat, H_model) == pytest.approx(row.cost, rel=1e-8)
+    assert (fits["vaf"] > 50).all() and (fits["bdft_ratio_pct"] > 0).all()
+
+
+def test_build_models(run_rule):
+    names = ("run_parameters", "models", "model_vaf", "relative_spread")
+    targets = [f"{OUT}/{n}.tsv" for n in names] + [f"{OUT}/models"]
+    workdir = run_rule("build_models", targets)
+    runs = read(workdir / OUT / "run_parameters.tsv")
+    fits = pd.concat([read(workdir / OUT / f"participants/{p}_fits.tsv") for p in PARTICIPANTS])
+    assert len(runs) == len(fits)
+    assert runs.columns[:9].tolist() == ["participant_id", "session", "run", "condition", "G",
+                                         "omega", "zeta", "tau", "vaf"]
+    table = read(workdir / OUT / "models.tsv")
+    sa = table[table["level"] == "SA"]
+    assert len(sa) == len(PARTICIPANTS) * len(CONDITIONS)
+    for row in sa.itertuples():
+        own = runs[(runs.participant_id == row.participant_id) & (runs.condition == row.condition)]
+        assert row.G == pytest.approx(own["G"].mean(), rel=1e-9)
+    osfa = table[table["level"] == "OSFA"].set_index("condition")
+    for cond in CONDITIONS:
+        assert abs(osfa.at[cond, "tau"] - sa[sa.condition == cond]["tau"].mean()) < 1e-10
+        assert osfa.at[cond, "participant_id"] == "all"
+    vaf = read(workdir / OUT / "model_vaf.tsv")
+    assert len(vaf) == 3 * len(runs) and set(vaf["model"]) == {"run", "SA", "OSFA"}
+    # a run's own model fits its FRF best in the least-squares sense only approximately
+    # (Eq. 5 is not the VAF's criterion), but it must not be far below the SA model
+    piv = vaf.pivot_table(index=["participant_id", "run", "condition"], columns="model",
+                          values="vaf")
+    assert (piv["run"] >= piv["SA"] - 5).all()
+    spread = read(workdir / OUT / "relative_spread.tsv")
+    assert len(spread) == 4 * len(CONDITIONS)
+    docs = sorted(p.name for p in (workdir / OUT / "models").iterdir())
+    expected = sorted([f"SA_{p}_{c}.json" for p in PARTICIPANTS for c in CONDITIONS]
+                      + [f"OSFA_all_{c}.json" for c in CONDITIONS])
+    assert docs == expected
+    doc = json.loads((workdir / OUT / "models" / f"OSFA_all_{CONDITIONS[0]}.json").read_text())
+    assert doc["parameters"]["G"] == pytest.approx(osfa.at[CONDITIONS[0], "G"], rel=1e-9)
+    assert doc["discrete"]["sampling_frequency_hz"] == 100.0
+
+
+def test_plot_identification(run_rule):
+    targets = [f"{OUT}/figures/bode", f"{OUT}/figures/vaf.png", f"{OUT}/figures/parameters.png"]
+    workdir = run_rule("plot_identification", targets)
+    for cond in CONDITIONS:
+        for p in PARTICIPANTS:
+            assert (workdir / OUT / "figures" / "bode" / cond / f"{p}.png").stat().st_size > 10000
+    for name in ("vaf.png", "parameters.png"):
+        assert (workdir / OUT / "figures" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_recovery_check(run_rule):
+    targets = [f"{BASE}/validation/recovery.tsv", f"{BASE}/validation/recovery_summary.tsv",
+               f"{BASE}/validation/recovery.png"]
+    workdir = run_rule("recovery_check", targets)
+    rec = read(workdir / targets[0])
+    runs = read(workdir / OUT / "run_parameters.tsv")
+    assert len(rec) == len(runs)
+    truth = read(workdir / BASE / "truth/run_parameters.tsv")
+    one = rec.iloc[0]
+    t = truth[(truth.participant_id == one.participant_id) & (truth.run == one.run)
+              & (truth.condition == one.condition) & (truth.session == one.session)]
+    assert one.G_true == t.iloc[0].G
+    summary = read(workdir / targets[1]).set_index("parameter")
+    assert summary.index.tolist() == ["G", "omega", "zeta", "tau"]
+    assert summary.at["tau", "unit"] == "ms"
+    np.testing.assert_allclose(summary.at["G", "median_abs_error"],
+                               np.median(np.abs(rec["G_relative_error_pct"])))
+    # the estimates are noisy but unbiased in the large: within 25 % on median
+    assert (summary.loc[["G", "omega", "zeta"], "median_abs_error"] < 25).all()
