@@ -30,7 +30,6 @@ README), and prints the Markdown table at the end.
 from __future__ import annotations
 
 import argparse
-import base64
 import json
 import os
 import re
@@ -193,10 +192,14 @@ def job_table(workdir: Path) -> pd.DataFrame:
             continue
         if meta.get("starttime") is None or meta.get("endtime") is None:
             continue
-        key = (meta["rule"], meta.get("job_hash"), meta["starttime"])
-        jobs[key] = {"rule": meta["rule"], "seconds": meta["endtime"] - meta["starttime"],
-                     "output": base64.b64decode(f.name.encode() + b"==").decode(errors="replace")}
-    table = pd.DataFrame(list(jobs.values()), columns=["rule", "seconds", "output"])
+        # one record per output file; the outputs of one job share its job_hash
+        job = jobs.setdefault((meta["rule"], meta.get("job_hash")),
+                              {"rule": meta["rule"], "start": meta["starttime"],
+                               "end": meta["endtime"]})
+        job["start"] = min(job["start"], meta["starttime"])
+        job["end"] = max(job["end"], meta["endtime"])
+    table = pd.DataFrame(list(jobs.values()), columns=["rule", "start", "end"])
+    table["seconds"] = table["end"] - table["start"]
     rss = []
     patterns = benchmark_patterns()
     for f in workdir.rglob("*.tsv"):
@@ -223,8 +226,9 @@ def job_table(workdir: Path) -> pd.DataFrame:
 def plain_identification(raw: Path, out: Path) -> None:
     """One run at a time: read the log, compute the FRF, fit Eq. 5 with the package's fit.
 
-    What a researcher would write without the workflow: no validation, no parallelism, no
-    batching; the same settings as the workflow (config defaults) and the same functions.
+    What a researcher would write without the workflow: no validation, no parallelism, a
+    log read once per condition it serves; the workflow's settings (config defaults) and the
+    package's FRF and fit functions, called once per run.
     """
     import numpy as np
     from bdft import frf, io, signals
@@ -235,32 +239,31 @@ def plain_identification(raw: Path, out: Path) -> None:
     validate(cfg, str(REPO / "workflow/schemas/config.schema.yaml"))
     settings = FitSettings.from_config(cfg)
     session = cfg["sessions"]["identification"]
-    by_axis = {c["motion_axis"]: (name, c) for name, c in cfg["conditions"].items()}
+    bins = signals.disturbance_bins()
+    excited = np.union1d(bins, signals.target_bins(None))
     rows = []
     for log in sorted(raw.glob(f"sub-*/{session}/beh/*_task-pursuit_*_beh.tsv.gz")):
         ident = io.parse_run_filename(log)
         sidecar = io.read_sidecar(str(log).replace("_beh.tsv.gz", "_beh.json"))
-        if sidecar.get("Training") or ident["axis"] not in by_axis:
+        if sidecar.get("Training"):
             continue
-        condition, c = by_axis[ident["axis"]]
-        fs = float(sidecar["SamplingFrequency"])
-        window = io.measurement_window(io.read_run(log), fs, sidecar["MeasurementWindow"])
-        lines, _ = frf.analyse_window(
-            window[c["input"]].to_numpy(), window[c["acceleration"]].to_numpy(),
-            window[c["target"]].to_numpy(), *line_bins(signals, cfg, c["motion_axis"]),
-            cfg["frf"]["remnant_bins_each_side"])
-        omega = lines["n"].to_numpy() * 2 * np.pi / cfg["signals"]["measurement_time_s"]
-        H = lines["H_re"].to_numpy() + 1j * lines["H_im"].to_numpy()
-        fit = fit_frf(omega, H, lines["H_sd"].to_numpy(), settings)
-        rows.append({"participant_id": ident["participant_id"], "session": session,
-                     "run": ident["run"], "condition": condition,
-                     **dict(zip(fit.names, fit.params, strict=True)), "cost": fit.cost})
+        for condition, c in cfg["conditions"].items():
+            if c["motion_axis"] != ident["axis"]:
+                continue
+            fs = float(sidecar["SamplingFrequency"])
+            window = io.measurement_window(io.read_run(log), fs, sidecar["MeasurementWindow"])
+            lines, _ = frf.analyse_window(
+                window[c["input"]].to_numpy(dtype=float),
+                window[c["acceleration"]].to_numpy(dtype=float),
+                window[c["target"]].to_numpy(dtype=float),
+                bins, excited, cfg["frf"]["remnant_bins_each_side"])
+            omega = bins * 2.0 * np.pi / (len(window) / fs)
+            H = lines["H_re"].to_numpy() + 1j * lines["H_im"].to_numpy()
+            fit = fit_frf(omega, H, lines["H_sd"].to_numpy(), settings)
+            rows.append({"participant_id": ident["participant"], "session": session,
+                         "run": int(ident["run"]), "condition": condition,
+                         **dict(zip(fit.names, fit.params, strict=True)), "cost": fit.cost})
     pd.DataFrame(rows).to_csv(out, sep="\t", index=False, float_format="%.10g")
-
-
-def line_bins(signals, cfg, axis):
-    """Disturbance bins of the axis and every forcing bin (excluded from the remnant)."""
-    raise NotImplementedError  # filled in from bdft.signals once identification has landed
 
 
 # --- the bench ---------------------------------------------------------------------------------
@@ -319,7 +322,7 @@ def main(argv: list[str] | None = None) -> None:
 
     # c: one participant's identification from the command line
     if "c" in args.only:
-        c = run([BDFT, "identify", str(raw18), "sub-01", "--output", str(root / "identify")],
+        c = run([BDFT, "identify", str(raw18), "sub-01", "--out", str(root / "identify")],
                 root / "bench-logs" / "identify.log")
         record("c", "bdft identify RAW_DIR sub-01 (between-session identification)",
                c.seconds, max_rss_mb=round(c.max_rss_mb))
