@@ -516,8 +516,27 @@ def line_phasors(amplitude, phase) -> np.ndarray:
 
 def synthesise(t: np.ndarray, omega: np.ndarray, phasor: np.ndarray) -> np.ndarray:
     """Steady-state sum of sines Im(sum_k c_k e^{j w_k t}) (Eq. 2 with complex amplitudes)."""
-    arg = np.multiply.outer(np.asarray(t, dtype=float), np.asarray(omega, dtype=float))
-    return np.sin(arg) @ phasor.real + np.cos(arg) @ phasor.imag
+    sin, cos = sine_basis(t, omega)
+    return sin @ phasor.real + cos @ phasor.imag
+
+
+def sine_basis(t: np.ndarray, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """sin(w t) and cos(w t) as (len(t), len(w)) matrices; cached for the last few grids."""
+    t = np.asarray(t, dtype=float)
+    omega = np.asarray(omega, dtype=float)
+    key = (t.size, float(t[0]) if t.size else 0.0, float(t[-1]) if t.size else 0.0,
+           omega.tobytes())
+    hit = _BASIS_CACHE.get(key)
+    if hit is None or hit[0].shape[0] != t.size:
+        arg = np.multiply.outer(t, omega)
+        hit = (np.sin(arg), np.cos(arg))
+        if len(_BASIS_CACHE) > 16:
+            _BASIS_CACHE.clear()
+        _BASIS_CACHE[key] = hit
+    return hit
+
+
+_BASIS_CACHE: dict = {}
 
 
 def filtered_noise(rng, n: int, fs: float, shape, rms: float) -> np.ndarray:
@@ -622,12 +641,17 @@ def _fixed_point_chars(q: np.ndarray, decimals: int) -> tuple[np.ndarray, np.nda
     """ASCII digits of integers ``q`` (value = q / 10^decimals) as a (n, width) uint8 array and
     the mask of characters to keep (sign, significant integer digits, point, decimals)."""
     q = np.asarray(q, dtype=np.int64)
+    if not q.any():
+        text = np.frombuffer(("0." + "0" * decimals if decimals else "0").encode(), np.uint8)
+        return np.broadcast_to(text, (q.size, text.size)), np.ones((q.size, text.size), bool)
     neg = q < 0
     a = np.abs(q)
+    if a.max() < 2**31 - 1:
+        a = a.astype(np.int32)
     n_int = max(int(np.max(a, initial=0) // 10**decimals), 0)
     int_digits = max(len(str(n_int)), 1)
     total = int_digits + decimals
-    powers = 10 ** np.arange(total - 1, -1, -1, dtype=np.int64)
+    powers = 10 ** np.arange(total - 1, -1, -1, dtype=a.dtype)
     digits = (a[:, None] // powers[None, :]) % 10
     chars = np.empty((q.size, 1 + total + (decimals > 0)), dtype=np.uint8)
     keep = np.zeros(chars.shape, dtype=bool)
@@ -636,7 +660,7 @@ def _fixed_point_chars(q: np.ndarray, decimals: int) -> tuple[np.ndarray, np.nda
     int_part = a // 10**decimals
     chars[:, 1:1 + int_digits] = digits[:, :int_digits] + 48
     # integer digit at power 10^p (p = int_digits-1 .. 0) is shown if int_part >= 10^p or p == 0
-    pw = 10 ** np.arange(int_digits - 1, -1, -1, dtype=np.int64)
+    pw = 10 ** np.arange(int_digits - 1, -1, -1, dtype=a.dtype)
     keep[:, 1:1 + int_digits] = (int_part[:, None] >= pw[None, :]) | (pw[None, :] == 1)
     if decimals:
         chars[:, 1 + int_digits] = ord(".")
@@ -838,7 +862,7 @@ def simulate_participant(job: dict) -> list[dict]:
         stem = (f"{pid}_{row.session}_task-{row.task}_acq-{row.axis}_run-{row.run:02d}_beh")
         cols = {"time": time_column}
         for a in SCREEN_AXES:
-            cols[f"target_{a}"] = (np.rint(target[a] * 1e4).astype(np.int64), 4)
+            cols[f"target_{a}"] = (np.rint(target[a] * 1e3).astype(np.int64), 3)
         for a in job["accel_axes"]:
             cols[f"accel_{a}"] = (np.rint(accel[a] * 1e6).astype(np.int64), 6)
         pitch_um = int(round(pitch * 1000))

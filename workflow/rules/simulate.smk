@@ -15,7 +15,9 @@ def simulate_params(wildcards):
 rule simulate_cohort:
     output:
         raw=directory("results/{cohort}/raw"),
-        truth=directory("results/{cohort}/truth"),
+        # truth/ as its files (not directory()): recovery_check reads truth/run_parameters.tsv
+        truth=multiext("results/{cohort}/truth/", "run_parameters.tsv", "design.tsv",
+                       "participants.tsv", "simulation.json"),
     params:
         simulate=simulate_params,
         analysis={
