@@ -708,7 +708,8 @@ def step_tables(
     Returns (endpoints, sweep, optimum, trace):
 
     - endpoints: participant_id, run, condition, endpoint (1-based index of StepEndpoints),
-      cancellation (nomotion, off, SA, OSFA, adaptive), sd_mm, n_windows;
+      endpoint_y_mm, endpoint_z_mm (its screen position), cancellation (nomotion, off, SA, OSFA,
+      adaptive), sd_mm, n_windows;
     - sweep (Fig. 18): condition, G, G_factor (G / G_OSFA), sd_mm (mean over participants of
       their mean over runs of the mean endpoint SD), sd_across_runs_mm (SD across run positions
       of the participant-averaged value), n_participants;
@@ -725,10 +726,14 @@ def step_tables(
             base = {"participant_id": pid, "run": int(r["run"]), "condition": cond}
             u = r["u"]
 
-            def add(label, x, base=base, windows=windows):
+            locations = np.asarray(r.get("endpoints", np.empty((0, 2))), dtype=float)
+
+            def add(label, x, base=base, windows=windows, locations=locations):
                 for j, sd in endpoint_sd(x, windows).items():
-                    ep_rows.append({**base, "endpoint": j + 1, "cancellation": label, "sd_mm": sd,
-                                    "n_windows": int(np.sum(windows[:, 2] == j))})
+                    where = locations[j] if j < len(locations) else (np.nan, np.nan)
+                    ep_rows.append({**base, "endpoint": j + 1, "endpoint_y_mm": float(where[0]),
+                                    "endpoint_z_mm": float(where[-1]), "cancellation": label,
+                                    "sd_mm": sd, "n_windows": int(np.sum(windows[:, 2] == j))})
 
             if r["kind"] == "nomotion":
                 add("nomotion", u)

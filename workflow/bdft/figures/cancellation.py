@@ -167,7 +167,7 @@ def cross_run_figure(mean: pd.DataFrame, condition: str, scale):
 def step_trace_figure(trace: pd.DataFrame, condition: str, dwell_s: float, n_windows: int = 3):
     """Fig. 16: a typical step run: target, raw and cancelled input, shaded endpoint windows."""
     d = trace[trace["condition"] == condition].sort_values("time")
-    fig, ax = plt.subplots(figsize=(9, 4.5))
+    fig, ax = plt.subplots(figsize=(11.5, 4.5))
     if d.empty:
         return _finish(fig, ax, f"{condition}: no step runs")
     t = d["time"].to_numpy()
@@ -188,10 +188,13 @@ def step_trace_figure(trace: pd.DataFrame, condition: str, dwell_s: float, n_win
                     label=f"cancelled input, {name}")
     for k, (a, b) in enumerate(chosen):
         ax.axvspan(t[a], t[b], color="grey", alpha=0.2, label="endpoint window" if k == 0 else None)
+        # every window ends at a dwell end, i.e. a target jump (possibly in the other axis only)
+        ax.axvline(t[min(b + 1, t.size - 1)], color="k", lw=0.6, ls=":",
+                   label="end of dwell (target jumps, in either axis)" if k == 0 else None)
     ax.set_xlim(t0, t1)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("screen position [mm]")
-    ax.legend(fontsize=8, loc="best")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     pid, run = d["participant_id"].iloc[0], int(d["run"].iloc[0])
     return _finish(fig, ax, f"{condition}: step task, {pid} run {run} (typical participant)")
 
@@ -216,7 +219,12 @@ def endpoint_sd_figure(endpoints: pd.DataFrame, condition: str):
             box.set_alpha(0.7)
         med = np.median(np.concatenate(data)) if data else np.nan
         ax.plot([], [], "s", color=colour, label=f"{LABELS.get(c, c)} (median {med:.2f} mm)")
-    ax.set_xticks(range(len(locations)), [f"endpoint {e}" for e in locations])
+    names = {}
+    if {"endpoint_y_mm", "endpoint_z_mm"} <= set(d):
+        pos = d.drop_duplicates("endpoint").set_index("endpoint")
+        names = {e: f"\n(y {pos.at[e, 'endpoint_y_mm']:.0f}, z {pos.at[e, 'endpoint_z_mm']:.0f} mm)"
+                 for e in pos.index if np.isfinite(pos.at[e, "endpoint_y_mm"])}
+    ax.set_xticks(range(len(locations)), [f"endpoint {e}{names.get(e, '')}" for e in locations])
     ax.set_ylabel("SD of the input in the endpoint windows [mm]")
     ax.set_ylim(bottom=0)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
