@@ -183,9 +183,19 @@ $defs:
         default: khoshnewiszadeh2020
       seed: {type: integer, minimum: 0}
       n_participants: {type: integer, minimum: 1, default: 18}
-      runs_per_condition: {type: integer, minimum: 1}
-      evaluation_session: {type: boolean, default: true}
+      runs_per_condition:
+        description: >
+          Measurement runs per condition (default 4 for khoshnewiszadeh2020, in both sessions;
+          8 for mobertz2017).
+        type: integer
+        minimum: 1
+      evaluation_session:
+        description: Whether the design has the evaluation session (ses-2); false = identification only.
+        type: boolean
+        default: true
       options:
-        description: Simulator settings (spreads, operator, step task); see bdft.simulate.DEFAULTS.
+        description: >
+          Simulator settings (parameter source, spreads, operator, apparatus, step task), each
+          overriding bdft.simulate.DEFAULTS; unknown keys are errors (docs/simulator.md).
         type: object
         default: {}
