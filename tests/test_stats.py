@@ -326,3 +326,5 @@ def test_signed_rank_reports_assumption_checks():
     out = stats.signed_rank(np.array([1.0, 2.0, 2.5, 3.0, 4.0, 5.5, 6.0]), "greater")
     assert out["p_value"] < 0.05 and 0 <= out["shapiro_p"] <= 1
     assert "skewness" in out["assumptions"] and "Shapiro-Wilk" in out["assumptions"]
+    # all 7 differences positive: one-sided sign test p = 0.5^7
+    assert out["sign_test_p"] == pytest.approx(0.5 ** 7)

@@ -283,13 +283,13 @@ def signed_rank(differences, alternative: str) -> dict:
 
     Zero differences are dropped (zero_method "wilcox"). Also checks the assumptions: the
     Shapiro-Wilk p of the differences (normality, to say whether a t-test would also have been
-    fine) and the sample skewness (the signed-rank test assumes a distribution symmetric about
-    its median).
+    fine), the sample skewness (the signed-rank test assumes a distribution symmetric about
+    its median) and, as a symmetry-free check, the sign test's p (``sign_test_p``).
     """
     d = np.asarray(differences, dtype=float)
     d = d[~np.isnan(d)]
     out = {"statistic": np.nan, "p_value": np.nan, "n": int(d.size), "shapiro_p": np.nan,
-           "assumptions": "", "reason": ""}
+           "sign_test_p": np.nan, "assumptions": "", "reason": ""}
     if d.size < MIN_N_TEST:
         out["reason"] = f"n = {d.size} < {MIN_N_TEST}: not tested"
         return out
@@ -305,6 +305,11 @@ def signed_rank(differences, alternative: str) -> dict:
         symmetric = "roughly symmetric" if abs(skew) < 1 else "skewed: signed-rank p approximate"
         notes.append(f"skewness of differences {skew:.2f} ({symmetric})")
     notes.append(f"Shapiro-Wilk p = {out['shapiro_p']:.3g}")
+    # the sign test (scipy.stats.binomtest) needs no symmetry: a check of the signed-rank p
+    nonzero = d[d != 0]
+    out["sign_test_p"] = float(stats.binomtest(int((nonzero > 0).sum()), nonzero.size, 0.5,
+                                               alternative=alternative).pvalue)
+    notes.append(f"sign test p = {out['sign_test_p']:.3g}")
     out["assumptions"] = "; ".join(notes)
     return out
 
@@ -328,6 +333,15 @@ def combine_verdicts(verdicts: Iterable[str]) -> str:
     if all(v == "rejected" for v in verdicts):
         return "rejected"
     return "partially accepted"
+
+
+def _sign_test_note(test: dict, alpha: float) -> str:
+    """A note when the sign test and the signed-rank test fall on different sides of alpha."""
+    p, q = test["p_value"], test["sign_test_p"]
+    if np.isnan(p) or np.isnan(q) or (p < alpha) == (q < alpha):
+        return ""
+    return (f"caution: the sign test (p = {q:.3g}) disagrees with the signed-rank test at "
+            f"alpha = {alpha:g}; the verdict follows the signed-rank test")
 
 
 def _fmt(x) -> str:
@@ -383,7 +397,7 @@ def h1_rows(means: pd.DataFrame, conditions: Sequence[str], expected_pct: float 
                 alternative="less", statistic=test["statistic"], n=int(x.size),
                 shapiro_p=test["shapiro_p"], assumptions=test["assumptions"],
                 detail="; ".join(s for s in (
-                    rule, ci_reason,
+                    rule, ci_reason, _sign_test_note(test, alpha),
                     "rule: accepted if median >= expected or not significantly below "
                     "(one-sided Wilcoxon p >= alpha); per-participant means across runs") if s),
             ))
@@ -539,7 +553,7 @@ def h2_rows(means: pd.DataFrame, conditions: Sequence[str], fit: dict, alpha: fl
             statistic=test["statistic"], n=int(d.size), shapiro_p=test["shapiro_p"],
             assumptions=test["assumptions"],
             detail="; ".join(s for s in (
-                test["reason"], ci_reason,
+                test["reason"], ci_reason, _sign_test_note(test, alpha),
                 f"participants worse under SA: {', '.join(worse) if worse else 'none'}",
                 "per-participant means across runs") if s),
         ))
@@ -635,7 +649,7 @@ def h3_rows(steps: pd.DataFrame, pursuit: pd.DataFrame, conditions: Sequence[str
                 alternative="two-sided", statistic=test["statistic"], n=int(ratio.size),
                 shapiro_p=test["shapiro_p"], assumptions=test["assumptions"],
                 detail="; ".join(s for s in (
-                    test["reason"], ci_reason,
+                    test["reason"], ci_reason, _sign_test_note(test, alpha),
                     f"pursuit median reduction {pursuit_median:.1f} % "
                     f"({'large' if large else 'not large'}: threshold {large_pct:g} %)",
                     excess,
