@@ -1000,7 +1000,8 @@ def simulate_cohort(sim_config: dict, raw_dir, truth_dir, analysis_config: dict)
     doc = {
         "seed": seed, "design": design_name, "n_participants": n,
         "runs_per_condition": rpc, "evaluation_session": evaluation,
-        "options": opts, "sessions": sessions, "conditions": conditions,
+        "options": {k: v for k, v in opts.items() if k != "n_jobs"},  # n_jobs: no effect
+        "sessions": sessions, "conditions": conditions,
         "measurement_time_s": tm, "disturbance_k6_amplitude_m": k6,
         "appendix_b_imputation": APPENDIX_B_IMPUTATION,
         "rng": "numpy.random.default_rng([seed, participant_index, stream, ...])",
