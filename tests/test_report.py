@@ -500,3 +500,10 @@ def test_tiny_workflow_report_in_browser(tiny_workflow, tmp_path):
     assert result["n_images"] > 0, "the tiny workflow's report has no figures"
     SCREENSHOT_DIR.mkdir(parents=True, exist_ok=True)
     shutil.copy(shot, SCREENSHOT_DIR / "tiny_report.png")
+
+
+def test_recovery_flag_names_failures():
+    rec = pd.DataFrame({"parameter": ["G", "tau"], "pass": [True, False]})
+    assert "1 of 2" in report.recovery_flag(rec) and "tau" in report.recovery_flag(rec)
+    assert "within its threshold" in report.recovery_flag(rec.assign(**{"pass": True}))
+    assert report.recovery_flag(rec.drop(columns="pass")) == ""

@@ -1243,7 +1243,19 @@ def section_validation(ctx: ReportContext) -> str:
             '<p class="note">This box compares the estimates with the simulator\'s true parameters '
             "(validation/recovery_summary.tsv). It checks the pipeline on simulated data and is "
             "not a result of the experiment; a real cohort has no such box.</p>"
-            + table_html(rec, max_rows=80) + "</div>")
+            + recovery_flag(rec) + table_html(rec, max_rows=80) + "</div>")
+
+
+def recovery_flag(rec: pd.DataFrame) -> str:
+    """A flag naming the rows of the recovery summary that fail their threshold (``pass``)."""
+    if "pass" not in rec.columns:
+        return ""
+    failed = rec[~_as_bool(rec["pass"])]
+    if failed.empty:
+        return "<p>Every recovery statistic is within its threshold.</p>"
+    what = ", ".join(str(v) for v in failed.get("parameter", failed.index))
+    return (f'<div class="flag">{len(failed)} of {len(rec)} recovery statistic(s) outside their '
+            f"threshold: {esc(what)}.</div>")
 
 
 def render_report(ctx: ReportContext) -> str:
