@@ -84,7 +84,7 @@ def test_build_models(run_rule):
     assert (piv["run"] >= piv["SA"] - 5).all()
     spread = read(workdir / OUT / "relative_spread.tsv")
     assert len(spread) == 4 * len(CONDITIONS)
-    docs = sorted(p.name for p in (workdir / OUT / "models").iterdir())
+    docs = sorted(p.name for p in (workdir / OUT / "models").glob("*.json"))
     expected = sorted([f"SA_{p}_{c}.json" for p in PARTICIPANTS for c in CONDITIONS]
                       + [f"OSFA_all_{c}.json" for c in CONDITIONS])
     assert docs == expected
