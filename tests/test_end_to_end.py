@@ -6,7 +6,6 @@ import filecmp
 
 import pandas as pd
 import pytest
-
 from conftest import snakemake
 
 REQUIRED = {

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from bdft import signals
 
 FS = 100.0
