@@ -59,8 +59,10 @@ def bode_figure(
         if ref_level is not None:
             ref = np.interp(om, w, ref_phase[ref_level])
             phase = phase - 2 * np.pi * np.round(np.median(phase - ref) / (2 * np.pi))
-        # +-1 SD of the complex point: radius sd around H in magnitude, asin(sd/|H|) in phase
-        lo = np.maximum(mag - sd, mag * 1e-3)
+        # +-1 SD of the complex point: radius sd around H in magnitude, asin(sd/|H|) in phase.
+        # Where sd >= |H| the lower bar would reach 0 (minus infinity on the log axis) and squash
+        # the plot: it is cut at a quarter of the point (such a point's phase is undetermined).
+        lo = np.maximum(mag - sd, mag * 0.25)
         dphase = np.degrees(np.arcsin(np.clip(sd / mag, 0.0, 1.0)))
         colour = cmap(0.45 + 0.5 * i / max(len(runs) - 1, 1))
         om = om * (1.0 + 0.025 * (i - (len(runs) - 1) / 2))  # small offset: runs side by side
