@@ -126,6 +126,9 @@ def final_targets():
             f"{base}/identification/model_vaf.tsv",
             f"{base}/identification/models.tsv",
             f"{base}/identification/relative_spread.tsv",
+            f"{base}/identification/figures/vaf.png",
+            f"{base}/identification/figures/parameters.png",
+            f"{base}/identification/figures/bode",
             f"{base}/report/index.html",
         ]
         if has_evaluation(cohort):
@@ -136,7 +139,10 @@ def final_targets():
             ]
         targets.append(f"{base}/stats/hypotheses.tsv")
         if is_simulated(cohort):
-            targets.append(f"{base}/validation/recovery_summary.tsv")
+            targets += [
+                f"{base}/validation/recovery_summary.tsv",
+                f"{base}/validation/recovery.png",
+            ]
     return targets
 
 
