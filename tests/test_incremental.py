@@ -63,6 +63,7 @@ def base_config() -> dict:
 
 
 def write_config(path: Path, cohorts: dict) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(yaml.safe_dump({**base_config(), "cohorts": cohorts,
                                     "run_cohorts": list(cohorts)}))
     return path
@@ -132,14 +133,14 @@ def test_adding_a_participant_reruns_only_its_jobs_and_the_aggregates(tmp_path):
     config = write_config(tmp_path / "grow.yaml", {"grow": {"raw_dir": str(raw)}})
 
     snakemake(work, configfile=config)
-    before = outputs_by_participant(work, "grow")
-    assert set(before) == set(old)
-    per_participant_rules = {
-        j["rule"] for j in parse_dry_run(
-            snakemake(work, "--dry-run", "--forceall", configfile=config).stdout)
-        if job_participant(j) in old
-    }
+    old_jobs = [j for j in parse_dry_run(
+        snakemake(work, "--dry-run", "--forceall", configfile=config).stdout)
+        if job_participant(j) in old]
+    per_participant_rules = {j["rule"] for j in old_jobs}
     assert per_participant_rules, "no per-participant jobs in the DAG"
+    # what the per-participant jobs wrote (cohort-level jobs may also write per-participant
+    # files, e.g. figures with the cohort's OSFA model: those are aggregates and may change)
+    before = {work / out: (work / out).stat().st_mtime_ns for j in old_jobs for out in j["output"]}
     assert not parse_dry_run(snakemake(work, "--dry-run", configfile=config).stdout), \
         "the analysed cohort is not up to date"
 
@@ -161,12 +162,10 @@ def test_adding_a_participant_reruns_only_its_jobs_and_the_aggregates(tmp_path):
     assert aggregates, "no cohort-level aggregate was scheduled"
 
     snakemake(work, configfile=config)
-    after = outputs_by_participant(work, "grow")
-    for p in old:
-        changed = sorted(str(f.relative_to(work)) for f, t in before[p].items()
-                         if after[p].get(f) != t)
-        assert not changed, f"{p}'s outputs were rewritten: {changed}"
-    assert after[new], "nothing was written for the new participant"
+    changed = sorted(str(f.relative_to(work)) for f, t in before.items()
+                     if f.stat().st_mtime_ns != t)
+    assert not changed, f"outputs of the other participants' jobs were rewritten: {changed}"
+    assert outputs_by_participant(work, "grow").get(new), "nothing written for the new participant"
     assert not parse_dry_run(snakemake(work, "--dry-run", configfile=config).stdout)
 
 
@@ -193,7 +192,10 @@ def test_cohort_without_evaluation_session(tmp_path):
     assert not list((base / "raw").glob("sub-*/ses-2")), "the simulator wrote an evaluation day"
     runs = pd.read_csv(base / "identification" / "run_parameters.tsv", sep="\t")
     assert set(runs["participant_id"]) == {"sub-01", "sub-02"}
-    assert not list(base.glob("cancellation/*.tsv")), "evaluation stages ran without a session"
+    # the evaluation stages are skipped (cross-run matrices use identification runs only)
+    evaluation = [t for t in ("pursuit", "step_endpoints", "gain_sweep")
+                  if (base / "cancellation" / f"{t}.tsv").exists()]
+    assert not evaluation, f"evaluation stages ran without a session: {evaluation}"
     hypotheses = pd.read_csv(base / "stats" / "hypotheses.tsv", sep="\t")
     assert {"H1", "H2", "H3"} <= set(hypotheses["hypothesis"])
     report = (base / "report" / "index.html").read_text()
