@@ -29,7 +29,6 @@ import gzip
 import io
 import json
 import math
-import os
 from concurrent.futures import ProcessPoolExecutor
 from datetime import date, timedelta
 from pathlib import Path
@@ -1008,8 +1007,3 @@ def simulate_cohort(sim_config: dict, raw_dir, truth_dir, analysis_config: dict)
         "delay_split": "tau = tau_motion + tau_bio + tau_screen (columns of run_parameters.tsv)",
     }
     (truth_dir / "simulation.json").write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
-
-
-def cpu_count() -> int:
-    """CPUs available to this process."""
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
