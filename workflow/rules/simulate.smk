@@ -2,14 +2,6 @@
 # DAG requests results/{cohort}/raw only for cohorts whose source is `simulate:`.
 
 
-def simulate_params(wildcards):
-    """The cohort's simulate block (design, seed, options)."""
-    source = config["cohorts"][wildcards.cohort]
-    if "simulate" not in source:
-        raise ValueError(f"cohort {wildcards.cohort} is not simulated (it has raw_dir)")
-    return source["simulate"]
-
-
 # The simulated cohort in the raw-data contract (spec section 2) and, beside it, its truth
 # (true parameters per run, realised design, seed and options); only validation reads truth/.
 rule simulate_cohort:
@@ -19,7 +11,7 @@ rule simulate_cohort:
         truth=multiext("results/{cohort}/truth/", "run_parameters.tsv", "design.tsv",
                        "participants.tsv", "simulation.json"),
     params:
-        simulate=simulate_params,
+        simulate=lambda wc: config["cohorts"][wc.cohort]["simulate"],
         analysis={
             "signals": config.get("signals", {}),
             "conditions": config.get("conditions", {}),
