@@ -81,3 +81,19 @@ def test_unknown_participant_fails(cohort, tmp_path):
     proc = subprocess.run([BDFT, "identify", str(cohort / "raw"), "sub-99", "--out",
                            str(tmp_path / "x")], capture_output=True, text=True)
     assert proc.returncode != 0
+
+
+def test_simulate_command_writes_a_cohort_that_identify_reads(tmp_path):
+    """`bdft simulate` then `bdft identify`: a planner's cohort is analysable as is."""
+    from bdft import cli
+
+    raw, truth = tmp_path / "raw", tmp_path / "truth"
+    assert cli.main(["simulate", str(raw), str(truth), "--n-participants", "1", "--seed", "5",
+                     "--no-evaluation-session"]) == 0
+    logs = sorted(raw.glob("sub-01/ses-*/beh/*_beh.tsv.gz"))
+    # Session 1 of Section III.E: 8 training + 4 sway + 4 heave pursuit runs, no session 2.
+    assert len(logs) == 16 and not list(raw.glob("sub-01/ses-2"))
+    assert (truth / "run_parameters.tsv").exists()
+    assert cli.main(["identify", str(raw), "sub-01", "--out", str(tmp_path / "m")]) == 0
+    assert sorted(p.name for p in (tmp_path / "m").glob("SA_*.json")) == [
+        "SA_sub-01_HOR.json", "SA_sub-01_VER.json"]

@@ -10,7 +10,8 @@ model (mean of the run parameters per condition) written as the JSON document a 
 canceller loads (``SA_<participant>_<condition>.json``), together with ``runs.tsv`` (the run
 fits) and ``models.tsv`` (the SA models). The settings are those of the workflow's config
 (``--config``; default: the schema defaults, i.e. the thesis' values). Further subcommands
-(e.g. ``simulate``) are added as functions ``_add_<name>(subparsers)``.
+(``bdft simulate RAW_DIR TRUTH_DIR [--seed N] [--n-participants N] ...`` writes a simulated
+cohort for planning) are added as functions ``_add_<name>(subparsers)``.
 """
 
 from __future__ import annotations
@@ -136,10 +137,45 @@ def _add_identify(subparsers) -> None:
     p.set_defaults(func=cmd_identify)
 
 
+def cmd_simulate(args) -> int:
+    """Write a simulated cohort (spec section 2) and its truth, e.g. to plan an experiment."""
+    from bdft import simulate
+
+    config = load_config(args.config)
+    sim = {"design": args.design, "seed": args.seed, "n_participants": args.n_participants,
+           "evaluation_session": not args.no_evaluation_session}
+    if args.runs_per_condition is not None:
+        sim["runs_per_condition"] = args.runs_per_condition
+    analysis = {k: config[k] for k in ("signals", "conditions", "sessions", "step")}
+    start = time.perf_counter()
+    simulate.simulate_cohort(sim, args.raw_dir, args.truth_dir, analysis)
+    print(f"wrote {args.n_participants} participants to {args.raw_dir} "
+          f"(truth: {args.truth_dir}) in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+def _add_simulate(subparsers) -> None:
+    p = subparsers.add_parser(
+        "simulate", help="simulate a cohort of the thesis' experiment (raw logs + truth)",
+        description=cmd_simulate.__doc__,
+    )
+    p.add_argument("raw_dir", help="where to write the raw logs (spec section 2)")
+    p.add_argument("truth_dir", help="where to write the simulator's truth (not inside raw_dir)")
+    p.add_argument("--design", default="khoshnewiszadeh2020",
+                   choices=["khoshnewiszadeh2020", "mobertz2017"])
+    p.add_argument("--seed", type=int, default=2020)
+    p.add_argument("--n-participants", type=int, default=18)
+    p.add_argument("--runs-per-condition", type=int, default=None)
+    p.add_argument("--no-evaluation-session", action="store_true")
+    p.add_argument("--config", help="workflow config YAML for signals/conditions/sessions/step")
+    p.set_defaults(func=cmd_simulate)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="bdft", description="biodynamic feedthrough tools")
     subparsers = parser.add_subparsers(dest="command", required=True)
     _add_identify(subparsers)
+    _add_simulate(subparsers)
     return parser
 
 
