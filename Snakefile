@@ -19,6 +19,7 @@ include: "workflow/rules/cancellation.smk"
 include: "workflow/rules/stats.smk"
 include: "workflow/rules/report.smk"
 include: "workflow/rules/validation.smk"
+include: "workflow/rules/planning.smk"
 
 
 rule all:

@@ -1,0 +1,1 @@
+# Stage: planning (power analysis on simulated designs). See docs/ARCHITECTURE.md.
