@@ -104,7 +104,7 @@ def bdft_sessions_figure(sessions: pd.DataFrame, condition: str):
 def delay_figure(delay: pd.DataFrame, condition: str):
     """Pursuit reduction against the model-delay mismatch (median and IQR of participants)."""
     d = delay[delay["condition"] == condition]
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = plt.subplots(figsize=(9, 4.5))
     for model in [m for m in MODELS if m in set(d["model"])]:
         per = d[d["model"] == model].groupby(["delay_mismatch_ms", "participant_id"])[
             "reduction_pct"].mean().groupby("delay_mismatch_ms")
@@ -115,7 +115,7 @@ def delay_figure(delay: pd.DataFrame, condition: str):
     ax.axvline(0, color="k", lw=0.6)
     ax.set_xlabel("model delay minus identified delay [ms]")
     ax.set_ylabel("reduction, Eq. 6 [%] (participant means)")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     return _finish(fig, ax, f"{condition}: sensitivity of the pursuit cancellation to the delay")
 
 
