@@ -131,11 +131,11 @@ def final_targets():
             f"{base}/identification/figures/bode",
             f"{base}/report/index.html",
         ]
+        # Stage output lists are defined in the stage's .smk (included after this file).
+        targets += [p.format(cohort=cohort) for p in globals()["CANCELLATION_OUTPUTS"]]
         if has_evaluation(cohort):
             targets += [
-                f"{base}/cancellation/pursuit.tsv",
-                f"{base}/cancellation/step_endpoints.tsv",
-                f"{base}/cancellation/gain_sweep.tsv",
+                p.format(cohort=cohort) for p in globals()["CANCELLATION_EVALUATION_OUTPUTS"]
             ]
         targets.append(f"{base}/stats/hypotheses.tsv")
         if is_simulated(cohort):
