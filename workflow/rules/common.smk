@@ -46,6 +46,15 @@ def truth_dir(cohort):
     return f"results/{cohort}/truth"
 
 
+def simulated_truth(wildcards):
+    """The simulator's per-run truth; an error for a cohort that was not simulated."""
+    if not is_simulated(wildcards.cohort):
+        raise ValueError(
+            f"cohort {wildcards.cohort} is not simulated: it has no truth to check against"
+        )
+    return f"{truth_dir(wildcards.cohort)}/run_parameters.tsv"
+
+
 def participants(cohort):
     """Participants of the DAG: from the design of a simulated cohort, else sub-* directories."""
     if is_simulated(cohort):

@@ -158,6 +158,22 @@ properties:
       alpha: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.05}
       n_bootstrap: {type: integer, minimum: 100, default: 5000}
       seed: {type: integer, default: 1}
+  validation:
+    description: Checks of the pipeline on simulated cohorts (the only settings that meet the truth).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      recovery_thresholds:
+        description: "Largest median |relative error| [%] of G, omega, zeta and median |error| [ms] of tau (issue 4)."
+        type: object
+        additionalProperties: false
+        default: {G: 5.0, omega: 2.0, zeta: 5.0, tau: 2.0}
+        properties:
+          G: {type: number}
+          omega: {type: number}
+          zeta: {type: number}
+          tau: {type: number}
   qc:
     type: object
     additionalProperties: false
