@@ -8,5 +8,9 @@ slurm-status-command: squeue
 slurm-no-account: true
 slurm-init-seconds-before-status-checks: 1
 jobs: 4
+# A job bundle of workflow/profiles/slurm must fit the test node (2 CPUs).
+cores: 2
+resources:
+  mem_mb: 4000
 latency-wait: 5
 retries: 0
