@@ -287,6 +287,8 @@ def main(argv: list[str] | None = None) -> None:
     per_rule: list[pd.DataFrame] = []
 
     def record(key, what, seconds, **extra):
+        # the machine's 1-minute load average: other work running during a measurement
+        extra["load"] = round(os.getloadavg()[0], 1)
         rows.append({"key": key, "measurement": what, "seconds": round(seconds, 2), **extra})
         print(f"[bench] {key}: {what}: {seconds:.1f} s "
               + " ".join(f"{k}={v}" for k, v in extra.items()), flush=True)
@@ -439,12 +441,16 @@ def plot_scaling(scaling: dict, rules: pd.DataFrame, path: Path) -> None:
 
 
 def markdown(table: pd.DataFrame, cores: int) -> str:
+    def fmt(v):
+        return f"{int(v)}" if isinstance(v, float) and v.is_integer() else f"{v}"
+
     def extras(row):
         skip = {"key", "measurement", "seconds"}
-        return ", ".join(f"{k} {row[k]}" for k in table.columns
+        return ", ".join(f"{k} {fmt(row[k])}" for k in table.columns
                          if k not in skip and pd.notna(row[k]))
 
-    lines = [f"Measured by `make bench` on this machine ({cores} cores).", "",
+    lines = [f"Measured by `make bench` on this machine ({cores} cores; `load`: the 1-minute "
+             "load average when the measurement ended).", "",
              "| | measurement | wall time [s] | details |", "|---|---|---:|---|"]
     for _, row in table.iterrows():
         lines.append(f"| {row['key']} | {row['measurement']} | {row['seconds']:.1f} | "
