@@ -246,3 +246,21 @@ def test_format_table_round_trip():
     np.testing.assert_allclose(df["a"], q / 1e4, atol=1e-12)
     np.testing.assert_allclose(df["b"], np.arange(1000) / 100)
     assert text.splitlines()[1].split(b"\t")[1] == b"0.00"
+
+
+def test_session2_shrink_and_condition_scale(tmp_path):
+    """Day 2 with no spread and no change: shrink 1 puts the run at the population mean,
+    shrink 0 at the participant's session-1 mean (Appendix B)."""
+    s2 = {"within_scale": 1.0, "within_condition_scale": {"HOR": 0.0, "VER": 0.0},
+          "gain_change_mean": 0.0, "gain_change_sd": 0.0, "gain_change_override": {},
+          "shrink_to_population": {"HOR": 1.0, "VER": 0.0}}
+    _, truth = _simulate(tmp_path, {"seed": 3, "n_participants": 1, "runs_per_condition": 1,
+                                    "options": {"session2": s2}})
+    tp = pd.read_csv(truth / "run_parameters.tsv", sep="\t")
+    day2 = tp[(tp.session == "ses-2") & (tp.task == "pursuit") & ~tp.training]
+    stats = simulate.population_statistics().set_index(["condition", "parameter"])["mean"]
+    ab = simulate.appendix_b()
+    ab1 = ab[ab.subject == 1].groupby("condition")[list(simulate.PARAMS)].mean()
+    for p in simulate.PARAMS:
+        np.testing.assert_allclose(day2[day2.condition == "HOR"][p], stats[("HOR", p)])
+        np.testing.assert_allclose(day2[day2.condition == "VER"][p], ab1.at["VER", p])

@@ -208,9 +208,15 @@ DEFAULTS: dict = {
         "anthropometric_effect": 0.0,
     },
     "session2": {
-        "within_scale": 0.5,       # run-to-run spread on day 2, times Appendix B's within CV
+        "within_scale": 0.85,      # run-to-run spread on day 2, times Appendix B's within CV
+        # per-condition factor on within_scale (Appendix B's VER within CVs are larger)
+        "within_condition_scale": {"HOR": 1.0, "VER": 0.69},
         "gain_change_mean": -0.12,  # mean relative change of G from day 1 to day 2 (Fig. 15)
-        "gain_change_sd": 0.08,    # between-participant SD of that change
+        "gain_change_sd": 0.10,    # between-participant SD of that change
+        # day-2 participant mean moves this fraction of the way from the participant's
+        # session-1 mean towards the Appendix B population mean (regression to the mean;
+        # Fig. 15: subject 18, the largest HOR gain, changed most); 0 = none
+        "shrink_to_population": {"HOR": 0.25, "VER": 0.2},
         # participant-specific relative change of G (Fig. 15: subject 18 much less in HOR)
         "gain_change_override": {"sub-18": {"HOR": -0.45}},
     },
@@ -247,7 +253,7 @@ DEFAULTS: dict = {
         "feedforward_delay_s": 0.0,    # predictable target: anticipation cancels the delay
         "nms_omega_rad_s": 10.5,       # neuromuscular system (Pool et al. 2008; Zaal 2009)
         "nms_zeta": 0.35,
-        "remnant_rms_mm": 5.0,         # rms of the remnant in the logged input (calibrated)
+        "remnant_rms_mm": 3.0,         # rms of the remnant in the logged input (calibrated)
         "remnant_axis_scale": {"y": 1.0, "z": 1.0},
         "remnant_rms_cv": 0.25,        # between-participant CV of the remnant rms
         "remnant_break_rad_s": 2.0,    # remnant filter 1/(s/w_r + 1) (Levison et al. 1969)
@@ -776,6 +782,9 @@ def simulate_participant(job: dict) -> list[dict]:
     stats = job["stats"].set_index(["condition", "parameter"])
     s2 = opts["session2"]
     mean1 = {c: runs_s1[c][list(PARAMS)].mean().to_dict() for c in ("HOR", "VER")}
+    rho = {c: float(s2["shrink_to_population"].get(c, 0.0)) for c in ("HOR", "VER")}
+    mean2 = {c: {p: (1.0 - rho[c]) * mean1[c][p] + rho[c] * stats.at[(c, p), "mean"]
+                 for p in PARAMS} for c in ("HOR", "VER")}
     cv_w = {c: {p: stats.at[(c, p), "cv_within"] for p in PARAMS} for c in ("HOR", "VER")}
     rng_g = _rng(seed, p_index, 4)
     change = {c: float(rng_g.normal(s2["gain_change_mean"], s2["gain_change_sd"]))
@@ -802,8 +811,9 @@ def simulate_participant(job: dict) -> list[dict]:
                 else:
                     base[c] = draw_runs(rng_run, mean1[c], cv_w[c], 1).iloc[0].to_dict()
             else:
-                cv2 = {p: v * s2["within_scale"] for p, v in cv_w[c].items()}
-                base[c] = draw_runs(rng_run, mean1[c], cv2, 1, 1.0 + change[c]).iloc[0].to_dict()
+                scale2 = s2["within_scale"] * s2["within_condition_scale"].get(c, 1.0)
+                cv2 = {p: v * scale2 for p, v in cv_w[c].items()}
+                base[c] = draw_runs(rng_run, mean2[c], cv2, 1, 1.0 + change[c]).iloc[0].to_dict()
         chans = _channels(row.axis, base, opts)
         accel = {a: np.zeros(n) for a in job["accel_axes"]}
         if row.axis != "none":
