@@ -23,7 +23,8 @@ def snakemake(workdir: Path, *args: str, configfile: Path = TINY_CONFIG, check: 
         "--configfile", str(configfile), "--cores", str(cores), "--nolock",
         *args,
     ]
-    env = dict(os.environ, PYTHONHASHSEED="0", MPLBACKEND="Agg")
+    # SOURCE_DATE_EPOCH fixes the one date in the report, so two runs give identical bytes.
+    env = dict(os.environ, PYTHONHASHSEED="0", MPLBACKEND="Agg", SOURCE_DATE_EPOCH="1700000000")
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
     if check and proc.returncode != 0:
         raise AssertionError(

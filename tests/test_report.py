@@ -262,12 +262,11 @@ def test_config_digest_is_canonical():
     assert re.fullmatch(r"[0-9a-f]{64}", report.config_digest(a))
 
 
-def test_report_date_prefers_source_date_epoch(tmp_path):
-    f = tmp_path / "x"
-    f.write_text("x")
-    os.utime(f, (86400, 86400))
-    assert report.report_date([f], environ={"SOURCE_DATE_EPOCH": "0"}) == "1970-01-01 00:00 UTC"
-    assert report.report_date([f], environ={}) == "1970-01-02 00:00 UTC"
+def test_report_date_prefers_source_date_epoch():
+    assert report.report_date(environ={"SOURCE_DATE_EPOCH": "0"}) == "1970-01-01 00:00 UTC"
+    assert report.report_date(environ={"SOURCE_DATE_EPOCH": "86400"}) == "1970-01-02 00:00 UTC"
+    now = report.report_date(environ={})
+    assert now.endswith(" UTC") and now[:2] == "20"
 
 
 def test_software_versions_lists_the_stack():

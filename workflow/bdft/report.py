@@ -1313,16 +1313,17 @@ def software_versions() -> dict[str, str]:
     return out
 
 
-def report_date(paths: Iterable[str | os.PathLike] = (), environ: dict | None = None) -> str:
-    """Generation date (UTC, ISO): from SOURCE_DATE_EPOCH if set, else the newest input mtime."""
+def report_date(environ: dict | None = None) -> str:
+    """Generation date (UTC): now, or SOURCE_DATE_EPOCH when set (reproducible-builds.org).
+
+    The date is the only part of the page that depends on when it was made; set
+    SOURCE_DATE_EPOCH for a byte-identical page from the same inputs.
+    """
     environ = os.environ if environ is None else environ
     epoch = environ.get("SOURCE_DATE_EPOCH")
-    if epoch:
-        ts = int(epoch)
-    else:
-        mtimes = [os.path.getmtime(p) for p in paths if os.path.exists(p)]
-        ts = int(max(mtimes)) if mtimes else 0
-    return _dt.datetime.fromtimestamp(ts, tz=_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    moment = (_dt.datetime.fromtimestamp(int(epoch), tz=_dt.UTC) if epoch
+              else _dt.datetime.now(tz=_dt.UTC))
+    return moment.strftime("%Y-%m-%d %H:%M UTC")
 
 
 def read_tsv(path: str | os.PathLike) -> pd.DataFrame:

@@ -25,7 +25,6 @@ with rule_logging(snakemake) as log:
     log.info("thesis tables: %s", ", ".join(sorted(paper)) or "none")
 
     config = dict(snakemake.config)
-    inputs = [p for p in snakemake.input if os.path.isfile(p)]
     context = report.ReportContext(
         cohort=cohort,
         config=config,
@@ -34,7 +33,7 @@ with rule_logging(snakemake) as log:
         paper=paper,
         has_evaluation=bool(snakemake.params.has_evaluation),
         versions=report.software_versions(),
-        generated=report.report_date(inputs),
+        generated=report.report_date(),
         config_digest=report.config_digest(config),
     )
     html_text = report.render_report(context)
