@@ -290,6 +290,7 @@ def main(argv: list[str] | None = None) -> None:
         # the machine's 1-minute load average: other work running during a measurement
         extra["load"] = round(os.getloadavg()[0], 1)
         rows.append({"key": key, "measurement": what, "seconds": round(seconds, 2), **extra})
+        pd.DataFrame(rows).to_csv(OUT / "bench.tsv", sep="\t", index=False)  # so far
         print(f"[bench] {key}: {what}: {seconds:.1f} s "
               + " ".join(f"{k}={v}" for k, v in extra.items()), flush=True)
 
