@@ -143,6 +143,12 @@ def result_tables(workdir: Path, cohort: str) -> dict[str, bytes]:
             if not SKIP_TABLE.search(str(p.relative_to(root)))}
 
 
+def jobs_run(log: str) -> int:
+    """Jobs a Snakemake run scheduled (its 'Job stats' total, without the target rule all)."""
+    m = re.search(r"^total\s+(\d+)$", log, re.MULTILINE)
+    return int(m.group(1)) - 1 if m else 0
+
+
 def participants_of(raw: Path) -> list[str]:
     return sorted(p.name for p in raw.glob("sub-*") if p.is_dir())
 
@@ -349,7 +355,7 @@ def main(argv: list[str] | None = None) -> None:
         record("d", f"incremental rerun after adding {new} (all outputs)", inc.seconds,
                full_run_s=round(full_run.seconds, 1),
                ratio_to_full=round(inc.seconds / full_run.seconds, 2),
-               jobs=int(job_table(grow).pipe(lambda t: t["jobs"].sum())),
+               jobs=jobs_run(inc.stdout), full_jobs=jobs_run(full_run.stdout),
                tables_identical=f"{same}/{len(b_tables)}")
 
     # g: identification of an independent cohort: workflow vs one run at a time
