@@ -1,1 +1,112 @@
-# Stage: planning (power analysis on simulated designs). See docs/ARCHITECTURE.md.
+# Stage: planning (power analysis on simulated designs). See docs/ARCHITECTURE.md and
+# docs/planning.md. Not part of `rule all`: a planning target, built on request:
+#   snakemake results/planning/khoshnewiszadeh2020/power.tsv --cores 2 --configfile config/power.yaml
+# The output directory results/planning/<name>/ is config power.name (default: the design, with
+# "_split" appended for the cross-validated variant); other names match no rule.
+import re
+
+# The power block of the config (schema defaults filled in) with its name resolved.
+POWER = {"design": "khoshnewiszadeh2020", "evaluation": "session", **(config.get("power") or {})}
+POWER["name"] = POWER.get("name") or (
+    POWER["design"] + ("_split" if POWER["evaluation"] == "split" else "")
+)
+POWER_NAME = re.escape(POWER["name"])
+
+
+# One pool of simulated participants (bdft.simulate, parameter source population, the design of
+# power.design; with an evaluation session unless power.evaluation is split). The truth is
+# written beside the pool but nothing of the planning stage reads it.
+rule simulate_power_pool:
+    output:
+        raw=directory("results/planning/{name}/pool/raw"),
+        truth=multiext("results/planning/{name}/pool/truth/", "run_parameters.tsv", "design.tsv",
+                       "participants.tsv", "simulation.json"),
+    wildcard_constraints:
+        name=POWER_NAME,
+    params:
+        power=POWER,
+        truth_dir=lambda wc: f"results/planning/{wc.name}/pool/truth",
+        analysis={
+            "signals": config.get("signals", {}),
+            "conditions": config.get("conditions", {}),
+            "sessions": config.get("sessions", {}),
+            "step": config.get("step", {}),
+        },
+    log:
+        "results/planning/{name}/logs/simulate_power_pool.log",
+    benchmark:
+        "results/planning/{name}/benchmarks/simulate_power_pool.tsv"
+    threads: 2
+    conda:
+        "../envs/bdft.yaml"
+    resources:
+        mem_mb=1500,
+        runtime=30,
+    script:
+        "../scripts/simulate_power_pool.py"
+
+
+# Every pool participant analysed once with the package, as the pipeline would: validation,
+# identification (Eq. 3 FRF, Eq. 5 fit) and SA parameters; the evaluation runs' line spectra
+# U, A at the disturbance lines (evaluation session, or the later identification runs of each
+# condition with power.evaluation split).
+rule analyse_power_pool:
+    input:
+        raw="results/planning/{name}/pool/raw",
+    output:
+        sa="results/planning/{name}/pool/sa.tsv",
+        lines="results/planning/{name}/pool/lines.tsv",
+    wildcard_constraints:
+        name=POWER_NAME,
+    params:
+        power=POWER,
+    log:
+        "results/planning/{name}/logs/analyse_power_pool.log",
+    benchmark:
+        "results/planning/{name}/benchmarks/analyse_power_pool.tsv"
+    threads: 2
+    conda:
+        "../envs/bdft.yaml"
+    resources:
+        mem_mb=2000,
+        runtime=60,
+    script:
+        "../scripts/analyse_power_pool.py"
+
+
+# H2 power: for each N of power.n_participants, power.n_cohorts cohorts of N pool members; per
+# cohort its own OSFA, Eq. 6 for SA and OSFA, the one-sided paired Wilcoxon of bdft.stats at
+# stats.alpha per condition; power = fraction detected, with a binomial CI.
+rule power_analysis:
+    input:
+        sa="results/planning/{name}/pool/sa.tsv",
+        lines="results/planning/{name}/pool/lines.tsv",
+    output:
+        power="results/planning/{name}/power.tsv",
+        pool_summary="results/planning/{name}/pool_summary.tsv",
+        figure=report(
+            "results/planning/{name}/power.png",
+            caption="../../report/planning_power.rst",
+            category="Planning",
+            subcategory="{name}",
+            labels={"figure": "H2 power vs participants", "design": "{name}"},
+        ),
+    wildcard_constraints:
+        name=POWER_NAME,
+    params:
+        power=POWER,
+        conditions=list(config["conditions"]),
+        structure=config["model"]["structure"],
+        alpha=config["stats"]["alpha"],
+    log:
+        "results/planning/{name}/logs/power_analysis.log",
+    benchmark:
+        "results/planning/{name}/benchmarks/power_analysis.tsv"
+    threads: 1
+    conda:
+        "../envs/bdft.yaml"
+    resources:
+        mem_mb=2000,
+        runtime=30,
+    script:
+        "../scripts/power_analysis.py"

@@ -174,6 +174,56 @@ properties:
           omega: {type: number}
           zeta: {type: number}
           tau: {type: number}
+  power:
+    description: >
+      Power analysis of H2 (planning target, docs/planning.md): a pool of simulated participants,
+      cohorts of N drawn from it, the H2 test of bdft.stats per cohort.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      name:
+        description: Output directory results/planning/<name>/ (default the design, plus _split for evaluation split).
+        type: string
+        pattern: "^[A-Za-z0-9][A-Za-z0-9_.-]*$"
+      design: {type: string, enum: [khoshnewiszadeh2020, mobertz2017], default: khoshnewiszadeh2020}
+      evaluation:
+        description: >
+          session = evaluate on the design's evaluation session (simulated for the pool);
+          split = identify on the first runs of each condition of the identification session,
+          evaluate on the others (cross-validation; the pool has no evaluation session).
+        type: string
+        enum: [session, split]
+        default: session
+      split_identify_runs:
+        description: With evaluation split, runs per condition that identify (default half).
+        type: integer
+        minimum: 1
+      runs_per_condition:
+        description: Measurement runs per condition of the pool's design (default the design's).
+        type: integer
+        minimum: 1
+      seed: {description: Seed of the pool and of the cohort draws., type: integer, minimum: 0, default: 2024}
+      pool_size: {description: Simulated participants P in the pool., type: integer, minimum: 3, default: 120}
+      n_cohorts: {description: Cohorts R drawn per N., type: integer, minimum: 1, default: 1000}
+      n_participants:
+        description: The grid of cohort sizes N (each at most pool_size).
+        type: array
+        items: {type: integer, minimum: 3}
+        minItems: 1
+        default: [4, 6, 8, 10, 12, 16, 20, 24, 30]
+      ci_method:
+        description: Binomial CI of the power (statsmodels proportion_confint; beta = Clopper-Pearson).
+        type: string
+        enum: [wilson, beta]
+        default: wilson
+      target_power: {description: Power drawn as the reference line., type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.8}
+      options:
+        description: >
+          Simulator options of the pool over bdft.power.BASE_SIMULATOR_OPTIONS (parameter_source
+          population, no sub-18 override); keys as in the simulate block's options.
+        type: object
+        default: {}
   qc:
     type: object
     additionalProperties: false

@@ -1,0 +1,465 @@
+"""Power analysis of H2 (SA cancels better than OSFA, Part I III.G) on simulated designs.
+
+Planning stage (docs/planning.md, rules in workflow/rules/planning.smk). The question: for a
+design, how likely is a study of N participants to detect that individualised subject-average
+(SA) models cancel more biodynamic feedthrough than the one-size-fits-all (OSFA) model, with the
+test the pipeline uses (:func:`bdft.stats.h2_rows`: per condition a paired one-sided Wilcoxon
+signed-rank test of the per-participant mean Eq. 6 reductions, SA - OSFA, at ``alpha``)?
+
+Method (pool resampling):
+
+1. One pool of P simulated participants (:func:`bdft.simulate.simulate_cohort`, parameter
+   source ``population``) is analysed once per participant with the package:
+   :func:`pool_participant` validates the logs (:func:`bdft.io.validate_participant_runs`),
+   identifies the identification runs (:func:`bdft.fit.identify_participant`: FRF of Eq. 3, fit
+   of Eq. 5), averages them to the SA parameters (:func:`bdft.models.subject_average`) and keeps
+   the line spectra U, A of the evaluation runs at the ten disturbance lines (evaluation session:
+   :func:`bdft.cancel.extract_evaluation_features`; ``split``: the later identification-session
+   runs of each condition, the earlier ones identify).
+2. For each N, R cohorts of N distinct pool members are drawn (:func:`draw_cohorts`). A cohort's
+   OSFA is the mean of its members' SA parameters (:func:`bdft.models.one_size_fits_all`); every
+   member's SA and OSFA reduction is Eq. 6 in the frequency domain (exact continuous model at the
+   disturbance lines, as ``cancellation/pursuit.tsv``), averaged over the member's evaluation
+   runs (:func:`bdft.stats.pursuit_means`).
+3. H2 is decided per cohort and condition with :func:`bdft.stats.signed_rank` (alternative
+   "greater", detected iff tested and p < alpha, the per-condition rule of
+   :func:`bdft.stats.h2_rows`). Power is the fraction of cohorts with a detection, with a
+   binomial CI (:func:`statsmodels.stats.proportion.proportion_confint`).
+
+Approximation: the cohorts are drawn without replacement from one finite pool, so cohorts of the
+same N share members and the CI covers only the Monte-Carlo error given the pool, not the
+pool's own sampling error. With P >> N the overlap between two cohorts is small (expected
+N^2/P members); power at N close to P would be biased towards the pool's own verdict.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from bdft import cancel, fit, io, models, signals, stats
+
+EVALUATIONS = ("session", "split")
+"""``session``: evaluate on the design's evaluation session; ``split``: cross-validation within
+the identification session (first runs of each condition identify, the rest evaluate)."""
+
+BASE_SIMULATOR_OPTIONS = {
+    "parameter_source": "population",
+    # the sub-18 override of the default design is one thesis participant, not a population trait
+    "session2": {"gain_change_override": {}},
+}
+"""Simulator options of every pool, under the power block's ``options``."""
+
+BOTH = "both"
+"""Row of :func:`power_table`: H2 detected in every condition (same cohorts)."""
+BOTH_NONE_WORSE = "both_none_worse"
+"""Row of :func:`power_table`: detected in every condition and no member worse under SA in any
+condition: the full "accepted" of :func:`bdft.stats.h2_rows`."""
+
+POWER_COLUMNS = ["design", "evaluation", "condition", "n_participants", "n_cohorts",
+                 "n_detected", "power", "ci_low", "ci_high", "alpha", "ci_method", "pool_size",
+                 "median_difference_pp", "mean_fraction_worse"]
+LINE_COLUMNS = ["participant_id", "session", "run", "condition", "k", "omega", "U_re", "U_im",
+                "A_re", "A_im"]
+
+_RESPONSES = {
+    "gain_msd_delay": models.gain_msd_delay_response,
+    "mass_spring_damper_delay": models.mass_spring_damper_delay_response,
+}
+
+
+# --------------------------------------------------------------------------------------------
+# Settings
+
+
+def simulator_config(power: Mapping) -> dict:
+    """The ``simulate:`` block of the pool (bdft.simulate.simulate_cohort) from the power block.
+
+    Design, seed and pool size from the block; the evaluation session is simulated only for
+    ``evaluation: session``; ``options`` go over :data:`BASE_SIMULATOR_OPTIONS` key by key.
+    """
+    options = _merge(BASE_SIMULATOR_OPTIONS, power.get("options") or {})
+    out = {
+        "design": power["design"], "seed": int(power["seed"]),
+        "n_participants": int(power["pool_size"]),
+        "evaluation_session": power.get("evaluation", "session") == "session",
+        "options": options,
+    }
+    if power.get("runs_per_condition") is not None:
+        out["runs_per_condition"] = int(power["runs_per_condition"])
+    return out
+
+
+def _merge(base: Mapping, new: Mapping) -> dict:
+    out = {k: (dict(v) if isinstance(v, Mapping) else v) for k, v in base.items()}
+    for k, v in new.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping) and k != "gain_change_override":
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Step 1: one pool participant
+
+
+def split_runs(runs: pd.DataFrame, n_identify: int | None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Cross-validation split of identification runs (one row per run and condition).
+
+    Per participant and condition, runs in run order: the first ``n_identify`` (default: half,
+    rounded down) identify, the others evaluate. Returns (identify, evaluate).
+    """
+    ident, evaluate = [], []
+    for _, grp in runs.sort_values("run").groupby(["participant_id", "condition"], sort=True):
+        k = len(grp) // 2 if n_identify is None else int(n_identify)
+        if not 0 < k < len(grp):
+            raise ValueError(f"{grp['participant_id'].iloc[0]} {grp['condition'].iloc[0]}: "
+                             f"{len(grp)} runs cannot be split into {k} identification runs "
+                             "and at least one evaluation run")
+        ident.append(grp.iloc[:k])
+        evaluate.append(grp.iloc[k:])
+    cols = runs.columns
+    return (pd.concat(ident, ignore_index=True) if ident else runs.iloc[0:0][cols],
+            pd.concat(evaluate, ignore_index=True) if evaluate else runs.iloc[0:0][cols])
+
+
+def _lines_from_frf(frf_table: pd.DataFrame) -> pd.DataFrame:
+    return frf_table[LINE_COLUMNS].copy()
+
+
+def _lines_from_features(runs: list[dict], conditions: Mapping, line_n: np.ndarray,
+                         measurement_time_s: float) -> pd.DataFrame:
+    rows = []
+    for r in runs:
+        if r["task"] != "pursuit" or r["kind"] != "motion" or r["condition"] not in conditions:
+            continue
+        n = int(r["window_stop_sample"]) - int(r["window_start_sample"])
+        fs = float(r["sampling_frequency"])
+        bins = cancel._line_bins(n, fs, measurement_time_s, line_n)
+        omega = cancel.bin_omega(n, fs)[bins]
+        # line amplitudes 2X/N like the FRF table (the features are X/N); Eq. 6 is a ratio
+        U, A = 2.0 * np.asarray(r["U"])[bins], 2.0 * np.asarray(r["A"])[bins]
+        rows.append(pd.DataFrame({
+            "participant_id": r["participant_id"], "session": r["session"], "run": int(r["run"]),
+            "condition": r["condition"], "k": np.arange(1, bins.size + 1), "omega": omega,
+            "U_re": U.real, "U_im": U.imag, "A_re": A.real, "A_im": A.imag,
+        }))
+    return pd.concat(rows, ignore_index=True) if rows else pd.DataFrame(columns=LINE_COLUMNS)
+
+
+def pool_participant(participant_dir, participant_id: str, config: Mapping, evaluation: str = "session",
+                     n_identify: int | None = None, log=None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Analyse one pool participant as the pipeline does; returns (sa, lines).
+
+    ``config``: the workflow config (conditions, sessions, signals, qc, fit, model, frf, step).
+    ``sa``: :func:`bdft.models.subject_average` of the participant's identification fits
+    (level, participant_id, condition, the structure's parameters, n_runs). ``lines``: the
+    evaluation runs' line spectra at the disturbance lines (:data:`LINE_COLUMNS`; line
+    amplitudes 2X/N of the measurement window, U [mm], A [m/s^2], as in the FRF table).
+    """
+    if evaluation not in EVALUATIONS:
+        raise ValueError(f"evaluation must be one of {EVALUATIONS}, not {evaluation!r}")
+    settings = {k: config[k] for k in ("qc", "signals", "conditions") if k in config}
+    index = io.validate_participant_runs(participant_dir, participant_id, settings,
+                                         on_invalid=config.get("on_invalid_run", "error"))
+    ident = fit.IdentificationSettings.from_config(config)
+    runs = fit.identification_runs(index, ident)
+    if evaluation == "split":
+        runs, evaluate = split_runs(runs, n_identify)
+        frf_eval, _ = fit.identify_participant(evaluate, ident, log=log)
+        lines = _lines_from_frf(frf_eval)
+    _, fits = fit.identify_participant(runs, ident, log=log)
+    names = models.STRUCTURES[ident.fit.structure]
+    sa = models.subject_average(fits, names)
+    if evaluation == "session":
+        step = config.get("step", {})
+        features = cancel.extract_evaluation_features(
+            index, config["sessions"]["evaluation"], config["conditions"],
+            dwell_s=step.get("dwell_s", 3.0), endpoint_window_s=step.get("endpoint_window_s", 1.5),
+            read_run=io.read_run, read_sidecar=io.read_sidecar)
+        lines = _lines_from_features(_feature_rows(features), config["conditions"],
+                                     signals.disturbance_bins(ident.measurement_time_s),
+                                     ident.measurement_time_s)
+    return sa, lines.sort_values(["participant_id", "session", "condition", "run", "k"]) \
+        .reset_index(drop=True)
+
+
+def _feature_rows(arrays: Mapping[str, np.ndarray]) -> list[dict]:
+    """The run rows of :func:`bdft.cancel.extract_evaluation_features` with U and A attached
+    (what :func:`bdft.cancel.read_evaluation_features` returns from the npz)."""
+    import json
+
+    table = json.loads(str(arrays["runs"]))
+    for row in table:
+        for name in ("U", "A"):
+            key = f"{row['key']}_{name}"
+            if key in arrays:
+                row[name] = np.asarray(arrays[key]).astype(complex)
+    return table
+
+
+# --------------------------------------------------------------------------------------------
+# Step 2: the pool as arrays, cohorts, reductions
+
+
+def responses(structure: str, theta: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """H(j omega) of ``structure`` for parameter vectors ``theta`` (..., n_parameters) at
+    ``omega`` (L,): shape (..., L). Vectorised :func:`bdft.models.frequency_response`."""
+    theta = np.asarray(theta, dtype=float)
+    if theta.shape[-1] != len(models.STRUCTURES[structure]):
+        raise ValueError(f"{structure} has {len(models.STRUCTURES[structure])} parameters, "
+                         f"got {theta.shape[-1]}")
+    args = [theta[..., i, None] for i in range(theta.shape[-1])]
+    return _RESPONSES[structure](np.asarray(omega, dtype=float), *args)
+
+
+def reduction_pct(U: np.ndarray, A: np.ndarray, H: np.ndarray) -> np.ndarray:
+    """Eq. 6 over the last axis (the disturbance lines), broadcast over the others [%].
+
+    Vectorised :func:`bdft.cancel.feedthrough_variance_reduction` of
+    :func:`bdft.cancel.cancelled_spectrum`: 100 (Var u_fd - Var u_fd,can) / Var u_fd.
+    """
+    U = np.asarray(U)
+    v_meas = np.sum(2.0 * np.abs(U) ** 2, axis=-1)
+    v_can = np.sum(2.0 * np.abs(cancel.cancelled_spectrum(U, A, H)) ** 2, axis=-1)
+    return 100.0 * (v_meas - v_can) / v_meas
+
+
+class Pool:
+    """One condition's pool as arrays.
+
+    ``ids`` (P,), ``theta`` (P, n_parameters) SA parameters, ``U``, ``A`` (P, runs, L) line
+    spectra of the evaluation runs (NaN-padded when participants have fewer runs), ``omega``
+    (L,) and ``sa_reduction`` (P,): each participant's mean SA reduction over their runs.
+    """
+
+    def __init__(self, ids, theta, U, A, omega, structure: str):
+        self.ids = list(ids)
+        self.theta = np.asarray(theta, dtype=float)
+        self.U, self.A = np.asarray(U, dtype=complex), np.asarray(A, dtype=complex)
+        self.omega = np.asarray(omega, dtype=float)
+        self.structure = structure
+        H_sa = responses(structure, self.theta[:, None, :], self.omega)  # (P, 1, L)
+        self.sa_reduction = np.nanmean(reduction_pct(self.U, self.A, H_sa), axis=1)
+
+    def osfa_reduction(self, members: np.ndarray) -> np.ndarray:
+        """(R, N) mean OSFA reduction of each member, the OSFA of each cohort (row of
+        ``members``) being the mean of its members' SA parameters."""
+        members = np.asarray(members, dtype=int)
+        osfa = self.theta[members].mean(axis=1)  # (R, n_parameters)
+        H = responses(self.structure, osfa[:, None, None, :], self.omega)  # (R, 1, 1, L)
+        return np.nanmean(reduction_pct(self.U[members], self.A[members], H), axis=2)
+
+    def differences(self, members: np.ndarray) -> np.ndarray:
+        """(R, N) SA - OSFA mean reduction [percentage points] of each cohort member."""
+        return self.sa_reduction[np.asarray(members, dtype=int)] - self.osfa_reduction(members)
+
+
+def build_pools(sa: pd.DataFrame, lines: pd.DataFrame, conditions: Sequence[str],
+                structure: str) -> dict[str, Pool]:
+    """Per condition a :class:`Pool` of the participants that have an SA model and evaluation
+    runs in **every** condition (so that a cohort is the same people in all conditions)."""
+    names = list(models.STRUCTURES[structure])
+    keep = None
+    for c in conditions:
+        have = set(sa.loc[sa["condition"] == c, "participant_id"]) & \
+            set(lines.loc[lines["condition"] == c, "participant_id"])
+        keep = have if keep is None else keep & have
+    ids = sorted(keep or [])
+    if not ids:
+        raise ValueError("no pool participant has an SA model and evaluation runs in every condition")
+    pools = {}
+    for c in conditions:
+        s = sa[sa["condition"] == c].set_index("participant_id").loc[ids]
+        ln = lines[lines["condition"] == c].sort_values(["participant_id", "session", "run", "k"])
+        omega = np.sort(ln["omega"].unique())
+        n_lines = omega.size
+        per_pid = {pid: g for pid, g in ln.groupby("participant_id", sort=True)}
+        n_runs = max(len(per_pid[p]) // n_lines for p in ids)
+        U = np.full((len(ids), n_runs, n_lines), np.nan, dtype=complex)
+        A = np.full_like(U, np.nan)
+        for i, pid in enumerate(ids):
+            g = per_pid[pid]
+            runs = g[["session", "run"]].drop_duplicates()
+            for j, (session, run) in enumerate(runs.itertuples(index=False)):
+                r = g[(g["session"] == session) & (g["run"] == run)].sort_values("omega")
+                if len(r) != n_lines or not np.allclose(r["omega"].to_numpy(), omega):
+                    raise ValueError(f"{pid} {c} run {run}: lines differ from the pool's")
+                U[i, j] = r["U_re"].to_numpy() + 1j * r["U_im"].to_numpy()
+                A[i, j] = r["A_re"].to_numpy() + 1j * r["A_im"].to_numpy()
+        pools[c] = Pool(ids, s[names].to_numpy(float), U, A, omega, structure)
+    return pools
+
+
+def draw_cohorts(pool_size: int, n: int, n_cohorts: int, seed: int) -> np.ndarray:
+    """(n_cohorts, n) indices of n distinct pool members per cohort, seeded by (seed, n) so
+    that changing the N grid changes no other N's cohorts."""
+    if not 0 < n <= pool_size:
+        raise ValueError(f"cohorts of {n} participants cannot be drawn from a pool of {pool_size}")
+    rng = np.random.default_rng([int(seed), int(n)])
+    return np.argsort(rng.random((int(n_cohorts), int(pool_size))), axis=1)[:, :n]
+
+
+# --------------------------------------------------------------------------------------------
+# Step 3: the decision and the power table
+
+
+def h2_detected(differences: np.ndarray, alpha: float) -> np.ndarray:
+    """(R,) bool: H2 detected in each cohort (row of SA - OSFA ``differences``) by the
+    per-condition rule of :func:`bdft.stats.h2_rows`: :func:`bdft.stats.signed_rank` with
+    alternative "greater" tested (n >= 3, not all zero) and p < alpha."""
+    out = np.zeros(len(differences), dtype=bool)
+    for r, d in enumerate(np.asarray(differences, dtype=float)):
+        test = stats.signed_rank(d, "greater")
+        out[r] = not test["reason"] and test["p_value"] < alpha
+    return out
+
+
+def proportion_ci(count: int, nobs: int, confidence: float = 0.95, method: str = "wilson"):
+    """Binomial CI of count/nobs (statsmodels ``proportion_confint``; wilson or beta =
+    Clopper-Pearson)."""
+    from statsmodels.stats.proportion import proportion_confint
+
+    low, high = proportion_confint(count, nobs, alpha=1.0 - confidence, method=method)
+    # exact ends where the interval touches them (the Wilson formula leaves ~1e-18 at 0)
+    low = 0.0 if count == 0 else min(float(low), count / nobs)
+    high = 1.0 if count == nobs else max(float(high), count / nobs)
+    return low, high
+
+
+def power_table(pools: Mapping[str, Pool], n_grid: Sequence[int], n_cohorts: int, seed: int,
+                alpha: float, design: str = "", evaluation: str = "session",
+                ci_method: str = "wilson", log=None) -> pd.DataFrame:
+    """Power of H2 per N and condition, plus the rows ``both`` (detected in every condition)
+    and ``both_none_worse`` (and no member worse under SA in any condition).
+
+    The same cohorts (member indices) serve every condition. Columns :data:`POWER_COLUMNS`;
+    ``median_difference_pp``: median over cohorts of the cohort's median SA - OSFA difference;
+    ``mean_fraction_worse``: mean over cohorts of the fraction of members worse under SA
+    (for the combined rows, worse in any condition).
+    """
+    conditions = list(pools)
+    pool_size = len(pools[conditions[0]].ids)
+    rows = []
+    for n in sorted({int(x) for x in n_grid}):
+        members = draw_cohorts(pool_size, n, n_cohorts, seed)
+        detected, worse, medians = {}, {}, {}
+        for c in conditions:
+            d = pools[c].differences(members)
+            detected[c] = h2_detected(d, alpha)
+            worse[c] = d < 0
+            medians[c] = np.median(d, axis=1)
+        any_worse = np.any([worse[c] for c in conditions], axis=0)  # (R, N)
+        all_detected = np.all([detected[c] for c in conditions], axis=0)
+        outcomes = {c: (detected[c], float(np.median(medians[c])), float(worse[c].mean()))
+                    for c in conditions}
+        mean_median = float(np.median(np.mean([medians[c] for c in conditions], axis=0)))
+        outcomes[BOTH] = (all_detected, mean_median, float(any_worse.mean()))
+        outcomes[BOTH_NONE_WORSE] = (all_detected & ~any_worse.any(axis=1), mean_median,
+                                     float(any_worse.mean()))
+        for c, (hit, med, frac) in outcomes.items():
+            k = int(hit.sum())
+            low, high = proportion_ci(k, len(hit), method=ci_method)
+            rows.append({"design": design, "evaluation": evaluation, "condition": c,
+                         "n_participants": n, "n_cohorts": len(hit), "n_detected": k,
+                         "power": k / len(hit), "ci_low": low, "ci_high": high, "alpha": alpha,
+                         "ci_method": ci_method, "pool_size": pool_size,
+                         "median_difference_pp": med, "mean_fraction_worse": frac})
+        if log is not None:
+            log.info("N = %d: %s", n, ", ".join(f"{c} {outcomes[c][0].mean():.3f}" for c in outcomes))
+    order = {c: i for i, c in enumerate([*conditions, BOTH, BOTH_NONE_WORSE])}
+    table = pd.DataFrame(rows, columns=POWER_COLUMNS)
+    return table.sort_values(["condition", "n_participants"], key=lambda s: s.map(order)
+                             if s.name == "condition" else s).reset_index(drop=True)
+
+
+def pool_summary(pools: Mapping[str, Pool], alpha: float) -> pd.DataFrame:
+    """The whole pool as one cohort (its own OSFA): per condition the median SA and OSFA
+    reductions, the median SA - OSFA difference, the fraction worse under SA and the H2 test."""
+    rows = []
+    for c, pool in pools.items():
+        everyone = np.arange(len(pool.ids))[None, :]
+        osfa = pool.osfa_reduction(everyone)[0]
+        d = pool.sa_reduction - osfa
+        test = stats.signed_rank(d, "greater")
+        rows.append({"condition": c, "n_participants": len(pool.ids),
+                     "median_sa_reduction_pct": float(np.median(pool.sa_reduction)),
+                     "median_osfa_reduction_pct": float(np.median(osfa)),
+                     "median_difference_pp": float(np.median(d)),
+                     "mean_difference_pp": float(np.mean(d)),
+                     "sd_difference_pp": float(np.std(d, ddof=1)) if d.size > 1 else np.nan,
+                     "fraction_worse": float(np.mean(d < 0)),
+                     "p_value": test["p_value"], "alpha": alpha})
+    return pd.DataFrame(rows)
+
+
+# --------------------------------------------------------------------------------------------
+# Figure
+
+
+CI_NAMES = {"wilson": "Wilson", "beta": "Clopper-Pearson"}
+DESIGN_N = {"khoshnewiszadeh2020": 18, "mobertz2017": 16}
+"""Participants of the study each design reproduces (drawn as a reference line)."""
+
+
+def plot_power(table: pd.DataFrame, path, target: float = 0.8, title: str = "",
+               reference_n: int | None = None) -> None:
+    """Power against the number of participants: one line per condition (and ``both``) with
+    its CI band, the ``target`` power as a dashed line, the first grid N at which each curve
+    reaches it in the legend, and ``reference_n`` (default the design's study size,
+    :data:`DESIGN_N`) as a dotted vertical line."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(10, 4.8), dpi=150)
+    n_cond = len(set(table["condition"]) - {BOTH, BOTH_NONE_WORSE})
+    every = "both conditions" if n_cond == 2 else f"all {n_cond} conditions"
+    labels = {BOTH: every, BOTH_NONE_WORSE: f"{every}, no participant worse under SA"}
+    # combined rows dashed and beneath, so that a condition curve they coincide with stays visible
+    styles = {BOTH: {"color": "black", "lw": 1.4, "ls": "--", "zorder": 2},
+              BOTH_NONE_WORSE: {"color": "0.5", "lw": 1.2, "ls": ":", "zorder": 2}}
+    palette = iter(plt.rcParams["axes.prop_cycle"].by_key()["color"])
+    conditions = list(dict.fromkeys(table["condition"]))
+    for c in conditions:
+        t = table[table["condition"] == c].sort_values("n_participants")
+        style = styles.get(c, {"color": next(palette), "lw": 1.8, "zorder": 3})
+        reach = t.loc[t["power"] >= target, "n_participants"]
+        where = f"\u2265 {target:.0%} from N = {int(reach.iloc[0])}" if len(reach) else \
+            f"< {target:.0%} up to N = {int(t['n_participants'].max())}"
+        ax.fill_between(t["n_participants"], t["ci_low"], t["ci_high"], color=style["color"],
+                        alpha=0.15, lw=0, zorder=1)
+        ax.plot(t["n_participants"], t["power"], marker="o", ms=3.5,
+                label=f"{labels.get(c, c)} ({where})", **style)
+    ax.axhline(target, color="0.2", ls="-.", lw=1, zorder=2)
+    ax.text(table["n_participants"].min(), target + 0.015, f"{target:.0%} power", color="0.2",
+            fontsize=8, va="bottom")
+    r = table.iloc[0]
+    if reference_n is None:
+        reference_n = DESIGN_N.get(str(r["design"]))
+    if reference_n is not None:
+        ax.axvline(reference_n, color="0.4", ls=":", lw=1)
+        ax.text(reference_n, 0.03, f"study N = {reference_n} ", rotation=90, color="0.35",
+                fontsize=7.5, ha="right", va="bottom")
+    ax.set_xlabel("participants per study N")
+    ax.set_ylabel("P(H2 detected: SA > OSFA)")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xticks(sorted(table["n_participants"].unique()))
+    ax.grid(alpha=0.3)
+    ax.set_title(title or f"H2 power, design {r['design']} ({r['evaluation']} evaluation), "
+                 f"one-sided paired Wilcoxon, alpha = {r['alpha']:g}", fontsize=9, loc="left")
+    ax.legend(fontsize=7.5, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+    note = (f"{int(r['n_cohorts'])} cohorts per N drawn from a pool of {int(r['pool_size'])} "
+            f"simulated participants; bands: 95 % {CI_NAMES.get(r['ci_method'], r['ci_method'])} "
+            "CI of the power.")
+    if table["n_participants"].min() <= 4:
+        note += "\nN = 4: the exact one-sided signed-rank p is at least 1/16, never below 0.05."
+    ax.text(1.02, 0.0, note, transform=ax.transAxes, fontsize=7, color="0.35", va="bottom",
+            wrap=True)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

@@ -1,0 +1,40 @@
+"""Rule analyse_power_pool: SA parameters and evaluation line spectra of every pool participant."""
+
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from functools import partial
+
+import pandas as pd
+from bdft import io, power
+from bdft.runtime import rule_logging
+
+
+def participant_dirs(raw):
+    return sorted(d for d in os.listdir(raw)
+                  if d.startswith("sub-") and os.path.isdir(os.path.join(raw, d)))
+
+
+with rule_logging(snakemake) as log:
+    raw = snakemake.input.raw
+    block = snakemake.params.power
+    pids = participant_dirs(raw)
+    analyse = partial(power.pool_participant, config=dict(snakemake.config),
+                      evaluation=block["evaluation"], n_identify=block.get("split_identify_runs"))
+    started = time.perf_counter()
+    args = ([os.path.join(raw, p) for p in pids], pids)
+    if snakemake.threads > 1 and len(pids) > 1:
+        with ProcessPoolExecutor(max_workers=snakemake.threads) as pool:
+            results = list(pool.map(analyse, *args, chunksize=4))
+    else:
+        results = [analyse(d, p) for d, p in zip(*args, strict=True)]
+    log.info("analysed %d participants (%s evaluation) in %.1f s", len(pids),
+             block["evaluation"], time.perf_counter() - started)
+    sa = pd.concat([r[0] for r in results], ignore_index=True)
+    lines = pd.concat([r[1] for r in results], ignore_index=True)
+    io.write_tsv(sa.sort_values(["participant_id", "condition"]), snakemake.output.sa)
+    io.write_tsv(lines, snakemake.output.lines)
+    for c, g in lines.groupby("condition"):
+        log.info("%s: %d evaluation runs of %d participants", c,
+                 len(g.drop_duplicates(["participant_id", "session", "run"])),
+                 g["participant_id"].nunique())
