@@ -557,6 +557,16 @@ def read_evaluation_features(path) -> list[dict]:
     return table
 
 
+def read_cohort_features(paths) -> dict[str, list[dict]]:
+    """Evaluation features of a cohort: participant_id -> runs (participants with none left out)."""
+    features = {}
+    for path in paths:
+        runs = read_evaluation_features(path)
+        if runs:
+            features[runs[0]["participant_id"]] = runs
+    return features
+
+
 # --------------------------------------------------------------------------------------------
 # Cohort tables (what the rules write)
 # --------------------------------------------------------------------------------------------

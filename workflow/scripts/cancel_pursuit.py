@@ -6,11 +6,7 @@ from bdft.runtime import rule_logging
 
 with rule_logging(snakemake) as log:
     p = snakemake.params
-    features = {}
-    for path in snakemake.input.features:
-        runs = cancel.read_evaluation_features(path)
-        if runs:
-            features[runs[0]["participant_id"]] = runs
+    features = cancel.read_cohort_features(snakemake.input.features)
     models = pd.read_csv(snakemake.input.models, sep="\t")
     line_n = signals.disturbance_bins(p.measurement_time_s)
     target_n = {c: signals.target_bins(v["input"].split("_")[-1]) for c, v in p.conditions.items()}

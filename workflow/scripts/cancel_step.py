@@ -6,11 +6,7 @@ from bdft.runtime import rule_logging
 
 with rule_logging(snakemake) as log:
     p = snakemake.params
-    features = {}
-    for path in snakemake.input.features:
-        runs = cancel.read_evaluation_features(path)
-        if runs:
-            features[runs[0]["participant_id"]] = runs
+    features = cancel.read_cohort_features(snakemake.input.features)
     models = pd.read_csv(snakemake.input.models, sep="\t")
     c = p.cancellation
     endpoints, sweep, optimum, trace = cancel.step_tables(
