@@ -87,3 +87,13 @@ def test_same_config_and_seed_give_byte_identical_tables(tiny_workflow, tmp_path
     different = [str(p) for p in first if not filecmp.cmp(tiny_workflow / p, tmp_path / p,
                                                           shallow=False)]
     assert not different, f"tables differ between two runs: {different}"
+
+
+def test_snakemake_report_builds_with_every_stage(tiny_workflow):
+    """`snakemake --report` (issue 6, item 4) after a run: every stage's category is in it."""
+    out = tiny_workflow / "results" / "tiny" / "snakemake-report.html"
+    proc = snakemake(tiny_workflow, "--report", str(out), cores=1)
+    assert out.exists(), proc.stderr[-2000:]
+    html = out.read_text(errors="replace")
+    for category in ("Identification", "Pursuit cancellation", "Step task", "Report"):
+        assert category in html, category
