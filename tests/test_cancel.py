@@ -252,3 +252,28 @@ def test_features_round_trip_and_cohort_tables(tmp_path):
     assert nomotion < off  # the no-motion run is the motion run without its feedthrough
     assert optimum.iloc[0]["G_opt"] == pytest.approx(5.0, abs=25.0 * 1.25 / 25 + 1e-9)
     assert set(trace["condition"]) == {"HOR"}
+
+
+def _rls_loop(y, phi, lam, theta0, p0):
+    """Textbook per-sample RLS (Ljung 1999, Eq. 11.12), the reference for the batch form."""
+    theta, P = np.array(theta0, float), np.array(p0, float)
+    out = np.empty_like(phi)
+    for i in range(len(y)):
+        out[i] = theta
+        Pf = P @ phi[i]
+        k = Pf / (lam + phi[i] @ Pf)
+        theta = theta + k * (y[i] - phi[i] @ theta)
+        P = (P - np.outer(k, Pf)) / lam
+    return out
+
+
+def test_batch_rls_equals_the_per_sample_recursion():
+    rng = np.random.default_rng(3)
+    phi = rng.standard_normal((3000, 2)) * [1.0, 10.0]
+    y = phi @ [1.3, -0.02] + 0.1 * rng.standard_normal(3000)
+    p0 = np.diag([1e-3, 1e-5])
+    batch = cancel.recursive_least_squares(y, phi, 0.999, np.array([1.0, 0.0]), p0)
+    loop = _rls_loop(y, phi, 0.999, [1.0, 0.0], p0)
+    # Same estimator, different rounding order: agreement to 1e-8 of the parameter scale.
+    np.testing.assert_allclose(batch, loop, rtol=0, atol=1e-8 * np.abs(loop).max())
+    assert batch[0].tolist() == [1.0, 0.0]  # causal: the first estimate is the prior

@@ -199,23 +199,28 @@ def recursive_least_squares(
     Row n of the result is theta estimated from samples 0..n-1 only (causal), so a canceller
     using it at sample n never looks ahead. ``forgetting`` lambda in (0, 1]; memory about
     1 / (1 - lambda) samples. ``p0``: initial covariance (matrix), ``theta0``: initial estimate.
+
+    RLS is the recursive form of weighted least squares (Ljung 1999, Eq. 11.12): with
+    R_n = lambda^n P0^-1 + sum_{k<n} lambda^(n-1-k) phi_k phi_k^T and
+    r_n = lambda^n P0^-1 theta0 + sum_{k<n} lambda^(n-1-k) phi_k y_k, the estimate after
+    n samples is theta_n = R_n^-1 r_n. The exponentially weighted sums are first-order
+    recursive filters along time (``scipy.signal.lfilter``), so the estimates of a whole run
+    are computed at once instead of in a per-sample Python loop.
     """
     y = np.asarray(target, dtype=float)
     phi = np.asarray(regressors, dtype=float)
     n, p = phi.shape
-    theta = np.array(theta0, dtype=float)
-    P = np.array(p0, dtype=float)
     lam = float(forgetting)
-    out = np.empty((n, p))
-    for i in range(n):
-        out[i] = theta
-        f = phi[i]
-        Pf = P @ f
-        denom = lam + f @ Pf
-        k = Pf / denom
-        theta = theta + k * (y[i] - f @ theta)
-        P = (P - np.outer(k, Pf)) / lam
-    return out
+    R0 = np.linalg.inv(np.asarray(p0, dtype=float))
+    outer = (phi[:, :, None] * phi[:, None, :]).reshape(n, p * p)
+    sum_outer = signal.lfilter([1.0], [1.0, -lam], outer, axis=0).reshape(n, p, p)
+    sum_cross = signal.lfilter([1.0], [1.0, -lam], phi * y[:, None], axis=0)
+    decay = lam ** np.arange(n)
+    R = decay[:, None, None] * R0[None]
+    r = decay[:, None] * (R0 @ np.asarray(theta0, dtype=float))[None]
+    R[1:] += sum_outer[:-1]
+    r[1:] += sum_cross[:-1]
+    return np.linalg.solve(R, r[..., None])[..., 0]
 
 
 def adaptive_cancel(
