@@ -294,7 +294,7 @@ def main(argv: list[str] | None = None) -> None:
 
     def record(key, what, seconds, **extra):
         # the machine's 1-minute load average: other work running during a measurement
-        extra["load"] = round(os.getloadavg()[0], 1)
+        extra.setdefault("load", round(os.getloadavg()[0], 1))
         rows.append({"key": key, "measurement": what, "seconds": round(seconds, 2), **extra})
         pd.DataFrame(rows).to_csv(OUT / "bench.tsv", sep="\t", index=False)  # so far
         print(f"[bench] {key}: {what}: {seconds:.1f} s "
@@ -309,6 +309,7 @@ def main(argv: list[str] | None = None) -> None:
     record("a", f"cold make all ({n18} participants, simulation + DAG + report)",
            wf.seconds + rep.seconds, workflow_s=round(wf.seconds, 1),
            report_s=round(rep.seconds, 1), max_rss_mb=round(max(wf.max_rss_mb, rep.max_rss_mb)))
+    wf.load = round(os.getloadavg()[0], 1)
     scaling = {n18: (wf, job_table(cold))}
     raw18 = cold / "results" / cohort / "raw"
 
@@ -385,11 +386,13 @@ def main(argv: list[str] | None = None) -> None:
             cfg = write_config(root / f"{name}.yaml",
                                {name: {"simulate": {**sim, "n_participants": n}}})
             t = snakemake(root / name, cfg, cores=args.cores, name="all")
+            t.load = round(os.getloadavg()[0], 1)
             scaling[n] = (t, job_table(root / name))
             if not args.keep:
                 shutil.rmtree(root / name / "results" / name / "raw")
         for n, (t, jobs) in sorted(scaling.items()):
-            record("e", f"default workflow, {n} participants", t.seconds, participants=n,
+            record("e", f"default workflow, {n} participants", t.seconds, load=t.load,
+                   participants=n,
                    per_participant_s=round(t.seconds / n, 2),
                    max_job_rss_mb=round(jobs["max_rss_mb"].max()),
                    jobs=int(jobs["jobs"].sum()))
