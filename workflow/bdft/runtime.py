@@ -16,7 +16,8 @@ def rule_logging(snakemake, name: str | None = None):
         with rule_logging(snakemake) as log:
             log.info("...")
     """
-    logger = logging.getLogger(name or snakemake.rule)
+    # One logger per job: jobs run in-process (rules with `run:`) may run side by side.
+    logger = logging.getLogger(name or f"bdft.{snakemake.rule}.{id(snakemake)}")
     logger.setLevel(logging.INFO)
     logger.handlers.clear()
     logger.propagate = False

@@ -26,13 +26,14 @@ rule identify_participant:
         structure=config["model"]["structure"],
         session=config["sessions"]["identification"],
     threads: 1
-    conda:
-        "../envs/bdft.yaml"
     resources:
         mem_mb=1000,
         runtime=15,
-    script:
-        "../scripts/identify_participant.py"
+    run:
+        # In this process: the job is too short to pay for a new interpreter.
+        run_script_in_process(
+            "identify_participant.py", input, output, params, wildcards, log, threads, resources, rule
+        )
 
 
 # III.B.3: the subject-average (SA) model of a participant is the mean of their run parameters
