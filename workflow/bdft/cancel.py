@@ -24,6 +24,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Iterable, Mapping
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -562,14 +563,29 @@ def read_evaluation_features(path) -> list[dict]:
     return table
 
 
-def read_cohort_features(paths) -> dict[str, list[dict]]:
-    """Evaluation features of a cohort: participant_id -> runs (participants with none left out)."""
-    features = {}
-    for path in paths:
-        runs = read_evaluation_features(path)
-        if runs:
-            features[runs[0]["participant_id"]] = runs
-    return features
+class CohortFeatures(Mapping):
+    """Evaluation features of a cohort, participant_id -> runs, read from disk on each access.
+
+    Cohort-level cancellation walks the participants one at a time; holding every
+    participant's arrays at once would make the job's memory grow with the cohort.
+    """
+
+    def __init__(self, paths):
+        self._paths = {Path(p).name.split("_evaluation")[0]: str(p) for p in paths}
+
+    def __getitem__(self, participant_id: str) -> list[dict]:
+        return read_evaluation_features(self._paths[participant_id])
+
+    def __iter__(self):
+        return iter(sorted(self._paths))
+
+    def __len__(self) -> int:
+        return len(self._paths)
+
+
+def read_cohort_features(paths) -> CohortFeatures:
+    """Evaluation features of a cohort (lazy: see :class:`CohortFeatures`)."""
+    return CohortFeatures(paths)
 
 
 # --------------------------------------------------------------------------------------------
@@ -622,9 +638,10 @@ def pursuit_tables(
     - psd: condition, k, omega, power of raw/SA/OSFA/adaptive input and target per bin [mm^2]
       (mean over a participant's runs, then over participants), is_disturbance, is_target.
     """
-    rows, delay_rows, psd_parts = [], [], []
+    rows, delay_rows, psd_means = [], [], []
     mismatch = [float(x) for x in delay_mismatch_ms]
     for pid in sorted(features):
+        psd_parts = []
         for r in features[pid]:
             if r["task"] != "pursuit" or r["kind"] != "motion" or r["condition"] not in conditions:
                 continue
@@ -682,6 +699,13 @@ def pursuit_tables(
             part["is_disturbance"] = np.isin(part["k"], bins)
             part["is_target"] = np.isin(part["k"], np.asarray(target_n.get(cond, []), dtype=int))
             psd_parts.append(part)
+        if psd_parts:
+            # Mean over the participant's runs now, so only one row set per participant is kept.
+            allp = pd.concat(psd_parts, ignore_index=True)
+            value_cols = [c for c in ("raw", *MODEL_LEVELS, ADAPTIVE, "target") if c in allp]
+            keys = ["condition", "k", "omega", "is_disturbance", "is_target"]
+            psd_means.append(allp.groupby(["participant_id", *keys])[value_cols].mean()
+                             .reset_index())
     pursuit = pd.DataFrame(rows)
     if not pursuit.empty:
         pursuit = pursuit.sort_values(["participant_id", "session", "run", "condition", "model"])
@@ -689,11 +713,10 @@ def pursuit_tables(
     if not delay.empty:
         delay = delay.sort_values(["condition", "model", "participant_id", "run", "delay_mismatch_ms"])
     psd = pd.DataFrame()
-    if psd_parts:
-        allp = pd.concat(psd_parts, ignore_index=True)
-        value_cols = [c for c in ("raw", *MODEL_LEVELS, ADAPTIVE, "target") if c in allp]
+    if psd_means:
+        per_pid = pd.concat(psd_means, ignore_index=True)
+        value_cols = [c for c in ("raw", *MODEL_LEVELS, ADAPTIVE, "target") if c in per_pid]
         keys = ["condition", "k", "omega", "is_disturbance", "is_target"]
-        per_pid = allp.groupby(["participant_id", *keys])[value_cols].mean().reset_index()
         psd = per_pid.groupby(keys)[value_cols].mean().reset_index()
         psd["n_participants"] = per_pid.groupby(keys).size().to_numpy()
         psd = psd.sort_values(["condition", "k"])
@@ -772,7 +795,7 @@ def step_tables(
                 for g, sd in zip(gains, sds, strict=True):
                     sweep_rows.append({**base, "G": g, "G_factor": g / osfa["G"] if osfa["G"] else 0.0,
                                        "sd_mm": sd})
-                runs_store.append((pid, cond, r, outputs, u_ad))
+                runs_store.append((pid, cond, int(r["run"])))
     endpoints = pd.DataFrame(ep_rows)
     if not endpoints.empty:
         endpoints = endpoints.sort_values(
@@ -791,11 +814,18 @@ def step_tables(
                               "n_participants": agg["count"]}).reset_index()
         sweep = sweep.sort_values(["condition", "G"]).reset_index(drop=True)
     optimum = gain_optimum(sweep) if not sweep.empty else pd.DataFrame()
-    trace = _typical_trace(endpoints, runs_store)
+    trace = _typical_trace(endpoints, runs_store, features, models_table, structure, forgetting)
     return endpoints, sweep, optimum, trace
 
 
-def _typical_trace(endpoints: pd.DataFrame, runs_store: list) -> pd.DataFrame:
+def _typical_trace(endpoints: pd.DataFrame, runs_store: list, features: Mapping,
+                   models_table: pd.DataFrame, structure: str, forgetting: float) -> pd.DataFrame:
+    """Fig. 16: the first motion step run of the typical participant (median off SD).
+
+    ``runs_store`` lists (participant, condition, run) of the runs with all models; the chosen
+    run is read again and cancelled again, so no run's arrays are kept while the cohort is
+    walked.
+    """
     parts = []
     if endpoints.empty:
         return pd.DataFrame()
@@ -804,19 +834,28 @@ def _typical_trace(endpoints: pd.DataFrame, runs_store: list) -> pd.DataFrame:
         per_pid = d.groupby("participant_id")["sd_mm"].mean().sort_index()
         median = float(np.median(per_pid))
         pid = (per_pid - median).abs().sort_values(kind="stable").index[0]
-        candidates = sorted((r["run"], r, o, ad) for p, c, r, o, ad in runs_store
-                            if p == pid and c == cond)
+        candidates = sorted(run for p, c, run in runs_store if p == pid and c == cond)
         if not candidates:
             continue
-        _, r, outputs, u_ad = candidates[0]
+        r = next(x for x in features[pid] if x["task"] == "step" and x["condition"] == cond
+                 and int(x["run"]) == candidates[0])
+        fs = float(r["sampling_frequency"])
+        outputs = {}
+        for level in MODEL_LEVELS:
+            params = model_parameters(models_table, level, pid, cond, structure)
+            if params is not None:
+                outputs[level] = models.apply_realisation(models.discretise(structure, params, fs),
+                                                          r["a"])
+        osfa = model_parameters(models_table, "OSFA", pid, cond, structure)
+        u_ad, _ = adaptive_cancel(r["u"], r["a"], models.discretise(structure, osfa, fs),
+                                  forgetting)
         n = r["u"].size
         marker = np.full(n, -1)
         for a, b, j in r["windows"]:
             marker[a:b] = j + 1
         part = pd.DataFrame({
             "condition": cond, "participant_id": pid, "run": int(r["run"]),
-            "time": np.arange(n) / float(r["sampling_frequency"]), "target": r["target"],
-            "raw": r["u"], "endpoint": marker,
+            "time": np.arange(n) / fs, "target": r["target"], "raw": r["u"], "endpoint": marker,
         })
         for level, y in outputs.items():
             part[level] = r["u"] - y
