@@ -16,8 +16,7 @@ def rule_logging(snakemake, name: str | None = None):
         with rule_logging(snakemake) as log:
             log.info("...")
     """
-    # One logger per job: jobs run in-process (rules with `run:`) may run side by side.
-    logger = logging.getLogger(name or f"bdft.{snakemake.rule}.{id(snakemake)}")
+    logger = logging.getLogger(name or snakemake.rule)
     logger.setLevel(logging.INFO)
     logger.handlers.clear()
     logger.propagate = False

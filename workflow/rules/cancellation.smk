@@ -67,14 +67,13 @@ rule extract_evaluation:
         conditions=config["conditions"],
         step=config["step"],
     threads: 1
+    conda:
+        "../envs/bdft.yaml"
     resources:
         mem_mb=1000,
         runtime=10,
-    run:
-        # In this process: the job is too short to pay for a new interpreter.
-        run_script_in_process(
-            "extract_evaluation.py", input, output, params, wildcards, log, threads, resources, rule
-        )
+    script:
+        "../scripts/extract_evaluation.py"
 
 
 rule cross_run_matrices:

@@ -3,8 +3,6 @@
 import glob
 import os
 import re
-import runpy
-import types
 
 from snakemake.utils import validate
 
@@ -55,22 +53,6 @@ def simulated_truth(wildcards):
             f"cohort {wildcards.cohort} is not simulated: it has no truth to check against"
         )
     return f"{truth_dir(wildcards.cohort)}/run_parameters.tsv"
-
-
-def run_script_in_process(script, input, output, params, wildcards, log, threads, resources, rule):
-    """Run a thin script of workflow/scripts inside this Snakemake process (rules with `run:`).
-
-    A per-participant job does well under a second of work; as a `script:` job it would pay
-    a fresh interpreter and its imports (about a second) every time, which for a cohort of
-    hundreds of participants means hundreds of CPU-seconds of start-up. The script is the same
-    and sees the same `snakemake` object attributes as under `script:`.
-    """
-    job = types.SimpleNamespace(
-        input=input, output=output, params=params, wildcards=wildcards, log=log,
-        threads=threads, resources=resources, rule=rule, config=config,
-    )
-    path = os.path.join(workflow.basedir, "workflow", "scripts", script)
-    runpy.run_path(path, init_globals={"snakemake": job}, run_name="__main__")
 
 
 def participants(cohort):

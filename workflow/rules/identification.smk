@@ -26,14 +26,13 @@ rule identify_participant:
         structure=config["model"]["structure"],
         session=config["sessions"]["identification"],
     threads: 1
+    conda:
+        "../envs/bdft.yaml"
     resources:
         mem_mb=1000,
         runtime=15,
-    run:
-        # In this process: the job is too short to pay for a new interpreter.
-        run_script_in_process(
-            "identify_participant.py", input, output, params, wildcards, log, threads, resources, rule
-        )
+    script:
+        "../scripts/identify_participant.py"
 
 
 # III.B.3: the subject-average (SA) model of a participant is the mean of their run parameters

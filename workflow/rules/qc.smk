@@ -51,14 +51,13 @@ rule validate_participant:
     benchmark:
         "results/{cohort}/benchmarks/validate_participant/{participant}.tsv"
     threads: 1
+    conda:
+        "../envs/bdft.yaml"
     resources:
         mem_mb=1000,
         runtime=15,
-    run:
-        # In this process: the job is too short to pay for a new interpreter.
-        run_script_in_process(
-            "validate_participant.py", input, output, params, wildcards, log, threads, resources, rule
-        )
+    script:
+        "../scripts/validate_participant.py"
 
 
 localrules:
