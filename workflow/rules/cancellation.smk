@@ -91,6 +91,8 @@ rule cross_run_matrices:
         mean="results/{cohort}/cancellation/cross_run_mean.tsv",
     log:
         "results/{cohort}/logs/cross_run_matrices/cross_run_matrices.log",
+    benchmark:
+        "results/{cohort}/benchmarks/cross_run_matrices/cross_run_matrices.tsv"
     params:
         structure=config["model"]["structure"],
         conditions=list(config["conditions"]),
@@ -184,6 +186,8 @@ rule plot_cancellation:
         **{name: CANCELLATION_REPORT[name] for name in CANCELLATION_FIGURES},
     log:
         "results/{cohort}/logs/plot_cancellation/{condition}.log",
+    benchmark:
+        "results/{cohort}/benchmarks/plot_cancellation/{condition}.tsv"
     params:
         colour_scale=config["cancellation"]["colour_scale_pct"],
         step=config["step"],
@@ -206,6 +210,8 @@ rule plot_cross_run:
         cross_run=CANCELLATION_REPORT["cross_run"],
     log:
         "results/{cohort}/logs/plot_cross_run/{condition}.log",
+    benchmark:
+        "results/{cohort}/benchmarks/plot_cross_run/{condition}.tsv"
     params:
         colour_scale=config["cancellation"]["colour_scale_pct"],
     threads: 1

@@ -57,6 +57,8 @@ rule build_models:
         json_dir=directory("results/{cohort}/identification/models"),
     log:
         "results/{cohort}/logs/build_models/build_models.log",
+    benchmark:
+        "results/{cohort}/benchmarks/build_models/build_models.tsv"
     params:
         structure=config["model"]["structure"],
         conditions=config["conditions"],

@@ -19,6 +19,8 @@ rule validate_cohort:
         on_invalid_run=config["on_invalid_run"],
     log:
         "results/{cohort}/logs/validate_cohort/validate_cohort.log",
+    benchmark:
+        "results/{cohort}/benchmarks/validate_cohort/validate_cohort.tsv"
     threads: 1
     conda:
         "../envs/bdft.yaml"

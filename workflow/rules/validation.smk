@@ -22,6 +22,8 @@ rule recovery_check:
         ),
     log:
         "results/{cohort}/logs/recovery_check/recovery_check.log",
+    benchmark:
+        "results/{cohort}/benchmarks/recovery_check/recovery_check.tsv"
     params:
         thresholds=config["validation"]["recovery_thresholds"],
     threads: 1
