@@ -432,7 +432,7 @@ def plot_scaling(scaling: dict, rules: pd.DataFrame, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     sizes = sorted(scaling)
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 4.5))
     wall = [scaling[n][0].seconds for n in sizes]
     ax1.plot(sizes, wall, "o-", label="measured")
     ax1.plot([0, sizes[-1]], [0, wall[0] / sizes[0] * sizes[-1]], "--", color="grey",
@@ -440,12 +440,14 @@ def plot_scaling(scaling: dict, rules: pd.DataFrame, path: Path) -> None:
     ax1.set(xlabel="participants", ylabel="wall time [s]", title="default workflow, 2 cores")
     ax1.legend()
     peak = rules.pivot_table(index="participants", columns="rule", values="max_rss_mb")
-    for rule in peak.columns:
-        ax2.plot(peak.index, peak[rule], "o-", label=rule)
+    colours = plt.get_cmap("tab20").colors
+    for i, rule in enumerate(peak.columns):
+        ax2.plot(peak.index, peak[rule], "o-", label=rule, color=colours[i % len(colours)])
     ax2.set(xlabel="participants", ylabel="peak memory of a job [MB]",
             title="max_rss per rule (benchmark files)")
     ax2.set_ylim(bottom=0)
-    ax2.legend(fontsize=7, ncol=2)
+    # Outside the axes: with a dozen rules inside it would cover the lines.
+    ax2.legend(fontsize=7, ncol=1, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     fig.tight_layout()
     fig.savefig(path, dpi=120)
 
