@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 
 from bdft import frf, io, signals
-from bdft.models import STRUCTURES, frequency_response, model_jacobian
+from bdft.models import STRUCTURES, batch_response, frequency_response, model_jacobian
 
 _TOL = 1e-10
 """Relative decrease of J below which the Eq. 5 refinement stops."""
@@ -167,36 +167,7 @@ def _batch_model(structure: str, X: np.ndarray, omega: np.ndarray, jac: bool = T
     :func:`bdft.models.model_jacobian`, broadcast over the rows of X.
     """
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        return _batch_model_unguarded(structure, X, omega, jac)
-
-
-def _batch_model_unguarded(structure, X, omega, jac):
-    s = 1j * omega[None, :]
-    cols = [X[:, i : i + 1] for i in range(X.shape[1])]
-    if structure == "gain_msd_delay":
-        G, w, z, tau = cols
-        E = np.exp(-s * tau)
-        D = s**2 + 2.0 * z * w * s + w**2
-        base = w**2 * E / D
-        H = G * base
-        if not jac:
-            return H, None
-        dH = np.stack(
-            [base, 2.0 * G * w * E * (s**2 + z * w * s) / D**2, -2.0 * G * w**3 * s * E / D**2,
-             -s * H],
-            axis=-1,
-        )
-        return H, dH
-    if structure == "mass_spring_damper_delay":
-        G, m, b, k, tau = cols
-        E = np.exp(-s * tau)
-        D = m * s**2 + b * s + k
-        H = G * E / D
-        if not jac:
-            return H, None
-        dH = np.stack([E / D, -(s**2) * H / D, -s * H / D, -H / D, -s * H], axis=-1)
-        return H, dH
-    raise ValueError(f"unknown model structure {structure!r}")
+        return batch_response(structure, X, omega, jac)
 
 
 def _batch_lm(structure, omega, H_hat, X, lo, hi, W, iterations, lam=None):

@@ -74,27 +74,40 @@ def model_jacobian(structure: str, params, omega: np.ndarray) -> np.ndarray:
     the parameter.
     """
     v = parameter_vector(structure, params)
-    s = 1j * np.asarray(omega, dtype=float)
+    _, dH = batch_response(structure, v[None, :], np.asarray(omega, dtype=float))
+    return dH[0]
+
+
+def batch_response(structure: str, X: np.ndarray, omega: np.ndarray, jac: bool = True):
+    """H(j omega) (S, K) and, with ``jac``, dH/d theta (S, K, P) of S parameter rows X (S, P).
+
+    The formulas of :func:`frequency_response` and :func:`model_jacobian` broadcast over the
+    rows of X, for fitting many starts at once.
+    """
+    s = 1j * np.asarray(omega, dtype=float)[None, :]
+    cols = [X[:, i : i + 1] for i in range(X.shape[1])]
     if structure == "gain_msd_delay":
-        G, w, z, tau = v
+        G, w, z, tau = cols
         E = np.exp(-s * tau)
         D = s**2 + 2.0 * z * w * s + w**2
         base = w**2 * E / D
         H = G * base
-        return np.column_stack(
-            [
-                base,
-                2.0 * G * w * E * (s**2 + z * w * s) / D**2,
-                -2.0 * G * w**3 * s * E / D**2,
-                -s * H,
-            ]
+        if not jac:
+            return H, None
+        dH = np.stack(
+            [base, 2.0 * G * w * E * (s**2 + z * w * s) / D**2, -2.0 * G * w**3 * s * E / D**2,
+             -s * H],
+            axis=-1,
         )
+        return H, dH
     if structure == "mass_spring_damper_delay":
-        G, m, b, k, tau = v
+        G, m, b, k, tau = cols
         E = np.exp(-s * tau)
         D = m * s**2 + b * s + k
         H = G * E / D
-        return np.column_stack([E / D, -(s**2) * H / D, -s * H / D, -H / D, -s * H])
+        if not jac:
+            return H, None
+        return H, np.stack([E / D, -(s**2) * H / D, -s * H / D, -H / D, -s * H], axis=-1)
     raise ValueError(f"unknown model structure {structure!r}; known: {sorted(STRUCTURES)}")
 
 
