@@ -26,6 +26,8 @@ import pandas as pd
 from scipy import stats
 from statsmodels.stats.multitest import multipletests
 
+from bdft import io
+
 #: Parameters of Table 4 (Eq. 4; every models table carries them, also for Eq. 5.3).
 PARAMETERS = ("G", "omega", "zeta", "tau")
 #: Anthropometric measures of Table 4 and Appendix C.
@@ -55,33 +57,39 @@ NOT_TESTED = "not tested"
 # --------------------------------------------------------------------------- raw tables
 
 
+#: Numeric columns of participants.tsv (spec section 2); io reads every column as text.
+ANTHROPOMETRIC_NUMBERS = ("age", "height_cm", "weight_kg", "touchscreen_years")
+
+
 def read_participants(raw_dir: str | Path) -> pd.DataFrame:
-    """``participants.tsv`` of a cohort (spec section 2) with BMI added, sorted by participant.
+    """``participants.tsv`` of a cohort (read and checked by :func:`bdft.io.read_participants`)
+    with BMI added, sorted by participant.
 
     BMI = weight / height^2 [kg/m^2] (Part I, IV.A.3), see :func:`body_mass_index`.
     """
-    table = pd.read_csv(Path(raw_dir) / "participants.tsv", sep="\t", dtype={"participant_id": str})
+    table = io.read_participants(raw_dir)
+    for column in ANTHROPOMETRIC_NUMBERS:
+        table[column] = pd.to_numeric(table[column], errors="coerce")
     table["bmi"] = body_mass_index(table["weight_kg"], table["height_cm"])
     return table.sort_values("participant_id").reset_index(drop=True)
 
 
 def read_sessions(raw_dir: str | Path, participant_ids: Iterable[str]) -> pd.DataFrame:
-    """Sessions of the given participants: participant_id, session_id, acq_date (datetime).
+    """Sessions of the given participants: participant_id, session_id, acq_date (datetime;
+    NaT for ``n/a``), read by :func:`bdft.io.read_sessions`.
 
     A participant without a ``sub-XX/sub-XX_sessions.tsv`` simply has no rows.
     """
-    frames = []
-    for pid in sorted(participant_ids):
-        path = Path(raw_dir) / pid / f"{pid}_sessions.tsv"
-        if not path.exists():
-            continue
-        table = pd.read_csv(path, sep="\t", dtype={"session_id": str, "acq_date": str})
-        table.insert(0, "participant_id", pid)
-        frames.append(table[["participant_id", "session_id", "acq_date"]])
+    columns = ["participant_id", "session_id", "acq_date"]
+    frames = [
+        io.read_sessions(Path(raw_dir) / pid, pid)[columns]
+        for pid in sorted(participant_ids)
+        if (Path(raw_dir) / pid / f"{pid}_sessions.tsv").exists()
+    ]
     if not frames:
-        return pd.DataFrame(columns=["participant_id", "session_id", "acq_date"])
+        return pd.DataFrame(columns=columns)
     out = pd.concat(frames, ignore_index=True)
-    out["acq_date"] = pd.to_datetime(out["acq_date"], format="%Y-%m-%d")
+    out["acq_date"] = pd.to_datetime(out["acq_date"], format="%Y-%m-%d", errors="coerce")
     return out
 
 
@@ -335,6 +343,17 @@ def combine_verdicts(verdicts: Iterable[str]) -> str:
     return "partially accepted"
 
 
+def _combined_row(hypothesis: str, rows: list[dict], n: int) -> dict:
+    """The hypothesis' overall row ('both'): :func:`combine_verdicts` of its condition x model rows."""
+    accepted = sum(r["verdict"] == "accepted" for r in rows)
+    return _row(
+        hypothesis, "both", "SA, OSFA", "verdict over the condition x model rows",
+        verdict=combine_verdicts(r["verdict"] for r in rows), test="combination of the rows", n=n,
+        detail=f"{accepted} of {len(rows)} condition x model rows accepted; all -> accepted, "
+               "none -> rejected, else partially accepted",
+    )
+
+
 def _sign_test_note(test: dict, alpha: float) -> str:
     """A note when the sign test and the signed-rank test fall on different sides of alpha."""
     p, q = test["p_value"], test["sign_test_p"]
@@ -401,13 +420,7 @@ def h1_rows(means: pd.DataFrame, conditions: Sequence[str], expected_pct: float 
                     "rule: accepted if median >= expected or not significantly below "
                     "(one-sided Wilcoxon p >= alpha); per-participant means across runs") if s),
             ))
-    overall = combine_verdicts(r["verdict"] for r in rows)
-    rows.append(_row(
-        "H1", "both", "SA, OSFA", "verdict over the condition x model rows", verdict=overall,
-        test="combination of the rows", n=int(means["participant_id"].nunique()),
-        detail=f"{sum(r['verdict'] == 'accepted' for r in rows)} of {len(rows)} condition x model "
-               "rows accepted; all -> accepted, none -> rejected, else partially accepted",
-    ))
+    rows.append(_combined_row("H1", rows, n=int(means["participant_id"].nunique())))
     return rows
 
 
@@ -657,13 +670,7 @@ def h3_rows(steps: pd.DataFrame, pursuit: pd.DataFrame, conditions: Sequence[str
                     "contains 1; rejected if CI < 1; per-participant means over runs and endpoints",
                 ) if s),
             ))
-    overall = combine_verdicts(r["verdict"] for r in rows)
-    rows.append(_row(
-        "H3", "both", "SA, OSFA", "verdict over the condition x model rows", verdict=overall,
-        test="combination of the rows", n=int(steps["participant_id"].nunique()),
-        detail=f"{sum(r['verdict'] == 'accepted' for r in rows)} of {len(rows)} condition x model "
-               "rows accepted; all -> accepted, none -> rejected, else partially accepted",
-    ))
+    rows.append(_combined_row("H3", rows, n=int(steps["participant_id"].nunique())))
     return rows
 
 
