@@ -276,15 +276,20 @@ def _check_unique(path, values: pd.Series, what: str) -> None:
         raise CohortError(path, f"{what} '{dup.iloc[0]}' is listed more than once")
 
 
+def _check_entity_ids(path, ids: pd.Series, column: str, prefix: str, entity: str) -> None:
+    """Every id of ``column`` is ``prefix`` + plain letters and digits, and none repeats."""
+    for value in ids:
+        if not value.startswith(prefix):
+            raise CohortError(path, f"{column} '{value}' does not start with {prefix}")
+        check_identifier(path, entity, value.removeprefix(prefix))
+    _check_unique(path, ids, column)
+
+
 def read_participants(raw_dir) -> pd.DataFrame:
     """``participants.tsv`` of a cohort, checked: required columns, identifiers, no duplicates."""
     path = Path(raw_dir) / "participants.tsv"
     table = _read_table(path, PARTICIPANT_COLUMNS, "participants.tsv")
-    for pid in table["participant_id"]:
-        if not pid.startswith("sub-"):
-            raise CohortError(path, f"participant_id '{pid}' does not start with sub-")
-        check_identifier(path, "participant", pid.removeprefix("sub-"))
-    _check_unique(path, table["participant_id"], "participant_id")
+    _check_entity_ids(path, table["participant_id"], "participant_id", "sub-", "participant")
     return table
 
 
@@ -292,11 +297,7 @@ def read_sessions(participant_dir, participant_id: str) -> pd.DataFrame:
     """``sub-<ID>_sessions.tsv`` of one participant, checked (columns, identifiers, dates)."""
     path = Path(participant_dir) / f"{participant_id}_sessions.tsv"
     table = _read_table(path, SESSION_COLUMNS, "the sessions file")
-    for sid in table["session_id"]:
-        if not sid.startswith("ses-"):
-            raise CohortError(path, f"session_id '{sid}' does not start with ses-")
-        check_identifier(path, "session", sid.removeprefix("ses-"))
-    _check_unique(path, table["session_id"], "session_id")
+    _check_entity_ids(path, table["session_id"], "session_id", "ses-", "session")
     dates = table["acq_date"]
     bad = dates[(dates != "n/a") & pd.to_datetime(dates, format="%Y-%m-%d", errors="coerce").isna()]
     if len(bad):
