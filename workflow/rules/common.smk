@@ -135,11 +135,9 @@ def final_targets():
             f"{base}/identification/model_vaf.tsv",
             f"{base}/identification/models.tsv",
             f"{base}/identification/relative_spread.tsv",
-            f"{base}/identification/figures/vaf.png",
-            f"{base}/identification/figures/parameters.png",
-            f"{base}/identification/figures/bode",
             f"{base}/report/index.html",
         ]
+        targets += [p.format(cohort=cohort) for p in globals()["IDENTIFICATION_OUTPUTS"]]
         # Stage output lists are defined in the stage's .smk (included after this file).
         targets += [p.format(cohort=cohort) for p in globals()["CANCELLATION_OUTPUTS"]]
         if has_evaluation(cohort):
@@ -188,24 +186,8 @@ def _producible(path):
     return any(r.name != "html_report" and r.is_producer(path) for r in workflow.rules)
 
 
-def _expand_figure_pattern(pattern, cohort):
-    """A rule's figure output pattern for one cohort: {condition} and {participant} expanded.
-
-    Patterns with other wildcards are skipped (their values are not known here).
-    """
-    names = set(re.findall(r"{(\w+)", pattern))
-    if not names <= {"cohort", "condition", "participant"}:
-        return []
-    values = {
-        "cohort": [cohort],
-        "condition": conditions(),
-        "participant": participants(cohort),
-    }
-    return expand(pattern, **{n: values[n] for n in names})
-
-
 def _published_figures(stage, cohort):
-    """The figures a stage publishes as pattern lists with {cohort}, or None if it publishes none.
+    """The figures a stage publishes as pattern lists with {cohort}.
 
     Looked up: ``<STAGE>_OUTPUTS``, ``<STAGE>_EVALUATION_OUTPUTS`` (only for a cohort with an
     evaluation session) and ``<STAGE>_FIGURES`` (e.g. ``STATS_FIGURES``).
@@ -215,62 +197,19 @@ def _published_figures(stage, cohort):
     if has_evaluation(cohort):
         names.append(f"{stage.upper()}_EVALUATION_OUTPUTS")
     lists = [g[n] for n in names if isinstance(g.get(n), list | tuple)]
-    if not lists:
-        return None
     prefix = f"results/{cohort}/{stage}/figures/"
     files = [str(p).format(cohort=cohort) for lst in lists for p in lst]
-    return [f for f in files if f.startswith(prefix) and f.endswith(".png")]
-
-
-def _strip_constraints(pattern):
-    """``results/{cohort,[a-z]+}/x`` -> ``results/{cohort}/x`` (rules store constrained patterns)."""
-    out, depth, skipping = [], 0, False
-    for ch in pattern:
-        if ch == "{":
-            depth += 1
-            if depth == 1:
-                out.append(ch)
-                continue
-        elif ch == "}":
-            depth -= 1
-            if depth == 0:
-                skipping = False
-                out.append(ch)
-                continue
-        elif ch == "," and depth == 1:
-            skipping = True
-        if not skipping:
-            out.append(ch)
-    return "".join(out)
-
-
-def _rule_figures(stage, cohort):
-    """Figure outputs of the workflow's rules under results/{cohort}/<stage>/figures/."""
-    files = []
-    for r in workflow.rules:
-        for o in r.output:
-            pattern = _strip_constraints(str(o))
-            if pattern.startswith(f"results/{{cohort}}/{stage}/figures/") and (
-                pattern.endswith(".png") or o.is_directory
-            ):
-                files += _expand_figure_pattern(pattern, cohort)
-    return files
+    # PNGs and directories of PNGs (identification's Bode plots); tables are not figures.
+    return [f for f in files if f.startswith(prefix) and (f.endswith(".png") or "." not in
+                                                          os.path.basename(f))]
 
 
 def report_figures(cohort):
-    """Every PNG the stage rules write under results/<cohort>/<stage>/figures/.
-
-    A stage's published pattern lists (:func:`_published_figures`) win; otherwise the figure
-    outputs of the workflow's rules are used (evaluation stages skipped for a cohort without
-    an evaluation session).
-    """
+    """Every figure the stages publish for a cohort (:func:`_published_figures`); the
+    evaluation stages' lists are left out for a cohort without an evaluation session."""
     files = []
     for stage in REPORT_FIGURE_STAGES:
-        published = _published_figures(stage, cohort)
-        if published is not None:
-            files += published
-        elif stage != "cancellation" or has_evaluation(cohort):
-            files += _rule_figures(stage, cohort)
+        files += _published_figures(stage, cohort)
     return sorted(set(files))
 
 

@@ -5,6 +5,15 @@
 # participant reruns one identification plus the aggregates.
 
 
+# The identification figures of a cohort, as patterns with {cohort} (final targets, HTML
+# report): Fig. 11, Fig. 12 and the directory of Fig. 6 Bode plots.
+IDENTIFICATION_OUTPUTS = [
+    "results/{cohort}/identification/figures/vaf.png",
+    "results/{cohort}/identification/figures/parameters.png",
+    "results/{cohort}/identification/figures/bode",
+]
+
+
 # III.B.1-2: for every non-training pursuit run of the identification session whose motion axis
 # is that of a configured condition, the DFT of the 81.92 s measurement window gives the FRF of
 # Eq. 3 (input over acceleration) at the ten disturbance lines, the remnant from neighbouring
