@@ -8,8 +8,8 @@ STAMP := $(VENV)/.installed
 .PHONY: all test lint bench test-slurm install clean report
 
 all: $(STAMP)
-	$(BIN)/snakemake --cores $(CORES) --profile workflow/profiles/default
-	$(BIN)/snakemake --cores 1 --profile workflow/profiles/default --report results/khoshnewiszadeh2020/snakemake-report.html
+	$(BIN)/snakemake --cores $(CORES)
+	$(BIN)/snakemake --cores 1 --report results/khoshnewiszadeh2020/snakemake-report.html
 
 install: $(STAMP)
 

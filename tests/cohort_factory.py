@@ -48,13 +48,19 @@ def run_files(root, participant: str, session: str, task: str, axis: str, run: i
     return beh / f"{stem}.tsv.gz", beh / f"{stem}.json"
 
 
-def make_log(axis: str, seed: int, fs: float = FS, duration_s: float = DURATION_S) -> pd.DataFrame:
-    """Samples of one run: target sines, touch following them, acceleration along ``axis``."""
+def make_log(axis: str, seed: int, fs: float = FS, duration_s: float = DURATION_S,
+             task: str = "pursuit") -> pd.DataFrame:
+    """Samples of one run: target sines (a step run: the target dwells STEP_DWELL s at each of
+    STEP_ENDPOINTS in turn), touch following them, acceleration along ``axis``."""
     rng = np.random.default_rng(seed)
     n = int(round(duration_s * fs))
     time = np.arange(n) / fs
-    target_y = 100.0 * np.sin(2 * np.pi * 0.1 * time)
-    target_z = 70.0 * np.sin(2 * np.pi * 0.15 * time + 1.0)
+    if task == "step":
+        dwell = (time // STEP_DWELL).astype(int) % len(STEP_ENDPOINTS)
+        target_y, target_z = np.asarray(STEP_ENDPOINTS)[dwell].T
+    else:
+        target_y = 100.0 * np.sin(2 * np.pi * 0.1 * time)
+        target_z = 70.0 * np.sin(2 * np.pi * 0.15 * time + 1.0)
     accel = {a: np.zeros(n) for a in ("x", "y", "z")}
     if axis in accel:
         accel[axis] = 1.5 * np.sin(2 * np.pi * 1.2 * time) + 0.05 * rng.standard_normal(n)
@@ -114,7 +120,7 @@ def write_cohort(root, participants=PARTICIPANTS, design=DESIGN) -> Path:
         for session, task, axis, run, training in design:
             log, sidecar = run_files(root, participant, session, task, axis, run)
             log.parent.mkdir(parents=True, exist_ok=True)
-            write_log(log, make_log(axis, seed=100 * p_index + run))
+            write_log(log, make_log(axis, seed=100 * p_index + run, task=task))
             write_sidecar(sidecar, make_sidecar(task, axis, training))
     return root
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import yaml
-from bdft import cancel, io, models, signals
+from bdft import io, models, signals
 from conftest import TINY_CONFIG
 
 BASE = "results/tiny"
@@ -19,28 +19,6 @@ PARTICIPANTS = ("sub-01", "sub-02")
 
 def read(workdir, name):
     return pd.read_csv(workdir / OUT / name, sep="\t")
-
-
-def test_extract_evaluation(run_rule):
-    target = f"{OUT}/participants/sub-01_evaluation.npz"
-    workdir = run_rule("extract_evaluation", [target])
-    runs = cancel.read_evaluation_features(workdir / target)
-    index = io.load_run_index(workdir / BASE / "qc/participants/sub-01.tsv")
-    evaluation = index[(index["session"] == "ses-2") & (index["status"] == "ok")
-                       & ~index["training"].astype(bool)]
-    for task in ("pursuit", "step"):
-        motion = evaluation[(evaluation["task"] == task) & (evaluation["axis"] != "none")]
-        got = [r for r in runs if r["task"] == task and r["kind"] == "motion"]
-        assert sorted(r["run"] for r in got) == sorted(motion["run"])
-    pursuit = [r for r in runs if r["task"] == "pursuit"][0]
-    assert pursuit["U"].size == 8192 // 2 + 1 and pursuit["u"].size > 8192
-    step = [r for r in runs if r["task"] == "step" and r["kind"] == "motion"][0]
-    widths = step["windows"][:, 1] - step["windows"][:, 0]
-    fs = step["sampling_frequency"]
-    assert np.all(widths == round(TINY.get("step", {}).get("endpoint_window_s", 1.5) * fs))
-    nomotion = [r for r in runs if r["kind"] == "nomotion"]
-    assert {r["condition"] for r in nomotion} == set(CONDITIONS)
-    assert all(np.all(r["a"] == 0) for r in nomotion)
 
 
 def test_cross_run_matrices(run_rule):

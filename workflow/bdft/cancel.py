@@ -28,9 +28,8 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy import signal
 
-from bdft import models
+from bdft import io, models
 
 ADAPTIVE_HIGHPASS_HZ = 0.3
 """Corner [Hz] of the 2nd-order Butterworth high-pass applied to input and regressors before
@@ -214,6 +213,8 @@ def recursive_least_squares(
     lam = float(forgetting)
     R0 = np.linalg.inv(np.asarray(p0, dtype=float))
     outer = (phi[:, :, None] * phi[:, None, :]).reshape(n, p * p)
+    from scipy import signal  # imported when first needed (start-up time of the jobs)
+
     sum_outer = signal.lfilter([1.0], [1.0, -lam], outer, axis=0).reshape(n, p, p)
     sum_cross = signal.lfilter([1.0], [1.0, -lam], phi * y[:, None], axis=0)
     decay = lam ** np.arange(n)
@@ -239,6 +240,8 @@ def adaptive_cancel(
     fs = prior_realisation["sampling_frequency_hz"]
     u = np.asarray(u, dtype=float)
     phi = adaptive_regressors(a, prior_realisation)
+    from scipy import signal
+
     b_hp, a_hp = signal.butter(2, highpass_hz, btype="highpass", fs=fs)
     u_f = signal.lfilter(b_hp, a_hp, u)
     phi_f = signal.lfilter(b_hp, a_hp, phi, axis=0)
@@ -470,75 +473,110 @@ def extract_evaluation_features(index: pd.DataFrame, session: str, conditions: M
                                 log=None) -> dict[str, np.ndarray]:
     """Compact features of one participant's evaluation session (the arrays of the npz).
 
-    ``index``: the participant's qc run index. For every ok, non-training evaluation run:
-    pursuit runs of a condition: the normalised one-sided DFT of the window of input,
-    acceleration and target of the condition's axis, and the time arrays of input and
-    acceleration (float32, for the causal time-domain cancellation); step runs: the time arrays
-    of input, acceleration and target plus the endpoint windows; no-motion step runs
-    (axis ``none``): one entry per condition with its input axis (acceleration zero). The run
-    table is the JSON string ``runs``.
+    ``index``: the participant's qc run index; every ok, non-training evaluation run is passed
+    to :func:`evaluation_run_features` with its log (``read_run(log_path)``). The run table is
+    the JSON string ``runs``.
     """
     ok = (index["status"] == "ok") & (~index["training"].astype(bool)) & (index["session"] == session)
     runs = index[ok].sort_values(["task", "run"])
     arrays: dict[str, np.ndarray] = {}
-    table = []
+    table: list[dict] = []
     for _, r in runs.iterrows():
-        task = r["task"]
-        if task not in ("pursuit", "step"):
+        if not is_evaluation_run(r, session, conditions):
             continue
-        if r["axis"] in (None, "none") or pd.isna(r["axis"]) or r["condition"] not in conditions:
-            if task != "step" or str(r["axis"]) not in ("none", "nan"):
-                continue
-            entries = list(conditions.items())
-            kind = "nomotion"
+        rows, run_arrays = evaluation_run_features(r, read_run(r["log_path"]), conditions, dwell_s,
+                                                   endpoint_window_s, read_sidecar)
+        table += rows
+        arrays.update(run_arrays)
+        if log is not None:
+            for row in rows:
+                log.info("%s: %s", row["key"], r["log_path"])
+    return features_archive(table, arrays)
+
+
+def is_evaluation_run(r: Mapping, session: str, conditions: Mapping) -> bool:
+    """Whether a run-index row is one :func:`evaluation_run_features` takes: a non-training
+    pursuit or step run of ``session`` with a configured condition's axis, or a no-motion
+    (axis ``none``) step run."""
+    if r["session"] != session or bool(r["training"]) or r["task"] not in ("pursuit", "step"):
+        return False
+    if r["axis"] in (None, "none") or pd.isna(r["axis"]) or r["condition"] not in conditions:
+        return r["task"] == "step" and str(r["axis"]) in ("none", "nan")
+    return True
+
+
+def evaluation_run_features(r: Mapping, data: pd.DataFrame, conditions: Mapping, dwell_s: float,
+                            endpoint_window_s: float, read_sidecar
+                            ) -> tuple[list[dict], dict[str, np.ndarray]]:
+    """The features of one evaluation run (``r``: its run-index row, ``data``: its log).
+
+    Pursuit runs of a condition: the normalised one-sided DFT of the window of input,
+    acceleration and target of the condition's axis, and the time arrays of input and
+    acceleration (float32, for the causal time-domain cancellation); step runs: the time arrays
+    of input, acceleration and target plus the endpoint windows; no-motion step runs (axis
+    ``none``): one entry per condition with its input axis (acceleration zero). Returns the run
+    table rows and the arrays; a step run without endpoint windows raises
+    :class:`bdft.io.RunError`.
+    """
+    task = r["task"]
+    if r["axis"] in (None, "none") or pd.isna(r["axis"]) or r["condition"] not in conditions:
+        entries = list(conditions.items())
+        kind = "nomotion"
+    else:
+        entries = [(r["condition"], conditions[r["condition"]])]
+        kind = "motion"
+    fs = float(r["sampling_frequency"])
+    win = slice(int(round(r["window_start"] * fs)),
+                int(round(r["window_start"] * fs)) + int(round((r["window_end"] - r["window_start"]) * fs)))
+    arrays: dict[str, np.ndarray] = {}
+    rows = []
+    for condition, c in entries:
+        key = _key(task if kind == "motion" else "nomotion", condition, r["run"])
+        u = data[c["input"]].to_numpy(float)
+        a = data[c["acceleration"]].to_numpy(float) if kind == "motion" else np.zeros_like(u)
+        target = data[c["target"]].to_numpy(float)
+        row = {
+            "key": key, "participant_id": r["participant_id"], "session": r["session"],
+            "task": task, "kind": kind, "axis": str(r["axis"]), "run": int(r["run"]),
+            "condition": condition, "sampling_frequency": fs,
+            "window_start_sample": win.start, "window_stop_sample": win.stop,
+            "input": c["input"], "acceleration": c["acceleration"],
+        }
+        arrays[f"{key}_u"] = u.astype(np.float32)
+        arrays[f"{key}_a"] = a.astype(np.float32)
+        if task == "pursuit":
+            arrays[f"{key}_U"] = window_spectrum(u, win).astype(np.complex64)
+            arrays[f"{key}_A"] = window_spectrum(a, win).astype(np.complex64)
+            arrays[f"{key}_T"] = window_spectrum(target, win).astype(np.complex64)
         else:
-            entries = [(r["condition"], conditions[r["condition"]])]
-            kind = "motion"
-        data = read_run(r["log_path"])
-        fs = float(r["sampling_frequency"])
-        win = slice(int(round(r["window_start"] * fs)),
-                    int(round(r["window_start"] * fs)) + int(round((r["window_end"] - r["window_start"]) * fs)))
-        for condition, c in entries:
-            key = _key(task if kind == "motion" else "nomotion", condition, r["run"])
-            u = data[c["input"]].to_numpy(float)
-            a = data[c["acceleration"]].to_numpy(float) if kind == "motion" else np.zeros_like(u)
-            target = data[c["target"]].to_numpy(float)
-            row = {
-                "key": key, "participant_id": r["participant_id"], "session": r["session"],
-                "task": task, "kind": kind, "axis": str(r["axis"]), "run": int(r["run"]),
-                "condition": condition, "sampling_frequency": fs,
-                "window_start_sample": win.start, "window_stop_sample": win.stop,
-                "input": c["input"], "acceleration": c["acceleration"],
-            }
-            arrays[f"{key}_u"] = u.astype(np.float32)
-            arrays[f"{key}_a"] = a.astype(np.float32)
-            if task == "pursuit":
-                arrays[f"{key}_U"] = window_spectrum(u, win).astype(np.complex64)
-                arrays[f"{key}_A"] = window_spectrum(a, win).astype(np.complex64)
-                arrays[f"{key}_T"] = window_spectrum(target, win).astype(np.complex64)
-            else:
-                sidecar = read_sidecar(r["sidecar_path"])
-                dwell = sidecar.get("StepDwell") or (
-                    None if pd.isna(r.get("step_dwell", np.nan)) else r.get("step_dwell")
-                ) or dwell_s
-                endpoints = sidecar.get("StepEndpoints")
-                if endpoints is None and isinstance(r.get("step_endpoints"), str):
-                    endpoints = json.loads(r["step_endpoints"])
-                yz = data[["target_y", "target_z"]].to_numpy(float)
-                windows = endpoint_windows(yz, fs, float(dwell), endpoint_window_s, endpoints,
-                                           (win.start, win.stop))
-                if windows.size == 0:
-                    raise ValueError(f"{r['log_path']}: no endpoint windows found")
-                arrays[f"{key}_target"] = target.astype(np.float32)
-                arrays[f"{key}_windows"] = windows
-                locs = np.asarray(endpoints, float) if endpoints is not None else np.empty((0, 2))
-                arrays[f"{key}_endpoints"] = locs.reshape(-1, 2)
-                row["n_windows"] = int(windows.shape[0])
-            table.append(row)
-            if log is not None:
-                log.info("%s: %s", key, r["log_path"])
-    arrays["runs"] = np.array(json.dumps(table, sort_keys=True))
-    return arrays
+            sidecar = read_sidecar(r["sidecar_path"])
+            dwell = sidecar.get("StepDwell") or (
+                None if pd.isna(r.get("step_dwell", np.nan)) else r.get("step_dwell")
+            ) or dwell_s
+            endpoints = sidecar.get("StepEndpoints")
+            if endpoints is None and isinstance(r.get("step_endpoints"), str):
+                endpoints = json.loads(r["step_endpoints"])
+            yz = data[["target_y", "target_z"]].to_numpy(float)
+            windows = endpoint_windows(yz, fs, float(dwell), endpoint_window_s, endpoints,
+                                       (win.start, win.stop))
+            if windows.size == 0:
+                raise io.RunError(r["log_path"], f"step run without endpoint windows: the "
+                                  f"target never dwells {float(dwell):g} s at one position")
+            arrays[f"{key}_target"] = target.astype(np.float32)
+            arrays[f"{key}_windows"] = windows
+            locs = np.asarray(endpoints, float) if endpoints is not None else np.empty((0, 2))
+            arrays[f"{key}_endpoints"] = locs.reshape(-1, 2)
+            row["n_windows"] = int(windows.shape[0])
+        rows.append(row)
+    return rows, arrays
+
+
+def features_archive(table: list[dict], arrays: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The npz content of a participant's evaluation features: the arrays plus ``runs``, the run
+    table as a JSON string (rows in task and run order)."""
+    # stable: the entries of one run (no-motion runs: one per condition) keep their order
+    table = sorted(table, key=lambda row: (row["task"], row["run"]))
+    return {**arrays, "runs": np.array(json.dumps(table, sort_keys=True))}
 
 
 def write_evaluation_features(path, arrays: Mapping[str, np.ndarray]) -> None:

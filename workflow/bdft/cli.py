@@ -91,7 +91,7 @@ def cmd_identify(args) -> int:
     settings = fit.IdentificationSettings.from_config(config)
     structure = settings.fit.structure
     index = participant_run_index(args.raw_dir, args.participant, settings.session)
-    runs = fit.identification_runs(index, settings)
+    runs = fit.identification_runs(index, settings.session, settings.conditions)
     if runs.empty:
         print(f"{args.participant}: no identification runs in {settings.session} of "
               f"{args.raw_dir}", file=sys.stderr)

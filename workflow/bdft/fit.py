@@ -170,52 +170,74 @@ def _batch_model(structure: str, X: np.ndarray, omega: np.ndarray, jac: bool = T
         return batch_response(structure, X, omega, jac)
 
 
+def _damped_steps(A, g, diag, lam):
+    """Solve A_s step_s = -g_s for every row; a singular A_s falls back to a scaled gradient."""
+    try:
+        return np.linalg.solve(A, -g[:, :, None])[:, :, 0]
+    except np.linalg.LinAlgError:
+        steps = -g / (diag * (1.0 + lam[:, None]))
+        for i in range(len(A)):  # row by row, so one singular row does not change the others
+            try:
+                steps[i] = np.linalg.solve(A[i], -g[i])
+            except np.linalg.LinAlgError:
+                pass
+        return steps
+
+
 def _batch_lm(structure, omega, H_hat, X, lo, hi, W, iterations, lam=None):
     """Projected Levenberg-Marquardt on sum_k W_k |e_k|^2 for every row of X at once.
 
     A trust-region method for box bounds: steps that leave the box are projected onto it and
-    accepted only when the weighted cost falls (else the damping grows). Used to screen many
-    starts and for the inner solves of the Eq. 5 refinement; returns (X, cost, damping).
+    accepted only when the weighted cost falls (else the damping grows). ``H_hat`` is one FRF
+    (K,) shared by the rows or one per row (S, K), so that the starts of many runs are fitted
+    in one batch. Every row takes at least one step; a row then stops on its own when its
+    damping reaches 1e12 (no step lowers its cost) or its cost is zero, so its result does not
+    depend on which other rows share the batch. Used to screen many starts and for the inner
+    solves of the Eq. 5 refinement; returns (X, cost, damping).
     """
     X = X.copy()
     S, P = X.shape
-    sw = np.sqrt(W)  # (S, K)
+    H_hat = np.broadcast_to(H_hat, (S, omega.size))
+    sw = np.broadcast_to(np.sqrt(W), (S, omega.size))
     lam = np.full(S, 1e-3) if lam is None else lam.copy()
 
-    def evaluate(X):
+    def evaluate(X, sw, H_hat):
         H, dH = _batch_model(structure, X, omega)
         e = sw * (H_hat - H) / H_hat
         return e, dH
 
-    e, dH = evaluate(X)
+    e, dH = evaluate(X, sw, H_hat)
     cost = np.sum(np.abs(e) ** 2, axis=1)
     cost = np.where(np.isfinite(cost), cost, np.inf)
     eye = np.eye(P)
+    active = np.ones(S, dtype=bool)
     for _ in range(iterations):
-        Jc = -(sw / H_hat)[:, :, None] * dH  # de/dtheta (S, K, P)
+        a = np.flatnonzero(active)
+        if a.size == 0:
+            break
+        swa, Ha, la = sw[a], H_hat[a], lam[a]
+        Jc = -(swa / Ha)[:, :, None] * dH[a]  # de/dtheta (S, K, P)
         Jr = np.concatenate([Jc.real, Jc.imag], axis=1)
-        r = np.concatenate([e.real, e.imag], axis=1)
+        ea = e[a]
+        r = np.concatenate([ea.real, ea.imag], axis=1)
         JtJ = np.einsum("skp,skq->spq", Jr, Jr)
         g = np.einsum("skp,sk->sp", Jr, r)
         diag = np.maximum(np.einsum("spp->sp", JtJ), 1e-12)
-        A = JtJ + lam[:, None, None] * diag[:, :, None] * eye
+        A = JtJ + la[:, None, None] * diag[:, :, None] * eye
         with np.errstate(invalid="ignore", over="ignore"):
-            try:
-                step = np.linalg.solve(A, -g[:, :, None])[:, :, 0]
-            except np.linalg.LinAlgError:
-                step = -g / (diag * (1.0 + lam[:, None]))
+            step = _damped_steps(A, g, diag, la)
             step = np.where(np.isfinite(step), step, 0.0)
-            X_new = np.clip(X + step, lo, hi)
-            e_new, dH_new = evaluate(X_new)
+            X_new = np.clip(X[a] + step, lo, hi)
+            e_new, dH_new = evaluate(X_new, swa, Ha)
             cost_new = np.sum(np.abs(e_new) ** 2, axis=1)
-        better = np.isfinite(cost_new) & (cost_new < cost)
-        X[better] = X_new[better]
-        e[better] = e_new[better]
-        dH[better] = dH_new[better]
-        cost = np.where(better, cost_new, cost)
-        lam = np.where(better, np.maximum(lam / 3.0, 1e-12), np.minimum(lam * 4.0, 1e12))
-        if np.all(lam >= 1e12) or np.all(cost == 0.0):
-            break
+        better = np.isfinite(cost_new) & (cost_new < cost[a])
+        ab = a[better]
+        X[ab] = X_new[better]
+        e[ab] = e_new[better]
+        dH[ab] = dH_new[better]
+        cost[ab] = cost_new[better]
+        lam[a] = np.where(better, np.maximum(la / 3.0, 1e-12), np.minimum(la * 4.0, 1e12))
+        active[a] = (lam[a] < 1e12) & (cost[a] != 0.0)
     return X, cost, lam
 
 
@@ -251,7 +273,7 @@ def _mm_step(structure, omega, H_hat, X, lo, hi, lam):
     return X, lam
 
 
-def _refine_eq5(structure, omega, H_hat, X0, lo, hi, iterations):
+def _refine_eq5(structure, omega, H_hat, X0, lo, hi, iterations, run_of_row=None):
     """Majorise-minimise refinement of the rows of X0 on the Eq. 5 cost; returns (X, J).
 
     Each step minimises sum_k |e_k|^2 / max(|e0_k|, eps), a majoriser of J at the current
@@ -259,25 +281,30 @@ def _refine_eq5(structure, omega, H_hat, X0, lo, hi, iterations):
     goes to zero (typical of a sum of moduli) the plain iteration converges linearly and
     slowly, so it is accelerated by SQUAREM extrapolation (Varadhan & Roland 2008, scheme S3):
     an extrapolated point is kept only when its cost is lower, so J never increases.
+    ``H_hat`` is (K,) or one FRF per row (S, K); ``run_of_row`` (S,) says which run a row
+    refines (default: all rows the same run), for dropping rows that are far above their own
+    run's best.
     """
     X = X0.copy()
+    H_hat = np.broadcast_to(H_hat, (len(X), omega.size))
+    run_of_row = np.zeros(len(X), dtype=int) if run_of_row is None else np.asarray(run_of_row)
     J = _eq5_costs(structure, omega, H_hat, X)
     lam = np.full(len(X), 1e-3)
     active = np.ones(len(X), dtype=bool)
     for it in range(iterations):
         a = np.flatnonzero(active)
-        Xa, la = X[a], lam[a]
-        X1, la = _mm_step(structure, omega, H_hat, Xa, lo, hi, la)
-        X2, la = _mm_step(structure, omega, H_hat, X1, lo, hi, la)
+        Xa, la, Ha = X[a], lam[a], H_hat[a]
+        X1, la = _mm_step(structure, omega, Ha, Xa, lo, hi, la)
+        X2, la = _mm_step(structure, omega, Ha, X1, lo, hi, la)
         r = X1 - Xa
         v = X2 - X1 - r
         nr = np.linalg.norm(r, axis=1)
         nv = np.linalg.norm(v, axis=1)
         alpha = np.minimum(np.where(nv > 0, -nr / np.maximum(nv, 1e-300), -1.0), -1.0)
         Xe = np.clip(Xa - 2.0 * alpha[:, None] * r + (alpha**2)[:, None] * v, lo, hi)
-        Xe, la = _mm_step(structure, omega, H_hat, Xe, lo, hi, la)
-        Je = _eq5_costs(structure, omega, H_hat, Xe)
-        J2 = _eq5_costs(structure, omega, H_hat, X2)
+        Xe, la = _mm_step(structure, omega, Ha, Xe, lo, hi, la)
+        Je = _eq5_costs(structure, omega, Ha, Xe)
+        J2 = _eq5_costs(structure, omega, Ha, X2)
         use_e = np.isfinite(Je) & (Je < J2)
         X_new = np.where(use_e[:, None], Xe, X2)
         J_new = np.where(use_e, Je, J2)
@@ -287,9 +314,11 @@ def _refine_eq5(structure, omega, H_hat, X0, lo, hi, iterations):
         J[a[better]] = J_new[better]
         lam[a] = la
         active[a[gain <= _TOL * np.maximum(J[a], 1e-300)]] = False
-        # a candidate far above the best one after a few steps is another basin: drop it
+        # a candidate far above its run's best one after a few steps is another basin: drop it
         if it >= 3:
-            active &= J <= 1.05 * J.min()
+            best = np.full(run_of_row.max() + 1, np.inf)
+            np.minimum.at(best, run_of_row, J)
+            active &= J <= 1.05 * best[run_of_row]
         if not active.any():
             break
     return X, J
@@ -345,42 +374,77 @@ def fit_frf(
     """Fit ``settings.structure`` to an FRF by minimising Eq. 5 (see the module docstring).
 
     ``omega`` [rad/s], ``H_hat`` complex FRF [mm/(m/s^2)] and ``H_sd`` its SD per line (or
-    None: no standard errors). Deterministic for given settings.
+    None: no standard errors). Deterministic for given settings. One run of
+    :func:`fit_frfs`.
+    """
+    H_hat = np.asarray(H_hat, dtype=complex)[None, :]
+    sd = None if H_sd is None else np.asarray(H_sd, dtype=float)[None, :]
+    return fit_frfs(omega, H_hat, sd, settings)[0]
+
+
+def fit_frfs(
+    omega: np.ndarray, H_hat: np.ndarray, H_sd: np.ndarray | None, settings: FitSettings
+) -> list[FitResult]:
+    """Fit ``settings.structure`` to R FRFs at the same lines at once (Eq. 5 per run).
+
+    ``omega`` (K,) [rad/s]; ``H_hat`` (R, K) complex FRFs [mm/(m/s^2)]; ``H_sd`` (R, K) their
+    SDs or None. Every run's starts are screened and refined in one vectorised batch (the
+    Python overhead of an iteration is paid once for all runs), then each run is polished with
+    scipy. A run's result is the same whichever runs share its batch (each row of the batch
+    stops on its own), so fitting one run at a time gives the same parameters.
     """
     omega = np.asarray(omega, dtype=float)
-    H_hat = np.asarray(H_hat, dtype=complex)
+    H_hat = np.atleast_2d(np.asarray(H_hat, dtype=complex))
+    n_runs = H_hat.shape[0]
+    if n_runs == 0:
+        return []
     structure = settings.structure
     lo = np.array(settings.lower)
     hi = np.array(settings.upper)
     span = hi - lo
-    X0 = _starts(settings, omega, H_hat)
-    # 2. screen every start on the smooth relative-error cost
-    X, _, _ = _batch_lm(structure, omega, H_hat, X0, lo, hi, np.ones((len(X0), omega.size)), 80)
-    costs = _eq5_costs(structure, omega, H_hat, X)
-    costs = np.where(np.isfinite(costs), costs, np.inf)
-    best_l2 = costs.min()
-    n_conv = int(np.sum(costs <= best_l2 * 1.01 + 1e-12))
-    # 3. refine the best distinct solutions on Eq. 5 itself
-    chosen: list[np.ndarray] = []
-    for i in np.argsort(costs, kind="stable"):
-        if all(np.max(np.abs(X[i] - c) / span) > 1e-3 for c in chosen):
-            chosen.append(X[i])
-        if len(chosen) == settings.n_refine:
-            break
-    Xr, Jr = _refine_eq5(structure, omega, H_hat, np.array(chosen), lo, hi,
-                         settings.mm_iterations)
-    x, J = _polish_eq5(structure, omega, H_hat, Xr[int(np.argmin(Jr))], lo, hi)
+    starts = [_starts(settings, omega, H_hat[r]) for r in range(n_runs)]
+    n_starts = len(starts[0])
+    X0 = np.concatenate(starts)
+    run_of_start = np.repeat(np.arange(n_runs), n_starts)
+    H_rows = H_hat[run_of_start]
+    # 2. screen every start of every run on the smooth relative-error cost
+    X, _, _ = _batch_lm(structure, omega, H_rows, X0, lo, hi, np.ones(H_rows.shape), 80)
+    costs = _eq5_costs(structure, omega, H_rows, X)
+    costs = np.where(np.isfinite(costs), costs, np.inf).reshape(n_runs, n_starts)
+    X = X.reshape(n_runs, n_starts, -1)
+    # 3. refine each run's best distinct solutions on Eq. 5 itself
+    chosen, run_of_row, n_conv = [], [], []
+    for r in range(n_runs):
+        n_conv.append(int(np.sum(costs[r] <= costs[r].min() * 1.01 + 1e-12)))
+        picked: list[np.ndarray] = []
+        for i in np.argsort(costs[r], kind="stable"):
+            if all(np.max(np.abs(X[r, i] - c) / span) > 1e-3 for c in picked):
+                picked.append(X[r, i])
+            if len(picked) == settings.n_refine:
+                break
+        chosen += picked
+        run_of_row += [r] * len(picked)
+    run_of_row = np.array(run_of_row)
+    Xr, Jr = _refine_eq5(structure, omega, H_hat[run_of_row], np.array(chosen), lo, hi,
+                         settings.mm_iterations, run_of_row)
+    results = []
     tol = settings.bound_tolerance * span
-    at_bound = (x - lo <= tol) | (hi - x <= tol)
-    if H_sd is None:
-        se = np.full(x.size, np.nan)
-    else:
-        cov = linearised_covariance(structure, x, omega, H_hat, np.asarray(H_sd, dtype=float))
-        se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    return FitResult(
-        structure=structure, params=x, se=se, at_bound=at_bound, cost=J,
-        n_starts=len(X0), n_starts_converged=n_conv, names=settings.names,
-    )
+    for r in range(n_runs):
+        rows = np.flatnonzero(run_of_row == r)
+        best = rows[int(np.argmin(Jr[rows]))]
+        x, J = _polish_eq5(structure, omega, H_hat[r], Xr[best], lo, hi)
+        at_bound = (x - lo <= tol) | (hi - x <= tol)
+        if H_sd is None:
+            se = np.full(x.size, np.nan)
+        else:
+            sd = np.asarray(H_sd, dtype=float)[r]
+            se = np.sqrt(np.clip(np.diag(linearised_covariance(structure, x, omega, H_hat[r], sd)),
+                                 0.0, None))
+        results.append(FitResult(
+            structure=structure, params=x, se=se, at_bound=at_bound, cost=J,
+            n_starts=n_starts, n_starts_converged=n_conv[r], names=settings.names,
+        ))
+    return results
 
 
 # --------------------------------------------------------------------------------------------
@@ -410,16 +474,17 @@ class IdentificationSettings:
         )
 
 
-def identification_runs(index: pd.DataFrame, settings: IdentificationSettings) -> pd.DataFrame:
+def identification_runs(index: pd.DataFrame, session: str, conditions: dict) -> pd.DataFrame:
     """The runs to identify: validated, non-training pursuit runs of the identification session
     whose motion axis is that of a configured condition; one row per (run, condition).
 
-    ``index`` is a run index (qc/participants/<id>.tsv or the like); the returned table has its
-    columns plus ``condition`` (the config's name), ``acceleration``, ``input``, ``target``.
+    ``index`` is a run index (qc/participants/<id>.tsv or the like), ``conditions`` the config's
+    ``conditions``; the returned table has the index's columns plus ``condition`` (the config's
+    name), ``acceleration``, ``input``, ``target``.
     """
-    runs = io.analysable_runs(index, settings.session, "pursuit")
+    runs = io.analysable_runs(index, session, "pursuit")
     parts = []
-    for name, spec in settings.conditions.items():
+    for name, spec in conditions.items():
         sel = runs[runs["axis"] == spec["motion_axis"]].copy()
         sel["condition"] = name
         sel["acceleration"] = spec["acceleration"]
@@ -437,67 +502,117 @@ def excited_bins() -> np.ndarray:
     return np.union1d(signals.disturbance_bins(), signals.target_bins(None))
 
 
-def identify_run(
-    log: pd.DataFrame, run: dict, settings: IdentificationSettings
-) -> tuple[pd.DataFrame, dict]:
-    """FRF and fit of one run in one condition.
+def window_key(run: dict, column: str) -> str:
+    """Key of one measurement-window array of an identification run (see
+    :func:`identification_windows`)."""
+    return f"{run['session']}_run-{int(run['run']):02d}_{run['condition']}_{column}"
 
-    ``log``: the run's samples (spec section 2); ``run``: a row of
-    :func:`identification_runs` (sampling_frequency, window_start, window_end, acceleration,
-    input, target, identifiers). Returns (per-line FRF table, fit row).
-    """
+
+WINDOW_COLUMNS = ("input", "acceleration", "target")
+"""The signals of an identification run's FRF: input u [mm], acceleration a [m/s^2], target
+[mm] (the target lines are excluded from the remnant estimate)."""
+
+
+def _window_arrays(run: dict, log: pd.DataFrame) -> dict[str, np.ndarray]:
     fs = float(run["sampling_frequency"])
     window = io.window_slice(fs, (float(run["window_start"]), float(run["window_end"])))
-    n = window.stop - window.start
-    duration = n / fs
-    if abs(duration - settings.measurement_time_s) > 0.5 / fs:
-        raise ValueError(
-            f"{run.get('log_path', 'run')}: measurement window of {duration:g} s, but the "
-            f"forcing functions have period {settings.measurement_time_s:g} s"
-        )
     if window.stop > len(log):
-        raise ValueError(f"{run.get('log_path', 'run')}: the window ends after the log")
-    seg = log.iloc[window]
-    bins = signals.disturbance_bins()
-    lines, summary = frf.analyse_window(
-        seg[run["input"]].to_numpy(dtype=float),
-        seg[run["acceleration"]].to_numpy(dtype=float),
-        seg[run["target"]].to_numpy(dtype=float),
-        bins, excited_bins(), settings.remnant_bins_each_side,
-    )
-    omega = bins * 2.0 * np.pi / duration
-    H_hat = lines["H_re"].to_numpy() + 1j * lines["H_im"].to_numpy()
-    result = fit_frf(omega, H_hat, lines["H_sd"].to_numpy(), settings.fit)
-    U = lines["U_re"].to_numpy() + 1j * lines["U_im"].to_numpy()
-    A = lines["A_re"].to_numpy() + 1j * lines["A_im"].to_numpy()
-    H_model = frequency_response(settings.fit.structure, result.params, omega)
-    ids = {k: run[k] for k in ("participant_id", "session", "run", "condition")}
-    lines.insert(0, "omega", omega)
-    for i, (k, v) in enumerate(ids.items()):
-        lines.insert(i, k, v)
-    lines = lines[[*ids, "k", "n", "omega", *[c for c in lines.columns
-                                               if c not in (*ids, "k", "n", "omega")]]]
-    row = {**ids, "structure": settings.fit.structure, **result.as_dict(),
-           "vaf": variance_accounted_for(U, A, H_model), **summary,
-           "sampling_frequency": fs, "n_samples": n}
-    return lines, row
+        raise io.RunError(run["log_path"], "the measurement window ends after the log")
+    return {window_key(run, column): log[run[column]].to_numpy(dtype=float)[window]
+            for column in WINDOW_COLUMNS}
 
 
-def identify_participant(
-    runs: pd.DataFrame, settings: IdentificationSettings, read=io.read_run, log=None
-) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Identify every row of ``runs`` (from :func:`identification_runs`).
+def identification_windows(runs: pd.DataFrame, read=io.read_run) -> dict[str, np.ndarray]:
+    """The measurement windows that the identification of ``runs`` needs, as float arrays.
 
-    Each log is read once even when it serves two conditions. Returns (FRF table, fits table)
-    in the formats of docs/ARCHITECTURE.md, rows sorted.
+    ``runs``: from :func:`identification_runs`; ``read(log_path)`` returns a run's samples
+    (spec section 2). Keys from :func:`window_key`; each log is read once even when it serves
+    two conditions.
     """
-    frf_parts, fit_rows = [], []
+    windows: dict[str, np.ndarray] = {}
     cache: dict[str, pd.DataFrame] = {}
     for run in runs.to_dict("records"):
         path = run["log_path"]
         if path not in cache:
             cache = {path: read(path)}
-        lines, row = identify_run(cache[path], run, settings)
+        windows.update(_window_arrays(run, cache[path]))
+    return windows
+
+
+def run_identification_windows(row: dict, log: pd.DataFrame, session: str,
+                               conditions: dict) -> dict[str, np.ndarray]:
+    """The windows of :func:`identification_windows` for one validated run (its run-index
+    ``row`` and ``log``): empty unless it is an identification run. What
+    ``validate_participant`` keeps of each log it checks
+    (qc/participants/<id>_identification.npz), so identification never reads a log again."""
+    if (row["status"] != "ok" or bool(row["training"]) or row["session"] != session
+            or row["task"] != "pursuit"):
+        return {}
+    windows: dict[str, np.ndarray] = {}
+    for name, spec in conditions.items():
+        if spec["motion_axis"] == row["axis"]:
+            run = {**row, "condition": name, **{c: spec[c] for c in WINDOW_COLUMNS}}
+            windows.update(_window_arrays(run, log))
+    return windows
+
+
+def identify_participant(
+    runs: pd.DataFrame, settings: IdentificationSettings, read=io.read_run, log=None,
+    windows=None,
+) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Identify every row of ``runs`` (from :func:`identification_runs`): FRF (Eq. 3) and fit.
+
+    ``windows``: the runs' measurement windows (:func:`identification_windows`, e.g. an open
+    npz); read from the logs with ``read`` when None. The runs' FRFs are computed one by one and
+    fitted together (:func:`fit_frfs`: one vectorised batch per window length). Returns (FRF
+    table, fits table) in the formats of docs/ARCHITECTURE.md, rows sorted.
+    """
+    keys = ["participant_id", "session", "run", "condition"]
+    if windows is None:
+        windows = identification_windows(runs, read)
+    bins = signals.disturbance_bins()
+    records = runs.to_dict("records")
+    frf_parts, summaries = [], []
+    for run in records:
+        u, a, target = (np.asarray(windows[window_key(run, c)], dtype=float)
+                        for c in WINDOW_COLUMNS)
+        fs = float(run["sampling_frequency"])
+        duration = u.size / fs
+        if abs(duration - settings.measurement_time_s) > 0.5 / fs:
+            raise ValueError(
+                f"{run.get('log_path', 'run')}: measurement window of {duration:g} s, but the "
+                f"forcing functions have period {settings.measurement_time_s:g} s"
+            )
+        lines, summary = frf.analyse_window(u, a, target, bins, excited_bins(),
+                                            settings.remnant_bins_each_side)
+        lines.insert(0, "omega", bins * 2.0 * np.pi / duration)
+        frf_parts.append(lines)
+        summaries.append({**summary, "sampling_frequency": fs, "n_samples": u.size})
+    # one batch per window length (the lines' frequencies depend on it)
+    results: list[FitResult | None] = [None] * len(records)
+    lengths = np.array([s["n_samples"] / s["sampling_frequency"] for s in summaries])
+    for duration in np.unique(lengths):
+        members = np.flatnonzero(lengths == duration)
+        omega = frf_parts[members[0]]["omega"].to_numpy()
+        H_hat = np.array([frf_parts[i]["H_re"].to_numpy() + 1j * frf_parts[i]["H_im"].to_numpy()
+                          for i in members])
+        H_sd = np.array([frf_parts[i]["H_sd"].to_numpy() for i in members])
+        for i, result in zip(members, fit_frfs(omega, H_hat, H_sd, settings.fit), strict=True):
+            results[i] = result
+    fit_rows = []
+    for run, lines, summary, result in zip(records, frf_parts, summaries, results, strict=True):
+        omega = lines["omega"].to_numpy()
+        U = lines["U_re"].to_numpy() + 1j * lines["U_im"].to_numpy()
+        A = lines["A_re"].to_numpy() + 1j * lines["A_im"].to_numpy()
+        H_model = frequency_response(settings.fit.structure, result.params, omega)
+        ids = {k: run[k] for k in keys}
+        for i, (k, v) in enumerate(ids.items()):
+            lines.insert(i, k, v)
+        lines = lines[[*ids, "k", "n", "omega", *[c for c in lines.columns
+                                                   if c not in (*ids, "k", "n", "omega")]]]
+        frf_parts[len(fit_rows)] = lines
+        row = {**ids, "structure": settings.fit.structure, **result.as_dict(),
+               "vaf": variance_accounted_for(U, A, H_model), **summary}
         if log is not None:
             log.info(
                 "%s %s run %d %s: J = %.4f, VAF = %.1f %%, %s, %d/%d starts at the optimum",
@@ -506,9 +621,7 @@ def identify_participant(
                 ", ".join(f"{n} = {row[n]:.4g}" for n in settings.fit.names),
                 row["n_starts_converged"], row["n_starts"],
             )
-        frf_parts.append(lines)
         fit_rows.append(row)
-    keys = ["participant_id", "session", "run", "condition"]
     if frf_parts:
         frf_table = pd.concat(frf_parts, ignore_index=True).sort_values([*keys, "k"])
     else:

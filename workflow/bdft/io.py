@@ -76,6 +76,10 @@ class RawDataError(ValueError):
         self.problem = problem
         super().__init__(f"{self.path}: {problem}")
 
+    def __reduce__(self):
+        # picklable with its two arguments (a job in a worker process raises it to Snakemake)
+        return type(self), (self.path, self.problem)
+
 
 class CohortError(RawDataError):
     """A structural problem of the cohort: stops the workflow whatever ``on_invalid_run`` says."""
@@ -641,11 +645,12 @@ def _sidecar_fields(sidecar: Sidecar) -> dict:
     return fields
 
 
-def validate_run(run: dict, settings: dict, row: dict) -> dict:
+def validate_run(run: dict, settings: dict, row: dict, on_valid=None) -> dict:
     """Read one run (log fully, sidecar) and check it; fills and returns its index ``row``.
 
     ``run`` is a row of :func:`list_participant_runs`. Raises :class:`RunError` on the first
-    problem found.
+    problem found. ``on_valid(row, table)``, if given, receives the checked log, so that a
+    caller can keep what it needs of it without reading the file a second time.
     """
     log_path, sidecar_path = run["log_path"], run["sidecar_path"]
     if sidecar_path is None:
@@ -667,6 +672,8 @@ def validate_run(run: dict, settings: dict, row: dict) -> dict:
                            run["task"], settings["signals"]["measurement_time_s"], qc["time_rtol"])
     check_values(log_path, data, time, qc)
     check_contact_in_window(log_path, data["contact"], time, samples)
+    if on_valid is not None:
+        on_valid(row, table)
     return row
 
 
@@ -679,14 +686,14 @@ def _settings(settings: dict | None) -> dict:
 
 
 def validate_participant_runs(participant_dir, participant_id: str, settings: dict | None = None,
-                              on_invalid: str = "error") -> pd.DataFrame:
+                              on_invalid: str = "error", on_valid=None) -> pd.DataFrame:
     """Check every run of one participant (logs read fully); return its run index.
 
     ``settings`` holds the config sections ``qc``, ``signals`` and ``conditions``.
     ``on_invalid`` is ``error`` (the first run problem raises :class:`RunError`) or ``exclude``
     (the run gets status ``excluded`` and the problem as ``reason``; ``invalid_file`` names the
     file). Structural problems raise :class:`CohortError` in both modes. Rows are sorted by
-    session and run.
+    session and run. ``on_valid`` is passed to :func:`validate_run` (called for valid runs).
     """
     if on_invalid not in ("error", "exclude"):
         raise ValueError(f"on_invalid must be 'error' or 'exclude', not {on_invalid!r}")
@@ -700,7 +707,7 @@ def validate_participant_runs(participant_dir, participant_id: str, settings: di
                for k, v in run.items()}
         row = _run_row(run, settings["conditions"])
         try:
-            rows.append(validate_run(run, settings, row))
+            rows.append(validate_run(run, settings, row, on_valid))
         except RunError as exc:
             if on_invalid == "error":
                 raise

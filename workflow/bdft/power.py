@@ -166,7 +166,7 @@ def pool_participant(participant_dir, participant_id: str, config: Mapping, eval
     index = io.validate_participant_runs(participant_dir, participant_id, settings,
                                          on_invalid=config.get("on_invalid_run", "error"))
     ident = fit.IdentificationSettings.from_config(config)
-    runs = fit.identification_runs(index, ident)
+    runs = fit.identification_runs(index, ident.session, ident.conditions)
     if evaluation == "split":
         runs, evaluate = split_runs(runs, n_identify)
         frf_eval, _ = fit.identify_participant(evaluate, ident, log=log)

@@ -1,29 +1,31 @@
-"""Glue between Snakemake's ``script:`` directive and the package: logging and settings."""
+"""Glue between Snakemake and the package: a job's logging, worker processes for in-process jobs."""
 
 from __future__ import annotations
 
 import logging
+import multiprocessing
+import resource
 import sys
+import threading
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 
 
 @contextmanager
-def rule_logging(snakemake, name: str | None = None):
-    """Log to the rule's ``log:`` file; on an error, log it and re-raise it for the console.
+def job_logging(log_path: str | None, name: str):
+    """Log to ``log_path`` (a rule's ``log:`` file; stderr when None) under the logger ``name``;
+    on an error, log it and re-raise it for the console.
 
-    Usage in a script::
-
-        with rule_logging(snakemake) as log:
-            log.info("...")
+    ``name`` must be unique among jobs that run at the same time: the in-process jobs of
+    :mod:`bdft.jobs` run in threads of one Snakemake process and must not share a handler.
     """
-    logger = logging.getLogger(name or snakemake.rule)
+    logger = logging.getLogger(name)
     logger.setLevel(logging.INFO)
     logger.handlers.clear()
     logger.propagate = False
-    if len(snakemake.log):
-        handler = logging.FileHandler(snakemake.log[0], mode="w")
-    else:
-        handler = logging.StreamHandler(sys.stderr)
+    handler = logging.FileHandler(log_path, mode="w") if log_path else logging.StreamHandler(
+        sys.stderr)
     handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
     logger.addHandler(handler)
     try:
@@ -35,3 +37,72 @@ def rule_logging(snakemake, name: str | None = None):
     finally:
         handler.close()
         logger.removeHandler(handler)
+
+
+def rule_logging(snakemake, name: str | None = None):
+    """:func:`job_logging` for a ``script:`` rule: its ``log:`` file, the rule's name.
+
+    Usage in a script::
+
+        with rule_logging(snakemake) as log:
+            log.info("...")
+    """
+    return job_logging(snakemake.log[0] if len(snakemake.log) else None, name or snakemake.rule)
+
+
+# --- worker processes for the in-process jobs -------------------------------------------------
+
+_POOL = None
+_POOL_LOCK = threading.Lock()
+PRELOAD = ("bdft.jobs", "scipy.optimize")
+"""Modules the worker processes import once, before their first job (in the fork server, so
+every worker starts with them)."""
+
+
+def _worker_pool(max_workers: int) -> ProcessPoolExecutor:
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None:
+            # forkserver: workers are forked from a clean server process that has imported
+            # PRELOAD, not from the multi-threaded Snakemake process (forking that is unsafe)
+            context = multiprocessing.get_context("forkserver")
+            context.set_forkserver_preload(list(PRELOAD))
+            _POOL = ProcessPoolExecutor(max_workers=max_workers, mp_context=context)
+        return _POOL
+
+
+def _call_job(name: str, *args, **kwargs):
+    from bdft import jobs
+
+    return getattr(jobs, name)(*args, **kwargs)
+
+
+def run_job_in_worker(name: str, *args, max_workers: int = 1, **kwargs):
+    """Run the job ``bdft.jobs.<name>(*args, **kwargs)`` in a worker process (the Snakemake
+    process that calls this never imports the numeric stack)."""
+    return run_in_worker(_call_job, name, *args, max_workers=max_workers, **kwargs)
+
+
+def run_in_worker(function, *args, max_workers: int = 1, **kwargs):
+    """Run ``function(*args, **kwargs)`` in one of ``max_workers`` long-lived worker processes.
+
+    The in-process jobs of :mod:`bdft.jobs` are called from Snakemake's job threads, which share
+    one interpreter lock: run there, two jobs would not use two cores. Handing each call to a
+    pool of worker processes (started once per Snakemake run, the package imported once per
+    worker) keeps both the cores and the saving of start-up time. Exceptions of ``function``
+    are raised here; if a worker dies, the pool is replaced for later jobs.
+    """
+    pool = _worker_pool(max_workers)
+    try:
+        return pool.submit(function, *args, **kwargs).result()
+    except BrokenProcessPool:
+        global _POOL
+        with _POOL_LOCK:
+            if _POOL is pool:
+                _POOL = None
+        raise
+
+
+def peak_rss_mb() -> float:
+    """Peak resident memory of this process so far [MB] (Linux: ru_maxrss is in KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0

@@ -1,8 +1,8 @@
 # Stage: cancellation (see docs/ARCHITECTURE.md): Eq. 1, Eq. 6 and Eq. 5.8.
 #
-# Per participant, `extract_evaluation` reads that participant's evaluation-session logs once
-# and writes compact features; every cohort-level rule reads only those features and the
-# identification tables, so adding a participant reruns one extraction plus the aggregates.
+# Validation keeps each participant's evaluation-session features (qc/participants/
+# <id>_evaluation.npz: window spectra, time arrays, endpoint windows); every rule here reads
+# only those and the identification tables, so adding a participant reruns the aggregates only.
 
 CANCELLATION_FIGURES = {
     # name: (report category, label, caption file)
@@ -51,31 +51,6 @@ CANCELLATION_EVALUATION_OUTPUTS = [
 ]
 
 
-rule extract_evaluation:
-    input:
-        validated=validated,
-        index="results/{cohort}/qc/participants/{participant}.tsv",
-        raw=participant_raw_inputs,
-    output:
-        features="results/{cohort}/cancellation/participants/{participant}_evaluation.npz",
-    log:
-        "results/{cohort}/logs/extract_evaluation/{participant}.log",
-    benchmark:
-        "results/{cohort}/benchmarks/extract_evaluation/{participant}.tsv"
-    params:
-        session=config["sessions"]["evaluation"],
-        conditions=config["conditions"],
-        step=config["step"],
-    threads: 1
-    conda:
-        "../envs/bdft.yaml"
-    resources:
-        mem_mb=1000,
-        runtime=10,
-    script:
-        "../scripts/extract_evaluation.py"
-
-
 rule cross_run_matrices:
     input:
         validated=validated,
@@ -111,7 +86,7 @@ rule cancel_pursuit:
     input:
         validated=validated,
         features=for_each_participant(
-            "results/{cohort}/cancellation/participants/{participant}_evaluation.npz"
+            "results/{cohort}/qc/participants/{participant}_evaluation.npz"
         ),
         fits=for_each_participant(
             "results/{cohort}/identification/participants/{participant}_fits.tsv"
@@ -145,7 +120,7 @@ rule cancel_step:
     input:
         validated=validated,
         features=for_each_participant(
-            "results/{cohort}/cancellation/participants/{participant}_evaluation.npz"
+            "results/{cohort}/qc/participants/{participant}_evaluation.npz"
         ),
         models="results/{cohort}/identification/models.tsv",
     output:

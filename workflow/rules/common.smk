@@ -6,7 +6,49 @@ import re
 
 from snakemake.utils import validate
 
+import bdft.runtime
+
 validate(config, schema="../schemas/config.schema.yaml")
+
+# The light rules (validation, per-participant identification) are `run:` jobs whose work is a
+# function of bdft.jobs, handed to a pool of worker processes that import the package once
+# (bdft.runtime.run_in_worker): a job then costs its work only, where a `script:` job would
+# first spend ~0.7 s starting Python and importing numpy, pandas and scipy. The workflow
+# profile (profiles/default) sets --force-use-threads, without which Snakemake would start a
+# whole `snakemake` process for every run: job (on cluster executors it is always on).
+
+
+def _plain(value):
+    """A rule's input/output entry as str or list of str; params stay as they are."""
+    if isinstance(value, str):
+        return str(value)
+    if isinstance(value, list):
+        return [str(v) for v in value]
+    return value
+
+
+def _worker_count():
+    """As many workers as jobs may run at once (--cores; 1 when that is not known)."""
+    cores = workflow.global_resources.get("_cores")
+    cores = getattr(cores, "value", cores)
+    return max(1, min(int(cores), os.cpu_count() or 1)) if cores else 1
+
+
+def run_job(name, input, output, params, wildcards, log, **extra):
+    """Run the job bdft.jobs.<name> in a worker process with the rule's named input, output,
+    params and wildcards as plain dicts and the path of its log file (``extra``: e.g. the
+    config). This process does not import bdft.jobs: its imports would slow every run."""
+    bdft.runtime.run_job_in_worker(
+        name,
+        {k: _plain(v) for k, v in input.items()},
+        {k: _plain(v) for k, v in output.items()},
+        {k: v for k, v in params.items()},
+        {k: str(v) for k, v in wildcards.items()},
+        str(log[0]),
+        max_workers=_worker_count(),
+        **extra,
+    )
+
 
 PARTICIPANT_DIR = re.compile(r"^sub-[A-Za-z0-9]+$")
 

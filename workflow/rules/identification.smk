@@ -1,8 +1,8 @@
 # Stage: identification (Part I Section III.B, Chapter 5 Section 5-3-1; docs/ARCHITECTURE.md).
 #
-# Per participant, `identify_participant` reads that participant's identification-session logs
-# once; the cohort-level rules read only the small per-participant tables, so adding a
-# participant reruns one identification plus the aggregates.
+# Per participant, `identify_participant` fits the identification-session windows that
+# validation kept; the cohort-level rules read only the small per-participant tables, so adding
+# a participant reruns one identification plus the aggregates.
 
 
 # The identification figures of a cohort, as patterns with {cohort} (final targets, HTML
@@ -18,30 +18,28 @@ IDENTIFICATION_OUTPUTS = [
 # is that of a configured condition, the DFT of the 81.92 s measurement window gives the FRF of
 # Eq. 3 (input over acceleration) at the ten disturbance lines, the remnant from neighbouring
 # free bins gives each FRF point an SD, and Eq. 4 (or Eq. 5.3) is fitted with the cost of
-# Eq. 5 within the bounds of Table 2 (Table 5-3) from several starts.
+# Eq. 5 within the bounds of Table 2 (Table 5-3) from several starts, the participant's runs in
+# one vectorised batch. The windows come from validation; no raw log is read again.
 rule identify_participant:
     input:
         validated=validated,
         index="results/{cohort}/qc/participants/{participant}.tsv",
-        raw=participant_raw_inputs,
+        windows="results/{cohort}/qc/participants/{participant}_identification.npz",
     output:
         frf="results/{cohort}/identification/participants/{participant}_frf.tsv",
         fits="results/{cohort}/identification/participants/{participant}_fits.tsv",
     log:
         "results/{cohort}/logs/identify_participant/{participant}.log",
-    benchmark:
-        "results/{cohort}/benchmarks/identify_participant/{participant}.tsv"
     params:
         structure=config["model"]["structure"],
         session=config["sessions"]["identification"],
     threads: 1
-    conda:
-        "../envs/bdft.yaml"
     resources:
         mem_mb=1000,
         runtime=15,
-    script:
-        "../scripts/identify_participant.py"
+    run:
+        run_job("identify_participant", input, output, params, wildcards, log,
+                config=config)
 
 
 # III.B.3: the subject-average (SA) model of a participant is the mean of their run parameters

@@ -1,7 +1,7 @@
 # Stage: qc (see docs/ARCHITECTURE.md). Validation of the raw logs (spec section 2) before any
 # analysis: the cohort's structure once, every run of each participant in its own job, then a
-# local join into the cohort's run index. Nothing here writes outside results/<cohort>/qc/
-# (plus logs and benchmarks).
+# join into the cohort's run index. Nothing here writes outside results/<cohort>/qc/ (plus
+# logs). The jobs are light and run inside the Snakemake process (`run:`, see common.smk).
 
 
 # The cohort as a whole: participants.tsv and every sessions file have their required columns,
@@ -10,60 +10,56 @@
 # section 2. Any problem stops the workflow, whatever on_invalid_run says.
 rule validate_cohort:
     input:
-        cohort_raw_inputs,
+        raw=cohort_raw_inputs,
     output:
-        "results/{cohort}/qc/cohort.tsv",
+        cohort="results/{cohort}/qc/cohort.tsv",
     params:
         raw_dir=lambda wc: raw_dir(wc.cohort),
         sessions=config["sessions"],
-        on_invalid_run=config["on_invalid_run"],
     log:
         "results/{cohort}/logs/validate_cohort/validate_cohort.log",
-    benchmark:
-        "results/{cohort}/benchmarks/validate_cohort/validate_cohort.tsv"
+    localrule: True
     threads: 1
-    conda:
-        "../envs/bdft.yaml"
     resources:
         mem_mb=500,
         runtime=10,
-    script:
-        "../scripts/validate_cohort.py"
+    run:
+        run_job("validate_cohort", input, output, params, wildcards, log)
 
 
-# One participant: every log is read fully and checked against its sidecar (keys, task and axis
-# agree with the file name, complete numeric columns without NaN or inf, time uniform at the
-# sidecar's rate without duplicated or missing samples, the measurement window inside the run,
-# positions on the screen, contact 0/1, bounded acceleration, the finger on the screen
-# throughout the window). The result is the participant's run index; with
-# on_invalid_run: exclude a faulty run is kept as 'excluded' with its reason.
+# One participant: every log is read once, fully, and checked against its sidecar (keys, task
+# and axis agree with the file name, complete numeric columns without NaN or inf, time uniform
+# at the sidecar's rate without duplicated or missing samples, the measurement window inside
+# the run, positions on the screen, contact 0/1, bounded acceleration, the finger on the screen
+# throughout the window). The result is the participant's run index; with on_invalid_run:
+# exclude a faulty run is kept as 'excluded' with its reason. Of the valid logs, the job keeps
+# what the analysis needs, so no later stage reads a raw log again: the measurement windows of
+# the identification runs (input, acceleration, target) and the evaluation-session features
+# (window spectra and time arrays of the pursuit runs, time arrays and endpoint windows of the
+# step runs).
 rule validate_participant:
     input:
-        participant_raw_inputs,
+        raw=participant_raw_inputs,
     output:
-        "results/{cohort}/qc/participants/{participant}.tsv",
+        index="results/{cohort}/qc/participants/{participant}.tsv",
+        identification="results/{cohort}/qc/participants/{participant}_identification.npz",
+        evaluation="results/{cohort}/qc/participants/{participant}_evaluation.npz",
     params:
         participant_dir=lambda wc: os.path.join(raw_dir(wc.cohort), wc.participant),
         qc=config["qc"],
         signals=config["signals"],
         conditions=config["conditions"],
+        sessions=config["sessions"],
+        step=config["step"],
         on_invalid_run=config["on_invalid_run"],
     log:
         "results/{cohort}/logs/validate_participant/{participant}.log",
-    benchmark:
-        "results/{cohort}/benchmarks/validate_participant/{participant}.tsv"
     threads: 1
-    conda:
-        "../envs/bdft.yaml"
     resources:
         mem_mb=1000,
         runtime=15,
-    script:
-        "../scripts/validate_participant.py"
-
-
-localrules:
-    validation_complete,
+    run:
+        run_job("validate_participant", input, output, params, wildcards, log)
 
 
 # The cohort passed validation: the participants' run indexes joined into one table, the
@@ -78,11 +74,10 @@ rule validation_complete:
         flag="results/{cohort}/qc/validation.ok",
     log:
         "results/{cohort}/logs/validation_complete/validation_complete.log",
+    localrule: True
     threads: 1
-    conda:
-        "../envs/bdft.yaml"
     resources:
         mem_mb=500,
         runtime=5,
-    script:
-        "../scripts/validation_complete.py"
+    run:
+        run_job("validation_complete", input, output, params, wildcards, log)

@@ -86,7 +86,7 @@ def run(cmd: list[str], log: Path, cwd: Path | None = None) -> Timed:
 def snakemake(workdir: Path, config: Path, *targets: str, extra: tuple[str, ...] = (),
               cores: int = 2, name: str = "run") -> Timed:
     cmd = [SNAKEMAKE, "--snakefile", str(REPO / "Snakefile"), "--directory", str(workdir),
-           "--configfile", str(config), "--profile", str(REPO / "workflow/profiles/default"),
+           "--configfile", str(config),
            "--cores", str(cores), "--nolock", *extra, *targets]
     return run(cmd, workdir / "bench-logs" / f"{name}.log")
 
