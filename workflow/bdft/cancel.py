@@ -413,16 +413,17 @@ def endpoint_windows(
     return np.array(rows, dtype=int).reshape(-1, 3)
 
 
+def _endpoint_samples(windows: np.ndarray) -> dict[int, np.ndarray]:
+    """Sample indices of each endpoint location's windows (in window order)."""
+    return {int(j): np.concatenate([np.arange(a, b) for a, b, _ in windows[windows[:, 2] == j]])
+            for j in np.unique(windows[:, 2])}
+
+
 def endpoint_sd(u: np.ndarray, windows: np.ndarray) -> dict[int, float]:
     """SD [mm] of the input at each endpoint location (sample SD, ddof = 1, over the samples of
     all of that location's endpoint windows in the run)."""
     u = np.asarray(u, dtype=float)
-    out = {}
-    for j in np.unique(windows[:, 2]):
-        w = windows[windows[:, 2] == j]
-        samples = np.concatenate([u[a:b] for a, b, _ in w])
-        out[int(j)] = float(np.std(samples, ddof=1))
-    return out
+    return {j: float(np.std(u[idx], ddof=1)) for j, idx in _endpoint_samples(windows).items()}
 
 
 def mean_endpoint_sd(u: np.ndarray, windows: np.ndarray) -> float:
@@ -435,10 +436,15 @@ def gain_sweep_sd(u: np.ndarray, y_osfa: np.ndarray, osfa_gain: float, gains: np
     """Mean endpoint SD [mm] of one step run for every gain of the sweep.
 
     The model is linear in G, so the cancelled input with gain g is u - (g / G_OSFA) y_OSFA,
-    where y_OSFA is the OSFA model's output for the run's acceleration.
+    where y_OSFA is the OSFA model's output for the run's acceleration. All gains at once:
+    per location, the SD (ddof = 1) of each row of u - s y over its endpoint samples.
     """
     scale = np.asarray(gains, dtype=float) / float(osfa_gain) if osfa_gain else np.zeros(len(gains))
-    return np.array([mean_endpoint_sd(u - s * y_osfa, windows) for s in scale])
+    u = np.asarray(u, dtype=float)
+    y = np.asarray(y_osfa, dtype=float)
+    sds = [np.std(u[idx][None, :] - scale[:, None] * y[idx][None, :], axis=1, ddof=1)
+           for idx in _endpoint_samples(windows).values()]
+    return np.mean(np.array(sds), axis=0)
 
 
 def gain_optimum(sweep: pd.DataFrame) -> pd.DataFrame:
@@ -634,17 +640,27 @@ MODEL_LEVELS = ("SA", "OSFA")
 ADAPTIVE = "adaptive"
 
 
-def model_parameters(models_table: pd.DataFrame, level: str, participant_id: str,
+def model_lookup(models_table: pd.DataFrame, structure: str) -> dict:
+    """The models of ``identification/models.tsv`` as {(level, participant_id, condition):
+    parameters} (OSFA under participant_id ``all``), for :func:`model_parameters`."""
+    names = models.STRUCTURES[structure]
+    lookup: dict = {}
+    for row in models_table.to_dict("records"):
+        key = (row["level"], "all" if row["level"] == "OSFA" else row["participant_id"],
+               row["condition"])
+        lookup.setdefault(key, {n: float(row[n]) for n in names})
+    return lookup
+
+
+def model_parameters(models_table, level: str, participant_id: str,
                      condition: str, structure: str) -> dict[str, float] | None:
     """Parameters of one model of ``identification/models.tsv`` (``participant_id`` is
-    ignored for OSFA, whose row has ``all``); None when the table has no such model."""
-    m = models_table[(models_table["level"] == level) & (models_table["condition"] == condition)]
-    if level != "OSFA":
-        m = m[m["participant_id"] == participant_id]
-    if m.empty:
-        return None
-    row = m.iloc[0]
-    return {n: float(row[n]) for n in models.STRUCTURES[structure]}
+    ignored for OSFA, whose row has ``all``); None when the table has no such model.
+    ``models_table`` is the table or its :func:`model_lookup` (faster when called often)."""
+    lookup = models_table if isinstance(models_table, dict) else model_lookup(models_table,
+                                                                             structure)
+    params = lookup.get((level, "all" if level == "OSFA" else participant_id, condition))
+    return None if params is None else dict(params)
 
 
 def _line_bins(n_samples: int, fs: float, measurement_time_s: float, line_n) -> np.ndarray:
@@ -676,6 +692,7 @@ def pursuit_tables(
     - psd: condition, k, omega, power of raw/SA/OSFA/adaptive input and target per bin [mm^2]
       (mean over a participant's runs, then over participants), is_disturbance, is_target.
     """
+    lookup = model_lookup(models_table, structure)
     rows, delay_rows, psd_means = [], [], []
     mismatch = [float(x) for x in delay_mismatch_ms]
     for pid in sorted(features):
@@ -693,9 +710,9 @@ def pursuit_tables(
             spectra = {"raw": U}
             base = {"participant_id": pid, "session": r["session"], "run": int(r["run"]),
                     "condition": cond, "bdft_ratio_pct": share}
-            osfa = model_parameters(models_table, "OSFA", pid, cond, structure)
+            osfa = model_parameters(lookup, "OSFA", pid, cond, structure)
             for level in MODEL_LEVELS:
-                params = model_parameters(models_table, level, pid, cond, structure)
+                params = model_parameters(lookup, level, pid, cond, structure)
                 if params is None:
                     if log is not None:
                         log.warning("%s %s run %s: no %s model", pid, cond, r["run"], level)
@@ -793,6 +810,7 @@ def step_tables(
     - trace (Fig. 16): the first run of the typical participant (median off SD) per condition:
       time, target, raw, SA, OSFA, adaptive, endpoint (-1 outside the endpoint windows).
     """
+    lookup = model_lookup(models_table, structure)
     ep_rows, sweep_rows, runs_store = [], [], []
     for pid in sorted(features):
         for r in features[pid]:
@@ -817,13 +835,13 @@ def step_tables(
             add("off", u)
             outputs = {}
             for level in MODEL_LEVELS:
-                params = model_parameters(models_table, level, pid, cond, structure)
+                params = model_parameters(lookup, level, pid, cond, structure)
                 if params is None:
                     continue
                 real = models.discretise(structure, params, fs)
                 outputs[level] = models.apply_realisation(real, r["a"])
                 add(level, u - outputs[level])
-            osfa = model_parameters(models_table, "OSFA", pid, cond, structure)
+            osfa = model_parameters(lookup, "OSFA", pid, cond, structure)
             if osfa is not None:
                 u_ad, _ = adaptive_cancel(u, r["a"], models.discretise(structure, osfa, fs),
                                           forgetting)
@@ -864,6 +882,7 @@ def _typical_trace(endpoints: pd.DataFrame, runs_store: list, features: Mapping,
     run is read again and cancelled again, so no run's arrays are kept while the cohort is
     walked.
     """
+    lookup = model_lookup(models_table, structure)
     parts = []
     if endpoints.empty:
         return pd.DataFrame()
@@ -880,11 +899,11 @@ def _typical_trace(endpoints: pd.DataFrame, runs_store: list, features: Mapping,
         fs = float(r["sampling_frequency"])
         outputs = {}
         for level in MODEL_LEVELS:
-            params = model_parameters(models_table, level, pid, cond, structure)
+            params = model_parameters(lookup, level, pid, cond, structure)
             if params is not None:
                 outputs[level] = models.apply_realisation(models.discretise(structure, params, fs),
                                                           r["a"])
-        osfa = model_parameters(models_table, "OSFA", pid, cond, structure)
+        osfa = model_parameters(lookup, "OSFA", pid, cond, structure)
         u_ad, _ = adaptive_cancel(r["u"], r["a"], models.discretise(structure, osfa, fs),
                                   forgetting)
         n = r["u"].size
@@ -910,13 +929,14 @@ def cross_run_tables(frf: pd.DataFrame, fits: pd.DataFrame, models_table: pd.Dat
     long has participant_id, condition, model, model_run, run, change_pct (Eq. 5.8),
     share_pct and the positions of :func:`order_positions`; mean is :func:`average_cross_run`.
     """
+    lookup = model_lookup(models_table, structure)
     parts = []
     for (pid, cond), f in frf.groupby(["participant_id", "condition"], sort=True):
         if cond not in conditions:
             continue
         ft = fits[(fits["participant_id"] == pid) & (fits["condition"] == cond)]
-        sa = model_parameters(models_table, "SA", pid, cond, structure)
-        osfa = model_parameters(models_table, "OSFA", pid, cond, structure)
+        sa = model_parameters(lookup, "SA", pid, cond, structure)
+        osfa = model_parameters(lookup, "OSFA", pid, cond, structure)
         m = order_positions(cross_run_matrix(f, ft, sa, osfa, structure))
         m.insert(0, "condition", cond)
         m.insert(0, "participant_id", pid)

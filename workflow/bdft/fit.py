@@ -36,6 +36,8 @@ _TOL = 1e-10
 """Relative decrease of J below which the Eq. 5 refinement stops."""
 _MM_EPS = 1e-10
 """Floor of |e_k| in the majorise-minimise weights (relative error, dimensionless)."""
+_SCREEN_RTOL = 1e-10
+"""Relative decrease of the smooth cost below which a start's screening stops (converged)."""
 
 
 @dataclass(frozen=True)
@@ -184,7 +186,7 @@ def _damped_steps(A, g, diag, lam):
         return steps
 
 
-def _batch_lm(structure, omega, H_hat, X, lo, hi, W, iterations, lam=None):
+def _batch_lm(structure, omega, H_hat, X, lo, hi, W, iterations, lam=None, rtol=None):
     """Projected Levenberg-Marquardt on sum_k W_k |e_k|^2 for every row of X at once.
 
     A trust-region method for box bounds: steps that leave the box are projected onto it and
@@ -192,8 +194,10 @@ def _batch_lm(structure, omega, H_hat, X, lo, hi, W, iterations, lam=None):
     (K,) shared by the rows or one per row (S, K), so that the starts of many runs are fitted
     in one batch. Every row takes at least one step; a row then stops on its own when its
     damping reaches 1e12 (no step lowers its cost) or its cost is zero, so its result does not
-    depend on which other rows share the batch. Used to screen many starts and for the inner
-    solves of the Eq. 5 refinement; returns (X, cost, damping).
+    depend on which other rows share the batch. With ``rtol``, a row also stops once an
+    accepted step lowers its cost by less than rtol of it (converged: without this, a row would
+    spend some 40 more rejected steps raising its damping to the limit). Used to screen many
+    starts and for the inner solves of the Eq. 5 refinement; returns (X, cost, damping).
     """
     X = X.copy()
     S, P = X.shape
@@ -231,33 +235,16 @@ def _batch_lm(structure, omega, H_hat, X, lo, hi, W, iterations, lam=None):
             e_new, dH_new = evaluate(X_new, swa, Ha)
             cost_new = np.sum(np.abs(e_new) ** 2, axis=1)
         better = np.isfinite(cost_new) & (cost_new < cost[a])
+        converged = (better & (cost[a] - cost_new <= rtol * cost[a]) if rtol is not None
+                     else np.zeros(a.size, dtype=bool))
         ab = a[better]
         X[ab] = X_new[better]
         e[ab] = e_new[better]
         dH[ab] = dH_new[better]
         cost[ab] = cost_new[better]
         lam[a] = np.where(better, np.maximum(la / 3.0, 1e-12), np.minimum(la * 4.0, 1e12))
-        active[a] = (lam[a] < 1e12) & (cost[a] != 0.0)
+        active[a] = (lam[a] < 1e12) & (cost[a] != 0.0) & ~converged
     return X, cost, lam
-
-
-def _solve(structure, omega, H_hat, x0, lo, hi, weights, max_nfev=None):
-    """Bounded trust-region-reflective least squares (scipy ``trf``) of sqrt(w_k) e_k."""
-    from scipy.optimize import least_squares  # imported when first needed (start-up time)
-
-    sw = np.sqrt(weights)
-
-    def fun(x):
-        return _stack(sw * relative_error(H_hat, frequency_response(structure, x, omega)))
-
-    def jac(x):
-        return _stack(-(sw / H_hat)[:, None] * model_jacobian(structure, x, omega))
-
-    x0 = np.clip(x0, lo + 1e-12 * (hi - lo), hi - 1e-12 * (hi - lo))
-    return least_squares(
-        fun, x0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac",
-        xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=max_nfev,
-    )
 
 
 def _eq5_costs(structure, omega, H_hat, X):
@@ -324,22 +311,65 @@ def _refine_eq5(structure, omega, H_hat, X0, lo, hi, iterations, run_of_row=None
     return X, J
 
 
-def _polish_eq5(structure, omega, H_hat, x, lo, hi, iterations=5):
-    """Final majorise-minimise steps on Eq. 5 with scipy's bounded trf solver."""
-    J = relative_error_cost(H_hat, frequency_response(structure, x, omega))
+def _solve_runs(structure, omega, H_hat, X0, lo, hi, weights, max_nfev=None):
+    """Bounded trust-region-reflective least squares (scipy ``trf``) of sqrt(w_k) e_k for the
+    rows of X0 (one run each, H_hat and weights (R, K)) as one problem.
+
+    The runs' residuals are stacked; the Jacobian is block-diagonal (a run's residuals depend on
+    its own parameters only), so the solution is every run's own, found in one scipy call
+    instead of R. Returns the parameters (R, P).
+    """
+    from scipy.optimize import least_squares  # imported when first needed (start-up time)
+
+    n_runs, n_par = X0.shape
+    sw = np.sqrt(weights)
+    rows = np.arange(n_runs)
+
+    def fun(x):
+        H, _ = _batch_model(structure, x.reshape(n_runs, n_par), omega, jac=False)
+        e = sw * (H_hat - H) / H_hat
+        return np.concatenate([e.real, e.imag], axis=1).ravel()
+
+    def jac(x):
+        _, dH = _batch_model(structure, x.reshape(n_runs, n_par), omega)
+        Jc = -(sw / H_hat)[:, :, None] * dH
+        blocks = np.concatenate([Jc.real, Jc.imag], axis=1)  # (R, 2K, P)
+        full = np.zeros((n_runs, blocks.shape[1], n_runs, n_par))
+        full[rows, :, rows, :] = blocks
+        return full.reshape(n_runs * blocks.shape[1], n_runs * n_par)
+
+    lo_all, hi_all = np.tile(lo, n_runs), np.tile(hi, n_runs)
+    span = hi_all - lo_all
+    x0 = np.clip(X0.ravel(), lo_all + 1e-12 * span, hi_all - 1e-12 * span)
+    res = least_squares(
+        fun, x0, jac=jac, bounds=(lo_all, hi_all), method="trf", x_scale="jac",
+        xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=max_nfev,
+    )
+    return res.x.reshape(n_runs, n_par)
+
+
+def _polish_eq5(structure, omega, H_hat, X, lo, hi, iterations=5):
+    """Final majorise-minimise steps on Eq. 5 with scipy's bounded trf solver, for the rows of
+    X (one run each, H_hat (R, K)) at once (:func:`_solve_runs`); a run keeps a step only when
+    its own J falls, and stops when J no longer falls by more than 1e-12 of itself."""
+    X = X.copy()
+    J = _eq5_costs(structure, omega, H_hat, X)
+    active = J > 0.0
     for _ in range(iterations):
-        if J == 0.0:
+        a = np.flatnonzero(active)
+        if a.size == 0:
             break
-        e = np.abs(relative_error(H_hat, frequency_response(structure, x, omega)))
-        res = _solve(structure, omega, H_hat, x, lo, hi, 1.0 / np.maximum(e, _MM_EPS), 100)
-        J_new = relative_error_cost(H_hat, frequency_response(structure, res.x, omega))
-        if not J_new < J:
-            break
-        done = J - J_new <= 1e-12 * J
-        x, J = res.x, J_new
-        if done:
-            break
-    return x, J
+        H, _ = _batch_model(structure, X[a], omega, jac=False)
+        e = np.abs((H_hat[a] - H) / H_hat[a])
+        X_new = _solve_runs(structure, omega, H_hat[a], X[a], lo, hi,
+                            1.0 / np.maximum(e, _MM_EPS), 100)
+        J_new = _eq5_costs(structure, omega, H_hat[a], X_new)
+        better = J_new < J[a]
+        done = ~better | (J[a] - J_new <= 1e-12 * J[a])
+        X[a[better]] = X_new[better]
+        J[a[better]] = J_new[better]
+        active[a[done]] = False
+    return X, J
 
 
 def linearised_covariance(
@@ -408,7 +438,8 @@ def fit_frfs(
     run_of_start = np.repeat(np.arange(n_runs), n_starts)
     H_rows = H_hat[run_of_start]
     # 2. screen every start of every run on the smooth relative-error cost
-    X, _, _ = _batch_lm(structure, omega, H_rows, X0, lo, hi, np.ones(H_rows.shape), 80)
+    X, _, _ = _batch_lm(structure, omega, H_rows, X0, lo, hi, np.ones(H_rows.shape), 80,
+                        rtol=_SCREEN_RTOL)
     costs = _eq5_costs(structure, omega, H_rows, X)
     costs = np.where(np.isfinite(costs), costs, np.inf).reshape(n_runs, n_starts)
     X = X.reshape(n_runs, n_starts, -1)
@@ -427,12 +458,12 @@ def fit_frfs(
     run_of_row = np.array(run_of_row)
     Xr, Jr = _refine_eq5(structure, omega, H_hat[run_of_row], np.array(chosen), lo, hi,
                          settings.mm_iterations, run_of_row)
+    best = [np.flatnonzero(run_of_row == r)[np.argmin(Jr[run_of_row == r])] for r in range(n_runs)]
+    X_final, J_final = _polish_eq5(structure, omega, H_hat, Xr[best], lo, hi)
     results = []
     tol = settings.bound_tolerance * span
     for r in range(n_runs):
-        rows = np.flatnonzero(run_of_row == r)
-        best = rows[int(np.argmin(Jr[rows]))]
-        x, J = _polish_eq5(structure, omega, H_hat[r], Xr[best], lo, hi)
+        x, J = X_final[r], float(J_final[r])
         at_bound = (x - lo <= tol) | (hi - x <= tol)
         if H_sd is None:
             se = np.full(x.size, np.nan)
@@ -571,6 +602,7 @@ def identify_participant(
     if windows is None:
         windows = identification_windows(runs, read)
     bins = signals.disturbance_bins()
+    forcing = excited_bins()
     records = runs.to_dict("records")
     frf_parts, summaries = [], []
     for run in records:
@@ -583,7 +615,7 @@ def identify_participant(
                 f"{run.get('log_path', 'run')}: measurement window of {duration:g} s, but the "
                 f"forcing functions have period {settings.measurement_time_s:g} s"
             )
-        lines, summary = frf.analyse_window(u, a, target, bins, excited_bins(),
+        lines, summary = frf.analyse_window(u, a, target, bins, forcing,
                                             settings.remnant_bins_each_side)
         lines.insert(0, "omega", bins * 2.0 * np.pi / duration)
         frf_parts.append(lines)

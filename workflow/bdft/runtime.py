@@ -77,6 +77,12 @@ def _call_job(name: str, *args, **kwargs):
     return getattr(jobs, name)(*args, **kwargs)
 
 
+def run_job_here(name: str, *args, max_workers: int = 1, **kwargs):
+    """Run the job ``bdft.jobs.<name>(*args, **kwargs)`` in this process (``max_workers`` is
+    ignored; the signature is that of :func:`run_job_in_worker`)."""
+    return _call_job(name, *args, **kwargs)
+
+
 def run_job_in_worker(name: str, *args, max_workers: int = 1, **kwargs):
     """Run the job ``bdft.jobs.<name>(*args, **kwargs)`` in a worker process (the Snakemake
     process that calls this never imports the numeric stack)."""

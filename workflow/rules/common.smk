@@ -37,8 +37,15 @@ def _worker_count():
 def run_job(name, input, output, params, wildcards, log, **extra):
     """Run the job bdft.jobs.<name> in a worker process with the rule's named input, output,
     params and wildcards as plain dicts and the path of its log file (``extra``: e.g. the
-    config). This process does not import bdft.jobs: its imports would slow every run."""
-    bdft.runtime.run_job_in_worker(
+    config). This process does not import bdft.jobs: its imports would slow every run.
+
+    A process Snakemake spawned for this one job (inside a cluster job bundle, where Snakemake
+    does not run jobs in threads) runs it itself: a worker pool would only add its start."""
+    if workflow.exec_mode.name == "SUBPROCESS":
+        runner = bdft.runtime.run_job_here
+    else:
+        runner = bdft.runtime.run_job_in_worker
+    runner(
         name,
         {k: _plain(v) for k, v in input.items()},
         {k: _plain(v) for k, v in output.items()},

@@ -51,6 +51,7 @@ DEFAULT_CONFIG = REPO / "config.yaml"
 OUT = REPO / "results" / "bench"
 ENV = dict(os.environ, PYTHONHASHSEED="0", MPLBACKEND="Agg")
 SKIP_TABLE = re.compile(r"(^|/)(benchmarks|logs)/")
+WORKER_RSS = re.compile(r"peak memory of the worker process: ([0-9.]+) MB")
 
 
 # --- running things -------------------------------------------------------------------------
@@ -218,6 +219,12 @@ def job_table(workdir: Path) -> pd.DataFrame:
         bench = pd.read_csv(f, sep="\t")
         rss.append({"rule": rule, "max_rss_mb": pd.to_numeric(bench["max_rss"],
                                                               errors="coerce").max()})
+    # jobs run in the worker processes (bdft.jobs) have no benchmark file: their logs end with
+    # the worker's peak memory so far, an upper bound of the job's own
+    for f in workdir.rglob("results/*/logs/*/*.log"):
+        m = WORKER_RSS.search(f.read_text(errors="replace"))
+        if m:
+            rss.append({"rule": f.parent.name, "max_rss_mb": float(m.group(1))})
     rss = pd.DataFrame(rss, columns=["rule", "max_rss_mb"])
     per_rule = table.groupby("rule").agg(jobs=("seconds", "size"),
                                          total_s=("seconds", "sum"),
@@ -359,23 +366,30 @@ def main(argv: list[str] | None = None) -> None:
                jobs=jobs_run(inc.stdout), full_jobs=jobs_run(full_run.stdout),
                tables_identical=f"{same}/{len(b_tables)}")
 
-    # g: identification of an independent cohort: workflow vs one run at a time
+    # g: identification of an independent cohort: workflow vs one run at a time, at 18
+    # participants and at the largest scaling size up to 90
     if "g" in args.only:
-        indep_raw = root / "indep" / "raw"
-        simulate(indep_raw, root / "indep" / "truth", n18, int(sim["seed"]) + 100)
-        indep = root / "indep-run"
-        cfg = write_config(root / "indep.yaml", {"indep": {"raw_dir": str(indep_raw)}})
-        snakemake(indep, cfg, "results/indep/qc/validation.ok", cores=args.cores,
-                  name="validate")
-        fits = [f"results/indep/identification/participants/{p}_fits.tsv"
-                for p in participants_of(indep_raw)]
-        wf_id = snakemake(indep, cfg, *fits, cores=args.cores, name="identify")
-        plain = run([sys.executable, __file__, "plain-identification", str(indep_raw),
-                     str(root / "plain_fits.tsv")], root / "bench-logs" / "plain.log")
-        agreement = compare_fits(indep, fits, root / "plain_fits.tsv")
-        record("g", f"identification of an independent cohort ({n18} participants), workflow",
-               wf_id.seconds, plain_script_s=round(plain.seconds, 1),
-               speedup=round(plain.seconds / wf_id.seconds, 2), **agreement)
+        for n in sorted({n18, max([s for s in sizes if s <= 90] or [n18])}):
+            name = f"indep{n}"
+            indep_raw = root / name / "raw"
+            simulate(indep_raw, root / name / "truth", n, int(sim["seed"]) + 100 + n)
+            work = root / f"{name}-run"
+            cfg = write_config(root / f"{name}.yaml", {name: {"raw_dir": str(indep_raw)}})
+            snakemake(work, cfg, f"results/{name}/qc/validation.ok", cores=args.cores,
+                      name="validate")
+            fits = [f"results/{name}/identification/participants/{p}_fits.tsv"
+                    for p in participants_of(indep_raw)]
+            wf_id = snakemake(work, cfg, *fits, cores=args.cores, name="identify")
+            plain = run([sys.executable, __file__, "plain-identification", str(indep_raw),
+                         str(root / f"{name}_plain_fits.tsv")],
+                        root / "bench-logs" / f"{name}_plain.log")
+            agreement = compare_fits(work, fits, root / f"{name}_plain_fits.tsv")
+            record("g", f"identification of an independent cohort ({n} participants), workflow",
+                   wf_id.seconds, plain_script_s=round(plain.seconds, 1),
+                   speedup=round(plain.seconds / wf_id.seconds, 2), participants=n,
+                   **agreement)
+            if not args.keep:
+                shutil.rmtree(root / name)
 
     # e: scaling
     if "e" in args.only:
