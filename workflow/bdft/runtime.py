@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import logging
 import multiprocessing
 import resource
@@ -69,6 +70,35 @@ def _worker_pool(max_workers: int) -> ProcessPoolExecutor:
             context.set_forkserver_preload(list(PRELOAD))
             _POOL = ProcessPoolExecutor(max_workers=max_workers, mp_context=context)
         return _POOL
+
+
+def _ready() -> bool:
+    return True
+
+
+def _preload() -> None:
+    for module in PRELOAD:
+        importlib.import_module(module)
+
+
+def start_workers(max_workers: int) -> None:
+    """Fork the ``max_workers`` worker processes now; each then imports PRELOAD (about a second)
+    while this process goes on (Snakemake building its DAG).
+
+    Only while this process has a single thread (Snakemake parsing the Snakefile): forking a
+    multi-threaded process can leave a child with a lock that no thread will release. With the
+    fork start method the pool creates all its workers at the first submission, here; a pool
+    created later (:func:`_worker_pool`) uses a fork server instead.
+    """
+    global _POOL
+    if threading.active_count() != 1:
+        return
+    with _POOL_LOCK:
+        if _POOL is None:
+            context = multiprocessing.get_context("fork")
+            _POOL = ProcessPoolExecutor(max_workers=max_workers, mp_context=context,
+                                        initializer=_preload)
+            _POOL.submit(_ready)
 
 
 def _call_job(name: str, *args, **kwargs):

@@ -3,6 +3,7 @@
 import glob
 import os
 import re
+import sys
 
 from snakemake.utils import validate
 
@@ -32,6 +33,16 @@ def _worker_count():
     cores = workflow.global_resources.get("_cores")
     cores = getattr(cores, "value", cores)
     return max(1, min(int(cores), os.cpu_count() or 1)) if cores else 1
+
+
+# The workers' imports take about a second: start them now, while Snakemake builds the DAG,
+# unless this run executes no job here (a dry run, or one that only lints or writes the report).
+if (
+    workflow.exec_mode.name == "DEFAULT"
+    and not getattr(workflow.output_settings, "dryrun", True)
+    and not {"--lint", "--report"} & set(sys.argv)
+):
+    bdft.runtime.start_workers(_worker_count())
 
 
 def run_job(name, input, output, params, wildcards, log, **extra):
@@ -281,3 +292,25 @@ def report_inputs(wildcards):
         "figures": report_figures(cohort),
         "paper": sorted(glob.glob(os.path.join(workflow.basedir, "resources", "paper", "*.tsv"))),
     }
+
+
+# --- end of a run ---------------------------------------------------------------------------
+
+
+def cancel_rescheduling_timers():
+    """Cancel Snakemake's pending scheduler wake-ups (threading.Timer, one per scheduling round
+    while jobs run, 1 s with the default --max-jobs-per-timespan): the run is over, but the
+    interpreter would wait for the last one before exiting, a second for nothing."""
+    import threading
+
+    for thread in threading.enumerate():
+        if isinstance(thread, threading.Timer):
+            thread.cancel()
+
+
+onsuccess:
+    cancel_rescheduling_timers()
+
+
+onerror:
+    cancel_rescheduling_timers()

@@ -11,18 +11,21 @@ Measures, each in a fresh directory (nothing is reused from results/ of the repo
   d  the incremental rerun after adding a participant to the cohort analysed in (b) (its logs
      and its participants.tsv row), against a full run of the enlarged cohort from scratch,
      and whether both wrote the same tables;
-  g  identification of every run of an independent simulated cohort by the workflow against a
-     plain script that loops over the runs, reads each log, computes the FRF and calls
-     bdft.fit.fit_frf once per run (the `plain-identification` subcommand of this file);
+  g  identification of every run of an independent simulated cohort (18 participants, and the
+     largest scaling size up to 90) by the workflow (its identify_participant jobs, validation
+     done before; wall time of the whole `snakemake` command) against a plain script that loops
+     over the runs, reads each log, computes the FRF and calls bdft.fit.fit_frf once per run
+     (the `plain-identification` subcommand of this file);
   e  scaling: the default workflow on simulated cohorts of 18, 90 and 180 participants: wall
      time, and per rule the jobs, their summed and longest wall time (.snakemake/metadata) and
-     their peak memory (max_rss of the rules' `benchmark:` files).
+     their peak memory (max_rss of the rules' `benchmark:` files; for the jobs that run in the
+     worker processes, the worker's peak memory that the job's log ends with).
 
 Writes results/bench/bench.tsv (one row per measurement), results/bench/rules.tsv (per rule and
 cohort size), results/bench/scaling.png and results/bench/bench.md (the Markdown table for the
 README), and prints the Markdown table at the end.
 
-    python workflow/scripts/bench.py            # everything (about 20 min on 2 cores)
+    python workflow/scripts/bench.py            # everything (about 15 min on 2 cores)
     python workflow/scripts/bench.py --quick    # scaling on 18 participants only
     python workflow/scripts/bench.py --sizes 18 36 --keep --workdir /tmp/bench
 """

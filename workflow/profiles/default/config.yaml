@@ -11,3 +11,6 @@ force-use-threads: true
 printshellcmds: true
 show-failed-logs: true
 rerun-incomplete: true
+# the greedy job selection: the ILP scheduler optimises temporary-file deletion and priorities,
+# which this workflow does not use, at some tens of milliseconds per scheduling round
+scheduler: greedy
