@@ -94,13 +94,28 @@ def test_build_models(run_rule):
 
 
 def test_plot_identification(run_rule):
-    targets = [f"{OUT}/figures/bode", f"{OUT}/figures/vaf.png", f"{OUT}/figures/parameters.png"]
+    targets = [f"{OUT}/figures/fig6_bode_{c}.png" for c in CONDITIONS]
+    targets += [f"{OUT}/figures/vaf.png", f"{OUT}/figures/parameters.png"]
     workdir = run_rule("plot_identification", targets)
-    for cond in CONDITIONS:
-        for p in PARTICIPANTS:
-            assert (workdir / OUT / "figures" / "bode" / cond / f"{p}.png").stat().st_size > 10000
-    for name in ("vaf.png", "parameters.png"):
-        assert (workdir / OUT / "figures" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    for target in targets:
+        # a PNG with content (an empty axes frame alone compresses to a few kB)
+        assert (workdir / target).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert (workdir / target).stat().st_size > 10000
+    log = (workdir / BASE / "logs/plot_identification/plot_identification.log").read_text()
+    assert f"Fig. 6: {PARTICIPANTS[0]}, {len(CONDITIONS)} conditions" in log
+
+
+def test_plot_bode(run_rule):
+    """One participant's Bode plots depend on that participant's tables alone."""
+    targets = [f"{OUT}/figures/bode/{c}/{PARTICIPANTS[1]}.png" for c in CONDITIONS]
+    workdir = run_rule("plot_bode", targets)
+    for target in targets:
+        assert (workdir / target).stat().st_size > 10000
+    log = (workdir / BASE / f"logs/plot_bode/{PARTICIPANTS[1]}.log").read_text()
+    fits = read(workdir / OUT / "participants" / f"{PARTICIPANTS[1]}_fits.tsv")
+    for c in CONDITIONS:
+        runs = fits.loc[fits["condition"] == c, "run"].nunique()
+        assert f"{PARTICIPANTS[1]} {c}: {runs} runs" in log
 
 
 def test_recovery_check(run_rule):

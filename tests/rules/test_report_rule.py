@@ -35,9 +35,9 @@ def test_html_report_rule(run_rule, tiny_workflow):
     # thesis values are labelled, the simulator check is present and labelled as such
     assert report.PAPER_LABEL in page
     assert "Simulator check" in page
-    # the rule wrote its log and benchmark
-    assert (workdir / "results/tiny/logs/html_report/html_report.log").exists()
-    assert (workdir / "results/tiny/benchmarks/html_report/html_report.tsv").exists()
+    # the rule wrote its log, which ends with the memory of the worker that ran it
+    log = (workdir / "results/tiny/logs/html_report/html_report.log").read_text()
+    assert re.search(r"peak memory of this process so far: [0-9]+ MB\n$", log)
 
 
 @pytest.mark.slow

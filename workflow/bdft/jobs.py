@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from bdft import cancel, fit, io
-from bdft.runtime import job_logging, peak_rss_mb
+from bdft.runtime import job_logging
 
 
 def _write_npz(path: str, arrays: dict) -> None:
@@ -87,7 +87,6 @@ def validate_participant(input: dict, output: dict, params: dict, wildcards: dic
         io.write_tsv(index, output["index"])
         _write_npz(output["identification"], windows)
         _write_npz(output["evaluation"], cancel.features_archive(table, arrays))
-        logger.info("peak memory of the worker process: %.0f MB", peak_rss_mb())
 
 
 def validation_complete(input: dict, output: dict, params: dict, wildcards: dict,
@@ -128,4 +127,3 @@ def identify_participant(input: dict, output: dict, params: dict, wildcards: dic
         logger.info("identified in %.2f s", time.perf_counter() - started)
         io.write_tsv(frf_table, output["frf"])
         io.write_tsv(fits, output["fits"])
-        logger.info("peak memory of the worker process: %.0f MB", peak_rss_mb())

@@ -1345,14 +1345,15 @@ def load_tables(paths: dict[str, str | os.PathLike | Sequence]) -> dict[str, pd.
 
 
 #: Figure names in the thesis' order within a section (substring of the file name).
-FIGURE_ORDER = ("vaf", "param", "spread", "psd", "reduction", "bdft_sessions", "delay",
+FIGURE_ORDER = ("fig6", "vaf", "param", "spread", "psd", "reduction", "bdft_sessions", "delay",
                 "cross_run", "step_trace", "endpoint", "gain", "bdft_identification",
                 "bdft_evaluation", "parameters", "session_change")
 
 #: Readable captions of the figures the stage rules write (substring of the name -> caption).
 FIGURE_CAPTIONS = (
     ("identification:parameters", "Fig. 12: SA parameters (boxes) and OSFA values (red diamonds)"),
-    ("bode", "Fig. 6: Bode plot of the FRF and the fitted models"),
+    ("fig6_bode", "Fig. 6: Bode plot of the FRF with the SA and OSFA models"),
+    ("bode", "Bode plot of the FRF with the participant's SA model"),
     ("vaf", "Fig. 11: VAF of the run, SA and OSFA models"),
     ("psd", "Fig. 13: PSD of the screen input, raw and cancelled"),
     ("reduction", "Fig. 14: BDFT reduction (Eq. 6) per participant"),

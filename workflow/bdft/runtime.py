@@ -31,6 +31,9 @@ def job_logging(log_path: str | None, name: str):
     logger.addHandler(handler)
     try:
         yield logger
+        # a job in a worker process has no benchmark file of its own (Snakemake's would measure
+        # the Snakemake process): the peak memory of the process so far bounds the job's
+        logger.info("peak memory of this process so far: %.0f MB", peak_rss_mb())
     except Exception as exc:
         logger.error("%s: %s", type(exc).__name__, exc)
         # Snakemake prints this message on the console together with the rule name.
@@ -142,3 +145,77 @@ def run_in_worker(function, *args, max_workers: int = 1, **kwargs):
 def peak_rss_mb() -> float:
     """Peak resident memory of this process so far [MB] (Linux: ru_maxrss is in KiB)."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+# --- scripts run in the worker processes ------------------------------------------------------
+
+
+class NamedList(list):
+    """A list with named entries, as Snakemake's ``snakemake.input`` and the like: ``x[0]``,
+    ``x.name`` and ``x["name"]``."""
+
+    def __init__(self, items=(), named=None):
+        super().__init__(items)
+        self._named = dict(named or {})
+
+    def __getattr__(self, name):
+        named = self.__dict__.get("_named", {})
+        if name in named:
+            return named[name]
+        raise AttributeError(name)
+
+    def __getitem__(self, key):
+        if isinstance(key, str):
+            return self._named[key]
+        return super().__getitem__(key)
+
+    def keys(self):
+        return self._named.keys()
+
+    def items(self):
+        return self._named.items()
+
+
+class ScriptJob:
+    """The ``snakemake`` object a ``script:`` sees, rebuilt from plain values in a worker."""
+
+    def __init__(self, job: dict):
+        for key in ("input", "output", "params", "wildcards", "log", "resources"):
+            value = job.get(key) or {"items": [], "named": {}}
+            setattr(self, key, NamedList(value["items"], value["named"]))
+        self.config = job.get("config", {})
+        self.rule = job.get("rule", "")
+        self.threads = job.get("threads", 1)
+
+
+def _fresh_matplotlib() -> None:
+    """Default style and no open figures before a script (an earlier script in the same worker
+    may have changed either)."""
+    if "matplotlib" in sys.modules:
+        import matplotlib
+        import matplotlib.pyplot as plt
+
+        plt.close("all")
+        matplotlib.rcdefaults()
+
+
+def _run_script(path: str, job: dict) -> None:
+    import os
+    import runpy
+
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    _fresh_matplotlib()
+    runpy.run_path(path, init_globals={"snakemake": ScriptJob(job)}, run_name="__main__")
+    logging.getLogger(job.get("rule", "")).handlers.clear()
+
+
+def run_script_here(path: str, job: dict, max_workers: int = 1) -> None:
+    """Run a rule's script in this process with ``snakemake`` rebuilt from ``job``."""
+    _run_script(path, job)
+
+
+def run_script_in_worker(path: str, job: dict, max_workers: int = 1) -> None:
+    """Run a rule's script (``workflow/scripts/<name>.py``, unchanged: it reads the usual
+    ``snakemake`` object) in a worker process, which has imported the numeric stack already;
+    ``job`` holds the rule's input, output, params, wildcards and log as plain values."""
+    return run_in_worker(_run_script, path, job, max_workers=max_workers)

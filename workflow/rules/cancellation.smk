@@ -66,20 +66,16 @@ rule cross_run_matrices:
         mean="results/{cohort}/cancellation/cross_run_mean.tsv",
     log:
         "results/{cohort}/logs/cross_run_matrices/cross_run_matrices.log",
-    benchmark:
-        "results/{cohort}/benchmarks/cross_run_matrices/cross_run_matrices.tsv"
     params:
         structure=config["model"]["structure"],
         conditions=list(config["conditions"]),
         session=config["sessions"]["identification"],
     threads: 1
-    conda:
-        "../envs/bdft.yaml"
     resources:
         mem_mb=1000,
         runtime=10,
-    script:
-        "../scripts/cross_run_matrices.py"
+    run:
+        run_script("cross_run_matrices", input, output, params, wildcards, log, config, rule)
 
 
 rule cancel_pursuit:
@@ -99,21 +95,17 @@ rule cancel_pursuit:
         sessions="results/{cohort}/cancellation/bdft_sessions.tsv",
     log:
         "results/{cohort}/logs/cancel_pursuit/cancel_pursuit.log",
-    benchmark:
-        "results/{cohort}/benchmarks/cancel_pursuit/cancel_pursuit.tsv"
     params:
         structure=config["model"]["structure"],
         conditions=config["conditions"],
         measurement_time_s=config["signals"]["measurement_time_s"],
         cancellation=config["cancellation"],
     threads: 1
-    conda:
-        "../envs/bdft.yaml"
     resources:
         mem_mb=2000,
         runtime=30,
-    script:
-        "../scripts/cancel_pursuit.py"
+    run:
+        run_script("cancel_pursuit", input, output, params, wildcards, log, config, rule)
 
 
 rule cancel_step:
@@ -130,20 +122,16 @@ rule cancel_step:
         trace="results/{cohort}/cancellation/step_trace.tsv",
     log:
         "results/{cohort}/logs/cancel_step/cancel_step.log",
-    benchmark:
-        "results/{cohort}/benchmarks/cancel_step/cancel_step.tsv"
     params:
         structure=config["model"]["structure"],
         conditions=config["conditions"],
         cancellation=config["cancellation"],
     threads: 1
-    conda:
-        "../envs/bdft.yaml"
     resources:
         mem_mb=2000,
         runtime=30,
-    script:
-        "../scripts/cancel_step.py"
+    run:
+        run_script("cancel_step", input, output, params, wildcards, log, config, rule)
 
 
 rule plot_cancellation:
@@ -161,19 +149,15 @@ rule plot_cancellation:
         **{name: CANCELLATION_REPORT[name] for name in CANCELLATION_FIGURES},
     log:
         "results/{cohort}/logs/plot_cancellation/{condition}.log",
-    benchmark:
-        "results/{cohort}/benchmarks/plot_cancellation/{condition}.tsv"
     params:
         colour_scale=config["cancellation"]["colour_scale_pct"],
         step=config["step"],
     threads: 1
-    conda:
-        "../envs/bdft.yaml"
     resources:
         mem_mb=1000,
         runtime=10,
-    script:
-        "../scripts/plot_cancellation.py"
+    run:
+        run_script("plot_cancellation", input, output, params, wildcards, log, config, rule)
 
 
 rule plot_cross_run:
@@ -185,15 +169,11 @@ rule plot_cross_run:
         cross_run=CANCELLATION_REPORT["cross_run"],
     log:
         "results/{cohort}/logs/plot_cross_run/{condition}.log",
-    benchmark:
-        "results/{cohort}/benchmarks/plot_cross_run/{condition}.tsv"
     params:
         colour_scale=config["cancellation"]["colour_scale_pct"],
     threads: 1
-    conda:
-        "../envs/bdft.yaml"
     resources:
         mem_mb=1000,
         runtime=10,
-    script:
-        "../scripts/plot_cancellation.py"
+    run:
+        run_script("plot_cancellation", input, output, params, wildcards, log, config, rule)

@@ -35,6 +35,30 @@ def _worker_count():
     return max(1, min(int(cores), os.cpu_count() or 1)) if cores else 1
 
 
+def _named(values, files=True):
+    """A Snakemake Namedlist as plain values: its entries and its named entries (``files``:
+    paths as str, else the values as they are, e.g. params)."""
+    plain = _plain if files else (lambda v: v)
+    return {"items": [plain(v) for v in values], "named": {k: plain(v) for k, v in values.items()}}
+
+
+def run_script(name, input, output, params, wildcards, log, config, rule, threads=1):
+    """Run workflow/scripts/<name>.py, a rule's thin script as written for `script:`, in a
+    worker process (see run_job): the script sees the same `snakemake` object (input, output,
+    params, wildcards, log, config, rule), rebuilt from plain values."""
+    job = {
+        "input": _named(input), "output": _named(output), "params": _named(params, files=False),
+        "wildcards": {"items": [str(v) for v in wildcards],
+                      "named": {k: str(v) for k, v in wildcards.items()}},
+        "log": _named(log), "config": config, "rule": rule, "threads": threads,
+    }
+    path = os.path.join(workflow.basedir, "workflow", "scripts", f"{name}.py")
+    if workflow.exec_mode.name == "SUBPROCESS":
+        bdft.runtime.run_script_here(path, job)
+    else:
+        bdft.runtime.run_script_in_worker(path, job, max_workers=_worker_count())
+
+
 # The workers' imports take about a second: start them now, while Snakemake builds the DAG,
 # unless this run executes no job here (a dry run, or one that only lints or writes the report).
 if (
@@ -184,6 +208,17 @@ def conditions():
     return list(config["conditions"])
 
 
+def for_each_participant_and_condition(patterns, cohort):
+    """``patterns`` (with {cohort}, {participant}, {condition}) for every participant of the
+    cohort and every configured condition."""
+    return [
+        p.format(cohort=cohort, participant=pid, condition=c)
+        for p in patterns
+        for pid in participants(cohort)
+        for c in conditions()
+    ]
+
+
 def final_targets():
     """Everything `snakemake` builds by default, for every cohort in run_cohorts."""
     targets = []
@@ -198,6 +233,9 @@ def final_targets():
             f"{base}/report/index.html",
         ]
         targets += [p.format(cohort=cohort) for p in globals()["IDENTIFICATION_OUTPUTS"]]
+        targets += for_each_participant_and_condition(
+            globals()["IDENTIFICATION_PARTICIPANT_OUTPUTS"], cohort
+        )
         # Stage output lists are defined in the stage's .smk (included after this file).
         targets += [p.format(cohort=cohort) for p in globals()["CANCELLATION_OUTPUTS"]]
         if has_evaluation(cohort):
@@ -250,7 +288,8 @@ def _published_figures(stage, cohort):
     """The figures a stage publishes as pattern lists with {cohort}.
 
     Looked up: ``<STAGE>_OUTPUTS``, ``<STAGE>_EVALUATION_OUTPUTS`` (only for a cohort with an
-    evaluation session) and ``<STAGE>_FIGURES`` (e.g. ``STATS_FIGURES``).
+    evaluation session), ``<STAGE>_FIGURES`` (e.g. ``STATS_FIGURES``) and
+    ``<STAGE>_PARTICIPANT_OUTPUTS`` (patterns also with {participant} and {condition}).
     """
     g = globals()
     names = [f"{stage.upper()}_OUTPUTS", f"{stage.upper()}_FIGURES"]
@@ -259,6 +298,9 @@ def _published_figures(stage, cohort):
     lists = [g[n] for n in names if isinstance(g.get(n), list | tuple)]
     prefix = f"results/{cohort}/{stage}/figures/"
     files = [str(p).format(cohort=cohort) for lst in lists for p in lst]
+    per_participant = g.get(f"{stage.upper()}_PARTICIPANT_OUTPUTS")
+    if isinstance(per_participant, list | tuple):
+        files += for_each_participant_and_condition(per_participant, cohort)
     # PNGs and directories of PNGs (identification's Bode plots); tables are not figures.
     return [f for f in files if f.startswith(prefix) and (f.endswith(".png") or "." not in
                                                           os.path.basename(f))]

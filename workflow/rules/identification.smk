@@ -6,11 +6,15 @@
 
 
 # The identification figures of a cohort, as patterns with {cohort} (final targets, HTML
-# report): Fig. 11, Fig. 12 and the directory of Fig. 6 Bode plots.
+# report): Fig. 6 (the cohort's first participant with the SA and OSFA models), Fig. 11,
+# Fig. 12; and per participant and condition a Bode plot of the FRF with the SA model
+# (patterns also with {participant} and {condition}).
 IDENTIFICATION_OUTPUTS = [
     "results/{cohort}/identification/figures/vaf.png",
     "results/{cohort}/identification/figures/parameters.png",
-    "results/{cohort}/identification/figures/bode",
+] + [f"results/{{cohort}}/identification/figures/fig6_bode_{c}.png" for c in conditions()]
+IDENTIFICATION_PARTICIPANT_OUTPUTS = [
+    "results/{cohort}/identification/figures/bode/{condition}/{participant}.png",
 ]
 
 
@@ -64,23 +68,50 @@ rule build_models:
         json_dir=directory("results/{cohort}/identification/models"),
     log:
         "results/{cohort}/logs/build_models/build_models.log",
-    benchmark:
-        "results/{cohort}/benchmarks/build_models/build_models.tsv"
     params:
         structure=config["model"]["structure"],
         conditions=config["conditions"],
     threads: 1
-    conda:
-        "../envs/bdft.yaml"
     resources:
         mem_mb=1000,
         runtime=10,
-    script:
-        "../scripts/build_models.py"
+    run:
+        run_script("build_models", input, output, params, wildcards, log, config, rule)
 
 
-# Fig. 6 (Bode plot of each participant's FRF points with error bars and their SA and OSFA
-# models, one per participant and condition), Fig. 11 (VAF of SA and OSFA models per condition)
+# A Bode plot per participant and condition: the FRF points of the participant's runs (error
+# bars 1 SD) and their SA model. It depends on this participant's tables only, so adding a
+# participant draws only that participant's plots.
+rule plot_bode:
+    input:
+        frf="results/{cohort}/identification/participants/{participant}_frf.tsv",
+        fits="results/{cohort}/identification/participants/{participant}_fits.tsv",
+    output:
+        **{
+            c: report(
+                f"results/{{cohort}}/identification/figures/bode/{c}/{{participant}}.png",
+                caption="../../report/identification_bode.rst",
+                category="Identification",
+                subcategory=c,
+                labels={"participant": "{participant}", "figure": "Bode plot, SA model"},
+            )
+            for c in conditions()
+        },
+    log:
+        "results/{cohort}/logs/plot_bode/{participant}.log",
+    params:
+        structure=config["model"]["structure"],
+        conditions=list(config["conditions"]),
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    run:
+        run_script("plot_bode", input, output, params, wildcards, log, config, rule)
+
+
+# Fig. 6 (the cohort's first participant: FRF points with the SA and OSFA models, per
+# condition, as the thesis shows Subject 1), Fig. 11 (VAF of SA and OSFA models per condition)
 # and Fig. 12 (SA parameters per condition, OSFA values as red diamonds).
 rule plot_identification:
     input:
@@ -91,14 +122,16 @@ rule plot_identification:
         model_vaf="results/{cohort}/identification/model_vaf.tsv",
         run_parameters="results/{cohort}/identification/run_parameters.tsv",
     output:
-        bode=report(
-            directory("results/{cohort}/identification/figures/bode"),
-            patterns=["{condition}/{participant}.png"],
-            caption="../../report/identification_bode.rst",
-            category="Identification",
-            subcategory="{condition}",
-            labels={"participant": "{participant}", "figure": "Fig. 6 Bode plot"},
-        ),
+        **{
+            f"fig6_{c}": report(
+                f"results/{{cohort}}/identification/figures/fig6_bode_{c}.png",
+                caption="../../report/identification_fig6.rst",
+                category="Identification",
+                subcategory=c,
+                labels={"participant": "first", "figure": "Fig. 6 Bode plot, SA and OSFA"},
+            )
+            for c in conditions()
+        },
         vaf=report(
             "results/{cohort}/identification/figures/vaf.png",
             caption="../../report/identification_vaf.rst",
@@ -115,16 +148,12 @@ rule plot_identification:
         ),
     log:
         "results/{cohort}/logs/plot_identification/plot_identification.log",
-    benchmark:
-        "results/{cohort}/benchmarks/plot_identification/plot_identification.tsv"
     params:
         structure=config["model"]["structure"],
         conditions=list(config["conditions"]),
     threads: 1
-    conda:
-        "../envs/bdft.yaml"
     resources:
         mem_mb=2000,
         runtime=20,
-    script:
-        "../scripts/plot_identification.py"
+    run:
+        run_script("plot_identification", input, output, params, wildcards, log, config, rule)

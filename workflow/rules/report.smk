@@ -20,13 +20,9 @@ rule html_report:
         has_evaluation=lambda wildcards: has_evaluation(wildcards.cohort),
     log:
         "results/{cohort}/logs/html_report/html_report.log",
-    benchmark:
-        "results/{cohort}/benchmarks/html_report/html_report.tsv"
     threads: 1
-    conda:
-        "../envs/bdft.yaml"
     resources:
         mem_mb=1000,
         runtime=10,
-    script:
-        "../scripts/html_report.py"
+    run:
+        run_script("html_report", input, output, params, wildcards, log, config, rule)

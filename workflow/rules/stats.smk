@@ -45,16 +45,12 @@ rule between_subject_stats:
         stats=config["stats"],
     log:
         "results/{cohort}/logs/between_subject_stats/between_subject_stats.log",
-    benchmark:
-        "results/{cohort}/benchmarks/between_subject_stats/between_subject_stats.tsv"
     threads: 1
-    conda:
-        "../envs/bdft.yaml"
     resources:
         mem_mb=1000,
         runtime=10,
-    script:
-        "../scripts/between_subject_stats.py"
+    run:
+        run_script("between_subject_stats", input, output, params, wildcards, log, config, rule)
 
 
 # Hypotheses H1-H3 (III.G), on per-participant means across the evaluation runs.
@@ -88,16 +84,12 @@ rule test_hypotheses:
         stats=config["stats"],
     log:
         "results/{cohort}/logs/test_hypotheses/test_hypotheses.log",
-    benchmark:
-        "results/{cohort}/benchmarks/test_hypotheses/test_hypotheses.tsv"
     threads: 1
-    conda:
-        "../envs/bdft.yaml"
     resources:
         mem_mb=1000,
         runtime=15,
-    script:
-        "../scripts/test_hypotheses.py"
+    run:
+        run_script("test_hypotheses", input, output, params, wildcards, log, config, rule)
 
 
 # Appendix C, per condition: the Eq. C.1-normalised scatter plots (C-1 to C-6), each point
@@ -140,13 +132,9 @@ rule plot_stats:
         sessions=config["sessions"],
     log:
         "results/{cohort}/logs/plot_stats/{condition}.log",
-    benchmark:
-        "results/{cohort}/benchmarks/plot_stats/{condition}.tsv"
     threads: 1
-    conda:
-        "../envs/bdft.yaml"
     resources:
         mem_mb=1500,
         runtime=10,
-    script:
-        "../scripts/plot_stats.py"
+    run:
+        run_script("plot_stats", input, output, params, wildcards, log, config, rule)

@@ -22,15 +22,11 @@ rule recovery_check:
         ),
     log:
         "results/{cohort}/logs/recovery_check/recovery_check.log",
-    benchmark:
-        "results/{cohort}/benchmarks/recovery_check/recovery_check.tsv"
     params:
         thresholds=config["validation"]["recovery_thresholds"],
     threads: 1
-    conda:
-        "../envs/bdft.yaml"
     resources:
         mem_mb=1000,
         runtime=10,
-    script:
-        "../scripts/recovery_check.py"
+    run:
+        run_script("recovery_check", input, output, params, wildcards, log, config, rule)

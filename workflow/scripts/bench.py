@@ -54,7 +54,7 @@ DEFAULT_CONFIG = REPO / "config.yaml"
 OUT = REPO / "results" / "bench"
 ENV = dict(os.environ, PYTHONHASHSEED="0", MPLBACKEND="Agg")
 SKIP_TABLE = re.compile(r"(^|/)(benchmarks|logs)/")
-WORKER_RSS = re.compile(r"peak memory of the worker process: ([0-9.]+) MB")
+WORKER_RSS = re.compile(r"peak memory of this process so far: ([0-9.]+) MB")
 
 
 # --- running things -------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""Rule plot_identification: Fig. 6 per participant and condition, Fig. 11, Fig. 12."""
+"""Rule plot_identification: Fig. 6 (first participant, SA and OSFA), Fig. 11, Fig. 12."""
 
 import os
 
@@ -20,19 +20,16 @@ with rule_logging(snakemake) as log:
                     & (table["condition"] == cond)]
         return None if row.empty else {n: float(row.iloc[0][own[n]]) for n in names}
 
-    os.makedirs(snakemake.output.bode, exist_ok=True)
-    n = 0
-    for path in snakemake.input.frf:
-        frf = pd.read_csv(path, sep="\t", dtype={"participant_id": str, "session": str})
-        for (pid, cond), d in frf.groupby(["participant_id", "condition"], sort=True):
-            fig = figs.bode_figure(d, params_of("SA", pid, cond), params_of("OSFA", "all", cond),
-                                   structure, pid, cond)
-            out = os.path.join(snakemake.output.bode, cond, f"{pid}.png")
-            os.makedirs(os.path.dirname(out), exist_ok=True)
-            fig.savefig(out, dpi=110)
-            plt.close(fig)
-            n += 1
-    log.info("Fig. 6: %d Bode plots", n)
+    # Fig. 6: the cohort's first participant (the thesis shows Subject 1)
+    first = pd.read_csv(snakemake.input.frf[0], sep="\t", dtype={"participant_id": str, "session": str})
+    pid = os.path.basename(snakemake.input.frf[0]).removesuffix("_frf.tsv")
+    for cond in conditions:
+        d = first[first["condition"] == cond] if len(first) else first
+        fig = figs.bode_figure(d, params_of("SA", pid, cond), params_of("OSFA", "all", cond),
+                               structure, pid, cond)
+        fig.savefig(snakemake.output[f"fig6_{cond}"], dpi=110)
+        plt.close(fig)
+    log.info("Fig. 6: %s, %d conditions", pid, len(conditions))
     vaf = pd.read_csv(snakemake.input.model_vaf, sep="\t", dtype={"participant_id": str})
     fig = figs.vaf_figure(vaf, conditions)
     fig.savefig(snakemake.output.vaf, dpi=120)

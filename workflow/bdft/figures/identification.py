@@ -37,6 +37,12 @@ def bode_figure(
     """Fig. 6: FRF points of a participant's runs in one condition (error bars: +-1 SD) with
     the SA and OSFA model responses; magnitude (log-log) and phase [deg]."""
     fig, (ax_m, ax_p) = plt.subplots(2, 1, figsize=(7.5, 6.6), sharex=True)
+    if frf.empty:  # every run of the condition excluded: say so instead of an empty frame
+        ax_m.set_axis_off()
+        ax_p.set_axis_off()
+        ax_m.text(0.5, 0.5, f"{participant_id}, {condition}: no identification run",
+                  ha="center", va="center", transform=ax_m.transAxes)
+        return fig
     runs = sorted(frf["run"].unique())
     cmap = plt.get_cmap("Greys")
     omega_all = frf["omega"].to_numpy(dtype=float)
@@ -81,7 +87,8 @@ def bode_figure(
     for ax in (ax_m, ax_p):
         ax.grid(True, which="both", alpha=0.3)
     ax_m.legend(fontsize=8, ncol=2, loc="lower left")
-    ax_m.set_title(f"{participant_id}, {condition}: FRF (error bars 1 SD) and models")
+    ax_m.set_title(f"{participant_id}, {condition}: FRF (error bars 1 SD) and "
+                   f"{' and '.join(curves) or 'no'} model{'s' if len(curves) != 1 else ''}")
     fig.tight_layout()
     return fig
 

@@ -24,12 +24,13 @@ retries: 1
 # Per-participant jobs are short (a fraction of a second to seconds): submitted one by one, a
 # cohort of hundreds of participants would mean hundreds of sbatch jobs per stage, each paying
 # the queue wait and the start of Snakemake on the node. Bundle them: the validations of up to
-# 10 participants go into one Slurm job, the identifications of up to 20 into another. A bundle
-# asks for at most `cores` cores and `resources: mem_mb` (scoped per submission) and runs its
-# jobs side by side within that, inside the one Snakemake process of the bundle.
+# 10 participants go into one Slurm job, the identifications and Bode plots (20 jobs) into
+# another. A bundle asks for at most `cores` cores and `resources: mem_mb` (scoped per
+# submission) and runs its jobs side by side within that.
 groups:
   validate_participant: validate_participants
   identify_participant: identify_participants
+  plot_bode: identify_participants
 group-components:
   validate_participants: 10
   identify_participants: 20
