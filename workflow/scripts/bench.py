@@ -454,14 +454,15 @@ def plot_scaling(scaling: dict, rules: pd.DataFrame, path: Path) -> None:
     ax1.plot(sizes, wall, "o-", label="measured")
     ax1.plot([0, sizes[-1]], [0, wall[0] / sizes[0] * sizes[-1]], "--", color="grey",
              label=f"linear from {sizes[0]}")
-    ax1.set(xlabel="participants", ylabel="wall time [s]", title="default workflow, 2 cores")
+    ax1.set(xlabel="participants", ylabel="wall time [s]",
+            title=f"default workflow, {os.cpu_count()} cores")
     ax1.legend()
     peak = rules.pivot_table(index="participants", columns="rule", values="max_rss_mb")
     colours = plt.get_cmap("tab20").colors
     for i, rule in enumerate(peak.columns):
         ax2.plot(peak.index, peak[rule], "o-", label=rule, color=colours[i % len(colours)])
     ax2.set(xlabel="participants", ylabel="peak memory of a job [MB]",
-            title="max_rss per rule (benchmark files)")
+            title="peak memory per rule (benchmark files; worker jobs: their logs)")
     ax2.set_ylim(bottom=0)
     # Outside the axes: with a dozen rules inside it would cover the lines.
     ax2.legend(fontsize=7, ncol=1, loc="upper left", bbox_to_anchor=(1.02, 1.0))
