@@ -29,7 +29,7 @@ def test_script_runs_with_the_snakemake_object_it_would_get(tmp_path):
            "params": {"items": [[1, 2, 3], 10], "named": {"values": [1, 2, 3], "scale": 10}},
            "wildcards": {"items": ["sub-01"], "named": {"who": "sub-01"}},
            "log": {"items": [str(log)], "named": {}}, "rule": "demo"}
-    runtime.run_script_here(str(script), job)
+    runtime.run_script(str(script), job)
     assert out.read_text() == "sub-01 60"
     text = log.read_text()
     assert f"wrote {out}" in text and "peak memory of this process so far" in text

@@ -652,13 +652,11 @@ def model_lookup(models_table: pd.DataFrame, structure: str) -> dict:
     return lookup
 
 
-def model_parameters(models_table, level: str, participant_id: str,
+def model_parameters(lookup: dict, level: str, participant_id: str,
                      condition: str, structure: str) -> dict[str, float] | None:
-    """Parameters of one model of ``identification/models.tsv`` (``participant_id`` is
-    ignored for OSFA, whose row has ``all``); None when the table has no such model.
-    ``models_table`` is the table or its :func:`model_lookup` (faster when called often)."""
-    lookup = models_table if isinstance(models_table, dict) else model_lookup(models_table,
-                                                                             structure)
+    """Parameters of one model of ``identification/models.tsv`` from its :func:`model_lookup`
+    (``participant_id`` is ignored for OSFA, whose row has ``all``); None when the table has
+    no such model. ``structure`` names the parameters (those of the lookup)."""
     params = lookup.get((level, "all" if level == "OSFA" else participant_id, condition))
     return None if params is None else dict(params)
 

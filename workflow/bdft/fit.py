@@ -419,9 +419,10 @@ def fit_frfs(
 
     ``omega`` (K,) [rad/s]; ``H_hat`` (R, K) complex FRFs [mm/(m/s^2)]; ``H_sd`` (R, K) their
     SDs or None. Every run's starts are screened and refined in one vectorised batch (the
-    Python overhead of an iteration is paid once for all runs), then each run is polished with
-    scipy. A run's result is the same whichever runs share its batch (each row of the batch
-    stops on its own), so fitting one run at a time gives the same parameters.
+    Python overhead of an iteration is paid once for all runs); each row of the batch stops on
+    its own, so screening and refinement do not depend on the other runs. The polish is one
+    scipy problem for all runs (:func:`_polish_eq5`), whose shared trust region couples them
+    slightly: one run at a time gives the same costs within about 1e-10 (relative).
     """
     omega = np.asarray(omega, dtype=float)
     H_hat = np.atleast_2d(np.asarray(H_hat, dtype=complex))
@@ -587,6 +588,11 @@ def run_identification_windows(row: dict, log: pd.DataFrame, session: str,
     return windows
 
 
+def _complex_column(lines: pd.DataFrame, name: str) -> np.ndarray:
+    """``<name>_re + j <name>_im`` of a per-line FRF table (U, A or H)."""
+    return lines[f"{name}_re"].to_numpy() + 1j * lines[f"{name}_im"].to_numpy()
+
+
 def identify_participant(
     runs: pd.DataFrame, settings: IdentificationSettings, read=io.read_run, log=None,
     windows=None,
@@ -626,25 +632,21 @@ def identify_participant(
     for duration in np.unique(lengths):
         members = np.flatnonzero(lengths == duration)
         omega = frf_parts[members[0]]["omega"].to_numpy()
-        H_hat = np.array([frf_parts[i]["H_re"].to_numpy() + 1j * frf_parts[i]["H_im"].to_numpy()
-                          for i in members])
+        H_hat = np.array([_complex_column(frf_parts[i], "H") for i in members])
         H_sd = np.array([frf_parts[i]["H_sd"].to_numpy() for i in members])
         for i, result in zip(members, fit_frfs(omega, H_hat, H_sd, settings.fit), strict=True):
             results[i] = result
-    fit_rows = []
+    fit_rows, frf_tables = [], []
     for run, lines, summary, result in zip(records, frf_parts, summaries, results, strict=True):
-        omega = lines["omega"].to_numpy()
-        U = lines["U_re"].to_numpy() + 1j * lines["U_im"].to_numpy()
-        A = lines["A_re"].to_numpy() + 1j * lines["A_im"].to_numpy()
-        H_model = frequency_response(settings.fit.structure, result.params, omega)
+        H_model = frequency_response(settings.fit.structure, result.params,
+                                     lines["omega"].to_numpy())
         ids = {k: run[k] for k in keys}
-        for i, (k, v) in enumerate(ids.items()):
-            lines.insert(i, k, v)
-        lines = lines[[*ids, "k", "n", "omega", *[c for c in lines.columns
-                                                   if c not in (*ids, "k", "n", "omega")]]]
-        frf_parts[len(fit_rows)] = lines
+        rest = [c for c in lines.columns if c not in ("k", "n", "omega")]
+        frf_tables.append(lines.assign(**ids)[[*ids, "k", "n", "omega", *rest]])
         row = {**ids, "structure": settings.fit.structure, **result.as_dict(),
-               "vaf": variance_accounted_for(U, A, H_model), **summary}
+               "vaf": variance_accounted_for(_complex_column(lines, "U"),
+                                             _complex_column(lines, "A"), H_model),
+               **summary}
         if log is not None:
             log.info(
                 "%s %s run %d %s: J = %.4f, VAF = %.1f %%, %s, %d/%d starts at the optimum",
@@ -654,8 +656,8 @@ def identify_participant(
                 row["n_starts_converged"], row["n_starts"],
             )
         fit_rows.append(row)
-    if frf_parts:
-        frf_table = pd.concat(frf_parts, ignore_index=True).sort_values([*keys, "k"])
+    if frf_tables:
+        frf_table = pd.concat(frf_tables, ignore_index=True).sort_values([*keys, "k"])
     else:
         frf_table = pd.DataFrame(columns=[*keys, "k", "n", "omega"])
     fits = pd.DataFrame(fit_rows, columns=None if fit_rows else keys)

@@ -104,22 +104,12 @@ def start_workers(max_workers: int) -> None:
             _POOL.submit(_ready)
 
 
-def _call_job(name: str, *args, **kwargs):
+def call_job(name: str, *args, **kwargs):
+    """Run the job ``bdft.jobs.<name>(*args, **kwargs)`` (imported here, not by the caller:
+    the Snakemake process never imports the numeric stack)."""
     from bdft import jobs
 
     return getattr(jobs, name)(*args, **kwargs)
-
-
-def run_job_here(name: str, *args, max_workers: int = 1, **kwargs):
-    """Run the job ``bdft.jobs.<name>(*args, **kwargs)`` in this process (``max_workers`` is
-    ignored; the signature is that of :func:`run_job_in_worker`)."""
-    return _call_job(name, *args, **kwargs)
-
-
-def run_job_in_worker(name: str, *args, max_workers: int = 1, **kwargs):
-    """Run the job ``bdft.jobs.<name>(*args, **kwargs)`` in a worker process (the Snakemake
-    process that calls this never imports the numeric stack)."""
-    return run_in_worker(_call_job, name, *args, max_workers=max_workers, **kwargs)
 
 
 def run_in_worker(function, *args, max_workers: int = 1, **kwargs):
@@ -199,7 +189,10 @@ def _fresh_matplotlib() -> None:
         matplotlib.rcdefaults()
 
 
-def _run_script(path: str, job: dict) -> None:
+def run_script(path: str, job: dict) -> None:
+    """Run a rule's script (``workflow/scripts/<name>.py``, unchanged: it reads the usual
+    ``snakemake`` object) with ``snakemake`` rebuilt from ``job``: the rule's input, output,
+    params, wildcards and log as plain values, its config and name."""
     import os
     import runpy
 
@@ -207,15 +200,3 @@ def _run_script(path: str, job: dict) -> None:
     _fresh_matplotlib()
     runpy.run_path(path, init_globals={"snakemake": ScriptJob(job)}, run_name="__main__")
     logging.getLogger(job.get("rule", "")).handlers.clear()
-
-
-def run_script_here(path: str, job: dict, max_workers: int = 1) -> None:
-    """Run a rule's script in this process with ``snakemake`` rebuilt from ``job``."""
-    _run_script(path, job)
-
-
-def run_script_in_worker(path: str, job: dict, max_workers: int = 1) -> None:
-    """Run a rule's script (``workflow/scripts/<name>.py``, unchanged: it reads the usual
-    ``snakemake`` object) in a worker process, which has imported the numeric stack already;
-    ``job`` holds the rule's input, output, params, wildcards and log as plain values."""
-    return run_in_worker(_run_script, path, job, max_workers=max_workers)

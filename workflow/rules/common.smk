@@ -42,21 +42,42 @@ def _named(values, files=True):
     return {"items": [plain(v) for v in values], "named": {k: plain(v) for k, v in values.items()}}
 
 
+def _run(function, *args, **kwargs):
+    """``function(*args, **kwargs)`` in a worker process; in a process that Snakemake spawned
+    for this one job (inside a cluster job bundle, where Snakemake does not run jobs in
+    threads) right here: a worker pool would only add its start."""
+    if workflow.exec_mode.name == "SUBPROCESS":
+        return function(*args, **kwargs)
+    return bdft.runtime.run_in_worker(function, *args, max_workers=_worker_count(), **kwargs)
+
+
 def run_script(name, input, output, params, wildcards, log, config, rule, threads=1):
-    """Run workflow/scripts/<name>.py, a rule's thin script as written for `script:`, in a
-    worker process (see run_job): the script sees the same `snakemake` object (input, output,
-    params, wildcards, log, config, rule), rebuilt from plain values."""
+    """Run workflow/scripts/<name>.py, a rule's thin script as written for `script:` (see
+    _run): the script sees the same `snakemake` object (input, output, params, wildcards,
+    log, config, rule), rebuilt from plain values."""
     job = {
         "input": _named(input), "output": _named(output), "params": _named(params, files=False),
         "wildcards": {"items": [str(v) for v in wildcards],
                       "named": {k: str(v) for k, v in wildcards.items()}},
         "log": _named(log), "config": config, "rule": rule, "threads": threads,
     }
-    path = os.path.join(workflow.basedir, "workflow", "scripts", f"{name}.py")
-    if workflow.exec_mode.name == "SUBPROCESS":
-        bdft.runtime.run_script_here(path, job)
-    else:
-        bdft.runtime.run_script_in_worker(path, job, max_workers=_worker_count())
+    _run(bdft.runtime.run_script,
+         os.path.join(workflow.basedir, "workflow", "scripts", f"{name}.py"), job)
+
+
+def run_job(name, input, output, params, wildcards, log, **extra):
+    """Run the job bdft.jobs.<name> (see _run) with the rule's named input, output, params and
+    wildcards as plain dicts and the path of its log file (``extra``: e.g. the config)."""
+    _run(
+        bdft.runtime.call_job,
+        name,
+        _named(input)["named"],
+        _named(output)["named"],
+        _named(params, files=False)["named"],
+        {k: str(v) for k, v in wildcards.items()},
+        str(log[0]),
+        **extra,
+    )
 
 
 # The workers' imports take about a second: start them now, while Snakemake builds the DAG,
@@ -67,29 +88,6 @@ if (
     and not {"--lint", "--report"} & set(sys.argv)
 ):
     bdft.runtime.start_workers(_worker_count())
-
-
-def run_job(name, input, output, params, wildcards, log, **extra):
-    """Run the job bdft.jobs.<name> in a worker process with the rule's named input, output,
-    params and wildcards as plain dicts and the path of its log file (``extra``: e.g. the
-    config). This process does not import bdft.jobs: its imports would slow every run.
-
-    A process Snakemake spawned for this one job (inside a cluster job bundle, where Snakemake
-    does not run jobs in threads) runs it itself: a worker pool would only add its start."""
-    if workflow.exec_mode.name == "SUBPROCESS":
-        runner = bdft.runtime.run_job_here
-    else:
-        runner = bdft.runtime.run_job_in_worker
-    runner(
-        name,
-        {k: _plain(v) for k, v in input.items()},
-        {k: _plain(v) for k, v in output.items()},
-        {k: v for k, v in params.items()},
-        {k: str(v) for k, v in wildcards.items()},
-        str(log[0]),
-        max_workers=_worker_count(),
-        **extra,
-    )
 
 
 PARTICIPANT_DIR = re.compile(r"^sub-[A-Za-z0-9]+$")
