@@ -4,8 +4,9 @@ VENV := .venv
 BIN := $(VENV)/bin
 CORES ?= all
 STAMP := $(VENV)/.installed
+LOCK := requirements.lock
 
-.PHONY: all test lint bench test-slurm install clean report
+.PHONY: all test lint bench test-slurm install lock clean report
 
 all: $(STAMP)
 	$(BIN)/snakemake --cores $(CORES)
@@ -13,17 +14,31 @@ all: $(STAMP)
 
 install: $(STAMP)
 
-$(STAMP): pyproject.toml
+# The exact versions and hashes of requirements.lock (every package, test and Slurm tools
+# included), then the package itself without resolving anything again.
+$(STAMP): pyproject.toml $(LOCK)
 	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[test,slurm]"
+	$(BIN)/python -m pip install --quiet --require-hashes --only-binary :all: -r $(LOCK)
+	$(BIN)/python -m pip install --quiet --no-deps -e .
 	touch $(STAMP)
+
+# Refresh the lock (and the conda env's pins, workflow/envs/bdft.yaml) after a change of
+# pyproject.toml's dependencies: the newest versions that satisfy it, for Python 3.11 on Linux.
+lock:
+	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet uv
+	$(BIN)/uv pip compile pyproject.toml --extra test --extra slurm --generate-hashes \
+		--python-version 3.11 --python-platform x86_64-unknown-linux-gnu --no-header --quiet \
+		-o $(LOCK)
+	$(BIN)/python workflow/scripts/pin_conda_env.py $(LOCK) workflow/envs/bdft.yaml
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
 
 lint: $(STAMP)
 	$(BIN)/snakemake --lint
+	$(BIN)/snakefmt --check Snakefile workflow/rules
 	$(BIN)/ruff check .
 
 bench: $(STAMP)

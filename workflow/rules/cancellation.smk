@@ -7,15 +7,27 @@
 CANCELLATION_FIGURES = {
     # name: (report category, label, caption file)
     "psd": ("Pursuit cancellation", "Fig. 13 PSD raw vs cancelled", "cancellation_psd.rst"),
-    "reduction": ("Pursuit cancellation", "Fig. 14 reduction per participant", "cancellation_reduction.rst"),
-    "bdft_sessions": ("Pursuit cancellation", "Fig. 15 BDFT share per session", "cancellation_bdft_sessions.rst"),
+    "reduction": (
+        "Pursuit cancellation",
+        "Fig. 14 reduction per participant",
+        "cancellation_reduction.rst",
+    ),
+    "bdft_sessions": (
+        "Pursuit cancellation",
+        "Fig. 15 BDFT share per session",
+        "cancellation_bdft_sessions.rst",
+    ),
     "delay": ("Pursuit cancellation", "Delay-mismatch sensitivity", "cancellation_delay.rst"),
     "step_trace": ("Step task", "Fig. 16 step time trace", "cancellation_step_trace.rst"),
     "endpoint_sd": ("Step task", "Fig. 17 endpoint SD", "cancellation_endpoint_sd.rst"),
     "gain_sweep": ("Gain sweep", "Fig. 18 OSFA gain sweep", "cancellation_gain_sweep.rst"),
 }
 CROSS_RUN_FIGURE = {
-    "cross_run": ("Pursuit cancellation", "Cross-run matrices (Tables 5-4..5-11)", "cancellation_cross_run.rst"),
+    "cross_run": (
+        "Pursuit cancellation",
+        "Cross-run matrices (Tables 5-4..5-11)",
+        "cancellation_cross_run.rst",
+    ),
 }
 
 
@@ -41,8 +53,14 @@ CANCELLATION_OUTPUTS = [
 CANCELLATION_EVALUATION_OUTPUTS = [
     f"results/{{cohort}}/cancellation/{name}.tsv"
     for name in (
-        "pursuit", "delay_sensitivity", "pursuit_psd", "bdft_sessions", "step_endpoints",
-        "gain_sweep", "gain_optimum", "step_trace",
+        "pursuit",
+        "delay_sensitivity",
+        "pursuit_psd",
+        "bdft_sessions",
+        "step_endpoints",
+        "gain_sweep",
+        "gain_optimum",
+        "step_trace",
     )
 ] + [
     f"results/{{cohort}}/cancellation/figures/{c}/{name}.png"
@@ -66,16 +84,20 @@ rule cross_run_matrices:
         mean="results/{cohort}/cancellation/cross_run_mean.tsv",
     log:
         "results/{cohort}/logs/cross_run_matrices/cross_run_matrices.log",
-    params:
-        structure=config["model"]["structure"],
-        conditions=list(config["conditions"]),
-        session=config["sessions"]["identification"],
+    benchmark:
+        "results/{cohort}/benchmarks/cross_run_matrices.tsv"
+    conda:
+        "../envs/bdft.yaml"
     threads: 1
     resources:
         mem_mb=1000,
         runtime=10,
-    run:
-        run_script("cross_run_matrices", input, output, params, wildcards, log, config, rule)
+    params:
+        structure=config["model"]["structure"],
+        conditions=list(config["conditions"]),
+        session=config["sessions"]["identification"],
+    script:
+        "../scripts/cross_run_matrices.py"
 
 
 rule cancel_pursuit:
@@ -95,17 +117,21 @@ rule cancel_pursuit:
         sessions="results/{cohort}/cancellation/bdft_sessions.tsv",
     log:
         "results/{cohort}/logs/cancel_pursuit/cancel_pursuit.log",
+    benchmark:
+        "results/{cohort}/benchmarks/cancel_pursuit.tsv"
+    conda:
+        "../envs/bdft.yaml"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=30,
     params:
         structure=config["model"]["structure"],
         conditions=config["conditions"],
         measurement_time_s=config["signals"]["measurement_time_s"],
         cancellation=config["cancellation"],
-    threads: 1
-    resources:
-        mem_mb=2000,
-        runtime=30,
-    run:
-        run_script("cancel_pursuit", input, output, params, wildcards, log, config, rule)
+    script:
+        "../scripts/cancel_pursuit.py"
 
 
 rule cancel_step:
@@ -122,16 +148,20 @@ rule cancel_step:
         trace="results/{cohort}/cancellation/step_trace.tsv",
     log:
         "results/{cohort}/logs/cancel_step/cancel_step.log",
-    params:
-        structure=config["model"]["structure"],
-        conditions=config["conditions"],
-        cancellation=config["cancellation"],
+    benchmark:
+        "results/{cohort}/benchmarks/cancel_step.tsv"
+    conda:
+        "../envs/bdft.yaml"
     threads: 1
     resources:
         mem_mb=2000,
         runtime=30,
-    run:
-        run_script("cancel_step", input, output, params, wildcards, log, config, rule)
+    params:
+        structure=config["model"]["structure"],
+        conditions=config["conditions"],
+        cancellation=config["cancellation"],
+    script:
+        "../scripts/cancel_step.py"
 
 
 rule plot_cancellation:
@@ -149,15 +179,19 @@ rule plot_cancellation:
         **{name: CANCELLATION_REPORT[name] for name in CANCELLATION_FIGURES},
     log:
         "results/{cohort}/logs/plot_cancellation/{condition}.log",
-    params:
-        colour_scale=config["cancellation"]["colour_scale_pct"],
-        step=config["step"],
+    benchmark:
+        "results/{cohort}/benchmarks/plot_cancellation/{condition}.tsv"
+    conda:
+        "../envs/bdft.yaml"
     threads: 1
     resources:
         mem_mb=1000,
         runtime=10,
-    run:
-        run_script("plot_cancellation", input, output, params, wildcards, log, config, rule)
+    params:
+        colour_scale=config["cancellation"]["colour_scale_pct"],
+        step=config["step"],
+    script:
+        "../scripts/plot_cancellation.py"
 
 
 rule plot_cross_run:
@@ -169,11 +203,15 @@ rule plot_cross_run:
         cross_run=CANCELLATION_REPORT["cross_run"],
     log:
         "results/{cohort}/logs/plot_cross_run/{condition}.log",
-    params:
-        colour_scale=config["cancellation"]["colour_scale_pct"],
+    benchmark:
+        "results/{cohort}/benchmarks/plot_cross_run/{condition}.tsv"
+    conda:
+        "../envs/bdft.yaml"
     threads: 1
     resources:
         mem_mb=1000,
         runtime=10,
-    run:
-        run_script("plot_cancellation", input, output, params, wildcards, log, config, rule)
+    params:
+        colour_scale=config["cancellation"]["colour_scale_pct"],
+    script:
+        "../scripts/plot_cancellation.py"

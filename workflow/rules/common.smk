@@ -1,102 +1,25 @@
-# Helpers shared by the rules: config validation, the cohorts and participants of the DAG,
-# and input functions. Nothing here reads a simulator's truth.
+# Helpers shared by the rules: the config (validated, its cohorts announced), the cohorts and
+# participants of the DAG, input functions, and the settings each rule declares as params.
+# Every job runs a script in a Python process of its own (`script` rules), and every
+# setting it reads is in its params (or an input file), so Snakemake reruns exactly the jobs
+# whose settings, code, inputs or software changed. Nothing here reads a simulator's truth.
 import glob
 import os
 import re
-import sys
 
+from snakemake.logging import logger
 from snakemake.utils import validate
-
-import bdft.runtime
 
 validate(config, schema="../schemas/config.schema.yaml")
 
-# The light rules (validation, per-participant identification) are `run:` jobs whose work is a
-# function of bdft.jobs, handed to a pool of worker processes that import the package once
-# (bdft.runtime.run_in_worker): a job then costs its work only, where a `script:` job would
-# first spend ~0.7 s starting Python and importing numpy, pandas and scipy. The workflow
-# profile (profiles/default) sets --force-use-threads, without which Snakemake would start a
-# whole `snakemake` process for every run: job (on cluster executors it is always on).
-
-
-def _plain(value):
-    """A rule's input/output entry as str or list of str; params stay as they are."""
-    if isinstance(value, str):
-        return str(value)
-    if isinstance(value, list):
-        return [str(v) for v in value]
-    return value
-
-
-def _worker_count():
-    """As many workers as jobs may run at once (--cores; 1 when that is not known)."""
-    cores = workflow.global_resources.get("_cores")
-    cores = getattr(cores, "value", cores)
-    return max(1, min(int(cores), os.cpu_count() or 1)) if cores else 1
-
-
-def _named(values, files=True):
-    """A Snakemake Namedlist as plain values: its entries and its named entries (``files``:
-    paths as str, else the values as they are, e.g. params)."""
-    plain = _plain if files else (lambda v: v)
-    return {"items": [plain(v) for v in values], "named": {k: plain(v) for k, v in values.items()}}
-
-
-def _run(function, *args, **kwargs):
-    """``function(*args, **kwargs)`` in a worker process; in a process that Snakemake spawned
-    for this one job (inside a cluster job bundle, where Snakemake does not run jobs in
-    threads) right here: a worker pool would only add its start."""
-    if workflow.exec_mode.name == "SUBPROCESS":
-        return function(*args, **kwargs)
-    return bdft.runtime.run_in_worker(function, *args, max_workers=_worker_count(), **kwargs)
-
-
-def run_script(name, input, output, params, wildcards, log, config, rule, threads=1):
-    """Run workflow/scripts/<name>.py, a rule's thin script as written for `script:` (see
-    _run): the script sees the same `snakemake` object (input, output, params, wildcards,
-    log, config, rule), rebuilt from plain values."""
-    job = {
-        "input": _named(input), "output": _named(output), "params": _named(params, files=False),
-        "wildcards": {"items": [str(v) for v in wildcards],
-                      "named": {k: str(v) for k, v in wildcards.items()}},
-        "log": _named(log), "config": config, "rule": rule, "threads": threads,
-    }
-    _run(bdft.runtime.run_script,
-         os.path.join(workflow.basedir, "workflow", "scripts", f"{name}.py"), job)
-
-
-def run_job(name, input, output, params, wildcards, log, **extra):
-    """Run the job bdft.jobs.<name> (see _run) with the rule's named input, output, params and
-    wildcards as plain dicts and the path of its log file (``extra``: e.g. the config)."""
-    _run(
-        bdft.runtime.call_job,
-        name,
-        _named(input)["named"],
-        _named(output)["named"],
-        _named(params, files=False)["named"],
-        {k: str(v) for k, v in wildcards.items()},
-        str(log[0]),
-        **extra,
-    )
-
-
-# The workers' imports take about a second: start them now, while Snakemake builds the DAG,
-# unless this run executes no job here (a dry run, or one that only lints or writes the report).
-if (
-    workflow.exec_mode.name == "DEFAULT"
-    and not getattr(workflow.output_settings, "dryrun", True)
-    and not {"--lint", "--report"} & set(sys.argv)
-):
-    bdft.runtime.start_workers(_worker_count())
+# Files of this workflow's own tree (resources/, the lock file), resolved through the rule
+# file's location so that they are found when the workflow is used as a module of another.
+WORKFLOW_ROOT = os.path.normpath(os.path.join(workflow.current_basedir, "..", ".."))
+PAPER_DIR = os.path.join(WORKFLOW_ROOT, "resources", "paper")
+LOCK_FILE = os.path.join(WORKFLOW_ROOT, "requirements.lock")
 
 
 PARTICIPANT_DIR = re.compile(r"^sub-[A-Za-z0-9]+$")
-
-
-wildcard_constraints:
-    cohort=r"[A-Za-z0-9][A-Za-z0-9_.-]*",
-    participant=r"sub-[A-Za-z0-9]+",
-    condition=r"[A-Za-z0-9_]+",
 
 
 def run_cohorts():
@@ -104,8 +27,24 @@ def run_cohorts():
     names = config.get("run_cohorts") or list(config["cohorts"])
     unknown = [n for n in names if n not in config["cohorts"]]
     if unknown:
-        raise ValueError(f"run_cohorts names cohorts that are not in cohorts: {unknown}")
+        raise ValueError(
+            f"run_cohorts names cohorts that are not in cohorts: {unknown} "
+            f"(cohorts of this config: {sorted(config['cohorts'])})"
+        )
     return names
+
+
+def announce_cohorts():
+    """Say which cohorts this run analyses and where they come from (see the Snakefile)."""
+    source = (
+        "the default study of config.yaml (your config names no cohorts)"
+        if DEFAULT_STUDY
+        else "your config"
+    )
+    logger.info(f"bdft: cohorts {', '.join(run_cohorts())} from {source}")
+
+
+announce_cohorts()
 
 
 def cohort_source(cohort):
@@ -146,7 +85,8 @@ def participants(cohort):
     if not os.path.isdir(root):
         raise ValueError(f"cohort {cohort}: raw_dir {root} is not a directory")
     return sorted(
-        d for d in os.listdir(root)
+        d
+        for d in os.listdir(root)
         if PARTICIPANT_DIR.match(d) and os.path.isdir(os.path.join(root, d))
     )
 
@@ -162,7 +102,7 @@ def has_evaluation(cohort):
 
 
 def participant_raw_inputs(wildcards):
-    """Raw files one participant's validation reads (never another participant's)."""
+    """Raw files one participant's job reads (never another participant's)."""
     if is_simulated(wildcards.cohort):
         return [raw_dir(wildcards.cohort)]
     root = os.path.join(raw_dir(wildcards.cohort), wildcards.participant)
@@ -217,6 +157,51 @@ def for_each_participant_and_condition(patterns, cohort):
     ]
 
 
+# --- the settings rules declare as params ----------------------------------------------------
+# Each returns only the part of the config a rule reads, so that a changed setting reruns the
+# jobs that read it and no other (tests/test_params.py changes every key of the schema).
+
+
+def model_settings():
+    """The active model structure and its bounds and starts (config model; Table 2)."""
+    structure = config["model"]["structure"]
+    return {
+        "structure": structure,
+        "structures": {structure: config["model"]["structures"][structure]},
+    }
+
+
+def identification_settings():
+    """What the identification of a run reads: model, fit, FRF and window settings, the
+    conditions and the identification session (bdft.fit.IdentificationSettings)."""
+    return {
+        "model": model_settings(),
+        "fit": config["fit"],
+        "frf": config["frf"],
+        "signals": {"measurement_time_s": config["signals"]["measurement_time_s"]},
+        "conditions": config["conditions"],
+        "sessions": {"identification": config["sessions"]["identification"]},
+    }
+
+
+def simulation_settings(cohort):
+    """What the simulator reads of the analysis config: signals, conditions, sessions, step."""
+    return {
+        "signals": config["signals"],
+        "conditions": config["conditions"],
+        "sessions": config["sessions"],
+        "step": config["step"],
+    }
+
+
+def report_config(wildcards):
+    """The config as the report shows it (provenance, thresholds, fit limits): every setting,
+    and of the cohorts only this one (another cohort's settings do not change this report)."""
+    shown = {k: v for k, v in config.items() if k not in ("cohorts", "run_cohorts")}
+    shown["cohorts"] = {wildcards.cohort: cohort_source(wildcards.cohort)}
+    return shown
+
+
 def final_targets():
     """Everything `snakemake` builds by default, for every cohort in run_cohorts."""
     targets = []
@@ -230,16 +215,11 @@ def final_targets():
             f"{base}/identification/relative_spread.tsv",
             f"{base}/report/index.html",
         ]
-        targets += [p.format(cohort=cohort) for p in globals()["IDENTIFICATION_OUTPUTS"]]
-        targets += for_each_participant_and_condition(
-            globals()["IDENTIFICATION_PARTICIPANT_OUTPUTS"], cohort
-        )
-        # Stage output lists are defined in the stage's .smk (included after this file).
-        targets += [p.format(cohort=cohort) for p in globals()["CANCELLATION_OUTPUTS"]]
+        targets += [p.format(cohort=cohort) for p in IDENTIFICATION_OUTPUTS]
+        targets += for_each_participant_and_condition(IDENTIFICATION_PARTICIPANT_OUTPUTS, cohort)
+        targets += [p.format(cohort=cohort) for p in CANCELLATION_OUTPUTS]
         if has_evaluation(cohort):
-            targets += [
-                p.format(cohort=cohort) for p in globals()["CANCELLATION_EVALUATION_OUTPUTS"]
-            ]
+            targets += [p.format(cohort=cohort) for p in CANCELLATION_EVALUATION_OUTPUTS]
         targets.append(f"{base}/stats/hypotheses.tsv")
         if is_simulated(cohort):
             targets += [
@@ -299,9 +279,12 @@ def _published_figures(stage, cohort):
     per_participant = g.get(f"{stage.upper()}_PARTICIPANT_OUTPUTS")
     if isinstance(per_participant, list | tuple):
         files += for_each_participant_and_condition(per_participant, cohort)
-    # PNGs and directories of PNGs (identification's Bode plots); tables are not figures.
-    return [f for f in files if f.startswith(prefix) and (f.endswith(".png") or "." not in
-                                                          os.path.basename(f))]
+    # PNGs and directories of PNGs; tables are not figures.
+    return [
+        f
+        for f in files
+        if f.startswith(prefix) and (f.endswith(".png") or "." not in os.path.basename(f))
+    ]
 
 
 def report_figures(cohort):
@@ -323,34 +306,13 @@ def report_inputs(wildcards):
     if is_simulated(cohort):
         names += REPORT_SIMULATED_TABLES
     tables = [f"{base}/{n}" for n in names]
-    fits = [
-        f"{base}/identification/participants/{p}_fits.tsv" for p in participants(cohort)
-    ]
+    fits = [f"{base}/identification/participants/{p}_fits.tsv" for p in participants(cohort)]
+    paper = sorted(glob.glob(os.path.join(PAPER_DIR, "*.tsv")))
+    if not paper:
+        raise ValueError(f"no thesis tables in {PAPER_DIR}: the report compares against them")
     return {
         "tables": [t for t in tables if _producible(t) or os.path.exists(t)],
         "fits": [f for f in fits if _producible(f) or os.path.exists(f)],
         "figures": report_figures(cohort),
-        "paper": sorted(glob.glob(os.path.join(workflow.basedir, "resources", "paper", "*.tsv"))),
+        "paper": paper,
     }
-
-
-# --- end of a run ---------------------------------------------------------------------------
-
-
-def cancel_rescheduling_timers():
-    """Cancel Snakemake's pending scheduler wake-ups (threading.Timer, one per scheduling round
-    while jobs run, 1 s with the default --max-jobs-per-timespan): the run is over, but the
-    interpreter would wait for the last one before exiting, a second for nothing."""
-    import threading
-
-    for thread in threading.enumerate():
-        if isinstance(thread, threading.Timer):
-            thread.cancel()
-
-
-onsuccess:
-    cancel_rescheduling_timers()
-
-
-onerror:
-    cancel_rescheduling_timers()

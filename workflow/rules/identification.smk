@@ -1,8 +1,8 @@
 # Stage: identification (Part I Section III.B, Chapter 5 Section 5-3-1; docs/ARCHITECTURE.md).
 #
-# Per participant, `identify_participant` fits the identification-session windows that
-# validation kept; the cohort-level rules read only the small per-participant tables, so adding
-# a participant reruns one identification plus the aggregates.
+# Per participant, `analyse_participant` validates the logs and identifies the runs; the
+# cohort-level rules read only the small per-participant tables it writes, so adding a
+# participant reruns one participant's job plus the aggregates.
 
 
 # The identification figures of a cohort, as patterns with {cohort} (final targets, HTML
@@ -18,32 +18,64 @@ IDENTIFICATION_PARTICIPANT_OUTPUTS = [
 ]
 
 
-# III.B.1-2: for every non-training pursuit run of the identification session whose motion axis
-# is that of a configured condition, the DFT of the 81.92 s measurement window gives the FRF of
-# Eq. 3 (input over acceleration) at the ten disturbance lines, the remnant from neighbouring
-# free bins gives each FRF point an SD, and Eq. 4 (or Eq. 5.3) is fitted with the cost of
-# Eq. 5 within the bounds of Table 2 (Table 5-3) from several starts, the participant's runs in
-# one vectorised batch. The windows come from validation; no raw log is read again.
-rule identify_participant:
+# One participant, from logs to identified runs, in one job (its steps read one participant's
+# files only, so a new participant adds one job; one job rather than three saves two Python
+# starts per participant):
+# - validation (spec section 2): every log is read once, fully, and checked against its sidecar
+#   (keys, task and axis agree with the file name, complete numeric columns without NaN or
+#   inf, time uniform at the sidecar's rate, the measurement window inside the run, positions
+#   on the screen, contact 0/1, bounded acceleration, the finger on the screen throughout the
+#   window). The result is the participant's run index; with on_invalid_run: exclude a faulty
+#   run is kept as 'excluded' with its reason. Of the evaluation session's valid logs the job
+#   keeps the features cancellation needs (window spectra, time arrays, endpoint windows), so
+#   no later stage reads a raw log again.
+# - III.B.1-2: for every non-training pursuit run of the identification session whose motion
+#   axis is that of a configured condition, the DFT of the 81.92 s measurement window gives the
+#   FRF of Eq. 3 (input over acceleration) at the ten disturbance lines, the remnant from
+#   neighbouring free bins gives each FRF point an SD, and Eq. 4 (or Eq. 5.3) is fitted with
+#   the cost of Eq. 5 within the bounds of Table 2 (Table 5-3) from several starts, the
+#   participant's runs in one vectorised batch.
+# - a Bode plot per condition: the FRF points of the runs (error bars 1 SD) and the SA model.
+rule analyse_participant:
     input:
-        validated=validated,
-        index="results/{cohort}/qc/participants/{participant}.tsv",
-        windows="results/{cohort}/qc/participants/{participant}_identification.npz",
+        raw=participant_raw_inputs,
+        cohort=ancient("results/{cohort}/qc/cohort.tsv"),
     output:
+        **{
+            f"bode_{c}": report(
+                f"results/{{cohort}}/identification/figures/bode/{c}/{{participant}}.png",
+                caption="../../report/identification_bode.rst",
+                category="Identification",
+                subcategory=c,
+                labels={"participant": "{participant}", "figure": "Bode plot, SA model"},
+            )
+            for c in conditions()
+        },
+        index="results/{cohort}/qc/participants/{participant}.tsv",
+        evaluation="results/{cohort}/qc/participants/{participant}_evaluation.npz",
         frf="results/{cohort}/identification/participants/{participant}_frf.tsv",
         fits="results/{cohort}/identification/participants/{participant}_fits.tsv",
     log:
-        "results/{cohort}/logs/identify_participant/{participant}.log",
-    params:
-        structure=config["model"]["structure"],
-        session=config["sessions"]["identification"],
+        "results/{cohort}/logs/analyse_participant/{participant}.log",
+    benchmark:
+        "results/{cohort}/benchmarks/analyse_participant/{participant}.tsv"
+    conda:
+        "../envs/bdft.yaml"
     threads: 1
     resources:
         mem_mb=1000,
         runtime=15,
-    run:
-        run_job("identify_participant", input, output, params, wildcards, log,
-                config=config)
+    params:
+        participant_dir=lambda wc: os.path.join(raw_dir(wc.cohort), wc.participant),
+        on_invalid_run=config["on_invalid_run"],
+        qc=config["qc"],
+        signals=config["signals"],
+        conditions=config["conditions"],
+        sessions=config["sessions"],
+        step=config["step"],
+        identification=identification_settings(),
+    script:
+        "../scripts/analyse_participant.py"
 
 
 # III.B.3: the subject-average (SA) model of a participant is the mean of their run parameters
@@ -68,46 +100,19 @@ rule build_models:
         json_dir=directory("results/{cohort}/identification/models"),
     log:
         "results/{cohort}/logs/build_models/build_models.log",
+    benchmark:
+        "results/{cohort}/benchmarks/build_models.tsv"
+    conda:
+        "../envs/bdft.yaml"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
     params:
         structure=config["model"]["structure"],
         conditions=config["conditions"],
-    threads: 1
-    resources:
-        mem_mb=1000,
-        runtime=10,
-    run:
-        run_script("build_models", input, output, params, wildcards, log, config, rule)
-
-
-# A Bode plot per participant and condition: the FRF points of the participant's runs (error
-# bars 1 SD) and their SA model. It depends on this participant's tables only, so adding a
-# participant draws only that participant's plots.
-rule plot_bode:
-    input:
-        frf="results/{cohort}/identification/participants/{participant}_frf.tsv",
-        fits="results/{cohort}/identification/participants/{participant}_fits.tsv",
-    output:
-        **{
-            c: report(
-                f"results/{{cohort}}/identification/figures/bode/{c}/{{participant}}.png",
-                caption="../../report/identification_bode.rst",
-                category="Identification",
-                subcategory=c,
-                labels={"participant": "{participant}", "figure": "Bode plot, SA model"},
-            )
-            for c in conditions()
-        },
-    log:
-        "results/{cohort}/logs/plot_bode/{participant}.log",
-    params:
-        structure=config["model"]["structure"],
-        conditions=list(config["conditions"]),
-    threads: 1
-    resources:
-        mem_mb=1000,
-        runtime=10,
-    run:
-        run_script("plot_bode", input, output, params, wildcards, log, config, rule)
+    script:
+        "../scripts/build_models.py"
 
 
 # Fig. 6 (the cohort's first participant: FRF points with the SA and OSFA models, per
@@ -148,12 +153,16 @@ rule plot_identification:
         ),
     log:
         "results/{cohort}/logs/plot_identification/plot_identification.log",
-    params:
-        structure=config["model"]["structure"],
-        conditions=list(config["conditions"]),
+    benchmark:
+        "results/{cohort}/benchmarks/plot_identification.tsv"
+    conda:
+        "../envs/bdft.yaml"
     threads: 1
     resources:
         mem_mb=2000,
         runtime=20,
-    run:
-        run_script("plot_identification", input, output, params, wildcards, log, config, rule)
+    params:
+        structure=config["model"]["structure"],
+        conditions=list(config["conditions"]),
+    script:
+        "../scripts/plot_identification.py"

@@ -19,10 +19,25 @@ POWER_NAME = re.escape(POWER["name"])
 rule simulate_power_pool:
     output:
         raw=directory("results/planning/{name}/pool/raw"),
-        truth=multiext("results/planning/{name}/pool/truth/", "run_parameters.tsv", "design.tsv",
-                       "participants.tsv", "simulation.json"),
+        truth=multiext(
+            "results/planning/{name}/pool/truth/",
+            "run_parameters.tsv",
+            "design.tsv",
+            "participants.tsv",
+            "simulation.json",
+        ),
+    log:
+        "results/planning/{name}/logs/simulate_power_pool.log",
+    benchmark:
+        "results/planning/{name}/benchmarks/simulate_power_pool.tsv"
     wildcard_constraints:
         name=POWER_NAME,
+    conda:
+        "../envs/bdft.yaml"
+    threads: 2
+    resources:
+        mem_mb=1500,
+        runtime=30,
     params:
         power=POWER,
         truth_dir=lambda wc: f"results/planning/{wc.name}/pool/truth",
@@ -32,16 +47,6 @@ rule simulate_power_pool:
             "sessions": config.get("sessions", {}),
             "step": config.get("step", {}),
         },
-    log:
-        "results/planning/{name}/logs/simulate_power_pool.log",
-    benchmark:
-        "results/planning/{name}/benchmarks/simulate_power_pool.tsv"
-    threads: 2
-    conda:
-        "../envs/bdft.yaml"
-    resources:
-        mem_mb=1500,
-        runtime=30,
     script:
         "../scripts/simulate_power_pool.py"
 
@@ -56,20 +61,20 @@ rule analyse_power_pool:
     output:
         sa="results/planning/{name}/pool/sa.tsv",
         lines="results/planning/{name}/pool/lines.tsv",
-    wildcard_constraints:
-        name=POWER_NAME,
-    params:
-        power=POWER,
     log:
         "results/planning/{name}/logs/analyse_power_pool.log",
     benchmark:
         "results/planning/{name}/benchmarks/analyse_power_pool.tsv"
-    threads: 2
+    wildcard_constraints:
+        name=POWER_NAME,
     conda:
         "../envs/bdft.yaml"
+    threads: 2
     resources:
         mem_mb=2000,
         runtime=60,
+    params:
+        power=POWER,
     script:
         "../scripts/analyse_power_pool.py"
 
@@ -91,22 +96,22 @@ rule power_analysis:
             subcategory="{name}",
             labels={"figure": "H2 power vs participants", "design": "{name}"},
         ),
+    log:
+        "results/planning/{name}/logs/power_analysis.log",
+    benchmark:
+        "results/planning/{name}/benchmarks/power_analysis.tsv"
     wildcard_constraints:
         name=POWER_NAME,
+    conda:
+        "../envs/bdft.yaml"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=30,
     params:
         power=POWER,
         conditions=list(config["conditions"]),
         structure=config["model"]["structure"],
         alpha=config["stats"]["alpha"],
-    log:
-        "results/planning/{name}/logs/power_analysis.log",
-    benchmark:
-        "results/planning/{name}/benchmarks/power_analysis.tsv"
-    threads: 1
-    conda:
-        "../envs/bdft.yaml"
-    resources:
-        mem_mb=2000,
-        runtime=30,
     script:
         "../scripts/power_analysis.py"

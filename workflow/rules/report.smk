@@ -4,10 +4,13 @@
 # with its figures inlined, the cohort's numbers beside the thesis' (resources/paper) and a
 # verdict. The page itself is also part of `snakemake --report` (category "Report").
 
+
 rule html_report:
     input:
         unpack(report_inputs),
         validated=validated,
+        # the exact software of the run: its digest is in the report's provenance
+        lock=LOCK_FILE,
     output:
         html=report(
             "results/{cohort}/report/index.html",
@@ -15,14 +18,19 @@ rule html_report:
             category="Report",
             labels={"cohort": "{cohort}", "file": "index.html"},
         ),
-    params:
-        cohort=lambda wildcards: wildcards.cohort,
-        has_evaluation=lambda wildcards: has_evaluation(wildcards.cohort),
     log:
         "results/{cohort}/logs/html_report/html_report.log",
+    benchmark:
+        "results/{cohort}/benchmarks/html_report.tsv"
+    conda:
+        "../envs/bdft.yaml"
     threads: 1
     resources:
         mem_mb=1000,
         runtime=10,
-    run:
-        run_script("html_report", input, output, params, wildcards, log, config, rule)
+    params:
+        cohort=lambda wildcards: wildcards.cohort,
+        has_evaluation=lambda wildcards: has_evaluation(wildcards.cohort),
+        config=report_config,
+    script:
+        "../scripts/html_report.py"

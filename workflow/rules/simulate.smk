@@ -8,8 +8,23 @@ rule simulate_cohort:
     output:
         raw=directory("results/{cohort}/raw"),
         # truth/ as its files (not directory()): recovery_check reads truth/run_parameters.tsv
-        truth=multiext("results/{cohort}/truth/", "run_parameters.tsv", "design.tsv",
-                       "participants.tsv", "simulation.json"),
+        truth=multiext(
+            "results/{cohort}/truth/",
+            "run_parameters.tsv",
+            "design.tsv",
+            "participants.tsv",
+            "simulation.json",
+        ),
+    log:
+        "results/{cohort}/logs/simulate_cohort/simulate_cohort.log",
+    benchmark:
+        "results/{cohort}/benchmarks/simulate_cohort.tsv"
+    conda:
+        "../envs/bdft.yaml"
+    threads: 2
+    resources:
+        mem_mb=1500,
+        runtime=20,
     params:
         simulate=lambda wc: config["cohorts"][wc.cohort]["simulate"],
         analysis={
@@ -18,15 +33,5 @@ rule simulate_cohort:
             "sessions": config.get("sessions", {}),
             "step": config.get("step", {}),
         },
-    log:
-        "results/{cohort}/logs/simulate_cohort/simulate_cohort.log",
-    benchmark:
-        "results/{cohort}/benchmarks/simulate_cohort.tsv"
-    threads: 2
-    conda:
-        "../envs/bdft.yaml"
-    resources:
-        mem_mb=1500,
-        runtime=20,
     script:
         "../scripts/simulate_cohort.py"

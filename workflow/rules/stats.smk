@@ -38,19 +38,23 @@ rule between_subject_stats:
         correlations="results/{cohort}/stats/correlations.tsv",
         session_change="results/{cohort}/stats/session_change.tsv",
         between="results/{cohort}/stats/between_subject.tsv",
+    log:
+        "results/{cohort}/logs/between_subject_stats/between_subject_stats.log",
+    benchmark:
+        "results/{cohort}/benchmarks/between_subject_stats.tsv"
+    conda:
+        "../envs/bdft.yaml"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
     params:
         raw_dir=lambda wildcards: raw_dir(wildcards.cohort),
         conditions=conditions(),
         sessions=config["sessions"],
         stats=config["stats"],
-    log:
-        "results/{cohort}/logs/between_subject_stats/between_subject_stats.log",
-    threads: 1
-    resources:
-        mem_mb=1000,
-        runtime=10,
-    run:
-        run_script("between_subject_stats", input, output, params, wildcards, log, config, rule)
+    script:
+        "../scripts/between_subject_stats.py"
 
 
 # Hypotheses H1-H3 (III.G), on per-participant means across the evaluation runs.
@@ -79,17 +83,21 @@ rule test_hypotheses:
     output:
         hypotheses="results/{cohort}/stats/hypotheses.tsv",
         mixed_model="results/{cohort}/stats/mixed_model.tsv",
-    params:
-        conditions=conditions(),
-        stats=config["stats"],
     log:
         "results/{cohort}/logs/test_hypotheses/test_hypotheses.log",
+    benchmark:
+        "results/{cohort}/benchmarks/test_hypotheses.tsv"
+    conda:
+        "../envs/bdft.yaml"
     threads: 1
     resources:
         mem_mb=1000,
         runtime=15,
-    run:
-        run_script("test_hypotheses", input, output, params, wildcards, log, config, rule)
+    params:
+        conditions=conditions(),
+        stats=config["stats"],
+    script:
+        "../scripts/test_hypotheses.py"
 
 
 # Appendix C, per condition: the Eq. C.1-normalised scatter plots (C-1 to C-6), each point
@@ -119,7 +127,10 @@ rule plot_stats:
             caption="../../report/stats_parameters.rst",
             category="Between-subject variability",
             subcategory="{condition}",
-            labels={"figure": "SA parameters vs BDFT and anthropometrics", "session": "identification"},
+            labels={
+                "figure": "SA parameters vs BDFT and anthropometrics",
+                "session": "identification",
+            },
         ),
         session_change=report(
             "results/{cohort}/stats/figures/session_change_{condition}.png",
@@ -128,13 +139,17 @@ rule plot_stats:
             subcategory="{condition}",
             labels={"figure": "BDFT change vs days between sessions", "session": "both"},
         ),
-    params:
-        sessions=config["sessions"],
     log:
         "results/{cohort}/logs/plot_stats/{condition}.log",
+    benchmark:
+        "results/{cohort}/benchmarks/plot_stats/{condition}.tsv"
+    conda:
+        "../envs/bdft.yaml"
     threads: 1
     resources:
         mem_mb=1500,
         runtime=10,
-    run:
-        run_script("plot_stats", input, output, params, wildcards, log, config, rule)
+    params:
+        sessions=config["sessions"],
+    script:
+        "../scripts/plot_stats.py"

@@ -6,6 +6,7 @@
 # at most 5 % for G, 2 % for omega, 5 % for zeta, and median |error| at most 2 ms for tau
 # (config validation.recovery_thresholds).
 
+
 rule recovery_check:
     input:
         truth=simulated_truth,
@@ -22,11 +23,15 @@ rule recovery_check:
         ),
     log:
         "results/{cohort}/logs/recovery_check/recovery_check.log",
-    params:
-        thresholds=config["validation"]["recovery_thresholds"],
+    benchmark:
+        "results/{cohort}/benchmarks/recovery_check.tsv"
+    conda:
+        "../envs/bdft.yaml"
     threads: 1
     resources:
         mem_mb=1000,
         runtime=10,
-    run:
-        run_script("recovery_check", input, output, params, wildcards, log, config, rule)
+    params:
+        thresholds=config["validation"]["recovery_thresholds"],
+    script:
+        "../scripts/recovery_check.py"

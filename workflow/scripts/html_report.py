@@ -24,7 +24,7 @@ with rule_logging(snakemake) as log:
         paper.update(report.load_paper(d))
     log.info("thesis tables: %s", ", ".join(sorted(paper)) or "none")
 
-    config = dict(snakemake.config)
+    config = dict(snakemake.params.config)
     context = report.ReportContext(
         cohort=cohort,
         config=config,

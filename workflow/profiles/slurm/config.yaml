@@ -7,33 +7,26 @@
 # are only the defaults for rules that declare nothing. Nothing here names a cluster:
 # no partition, no account. The plugin submits to the cluster's default partition (the one
 # `sinfo` marks with `*`) and picks the account itself; to choose, add to the command line
-#   --set-resources 'identify_participant:slurm_partition="short"'   (one rule), or
+#   --set-resources 'analyse_participant:slurm_partition="short"'   (one rule), or
 #   --slurm-partition-config partitions.yaml                          (automatic choice), or
 #   a site profile of your own given after this one: --profile workflow/profiles/slurm --profile mysite
 # See docs/cluster.md.
 executor: slurm
 jobs: 100
-# Jobs that are not worth an sbatch submission (rules declared `localrule: True`) run on the
-# login node, at most this many at a time.
-local-cores: 1
 latency-wait: 60
 rerun-incomplete: true
 printshellcmds: true
 show-failed-logs: true
 retries: 1
-# Per-participant jobs are short (a fraction of a second to seconds): submitted one by one, a
-# cohort of hundreds of participants would mean hundreds of sbatch jobs per stage, each paying
-# the queue wait and the start of Snakemake on the node. Bundle them: the validations of up to
-# 10 participants go into one Slurm job, the identifications and Bode plots (20 jobs) into
-# another. A bundle asks for at most `cores` cores and `resources: mem_mb` (scoped per
-# submission) and runs its jobs side by side within that.
+# Per-participant jobs are short (seconds): submitted one by one, a cohort of hundreds of
+# participants would mean hundreds of sbatch jobs, each paying the queue wait and the start of
+# Snakemake on the node. Bundle them: the jobs of up to 10 participants go into one Slurm job.
+# A bundle asks for at most `cores` cores and `resources: mem_mb` (scoped per submission) and
+# runs its jobs side by side within that.
 groups:
-  validate_participant: validate_participants
-  identify_participant: identify_participants
-  plot_bode: identify_participants
+  analyse_participant: participants
 group-components:
-  validate_participants: 10
-  identify_participants: 20
+  participants: 10
 cores: 8
 resources:
   mem_mb: 16000
