@@ -129,7 +129,8 @@ rule cancel_pursuit:
         structure=config["model"]["structure"],
         conditions=config["conditions"],
         measurement_time_s=config["signals"]["measurement_time_s"],
-        cancellation=config["cancellation"],
+        adaptive_forgetting=config["cancellation"]["adaptive_forgetting"],
+        delay_mismatch_ms=config["cancellation"]["delay_mismatch_ms"],
     script:
         "../scripts/cancel_pursuit.py"
 
@@ -159,7 +160,9 @@ rule cancel_step:
     params:
         structure=config["model"]["structure"],
         conditions=config["conditions"],
-        cancellation=config["cancellation"],
+        adaptive_forgetting=config["cancellation"]["adaptive_forgetting"],
+        gain_sweep_max_factor=config["cancellation"]["gain_sweep_max_factor"],
+        gain_sweep_points=config["cancellation"]["gain_sweep_points"],
     script:
         "../scripts/cancel_step.py"
 
@@ -188,8 +191,7 @@ rule plot_cancellation:
         mem_mb=1000,
         runtime=10,
     params:
-        colour_scale=config["cancellation"]["colour_scale_pct"],
-        step=config["step"],
+        dwell_s=config["step"]["dwell_s"],
     script:
         "../scripts/plot_cancellation.py"
 

@@ -69,7 +69,7 @@ rule analyse_participant:
         participant_dir=lambda wc: os.path.join(raw_dir(wc.cohort), wc.participant),
         on_invalid_run=config["on_invalid_run"],
         qc=config["qc"],
-        signals=config["signals"],
+        signals={"measurement_time_s": config["signals"]["measurement_time_s"]},
         conditions=config["conditions"],
         sessions=config["sessions"],
         step=config["step"],

@@ -52,7 +52,7 @@ rule between_subject_stats:
         raw_dir=lambda wildcards: raw_dir(wildcards.cohort),
         conditions=conditions(),
         sessions=config["sessions"],
-        stats=config["stats"],
+        alpha=config["stats"]["alpha"],
     script:
         "../scripts/between_subject_stats.py"
 

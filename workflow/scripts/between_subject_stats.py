@@ -19,7 +19,7 @@ with rule_logging(snakemake) as log:
              len(people), len(fits), pursuit is not None)
     between, correlations, change = stats.between_subject_analysis(
         people, sessions, read_tsv(snakemake.input.models), fits, pursuit, p.conditions,
-        p.sessions["identification"], p.sessions["evaluation"], p.stats["alpha"],
+        p.sessions["identification"], p.sessions["evaluation"], p.alpha,
     )
     for _, row in correlations[correlations["reason"] != ""].iterrows():
         log.warning("%s %s %s-%s: %s", row["analysis"], row["condition"], row["x"], row["y"],

@@ -12,8 +12,7 @@ with rule_logging(snakemake) as log:
     target_n = {c: signals.target_bins(v["input"].split("_")[-1]) for c, v in p.conditions.items()}
     pursuit, delay, psd = cancel.pursuit_tables(
         features, models, p.structure, p.conditions, p.measurement_time_s, line_n, target_n,
-        forgetting=p.cancellation["adaptive_forgetting"],
-        delay_mismatch_ms=p.cancellation["delay_mismatch_ms"], log=log,
+        forgetting=p.adaptive_forgetting, delay_mismatch_ms=p.delay_mismatch_ms, log=log,
     )
     fits = pd.concat([pd.read_csv(f, sep="\t") for f in snakemake.input.fits], ignore_index=True)
     sessions = cancel.bdft_sessions(pursuit, fits)

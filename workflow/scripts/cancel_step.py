@@ -8,10 +8,9 @@ with rule_logging(snakemake) as log:
     p = snakemake.params
     features = cancel.read_cohort_features(snakemake.input.features)
     models = pd.read_csv(snakemake.input.models, sep="\t")
-    c = p.cancellation
     endpoints, sweep, optimum, trace = cancel.step_tables(
-        features, models, p.structure, p.conditions, forgetting=c["adaptive_forgetting"],
-        sweep_max_factor=c["gain_sweep_max_factor"], sweep_points=c["gain_sweep_points"], log=log,
+        features, models, p.structure, p.conditions, forgetting=p.adaptive_forgetting,
+        sweep_max_factor=p.gain_sweep_max_factor, sweep_points=p.gain_sweep_points, log=log,
     )
     out = snakemake.output
     for df, path in ((endpoints, out.endpoints), (sweep, out.sweep), (optimum, out.optimum),

@@ -17,15 +17,15 @@ def save(fig, name):
 
 with rule_logging(snakemake) as log:
     condition = snakemake.wildcards.condition
-    scale = snakemake.params.colour_scale
     if snakemake.rule == "plot_cross_run":
+        scale = snakemake.params.colour_scale
         save(figures.cross_run_figure(table("cross_run"), condition, scale), "cross_run")
     else:
         save(figures.psd_figure(table("psd"), condition), "psd")
         save(figures.reduction_figure(table("pursuit"), condition), "reduction")
         save(figures.bdft_sessions_figure(table("sessions"), condition), "bdft_sessions")
         save(figures.delay_figure(table("delay"), condition), "delay")
-        save(figures.step_trace_figure(table("trace"), condition, snakemake.params.step["dwell_s"]),
+        save(figures.step_trace_figure(table("trace"), condition, snakemake.params.dwell_s),
              "step_trace")
         save(figures.endpoint_sd_figure(table("endpoints"), condition), "endpoint_sd")
         save(figures.gain_sweep_figure(table("sweep"), table("optimum"), condition), "gain_sweep")
