@@ -1,4 +1,4 @@
-"""Rules identify_participant, build_models, plot_identification and recovery_check on the tiny
+"""Rules analyse_participant, build_models, plot_identification and recovery_check on the tiny
 two-participant cohort, one test per rule (tests/conftest.py's run_rule)."""
 
 from __future__ import annotations
@@ -9,8 +9,9 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from bdft import fit, io, models
-from conftest import TINY_CONFIG
+from bdft import cancel, fit, io, models
+from conftest import REPO, TINY_CONFIG
+from snakemake.utils import validate
 
 BASE = "results/tiny"
 OUT = f"{BASE}/identification"
@@ -24,9 +25,13 @@ def read(path):
     return pd.read_csv(path, sep="\t", dtype={"participant_id": str, "session": str})
 
 
-def test_identify_participant(run_rule):
-    targets = [f"{OUT}/participants/sub-01_frf.tsv", f"{OUT}/participants/sub-01_fits.tsv"]
-    workdir = run_rule("identify_participant", targets)
+def test_analyse_participant(run_rule):
+    """One participant's job: run index, evaluation features, FRF and fits, Bode plots."""
+    qc_dir = f"{BASE}/qc/participants"
+    targets = [f"{OUT}/participants/sub-01_frf.tsv", f"{OUT}/participants/sub-01_fits.tsv",
+               f"{qc_dir}/sub-01.tsv", f"{qc_dir}/sub-01_evaluation.npz",
+               *(f"{OUT}/figures/bode/{c}/sub-01.png" for c in CONDITIONS)]
+    workdir = run_rule("analyse_participant", targets)
     frf = read(workdir / targets[0])
     fits = read(workdir / targets[1])
     index = io.load_run_index(workdir / BASE / "qc/participants/sub-01.tsv")
@@ -54,6 +59,38 @@ def test_identify_participant(run_rule):
         H_hat = (d["H_re"] + 1j * d["H_im"]).to_numpy()
         assert fit.relative_error_cost(H_hat, H_model) == pytest.approx(row.cost, rel=1e-8)
     assert (fits["vaf"] > 50).all() and (fits["bdft_ratio_pct"] > 0).all()
+
+
+    # the windows kept in memory are the logs' windows: the same FRF and fits as a
+    # recomputation that reads every identification log itself
+    config = yaml.safe_load(TINY_CONFIG.read_text())
+    validate(config, str(REPO / "workflow/schemas/config.schema.yaml"))  # the schema's defaults
+    settings = fit.IdentificationSettings.from_config(config)
+    runs = fit.identification_runs(index, settings.session, settings.conditions)
+    runs["log_path"] = [str(workdir / p) for p in runs["log_path"]]
+    frf_again, fits_again = fit.identify_participant(runs, settings)
+    np.testing.assert_array_equal(frf_again["H_re"].to_numpy(), frf["H_re"].to_numpy())
+    np.testing.assert_array_equal(frf_again["H_sd"].to_numpy(), frf["H_sd"].to_numpy())
+    for name in NAMES:
+        # the fit of the same FRF from the same starts: written with 10 significant digits
+        np.testing.assert_allclose(fits_again[name], fits[name], rtol=1e-9)
+
+    features = cancel.read_evaluation_features(workdir / targets[3])
+    evaluation = index[(index["session"] == "ses-2") & ~index["training"].astype(bool)]
+    for task in ("pursuit", "step"):
+        motion = evaluation[(evaluation["task"] == task) & (evaluation["axis"] != "none")]
+        got = [r for r in features if r["task"] == task and r["kind"] == "motion"]
+        assert sorted(r["run"] for r in got) == sorted(motion["run"])
+    pursuit = [r for r in features if r["task"] == "pursuit"][0]
+    assert pursuit["U"].size == 8192 // 2 + 1 and pursuit["u"].size > 8192
+    step = [r for r in features if r["task"] == "step" and r["kind"] == "motion"][0]
+    widths = step["windows"][:, 1] - step["windows"][:, 0]
+    assert np.all(widths == round(TINY.get("step", {}).get("endpoint_window_s", 1.5)
+                                  * step["sampling_frequency"]))
+    for target in targets[4:]:
+        assert (workdir / target).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    log = (workdir / BASE / "logs/analyse_participant/sub-01.log").read_text()
+    assert "runs validated" in log and "Bode plots of" in log
 
 
 def test_build_models(run_rule):
@@ -103,19 +140,6 @@ def test_plot_identification(run_rule):
         assert (workdir / target).stat().st_size > 10000
     log = (workdir / BASE / "logs/plot_identification/plot_identification.log").read_text()
     assert f"Fig. 6: {PARTICIPANTS[0]}, {len(CONDITIONS)} conditions" in log
-
-
-def test_plot_bode(run_rule):
-    """One participant's Bode plots depend on that participant's tables alone."""
-    targets = [f"{OUT}/figures/bode/{c}/{PARTICIPANTS[1]}.png" for c in CONDITIONS]
-    workdir = run_rule("plot_bode", targets)
-    for target in targets:
-        assert (workdir / target).stat().st_size > 10000
-    log = (workdir / BASE / f"logs/plot_bode/{PARTICIPANTS[1]}.log").read_text()
-    fits = read(workdir / OUT / "participants" / f"{PARTICIPANTS[1]}_fits.tsv")
-    for c in CONDITIONS:
-        runs = fits.loc[fits["condition"] == c, "run"].nunique()
-        assert f"{PARTICIPANTS[1]} {c}: {runs} runs" in log
 
 
 def test_recovery_check(run_rule):

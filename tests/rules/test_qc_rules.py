@@ -1,4 +1,5 @@
-"""Rules validate_cohort, validate_participant and validation_complete on a raw_dir cohort.
+"""Rules validate_cohort, analyse_participant (its validation) and validation_complete on a raw_dir
+cohort.
 
 The cohort is the synthetic one of tests/cohort_factory.py (independent of the simulator),
 analysed as a user's own data: `cohorts: {fixture: {raw_dir: ...}}`.
@@ -13,9 +14,8 @@ import cohort_factory as factory
 import numpy as np
 import pandas as pd
 import pytest
-import yaml
-from bdft import cancel, fit, io
-from conftest import TINY_CONFIG, snakemake
+from bdft import io
+from conftest import snakemake
 
 TARGET = "results/fixture/qc/validation.ok"
 
@@ -61,7 +61,7 @@ def test_valid_cohort_is_indexed(tmp_path, valid_raw):
     for participant in factory.PARTICIPANTS:
         own = io.load_run_index(tmp_path / f"results/fixture/qc/participants/{participant}.tsv")
         assert own.equals(index[index["participant_id"] == participant].reset_index(drop=True))
-        log = (tmp_path / f"results/fixture/logs/validate_participant/{participant}.log").read_text()
+        log = (tmp_path / f"results/fixture/logs/analyse_participant/{participant}.log").read_text()
         assert f"{participant}: {len(factory.DESIGN)} runs validated" in log and " s\n" in log
 
     excluded = qc(tmp_path, "excluded_runs.tsv")
@@ -118,47 +118,3 @@ def test_cohort_problem_stops_even_in_exclude_mode(tmp_path, valid_raw):
     proc = snakemake(tmp_path, TARGET, configfile=config, check=False)
     assert proc.returncode != 0 and broken.name in proc.stderr
     assert not (tmp_path / "results/fixture/qc/validation.ok").exists()
-
-
-def test_validate_participant_keeps_the_signals_of_the_analysis(run_rule):
-    """validate_participant on the tiny cohort: besides the run index, the identification
-    windows equal the raw logs' measurement windows, and the evaluation features hold every
-    evaluation run (what the later stages read instead of the logs)."""
-    base = "results/tiny/qc/participants"
-    targets = [f"{base}/sub-01.tsv", f"{base}/sub-01_identification.npz",
-               f"{base}/sub-01_evaluation.npz"]
-    workdir = run_rule("validate_participant", targets)
-    tiny = yaml.safe_load(TINY_CONFIG.read_text())
-    conditions = tiny.get("conditions") or io.DEFAULT_SETTINGS["conditions"]
-    index = io.load_run_index(workdir / targets[0])
-    assert (index["status"] == "ok").all()
-
-    runs = fit.identification_runs(index, "ses-1", conditions)
-    assert len(runs) > 0
-    with np.load(workdir / targets[1]) as windows:
-        assert len(windows.files) == 3 * len(runs)
-        for run in runs.to_dict("records"):
-            log = io.read_run(workdir / run["log_path"])
-            fs = run["sampling_frequency"]
-            start = int(round(run["window_start"] * fs))
-            for column in fit.WINDOW_COLUMNS:
-                kept = windows[fit.window_key(run, column)]
-                assert kept.dtype == np.float64 and kept.size == 8192
-                # bit for bit the window of the log: no second read can give other numbers
-                np.testing.assert_array_equal(kept, log[run[column]].to_numpy()[start:start + 8192])
-
-    features = cancel.read_evaluation_features(workdir / targets[2])
-    evaluation = index[(index["session"] == "ses-2") & ~index["training"].astype(bool)]
-    for task in ("pursuit", "step"):
-        motion = evaluation[(evaluation["task"] == task) & (evaluation["axis"] != "none")]
-        got = [r for r in features if r["task"] == task and r["kind"] == "motion"]
-        assert sorted(r["run"] for r in got) == sorted(motion["run"])
-    pursuit = [r for r in features if r["task"] == "pursuit"][0]
-    assert pursuit["U"].size == 8192 // 2 + 1 and pursuit["u"].size > 8192
-    step = [r for r in features if r["task"] == "step" and r["kind"] == "motion"][0]
-    widths = step["windows"][:, 1] - step["windows"][:, 0]
-    fs = step["sampling_frequency"]
-    assert np.all(widths == round(tiny.get("step", {}).get("endpoint_window_s", 1.5) * fs))
-    nomotion = [r for r in features if r["kind"] == "nomotion"]
-    assert {r["condition"] for r in nomotion} == set(conditions)
-    assert all(np.all(r["a"] == 0) for r in nomotion)

@@ -176,7 +176,8 @@ def identification_settings():
     conditions and the identification session (bdft.fit.IdentificationSettings)."""
     return {
         "model": model_settings(),
-        "fit": config["fit"],
+        # fit.low_vaf_pct is the report's (which runs it lists), not the fit's
+        "fit": {k: v for k, v in config["fit"].items() if k != "low_vaf_pct"},
         "frf": config["frf"],
         "signals": {"measurement_time_s": config["signals"]["measurement_time_s"]},
         "conditions": config["conditions"],
@@ -184,7 +185,7 @@ def identification_settings():
     }
 
 
-def simulation_settings(cohort):
+def simulation_settings():
     """What the simulator reads of the analysis config: signals, conditions, sessions, step."""
     return {
         "signals": config["signals"],
@@ -194,10 +195,25 @@ def simulation_settings(cohort):
     }
 
 
+def participant_analysis_settings():
+    """What the analysis of one participant reads, as the planning stage's pool analysis
+    (bdft.power.pool_participant) takes it: validation, identification and step settings."""
+    return {
+        **identification_settings(),
+        "qc": config["qc"],
+        "sessions": config["sessions"],
+        "step": config["step"],
+        "on_invalid_run": config["on_invalid_run"],
+    }
+
+
 def report_config(wildcards):
     """The config as the report shows it (provenance, thresholds, fit limits): every setting,
     and of the cohorts only this one (another cohort's settings do not change this report)."""
-    shown = {k: v for k, v in config.items() if k not in ("cohorts", "run_cohorts")}
+    shown = {
+        k: v for k, v in config.items() if k not in ("cohorts", "run_cohorts", "power")
+    }
+    shown["model"] = model_settings()
     shown["cohorts"] = {wildcards.cohort: cohort_source(wildcards.cohort)}
     return shown
 

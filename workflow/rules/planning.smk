@@ -41,12 +41,7 @@ rule simulate_power_pool:
     params:
         power=POWER,
         truth_dir=lambda wc: f"results/planning/{wc.name}/pool/truth",
-        analysis={
-            "signals": config.get("signals", {}),
-            "conditions": config.get("conditions", {}),
-            "sessions": config.get("sessions", {}),
-            "step": config.get("step", {}),
-        },
+        analysis=simulation_settings(),
     script:
         "../scripts/simulate_power_pool.py"
 
@@ -75,6 +70,7 @@ rule analyse_power_pool:
         runtime=60,
     params:
         power=POWER,
+        analysis=participant_analysis_settings(),
     script:
         "../scripts/analyse_power_pool.py"
 

@@ -27,11 +27,6 @@ rule simulate_cohort:
         runtime=20,
     params:
         simulate=lambda wc: config["cohorts"][wc.cohort]["simulate"],
-        analysis={
-            "signals": config.get("signals", {}),
-            "conditions": config.get("conditions", {}),
-            "sessions": config.get("sessions", {}),
-            "step": config.get("step", {}),
-        },
+        analysis=simulation_settings(),
     script:
         "../scripts/simulate_cohort.py"

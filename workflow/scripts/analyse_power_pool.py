@@ -19,7 +19,7 @@ with rule_logging(snakemake) as log:
     raw = snakemake.input.raw
     block = snakemake.params.power
     pids = participant_dirs(raw)
-    analyse = partial(power.pool_participant, config=dict(snakemake.config),
+    analyse = partial(power.pool_participant, config=dict(snakemake.params.analysis),
                       evaluation=block["evaluation"], n_identify=block.get("split_identify_runs"))
     started = time.perf_counter()
     args = ([os.path.join(raw, p) for p in pids], pids)

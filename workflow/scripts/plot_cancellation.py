@@ -17,7 +17,8 @@ def save(fig, name):
 
 with rule_logging(snakemake) as log:
     condition = snakemake.wildcards.condition
-    if snakemake.rule == "plot_cross_run":
+    # the cross-run matrices (plot_cross_run) or the evaluation figures (plot_cancellation)
+    if "cross_run" in snakemake.output.keys():
         scale = snakemake.params.colour_scale
         save(figures.cross_run_figure(table("cross_run"), condition, scale), "cross_run")
     else:

@@ -1,0 +1,298 @@
+"""Snakemake-native execution: what Snakemake tracks keeps results from going stale.
+
+- every setting a job reads is a declared param: changing one config key of the schema makes
+  exactly the rules that read it out of date ("Params have changed");
+- an edited script makes its rule alone out of date ("Code has changed");
+- the workflow runs as a module of a host workflow;
+- a user's cohorts are never analysed together with the default study by accident, and a
+  user's mapping replaces the default (conditions can be narrowed);
+- a job killed by a signal fails alone.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import shutil
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from conftest import REPO, SNAKEMAKE, TINY_CONFIG, snakemake
+
+TINY = yaml.safe_load(TINY_CONFIG.read_text())
+SCHEMA = yaml.safe_load((REPO / "workflow/schemas/config.schema.yaml").read_text())
+
+ANALYSIS_OF_A_PARTICIPANT = {"analyse_participant"}
+# Which rules read which setting: config key (dotted) -> rules whose params hold it. The
+# report shows the whole config (provenance, thresholds), so every key is also html_report's.
+# Keys left out: cohorts and run_cohorts (they define the DAG, not a job's settings) and
+# power.* (the planning rules, not in the analysis DAG: they take the power block whole).
+READERS: dict[str, set[str]] = {
+    "on_invalid_run": ANALYSIS_OF_A_PARTICIPANT,
+    "signals.measurement_time_s": {"simulate_cohort", "analyse_participant", "cancel_pursuit"},
+    "signals.disturbance_k6_amplitude_m": {"simulate_cohort"},
+    "sessions.identification": {"simulate_cohort", "validate_cohort", "analyse_participant",
+                                "cross_run_matrices", "between_subject_stats", "plot_stats"},
+    "sessions.evaluation": {"simulate_cohort", "analyse_participant", "between_subject_stats",
+                            "plot_stats"},
+    "conditions": {"simulate_cohort", "analyse_participant", "build_models",
+                   "plot_identification", "cross_run_matrices", "cancel_pursuit", "cancel_step",
+                   "between_subject_stats", "test_hypotheses"},
+    "frf.remnant_bins_each_side": ANALYSIS_OF_A_PARTICIPANT,
+    "model.structure": {"analyse_participant", "build_models", "plot_identification",
+                        "cross_run_matrices", "cancel_pursuit", "cancel_step"},
+    "model.structures.gain_msd_delay": ANALYSIS_OF_A_PARTICIPANT,
+    "model.structures.mass_spring_damper_delay": set(),  # not the active structure
+    "fit.n_starts": ANALYSIS_OF_A_PARTICIPANT,
+    "fit.seed": ANALYSIS_OF_A_PARTICIPANT,
+    "fit.bound_tolerance": ANALYSIS_OF_A_PARTICIPANT,
+    "fit.low_vaf_pct": set(),
+    "step.dwell_s": {"simulate_cohort", "analyse_participant", "plot_cancellation"},
+    "step.endpoint_window_s": {"simulate_cohort", "analyse_participant"},
+    "cancellation.gain_sweep_points": {"cancel_step"},
+    "cancellation.gain_sweep_max_factor": {"cancel_step"},
+    "cancellation.delay_mismatch_ms": {"cancel_pursuit"},
+    "cancellation.adaptive_forgetting": {"cancel_pursuit", "cancel_step"},
+    "cancellation.colour_scale_pct": {"plot_cross_run"},
+    "stats.h1_expected_reduction_pct": {"test_hypotheses"},
+    "stats.alpha": {"test_hypotheses", "between_subject_stats"},
+    "stats.n_bootstrap": {"test_hypotheses"},
+    "stats.seed": {"test_hypotheses"},
+    "validation.recovery_thresholds": {"recovery_check"},
+    "qc.screen_width_mm": ANALYSIS_OF_A_PARTICIPANT,
+    "qc.screen_height_mm": ANALYSIS_OF_A_PARTICIPANT,
+    "qc.max_abs_accel": ANALYSIS_OF_A_PARTICIPANT,
+    "qc.time_rtol": ANALYSIS_OF_A_PARTICIPANT,
+}
+NOT_JOB_SETTINGS = ("cohorts", "run_cohorts", "power")
+
+
+def schema_keys(schema: dict, prefix: str = "") -> list[tuple[str, dict]]:
+    """Every setting of the schema as (dotted key, its schema): the leaves, and the mappings
+    that are set as a whole (a default with properties of their own: conditions, structures)."""
+    keys = []
+    for name, sub in (schema.get("properties") or {}).items():
+        key = f"{prefix}{name}"
+        if not prefix and name in NOT_JOB_SETTINGS:
+            continue
+        if sub.get("type") == "object" and "properties" in sub and key != "validation.recovery_thresholds":
+            keys += schema_keys(sub, f"{key}.")
+        elif sub.get("type") == "object" and isinstance(sub.get("default"), dict) and sub["default"] \
+                and key == "model.structures":
+            keys += [(f"{key}.{s}", sub) for s in sub["default"]]
+        else:
+            keys.append((key, sub))
+    return keys
+
+
+def changed_value(key: str, sub: dict, current):
+    """A valid value of the setting other than ``current``."""
+    if key == "conditions":
+        return {"HOR": current["HOR"]}
+    if key.startswith("model.structures."):
+        spec = copy.deepcopy(current)
+        spec["upper"][-1] = 0.05 if spec["upper"][-1] != 0.05 else 0.5  # the delay's bound
+        return spec
+    if "enum" in sub:
+        return next(v for v in sub["enum"] if v != current)
+    if sub.get("type") == "integer":
+        return current + 1
+    if sub.get("type") == "number":
+        if "maximum" in sub and current * 0.999 < sub.get("exclusiveMinimum", -1e300):
+            return current + 1
+        return current * 0.999 if "maximum" in sub else current * 1.25
+    if sub.get("type") == "string":
+        return "ses-9"
+    if sub.get("type") == "array":
+        return [*current[:-1], current[-1] + 1]
+    if sub.get("type") == "object":
+        return {k: v * 2 for k, v in current.items()}
+    raise AssertionError(f"no changed value for {key} ({sub})")
+
+
+def effective_config() -> dict:
+    """The tiny config with the schema's defaults filled in (what the jobs ran with)."""
+    from snakemake.utils import validate
+
+    config = copy.deepcopy(TINY)
+    validate(config, str(REPO / "workflow/schemas/config.schema.yaml"))
+    return config
+
+
+def get_key(config: dict, key: str):
+    node = config
+    for part in key.split("."):
+        node = node[part]
+    return node
+
+
+def set_key(config: dict, key: str, value) -> dict:
+    config = copy.deepcopy(config)
+    *path, last = key.split(".")
+    node = config
+    for part in path:
+        node = node[part]
+    node[last] = value
+    return config
+
+
+def rules_with_changed_params(stdout: str) -> set[str]:
+    """Rules of a dry run's listing scheduled because their params changed."""
+    rules, current = set(), None
+    for line in stdout.splitlines():
+        if line.startswith(("rule ", "localrule ")):
+            current = line.split()[1].rstrip(":")
+        elif line.strip().startswith("reason:") and "Params have changed" in line and current:
+            rules.add(current)
+    return rules
+
+
+def test_every_schema_setting_has_its_readers_listed():
+    keys = {k for k, _ in schema_keys(SCHEMA)}
+    assert keys == set(READERS), (
+        f"settings without readers in READERS: {sorted(keys - set(READERS))}; "
+        f"READERS keys not in the schema: {sorted(set(READERS) - keys)}")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("key", sorted(READERS))
+def test_a_changed_setting_reruns_exactly_the_rules_that_read_it(tiny_workflow, tmp_path, key):
+    config = effective_config()
+    sub = dict(schema_keys(SCHEMA))[key]
+    changed = set_key(config, key, changed_value(key, sub, get_key(config, key)))
+    path = tmp_path / "changed.yaml"
+    path.write_text(yaml.safe_dump(changed))
+    proc = snakemake(tiny_workflow, "--dry-run", "--rerun-triggers", "params", configfile=path)
+    assert rules_with_changed_params(proc.stdout) == READERS[key] | {"html_report"}
+
+
+def repository_copy(destination: Path) -> Path:
+    """The tracked files of this working tree (as a clean clone would have them)."""
+    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=REPO,
+                           capture_output=True, text=True, check=True).stdout.split()
+    for name in files:
+        if (REPO / name).is_file():
+            (destination / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(REPO / name, destination / name)
+    return destination
+
+
+def run(cmd: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONHASHSEED="0", MPLBACKEND="Agg", SOURCE_DATE_EPOCH="1700000000")
+    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env=env)
+
+
+@pytest.mark.slow
+def test_an_edited_script_makes_its_rule_alone_out_of_date(tiny_workflow, tmp_path):
+    copy_dir = repository_copy(tmp_path / "repo")
+    script = copy_dir / "workflow/scripts/cancel_step.py"
+    script.write_text(script.read_text() + "\n# an edit\n")
+    proc = run([SNAKEMAKE, "--snakefile", str(copy_dir / "Snakefile"), "--directory",
+                str(tiny_workflow), "--configfile", str(TINY_CONFIG), "--list-changes", "code"],
+               tiny_workflow)
+    assert proc.returncode == 0, proc.stderr
+    changed = {line.strip() for line in proc.stdout.splitlines() if line.startswith("results/")}
+    assert changed == {f"results/tiny/cancellation/{name}.tsv"
+                       for name in ("step_endpoints", "gain_sweep", "gain_optimum",
+                                    "step_trace")}
+
+
+@pytest.mark.slow
+def test_the_workflow_runs_as_a_module_of_a_host_workflow(tiny_workflow, tmp_path):
+    host = tmp_path / "host"
+    host.mkdir()
+    (host / "config.yaml").write_text(yaml.safe_dump({"bdft": TINY}))
+    (host / "Snakefile").write_text(
+        'configfile: "config.yaml"\n\n\n'
+        "module bdft:\n"
+        f'    snakefile:\n        "{REPO / "Snakefile"}"\n'
+        '    config:\n        config["bdft"]\n\n\n'
+        "use rule * from bdft as bdft_*\n\n\n"
+        "rule all:\n    input:\n        rules.bdft_all.input,\n    default_target: True\n")
+    proc = run([SNAKEMAKE, "--cores", "2", "--nolock"], host)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-6000:]
+    tables = sorted(p.relative_to(tiny_workflow) for p in (tiny_workflow / "results").rglob("*.tsv")
+                    if "benchmarks" not in p.parts)
+    assert len(tables) > 30
+    for table in tables:
+        assert (host / table).read_bytes() == (tiny_workflow / table).read_bytes(), table
+    html = (host / "results/tiny/report/index.html").read_text()
+    assert "Table 2" in html  # the thesis tables of resources/paper were found
+
+
+def dry_run_targets(config: dict, tmp_path: Path) -> tuple[str, str]:
+    path = tmp_path / "user.yaml"
+    path.write_text(yaml.safe_dump(config))
+    proc = snakemake(tmp_path / "work", "--dry-run", configfile=path)
+    return proc.stdout, proc.stderr
+
+
+def test_a_users_cohort_is_analysed_alone(tmp_path, tiny_workflow):
+    raw = tiny_workflow / "results/tiny/raw"
+    stdout, stderr = dry_run_targets({"cohorts": {"mine": {"raw_dir": str(raw)}}}, tmp_path)
+    assert "results/mine/report/index.html" in stdout
+    assert "khoshnewiszadeh2020" not in stdout + stderr
+    assert "bdft: cohorts mine from your config" in stdout + stderr
+
+
+def test_settings_without_cohorts_apply_to_the_default_study(tmp_path):
+    stdout, stderr = dry_run_targets({"fit": {"n_starts": 5}}, tmp_path)
+    assert "results/khoshnewiszadeh2020/report/index.html" in stdout
+    assert "bdft: cohorts khoshnewiszadeh2020 from the default study of config.yaml" in stdout + stderr
+
+
+def test_a_users_conditions_replace_the_default(tmp_path, tiny_workflow):
+    raw = tiny_workflow / "results/tiny/raw"
+    config = {"cohorts": {"mine": {"raw_dir": str(raw)}},
+              "conditions": {"HOR": TINY.get("conditions", {}).get("HOR") or {
+                  "motion_axis": "y", "acceleration": "accel_y", "input": "touch_y",
+                  "target": "target_y"}}}
+    stdout, _ = dry_run_targets(config, tmp_path)
+    assert "figures/HOR/" in stdout and "figures/VER/" not in stdout
+    assert "fig6_bode_VER" not in stdout
+
+
+@pytest.mark.slow
+def test_a_killed_job_fails_alone(tiny_workflow, tmp_path):
+    """kill -9 of one participant's job: that job fails with its signal, the other
+    participant's job completes (--keep-going), and Snakemake names the failed job."""
+    work = tmp_path / "work"
+    shutil.copytree(tiny_workflow / "results/tiny/raw", work / "raw")
+    config = tmp_path / "kill.yaml"
+    config.write_text(yaml.safe_dump({"cohorts": {"k": {"raw_dir": str(work / "raw")}}}))
+    cmd = [SNAKEMAKE, "--snakefile", str(REPO / "Snakefile"), "--directory", str(work),
+           "--configfile", str(config), "--cores", "2", "--keep-going", "--nolock",
+           "results/k/identification/participants/sub-01_fits.tsv",
+           "results/k/identification/participants/sub-02_fits.tsv"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ, MPLBACKEND="Agg"))
+    # the job of sub-01 is the process that has sub-01's job log open (it opens it first)
+    log = work / "results/k/logs/analyse_participant/sub-01.log"
+    victim, deadline = None, time.monotonic() + 120
+    while victim is None and time.monotonic() < deadline and proc.poll() is None:
+        for pid in filter(str.isdigit, os.listdir("/proc")):
+            if _opens(pid, log):
+                victim = int(pid)
+                break
+        time.sleep(0.01)
+    assert victim is not None, "the job of sub-01 was not seen running"
+    os.kill(victim, signal.SIGKILL)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode != 0
+    assert (work / "results/k/identification/participants/sub-02_fits.tsv").exists()
+    assert not (work / "results/k/identification/participants/sub-01_fits.tsv").exists()
+    assert "Error in rule analyse_participant" in stderr and "participant=sub-01" in stderr
+    assert "-9" in stderr or "SIGKILL" in stderr or "signal 9" in stderr
+
+
+def _opens(pid: str, path: Path) -> bool:
+    """Whether process ``pid`` has ``path`` open."""
+    try:
+        return any(os.readlink(f"/proc/{pid}/fd/{fd}") == str(path)
+                   for fd in os.listdir(f"/proc/{pid}/fd"))
+    except OSError:
+        return False
