@@ -1,17 +1,12 @@
 """The ``bdft`` console command.
 
     bdft identify RAW_DIR sub-01 [--config config.yaml] [--out DIR]
+    bdft simulate RAW_DIR TRUTH_DIR [--design NAME] [--seed N] [--n-participants N] [--force]
+    bdft plot-run RAW_DIR sub-01 ses-1 7 [--out FILE.png]
 
-identifies one participant's subject-average (SA) models from their identification-session
-logs alone, between the two sessions of an experiment (the thesis needed a 30-minute break for
-this): every non-training pursuit run of the identification session whose motion axis is that
-of a configured condition is read, its FRF (Eq. 3) fitted with the cost of Eq. 5, and the SA
-model (mean of the run parameters per condition) written as the JSON document a real-time
-canceller loads (``SA_<participant>_<condition>.json``), together with ``runs.tsv`` (the run
-fits) and ``models.tsv`` (the SA models). The settings are those of the workflow's config
-(``--config``; default: the schema defaults, i.e. the thesis' values). Further subcommands
-(``bdft simulate RAW_DIR TRUTH_DIR [--seed N] [--n-participants N] ...`` writes a simulated
-cohort for planning) are added as functions ``_add_<name>(subparsers)``.
+A mistake of the user (a participant or run that is not there, a missing directory, an invalid
+config or argument) is reported in one line on stderr with exit status 2; ``--debug`` shows the
+traceback instead. Anything else is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
@@ -22,7 +17,42 @@ import sys
 import time
 from pathlib import Path
 
-SCHEMA = Path(__file__).resolve().parent.parent / "schemas" / "config.schema.yaml"
+PACKAGE_DIR = Path(__file__).resolve().parent
+SCHEMA = PACKAGE_DIR.parent / "schemas" / "config.schema.yaml"
+REPO = PACKAGE_DIR.parents[1]
+DESIGN_CONFIGS = {
+    "khoshnewiszadeh2020": REPO / "config.yaml",
+    "mobertz2017": REPO / "config" / "mobertz2017.yaml",
+}
+"""The config whose simulated cohort defines each design's defaults for ``bdft simulate``."""
+
+EXIT_USER_ERROR = 2
+
+
+class UserError(Exception):
+    """A mistake in what the user asked for: reported in one line, exit status 2."""
+
+
+def _user_errors() -> tuple[type[BaseException], ...]:
+    """Exception types that mean a user mistake (bad raw data, config or paths)."""
+    import jsonschema
+    import yaml
+
+    from bdft import io
+
+    return (UserError, io.RawDataError, jsonschema.ValidationError, yaml.YAMLError, OSError)
+
+
+def _one_line(exc: BaseException) -> str:
+    import jsonschema
+
+    if isinstance(exc, jsonschema.ValidationError):
+        where = "/".join(str(p) for p in exc.absolute_path) or "(top level)"
+        return f"invalid config at {where}: {exc.message}"
+    if isinstance(exc, OSError) and exc.filename is not None:
+        return f"{exc.filename}: {exc.strerror or exc}"
+    text = str(exc).strip() or type(exc).__name__
+    return " ".join(line.strip() for line in text.splitlines() if line.strip())
 
 
 def load_config(path: str | None) -> dict:
@@ -32,8 +62,12 @@ def load_config(path: str | None) -> dict:
 
     config = {}
     if path is not None:
+        if not Path(path).is_file():
+            raise UserError(f"config file {path} does not exist")
         with open(path) as fh:
             config = yaml.safe_load(fh) or {}
+        if not isinstance(config, dict):
+            raise UserError(f"config file {path} is not a YAML mapping")
     config = copy.deepcopy(config)
     config.setdefault("cohorts", {"cli": {"raw_dir": "."}})
     with open(SCHEMA) as fh:
@@ -60,6 +94,26 @@ def _default_filling(validator_class):
     return jsonschema.validators.extend(validator_class, {"properties": set_defaults})
 
 
+def _raw_dir(path: str) -> Path:
+    raw = Path(path)
+    if not raw.is_dir():
+        raise UserError(f"raw data directory {path} does not exist")
+    return raw
+
+
+def _participant_dir(raw_dir: str, participant: str) -> Path:
+    """``raw_dir/participant``, or a user error that lists the participants there."""
+    raw = _raw_dir(raw_dir)
+    directory = raw / participant
+    if not directory.is_dir():
+        known = sorted(p.name for p in raw.glob("sub-*") if p.is_dir())
+        listed = (f"{', '.join(known[:5])}{', ...' if len(known) > 5 else ''}" if known
+                  else "none")
+        raise UserError(f"participant {participant} is not in {raw_dir} "
+                        f"(participants there: {listed})")
+    return directory
+
+
 def participant_run_index(raw_dir: str, participant: str, session: str):
     """A run index (the columns identification needs) of one participant's ``session``,
     from the file names and sidecars alone (no full validation of the logs)."""
@@ -67,7 +121,7 @@ def participant_run_index(raw_dir: str, participant: str, session: str):
 
     from bdft import io
 
-    runs = io.list_participant_runs(Path(raw_dir) / participant, participant)
+    runs = io.list_participant_runs(_participant_dir(raw_dir, participant), participant)
     runs = runs[runs["session"] == session]
     rows = []
     for run in runs.to_dict("records"):
@@ -83,6 +137,25 @@ def participant_run_index(raw_dir: str, participant: str, session: str):
                                        "window_start", "window_end", "status", "reason"])
 
 
+# --------------------------------------------------------------------------------------------
+# bdft identify
+
+
+IDENTIFY_DESCRIPTION = """\
+Identify one participant's subject-average (SA) BDFT models from their identification-session
+logs alone, e.g. between the two sessions of an experiment.
+
+Every non-training pursuit run of the identification session whose motion axis is that of a
+configured condition is read, its frequency response (Eq. 3) is fitted with the cost of Eq. 5,
+and the SA model of each condition (the mean of the run parameters) is written as the JSON
+document a real-time canceller loads (SA_<participant>_<condition>.json), together with
+runs.tsv (one fit per run) and models.tsv (the SA models).
+
+The settings (sessions, conditions, fit bounds) are those of the workflow config given with
+--config; without it, the thesis' values.
+"""
+
+
 def cmd_identify(args) -> int:
     started = time.perf_counter()
     from bdft import fit, io, models
@@ -93,9 +166,8 @@ def cmd_identify(args) -> int:
     index = participant_run_index(args.raw_dir, args.participant, settings.session)
     runs = fit.identification_runs(index, settings.session, settings.conditions)
     if runs.empty:
-        print(f"{args.participant}: no identification runs in {settings.session} of "
-              f"{args.raw_dir}", file=sys.stderr)
-        return 1
+        raise UserError(f"{args.participant} has no identification runs (non-training pursuit "
+                        f"runs with motion) in {settings.session} of {args.raw_dir}")
     t_fit = time.perf_counter()
     _, fits = fit.identify_participant(runs, settings)
     sa = models.subject_average(fits, models.STRUCTURES[structure])
@@ -107,7 +179,7 @@ def cmd_identify(args) -> int:
         cond = row["condition"]
         fs = sorted(set(fits.loc[fits["condition"] == cond, "sampling_frequency"]))
         if len(fs) != 1:
-            raise ValueError(f"{cond}: runs logged at different rates {fs}")
+            raise UserError(f"{args.participant} {cond}: runs logged at different rates {fs}")
         spec = settings.conditions[cond]
         doc = models.model_document("SA", args.participant, cond, structure, row, fs[0],
                                     spec["acceleration"], spec["input"])
@@ -128,60 +200,327 @@ def cmd_identify(args) -> int:
 def _add_identify(subparsers) -> None:
     p = subparsers.add_parser(
         "identify", help="identify one participant's SA models from their session-1 logs",
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=IDENTIFY_DESCRIPTION, formatter_class=HelpFormatter,
     )
-    p.add_argument("raw_dir", help="cohort directory in the layout of spec section 2")
-    p.add_argument("participant", help="participant id, e.g. sub-01")
-    p.add_argument("--config", help="workflow config YAML (default: the thesis' settings)")
-    p.add_argument("--out", help="output directory (default: bdft-identify-<participant>)")
+    p.add_argument("raw_dir", metavar="RAW_DIR",
+                   help="cohort directory in the raw-data layout (docs/spec.md section 2)")
+    p.add_argument("participant", metavar="PARTICIPANT", help="participant id, e.g. sub-01")
+    p.add_argument("--config", metavar="YAML",
+                   help="workflow config (default: the thesis' settings)")
+    p.add_argument("--out", metavar="DIR",
+                   help="output directory (default: bdft-identify-PARTICIPANT)")
+    _add_debug(p)
     p.set_defaults(func=cmd_identify)
 
 
+# --------------------------------------------------------------------------------------------
+# bdft simulate
+
+
+SIMULATE_DESCRIPTION = """\
+Write a simulated cohort in the raw-data layout (RAW_DIR) and what the simulator knows that an
+experiment would not (TRUTH_DIR: true parameters per run, the design, the seed), e.g. to plan
+an experiment. The designs are those of the workflow's configs: khoshnewiszadeh2020 is the
+default cohort of config.yaml (18 participants, an identification and an evaluation session),
+mobertz2017 that of config/mobertz2017.yaml (16 participants, surge, sway and heave, 8 runs
+per condition, one session). The options below override the design's values.
+
+An output directory that is not empty is left alone unless --force is given.
+"""
+
+SIMULATED_TRUTH_FILES = ("run_parameters.tsv", "design.tsv", "participants.tsv",
+                         "simulation.json")
+
+
+def design_defaults(design: str) -> tuple[dict, dict]:
+    """The ``simulate`` block and the analysis settings (signals, conditions, sessions, step)
+    of the simulated cohort in the design's config (:data:`DESIGN_CONFIGS`)."""
+    import yaml
+
+    path = DESIGN_CONFIGS[design]
+    with open(path) as fh:
+        document = yaml.safe_load(fh)
+    blocks = [c["simulate"] for c in document["cohorts"].values()
+              if c.get("simulate", {}).get("design", "khoshnewiszadeh2020") == design]
+    if len(blocks) != 1:
+        raise ValueError(f"{path}: expected one simulated cohort of design {design}")
+    config = load_config(str(path))
+    analysis = {k: config[k] for k in ("signals", "conditions", "sessions", "step")}
+    return copy.deepcopy(blocks[0]), analysis
+
+
+def _non_empty(path: Path) -> bool:
+    return path.exists() and (not path.is_dir() or any(path.iterdir()))
+
+
+def _clear_simulated(raw_dir: Path, truth_dir: Path) -> None:
+    """Remove what a previous ``bdft simulate`` wrote (participants.tsv, sub-* directories; the
+    truth files), so that a smaller cohort does not keep the old participants. Nothing else."""
+    import shutil
+
+    for path in sorted(raw_dir.glob("sub-*")):
+        if path.is_dir():
+            shutil.rmtree(path)
+    (raw_dir / "participants.tsv").unlink(missing_ok=True)
+    for name in SIMULATED_TRUTH_FILES:
+        (truth_dir / name).unlink(missing_ok=True)
+
+
 def cmd_simulate(args) -> int:
-    """Write a simulated cohort (spec section 2) and its truth, e.g. to plan an experiment."""
     from bdft import simulate
 
-    config = load_config(args.config)
-    sim = {"design": args.design, "seed": args.seed, "n_participants": args.n_participants,
-           "evaluation_session": not args.no_evaluation_session}
-    if args.runs_per_condition is not None:
-        sim["runs_per_condition"] = args.runs_per_condition
-    analysis = {k: config[k] for k in ("signals", "conditions", "sessions", "step")}
+    raw, truth = Path(args.raw_dir).resolve(), Path(args.truth_dir).resolve()
+    if truth == raw or raw in truth.parents:
+        raise UserError(f"TRUTH_DIR {args.truth_dir} must not be inside RAW_DIR {args.raw_dir} "
+                        "(no analysis may see the truth)")
+    for path in (raw, truth):
+        if path.exists() and not path.is_dir():
+            raise UserError(f"{path} exists and is not a directory")
+    busy = [str(p) for p in (raw, truth) if _non_empty(p)]
+    if busy and not args.force:
+        raise UserError(f"{' and '.join(busy)} {'is' if len(busy) == 1 else 'are'} not empty; give --force to replace the "
+                        "simulated cohort there")
+    sim, analysis = design_defaults(args.design)
+    if args.config is not None:
+        config = load_config(args.config)
+        analysis = {k: config[k] for k in ("signals", "conditions", "sessions", "step")}
+    for key in ("seed", "n_participants", "runs_per_condition", "evaluation_session"):
+        value = getattr(args, key)
+        if value is not None:
+            sim[key] = value
+    sim["design"] = args.design
+    for key, value in (("n_participants", sim.get("n_participants")),
+                       ("runs_per_condition", sim.get("runs_per_condition"))):
+        if value is not None and value < 1:
+            raise UserError(f"--{key.replace('_', '-')} must be at least 1, not {value}")
+    if busy:
+        _clear_simulated(raw, truth)
     start = time.perf_counter()
-    simulate.simulate_cohort(sim, args.raw_dir, args.truth_dir, analysis)
-    print(f"wrote {args.n_participants} participants to {args.raw_dir} "
-          f"(truth: {args.truth_dir}) in {time.perf_counter() - start:.1f} s")
+    simulate.simulate_cohort(sim, raw, truth, analysis)
+    n = sim.get("n_participants", 18)
+    print(f"wrote {n} participants of design {args.design} (seed {sim['seed']}) to "
+          f"{args.raw_dir} (truth: {args.truth_dir}) in {time.perf_counter() - start:.1f} s")
     return 0
 
 
 def _add_simulate(subparsers) -> None:
     p = subparsers.add_parser(
         "simulate", help="simulate a cohort of the thesis' experiment (raw logs + truth)",
-        description=cmd_simulate.__doc__,
+        description=SIMULATE_DESCRIPTION, formatter_class=HelpFormatter,
     )
-    p.add_argument("raw_dir", help="where to write the raw logs (spec section 2)")
-    p.add_argument("truth_dir", help="where to write the simulator's truth (not inside raw_dir)")
-    p.add_argument("--design", default="khoshnewiszadeh2020",
-                   choices=["khoshnewiszadeh2020", "mobertz2017"])
-    p.add_argument("--seed", type=int, default=2020)
-    p.add_argument("--n-participants", type=int, default=18)
-    p.add_argument("--runs-per-condition", type=int, default=None)
-    p.add_argument("--no-evaluation-session", action="store_true")
-    p.add_argument("--config", help="workflow config YAML for signals/conditions/sessions/step")
+    p.add_argument("raw_dir", metavar="RAW_DIR", help="where to write the raw logs")
+    p.add_argument("truth_dir", metavar="TRUTH_DIR",
+                   help="where to write the simulator's truth (not inside RAW_DIR)")
+    p.add_argument("--design", default="khoshnewiszadeh2020", choices=sorted(DESIGN_CONFIGS),
+                   help="experiment design (see above)")
+    p.add_argument("--seed", type=int,
+                   help="random seed; the same seed gives byte-identical files (default: the "
+                        "design's, 2020 or 2017)")
+    p.add_argument("--n-participants", type=int, metavar="N",
+                   help="participants sub-01 .. sub-N (default: the design's, 18 or 16)")
+    p.add_argument("--runs-per-condition", type=int, metavar="N",
+                   help="measurement runs per condition and session (default: the design's, "
+                        "4 or 8)")
+    p.add_argument("--evaluation-session", action=argparse.BooleanOptionalAction,
+                   help="whether to add the evaluation session ses-2 (default: the design's, "
+                        "yes for khoshnewiszadeh2020, no for mobertz2017)")
+    p.add_argument("--config", metavar="YAML",
+                   help="workflow config whose signals, conditions, sessions and step settings "
+                        "to use (default: the design's config)")
+    p.add_argument("--force", action="store_true",
+                   help="write into non-empty directories, first removing the participants.tsv, "
+                        "sub-* directories and truth files of an earlier simulation")
+    _add_debug(p)
     p.set_defaults(func=cmd_simulate)
 
 
+# --------------------------------------------------------------------------------------------
+# bdft plot-run
+
+
+PLOT_RUN_DESCRIPTION = """\
+Draw one run: the target, touch, acceleration and contact traces with the measurement window
+shaded; for a pursuit run with motion, its frequency response at the disturbance lines
+(Eq. 3, error bars 1 SD) with a model fitted to this run (Eq. 4, cost of Eq. 5); and the
+touch with that model's feedthrough removed (Eq. 1) with the reduction of Eq. 6.
+--model uses a model document of `bdft identify` (e.g. an SA model) instead of the run's own
+fit, and so also cancels step-task runs.
+"""
+
+
+def _session_label(value: str) -> str:
+    return value if value.startswith("ses-") else f"ses-{value}"
+
+
+def _run_number(value: str) -> int:
+    try:
+        number = int(value.removeprefix("run-"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{value!r} is not a run number such as 7") from None
+    if number < 1:
+        raise argparse.ArgumentTypeError(f"run numbers start at 1, not {number}")
+    return number
+
+
+def _read_model(path: str) -> dict:
+    import json
+
+    try:
+        with open(path) as fh:
+            doc = json.load(fh)
+    except FileNotFoundError:
+        raise UserError(f"model file {path} does not exist") from None
+    except json.JSONDecodeError as exc:
+        raise UserError(f"{path}: not a JSON model document ({exc.msg})") from None
+    if not isinstance(doc, dict) or not {"structure", "parameters"} <= set(doc):
+        raise UserError(f"{path}: not a model document (needs 'structure' and 'parameters')")
+    level = doc.get("level", "")
+    label = f"{level} model {doc.get('participant_id', '')} {doc.get('condition', '')}".strip()
+    return {"structure": doc["structure"], "parameters": doc["parameters"], "label": label,
+            "condition": doc.get("condition")}
+
+
+def cmd_plot_run(args) -> int:
+    from bdft import fit, io
+    from bdft.figures import run_view
+
+    config = load_config(args.config)
+    settings = fit.IdentificationSettings.from_config(config)
+    session = _session_label(args.session)
+    runs = io.list_participant_runs(_participant_dir(args.raw_dir, args.participant),
+                                    args.participant)
+    match = runs[(runs["session"] == session) & (runs["run"] == args.run)]
+    if match.empty:
+        have = runs.loc[runs["session"] == session, "run"].tolist()
+        if not have:
+            sessions = sorted(set(runs["session"]))
+            raise UserError(f"{args.participant} has no session {session} "
+                            f"(sessions: {', '.join(sessions) or 'none'})")
+        raise UserError(f"{args.participant} {session} has no run {args.run} "
+                        f"(runs {min(have)}-{max(have)})")
+    run = {k: (None if v != v else v) for k, v in match.iloc[0].to_dict().items()}
+    conditions = config["conditions"]
+    if args.condition is not None:
+        if args.condition not in conditions:
+            raise UserError(f"--condition {args.condition} is not a configured condition "
+                            f"({', '.join(conditions)})")
+        condition = args.condition
+    else:
+        condition = io.condition_of(run["axis"], conditions)
+        if condition in (None, "none"):  # no motion (or an unconfigured axis): first condition
+            condition = next(iter(conditions))
+    kept = {}
+    checks = {"qc": config["qc"], "signals": config["signals"], "conditions": conditions}
+    io.validate_run(run, checks, {}, on_valid=lambda row, table: kept.update(log=table))
+    sidecar = io.read_sidecar(run["sidecar_path"])
+    model = _read_model(args.model) if args.model else None
+    if model is not None and model["condition"] not in (None, condition):
+        raise UserError(f"the model in {args.model} is for {model['condition']}, the run is "
+                        f"shown as {condition} (choose with --condition)")
+    view = run_view.analyse_run(kept["log"], sidecar, run, condition, conditions[condition],
+                                settings, model)
+    fig = run_view.run_view_figure(view)
+    out = Path(args.out or f"{args.participant}_{session}_run-{args.run:02d}.png")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    summary = [f"wrote {out}"]
+    if view.vaf is not None:
+        summary.append(f"VAF {view.vaf:.1f} % ({view.model_label})")
+    if view.reduction_pct is not None:
+        summary.append(f"Eq. 6 reduction {view.reduction_pct:.1f} %")
+    if view.note:
+        summary.append(view.note)
+    print("; ".join(summary))
+    return 0
+
+
+def _add_plot_run(subparsers) -> None:
+    p = subparsers.add_parser(
+        "plot-run", help="draw one run's traces, FRF, model and cancelled input",
+        description=PLOT_RUN_DESCRIPTION, formatter_class=HelpFormatter,
+    )
+    p.add_argument("raw_dir", metavar="RAW_DIR",
+                   help="cohort directory in the raw-data layout (docs/spec.md section 2)")
+    p.add_argument("participant", metavar="PARTICIPANT", help="participant id, e.g. sub-01")
+    p.add_argument("session", metavar="SESSION", help="session, e.g. ses-1 (or 1)")
+    p.add_argument("run", metavar="RUN", type=_run_number,
+                   help="run number of the file name, e.g. 7")
+    p.add_argument("--out", metavar="FILE.png",
+                   help="image to write (default: PARTICIPANT_SESSION_run-RR.png)")
+    p.add_argument("--condition", help="condition whose input, target and acceleration to show "
+                                       "(default: the one of the run's motion axis; the first "
+                                       "configured one for a run without motion)")
+    p.add_argument("--model", metavar="JSON",
+                   help="model document (e.g. SA_sub-01_HOR.json of bdft identify) to use "
+                        "instead of a fit to this run")
+    p.add_argument("--config", metavar="YAML",
+                   help="workflow config (default: the thesis' settings)")
+    _add_debug(p)
+    p.set_defaults(func=cmd_plot_run)
+
+
+# --------------------------------------------------------------------------------------------
+# the parser
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Defaults shown after each option's help, except where there is none to show (options
+    whose help already says what the default is, and flags)."""
+
+    def _get_help_string(self, action):
+        if action.default in (None, False, argparse.SUPPRESS) or "default:" in (action.help or ""):
+            return action.help
+        return super()._get_help_string(action)
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr (exit status 2)."""
+
+    def error(self, message):
+        self.exit(EXIT_USER_ERROR, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _add_debug(parser) -> None:
+    parser.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help="show the full traceback of an error")
+
+
+def _version() -> str:
+    from importlib import metadata
+
+    try:
+        return metadata.version("bdft-repro")
+    except metadata.PackageNotFoundError:
+        return "unknown (not installed)"
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="bdft", description="biodynamic feedthrough tools")
-    subparsers = parser.add_subparsers(dest="command", required=True)
+    parser = Parser(
+        prog="bdft", formatter_class=HelpFormatter,
+        description="Biodynamic feedthrough (BDFT) tools of bdft-repro, a reproduction of\n"
+                    "Khoshnewiszadeh (2020): identify a participant's models, simulate a cohort,\n"
+                    "draw one run. The whole analysis is the Snakemake workflow (README.md).",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    parser.add_argument("--debug", action="store_true",
+                        help="show the full traceback of an error")
+    subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                                       parser_class=Parser)
     _add_identify(subparsers)
     _add_simulate(subparsers)
+    _add_plot_run(subparsers)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except _user_errors() as exc:
+        if args.debug:
+            raise
+        print(f"bdft {args.command}: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_USER_ERROR
 
 
 if __name__ == "__main__":
