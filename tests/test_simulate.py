@@ -11,6 +11,8 @@ import pandas as pd
 import pytest
 from bdft import io, models, signals, simulate
 
+REPO = Path(__file__).resolve().parents[1]
+
 ANALYSIS = {
     "signals": {"measurement_time_s": 81.92, "disturbance_k6_amplitude_m": 7.568e-3},
     "sessions": {"identification": "ses-1", "evaluation": "ses-2"},
@@ -232,7 +234,25 @@ def test_appendix_b_imputation():
     s8 = ab[(ab.subject == 8) & (ab.condition == "HOR")].set_index("run")
     np.testing.assert_allclose(s8.loc[1, "G"], s8.loc[[2, 3, 4], "G"].mean())
     s5 = ab[(ab.subject == 5) & (ab.condition == "VER")].set_index("run")
-    assert s5.loc[3, "G"] == 15.5 and s5.loc[3, "imputed"]
+    assert s5.loc[2, "G"] == 15.5 and s5.loc[2, "imputed"] and s5.loc[4, "G"] == 17.5
+    np.testing.assert_allclose(s5.loc[2, "omega"], s5.loc[[1, 3], "omega"].mean())
+    assert not s5.loc[3, "imputed"] and s5.loc[3, "G"] == 12.54
+
+
+def test_appendix_b_is_the_resources_transcription():
+    """One transcription of Appendix B: the simulator's numbers (before imputation) are those
+    of resources/paper/appendix_b_parameters.tsv, NA where that file has NA."""
+    paper = pd.read_csv(REPO / "resources" / "paper" / "appendix_b_parameters.tsv", sep="\t")
+    long = simulate.appendix_b(impute=False)
+    for cond in ("HOR", "VER"):
+        ours = long[long["condition"] == cond].assign(
+            participant_id=lambda d: [f"sub-{s:02d}" for s in d["subject"]])
+        ours = ours.set_index(["participant_id", "run"]).sort_index()
+        theirs = paper.set_index(["participant_id", "run"]).sort_index()
+        assert list(ours.index) == list(theirs.index)
+        for p in simulate.PARAMS:
+            np.testing.assert_array_equal(ours[p].to_numpy(), theirs[f"{p}_{cond}"].to_numpy(),
+                                          err_msg=f"{p}_{cond}")
 
 
 def test_format_table_round_trip():

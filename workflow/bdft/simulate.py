@@ -45,12 +45,13 @@ MAIN_CHANNEL = {"x": "z", "y": "y", "z": "z"}
 """Screen axis with the strongest feedthrough of each motion axis (Table 5-2)."""
 
 # --------------------------------------------------------------------------------------------
-# Appendix B: per-run BDFT estimates of the identification session (Table B-1 .. B-18),
-# checked against the seed text. Columns: subject, run, G_HOR, G_VER, w_HOR, w_VER, z_HOR,
-# z_VER, t_HOR, t_VER. NA marks entries that cannot be read (see APPENDIX_B_IMPUTATION).
-# Subject 5: the table is damaged; two complete rows (here runs 1 and 2) and two further rows
-# of which only the HOR gain (24.18, 20.81) and the integer part of the VER gain (15., 17.)
-# can be read. Subject 8: no Run 1 in the source.
+# Appendix B: per-run BDFT estimates of the identification session (Table B-1 .. B-18), the
+# numbers of resources/paper/appendix_b_parameters.tsv (tests/test_simulate.py keeps the two
+# identical; that file's README says how they were read). Columns: subject, run, G_HOR, G_VER,
+# w_HOR, w_VER, z_HOR, z_VER, t_HOR, t_VER. NA marks entries that cannot be read (see
+# APPENDIX_B_IMPUTATION). Subject 5: the table is damaged; two complete rows (runs 1 and 3)
+# and two rows (runs 2 and 4) of which only the HOR gain (24.18, 20.81) and the integer part
+# of the VER gain (15., 17.) can be read. Subject 8: no Run 1 in the source.
 # --------------------------------------------------------------------------------------------
 _APPENDIX_B = """\
 1 1 28.97 25.62 5.08 4.88 0.67 0.77 0.10 0.06
@@ -70,8 +71,8 @@ _APPENDIX_B = """\
 4 3 35.00 16.43 7.16 8.23 0.67 0.86 0.10 0.08
 4 4 31.08 18.44 7.76 8.60 0.72 0.96 0.11 0.09
 5 1 19.62 14.39 9.07 15.00 0.92 1.53 0.09 0.11
-5 2 12.60 12.54 10.52 9.79 0.61 0.81 0.11 0.08
-5 3 24.18 NA NA NA NA NA NA NA
+5 2 24.18 NA NA NA NA NA NA NA
+5 3 12.60 12.54 10.52 9.79 0.61 0.81 0.11 0.08
 5 4 20.81 NA NA NA NA NA NA NA
 6 1 24.76 12.54 5.82 7.77 0.90 1.23 0.07 0.07
 6 2 25.12 15.08 7.12 6.20 1.24 0.79 0.08 0.05
@@ -128,14 +129,14 @@ _APPENDIX_B = """\
 """
 
 APPENDIX_B_IMPUTATION = {
-    "subject 5, runs 3-4": (
+    "subject 5, runs 2 and 4": (
         "G_HOR as printed (24.18, 20.81); G_VER from the readable integer part plus half a unit "
         "(15.5, 17.5); omega, zeta, tau of both conditions: the mean of the participant's "
-        "readable runs 1-2"
+        "complete runs 1 and 3"
     ),
     "subject 8, run 1": "every parameter: the mean of the participant's runs 2-4",
 }
-_SUBJECT5_VER_GAIN = {3: 15.5, 4: 17.5}
+_SUBJECT5_VER_GAIN = {2: 15.5, 4: 17.5}
 
 
 def appendix_b(impute: bool = True) -> pd.DataFrame:
