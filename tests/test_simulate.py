@@ -1,4 +1,4 @@
-"""Unit tests of bdft.simulate (issue 3 item 10; issue 7 item 5)."""
+"""Unit tests of bdft.simulate (the default and the Mobertz-like design)."""
 
 from __future__ import annotations
 

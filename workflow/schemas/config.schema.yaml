@@ -8,7 +8,10 @@ additionalProperties: false
 required: [cohorts]
 properties:
   cohorts:
-    description: Mapping from a cohort name to its source (raw_dir or simulate).
+    description: >-
+      Mapping from a cohort name to its source (raw_dir or simulate). The cohorts of a config
+      given with --configfile replace those of config.yaml: the default cohort is not added to
+      them.
     type: object
     minProperties: 1
     propertyNames: {pattern: "^[A-Za-z0-9][A-Za-z0-9_.-]*$"}
@@ -26,7 +29,9 @@ properties:
         - required: [raw_dir]
         - required: [simulate]
   run_cohorts:
-    description: Names of the cohorts to analyse (default all).
+    description: >-
+      Names of the cohorts to analyse, each a key of cohorts; default: every cohort in
+      cohorts (after a --configfile with cohorts, those of that file).
     type: array
     items: {type: string}
   on_invalid_run:
@@ -109,7 +114,15 @@ properties:
     additionalProperties: false
     default: {}
     properties:
-      n_starts: {description: Starts of the multi-start optimiser., type: integer, minimum: 1, default: 12}
+      n_starts:
+        description: >-
+          Random starts of the multi-start optimiser, drawn uniformly inside the bounds. They
+          come on top of the Table 2 initial values and a grid of 3 natural frequencies x 4
+          delays, so a run is fitted from 1 + 12 + n_starts points (25 by default), the number
+          that n_starts in run_parameters.tsv reports.
+        type: integer
+        minimum: 1
+        default: 12
       seed: {type: integer, default: 0}
       bound_tolerance:
         description: A parameter within this fraction of its range from a bound is flagged as at the bound.
@@ -165,7 +178,7 @@ properties:
     default: {}
     properties:
       recovery_thresholds:
-        description: "Largest median |relative error| [%] of G, omega, zeta and median |error| [ms] of tau (issue 4)."
+        description: "Largest median |relative error| [%] of G, omega, zeta and median |error| [ms] of tau that the recovery check accepts."
         type: object
         additionalProperties: false
         default: {G: 5.0, omega: 2.0, zeta: 5.0, tau: 2.0}
