@@ -138,11 +138,15 @@ def _vector(model: dict) -> np.ndarray:
     return models.parameter_vector(model["structure"], model["parameters"])
 
 
+SYMBOLS = {"omega": "ω", "zeta": "ζ", "tau": "τ"}
+
+
 def _model_text(view: RunView) -> str:
+    """The model's parameters with units, two per line."""
     names = models.STRUCTURES[view.structure]
-    units = {n: models.UNITS[n] for n in names}
-    parts = [f"{n} = {view.params[n]:.3g} {units[n]}".removesuffix(" -") for n in names]
-    return ", ".join(parts)
+    parts = [f"{SYMBOLS.get(n, n)} = {view.params[n]:.3g} {models.UNITS[n]}".removesuffix(" -")
+             .replace("s^2", "s²") for n in names]
+    return "\n".join(", ".join(parts[i:i + 2]) for i in range(0, len(parts), 2))
 
 
 def _shade_window(ax, view: RunView) -> None:
@@ -262,8 +266,8 @@ def _frf_panels(ax_mag, ax_ph, view: RunView) -> None:
         ax.grid(True, which="both", alpha=0.3)
     ax_mag.legend(fontsize=7, loc="lower left")
     if view.structure is not None:
-        ax_ph.text(0.98, 0.96, _model_text(view), transform=ax_ph.transAxes, fontsize=7,
-                   ha="right", va="top")
+        ax_ph.text(0.03, 0.04, _model_text(view), transform=ax_ph.transAxes, fontsize=7.5,
+                   ha="left", va="bottom")
 
 
 def _cancel_panels(ax_ex, ax_ln, view: RunView) -> None:
