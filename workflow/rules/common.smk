@@ -210,9 +210,7 @@ def participant_analysis_settings():
 def report_config(wildcards):
     """The config as the report shows it (provenance, thresholds, fit limits): every setting,
     and of the cohorts only this one (another cohort's settings do not change this report)."""
-    shown = {
-        k: v for k, v in config.items() if k not in ("cohorts", "run_cohorts", "power")
-    }
+    shown = {k: v for k, v in config.items() if k not in ("cohorts", "run_cohorts", "power")}
     shown["model"] = model_settings()
     shown["cohorts"] = {wildcards.cohort: cohort_source(wildcards.cohort)}
     return shown

@@ -17,6 +17,8 @@ rule validate_cohort:
         "results/{cohort}/logs/validate_cohort/validate_cohort.log",
     benchmark:
         "results/{cohort}/benchmarks/validate_cohort.tsv"
+    # seconds of pandas: on a cluster not worth a submission
+    localrule: True
     conda:
         "../envs/bdft.yaml"
     threads: 1
@@ -44,6 +46,7 @@ rule validation_complete:
         "results/{cohort}/logs/validation_complete/validation_complete.log",
     benchmark:
         "results/{cohort}/benchmarks/validation_complete.tsv"
+    localrule: True
     conda:
         "../envs/bdft.yaml"
     threads: 1

@@ -1,4 +1,4 @@
-"""`make bench`: how fast the workflow is on this machine (issue 7, item 3).
+"""`make bench`: how fast the workflow is on this machine.
 
 Measures, each in a fresh directory (nothing is reused from results/ of the repository):
 
@@ -12,14 +12,14 @@ Measures, each in a fresh directory (nothing is reused from results/ of the repo
      and its participants.tsv row), against a full run of the enlarged cohort from scratch,
      and whether both wrote the same tables;
   g  identification of every run of an independent simulated cohort (18 participants, and the
-     largest scaling size up to 90) by the workflow (its identify_participant jobs, validation
+     largest scaling size up to 90) by the workflow (its analyse_participant jobs, which also
+     validate every log, keep the evaluation features and draw the Bode plots; the cohort check
      done before; wall time of the whole `snakemake` command) against a plain script that loops
      over the runs, reads each log, computes the FRF and calls bdft.fit.fit_frf once per run
      (the `plain-identification` subcommand of this file);
   e  scaling: the default workflow on simulated cohorts of 18, 90 and 180 participants: wall
      time, and per rule the jobs, their summed and longest wall time (.snakemake/metadata) and
-     their peak memory (max_rss of the rules' `benchmark:` files; for the jobs that run in the
-     worker processes, the worker's peak memory that the job's log ends with).
+     their peak memory (max_rss of the rules' `benchmark:` files).
 
 Writes results/bench/bench.tsv (one row per measurement), results/bench/rules.tsv (per rule and
 cohort size), results/bench/scaling.png and results/bench/bench.md (the Markdown table for the
@@ -54,7 +54,6 @@ DEFAULT_CONFIG = REPO / "config.yaml"
 OUT = REPO / "results" / "bench"
 ENV = dict(os.environ, PYTHONHASHSEED="0", MPLBACKEND="Agg")
 SKIP_TABLE = re.compile(r"(^|/)(benchmarks|logs)/")
-WORKER_RSS = re.compile(r"peak memory of this process so far: ([0-9.]+) MB")
 
 
 # --- running things -------------------------------------------------------------------------
@@ -222,12 +221,6 @@ def job_table(workdir: Path) -> pd.DataFrame:
         bench = pd.read_csv(f, sep="\t")
         rss.append({"rule": rule, "max_rss_mb": pd.to_numeric(bench["max_rss"],
                                                               errors="coerce").max()})
-    # jobs run in the worker processes (bdft.jobs) have no benchmark file: their logs end with
-    # the worker's peak memory so far, an upper bound of the job's own
-    for f in workdir.rglob("results/*/logs/*/*.log"):
-        m = WORKER_RSS.search(f.read_text(errors="replace"))
-        if m:
-            rss.append({"rule": f.parent.name, "max_rss_mb": float(m.group(1))})
     rss = pd.DataFrame(rss, columns=["rule", "max_rss_mb"])
     per_rule = table.groupby("rule").agg(jobs=("seconds", "size"),
                                          total_s=("seconds", "sum"),
@@ -378,7 +371,7 @@ def main(argv: list[str] | None = None) -> None:
             simulate(indep_raw, root / name / "truth", n, int(sim["seed"]) + 100 + n)
             work = root / f"{name}-run"
             cfg = write_config(root / f"{name}.yaml", {name: {"raw_dir": str(indep_raw)}})
-            snakemake(work, cfg, f"results/{name}/qc/validation.ok", cores=args.cores,
+            snakemake(work, cfg, f"results/{name}/qc/cohort.tsv", cores=args.cores,
                       name="validate")
             fits = [f"results/{name}/identification/participants/{p}_fits.tsv"
                     for p in participants_of(indep_raw)]
@@ -462,7 +455,7 @@ def plot_scaling(scaling: dict, rules: pd.DataFrame, path: Path) -> None:
     for i, rule in enumerate(peak.columns):
         ax2.plot(peak.index, peak[rule], "o-", label=rule, color=colours[i % len(colours)])
     ax2.set(xlabel="participants", ylabel="peak memory of a job [MB]",
-            title="peak memory per rule (benchmark files; worker jobs: their logs)")
+            title="peak memory per rule (benchmark files)")
     ax2.set_ylim(bottom=0)
     # Outside the axes: with a dozen rules inside it would cover the lines.
     ax2.legend(fontsize=7, ncol=1, loc="upper left", bbox_to_anchor=(1.02, 1.0))
