@@ -503,6 +503,9 @@ def test_tiny_workflow_report_in_browser(tiny_workflow, tmp_path):
 
 def test_recovery_flag_names_failures():
     rec = pd.DataFrame({"parameter": ["G", "tau"], "pass": [True, False]})
-    assert "1 of 2" in report.recovery_flag(rec) and "tau" in report.recovery_flag(rec)
-    assert "within its threshold" in report.recovery_flag(rec.assign(**{"pass": True}))
-    assert report.recovery_flag(rec.drop(columns="pass")) == ""
+    text = report.recovery_flag(rec)["text"]
+    assert "1 of 2" in text and "tau" in text and "G," not in text
+    assert report.recovery_flag(rec)["kind"] == "flag"
+    ok = report.recovery_flag(rec.assign(**{"pass": True}))
+    assert ok["kind"] == "p" and "within its threshold" in ok["text"]
+    assert report.recovery_flag(rec.drop(columns="pass")) is None

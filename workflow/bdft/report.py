@@ -10,9 +10,13 @@ Design:
 - ``render_report(context) -> str`` is pure: a :class:`ReportContext` of DataFrames and PNG
   bytes in, one HTML string out (figures inlined as base64 data URIs, CSS inline, no
   JavaScript, no external request). Same context -> identical HTML.
-- The ``section_*`` builders take the context and return an HTML fragment; small helpers
-  (``fmt_value``, ``table_html``, ``figure_html``) format numbers and escape all text with
-  :func:`html.escape`.
+- Data and markup are apart: the ``section_*`` builders take the context and return a
+  :class:`Section`, a list of plain-dict blocks (``h3``, ``para``, ``flag``, ``table_block``,
+  ``figures_block``, ``details`` ...) holding formatted text only; the Jinja2 templates in
+  ``bdft/templates/`` (``report.html.j2``, ``section.html.j2``, ``macros.html.j2``,
+  ``sections/<id>.html.j2``) hold all markup, with autoescaping on. Adding a section: a builder
+  listed in :data:`SECTION_BUILDERS`, and a template ``sections/<id>.html.j2`` only if the
+  generic one does not fit.
 - I/O (reading the tables, the figures, the versions, the date) is in the ``load_*`` /
   ``report_date`` / ``software_versions`` helpers, used by ``workflow/scripts/html_report.py``.
 
@@ -26,8 +30,8 @@ from __future__ import annotations
 
 import base64
 import datetime as _dt
+import functools
 import hashlib
-import html
 import json
 import math
 import os
@@ -37,13 +41,16 @@ from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
 
+import jinja2
 import numpy as np
 import pandas as pd
+from markupsafe import Markup
+
+TEMPLATE_DIR = Path(__file__).resolve().parent / "templates"
 
 NOT_TRANSCRIBED = "not transcribed"
 PAPER_LABEL = "thesis (paper)"
 SKIPPED_NO_EVALUATION = "skipped: this cohort has no evaluation session"
-PAPER_CLASS = ' class="paper"'
 
 #: Sections in the thesis' order: (id, title, thesis section).
 SECTIONS: tuple[tuple[str, str, str], ...] = (
@@ -115,44 +122,6 @@ SECTION_QUANTITIES = {
 TABLE4_NAMES = {"fd_variance_share": "bdft_identification_pct", "height": "height_cm",
                 "weight": "weight_kg", "bmi": "bmi"}
 
-CSS = """
-body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,Helvetica,Arial,sans-serif;
- margin:0;color:#1d2733;background:#f6f7f9;line-height:1.45;font-size:15px}
-main{max-width:1180px;margin:0 auto;padding:24px 28px 60px}
-header.top{background:#1f3a5f;color:#fff;padding:22px 28px}
-header.top h1{margin:0 0 4px;font-size:24px} header.top p{margin:0;opacity:.85}
-nav{background:#fff;border-bottom:1px solid #d8dde3;padding:8px 28px;font-size:14px}
-nav a{margin-right:16px;color:#1f3a5f;text-decoration:none} nav a:hover{text-decoration:underline}
-section{background:#fff;border:1px solid #d8dde3;border-radius:6px;margin:22px 0;padding:6px 22px 18px}
-h2{font-size:20px;border-bottom:2px solid #1f3a5f;padding-bottom:4px}
-h2 small{font-weight:normal;color:#5b6775;font-size:13px;margin-left:8px}
-h3{font-size:16px;margin:20px 0 6px;color:#1f3a5f}
-table{border-collapse:collapse;font-size:13px;margin:6px 0 10px;background:#fff}
-th,td{border:1px solid #d8dde3;padding:3px 8px;vertical-align:top}
-th{background:#eef1f5;text-align:left;font-weight:600}
-td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
-td.paper,th.paper{background:#fff8e6}
-caption{caption-side:top;text-align:left;font-size:12px;color:#5b6775;padding:2px 0}
-.tablewrap{overflow-x:auto;max-width:100%}
-.pair{display:flex;flex-wrap:wrap;gap:24px;align-items:flex-start}
-.pair>div{flex:1 1 420px;min-width:0}
-.verdict{border-left:5px solid #1f3a5f;background:#eef3fa;padding:8px 12px;margin:12px 0;font-weight:600}
-.verdict.bad{border-color:#b03a2e;background:#fbeeee}
-.verdict.skip{border-color:#8a8f96;background:#f1f2f4;color:#4a525b}
-.note{color:#5b6775;font-size:13px}
-.flag{border-left:5px solid #c77c0e;background:#fff6e6;padding:6px 12px;margin:10px 0}
-.validation{border:2px dashed #6a4c93;background:#f6f1fb;border-radius:6px;padding:4px 18px 12px;margin:22px 0}
-.validation h2{border-color:#6a4c93}
-.figs{display:grid;grid-template-columns:repeat(auto-fill,minmax(460px,1fr));gap:16px;margin:10px 0}
-figure{margin:0;border:1px solid #e3e6ea;border-radius:4px;padding:6px;background:#fff}
-figure.wide{grid-column:1/-1}
-figure img{display:block;max-width:100%;height:auto;margin:0 auto}
-figcaption{font-size:12px;color:#5b6775;margin-top:4px}
-dl.kv{display:grid;grid-template-columns:max-content 1fr;gap:3px 16px;margin:8px 0}
-dl.kv dt{font-weight:600;color:#3b4856} dl.kv dd{margin:0;word-break:break-all}
-details summary{cursor:pointer;color:#1f3a5f;font-size:13px;margin:6px 0}
-code{font-size:12px;background:#f1f3f6;padding:0 3px;border-radius:3px}
-"""
 
 
 @dataclass
@@ -191,11 +160,6 @@ class ReportContext:
 # --------------------------------------------------------------------------------------------
 # Formatting helpers
 # --------------------------------------------------------------------------------------------
-
-
-def esc(value) -> str:
-    """HTML-escape ``str(value)``."""
-    return html.escape(str(value), quote=True)
 
 
 def fmt_p(p) -> str:
@@ -272,53 +236,133 @@ def is_numeric_column(series: pd.Series) -> bool:
     return pd.api.types.is_numeric_dtype(series) and not pd.api.types.is_bool_dtype(series)
 
 
-def table_html(df: pd.DataFrame | None, columns: Sequence[str] | None = None, *,
-               caption: str = "", paper_columns: Iterable[str] = (), max_rows: int = 60,
-               headers: dict[str, str] | None = None, empty: str = "none",
-               decimals: dict[str, int] | None = None, align_right: Iterable[str] = ()) -> str:
-    """A DataFrame as an escaped HTML table.
+def table_block(df: pd.DataFrame | None, columns: Sequence[str] | None = None, *,
+                caption: str = "", paper_columns: Iterable[str] = (), max_rows: int = 60,
+                headers: dict[str, str] | None = None, empty: str = "none",
+                decimals: dict[str, int] | None = None, align_right: Iterable[str] = ()) -> dict:
+    """A DataFrame as a table block: formatted header and cell texts with their CSS classes.
 
     ``paper_columns`` are shaded as thesis values (shown as transcribed); rows beyond
     ``max_rows`` are summarised in a note (the full table is in the TSV next to the report).
     ``decimals`` overrides the decimals of columns (default :func:`column_decimals`).
+    The markup is in ``templates/macros.html.j2`` (macro ``table``).
     """
+    out = {"kind": "table", "empty": None, "caption": caption, "head": [], "rows": [],
+           "more": 0}
     if df is None:
-        return f'<p class="note">{esc(empty)}</p>'
+        return {**out, "empty": empty}
     if columns is not None:
         df = df[[c for c in columns if c in df.columns]]
     if df.empty:
-        return f'<p class="note">{esc(empty)}</p>'
+        return {**out, "empty": empty}
     paper_columns = set(paper_columns)
     headers = headers or {}
     cols = list(df.columns)
-    head = "".join(
-        f"<th{PAPER_CLASS if c in paper_columns else ''}>{esc(headers.get(c, header(c)))}</th>"
-        for c in cols
-    )
+    out["head"] = [{"text": headers.get(c, header(c)), "cls": "paper" if c in paper_columns else ""}
+                   for c in cols]
     numeric = {c: is_numeric_column(df[c]) or c in set(align_right) for c in cols}
     decimals = dict(decimals or {})
     for c in cols:
         if is_numeric_column(df[c]) and c not in decimals and c not in paper_columns:
             decimals[c] = column_decimals(c, df[c])
-    rows = []
     for record in df.head(max_rows).itertuples(index=False, name=None):
         cells = []
         for c, v in zip(cols, record, strict=True):
-            classes = []
-            if numeric[c]:
-                classes.append("num")
-            if c in paper_columns:
-                classes.append("paper")
-            cls = f' class="{" ".join(classes)}"' if classes else ""
+            classes = (["num"] if numeric[c] else []) + (["paper"] if c in paper_columns else [])
             text = fmt_paper(v) if c in paper_columns else fmt_value(v, c, decimals.get(c))
-            cells.append(f"<td{cls}>{esc(text)}</td>")
-        rows.append("<tr>" + "".join(cells) + "</tr>")
-    more = ""
-    if len(df) > max_rows:
-        more = f'<p class="note">… {len(df) - max_rows} more rows in the TSV file.</p>'
-    cap = f"<caption>{esc(caption)}</caption>" if caption else ""
-    return (f'<div class="tablewrap"><table>{cap}<thead><tr>{head}</tr></thead>'
-            f'<tbody>{"".join(rows)}</tbody></table></div>{more}')
+            cells.append({"text": text, "cls": " ".join(classes)})
+        out["rows"].append(cells)
+    out["more"] = max(0, len(df) - max_rows)
+    return out
+
+
+def table_html(df: pd.DataFrame | None, columns: Sequence[str] | None = None, **kwargs) -> Markup:
+    """:func:`table_block` rendered to HTML."""
+    return render_block(table_block(df, columns, **kwargs))
+
+
+# --- block constructors: a section is a list of these dicts, rendered by macros.html.j2 ------
+
+
+def h3(text: str) -> dict:
+    """A sub-heading."""
+    return {"kind": "h3", "text": text}
+
+
+def para(text: str, cls: str = "") -> dict:
+    """A paragraph (``cls="note"``: small grey text)."""
+    return {"kind": "p", "text": text, "cls": cls}
+
+
+def note(text: str) -> dict:
+    return para(text, "note")
+
+
+def flag(text: str) -> dict:
+    """A highlighted warning (runs excluded, fits at a bound, ...)."""
+    return {"kind": "flag", "text": text}
+
+
+def details(summary: str, *blocks: dict) -> dict:
+    """Blocks collapsed behind a one-line summary."""
+    return {"kind": "details", "summary": summary, "blocks": list(blocks)}
+
+
+def kv(items: Sequence[tuple[str, str]]) -> dict:
+    """A key/value list."""
+    return {"kind": "kv", "items": [(str(k), str(v)) for k, v in items]}
+
+
+def verdict_block(text: str, outcome: str = "") -> dict:
+    """The one-line verdict of a section (``outcome``: '', 'bad' or 'skip')."""
+    return {"kind": "verdict", "text": text, "outcome": outcome}
+
+
+def pair(left_title: str, left: Sequence[dict], right_title: str, right: Sequence[dict]) -> dict:
+    """Two blocks side by side (this cohort | thesis), wrapping on narrow screens."""
+    return {"kind": "pair", "columns": [(left_title, list(left)), (right_title, list(right))]}
+
+
+@dataclass
+class Section:
+    """One section of the page: its id (anchor), title, thesis reference and blocks.
+
+    ``template`` renders it (default ``section.html.j2``; e.g. ``sections/validation.html.j2``);
+    ``nav`` is its label in the navigation bar (default: the title).
+    """
+
+    id: str
+    title: str
+    ref: str = ""
+    blocks: list[dict] = field(default_factory=list)
+    template: str = "section.html.j2"
+    nav: str = ""
+
+
+@functools.cache
+def environment() -> jinja2.Environment:
+    """The Jinja2 environment of ``bdft/templates`` (autoescaping on, undefined names fail)."""
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(TEMPLATE_DIR), autoescape=True,
+        undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True,
+        keep_trailing_newline=True)
+    env.globals["raise_unknown_block"] = _unknown_block
+    return env
+
+
+def _unknown_block(kind: str):
+    raise ValueError(f"report block of unknown kind {kind!r} (see the macros in "
+                     f"{TEMPLATE_DIR / 'macros.html.j2'})")
+
+
+def render_block(b: dict) -> Markup:
+    """One block rendered with the ``block`` macro."""
+    return Markup(environment().get_template("macros.html.j2").module.block(b))
+
+
+def render_section(section: Section) -> Markup:
+    """A section rendered with its template."""
+    return Markup(environment().get_template(section.template).render(section=section))
 
 
 def fmt_paper(value) -> str:
@@ -374,13 +418,12 @@ def png_size(png: bytes) -> tuple[int, int]:
     return (int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big"))
 
 
-def figure_html(name: str, png: bytes, section: str = "") -> str:
+def figure_data(name: str, png: bytes, section: str = "") -> dict:
     """One inlined figure with its caption; a wide figure (aspect > 1.9) spans the grid."""
     cap = figure_caption(name, section)
     w, h = png_size(png)
-    wide = ' class="wide"' if h and w / h > 1.9 else ""
-    return (f'<figure{wide}><img src="{png_data_uri(png)}" alt="{esc(cap)}">'
-            f"<figcaption>{esc(cap)} <code>{esc(name)}</code></figcaption></figure>")
+    return {"name": name, "caption": cap, "src": png_data_uri(png),
+            "wide": bool(h and w / h > 1.9)}
 
 
 def figure_group(name: str) -> str:
@@ -390,54 +433,40 @@ def figure_group(name: str) -> str:
     return parts[0] if len(parts) > 2 else ""
 
 
-def figures_html(figures: Sequence[tuple[str, bytes]], section: str = "") -> str:
-    """A grid of figures, or a note when the stage wrote none.
+def figures_block(figures: Sequence[tuple[str, bytes]], section: str = "",
+                  optional: bool = False) -> dict:
+    """A grid of figures, or a note when the stage wrote none (none if ``optional``).
 
     Per-participant figures (``group/<condition>/<participant>.png``) are collapsed per group.
     """
-    if not figures:
-        return '<p class="note">No figures were produced for this stage.</p>'
-    main = [(n, b) for n, b in figures if not figure_group(n)]
-    out = ""
-    if main:
-        out += ('<div class="figs">' + "".join(figure_html(n, b, section) for n, b in main)
-                + "</div>")
+    main = [figure_data(n, b, section) for n, b in figures if not figure_group(n)]
     groups: dict[str, list] = {}
     for n, b in figures:
         if figure_group(n):
-            groups.setdefault(figure_group(n), []).append((n, b))
-    for g, figs in groups.items():
-        out += (f"<details><summary>Per-participant figures: {esc(figure_caption(g))} "
-                f"({len(figs)})</summary><div class=\"figs\">"
-                + "".join(figure_html(n, b, section) for n, b in figs) + "</div></details>")
-    return out
+            groups.setdefault(figure_group(n), []).append(figure_data(n, b, section))
+    return {"kind": "figures", "main": main, "optional": optional,
+            "groups": [{"caption": figure_caption(g), "figures": f} for g, f in groups.items()]}
 
 
-def verdict_html(text: str, kind: str = "") -> str:
-    """The one-line verdict of a section (``kind``: '', 'bad' or 'skip')."""
-    cls = f"verdict {kind}".strip()
-    return f'<p class="{cls}">Verdict: {esc(text)}</p>'
+def figures_html(figures: Sequence[tuple[str, bytes]], section: str = "") -> Markup:
+    """:func:`figures_block` rendered to HTML."""
+    return render_block(figures_block(figures, section))
 
 
-def pair_html(left_title: str, left: str, right_title: str, right: str) -> str:
-    """Two blocks side by side (this cohort | thesis), wrapping on narrow screens."""
-    return (f'<div class="pair"><div><h3>{esc(left_title)}</h3>{left}</div>'
-            f'<div><h3>{esc(right_title)}</h3>{right}</div></div>')
-
-
-def assemble(verdict: str, kind: str, parts: Sequence[str],
+def assemble(verdict: str, kind: str, parts: Sequence[dict],
              figures: Sequence[tuple[str, bytes]], optional: bool = False, main: int = 2,
-             section: str = "") -> str:
-    """A section body: the verdict first, the main comparison table (the first ``main`` parts),
-    the figures, then the rest (details and lists). ``optional``: no note when no figures."""
-    figs = "" if optional and not figures else figures_html(figures, section)
-    return verdict_html(verdict, kind) + "".join(parts[:main]) + figs + "".join(parts[main:])
+             section: str = "") -> list[dict]:
+    """A section's blocks: the verdict first, the main comparison table (the first ``main``
+    parts), the figures, then the rest (details and lists). ``optional``: no note when no
+    figures."""
+    return ([verdict_block(verdict, kind), *parts[:main],
+             figures_block(figures, section, optional), *parts[main:]])
 
 
-def section_html(section_id: str, body: str) -> str:
+def make_section(section_id: str, blocks: list[dict]) -> Section:
+    """The :class:`Section` of one of :data:`SECTIONS`."""
     title, ref = next((t, r) for s, t, r in SECTIONS if s == section_id)
-    return (f'<section id="{esc(section_id)}"><h2>{esc(title)}'
-            f"<small>thesis {esc(ref)}</small></h2>{body}</section>")
+    return Section(section_id, title, ref, list(blocks))
 
 
 # --------------------------------------------------------------------------------------------
@@ -718,23 +747,21 @@ def appendix_b_summary(df: pd.DataFrame | None) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def paper_section_details(ctx: ReportContext, section_id: str) -> str:
+def paper_section_details(ctx: ReportContext, section_id: str) -> dict:
     """All values of ``reported_values.tsv`` that belong to a section, with their quotes."""
     reported = ctx.paper.get("reported_values")
     if reported is None or "quantity" not in reported.columns:
-        return f'<p class="note">{esc(PAPER_LABEL)}: reported_values.tsv {NOT_TRANSCRIBED}.</p>'
+        return note(f"{PAPER_LABEL}: reported_values.tsv {NOT_TRANSCRIBED}.")
     prefixes = SECTION_QUANTITIES.get(section_id, ())
     rows = reported[reported["quantity"].astype(str).str.startswith(prefixes)]
     if rows.empty:
-        return (f'<p class="note">{esc(PAPER_LABEL)}: no reported values transcribed for this '
-                "section.</p>")
+        return note(f"{PAPER_LABEL}: no reported values transcribed for this section.")
     rows = rows.assign(thesis=[format_reported(r) for _, r in rows.iterrows()])
     cols = [c for c in ("quantity", "condition", "model", "thesis", "unit", "source", "quote")
             if c in rows.columns]
-    return ("<details><summary>All values the thesis reports for this section "
-            f"({len(rows)} rows of resources/paper/reported_values.tsv)</summary>"
-            + table_html(rows[cols], caption=PAPER_LABEL, paper_columns=cols, max_rows=100)
-            + "</details>")
+    return details("All values the thesis reports for this section "
+                   f"({len(rows)} rows of resources/paper/reported_values.tsv)",
+                   table_block(rows[cols], caption=PAPER_LABEL, paper_columns=cols, max_rows=100))
 
 
 # --------------------------------------------------------------------------------------------
@@ -742,7 +769,7 @@ def paper_section_details(ctx: ReportContext, section_id: str) -> str:
 # --------------------------------------------------------------------------------------------
 
 
-def section_provenance(ctx: ReportContext) -> str:
+def section_provenance(ctx: ReportContext) -> Section:
     """Source, design found, excluded runs, software versions, config digest, date."""
     src = ctx.source
     items: list[tuple[str, str]] = [("cohort", ctx.cohort)]
@@ -764,38 +791,36 @@ def section_provenance(ctx: ReportContext) -> str:
         items.append(("model structure", model["structure"]))
     items.append(("config digest (sha256 of canonical JSON)", ctx.config_digest or "–"))
     items.append(("generated", ctx.generated or "–"))
-    kv = '<dl class="kv">' + "".join(f"<dt>{esc(k)}</dt><dd>{esc(v)}</dd>" for k, v in items)
-    kv += "</dl>"
 
     run_index = ctx.table("qc/run_index")
     design = design_table(run_index)
     if run_index is not None and "participant_id" in run_index.columns:
         found = sorted(run_index["participant_id"].astype(str).unique())
         sessions = sorted(run_index["session"].astype(str).unique()) if "session" in run_index else []
-        design_intro = (f"<p>{len(found)} participants ({esc(', '.join(found))}); sessions "
-                        f"{esc(', '.join(sessions) or '–')}; {len(run_index)} runs in the run index.</p>")
+        design_intro = para(f"{len(found)} participants ({', '.join(found)}); sessions "
+                            f"{', '.join(sessions) or '–'}; {len(run_index)} runs in the run index.")
     else:
-        design_intro = '<p class="note">qc/run_index.tsv not available.</p>'
+        design_intro = note("qc/run_index.tsv not available.")
     excluded = ctx.table("qc/excluded_runs")
     if excluded is None or excluded.empty:
-        excl = "<p>No run was excluded.</p>"
+        excl = [para("No run was excluded.")]
     else:
-        excl = (f'<div class="flag">{len(excluded)} run(s) excluded (config on_invalid_run = '
-                f'{esc(ctx.config.get("on_invalid_run", "error"))}):</div>' + table_html(excluded))
+        excl = [flag(f"{len(excluded)} run(s) excluded (config on_invalid_run = "
+                     f"{ctx.config.get('on_invalid_run', 'error')}):"), table_block(excluded)]
     versions = pd.DataFrame(sorted(ctx.versions.items()), columns=["software", "version"])
-    body = (
-        kv
-        + "<h3>Design found (qc/run_index.tsv)</h3>" + design_intro
-        + table_html(design, empty="no runs")
-        + "<h3>Excluded runs (qc/excluded_runs.tsv)</h3>" + excl
-        + "<h3>Software</h3>" + table_html(versions, empty="unknown")
-    )
-    return f'<section id="provenance"><h2>Provenance</h2>{body}</section>'
+    blocks = [
+        kv(items),
+        h3("Design found (qc/run_index.tsv)"), design_intro,
+        table_block(design, empty="no runs"),
+        h3("Excluded runs (qc/excluded_runs.tsv)"), *excl,
+        h3("Software"), table_block(versions, empty="unknown"),
+    ]
+    return Section("provenance", "Provenance", blocks=blocks)
 
 
-def section_identification(ctx: ReportContext) -> str:
+def section_identification(ctx: ReportContext) -> Section:
     """Fig. 11 (VAF of SA/OSFA), Fig. 12 (parameters), Table 3; fits at a bound, low VAF."""
-    parts: list[str] = []
+    parts: list[dict] = []
     reported = ctx.paper.get("reported_values")
     model_vaf = ctx.table("identification/model_vaf")
     vaf = median_iqr(model_vaf, ["condition", "model"], "vaf")
@@ -810,8 +835,8 @@ def section_identification(ctx: ReportContext) -> str:
             paper_value(reported, "vaf_iqr_pct", str(r.condition), str(r.model))
             for r in vaf.itertuples()
         ]
-        parts.append("<h3>Model validation (Fig. 11): VAF [%] per run</h3>")
-        parts.append(table_html(
+        parts.append(h3("Model validation (Fig. 11): VAF [%] per run"))
+        parts.append(table_block(
             vaf, ["condition", "model", "n", "median", "q25", "q75", "IQR", "min", "max",
                   "thesis median", "thesis IQR"],
             paper_columns=["thesis median", "thesis IQR"], decimals=stat_decimals("vaf"),
@@ -847,8 +872,8 @@ def section_identification(ctx: ReportContext) -> str:
                               ["condition", "parameter"], "", "thesis median (App. B)")
         else:
             summary["thesis median (App. B)"] = NOT_TRANSCRIBED
-        parts.append("<h3>Per-run parameter estimates (Fig. 12, Appendix B)</h3>")
-        parts.append(table_html(
+        parts.append(h3("Per-run parameter estimates (Fig. 12, Appendix B)"))
+        parts.append(table_block(
             summary.drop(columns=["IQR"]), paper_columns=["thesis median (App. B)"],
             align_right=STAT_COLUMNS,
             headers={"median": "median", "q25": "q25", "q75": "q75"},
@@ -859,9 +884,9 @@ def section_identification(ctx: ReportContext) -> str:
         cols = [c for c in ("level", "participant_id", "condition", "G", "omega", "zeta", "tau")
                 if c in models.columns]
         sort = [c for c in ("level", "condition", "participant_id") if c in models.columns]
-        parts.append("<details><summary>SA and OSFA model parameters "
-                     f"(identification/models.tsv, {len(models)} models)</summary>"
-                     + table_html(models.sort_values(sort)[cols], max_rows=200) + "</details>")
+        parts.append(details("SA and OSFA model parameters "
+                             f"(identification/models.tsv, {len(models)} models)",
+                             table_block(models.sort_values(sort)[cols], max_rows=200)))
 
     spread = ctx.table("identification/relative_spread")
     if spread is not None:
@@ -870,8 +895,8 @@ def section_identification(ctx: ReportContext) -> str:
                          "thesis Table 3 [%]")
         table3 = format_stats_by_row(table3)
         table3["parameter"] = table3["parameter"].map(header)
-        parts.append("<h3>Relative spread of the SA parameters (Table 3)</h3>")
-        parts.append(table_html(table3, paper_columns=["thesis Table 3 [%]"], align_right=STAT_COLUMNS,
+        parts.append(h3("Relative spread of the SA parameters (Table 3)"))
+        parts.append(table_block(table3, paper_columns=["thesis Table 3 [%]"], align_right=STAT_COLUMNS,
                                 caption=f"SD / mean of the SA parameters; {PAPER_LABEL} shaded"))
 
     fit_cfg = ctx.config.get("fit", {})
@@ -884,46 +909,47 @@ def section_identification(ctx: ReportContext) -> str:
             lim, ctx.paper.get("table2_fit_limits" if structure == "gain_msd_delay"
                                else "table5_3_fit_limits"))
         lim["parameter"] = lim["parameter"].map(header)
-        parts.append("<details><summary>Fit limits used (config model.structures; Table 2)"
-                     "</summary>" + table_html(lim, paper_columns=paper_cols) + "</details>")
+        parts.append(details("Fit limits used (config model.structures; Table 2)",
+                             table_block(lim, paper_columns=paper_cols)))
 
     at_bound = fits_at_bound(ctx.table("identification/fits"))
-    parts.append("<h3>Fits at a bound</h3>")
+    parts.append(h3("Fits at a bound"))
     if ctx.table("identification/fits") is None:
-        parts.append('<p class="note">identification/participants/*_fits.tsv not available.</p>')
+        parts.append(note("identification/participants/*_fits.tsv not available."))
     elif at_bound.empty:
-        parts.append("<p>No fitted parameter is at a bound of the fit limits.</p>")
+        parts.append(para("No fitted parameter is at a bound of the fit limits."))
     else:
-        parts.append(f'<div class="flag">{len(at_bound)} run(s) have a parameter at a bound '
-                     f"(tolerance {esc(fit_cfg.get('bound_tolerance', 0.001))} of the range); "
-                     "their estimates are limited by the fit, not by the data.</div>")
-        parts.append(table_html(at_bound, max_rows=200))
+        parts.append(flag(f"{len(at_bound)} run(s) have a parameter at a bound "
+                          f"(tolerance {fit_cfg.get('bound_tolerance', 0.001)} of the range); "
+                          "their estimates are limited by the fit, not by the data."))
+        parts.append(table_block(at_bound, max_rows=200))
 
     threshold = float(fit_cfg.get("low_vaf_pct", 70.0))
     low = low_vaf_runs(run_params, threshold)
-    parts.append(f"<h3>Runs with VAF below {esc(fmt_value(threshold))} % (config fit.low_vaf_pct)</h3>")
+    parts.append(h3(f"Runs with VAF below {fmt_value(threshold)} % (config fit.low_vaf_pct)"))
     if run_params is None:
-        parts.append('<p class="note">identification/run_parameters.tsv not available.</p>')
+        parts.append(note("identification/run_parameters.tsv not available."))
     elif low.empty:
-        parts.append("<p>None.</p>")
+        parts.append(para("None."))
     else:
-        parts.append(f'<div class="flag">{len(low)} run(s) with a low VAF:</div>')
-        parts.append(table_html(low, max_rows=200))
+        parts.append(flag(f"{len(low)} run(s) with a low VAF:"))
+        parts.append(table_block(low, max_rows=200))
     parts.append(paper_section_details(ctx, "identification"))
-    return section_html("identification", assemble(verdict, kind, parts, ctx.figures.get("identification", []), section="identification"))
+    return make_section("identification", assemble(verdict, kind, parts, ctx.figures.get("identification", []), section="identification"))
 
 
-def _skipped(ctx: ReportContext, section_id: str) -> str | None:
+def _skipped(ctx: ReportContext, section_id: str) -> Section | None:
     if ctx.has_evaluation:
         return None
-    body = verdict_html(SKIPPED_NO_EVALUATION, "skip")
+    blocks = [verdict_block(SKIPPED_NO_EVALUATION, "skip")]
     table = ctx.table("stats/hypotheses") if section_id == "hypotheses" else None
     if table is not None and not table.empty:
-        body += table_html(table)
-    return section_html(section_id, body)
+        blocks.append(table_block(table))
+    return make_section(section_id, blocks)
 
 
-def extra_tables_html(ctx: ReportContext, prefix: str, names: Sequence[str] | None = None) -> str:
+def extra_tables(ctx: ReportContext, prefix: str, names: Sequence[str] | None = None
+                 ) -> list[dict]:
     """Further tables of a stage (e.g. cross-run matrices) in collapsed blocks."""
     keys = sorted(k for k in ctx.tables if k.startswith(prefix))
     if names is not None:
@@ -931,17 +957,16 @@ def extra_tables_html(ctx: ReportContext, prefix: str, names: Sequence[str] | No
     out = []
     for k in keys:
         df = ctx.tables[k]
-        out.append(f"<details><summary>{esc(k)}.tsv ({len(df)} rows)</summary>"
-                   + table_html(df, max_rows=80) + "</details>")
-    return "".join(out)
+        out.append(details(f"{k}.tsv ({len(df)} rows)", table_block(df, max_rows=80)))
+    return out
 
 
-def section_pursuit(ctx: ReportContext) -> str:
+def section_pursuit(ctx: ReportContext) -> Section:
     """Eq. 6 reduction of the pursuit task per condition and model (Fig. 14)."""
     skipped = _skipped(ctx, "pursuit")
     if skipped:
         return skipped
-    parts: list[str] = []
+    parts: list[dict] = []
     reported = ctx.paper.get("reported_values")
     pursuit = ctx.table("cancellation/pursuit")
     verdict, kind = "cancellation/pursuit.tsv not available", "bad"
@@ -951,8 +976,8 @@ def section_pursuit(ctx: ReportContext) -> str:
             paper_value(reported, "pursuit_reduction_median_pct", str(r.condition), str(r.model))
             for r in red.itertuples()
         ]
-        parts.append("<h3>BDFT reduction (Eq. 6) [%] per evaluation run</h3>")
-        parts.append(table_html(
+        parts.append(h3("BDFT reduction (Eq. 6) [%] per evaluation run"))
+        parts.append(table_block(
             red, ["condition", "model", "n", "median", "q25", "q75", "min", "max", "thesis median"],
             paper_columns=["thesis median"], decimals=stat_decimals("reduction_pct"),
             caption=f"this cohort vs {PAPER_LABEL} (Fig. 14)"))
@@ -966,20 +991,20 @@ def section_pursuit(ctx: ReportContext) -> str:
                 MODEL_ORDER.index(cm[1]) if cm[1] in MODEL_ORDER else 9))]
             wide.columns = [f"{c} {m} mean [%]" for c, m in wide.columns]
             wide = wide.reset_index()
-            parts.append("<details><summary>Per participant: mean reduction across runs (Fig. 14)"
-                         "</summary>" + table_html(wide, max_rows=200, decimals=dict.fromkeys(wide.columns, 1))
-                         + "</details>")
+            parts.append(details("Per participant: mean reduction across runs (Fig. 14)",
+                                 table_block(wide, max_rows=200,
+                                             decimals=dict.fromkeys(wide.columns, 1))))
             poor = per[per["mean"] < 50]
             if not poor.empty:
-                parts.append(f'<div class="flag">{len(poor)} participant/condition/model '
-                             "combination(s) with a mean reduction below 50 %:</div>")
-                parts.append(table_html(poor.rename(columns={"mean": "reduction_pct"})))
+                parts.append(flag(f"{len(poor)} participant/condition/model "
+                                  "combination(s) with a mean reduction below 50 %:"))
+                parts.append(table_block(poor.rename(columns={"mean": "reduction_pct"})))
         if "bdft_ratio_pct" in pursuit.columns:
             ratio = median_iqr(pursuit.drop_duplicates(
                 [c for c in ("participant_id", "session", "run", "condition") if c in pursuit]),
                 ["condition"], "bdft_ratio_pct")
-            parts.append("<h3>BDFT share σ²u_fd/σ²u [%] of the evaluation runs</h3>")
-            parts.append(table_html(ratio, ["condition", "n", "median", "q25", "q75", "min", "max"],
+            parts.append(h3("BDFT share σ²u_fd/σ²u [%] of the evaluation runs"))
+            parts.append(table_block(ratio, ["condition", "n", "median", "q25", "q75", "min", "max"],
                                     decimals=stat_decimals("bdft_ratio_pct")))
         med = red.set_index(["condition", "model"])["median"]
         # H1/H2 concern the SA and OSFA models; other cancellers (e.g. adaptive) are extras
@@ -998,23 +1023,22 @@ def section_pursuit(ctx: ReportContext) -> str:
         kind = "" if ok else "bad"
     delay = ctx.table("cancellation/delay_sensitivity")
     if delay is not None:
-        parts.append("<details><summary>Delay mismatch sensitivity "
-                     "(cancellation/delay_sensitivity.tsv)</summary>"
-                     + table_html(delay, max_rows=120) + "</details>")
-    parts.append(extra_tables_html(ctx, "cancellation/cross_run"))
+        parts.append(details("Delay mismatch sensitivity (cancellation/delay_sensitivity.tsv)",
+                             table_block(delay, max_rows=120)))
+    parts.extend(extra_tables(ctx, "cancellation/cross_run"))
     parts.append(paper_section_details(ctx, "pursuit"))
-    return section_html("pursuit", assemble(verdict, kind, parts, ctx.figures.get("pursuit", []), section="pursuit"))
+    return make_section("pursuit", assemble(verdict, kind, parts, ctx.figures.get("pursuit", []), section="pursuit"))
 
 
 CANCELLATION_ORDER = ("nomotion", "off", "SA", "OSFA")
 
 
-def section_step(ctx: ReportContext) -> str:
+def section_step(ctx: ReportContext) -> Section:
     """Endpoint SD of the step task per condition and cancellation (Fig. 17)."""
     skipped = _skipped(ctx, "step")
     if skipped:
         return skipped
-    parts: list[str] = []
+    parts: list[dict] = []
     reported = ctx.paper.get("reported_values")
     step = ctx.table("cancellation/step_endpoints")
     verdict, kind = "cancellation/step_endpoints.tsv not available", "bad"
@@ -1029,8 +1053,8 @@ def section_step(ctx: ReportContext) -> str:
                         str(r.cancellation))
             for r in sd.itertuples()
         ]
-        parts.append("<h3>Endpoint SD [mm] (last part of each dwell)</h3>")
-        parts.append(table_html(
+        parts.append(h3("Endpoint SD [mm] (last part of each dwell)"))
+        parts.append(table_block(
             sd, ["condition", "cancellation", "n", "median", "q25", "q75", "min", "max",
                  "thesis median [mm]"],
             paper_columns=["thesis median [mm]"], decimals=stat_decimals("sd_mm"),
@@ -1060,15 +1084,15 @@ def section_step(ctx: ReportContext) -> str:
         else:
             verdict = "no 'off' reference in step_endpoints.tsv"
     parts.append(paper_section_details(ctx, "step"))
-    return section_html("step", assemble(verdict, kind, parts, ctx.figures.get("step", []), section="step"))
+    return make_section("step", assemble(verdict, kind, parts, ctx.figures.get("step", []), section="step"))
 
 
-def section_gain_sweep(ctx: ReportContext) -> str:
+def section_gain_sweep(ctx: ReportContext) -> Section:
     """Endpoint SD against the OSFA gain (Fig. 18): optimum and its decrease vs off."""
     skipped = _skipped(ctx, "gain-sweep")
     if skipped:
         return skipped
-    parts: list[str] = []
+    parts: list[dict] = []
     reported = ctx.paper.get("reported_values")
     opt = gain_sweep_optimum(ctx.table("cancellation/gain_sweep"))
     verdict, kind = "cancellation/gain_sweep.tsv not available", "bad"
@@ -1078,8 +1102,8 @@ def section_gain_sweep(ctx: ReportContext) -> str:
         opt["thesis decrease [%]"] = [
             paper_value(reported, "gain_sweep_sd_decrease_vs_off_pct", c, "OSFA")
             for c in opt["condition"]]
-        parts.append("<h3>Optimal OSFA gain (minimum of the mean endpoint SD)</h3>")
-        parts.append(table_html(
+        parts.append(h3("Optimal OSFA gain (minimum of the mean endpoint SD)"))
+        parts.append(table_block(
             opt, paper_columns=["thesis optimal G", "thesis decrease [%]"],
             headers={"G": "optimal G [mm/(m/s²)]", "sd_mm": "SD at optimum [mm]",
                      "sd_off_mm": "SD at G = 0 (off) [mm]", "decrease_pct": "decrease vs off [%]"},
@@ -1094,14 +1118,14 @@ def section_gain_sweep(ctx: ReportContext) -> str:
         kind = ""
     optimum = ctx.table("cancellation/gain_optimum")
     if optimum is not None:
-        parts.append("<h3>cancellation/gain_optimum.tsv</h3>" + table_html(optimum))
+        parts.extend([h3("cancellation/gain_optimum.tsv"), table_block(optimum)])
     parts.append(paper_section_details(ctx, "gain-sweep"))
-    return section_html("gain-sweep", assemble(verdict, kind, parts, ctx.figures.get("gain-sweep", []), section="gain-sweep"))
+    return make_section("gain-sweep", assemble(verdict, kind, parts, ctx.figures.get("gain-sweep", []), section="gain-sweep"))
 
 
-def section_between_subject(ctx: ReportContext) -> str:
+def section_between_subject(ctx: ReportContext) -> Section:
     """Table 4 correlations with the thesis' r; session change (App. C)."""
-    parts: list[str] = []
+    parts: list[dict] = []
     corr = ctx.table("stats/correlations")
     verdict, kind = "stats/correlations.tsv not available", "bad"
     alpha = float(ctx.config.get("stats", {}).get("alpha", 0.05))
@@ -1113,8 +1137,8 @@ def section_between_subject(ctx: ReportContext) -> str:
                 "thesis r (Table 4)", "reason"]
         cols = [c for c in cols if c in table4.columns
                 and not (c == "reason" and table4[c].isna().all())]
-        parts.append("<h3>Pearson correlations (Table 4), identification session</h3>")
-        parts.append(table_html(
+        parts.append(h3("Pearson correlations (Table 4), identification session"))
+        parts.append(table_block(
             table4[cols], paper_columns=["thesis r (Table 4)"], max_rows=120,
             headers={"x": "row variable", "y": "column variable", "ci_low": "r CI low",
                      "ci_high": "r CI high"},
@@ -1123,9 +1147,9 @@ def section_between_subject(ctx: ReportContext) -> str:
         if others is not None and not others.empty:
             oc = [c for c in ("analysis", "session", "condition", "x", "y", "n", "r", "ci_low",
                               "ci_high", "p_value", "p_holm", "reason") if c in others.columns]
-            parts.append("<h3>Evaluation-day BDFT and change between sessions (App. C)</h3>"
-                         + table_html(others[oc], decimals={"ci_low": 2, "ci_high": 2},
-                                      headers={"x": "x", "y": "y"}))
+            parts.extend([h3("Evaluation-day BDFT and change between sessions (App. C)"),
+                          table_block(others[oc], decimals={"ci_low": 2, "ci_high": 2},
+                                      headers={"x": "x", "y": "y"})])
         computed = table4["r"].notna().sum() if "r" in table4.columns else 0
         if computed == 0:
             reason = (str(table4["reason"].dropna().iloc[0]) if "reason" in table4.columns
@@ -1146,20 +1170,20 @@ def section_between_subject(ctx: ReportContext) -> str:
     change = ctx.table("stats/session_change")
     if change is not None:
         if ctx.has_evaluation:
-            parts.append("<h3>Change of BDFT between sessions (Fig. 15, C-7, C-8)</h3>"
-                         + table_html(change, max_rows=80))
+            parts.extend([h3("Change of BDFT between sessions (Fig. 15, C-7, C-8)"),
+                          table_block(change, max_rows=80)])
         else:
-            parts.append(f'<p class="note">Session change: {SKIPPED_NO_EVALUATION}.</p>')
+            parts.append(note(f"Session change: {SKIPPED_NO_EVALUATION}."))
     parts.append(paper_section_details(ctx, "between-subject"))
-    return section_html("between-subject", assemble(verdict, kind, parts, ctx.figures.get("between-subject", []), section="between-subject"))
+    return make_section("between-subject", assemble(verdict, kind, parts, ctx.figures.get("between-subject", []), section="between-subject"))
 
 
-def section_hypotheses(ctx: ReportContext) -> str:
+def section_hypotheses(ctx: ReportContext) -> Section:
     """H1-H3: estimate, CI, p, verdict beside the thesis' verdicts."""
     skipped = _skipped(ctx, "hypotheses")
     if skipped:
         return skipped
-    parts: list[str] = []
+    parts: list[dict] = []
     hyp = ctx.table("stats/hypotheses")
     verdict, kind = "stats/hypotheses.tsv not available", "bad"
     if hyp is not None and not hyp.empty:
@@ -1170,15 +1194,14 @@ def section_hypotheses(ctx: ReportContext) -> str:
         first = ["hypothesis", "condition", "model", "estimand", "estimate", "ci_low", "ci_high",
                  "p_value", "n", "verdict", "thesis verdict"]
         cols = [c for c in first if c in hyp.columns]
-        parts.append("<h3>Tests (stats/hypotheses.tsv)</h3>")
-        parts.append(table_html(hyp[cols], paper_columns=["thesis verdict"],
+        parts.append(h3("Tests (stats/hypotheses.tsv)"))
+        parts.append(table_block(hyp[cols], paper_columns=["thesis verdict"],
                                 caption="the row with condition 'both' is the hypothesis' verdict; "
                                 f"{PAPER_LABEL} verdict shaded"))
         detail = [c for c in ("hypothesis", "condition", "model", "test", "alternative",
                               "statistic", "shapiro_p", "assumptions", "detail") if c in hyp.columns]
         if len(detail) > 3:
-            parts.append("<details><summary>Tests, assumption checks and details</summary>"
-                         + table_html(hyp[detail]) + "</details>")
+            parts.append(details("Tests, assumption checks and details", table_block(hyp[detail])))
         overall = hyp[hyp["condition"].astype(str) == "both"] if "condition" in hyp else hyp
         if overall.empty:
             overall = hyp
@@ -1190,10 +1213,9 @@ def section_hypotheses(ctx: ReportContext) -> str:
         kind = "" if agree else "bad"
     mixed = ctx.table("stats/mixed_model")
     if mixed is not None:
-        parts.append("<h3>Linear mixed model for H2 (stats/mixed_model.tsv)</h3>"
-                     + table_html(mixed))
+        parts.extend([h3("Linear mixed model for H2 (stats/mixed_model.tsv)"), table_block(mixed)])
     parts.append(paper_section_details(ctx, "hypotheses"))
-    return section_html("hypotheses", assemble(verdict, kind, parts, ctx.figures.get("hypotheses", []), section="hypotheses", optional=True))
+    return make_section("hypotheses", assemble(verdict, kind, parts, ctx.figures.get("hypotheses", []), section="hypotheses", optional=True))
 
 
 def thesis_verdicts(df: pd.DataFrame | None) -> dict[str, str]:
@@ -1234,58 +1256,54 @@ def paper_r(paper: pd.DataFrame | None, row: str, column: str) -> str:
     return ", ".join(f"{fmt_paper(r)} {c}" for r, c in zip(sel["r"], sel["condition"], strict=True))
 
 
-def section_validation(ctx: ReportContext) -> str:
+def section_validation(ctx: ReportContext) -> Section | None:
     """Simulated cohorts: the recovery summary, the only truth-derived content."""
     rec = ctx.table("validation/recovery_summary")
     if not ctx.simulated or rec is None:
-        return ""
-    return ('<div class="validation" id="validation"><h2>Simulator check: parameter recovery</h2>'
-            '<p class="note">This box compares the estimates with the simulator\'s true parameters '
-            "(validation/recovery_summary.tsv). It checks the pipeline on simulated data and is "
-            "not a result of the experiment; a real cohort has no such box.</p>"
-            + recovery_flag(rec) + table_html(rec, max_rows=80) + "</div>")
+        return None
+    return Section("validation", "Simulator check: parameter recovery",
+                   blocks=[recovery_flag(rec), table_block(rec, max_rows=80)],
+                   template="sections/validation.html.j2", nav="Simulator check")
 
 
-def recovery_flag(rec: pd.DataFrame) -> str:
+def recovery_flag(rec: pd.DataFrame) -> dict | None:
     """A flag naming the rows of the recovery summary that fail their threshold (``pass``)."""
     if "pass" not in rec.columns:
-        return ""
+        return None
     failed = rec[~_as_bool(rec["pass"])]
     if failed.empty:
-        return "<p>Every recovery statistic is within its threshold.</p>"
+        return para("Every recovery statistic is within its threshold.")
     what = ", ".join(str(v) for v in failed.get("parameter", failed.index))
-    return (f'<div class="flag">{len(failed)} of {len(rec)} recovery statistic(s) outside their '
-            f"threshold: {esc(what)}.</div>")
+    return flag(f"{len(failed)} of {len(rec)} recovery statistic(s) outside their "
+                f"threshold: {what}.")
+
+
+#: The builders of the page's sections in page order; each returns a :class:`Section` (or
+#: None to leave it out). To add a section: write a builder here (data only) and, if the
+#: generic ``section.html.j2`` does not fit, a template ``templates/sections/<id>.html.j2``.
+SECTION_BUILDERS = (
+    "section_provenance", "section_validation", "section_identification", "section_pursuit",
+    "section_step", "section_gain_sweep", "section_between_subject", "section_hypotheses",
+)
+
+
+def build_sections(ctx: ReportContext) -> list[Section]:
+    """The page's sections in page order (:data:`SECTION_BUILDERS`)."""
+    sections = [globals()[name](ctx) for name in SECTION_BUILDERS]
+    for s in sections:
+        if s is not None:
+            s.blocks = [b for b in s.blocks if b is not None]
+    return [s for s in sections if s is not None]
 
 
 def render_report(ctx: ReportContext) -> str:
-    """The whole report as one self-contained HTML document."""
-    nav = "".join(f'<a href="#{s}">{esc(t)}</a>' for s, t, _ in SECTIONS)
-    nav = '<a href="#provenance">Provenance</a>' + nav
-    if ctx.simulated and ctx.table("validation/recovery_summary") is not None:
-        nav += '<a href="#validation">Simulator check</a>'
-    body = [
-        section_provenance(ctx),
-        section_validation(ctx),
-        section_identification(ctx),
-        section_pursuit(ctx),
-        section_step(ctx),
-        section_gain_sweep(ctx),
-        section_between_subject(ctx),
-        section_hypotheses(ctx),
-    ]
+    """The whole report as one self-contained HTML document (``templates/report.html.j2``)."""
     title = f"BDFT reproduction report: {ctx.cohort}"
     intro = ("Reproduction of Khoshnewiszadeh (2020), Part I Section IV, for this cohort. "
              f"Values marked “{PAPER_LABEL}” are transcribed from the thesis (resources/paper/).")
-    return (
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-        '<meta name="viewport" content="width=device-width, initial-scale=1">'
-        f"<title>{esc(title)}</title><style>{CSS}</style></head><body>"
-        f'<header class="top"><h1>{esc(title)}</h1><p>{esc(intro)}</p></header>'
-        f"<nav>{nav}</nav><main>{''.join(body)}"
-        f'<p class="note">Generated {esc(ctx.generated)} by bdft-repro; config digest '
-        f"<code>{esc(ctx.config_digest[:16])}</code>.</p></main></body></html>\n"
-    )
+    return environment().get_template("report.html.j2").render(
+        title=title, intro=intro, sections=build_sections(ctx), generated=ctx.generated,
+        config_digest=ctx.config_digest)
 
 
 # --------------------------------------------------------------------------------------------

@@ -12,6 +12,7 @@ dependencies:
   - seaborn>=0.13
   - matplotlib>=3.8
   - pyyaml>=6
+  - jinja2>=3.1
   - pip
   - pip:
       - -e ../..

@@ -24,17 +24,16 @@ with rule_logging(snakemake) as log:
         paper.update(report.load_paper(d))
     log.info("thesis tables: %s", ", ".join(sorted(paper)) or "none")
 
-    config = dict(snakemake.config)
     context = report.ReportContext(
         cohort=cohort,
-        config=config,
+        config=dict(snakemake.params.settings),
         tables=loaded,
         figures=figures,
         paper=paper,
         has_evaluation=bool(snakemake.params.has_evaluation),
         versions=report.software_versions(),
         generated=report.report_date(),
-        config_digest=report.config_digest(config),
+        config_digest=snakemake.params.config_digest,
     )
     html_text = report.render_report(context)
     Path(snakemake.output.html).write_text(html_text, encoding="utf-8")
