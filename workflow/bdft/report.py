@@ -65,7 +65,9 @@ SECTION_IDS = tuple(s[0] for s in SECTIONS)
 EVALUATION_SECTIONS = ("pursuit", "step", "gain-sweep", "hypotheses")
 
 #: Python distributions whose versions are listed under provenance.
-VERSIONED = ("python", "numpy", "scipy", "pandas", "statsmodels", "snakemake", "bdft-repro")
+VERSIONED = ("numpy", "scipy", "pandas", "statsmodels", "matplotlib", "seaborn", "jinja2",
+             "snakemake")
+DISTRIBUTION = "bdft-repro"
 
 #: Column -> header with unit.
 HEADERS = {
@@ -124,25 +126,48 @@ TABLE4_NAMES = {"fd_variance_share": "bdft_identification_pct", "height": "heigh
 
 
 
+@dataclass(frozen=True)
+class Figure:
+    """A figure file the report shows.
+
+    ``name``: its path below ``<stage>/figures/`` (e.g. ``HOR/psd.png``); ``png``: its bytes,
+    inlined in index.html, or None for a per-participant figure (shown on the gallery page by
+    reference, so the report's size and memory do not grow with the cohort); ``href`` and
+    ``svg``: the PNG and the SVG beside it relative to the report page ('' when unknown/none).
+    """
+
+    name: str
+    png: bytes | None = None
+    href: str = ""
+    svg: str = ""
+    stage: str = ""
+
+    @property
+    def anchor(self) -> str:
+        """An id unique on the page (for the click-to-enlarge toggle)."""
+        return "fig-" + re.sub(r"[^A-Za-z0-9]+", "-", f"{self.stage}-{self.name}").strip("-")
+
+
 @dataclass
 class ReportContext:
     """Everything the report shows; built by the rule script, rendered by :func:`render_report`.
 
     ``tables`` maps a key such as ``"identification/run_parameters"`` (path under the cohort's
     results without ``.tsv``) to a DataFrame; a stage that did not produce a table simply has
-    no key. ``figures`` maps a section id to ``(name, png_bytes)`` pairs. ``paper`` maps the
+    no key. ``figures`` maps a section id to :class:`Figure` s. ``paper`` maps the
     stem of a ``resources/paper/*.tsv`` file to its DataFrame.
     """
 
     cohort: str
     config: dict
     tables: dict[str, pd.DataFrame] = field(default_factory=dict)
-    figures: dict[str, list[tuple[str, bytes]]] = field(default_factory=dict)
+    figures: dict[str, list[Figure]] = field(default_factory=dict)
     paper: dict[str, pd.DataFrame] = field(default_factory=dict)
     has_evaluation: bool = True
     versions: dict[str, str] = field(default_factory=dict)
     generated: str = ""
     config_digest: str = ""
+    git_commit: str = ""
 
     def table(self, key: str) -> pd.DataFrame | None:
         """The table ``key`` or None when it was not produced."""
@@ -337,6 +362,7 @@ class Section:
     blocks: list[dict] = field(default_factory=list)
     template: str = "section.html.j2"
     nav: str = ""
+    data: dict = field(default_factory=dict)
 
 
 @functools.cache
@@ -418,12 +444,15 @@ def png_size(png: bytes) -> tuple[int, int]:
     return (int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big"))
 
 
-def figure_data(name: str, png: bytes, section: str = "") -> dict:
-    """One inlined figure with its caption; a wide figure (aspect > 1.9) spans the grid."""
-    cap = figure_caption(name, section)
-    w, h = png_size(png)
-    return {"name": name, "caption": cap, "src": png_data_uri(png),
-            "wide": bool(h and w / h > 1.9)}
+def figure_data(fig: Figure, section: str = "") -> dict:
+    """One figure for the templates: caption, image source (inlined PNG or the file), links.
+
+    A wide figure (aspect > 1.9) spans the grid."""
+    cap = figure_caption(fig.name, section)
+    w, h = png_size(fig.png) if fig.png is not None else (0, 0)
+    return {"name": fig.name, "caption": cap, "anchor": fig.anchor,
+            "src": png_data_uri(fig.png) if fig.png is not None else fig.href,
+            "href": fig.href, "svg": fig.svg, "wide": bool(h and w / h > 1.9)}
 
 
 def figure_group(name: str) -> str:
@@ -433,28 +462,43 @@ def figure_group(name: str) -> str:
     return parts[0] if len(parts) > 2 else ""
 
 
-def figures_block(figures: Sequence[tuple[str, bytes]], section: str = "",
+GALLERY_PAGE = "gallery.html"
+
+
+def gallery_groups(figures: Sequence[Figure], section: str = "") -> list[dict]:
+    """Per-participant figures by group (``bode``) and condition, for the gallery page."""
+    groups: dict[str, dict[str, list]] = {}
+    for f in figures:
+        g = figure_group(f.name)
+        if g:
+            cond = Path(f.name).parts[1]
+            groups.setdefault(g, {}).setdefault(cond, []).append(figure_data(f, section))
+    return [{"id": f"{section}-{g}" if section else g, "caption": figure_caption(g),
+             "n": sum(len(v) for v in conds.values()),
+             "conditions": [{"name": c, "figures": v} for c, v in conds.items()]}
+            for g, conds in groups.items()]
+
+
+def figures_block(figures: Sequence[Figure], section: str = "",
                   optional: bool = False) -> dict:
     """A grid of figures, or a note when the stage wrote none (none if ``optional``).
 
-    Per-participant figures (``group/<condition>/<participant>.png``) are collapsed per group.
+    Per-participant figures (``group/<condition>/<participant>.png``) are not on the page: a
+    link leads to their group on the gallery page (:data:`GALLERY_PAGE`).
     """
-    main = [figure_data(n, b, section) for n, b in figures if not figure_group(n)]
-    groups: dict[str, list] = {}
-    for n, b in figures:
-        if figure_group(n):
-            groups.setdefault(figure_group(n), []).append(figure_data(n, b, section))
-    return {"kind": "figures", "main": main, "optional": optional,
-            "groups": [{"caption": figure_caption(g), "figures": f} for g, f in groups.items()]}
+    main = [figure_data(f, section) for f in figures if not figure_group(f.name)]
+    links = [{"caption": g["caption"], "n": g["n"], "href": f"{GALLERY_PAGE}#{g['id']}"}
+             for g in gallery_groups(figures, section)]
+    return {"kind": "figures", "main": main, "optional": optional, "groups": links}
 
 
-def figures_html(figures: Sequence[tuple[str, bytes]], section: str = "") -> Markup:
+def figures_html(figures: Sequence[Figure], section: str = "") -> Markup:
     """:func:`figures_block` rendered to HTML."""
     return render_block(figures_block(figures, section))
 
 
 def assemble(verdict: str, kind: str, parts: Sequence[dict],
-             figures: Sequence[tuple[str, bytes]], optional: bool = False, main: int = 2,
+             figures: Sequence[Figure], optional: bool = False, main: int = 2,
              section: str = "") -> list[dict]:
     """A section's blocks: the verdict first, the main comparison table (the first ``main``
     parts), the figures, then the rest (details and lists). ``optional``: no note when no
@@ -765,6 +809,318 @@ def paper_section_details(ctx: ReportContext, section_id: str) -> dict:
 
 
 # --------------------------------------------------------------------------------------------
+# The cohort's headline numbers and how they compare with the thesis (pure)
+# --------------------------------------------------------------------------------------------
+
+#: Relative tolerances of :func:`judge`: "yes" within the first, "partly" within the second.
+TOLERANCE = (0.10, 0.25)
+#: |r - r_thesis| for "yes" and (same sign) "partly" (:func:`judge_r`).
+R_TOLERANCE = (0.15, 0.30)
+OUTCOMES = ("yes", "partly", "no", "n/a")
+#: Scorecard outcome -> verdict box style.
+OUTCOME_STYLE = {"yes": "ok", "partly": "partly", "no": "bad", "n/a": "skip"}
+SCORECARD_RULE = (
+    "Reproduced? yes: within 10 % of a value the thesis gives as “=” or “≈”, beyond a “>” or "
+    "“<” bound, or inside a range; partly: within 25 % of the value, or within 10 % of the bound "
+    "or of the range's nearer end; no: otherwise. A claim over several conditions or models "
+    "takes its worst outcome. Hypotheses: yes if the verdict is the thesis' verdict, partly if "
+    "one of the two is “partially accepted”, no otherwise. Correlations: yes if |r − r_thesis| "
+    "≤ 0.15, partly if r has the thesis' sign and |r − r_thesis| ≤ 0.30. Table 3: yes if every "
+    "relative spread is within 25 % of the thesis' value, partly if at least half are."
+)
+
+
+def judge(value: float, row: pd.Series | None, tolerance: tuple[float, float] = TOLERANCE
+          ) -> str:
+    """Whether a cohort value reproduces a ``reported_values.tsv`` row (:data:`SCORECARD_RULE`).
+
+    Returns "yes", "partly", "no", or "n/a" (no value or no thesis value).
+    """
+    if row is None or value is None or not np.isfinite(value):
+        return "n/a"
+    yes, partly = tolerance
+    relation = str(row.get("relation", "=")).strip()
+    if relation == "range" or _missing(row.get("value")):
+        lo, hi = row.get("value_low"), row.get("value_high")
+        if _missing(lo) or _missing(hi):
+            return "n/a"
+        lo, hi = float(lo), float(hi)
+        if lo <= value <= hi:
+            return "yes"
+        bound = lo if value < lo else hi
+        return "partly" if abs(value - bound) <= yes * abs(bound) else "no"
+    v = float(row["value"])
+    if relation in (">", "≥", "<", "≤"):
+        beyond = value > v if relation in (">", "≥") else value < v
+        if beyond or value == v:
+            return "yes"
+        return "partly" if abs(value - v) <= yes * abs(v) else "no"
+    d = abs(value - v)
+    scale = abs(v) if v else 1.0
+    return "yes" if d <= yes * scale else "partly" if d <= partly * scale else "no"
+
+
+def judge_r(r: float, r_thesis: float, tolerance: tuple[float, float] = R_TOLERANCE) -> str:
+    """A correlation against the thesis' r: yes, partly (same sign), no; n/a if missing."""
+    if r is None or r_thesis is None or not (np.isfinite(r) and np.isfinite(r_thesis)):
+        return "n/a"
+    d = abs(r - r_thesis)
+    if d <= tolerance[0]:
+        return "yes"
+    return "partly" if d <= tolerance[1] and np.sign(r) == np.sign(r_thesis) else "no"
+
+
+def judge_verdict(verdict: str, thesis: str | None) -> str:
+    """A hypothesis verdict against the thesis' (:data:`SCORECARD_RULE`)."""
+    if not verdict or not thesis:
+        return "n/a"
+    if verdict == thesis:
+        return "yes"
+    return "partly" if "partially" in verdict + thesis else "no"
+
+
+def worst(outcomes: Iterable[str]) -> str:
+    """The worst of several outcomes ("n/a" only if all are)."""
+    known = [o for o in outcomes if o != "n/a"]
+    return max(known, key=OUTCOMES.index) if known else "n/a"
+
+
+def first_row(df: pd.DataFrame | None, quantity: str, condition: str | None = None,
+              model: str | None = None) -> pd.Series | None:
+    """The first ``reported_values.tsv`` row of a quantity (see :func:`reported_rows`)."""
+    rows = reported_rows(df, quantity, condition, model)
+    return None if rows.empty else rows.iloc[0]
+
+
+def vaf_medians(model_vaf: pd.DataFrame | None) -> dict[tuple[str, str], float]:
+    """(condition, model) -> median VAF [%] over identification runs (the statistic of Fig. 11)."""
+    if model_vaf is None or model_vaf.empty:
+        return {}
+    return {k: float(v) for k, v in
+            model_vaf.groupby(["condition", "model"])["vaf"].median().items()}
+
+
+def participant_means(pursuit: pd.DataFrame | None) -> pd.DataFrame:
+    """Mean, SD and number of runs of the pursuit reduction per participant, condition, model."""
+    if pursuit is None or not {"participant_id", "condition", "model"} <= set(pursuit.columns):
+        return pd.DataFrame()
+    return (pursuit.groupby(["participant_id", "condition", "model"])["reduction_pct"]
+            .agg(["mean", "std", "count"]).reset_index())
+
+
+def pursuit_medians(pursuit: pd.DataFrame | None) -> dict[tuple[str, str], float]:
+    """(condition, model) -> median over participants of their mean reduction [%] (Fig. 14, H1)."""
+    per = participant_means(pursuit)
+    if per.empty:
+        return {}
+    return {k: float(v) for k, v in per.groupby(["condition", "model"])["mean"].median().items()}
+
+
+def step_participant_means(step: pd.DataFrame | None) -> pd.DataFrame:
+    """Endpoint SD [mm] per participant, condition, endpoint and cancellation, mean over runs
+    (the points of Fig. 17)."""
+    if step is None or step.empty:
+        return pd.DataFrame()
+    keys = [c for c in ("participant_id", "condition", "endpoint", "cancellation") if c in step]
+    return step.groupby(keys)["sd_mm"].mean().reset_index()
+
+
+def step_medians(step: pd.DataFrame | None) -> dict[tuple[str, str], float]:
+    """(condition, cancellation) -> median of the participant × endpoint means [mm] (Fig. 17)."""
+    per = step_participant_means(step)
+    if per.empty:
+        return {}
+    return {k: float(v) for k, v in
+            per.groupby(["condition", "cancellation"])["sd_mm"].median().items()}
+
+
+def gain_optimum(optimum: pd.DataFrame | None, sweep: pd.DataFrame | None) -> pd.DataFrame:
+    """Per condition: the optimal OSFA gain, the SD there and with cancellation off, and the
+    decrease [%] (cancellation/gain_optimum.tsv; computed from the sweep if it is absent)."""
+    if optimum is not None and {"condition", "G_opt", "sd_opt_mm", "sd_off_mm"} <= set(optimum):
+        out = pd.DataFrame({"condition": optimum["condition"].astype(str),
+                            "G": optimum["G_opt"].astype(float),
+                            "sd_mm": optimum["sd_opt_mm"].astype(float),
+                            "sd_off_mm": optimum["sd_off_mm"].astype(float)})
+        out["decrease_pct"] = 100.0 * (out["sd_off_mm"] - out["sd_mm"]) / out["sd_off_mm"]
+        return out
+    return gain_sweep_optimum(sweep)
+
+
+def table4_r(corr: pd.DataFrame | None, x: str, y: str, condition: str) -> float:
+    """r of (x, y, condition) in the table4 rows of stats/correlations.tsv (NaN if absent)."""
+    if corr is None or not {"x", "y", "condition", "r"} <= set(corr.columns):
+        return float("nan")
+    sel = corr[(corr["x"] == x) & (corr["y"] == y) & (corr["condition"].astype(str) == condition)]
+    if "analysis" in sel.columns:
+        sel = sel[sel["analysis"] == "table4"]
+    return float(sel["r"].iloc[0]) if len(sel) else float("nan")
+
+
+def _fmt(v: float, unit: str = "", decimals: int = 1) -> str:
+    if v is None or not np.isfinite(v):
+        return "–"
+    return f"{v:.{decimals}f}" + (f" {unit}" if unit else "")
+
+
+def _per(items: Sequence[tuple[str, str]]) -> str:
+    """'HOR 90, VER > 90'."""
+    return ", ".join(f"{k} {v}" for k, v in items)
+
+
+def scorecard_rows(ctx: ReportContext) -> list[dict]:
+    """One row per headline claim of the thesis: claim, thesis value, this cohort's value,
+    reproduced (yes / partly / no / n/a by :data:`SCORECARD_RULE`), section anchor, note."""
+    reported = ctx.paper.get("reported_values")
+    conds = list(ctx.config.get("conditions", {}) or ["HOR", "VER"])
+    rows: list[dict] = []
+
+    def add(claim, source, thesis, cohort, outcome, section, note=""):
+        rows.append({"claim": claim, "source": source, "thesis": thesis, "cohort": cohort,
+                     "outcome": outcome, "section": section, "note": note})
+
+    # H1-H3
+    hyp = ctx.table("stats/hypotheses")
+    thesis_v = thesis_verdicts(ctx.paper.get("hypotheses_verdicts"))
+    statements = {"H1": "pursuit cancellation up to 88 %",
+                  "H2": "individual (SA) models cancel better than OSFA",
+                  "H3": "cancellation ineffective in the step task"}
+    for h, text in statements.items():
+        v = ""
+        if ctx.has_evaluation and hyp is not None and {"hypothesis", "verdict"} <= set(hyp):
+            sel = hyp[hyp["hypothesis"].astype(str) == h]
+            if "condition" in sel.columns and (sel["condition"].astype(str) == "both").any():
+                sel = sel[sel["condition"].astype(str) == "both"]
+            v = "/".join(sorted(set(map(str, sel["verdict"])))) if len(sel) else ""
+        add(f"{h}: {text}", "Part I, V", thesis_v.get(h, NOT_TRANSCRIBED),
+            v or ("not tested (no evaluation session)" if not ctx.has_evaluation else "–"),
+            judge_verdict(v, thesis_v.get(h)), "hypotheses")
+
+    # Fig. 11: median VAF over runs
+    vaf = vaf_medians(ctx.table("identification/model_vaf"))
+    for model in ("SA", "OSFA"):
+        outs = [judge(vaf.get((c, model), np.nan), first_row(reported, "vaf_median_pct", c, model))
+                for c in conds]
+        add(f"Fig. 11: median VAF of the {model} models (over runs)", "IV.A.1",
+            _per((c, paper_value(reported, "vaf_median_pct", c, model) + " %") for c in conds),
+            _per((c, _fmt(vaf.get((c, model), np.nan), "%")) for c in conds),
+            worst(outs), "identification")
+
+    # Table 3
+    spread = ctx.table("identification/relative_spread")
+    paper3 = paper_long(ctx.paper.get("table3_relative_spread"), "thesis")
+    if spread is not None and not paper3.empty and {"condition", "parameter"} <= set(paper3):
+        m = spread.merge(paper3[["condition", "parameter", "thesis"]], on=["condition", "parameter"])
+        m = m[np.isfinite(m["thesis"].astype(float))]
+        close = (abs(m["relative_spread_pct"] - m["thesis"]) <= TOLERANCE[1] * m["thesis"].abs())
+        n, k = len(m), int(close.sum())
+        outcome = "n/a" if n == 0 else "yes" if k == n else "partly" if 2 * k >= n else "no"
+        add("Table 3: relative spread (SD/mean) of the SA parameters", "IV.A.2",
+            f"{n} values, {min(m['thesis']):.1f}–{max(m['thesis']):.1f} %" if n else NOT_TRANSCRIBED,
+            f"{k} of {n} within 25 % of the thesis' value", outcome, "identification")
+    else:
+        add("Table 3: relative spread (SD/mean) of the SA parameters", "IV.A.2",
+            NOT_TRANSCRIBED if paper3.empty else "–", "–", "n/a", "identification")
+
+    # Table 4: BDFT share ~ G
+    corr = ctx.table("stats/correlations")
+    paper4 = ctx.paper.get("table4_correlations")
+    r_thesis = {}
+    if paper4 is not None and {"row_variable", "column_variable", "condition", "r"} <= set(paper4):
+        sel = paper4[(paper4["row_variable"] == "fd_variance_share")
+                     & (paper4["column_variable"] == "G")]
+        r_thesis = {str(c): float(r) for c, r in zip(sel["condition"], sel["r"], strict=True)}
+    r_cohort = {c: table4_r(corr, "bdft_identification_pct", "G", c) for c in conds}
+    add("Table 4: correlation of the BDFT share with G_BDFT", "IV.A.3",
+        _per((c, f"r = {r_thesis[c]:.2f}" if c in r_thesis else NOT_TRANSCRIBED) for c in conds),
+        _per((c, f"r = {_fmt(r_cohort[c], '', 2)}") for c in conds),
+        worst(judge_r(r_cohort[c], r_thesis.get(c, np.nan)) for c in conds), "between-subject",
+        "the thesis reports r without a multiple-comparison correction")
+
+    if not ctx.has_evaluation:
+        for claim, source, section in (
+                ("Fig. 14: median pursuit reduction (participant means)", "IV.B", "pursuit"),
+                ("Fig. 17: endpoint SD, cancellation on vs off", "IV.C.1", "step"),
+                ("Fig. 18: optimal OSFA gain of the step task", "IV.C.2", "gain-sweep")):
+            add(claim, source, "", SKIPPED_NO_EVALUATION, "n/a", section)
+        return rows
+
+    # Fig. 14: median of participant means
+    red = pursuit_medians(ctx.table("cancellation/pursuit"))
+    for model in ("SA", "OSFA"):
+        q = "pursuit_reduction_median_pct"
+        outs = [judge(red.get((c, model), np.nan), first_row(reported, q, c, model)) for c in conds]
+        add(f"Fig. 14: median pursuit reduction, {model} (median of participant means)", "IV.B",
+            _per((c, paper_value(reported, q, c, model) + " %") for c in conds),
+            _per((c, _fmt(red.get((c, model), np.nan), "%")) for c in conds), worst(outs),
+            "pursuit")
+
+    # Fig. 17: endpoint SD medians and the on/off ratio
+    sd = step_medians(ctx.table("cancellation/step_endpoints"))
+    q = "step_endpoint_sd_median_mm"
+    for label, levels in (("cancellation off", ("off",)), ("SA and OSFA cancellation", ("SA", "OSFA"))):
+        outs = [judge(sd.get((c, m), np.nan), first_row(reported, q, c, m))
+                for c in conds for m in levels]
+        add(f"Fig. 17: median endpoint SD, {label}", "IV.C.1",
+            _per((c, paper_value(reported, q, c, levels[0]) + " mm") for c in conds),
+            _per((f"{c} {m}" if len(levels) > 1 else c, _fmt(sd.get((c, m), np.nan), "mm", 2))
+                 for c in conds for m in levels), worst(outs), "step")
+    ratio = {(c, m): sd.get((c, m), np.nan) / sd.get((c, "off"), np.nan)
+             for c in conds for m in ("SA", "OSFA")}
+    outs, thesis_txt, notes = [], [], []
+    for c in conds:
+        discussion = first_row(reported, "step_endpoint_sd_ratio_on_over_off", c, "SA")
+        on, off = first_row(reported, q, c, "SA"), first_row(reported, q, c, "off")
+        fig17 = (float(on["value"]) / float(off["value"]) if on is not None and off is not None
+                 and not _missing(on["value"]) and not _missing(off["value"]) else np.nan)
+        disc = float(discussion["value"]) if discussion is not None else np.nan
+        for m in ("SA", "OSFA"):
+            o_disc = judge(ratio[c, m], discussion)
+            o_fig = judge(ratio[c, m], pd.Series({"value": fig17, "relation": "≈"}))
+            outs.append(o_disc if o_disc == "yes" or not np.isfinite(fig17)
+                        else "partly" if o_fig == "yes" else worst([o_disc, o_fig]))
+        contradicts = (np.isfinite(fig17) and np.isfinite(disc)
+                       and abs(fig17 - disc) > TOLERANCE[1] * disc)
+        if contradicts:
+            notes.append(f"{c}: the thesis contradicts itself: Fig. 17's text gives "
+                         f"≈ {fmt_paper(on['value'])} vs ≈ {fmt_paper(off['value'])} mm "
+                         f"(ratio {fig17:.1f}), the Discussion “{fmt_paper(disc)} times”")
+            thesis_txt.append((c, f"≈ {fmt_paper(disc)} (Discussion) or {fig17:.1f} (Fig. 17)"))
+        else:
+            thesis_txt.append((c, f"≈ {fmt_paper(disc)}" if np.isfinite(disc) else NOT_TRANSCRIBED))
+    add("Fig. 17 / Discussion: endpoint SD with cancellation ÷ without", "IV.C.1, V",
+        _per(thesis_txt), _per((f"{c} {m}", _fmt(v, "", 2)) for (c, m), v in ratio.items()),
+        worst(outs), "step", "; ".join(notes))
+
+    # Fig. 18
+    opt = gain_optimum(ctx.table("cancellation/gain_optimum"), ctx.table("cancellation/gain_sweep"))
+    og = opt.set_index("condition") if not opt.empty else pd.DataFrame()
+    g = {c: float(og.at[c, "G"]) if c in og.index else np.nan for c in conds}
+    dec = {c: float(og.at[c, "decrease_pct"]) if c in og.index else np.nan for c in conds}
+    add("Fig. 18: optimal OSFA gain G_BDFT of the step task", "IV.C.2",
+        _per((c, paper_value(reported, "gain_sweep_optimal_gain", c, "OSFA")) for c in conds)
+        + " mm/(m/s²)", _per((c, _fmt(g[c], "", 1)) for c in conds) + " mm/(m/s²)",
+        worst(judge(g[c], first_row(reported, "gain_sweep_optimal_gain", c, "OSFA"))
+              for c in conds), "gain-sweep")
+    add("Fig. 18: decrease of the endpoint SD at the optimum vs cancellation off", "IV.C.2",
+        _per((c, paper_value(reported, "gain_sweep_sd_decrease_vs_off_pct", c, "OSFA") + " %")
+             for c in conds), _per((c, _fmt(dec[c], "%")) for c in conds),
+        worst(judge(dec[c], first_row(reported, "gain_sweep_sd_decrease_vs_off_pct", c, "OSFA"))
+              for c in conds), "gain-sweep")
+    return rows
+
+
+def section_scorecard(ctx: ReportContext) -> Section:
+    """The headline: one row per thesis claim, reproduced or not (``sections/scorecard.html.j2``)."""
+    rows = scorecard_rows(ctx)
+    counts = {o: sum(r["outcome"] == o for r in rows) for o in OUTCOMES}
+    return Section("scorecard", "Headline: does this cohort reproduce the thesis?",
+                   ref="IV, V", template="sections/scorecard.html.j2", nav="Scorecard",
+                   data={"rows": rows, "counts": counts, "rule": SCORECARD_RULE,
+                         "paper_label": PAPER_LABEL})
+
+
+# --------------------------------------------------------------------------------------------
 # Sections
 # --------------------------------------------------------------------------------------------
 
@@ -789,6 +1145,8 @@ def section_provenance(ctx: ReportContext) -> Section:
     model = ctx.config.get("model", {})
     if model.get("structure"):
         items.append(("model structure", model["structure"]))
+    items.append(("bdft-repro version", ctx.versions.get("bdft", "–")))
+    items.append(("git commit", ctx.git_commit or "unknown (not a git checkout)"))
     items.append(("config digest (sha256 of canonical JSON)", ctx.config_digest or "–"))
     items.append(("generated", ctx.generated or "–"))
 
@@ -1282,7 +1640,7 @@ def recovery_flag(rec: pd.DataFrame) -> dict | None:
 #: None to leave it out). To add a section: write a builder here (data only) and, if the
 #: generic ``section.html.j2`` does not fit, a template ``templates/sections/<id>.html.j2``.
 SECTION_BUILDERS = (
-    "section_provenance", "section_validation", "section_identification", "section_pursuit",
+    "section_scorecard", "section_provenance", "section_validation", "section_identification", "section_pursuit",
     "section_step", "section_gain_sweep", "section_between_subject", "section_hypotheses",
 )
 
@@ -1306,6 +1664,17 @@ def render_report(ctx: ReportContext) -> str:
         config_digest=ctx.config_digest)
 
 
+def render_gallery(ctx: ReportContext) -> str:
+    """The gallery page beside index.html: every per-participant figure as a thumbnail that
+    opens at full size on click (``templates/gallery.html.j2``). The images are linked, not
+    inlined, so neither this page nor index.html grows with the figures' bytes."""
+    groups = []
+    for section in SECTION_IDS:
+        groups += gallery_groups(ctx.figures.get(section, []), section)
+    return environment().get_template("gallery.html.j2").render(
+        title=f"Per-participant figures: {ctx.cohort}", groups=groups, generated=ctx.generated)
+
+
 # --------------------------------------------------------------------------------------------
 # I/O helpers used by the rule script
 # --------------------------------------------------------------------------------------------
@@ -1318,30 +1687,56 @@ def config_digest(config: dict) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def software_versions() -> dict[str, str]:
-    """Versions of python and the scientific stack (``bdft`` is the bdft-repro distribution)."""
+def software_versions(distribution: str = DISTRIBUTION) -> dict[str, str]:
+    """Versions of python, of ``distribution`` (shown as ``bdft``, from its installed metadata,
+    i.e. pyproject's version) and of every dependency it declares (pyproject
+    ``dependencies``: numpy, scipy, pandas, statsmodels, matplotlib, seaborn, jinja2, ...)."""
     import platform
 
     out = {"python": platform.python_version()}
-    for name in VERSIONED[1:]:
+    try:
+        out["bdft"] = metadata.version(distribution)
+        requires = metadata.requires(distribution) or []
+    except metadata.PackageNotFoundError:
+        out["bdft"], requires = "not installed", []
+    names = {re.split(r"[\s<>=!~;\[(]", r, maxsplit=1)[0] for r in requires if "extra ==" not in r}
+    for name in sorted(names | set(VERSIONED), key=str.lower):
         try:
-            out["bdft" if name == "bdft-repro" else name] = metadata.version(name)
+            out[name.lower()] = metadata.version(name)
         except metadata.PackageNotFoundError:
-            out["bdft" if name == "bdft-repro" else name] = "not installed"
+            out[name.lower()] = "not installed"
     return out
 
 
-def report_date(environ: dict | None = None) -> str:
-    """Generation date (UTC): now, or SOURCE_DATE_EPOCH when set (reproducible-builds.org).
+def report_date(environ: dict | None = None, inputs: Iterable[str | os.PathLike] = ()) -> str:
+    """Generation date (UTC): SOURCE_DATE_EPOCH when set (reproducible-builds.org), else the
+    modification time of the newest of ``inputs`` (files, or directories: their newest file),
+    else now.
 
-    The date is the only part of the page that depends on when it was made; set
-    SOURCE_DATE_EPOCH for a byte-identical page from the same inputs.
+    The date is the only part of the page that depends on when it was made; with either of the
+    first two the page is byte-identical for the same inputs.
     """
     environ = os.environ if environ is None else environ
     epoch = environ.get("SOURCE_DATE_EPOCH")
-    moment = (_dt.datetime.fromtimestamp(int(epoch), tz=_dt.UTC) if epoch
-              else _dt.datetime.now(tz=_dt.UTC))
+    if epoch:
+        moment = _dt.datetime.fromtimestamp(int(epoch), tz=_dt.UTC)
+    else:
+        newest = newest_mtime(inputs)
+        moment = (_dt.datetime.fromtimestamp(newest, tz=_dt.UTC) if newest is not None
+                  else _dt.datetime.now(tz=_dt.UTC))
     return moment.strftime("%Y-%m-%d %H:%M UTC")
+
+
+def newest_mtime(paths: Iterable[str | os.PathLike]) -> float | None:
+    """The newest modification time of ``paths`` (a directory: of the files below it)."""
+    times = []
+    for p in paths:
+        p = Path(p)
+        if p.is_dir():
+            times += [f.stat().st_mtime for f in p.rglob("*") if f.is_file()]
+        elif p.exists():
+            times.append(p.stat().st_mtime)
+    return max(times) if times else None
 
 
 def read_tsv(path: str | os.PathLike) -> pd.DataFrame:
@@ -1417,10 +1812,13 @@ def stage_and_name(path: Path) -> tuple[str, str]:
     return (path.parent.name, path.name)
 
 
-def load_figures(paths: Iterable[str | os.PathLike]) -> dict[str, list[tuple[str, bytes]]]:
+def load_figures(paths: Iterable[str | os.PathLike], page_dir: str | os.PathLike | None = None
+                 ) -> dict[str, list[Figure]]:
     """PNG files (or directories of them) under ``<stage>/figures/`` grouped by section.
 
-    A figure's name is its path below ``figures/`` (e.g. ``HOR/psd.png``).
+    A figure's name is its path below ``figures/`` (e.g. ``HOR/psd.png``). Figures shown on
+    index.html are read (inlined); per-participant figures are not (the gallery page links
+    them). ``page_dir``: the report page's directory, for the links to the PNG and SVG files.
     """
     files: list[Path] = []
     for p in paths:
@@ -1429,10 +1827,21 @@ def load_figures(paths: Iterable[str | os.PathLike]) -> dict[str, list[tuple[str
             files += sorted(p.rglob("*.png"))
         elif p.suffix.lower() == ".png" and p.exists():
             files.append(p)
-    out: dict[str, list[tuple[str, bytes]]] = {}
+    out: dict[str, list[Figure]] = {}
     named = {stage_and_name(f): f for f in files}
+
+    def rel(path: Path) -> str:
+        if page_dir is None:
+            return ""
+        return Path(os.path.relpath(path, page_dir)).as_posix()
+
     for (stage, name) in sorted(named, key=lambda sn: (sn[0], figure_sort_key(sn[1]))):
-        out.setdefault(figure_section(stage, name), []).append((name, named[stage, name].read_bytes()))
+        path = named[stage, name]
+        svg = path.with_suffix(".svg")
+        fig = Figure(name=name, png=None if figure_group(name) else path.read_bytes(),
+                     href=rel(path), svg=rel(svg) if svg.exists() and page_dir is not None
+                     else "", stage=stage)
+        out.setdefault(figure_section(stage, name), []).append(fig)
     return out
 
 

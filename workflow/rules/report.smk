@@ -26,6 +26,25 @@ def report_settings(cohort):
     }
 
 
+def report_git_commit():
+    """The workflow's git commit (with a note when tracked files have uncommitted changes)."""
+    import subprocess
+
+    def git(*args):
+        return subprocess.run(
+            ["git", "-C", workflow.basedir, *args], capture_output=True, text=True, timeout=20
+        )
+
+    try:
+        head = git("rev-parse", "HEAD")
+        if head.returncode != 0:
+            return ""
+        dirty = git("status", "--porcelain", "--untracked-files=no").stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return head.stdout.strip() + (" (with uncommitted changes)" if dirty else "")
+
+
 def report_config_digest():
     """sha256 of the whole config's canonical JSON (shown under provenance)."""
     from bdft.report import config_digest
@@ -44,11 +63,18 @@ rule html_report:
             category="Report",
             labels={"cohort": "{cohort}", "file": "index.html"},
         ),
+        gallery=report(
+            "results/{cohort}/report/gallery.html",
+            caption="../../report/report_index.rst",
+            category="Report",
+            labels={"cohort": "{cohort}", "file": "gallery.html"},
+        ),
     params:
         cohort=lambda wildcards: wildcards.cohort,
         has_evaluation=lambda wildcards: has_evaluation(wildcards.cohort),
         settings=lambda wildcards: report_settings(wildcards.cohort),
         config_digest=report_config_digest(),
+        git_commit=report_git_commit(),
     log:
         "results/{cohort}/logs/html_report/html_report.log",
     threads: 1

@@ -1,4 +1,4 @@
-"""Rule html_report: read the cohort's tables and figures, render the self-contained page."""
+"""Rule html_report: read the cohort's tables and figures, render index.html and gallery.html."""
 
 import os
 from pathlib import Path
@@ -16,7 +16,8 @@ with rule_logging(snakemake) as log:
     tables["identification/fits"] = list(snakemake.input.fits)
     loaded = report.load_tables(tables)
     log.info("tables: %s", ", ".join(sorted(loaded)))
-    figures = report.load_figures(snakemake.input.figures)
+    page_dir = Path(snakemake.output.html).parent
+    figures = report.load_figures(snakemake.input.figures, page_dir)
     log.info("figures: %s", {k: len(v) for k, v in sorted(figures.items())})
     paper_dirs = {os.path.dirname(p) for p in snakemake.input.paper}
     paper = {}
@@ -32,9 +33,11 @@ with rule_logging(snakemake) as log:
         paper=paper,
         has_evaluation=bool(snakemake.params.has_evaluation),
         versions=report.software_versions(),
-        generated=report.report_date(),
+        generated=report.report_date(inputs=list(snakemake.input)),
         config_digest=snakemake.params.config_digest,
+        git_commit=snakemake.params.git_commit,
     )
-    html_text = report.render_report(context)
-    Path(snakemake.output.html).write_text(html_text, encoding="utf-8")
-    log.info("wrote %s (%d bytes)", snakemake.output.html, len(html_text))
+    for name, text in ((snakemake.output.html, report.render_report(context)),
+                       (snakemake.output.gallery, report.render_gallery(context))):
+        Path(name).write_text(text, encoding="utf-8")
+        log.info("wrote %s (%d bytes)", name, len(text))
