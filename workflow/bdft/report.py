@@ -89,7 +89,45 @@ HEADERS = {
     "ci_low": "CI low",
     "ci_high": "CI high",
     "n": "n",
+    "change_pct": "Δσ²e_fd [%]",
+    "n_participants": "participants",
+    "n_runs": "runs",
+    "delay_mismatch_ms": "delay mismatch [ms]",
+    "bdft_identification_pct": "BDFT share, identification [%]",
+    "bdft_evaluation_pct": "BDFT share, evaluation [%]",
+    "bdft_change_pct": "BDFT share change, identification − evaluation [pp]",
+    "days_between": "days between sessions",
+    "height_cm": "height [cm]",
+    "weight_kg": "weight [kg]",
+    "bmi": "BMI [kg/m²]",
+    "median_abs_error": "median |error|",
+    "median_abs_relative_error_pct": "median |relative error| [%]",
+    "std_error": "SE",
+    "n_obs": "observations",
+    "n_groups": "participants",
+    "significant_holm": "significant (Holm)",
+    "level": "model",
+    "delay_ms": "delay mismatch [ms]",
+    "sd_off_mm": "SD, cancellation off [mm]",
+    "decrease_pct": "decrease [%]",
 }
+
+#: Variable names (values of the x / y columns of stats/correlations.tsv) -> readable names.
+VARIABLE_LABELS = {
+    "bdft_identification_pct": "BDFT share σ²u_fd/σ²u (identification) [%]",
+    "bdft_evaluation_pct": "BDFT share σ²u_fd/σ²u (evaluation) [%]",
+    "bdft_change_pct": "BDFT share change [pp]",
+    "days_between": "days between sessions",
+    "height_cm": "height [cm]", "weight_kg": "weight [kg]", "bmi": "BMI [kg/m²]",
+    "G": "G [mm/(m/s²)]", "omega": "ω [rad/s]", "zeta": "ζ [-]", "tau": "τ [s]",
+}
+
+#: Models and cancellers this pipeline adds to the thesis' SA and OSFA (no thesis value).
+EXTENSION_MODELS = ("run", "adaptive")
+EXTENSION = "not in the thesis (extension)"
+NOT_STATED = "not stated as a number in the thesis"
+#: Tables longer than this are collapsed behind a one-line summary.
+LONG_TABLE_ROWS = 15
 
 #: Column -> decimals (columns not listed: see :func:`fmt_value`).
 DECIMALS = {
@@ -306,6 +344,24 @@ def table_html(df: pd.DataFrame | None, columns: Sequence[str] | None = None, **
     return render_block(table_block(df, columns, **kwargs))
 
 
+def long_table(summary: str, df: pd.DataFrame | None, **kwargs) -> dict:
+    """A table, collapsed behind ``summary (n rows)`` when longer than :data:`LONG_TABLE_ROWS`."""
+    table = table_block(df, **kwargs)
+    n = 0 if df is None else len(df)
+    if n > LONG_TABLE_ROWS:
+        return details(f"{summary} ({n} rows)", table)
+    return {"kind": "group", "blocks": [h3(summary), table]}
+
+
+def readable_variables(df: pd.DataFrame, columns: Sequence[str] = ("x", "y")) -> pd.DataFrame:
+    """The variable names of ``columns`` as readable names with units (:data:`VARIABLE_LABELS`)."""
+    out = df.copy()
+    for c in columns:
+        if c in out.columns:
+            out[c] = [VARIABLE_LABELS.get(str(v), str(v)) for v in out[c]]
+    return out
+
+
 # --- block constructors: a section is a list of these dicts, rendered by macros.html.j2 ------
 
 
@@ -336,6 +392,11 @@ def details(summary: str, *blocks: dict) -> dict:
 def kv(items: Sequence[tuple[str, str]]) -> dict:
     """A key/value list."""
     return {"kind": "kv", "items": [(str(k), str(v)) for k, v in items]}
+
+
+def thesis_note(text: str) -> dict:
+    """A remark about the thesis itself (e.g. two statements that contradict each other)."""
+    return {"kind": "thesis-note", "text": text}
 
 
 def verdict_block(text: str, outcome: str = "") -> dict:
@@ -696,10 +757,14 @@ def reported_rows(df: pd.DataFrame | None, quantity: str, condition: str | None 
 
 def paper_value(df: pd.DataFrame | None, quantity: str, condition: str | None = None,
                 model: str | None = None) -> str:
-    """The thesis value of a quantity as text, or 'not transcribed'."""
+    """The thesis value of a quantity as text: 'not transcribed' without a thesis table,
+    'not in the thesis (extension)' for a model the thesis does not have (run, adaptive),
+    'not stated as a number in the thesis' for another quantity the table lacks."""
     rows = reported_rows(df, quantity, condition, model)
     if rows.empty:
-        return NOT_TRANSCRIBED
+        if df is None or df.empty:
+            return NOT_TRANSCRIBED
+        return EXTENSION if model in EXTENSION_MODELS else NOT_STATED
     return format_reported(rows.iloc[0])
 
 
@@ -727,7 +792,8 @@ def compare(cohort: pd.DataFrame, paper: pd.DataFrame | None, keys: Sequence[str
             value: str, paper_value_name: str = PAPER_LABEL) -> pd.DataFrame:
     """``cohort`` with a thesis column joined on the ``keys`` the thesis table also has.
 
-    Missing thesis values become 'not transcribed'.
+    Without a thesis table every value is 'not transcribed'; a key the table lacks is 'not
+    stated as a number in the thesis'.
     """
     out = cohort.copy()
     long = paper_long(paper, "_paper")
@@ -742,7 +808,7 @@ def compare(cohort: pd.DataFrame, paper: pd.DataFrame | None, keys: Sequence[str
     keyed = out[shared].astype(str)
     merged = keyed.merge(long, on=shared, how="left")
     out[paper_value_name] = [
-        NOT_TRANSCRIBED if _missing(v) else fmt_paper(v) for v in merged["_paper"]
+        NOT_STATED if _missing(v) else fmt_paper(v) for v in merged["_paper"]
     ]
     return out
 
@@ -1082,7 +1148,7 @@ def scorecard_rows(ctx: ReportContext) -> list[dict]:
         contradicts = (np.isfinite(fig17) and np.isfinite(disc)
                        and abs(fig17 - disc) > TOLERANCE[1] * disc)
         if contradicts:
-            notes.append(f"{c}: the thesis contradicts itself: Fig. 17's text gives "
+            notes.append(f"{c}: Fig. 17's text gives "
                          f"≈ {fmt_paper(on['value'])} vs ≈ {fmt_paper(off['value'])} mm "
                          f"(ratio {fig17:.1f}), the Discussion “{fmt_paper(disc)} times”")
             thesis_txt.append((c, f"≈ {fmt_paper(disc)} (Discussion) or {fig17:.1f} (Fig. 17)"))
@@ -1090,7 +1156,7 @@ def scorecard_rows(ctx: ReportContext) -> list[dict]:
             thesis_txt.append((c, f"≈ {fmt_paper(disc)}" if np.isfinite(disc) else NOT_TRANSCRIBED))
     add("Fig. 17 / Discussion: endpoint SD with cancellation ÷ without", "IV.C.1, V",
         _per(thesis_txt), _per((f"{c} {m}", _fmt(v, "", 2)) for (c, m), v in ratio.items()),
-        worst(outs), "step", "; ".join(notes))
+        worst(outs), "step", ("the thesis contradicts itself. " + "; ".join(notes)) if notes else "")
 
     # Fig. 18
     opt = gain_optimum(ctx.table("cancellation/gain_optimum"), ctx.table("cancellation/gain_sweep"))
@@ -1176,6 +1242,42 @@ def section_provenance(ctx: ReportContext) -> Section:
     return Section("provenance", "Provenance", blocks=blocks)
 
 
+def identification_verdict(ctx: ReportContext, vaf: dict[tuple[str, str], float]
+                           ) -> tuple[str, str]:
+    """Fig. 11 verdict: medians over runs, SA vs OSFA, each against the thesis' statement."""
+    reported = ctx.paper.get("reported_values")
+    conds = condition_order([c for c, _ in vaf], ctx.config)
+    bits = [f"{c} SA {_fmt(vaf.get((c, 'SA'), np.nan), '%')}, OSFA "
+            f"{_fmt(vaf.get((c, 'OSFA'), np.nan), '%')}" for c in conds]
+    better = all(vaf.get((c, "SA"), np.nan) >= vaf.get((c, "OSFA"), np.nan) for c in conds)
+    comparisons, outcomes = [], []
+    for model in ("SA", "OSFA"):
+        thesis = paper_value(reported, "vaf_median_pct", conds[0] if conds else None, model)
+        outs = {c: judge(vaf.get((c, model), np.nan),
+                         first_row(reported, "vaf_median_pct", c, model)) for c in conds}
+        outcomes += outs.values()
+        row = first_row(reported, "vaf_median_pct", conds[0] if conds else None, model)
+        hi = row.get("value_high") if row is not None else None
+        above = [c for c in conds if outs[c] != "yes" and not _missing(hi)
+                 and vaf.get((c, model), np.nan) > float(hi)]
+        if row is None:
+            comparisons.append(f"{model}: thesis value {NOT_TRANSCRIBED}")
+        elif all(o == "yes" for o in outs.values()):
+            comparisons.append(f"{model} within the thesis' {thesis} %")
+        elif above:
+            comparisons.append(f"{model} above the thesis' {thesis} % in {', '.join(above)} "
+                               "(this cohort's models fit better than the thesis')")
+        else:
+            comparisons.append(f"{model} outside the thesis' {thesis} % in "
+                               + ", ".join(c for c in conds if outs[c] != "yes"))
+    order = ("SA fits at least as well as OSFA, as in the thesis" if better
+             else "OSFA fits better than SA somewhere, unlike the thesis")
+    text = ("median VAF over runs: " + "; ".join(bits) + f" — {order}; "
+            + "; ".join(comparisons))
+    outcome = worst(outcomes) if better else "no"
+    return text, OUTCOME_STYLE[outcome]
+
+
 def section_identification(ctx: ReportContext) -> Section:
     """Fig. 11 (VAF of SA/OSFA), Fig. 12 (parameters), Table 3; fits at a bound, low VAF."""
     parts: list[dict] = []
@@ -1193,27 +1295,13 @@ def section_identification(ctx: ReportContext) -> Section:
             paper_value(reported, "vaf_iqr_pct", str(r.condition), str(r.model))
             for r in vaf.itertuples()
         ]
-        parts.append(h3("Model validation (Fig. 11): VAF [%] per run"))
+        parts.append(h3("Model validation (Fig. 11): VAF [%], statistics over runs"))
         parts.append(table_block(
             vaf, ["condition", "model", "n", "median", "q25", "q75", "IQR", "min", "max",
                   "thesis median", "thesis IQR"],
             paper_columns=["thesis median", "thesis IQR"], decimals=stat_decimals("vaf"),
             caption=f"this cohort vs {PAPER_LABEL}; VAF of the disturbance-frequency part of the input"))
-        med = vaf.set_index(["model", "condition"])["median"]
-        sa = med.xs("SA", level="model") if "SA" in med.index.get_level_values(0) else pd.Series()
-        osfa = med.xs("OSFA", level="model") if "OSFA" in med.index.get_level_values(0) else pd.Series()
-        bits = []
-        for cond in condition_order(vaf["condition"], ctx.config):
-            s = f"{cond}: SA {fmt_value(sa.get(cond, np.nan), 'vaf')} %"
-            s += f", OSFA {fmt_value(osfa.get(cond, np.nan), 'vaf')} %"
-            bits.append(s)
-        better = all(sa.get(c, np.nan) >= osfa.get(c, np.nan) for c in sa.index)
-        thesis = (f"thesis: SA {paper_value(reported, 'vaf_median_pct', 'HOR', 'SA')} %, "
-                  f"OSFA {paper_value(reported, 'vaf_median_pct', 'HOR', 'OSFA')} %")
-        verdict = ("median VAF " + "; ".join(bits)
-                   + (f" — SA fits at least as well as OSFA, as in the thesis ({thesis})"
-                      if better else f" — OSFA fits better than SA somewhere, unlike the thesis ({thesis})"))
-        kind = "" if better else "bad"
+        verdict, kind = identification_verdict(ctx, vaf_medians(model_vaf))
 
     run_params = ctx.table("identification/run_parameters")
     if run_params is not None:
@@ -1319,6 +1407,43 @@ def extra_tables(ctx: ReportContext, prefix: str, names: Sequence[str] | None = 
     return out
 
 
+def delay_summary_block(delay: pd.DataFrame) -> dict:
+    """The delay sensitivity as the figure shows it: participant means, then median and IQR."""
+    need = {"participant_id", "condition", "model", "delay_mismatch_ms", "reduction_pct"}
+    if not need <= set(delay.columns):
+        return table_block(delay, max_rows=120)
+    per = delay.groupby(["condition", "model", "delay_mismatch_ms", "participant_id"])[
+        "reduction_pct"].mean().reset_index()
+    summary = median_iqr(per, ["condition", "model", "delay_mismatch_ms"], "reduction_pct")
+    return table_block(summary, ["condition", "model", "delay_mismatch_ms", "n", "median",
+                                 "q25", "q75"], max_rows=200,
+                       decimals=stat_decimals("reduction_pct"), headers={"n": "participants"},
+                       caption="reduction [%] of the participant means at each delay mismatch")
+
+
+def pursuit_verdict(ctx: ReportContext, red: pd.DataFrame) -> tuple[str, str]:
+    """Fig. 14 / H1 verdict from the medians of participant means (the table ``red``)."""
+    reported = ctx.paper.get("reported_values")
+    q = "pursuit_reduction_median_pct"
+    med = red.set_index(["condition", "model"])["median"]
+    # H1/H2 concern the SA and OSFA models; other cancellers (e.g. adaptive) are extensions
+    thesis_models = med.index.get_level_values("model").isin(["SA", "OSFA"])
+    med = med[thesis_models] if thesis_models.any() else med
+    bits = [f"{c} {m} {fmt_value(v, 'reduction_pct')} %" for (c, m), v in med.items()]
+    expected = float(ctx.config.get("stats", {}).get("h1_expected_reduction_pct", 88.0))
+    reach = [f"{c} {m}" for (c, m), v in med.items() if v >= expected]
+    below = [f"{c} {m}" for (c, m), v in med.items() if v < expected]
+    thesis = ", ".join(f"{c} {m} {paper_value(reported, q, str(c), str(m))} %"
+                       for c, m in med.index)
+    outcome = worst(judge(v, first_row(reported, q, str(c), str(m))) for (c, m), v in med.items())
+    text = ("median of participant means: " + ", ".join(bits) + " — "
+            + (f"every one reaches the expected {expected:g} %" if not below else
+               (f"{', '.join(reach)} reach the expected {expected:g} %, " if reach else "")
+               + f"{', '.join(below)} below it")
+            + f" (thesis Fig. 14: {thesis}; reproduced: {outcome})")
+    return text, OUTCOME_STYLE[outcome]
+
+
 def section_pursuit(ctx: ReportContext) -> Section:
     """Eq. 6 reduction of the pursuit task per condition and model (Fig. 14)."""
     skipped = _skipped(ctx, "pursuit")
@@ -1329,19 +1454,26 @@ def section_pursuit(ctx: ReportContext) -> Section:
     pursuit = ctx.table("cancellation/pursuit")
     verdict, kind = "cancellation/pursuit.tsv not available", "bad"
     if pursuit is not None and not pursuit.empty:
-        red = sort_levels(median_iqr(pursuit, ["condition", "model"], "reduction_pct"), ctx.config)
-        red["thesis median"] = [
-            paper_value(reported, "pursuit_reduction_median_pct", str(r.condition), str(r.model))
-            for r in red.itertuples()
-        ]
-        parts.append(h3("BDFT reduction (Eq. 6) [%] per evaluation run"))
+        q = "pursuit_reduction_median_pct"
+        per = participant_means(pursuit)
+        # the statistic of Fig. 14 and H1: per participant the mean over runs, then the median
+        red = sort_levels(median_iqr(per.rename(columns={"mean": "reduction_pct"}),
+                                     ["condition", "model"], "reduction_pct"), ctx.config)
+        red["thesis median"] = [paper_value(reported, q, str(r.condition), str(r.model))
+                                for r in red.itertuples()]
+        parts.append(h3("BDFT reduction (Eq. 6) [%]: statistics of the participant means"))
         parts.append(table_block(
             red, ["condition", "model", "n", "median", "q25", "q75", "min", "max", "thesis median"],
             paper_columns=["thesis median"], decimals=stat_decimals("reduction_pct"),
-            caption=f"this cohort vs {PAPER_LABEL} (Fig. 14)"))
-        if {"participant_id", "condition", "model"} <= set(pursuit.columns):
-            per = (pursuit.groupby(["participant_id", "condition", "model"])["reduction_pct"]
-                   .agg(["mean", "std", "count"]).reset_index())
+            headers={"n": "participants"},
+            caption=f"per participant the mean over evaluation runs, then median and quartiles "
+                    f"over participants (as Fig. 14 and H1); {PAPER_LABEL} shaded"))
+        runs = sort_levels(median_iqr(pursuit, ["condition", "model"], "reduction_pct"), ctx.config)
+        parts.append(details(
+            "The same over single runs (not the statistic of Fig. 14)",
+            table_block(runs, ["condition", "model", "n", "median", "q25", "q75", "min", "max"],
+                        decimals=stat_decimals("reduction_pct"), headers={"n": "runs"})))
+        if not per.empty:
             wide = per.pivot_table(index="participant_id", columns=["condition", "model"],
                                    values="mean")
             wide = wide[sorted(wide.columns, key=lambda cm: (
@@ -1356,33 +1488,23 @@ def section_pursuit(ctx: ReportContext) -> Section:
             if not poor.empty:
                 parts.append(flag(f"{len(poor)} participant/condition/model "
                                   "combination(s) with a mean reduction below 50 %:"))
-                parts.append(table_block(poor.rename(columns={"mean": "reduction_pct"})))
+                parts.append(table_block(
+                    poor.rename(columns={"mean": "reduction_pct", "std": "SD over runs [%]",
+                                         "count": "runs"})))
         if "bdft_ratio_pct" in pursuit.columns:
             ratio = median_iqr(pursuit.drop_duplicates(
                 [c for c in ("participant_id", "session", "run", "condition") if c in pursuit]),
                 ["condition"], "bdft_ratio_pct")
             parts.append(h3("BDFT share σ²u_fd/σ²u [%] of the evaluation runs"))
             parts.append(table_block(ratio, ["condition", "n", "median", "q25", "q75", "min", "max"],
-                                    decimals=stat_decimals("bdft_ratio_pct")))
-        med = red.set_index(["condition", "model"])["median"]
-        # H1/H2 concern the SA and OSFA models; other cancellers (e.g. adaptive) are extras
-        thesis_models = med.index.get_level_values("model").isin(["SA", "OSFA"])
-        med = med[thesis_models] if thesis_models.any() else med
-        bits = [f"{c} {m} {fmt_value(v, 'reduction_pct')} %" for (c, m), v in med.items()]
-        expected = float(ctx.config.get("stats", {}).get("h1_expected_reduction_pct", 88.0))
-        ok = bool((med >= expected).all())
-        thesis = ", ".join(
-            f"{c} {m} {paper_value(reported, 'pursuit_reduction_median_pct', str(c), str(m))} %"
-            for c, m in med.index)
-        verdict = ("median reduction " + ", ".join(bits)
-                   + (f" — every median reaches the expected {expected:g} %" if ok
-                      else f" — below the expected {expected:g} % for at least one condition/model")
-                   + f" (thesis: {thesis})")
-        kind = "" if ok else "bad"
+                                     decimals=stat_decimals("bdft_ratio_pct"),
+                                     headers={"n": "runs"},
+                                     caption="statistics over single evaluation runs"))
+        verdict, kind = pursuit_verdict(ctx, red)
     delay = ctx.table("cancellation/delay_sensitivity")
     if delay is not None:
-        parts.append(details("Delay mismatch sensitivity (cancellation/delay_sensitivity.tsv)",
-                             table_block(delay, max_rows=120)))
+        parts.append(details("Delay mismatch sensitivity (cancellation/delay_sensitivity.tsv; "
+                             "not in the thesis, extension)", delay_summary_block(delay)))
     parts.extend(extra_tables(ctx, "cancellation/cross_run"))
     parts.append(paper_section_details(ctx, "pursuit"))
     return make_section("pursuit", assemble(verdict, kind, parts, ctx.figures.get("pursuit", []), section="pursuit"))
@@ -1397,6 +1519,7 @@ def section_step(ctx: ReportContext) -> Section:
     if skipped:
         return skipped
     parts: list[dict] = []
+    main = 2
     reported = ctx.paper.get("reported_values")
     step = ctx.table("cancellation/step_endpoints")
     verdict, kind = "cancellation/step_endpoints.tsv not available", "bad"
@@ -1416,33 +1539,48 @@ def section_step(ctx: ReportContext) -> Section:
             sd, ["condition", "cancellation", "n", "median", "q25", "q75", "min", "max",
                  "thesis median [mm]"],
             paper_columns=["thesis median [mm]"], decimals=stat_decimals("sd_mm"),
-            headers={"median": "median [mm]", "q25": "q25 [mm]", "q75": "q75 [mm]",
-                     "min": "min [mm]", "max": "max [mm]"},
-            caption=f"n = participant × endpoint means across runs; {PAPER_LABEL} shaded"))
+            headers={"n": "participant × endpoint means", "median": "median [mm]",
+                     "q25": "q25 [mm]", "q75": "q75 [mm]", "min": "min [mm]", "max": "max [mm]"},
+            caption=f"per participant and endpoint the mean SD over runs (the points of Fig. 17), "
+                    f"then statistics over them; {PAPER_LABEL} shaded"))
         med = sd.set_index(["condition", "cancellation"])["median"]
-        bits, worse, thesis = [], [], []
+        bits, worse = [], []
         for cond in condition_order(sd["condition"], ctx.config):
             off = med.get((cond, "off"), np.nan)
-            for m in ("SA", "OSFA"):
-                v = med.get((cond, m), np.nan)
-                if not np.isnan(v) and not np.isnan(off) and off > 0:
-                    bits.append(f"{cond} {m}/off = {v / off:.2f}")
-                    worse.append(v > off)
-                    thesis.append(f"{cond} {m} " + paper_value(
-                        reported, "step_endpoint_sd_ratio_on_over_off", cond, m))
+            on = {m: med.get((cond, m), np.nan) for m in ("SA", "OSFA")}
+            if np.isfinite(off) and off > 0 and any(np.isfinite(v) for v in on.values()):
+                bits.append(f"{cond} off {off:.2f} mm, " + ", ".join(
+                    f"{m} {v:.2f} mm (× {v / off:.2f})" for m, v in on.items() if np.isfinite(v)))
+                worse += [v > off for v in on.values() if np.isfinite(v)]
         if bits:
             harmful = all(worse)
-            verdict = ("endpoint SD ratio with/without cancellation: " + ", ".join(bits)
+            rows = [r for r in scorecard_rows(ctx) if r["section"] == "step"]
+            outcome = worst(r["outcome"] for r in rows) if harmful else "no"
+            thesis = "; ".join(
+                f"{c} ≈ {paper_value(reported, 'step_endpoint_sd_median_mm', c, 'SA')} vs "
+                f"≈ {paper_value(reported, 'step_endpoint_sd_median_mm', c, 'off')} mm".replace(
+                    "≈ ≈", "≈")
+                for c in condition_order(sd["condition"], ctx.config))
+            verdict = ("median of participant × endpoint means (the table below): "
+                       + "; ".join(bits)
                        + (" — cancellation increases the endpoint variation, as in the thesis"
                           if harmful else
                           " — cancellation does not increase the endpoint variation everywhere, "
                           "unlike the thesis")
-                       + f" (thesis ratio: {', '.join(thesis)})")
-            kind = "" if harmful else "bad"
+                       + f" (thesis Fig. 17, cancellation on vs off: {thesis}; "
+                       f"reproduced: {outcome})")
+            kind = OUTCOME_STYLE[outcome]
+            notes = [r["note"] for r in rows if r["note"]]
+            if notes:
+                parts.insert(2, thesis_note(
+                    "Note: " + "; ".join(notes) + ". This cohort is compared with both; "
+                    "matching only one of them counts as “partly”."))
+                main = 3
         else:
             verdict = "no 'off' reference in step_endpoints.tsv"
     parts.append(paper_section_details(ctx, "step"))
-    return make_section("step", assemble(verdict, kind, parts, ctx.figures.get("step", []), section="step"))
+    return make_section("step", assemble(verdict, kind, parts, ctx.figures.get("step", []), section="step",
+                                         main=main))
 
 
 def section_gain_sweep(ctx: ReportContext) -> Section:
@@ -1452,33 +1590,63 @@ def section_gain_sweep(ctx: ReportContext) -> Section:
         return skipped
     parts: list[dict] = []
     reported = ctx.paper.get("reported_values")
-    opt = gain_sweep_optimum(ctx.table("cancellation/gain_sweep"))
-    verdict, kind = "cancellation/gain_sweep.tsv not available", "bad"
+    opt = gain_optimum(ctx.table("cancellation/gain_optimum"), ctx.table("cancellation/gain_sweep"))
+    verdict, kind = "cancellation/gain_optimum.tsv and gain_sweep.tsv not available", "bad"
     if not opt.empty:
+        opt = opt.iloc[np.argsort([condition_order(opt["condition"], ctx.config).index(c)
+                                   for c in opt["condition"]], kind="stable")]
         opt["thesis optimal G"] = [paper_value(reported, "gain_sweep_optimal_gain", c, "OSFA")
                                    for c in opt["condition"]]
         opt["thesis decrease [%]"] = [
             paper_value(reported, "gain_sweep_sd_decrease_vs_off_pct", c, "OSFA")
             for c in opt["condition"]]
+        source = ("cancellation/gain_optimum.tsv" if ctx.table("cancellation/gain_optimum")
+                  is not None else "the grid of cancellation/gain_sweep.tsv")
         parts.append(h3("Optimal OSFA gain (minimum of the mean endpoint SD)"))
         parts.append(table_block(
             opt, paper_columns=["thesis optimal G", "thesis decrease [%]"],
             headers={"G": "optimal G [mm/(m/s²)]", "sd_mm": "SD at optimum [mm]",
-                     "sd_off_mm": "SD at G = 0 (off) [mm]", "decrease_pct": "decrease vs off [%]"},
-            caption=f"OSFA model with the gain swept; from cancellation/gain_sweep.tsv; {PAPER_LABEL} shaded"))
+                     "sd_off_mm": "SD at G = 0 (off) [mm]", "decrease_pct": "decrease vs off [%]",
+                     "thesis optimal G": "thesis optimal G [mm/(m/s²)]"},
+            decimals={"G": 2, "sd_mm": 2, "sd_off_mm": 2, "decrease_pct": 1},
+            caption=f"OSFA model with the gain swept, endpoint SD averaged over participants, "
+                    f"endpoints and runs; from {source}; {PAPER_LABEL} shaded"))
         bits = [f"{r.condition} G = {r.G:.1f} mm/(m/s²) ({r.decrease_pct:.1f} % below off)"
                 for r in opt.itertuples()]
         thesis = ", ".join(
             f"{c} G = {g}, {d} % below off"
             for c, g, d in zip(opt["condition"], opt["thesis optimal G"],
                                opt["thesis decrease [%]"], strict=True))
-        verdict = "optimum " + ", ".join(bits) + f" (thesis: {thesis})"
-        kind = ""
-    optimum = ctx.table("cancellation/gain_optimum")
-    if optimum is not None:
-        parts.extend([h3("cancellation/gain_optimum.tsv"), table_block(optimum)])
+        outcome = worst(r["outcome"] for r in scorecard_rows(ctx) if r["section"] == "gain-sweep")
+        verdict = (f"optimum {', '.join(bits)} (thesis Fig. 18: {thesis}; reproduced: {outcome})")
+        kind = OUTCOME_STYLE[outcome]
     parts.append(paper_section_details(ctx, "gain-sweep"))
     return make_section("gain-sweep", assemble(verdict, kind, parts, ctx.figures.get("gain-sweep", []), section="gain-sweep"))
+
+
+def between_subject_verdict(ctx: ReportContext, table4: pd.DataFrame, alpha: float
+                            ) -> tuple[str, str]:
+    """Table 4 verdict: r of BDFT share ~ G beside the thesis' r, then significance (Holm and
+    uncorrected, since the thesis applied no correction)."""
+    conds = condition_order(table4["condition"].astype(str), ctx.config)
+    row = next((r for r in scorecard_rows(ctx) if r["claim"].startswith("Table 4")), None)
+    outcome = row["outcome"] if row else "n/a"
+    rs = ", ".join(f"{_fmt(table4_r(table4, 'bdft_identification_pct', 'G', c), '', 2)} {c}"
+                   for c in conds)
+    thesis_r = paper_r(ctx.paper.get("table4_correlations"), "fd_variance_share", "G")
+    text = (f"BDFT share ~ G: r = {rs} (thesis Table 4: r = {thesis_r}; reproduced: {outcome})")
+    n = int(table4["r"].notna().sum())
+    if "significant_holm" in table4.columns:
+        sig = table4[_as_bool(table4["significant_holm"])]
+        names = [f"{VARIABLE_LABELS.get(r.x, r.x)} ~ {VARIABLE_LABELS.get(r.y, r.y)} "
+                 f"{r.condition} (r = {r.r:.2f})" for r in sig.itertuples()]
+        text += (f"; {len(sig)} of {n} Table 4 correlations significant after Holm "
+                 f"(α = {alpha:g})" + (": " + "; ".join(names) if names else ""))
+    if "p_value" in table4.columns:
+        raw = int((table4["p_value"] < alpha).sum())
+        text += (f"; {raw} of {n} with uncorrected p < {alpha:g}. The thesis applied no "
+                 "multiple-comparison correction, so compare r, not significance")
+    return text, OUTCOME_STYLE[outcome]
 
 
 def section_between_subject(ctx: ReportContext) -> Section:
@@ -1495,41 +1663,41 @@ def section_between_subject(ctx: ReportContext) -> Section:
                 "thesis r (Table 4)", "reason"]
         cols = [c for c in cols if c in table4.columns
                 and not (c == "reason" and table4[c].isna().all())]
-        parts.append(h3("Pearson correlations (Table 4), identification session"))
+        shown = readable_variables(table4[cols])
+        key = table4["x"].astype(str).eq("bdft_identification_pct").to_numpy()
+        table_args = dict(paper_columns=["thesis r (Table 4)"], max_rows=120,
+                          headers={"x": "row variable", "y": "column variable",
+                                   "ci_low": "r CI low", "ci_high": "r CI high"},
+                          decimals={"ci_low": 2, "ci_high": 2})
+        parts.append(h3("Pearson correlations (Table 4), identification session: "
+                        "BDFT share vs the SA parameters"))
         parts.append(table_block(
-            table4[cols], paper_columns=["thesis r (Table 4)"], max_rows=120,
-            headers={"x": "row variable", "y": "column variable", "ci_low": "r CI low",
-                     "ci_high": "r CI high"},
-            decimals={"ci_low": 2, "ci_high": 2},
-            caption=f"95 % Fisher-z CI, Holm-corrected p over the table; {PAPER_LABEL} r shaded"))
+            shown[key], **table_args,
+            caption=f"95 % Fisher-z CI, Holm-corrected p over the {len(table4)} correlations "
+                    f"of the table; {PAPER_LABEL} r shaded"))
+        if (~key).any():
+            parts.append(details(f"The other Table 4 correlations: anthropometrics vs BDFT share "
+                                 f"and parameters ({int((~key).sum())} rows)",
+                                 table_block(shown[~key], **table_args)))
         if others is not None and not others.empty:
             oc = [c for c in ("analysis", "session", "condition", "x", "y", "n", "r", "ci_low",
                               "ci_high", "p_value", "p_holm", "reason") if c in others.columns]
-            parts.extend([h3("Evaluation-day BDFT and change between sessions (App. C)"),
-                          table_block(others[oc], decimals={"ci_low": 2, "ci_high": 2},
-                                      headers={"x": "x", "y": "y"})])
+            parts.append(long_table(
+                "Evaluation-day BDFT and change between sessions (App. C)",
+                readable_variables(others[oc]), decimals={"ci_low": 2, "ci_high": 2},
+                headers={"x": "x", "y": "y", "ci_low": "r CI low", "ci_high": "r CI high"}))
         computed = table4["r"].notna().sum() if "r" in table4.columns else 0
         if computed == 0:
             reason = (str(table4["reason"].dropna().iloc[0]) if "reason" in table4.columns
                       and table4["reason"].notna().any() else "no data")
             verdict, kind = f"Table 4 correlations not computed ({reason})", "skip"
-        elif "significant_holm" in table4.columns:
-            sig = table4[_as_bool(table4["significant_holm"])]
-            names = [f"{r.x} ~ {r.y} {r.condition} (r = {r.r:.2f})" for r in sig.itertuples()]
-            verdict = (f"{len(sig)} of {len(table4)} Table 4 correlations significant after Holm "
-                       f"(α = {alpha:g})" + (": " + "; ".join(names) if names else "")
-                       + " — the thesis reports a strong BDFT share ~ G relation (r = "
-                       + paper_r(ctx.paper.get("table4_correlations"), "fd_variance_share", "G")
-                       + ") and weak anthropometric ones")
         else:
-            verdict = f"{len(table4)} correlations computed"
-        if computed:
-            kind = ""
+            verdict, kind = between_subject_verdict(ctx, table4, alpha)
     change = ctx.table("stats/session_change")
     if change is not None:
         if ctx.has_evaluation:
-            parts.extend([h3("Change of BDFT between sessions (Fig. 15, C-7, C-8)"),
-                          table_block(change, max_rows=80)])
+            parts.append(long_table("Change of BDFT between sessions (Fig. 15, C-7, C-8)",
+                                    change, max_rows=400))
         else:
             parts.append(note(f"Session change: {SKIPPED_NO_EVALUATION}."))
     parts.append(paper_section_details(ctx, "between-subject"))
@@ -1567,8 +1735,8 @@ def section_hypotheses(ctx: ReportContext) -> Section:
                    .apply(lambda v: "/".join(sorted(set(map(str, v))))))
         verdict = "; ".join(
             f"{h} {v} (thesis: {thesis.get(str(h), NOT_TRANSCRIBED)})" for h, v in summary.items())
-        agree = all(str(v) == thesis.get(str(h)) for h, v in summary.items())
-        kind = "" if agree else "bad"
+        kind = OUTCOME_STYLE[worst(judge_verdict(str(v), thesis.get(str(h)))
+                                   for h, v in summary.items())]
     mixed = ctx.table("stats/mixed_model")
     if mixed is not None:
         parts.extend([h3("Linear mixed model for H2 (stats/mixed_model.tsv)"), table_block(mixed)])
@@ -1767,7 +1935,7 @@ FIGURE_CAPTIONS = (
     ("identification:parameters", "Fig. 12: SA parameters (boxes) and OSFA values (red diamonds)"),
     ("fig6_bode", "Fig. 6: Bode plot of the FRF with the SA and OSFA models"),
     ("bode", "Bode plot of the FRF with the participant's SA model"),
-    ("vaf", "Fig. 11: VAF of the run, SA and OSFA models"),
+    ("vaf", "Fig. 11: VAF of the SA and OSFA models on every identification run"),
     ("psd", "Fig. 13: PSD of the screen input, raw and cancelled"),
     ("reduction", "Fig. 14: BDFT reduction (Eq. 6) per participant"),
     ("bdft_sessions", "Fig. 15: BDFT share in the identification and evaluation sessions"),

@@ -145,6 +145,8 @@ rule plot_cancellation:
         sweep="results/{cohort}/cancellation/gain_sweep.tsv",
         optimum="results/{cohort}/cancellation/gain_optimum.tsv",
         trace="results/{cohort}/cancellation/step_trace.tsv",
+        # the thesis' values marked on Fig. 14, 17 and 18
+        paper=os.path.join(workflow.basedir, "resources", "paper", "reported_values.tsv"),
     output:
         **{name: CANCELLATION_REPORT[name] for name in CANCELLATION_FIGURES},
     log:
@@ -152,6 +154,7 @@ rule plot_cancellation:
     params:
         colour_scale=config["cancellation"]["colour_scale_pct"],
         step=config["step"],
+        svg=config["figures"]["svg"],
     threads: 1
     resources:
         mem_mb=1000,
@@ -171,6 +174,7 @@ rule plot_cross_run:
         "results/{cohort}/logs/plot_cross_run/{condition}.log",
     params:
         colour_scale=config["cancellation"]["colour_scale_pct"],
+        svg=config["figures"]["svg"],
     threads: 1
     resources:
         mem_mb=1000,

@@ -102,6 +102,7 @@ rule plot_bode:
     params:
         structure=config["model"]["structure"],
         conditions=list(config["conditions"]),
+        svg=config["figures"]["svg"],
     threads: 1
     resources:
         mem_mb=1000,
@@ -151,6 +152,7 @@ rule plot_identification:
     params:
         structure=config["model"]["structure"],
         conditions=list(config["conditions"]),
+        svg=config["figures"]["svg"],
     threads: 1
     resources:
         mem_mb=2000,

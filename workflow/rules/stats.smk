@@ -130,6 +130,7 @@ rule plot_stats:
         ),
     params:
         sessions=config["sessions"],
+        svg=config["figures"]["svg"],
     log:
         "results/{cohort}/logs/plot_stats/{condition}.log",
     threads: 1

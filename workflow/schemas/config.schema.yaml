@@ -145,10 +145,20 @@ properties:
         maximum: 1
         default: 0.999
       colour_scale_pct:
-        description: Heat-map colour scale of Tables 5-4 to 5-11 (min, mid, max).
+        description: Heat-map colour scale of Tables 5-4 to 5-11 (min, mid, max), used when it covers every value of the map; otherwise the scale is fitted to the data (the colour bar says which).
         type: array
         items: {type: number}
         default: [-80, -60, 20]
+  figures:
+    description: Figure files the plot rules write.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      svg:
+        description: Also write an SVG beside every PNG (same name, .svg); the report links it.
+        type: boolean
+        default: false
   stats:
     type: object
     additionalProperties: false

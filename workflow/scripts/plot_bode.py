@@ -1,9 +1,9 @@
 """Rule plot_bode: one participant's Bode plots (FRF points and SA model), one per condition."""
 
-import matplotlib.pyplot as plt
 import pandas as pd
 from bdft import models
 from bdft.figures import identification as figs
+from bdft.figures.common import save_figure
 from bdft.runtime import rule_logging
 
 with rule_logging(snakemake) as log:
@@ -19,6 +19,5 @@ with rule_logging(snakemake) as log:
         row = sa[sa["condition"] == condition]
         params = None if row.empty else {n: float(row.iloc[0][n]) for n in names}
         fig = figs.bode_figure(points, params, None, structure, participant, condition)
-        fig.savefig(snakemake.output[condition], dpi=110)
-        plt.close(fig)
+        save_figure(fig, snakemake.output[condition], dpi=110, svg=bool(snakemake.params.svg))
         log.info("%s %s: %d runs", participant, condition, points["run"].nunique() if len(points) else 0)

@@ -1,8 +1,12 @@
-"""Rules plot_cancellation and plot_cross_run: the figures of one condition."""
+"""Rules plot_cancellation and plot_cross_run: the figures of one condition.
 
-import matplotlib.pyplot as plt
+The thesis' values of Fig. 14, 17 and 18 (resources/paper/reported_values.tsv, input
+``paper``) are marked on those figures; with params.svg an SVG is written beside every PNG.
+"""
+
 import pandas as pd
 from bdft.figures import cancellation as figures
+from bdft.figures.common import save_figure, thesis_value
 from bdft.runtime import rule_logging
 
 
@@ -11,8 +15,7 @@ def table(name):
 
 
 def save(fig, name):
-    fig.savefig(snakemake.output[name], dpi=120)
-    plt.close(fig)
+    save_figure(fig, snakemake.output[name], dpi=120, svg=bool(snakemake.params.svg))
 
 
 with rule_logging(snakemake) as log:
@@ -21,12 +24,25 @@ with rule_logging(snakemake) as log:
     if snakemake.rule == "plot_cross_run":
         save(figures.cross_run_figure(table("cross_run"), condition, scale), "cross_run")
     else:
+        paper = pd.read_csv(snakemake.input.paper, sep="\t")
+
+        def thesis(quantity, models):
+            return {m: thesis_value(paper, quantity, condition, m) for m in models}
+
         save(figures.psd_figure(table("psd"), condition), "psd")
-        save(figures.reduction_figure(table("pursuit"), condition), "reduction")
+        save(figures.reduction_figure(table("pursuit"), condition,
+                                      thesis("pursuit_reduction_median_pct", ("SA", "OSFA"))),
+             "reduction")
         save(figures.bdft_sessions_figure(table("sessions"), condition), "bdft_sessions")
         save(figures.delay_figure(table("delay"), condition), "delay")
         save(figures.step_trace_figure(table("trace"), condition, snakemake.params.step["dwell_s"]),
              "step_trace")
-        save(figures.endpoint_sd_figure(table("endpoints"), condition), "endpoint_sd")
-        save(figures.gain_sweep_figure(table("sweep"), table("optimum"), condition), "gain_sweep")
+        save(figures.endpoint_sd_figure(
+            table("endpoints"), condition,
+            thesis("step_endpoint_sd_median_mm", ("off", "SA", "OSFA"))), "endpoint_sd")
+        save(figures.gain_sweep_figure(
+            table("sweep"), table("optimum"), condition,
+            {"G": thesis_value(paper, "gain_sweep_optimal_gain", condition, "OSFA"),
+             "decrease_pct": thesis_value(paper, "gain_sweep_sd_decrease_vs_off_pct", condition,
+                                          "OSFA")}), "gain_sweep")
     log.info("figures of %s written", condition)

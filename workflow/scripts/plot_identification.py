@@ -2,14 +2,15 @@
 
 import os
 
-import matplotlib.pyplot as plt
 import pandas as pd
 from bdft import models
 from bdft.figures import identification as figs
+from bdft.figures.common import save_figure
 from bdft.runtime import rule_logging
 
 with rule_logging(snakemake) as log:
     structure = snakemake.params.structure
+    svg = bool(snakemake.params.svg)
     conditions = list(snakemake.params.conditions)
     names = list(models.STRUCTURES[structure])
     own = models.native_columns(structure)
@@ -27,14 +28,10 @@ with rule_logging(snakemake) as log:
         d = first[first["condition"] == cond] if len(first) else first
         fig = figs.bode_figure(d, params_of("SA", pid, cond), params_of("OSFA", "all", cond),
                                structure, pid, cond)
-        fig.savefig(snakemake.output[f"fig6_{cond}"], dpi=110)
-        plt.close(fig)
+        save_figure(fig, snakemake.output[f"fig6_{cond}"], dpi=110, svg=svg)
     log.info("Fig. 6: %s, %d conditions", pid, len(conditions))
     vaf = pd.read_csv(snakemake.input.model_vaf, sep="\t", dtype={"participant_id": str})
-    fig = figs.vaf_figure(vaf, conditions)
-    fig.savefig(snakemake.output.vaf, dpi=120)
-    plt.close(fig)
-    fig = figs.parameter_figure(table, conditions)
-    fig.savefig(snakemake.output.parameters, dpi=120)
-    plt.close(fig)
+    save_figure(figs.vaf_figure(vaf, conditions), snakemake.output.vaf, dpi=120, svg=svg)
+    save_figure(figs.parameter_figure(table, conditions), snakemake.output.parameters, dpi=120,
+                svg=svg)
     log.info("Fig. 11 and Fig. 12 written")

@@ -2,7 +2,13 @@
 
 import pandas as pd
 from bdft.figures import stats as figures
+from bdft.figures.common import save_figure
 from bdft.runtime import rule_logging
+
+
+def save(fig, path):
+    save_figure(fig, path, dpi=150, svg=bool(snakemake.params.svg))
+
 
 with rule_logging(snakemake) as log:
     condition = snakemake.wildcards.condition
@@ -11,14 +17,14 @@ with rule_logging(snakemake) as log:
     correlations = pd.read_csv(snakemake.input.correlations, sep="\t")
     correlations["reason"] = correlations["reason"].fillna("")
     out = snakemake.output
-    figures.save(figures.bdft_vs_anthropometrics(
+    save(figures.bdft_vs_anthropometrics(
         between, correlations, condition, "bdft_identification_pct",
         f"identification session ({sessions['identification']})"), out.bdft_identification)
-    figures.save(figures.bdft_vs_anthropometrics(
+    save(figures.bdft_vs_anthropometrics(
         between, correlations, condition, "bdft_evaluation_pct",
         f"evaluation session ({sessions['evaluation']})"), out.bdft_evaluation)
-    figures.save(figures.parameters_vs_bdft(between, correlations, condition), out.parameters)
-    figures.save(figures.session_change(
+    save(figures.parameters_vs_bdft(between, correlations, condition), out.parameters)
+    save(figures.session_change(
         between, correlations, condition,
         (sessions["identification"], sessions["evaluation"])), out.session_change)
     log.info("condition %s: wrote %d figures", condition, len(out))

@@ -12,7 +12,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
-from matplotlib.colors import LinearSegmentedColormap, TwoSlopeNorm  # noqa: E402
+from matplotlib.colors import LinearSegmentedColormap, Normalize, TwoSlopeNorm  # noqa: E402
+
+from bdft.figures.common import place_labels  # noqa: E402
 
 COLOURS = {
     "raw": "#2ca02c", "SA": "#1f77b4", "OSFA": "#ff7f0e", "adaptive": "#7f7f7f",
@@ -24,6 +26,7 @@ LABELS = {
     "nomotion": "no motion",
 }
 MODELS = ("SA", "OSFA", "adaptive")
+SHORT = {"off": "cancellation off", "nomotion": "no motion", "adaptive": "adaptive (extension)"}
 
 
 def _finish(fig, ax, title):
@@ -56,8 +59,11 @@ def psd_figure(psd: pd.DataFrame, condition: str):
     return _finish(fig, ax, f"{condition}: input power, mean of {n} participants (evaluation)")
 
 
-def reduction_figure(pursuit: pd.DataFrame, condition: str):
-    """Fig. 14: per-participant mean reduction (Eq. 6) with the across-run SD band."""
+def reduction_figure(pursuit: pd.DataFrame, condition: str,
+                     thesis: dict[str, float] | None = None):
+    """Fig. 14: per-participant mean reduction (Eq. 6) with the across-run SD band.
+
+    ``thesis``: model -> the thesis' median [%] (Fig. 14's text), drawn as dashed lines."""
     d = pursuit[pursuit["condition"] == condition]
     fig, ax = plt.subplots(figsize=(8, 4.5))
     pids = sorted(d["participant_id"].unique())
@@ -68,8 +74,12 @@ def reduction_figure(pursuit: pd.DataFrame, condition: str):
         sd = g.std(ddof=1).reindex(pids).fillna(0.0)
         median = float(np.median(mean.dropna()))
         ax.plot(x, mean, "o-", color=COLOURS[model], ms=4,
-                label=f"{model} (median of participant means {median:.1f} %)")
+                label=f"{SHORT.get(model, model)} (median of participant means {median:.1f} %)")
         ax.fill_between(x, mean - sd, mean + sd, color=COLOURS[model], alpha=0.2)
+    for model, v in (thesis or {}).items():
+        if v is not None and model in COLOURS:
+            ax.axhline(v, color=COLOURS[model], ls="--", lw=1.2,
+                       label=f"thesis median {model}: {v:g} %")
     ax.set_xticks(x, [p.replace("sub-", "") for p in pids], fontsize=8)
     ax.set_xlabel("participant (sub-…)")
     ax.set_ylabel("reduction of disturbance-line variance, Eq. 6 [%]")
@@ -84,10 +94,6 @@ def bdft_sessions_figure(sessions: pd.DataFrame, condition: str):
     d = sessions[sessions["condition"] == condition].dropna()
     fig, ax = plt.subplots(figsize=(5.5, 5.2))
     ax.scatter(d["identification_pct"], d["evaluation_pct"], color=COLOURS["SA"], zorder=3)
-    for _, r in d.iterrows():
-        ax.annotate(r["participant_id"].replace("sub-", ""),
-                    (r["identification_pct"], r["evaluation_pct"]), fontsize=7,
-                    xytext=(3, 3), textcoords="offset points")
     vals = np.concatenate([d["identification_pct"], d["evaluation_pct"]]) if len(d) else [0, 1]
     lo, hi = float(np.min(vals)), float(np.max(vals))
     pad = 0.08 * (hi - lo or 1.0)
@@ -98,6 +104,9 @@ def bdft_sessions_figure(sessions: pd.DataFrame, condition: str):
     ax.set_xlabel("σ²u_fd/σ²u, identification session [%]")
     ax.set_ylabel("σ²u_fd/σ²u, evaluation session [%]")
     ax.legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    place_labels(ax, d["identification_pct"].to_numpy(), d["evaluation_pct"].to_numpy(),
+                 [p.replace("sub-", "") for p in d["participant_id"]])
     return _finish(fig, ax, f"{condition}: BDFT share per participant (mean of runs)")
 
 
@@ -128,15 +137,47 @@ def colour_map(scale) -> tuple[LinearSegmentedColormap, TwoSlopeNorm]:
     return cmap, TwoSlopeNorm(vmin=lo, vcenter=mid, vmax=hi)
 
 
-def cross_run_figure(mean: pd.DataFrame, condition: str, scale):
-    """Tables 5-4..5-11 as heat maps: Eq. 5.8 averaged across participants, two orderings."""
+def fitted_colour_scale(values, scale=None, step: float = 5.0):
+    """Colour map, norm and a description for the heat map of ``values`` [%].
+
+    The thesis' ``scale`` (min, mid, max) is used when it covers every value; otherwise the
+    limits are fitted to the data (rounded out to ``step``): a diverging map centred on 0 when
+    the values have both signs, else a sequential one (dark green = the most negative change,
+    i.e. the best cancellation), so that the map does not saturate.
+    """
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if scale is not None and v.size and float(scale[0]) <= v.min() and v.max() <= float(scale[2]):
+        cmap, norm = colour_map(scale)
+        return cmap, norm, f"thesis scale {scale[0]:g} / {scale[1]:g} / {scale[2]:g}"
+    if v.size == 0:
+        v = np.array([-100.0, 0.0])
+    lo = step * np.floor(v.min() / step)
+    hi = step * np.ceil(v.max() / step)
+    if hi <= lo:
+        hi = lo + step
+    if lo < 0 < hi:
+        m = max(-lo, hi)
+        cmap, norm = colour_map((-m, 0.0, m))
+        return cmap, norm, f"fitted to the data, symmetric around 0: {-m:g} to {m:g}"
+    cmap = LinearSegmentedColormap.from_list("thesis_seq", ["#00441b", "#41ab5d", "#f7fcb9"])
+    if lo >= 0:
+        cmap = LinearSegmentedColormap.from_list("thesis_seq_pos", ["#f7fcb9", "#fc8d59", "#b30000"])
+    return cmap, Normalize(vmin=lo, vmax=hi), f"fitted to the data: {lo:g} to {hi:g}"
+
+
+def cross_run_figure(mean: pd.DataFrame, condition: str, scale=None):
+    """Tables 5-4..5-11 as heat maps: Eq. 5.8 averaged across participants, two orderings.
+
+    The colour scale is the thesis' ``scale`` if it covers the data, else fitted to the data
+    (:func:`fitted_colour_scale`); the colour bar says which."""
     d = mean[mean["condition"] == condition]
-    cmap, norm = colour_map(scale)
-    fig, axes = plt.subplots(1, 2, figsize=(13, 6.2))
+    cmap, norm, scale_text = fitted_colour_scale(d["change_pct"], scale)
+    fig, axes = plt.subplots(1, 2, figsize=(13, 6.4), sharey=True, layout="constrained")
     titles = {"share": "ordered by feedthrough share σ²e_fd/σ²e (1 = highest)",
               "run": "ordered by run (1 = first run)"}
     image = None
-    for ax, ordering in zip(axes, ("share", "run"), strict=True):
+    for k, (ax, ordering) in enumerate(zip(axes, ("share", "run"), strict=True)):
         m = d[d["ordering"] == ordering].pivot(index="row", columns="column", values="change_pct")
         rows = sorted(m.index, key=lambda r: (not r.isdigit(), int(r) if r.isdigit() else r == "OSFA"))
         m = m.reindex(rows)
@@ -147,20 +188,20 @@ def cross_run_figure(mean: pd.DataFrame, condition: str, scale):
                 if np.isfinite(v):
                     r, g, b, _ = cmap(norm(v))
                     light = 0.299 * r + 0.587 * g + 0.114 * b > 0.5
-                    ax.text(j, i, f"{v:.1f}", ha="center", va="center", fontsize=8,
+                    ax.text(j, i, f"{v:.1f}", ha="center", va="center", fontsize=9,
                             color="black" if light else "white")
         ax.set_xticks(range(m.shape[1]), [str(c) for c in m.columns])
-        ax.set_yticks(range(m.shape[0]),
-                      [f"model {r}" if r.isdigit() else f"{r} model" for r in m.index])
+        if k == 0:
+            ax.set_yticks(range(m.shape[0]),
+                          [f"model {r}" if r.isdigit() else f"{r} model" for r in m.index])
         ax.set_xlabel("cancelled run" + (" (position by share)" if ordering == "share" else ""))
         ax.set_title(titles[ordering], fontsize=10)
     n = int(d["n_participants"].max()) if len(d) else 0
     fig.suptitle(f"{condition}: change of the disturbance part of the error variance, Eq. 5.8 [%]"
-                 f" (mean of {n} participants; -100 % = perfect cancellation)")
-    fig.tight_layout()
+                 f"\n(mean of {n} participants; -100 % = perfect cancellation)")
     if image is not None:
-        cb = fig.colorbar(image, ax=axes, shrink=0.8)
-        cb.set_label(f"Δσ²e_fd [%] (scale {scale[0]:g} / {scale[1]:g} / {scale[2]:g})")
+        cb = fig.colorbar(image, ax=axes, shrink=0.85, pad=0.02)
+        cb.set_label(f"Δσ²e_fd [%]\n(colour scale {scale_text})")
     return fig
 
 
@@ -199,8 +240,11 @@ def step_trace_figure(trace: pd.DataFrame, condition: str, dwell_s: float, n_win
     return _finish(fig, ax, f"{condition}: step task, {pid} run {run} (typical participant)")
 
 
-def endpoint_sd_figure(endpoints: pd.DataFrame, condition: str):
-    """Fig. 17: endpoint SD per location (participant means over runs), per cancellation."""
+def endpoint_sd_figure(endpoints: pd.DataFrame, condition: str,
+                       thesis: dict[str, float] | None = None):
+    """Fig. 17: endpoint SD per location (participant means over runs), per cancellation.
+
+    ``thesis``: cancellation -> the thesis' median SD [mm] (Fig. 17's text), dashed lines."""
     d = endpoints[endpoints["condition"] == condition]
     per = d.groupby(["cancellation", "endpoint", "participant_id"])["sd_mm"].mean().reset_index()
     order = [c for c in ("nomotion", "off", "SA", "OSFA", "adaptive") if c in set(per["cancellation"])]
@@ -225,14 +269,26 @@ def endpoint_sd_figure(endpoints: pd.DataFrame, condition: str):
         names = {e: f"\n(y {pos.at[e, 'endpoint_y_mm']:.0f}, z {pos.at[e, 'endpoint_z_mm']:.0f} mm)"
                  for e in pos.index if np.isfinite(pos.at[e, "endpoint_y_mm"])}
     ax.set_xticks(range(len(locations)), [f"endpoint {e}{names.get(e, '')}" for e in locations])
+    by_value: dict[float, list[str]] = {}
+    for c, v in (thesis or {}).items():
+        if v is not None:
+            by_value.setdefault(float(v), []).append(c)
+    for v, cs in by_value.items():
+        colour = COLOURS.get("raw" if cs[0] == "off" else cs[0], "k")
+        ax.axhline(v, color=colour, ls="--", lw=1.2,
+                   label=f"thesis ≈ {v:g} mm ({' and '.join(SHORT.get(c, c) for c in cs)})")
     ax.set_ylabel("SD of the input in the endpoint windows [mm]")
     ax.set_ylim(bottom=0)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     return _finish(fig, ax, f"{condition}: step-task endpoint variation (participant means)")
 
 
-def gain_sweep_figure(sweep: pd.DataFrame, optimum: pd.DataFrame, condition: str):
-    """Fig. 18: mean endpoint SD against the OSFA gain G, band: SD across runs."""
+def gain_sweep_figure(sweep: pd.DataFrame, optimum: pd.DataFrame, condition: str,
+                      thesis: dict[str, float] | None = None):
+    """Fig. 18: mean endpoint SD against the OSFA gain G, band: SD across runs.
+
+    ``thesis``: ``{"G": optimal gain, "decrease_pct": SD decrease vs off}`` of Fig. 18's text,
+    marked as a vertical line and (with the decrease) a point below this cohort's 'off' SD."""
     d = sweep[sweep["condition"] == condition].sort_values("G")
     fig, ax = plt.subplots(figsize=(7, 4.5))
     ax.plot(d["G"], d["sd_mm"], color=COLOURS["OSFA"], lw=1.5, label="mean endpoint SD")
@@ -248,6 +304,15 @@ def gain_sweep_figure(sweep: pd.DataFrame, optimum: pd.DataFrame, condition: str
                    label=f"cancellation off ({o['sd_off_mm']:.2f} mm)")
     osfa_g = d.loc[(d["G_factor"] - 1.0).abs().idxmin(), "G"] if len(d) else np.nan
     ax.axvline(osfa_g, color="grey", ls=":", label=f"identified OSFA G = {osfa_g:.2f}")
+    g_thesis = (thesis or {}).get("G")
+    if g_thesis is not None:
+        dec = (thesis or {}).get("decrease_pct")
+        ax.axvline(g_thesis, color="k", ls="--", lw=1.0,
+                   label=f"thesis optimum G = {g_thesis:g}"
+                   + (f" ({dec:g} % below off)" if dec is not None else ""))
+        if dec is not None and len(opt):
+            ax.plot(g_thesis, opt.iloc[0]["sd_off_mm"] * (1 - dec / 100), "D", mfc="none",
+                    mec="k", ms=8, label="thesis optimum (decrease applied to this cohort's off SD)")
     ax.set_xlabel("G of the OSFA model [mm/(m/s²)]")
     ax.set_ylabel("mean endpoint SD [mm]")
     ax.legend(fontsize=8, loc="upper left")

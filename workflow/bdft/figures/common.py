@@ -1,0 +1,96 @@
+"""Helpers shared by the figure modules: saving (PNG, optional SVG), point labels that do not
+overlap, and the thesis' values (resources/paper/reported_values.tsv) to mark on a figure."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+#: Offsets (points) tried in turn for a point label: right-up first, then around the point.
+LABEL_OFFSETS = ((3, 3), (3, -9), (-10, 3), (-10, -9), (6, -3), (-14, -3), (0, 7), (0, -12),
+                 (8, 8), (-16, 8), (8, -14), (-16, -14), (12, -3), (-20, -3))
+
+
+def save_figure(fig, png_path, dpi: int = 120, svg: bool = False) -> list[Path]:
+    """Write ``fig`` as PNG (and, with ``svg``, as SVG beside it: same name, ``.svg``), without
+    date metadata so the same figure gives the same bytes; close it. Returns the files."""
+    png_path = Path(png_path)
+    fig.savefig(png_path, dpi=dpi, metadata={"Software": None})
+    written = [png_path]
+    if svg:
+        svg_path = png_path.with_suffix(".svg")
+        fig.savefig(svg_path, format="svg", metadata={"Date": None, "Creator": None})
+        written.append(svg_path)
+    plt.close(fig)
+    return written
+
+
+def _overlap(a, b) -> float:
+    """Overlap area of two display-space bounding boxes (pixels²)."""
+    w = min(a.x1, b.x1) - max(a.x0, b.x0)
+    h = min(a.y1, b.y1) - max(a.y0, b.y0)
+    return w * h if w > 0 and h > 0 else 0.0
+
+
+def place_labels(ax, x, y, labels, fontsize: float = 7, **kwargs) -> list:
+    """Label points without overlaps: each label takes the first offset of
+    :data:`LABEL_OFFSETS` whose box overlaps no label placed before and no other point (the
+    least overlapping one if every offset collides). Returns the annotations."""
+    fig = ax.figure
+    renderer = fig.canvas.get_renderer()
+    pts = ax.transData.transform(np.column_stack([np.asarray(x, float), np.asarray(y, float)]))
+    r = 3.0 * fig.dpi / 72.0  # marker radius in pixels (s = 20 scatter markers)
+    point_boxes = [matplotlib.transforms.Bbox([[px - r, py - r], [px + r, py + r]])
+                   for px, py in pts]
+    placed, out = [], []
+    # densest points first: they have the fewest free places
+    order = np.argsort([-sum(math.dist(p, q) < 25 for q in pts) for p in pts], kind="stable")
+    for i in order:
+        best = None
+        for dx, dy in LABEL_OFFSETS:
+            ann = ax.annotate(str(labels[i]), (x[i], y[i]), xytext=(dx, dy),
+                              textcoords="offset points", fontsize=fontsize, **kwargs)
+            box = ann.get_window_extent(renderer).expanded(1.05, 1.1)
+            cost = sum(_overlap(box, b) for b in placed)
+            cost += sum(_overlap(box, b) for j, b in enumerate(point_boxes) if j != i)
+            if best is None or cost < best[0]:
+                if best is not None:
+                    best[1].remove()
+                best = (cost, ann, box)
+            else:
+                ann.remove()
+            if cost == 0:
+                break
+        placed.append(best[2])
+        out.append(best[1])
+    return out
+
+
+def thesis_value(reported: pd.DataFrame | None, quantity: str, condition: str,
+                 model: str | None = None) -> float | None:
+    """A single thesis value of ``reported_values.tsv`` (the condition's row, else 'both'),
+    or None when the thesis gives none (or only a range)."""
+    if reported is None or reported.empty:
+        return None
+    rows = reported[reported["quantity"].astype(str) == quantity]
+    rows = rows[rows["condition"].astype(str).isin([condition, "both"])]
+    if model is not None:
+        rows = rows[rows["model"].astype(str) == model]
+    rows = rows.iloc[np.argsort((rows["condition"].astype(str) != condition).to_numpy(),
+                                kind="stable")]
+    for v in rows["value"]:
+        try:
+            v = float(v)
+        except (TypeError, ValueError):
+            continue
+        if np.isfinite(v):
+            return v
+    return None
