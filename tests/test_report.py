@@ -21,7 +21,7 @@ from bdft import report
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMEDRIVER = Path("/usr/bin/chromedriver")
 SCREENSHOT_DIR = Path(os.environ.get("BDFT_SCREENSHOT_DIR", "results/test-screenshots"))
-REQUIRED_IDS = ("provenance",) + report.SECTION_IDS
+REQUIRED_IDS = ("scorecard", "provenance") + report.SECTION_IDS
 
 CONFIG = {
     "cohorts": {"fake": {"simulate": {"design": "khoshnewiszadeh2020", "seed": 11,
@@ -42,14 +42,15 @@ CONFIG = {
 # --------------------------------------------------------------------------------------------
 
 
-def _png(title: str, seed: int) -> bytes:
+def _png(title: str, seed: int, big: bool = False) -> bytes:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     rng = np.random.default_rng(seed)
-    fig, ax = plt.subplots(figsize=(6, 3.5), dpi=80)
+    # big: like the App. C grids (wider than their place on the page)
+    fig, ax = plt.subplots(figsize=(11, 10.5) if big else (6, 3.5), dpi=100 if big else 80)
     ax.plot(np.cumsum(rng.normal(size=100)))
     ax.set_title(title)
     buf = io.BytesIO()
@@ -113,15 +114,18 @@ def write_fake_cohort(root: Path, cohort: str = "fake", evaluation: bool = True)
     _write(pd.DataFrame([dict(condition=c, parameter=p, relative_spread_pct=rng.uniform(10, 25))
                          for c in conds for p in ("G", "omega", "zeta", "tau")]),
            base / "identification/relative_spread.tsv")
-    figs = {"identification": ["vaf_by_model", "parameters"],
+    figs = {"identification": ["vaf_by_model", "parameters",
+                               *[f"bode/{c}/{s}" for c in conds for s in subs]],
             "stats": [f"{n}_{c}" for n in ("bdft_identification", "bdft_evaluation",
                                            "parameters", "session_change") for c in conds]}
     if evaluation:
         figs["cancellation"] = [f"{c}/{n}" for c in conds for n in (
             "psd", "reduction", "bdft_sessions", "delay", "cross_run", "step_trace",
             "endpoint_sd", "gain_sweep")]
-        _write(pd.DataFrame([dict(condition=c, G=3.0, sd_mm=3.47, sd_off_mm=3.5)
-                             for c in conds]), base / "cancellation/gain_optimum.tsv")
+        _write(pd.DataFrame([dict(condition=c, G_opt=g, sd_opt_mm=3.08, sd_off_mm=3.5,
+                                  change_vs_off_pct=-12.0)
+                             for c, g in (("HOR", 5.5), ("VER", 3.0))]),
+               base / "cancellation/gain_optimum.tsv")
         _write(pd.DataFrame([dict(condition=c, model=m, reduction_pct=80.0)
                              for c in conds for m in ("SA", "OSFA")]),
                base / "cancellation/cross_run_mean.tsv")
@@ -171,7 +175,7 @@ def write_fake_cohort(root: Path, cohort: str = "fake", evaluation: bool = True)
         for i, n in enumerate(names):
             f = base / stage / "figures" / f"{n}.png"
             f.parent.mkdir(parents=True, exist_ok=True)
-            f.write_bytes(_png(n, i))
+            f.write_bytes(_png(n, i, big=n.startswith("parameters_")))
     return base
 
 
@@ -205,8 +209,8 @@ def write_fake_paper(directory: Path) -> Path:
     return directory
 
 
-def fake_context(tmp_path: Path, evaluation: bool = True, paper: bool = True
-                 ) -> report.ReportContext:
+def fake_context(tmp_path: Path, evaluation: bool = True, paper: bool = True,
+                 page_dir: Path | None = None) -> report.ReportContext:
     base = write_fake_cohort(tmp_path, evaluation=evaluation)
     paths = {str(p.relative_to(base).with_suffix("")): p for p in base.rglob("*.tsv")}
     paths.pop("identification/participants/sub-01_fits", None)
@@ -216,7 +220,8 @@ def fake_context(tmp_path: Path, evaluation: bool = True, paper: bool = True
     return report.ReportContext(
         cohort="fake", config=config, tables=report.load_tables(paths),
         figures=report.load_figures([base / s / "figures" for s in
-                                     ("identification", "cancellation", "stats")]),
+                                     ("identification", "cancellation", "stats")],
+                                    page_dir=page_dir),
         paper=report.load_paper(write_fake_paper(tmp_path / "paper")) if paper else {},
         has_evaluation=evaluation, versions=report.software_versions(),
         generated=report.report_date(environ={"SOURCE_DATE_EPOCH": "1700000000"}),
@@ -269,9 +274,15 @@ def test_report_date_prefers_source_date_epoch():
     assert now.endswith(" UTC") and now[:2] == "20"
 
 
-def test_software_versions_lists_the_stack():
+def test_software_versions_lists_every_declared_dependency():
+    from importlib import metadata
+
     v = report.software_versions()
-    assert set(v) == {"python", "numpy", "scipy", "pandas", "statsmodels", "snakemake", "bdft"}
+    assert {"python", "bdft", "numpy", "scipy", "pandas", "statsmodels", "matplotlib",
+            "seaborn", "jinja2", "snakemake", "jsonschema", "pyyaml"} <= set(v)
+    assert v["bdft"] == metadata.version("bdft-repro")  # the version of pyproject.toml
+    assert v["matplotlib"] == metadata.version("matplotlib")
+    assert "not installed" not in v.values()
 
 
 def test_fits_at_bound_and_low_vaf():
@@ -306,7 +317,7 @@ def test_compare_wide_paper_table_and_missing():
                            "relative_spread_pct": [20.0, 30.0]})
     paper = pd.DataFrame({"condition": ["HOR"], "G": [19.27], "source": ["Table 3"]})
     out = report.compare(cohort, paper, ["condition", "parameter"], "relative_spread_pct", "t")
-    assert list(out["t"]) == ["19.27", report.NOT_TRANSCRIBED]
+    assert list(out["t"]) == ["19.27", report.NOT_STATED]  # the table has no VER row
     none = report.compare(cohort, None, ["condition"], "x", "t")
     assert set(none["t"]) == {report.NOT_TRANSCRIBED}
 
@@ -322,7 +333,9 @@ def test_paper_value_lookup():
     assert report.paper_value(df, "vaf_median_pct", "VER", "OSFA") == "85–90"
     assert report.paper_value(df, "x_pct", "HOR") == "≈ 7"
     assert report.paper_value(df, "x_pct", "VER") == "8"  # the condition's own row wins
-    assert report.paper_value(df, "vaf_median_pct", "HOR", "run") == report.NOT_TRANSCRIBED
+    assert report.paper_value(df, "vaf_median_pct", "HOR", "run") == report.EXTENSION
+    assert report.paper_value(df, "vaf_median_pct", "HOR", "adaptive") == report.EXTENSION
+    assert report.paper_value(df, "zeta_median", "HOR", "SA") == report.NOT_STATED
     assert report.paper_value(None, "x") == report.NOT_TRANSCRIBED
 
 
@@ -350,8 +363,9 @@ def test_figure_names_and_captions(tmp_path):
         (tmp_path / rel).write_bytes(b"png")
     figs = report.load_figures([tmp_path / s / "figures" for s in
                                 ("cancellation", "stats", "identification")])
-    assert [n for n, _ in figs["pursuit"]] == ["HOR/psd.png", "VER/psd.png"]
-    assert [n for n, _ in figs["between-subject"]] == ["session_change_HOR.png"]
+    assert [f.name for f in figs["pursuit"]] == ["HOR/psd.png", "VER/psd.png"]
+    assert [f.name for f in figs["between-subject"]] == ["session_change_HOR.png"]
+    assert figs["pursuit"][0].png == b"png" and figs["pursuit"][0].href == ""
     assert report.figure_caption("HOR/psd.png").startswith("Fig. 13")
     assert report.figure_caption("HOR/psd.png").endswith("(HOR)")
     assert report.figure_caption("session_change_VER.png").endswith("(VER)")
@@ -359,12 +373,29 @@ def test_figure_names_and_captions(tmp_path):
     assert report.figure_caption("bode/VER/sub-02.png").endswith("sub-02 (VER)")
 
 
-def test_per_participant_figures_are_collapsed():
-    out = report.figures_html([("vaf.png", b"a"), ("bode/HOR/sub-01.png", b"b"),
-                               ("bode/VER/sub-01.png", b"c")])
-    assert out.count("<figure>") == 3 and out.count("<details>") == 1
-    assert out.index("vaf.png") < out.index("<details>") < out.index("bode/HOR/sub-01.png")
-    assert "Per-participant figures" in out and "(2)" in out
+def test_per_participant_figures_go_to_the_gallery(tmp_path):
+    for rel in ("identification/figures/vaf.png", "identification/figures/bode/HOR/sub-01.png",
+                "identification/figures/bode/VER/sub-01.png",
+                "identification/figures/bode/HOR/sub-01.svg"):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_bytes(b"png")
+    page = tmp_path / "report"
+    figs = report.load_figures([tmp_path / "identification" / "figures"], page_dir=page)
+    by_name = {f.name: f for f in figs["identification"]}
+    # per-participant figures are not read (not inlined), only linked
+    assert by_name["bode/HOR/sub-01.png"].png is None and by_name["vaf.png"].png == b"png"
+    assert by_name["bode/HOR/sub-01.png"].href == "../identification/figures/bode/HOR/sub-01.png"
+    assert by_name["bode/HOR/sub-01.png"].svg == "../identification/figures/bode/HOR/sub-01.svg"
+    assert by_name["bode/VER/sub-01.png"].svg == ""
+    out = report.figures_html(figs["identification"], "identification")
+    assert out.count("<figure") == 1 and "sub-01" not in out
+    assert 'href="gallery.html#identification-bode"' in out and "(2)" in out
+    ctx = report.ReportContext(cohort="c", config={}, figures=figs)
+    gallery = report.render_gallery(ctx)
+    assert 'id="identification-bode"' in gallery and gallery.count("<figure") == 2
+    assert 'src="../identification/figures/bode/HOR/sub-01.png"' in gallery
+    assert 'loading="lazy"' in gallery and 'href="index.html"' in gallery
+    assert 'href="../identification/figures/bode/HOR/sub-01.svg"' in gallery
 
 
 def test_render_report_sections_images_and_determinism(tmp_path):
@@ -372,7 +403,8 @@ def test_render_report_sections_images_and_determinism(tmp_path):
     html_text = report.render_report(ctx)
     for sid in REQUIRED_IDS:
         assert f'<section id="{sid}">' in html_text
-    assert html_text.count("data:image/png;base64,") == 26
+    assert html_text.count("data:image/png;base64,") == 26  # the 6 Bode plots are not inlined
+    assert "bode/HOR/sub-01" not in html_text and "gallery.html#identification-bode" in html_text
     assert not re.search(r'<img[^>]+src="(?!data:)', html_text)
     assert "<script" not in html_text and "http://" not in html_text
     assert "https://" not in html_text
@@ -386,6 +418,13 @@ def test_render_report_sections_images_and_determinism(tmp_path):
     assert "1 run(s) have a parameter at a bound" not in html_text  # three fits at the bound
     assert "3 run(s) have a parameter at a bound" in html_text
     assert report.render_report(fake_context(tmp_path / "again")) == html_text
+    # the scorecard is the first section, the navigation follows the page order
+    ids = re.findall(r'<section id="([^"]+)"', html_text)
+    assert ids[0] == "scorecard"
+    nav = re.findall(r'<nav>(.*?)</nav>', html_text, re.S)[0]
+    order = re.findall(r'href="#([^"]+)"', nav)
+    page_order = re.findall(r'<(?:section|div class="validation") id="([^"]+)"', html_text)
+    assert order == page_order
 
 
 def test_render_without_evaluation_or_paper(tmp_path):
@@ -509,3 +548,252 @@ def test_recovery_flag_names_failures():
     ok = report.recovery_flag(rec.assign(**{"pass": True}))
     assert ok["kind"] == "p" and "within its threshold" in ok["text"]
     assert report.recovery_flag(rec.drop(columns="pass")) is None
+
+
+# --------------------------------------------------------------------------------------------
+# Scorecard, verdicts, date
+# --------------------------------------------------------------------------------------------
+
+
+def _row(value=None, relation="=", lo=None, hi=None) -> pd.Series:
+    na = float("nan")
+    return pd.Series({"value": na if value is None else value, "relation": relation,
+                      "value_low": na if lo is None else lo, "value_high": na if hi is None else hi})
+
+
+def test_judge_rules():
+    # "≈"/"=": yes within 10 %, partly within 25 %, else no
+    assert report.judge(7.6, _row(7.0, "≈")) == "yes"
+    assert report.judge(8.5, _row(7.0, "≈")) == "partly"
+    assert report.judge(9.0, _row(7.0, "≈")) == "no"
+    # ">": beyond the bound yes; within 10 % below it partly
+    assert report.judge(90.1, _row(90.0, ">")) == "yes"
+    assert report.judge(85.0, _row(90.0, ">")) == "partly"
+    assert report.judge(80.0, _row(90.0, ">")) == "no"
+    # range: inside yes; within 10 % of the nearer end partly
+    assert report.judge(87.0, _row(None, "range", 85, 90)) == "yes"
+    assert report.judge(92.8, _row(None, "range", 85, 90)) == "partly"
+    assert report.judge(70.0, _row(None, "range", 85, 90)) == "no"
+    assert report.judge(float("nan"), _row(7.0)) == "n/a" and report.judge(1.0, None) == "n/a"
+    assert report.judge_r(0.70, 0.77) == "yes" and report.judge_r(0.50, 0.77) == "partly"
+    assert report.judge_r(-0.05, 0.05) == "yes"  # |Δr| = 0.10: the sign of a weak r may flip
+    assert report.judge_r(-0.2, 0.05) == "no"  # |Δr| = 0.25 and the other sign
+    assert report.judge_verdict("accepted", "accepted") == "yes"
+    assert report.judge_verdict("accepted", "partially accepted") == "partly"
+    assert report.judge_verdict("rejected", "accepted") == "no"
+    assert report.worst(["yes", "n/a", "partly"]) == "partly"
+    assert report.worst(["n/a"]) == "n/a" and report.worst(["yes", "no"]) == "no"
+
+
+def repository_paper() -> dict:
+    paper_dir = Path(__file__).resolve().parents[1] / "resources" / "paper"
+    if not (paper_dir / "reported_values.tsv").exists():
+        pytest.skip("resources/paper/reported_values.tsv not in this checkout")
+    return report.load_paper(paper_dir)
+
+
+def test_scorecard_rows_against_the_repository_thesis_values(tmp_path):
+    ctx = fake_context(tmp_path)
+    ctx.paper = repository_paper()
+    rows = {r["claim"].split(":")[0] + ":" + r["claim"].split(":")[1][:20]: r
+            for r in report.scorecard_rows(ctx)}
+    claims = [r["claim"] for r in report.scorecard_rows(ctx)]
+    assert len(claims) == 14
+    for prefix in ("H1", "H2", "H3", "Fig. 11", "Fig. 14", "Fig. 17", "Fig. 18", "Table 3",
+                   "Table 4"):
+        assert any(c.startswith(prefix) for c in claims), prefix
+    by = {r["claim"]: r for r in report.scorecard_rows(ctx)}
+    h2 = next(r for c, r in by.items() if c.startswith("H2"))
+    assert (h2["thesis"], h2["cohort"], h2["outcome"]) == ("partially accepted", "accepted",
+                                                           "partly")
+    # fixture: gain optimum HOR 5.5 (thesis 5: +10 % -> yes), VER 3.0 (thesis 3: yes)
+    g = next(r for c, r in by.items() if c.startswith("Fig. 18: optimal"))
+    assert g["cohort"] == "HOR 5.5, VER 3.0 mm/(m/s²)" and g["outcome"] == "yes"
+    # the decrease is 12 % in both conditions of the fixture, as in the thesis
+    d = next(r for c, r in by.items() if c.startswith("Fig. 18: decrease"))
+    assert d["outcome"] == "yes" and "HOR 12.0 %" in d["cohort"]
+    # Table 4: fixture r = 0.7 for share ~ G in both conditions vs 0.77 / 0.67
+    t4 = next(r for c, r in by.items() if c.startswith("Table 4"))
+    assert t4["cohort"] == "HOR r = 0.70, VER r = 0.70" and t4["outcome"] == "yes"
+    # the HOR ratio: the Discussion says 5, Fig. 17's text 7 / 3.5 = 2: noted
+    ratio = next(r for c, r in by.items() if c.startswith("Fig. 17 / Discussion"))
+    assert "contradicts itself" in ratio["note"] and "(ratio 2.0)" in ratio["note"]
+    assert rows  # keys built
+
+
+def test_scorecard_without_evaluation(tmp_path):
+    ctx = fake_context(tmp_path, evaluation=False)
+    rows = report.scorecard_rows(ctx)
+    skipped = [r for r in rows if r["cohort"] == report.SKIPPED_NO_EVALUATION]
+    assert len(skipped) == 3 and {r["outcome"] for r in skipped} == {"n/a"}
+    assert next(r for r in rows if r["claim"].startswith("H1"))["outcome"] == "n/a"
+
+
+def test_verdicts_name_their_statistic_and_match_the_table(tmp_path):
+    ctx = fake_context(tmp_path)
+    ctx.paper = repository_paper()
+    html_text = report.render_report(ctx)
+    verdicts = re.findall(r'<p class="verdict[^"]*">Verdict: (.*?)</p>', html_text, re.S)
+    for v in verdicts:
+        for m in re.finditer(r"median", v):
+            tail = v[m.start():m.start() + 60]
+            assert re.match(r"median (VAF over runs|of participant means|of participant × "
+                            r"endpoint means)", tail), f"median without its unit: {tail!r}"
+    # the pursuit verdict's numbers are the medians of the participant means in the table
+    pursuit = ctx.table("cancellation/pursuit")
+    med = report.pursuit_medians(pursuit)
+    pv = next(v for v in verdicts if v.startswith("median of participant means"))
+    for (c, m), value in med.items():
+        if m in ("SA", "OSFA"):
+            assert f"{c} {m} {value:.1f} %" in pv
+    # outcome styles are used: the fixture's VAF is above the thesis' OSFA range (partly)
+    assert 'class="verdict partly"' in html_text or 'class="verdict bad"' in html_text
+    assert 'class="verdict ok"' in html_text
+    assert "not in the thesis (extension)" in html_text  # the run model's VAF
+    assert "The thesis applied no multiple-comparison correction" in html_text
+    assert "contradicts itself" in html_text
+    # gain_optimum.tsv is shown once, with readable headers, not as a raw second table
+    assert "cancellation/gain_optimum.tsv</h3>" not in html_text
+    assert "optimal G [mm/(m/s²)]" in html_text and "G_opt" not in html_text
+
+
+def test_bad_outcome_is_styled_bad(tmp_path):
+    ctx = fake_context(tmp_path)
+    ctx.paper = repository_paper()
+    step = ctx.tables["cancellation/step_endpoints"].copy()
+    # cancellation now lowers the endpoint SD: the opposite of the thesis
+    step.loc[step["cancellation"].isin(["SA", "OSFA"]), "sd_mm"] = 1.0
+    ctx.tables["cancellation/step_endpoints"] = step
+    section = report.section_step(ctx)
+    verdict = section.blocks[0]
+    assert verdict["outcome"] == "bad" and "unlike the thesis" in verdict["text"]
+
+
+def test_long_tables_are_collapsed():
+    short = report.long_table("t", pd.DataFrame({"x": range(3)}))
+    long = report.long_table("t", pd.DataFrame({"x": range(report.LONG_TABLE_ROWS + 1)}))
+    assert short["kind"] == "group" and long["kind"] == "details"
+    assert long["summary"] == f"t ({report.LONG_TABLE_ROWS + 1} rows)"
+
+
+def test_report_date_falls_back_to_the_newest_input(tmp_path):
+    a, b = tmp_path / "a.tsv", tmp_path / "d" / "b.tsv"
+    b.parent.mkdir()
+    a.write_text("x")
+    b.write_text("y")
+    os.utime(a, (86400, 86400))
+    os.utime(b, (2 * 86400 + 3600, 2 * 86400 + 3600))
+    assert report.report_date(environ={}, inputs=[a, b.parent]) == "1970-01-03 01:00 UTC"
+    assert report.report_date(environ={}, inputs=[a]) == "1970-01-02 00:00 UTC"
+    # SOURCE_DATE_EPOCH wins over the inputs
+    assert report.report_date(environ={"SOURCE_DATE_EPOCH": "0"}, inputs=[a]) == \
+        "1970-01-01 00:00 UTC"
+
+
+def test_custom_section_template_hook(tmp_path):
+    """A section with its own template: a builder returns a Section naming it."""
+    env = report.environment()
+    assert env.autoescape is True or callable(env.autoescape)
+    section = report.Section("x", "<b>title</b>", blocks=[report.para("a < b")])
+    out = report.render_section(section)
+    assert "&lt;b&gt;title&lt;/b&gt;" in out and "a &lt; b" in out
+
+
+# --------------------------------------------------------------------------------------------
+# Browser: scorecard, sticky navigation, click-to-enlarge, gallery
+# --------------------------------------------------------------------------------------------
+
+
+def _driver():
+    missing = [str(p) for p in (CHROMIUM, CHROMEDRIVER) if not p.exists()]
+    if missing:
+        pytest.skip(f"chromium not installed: {', '.join(missing)} missing")
+    webdriver = pytest.importorskip("selenium.webdriver")
+    from selenium.webdriver.chrome.service import Service
+
+    opts = webdriver.ChromeOptions()
+    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--no-first-run",
+              "--disable-background-networking", "--disable-component-update", "--disable-sync",
+              "--disable-dev-shm-usage", "--window-size=1280,900"):
+        opts.add_argument(a)
+    opts.binary_location = str(CHROMIUM)
+    return webdriver.Chrome(service=Service(str(CHROMEDRIVER)), options=opts)
+
+
+def _write_pages(tmp_path: Path) -> Path:
+    base = tmp_path / "results" / "fake"
+    page_dir = base / "report"
+    ctx = fake_context(tmp_path, page_dir=page_dir)
+    page_dir.mkdir(parents=True, exist_ok=True)
+    (page_dir / "index.html").write_text(report.render_report(ctx), encoding="utf-8")
+    (page_dir / "gallery.html").write_text(report.render_gallery(ctx), encoding="utf-8")
+    return page_dir
+
+
+@pytest.mark.browser
+def test_scorecard_navigation_and_click_to_enlarge_in_browser(tmp_path):
+    page_dir = _write_pages(tmp_path)
+    driver = _driver()
+    try:
+        driver.get((page_dir / "index.html").as_uri())
+        first = driver.execute_script("return document.querySelector('main section').id")
+        assert first == "scorecard"
+        rows = driver.execute_script(
+            "return [...document.querySelectorAll('#scorecard tbody tr')].map(r => "
+            "[r.cells[0].innerText, r.cells[3].innerText])")
+        assert len(rows) == 14 and all(o in ("yes", "partly", "no", "n/a") for _, o in rows)
+        # sticky navigation: still at the top after scrolling down
+        driver.execute_script("window.scrollTo(0, document.body.scrollHeight / 2)")
+        top = driver.execute_script("return document.querySelector('nav').getBoundingClientRect().top")
+        assert top == 0
+        # click-to-enlarge: the widest inlined figure opens at its natural size, click closes
+        label = driver.execute_script(
+            "return [...document.querySelectorAll('figure label')].sort((a, b) => "
+            "b.querySelector('img').naturalWidth - a.querySelector('img').naturalWidth)[0]")
+        img = label.find_element("css selector", "img")
+        natural = driver.execute_script("return arguments[0].naturalWidth", img)
+        shown = driver.execute_script("return arguments[0].getBoundingClientRect().width", img)
+        assert natural == 1100 and shown < 700  # the App. C grid: smaller on the page
+        driver.execute_script("arguments[0].scrollIntoView()", label)
+        label.click()
+        state = driver.execute_script(
+            "const l = arguments[0], i = l.querySelector('img'); return [getComputedStyle(l)"
+            ".position, i.getBoundingClientRect().width, i.naturalWidth]", label)
+        assert state[0] == "fixed" and state[1] == pytest.approx(state[2], abs=1)
+        label.click()
+        assert driver.execute_script("return getComputedStyle(arguments[0]).position",
+                                     label) != "fixed"
+        # the gallery link leads to the gallery page
+        link = driver.execute_script("return document.querySelector('p.gallery-link a').href")
+        assert link.endswith("gallery.html#identification-bode")
+    finally:
+        driver.quit()
+
+
+@pytest.mark.browser
+def test_gallery_page_in_browser(tmp_path):
+    page_dir = _write_pages(tmp_path)
+    driver = _driver()
+    try:
+        driver.get((page_dir / "gallery.html").as_uri() + "#identification-bode")
+        driver.execute_script("document.querySelectorAll('img').forEach(i => i.loading = 'eager')")
+        driver.execute_script("window.scrollTo(0, document.body.scrollHeight)")
+        import time
+
+        for _ in range(50):  # wait for the lazily loaded thumbnails (local files)
+            if driver.execute_script(
+                    "return [...document.images].every(i => i.complete && i.naturalWidth > 0)"):
+                break
+            time.sleep(0.1)
+        result = driver.execute_script(
+            "return [document.images.length, [...document.images].filter(i => !(i.complete && "
+            "i.naturalWidth > 0)).length, document.querySelectorAll('section h3').length]")
+        assert result == [6, 0, 2]  # 3 participants x 2 conditions, all loaded
+        label = driver.find_element("css selector", "figure label")
+        label.click()
+        assert driver.execute_script("return getComputedStyle(arguments[0]).position",
+                                     label) == "fixed"
+        back = driver.execute_script("return document.querySelector('nav a').href")
+        assert back.endswith("/report/index.html")
+    finally:
+        driver.quit()

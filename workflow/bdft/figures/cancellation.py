@@ -104,10 +104,11 @@ def bdft_sessions_figure(sessions: pd.DataFrame, condition: str):
     ax.set_xlabel("σ²u_fd/σ²u, identification session [%]")
     ax.set_ylabel("σ²u_fd/σ²u, evaluation session [%]")
     ax.legend(fontsize=8, loc="upper left")
-    fig.tight_layout()
+    _finish(fig, ax, f"{condition}: BDFT share per participant (mean of runs)")
+    # after the layout: the labels are placed in the final display coordinates
     place_labels(ax, d["identification_pct"].to_numpy(), d["evaluation_pct"].to_numpy(),
                  [p.replace("sub-", "") for p in d["participant_id"]])
-    return _finish(fig, ax, f"{condition}: BDFT share per participant (mean of runs)")
+    return fig
 
 
 def delay_figure(delay: pd.DataFrame, condition: str):

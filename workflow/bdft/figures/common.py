@@ -45,6 +45,7 @@ def place_labels(ax, x, y, labels, fontsize: float = 7, **kwargs) -> list:
     :data:`LABEL_OFFSETS` whose box overlaps no label placed before and no other point (the
     least overlapping one if every offset collides). Returns the annotations."""
     fig = ax.figure
+    fig.canvas.draw()  # apply the layout and the aspect: label boxes in final coordinates
     renderer = fig.canvas.get_renderer()
     pts = ax.transData.transform(np.column_stack([np.asarray(x, float), np.asarray(y, float)]))
     r = 3.0 * fig.dpi / 72.0  # marker radius in pixels (s = 20 scatter markers)
