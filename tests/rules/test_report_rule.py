@@ -1,36 +1,60 @@
-"""Rule html_report alone on the tiny workflow's tables: sections, inlined images, determinism."""
+"""Rule html_report alone on the tiny workflow's tables: sections, inlined images, the gallery
+page, the script's settings from params only, and determinism with and without
+SOURCE_DATE_EPOCH."""
 
 from __future__ import annotations
 
+import datetime as dt
+import os
 import re
+import shutil
+import subprocess
+import time
+from pathlib import Path
 
 import pytest
 from bdft import report
 
+from conftest import REPO, SNAKEMAKE, TINY_CONFIG
+
 TARGET = "results/tiny/report/index.html"
-SECTION_IDS = ("provenance", *report.SECTION_IDS)
+GALLERY = "results/tiny/report/gallery.html"
+SECTION_IDS = ("scorecard", "provenance", *report.SECTION_IDS)
 
 
 @pytest.mark.slow
 def test_html_report_rule(run_rule, tiny_workflow):
-    workdir = run_rule("html_report", [TARGET])
+    workdir = run_rule("html_report", [TARGET, GALLERY])
     page = (workdir / TARGET).read_text(encoding="utf-8")
 
     for sid in SECTION_IDS:
         assert f'<section id="{sid}">' in page, f"section {sid} missing"
-    # every image is inlined; nothing is fetched from elsewhere
+    # the figures of index.html are inlined; nothing is fetched from elsewhere
     sources = re.findall(r'<img[^>]*\ssrc="([^"]*)"', page)
     assert sources, "no figure in the report"
     assert all(s.startswith("data:image/png;base64,") for s in sources)
     assert not re.search(r'<(?:link|script)\b', page)
     assert not re.search(r'\s(?:src|href)="(?:https?:)?//', page)
-    # every figure the stages wrote is in the report
-    figures = [p for p in (workdir / "results/tiny").glob("*/figures/**/*.png")]
-    assert len(sources) == len(figures)
-    # provenance: the simulator seed of the tiny config, the config digest, the versions
+    # every figure the stages wrote is on index.html (inlined) or on the gallery (linked)
+    figures = sorted((workdir / "results/tiny").glob("*/figures/**/*.png"))
+    per_participant = [f for f in figures if "/bode/" in f.as_posix()]
+    assert len(per_participant) == 4  # 2 participants x 2 conditions
+    assert len(sources) == len(figures) - len(per_participant)
+    gallery = (workdir / GALLERY).read_text(encoding="utf-8")
+    linked = re.findall(r'<img[^>]*\ssrc="([^"]*)"', gallery)
+    page_dir = (workdir / TARGET).parent
+    assert sorted((page_dir / s).resolve() for s in linked) == sorted(
+        p.resolve() for p in per_participant)
+    assert "gallery.html#identification-bode" in page
+    # provenance: the simulator seed of the tiny config, the config digest, commit, versions
     assert "simulator seed" in page and ">7<" in page
     assert re.search(r"[0-9a-f]{64}", page)
-    for name in ("numpy", "scipy", "pandas", "statsmodels", "snakemake", "bdft"):
+    commit = subprocess.run(["git", "-C", str(REPO), "rev-parse", "HEAD"], capture_output=True,
+                            text=True).stdout.strip()
+    if commit:
+        assert commit in page
+    for name in ("numpy", "scipy", "pandas", "statsmodels", "snakemake", "bdft", "matplotlib",
+                 "seaborn", "jinja2"):
         assert f">{name}<" in page
     # thesis values are labelled, the simulator check is present and labelled as such
     assert report.PAPER_LABEL in page
@@ -40,10 +64,56 @@ def test_html_report_rule(run_rule, tiny_workflow):
     assert re.search(r"peak memory of this process so far: [0-9]+ MB\n$", log)
 
 
+def test_html_report_script_reads_no_config():
+    """Issue 11: every setting comes through params (report.smk: report_settings)."""
+    script = (REPO / "workflow/scripts/html_report.py").read_text()
+    assert "snakemake.config" not in script
+    assert "snakemake.params.settings" in script
+
+
+def _run_report(workdir: Path, environ: dict) -> subprocess.CompletedProcess:
+    cmd = [SNAKEMAKE, "--snakefile", str(REPO / "Snakefile"), "--directory", str(workdir),
+           "--configfile", str(TINY_CONFIG), "--cores", "1", "--nolock", TARGET, GALLERY,
+           "--allowed-rules", "html_report", "--rerun-triggers", "mtime"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=environ)
+    assert proc.returncode == 0, proc.stderr[-6000:]
+    return proc
+
+
 @pytest.mark.slow
-def test_html_report_is_deterministic(run_rule, tiny_workflow):
-    """Same inputs give the same page: run_rule copies the inputs with their mtimes, and the
-    date comes from SOURCE_DATE_EPOCH or the newest input."""
-    workdir = run_rule("html_report", [TARGET])
-    again = (workdir / TARGET).read_text(encoding="utf-8")
-    assert again == (tiny_workflow / TARGET).read_text(encoding="utf-8")
+@pytest.mark.parametrize("epoch", ["1700000000", None], ids=["SOURCE_DATE_EPOCH", "newest-input"])
+def test_html_report_is_deterministic(tiny_workflow, tmp_path, epoch):
+    """Same inputs give the same page in two fresh copies; without SOURCE_DATE_EPOCH the date
+    is the newest input's modification time (copy2 keeps the mtimes), not the time of the run."""
+    env = {k: v for k, v in os.environ.items() if k != "SOURCE_DATE_EPOCH"}
+    env.update(PYTHONHASHSEED="0", MPLBACKEND="Agg")
+    if epoch:
+        env["SOURCE_DATE_EPOCH"] = epoch
+    # every copied file is moved back by a day (order kept), and a figure (a leaf input: only
+    # the report reads it) made the newest of them: the date of the page then differs from the
+    # time of the run, unless the thesis tables of the checkout are newer still
+    day = 86400
+    files = [p for p in (tiny_workflow / "results").rglob("*") if p.is_file()]
+    newest = int(max(p.stat().st_mtime for p in files)) + 1 - day
+    paper = max(p.stat().st_mtime for p in (REPO / "resources/paper").glob("*.tsv"))
+    pages = []
+    for name in ("a", "b"):
+        workdir = tmp_path / name
+        shutil.copytree(tiny_workflow / "results", workdir / "results", copy_function=shutil.copy2)
+        for t in (TARGET, GALLERY):
+            (workdir / t).unlink()
+        for f in (workdir / "results").rglob("*"):
+            if f.is_file():
+                t = f.stat().st_mtime - day
+                os.utime(f, (t, t))
+        os.utime(workdir / "results/tiny/identification/figures/vaf.png", (newest, newest))
+        _run_report(workdir, env)
+        pages.append(((workdir / TARGET).read_text(encoding="utf-8"),
+                      (workdir / GALLERY).read_text(encoding="utf-8")))
+    assert pages[0] == pages[1]
+    generated = re.search(r"<dt>generated</dt><dd>([^<]+)</dd>", pages[0][0]).group(1)
+    expected = dt.datetime.fromtimestamp(int(epoch) if epoch else max(newest, paper), tz=dt.UTC)
+    assert generated == expected.strftime("%Y-%m-%d %H:%M UTC")
+    if not epoch and time.time() - max(newest, paper) > 120:
+        now = dt.datetime.now(tz=dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
+        assert generated != now  # not the time of the run
