@@ -67,6 +67,8 @@ READERS: dict[str, set[str]] = {
     "qc.screen_height_mm": ANALYSIS_OF_A_PARTICIPANT,
     "qc.max_abs_accel": ANALYSIS_OF_A_PARTICIPANT,
     "qc.time_rtol": ANALYSIS_OF_A_PARTICIPANT,
+    "figures.svg": {"analyse_participant", "plot_identification", "plot_cancellation",
+                    "plot_cross_run", "plot_stats"},
 }
 NOT_JOB_SETTINGS = ("cohorts", "run_cohorts", "power")
 

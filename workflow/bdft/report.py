@@ -10,9 +10,13 @@ Design:
 - ``render_report(context) -> str`` is pure: a :class:`ReportContext` of DataFrames and PNG
   bytes in, one HTML string out (figures inlined as base64 data URIs, CSS inline, no
   JavaScript, no external request). Same context -> identical HTML.
-- The ``section_*`` builders take the context and return an HTML fragment; small helpers
-  (``fmt_value``, ``table_html``, ``figure_html``) format numbers and escape all text with
-  :func:`html.escape`.
+- Data and markup are apart: the ``section_*`` builders take the context and return a
+  :class:`Section`, a list of plain-dict blocks (``h3``, ``para``, ``flag``, ``table_block``,
+  ``figures_block``, ``details`` ...) holding formatted text only; the Jinja2 templates in
+  ``bdft/templates/`` (``report.html.j2``, ``section.html.j2``, ``macros.html.j2``,
+  ``sections/<id>.html.j2``) hold all markup, with autoescaping on. Adding a section: a builder
+  listed in :data:`SECTION_BUILDERS`, and a template ``sections/<id>.html.j2`` only if the
+  generic one does not fit.
 - I/O (reading the tables, the figures, the versions, the date) is in the ``load_*`` /
   ``report_date`` / ``software_versions`` helpers, used by ``workflow/scripts/html_report.py``.
 
@@ -26,8 +30,8 @@ from __future__ import annotations
 
 import base64
 import datetime as _dt
+import functools
 import hashlib
-import html
 import json
 import math
 import os
@@ -37,13 +41,16 @@ from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
 
+import jinja2
 import numpy as np
 import pandas as pd
+from markupsafe import Markup
+
+TEMPLATE_DIR = Path(__file__).resolve().parent / "templates"
 
 NOT_TRANSCRIBED = "not transcribed"
 PAPER_LABEL = "thesis (paper)"
 SKIPPED_NO_EVALUATION = "skipped: this cohort has no evaluation session"
-PAPER_CLASS = ' class="paper"'
 
 #: Sections in the thesis' order: (id, title, thesis section).
 SECTIONS: tuple[tuple[str, str, str], ...] = (
@@ -58,7 +65,9 @@ SECTION_IDS = tuple(s[0] for s in SECTIONS)
 EVALUATION_SECTIONS = ("pursuit", "step", "gain-sweep", "hypotheses")
 
 #: Python distributions whose versions are listed under provenance.
-VERSIONED = ("python", "numpy", "scipy", "pandas", "statsmodels", "snakemake", "bdft-repro")
+VERSIONED = ("numpy", "scipy", "pandas", "statsmodels", "matplotlib", "seaborn", "jinja2",
+             "snakemake")
+DISTRIBUTION = "bdft-repro"
 
 #: Column -> header with unit.
 HEADERS = {
@@ -80,7 +89,45 @@ HEADERS = {
     "ci_low": "CI low",
     "ci_high": "CI high",
     "n": "n",
+    "change_pct": "Δσ²e_fd [%]",
+    "n_participants": "participants",
+    "n_runs": "runs",
+    "delay_mismatch_ms": "delay mismatch [ms]",
+    "bdft_identification_pct": "BDFT share, identification [%]",
+    "bdft_evaluation_pct": "BDFT share, evaluation [%]",
+    "bdft_change_pct": "BDFT share change, identification − evaluation [pp]",
+    "days_between": "days between sessions",
+    "height_cm": "height [cm]",
+    "weight_kg": "weight [kg]",
+    "bmi": "BMI [kg/m²]",
+    "median_abs_error": "median |error|",
+    "median_abs_relative_error_pct": "median |relative error| [%]",
+    "std_error": "SE",
+    "n_obs": "observations",
+    "n_groups": "participants",
+    "significant_holm": "significant (Holm)",
+    "level": "model",
+    "delay_ms": "delay mismatch [ms]",
+    "sd_off_mm": "SD, cancellation off [mm]",
+    "decrease_pct": "decrease [%]",
 }
+
+#: Variable names (values of the x / y columns of stats/correlations.tsv) -> readable names.
+VARIABLE_LABELS = {
+    "bdft_identification_pct": "BDFT share σ²u_fd/σ²u (identification) [%]",
+    "bdft_evaluation_pct": "BDFT share σ²u_fd/σ²u (evaluation) [%]",
+    "bdft_change_pct": "BDFT share change [pp]",
+    "days_between": "days between sessions",
+    "height_cm": "height [cm]", "weight_kg": "weight [kg]", "bmi": "BMI [kg/m²]",
+    "G": "G [mm/(m/s²)]", "omega": "ω [rad/s]", "zeta": "ζ [-]", "tau": "τ [s]",
+}
+
+#: Models and cancellers this pipeline adds to the thesis' SA and OSFA (no thesis value).
+EXTENSION_MODELS = ("run", "adaptive")
+EXTENSION = "not in the thesis (extension)"
+NOT_STATED = "not stated as a number in the thesis"
+#: Tables longer than this are collapsed behind a one-line summary.
+LONG_TABLE_ROWS = 15
 
 #: Column -> decimals (columns not listed: see :func:`fmt_value`).
 DECIMALS = {
@@ -115,44 +162,28 @@ SECTION_QUANTITIES = {
 TABLE4_NAMES = {"fd_variance_share": "bdft_identification_pct", "height": "height_cm",
                 "weight": "weight_kg", "bmi": "bmi"}
 
-CSS = """
-body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,Helvetica,Arial,sans-serif;
- margin:0;color:#1d2733;background:#f6f7f9;line-height:1.45;font-size:15px}
-main{max-width:1180px;margin:0 auto;padding:24px 28px 60px}
-header.top{background:#1f3a5f;color:#fff;padding:22px 28px}
-header.top h1{margin:0 0 4px;font-size:24px} header.top p{margin:0;opacity:.85}
-nav{background:#fff;border-bottom:1px solid #d8dde3;padding:8px 28px;font-size:14px}
-nav a{margin-right:16px;color:#1f3a5f;text-decoration:none} nav a:hover{text-decoration:underline}
-section{background:#fff;border:1px solid #d8dde3;border-radius:6px;margin:22px 0;padding:6px 22px 18px}
-h2{font-size:20px;border-bottom:2px solid #1f3a5f;padding-bottom:4px}
-h2 small{font-weight:normal;color:#5b6775;font-size:13px;margin-left:8px}
-h3{font-size:16px;margin:20px 0 6px;color:#1f3a5f}
-table{border-collapse:collapse;font-size:13px;margin:6px 0 10px;background:#fff}
-th,td{border:1px solid #d8dde3;padding:3px 8px;vertical-align:top}
-th{background:#eef1f5;text-align:left;font-weight:600}
-td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
-td.paper,th.paper{background:#fff8e6}
-caption{caption-side:top;text-align:left;font-size:12px;color:#5b6775;padding:2px 0}
-.tablewrap{overflow-x:auto;max-width:100%}
-.pair{display:flex;flex-wrap:wrap;gap:24px;align-items:flex-start}
-.pair>div{flex:1 1 420px;min-width:0}
-.verdict{border-left:5px solid #1f3a5f;background:#eef3fa;padding:8px 12px;margin:12px 0;font-weight:600}
-.verdict.bad{border-color:#b03a2e;background:#fbeeee}
-.verdict.skip{border-color:#8a8f96;background:#f1f2f4;color:#4a525b}
-.note{color:#5b6775;font-size:13px}
-.flag{border-left:5px solid #c77c0e;background:#fff6e6;padding:6px 12px;margin:10px 0}
-.validation{border:2px dashed #6a4c93;background:#f6f1fb;border-radius:6px;padding:4px 18px 12px;margin:22px 0}
-.validation h2{border-color:#6a4c93}
-.figs{display:grid;grid-template-columns:repeat(auto-fill,minmax(460px,1fr));gap:16px;margin:10px 0}
-figure{margin:0;border:1px solid #e3e6ea;border-radius:4px;padding:6px;background:#fff}
-figure.wide{grid-column:1/-1}
-figure img{display:block;max-width:100%;height:auto;margin:0 auto}
-figcaption{font-size:12px;color:#5b6775;margin-top:4px}
-dl.kv{display:grid;grid-template-columns:max-content 1fr;gap:3px 16px;margin:8px 0}
-dl.kv dt{font-weight:600;color:#3b4856} dl.kv dd{margin:0;word-break:break-all}
-details summary{cursor:pointer;color:#1f3a5f;font-size:13px;margin:6px 0}
-code{font-size:12px;background:#f1f3f6;padding:0 3px;border-radius:3px}
-"""
+
+
+@dataclass(frozen=True)
+class Figure:
+    """A figure file the report shows.
+
+    ``name``: its path below ``<stage>/figures/`` (e.g. ``HOR/psd.png``); ``png``: its bytes,
+    inlined in index.html, or None for a per-participant figure (shown on the gallery page by
+    reference, so the report's size and memory do not grow with the cohort); ``href`` and
+    ``svg``: the PNG and the SVG beside it relative to the report page ('' when unknown/none).
+    """
+
+    name: str
+    png: bytes | None = None
+    href: str = ""
+    svg: str = ""
+    stage: str = ""
+
+    @property
+    def anchor(self) -> str:
+        """An id unique on the page (for the click-to-enlarge toggle)."""
+        return "fig-" + re.sub(r"[^A-Za-z0-9]+", "-", f"{self.stage}-{self.name}").strip("-")
 
 
 @dataclass
@@ -161,19 +192,21 @@ class ReportContext:
 
     ``tables`` maps a key such as ``"identification/run_parameters"`` (path under the cohort's
     results without ``.tsv``) to a DataFrame; a stage that did not produce a table simply has
-    no key. ``figures`` maps a section id to ``(name, png_bytes)`` pairs. ``paper`` maps the
+    no key. ``figures`` maps a section id to :class:`Figure` s. ``paper`` maps the
     stem of a ``resources/paper/*.tsv`` file to its DataFrame.
     """
 
     cohort: str
     config: dict
     tables: dict[str, pd.DataFrame] = field(default_factory=dict)
-    figures: dict[str, list[tuple[str, bytes]]] = field(default_factory=dict)
+    figures: dict[str, list[Figure]] = field(default_factory=dict)
     paper: dict[str, pd.DataFrame] = field(default_factory=dict)
     has_evaluation: bool = True
     versions: dict[str, str] = field(default_factory=dict)
     generated: str = ""
     config_digest: str = ""
+    git_commit: str = ""
+    lock_digest: str = ""
 
     def table(self, key: str) -> pd.DataFrame | None:
         """The table ``key`` or None when it was not produced."""
@@ -191,11 +224,6 @@ class ReportContext:
 # --------------------------------------------------------------------------------------------
 # Formatting helpers
 # --------------------------------------------------------------------------------------------
-
-
-def esc(value) -> str:
-    """HTML-escape ``str(value)``."""
-    return html.escape(str(value), quote=True)
 
 
 def fmt_p(p) -> str:
@@ -272,53 +300,157 @@ def is_numeric_column(series: pd.Series) -> bool:
     return pd.api.types.is_numeric_dtype(series) and not pd.api.types.is_bool_dtype(series)
 
 
-def table_html(df: pd.DataFrame | None, columns: Sequence[str] | None = None, *,
-               caption: str = "", paper_columns: Iterable[str] = (), max_rows: int = 60,
-               headers: dict[str, str] | None = None, empty: str = "none",
-               decimals: dict[str, int] | None = None, align_right: Iterable[str] = ()) -> str:
-    """A DataFrame as an escaped HTML table.
+def table_block(df: pd.DataFrame | None, columns: Sequence[str] | None = None, *,
+                caption: str = "", paper_columns: Iterable[str] = (), max_rows: int = 60,
+                headers: dict[str, str] | None = None, empty: str = "none",
+                decimals: dict[str, int] | None = None, align_right: Iterable[str] = ()) -> dict:
+    """A DataFrame as a table block: formatted header and cell texts with their CSS classes.
 
     ``paper_columns`` are shaded as thesis values (shown as transcribed); rows beyond
     ``max_rows`` are summarised in a note (the full table is in the TSV next to the report).
     ``decimals`` overrides the decimals of columns (default :func:`column_decimals`).
+    The markup is in ``templates/macros.html.j2`` (macro ``table``).
     """
+    out = {"kind": "table", "empty": None, "caption": caption, "head": [], "rows": [],
+           "more": 0}
     if df is None:
-        return f'<p class="note">{esc(empty)}</p>'
+        return {**out, "empty": empty}
     if columns is not None:
         df = df[[c for c in columns if c in df.columns]]
     if df.empty:
-        return f'<p class="note">{esc(empty)}</p>'
+        return {**out, "empty": empty}
     paper_columns = set(paper_columns)
     headers = headers or {}
     cols = list(df.columns)
-    head = "".join(
-        f"<th{PAPER_CLASS if c in paper_columns else ''}>{esc(headers.get(c, header(c)))}</th>"
-        for c in cols
-    )
+    out["head"] = [{"text": headers.get(c, header(c)), "cls": "paper" if c in paper_columns else ""}
+                   for c in cols]
     numeric = {c: is_numeric_column(df[c]) or c in set(align_right) for c in cols}
     decimals = dict(decimals or {})
     for c in cols:
         if is_numeric_column(df[c]) and c not in decimals and c not in paper_columns:
             decimals[c] = column_decimals(c, df[c])
-    rows = []
     for record in df.head(max_rows).itertuples(index=False, name=None):
         cells = []
         for c, v in zip(cols, record, strict=True):
-            classes = []
-            if numeric[c]:
-                classes.append("num")
-            if c in paper_columns:
-                classes.append("paper")
-            cls = f' class="{" ".join(classes)}"' if classes else ""
+            classes = (["num"] if numeric[c] else []) + (["paper"] if c in paper_columns else [])
             text = fmt_paper(v) if c in paper_columns else fmt_value(v, c, decimals.get(c))
-            cells.append(f"<td{cls}>{esc(text)}</td>")
-        rows.append("<tr>" + "".join(cells) + "</tr>")
-    more = ""
-    if len(df) > max_rows:
-        more = f'<p class="note">… {len(df) - max_rows} more rows in the TSV file.</p>'
-    cap = f"<caption>{esc(caption)}</caption>" if caption else ""
-    return (f'<div class="tablewrap"><table>{cap}<thead><tr>{head}</tr></thead>'
-            f'<tbody>{"".join(rows)}</tbody></table></div>{more}')
+            cells.append({"text": text, "cls": " ".join(classes)})
+        out["rows"].append(cells)
+    out["more"] = max(0, len(df) - max_rows)
+    return out
+
+
+def table_html(df: pd.DataFrame | None, columns: Sequence[str] | None = None, **kwargs) -> Markup:
+    """:func:`table_block` rendered to HTML."""
+    return render_block(table_block(df, columns, **kwargs))
+
+
+def long_table(summary: str, df: pd.DataFrame | None, **kwargs) -> dict:
+    """A table, collapsed behind ``summary (n rows)`` when longer than :data:`LONG_TABLE_ROWS`."""
+    table = table_block(df, **kwargs)
+    n = 0 if df is None else len(df)
+    if n > LONG_TABLE_ROWS:
+        return details(f"{summary} ({n} rows)", table)
+    return {"kind": "group", "blocks": [h3(summary), table]}
+
+
+def readable_variables(df: pd.DataFrame, columns: Sequence[str] = ("x", "y")) -> pd.DataFrame:
+    """The variable names of ``columns`` as readable names with units (:data:`VARIABLE_LABELS`)."""
+    out = df.copy()
+    for c in columns:
+        if c in out.columns:
+            out[c] = [VARIABLE_LABELS.get(str(v), str(v)) for v in out[c]]
+    return out
+
+
+# --- block constructors: a section is a list of these dicts, rendered by macros.html.j2 ------
+
+
+def h3(text: str) -> dict:
+    """A sub-heading."""
+    return {"kind": "h3", "text": text}
+
+
+def para(text: str, cls: str = "") -> dict:
+    """A paragraph (``cls="note"``: small grey text)."""
+    return {"kind": "p", "text": text, "cls": cls}
+
+
+def note(text: str) -> dict:
+    return para(text, "note")
+
+
+def flag(text: str) -> dict:
+    """A highlighted warning (runs excluded, fits at a bound, ...)."""
+    return {"kind": "flag", "text": text}
+
+
+def details(summary: str, *blocks: dict) -> dict:
+    """Blocks collapsed behind a one-line summary."""
+    return {"kind": "details", "summary": summary, "blocks": list(blocks)}
+
+
+def kv(items: Sequence[tuple[str, str]]) -> dict:
+    """A key/value list."""
+    return {"kind": "kv", "items": [(str(k), str(v)) for k, v in items]}
+
+
+def thesis_note(text: str) -> dict:
+    """A remark about the thesis itself (e.g. two statements that contradict each other)."""
+    return {"kind": "thesis-note", "text": text}
+
+
+def verdict_block(text: str, outcome: str = "") -> dict:
+    """The one-line verdict of a section (``outcome``: '', 'bad' or 'skip')."""
+    return {"kind": "verdict", "text": text, "outcome": outcome}
+
+
+def pair(left_title: str, left: Sequence[dict], right_title: str, right: Sequence[dict]) -> dict:
+    """Two blocks side by side (this cohort | thesis), wrapping on narrow screens."""
+    return {"kind": "pair", "columns": [(left_title, list(left)), (right_title, list(right))]}
+
+
+@dataclass
+class Section:
+    """One section of the page: its id (anchor), title, thesis reference and blocks.
+
+    ``template`` renders it (default ``section.html.j2``; e.g. ``sections/validation.html.j2``);
+    ``nav`` is its label in the navigation bar (default: the title).
+    """
+
+    id: str
+    title: str
+    ref: str = ""
+    blocks: list[dict] = field(default_factory=list)
+    template: str = "section.html.j2"
+    nav: str = ""
+    data: dict = field(default_factory=dict)
+
+
+@functools.cache
+def environment() -> jinja2.Environment:
+    """The Jinja2 environment of ``bdft/templates`` (autoescaping on, undefined names fail)."""
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(TEMPLATE_DIR), autoescape=True,
+        undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True,
+        keep_trailing_newline=True)
+    env.globals["raise_unknown_block"] = _unknown_block
+    return env
+
+
+def _unknown_block(kind: str):
+    raise ValueError(f"report block of unknown kind {kind!r} (see the macros in "
+                     f"{TEMPLATE_DIR / 'macros.html.j2'})")
+
+
+def render_block(b: dict) -> Markup:
+    """One block rendered with the ``block`` macro."""
+    return Markup(environment().get_template("macros.html.j2").module.block(b))
+
+
+def render_section(section: Section) -> Markup:
+    """A section rendered with its template."""
+    return Markup(environment().get_template(section.template).render(section=section))
 
 
 def fmt_paper(value) -> str:
@@ -374,13 +506,15 @@ def png_size(png: bytes) -> tuple[int, int]:
     return (int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big"))
 
 
-def figure_html(name: str, png: bytes, section: str = "") -> str:
-    """One inlined figure with its caption; a wide figure (aspect > 1.9) spans the grid."""
-    cap = figure_caption(name, section)
-    w, h = png_size(png)
-    wide = ' class="wide"' if h and w / h > 1.9 else ""
-    return (f'<figure{wide}><img src="{png_data_uri(png)}" alt="{esc(cap)}">'
-            f"<figcaption>{esc(cap)} <code>{esc(name)}</code></figcaption></figure>")
+def figure_data(fig: Figure, section: str = "") -> dict:
+    """One figure for the templates: caption, image source (inlined PNG or the file), links.
+
+    A wide figure (aspect > 1.9) spans the grid."""
+    cap = figure_caption(fig.name, section)
+    w, h = png_size(fig.png) if fig.png is not None else (0, 0)
+    return {"name": fig.name, "caption": cap, "anchor": fig.anchor,
+            "src": png_data_uri(fig.png) if fig.png is not None else fig.href,
+            "href": fig.href, "svg": fig.svg, "wide": bool(h and w / h > 1.9)}
 
 
 def figure_group(name: str) -> str:
@@ -390,54 +524,55 @@ def figure_group(name: str) -> str:
     return parts[0] if len(parts) > 2 else ""
 
 
-def figures_html(figures: Sequence[tuple[str, bytes]], section: str = "") -> str:
-    """A grid of figures, or a note when the stage wrote none.
+GALLERY_PAGE = "gallery.html"
 
-    Per-participant figures (``group/<condition>/<participant>.png``) are collapsed per group.
+
+def gallery_groups(figures: Sequence[Figure], section: str = "") -> list[dict]:
+    """Per-participant figures by group (``bode``) and condition, for the gallery page."""
+    groups: dict[str, dict[str, list]] = {}
+    for f in figures:
+        g = figure_group(f.name)
+        if g:
+            cond = Path(f.name).parts[1]
+            groups.setdefault(g, {}).setdefault(cond, []).append(figure_data(f, section))
+    return [{"id": f"{section}-{g}" if section else g, "caption": figure_caption(g),
+             "n": sum(len(v) for v in conds.values()),
+             "conditions": [{"name": c, "figures": v} for c, v in conds.items()]}
+            for g, conds in groups.items()]
+
+
+def figures_block(figures: Sequence[Figure], section: str = "",
+                  optional: bool = False) -> dict:
+    """A grid of figures, or a note when the stage wrote none (none if ``optional``).
+
+    Per-participant figures (``group/<condition>/<participant>.png``) are not on the page: a
+    link leads to their group on the gallery page (:data:`GALLERY_PAGE`).
     """
-    if not figures:
-        return '<p class="note">No figures were produced for this stage.</p>'
-    main = [(n, b) for n, b in figures if not figure_group(n)]
-    out = ""
-    if main:
-        out += ('<div class="figs">' + "".join(figure_html(n, b, section) for n, b in main)
-                + "</div>")
-    groups: dict[str, list] = {}
-    for n, b in figures:
-        if figure_group(n):
-            groups.setdefault(figure_group(n), []).append((n, b))
-    for g, figs in groups.items():
-        out += (f"<details><summary>Per-participant figures: {esc(figure_caption(g))} "
-                f"({len(figs)})</summary><div class=\"figs\">"
-                + "".join(figure_html(n, b, section) for n, b in figs) + "</div></details>")
-    return out
+    main = [figure_data(f, section) for f in figures if not figure_group(f.name)]
+    links = [{"caption": g["caption"], "n": g["n"], "href": f"{GALLERY_PAGE}#{g['id']}"}
+             for g in gallery_groups(figures, section)]
+    return {"kind": "figures", "main": main, "optional": optional, "groups": links}
 
 
-def verdict_html(text: str, kind: str = "") -> str:
-    """The one-line verdict of a section (``kind``: '', 'bad' or 'skip')."""
-    cls = f"verdict {kind}".strip()
-    return f'<p class="{cls}">Verdict: {esc(text)}</p>'
+def figures_html(figures: Sequence[Figure], section: str = "") -> Markup:
+    """:func:`figures_block` rendered to HTML."""
+    return render_block(figures_block(figures, section))
 
 
-def pair_html(left_title: str, left: str, right_title: str, right: str) -> str:
-    """Two blocks side by side (this cohort | thesis), wrapping on narrow screens."""
-    return (f'<div class="pair"><div><h3>{esc(left_title)}</h3>{left}</div>'
-            f'<div><h3>{esc(right_title)}</h3>{right}</div></div>')
+def assemble(verdict: str, kind: str, parts: Sequence[dict],
+             figures: Sequence[Figure], optional: bool = False, main: int = 2,
+             section: str = "") -> list[dict]:
+    """A section's blocks: the verdict first, the main comparison table (the first ``main``
+    parts), the figures, then the rest (details and lists). ``optional``: no note when no
+    figures."""
+    return ([verdict_block(verdict, kind), *parts[:main],
+             figures_block(figures, section, optional), *parts[main:]])
 
 
-def assemble(verdict: str, kind: str, parts: Sequence[str],
-             figures: Sequence[tuple[str, bytes]], optional: bool = False, main: int = 2,
-             section: str = "") -> str:
-    """A section body: the verdict first, the main comparison table (the first ``main`` parts),
-    the figures, then the rest (details and lists). ``optional``: no note when no figures."""
-    figs = "" if optional and not figures else figures_html(figures, section)
-    return verdict_html(verdict, kind) + "".join(parts[:main]) + figs + "".join(parts[main:])
-
-
-def section_html(section_id: str, body: str) -> str:
+def make_section(section_id: str, blocks: list[dict]) -> Section:
+    """The :class:`Section` of one of :data:`SECTIONS`."""
     title, ref = next((t, r) for s, t, r in SECTIONS if s == section_id)
-    return (f'<section id="{esc(section_id)}"><h2>{esc(title)}'
-            f"<small>thesis {esc(ref)}</small></h2>{body}</section>")
+    return Section(section_id, title, ref, list(blocks))
 
 
 # --------------------------------------------------------------------------------------------
@@ -623,10 +758,14 @@ def reported_rows(df: pd.DataFrame | None, quantity: str, condition: str | None 
 
 def paper_value(df: pd.DataFrame | None, quantity: str, condition: str | None = None,
                 model: str | None = None) -> str:
-    """The thesis value of a quantity as text, or 'not transcribed'."""
+    """The thesis value of a quantity as text: 'not transcribed' without a thesis table,
+    'not in the thesis (extension)' for a model the thesis does not have (run, adaptive),
+    'not stated as a number in the thesis' for another quantity the table lacks."""
     rows = reported_rows(df, quantity, condition, model)
     if rows.empty:
-        return NOT_TRANSCRIBED
+        if df is None or df.empty:
+            return NOT_TRANSCRIBED
+        return EXTENSION if model in EXTENSION_MODELS else NOT_STATED
     return format_reported(rows.iloc[0])
 
 
@@ -654,7 +793,8 @@ def compare(cohort: pd.DataFrame, paper: pd.DataFrame | None, keys: Sequence[str
             value: str, paper_value_name: str = PAPER_LABEL) -> pd.DataFrame:
     """``cohort`` with a thesis column joined on the ``keys`` the thesis table also has.
 
-    Missing thesis values become 'not transcribed'.
+    Without a thesis table every value is 'not transcribed'; a key the table lacks is 'not
+    stated as a number in the thesis'.
     """
     out = cohort.copy()
     long = paper_long(paper, "_paper")
@@ -669,7 +809,7 @@ def compare(cohort: pd.DataFrame, paper: pd.DataFrame | None, keys: Sequence[str
     keyed = out[shared].astype(str)
     merged = keyed.merge(long, on=shared, how="left")
     out[paper_value_name] = [
-        NOT_TRANSCRIBED if _missing(v) else fmt_paper(v) for v in merged["_paper"]
+        NOT_STATED if _missing(v) else fmt_paper(v) for v in merged["_paper"]
     ]
     return out
 
@@ -718,23 +858,333 @@ def appendix_b_summary(df: pd.DataFrame | None) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def paper_section_details(ctx: ReportContext, section_id: str) -> str:
+def paper_section_details(ctx: ReportContext, section_id: str) -> dict:
     """All values of ``reported_values.tsv`` that belong to a section, with their quotes."""
     reported = ctx.paper.get("reported_values")
     if reported is None or "quantity" not in reported.columns:
-        return f'<p class="note">{esc(PAPER_LABEL)}: reported_values.tsv {NOT_TRANSCRIBED}.</p>'
+        return note(f"{PAPER_LABEL}: reported_values.tsv {NOT_TRANSCRIBED}.")
     prefixes = SECTION_QUANTITIES.get(section_id, ())
     rows = reported[reported["quantity"].astype(str).str.startswith(prefixes)]
     if rows.empty:
-        return (f'<p class="note">{esc(PAPER_LABEL)}: no reported values transcribed for this '
-                "section.</p>")
+        return note(f"{PAPER_LABEL}: no reported values transcribed for this section.")
     rows = rows.assign(thesis=[format_reported(r) for _, r in rows.iterrows()])
     cols = [c for c in ("quantity", "condition", "model", "thesis", "unit", "source", "quote")
             if c in rows.columns]
-    return ("<details><summary>All values the thesis reports for this section "
-            f"({len(rows)} rows of resources/paper/reported_values.tsv)</summary>"
-            + table_html(rows[cols], caption=PAPER_LABEL, paper_columns=cols, max_rows=100)
-            + "</details>")
+    return details("All values the thesis reports for this section "
+                   f"({len(rows)} rows of resources/paper/reported_values.tsv)",
+                   table_block(rows[cols], caption=PAPER_LABEL, paper_columns=cols, max_rows=100))
+
+
+# --------------------------------------------------------------------------------------------
+# The cohort's headline numbers and how they compare with the thesis (pure)
+# --------------------------------------------------------------------------------------------
+
+#: Relative tolerances of :func:`judge`: "yes" within the first, "partly" within the second.
+TOLERANCE = (0.10, 0.25)
+#: |r - r_thesis| for "yes" and (same sign) "partly" (:func:`judge_r`).
+R_TOLERANCE = (0.15, 0.30)
+OUTCOMES = ("yes", "partly", "no", "n/a")
+#: Scorecard outcome -> verdict box style.
+OUTCOME_STYLE = {"yes": "ok", "partly": "partly", "no": "bad", "n/a": "skip"}
+SCORECARD_RULE = (
+    "Reproduced? yes: within 10 % of a value the thesis gives as “=” or “≈”, beyond a “>” or "
+    "“<” bound, or inside a range; partly: within 25 % of the value, or within 10 % of the bound "
+    "or of the range's nearer end; no: otherwise. A claim over several conditions or models "
+    "takes its worst outcome. Hypotheses: yes if the verdict is the thesis' verdict, partly if "
+    "one of the two is “partially accepted”, no otherwise. Correlations: yes if |r − r_thesis| "
+    "≤ 0.15, partly if r has the thesis' sign and |r − r_thesis| ≤ 0.30. Table 3: yes if every "
+    "relative spread is within 25 % of the thesis' value, partly if at least half are."
+)
+
+
+def judge(value: float, row: pd.Series | None, tolerance: tuple[float, float] = TOLERANCE
+          ) -> str:
+    """Whether a cohort value reproduces a ``reported_values.tsv`` row (:data:`SCORECARD_RULE`).
+
+    Returns "yes", "partly", "no", or "n/a" (no value or no thesis value).
+    """
+    if row is None or value is None or not np.isfinite(value):
+        return "n/a"
+    yes, partly = tolerance
+    relation = str(row.get("relation", "=")).strip()
+    if relation == "range" or _missing(row.get("value")):
+        lo, hi = row.get("value_low"), row.get("value_high")
+        if _missing(lo) or _missing(hi):
+            return "n/a"
+        lo, hi = float(lo), float(hi)
+        if lo <= value <= hi:
+            return "yes"
+        bound = lo if value < lo else hi
+        return "partly" if abs(value - bound) <= yes * abs(bound) else "no"
+    v = float(row["value"])
+    if relation in (">", "≥", "<", "≤"):
+        beyond = value > v if relation in (">", "≥") else value < v
+        if beyond or value == v:
+            return "yes"
+        return "partly" if abs(value - v) <= yes * abs(v) else "no"
+    d = abs(value - v)
+    scale = abs(v) if v else 1.0
+    return "yes" if d <= yes * scale else "partly" if d <= partly * scale else "no"
+
+
+def judge_r(r: float, r_thesis: float, tolerance: tuple[float, float] = R_TOLERANCE) -> str:
+    """A correlation against the thesis' r: yes, partly (same sign), no; n/a if missing."""
+    if r is None or r_thesis is None or not (np.isfinite(r) and np.isfinite(r_thesis)):
+        return "n/a"
+    d = abs(r - r_thesis)
+    if d <= tolerance[0]:
+        return "yes"
+    return "partly" if d <= tolerance[1] and np.sign(r) == np.sign(r_thesis) else "no"
+
+
+def judge_verdict(verdict: str, thesis: str | None) -> str:
+    """A hypothesis verdict against the thesis' (:data:`SCORECARD_RULE`)."""
+    if not verdict or not thesis:
+        return "n/a"
+    if verdict == thesis:
+        return "yes"
+    return "partly" if "partially" in verdict + thesis else "no"
+
+
+def worst(outcomes: Iterable[str]) -> str:
+    """The worst of several outcomes ("n/a" only if all are)."""
+    known = [o for o in outcomes if o != "n/a"]
+    return max(known, key=OUTCOMES.index) if known else "n/a"
+
+
+def first_row(df: pd.DataFrame | None, quantity: str, condition: str | None = None,
+              model: str | None = None) -> pd.Series | None:
+    """The first ``reported_values.tsv`` row of a quantity (see :func:`reported_rows`)."""
+    rows = reported_rows(df, quantity, condition, model)
+    return None if rows.empty else rows.iloc[0]
+
+
+def vaf_medians(model_vaf: pd.DataFrame | None) -> dict[tuple[str, str], float]:
+    """(condition, model) -> median VAF [%] over identification runs (the statistic of Fig. 11)."""
+    if model_vaf is None or model_vaf.empty:
+        return {}
+    return {k: float(v) for k, v in
+            model_vaf.groupby(["condition", "model"])["vaf"].median().items()}
+
+
+def participant_means(pursuit: pd.DataFrame | None) -> pd.DataFrame:
+    """Mean, SD and number of runs of the pursuit reduction per participant, condition, model."""
+    if pursuit is None or not {"participant_id", "condition", "model"} <= set(pursuit.columns):
+        return pd.DataFrame()
+    return (pursuit.groupby(["participant_id", "condition", "model"])["reduction_pct"]
+            .agg(["mean", "std", "count"]).reset_index())
+
+
+def pursuit_medians(pursuit: pd.DataFrame | None) -> dict[tuple[str, str], float]:
+    """(condition, model) -> median over participants of their mean reduction [%] (Fig. 14, H1)."""
+    per = participant_means(pursuit)
+    if per.empty:
+        return {}
+    return {k: float(v) for k, v in per.groupby(["condition", "model"])["mean"].median().items()}
+
+
+def step_participant_means(step: pd.DataFrame | None) -> pd.DataFrame:
+    """Endpoint SD [mm] per participant, condition, endpoint and cancellation, mean over runs
+    (the points of Fig. 17)."""
+    if step is None or step.empty:
+        return pd.DataFrame()
+    keys = [c for c in ("participant_id", "condition", "endpoint", "cancellation") if c in step]
+    return step.groupby(keys)["sd_mm"].mean().reset_index()
+
+
+def step_medians(step: pd.DataFrame | None) -> dict[tuple[str, str], float]:
+    """(condition, cancellation) -> median of the participant × endpoint means [mm] (Fig. 17)."""
+    per = step_participant_means(step)
+    if per.empty:
+        return {}
+    return {k: float(v) for k, v in
+            per.groupby(["condition", "cancellation"])["sd_mm"].median().items()}
+
+
+def gain_optimum(optimum: pd.DataFrame | None, sweep: pd.DataFrame | None) -> pd.DataFrame:
+    """Per condition: the optimal OSFA gain, the SD there and with cancellation off, and the
+    decrease [%] (cancellation/gain_optimum.tsv; computed from the sweep if it is absent)."""
+    if optimum is not None and {"condition", "G_opt", "sd_opt_mm", "sd_off_mm"} <= set(optimum):
+        out = pd.DataFrame({"condition": optimum["condition"].astype(str),
+                            "G": optimum["G_opt"].astype(float),
+                            "sd_mm": optimum["sd_opt_mm"].astype(float),
+                            "sd_off_mm": optimum["sd_off_mm"].astype(float)})
+        out["decrease_pct"] = 100.0 * (out["sd_off_mm"] - out["sd_mm"]) / out["sd_off_mm"]
+        return out
+    return gain_sweep_optimum(sweep)
+
+
+def table4_r(corr: pd.DataFrame | None, x: str, y: str, condition: str) -> float:
+    """r of (x, y, condition) in the table4 rows of stats/correlations.tsv (NaN if absent)."""
+    if corr is None or not {"x", "y", "condition", "r"} <= set(corr.columns):
+        return float("nan")
+    sel = corr[(corr["x"] == x) & (corr["y"] == y) & (corr["condition"].astype(str) == condition)]
+    if "analysis" in sel.columns:
+        sel = sel[sel["analysis"] == "table4"]
+    return float(sel["r"].iloc[0]) if len(sel) else float("nan")
+
+
+def _fmt(v: float, unit: str = "", decimals: int = 1) -> str:
+    if v is None or not np.isfinite(v):
+        return "–"
+    return f"{v:.{decimals}f}" + (f" {unit}" if unit else "")
+
+
+def _per(items: Sequence[tuple[str, str]]) -> str:
+    """'HOR 90, VER > 90'."""
+    return ", ".join(f"{k} {v}" for k, v in items)
+
+
+def scorecard_rows(ctx: ReportContext) -> list[dict]:
+    """One row per headline claim of the thesis: claim, thesis value, this cohort's value,
+    reproduced (yes / partly / no / n/a by :data:`SCORECARD_RULE`), section anchor, note."""
+    reported = ctx.paper.get("reported_values")
+    conds = list(ctx.config.get("conditions", {}) or ["HOR", "VER"])
+    rows: list[dict] = []
+
+    def add(claim, source, thesis, cohort, outcome, section, note=""):
+        rows.append({"claim": claim, "source": source, "thesis": thesis, "cohort": cohort,
+                     "outcome": outcome, "section": section, "note": note})
+
+    # H1-H3
+    hyp = ctx.table("stats/hypotheses")
+    thesis_v = thesis_verdicts(ctx.paper.get("hypotheses_verdicts"))
+    statements = {"H1": "pursuit cancellation up to 88 %",
+                  "H2": "individual (SA) models cancel better than OSFA",
+                  "H3": "cancellation ineffective in the step task"}
+    for h, text in statements.items():
+        v = ""
+        if ctx.has_evaluation and hyp is not None and {"hypothesis", "verdict"} <= set(hyp):
+            sel = hyp[hyp["hypothesis"].astype(str) == h]
+            if "condition" in sel.columns and (sel["condition"].astype(str) == "both").any():
+                sel = sel[sel["condition"].astype(str) == "both"]
+            v = "/".join(sorted(set(map(str, sel["verdict"])))) if len(sel) else ""
+        add(f"{h}: {text}", "Part I, V", thesis_v.get(h, NOT_TRANSCRIBED),
+            v or ("not tested (no evaluation session)" if not ctx.has_evaluation else "–"),
+            judge_verdict(v, thesis_v.get(h)), "hypotheses")
+
+    # Fig. 11: median VAF over runs
+    vaf = vaf_medians(ctx.table("identification/model_vaf"))
+    for model in ("SA", "OSFA"):
+        outs = [judge(vaf.get((c, model), np.nan), first_row(reported, "vaf_median_pct", c, model))
+                for c in conds]
+        add(f"Fig. 11: median VAF of the {model} models (over runs)", "IV.A.1",
+            _per((c, paper_value(reported, "vaf_median_pct", c, model) + " %") for c in conds),
+            _per((c, _fmt(vaf.get((c, model), np.nan), "%")) for c in conds),
+            worst(outs), "identification")
+
+    # Table 3
+    spread = ctx.table("identification/relative_spread")
+    paper3 = paper_long(ctx.paper.get("table3_relative_spread"), "thesis")
+    if spread is not None and not paper3.empty and {"condition", "parameter"} <= set(paper3):
+        m = spread.merge(paper3[["condition", "parameter", "thesis"]], on=["condition", "parameter"])
+        m = m[np.isfinite(m["thesis"].astype(float))]
+        close = (abs(m["relative_spread_pct"] - m["thesis"]) <= TOLERANCE[1] * m["thesis"].abs())
+        n, k = len(m), int(close.sum())
+        outcome = "n/a" if n == 0 else "yes" if k == n else "partly" if 2 * k >= n else "no"
+        add("Table 3: relative spread (SD/mean) of the SA parameters", "IV.A.2",
+            f"{n} values, {min(m['thesis']):.1f}–{max(m['thesis']):.1f} %" if n else NOT_TRANSCRIBED,
+            f"{k} of {n} within 25 % of the thesis' value", outcome, "identification")
+    else:
+        add("Table 3: relative spread (SD/mean) of the SA parameters", "IV.A.2",
+            NOT_TRANSCRIBED if paper3.empty else "–", "–", "n/a", "identification")
+
+    # Table 4: BDFT share ~ G
+    corr = ctx.table("stats/correlations")
+    paper4 = ctx.paper.get("table4_correlations")
+    r_thesis = {}
+    if paper4 is not None and {"row_variable", "column_variable", "condition", "r"} <= set(paper4):
+        sel = paper4[(paper4["row_variable"] == "fd_variance_share")
+                     & (paper4["column_variable"] == "G")]
+        r_thesis = {str(c): float(r) for c, r in zip(sel["condition"], sel["r"], strict=True)}
+    r_cohort = {c: table4_r(corr, "bdft_identification_pct", "G", c) for c in conds}
+    add("Table 4: correlation of the BDFT share with G_BDFT", "IV.A.3",
+        _per((c, f"r = {r_thesis[c]:.2f}" if c in r_thesis else NOT_TRANSCRIBED) for c in conds),
+        _per((c, f"r = {_fmt(r_cohort[c], '', 2)}") for c in conds),
+        worst(judge_r(r_cohort[c], r_thesis.get(c, np.nan)) for c in conds), "between-subject",
+        "the thesis reports r without a multiple-comparison correction")
+
+    if not ctx.has_evaluation:
+        for claim, source, section in (
+                ("Fig. 14: median pursuit reduction (participant means)", "IV.B", "pursuit"),
+                ("Fig. 17: endpoint SD, cancellation on vs off", "IV.C.1", "step"),
+                ("Fig. 18: optimal OSFA gain of the step task", "IV.C.2", "gain-sweep")):
+            add(claim, source, "", SKIPPED_NO_EVALUATION, "n/a", section)
+        return rows
+
+    # Fig. 14: median of participant means
+    red = pursuit_medians(ctx.table("cancellation/pursuit"))
+    for model in ("SA", "OSFA"):
+        q = "pursuit_reduction_median_pct"
+        outs = [judge(red.get((c, model), np.nan), first_row(reported, q, c, model)) for c in conds]
+        add(f"Fig. 14: median pursuit reduction, {model} (median of participant means)", "IV.B",
+            _per((c, paper_value(reported, q, c, model) + " %") for c in conds),
+            _per((c, _fmt(red.get((c, model), np.nan), "%")) for c in conds), worst(outs),
+            "pursuit")
+
+    # Fig. 17: endpoint SD medians and the on/off ratio
+    sd = step_medians(ctx.table("cancellation/step_endpoints"))
+    q = "step_endpoint_sd_median_mm"
+    for label, levels in (("cancellation off", ("off",)), ("SA and OSFA cancellation", ("SA", "OSFA"))):
+        outs = [judge(sd.get((c, m), np.nan), first_row(reported, q, c, m))
+                for c in conds for m in levels]
+        add(f"Fig. 17: median endpoint SD, {label}", "IV.C.1",
+            _per((c, paper_value(reported, q, c, levels[0]) + " mm") for c in conds),
+            _per((f"{c} {m}" if len(levels) > 1 else c, _fmt(sd.get((c, m), np.nan), "mm", 2))
+                 for c in conds for m in levels), worst(outs), "step")
+    ratio = {(c, m): sd.get((c, m), np.nan) / sd.get((c, "off"), np.nan)
+             for c in conds for m in ("SA", "OSFA")}
+    outs, thesis_txt, notes = [], [], []
+    for c in conds:
+        discussion = first_row(reported, "step_endpoint_sd_ratio_on_over_off", c, "SA")
+        on, off = first_row(reported, q, c, "SA"), first_row(reported, q, c, "off")
+        fig17 = (float(on["value"]) / float(off["value"]) if on is not None and off is not None
+                 and not _missing(on["value"]) and not _missing(off["value"]) else np.nan)
+        disc = float(discussion["value"]) if discussion is not None else np.nan
+        for m in ("SA", "OSFA"):
+            o_disc = judge(ratio[c, m], discussion)
+            o_fig = judge(ratio[c, m], pd.Series({"value": fig17, "relation": "≈"}))
+            outs.append(o_disc if o_disc == "yes" or not np.isfinite(fig17)
+                        else "partly" if o_fig == "yes" else worst([o_disc, o_fig]))
+        contradicts = (np.isfinite(fig17) and np.isfinite(disc)
+                       and abs(fig17 - disc) > TOLERANCE[1] * disc)
+        if contradicts:
+            notes.append(f"{c}: Fig. 17's text gives "
+                         f"≈ {fmt_paper(on['value'])} vs ≈ {fmt_paper(off['value'])} mm "
+                         f"(ratio {fig17:.1f}), the Discussion “{fmt_paper(disc)} times”")
+            thesis_txt.append((c, f"≈ {fmt_paper(disc)} (Discussion) or {fig17:.1f} (Fig. 17)"))
+        else:
+            thesis_txt.append((c, f"≈ {fmt_paper(disc)}" if np.isfinite(disc) else NOT_TRANSCRIBED))
+    add("Fig. 17 / Discussion: endpoint SD with cancellation ÷ without", "IV.C.1, V",
+        _per(thesis_txt), _per((f"{c} {m}", _fmt(v, "", 2)) for (c, m), v in ratio.items()),
+        worst(outs), "step", ("the thesis contradicts itself. " + "; ".join(notes)) if notes else "")
+
+    # Fig. 18
+    opt = gain_optimum(ctx.table("cancellation/gain_optimum"), ctx.table("cancellation/gain_sweep"))
+    og = opt.set_index("condition") if not opt.empty else pd.DataFrame()
+    g = {c: float(og.at[c, "G"]) if c in og.index else np.nan for c in conds}
+    dec = {c: float(og.at[c, "decrease_pct"]) if c in og.index else np.nan for c in conds}
+    add("Fig. 18: optimal OSFA gain G_BDFT of the step task", "IV.C.2",
+        _per((c, paper_value(reported, "gain_sweep_optimal_gain", c, "OSFA")) for c in conds)
+        + " mm/(m/s²)", _per((c, _fmt(g[c], "", 1)) for c in conds) + " mm/(m/s²)",
+        worst(judge(g[c], first_row(reported, "gain_sweep_optimal_gain", c, "OSFA"))
+              for c in conds), "gain-sweep")
+    add("Fig. 18: decrease of the endpoint SD at the optimum vs cancellation off", "IV.C.2",
+        _per((c, paper_value(reported, "gain_sweep_sd_decrease_vs_off_pct", c, "OSFA") + " %")
+             for c in conds), _per((c, _fmt(dec[c], "%")) for c in conds),
+        worst(judge(dec[c], first_row(reported, "gain_sweep_sd_decrease_vs_off_pct", c, "OSFA"))
+              for c in conds), "gain-sweep")
+    return rows
+
+
+def section_scorecard(ctx: ReportContext) -> Section:
+    """The headline: one row per thesis claim, reproduced or not (``sections/scorecard.html.j2``)."""
+    rows = scorecard_rows(ctx)
+    counts = {o: sum(r["outcome"] == o for r in rows) for o in OUTCOMES}
+    return Section("scorecard", "Headline: does this cohort reproduce the thesis?",
+                   ref="IV, V", template="sections/scorecard.html.j2", nav="Scorecard",
+                   data={"rows": rows, "counts": counts, "rule": SCORECARD_RULE,
+                         "paper_label": PAPER_LABEL})
 
 
 # --------------------------------------------------------------------------------------------
@@ -742,7 +1192,7 @@ def paper_section_details(ctx: ReportContext, section_id: str) -> str:
 # --------------------------------------------------------------------------------------------
 
 
-def section_provenance(ctx: ReportContext) -> str:
+def section_provenance(ctx: ReportContext) -> Section:
     """Source, design found, excluded runs, software versions, config digest, date."""
     src = ctx.source
     items: list[tuple[str, str]] = [("cohort", ctx.cohort)]
@@ -762,40 +1212,77 @@ def section_provenance(ctx: ReportContext) -> str:
     model = ctx.config.get("model", {})
     if model.get("structure"):
         items.append(("model structure", model["structure"]))
+    items.append(("bdft-repro version", ctx.versions.get("bdft", "–")))
+    items.append(("git commit", ctx.git_commit or "unknown (not a git checkout)"))
     items.append(("config digest (sha256 of canonical JSON)", ctx.config_digest or "–"))
+    items.append(("software lock (sha256 of requirements.lock)", ctx.lock_digest or "–"))
     items.append(("generated", ctx.generated or "–"))
-    kv = '<dl class="kv">' + "".join(f"<dt>{esc(k)}</dt><dd>{esc(v)}</dd>" for k, v in items)
-    kv += "</dl>"
 
     run_index = ctx.table("qc/run_index")
     design = design_table(run_index)
     if run_index is not None and "participant_id" in run_index.columns:
         found = sorted(run_index["participant_id"].astype(str).unique())
         sessions = sorted(run_index["session"].astype(str).unique()) if "session" in run_index else []
-        design_intro = (f"<p>{len(found)} participants ({esc(', '.join(found))}); sessions "
-                        f"{esc(', '.join(sessions) or '–')}; {len(run_index)} runs in the run index.</p>")
+        design_intro = para(f"{len(found)} participants ({', '.join(found)}); sessions "
+                            f"{', '.join(sessions) or '–'}; {len(run_index)} runs in the run index.")
     else:
-        design_intro = '<p class="note">qc/run_index.tsv not available.</p>'
+        design_intro = note("qc/run_index.tsv not available.")
     excluded = ctx.table("qc/excluded_runs")
     if excluded is None or excluded.empty:
-        excl = "<p>No run was excluded.</p>"
+        excl = [para("No run was excluded.")]
     else:
-        excl = (f'<div class="flag">{len(excluded)} run(s) excluded (config on_invalid_run = '
-                f'{esc(ctx.config.get("on_invalid_run", "error"))}):</div>' + table_html(excluded))
+        excl = [flag(f"{len(excluded)} run(s) excluded (config on_invalid_run = "
+                     f"{ctx.config.get('on_invalid_run', 'error')}):"), table_block(excluded)]
     versions = pd.DataFrame(sorted(ctx.versions.items()), columns=["software", "version"])
-    body = (
-        kv
-        + "<h3>Design found (qc/run_index.tsv)</h3>" + design_intro
-        + table_html(design, empty="no runs")
-        + "<h3>Excluded runs (qc/excluded_runs.tsv)</h3>" + excl
-        + "<h3>Software</h3>" + table_html(versions, empty="unknown")
-    )
-    return f'<section id="provenance"><h2>Provenance</h2>{body}</section>'
+    blocks = [
+        kv(items),
+        h3("Design found (qc/run_index.tsv)"), design_intro,
+        table_block(design, empty="no runs"),
+        h3("Excluded runs (qc/excluded_runs.tsv)"), *excl,
+        h3("Software"), table_block(versions, empty="unknown"),
+    ]
+    return Section("provenance", "Provenance", blocks=blocks)
 
 
-def section_identification(ctx: ReportContext) -> str:
+def identification_verdict(ctx: ReportContext, vaf: dict[tuple[str, str], float]
+                           ) -> tuple[str, str]:
+    """Fig. 11 verdict: medians over runs, SA vs OSFA, each against the thesis' statement."""
+    reported = ctx.paper.get("reported_values")
+    conds = condition_order([c for c, _ in vaf], ctx.config)
+    bits = [f"{c} SA {_fmt(vaf.get((c, 'SA'), np.nan), '%')}, OSFA "
+            f"{_fmt(vaf.get((c, 'OSFA'), np.nan), '%')}" for c in conds]
+    better = all(vaf.get((c, "SA"), np.nan) >= vaf.get((c, "OSFA"), np.nan) for c in conds)
+    comparisons, outcomes = [], []
+    for model in ("SA", "OSFA"):
+        thesis = paper_value(reported, "vaf_median_pct", conds[0] if conds else None, model)
+        outs = {c: judge(vaf.get((c, model), np.nan),
+                         first_row(reported, "vaf_median_pct", c, model)) for c in conds}
+        outcomes += outs.values()
+        row = first_row(reported, "vaf_median_pct", conds[0] if conds else None, model)
+        hi = row.get("value_high") if row is not None else None
+        above = [c for c in conds if outs[c] != "yes" and not _missing(hi)
+                 and vaf.get((c, model), np.nan) > float(hi)]
+        if row is None:
+            comparisons.append(f"{model}: thesis value {NOT_TRANSCRIBED}")
+        elif all(o == "yes" for o in outs.values()):
+            comparisons.append(f"{model} within the thesis' {thesis} %")
+        elif above:
+            comparisons.append(f"{model} above the thesis' {thesis} % in {', '.join(above)} "
+                               "(this cohort's models fit better than the thesis')")
+        else:
+            comparisons.append(f"{model} outside the thesis' {thesis} % in "
+                               + ", ".join(c for c in conds if outs[c] != "yes"))
+    order = ("SA fits at least as well as OSFA, as in the thesis" if better
+             else "OSFA fits better than SA somewhere, unlike the thesis")
+    text = ("median VAF over runs: " + "; ".join(bits) + f" — {order}; "
+            + "; ".join(comparisons))
+    outcome = worst(outcomes) if better else "no"
+    return text, OUTCOME_STYLE[outcome]
+
+
+def section_identification(ctx: ReportContext) -> Section:
     """Fig. 11 (VAF of SA/OSFA), Fig. 12 (parameters), Table 3; fits at a bound, low VAF."""
-    parts: list[str] = []
+    parts: list[dict] = []
     reported = ctx.paper.get("reported_values")
     model_vaf = ctx.table("identification/model_vaf")
     vaf = median_iqr(model_vaf, ["condition", "model"], "vaf")
@@ -810,27 +1297,13 @@ def section_identification(ctx: ReportContext) -> str:
             paper_value(reported, "vaf_iqr_pct", str(r.condition), str(r.model))
             for r in vaf.itertuples()
         ]
-        parts.append("<h3>Model validation (Fig. 11): VAF [%] per run</h3>")
-        parts.append(table_html(
+        parts.append(h3("Model validation (Fig. 11): VAF [%], statistics over runs"))
+        parts.append(table_block(
             vaf, ["condition", "model", "n", "median", "q25", "q75", "IQR", "min", "max",
                   "thesis median", "thesis IQR"],
             paper_columns=["thesis median", "thesis IQR"], decimals=stat_decimals("vaf"),
             caption=f"this cohort vs {PAPER_LABEL}; VAF of the disturbance-frequency part of the input"))
-        med = vaf.set_index(["model", "condition"])["median"]
-        sa = med.xs("SA", level="model") if "SA" in med.index.get_level_values(0) else pd.Series()
-        osfa = med.xs("OSFA", level="model") if "OSFA" in med.index.get_level_values(0) else pd.Series()
-        bits = []
-        for cond in condition_order(vaf["condition"], ctx.config):
-            s = f"{cond}: SA {fmt_value(sa.get(cond, np.nan), 'vaf')} %"
-            s += f", OSFA {fmt_value(osfa.get(cond, np.nan), 'vaf')} %"
-            bits.append(s)
-        better = all(sa.get(c, np.nan) >= osfa.get(c, np.nan) for c in sa.index)
-        thesis = (f"thesis: SA {paper_value(reported, 'vaf_median_pct', 'HOR', 'SA')} %, "
-                  f"OSFA {paper_value(reported, 'vaf_median_pct', 'HOR', 'OSFA')} %")
-        verdict = ("median VAF " + "; ".join(bits)
-                   + (f" — SA fits at least as well as OSFA, as in the thesis ({thesis})"
-                      if better else f" — OSFA fits better than SA somewhere, unlike the thesis ({thesis})"))
-        kind = "" if better else "bad"
+        verdict, kind = identification_verdict(ctx, vaf_medians(model_vaf))
 
     run_params = ctx.table("identification/run_parameters")
     if run_params is not None:
@@ -847,8 +1320,8 @@ def section_identification(ctx: ReportContext) -> str:
                               ["condition", "parameter"], "", "thesis median (App. B)")
         else:
             summary["thesis median (App. B)"] = NOT_TRANSCRIBED
-        parts.append("<h3>Per-run parameter estimates (Fig. 12, Appendix B)</h3>")
-        parts.append(table_html(
+        parts.append(h3("Per-run parameter estimates (Fig. 12, Appendix B)"))
+        parts.append(table_block(
             summary.drop(columns=["IQR"]), paper_columns=["thesis median (App. B)"],
             align_right=STAT_COLUMNS,
             headers={"median": "median", "q25": "q25", "q75": "q75"},
@@ -859,9 +1332,9 @@ def section_identification(ctx: ReportContext) -> str:
         cols = [c for c in ("level", "participant_id", "condition", "G", "omega", "zeta", "tau")
                 if c in models.columns]
         sort = [c for c in ("level", "condition", "participant_id") if c in models.columns]
-        parts.append("<details><summary>SA and OSFA model parameters "
-                     f"(identification/models.tsv, {len(models)} models)</summary>"
-                     + table_html(models.sort_values(sort)[cols], max_rows=200) + "</details>")
+        parts.append(details("SA and OSFA model parameters "
+                             f"(identification/models.tsv, {len(models)} models)",
+                             table_block(models.sort_values(sort)[cols], max_rows=200)))
 
     spread = ctx.table("identification/relative_spread")
     if spread is not None:
@@ -870,8 +1343,8 @@ def section_identification(ctx: ReportContext) -> str:
                          "thesis Table 3 [%]")
         table3 = format_stats_by_row(table3)
         table3["parameter"] = table3["parameter"].map(header)
-        parts.append("<h3>Relative spread of the SA parameters (Table 3)</h3>")
-        parts.append(table_html(table3, paper_columns=["thesis Table 3 [%]"], align_right=STAT_COLUMNS,
+        parts.append(h3("Relative spread of the SA parameters (Table 3)"))
+        parts.append(table_block(table3, paper_columns=["thesis Table 3 [%]"], align_right=STAT_COLUMNS,
                                 caption=f"SD / mean of the SA parameters; {PAPER_LABEL} shaded"))
 
     fit_cfg = ctx.config.get("fit", {})
@@ -884,46 +1357,47 @@ def section_identification(ctx: ReportContext) -> str:
             lim, ctx.paper.get("table2_fit_limits" if structure == "gain_msd_delay"
                                else "table5_3_fit_limits"))
         lim["parameter"] = lim["parameter"].map(header)
-        parts.append("<details><summary>Fit limits used (config model.structures; Table 2)"
-                     "</summary>" + table_html(lim, paper_columns=paper_cols) + "</details>")
+        parts.append(details("Fit limits used (config model.structures; Table 2)",
+                             table_block(lim, paper_columns=paper_cols)))
 
     at_bound = fits_at_bound(ctx.table("identification/fits"))
-    parts.append("<h3>Fits at a bound</h3>")
+    parts.append(h3("Fits at a bound"))
     if ctx.table("identification/fits") is None:
-        parts.append('<p class="note">identification/participants/*_fits.tsv not available.</p>')
+        parts.append(note("identification/participants/*_fits.tsv not available."))
     elif at_bound.empty:
-        parts.append("<p>No fitted parameter is at a bound of the fit limits.</p>")
+        parts.append(para("No fitted parameter is at a bound of the fit limits."))
     else:
-        parts.append(f'<div class="flag">{len(at_bound)} run(s) have a parameter at a bound '
-                     f"(tolerance {esc(fit_cfg.get('bound_tolerance', 0.001))} of the range); "
-                     "their estimates are limited by the fit, not by the data.</div>")
-        parts.append(table_html(at_bound, max_rows=200))
+        parts.append(flag(f"{len(at_bound)} run(s) have a parameter at a bound "
+                          f"(tolerance {fit_cfg.get('bound_tolerance', 0.001)} of the range); "
+                          "their estimates are limited by the fit, not by the data."))
+        parts.append(table_block(at_bound, max_rows=200))
 
     threshold = float(fit_cfg.get("low_vaf_pct", 70.0))
     low = low_vaf_runs(run_params, threshold)
-    parts.append(f"<h3>Runs with VAF below {esc(fmt_value(threshold))} % (config fit.low_vaf_pct)</h3>")
+    parts.append(h3(f"Runs with VAF below {fmt_value(threshold)} % (config fit.low_vaf_pct)"))
     if run_params is None:
-        parts.append('<p class="note">identification/run_parameters.tsv not available.</p>')
+        parts.append(note("identification/run_parameters.tsv not available."))
     elif low.empty:
-        parts.append("<p>None.</p>")
+        parts.append(para("None."))
     else:
-        parts.append(f'<div class="flag">{len(low)} run(s) with a low VAF:</div>')
-        parts.append(table_html(low, max_rows=200))
+        parts.append(flag(f"{len(low)} run(s) with a low VAF:"))
+        parts.append(table_block(low, max_rows=200))
     parts.append(paper_section_details(ctx, "identification"))
-    return section_html("identification", assemble(verdict, kind, parts, ctx.figures.get("identification", []), section="identification"))
+    return make_section("identification", assemble(verdict, kind, parts, ctx.figures.get("identification", []), section="identification"))
 
 
-def _skipped(ctx: ReportContext, section_id: str) -> str | None:
+def _skipped(ctx: ReportContext, section_id: str) -> Section | None:
     if ctx.has_evaluation:
         return None
-    body = verdict_html(SKIPPED_NO_EVALUATION, "skip")
+    blocks = [verdict_block(SKIPPED_NO_EVALUATION, "skip")]
     table = ctx.table("stats/hypotheses") if section_id == "hypotheses" else None
     if table is not None and not table.empty:
-        body += table_html(table)
-    return section_html(section_id, body)
+        blocks.append(table_block(table))
+    return make_section(section_id, blocks)
 
 
-def extra_tables_html(ctx: ReportContext, prefix: str, names: Sequence[str] | None = None) -> str:
+def extra_tables(ctx: ReportContext, prefix: str, names: Sequence[str] | None = None
+                 ) -> list[dict]:
     """Further tables of a stage (e.g. cross-run matrices) in collapsed blocks."""
     keys = sorted(k for k in ctx.tables if k.startswith(prefix))
     if names is not None:
@@ -931,34 +1405,77 @@ def extra_tables_html(ctx: ReportContext, prefix: str, names: Sequence[str] | No
     out = []
     for k in keys:
         df = ctx.tables[k]
-        out.append(f"<details><summary>{esc(k)}.tsv ({len(df)} rows)</summary>"
-                   + table_html(df, max_rows=80) + "</details>")
-    return "".join(out)
+        out.append(details(f"{k}.tsv ({len(df)} rows)", table_block(df, max_rows=80)))
+    return out
 
 
-def section_pursuit(ctx: ReportContext) -> str:
+def delay_summary_block(delay: pd.DataFrame) -> dict:
+    """The delay sensitivity as the figure shows it: participant means, then median and IQR."""
+    need = {"participant_id", "condition", "model", "delay_mismatch_ms", "reduction_pct"}
+    if not need <= set(delay.columns):
+        return table_block(delay, max_rows=120)
+    per = delay.groupby(["condition", "model", "delay_mismatch_ms", "participant_id"])[
+        "reduction_pct"].mean().reset_index()
+    summary = median_iqr(per, ["condition", "model", "delay_mismatch_ms"], "reduction_pct")
+    return table_block(summary, ["condition", "model", "delay_mismatch_ms", "n", "median",
+                                 "q25", "q75"], max_rows=200,
+                       decimals=stat_decimals("reduction_pct"), headers={"n": "participants"},
+                       caption="reduction [%] of the participant means at each delay mismatch")
+
+
+def pursuit_verdict(ctx: ReportContext, red: pd.DataFrame) -> tuple[str, str]:
+    """Fig. 14 / H1 verdict from the medians of participant means (the table ``red``)."""
+    reported = ctx.paper.get("reported_values")
+    q = "pursuit_reduction_median_pct"
+    med = red.set_index(["condition", "model"])["median"]
+    # H1/H2 concern the SA and OSFA models; other cancellers (e.g. adaptive) are extensions
+    thesis_models = med.index.get_level_values("model").isin(["SA", "OSFA"])
+    med = med[thesis_models] if thesis_models.any() else med
+    bits = [f"{c} {m} {fmt_value(v, 'reduction_pct')} %" for (c, m), v in med.items()]
+    expected = float(ctx.config.get("stats", {}).get("h1_expected_reduction_pct", 88.0))
+    reach = [f"{c} {m}" for (c, m), v in med.items() if v >= expected]
+    below = [f"{c} {m}" for (c, m), v in med.items() if v < expected]
+    thesis = ", ".join(f"{c} {m} {paper_value(reported, q, str(c), str(m))} %"
+                       for c, m in med.index)
+    outcome = worst(judge(v, first_row(reported, q, str(c), str(m))) for (c, m), v in med.items())
+    text = ("median of participant means: " + ", ".join(bits) + " — "
+            + (f"every one reaches the expected {expected:g} %" if not below else
+               (f"{', '.join(reach)} reach the expected {expected:g} %, " if reach else "")
+               + f"{', '.join(below)} below it")
+            + f" (thesis Fig. 14: {thesis}; reproduced: {outcome})")
+    return text, OUTCOME_STYLE[outcome]
+
+
+def section_pursuit(ctx: ReportContext) -> Section:
     """Eq. 6 reduction of the pursuit task per condition and model (Fig. 14)."""
     skipped = _skipped(ctx, "pursuit")
     if skipped:
         return skipped
-    parts: list[str] = []
+    parts: list[dict] = []
     reported = ctx.paper.get("reported_values")
     pursuit = ctx.table("cancellation/pursuit")
     verdict, kind = "cancellation/pursuit.tsv not available", "bad"
     if pursuit is not None and not pursuit.empty:
-        red = sort_levels(median_iqr(pursuit, ["condition", "model"], "reduction_pct"), ctx.config)
-        red["thesis median"] = [
-            paper_value(reported, "pursuit_reduction_median_pct", str(r.condition), str(r.model))
-            for r in red.itertuples()
-        ]
-        parts.append("<h3>BDFT reduction (Eq. 6) [%] per evaluation run</h3>")
-        parts.append(table_html(
+        q = "pursuit_reduction_median_pct"
+        per = participant_means(pursuit)
+        # the statistic of Fig. 14 and H1: per participant the mean over runs, then the median
+        red = sort_levels(median_iqr(per.rename(columns={"mean": "reduction_pct"}),
+                                     ["condition", "model"], "reduction_pct"), ctx.config)
+        red["thesis median"] = [paper_value(reported, q, str(r.condition), str(r.model))
+                                for r in red.itertuples()]
+        parts.append(h3("BDFT reduction (Eq. 6) [%]: statistics of the participant means"))
+        parts.append(table_block(
             red, ["condition", "model", "n", "median", "q25", "q75", "min", "max", "thesis median"],
             paper_columns=["thesis median"], decimals=stat_decimals("reduction_pct"),
-            caption=f"this cohort vs {PAPER_LABEL} (Fig. 14)"))
-        if {"participant_id", "condition", "model"} <= set(pursuit.columns):
-            per = (pursuit.groupby(["participant_id", "condition", "model"])["reduction_pct"]
-                   .agg(["mean", "std", "count"]).reset_index())
+            headers={"n": "participants"},
+            caption=f"per participant the mean over evaluation runs, then median and quartiles "
+                    f"over participants (as Fig. 14 and H1); {PAPER_LABEL} shaded"))
+        runs = sort_levels(median_iqr(pursuit, ["condition", "model"], "reduction_pct"), ctx.config)
+        parts.append(details(
+            "The same over single runs (not the statistic of Fig. 14)",
+            table_block(runs, ["condition", "model", "n", "median", "q25", "q75", "min", "max"],
+                        decimals=stat_decimals("reduction_pct"), headers={"n": "runs"})))
+        if not per.empty:
             wide = per.pivot_table(index="participant_id", columns=["condition", "model"],
                                    values="mean")
             wide = wide[sorted(wide.columns, key=lambda cm: (
@@ -966,55 +1483,45 @@ def section_pursuit(ctx: ReportContext) -> str:
                 MODEL_ORDER.index(cm[1]) if cm[1] in MODEL_ORDER else 9))]
             wide.columns = [f"{c} {m} mean [%]" for c, m in wide.columns]
             wide = wide.reset_index()
-            parts.append("<details><summary>Per participant: mean reduction across runs (Fig. 14)"
-                         "</summary>" + table_html(wide, max_rows=200, decimals=dict.fromkeys(wide.columns, 1))
-                         + "</details>")
+            parts.append(details("Per participant: mean reduction across runs (Fig. 14)",
+                                 table_block(wide, max_rows=200,
+                                             decimals=dict.fromkeys(wide.columns, 1))))
             poor = per[per["mean"] < 50]
             if not poor.empty:
-                parts.append(f'<div class="flag">{len(poor)} participant/condition/model '
-                             "combination(s) with a mean reduction below 50 %:</div>")
-                parts.append(table_html(poor.rename(columns={"mean": "reduction_pct"})))
+                parts.append(flag(f"{len(poor)} participant/condition/model "
+                                  "combination(s) with a mean reduction below 50 %:"))
+                parts.append(table_block(
+                    poor.rename(columns={"mean": "reduction_pct", "std": "SD over runs [%]",
+                                         "count": "runs"})))
         if "bdft_ratio_pct" in pursuit.columns:
             ratio = median_iqr(pursuit.drop_duplicates(
                 [c for c in ("participant_id", "session", "run", "condition") if c in pursuit]),
                 ["condition"], "bdft_ratio_pct")
-            parts.append("<h3>BDFT share σ²u_fd/σ²u [%] of the evaluation runs</h3>")
-            parts.append(table_html(ratio, ["condition", "n", "median", "q25", "q75", "min", "max"],
-                                    decimals=stat_decimals("bdft_ratio_pct")))
-        med = red.set_index(["condition", "model"])["median"]
-        # H1/H2 concern the SA and OSFA models; other cancellers (e.g. adaptive) are extras
-        thesis_models = med.index.get_level_values("model").isin(["SA", "OSFA"])
-        med = med[thesis_models] if thesis_models.any() else med
-        bits = [f"{c} {m} {fmt_value(v, 'reduction_pct')} %" for (c, m), v in med.items()]
-        expected = float(ctx.config.get("stats", {}).get("h1_expected_reduction_pct", 88.0))
-        ok = bool((med >= expected).all())
-        thesis = ", ".join(
-            f"{c} {m} {paper_value(reported, 'pursuit_reduction_median_pct', str(c), str(m))} %"
-            for c, m in med.index)
-        verdict = ("median reduction " + ", ".join(bits)
-                   + (f" — every median reaches the expected {expected:g} %" if ok
-                      else f" — below the expected {expected:g} % for at least one condition/model")
-                   + f" (thesis: {thesis})")
-        kind = "" if ok else "bad"
+            parts.append(h3("BDFT share σ²u_fd/σ²u [%] of the evaluation runs"))
+            parts.append(table_block(ratio, ["condition", "n", "median", "q25", "q75", "min", "max"],
+                                     decimals=stat_decimals("bdft_ratio_pct"),
+                                     headers={"n": "runs"},
+                                     caption="statistics over single evaluation runs"))
+        verdict, kind = pursuit_verdict(ctx, red)
     delay = ctx.table("cancellation/delay_sensitivity")
     if delay is not None:
-        parts.append("<details><summary>Delay mismatch sensitivity "
-                     "(cancellation/delay_sensitivity.tsv)</summary>"
-                     + table_html(delay, max_rows=120) + "</details>")
-    parts.append(extra_tables_html(ctx, "cancellation/cross_run"))
+        parts.append(details("Delay mismatch sensitivity (cancellation/delay_sensitivity.tsv; "
+                             "not in the thesis, extension)", delay_summary_block(delay)))
+    parts.extend(extra_tables(ctx, "cancellation/cross_run"))
     parts.append(paper_section_details(ctx, "pursuit"))
-    return section_html("pursuit", assemble(verdict, kind, parts, ctx.figures.get("pursuit", []), section="pursuit"))
+    return make_section("pursuit", assemble(verdict, kind, parts, ctx.figures.get("pursuit", []), section="pursuit"))
 
 
 CANCELLATION_ORDER = ("nomotion", "off", "SA", "OSFA")
 
 
-def section_step(ctx: ReportContext) -> str:
+def section_step(ctx: ReportContext) -> Section:
     """Endpoint SD of the step task per condition and cancellation (Fig. 17)."""
     skipped = _skipped(ctx, "step")
     if skipped:
         return skipped
-    parts: list[str] = []
+    parts: list[dict] = []
+    main = 2
     reported = ctx.paper.get("reported_values")
     step = ctx.table("cancellation/step_endpoints")
     verdict, kind = "cancellation/step_endpoints.tsv not available", "bad"
@@ -1029,79 +1536,124 @@ def section_step(ctx: ReportContext) -> str:
                         str(r.cancellation))
             for r in sd.itertuples()
         ]
-        parts.append("<h3>Endpoint SD [mm] (last part of each dwell)</h3>")
-        parts.append(table_html(
+        parts.append(h3("Endpoint SD [mm] (last part of each dwell)"))
+        parts.append(table_block(
             sd, ["condition", "cancellation", "n", "median", "q25", "q75", "min", "max",
                  "thesis median [mm]"],
             paper_columns=["thesis median [mm]"], decimals=stat_decimals("sd_mm"),
-            headers={"median": "median [mm]", "q25": "q25 [mm]", "q75": "q75 [mm]",
-                     "min": "min [mm]", "max": "max [mm]"},
-            caption=f"n = participant × endpoint means across runs; {PAPER_LABEL} shaded"))
+            headers={"n": "participant × endpoint means", "median": "median [mm]",
+                     "q25": "q25 [mm]", "q75": "q75 [mm]", "min": "min [mm]", "max": "max [mm]"},
+            caption=f"per participant and endpoint the mean SD over runs (the points of Fig. 17), "
+                    f"then statistics over them; {PAPER_LABEL} shaded"))
         med = sd.set_index(["condition", "cancellation"])["median"]
-        bits, worse, thesis = [], [], []
+        bits, worse = [], []
         for cond in condition_order(sd["condition"], ctx.config):
             off = med.get((cond, "off"), np.nan)
-            for m in ("SA", "OSFA"):
-                v = med.get((cond, m), np.nan)
-                if not np.isnan(v) and not np.isnan(off) and off > 0:
-                    bits.append(f"{cond} {m}/off = {v / off:.2f}")
-                    worse.append(v > off)
-                    thesis.append(f"{cond} {m} " + paper_value(
-                        reported, "step_endpoint_sd_ratio_on_over_off", cond, m))
+            on = {m: med.get((cond, m), np.nan) for m in ("SA", "OSFA")}
+            if np.isfinite(off) and off > 0 and any(np.isfinite(v) for v in on.values()):
+                bits.append(f"{cond} off {off:.2f} mm, " + ", ".join(
+                    f"{m} {v:.2f} mm (× {v / off:.2f})" for m, v in on.items() if np.isfinite(v)))
+                worse += [v > off for v in on.values() if np.isfinite(v)]
         if bits:
             harmful = all(worse)
-            verdict = ("endpoint SD ratio with/without cancellation: " + ", ".join(bits)
+            rows = [r for r in scorecard_rows(ctx) if r["section"] == "step"]
+            outcome = worst(r["outcome"] for r in rows) if harmful else "no"
+            thesis = "; ".join(
+                f"{c} ≈ {paper_value(reported, 'step_endpoint_sd_median_mm', c, 'SA')} vs "
+                f"≈ {paper_value(reported, 'step_endpoint_sd_median_mm', c, 'off')} mm".replace(
+                    "≈ ≈", "≈")
+                for c in condition_order(sd["condition"], ctx.config))
+            verdict = ("median of participant × endpoint means (the table below): "
+                       + "; ".join(bits)
                        + (" — cancellation increases the endpoint variation, as in the thesis"
                           if harmful else
                           " — cancellation does not increase the endpoint variation everywhere, "
                           "unlike the thesis")
-                       + f" (thesis ratio: {', '.join(thesis)})")
-            kind = "" if harmful else "bad"
+                       + f" (thesis Fig. 17, cancellation on vs off: {thesis}; "
+                       f"reproduced: {outcome})")
+            kind = OUTCOME_STYLE[outcome]
+            notes = [r["note"] for r in rows if r["note"]]
+            if notes:
+                parts.insert(2, thesis_note(
+                    "Note: " + "; ".join(notes) + ". This cohort is compared with both; "
+                    "matching only one of them counts as “partly”."))
+                main = 3
         else:
             verdict = "no 'off' reference in step_endpoints.tsv"
     parts.append(paper_section_details(ctx, "step"))
-    return section_html("step", assemble(verdict, kind, parts, ctx.figures.get("step", []), section="step"))
+    return make_section("step", assemble(verdict, kind, parts, ctx.figures.get("step", []), section="step",
+                                         main=main))
 
 
-def section_gain_sweep(ctx: ReportContext) -> str:
+def section_gain_sweep(ctx: ReportContext) -> Section:
     """Endpoint SD against the OSFA gain (Fig. 18): optimum and its decrease vs off."""
     skipped = _skipped(ctx, "gain-sweep")
     if skipped:
         return skipped
-    parts: list[str] = []
+    parts: list[dict] = []
     reported = ctx.paper.get("reported_values")
-    opt = gain_sweep_optimum(ctx.table("cancellation/gain_sweep"))
-    verdict, kind = "cancellation/gain_sweep.tsv not available", "bad"
+    opt = gain_optimum(ctx.table("cancellation/gain_optimum"), ctx.table("cancellation/gain_sweep"))
+    verdict, kind = "cancellation/gain_optimum.tsv and gain_sweep.tsv not available", "bad"
     if not opt.empty:
+        opt = opt.iloc[np.argsort([condition_order(opt["condition"], ctx.config).index(c)
+                                   for c in opt["condition"]], kind="stable")]
         opt["thesis optimal G"] = [paper_value(reported, "gain_sweep_optimal_gain", c, "OSFA")
                                    for c in opt["condition"]]
         opt["thesis decrease [%]"] = [
             paper_value(reported, "gain_sweep_sd_decrease_vs_off_pct", c, "OSFA")
             for c in opt["condition"]]
-        parts.append("<h3>Optimal OSFA gain (minimum of the mean endpoint SD)</h3>")
-        parts.append(table_html(
+        source = ("cancellation/gain_optimum.tsv" if ctx.table("cancellation/gain_optimum")
+                  is not None else "the grid of cancellation/gain_sweep.tsv")
+        parts.append(h3("Optimal OSFA gain (minimum of the mean endpoint SD)"))
+        parts.append(table_block(
             opt, paper_columns=["thesis optimal G", "thesis decrease [%]"],
             headers={"G": "optimal G [mm/(m/s²)]", "sd_mm": "SD at optimum [mm]",
-                     "sd_off_mm": "SD at G = 0 (off) [mm]", "decrease_pct": "decrease vs off [%]"},
-            caption=f"OSFA model with the gain swept; from cancellation/gain_sweep.tsv; {PAPER_LABEL} shaded"))
+                     "sd_off_mm": "SD at G = 0 (off) [mm]", "decrease_pct": "decrease vs off [%]",
+                     "thesis optimal G": "thesis optimal G [mm/(m/s²)]"},
+            decimals={"G": 2, "sd_mm": 2, "sd_off_mm": 2, "decrease_pct": 1},
+            caption=f"OSFA model with the gain swept, endpoint SD averaged over participants, "
+                    f"endpoints and runs; from {source}; {PAPER_LABEL} shaded"))
         bits = [f"{r.condition} G = {r.G:.1f} mm/(m/s²) ({r.decrease_pct:.1f} % below off)"
                 for r in opt.itertuples()]
         thesis = ", ".join(
             f"{c} G = {g}, {d} % below off"
             for c, g, d in zip(opt["condition"], opt["thesis optimal G"],
                                opt["thesis decrease [%]"], strict=True))
-        verdict = "optimum " + ", ".join(bits) + f" (thesis: {thesis})"
-        kind = ""
-    optimum = ctx.table("cancellation/gain_optimum")
-    if optimum is not None:
-        parts.append("<h3>cancellation/gain_optimum.tsv</h3>" + table_html(optimum))
+        outcome = worst(r["outcome"] for r in scorecard_rows(ctx) if r["section"] == "gain-sweep")
+        verdict = (f"optimum {', '.join(bits)} (thesis Fig. 18: {thesis}; reproduced: {outcome})")
+        kind = OUTCOME_STYLE[outcome]
     parts.append(paper_section_details(ctx, "gain-sweep"))
-    return section_html("gain-sweep", assemble(verdict, kind, parts, ctx.figures.get("gain-sweep", []), section="gain-sweep"))
+    return make_section("gain-sweep", assemble(verdict, kind, parts, ctx.figures.get("gain-sweep", []), section="gain-sweep"))
 
 
-def section_between_subject(ctx: ReportContext) -> str:
+def between_subject_verdict(ctx: ReportContext, table4: pd.DataFrame, alpha: float
+                            ) -> tuple[str, str]:
+    """Table 4 verdict: r of BDFT share ~ G beside the thesis' r, then significance (Holm and
+    uncorrected, since the thesis applied no correction)."""
+    conds = condition_order(table4["condition"].astype(str), ctx.config)
+    row = next((r for r in scorecard_rows(ctx) if r["claim"].startswith("Table 4")), None)
+    outcome = row["outcome"] if row else "n/a"
+    rs = ", ".join(f"{_fmt(table4_r(table4, 'bdft_identification_pct', 'G', c), '', 2)} {c}"
+                   for c in conds)
+    thesis_r = paper_r(ctx.paper.get("table4_correlations"), "fd_variance_share", "G")
+    text = (f"BDFT share ~ G: r = {rs} (thesis Table 4: r = {thesis_r}; reproduced: {outcome})")
+    n = int(table4["r"].notna().sum())
+    if "significant_holm" in table4.columns:
+        sig = table4[_as_bool(table4["significant_holm"])]
+        names = [f"{VARIABLE_LABELS.get(r.x, r.x)} ~ {VARIABLE_LABELS.get(r.y, r.y)} "
+                 f"{r.condition} (r = {r.r:.2f})" for r in sig.itertuples()]
+        text += (f"; {len(sig)} of {n} Table 4 correlations significant after Holm "
+                 f"(α = {alpha:g})" + (": " + "; ".join(names) if names else ""))
+    if "p_value" in table4.columns:
+        raw = int((table4["p_value"] < alpha).sum())
+        text += (f"; {raw} of {n} with uncorrected p < {alpha:g}. The thesis applied no "
+                 "multiple-comparison correction, so compare r, not significance")
+    return text, OUTCOME_STYLE[outcome]
+
+
+def section_between_subject(ctx: ReportContext) -> Section:
     """Table 4 correlations with the thesis' r; session change (App. C)."""
-    parts: list[str] = []
+    parts: list[dict] = []
     corr = ctx.table("stats/correlations")
     verdict, kind = "stats/correlations.tsv not available", "bad"
     alpha = float(ctx.config.get("stats", {}).get("alpha", 0.05))
@@ -1113,53 +1665,53 @@ def section_between_subject(ctx: ReportContext) -> str:
                 "thesis r (Table 4)", "reason"]
         cols = [c for c in cols if c in table4.columns
                 and not (c == "reason" and table4[c].isna().all())]
-        parts.append("<h3>Pearson correlations (Table 4), identification session</h3>")
-        parts.append(table_html(
-            table4[cols], paper_columns=["thesis r (Table 4)"], max_rows=120,
-            headers={"x": "row variable", "y": "column variable", "ci_low": "r CI low",
-                     "ci_high": "r CI high"},
-            decimals={"ci_low": 2, "ci_high": 2},
-            caption=f"95 % Fisher-z CI, Holm-corrected p over the table; {PAPER_LABEL} r shaded"))
+        shown = readable_variables(table4[cols])
+        key = table4["x"].astype(str).eq("bdft_identification_pct").to_numpy()
+        table_args = dict(paper_columns=["thesis r (Table 4)"], max_rows=120,
+                          headers={"x": "row variable", "y": "column variable",
+                                   "ci_low": "r CI low", "ci_high": "r CI high"},
+                          decimals={"ci_low": 2, "ci_high": 2})
+        parts.append(h3("Pearson correlations (Table 4), identification session: "
+                        "BDFT share vs the SA parameters"))
+        parts.append(table_block(
+            shown[key], **table_args,
+            caption=f"95 % Fisher-z CI, Holm-corrected p over the {len(table4)} correlations "
+                    f"of the table; {PAPER_LABEL} r shaded"))
+        if (~key).any():
+            parts.append(details(f"The other Table 4 correlations: anthropometrics vs BDFT share "
+                                 f"and parameters ({int((~key).sum())} rows)",
+                                 table_block(shown[~key], **table_args)))
         if others is not None and not others.empty:
             oc = [c for c in ("analysis", "session", "condition", "x", "y", "n", "r", "ci_low",
                               "ci_high", "p_value", "p_holm", "reason") if c in others.columns]
-            parts.append("<h3>Evaluation-day BDFT and change between sessions (App. C)</h3>"
-                         + table_html(others[oc], decimals={"ci_low": 2, "ci_high": 2},
-                                      headers={"x": "x", "y": "y"}))
+            parts.append(long_table(
+                "Evaluation-day BDFT and change between sessions (App. C)",
+                readable_variables(others[oc]), decimals={"ci_low": 2, "ci_high": 2},
+                headers={"x": "x", "y": "y", "ci_low": "r CI low", "ci_high": "r CI high"}))
         computed = table4["r"].notna().sum() if "r" in table4.columns else 0
         if computed == 0:
             reason = (str(table4["reason"].dropna().iloc[0]) if "reason" in table4.columns
                       and table4["reason"].notna().any() else "no data")
             verdict, kind = f"Table 4 correlations not computed ({reason})", "skip"
-        elif "significant_holm" in table4.columns:
-            sig = table4[_as_bool(table4["significant_holm"])]
-            names = [f"{r.x} ~ {r.y} {r.condition} (r = {r.r:.2f})" for r in sig.itertuples()]
-            verdict = (f"{len(sig)} of {len(table4)} Table 4 correlations significant after Holm "
-                       f"(α = {alpha:g})" + (": " + "; ".join(names) if names else "")
-                       + " — the thesis reports a strong BDFT share ~ G relation (r = "
-                       + paper_r(ctx.paper.get("table4_correlations"), "fd_variance_share", "G")
-                       + ") and weak anthropometric ones")
         else:
-            verdict = f"{len(table4)} correlations computed"
-        if computed:
-            kind = ""
+            verdict, kind = between_subject_verdict(ctx, table4, alpha)
     change = ctx.table("stats/session_change")
     if change is not None:
         if ctx.has_evaluation:
-            parts.append("<h3>Change of BDFT between sessions (Fig. 15, C-7, C-8)</h3>"
-                         + table_html(change, max_rows=80))
+            parts.append(long_table("Change of BDFT between sessions (Fig. 15, C-7, C-8)",
+                                    change, max_rows=400))
         else:
-            parts.append(f'<p class="note">Session change: {SKIPPED_NO_EVALUATION}.</p>')
+            parts.append(note(f"Session change: {SKIPPED_NO_EVALUATION}."))
     parts.append(paper_section_details(ctx, "between-subject"))
-    return section_html("between-subject", assemble(verdict, kind, parts, ctx.figures.get("between-subject", []), section="between-subject"))
+    return make_section("between-subject", assemble(verdict, kind, parts, ctx.figures.get("between-subject", []), section="between-subject"))
 
 
-def section_hypotheses(ctx: ReportContext) -> str:
+def section_hypotheses(ctx: ReportContext) -> Section:
     """H1-H3: estimate, CI, p, verdict beside the thesis' verdicts."""
     skipped = _skipped(ctx, "hypotheses")
     if skipped:
         return skipped
-    parts: list[str] = []
+    parts: list[dict] = []
     hyp = ctx.table("stats/hypotheses")
     verdict, kind = "stats/hypotheses.tsv not available", "bad"
     if hyp is not None and not hyp.empty:
@@ -1170,15 +1722,14 @@ def section_hypotheses(ctx: ReportContext) -> str:
         first = ["hypothesis", "condition", "model", "estimand", "estimate", "ci_low", "ci_high",
                  "p_value", "n", "verdict", "thesis verdict"]
         cols = [c for c in first if c in hyp.columns]
-        parts.append("<h3>Tests (stats/hypotheses.tsv)</h3>")
-        parts.append(table_html(hyp[cols], paper_columns=["thesis verdict"],
+        parts.append(h3("Tests (stats/hypotheses.tsv)"))
+        parts.append(table_block(hyp[cols], paper_columns=["thesis verdict"],
                                 caption="the row with condition 'both' is the hypothesis' verdict; "
                                 f"{PAPER_LABEL} verdict shaded"))
         detail = [c for c in ("hypothesis", "condition", "model", "test", "alternative",
                               "statistic", "shapiro_p", "assumptions", "detail") if c in hyp.columns]
         if len(detail) > 3:
-            parts.append("<details><summary>Tests, assumption checks and details</summary>"
-                         + table_html(hyp[detail]) + "</details>")
+            parts.append(details("Tests, assumption checks and details", table_block(hyp[detail])))
         overall = hyp[hyp["condition"].astype(str) == "both"] if "condition" in hyp else hyp
         if overall.empty:
             overall = hyp
@@ -1186,14 +1737,13 @@ def section_hypotheses(ctx: ReportContext) -> str:
                    .apply(lambda v: "/".join(sorted(set(map(str, v))))))
         verdict = "; ".join(
             f"{h} {v} (thesis: {thesis.get(str(h), NOT_TRANSCRIBED)})" for h, v in summary.items())
-        agree = all(str(v) == thesis.get(str(h)) for h, v in summary.items())
-        kind = "" if agree else "bad"
+        kind = OUTCOME_STYLE[worst(judge_verdict(str(v), thesis.get(str(h)))
+                                   for h, v in summary.items())]
     mixed = ctx.table("stats/mixed_model")
     if mixed is not None:
-        parts.append("<h3>Linear mixed model for H2 (stats/mixed_model.tsv)</h3>"
-                     + table_html(mixed))
+        parts.extend([h3("Linear mixed model for H2 (stats/mixed_model.tsv)"), table_block(mixed)])
     parts.append(paper_section_details(ctx, "hypotheses"))
-    return section_html("hypotheses", assemble(verdict, kind, parts, ctx.figures.get("hypotheses", []), section="hypotheses", optional=True))
+    return make_section("hypotheses", assemble(verdict, kind, parts, ctx.figures.get("hypotheses", []), section="hypotheses", optional=True))
 
 
 def thesis_verdicts(df: pd.DataFrame | None) -> dict[str, str]:
@@ -1234,63 +1784,75 @@ def paper_r(paper: pd.DataFrame | None, row: str, column: str) -> str:
     return ", ".join(f"{fmt_paper(r)} {c}" for r, c in zip(sel["r"], sel["condition"], strict=True))
 
 
-def section_validation(ctx: ReportContext) -> str:
+def section_validation(ctx: ReportContext) -> Section | None:
     """Simulated cohorts: the recovery summary, the only truth-derived content."""
     rec = ctx.table("validation/recovery_summary")
     if not ctx.simulated or rec is None:
-        return ""
-    return ('<div class="validation" id="validation"><h2>Simulator check: parameter recovery</h2>'
-            '<p class="note">This box compares the estimates with the simulator\'s true parameters '
-            "(validation/recovery_summary.tsv). It checks the pipeline on simulated data and is "
-            "not a result of the experiment; a real cohort has no such box.</p>"
-            + recovery_flag(rec) + table_html(rec, max_rows=80) + "</div>")
+        return None
+    return Section("validation", "Simulator check: parameter recovery",
+                   blocks=[recovery_flag(rec), table_block(rec, max_rows=80)],
+                   template="sections/validation.html.j2", nav="Simulator check")
 
 
-def recovery_flag(rec: pd.DataFrame) -> str:
+def recovery_flag(rec: pd.DataFrame) -> dict | None:
     """A flag naming the rows of the recovery summary that fail their threshold (``pass``)."""
     if "pass" not in rec.columns:
-        return ""
+        return None
     failed = rec[~_as_bool(rec["pass"])]
     if failed.empty:
-        return "<p>Every recovery statistic is within its threshold.</p>"
+        return para("Every recovery statistic is within its threshold.")
     what = ", ".join(str(v) for v in failed.get("parameter", failed.index))
-    return (f'<div class="flag">{len(failed)} of {len(rec)} recovery statistic(s) outside their '
-            f"threshold: {esc(what)}.</div>")
+    return flag(f"{len(failed)} of {len(rec)} recovery statistic(s) outside their "
+                f"threshold: {what}.")
+
+
+#: The builders of the page's sections in page order; each returns a :class:`Section` (or
+#: None to leave it out). To add a section: write a builder here (data only) and, if the
+#: generic ``section.html.j2`` does not fit, a template ``templates/sections/<id>.html.j2``.
+SECTION_BUILDERS = (
+    "section_scorecard", "section_provenance", "section_validation", "section_identification", "section_pursuit",
+    "section_step", "section_gain_sweep", "section_between_subject", "section_hypotheses",
+)
+
+
+def build_sections(ctx: ReportContext) -> list[Section]:
+    """The page's sections in page order (:data:`SECTION_BUILDERS`)."""
+    sections = [globals()[name](ctx) for name in SECTION_BUILDERS]
+    for s in sections:
+        if s is not None:
+            s.blocks = [b for b in s.blocks if b is not None]
+    return [s for s in sections if s is not None]
 
 
 def render_report(ctx: ReportContext) -> str:
-    """The whole report as one self-contained HTML document."""
-    nav = "".join(f'<a href="#{s}">{esc(t)}</a>' for s, t, _ in SECTIONS)
-    nav = '<a href="#provenance">Provenance</a>' + nav
-    if ctx.simulated and ctx.table("validation/recovery_summary") is not None:
-        nav += '<a href="#validation">Simulator check</a>'
-    body = [
-        section_provenance(ctx),
-        section_validation(ctx),
-        section_identification(ctx),
-        section_pursuit(ctx),
-        section_step(ctx),
-        section_gain_sweep(ctx),
-        section_between_subject(ctx),
-        section_hypotheses(ctx),
-    ]
+    """The whole report as one self-contained HTML document (``templates/report.html.j2``)."""
     title = f"BDFT reproduction report: {ctx.cohort}"
     intro = ("Reproduction of Khoshnewiszadeh (2020), Part I Section IV, for this cohort. "
              f"Values marked “{PAPER_LABEL}” are transcribed from the thesis (resources/paper/).")
-    return (
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-        '<meta name="viewport" content="width=device-width, initial-scale=1">'
-        f"<title>{esc(title)}</title><style>{CSS}</style></head><body>"
-        f'<header class="top"><h1>{esc(title)}</h1><p>{esc(intro)}</p></header>'
-        f"<nav>{nav}</nav><main>{''.join(body)}"
-        f'<p class="note">Generated {esc(ctx.generated)} by bdft-repro; config digest '
-        f"<code>{esc(ctx.config_digest[:16])}</code>.</p></main></body></html>\n"
-    )
+    return environment().get_template("report.html.j2").render(
+        title=title, intro=intro, sections=build_sections(ctx), generated=ctx.generated,
+        config_digest=ctx.config_digest)
+
+
+def render_gallery(ctx: ReportContext) -> str:
+    """The gallery page beside index.html: every per-participant figure as a thumbnail that
+    opens at full size on click (``templates/gallery.html.j2``). The images are linked, not
+    inlined, so neither this page nor index.html grows with the figures' bytes."""
+    groups = []
+    for section in SECTION_IDS:
+        groups += gallery_groups(ctx.figures.get(section, []), section)
+    return environment().get_template("gallery.html.j2").render(
+        title=f"Per-participant figures: {ctx.cohort}", groups=groups, generated=ctx.generated)
 
 
 # --------------------------------------------------------------------------------------------
 # I/O helpers used by the rule script
 # --------------------------------------------------------------------------------------------
+
+
+def file_digest(path: str | os.PathLike) -> str:
+    """sha256 of a file's bytes (the lock file of the software, shown under provenance)."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def config_digest(config: dict) -> str:
@@ -1300,30 +1862,56 @@ def config_digest(config: dict) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def software_versions() -> dict[str, str]:
-    """Versions of python and the scientific stack (``bdft`` is the bdft-repro distribution)."""
+def software_versions(distribution: str = DISTRIBUTION) -> dict[str, str]:
+    """Versions of python, of ``distribution`` (shown as ``bdft``, from its installed metadata,
+    i.e. pyproject's version) and of every dependency it declares (pyproject
+    ``dependencies``: numpy, scipy, pandas, statsmodels, matplotlib, seaborn, jinja2, ...)."""
     import platform
 
     out = {"python": platform.python_version()}
-    for name in VERSIONED[1:]:
+    try:
+        out["bdft"] = metadata.version(distribution)
+        requires = metadata.requires(distribution) or []
+    except metadata.PackageNotFoundError:
+        out["bdft"], requires = "not installed", []
+    names = {re.split(r"[\s<>=!~;\[(]", r, maxsplit=1)[0] for r in requires if "extra ==" not in r}
+    for name in sorted(names | set(VERSIONED), key=str.lower):
         try:
-            out["bdft" if name == "bdft-repro" else name] = metadata.version(name)
+            out[name.lower()] = metadata.version(name)
         except metadata.PackageNotFoundError:
-            out["bdft" if name == "bdft-repro" else name] = "not installed"
+            out[name.lower()] = "not installed"
     return out
 
 
-def report_date(environ: dict | None = None) -> str:
-    """Generation date (UTC): now, or SOURCE_DATE_EPOCH when set (reproducible-builds.org).
+def report_date(environ: dict | None = None, inputs: Iterable[str | os.PathLike] = ()) -> str:
+    """Generation date (UTC): SOURCE_DATE_EPOCH when set (reproducible-builds.org), else the
+    modification time of the newest of ``inputs`` (files, or directories: their newest file),
+    else now.
 
-    The date is the only part of the page that depends on when it was made; set
-    SOURCE_DATE_EPOCH for a byte-identical page from the same inputs.
+    The date is the only part of the page that depends on when it was made; with either of the
+    first two the page is byte-identical for the same inputs.
     """
     environ = os.environ if environ is None else environ
     epoch = environ.get("SOURCE_DATE_EPOCH")
-    moment = (_dt.datetime.fromtimestamp(int(epoch), tz=_dt.UTC) if epoch
-              else _dt.datetime.now(tz=_dt.UTC))
+    if epoch:
+        moment = _dt.datetime.fromtimestamp(int(epoch), tz=_dt.UTC)
+    else:
+        newest = newest_mtime(inputs)
+        moment = (_dt.datetime.fromtimestamp(newest, tz=_dt.UTC) if newest is not None
+                  else _dt.datetime.now(tz=_dt.UTC))
     return moment.strftime("%Y-%m-%d %H:%M UTC")
+
+
+def newest_mtime(paths: Iterable[str | os.PathLike]) -> float | None:
+    """The newest modification time of ``paths`` (a directory: of the files below it)."""
+    times = []
+    for p in paths:
+        p = Path(p)
+        if p.is_dir():
+            times += [f.stat().st_mtime for f in p.rglob("*") if f.is_file()]
+        elif p.exists():
+            times.append(p.stat().st_mtime)
+    return max(times) if times else None
 
 
 def read_tsv(path: str | os.PathLike) -> pd.DataFrame:
@@ -1354,7 +1942,7 @@ FIGURE_CAPTIONS = (
     ("identification:parameters", "Fig. 12: SA parameters (boxes) and OSFA values (red diamonds)"),
     ("fig6_bode", "Fig. 6: Bode plot of the FRF with the SA and OSFA models"),
     ("bode", "Bode plot of the FRF with the participant's SA model"),
-    ("vaf", "Fig. 11: VAF of the run, SA and OSFA models"),
+    ("vaf", "Fig. 11: VAF of the SA and OSFA models on every identification run"),
     ("psd", "Fig. 13: PSD of the screen input, raw and cancelled"),
     ("reduction", "Fig. 14: BDFT reduction (Eq. 6) per participant"),
     ("bdft_sessions", "Fig. 15: BDFT share in the identification and evaluation sessions"),
@@ -1399,10 +1987,13 @@ def stage_and_name(path: Path) -> tuple[str, str]:
     return (path.parent.name, path.name)
 
 
-def load_figures(paths: Iterable[str | os.PathLike]) -> dict[str, list[tuple[str, bytes]]]:
+def load_figures(paths: Iterable[str | os.PathLike], page_dir: str | os.PathLike | None = None
+                 ) -> dict[str, list[Figure]]:
     """PNG files (or directories of them) under ``<stage>/figures/`` grouped by section.
 
-    A figure's name is its path below ``figures/`` (e.g. ``HOR/psd.png``).
+    A figure's name is its path below ``figures/`` (e.g. ``HOR/psd.png``). Figures shown on
+    index.html are read (inlined); per-participant figures are not (the gallery page links
+    them). ``page_dir``: the report page's directory, for the links to the PNG and SVG files.
     """
     files: list[Path] = []
     for p in paths:
@@ -1411,10 +2002,21 @@ def load_figures(paths: Iterable[str | os.PathLike]) -> dict[str, list[tuple[str
             files += sorted(p.rglob("*.png"))
         elif p.suffix.lower() == ".png" and p.exists():
             files.append(p)
-    out: dict[str, list[tuple[str, bytes]]] = {}
+    out: dict[str, list[Figure]] = {}
     named = {stage_and_name(f): f for f in files}
+
+    def rel(path: Path) -> str:
+        if page_dir is None:
+            return ""
+        return Path(os.path.relpath(path, page_dir)).as_posix()
+
     for (stage, name) in sorted(named, key=lambda sn: (sn[0], figure_sort_key(sn[1]))):
-        out.setdefault(figure_section(stage, name), []).append((name, named[stage, name].read_bytes()))
+        path = named[stage, name]
+        svg = path.with_suffix(".svg")
+        fig = Figure(name=name, png=None if figure_group(name) else path.read_bytes(),
+                     href=rel(path), svg=rel(svg) if svg.exists() and page_dir is not None
+                     else "", stage=stage)
+        out.setdefault(figure_section(stage, name), []).append(fig)
     return out
 
 

@@ -178,6 +178,8 @@ rule plot_cancellation:
         sweep="results/{cohort}/cancellation/gain_sweep.tsv",
         optimum="results/{cohort}/cancellation/gain_optimum.tsv",
         trace="results/{cohort}/cancellation/step_trace.tsv",
+        # the thesis' values marked on Fig. 14, 17 and 18
+        paper=os.path.join(PAPER_DIR, "reported_values.tsv"),
     output:
         **{name: CANCELLATION_REPORT[name] for name in CANCELLATION_FIGURES},
     log:
@@ -191,6 +193,7 @@ rule plot_cancellation:
         mem_mb=1000,
         runtime=10,
     params:
+        svg=config["figures"]["svg"],
         dwell_s=config["step"]["dwell_s"],
     script:
         "../scripts/plot_cancellation.py"
@@ -214,6 +217,7 @@ rule plot_cross_run:
         mem_mb=1000,
         runtime=10,
     params:
+        svg=config["figures"]["svg"],
         colour_scale=config["cancellation"]["colour_scale_pct"],
     script:
         "../scripts/plot_cancellation.py"

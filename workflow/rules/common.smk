@@ -216,6 +216,58 @@ def report_config(wildcards):
     return shown
 
 
+def report_settings(cohort):
+    """The config keys the report shows, in the shape of the config (bdft.report.ReportContext):
+    the cohort's source, the conditions (order), the model structure and its fit limits, the
+    VAF and bound thresholds of the fit, the H1 threshold and alpha, on_invalid_run."""
+    structure = config["model"]["structure"]
+    fit = config.get("fit", {})
+    stats = config.get("stats", {})
+    return {
+        "cohorts": {cohort: config["cohorts"][cohort]},
+        "conditions": {c: {} for c in config["conditions"]},
+        "model": {
+            "structure": structure,
+            "structures": {structure: config["model"]["structures"][structure]},
+        },
+        "fit": {k: fit[k] for k in ("low_vaf_pct", "bound_tolerance") if k in fit},
+        "stats": {k: stats[k] for k in ("alpha", "h1_expected_reduction_pct") if k in stats},
+        "on_invalid_run": config.get("on_invalid_run", "error"),
+    }
+
+
+def report_git_commit():
+    """The workflow's git commit (with a note when tracked files have uncommitted changes)."""
+    import subprocess
+
+    def git(*args):
+        return subprocess.run(
+            ["git", "-C", WORKFLOW_ROOT, *args], capture_output=True, text=True, timeout=20
+        )
+
+    try:
+        head = git("rev-parse", "HEAD")
+        if head.returncode != 0:
+            return ""
+        dirty = git("status", "--porcelain", "--untracked-files=no").stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return head.stdout.strip() + (" (with uncommitted changes)" if dirty else "")
+
+
+def config_digest(settings):
+    """sha256 of the canonical JSON of ``settings`` (sorted keys, compact separators), as
+    bdft.report.config_digest computes it (not imported: the Snakemake process stays free of
+    the numeric stack)."""
+    import hashlib
+    import json
+
+    text = json.dumps(
+        settings, sort_keys=True, separators=(",", ":"), default=str, ensure_ascii=False
+    )
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
 def final_targets():
     """Everything `snakemake` builds by default, for every cohort in run_cohorts."""
     targets = []

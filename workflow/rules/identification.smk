@@ -66,6 +66,7 @@ rule analyse_participant:
         mem_mb=1000,
         runtime=15,
     params:
+        svg=config["figures"]["svg"],
         participant_dir=lambda wc: os.path.join(raw_dir(wc.cohort), wc.participant),
         on_invalid_run=config["on_invalid_run"],
         qc=config["qc"],
@@ -162,6 +163,7 @@ rule plot_identification:
         mem_mb=2000,
         runtime=20,
     params:
+        svg=config["figures"]["svg"],
         structure=config["model"]["structure"],
         conditions=list(config["conditions"]),
     script:

@@ -3,6 +3,7 @@
 # pursuit cancellation, step task, gain sweep, between-subject variability and hypotheses, each
 # with its figures inlined, the cohort's numbers beside the thesis' (resources/paper) and a
 # verdict. The page itself is also part of `snakemake --report` (category "Report").
+# The script reads no config: every setting it shows comes through params (report_settings).
 
 
 rule html_report:
@@ -18,6 +19,12 @@ rule html_report:
             category="Report",
             labels={"cohort": "{cohort}", "file": "index.html"},
         ),
+        gallery=report(
+            "results/{cohort}/report/gallery.html",
+            caption="../../report/report_index.rst",
+            category="Report",
+            labels={"cohort": "{cohort}", "file": "gallery.html"},
+        ),
     log:
         "results/{cohort}/logs/html_report/html_report.log",
     benchmark:
@@ -31,6 +38,9 @@ rule html_report:
     params:
         cohort=lambda wildcards: wildcards.cohort,
         has_evaluation=lambda wildcards: has_evaluation(wildcards.cohort),
-        config=report_config,
+        settings=lambda wildcards: report_settings(wildcards.cohort),
+        config_digest=lambda wildcards: config_digest(report_config(wildcards)),
+        git_commit=report_git_commit(),
+        svg=config["figures"]["svg"],
     script:
         "../scripts/html_report.py"

@@ -150,6 +150,7 @@ rule plot_stats:
         mem_mb=1500,
         runtime=10,
     params:
+        svg=config["figures"]["svg"],
         sessions=config["sessions"],
     script:
         "../scripts/plot_stats.py"

@@ -60,8 +60,8 @@ with rule_logging(snakemake) as log:
     io.write_tsv(fits, output.fits)
 
     # matplotlib only now: a failed validation or fit has not paid for its import
-    import matplotlib.pyplot as plt
     from bdft.figures import identification as figures
+    from bdft.figures.common import save_figure
 
     names = models.STRUCTURES[settings.fit.structure]
     sa = models.subject_average(fits, names) if len(fits) else None
@@ -71,6 +71,5 @@ with rule_logging(snakemake) as log:
         sa_params = None if row is None or row.empty else {n: float(row.iloc[0][n]) for n in names}
         fig = figures.bode_figure(points, sa_params, None, settings.fit.structure, participant,
                                   condition)
-        fig.savefig(output[f"bode_{condition}"], dpi=110)
-        plt.close(fig)
+        save_figure(fig, output[f"bode_{condition}"], dpi=110, svg=bool(params.svg))
     log.info("Bode plots of %s written", ", ".join(conditions))

@@ -1,4 +1,4 @@
-"""Rule html_report: read the cohort's tables and figures, render the self-contained page."""
+"""Rule html_report: read the cohort's tables and figures, render index.html and gallery.html."""
 
 import os
 from pathlib import Path
@@ -16,7 +16,8 @@ with rule_logging(snakemake) as log:
     tables["identification/fits"] = list(snakemake.input.fits)
     loaded = report.load_tables(tables)
     log.info("tables: %s", ", ".join(sorted(loaded)))
-    figures = report.load_figures(snakemake.input.figures)
+    page_dir = Path(snakemake.output.html).parent
+    figures = report.load_figures(snakemake.input.figures, page_dir)
     log.info("figures: %s", {k: len(v) for k, v in sorted(figures.items())})
     paper_dirs = {os.path.dirname(p) for p in snakemake.input.paper}
     paper = {}
@@ -24,18 +25,20 @@ with rule_logging(snakemake) as log:
         paper.update(report.load_paper(d))
     log.info("thesis tables: %s", ", ".join(sorted(paper)) or "none")
 
-    config = dict(snakemake.params.config)
     context = report.ReportContext(
         cohort=cohort,
-        config=config,
+        config=dict(snakemake.params.settings),
         tables=loaded,
         figures=figures,
         paper=paper,
         has_evaluation=bool(snakemake.params.has_evaluation),
         versions=report.software_versions(),
-        generated=report.report_date(),
-        config_digest=report.config_digest(config),
+        generated=report.report_date(inputs=list(snakemake.input)),
+        config_digest=snakemake.params.config_digest,
+        git_commit=snakemake.params.git_commit,
+        lock_digest=report.file_digest(snakemake.input.lock),
     )
-    html_text = report.render_report(context)
-    Path(snakemake.output.html).write_text(html_text, encoding="utf-8")
-    log.info("wrote %s (%d bytes)", snakemake.output.html, len(html_text))
+    for name, text in ((snakemake.output.html, report.render_report(context)),
+                       (snakemake.output.gallery, report.render_gallery(context))):
+        Path(name).write_text(text, encoding="utf-8")
+        log.info("wrote %s (%d bytes)", name, len(text))
