@@ -28,6 +28,7 @@ README), and prints the Markdown table at the end.
     python workflow/scripts/bench.py            # everything (about 15 min on 2 cores)
     python workflow/scripts/bench.py --quick    # scaling on 18 participants only
     python workflow/scripts/bench.py --sizes 18 36 --keep --workdir /tmp/bench
+    python workflow/scripts/bench.py --quick --only adg --against 7a9b0cc   # back to back
 """
 
 from __future__ import annotations
@@ -59,10 +60,12 @@ SKIP_TABLE = re.compile(r"(^|/)(benchmarks|logs)/")
 # --- running things -------------------------------------------------------------------------
 
 class Timed:
-    """Wall time [s] and peak resident memory [MB] of one finished command."""
+    """Wall time [s], CPU time [s] (user + system of the whole process tree) and peak resident
+    memory [MB] of one finished command. The CPU time hardly depends on what else the machine
+    is doing; the wall time does."""
 
-    def __init__(self, seconds: float, max_rss_mb: float, stdout: str):
-        self.seconds, self.max_rss_mb, self.stdout = seconds, max_rss_mb, stdout
+    def __init__(self, seconds: float, max_rss_mb: float, stdout: str, cpu_s: float = float("nan")):
+        self.seconds, self.max_rss_mb, self.stdout, self.cpu_s = seconds, max_rss_mb, stdout, cpu_s
 
 
 def run(cmd: list[str], log: Path, cwd: Path | None = None) -> Timed:
@@ -83,7 +86,7 @@ def run(cmd: list[str], log: Path, cwd: Path | None = None) -> Timed:
     if proc.returncode != 0:
         sys.exit(f"bench: command failed ({proc.returncode}): {' '.join(cmd)}\n"
                  f"{text[-4000:]}\n(full log: {log})")
-    return Timed(seconds, usage.ru_maxrss / 1024, text)
+    return Timed(seconds, usage.ru_maxrss / 1024, text, usage.ru_utime + usage.ru_stime)
 
 
 def snakemake(workdir: Path, config: Path, *targets: str, extra: tuple[str, ...] = (),
@@ -277,6 +280,26 @@ def plain_identification(raw: Path, out: Path) -> None:
 
 # --- the bench ---------------------------------------------------------------------------------
 
+def baseline_rows(args, root: Path) -> list[dict]:
+    """The measurements of ``args.only`` by the bench of git revision ``args.against``, run
+    from a worktree of it (its package first on the path), before this tree's."""
+    tree = root / "baseline-tree"
+    subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(tree),
+                    args.against], check=True, capture_output=True)
+    try:
+        cmd = [sys.executable, str(tree / "workflow/scripts/bench.py"), "--only", args.only,
+               "--workdir", str(root / "baseline-runs"), "--cores", str(args.cores),
+               "--sizes", *map(str, [18] if args.quick else args.sizes)]
+        env = dict(ENV, PYTHONPATH=str(tree / "workflow"))
+        subprocess.run(cmd, env=env, check=True)
+        table = pd.read_csv(tree / "results/bench/bench.tsv", sep="\t")
+        table.insert(1, "version", args.against)
+        return table.to_dict("records")
+    finally:
+        subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)],
+                       capture_output=True)
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="scaling on 18 participants only")
@@ -286,6 +309,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--workdir", type=Path, help="where the runs go (default a temp dir)")
     ap.add_argument("--keep", action="store_true", help="keep the run directories")
     ap.add_argument("--only", default="afbcdge", help="letters of the measurements to make")
+    ap.add_argument("--against", metavar="REV",
+                    help="first run the same measurements with the workflow of git revision REV "
+                         "(a worktree of it), back to back, and write both to bench.tsv")
     args = ap.parse_args(argv)
     sizes = [18] if args.quick else args.sizes
     root = args.workdir or Path(tempfile.mkdtemp(prefix="bdft-bench-"))
@@ -293,12 +319,15 @@ def main(argv: list[str] | None = None) -> None:
     OUT.mkdir(parents=True, exist_ok=True)
     cohort, sim = default_cohort()
     rows: list[dict] = []
+    if args.against:
+        rows += baseline_rows(args, root)
     per_rule: list[pd.DataFrame] = []
 
     def record(key, what, seconds, **extra):
         # the machine's 1-minute load average: other work running during a measurement
         extra.setdefault("load", round(os.getloadavg()[0], 1))
-        rows.append({"key": key, "measurement": what, "seconds": round(seconds, 2), **extra})
+        rows.append({"key": key, "version": "this tree", "measurement": what,
+                     "seconds": round(seconds, 2), **extra})
         pd.DataFrame(rows).to_csv(OUT / "bench.tsv", sep="\t", index=False)  # so far
         print(f"[bench] {key}: {what}: {seconds:.1f} s "
               + " ".join(f"{k}={v}" for k, v in extra.items()), flush=True)
@@ -311,6 +340,7 @@ def main(argv: list[str] | None = None) -> None:
     n18 = len(participants_of(cold / "results" / cohort / "raw"))
     record("a", f"cold make all ({n18} participants, simulation + DAG + report)",
            wf.seconds + rep.seconds, workflow_s=round(wf.seconds, 1),
+           workflow_cpu_s=round(wf.cpu_s, 1),
            report_s=round(rep.seconds, 1), max_rss_mb=round(max(wf.max_rss_mb, rep.max_rss_mb)))
     wf.load = round(os.getloadavg()[0], 1)
     scaling = {n18: (wf, job_table(cold))}
@@ -359,6 +389,8 @@ def main(argv: list[str] | None = None) -> None:
         record("d", f"incremental rerun after adding {new} (all outputs)", inc.seconds,
                full_run_s=round(full_run.seconds, 1),
                ratio_to_full=round(inc.seconds / full_run.seconds, 2),
+               cpu_s=round(inc.cpu_s, 1), full_run_cpu_s=round(full_run.cpu_s, 1),
+               cpu_ratio_to_full=round(inc.cpu_s / full_run.cpu_s, 2),
                jobs=jobs_run(inc.stdout), full_jobs=jobs_run(full_run.stdout),
                tables_identical=f"{same}/{len(b_tables)}")
 
@@ -383,6 +415,7 @@ def main(argv: list[str] | None = None) -> None:
             record("g", f"identification of an independent cohort ({n} participants), workflow",
                    wf_id.seconds, plain_script_s=round(plain.seconds, 1),
                    speedup=round(plain.seconds / wf_id.seconds, 2), participants=n,
+                   cpu_s=round(wf_id.cpu_s, 1), plain_script_cpu_s=round(plain.cpu_s, 1),
                    **agreement)
             if not args.keep:
                 shutil.rmtree(root / name)
@@ -468,16 +501,16 @@ def markdown(table: pd.DataFrame, cores: int) -> str:
         return f"{int(v)}" if isinstance(v, float) and v.is_integer() else f"{v}"
 
     def extras(row):
-        skip = {"key", "measurement", "seconds"}
+        skip = {"key", "version", "measurement", "seconds"}
         return ", ".join(f"{k} {fmt(row[k])}" for k in table.columns
                          if k not in skip and pd.notna(row[k]))
 
     lines = [f"Measured by `make bench` on this machine ({cores} cores; `load`: the 1-minute "
              "load average when the measurement ended).", "",
-             "| | measurement | wall time [s] | details |", "|---|---|---:|---|"]
+             "| | version | measurement | wall time [s] | details |", "|---|---|---|---:|---|"]
     for _, row in table.iterrows():
-        lines.append(f"| {row['key']} | {row['measurement']} | {row['seconds']:.1f} | "
-                     f"{extras(row)} |")
+        lines.append(f"| {row['key']} | {row.get('version', 'this tree')} | {row['measurement']} "
+                     f"| {row['seconds']:.1f} | {extras(row)} |")
     return "\n".join(lines) + "\n"
 
 
