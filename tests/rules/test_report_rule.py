@@ -5,6 +5,7 @@ SOURCE_DATE_EPOCH."""
 from __future__ import annotations
 
 import datetime as dt
+import hashlib
 import os
 import re
 import shutil
@@ -58,9 +59,14 @@ def test_html_report_rule(run_rule, tiny_workflow):
     # thesis values are labelled, the simulator check is present and labelled as such
     assert report.PAPER_LABEL in page
     assert "Simulator check" in page
-    # the rule wrote its log, which ends with the memory of the worker that ran it
+    # the rule wrote its log and Snakemake its benchmark (the job's own memory and time)
     log = (workdir / "results/tiny/logs/html_report/html_report.log").read_text()
-    assert re.search(r"peak memory of this process so far: [0-9]+ MB\n$", log)
+    assert re.search(r"wrote results/tiny/report/index.html \([0-9]+ bytes\)", log)
+    bench = (workdir / "results/tiny/benchmarks/html_report.tsv").read_text().splitlines()
+    assert bench[0].split("\t")[:3] == ["s", "h:m:s", "max_rss"] and len(bench) == 2
+    # the provenance names the exact software: the digest of requirements.lock
+    lock_digest = hashlib.sha256((REPO / "requirements.lock").read_bytes()).hexdigest()
+    assert lock_digest in page
 
 
 def test_html_report_script_reads_no_config():
