@@ -69,11 +69,11 @@ def test_analyse_participant(run_rule):
     runs = fit.identification_runs(index, settings.session, settings.conditions)
     runs["log_path"] = [str(workdir / p) for p in runs["log_path"]]
     frf_again, fits_again = fit.identify_participant(runs, settings)
-    np.testing.assert_array_equal(frf_again["H_re"].to_numpy(), frf["H_re"].to_numpy())
-    np.testing.assert_array_equal(frf_again["H_sd"].to_numpy(), frf["H_sd"].to_numpy())
-    for name in NAMES:
-        # the fit of the same FRF from the same starts: written with 10 significant digits
-        np.testing.assert_allclose(fits_again[name], fits[name], rtol=1e-9)
+    # written as the job writes them, the tables are the job's, byte for byte
+    io.write_tsv(frf_again, workdir / "frf_again.tsv")
+    assert (workdir / "frf_again.tsv").read_bytes() == (workdir / targets[0]).read_bytes()
+    io.write_tsv(fits_again, workdir / "fits_again.tsv")
+    assert (workdir / "fits_again.tsv").read_bytes() == (workdir / targets[1]).read_bytes()
 
     features = cancel.read_evaluation_features(workdir / targets[3])
     evaluation = index[(index["session"] == "ses-2") & ~index["training"].astype(bool)]

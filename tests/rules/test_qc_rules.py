@@ -68,7 +68,8 @@ def test_valid_cohort_is_indexed(tmp_path, valid_raw):
     assert excluded.empty and list(excluded.columns) == list(io.EXCLUDED_COLUMNS)
     flag = (tmp_path / TARGET).read_text()
     assert "runs\t10" in flag and "excluded\t0" in flag
-    assert written_dirs(tmp_path) == {"qc", "logs"}
+    # validation is part of each participant's job (analyse_participant), which also identifies
+    assert written_dirs(tmp_path) == {"qc", "logs", "benchmarks", "identification"}
 
 
 def _nan_in_touch(raw: Path) -> Path:
@@ -92,8 +93,11 @@ def test_faulty_cohort_stops_before_any_result(tmp_path, valid_raw, fault, phras
     proc = snakemake(tmp_path, TARGET, configfile=config, check=False)
     assert proc.returncode != 0
     assert broken.name in proc.stderr and phrase in proc.stderr
-    # Validation writes nothing but its own tables, logs and benchmarks; no flag, no run index.
-    assert written_dirs(tmp_path) <= {"qc", "logs", "benchmarks"}
+    # No partial output: the failed participant job's outputs are removed (Snakemake may leave
+    # their empty directories), no flag, no run index.
+    assert written_dirs(tmp_path) <= {"qc", "logs", "benchmarks", "identification"}
+    broken_participant = "sub-02"
+    assert not list((tmp_path / "results/fixture").rglob(f"{broken_participant}*_f*.tsv"))
     assert not (tmp_path / "results/fixture/qc/validation.ok").exists()
     assert not (tmp_path / "results/fixture/qc/run_index.tsv").exists()
 

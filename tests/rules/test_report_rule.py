@@ -96,11 +96,13 @@ def test_html_report_is_deterministic(tiny_workflow, tmp_path, epoch):
         env["SOURCE_DATE_EPOCH"] = epoch
     # every copied file is moved back by a day (order kept), and a figure (a leaf input: only
     # the report reads it) made the newest of them: the date of the page then differs from the
-    # time of the run, unless the thesis tables of the checkout are newer still
+    # time of the run, unless the checkout's own inputs are newer still
     day = 86400
     files = [p for p in (tiny_workflow / "results").rglob("*") if p.is_file()]
     newest = int(max(p.stat().st_mtime for p in files)) + 1 - day
-    paper = max(p.stat().st_mtime for p in (REPO / "resources/paper").glob("*.tsv"))
+    # inputs from the checkout itself: the thesis tables and the software lock
+    paper = max(p.stat().st_mtime for p in [*(REPO / "resources/paper").glob("*.tsv"),
+                                            REPO / "requirements.lock"])
     pages = []
     for name in ("a", "b"):
         workdir = tmp_path / name
