@@ -365,7 +365,7 @@ def test_figure_names_and_captions(tmp_path):
                                 ("cancellation", "stats", "identification")])
     assert [f.name for f in figs["pursuit"]] == ["HOR/psd.png", "VER/psd.png"]
     assert [f.name for f in figs["between-subject"]] == ["session_change_HOR.png"]
-    assert figs["pursuit"][0].png == b"png" and figs["pursuit"][0].href == ""
+    assert figs["pursuit"][0].read() == b"png" and figs["pursuit"][0].href == ""
     assert report.figure_caption("HOR/psd.png").startswith("Fig. 13")
     assert report.figure_caption("HOR/psd.png").endswith("(HOR)")
     assert report.figure_caption("session_change_VER.png").endswith("(VER)")
@@ -382,8 +382,9 @@ def test_per_participant_figures_go_to_the_gallery(tmp_path):
     page = tmp_path / "report"
     figs = report.load_figures([tmp_path / "identification" / "figures"], page_dir=page)
     by_name = {f.name: f for f in figs["identification"]}
-    # per-participant figures are not read (not inlined), only linked
-    assert by_name["bode/HOR/sub-01.png"].png is None and by_name["vaf.png"].png == b"png"
+    # per-participant figures are not inlined, only linked; no file is read while loading
+    assert not by_name["bode/HOR/sub-01.png"].inline and by_name["vaf.png"].inline
+    assert by_name["vaf.png"].png is None and by_name["vaf.png"].read() == b"png"
     assert by_name["bode/HOR/sub-01.png"].href == "../identification/figures/bode/HOR/sub-01.png"
     assert by_name["bode/HOR/sub-01.png"].svg == "../identification/figures/bode/HOR/sub-01.svg"
     assert by_name["bode/VER/sub-01.png"].svg == ""
@@ -446,6 +447,15 @@ def test_render_with_the_repository_paper_tables(tmp_path):
     assert "19.27" in html_text and "&gt; 90" in html_text and "0.77" in html_text
     assert "partially accepted" in html_text
     assert "Appendix B" in html_text
+
+
+def test_write_report_streams_the_same_page(tmp_path):
+    ctx = fake_context(tmp_path)
+    out = tmp_path / "index.html"
+    size = report.write_report(ctx, out)
+    text = out.read_text(encoding="utf-8")
+    assert text == report.render_report(ctx) and size == len(text.encode("utf-8"))
+    assert text.count("data:image/png;base64,") == 26
 
 
 def test_render_with_no_tables_at_all():

@@ -168,10 +168,12 @@ TABLE4_NAMES = {"fd_variance_share": "bdft_identification_pct", "height": "heigh
 class Figure:
     """A figure file the report shows.
 
-    ``name``: its path below ``<stage>/figures/`` (e.g. ``HOR/psd.png``); ``png``: its bytes,
-    inlined in index.html, or None for a per-participant figure (shown on the gallery page by
-    reference, so the report's size and memory do not grow with the cohort); ``href`` and
-    ``svg``: the PNG and the SVG beside it relative to the report page ('' when unknown/none).
+    ``name``: its path below ``<stage>/figures/`` (e.g. ``HOR/psd.png``); ``png`` its bytes or
+    ``path`` its file (read only while the page is written, see :class:`DataURI`);
+    ``inline``: inlined in index.html, else (a per-participant figure) shown on the gallery
+    page by reference, so that neither the page nor the report job grows with the cohort;
+    ``href`` and ``svg``: the PNG and the SVG beside it relative to the report page ('' when
+    unknown / none).
     """
 
     name: str
@@ -179,6 +181,19 @@ class Figure:
     href: str = ""
     svg: str = ""
     stage: str = ""
+    path: str = ""
+    inline: bool = True
+
+    def read(self) -> bytes:
+        """The PNG bytes (from ``png`` or the file)."""
+        return self.png if self.png is not None else Path(self.path).read_bytes()
+
+    def size(self) -> tuple[int, int]:
+        """(width, height) from the PNG header."""
+        if self.png is not None:
+            return png_size(self.png)
+        with open(self.path, "rb") as f:
+            return png_size(f.read(24))
 
     @property
     def anchor(self) -> str:
@@ -506,14 +521,30 @@ def png_size(png: bytes) -> tuple[int, int]:
     return (int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big"))
 
 
+class DataURI:
+    """The ``data:`` URI of a figure, made when the template writes it (``__html__``): with
+    :func:`write_report` streaming the page, one figure's bytes are in memory at a time."""
+
+    __slots__ = ("figure",)
+
+    def __init__(self, figure: Figure):
+        self.figure = figure
+
+    def __str__(self) -> str:
+        return png_data_uri(self.figure.read())
+
+    def __html__(self) -> str:  # base64 needs no escaping
+        return str(self)
+
+
 def figure_data(fig: Figure, section: str = "") -> dict:
     """One figure for the templates: caption, image source (inlined PNG or the file), links.
 
     A wide figure (aspect > 1.9) spans the grid."""
     cap = figure_caption(fig.name, section)
-    w, h = png_size(fig.png) if fig.png is not None else (0, 0)
+    w, h = fig.size() if fig.inline else (0, 0)
     return {"name": fig.name, "caption": cap, "anchor": fig.anchor,
-            "src": png_data_uri(fig.png) if fig.png is not None else fig.href,
+            "src": DataURI(fig) if fig.inline else fig.href,
             "href": fig.href, "svg": fig.svg, "wide": bool(h and w / h > 1.9)}
 
 
@@ -532,9 +563,11 @@ def gallery_groups(figures: Sequence[Figure], section: str = "") -> list[dict]:
     groups: dict[str, dict[str, list]] = {}
     for f in figures:
         g = figure_group(f.name)
-        if g:
+        if g and not f.inline:
             cond = Path(f.name).parts[1]
-            groups.setdefault(g, {}).setdefault(cond, []).append(figure_data(f, section))
+            # the group and the condition are the headings: the caption names the participant
+            entry = {**figure_data(f, section), "caption": f"{Path(f.name).stem}, {cond}"}
+            groups.setdefault(g, {}).setdefault(cond, []).append(entry)
     return [{"id": f"{section}-{g}" if section else g, "caption": figure_caption(g),
              "n": sum(len(v) for v in conds.values()),
              "conditions": [{"name": c, "figures": v} for c, v in conds.items()]}
@@ -548,7 +581,7 @@ def figures_block(figures: Sequence[Figure], section: str = "",
     Per-participant figures (``group/<condition>/<participant>.png``) are not on the page: a
     link leads to their group on the gallery page (:data:`GALLERY_PAGE`).
     """
-    main = [figure_data(f, section) for f in figures if not figure_group(f.name)]
+    main = [figure_data(f, section) for f in figures if f.inline]
     links = [{"caption": g["caption"], "n": g["n"], "href": f"{GALLERY_PAGE}#{g['id']}"}
              for g in gallery_groups(figures, section)]
     return {"kind": "figures", "main": main, "optional": optional, "groups": links}
@@ -1826,12 +1859,25 @@ def build_sections(ctx: ReportContext) -> list[Section]:
 
 def render_report(ctx: ReportContext) -> str:
     """The whole report as one self-contained HTML document (``templates/report.html.j2``)."""
+    template, data = _report_page(ctx)
+    return template.render(**data)
+
+
+def _report_page(ctx: ReportContext):
     title = f"BDFT reproduction report: {ctx.cohort}"
     intro = ("Reproduction of Khoshnewiszadeh (2020), Part I Section IV, for this cohort. "
              f"Values marked “{PAPER_LABEL}” are transcribed from the thesis (resources/paper/).")
-    return environment().get_template("report.html.j2").render(
+    return environment().get_template("report.html.j2"), dict(
         title=title, intro=intro, sections=build_sections(ctx), generated=ctx.generated,
         config_digest=ctx.config_digest)
+
+
+def write_report(ctx: ReportContext, path: str | os.PathLike) -> int:
+    """Write :func:`render_report`'s page to ``path`` streaming (the page is never one string
+    in memory, figures are read one at a time); returns the number of bytes."""
+    template, data = _report_page(ctx)
+    template.stream(**data).dump(str(path), encoding="utf-8")
+    return os.path.getsize(path)
 
 
 def render_gallery(ctx: ReportContext) -> str:
@@ -1991,9 +2037,10 @@ def load_figures(paths: Iterable[str | os.PathLike], page_dir: str | os.PathLike
                  ) -> dict[str, list[Figure]]:
     """PNG files (or directories of them) under ``<stage>/figures/`` grouped by section.
 
-    A figure's name is its path below ``figures/`` (e.g. ``HOR/psd.png``). Figures shown on
-    index.html are read (inlined); per-participant figures are not (the gallery page links
-    them). ``page_dir``: the report page's directory, for the links to the PNG and SVG files.
+    A figure's name is its path below ``figures/`` (e.g. ``HOR/psd.png``). No file is read
+    here: figures shown on index.html are inlined while the page is written, per-participant
+    figures are linked from the gallery page. ``page_dir``: the report page's directory, for
+    the links to the PNG and SVG files.
     """
     files: list[Path] = []
     for p in paths:
@@ -2013,9 +2060,8 @@ def load_figures(paths: Iterable[str | os.PathLike], page_dir: str | os.PathLike
     for (stage, name) in sorted(named, key=lambda sn: (sn[0], figure_sort_key(sn[1]))):
         path = named[stage, name]
         svg = path.with_suffix(".svg")
-        fig = Figure(name=name, png=None if figure_group(name) else path.read_bytes(),
-                     href=rel(path), svg=rel(svg) if svg.exists() and page_dir is not None
-                     else "", stage=stage)
+        fig = Figure(name=name, path=str(path), inline=not figure_group(name), href=rel(path),
+                     svg=rel(svg) if svg.exists() and page_dir is not None else "", stage=stage)
         out.setdefault(figure_section(stage, name), []).append(fig)
     return out
 

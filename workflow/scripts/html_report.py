@@ -38,7 +38,8 @@ with rule_logging(snakemake) as log:
         git_commit=snakemake.params.git_commit,
         lock_digest=report.file_digest(snakemake.input.lock),
     )
-    for name, text in ((snakemake.output.html, report.render_report(context)),
-                       (snakemake.output.gallery, report.render_gallery(context))):
-        Path(name).write_text(text, encoding="utf-8")
-        log.info("wrote %s (%d bytes)", name, len(text))
+    size = report.write_report(context, snakemake.output.html)
+    log.info("wrote %s (%d bytes)", snakemake.output.html, size)
+    gallery = report.render_gallery(context)
+    Path(snakemake.output.gallery).write_text(gallery, encoding="utf-8")
+    log.info("wrote %s (%d bytes)", snakemake.output.gallery, len(gallery))
