@@ -62,6 +62,7 @@ def test_html_report_rule(run_rule, tiny_workflow):
     # the rule wrote its log and Snakemake its benchmark (the job's own memory and time)
     log = (workdir / "results/tiny/logs/html_report/html_report.log").read_text()
     assert re.search(r"wrote results/tiny/report/index.html \([0-9]+ bytes\)", log)
+    assert re.search(r"wrote results/tiny/report/gallery.html \([0-9]+ bytes\)\n$", log)
     bench = (workdir / "results/tiny/benchmarks/html_report.tsv").read_text().splitlines()
     assert bench[0].split("\t")[:3] == ["s", "h:m:s", "max_rss"] and len(bench) == 2
     # the provenance names the exact software: the digest of requirements.lock
