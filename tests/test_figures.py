@@ -293,3 +293,27 @@ def test_thesis_value_prefers_the_condition_row():
     assert common.thesis_value(rep, "q", "VER", "SA") == 3.0
     assert common.thesis_value(rep, "r", "HOR", "SA") is None  # a range, no single value
     assert common.thesis_value(None, "q", "HOR") is None
+
+
+def test_appendix_c_grid_labels_do_not_overlap():
+    rng = np.random.default_rng(2)
+    n = 18
+    between = pd.DataFrame({"participant_id": [f"sub-{i:02d}" for i in range(1, n + 1)],
+                            "condition": "HOR",
+                            "bdft_identification_pct": rng.normal(1.5, 0.3, n),
+                            "height_cm": rng.normal(180, 7, n), "weight_kg": rng.normal(78, 12, n),
+                            "bmi": rng.normal(24, 3, n), "G": rng.normal(25, 4, n),
+                            "omega": rng.normal(7, 1, n), "zeta": rng.normal(0.7, 0.1, n),
+                            "tau": rng.normal(0.1, 0.01, n)})
+    fig = stats_figures.parameters_vs_bdft(between, pd.DataFrame(
+        columns=["condition", "x", "y", "r", "reason"]), "HOR")
+    assert len(fig.axes) == 16 and not stats_figures.PENDING_LABELS
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    for ax in fig.axes:
+        texts = [t for t in ax.texts if t.get_text().isdigit()]
+        assert sorted(int(t.get_text()) for t in texts) == list(range(1, n + 1))
+        boxes = [t.get_window_extent(renderer) for t in texts]
+        clash = [(texts[i].get_text(), texts[j].get_text()) for i in range(n)
+                 for j in range(i + 1, n) if boxes[i].overlaps(boxes[j])]
+        assert not clash, f"{ax.get_ylabel()} / {ax.get_xlabel()}: overlapping labels {clash}"

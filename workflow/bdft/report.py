@@ -1,29 +1,38 @@
-"""The self-contained HTML reproduction report (``results/<cohort>/report/index.html``).
+"""The self-contained HTML reproduction report (``results/<cohort>/report/index.html``) and
+its gallery of per-participant figures (``gallery.html`` beside it).
 
 A researcher reads this page instead of the results chapter of the thesis (Part I, Section IV):
-provenance of the cohort, then one section per stage in the thesis' order, each with its
-figures, this cohort's numbers beside the thesis' values transcribed in ``resources/paper/``
-and a one-line verdict. Fits at a bound, runs with a low VAF and excluded runs are listed.
+a headline scorecard (one row per claim of the thesis, reproduced yes / partly / no by
+:data:`SCORECARD_RULE`), provenance of the cohort, then one section per stage in the thesis'
+order, each with a verdict styled by its outcome, its figures, and this cohort's numbers beside
+the thesis' values transcribed in ``resources/paper/``. Fits at a bound, runs with a low VAF
+and excluded runs are listed.
 
 Design:
 
-- ``render_report(context) -> str`` is pure: a :class:`ReportContext` of DataFrames and PNG
-  bytes in, one HTML string out (figures inlined as base64 data URIs, CSS inline, no
-  JavaScript, no external request). Same context -> identical HTML.
+- ``render_report(context) -> str`` is pure: a :class:`ReportContext` of DataFrames and
+  :class:`Figure` s in, one HTML string out (the cohort-level figures inlined as base64 data
+  URIs, CSS inline, no JavaScript, no external request; click-to-enlarge is CSS only). Same
+  context -> identical HTML. :func:`write_report` writes the same page streaming (one figure in
+  memory at a time); :func:`render_gallery` the gallery page, which links the per-participant
+  PNG files relative to the page (no server needed), so neither page nor job grows with the
+  figures' bytes.
 - Data and markup are apart: the ``section_*`` builders take the context and return a
   :class:`Section`, a list of plain-dict blocks (``h3``, ``para``, ``flag``, ``table_block``,
-  ``figures_block``, ``details`` ...) holding formatted text only; the Jinja2 templates in
-  ``bdft/templates/`` (``report.html.j2``, ``section.html.j2``, ``macros.html.j2``,
-  ``sections/<id>.html.j2``) hold all markup, with autoescaping on. Adding a section: a builder
-  listed in :data:`SECTION_BUILDERS`, and a template ``sections/<id>.html.j2`` only if the
-  generic one does not fit.
+  ``long_table``, ``figures_block``, ``details``, ``thesis_note`` ...) holding formatted text
+  only; the Jinja2 templates in ``bdft/templates/`` (``report.html.j2``, ``section.html.j2``,
+  ``macros.html.j2``, ``sections/<id>.html.j2``, ``gallery.html.j2``, ``report.css``) hold all
+  markup, with autoescaping on. Adding a section: a builder listed in :data:`SECTION_BUILDERS`
+  (page order), and a template ``sections/<id>.html.j2`` only if the generic one does not fit
+  (it gets ``section`` with ``section.data`` for free-form data).
 - I/O (reading the tables, the figures, the versions, the date) is in the ``load_*`` /
   ``report_date`` / ``software_versions`` helpers, used by ``workflow/scripts/html_report.py``.
 
 Thesis values are read from whatever ``resources/paper/*.tsv`` exists and are labelled
-"thesis (paper)"; a missing file or value is shown as "not transcribed". The only content that
-comes from a simulator's truth is the recovery summary, shown in a box labelled as a simulator
-check.
+"thesis (paper)"; without the tables a value is "not transcribed", a model the thesis does
+not have (run model, adaptive canceller) is "not in the thesis (extension)", anything else the
+tables lack "not stated as a number in the thesis". The only content that comes from a
+simulator's truth is the recovery summary, shown in a box labelled as a simulator check.
 """
 
 from __future__ import annotations

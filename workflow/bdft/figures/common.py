@@ -59,6 +59,7 @@ def place_labels(ax, x, y, labels, fontsize: float = 7, **kwargs) -> list:
         for dx, dy in LABEL_OFFSETS:
             ann = ax.annotate(str(labels[i]), (x[i], y[i]), xytext=(dx, dy),
                               textcoords="offset points", fontsize=fontsize, **kwargs)
+            ann.set_in_layout(False)  # a label must not move the axes it was placed in
             box = ann.get_window_extent(renderer).expanded(1.05, 1.1)
             cost = sum(_overlap(box, b) for b in placed)
             cost += sum(_overlap(box, b) for j, b in enumerate(point_boxes) if j != i)

@@ -18,6 +18,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
+from bdft.figures.common import place_labels  # noqa: E402
 from bdft.stats import (  # noqa: E402
     ANTHROPOMETRICS,
     MIN_N_CORRELATION,
@@ -37,6 +38,18 @@ LABELS = {
     "tau": r"$\tau_{BDFT}$",
 }
 POINT_COLOUR = "#1f77b4"
+#: Axes -> (x, y, labels) of points still to label (:func:`label_points`).
+PENDING_LABELS: dict = {}
+
+
+def label_points(fig, fontsize: float = 7) -> None:
+    """Label the points of every axes of ``fig`` drawn by :func:`scatter_labelled`, each label
+    placed clear of the other labels and points (:func:`bdft.figures.common.place_labels`)."""
+    for ax in fig.axes:
+        if ax in PENDING_LABELS:
+            x, y, labels = PENDING_LABELS.pop(ax)
+            if len(labels):
+                place_labels(ax, x, y, labels, fontsize=fontsize)
 
 
 def participant_label(participant_id: str) -> str:
@@ -66,8 +79,8 @@ def scatter_labelled(ax, x, y, labels, note: str = "") -> None:
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     ok = ~(np.isnan(x) | np.isnan(y))
     ax.scatter(x[ok], y[ok], s=18, color=POINT_COLOUR, zorder=3)
-    for xi, yi, label in zip(x[ok], y[ok], np.asarray(labels)[ok], strict=True):
-        ax.annotate(label, (xi, yi), xytext=(3, 2), textcoords="offset points", fontsize=7)
+    # labelled by label_points once the figure is complete (final layout: no overlaps)
+    PENDING_LABELS[ax] = (x[ok], y[ok], list(np.asarray(labels)[ok]))
     ax.set_xlim(-0.08, 1.12)
     ax.set_ylim(-0.08, 1.3)
     ax.set_xticks([0, 0.5, 1])
@@ -107,6 +120,7 @@ def bdft_vs_anthropometrics(between: pd.DataFrame, correlations: pd.DataFrame, c
                          correlation_text(correlations, condition, measure, bdft))
         ax.set_xlabel(f"normalised {LABELS[measure]} [-]")
     axes[0].set_ylabel(f"normalised {LABELS[bdft]} [-]")
+    label_points(fig)
     return fig
 
 
@@ -129,6 +143,7 @@ def parameters_vs_bdft(between: pd.DataFrame, correlations: pd.DataFrame, condit
                 ax.set_xlabel(f"normalised {LABELS[column]} [-]")
             if j == 0:
                 ax.set_ylabel(f"normalised {LABELS[parameter]} [-]")
+    label_points(fig)
     return fig
 
 
