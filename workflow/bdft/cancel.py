@@ -419,31 +419,62 @@ def _endpoint_samples(windows: np.ndarray) -> dict[int, np.ndarray]:
             for j in np.unique(windows[:, 2])}
 
 
-def endpoint_sd(u: np.ndarray, windows: np.ndarray) -> dict[int, float]:
-    """SD [mm] of the input at each endpoint location (sample SD, ddof = 1, over the samples of
-    all of that location's endpoint windows in the run)."""
+ENDPOINT_SD_DEFINITIONS = ("pooled", "within_window")
+"""Endpoint SD definitions (config ``step.endpoint_sd``), :func:`endpoint_sd`."""
+ENDPOINT_SD_COLUMNS = {"pooled": "sd_pooled_mm", "within_window": "sd_within_mm"}
+"""The step tables' column of each definition (``sd_mm`` repeats the configured one)."""
+
+
+def endpoint_sd(u: np.ndarray, windows: np.ndarray, definition: str = "pooled") -> dict[int, float]:
+    """Endpoint SD [mm] of the input at each endpoint location of a run.
+
+    - ``pooled`` (default): the sample SD (ddof = 1) over the samples of all of that location's
+      endpoint windows in the run. The thesis "split [the input data] into the four endpoint
+      locations" and reports "the variation of the finger position ... at the four possible
+      endpoint locations" (Part I V, Fig. 17; Chapter 6): one SD per location over its data.
+      It includes each dwell's offset from the other dwells' mean, which no model can cancel.
+    - ``within_window``: the mean over the location's windows of each window's own SD
+      (ddof = 1): the finger's motion during a hold only, what a BDFT model can act on.
+    """
     u = np.asarray(u, dtype=float)
-    return {j: float(np.std(u[idx], ddof=1)) for j, idx in _endpoint_samples(windows).items()}
+    if definition == "pooled":
+        return {j: float(np.std(u[idx], ddof=1)) for j, idx in _endpoint_samples(windows).items()}
+    if definition == "within_window":
+        return {int(j): float(np.mean([np.std(u[a:b], ddof=1)
+                                       for a, b, _ in windows[windows[:, 2] == j]]))
+                for j in np.unique(windows[:, 2])}
+    raise ValueError(f"step.endpoint_sd must be one of {list(ENDPOINT_SD_DEFINITIONS)}, "
+                     f"got {definition!r}")
 
 
-def mean_endpoint_sd(u: np.ndarray, windows: np.ndarray) -> float:
+def mean_endpoint_sd(u: np.ndarray, windows: np.ndarray, definition: str = "pooled") -> float:
     """Mean over the endpoint locations of :func:`endpoint_sd` [mm] (one number per run)."""
-    return float(np.mean(list(endpoint_sd(u, windows).values())))
+    return float(np.mean(list(endpoint_sd(u, windows, definition).values())))
 
 
 def gain_sweep_sd(u: np.ndarray, y_osfa: np.ndarray, osfa_gain: float, gains: np.ndarray,
-                  windows: np.ndarray) -> np.ndarray:
+                  windows: np.ndarray, definition: str = "pooled") -> np.ndarray:
     """Mean endpoint SD [mm] of one step run for every gain of the sweep.
 
     The model is linear in G, so the cancelled input with gain g is u - (g / G_OSFA) y_OSFA,
-    where y_OSFA is the OSFA model's output for the run's acceleration. All gains at once:
-    per location, the SD (ddof = 1) of each row of u - s y over its endpoint samples.
+    where y_OSFA is the OSFA model's output for the run's acceleration. All gains at once: per
+    location (``pooled``) or per window (``within_window``, then averaged per location), the SD
+    (ddof = 1) of each row of u - s y over the samples (:func:`endpoint_sd`).
     """
     scale = np.asarray(gains, dtype=float) / float(osfa_gain) if osfa_gain else np.zeros(len(gains))
     u = np.asarray(u, dtype=float)
     y = np.asarray(y_osfa, dtype=float)
-    sds = [np.std(u[idx][None, :] - scale[:, None] * y[idx][None, :], axis=1, ddof=1)
-           for idx in _endpoint_samples(windows).values()]
+
+    def sd(idx):
+        return np.std(u[idx][None, :] - scale[:, None] * y[idx][None, :], axis=1, ddof=1)
+
+    if definition == "pooled":
+        sds = [sd(idx) for idx in _endpoint_samples(windows).values()]
+    elif definition == "within_window":
+        sds = [np.mean([sd(np.arange(a, b)) for a, b, _ in windows[windows[:, 2] == j]], axis=0)
+               for j in np.unique(windows[:, 2])]
+    else:
+        raise ValueError(f"unknown endpoint SD definition {definition!r}")
     return np.mean(np.array(sds), axis=0)
 
 
@@ -792,9 +823,14 @@ def bdft_sessions(pursuit: pd.DataFrame, fits: pd.DataFrame) -> pd.DataFrame:
 def step_tables(
     features: Mapping[str, list[dict]], models_table: pd.DataFrame, structure: str,
     conditions: Mapping, forgetting: float, sweep_max_factor: float, sweep_points: int,
-    log=None,
+    log=None, endpoint_sd_definition: str = "pooled",
 ) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     """Step-task cancellation (Section IV.C), all with the causal time-domain realisation.
+
+    Endpoint SDs under both definitions of :func:`endpoint_sd`: columns ``sd_pooled_mm`` and
+    ``sd_within_mm``; ``sd_mm`` is the one of ``endpoint_sd_definition`` (config
+    ``step.endpoint_sd``). The sweep carries both too; the optimum has one row per condition
+    and definition (column ``endpoint_sd``).
 
     Returns (endpoints, sweep, optimum, trace):
 
@@ -821,11 +857,14 @@ def step_tables(
             locations = np.asarray(r.get("endpoints", np.empty((0, 2))), dtype=float)
 
             def add(label, x, base=base, windows=windows, locations=locations):
-                for j, sd in endpoint_sd(x, windows).items():
+                both = {d: endpoint_sd(x, windows, d) for d in ENDPOINT_SD_DEFINITIONS}
+                for j, sd in both[endpoint_sd_definition].items():
                     where = locations[j] if j < len(locations) else (np.nan, np.nan)
                     ep_rows.append({**base, "endpoint": j + 1, "endpoint_y_mm": float(where[0]),
                                     "endpoint_z_mm": float(where[-1]), "cancellation": label,
-                                    "sd_mm": sd, "n_windows": int(np.sum(windows[:, 2] == j))})
+                                    "sd_mm": sd,
+                                    **{ENDPOINT_SD_COLUMNS[d]: both[d][j] for d in both},
+                                    "n_windows": int(np.sum(windows[:, 2] == j))})
 
             if r["kind"] == "nomotion":
                 add("nomotion", u)
@@ -845,10 +884,12 @@ def step_tables(
                                           forgetting)
                 add(ADAPTIVE, u_ad)
                 gains = gain_sweep_grid(osfa["G"], sweep_max_factor, sweep_points)
-                sds = gain_sweep_sd(u, outputs["OSFA"], osfa["G"], gains, windows)
-                for g, sd in zip(gains, sds, strict=True):
+                sds = {d: gain_sweep_sd(u, outputs["OSFA"], osfa["G"], gains, windows, d)
+                       for d in ENDPOINT_SD_DEFINITIONS}
+                for i, g in enumerate(gains):
                     sweep_rows.append({**base, "G": g, "G_factor": g / osfa["G"] if osfa["G"] else 0.0,
-                                       "sd_mm": sd})
+                                       "sd_mm": sds[endpoint_sd_definition][i],
+                                       **{ENDPOINT_SD_COLUMNS[d]: sds[d][i] for d in sds}})
                 runs_store.append((pid, cond, int(r["run"])))
     endpoints = pd.DataFrame(ep_rows)
     if not endpoints.empty:
@@ -860,14 +901,28 @@ def step_tables(
     if not per_run.empty:
         per_run["position"] = per_run.groupby(["participant_id", "condition", "G"])["run"].rank(
             method="first").astype(int)
-        per_pid = per_run.groupby(["condition", "G", "G_factor", "participant_id"])["sd_mm"].mean()
-        agg = per_pid.groupby(["condition", "G", "G_factor"]).agg(["mean", "count"])
-        by_pos = per_run.groupby(["condition", "G", "G_factor", "position"])["sd_mm"].mean()
-        spread = by_pos.groupby(["condition", "G", "G_factor"]).std(ddof=1)
-        sweep = pd.DataFrame({"sd_mm": agg["mean"], "sd_across_runs_mm": spread,
-                              "n_participants": agg["count"]}).reset_index()
+        keys = ["condition", "G", "G_factor"]
+        value_columns = ["sd_mm", *ENDPOINT_SD_COLUMNS.values()]
+        per_pid = per_run.groupby([*keys, "participant_id"])[value_columns].mean()
+        agg = per_pid.groupby(keys)
+        by_pos = per_run.groupby([*keys, "position"])["sd_mm"].mean()
+        spread = by_pos.groupby(keys).std(ddof=1)
+        sweep = agg[value_columns].mean()
+        sweep["sd_across_runs_mm"] = spread
+        sweep["n_participants"] = agg["sd_mm"].count()
+        sweep = sweep.reset_index()[[*keys, "sd_mm", "sd_across_runs_mm", "n_participants",
+                                     *ENDPOINT_SD_COLUMNS.values()]]
         sweep = sweep.sort_values(["condition", "G"]).reset_index(drop=True)
-    optimum = gain_optimum(sweep) if not sweep.empty else pd.DataFrame()
+    optimum = pd.DataFrame()
+    if not sweep.empty:
+        parts = []
+        for d in (endpoint_sd_definition,
+                  *[x for x in ENDPOINT_SD_DEFINITIONS if x != endpoint_sd_definition]):
+            part = gain_optimum(sweep[["condition", "G", ENDPOINT_SD_COLUMNS[d]]].rename(
+                columns={ENDPOINT_SD_COLUMNS[d]: "sd_mm"}))
+            part.insert(1, "endpoint_sd", d)
+            parts.append(part)
+        optimum = pd.concat(parts, ignore_index=True)
     trace = _typical_trace(endpoints, runs_store, features, models_table, structure, forgetting)
     return endpoints, sweep, optimum, trace
 

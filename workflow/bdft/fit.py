@@ -38,6 +38,9 @@ _MM_EPS = 1e-10
 """Floor of |e_k| in the majorise-minimise weights (relative error, dimensionless)."""
 _SCREEN_RTOL = 1e-10
 """Relative decrease of the smooth cost below which a start's screening stops (converged)."""
+COSTS = ("eq5", "ml")
+"""Costs of config ``fit.cost``: ``eq5`` the thesis' sum of |relative errors| (Eq. 5), ``ml``
+the variance-weighted sum sum_k |H_hat_k - H_k|^2 / sigma_H,k^2 (maximum likelihood)."""
 
 
 @dataclass(frozen=True)
@@ -53,6 +56,8 @@ class FitSettings:
     bound_tolerance: float = 1e-3
     mm_iterations: int = 50
     n_refine: int = 3
+    cost: str = "eq5"
+    degenerate_median_error: float = 0.5
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -76,7 +81,13 @@ class FitSettings:
             n_starts=int(fit.get("n_starts", 12)),
             seed=int(fit.get("seed", 0)),
             bound_tolerance=float(fit.get("bound_tolerance", 1e-3)),
+            cost=str(fit.get("cost", "eq5")),
+            degenerate_median_error=float(fit.get("degenerate_median_error", 0.5)),
         )
+
+    def __post_init__(self):
+        if self.cost not in COSTS:
+            raise ValueError(f"fit.cost must be one of {list(COSTS)}, got {self.cost!r}")
 
 
 @dataclass
@@ -89,6 +100,8 @@ class FitResult:
     n_starts: int
     n_starts_converged: int
     names: tuple[str, ...] = field(default=())
+    cost_function: str = "eq5"
+    degenerate: bool = False
 
     def as_dict(self) -> dict:
         out: dict = {}
@@ -99,6 +112,8 @@ class FitResult:
         for i, name in enumerate(self.names):
             out[f"at_bound_{name}"] = bool(self.at_bound[i])
         out["cost"] = float(self.cost)
+        out["cost_function"] = self.cost_function
+        out["degenerate"] = bool(self.degenerate)
         out["n_starts"] = int(self.n_starts)
         out["n_starts_converged"] = int(self.n_starts_converged)
         return out
@@ -375,15 +390,14 @@ def _polish_eq5(structure, omega, H_hat, X, lo, hi, iterations=5):
 def linearised_covariance(
     structure: str, params: np.ndarray, omega: np.ndarray, H_hat: np.ndarray, H_sd: np.ndarray
 ) -> np.ndarray:
-    """Covariance of the fitted parameters from the per-line FRF SDs (linearised).
+    """Covariance of the unweighted least-squares fit of the relative errors (linearised).
 
-    The estimate is treated as the least-squares fit of the relative errors e_k (step 2 of the
-    module docstring) linearised at the solution: with J_e = de/dtheta (stacked real and
-    imaginary parts) and the FRF noise delta_k (circular complex, E|delta_k|^2 = H_sd_k^2),
-    e_k moves by delta_k H_k / H_hat_k^2, so Sigma_e = diag(H_sd_k^2 |H_k|^2 / |H_hat_k|^4 / 2)
-    per real component and Cov = (J_e' J_e)^-1 J_e' Sigma_e J_e (J_e' J_e)^-1 (sandwich).
-    Returns NaN where J_e' J_e is numerically singular (e.g. the redundant Eq. 5.3 parameters,
-    whose common scaling the FRF cannot see).
+    Not the estimator the pipeline reports (kept for comparison, see
+    :func:`m_estimator_covariance`): with J_e = de/dtheta (stacked real and imaginary parts) and
+    the FRF noise delta_k (circular complex, E|delta_k|^2 = H_sd_k^2), e_k moves by
+    delta_k H_k / H_hat_k^2, so Sigma_e = diag(H_sd_k^2 |H_k|^2 / |H_hat_k|^4 / 2) per real
+    component and Cov = (J_e' J_e)^-1 J_e' Sigma_e J_e (J_e' J_e)^-1 (sandwich). NaN where
+    J_e' J_e is numerically singular.
     """
     H_model = frequency_response(structure, params, omega)
     Je = _stack(-model_jacobian(structure, params, omega) / H_hat[:, None])
@@ -396,6 +410,113 @@ def linearised_covariance(
     inv = np.linalg.inv(JtJ)
     meat = Je.T @ (sig2[:, None] * Je)
     return inv @ meat @ inv
+
+
+def relative_error_sd(H_hat: np.ndarray, H_model: np.ndarray, H_sd: np.ndarray) -> np.ndarray:
+    """SD s_k of the complex relative error e_k of Eq. 5 caused by the FRF noise [-].
+
+    e_k = (H_hat_k - H_k) / H_hat_k moves by delta_k H_k / H_hat_k^2 when H_hat_k moves by
+    delta_k (circular, E|delta_k|^2 = H_sd_k^2), so s_k = H_sd_k |H_k| / |H_hat_k|^2 (each real
+    component has SD s_k / sqrt(2)).
+    """
+    return np.asarray(H_sd) * np.abs(np.asarray(H_model)) / np.abs(np.asarray(H_hat)) ** 2
+
+
+def _free_covariance(bread: np.ndarray, meat: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """A^-1 B A^-1 over the free parameters; the parameters at a bound get NaN rows/columns."""
+    n = bread.shape[0]
+    out = np.full((n, n), np.nan)
+    idx = np.flatnonzero(free)
+    if idx.size == 0:
+        return out
+    A = bread[np.ix_(idx, idx)]
+    if not np.all(np.isfinite(A)) or np.linalg.cond(A) > 1e12:
+        return out
+    inv = np.linalg.inv(A)
+    out[np.ix_(idx, idx)] = inv @ meat[np.ix_(idx, idx)] @ inv
+    return out
+
+
+def m_estimator_covariance(
+    structure: str, params: np.ndarray, omega: np.ndarray, H_hat: np.ndarray, H_sd: np.ndarray,
+    free: np.ndarray | None = None,
+) -> np.ndarray:
+    """Sandwich covariance of the Eq. 5 estimate, an M-estimator with rho(e_k) = |e_k|.
+
+    Per line, with J_k = de_k/dtheta (2 x P, real and imaginary part) and e_k circular with
+    complex SD s_k (:func:`relative_error_sd`) at the solution:
+
+    - score psi_k = J_k' u_k with u_k = e_k / |e_k| a random unit vector, E[u u'] = I/2, so the
+      meat is B = sum_k J_k' J_k / 2;
+    - curvature of |e|: (I - u u') / |e|; |e| is Rayleigh with E[1/|e|] = sqrt(pi) / s_k, so the
+      bread is A = sum_k sqrt(pi) / (2 s_k) J_k' J_k;
+
+    Cov = c A^-1 B A^-1 (Huber 1967), with the degrees-of-freedom factor c = 2K / (2K - P_free)
+    (the HC1 correction of MacKinnon & White 1985: 2K real residuals, P_free fitted
+    parameters), without which the asymptotic formula is about 10 % low for K = 10 lines in a
+    seeded Monte Carlo (tests/test_fit.py). Lines with a precise e_k (small s_k) weigh ~1/s_k, which is
+    what the L1 cost does (it weights each line by about 1/|e_k|); the unweighted
+    least-squares formula (:func:`linearised_covariance`) lets the noisy low lines dominate.
+    ``free`` (P,) bool: parameters not at a bound; the others are held fixed (active
+    constraint) and get NaN. Units: those of the parameters squared.
+    """
+    H_model = frequency_response(structure, params, omega)
+    Jc = -model_jacobian(structure, params, omega) / np.asarray(H_hat)[:, None]  # (K, P)
+    s = np.maximum(relative_error_sd(H_hat, H_model, H_sd), 1e-12)
+    JtJ_k = np.einsum("kp,kq->kpq", Jc.real, Jc.real) + np.einsum("kp,kq->kpq", Jc.imag, Jc.imag)
+    meat = JtJ_k.sum(axis=0) / 2.0
+    bread = np.einsum("k,kpq->pq", np.sqrt(np.pi) / (2.0 * s), JtJ_k)
+    free = np.ones(Jc.shape[1], dtype=bool) if free is None else np.asarray(free, dtype=bool)
+    n_res, n_free = 2 * Jc.shape[0], int(free.sum())
+    factor = n_res / (n_res - n_free) if n_res > n_free else np.nan
+    return factor * _free_covariance(bread, meat, free)
+
+
+def weighted_ls_covariance(
+    structure: str, params: np.ndarray, omega: np.ndarray, H_hat: np.ndarray, H_sd: np.ndarray,
+    free: np.ndarray | None = None,
+) -> np.ndarray:
+    """Covariance of the maximum-likelihood (variance-weighted least-squares) estimate.
+
+    Cost J = sum_k |H_hat_k - H_k|^2 / sigma_k^2 (:func:`ml_cost`): residual r_k = (H_hat_k -
+    H_k) / sigma_k, whose real and imaginary parts have variance 1/2 each, so with J_r = dr/dtheta
+    (stacked) Cov = (J_r' J_r)^-1 / 2, the usual WLS sandwich with the weights equal to the
+    inverse noise variances. ``free`` as in :func:`m_estimator_covariance`.
+    """
+    Jc = -model_jacobian(structure, params, omega) / np.asarray(H_sd)[:, None]
+    Jr = _stack(Jc)
+    info = Jr.T @ Jr
+    free = np.ones(Jc.shape[1], dtype=bool) if free is None else np.asarray(free, dtype=bool)
+    return _free_covariance(info, info / 2.0, free)
+
+
+def ml_cost(H_hat: np.ndarray, H_model: np.ndarray, H_sd: np.ndarray) -> float:
+    """Variance-weighted (maximum-likelihood) cost J = sum_k |H_hat_k - H_k|^2 / sigma_H,k^2 [-].
+
+    The negative log-likelihood (up to constants) of circular Gaussian FRF noise with the SDs
+    sigma_H of the remnant (bdft.frf.frf_standard_deviation); config ``fit.cost: ml``.
+    """
+    return float(np.sum(np.abs(np.asarray(H_hat) - np.asarray(H_model)) ** 2
+                        / np.asarray(H_sd) ** 2))
+
+
+def degenerate_fit(H_hat: np.ndarray, H_model: np.ndarray, median_error: float = 0.5) -> bool:
+    """The degenerate solution of Eq. 5: one line fitted almost exactly, the others not at all.
+
+    With G -> 0 and zeta -> 0 the model is ~0 except at a resonance placed on one line, which it
+    fits (|e| ~ 0), while every other line has e_k = 1 - H_k / H_hat_k ~ 1: J ~ N_d - 1, lower
+    than J at the truth when the low lines are noisy. Detected whatever the cost from the
+    relative errors |e_k| (Eq. 5) of the fit: degenerate when the median of |e_k| over the lines
+    other than the best-fitted one is at least ``median_error`` (config
+    ``fit.degenerate_median_error``, default 0.5). The degenerate minimum gives 1; on the
+    default cohort the sound fits stay below 0.3 and the three known failures (sub-11 run 16
+    VER, sub-05 runs 14 and 15 HOR) give 1.0, 0.87 and 0.64.
+    """
+    e = np.abs(relative_error(H_hat, H_model))
+    if e.size < 2:
+        return False
+    others = np.delete(e, int(np.argmin(e)))
+    return bool(np.median(others) >= median_error)
 
 
 def fit_frf(
@@ -441,13 +562,63 @@ def fit_frfs(
     # 2. screen every start of every run on the smooth relative-error cost
     X, _, _ = _batch_lm(structure, omega, H_rows, X0, lo, hi, np.ones(H_rows.shape), 80,
                         rtol=_SCREEN_RTOL)
-    costs = _eq5_costs(structure, omega, H_rows, X)
+    if settings.cost == "ml":
+        if H_sd is None:
+            raise ValueError("fit.cost ml needs the FRF SDs H_sd")
+        sd = np.atleast_2d(np.asarray(H_sd, dtype=float))
+        W = np.abs(H_hat) ** 2 / np.maximum(sd, 1e-300) ** 2  # |H_hat - H|^2/sd^2 = W |e|^2
+        X, _, _ = _batch_lm(structure, omega, H_rows, X, lo, hi, W[run_of_start], 200,
+                            rtol=_SCREEN_RTOL)
+        costs = _ml_costs(structure, omega, H_rows, sd[run_of_start], X)
+    else:
+        costs = _eq5_costs(structure, omega, H_rows, X)
     costs = np.where(np.isfinite(costs), costs, np.inf).reshape(n_runs, n_starts)
     X = X.reshape(n_runs, n_starts, -1)
-    # 3. refine each run's best distinct solutions on Eq. 5 itself
-    chosen, run_of_row, n_conv = [], [], []
+    n_conv = [int(np.sum(costs[r] <= costs[r].min() * 1.01 + 1e-12)) for r in range(n_runs)]
+    if settings.cost == "ml":
+        # the weighted LM minimised the ML cost itself: polish the best start of each run
+        best_x = X[np.arange(n_runs), np.argmin(costs, axis=1)]
+        X_final = _solve_runs(structure, omega, H_hat, best_x, lo, hi, W, 200)
+        J_final = _ml_costs(structure, omega, H_hat, sd, X_final)
+        J_best = _ml_costs(structure, omega, H_hat, sd, best_x)
+        keep = ~(J_final <= J_best)  # scipy's solution unless it is worse
+        X_final[keep], J_final[keep] = best_x[keep], J_best[keep]
+    else:
+        X_final, J_final = _fit_eq5(structure, omega, H_hat, X, costs, lo, hi, settings)
+    results = []
+    tol = settings.bound_tolerance * span
     for r in range(n_runs):
-        n_conv.append(int(np.sum(costs[r] <= costs[r].min() * 1.01 + 1e-12)))
+        x, J = X_final[r], float(J_final[r])
+        at_bound = (x - lo <= tol) | (hi - x <= tol)
+        if H_sd is None:
+            se = np.full(x.size, np.nan)
+        else:
+            sd_r = np.asarray(H_sd, dtype=float)[r]
+            covariance = m_estimator_covariance if settings.cost == "eq5" else weighted_ls_covariance
+            cov = covariance(structure, x, omega, H_hat[r], sd_r, free=~at_bound)
+            se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+        H_model = frequency_response(structure, x, omega)
+        results.append(FitResult(
+            structure=structure, params=x, se=se, at_bound=at_bound, cost=J,
+            n_starts=n_starts, n_starts_converged=n_conv[r], names=settings.names,
+            cost_function=settings.cost,
+            degenerate=degenerate_fit(H_hat[r], H_model, settings.degenerate_median_error),
+        ))
+    return results
+
+
+def _ml_costs(structure, omega, H_hat, H_sd, X):
+    H, _ = _batch_model(structure, X, omega, jac=False)
+    return np.sum(np.abs(H_hat - H) ** 2 / H_sd**2, axis=1)
+
+
+def _fit_eq5(structure, omega, H_hat, X, costs, lo, hi, settings):
+    """Step 3 of the module docstring: refine each run's best distinct screened solutions on
+    Eq. 5 itself and polish the best one; returns (X (R, P), J (R,))."""
+    n_runs = H_hat.shape[0]
+    span = hi - lo
+    chosen, run_of_row = [], []
+    for r in range(n_runs):
         picked: list[np.ndarray] = []
         for i in np.argsort(costs[r], kind="stable"):
             if all(np.max(np.abs(X[r, i] - c) / span) > 1e-3 for c in picked):
@@ -460,23 +631,7 @@ def fit_frfs(
     Xr, Jr = _refine_eq5(structure, omega, H_hat[run_of_row], np.array(chosen), lo, hi,
                          settings.mm_iterations, run_of_row)
     best = [np.flatnonzero(run_of_row == r)[np.argmin(Jr[run_of_row == r])] for r in range(n_runs)]
-    X_final, J_final = _polish_eq5(structure, omega, H_hat, Xr[best], lo, hi)
-    results = []
-    tol = settings.bound_tolerance * span
-    for r in range(n_runs):
-        x, J = X_final[r], float(J_final[r])
-        at_bound = (x - lo <= tol) | (hi - x <= tol)
-        if H_sd is None:
-            se = np.full(x.size, np.nan)
-        else:
-            sd = np.asarray(H_sd, dtype=float)[r]
-            se = np.sqrt(np.clip(np.diag(linearised_covariance(structure, x, omega, H_hat[r], sd)),
-                                 0.0, None))
-        results.append(FitResult(
-            structure=structure, params=x, se=se, at_bound=at_bound, cost=J,
-            n_starts=n_starts, n_starts_converged=n_conv[r], names=settings.names,
-        ))
-    return results
+    return _polish_eq5(structure, omega, H_hat, Xr[best], lo, hi)
 
 
 # --------------------------------------------------------------------------------------------
@@ -492,6 +647,7 @@ class IdentificationSettings:
     session: str = "ses-1"
     remnant_bins_each_side: int = 3
     measurement_time_s: float = signals.MEASUREMENT_TIME_S
+    remnant_skip_target_harmonics: bool = True
 
     @classmethod
     def from_config(cls, config: dict) -> IdentificationSettings:
@@ -500,6 +656,8 @@ class IdentificationSettings:
             conditions=dict(config["conditions"]),
             session=config.get("sessions", {}).get("identification", "ses-1"),
             remnant_bins_each_side=int(config.get("frf", {}).get("remnant_bins_each_side", 3)),
+            remnant_skip_target_harmonics=bool(
+                config.get("frf", {}).get("remnant_skip_target_harmonics", True)),
             measurement_time_s=float(
                 config.get("signals", {}).get("measurement_time_s", signals.MEASUREMENT_TIME_S)
             ),
@@ -621,7 +779,11 @@ def identify_participant(
                 f"{run.get('log_path', 'run')}: measurement window of {duration:g} s, but the "
                 f"forcing functions have period {settings.measurement_time_s:g} s"
             )
-        lines, summary = frf.analyse_window(u, a, target, bins, forcing,
+        excluded = forcing
+        if settings.remnant_skip_target_harmonics:
+            axis = str(run["target"])[-1]  # target_y / target_z
+            excluded = frf.remnant_excluded_bins(forcing, signals.target_bins(axis))
+        lines, summary = frf.analyse_window(u, a, target, bins, excluded,
                                             settings.remnant_bins_each_side)
         lines.insert(0, "omega", bins * 2.0 * np.pi / duration)
         frf_parts.append(lines)

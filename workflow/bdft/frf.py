@@ -180,3 +180,99 @@ def analyse_window(
         "var_e_fd": fd_variance(Pe, bins),
     }
     return lines, summary
+
+
+# --------------------------------------------------------------------------- frequency grid
+
+
+def intermodulation_products(target_bins, max_order: int = 3) -> dict[int, list[str]]:
+    """Bins reached by 2nd- and 3rd-order harmonics and intermodulation products of target lines.
+
+    A static nonlinearity of order m acting on a sum of sines at bins n_i puts power at every
+    |sum of m signed bins| (e.g. 2 n_a, n_a + n_b, |n_a - n_b|; 3 n_a, 2 n_a +- n_b,
+    n_a +- n_b +- n_c). Returns bin -> the products landing there (text such as "19-7-7"),
+    orders 2..``max_order``, bin 0 (DC) left out. A target line itself reached by a product
+    (e.g. 7 + 7 - 7) is listed too.
+    """
+    from itertools import combinations_with_replacement, product
+
+    bins = sorted(int(b) for b in target_bins)
+    out: dict[int, set[str]] = {}
+    for order in range(2, max_order + 1):
+        for combo in combinations_with_replacement(bins, order):
+            for signs in product((1, -1), repeat=order - 1):
+                terms = [(1, combo[0])] + list(zip(signs, combo[1:], strict=True))
+                value = sum(s * b for s, b in terms)
+                if value == 0:
+                    continue
+                if value < 0:
+                    terms = [(-s, b) for s, b in terms]
+                    value = -value
+                terms = sorted(terms, key=lambda t: (-t[0], -t[1]))
+                text = str(terms[0][1]) + "".join(f"{'+' if s > 0 else '-'}{b}"
+                                                  for s, b in terms[1:])
+                out.setdefault(value, set()).add(text)
+    return {b: sorted(v) for b, v in sorted(out.items())}
+
+
+def harmonic_coincidences(disturbance_bins, target_bins: dict[str, np.ndarray],
+                          max_order: int = 3, omega_m: float | None = None) -> pd.DataFrame:
+    """Disturbance lines that coincide with 2nd/3rd-order products of one axis' target lines.
+
+    ``target_bins``: axis -> target bins (e.g. {"y": [3, 7, 19], "z": [2, 13, 17]}). Any
+    nonlinearity of the target-following (the thesis measured a speed-dependent drag latency)
+    puts coherent power at these lines, which biases H_hat there and which the neighbouring-bin
+    remnant cannot see. Returns one row per axis and disturbance line: axis, k (1-based line
+    number), n (bin), omega [rad/s] (with ``omega_m``), coincides (bool), products (text, ";"
+    separated), lowest_order.
+    """
+    rows = []
+    for axis, tb in target_bins.items():
+        products = intermodulation_products(tb, max_order)
+        for k, n in enumerate(np.asarray(disturbance_bins, dtype=int), start=1):
+            hits = products.get(int(n), [])
+            orders = [1 + t.count("+") + t.count("-") for t in hits]
+            rows.append({"axis": axis, "k": k, "n": int(n),
+                         "omega": float(n * omega_m) if omega_m else np.nan,
+                         "coincides": bool(hits), "products": "; ".join(hits),
+                         "lowest_order": min(orders) if orders else np.nan})
+    return pd.DataFrame(rows, columns=["axis", "k", "n", "omega", "coincides", "products",
+                                       "lowest_order"])
+
+
+def target_harmonics(target_bins, orders=(2, 3)) -> np.ndarray:
+    """Bins of the 2nd and 3rd harmonics (2 n, 3 n) of target lines n."""
+    bins = np.asarray(target_bins, dtype=int)
+    return np.unique(np.concatenate([o * bins for o in orders])) if bins.size else bins
+
+
+def remnant_excluded_bins(forcing_bins, target_bins, orders=(2, 3)) -> np.ndarray:
+    """Bins the remnant estimate skips: every forcing line and the 2nd/3rd harmonics of the
+    condition's target lines (:func:`target_harmonics`; e.g. bins 6 and 9 of target line 3
+    next to disturbance line 1), which carry target-following power under any nonlinearity
+    rather than remnant. The intermodulation products are only reported
+    (:func:`harmonic_coincidences`): below bin 30 they cover nearly every free bin."""
+    return np.union1d(np.asarray(forcing_bins, dtype=int), target_harmonics(target_bins, orders))
+
+
+def frequency_grid_table(disturbance_bins, target_bins: dict[str, np.ndarray], omega_m: float,
+                         n_each_side: int, forcing_bins, skip_harmonics: bool = True,
+                         max_order: int = 3) -> pd.DataFrame:
+    """identification/frequency_grid.tsv: per target axis and disturbance line, the 2nd/3rd-order
+    target products that coincide with it (:func:`harmonic_coincidences`) and the remnant bins
+    its SD comes from (``remnant_bins``; with ``skip_harmonics`` the target harmonics are
+    skipped, ``harmonic_bins_skipped`` lists those that would have been used)."""
+    table = harmonic_coincidences(disturbance_bins, target_bins, max_order, omega_m)
+    used, skipped = [], []
+    n_max = 10**6
+    for row in table.itertuples():
+        plain = remnant_bins(row.n, n_each_side, forcing_bins, n_max)
+        excluded = (remnant_excluded_bins(forcing_bins, target_bins[row.axis]) if skip_harmonics
+                    else np.asarray(forcing_bins))
+        now = remnant_bins(row.n, n_each_side, excluded, n_max)
+        used.append(" ".join(map(str, now)))
+        skipped.append(" ".join(str(b) for b in plain if b not in set(now.tolist())
+                                and b in set(target_harmonics(target_bins[row.axis]).tolist())))
+    table["remnant_bins"] = used
+    table["harmonic_bins_skipped"] = skipped
+    return table

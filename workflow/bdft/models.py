@@ -12,6 +12,7 @@ Structures (``structure`` names used in config and in the exported JSON):
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 
@@ -195,36 +196,103 @@ def bilinear_transform(num, den, sampling_frequency_hz: float) -> tuple[np.ndarr
     return mapped(num), mapped(den)
 
 
-def discretise(structure: str, params, sampling_frequency_hz: float) -> dict:
+EXPORT_METHOD = ("matched poles z = exp(p / fs), integer delay, numerator fitted over the band "
+                 "(weighted linear least squares of the relative error)")
+"""How :func:`discretise` realises a model (recorded in the JSON, docs/model_export.md)."""
+NUMERATOR_TAPS = 4
+"""Taps b_0..b_3 of the fitted numerator: the rational part's two zeros' worth plus up to two
+samples of fractional delay."""
+
+
+@functools.lru_cache(maxsize=1)
+def disturbance_lines() -> tuple[float, ...]:
+    """The disturbance lines [rad/s] of Table 1 (bdft.signals)."""
+    from bdft import signals
+
+    return tuple(float(w) for w in signals.disturbance_table()["omega"])
+
+
+def default_band() -> tuple[float, float]:
+    """The band [rad/s] a realisation must match: the lowest to the highest disturbance line."""
+    lines = disturbance_lines()
+    return min(lines), max(lines)
+
+
+def _band_grid(band: tuple[float, float], lines=None) -> np.ndarray:
+    low, high = band
+    grid = np.geomspace(low, high, 200)
+    if lines is not None:
+        grid = np.union1d(grid, np.asarray(lines, dtype=float))
+    return grid
+
+
+def realisation_error(realisation: dict, structure: str, params, omega) -> tuple[float, float]:
+    """Worst magnitude error [%] and phase error [deg] of a realisation against the continuous
+    model (Eq. 4 / 5.3) at ``omega`` [rad/s]: max |(|H_d| / |H| - 1)| * 100 and
+    max |angle(H_d / H)|."""
+    Hc = frequency_response(structure, params, omega)
+    Hd = discrete_frequency_response(realisation, omega)
+    ratio = Hd / Hc
+    return (float(np.max(np.abs(np.abs(ratio) - 1.0)) * 100.0),
+            float(np.max(np.abs(np.degrees(np.angle(ratio))))))
+
+
+def discretise(structure: str, params, sampling_frequency_hz: float,
+               band: tuple[float, float] | None = None, lines=None) -> dict:
     """Discrete-time realisation at the logging rate that a real-time canceller runs.
 
-    The rational part is mapped with the bilinear (Tustin) transform
-    (``scipy.signal.cont2discrete``); the delay tau * fs samples is an integer number of
-    samples ``delay_samples`` plus a first-order Thiran all-pass for the remaining 0.5-1.5
-    samples, folded into ``b`` and ``a``. The output is
-    y[n] = sum_i b[i] x[n - delay_samples - i] - sum_{i>0} a[i] y[n - i].
+    H_d(z) = z^-D B(z^-1) / A(z^-1), y[n] = sum_i b[i] x[n - D - i] - sum_{i>0} a[i] y[n - i]
+    (a[0] = 1; docs/model_export.md):
+
+    - A: the poles p of the rational part mapped exactly, z = exp(p / fs) (stable whenever the
+      continuous model is);
+    - D = ``delay_samples``: the delay tau * fs rounded down, less one sample (at least 0), so
+      that between 1 and 2 samples of delay remain for the numerator;
+    - B: ``NUMERATOR_TAPS`` taps fitted by linear least squares to the rest of Eq. 4 /
+      Eq. 5.3 (rational part and remaining delay) on a grid over ``band`` [rad/s] (default the
+      disturbance lines' band, :func:`default_band`) plus the ``lines``, each point weighted by
+      the inverse of the target's magnitude, i.e. minimising the relative complex error.
+
+    Bilinear (Tustin) mapping, even prewarped, is exact at one frequency only (2 % magnitude
+    error at the top line at 50 Hz); the fitted numerator keeps the error over the whole band
+    below 0.05 % and 0.05 deg for 50-1000 Hz (tests/test_models.py). The JSON records the
+    worst error at the lines and over the band.
     """
     fs = float(sampling_frequency_hz)
+    band = default_band() if band is None else (float(band[0]), float(band[1]))
     num, den = rational_part(structure, params)
-    bz, az = bilinear_transform(num, den, fs)
+    poles = np.roots(den)
+    a = np.real(np.poly(np.exp(poles / fs)))
+    a = a / a[0]
     total_delay = delay_of(structure, params) * fs
-    if total_delay >= 0.5:
-        integer = int(math.floor(total_delay - 0.5))
-    else:
-        integer = 0
-    fractional = total_delay - integer
-    tb, ta = thiran_allpass(fractional)
-    b = np.convolve(bz, tb)
-    a = np.convolve(az, ta)
-    b, a = b / a[0], a / a[0]
-    return {
+    integer = max(int(math.floor(total_delay)) - 1, 0)
+    grid = _band_grid(band, lines)
+    target = frequency_response(structure, params, grid) * np.exp(1j * grid * integer / fs)
+    zinv = np.exp(-1j * np.outer(grid / fs, np.arange(max(NUMERATOR_TAPS, a.size))))
+    A_on_grid = zinv[:, : a.size] @ a
+    rhs = target * A_on_grid
+    weight = 1.0 / np.maximum(np.abs(rhs), 1e-300)
+    M = zinv[:, :NUMERATOR_TAPS] * weight[:, None]
+    y = rhs * weight
+    b, *_ = np.linalg.lstsq(np.vstack([M.real, M.imag]), np.concatenate([y.real, y.imag]),
+                            rcond=None)
+    realisation = {
         "sampling_frequency_hz": fs,
-        "method": "bilinear transform + integer delay + first-order Thiran all-pass",
+        "method": EXPORT_METHOD,
         "b": [float(x) for x in b],
         "a": [float(x) for x in a],
         "delay_samples": integer,
-        "thiran_fractional_delay_samples": float(fractional),
+        "band_rad_s": [band[0], band[1]],
     }
+    mag, phase = realisation_error(realisation, structure, params, grid)
+    realisation["max_magnitude_error_pct"] = mag
+    realisation["max_phase_error_deg"] = phase
+    if lines is not None:
+        mag, phase = realisation_error(realisation, structure, params, np.asarray(lines, float))
+        realisation["lines_rad_s"] = [float(x) for x in np.asarray(lines, float)]
+        realisation["max_magnitude_error_lines_pct"] = mag
+        realisation["max_phase_error_lines_deg"] = phase
+    return realisation
 
 
 def discrete_frequency_response(realisation: dict, omega: np.ndarray) -> np.ndarray:
@@ -281,13 +349,112 @@ def with_spec_parameters(table: pd.DataFrame, structure: str) -> pd.DataFrame:
     return out
 
 
-def subject_average(run_parameters: pd.DataFrame, parameters: tuple[str, ...]) -> pd.DataFrame:
-    """SA models (Section III.B.3): mean of a participant's run parameters per condition."""
-    grouped = run_parameters.groupby(["participant_id", "condition"], sort=True)
+FAILURE_COLUMNS = ("failed", "failure", "in_average")
+"""Columns :func:`classify_fits` adds to the run table (run_parameters.tsv)."""
+
+
+def classify_fits(fits: pd.DataFrame, parameters: tuple[str, ...], low_vaf_pct: float,
+                  include_failed: bool = False) -> pd.DataFrame:
+    """``fits`` with the columns ``failed``, ``failure`` (why, "" if sound) and ``in_average``.
+
+    A run's fit has failed when it is degenerate (``degenerate``, :func:`bdft.fit.degenerate_fit`)
+    or when a parameter is at a bound (``at_bound_<p>``) and its own-model VAF [%] is below
+    ``low_vaf_pct`` (config ``fit.low_vaf_pct``). ``in_average``: whether the run enters its
+    participant's SA model (and so the OSFA model): sound runs, and failed runs too with
+    ``include_failed`` (config ``fit.include_failed_in_averages``). A participant and condition
+    whose every run failed keeps all of them (there is no other estimate); their SA row says so.
+    """
+    out = fits.copy()
+    n = len(out)
+    degenerate = (out["degenerate"].astype(str).str.lower() == "true").to_numpy() \
+        if "degenerate" in out else np.zeros(n, dtype=bool)
+    bound_names = [p for p in parameters if f"at_bound_{p}" in out]
+    at_bound = {p: (out[f"at_bound_{p}"].astype(str).str.lower() == "true").to_numpy()
+                for p in bound_names}
+    vaf = out["vaf"].to_numpy(dtype=float) if "vaf" in out else np.full(n, np.nan)
+    reasons = []
+    for i in range(n):
+        why = []
+        if degenerate[i]:
+            why.append("degenerate (one line fitted, the others not: fit.degenerate_median_error)")
+        bound = [p for p in bound_names if at_bound[p][i]]
+        if bound and vaf[i] < low_vaf_pct:
+            why.append(f"{', '.join(bound)} at a bound with VAF {vaf[i]:.1f} % < "
+                       f"{low_vaf_pct:g} % (fit.low_vaf_pct)")
+        reasons.append("; ".join(why))
+    out["failure"] = reasons
+    out["failed"] = out["failure"] != ""
+    out["in_average"] = True if include_failed else ~out["failed"]
+    if not include_failed and n:
+        keys = ["participant_id", "condition"]
+        none_left = ~out.groupby(keys)["in_average"].transform("any")
+        out.loc[none_left, "in_average"] = True
+    return out
+
+
+def subject_average(run_parameters: pd.DataFrame, parameters: tuple[str, ...],
+                    include: pd.Series | np.ndarray | None = None) -> pd.DataFrame:
+    """SA models (Section III.B.3): mean of a participant's run parameters per condition.
+
+    ``include``: which rows enter the mean (bool per row; default the column ``in_average`` of
+    :func:`classify_fits` when present, else every row). Columns: level, participant_id,
+    condition, the parameters, ``n_runs`` (runs averaged), ``n_runs_left_out`` (runs of the
+    participant and condition not averaged) and ``includes_failed`` (a failed run was averaged).
+    """
+    table = run_parameters
+    if include is None:
+        include = table["in_average"] if "in_average" in table else np.ones(len(table), bool)
+    include = np.asarray(include, dtype=bool)
+    failed = (table["failed"].to_numpy(dtype=bool) if "failed" in table
+              else np.zeros(len(table), bool))
+    keys = ["participant_id", "condition"]
+    used = table[include]
+    grouped = used.groupby(keys, sort=True)
     sa = grouped[list(parameters)].mean().reset_index()
-    sa["n_runs"] = grouped.size().to_numpy()
+    counts = table.groupby(keys, sort=True).size()
+    n_used = grouped.size()
+    sa["n_runs"] = n_used.to_numpy()
+    idx = pd.MultiIndex.from_frame(sa[keys])
+    sa["n_runs_left_out"] = (counts.reindex(idx) - n_used.reindex(idx)).to_numpy().astype(int)
+    failed_in = pd.Series(failed & include, index=table.index).groupby(
+        [table["participant_id"], table["condition"]]).any()
+    sa["includes_failed"] = failed_in.reindex(idx).fillna(False).to_numpy(dtype=bool)
     sa.insert(0, "level", "SA")
     return sa
+
+
+def left_out_runs(run_parameters: pd.DataFrame, sa: pd.DataFrame, osfa: pd.DataFrame,
+                  parameters: tuple[str, ...]) -> pd.DataFrame:
+    """The failed runs and the models they would have entered (identification/excluded_fits.tsv).
+
+    One row per failed run (``failed`` of :func:`classify_fits`): its keys, ``failure``,
+    ``vaf``, ``in_average``, its parameters, the SA and OSFA models it belongs to
+    (``sa_model``, ``osfa_model``), and for each parameter p the SA value used (``SA_<p>``)
+    and the SA value had the run been included or left out (``SA_<p>_other``).
+    """
+    keys = [*KEYS]
+    cols = [*keys, "failure", "vaf", "in_average", *parameters, "sa_model", "osfa_model",
+            *[f"SA_{p}" for p in parameters], *[f"SA_{p}_other" for p in parameters]]
+    if "failed" not in run_parameters or not run_parameters["failed"].any():
+        return pd.DataFrame(columns=cols)
+    sa_idx = sa.set_index(["participant_id", "condition"])
+    rows = []
+    for _, r in run_parameters[run_parameters["failed"]].iterrows():
+        pid, cond = r["participant_id"], r["condition"]
+        group = run_parameters[(run_parameters["participant_id"] == pid)
+                               & (run_parameters["condition"] == cond)]
+        other = group["in_average"].to_numpy(bool).copy()
+        other[group.index.get_loc(r.name)] = not bool(r["in_average"])
+        alt = group[other][list(parameters)].mean() if other.any() else None
+        row = {k: r[k] for k in keys}
+        row.update(failure=r["failure"], vaf=r.get("vaf", np.nan), in_average=bool(r["in_average"]),
+                   sa_model=f"SA {pid} {cond}", osfa_model=f"OSFA {cond}")
+        for p in parameters:
+            row[p] = r[p]
+            row[f"SA_{p}"] = float(sa_idx.loc[(pid, cond), p])
+            row[f"SA_{p}_other"] = float(alt[p]) if alt is not None else np.nan
+        rows.append(row)
+    return pd.DataFrame(rows, columns=cols)
 
 
 def one_size_fits_all(sa: pd.DataFrame, parameters: tuple[str, ...]) -> pd.DataFrame:
@@ -296,6 +463,9 @@ def one_size_fits_all(sa: pd.DataFrame, parameters: tuple[str, ...]) -> pd.DataF
     grouped = sa.groupby("condition", sort=True)
     osfa = grouped[list(parameters)].mean().reset_index()
     osfa["n_participants"] = grouped.size().to_numpy()
+    if "n_runs_left_out" in sa:
+        osfa["n_runs_left_out"] = grouped["n_runs_left_out"].sum().to_numpy()
+        osfa["includes_failed"] = grouped["includes_failed"].any().to_numpy()
     osfa["n_runs"] = grouped["n_runs"].sum().to_numpy() if "n_runs" in sa else np.nan
     osfa.insert(0, "participant_id", "all")
     osfa.insert(0, "level", "OSFA")
@@ -321,12 +491,17 @@ def relative_spread(sa: pd.DataFrame, parameters=SPEC_PARAMETERS) -> pd.DataFram
                                        "sd", "n_participants"])
 
 
-def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str) -> dict[str, pd.DataFrame]:
+def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str,
+                 low_vaf_pct: float = 70.0, include_failed: bool = False) -> dict[str, pd.DataFrame]:
     """Run, SA and OSFA models of a cohort and the VAF of each on every identification run.
+
+    Failed fits (:func:`classify_fits` with ``low_vaf_pct`` and ``include_failed``) are kept out
+    of the SA and OSFA averages by default; ``left_out`` lists them with the models they would
+    have entered (:func:`left_out_runs`).
 
     ``frf``, ``fits``: the concatenated per-participant tables of ``identify_participant``
     (docs/ARCHITECTURE.md). Returns the spec section 4 tables ``run_parameters``, ``models``,
-    ``model_vaf``, ``relative_spread`` plus ``sa`` and ``osfa`` in the structure's own
+    ``model_vaf``, ``relative_spread``, ``left_out`` plus ``sa`` and ``osfa`` in the structure's own
     parameters (for the JSON documents). VAF: :func:`bdft.fit.variance_accounted_for` on the
     run's disturbance lines.
     """
@@ -337,6 +512,7 @@ def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str) -> dict[
         raise ValueError(f"fits of structures {sorted(set(fits['structure']))}, "
                          f"expected {structure}; rerun identify_participant")
     fits = fits.sort_values(list(KEYS)).reset_index(drop=True)
+    fits = classify_fits(fits, names, low_vaf_pct, include_failed)
     run_parameters = with_spec_parameters(fits, structure)
     lead = [*KEYS, *SPEC_PARAMETERS, "vaf"]
     run_parameters = run_parameters[lead + [c for c in run_parameters.columns if c not in lead]]
@@ -382,6 +558,7 @@ def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str) -> dict[
         "models": models,
         "model_vaf": model_vaf,
         "relative_spread": relative_spread(with_spec_parameters(sa, structure)),
+        "left_out": left_out_runs(fits, sa, osfa, names),
         "sa": sa,
         "osfa": osfa,
     }
@@ -409,7 +586,8 @@ def model_document(
         "output": output_column,
         "parameters": {n: float(v) for n, v in zip(names, values, strict=True)},
         "units": {n: UNITS[n] for n in names},
-        "discrete": discretise(structure, values, sampling_frequency_hz),
+        "discrete": discretise(structure, values, sampling_frequency_hz,
+                               lines=disturbance_lines()),
     }
 
 

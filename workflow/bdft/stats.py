@@ -38,14 +38,19 @@ MODELS = ("SA", "OSFA")
 MIN_N_CORRELATION = 4
 #: Fewest participants for a test, a bootstrap CI or the mixed model.
 MIN_N_TEST = 3
-#: H3: the pursuit cancellation counts as "large" when its median reduction (Eq. 6) is at
-#: least this [%], i.e. at least half of the disturbance-frequency variance is removed.
+#: Previous H3 rule only (column ``verdict_previous_rule``): the pursuit cancellation counted as
+#: "large" when its median reduction (Eq. 6) was at least this [%].
 PURSUIT_LARGE_REDUCTION_PCT = 50.0
+#: H1 margin delta [percentage points]: accepted when the one-sided 95 % lower confidence bound
+#: of the median reduction is at least expected - delta. Default 4 pp: the 88 % expectation is
+#: the mean SA VAF of Mobertz' data (87.87 %, SD 3.92 % across subjects, Part I III.B), which the
+#: thesis calls "close to 88 %"; a median within one between-subject SD of it is "close".
+H1_MARGIN_PP = 4.0
 
 HYPOTHESIS_COLUMNS = [
     "hypothesis", "condition", "model", "estimand", "estimate", "ci_low", "ci_high",
     "p_value", "verdict", "test", "alternative", "statistic", "n", "shapiro_p",
-    "assumptions", "detail",
+    "assumptions", "detail", "p_adjusted", "verdict_previous_rule", "verdict_changed",
 ]
 CORRELATION_COLUMNS = [
     "analysis", "session", "condition", "x", "y", "n", "r", "p_value", "ci_low", "ci_high",
@@ -327,6 +332,9 @@ def _row(hypothesis, condition, model, estimand, **values) -> dict:
     row.update(hypothesis=hypothesis, condition=condition, model=model, estimand=estimand,
                verdict=NOT_TESTED, test="", alternative="", assumptions="", detail="")
     row.update(values)
+    if not isinstance(row["verdict_previous_rule"], str):
+        row["verdict_previous_rule"] = row["verdict"]
+    row["verdict_changed"] = row["verdict"] != row["verdict_previous_rule"]
     return row
 
 
@@ -349,6 +357,7 @@ def _combined_row(hypothesis: str, rows: list[dict], n: int) -> dict:
     return _row(
         hypothesis, "both", "SA, OSFA", "verdict over the condition x model rows",
         verdict=combine_verdicts(r["verdict"] for r in rows), test="combination of the rows", n=n,
+        verdict_previous_rule=combine_verdicts(r["verdict_previous_rule"] for r in rows),
         detail=f"{accepted} of {len(rows)} condition x model rows accepted; all -> accepted, "
                "none -> rejected, else partially accepted",
     )
@@ -376,20 +385,54 @@ def pursuit_means(pursuit: pd.DataFrame) -> pd.DataFrame:
     return participant_means(table, "reduction_pct", ["condition", "model", "participant_id"])
 
 
+def median_sign_test(x, threshold: float, confidence: float = 0.95) -> dict:
+    """One-sided sign test that the median of ``x`` exceeds ``threshold``, with the one-sided
+    lower confidence bound of the median (``scipy.stats.quantile_test``, p = 0.5, alternative
+    "greater": an order statistic of x, exact binomial coverage >= ``confidence``).
+
+    Returns lower (the bound), p_value, n, reason. The sign test targets the median itself
+    (unlike the signed-rank test, whose estimand is the pseudo-median and which assumes
+    symmetry: skewed, bounded reductions are neither).
+    """
+    x = np.asarray(x, dtype=float)
+    x = x[~np.isnan(x)]
+    out = {"lower": np.nan, "p_value": np.nan, "n": int(x.size), "reason": ""}
+    if x.size < MIN_N_TEST:
+        out["reason"] = f"n = {x.size} < {MIN_N_TEST}: not tested"
+        return out
+    res = stats.quantile_test(x, q=threshold, p=0.5, alternative="greater")
+    out["lower"] = float(res.confidence_interval(confidence).low)
+    out["p_value"] = float(res.pvalue)
+    if not np.isfinite(out["lower"]):
+        out["reason"] = f"n = {x.size}: too few values for a {confidence:g} lower bound"
+    return out
+
+
+def _h1_previous_verdict(median, test, expected_pct, alpha) -> str:
+    """The withdrawn H1 rule (absence of evidence): accepted unless significantly below."""
+    if test["reason"]:
+        return NOT_TESTED
+    return "accepted" if median >= expected_pct or test["p_value"] >= alpha else "rejected"
+
+
 def h1_rows(means: pd.DataFrame, conditions: Sequence[str], expected_pct: float = 88.0,
-            alpha: float = 0.05, n_bootstrap: int = 5000, seed: int = 1) -> list[dict]:
+            alpha: float = 0.05, n_bootstrap: int = 5000, seed: int = 1,
+            margin_pp: float = H1_MARGIN_PP) -> list[dict]:
     """H1: the pursuit-task cancellation reaches the expected reduction (88 %, Part I III.G).
 
-    Per condition and model: the median of the per-participant mean reductions with a percentile
-    bootstrap CI, and a one-sided one-sample Wilcoxon signed-rank test of reduction - expected
-    (alternative: median below the expectation).
+    Per condition and model: the median of the per-participant mean reductions (Eq. 6), its
+    percentile bootstrap CI (two-sided, descriptive) and the one-sided 1 - alpha lower bound of
+    the median from the sign test (:func:`median_sign_test`).
 
-    Decision rule per row: **accepted** if the median reaches the expectation or is not
-    significantly below it (one-sided p >= alpha); **rejected** if it is significantly below
-    (p < alpha and median < expected). The row "both" combines the rows with
-    :func:`combine_verdicts` (all accepted -> accepted; some -> partially accepted).
+    Decision rule per row (docs/statistics.md): **accepted** when the lower bound is at least
+    ``expected_pct - margin_pp`` (the median is shown to be close to the expectation or above:
+    the sign test of median > expected - margin has p < alpha); **rejected** otherwise (not
+    shown). Row "both": :func:`combine_verdicts` (all accepted -> accepted, none -> rejected,
+    else partially accepted). The withdrawn rule (accepted unless the one-sided signed-rank
+    test is significant) is in ``verdict_previous_rule``.
     """
     rows = []
+    threshold = expected_pct - margin_pp
     for condition in conditions:
         for model in MODELS:
             x = means.loc[(means["condition"] == condition) & (means["model"] == model),
@@ -397,28 +440,35 @@ def h1_rows(means: pd.DataFrame, conditions: Sequence[str], expected_pct: float 
             median = float(np.median(x)) if x.size else np.nan
             low, high, ci_reason = bootstrap_ci(x, np.median, n_bootstrap, seed)
             test = signed_rank(x - expected_pct, "less")
-            if test["reason"]:
-                verdict = NOT_TESTED
-                rule = test["reason"]
-            elif median >= expected_pct or test["p_value"] >= alpha:
+            sign = median_sign_test(x, threshold, 1.0 - alpha)
+            if sign["reason"]:
+                verdict, rule = NOT_TESTED, sign["reason"]
+            elif sign["lower"] >= threshold:
                 verdict = "accepted"
-                rule = (f"median {median:.1f} % {'>=' if median >= expected_pct else '<'} "
-                        f"{expected_pct:g} %, one-sided p = {_fmt(test['p_value'])}"
-                        f"{'' if median >= expected_pct else f' >= {alpha:g} (not significantly below)'}")
+                rule = (f"one-sided {100 * (1 - alpha):g} % lower bound of the median "
+                        f"{sign['lower']:.1f} % >= {expected_pct:g} - {margin_pp:g} = "
+                        f"{threshold:g} % (sign test p = {_fmt(sign['p_value'])})")
             else:
                 verdict = "rejected"
-                rule = (f"median {median:.1f} % significantly below {expected_pct:g} % "
-                        f"(one-sided p = {_fmt(test['p_value'])} < {alpha:g})")
+                rule = (f"one-sided {100 * (1 - alpha):g} % lower bound of the median "
+                        f"{sign['lower']:.1f} % < {threshold:g} % (median not shown to be within "
+                        f"{margin_pp:g} pp of {expected_pct:g} %; sign test p = "
+                        f"{_fmt(sign['p_value'])})")
             rows.append(_row(
                 "H1", condition, model, "median over participants of mean reduction_pct [%]",
-                estimate=median, ci_low=low, ci_high=high, p_value=test["p_value"],
-                verdict=verdict, test=f"one-sample Wilcoxon signed-rank vs {expected_pct:g} %",
-                alternative="less", statistic=test["statistic"], n=int(x.size),
+                estimate=median, ci_low=low, ci_high=high, p_value=sign["p_value"],
+                verdict=verdict,
+                verdict_previous_rule=_h1_previous_verdict(median, test, expected_pct, alpha),
+                test=f"one-sample sign test of median > {threshold:g} % (expected "
+                     f"{expected_pct:g} % - margin {margin_pp:g} pp)",
+                alternative="greater", statistic=sign["lower"], n=int(x.size),
                 shapiro_p=test["shapiro_p"], assumptions=test["assumptions"],
                 detail="; ".join(s for s in (
-                    rule, ci_reason, _sign_test_note(test, alpha),
-                    "rule: accepted if median >= expected or not significantly below "
-                    "(one-sided Wilcoxon p >= alpha); per-participant means across runs") if s),
+                    rule, ci_reason,
+                    f"statistic = one-sided lower bound of the median [%]; signed-rank test vs "
+                    f"{expected_pct:g} % (less): p = {_fmt(test['p_value'])}",
+                    f"rule: accepted if the lower bound >= {threshold:g} %, else rejected; "
+                    "per-participant means across runs") if s),
             ))
     rows.append(_combined_row("H1", rows, n=int(means["participant_id"].nunique())))
     return rows
@@ -523,84 +573,153 @@ def mixed_model_table(fit: dict) -> pd.DataFrame:
     return table
 
 
+def participant_bootstrap_mean(differences, n_resamples: int = 5000, seed: int = 1,
+                               alpha: float = 0.05) -> dict:
+    """Participant-level bootstrap of the mean SA - OSFA difference [percentage points].
+
+    ``differences``: one value per participant (their mean over conditions of SA - OSFA).
+    Participants are resampled with replacement (scipy.stats.bootstrap, percentile, seeded), so
+    no distribution is assumed for the heavy-tailed, bounded differences (a participant can be
+    70 pp worse under SA), unlike the Gaussian mixed model. Returns estimate (the mean), lower
+    (one-sided 1 - alpha lower bound, alternative "greater"), ci_low/ci_high (two-sided),
+    p_value (share of resampled means <= 0: a bootstrap one-sided p), n, reason.
+    """
+    d = np.asarray(differences, dtype=float)
+    d = d[~np.isnan(d)]
+    out = {"estimate": float(np.mean(d)) if d.size else np.nan, "lower": np.nan,
+           "ci_low": np.nan, "ci_high": np.nan, "p_value": np.nan, "n": int(d.size), "reason": ""}
+    if d.size < MIN_N_TEST:
+        out["reason"] = f"n = {d.size} < {MIN_N_TEST}: no bootstrap"
+        return out
+    if np.ptp(d) == 0:
+        out.update(lower=float(d[0]), ci_low=float(d[0]), ci_high=float(d[0]),
+                   p_value=0.0 if d[0] > 0 else 1.0, reason="all differences equal")
+        return out
+    rng = np.random.default_rng(seed)
+    res = stats.bootstrap((d,), np.mean, n_resamples=n_resamples, method="percentile",
+                          alternative="greater", confidence_level=1.0 - alpha, rng=rng)
+    two = stats.bootstrap((d,), np.mean, n_resamples=n_resamples, method="percentile",
+                          confidence_level=1.0 - alpha, rng=np.random.default_rng(seed))
+    out["lower"] = float(res.confidence_interval.low)
+    out["ci_low"], out["ci_high"] = (float(two.confidence_interval.low),
+                                     float(two.confidence_interval.high))
+    out["p_value"] = float(np.mean(res.bootstrap_distribution <= 0.0))
+    return out
+
+
+def _h2_previous_verdict(rows, worse_all, fit, alpha) -> tuple[str, str]:
+    """The withdrawn H2 rule: no participant worse for "accepted", no multiplicity control."""
+    significant = [r["p_value"] < alpha for r in rows if r["verdict"] != NOT_TESTED]
+    contrast = fit["contrasts"].get("both")
+    overall_better = contrast is not None and contrast[0] > 0 and contrast[5] < alpha
+    if any(r["verdict"] == NOT_TESTED for r in rows):
+        return NOT_TESTED, "a condition could not be tested"
+    if significant and all(significant) and not worse_all:
+        return "accepted", "SA significantly better in every condition, no participant worse"
+    if significant and all(significant):
+        return "partially accepted", "significant in every condition but some participants worse"
+    if any(significant):
+        return "partially accepted", "SA significantly better in some conditions only"
+    if overall_better:
+        return "partially accepted", "SA better overall (mixed model) but in no single condition"
+    return "rejected", "SA not significantly better in any condition nor overall"
+
+
 def h2_rows(means: pd.DataFrame, conditions: Sequence[str], fit: dict, alpha: float = 0.05,
             n_bootstrap: int = 5000, seed: int = 1) -> list[dict]:
     """H2: individualised (SA) models cancel better than the one-size-fits-all (OSFA) model.
 
-    Per condition: paired one-sided Wilcoxon signed-rank test of SA - OSFA (per-participant mean
-    reductions; alternative: SA greater), the median difference [percentage points] with a
-    percentile bootstrap CI, and the participants for whom SA is worse. Row "both": the SA - OSFA
-    contrast of the mixed model (:func:`mixed_model`) averaged over conditions.
+    Per condition (primary test): paired one-sided Wilcoxon signed-rank test of SA - OSFA
+    (per-participant mean reductions; alternative: SA greater), Holm-adjusted over the
+    conditions (``p_adjusted``); the median difference [percentage points] with a percentile
+    bootstrap CI; the participants worse under SA (reported, not part of the rule). Row "both":
+    the participant-level bootstrap of the mean difference over conditions
+    (:func:`participant_bootstrap_mean`), the robust alternative to the Gaussian mixed model
+    (:func:`mixed_model`, reported in ``detail`` and stats/mixed_model.tsv, not deciding).
 
-    Decision rule (explicit):
-    - **accepted**: SA significantly better (one-sided p < alpha) in every condition and no
-      participant's mean SA reduction below their OSFA reduction;
-    - **partially accepted**: SA significantly better in every condition but some participants
-      worse under SA (the thesis' reading), or significantly better in some conditions only, or
-      in none but better overall (mixed-model contrast > 0 with p < alpha);
+    Decision rule (docs/statistics.md):
+    - **accepted**: SA significantly better (Holm-adjusted p < alpha) in every condition;
+    - **partially accepted**: significantly better in some conditions, or in none but better
+      overall (one-sided 1 - alpha bootstrap lower bound of the mean difference > 0);
     - **rejected** otherwise.
-    Per-condition rows: accepted if significant, rejected if not.
+    Per-condition rows: accepted if Holm-significant, rejected if not. The withdrawn rule
+    (accepted only if no participant is worse; no multiplicity control) is in
+    ``verdict_previous_rule``.
     """
-    rows, worse_all, significant = [], [], []
+    rows, worse_all, per_pid = [], [], []
     for condition in conditions:
         pairs = paired(means[means["condition"] == condition], "reduction_pct", "model",
                        "SA", "OSFA")
         d = (pairs["SA"] - pairs["OSFA"]).to_numpy(float)
+        per_pid.append(pd.Series(d, index=pairs["participant_id"].to_numpy(), name=condition))
         test = signed_rank(d, "greater")
         low, high, ci_reason = bootstrap_ci(d, np.median, n_bootstrap, seed)
         worse_pairs = [(pid, diff) for pid, diff in zip(pairs["participant_id"], d, strict=True)
                        if diff < 0]
         worse = [f"{pid} ({diff:+.1f} pp)" for pid, diff in worse_pairs]
         worse_all += [f"{pid} ({condition}, {diff:+.1f} pp)" for pid, diff in worse_pairs]
-        if test["reason"]:
-            verdict = NOT_TESTED
-        else:
-            verdict = "accepted" if test["p_value"] < alpha else "rejected"
-            significant.append(verdict == "accepted")
+        previous = (NOT_TESTED if test["reason"] else
+                    "accepted" if test["p_value"] < alpha else "rejected")
         rows.append(_row(
             "H2", condition, "SA - OSFA",
             "median over participants of SA - OSFA mean reduction_pct [percentage points]",
             estimate=float(np.median(d)) if d.size else np.nan, ci_low=low, ci_high=high,
-            p_value=test["p_value"], verdict=verdict,
-            test="paired Wilcoxon signed-rank (SA vs OSFA)", alternative="greater",
-            statistic=test["statistic"], n=int(d.size), shapiro_p=test["shapiro_p"],
-            assumptions=test["assumptions"],
+            p_value=test["p_value"], verdict=NOT_TESTED, verdict_previous_rule=previous,
+            test="paired Wilcoxon signed-rank (SA vs OSFA), Holm over the conditions",
+            alternative="greater", statistic=test["statistic"], n=int(d.size),
+            shapiro_p=test["shapiro_p"], assumptions=test["assumptions"],
             detail="; ".join(s for s in (
                 test["reason"], ci_reason, _sign_test_note(test, alpha),
                 f"participants worse under SA: {', '.join(worse) if worse else 'none'}",
                 "per-participant means across runs") if s),
         ))
-    contrast = fit["contrasts"].get("both")
-    overall_better = contrast is not None and contrast[0] > 0 and contrast[5] < alpha
-    if any(r["verdict"] == NOT_TESTED for r in rows):
+    tested = [r for r in rows if not np.isnan(r["p_value"])]
+    adjusted, reject = holm([r["p_value"] for r in tested], alpha)
+    for r, p_adj, rej in zip(tested, adjusted, reject, strict=True):
+        r["p_adjusted"] = float(p_adj)
+        r["verdict"] = "accepted" if rej else "rejected"
+        r["verdict_changed"] = r["verdict"] != r["verdict_previous_rule"]
+    significant = [r["verdict"] == "accepted" for r in rows]
+    pooled_d = pd.concat(per_pid, axis=1).mean(axis=1) if per_pid else pd.Series(dtype=float)
+    boot = participant_bootstrap_mean(pooled_d.to_numpy(float), n_bootstrap, seed, alpha)
+    overall_better = bool(np.isfinite(boot["lower"]) and boot["lower"] > 0)
+    if any(r["verdict"] == NOT_TESTED for r in rows) or (boot["reason"] and
+                                                          "equal" not in boot["reason"]):
         overall, why = NOT_TESTED, "a condition could not be tested"
-    elif significant and all(significant) and not worse_all:
-        overall, why = "accepted", "SA significantly better in every condition, no participant worse"
     elif significant and all(significant):
-        overall, why = "partially accepted", (
-            "SA significantly better in every condition, but worse for "
-            + ", ".join(worse_all))
+        overall, why = "accepted", "SA significantly better in every condition (Holm)"
     elif any(significant):
-        overall, why = "partially accepted", "SA significantly better in some conditions only"
+        overall, why = "partially accepted", "SA significantly better in some conditions only (Holm)"
     elif overall_better:
-        overall, why = "partially accepted", "SA better overall (mixed model) but in no single condition"
+        overall, why = "partially accepted", ("SA better overall (bootstrap lower bound "
+                                              f"{boot['lower']:.2f} pp > 0) but in no single condition")
     else:
-        overall, why = "rejected", "SA not significantly better in any condition nor overall"
+        overall, why = "rejected", ("SA not significantly better in any condition (Holm) nor "
+                                    f"overall (bootstrap lower bound {_fmt(boot['lower'])} pp <= 0)")
+    previous, previous_why = _h2_previous_verdict(rows, worse_all, fit, alpha)
+    contrast = fit["contrasts"].get("both")
     est, se, low, high, z, p = contrast if contrast else (np.nan,) * 6
     between, within = fit["between_var"], fit["within_var"]
     rows.append(_row(
         "H2", "both", "SA - OSFA",
-        "mixed-model SA - OSFA difference averaged over conditions [percentage points]",
-        estimate=est, ci_low=low, ci_high=high, p_value=p, verdict=overall,
-        test="linear mixed model reduction_pct ~ model * condition + (1 | participant), REML, "
-             "Wald test of the contrast", alternative="two-sided", statistic=z,
-        n=fit["n_groups"],
-        assumptions=f"converged: {fit['converged']}" + (f"; {fit['reason']}" if fit["reason"] else ""),
-        detail=f"{why}; variance between participants {_fmt(between)} %^2, within {_fmt(within)} %^2; "
-               "rule: accepted if SA significantly better (one-sided paired Wilcoxon p < alpha) in "
-               "every condition and no participant worse; partially accepted if significant in "
-               "every condition but some participants worse, in some conditions only, or only "
-               "overall (mixed model); rejected otherwise",
+        "mean over participants of their mean over conditions of SA - OSFA reduction_pct "
+        "[percentage points]",
+        estimate=boot["estimate"], ci_low=boot["ci_low"], ci_high=boot["ci_high"],
+        p_value=boot["p_value"], verdict=overall, verdict_previous_rule=previous,
+        test="participant-level bootstrap of the mean difference (percentile, one-sided lower "
+             "bound)", alternative="greater", statistic=boot["lower"], n=boot["n"],
+        assumptions=f"mixed model converged: {fit['converged']}"
+                    + (f"; {fit['reason']}" if fit["reason"] else ""),
+        detail=f"{why}; statistic = one-sided {100 * (1 - alpha):g} % bootstrap lower bound [pp]; "
+               f"mixed model reduction ~ model * condition + (1 | participant) (REML, Wald, "
+               f"reported, not deciding: Gaussian errors do not fit the heavy tails): SA - OSFA "
+               f"{_fmt(est)} pp [{_fmt(low)}, {_fmt(high)}], p = {_fmt(p)}; variance between "
+               f"participants {_fmt(between)} %^2, within {_fmt(within)} %^2; participants worse "
+               f"under SA: {', '.join(worse_all) if worse_all else 'none'}; previous rule: "
+               f"{previous_why}; rule: accepted if SA significantly better (one-sided paired "
+               "Wilcoxon, Holm over the conditions) in every condition; partially accepted if in "
+               "some, or in none but the bootstrap lower bound of the mean difference > 0; "
+               "rejected otherwise",
     ))
     return rows
 
@@ -608,27 +727,50 @@ def h2_rows(means: pd.DataFrame, conditions: Sequence[str], fit: dict, alpha: fl
 # --------------------------------------------------------------------------- H3
 
 
-def step_means(step: pd.DataFrame) -> pd.DataFrame:
-    """Per-participant mean endpoint SD [mm] over runs and endpoints, per condition and level."""
-    return participant_means(step, "sd_mm", ["condition", "cancellation", "participant_id"])
+def step_means(step: pd.DataFrame, value: str = "sd_mm") -> pd.DataFrame:
+    """Per-participant mean endpoint SD [mm] over runs and endpoints, per condition and level.
+
+    ``value``: the endpoint SD column (``sd_mm``: the configured definition; ``sd_pooled_mm``,
+    ``sd_within_mm``: bdft.cancel.ENDPOINT_SD_DEFINITIONS); returned as ``sd_mm``.
+    """
+    table = step if value == "sd_mm" else step.drop(columns="sd_mm", errors="ignore").rename(
+        columns={value: "sd_mm"})
+    return participant_means(table, "sd_mm", ["condition", "cancellation", "participant_id"])
+
+
+def _h3_previous_verdict(test, low, high, pursuit_median, large_pct) -> str:
+    """The withdrawn H3 rule: ratio CI vs 1 and a fixed "large" pursuit reduction threshold."""
+    large = pursuit_median >= large_pct
+    if test["reason"] or np.isnan(low):
+        return NOT_TESTED
+    if low >= 1 and large:
+        return "accepted"
+    if high >= 1 and large:
+        return "partially accepted"
+    return "rejected"
 
 
 def h3_rows(steps: pd.DataFrame, pursuit: pd.DataFrame, conditions: Sequence[str],
             alpha: float = 0.05, n_bootstrap: int = 5000, seed: int = 1,
-            large_pct: float = PURSUIT_LARGE_REDUCTION_PCT) -> list[dict]:
+            large_pct: float = PURSUIT_LARGE_REDUCTION_PCT, hypothesis: str = "H3",
+            sd_definition: str = "") -> list[dict]:
     """H3: model cancellation is ineffective on the step task compared with the pursuit task.
 
-    Per condition and model: per-participant ratio SD_model / SD_off of the endpoint SD (cancelled
-    vs cancellation off, both under motion), its median with a percentile bootstrap CI, and a
-    paired two-sided Wilcoxon signed-rank test of SD_model - SD_off. ``pursuit`` are the
-    per-participant pursuit means (:func:`pursuit_means`).
+    Per condition and model, two one-sided tests on per-participant means:
+    - step: paired Wilcoxon signed-rank of SD_model - SD_off (endpoint SD with vs without
+      cancellation, both under motion), alternative "less" (cancellation reduces the SD);
+    - pursuit: one-sample Wilcoxon signed-rank of the pursuit reduction (Eq. 6, ``pursuit``:
+      :func:`pursuit_means`) against 0, alternative "greater" (cancellation is effective).
+    Reported: the median ratio SD_model / SD_off with a percentile bootstrap CI.
 
-    Decision rule per row: **accepted** if the ratio's CI lies at or above 1 (cancellation does
-    not reduce the endpoint SD) while the pursuit median reduction of the same condition and
-    model is large (>= ``large_pct``); **partially accepted** if the CI contains 1 (no
-    significant change either way) and the pursuit reduction is large; **rejected** if the CI
-    lies below 1 (cancellation reduces the SD) or the pursuit cancellation is not large either.
-    Row "both": :func:`combine_verdicts`.
+    Decision rule per row (docs/statistics.md): **accepted** when the pursuit cancellation is
+    effective (p < alpha) and the step cancellation is not (step p >= alpha); **rejected** when
+    the step cancellation significantly reduces the endpoint SD (step p < alpha: effective on
+    the step task too); **partially accepted** when neither is shown (ineffective on the step
+    task, but not shown effective on the pursuit task either). Row "both":
+    :func:`combine_verdicts`. The withdrawn rule (ratio CI vs 1 and a fixed 50 % "large"
+    pursuit reduction) is in ``verdict_previous_rule``. ``hypothesis`` and ``sd_definition``
+    label the rows (the same test on another endpoint SD definition).
     """
     rows = []
     for condition in conditions:
@@ -637,40 +779,53 @@ def h3_rows(steps: pd.DataFrame, pursuit: pd.DataFrame, conditions: Sequence[str
         for model in MODELS:
             pairs = paired(cond, "sd_mm", "cancellation", model, "off")
             ratio = (pairs[model] / pairs["off"]).to_numpy(float)
-            test = signed_rank((pairs[model] - pairs["off"]).to_numpy(float), "two-sided")
+            diff = (pairs[model] - pairs["off"]).to_numpy(float)
+            test = signed_rank(diff, "two-sided")
+            step_test = signed_rank(diff, "less")
             low, high, ci_reason = bootstrap_ci(ratio, np.median, n_bootstrap, seed)
             pursuit_x = pursuit.loc[(pursuit["condition"] == condition)
-                                    & (pursuit["model"] == model), "reduction_pct"]
-            pursuit_median = float(np.median(pursuit_x)) if len(pursuit_x) else np.nan
-            large = pursuit_median >= large_pct
-            if test["reason"] or np.isnan(low):
+                                    & (pursuit["model"] == model), "reduction_pct"].to_numpy(float)
+            pursuit_median = float(np.median(pursuit_x)) if pursuit_x.size else np.nan
+            pursuit_test = signed_rank(pursuit_x, "greater")
+            if step_test["reason"] or pursuit_test["reason"]:
                 verdict = NOT_TESTED
-            elif low >= 1 and large:
-                verdict = "accepted"
-            elif high >= 1 and large:
-                verdict = "partially accepted"
-            else:
+            elif step_test["p_value"] < alpha:
                 verdict = "rejected"
+            elif pursuit_test["p_value"] < alpha:
+                verdict = "accepted"
+            else:
+                verdict = "partially accepted"
             excess = (f"median SD off / no motion {np.median(nomotion['off'] / nomotion['nomotion']):.3g}"
                       if len(nomotion) else "")
             rows.append(_row(
-                "H3", condition, model,
-                "median over participants of SD_model / SD_off (endpoint SD ratio) [-]",
+                hypothesis, condition, model,
+                "median over participants of SD_model / SD_off (endpoint SD ratio) [-]"
+                + (f", endpoint SD {sd_definition}" if sd_definition else ""),
                 estimate=float(np.median(ratio)) if ratio.size else np.nan, ci_low=low,
-                ci_high=high, p_value=test["p_value"], verdict=verdict,
-                test=f"paired Wilcoxon signed-rank (SD {model} vs SD off)",
-                alternative="two-sided", statistic=test["statistic"], n=int(ratio.size),
-                shapiro_p=test["shapiro_p"], assumptions=test["assumptions"],
+                ci_high=high, p_value=step_test["p_value"], verdict=verdict,
+                verdict_previous_rule=_h3_previous_verdict(test, low, high, pursuit_median,
+                                                           large_pct),
+                test=f"paired Wilcoxon signed-rank (SD {model} vs SD off, one-sided) and "
+                     f"one-sample Wilcoxon of the pursuit reduction > 0",
+                alternative="less", statistic=step_test["statistic"], n=int(ratio.size),
+                shapiro_p=step_test["shapiro_p"], assumptions=step_test["assumptions"],
                 detail="; ".join(s for s in (
-                    test["reason"], ci_reason, _sign_test_note(test, alpha),
-                    f"pursuit median reduction {pursuit_median:.1f} % "
-                    f"({'large' if large else 'not large'}: threshold {large_pct:g} %)",
+                    step_test["reason"], pursuit_test["reason"], ci_reason,
+                    _sign_test_note(step_test, alpha),
+                    f"step: cancellation reduces the endpoint SD, one-sided p = "
+                    f"{_fmt(step_test['p_value'])} (two-sided p = {_fmt(test['p_value'])})",
+                    f"pursuit: median reduction {pursuit_median:.1f} %, one-sided p (> 0) = "
+                    f"{_fmt(pursuit_test['p_value'])}",
                     excess,
-                    "rule: accepted if ratio CI >= 1 and pursuit reduction large; partially if CI "
-                    "contains 1; rejected if CI < 1; per-participant means over runs and endpoints",
+                    "rule: rejected if the step cancellation significantly reduces the endpoint "
+                    "SD; else accepted if the pursuit cancellation is significantly effective; "
+                    "else partially accepted; per-participant means over runs and endpoints",
                 ) if s),
             ))
-    rows.append(_combined_row("H3", rows, n=int(steps["participant_id"].nunique())))
+    combined = _combined_row(hypothesis, rows, n=int(steps["participant_id"].nunique()))
+    if sd_definition:
+        combined["estimand"] += f" (endpoint SD {sd_definition})"
+    rows.append(combined)
     return rows
 
 
@@ -697,11 +852,15 @@ def hypotheses_table(rows: list[dict]) -> pd.DataFrame:
 
 
 def evaluate_hypotheses(pursuit: pd.DataFrame | None, steps: pd.DataFrame | None,
-                    conditions: Sequence[str], expected_pct: float = 88.0, alpha: float = 0.05,
-                    n_bootstrap: int = 5000, seed: int = 1) -> tuple[pd.DataFrame, pd.DataFrame]:
+                        conditions: Sequence[str], expected_pct: float = 88.0, alpha: float = 0.05,
+                        n_bootstrap: int = 5000, seed: int = 1, margin_pp: float = H1_MARGIN_PP,
+                        ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """H1-H3 from the pursuit and step tables (spec section 4); returns (hypotheses, mixed model).
 
-    Without evaluation data (``pursuit`` or ``steps`` None) every row is "not tested".
+    ``margin_pp``: H1's delta (config ``stats.h1_margin_pp``). H3 is decided on the configured
+    endpoint SD (``sd_mm``); when ``steps`` carries both definitions (``sd_pooled_mm``,
+    ``sd_within_mm``), the rows "H3 (SD pooled)" and "H3 (SD within-window)" repeat the test
+    on each. Without evaluation data (``pursuit`` or ``steps`` None) every row is "not tested".
     """
     if pursuit is None or steps is None:
         reason = "no evaluation session in this cohort"
@@ -711,9 +870,13 @@ def evaluate_hypotheses(pursuit: pd.DataFrame | None, steps: pd.DataFrame | None
         return hypotheses_table(not_tested_rows(conditions, reason)), mixed_model_table(empty)
     means = pursuit_means(pursuit)
     fit = mixed_model(means, conditions)
-    rows = h1_rows(means, conditions, expected_pct, alpha, n_bootstrap, seed)
+    rows = h1_rows(means, conditions, expected_pct, alpha, n_bootstrap, seed, margin_pp)
     rows += h2_rows(means, conditions, fit, alpha, n_bootstrap, seed)
     rows += h3_rows(step_means(steps), means, conditions, alpha, n_bootstrap, seed)
+    for column, label in (("sd_pooled_mm", "pooled"), ("sd_within_mm", "within-window")):
+        if column in steps:
+            rows += h3_rows(step_means(steps, column), means, conditions, alpha, n_bootstrap,
+                            seed, hypothesis=f"H3 (SD {label})", sd_definition=label)
     return hypotheses_table(rows), mixed_model_table(fit)
 
 

@@ -163,6 +163,7 @@ rule cancel_step:
         adaptive_forgetting=config["cancellation"]["adaptive_forgetting"],
         gain_sweep_max_factor=config["cancellation"]["gain_sweep_max_factor"],
         gain_sweep_points=config["cancellation"]["gain_sweep_points"],
+        endpoint_sd=config["step"]["endpoint_sd"],
     script:
         "../scripts/cancel_step.py"
 

@@ -279,6 +279,7 @@ def final_targets():
             f"{base}/identification/model_vaf.tsv",
             f"{base}/identification/models.tsv",
             f"{base}/identification/relative_spread.tsv",
+            f"{base}/identification/frequency_grid.tsv",
             f"{base}/report/index.html",
         ]
         targets += [p.format(cohort=cohort) for p in IDENTIFICATION_OUTPUTS]
@@ -291,6 +292,7 @@ def final_targets():
             targets += [
                 f"{base}/validation/recovery_summary.tsv",
                 f"{base}/validation/recovery.png",
+                f"{base}/validation/cost_comparison.tsv",
             ]
     return targets
 
@@ -306,6 +308,8 @@ REPORT_TABLES = [
     "identification/model_vaf.tsv",
     "identification/models.tsv",
     "identification/relative_spread.tsv",
+    "identification/excluded_fits.tsv",
+    "identification/frequency_grid.tsv",
     "stats/correlations.tsv",
     "stats/session_change.tsv",
     "stats/hypotheses.tsv",
@@ -319,7 +323,7 @@ REPORT_EVALUATION_TABLES = [
     "cancellation/delay_sensitivity.tsv",
     "cancellation/cross_run_mean.tsv",
 ]
-REPORT_SIMULATED_TABLES = ["validation/recovery_summary.tsv"]
+REPORT_SIMULATED_TABLES = ["validation/recovery_summary.tsv", "validation/cost_comparison.tsv"]
 REPORT_FIGURE_STAGES = ("identification", "cancellation", "stats")
 
 

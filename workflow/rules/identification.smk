@@ -79,11 +79,40 @@ rule analyse_participant:
         "../scripts/analyse_participant.py"
 
 
+# The frequency grid (III.A.1, Table 1): the disturbance lines that coincide with 2nd- or
+# 3rd-order harmonics or intermodulation products of the target lines of a condition's axis
+# (where any nonlinearity of the target-following biases H_hat coherently, unseen by the
+# remnant), and the remnant bins of every line (the target harmonics are skipped).
+rule frequency_grid:
+    output:
+        table="results/{cohort}/identification/frequency_grid.tsv",
+    log:
+        "results/{cohort}/logs/frequency_grid/frequency_grid.log",
+    benchmark:
+        "results/{cohort}/benchmarks/frequency_grid.tsv"
+    params:
+        measurement_time_s=config["signals"]["measurement_time_s"],
+        conditions=config["conditions"],
+        remnant_bins_each_side=config["frf"]["remnant_bins_each_side"],
+        skip_harmonics=config["frf"]["remnant_skip_target_harmonics"],
+    conda:
+        "../envs/bdft.yaml"
+    threads: 1
+    resources:
+        mem_mb=500,
+        runtime=5,
+    script:
+        "../scripts/frequency_grid.py"
+
+
 # III.B.3: the subject-average (SA) model of a participant is the mean of their run parameters
 # per condition, the one-size-fits-all (OSFA) model the mean of the SA parameters. Each run's
 # VAF is computed for its own, its participant's SA and the OSFA model (Fig. 11); Table 3 is the
-# relative spread of the SA parameters. Every SA and OSFA model is also written as a JSON
-# document with a discrete-time realisation at the logging rate for a real-time canceller.
+# relative spread of the SA parameters. Failed fits (degenerate, or a parameter at a bound with a VAF
+# below fit.low_vaf_pct) stay out of the SA and OSFA means unless fit.include_failed_in_averages;
+# excluded_fits.tsv lists them next to the models they would have entered. Every SA and OSFA
+# model is also written as a JSON document with a discrete-time realisation at the logging rate
+# for a real-time canceller (docs/model_export.md).
 rule build_models:
     input:
         validated=validated,
@@ -98,6 +127,7 @@ rule build_models:
         models="results/{cohort}/identification/models.tsv",
         model_vaf="results/{cohort}/identification/model_vaf.tsv",
         relative_spread="results/{cohort}/identification/relative_spread.tsv",
+        left_out="results/{cohort}/identification/excluded_fits.tsv",
         json_dir=directory("results/{cohort}/identification/models"),
     log:
         "results/{cohort}/logs/build_models/build_models.log",
@@ -112,6 +142,8 @@ rule build_models:
     params:
         structure=config["model"]["structure"],
         conditions=config["conditions"],
+        low_vaf_pct=config["fit"]["low_vaf_pct"],
+        include_failed=config["fit"]["include_failed_in_averages"],
     script:
         "../scripts/build_models.py"
 

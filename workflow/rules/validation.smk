@@ -1,10 +1,12 @@
 # Stage: validation (simulated cohorts only; the only stage that reads a simulator's truth).
 #
-# Recovery check of issue 4, item 8: the identification is run blind on the simulated logs;
-# here its per-run estimates are compared with the parameters the simulator used. The
-# thresholds are the issue's acceptance criteria on the default cohort: median |relative error|
-# at most 5 % for G, 2 % for omega, 5 % for zeta, and median |error| at most 2 ms for tau
-# (config validation.recovery_thresholds).
+# Recovery check: the identification is run blind on the simulated logs; here its per-run
+# estimates are compared with the parameters the simulator used. Judged by calibration and
+# tails (issue 13; issue 4's fixed median limits are withdrawn, issue 14, and only reported):
+# 95th percentile of |error| (validation.recovery_p95_limits), coverage of the nominal
+# validation.confidence intervals within validation.coverage_band, median |z|, and gross
+# failures (|error| beyond validation.gross_error). A gross failure that entered an SA/OSFA
+# average stops the rule with an error.
 
 
 rule recovery_check:
@@ -27,11 +29,46 @@ rule recovery_check:
         "results/{cohort}/benchmarks/recovery_check.tsv"
     conda:
         "../envs/bdft.yaml"
+    params:
+        median_limits=config["validation"]["recovery_thresholds"],
+        p95_limits=config["validation"]["recovery_p95_limits"],
+        gross_error=config["validation"]["gross_error"],
+        coverage_band=config["validation"]["coverage_band"],
+        confidence=config["validation"]["confidence"],
     threads: 1
     resources:
         mem_mb=1000,
         runtime=10,
-    params:
-        thresholds=config["validation"]["recovery_thresholds"],
     script:
         "../scripts/recovery_check.py"
+
+
+# Both costs of config fit.cost (eq5: Eq. 5, the thesis' method; ml: the variance-weighted
+# sum |H_hat - H|^2 / sigma_H^2) fitted to the same FRFs, compared against the truth: recovery
+# (median, 95th percentile, largest |error|), coverage and median |z| of their standard errors,
+# gross failures and the runs each flags as degenerate or failed.
+rule cost_comparison:
+    input:
+        truth=simulated_truth,
+        frf=for_each_participant(
+            "results/{cohort}/identification/participants/{participant}_frf.tsv"
+        ),
+    output:
+        comparison="results/{cohort}/validation/cost_comparison.tsv",
+    log:
+        "results/{cohort}/logs/cost_comparison/cost_comparison.log",
+    benchmark:
+        "results/{cohort}/benchmarks/cost_comparison.tsv"
+    params:
+        model=model_settings(),
+        fit=config["fit"],
+        gross_error=config["validation"]["gross_error"],
+        confidence=config["validation"]["confidence"],
+    conda:
+        "../envs/bdft.yaml"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=20,
+    script:
+        "../scripts/cost_comparison.py"

@@ -78,6 +78,12 @@ properties:
         type: integer
         minimum: 1
         default: 3
+      remnant_skip_target_harmonics:
+        description: >
+          The remnant estimate skips the 2nd and 3rd harmonics of the condition's target lines
+          (they carry target-following power under any nonlinearity).
+        type: boolean
+        default: true
   model:
     type: object
     additionalProperties: false
@@ -128,7 +134,31 @@ properties:
         description: A parameter within this fraction of its range from a bound is flagged as at the bound.
         type: number
         default: 0.001
-      low_vaf_pct: {description: Runs whose own-model VAF is below this are listed in the report., type: number, default: 70.0}
+      low_vaf_pct:
+        description: >
+          Runs whose own-model VAF [%] is below this are listed in the report; a run with a
+          parameter at a bound and a VAF below this is a failed fit (kept out of the SA/OSFA means).
+        type: number
+        default: 70.0
+      cost:
+        description: >
+          Cost minimised per run. eq5: the thesis' sum of |relative errors| (Eq. 5, standard
+          errors from the M-estimator sandwich); ml: variance-weighted sum |H_hat - H|^2 / sigma_H^2
+          (maximum likelihood, standard errors from the weighted least-squares sandwich).
+        type: string
+        enum: [eq5, ml]
+        default: eq5
+      degenerate_median_error:
+        description: >
+          A fit is degenerate (one line fitted, the others not) when the median |relative error|
+          of its other lines is at least this (the degenerate minimum of Eq. 5 gives 1).
+        type: number
+        exclusiveMinimum: 0
+        default: 0.5
+      include_failed_in_averages:
+        description: Average failed fits (degenerate, or at a bound with low VAF) into the SA/OSFA models too.
+        type: boolean
+        default: false
   step:
     type: object
     additionalProperties: false
@@ -136,6 +166,14 @@ properties:
     properties:
       dwell_s: {type: number, exclusiveMinimum: 0, default: 3.0}
       endpoint_window_s: {description: Last part of each dwell used for the endpoint SD., type: number, exclusiveMinimum: 0, default: 1.5}
+      endpoint_sd:
+        description: >
+          Endpoint SD of the step task (sd_mm): pooled = SD over all samples of a location's
+          endpoint windows in a run (the thesis' "split into the four endpoint locations");
+          within_window = mean of each window's own SD. Both are always in the tables.
+        type: string
+        enum: [pooled, within_window]
+        default: pooled
   cancellation:
     type: object
     additionalProperties: false
@@ -178,6 +216,14 @@ properties:
     default: {}
     properties:
       h1_expected_reduction_pct: {type: number, default: 88.0}
+      h1_margin_pp:
+        description: >
+          H1 margin delta [percentage points]: accepted when the one-sided 95 % sign-test lower
+          bound of the median reduction is at least h1_expected_reduction_pct - delta. Default 4:
+          one between-subject SD (3.92 %) of the Mobertz SA VAF behind the 88 % (docs/statistics.md).
+        type: number
+        minimum: 0
+        default: 4.0
       alpha: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.05}
       n_bootstrap: {type: integer, minimum: 100, default: 5000}
       seed: {type: integer, default: 1}
@@ -188,7 +234,9 @@ properties:
     default: {}
     properties:
       recovery_thresholds:
-        description: "Largest median |relative error| [%] of G, omega, zeta and median |error| [ms] of tau that the recovery check accepts."
+        description: >
+          Issue 4's median |relative error| [%] of G, omega, zeta and median |error| [ms] of tau:
+          reported next to the medians, no longer a pass rule (withdrawn, issue 14).
         type: object
         additionalProperties: false
         default: {G: 5.0, omega: 2.0, zeta: 5.0, tau: 2.0}
@@ -197,6 +245,43 @@ properties:
           omega: {type: number}
           zeta: {type: number}
           tau: {type: number}
+      recovery_p95_limits:
+        description: >
+          Largest 95th percentile of |relative error| [%] of G, omega, zeta and of |error| [ms]
+          of tau over the runs that entered the averages.
+        type: object
+        additionalProperties: false
+        default: {G: 20.0, omega: 10.0, zeta: 30.0, tau: 10.0}
+        properties:
+          G: {type: number}
+          omega: {type: number}
+          zeta: {type: number}
+          tau: {type: number}
+      gross_error:
+        description: >
+          A run's estimate is a gross failure when its |relative error| [%] (G, omega, zeta) or
+          |error| [ms] (tau) exceeds this; one that entered an SA/OSFA average fails the check.
+        type: object
+        additionalProperties: false
+        default: {G: 40.0, omega: 25.0, zeta: 100.0, tau: 40.0}
+        properties:
+          G: {type: number}
+          omega: {type: number}
+          zeta: {type: number}
+          tau: {type: number}
+      confidence:
+        description: Nominal coverage of the intervals estimate +- z SE checked against the truth.
+        type: number
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+        default: 0.95
+      coverage_band:
+        description: Share of runs whose interval covers the truth that passes, per parameter (low, high).
+        type: array
+        items: {type: number}
+        minItems: 2
+        maxItems: 2
+        default: [0.92, 0.97]
   power:
     description: >
       Power analysis of H2 (planning target, docs/planning.md): a pool of simulated participants,

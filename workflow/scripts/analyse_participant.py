@@ -64,7 +64,10 @@ with rule_logging(snakemake) as log:
     from bdft.figures.common import save_figure
 
     names = models.STRUCTURES[settings.fit.structure]
-    sa = models.subject_average(fits, names) if len(fits) else None
+    fit_cfg = params.identification["fit"]
+    sa = (models.subject_average(models.classify_fits(
+        fits, names, fit_cfg["low_vaf_pct"], fit_cfg["include_failed_in_averages"]), names)
+          if len(fits) else None)
     for condition in conditions:
         points = frf_table[frf_table["condition"] == condition] if len(frf_table) else frf_table
         row = None if sa is None else sa[sa["condition"] == condition]

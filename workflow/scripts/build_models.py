@@ -20,8 +20,9 @@ with rule_logging(snakemake) as log:
     fits = read_all(snakemake.input.fits)
     if fits.empty:
         raise ValueError("no identification run in the cohort: nothing to model")
-    out = models.build_models(frf, fits, structure)
-    for name in ("run_parameters", "models", "model_vaf", "relative_spread"):
+    out = models.build_models(frf, fits, structure, low_vaf_pct=snakemake.params.low_vaf_pct,
+                              include_failed=snakemake.params.include_failed)
+    for name in ("run_parameters", "models", "model_vaf", "relative_spread", "left_out"):
         io.write_tsv(out[name], snakemake.output[name])
         log.info("%s: %d rows", name, len(out[name]))
     os.makedirs(snakemake.output.json_dir, exist_ok=True)
@@ -38,6 +39,9 @@ with rule_logging(snakemake) as log:
             doc["n_runs"] = int(row["n_runs"])
             path = os.path.join(snakemake.output.json_dir, f"{level}_{pid}_{cond}.json")
             models.write_model_document(doc, path)
+    for row in out["left_out"].itertuples():
+        log.info("failed fit %s run %d %s (%s): %s", row.participant_id, row.run, row.condition,
+                 "averaged" if row.in_average else "left out of the averages", row.failure)
     log.info("wrote %d SA and %d OSFA model documents", len(out["sa"]), len(out["osfa"]))
     for row in out["relative_spread"].itertuples():
         log.info("Table 3 %s %s: %.2f %%", row.condition, row.parameter, row.relative_spread_pct)

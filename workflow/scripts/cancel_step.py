@@ -11,6 +11,7 @@ with rule_logging(snakemake) as log:
     endpoints, sweep, optimum, trace = cancel.step_tables(
         features, models, p.structure, p.conditions, forgetting=p.adaptive_forgetting,
         sweep_max_factor=p.gain_sweep_max_factor, sweep_points=p.gain_sweep_points, log=log,
+        endpoint_sd_definition=p.endpoint_sd,
     )
     out = snakemake.output
     for df, path in ((endpoints, out.endpoints), (sweep, out.sweep), (optimum, out.optimum),

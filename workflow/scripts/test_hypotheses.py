@@ -18,9 +18,11 @@ with rule_logging(snakemake) as log:
     hypotheses, mixed = stats.evaluate_hypotheses(
         pursuit, steps, p.conditions, expected_pct=p.stats["h1_expected_reduction_pct"],
         alpha=p.stats["alpha"], n_bootstrap=p.stats["n_bootstrap"], seed=p.stats["seed"],
+        margin_pp=p.stats["h1_margin_pp"],
     )
     for _, row in hypotheses.iterrows():
-        log.info("%s %s %s: %s (estimate %s, p %s)", row["hypothesis"], row["condition"],
-                 row["model"], row["verdict"], row["estimate"], row["p_value"])
+        log.info("%s %s %s: %s (previous rule: %s; estimate %s, p %s)", row["hypothesis"],
+                 row["condition"], row["model"], row["verdict"], row["verdict_previous_rule"],
+                 row["estimate"], row["p_value"])
     hypotheses.to_csv(snakemake.output.hypotheses, sep="\t", index=False, float_format="%.10g")
     mixed.to_csv(snakemake.output.mixed_model, sep="\t", index=False, float_format="%.10g")

@@ -170,9 +170,13 @@ def recovery_figure(recovery: pd.DataFrame, summary: pd.DataFrame):
     for ax, p in zip(axes, models.SPEC_PARAMETERS, strict=True):
         t = recovery[f"{p}_true"].to_numpy(dtype=float)
         e = recovery[f"{p}_estimate"].to_numpy(dtype=float)
+        kept = (recovery["in_average"].astype(str).str.lower() == "true").to_numpy() \
+            if "in_average" in recovery else np.ones(len(recovery), dtype=bool)
         for i, c in enumerate(conds):
             sel = (recovery["condition"] == c).to_numpy()
-            ax.scatter(t[sel], e[sel], s=10, color=colours(i), alpha=0.7, label=c)
+            ax.scatter(t[sel & kept], e[sel & kept], s=10, color=colours(i), alpha=0.7, label=c)
+            ax.scatter(t[sel & ~kept], e[sel & ~kept], s=30, color=colours(i), marker="x",
+                       label=f"{c}, failed fit (not averaged)" if (sel & ~kept).any() else None)
         lo = np.nanmin(np.r_[t, e])
         hi = np.nanmax(np.r_[t, e])
         pad = 0.05 * (hi - lo if hi > lo else 1.0)
@@ -184,9 +188,9 @@ def recovery_figure(recovery: pd.DataFrame, summary: pd.DataFrame):
         ax.set_ylabel("estimate")
         if p in summ.index:
             row = summ.loc[p]
-            ax.set_title(f"median |err| {row['median_abs_error']:.3g} {row['unit']}\n"
-                         f"(limit {row['threshold']:g}: {'pass' if row['pass'] else 'FAIL'})",
-                         fontsize=9)
+            ax.set_title(f"95th pct |err| {row['p95_abs_error']:.3g} {row['unit']}, "
+                         f"coverage {100 * row['coverage']:.0f} %\n"
+                         f"{'pass' if row['pass'] else 'FAIL'} (averaged runs)", fontsize=9)
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=8, loc="upper left")
     fig.tight_layout()

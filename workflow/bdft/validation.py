@@ -1,0 +1,203 @@
+"""Validation on simulated cohorts: identification estimates against the simulator's truth.
+
+Only the validation rules call this module (they are the only ones that read ``truth/``).
+Recovery is judged by calibration and tails, not by fixed median limits (withdrawn, issue 14):
+
+- per run and parameter: error (estimate - truth), relative error [%], z = error / SE, and
+  whether the nominal ``confidence`` interval estimate +- z_q SE covers the truth;
+- per parameter: median and 95th percentile of |error| (G, omega, zeta relative [%], tau
+  absolute [ms]), coverage and median |z| over the runs that entered the SA/OSFA averages and
+  have a standard error (a parameter at a bound has none), and the gross failures (|error|
+  beyond config ``validation.gross_error``), also those that entered an average.
+
+Units: G [mm/(m/s^2)], omega [rad/s], zeta [-], tau [s] (errors of tau reported in ms).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from bdft import models
+
+KEYS = ["participant_id", "session", "run", "condition"]
+PARAMETERS = models.SPEC_PARAMETERS
+#: A calibrated |z| (standard normal) has median Phi^-1(0.75).
+CALIBRATED_MEDIAN_Z = float(stats.norm.ppf(0.75))
+
+
+def _flag(column: pd.Series) -> np.ndarray:
+    return (column.astype(str).str.lower() == "true").to_numpy()
+
+
+def recovery_table(estimates: pd.DataFrame, truth: pd.DataFrame,
+                   confidence: float = 0.95) -> pd.DataFrame:
+    """Per run: estimates, SEs and truth of G, omega, zeta, tau; errors, z and coverage.
+
+    ``estimates``: identification/run_parameters.tsv (with ``se_<p>``, ``in_average``,
+    ``failed``, ``degenerate`` where present); ``truth``: truth/run_parameters.tsv. Columns per
+    parameter p: p_estimate, p_true, se_p, p_error, p_relative_error_pct, p_z, p_covered
+    (NaN-free bool; False where there is no SE) plus the run's flags. Raises when a run has no
+    truth row.
+    """
+    params = list(PARAMETERS)
+    est = estimates.copy()
+    n = len(est)
+    for column, default in (("in_average", True), ("failed", False), ("degenerate", False)):
+        est[column] = _flag(est[column]) if column in est else np.full(n, default)
+    se_cols = [f"se_{p}" for p in params if f"se_{p}" in est]
+    merged = est[KEYS + params + se_cols + ["in_average", "failed", "degenerate"]].merge(
+        truth[KEYS + params], on=KEYS, how="left", suffixes=("_estimate", "_true"))
+    missing = merged[[f"{p}_true" for p in params]].isna().any(axis=1)
+    if missing.any():
+        raise ValueError(f"{int(missing.sum())} estimated runs have no truth row, e.g. "
+                         f"{merged.loc[missing, KEYS].iloc[0].to_dict()}")
+    q = float(stats.norm.ppf(0.5 + confidence / 2.0))
+    for p in params:
+        e, t = merged[f"{p}_estimate"], merged[f"{p}_true"]
+        se = merged[f"se_{p}"] if f"se_{p}" in merged else pd.Series(np.nan, index=merged.index)
+        merged[f"se_{p}"] = se
+        merged[f"{p}_error"] = e - t
+        merged[f"{p}_relative_error_pct"] = 100.0 * (e - t) / t
+        with np.errstate(divide="ignore", invalid="ignore"):
+            merged[f"{p}_z"] = (e - t) / se
+        merged[f"{p}_covered"] = (merged[f"{p}_z"].abs() <= q).fillna(False)
+    return merged.sort_values(KEYS).reset_index(drop=True)
+
+
+def absolute_error(recovery: pd.DataFrame, p: str) -> tuple[pd.Series, str]:
+    """|error| of parameter p per run in the unit the checks use: tau in ms, others in %."""
+    if p == "tau":
+        return recovery[f"{p}_error"].abs() * 1000.0, "ms"
+    return recovery[f"{p}_relative_error_pct"].abs(), "%"
+
+
+def gross_failures(recovery: pd.DataFrame, gross_error: dict) -> pd.Series:
+    """Per run: the parameters whose |error| exceeds ``gross_error[p]`` (% or ms), as text."""
+    over = {p: absolute_error(recovery, p)[0] > float(gross_error[p]) for p in PARAMETERS}
+    return pd.Series([", ".join(p for p in PARAMETERS if over[p].iloc[i])
+                      for i in range(len(recovery))], index=recovery.index, dtype=str)
+
+
+def recovery_summary(recovery: pd.DataFrame, p95_limits: dict, gross_error: dict,
+                     coverage_band: tuple[float, float], median_limits: dict | None = None,
+                     ) -> pd.DataFrame:
+    """One row per parameter and an ``all`` row: tails, coverage, median |z|, pass flags.
+
+    Per parameter p (runs that entered the averages, ``in_average``):
+    median_abs_error and p95_abs_error (% or ms, column ``unit``), coverage (share of runs with
+    an SE whose interval covers the truth), n_with_se, median_abs_z (calibrated: 0.674),
+    n_gross (all runs) and n_gross_in_average; pass = p95 <= ``p95_limits[p]`` and coverage
+    within ``coverage_band`` and no gross failure in an average. ``median_limits`` (issue 4's
+    fixed limits) are reported as ``median_limit`` but are not part of the pass rule. The
+    ``all`` row: pass when every parameter passes; n_gross counts runs.
+    """
+    gross = gross_failures(recovery, gross_error)
+    used = recovery["in_average"].to_numpy(bool)
+    low, high = coverage_band
+    rows = []
+    for p in PARAMETERS:
+        err, unit = absolute_error(recovery, p)
+        err_used = err[used]
+        has_se = used & np.isfinite(recovery[f"se_{p}"].to_numpy(float))
+        coverage = float(recovery.loc[has_se, f"{p}_covered"].mean()) if has_se.any() else np.nan
+        median_z = float(np.median(np.abs(recovery.loc[has_se, f"{p}_z"]))) if has_se.any() \
+            else np.nan
+        is_gross = gross.str.contains(rf"\b{p}\b", regex=True).to_numpy()
+        n_gross_avg = int(np.sum(is_gross & used))
+        p95 = float(np.percentile(err_used, 95)) if len(err_used) else np.nan
+        ok_p95 = bool(p95 <= float(p95_limits[p]))
+        ok_cov = bool(low <= coverage <= high)
+        rows.append({
+            "parameter": p, "unit": unit, "n_runs": int(len(recovery)),
+            "n_in_average": int(used.sum()),
+            "median_abs_error": float(np.median(err_used)) if len(err_used) else np.nan,
+            "median_limit": float(median_limits[p]) if median_limits else np.nan,
+            "p95_abs_error": p95, "p95_limit": float(p95_limits[p]),
+            "coverage": coverage, "coverage_low": low, "coverage_high": high,
+            "n_with_se": int(has_se.sum()), "median_abs_z": median_z,
+            "calibrated_median_abs_z": CALIBRATED_MEDIAN_Z,
+            "gross_limit": float(gross_error[p]), "n_gross": int(is_gross.sum()),
+            "n_gross_in_average": n_gross_avg,
+            "pass_p95": ok_p95, "pass_coverage": ok_cov, "pass_gross": n_gross_avg == 0,
+            "pass": ok_p95 and ok_cov and n_gross_avg == 0,
+        })
+    table = pd.DataFrame(rows)
+    any_gross = gross != ""
+    rows.append({
+        "parameter": "all", "unit": "", "n_runs": int(len(recovery)),
+        "n_in_average": int(used.sum()), "n_gross": int(any_gross.sum()),
+        "n_gross_in_average": int(np.sum(any_gross.to_numpy() & used)),
+        "n_failed_flagged": int(recovery["failed"].sum()),
+        "n_degenerate": int(recovery["degenerate"].sum()),
+        "pass_p95": bool(table["pass_p95"].all()), "pass_coverage": bool(table["pass_coverage"].all()),
+        "pass_gross": bool(table["pass_gross"].all()), "pass": bool(table["pass"].all()),
+    })
+    return pd.DataFrame(rows)
+
+
+def cost_comparison(recoveries: dict[str, pd.DataFrame], gross_error: dict) -> pd.DataFrame:
+    """validation/cost_comparison.tsv: recovery, coverage and failures per cost and parameter.
+
+    ``recoveries``: cost name (eq5, ml) -> :func:`recovery_table` of the cohort fitted with it.
+    Over all runs (failed ones included, so the costs are compared on the same runs): median
+    and 95th percentile |error|, coverage and median |z| (runs with an SE), gross failures,
+    and the runs flagged degenerate / failed by each cost.
+    """
+    rows = []
+    for cost, rec in recoveries.items():
+        gross = gross_failures(rec, gross_error)
+        for p in PARAMETERS:
+            err, unit = absolute_error(rec, p)
+            has_se = np.isfinite(rec[f"se_{p}"].to_numpy(float))
+            rows.append({
+                "cost": cost, "parameter": p, "unit": unit, "n_runs": int(len(rec)),
+                "median_abs_error": float(np.median(err)),
+                "p95_abs_error": float(np.percentile(err, 95)),
+                "max_abs_error": float(np.max(err)),
+                "coverage": float(rec.loc[has_se, f"{p}_covered"].mean()) if has_se.any()
+                else np.nan,
+                "median_abs_z": float(np.median(np.abs(rec.loc[has_se, f"{p}_z"])))
+                if has_se.any() else np.nan,
+                "median_se": float(np.median(rec.loc[has_se, f"se_{p}"])) if has_se.any()
+                else np.nan,
+                "n_with_se": int(has_se.sum()),
+                "n_gross": int(gross.str.contains(rf"\b{p}\b", regex=True).sum()),
+                "n_degenerate": int(rec["degenerate"].sum()),
+                "n_failed": int(rec["failed"].sum()),
+            })
+    return pd.DataFrame(rows)
+
+
+def refit_runs(frf: pd.DataFrame, settings, low_vaf_pct: float) -> pd.DataFrame:
+    """Fit every run of a cohort's FRF table again with ``settings`` (a bdft.fit.FitSettings,
+    e.g. another ``cost``); returns a run table like identification/run_parameters.tsv
+    (parameters, SEs, flags, ``vaf``, ``failed``, ``in_average``; spec parameter columns).
+
+    ``frf``: the concatenated identification/participants/<id>_frf.tsv tables. Runs sharing
+    their lines are fitted in one batch (:func:`bdft.fit.fit_frfs`).
+    """
+    from bdft import fit
+
+    groups = [(dict(zip(KEYS, key, strict=True)), lines.sort_values("k"))
+              for key, lines in frf.groupby(KEYS, sort=True)]
+    by_lines: dict[tuple, list[int]] = {}
+    for i, (_, lines) in enumerate(groups):
+        by_lines.setdefault(tuple(np.round(lines["omega"].to_numpy(float), 12)), []).append(i)
+    rows: list[dict | None] = [None] * len(groups)
+    for omega_key, members in by_lines.items():
+        omega = np.array(omega_key)
+        H = np.array([groups[i][1]["H_re"].to_numpy() + 1j * groups[i][1]["H_im"].to_numpy()
+                      for i in members])
+        sd = np.array([groups[i][1]["H_sd"].to_numpy(float) for i in members])
+        for i, res in zip(members, fit.fit_frfs(omega, H, sd, settings), strict=True):
+            ids, lines = groups[i]
+            U = lines["U_re"].to_numpy() + 1j * lines["U_im"].to_numpy()
+            A = lines["A_re"].to_numpy() + 1j * lines["A_im"].to_numpy()
+            H_model = models.frequency_response(settings.structure, res.params, omega)
+            rows[i] = {**ids, "structure": settings.structure, **res.as_dict(),
+                       "vaf": fit.variance_accounted_for(U, A, H_model)}
+    table = pd.DataFrame(rows)
+    table = models.classify_fits(table, settings.names, low_vaf_pct)
+    return models.with_spec_parameters(table, settings.structure)

@@ -1,0 +1,22 @@
+"""Rule cost_comparison: the cohort fitted with both costs (Eq. 5 and ML) against the truth."""
+
+import pandas as pd
+from bdft import fit, io, validation
+from bdft.runtime import rule_logging
+
+with rule_logging(snakemake) as log:
+    p = snakemake.params
+    dtypes = {"participant_id": str, "session": str}
+    truth = pd.read_csv(snakemake.input.truth, sep="\t", dtype=dtypes)
+    frf = pd.concat([pd.read_csv(f, sep="\t", dtype=dtypes) for f in snakemake.input.frf],
+                    ignore_index=True)
+    recoveries = {}
+    for cost in fit.COSTS:
+        settings = fit.FitSettings.from_config({"model": p.model, "fit": {**p.fit, "cost": cost}})
+        runs = validation.refit_runs(frf, settings, p.fit["low_vaf_pct"])
+        recoveries[cost] = validation.recovery_table(runs, truth, p.confidence)
+        log.info("%s: %d runs, %d degenerate, %d failed", cost, len(runs),
+                 int(runs["degenerate"].sum()), int(runs["failed"].sum()))
+    table = validation.cost_comparison(recoveries, p.gross_error)
+    io.write_tsv(table, snakemake.output.comparison)
+    log.info("cost comparison:\n%s", table.to_string(index=False))
