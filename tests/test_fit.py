@@ -7,7 +7,8 @@ import pytest
 from bdft import fit, models, signals
 
 OMEGA = signals.disturbance_table()["omega"].to_numpy()
-EQ4 = fit.FitSettings("gain_msd_delay", (0, 0, 0, 0), (35, 15, 2, 2), (20, 6, 0.6, 0.1))
+EQ4_ARGS = ("gain_msd_delay", (0, 0, 0, 0), (35, 15, 2, 2), (20, 6, 0.6, 0.1))
+EQ4 = fit.FitSettings(*EQ4_ARGS)
 EQ53 = fit.FitSettings("mass_spring_damper_delay", (0,) * 5, (30, 4, 12, 40, 2),
                        (15, 2, 2, 30, 0.1))
 
@@ -69,23 +70,104 @@ def test_gain_at_upper_bound_is_flagged():
     assert r.at_bound.tolist() == [True, False, False, False]
 
 
-def test_standard_errors_match_monte_carlo():
-    """Linearised SEs against the spread of 150 fits to noisy FRFs (circular complex noise of
-    the stated SD). The SE is that of the smooth relative least-squares fit; the Eq. 5 (sum of
-    moduli) estimator is somewhat less efficient, so the Monte Carlo SD is up to ~20 % larger:
-    the check allows SE/SD in [0.7, 1.15] (SD of an SD from 150 draws ~6 %)."""
+# Noise of a typical run (sub-01 run 11 of the default cohort, issue 13): the relative SD of the
+# FRF falls about 13-fold from line 1 to lines 7-10.
+MC_TRUE = np.array([20.0, 6.0, 0.55, 0.05])
+MC_REL_SD = np.array([0.40, 0.25, 0.12, 0.08, 0.06, 0.05, 0.03, 0.03, 0.03, 0.03])
+
+
+def monte_carlo_fits(settings, n=120, seed=11):
+    H = models.frequency_response("gain_msd_delay", MC_TRUE, OMEGA)
+    sd = MC_REL_SD * np.abs(H)
+    rng = np.random.default_rng(seed)
+    noise = sd / np.sqrt(2) * (rng.standard_normal((n, 10)) + 1j * rng.standard_normal((n, 10)))
+    results = fit.fit_frfs(OMEGA, H + noise, np.tile(sd, (n, 1)), settings)
+    return H, sd, results
+
+
+@pytest.mark.parametrize("cost,covariance", [("eq5", fit.m_estimator_covariance),
+                                             ("ml", fit.weighted_ls_covariance)])
+def test_standard_errors_match_monte_carlo(cost, covariance):
+    """The SE formula of each cost against the spread of 120 seeded fits to noisy FRFs of a
+    known system (circular complex noise of the stated SD, heteroscedastic as in the cohort).
+    SE at the truth / Monte Carlo SD within [0.8, 1.25]: the SD of an SD from 120 draws is
+    ~6.5 %, so this is ~3.5 sigma either side, while the unweighted least-squares formula the
+    pipeline used before is 1.77x too large for G here (asserted: it must fail the check)."""
+    settings = fit.FitSettings(*EQ4_ARGS, cost=cost)
+    H, sd, results = monte_carlo_fits(settings)
+    est = np.array([r.params for r in results])
+    assert not any(r.degenerate for r in results)
+    mc = np.std(est, axis=0, ddof=1)
+    se = np.sqrt(np.diag(covariance("gain_msd_delay", MC_TRUE, OMEGA, H, sd)))
+    ratio = se / mc
+    assert np.all((ratio > 0.8) & (ratio < 1.25)), ratio
+    # the per-run SEs the fit reports are those of the formula at the estimate
+    reported = np.array([r.se for r in results])
+    assert np.all(np.isfinite(reported))
+    median_ratio = np.median(reported, axis=0) / mc
+    assert np.all((median_ratio > 0.8) & (median_ratio < 1.25)), median_ratio
+    if cost == "eq5":
+        old = np.sqrt(np.diag(fit.linearised_covariance("gain_msd_delay", MC_TRUE, OMEGA, H, sd)))
+        assert old[0] / mc[0] > 1.25
+
+
+def test_standard_error_at_an_active_bound_is_nan():
+    H = models.frequency_response("gain_msd_delay", (45.0, 6.0, 0.7, 0.1), OMEGA)
+    for cost in fit.COSTS:
+        r = fit.fit_frf(OMEGA, H, 0.05 * np.abs(H), fit.FitSettings(*EQ4_ARGS, cost=cost))
+        assert r.at_bound.tolist() == [True, False, False, False]
+        assert np.isnan(r.se[0]) and np.all(np.isfinite(r.se[1:])) and np.all(r.se[1:] > 0)
+
+
+def test_ml_cost_recovers_exact_frf_and_is_the_weighted_sum():
     true = (27.0, 6.5, 0.7, 0.1)
     H = models.frequency_response("gain_msd_delay", true, OMEGA)
     sd = 0.05 * np.abs(H)
-    rng = np.random.default_rng(11)
-    est = []
-    for _ in range(150):
-        noise = sd / np.sqrt(2) * (rng.standard_normal(10) + 1j * rng.standard_normal(10))
-        est.append(fit.fit_frf(OMEGA, H + noise, sd, EQ4).params)
-    mc = np.std(est, axis=0, ddof=1)
-    se = fit.fit_frf(OMEGA, H, sd, EQ4).se
-    ratio = se / mc
-    assert np.all((ratio > 0.7) & (ratio < 1.15)), ratio
+    r = fit.fit_frf(OMEGA, H, sd, fit.FitSettings(*EQ4_ARGS, cost="ml"))
+    np.testing.assert_allclose(r.params, true, rtol=1e-6)
+    assert r.cost_function == "ml" and r.cost < 1e-8
+    H_mod = models.frequency_response("gain_msd_delay", (26.0, 6.5, 0.7, 0.1), OMEGA)
+    assert fit.ml_cost(H, H_mod, sd) == pytest.approx(np.sum(np.abs(H - H_mod) ** 2 / sd**2))
+    with pytest.raises(ValueError, match="fit.cost"):
+        fit.FitSettings(*EQ4_ARGS, cost="l2")
+
+
+def test_degenerate_detector_on_a_constructed_frf():
+    """The degenerate minimum of Eq. 5: G ~ 0, zeta ~ 0 and the resonance on line 4, so the
+    model is ~0 on nine lines (e = 1) and fits line 4 exactly. It is flagged; the true model,
+    a 30 % gain error and a fit missing one line are not."""
+    true = (20.0, 6.0, 0.55, 0.05)
+    H = models.frequency_response("gain_msd_delay", true, OMEGA)
+    w4 = OMEGA[3]
+    # resonance peak of G w^2 / (2 j zeta w^2) * exp(-j w tau) = H[3]: solve for G / zeta
+    zeta = 1e-9
+    tau = float(np.mod(-np.pi / 2 - np.angle(H[3]), 2 * np.pi) / w4)  # phase -pi/2 - w tau
+    G = float(np.abs(H[3]) * 2 * zeta)
+    degenerate = models.frequency_response("gain_msd_delay", (G, w4, zeta, tau), OMEGA)
+    e = np.abs(fit.relative_error(H, degenerate))
+    assert e[3] < 1e-6 and np.all(np.abs(np.delete(e, 3) - 1) < 1e-3)
+    assert fit.degenerate_fit(H, degenerate)
+    assert not fit.degenerate_fit(H, H)
+    assert not fit.degenerate_fit(H, 0.7 * H)
+    one_off = H.copy()
+    one_off[0] = 0.0
+    assert not fit.degenerate_fit(H, one_off)
+    assert fit.degenerate_fit(H, 0.0 * H)  # nothing explained at all
+
+
+def test_fit_flags_a_degenerate_solution():
+    """An FRF whose first nine lines are pure noise around 0 (the feedthrough is buried) and
+    whose last line is clean: whatever the cost finds, it cannot explain the lines, and the
+    result is flagged."""
+    rng = np.random.default_rng(2)
+    H = models.frequency_response("gain_msd_delay", (20.0, 6.0, 0.55, 0.05), OMEGA)
+    noisy = H.copy()
+    noisy[:9] = 5.0 * np.abs(H[:9]) * np.exp(2j * np.pi * rng.random(9))  # unrelated phases
+    sd = np.abs(H) * np.r_[np.full(9, 5.0), 0.01]
+    r = fit.fit_frf(OMEGA, noisy, sd, EQ4)
+    H_fit = models.frequency_response("gain_msd_delay", r.params, OMEGA)
+    assert r.degenerate == fit.degenerate_fit(noisy, H_fit)
+    assert r.degenerate
 
 
 def test_eq53_structure_recovers_equivalent_parameters():

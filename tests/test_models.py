@@ -82,31 +82,123 @@ def test_osfa_is_mean_of_sa_not_of_runs():
     assert osfa["n_participants"].tolist() == [2] and osfa["n_runs"].tolist() == [4]
 
 
+@pytest.mark.parametrize("fs", [50.0, 100.0, 1000.0])
 @pytest.mark.parametrize("structure,params", [
     ("gain_msd_delay", (27.0, 6.5, 0.7, 0.1)),
     ("gain_msd_delay", (20.0, 12.0, 0.3, 0.065)),
+    ("gain_msd_delay", (35.0, 14.5, 0.05, 0.013)),   # lightly damped, resonance in the band
     ("mass_spring_damper_delay", (20.0, 0.03, 0.3, 1.2, 0.08)),
 ])
-def test_discrete_matches_continuous(structure, params):
-    """Bilinear transform + integer delay + Thiran all-pass at 100 Hz: at the disturbance lines
-    (<= 17.3 rad/s, i.e. <= 0.055 of the sampling rate) the magnitude agrees within 1 % and the
-    phase within 1 deg (Tustin frequency warping ~ (w T / 2)^2 / 3 = 0.25 % at the top line;
-    the Thiran all-pass' group delay is flat to ~1e-3 samples there)."""
-    doc = models.discretise(structure, params, 100.0)
+def test_discrete_matches_continuous(structure, params, fs):
+    """The exported realisation against Eq. 4 / 5.3 at every disturbance line and over the band:
+    within the issue's 0.5 % magnitude and 0.5 deg phase at 50, 100 and 1000 Hz (it reaches
+    ~0.01 %; the old Tustin + Thiran realisation missed by 2 % at 50 Hz), the recorded worst
+    error is the error, and the causal filter reproduces the steady-state response."""
+    doc = models.discretise(structure, params, fs, lines=OMEGA)
     Hc = models.frequency_response(structure, params, OMEGA)
     Hd = models.discrete_frequency_response(doc, OMEGA)
-    np.testing.assert_allclose(np.abs(Hd), np.abs(Hc), rtol=0.01)
-    np.testing.assert_allclose(np.degrees(np.angle(Hd / Hc)), 0.0, atol=1.0)
+    np.testing.assert_allclose(np.abs(Hd), np.abs(Hc), rtol=0.005)
+    np.testing.assert_allclose(np.degrees(np.angle(Hd / Hc)), 0.0, atol=0.5)
+    band = np.geomspace(OMEGA.min(), OMEGA.max(), 1000)
+    mag, phase = models.realisation_error(doc, structure, params, band)
+    assert mag < 0.5 and phase < 0.5
+    # the JSON's worst error is that over its band grid: no denser grid finds much more
+    assert doc["max_magnitude_error_pct"] == pytest.approx(mag, rel=0.2, abs=1e-4)
+    assert doc["max_magnitude_error_lines_pct"] <= doc["max_magnitude_error_pct"] + 1e-12
+    assert np.all(np.abs(np.roots(doc["a"])) < 1)  # stable
     # and in the time domain: the canceller's output to the disturbance acceleration
-    fs = 100.0
-    t = np.arange(3 * 8192) / fs
+    n = int(round(81.92 * fs))
+    t = np.arange(3 * n) / fs
     a = signals.disturbance_acceleration(t)
-    y = models.apply_realisation(doc, a)[-8192:]
+    y = models.apply_realisation(doc, a)[-n:]
     table = signals.disturbance_table()
     ph = table["phase"].to_numpy()
     amp = table["accel_amplitude"].to_numpy()
-    y_exact = -np.sin(np.multiply.outer(t[-8192:], OMEGA) + ph + np.angle(Hc)) @ (amp * np.abs(Hc))
-    assert np.sqrt(np.mean((y - y_exact) ** 2)) < 0.01 * np.std(y_exact)
+    y_exact = -np.sin(np.multiply.outer(t[-n:], OMEGA) + ph + np.angle(Hc)) @ (amp * np.abs(Hc))
+    assert np.sqrt(np.mean((y - y_exact) ** 2)) < 0.005 * np.std(y_exact)
+
+
+def test_old_tustin_export_missed_the_band_at_50_hz():
+    """Why the export changed: the plain bilinear map of Eq. 4 at 50 Hz is > 0.5 % off at the
+    top line (frequency warping), the fitted realisation is not."""
+    params = (27.0, 6.5, 0.7, 0.1)
+    num, den = models.rational_part("gain_msd_delay", params)
+    b, a = models.bilinear_transform(num, den, 50.0)
+    from scipy import signal
+
+    _, h = signal.freqz(b, a, worN=OMEGA / 50.0)
+    H_rational = models.frequency_response("gain_msd_delay", (*params[:3], 0.0), OMEGA)
+    assert np.max(np.abs(np.abs(h) / np.abs(H_rational) - 1)) > 0.005
+
+
+def test_model_document_records_the_export_error(tmp_path):
+    doc = models.model_document("SA", "sub-01", "HOR", "gain_msd_delay",
+                                {"G": 27.0, "omega": 6.5, "zeta": 0.7, "tau": 0.1}, 50.0,
+                                "accel_y", "touch_y")
+    d = doc["discrete"]
+    for key in ("b", "a", "delay_samples", "method", "band_rad_s", "max_magnitude_error_pct",
+                "max_phase_error_deg", "lines_rad_s", "max_magnitude_error_lines_pct",
+                "max_phase_error_lines_deg"):
+        assert key in d, key
+    assert d["a"][0] == 1.0 and len(d["b"]) == models.NUMERATOR_TAPS
+    assert d["max_magnitude_error_pct"] < 0.5 and d["max_phase_error_deg"] < 0.5
+    np.testing.assert_allclose(d["lines_rad_s"], OMEGA)
+    # every JSON field is documented
+    text = (REPO / "docs" / "model_export.md").read_text()
+    for key in [*doc, *d]:
+        assert f"`{key}`" in text, key
+
+
+def fits_with_failures():
+    """Two participants x one condition x three runs; sub-02 run 3 degenerate, sub-01 run 2 at
+    a bound with a low VAF, sub-01 run 3 at a bound with a good VAF."""
+    rows = []
+    for pid in ("sub-01", "sub-02"):
+        for run in (1, 2, 3):
+            G = {("sub-02", 3): 0.001, ("sub-01", 2): 35.0}.get((pid, run), 20.0 + run)
+            rows.append({"participant_id": pid, "session": "ses-1", "run": run,
+                         "condition": "HOR", "G": G, "omega": 6.0, "zeta": 0.5, "tau": 0.1,
+                         "vaf": {("sub-01", 2): 50.0, ("sub-02", 3): 5.0}.get((pid, run), 95.0),
+                         "degenerate": (pid, run) == ("sub-02", 3),
+                         "at_bound_G": (pid, run) in (("sub-01", 2), ("sub-01", 3)),
+                         "at_bound_omega": False, "at_bound_zeta": False, "at_bound_tau": False})
+    return pd.DataFrame(rows)
+
+
+def test_failed_fits_are_kept_out_of_the_averages_and_listed():
+    names = models.STRUCTURES["gain_msd_delay"]
+    fits = models.classify_fits(fits_with_failures(), names, low_vaf_pct=70.0)
+    assert fits["failed"].tolist() == [False, True, False, False, False, True]
+    assert "degenerate" in fits.loc[5, "failure"] and "G at a bound" in fits.loc[1, "failure"]
+    sa = models.subject_average(fits, names).set_index("participant_id")
+    assert sa.loc["sub-01", "G"] == pytest.approx((21.0 + 23.0) / 2)
+    assert sa.loc["sub-02", "G"] == pytest.approx((21.0 + 22.0) / 2)
+    assert sa["n_runs"].tolist() == [2, 2] and sa["n_runs_left_out"].tolist() == [1, 1]
+    osfa = models.one_size_fits_all(sa.reset_index(), names)
+    assert osfa["G"].iloc[0] == pytest.approx((22.0 + 21.5) / 2)
+    # the switch includes them
+    inc = models.classify_fits(fits_with_failures(), names, 70.0, include_failed=True)
+    sa_inc = models.subject_average(inc, names).set_index("participant_id")
+    assert sa_inc.loc["sub-02", "G"] == pytest.approx((21.0 + 22.0 + 0.001) / 3)
+    assert sa_inc["includes_failed"].tolist() == [True, True]
+    # the list names the models they would have entered, with the SA had they been
+    left = models.left_out_runs(fits, models.subject_average(fits, names),
+                                models.one_size_fits_all(models.subject_average(fits, names), names),
+                                names)
+    assert left[["participant_id", "run"]].values.tolist() == [["sub-01", 2], ["sub-02", 3]]
+    assert left["sa_model"].tolist() == ["SA sub-01 HOR", "SA sub-02 HOR"]
+    assert left["osfa_model"].tolist() == ["OSFA HOR", "OSFA HOR"]
+    assert left["SA_G_other"].tolist() == pytest.approx([(21 + 35 + 23) / 3, (21 + 22 + 0.001) / 3])
+    assert not left["in_average"].any()
+
+
+def test_all_runs_failed_keeps_them_all():
+    names = models.STRUCTURES["gain_msd_delay"]
+    table = fits_with_failures()
+    table["degenerate"] = table["participant_id"] == "sub-02"
+    fits = models.classify_fits(table, names, 70.0)
+    sa = models.subject_average(fits, names).set_index("participant_id")
+    assert sa.loc["sub-02", "n_runs"] == 3 and bool(sa.loc["sub-02", "includes_failed"])
 
 
 def test_bilinear_transform_equals_scipy():

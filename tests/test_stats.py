@@ -211,8 +211,53 @@ def test_h1_median_exactly_known():
 def test_h1_clearly_below_expectation_is_rejected():
     hyp, _ = run_hypotheses(pursuit_cohort(sa=80.0, osfa=75.0, spread=1.0), step_cohort())
     r = row(hyp, "H1", "VER", "OSFA")
-    assert r["verdict"] == "rejected" and r["p_value"] < 0.01 and r["ci_high"] < 88
+    assert r["verdict"] == "rejected" and r["p_value"] > 0.5 and r["ci_high"] < 88
+    assert r["statistic"] < 84  # the one-sided lower bound of the median
     assert row(hyp, "H1", "both")["verdict"] == "rejected"
+    assert row(hyp, "H1", "both")["verdict_previous_rule"] == "rejected"
+
+
+def test_h1_lower_bound_rule_accepts_partially_accepts_and_rejects():
+    """Accepted: every median shown >= 88 - 4 pp. Partially: the OSFA model's median is near the
+    thesis' OSFA VER (85.7 %) but the participants spread 8 pp, so its one-sided lower bound
+    falls below 84 % (not shown close to 88 %); the withdrawn rule accepted it (not
+    significantly below 88 %). Rejected: all medians at 80 %."""
+    hyp, _ = run_hypotheses(pursuit_cohort(sa=90.0, osfa=89.0, spread=1.5), step_cohort())
+    assert row(hyp, "H1", "both")["verdict"] == "accepted"
+    for condition in CONDITIONS:
+        for model in stats.MODELS:
+            r = row(hyp, "H1", condition, model)
+            assert r["statistic"] >= 84.0 and r["p_value"] < 0.05
+
+    hyp, _ = run_hypotheses(pursuit_cohort(sa=93.0, osfa=85.7, spread=8.0, seed=2),
+                            step_cohort())
+    osfa = row(hyp, "H1", "VER", "OSFA")
+    assert osfa["verdict"] == "rejected" and osfa["statistic"] < 84.0
+    assert osfa["verdict_previous_rule"] == "accepted" and osfa["verdict_changed"]
+    assert row(hyp, "H1", "VER", "SA")["verdict"] == "accepted"
+    assert row(hyp, "H1", "both")["verdict"] == "partially accepted"
+
+    hyp, _ = run_hypotheses(pursuit_cohort(sa=80.0, osfa=80.0, spread=1.0), step_cohort())
+    assert row(hyp, "H1", "both")["verdict"] == "rejected"
+
+
+def test_h1_margin_changes_the_threshold():
+    pursuit = pursuit_cohort(sa=86.0, osfa=86.0, spread=0.5, noise=0.1)
+    hyp, _ = run_hypotheses(pursuit, step_cohort(), margin_pp=4.0)
+    assert row(hyp, "H1", "both")["verdict"] == "accepted"
+    hyp, _ = run_hypotheses(pursuit, step_cohort(), margin_pp=0.0)
+    assert row(hyp, "H1", "both")["verdict"] == "rejected"
+
+
+def test_median_sign_test_lower_bound_is_an_order_statistic():
+    x = np.arange(1.0, 19.0)  # 18 values 1..18
+    out = stats.median_sign_test(x, 5.0)
+    # one-sided 95 %: the largest k with P(Bin(18, 0.5) >= 18 - k + 1) >= 0.95 -> x_(6) = 6
+    from scipy.stats import binom
+
+    k = max(j for j in range(1, 19) if binom.sf(j - 1, 18, 0.5) >= 0.95)
+    assert out["lower"] == pytest.approx(x[k - 1])
+    assert out["p_value"] == pytest.approx(binom.sf(12, 18, 0.5))  # 13 of 18 above 5
 
 
 # ----------------------------------------------------------------------------- H2
@@ -253,7 +298,9 @@ def test_h2_better_in_one_condition_only_is_partially_accepted():
     assert row(hyp, "H2", "both")["verdict"] == "partially accepted"
 
 
-def test_h2_some_participants_worse_under_sa_is_partially_accepted():
+def test_h2_some_participants_worse_under_sa_is_still_accepted():
+    """One participant worse under SA no longer blocks "accepted" (noise makes that
+    unreachable); the previous rule's verdict is kept in its column."""
     pursuit = pursuit_cohort(sa=91.0, osfa=88.0, noise=0.3)
     worse = (pursuit["participant_id"] == "sub-18") & (pursuit["model"] == "SA") & (
         pursuit["condition"] == "HOR")
@@ -261,8 +308,45 @@ def test_h2_some_participants_worse_under_sa_is_partially_accepted():
     hyp, _ = run_hypotheses(pursuit, step_cohort())
     assert row(hyp, "H2", "HOR")["verdict"] == "accepted"
     both = row(hyp, "H2", "both")
-    assert both["verdict"] == "partially accepted"
+    assert both["verdict"] == "accepted"
+    assert both["verdict_previous_rule"] == "partially accepted" and both["verdict_changed"]
     assert "sub-18 (HOR, -" in both["detail"]
+
+
+def test_h2_holm_controls_the_two_conditions():
+    """SA - OSFA differences linspace(-1, 1, 18) + 0.3 pp in both conditions: one-sided
+    Wilcoxon p = 0.030 each, significant alone, not after Holm (0.030 > 0.025); the pooled
+    participant bootstrap's lower bound (~0.06 pp) is above 0: partially accepted. With +0.0
+    (p ~ 0.4) nothing holds: rejected."""
+    def cohort(shift):
+        pursuit = pursuit_cohort(n=18, spread=2.0, noise=0.0, runs=1)
+        d = dict(zip([f"sub-{i:02d}" for i in range(1, 19)], np.linspace(-1, 1, 18) + shift,
+                     strict=True))
+        sa = pursuit["model"] == "SA"
+        osfa = pursuit[~sa].set_index(["participant_id", "condition"])["reduction_pct"]
+        keys = list(zip(pursuit.loc[sa, "participant_id"], pursuit.loc[sa, "condition"],
+                        strict=True))
+        pursuit.loc[sa, "reduction_pct"] = [osfa[k] + d[k[0]] for k in keys]
+        return pursuit
+
+    hyp, _ = run_hypotheses(cohort(0.3), step_cohort(), n_bootstrap=2000)
+    for c in CONDITIONS:
+        r = row(hyp, "H2", c)
+        assert r["p_value"] == pytest.approx(0.02997, abs=1e-4)
+        assert r["verdict_previous_rule"] == "accepted" and r["verdict"] == "rejected"
+        assert r["p_adjusted"] == pytest.approx(2 * r["p_value"])  # Holm: both 2 p_min
+    both = row(hyp, "H2", "both")
+    assert both["statistic"] > 0 and both["verdict"] == "partially accepted"
+    hyp, _ = run_hypotheses(cohort(0.0), step_cohort(), n_bootstrap=2000)
+    assert row(hyp, "H2", "both")["verdict"] == "rejected"
+
+
+def test_participant_bootstrap_mean_is_robust_to_a_heavy_tail():
+    d = np.r_[np.full(17, 3.0), -70.0]  # one participant 70 pp worse under SA
+    out = stats.participant_bootstrap_mean(d, 2000, 1)
+    assert out["estimate"] == pytest.approx((17 * 3 - 70) / 18)
+    assert out["lower"] < out["estimate"] < out["ci_high"]
+    assert stats.participant_bootstrap_mean(np.full(18, 3.0) + np.linspace(0, 1, 18))["lower"] > 3
 
 
 # ----------------------------------------------------------------------------- H3
@@ -284,9 +368,29 @@ def test_h3_cancellation_halving_endpoint_sd_is_rejected():
     assert row(hyp, "H3", "both")["verdict"] == "rejected"
 
 
-def test_h3_rejected_when_pursuit_cancellation_is_not_large_either():
+def test_h3_partially_accepted_when_pursuit_cancellation_is_not_shown_effective():
+    """Step cancellation ineffective, but the pursuit cancellation is not shown effective
+    either (reductions around 0): H3's contrast is not established."""
+    hyp, _ = run_hypotheses(pursuit_cohort(sa=0.0, osfa=0.0, spread=2.0, noise=1.0),
+                            step_cohort(ratio=2.0))
+    assert row(hyp, "H3", "both")["verdict"] == "partially accepted"
+    # a small but significant pursuit reduction (20 %) is effective: no fixed 50 % threshold
     hyp, _ = run_hypotheses(pursuit_cohort(sa=20.0, osfa=15.0), step_cohort(ratio=2.0))
-    assert row(hyp, "H3", "both")["verdict"] == "rejected"
+    both = row(hyp, "H3", "both")
+    assert both["verdict"] == "accepted" and both["verdict_previous_rule"] == "rejected"
+
+
+def test_h3_under_both_endpoint_sd_definitions():
+    steps = step_cohort(ratio=2.0)
+    steps["sd_pooled_mm"] = steps["sd_mm"]
+    steps["sd_within_mm"] = np.where(steps["cancellation"].isin(["SA", "OSFA"]),
+                                     0.5 * steps["sd_mm"] / 2.0, steps["sd_mm"] * 0.9)
+    hyp, _ = run_hypotheses(pursuit_cohort(), steps)
+    assert row(hyp, "H3", "both")["verdict"] == "accepted"
+    assert row(hyp, "H3 (SD pooled)", "both")["verdict"] == "accepted"
+    within = row(hyp, "H3 (SD within-window)", "HOR", "SA")
+    assert within["estimate"] == pytest.approx(0.5 / 0.9, rel=0.05)
+    assert row(hyp, "H3 (SD within-window)", "both")["verdict"] == "rejected"
 
 
 # ----------------------------------------------------------------------------- edge cases
