@@ -277,3 +277,24 @@ def test_batch_rls_equals_the_per_sample_recursion():
     # Same estimator, different rounding order: agreement to 1e-8 of the parameter scale.
     np.testing.assert_allclose(batch, loop, rtol=0, atol=1e-8 * np.abs(loop).max())
     assert batch[0].tolist() == [1.0, 0.0]  # causal: the first estimate is the prior
+
+
+def test_endpoint_sd_pooled_and_within_window():
+    """Two dwells at one location, each a constant offset plus a +-1 mm square wave: within a
+    window the SD is that of the wave; pooled it also holds the offsets (+-2 mm), which no
+    model can cancel."""
+    wave = np.tile([1.0, -1.0], 50)  # 100 samples, SD (ddof 1) = sqrt(100/99)
+    u = np.concatenate([2.0 + wave, -2.0 + wave])
+    windows = np.array([[0, 100, 0], [100, 200, 0]])
+    within = cancel.endpoint_sd(u, windows, "within_window")[0]
+    pooled = cancel.endpoint_sd(u, windows, "pooled")[0]
+    assert within == pytest.approx(np.sqrt(100 / 99))
+    assert pooled == pytest.approx(np.std(u, ddof=1))
+    assert pooled == pytest.approx(np.sqrt((200 * 5.0) / 199))  # var = 1 + 4 about mean 0
+    # the gain sweep under both definitions agrees with endpoint_sd at G = 0
+    y = np.ones_like(u)
+    for d in cancel.ENDPOINT_SD_DEFINITIONS:
+        sds = cancel.gain_sweep_sd(u, y, 5.0, np.array([0.0, 5.0]), windows, d)
+        assert sds[0] == pytest.approx(cancel.mean_endpoint_sd(u, windows, d))
+    with pytest.raises(ValueError, match="endpoint_sd"):
+        cancel.endpoint_sd(u, windows, "median")

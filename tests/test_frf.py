@@ -85,3 +85,30 @@ def test_variance_decomposition():
     assert summary["var_e"] == pytest.approx(np.var(target - u))
     # the error at the disturbance lines is minus the BDFT there
     assert summary["var_e_fd"] == pytest.approx(summary["var_u_fd"], rel=1e-9)
+
+
+def test_intermodulation_products_of_the_thesis_targets():
+    """Issue 13's list: for y (targets 3, 7, 19) 19-7-7 = 5, 2*7-3 = 11, 19+7-3 = 23; for z
+    (2, 13, 17) 13-2 = 11 and 3*17 = 51 land on disturbance lines."""
+    y = frf.intermodulation_products([3, 7, 19])
+    assert "19-7-7" in y[5] and "7+7-3" in y[11] and "19+7-3" in y[23]
+    assert y[6] == ["3+3"] and "3+3+3" in y[9]
+    z = frf.intermodulation_products([2, 13, 17])
+    assert "13-2" in z[11] and "17+17+17" in z[51]
+    assert max(y) == 57 and 0 not in y  # 3 * 19; DC left out
+    table = frf.harmonic_coincidences(signals.disturbance_bins(),
+                                      {"y": [3, 7, 19], "z": [2, 13, 17]})
+    hit = table[table["coincides"]]
+    assert hit[["axis", "k"]].values.tolist() == [["y", 1], ["y", 2], ["y", 3], ["z", 2],
+                                                 ["z", 5]]
+    assert hit["lowest_order"].tolist() == [3, 3, 3, 2, 3]
+
+
+def test_remnant_skips_target_harmonics():
+    forcing = np.union1d(signals.disturbance_bins(), signals.target_bins(None))
+    before = frf.remnant_bins(5, 3, forcing, 4000)
+    assert {6, 9} <= set(before.tolist())  # 2 x 3 and 3 x 3, harmonics of target line 3
+    excluded = frf.remnant_excluded_bins(forcing, signals.target_bins("y"))
+    after = frf.remnant_bins(5, 3, excluded, 4000)
+    assert not {6, 9} & set(after.tolist())
+    np.testing.assert_array_equal(frf.target_harmonics([3, 7]), [6, 9, 14, 21])

@@ -94,7 +94,7 @@ def test_analyse_participant(run_rule):
 
 
 def test_build_models(run_rule):
-    names = ("run_parameters", "models", "model_vaf", "relative_spread")
+    names = ("run_parameters", "models", "model_vaf", "relative_spread", "excluded_fits")
     targets = [f"{OUT}/{n}.tsv" for n in names] + [f"{OUT}/models"]
     workdir = run_rule("build_models", targets)
     runs = read(workdir / OUT / "run_parameters.tsv")
@@ -106,8 +106,17 @@ def test_build_models(run_rule):
     sa = table[table["level"] == "SA"]
     assert len(sa) == len(PARTICIPANTS) * len(CONDITIONS)
     for row in sa.itertuples():
-        own = runs[(runs.participant_id == row.participant_id) & (runs.condition == row.condition)]
+        own = runs[(runs.participant_id == row.participant_id) & (runs.condition == row.condition)
+                   & runs["in_average"]]
         assert row.G == pytest.approx(own["G"].mean(), rel=1e-9)
+        assert row.n_runs == len(own)
+    # failed fits are flagged, left out and listed with the models they would have entered
+    assert {"degenerate", "failed", "failure", "in_average"} <= set(runs.columns)
+    assert (runs["in_average"] | runs["failed"]).all()
+    left = read(workdir / OUT / "excluded_fits.tsv")
+    assert len(left) == int(runs["failed"].sum())
+    for row in left.itertuples():
+        assert row.sa_model == f"SA {row.participant_id} {row.condition}"
     osfa = table[table["level"] == "OSFA"].set_index("condition")
     for cond in CONDITIONS:
         assert abs(osfa.at[cond, "tau"] - sa[sa.condition == cond]["tau"].mean()) < 1e-10
@@ -128,6 +137,8 @@ def test_build_models(run_rule):
     doc = json.loads((workdir / OUT / "models" / f"OSFA_all_{CONDITIONS[0]}.json").read_text())
     assert doc["parameters"]["G"] == pytest.approx(osfa.at[CONDITIONS[0], "G"], rel=1e-9)
     assert doc["discrete"]["sampling_frequency_hz"] == 100.0
+    assert doc["discrete"]["max_magnitude_error_pct"] < 0.5
+    assert doc["discrete"]["max_phase_error_deg"] < 0.5
 
 
 def test_plot_identification(run_rule):
@@ -155,9 +166,48 @@ def test_recovery_check(run_rule):
               & (truth.condition == one.condition) & (truth.session == one.session)]
     assert one.G_true == t.iloc[0].G
     summary = read(workdir / targets[1]).set_index("parameter")
-    assert summary.index.tolist() == ["G", "omega", "zeta", "tau"]
+    assert summary.index.tolist() == ["G", "omega", "zeta", "tau", "all"]
     assert summary.at["tau", "unit"] == "ms"
+    used = rec[rec["in_average"]]
     np.testing.assert_allclose(summary.at["G", "median_abs_error"],
-                               np.median(np.abs(rec["G_relative_error_pct"])))
+                               np.median(np.abs(used["G_relative_error_pct"])))
+    np.testing.assert_allclose(summary.at["G", "p95_abs_error"],
+                               np.percentile(np.abs(used["G_relative_error_pct"]), 95))
+    has_se = used[np.isfinite(used["se_G"])]
+    np.testing.assert_allclose(summary.at["G", "coverage"],
+                               np.mean(np.abs(has_se["G_z"]) <= 1.959964))
+    assert summary.at["all", "n_gross_in_average"] == 0  # else the rule would have failed
     # the estimates are noisy but unbiased in the large: within 25 % on median
     assert (summary.loc[["G", "omega", "zeta"], "median_abs_error"] < 25).all()
+
+
+def test_frequency_grid(run_rule):
+    target = f"{OUT}/frequency_grid.tsv"
+    workdir = run_rule("frequency_grid", [target])
+    grid = read(workdir / target)
+    assert len(grid) == 10 * len(CONDITIONS)
+    hit = grid[grid["coincides"]].set_index(["axis", "n"])["products"]
+    # Table 1: y targets 3, 7, 19; z targets 2, 13, 17 (issue 13's list)
+    assert "19-7-7" in hit[("y", 5)] and "7+7-3" in hit[("y", 11)]
+    assert "19+7-3" in hit[("y", 23)] and "13-2" in hit[("z", 11)]
+    assert "17+17+17" in hit[("z", 51)]
+    assert set(grid.loc[grid["coincides"], "k"]) == {1, 2, 3, 5}
+    line1 = grid[(grid["axis"] == "y") & (grid["k"] == 1)].iloc[0]
+    assert "6" not in line1["remnant_bins"].split() and "9" not in line1["remnant_bins"].split()
+    assert set(line1["harmonic_bins_skipped"].split()) == {"6", "9"}
+
+
+def test_cost_comparison(run_rule):
+    target = f"{BASE}/validation/cost_comparison.tsv"
+    workdir = run_rule("cost_comparison", [target])
+    table = read(workdir / target)
+    runs = read(workdir / OUT / "run_parameters.tsv")
+    assert set(table["cost"]) == {"eq5", "ml"}
+    assert table.groupby("cost").size().tolist() == [4, 4]
+    assert (table["n_runs"] == len(runs)).all()
+    assert table["coverage"].between(0, 1).all() and (table["median_se"] > 0).all()
+    # the eq5 refit is the pipeline's own fit (same settings, same FRFs)
+    rec = read(workdir / f"{BASE}/validation/recovery.tsv")
+    eq5 = table[table["cost"] == "eq5"].set_index("parameter")
+    np.testing.assert_allclose(eq5.at["G", "median_abs_error"],
+                               np.median(np.abs(rec["G_relative_error_pct"])), rtol=1e-6)

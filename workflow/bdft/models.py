@@ -232,7 +232,9 @@ def realisation_error(realisation: dict, structure: str, params, omega) -> tuple
     max |angle(H_d / H)|."""
     Hc = frequency_response(structure, params, omega)
     Hd = discrete_frequency_response(realisation, omega)
-    ratio = Hd / Hc
+    zero = np.abs(Hc) == 0  # a zero model (G = 0): exact when the realisation is zero too
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(zero, np.where(np.abs(Hd) == 0, 1.0, np.inf), Hd / np.where(zero, 1, Hc))
     return (float(np.max(np.abs(np.abs(ratio) - 1.0)) * 100.0),
             float(np.max(np.abs(np.degrees(np.angle(ratio))))))
 
@@ -271,7 +273,8 @@ def discretise(structure: str, params, sampling_frequency_hz: float,
     zinv = np.exp(-1j * np.outer(grid / fs, np.arange(max(NUMERATOR_TAPS, a.size))))
     A_on_grid = zinv[:, : a.size] @ a
     rhs = target * A_on_grid
-    weight = 1.0 / np.maximum(np.abs(rhs), 1e-300)
+    weight = 1.0 / np.maximum(np.abs(rhs), 1e-300) if np.any(np.abs(rhs) > 0) \
+        else np.ones(rhs.size)
     M = zinv[:, :NUMERATOR_TAPS] * weight[:, None]
     y = rhs * weight
     b, *_ = np.linalg.lstsq(np.vstack([M.real, M.imag]), np.concatenate([y.real, y.imag]),

@@ -1047,6 +1047,8 @@ def gain_optimum(optimum: pd.DataFrame | None, sweep: pd.DataFrame | None) -> pd
     """Per condition: the optimal OSFA gain, the SD there and with cancellation off, and the
     decrease [%] (cancellation/gain_optimum.tsv; computed from the sweep if it is absent)."""
     if optimum is not None and {"condition", "G_opt", "sd_opt_mm", "sd_off_mm"} <= set(optimum):
+        if "endpoint_sd" in optimum:  # one row per definition: the configured one comes first
+            optimum = optimum[optimum["endpoint_sd"] == optimum["endpoint_sd"].iloc[0]]
         out = pd.DataFrame({"condition": optimum["condition"].astype(str),
                             "G": optimum["G_opt"].astype(float),
                             "sd_mm": optimum["sd_opt_mm"].astype(float),
@@ -1848,12 +1850,60 @@ def recovery_flag(rec: pd.DataFrame) -> dict | None:
                 f"threshold: {what}.")
 
 
+def section_estimation(ctx: ReportContext) -> Section:
+    """Estimation checks (issue 13, docs/statistics.md): failed fits left out of the averages,
+    verdicts the decision rules changed, disturbance lines hit by target harmonics, and on a
+    simulated cohort the comparison of the two costs (fit.cost)."""
+    blocks: list[dict | None] = []
+    left = ctx.table("identification/excluded_fits")
+    if left is not None:
+        blocks += [h3("Failed fits and the models they would have entered"),
+                   note("Degenerate (one line fitted, the others not) or at a bound with a low "
+                        "VAF; kept out of the SA/OSFA means unless "
+                        "fit.include_failed_in_averages (column in_average). SA_<p>: the model "
+                        "used; SA_<p>_other: had this run been treated the other way."),
+                   table_block(left, max_rows=100, empty="none: every fit is sound")]
+    hyp = ctx.table("stats/hypotheses")
+    if hyp is not None and "verdict_previous_rule" in hyp:
+        changed = (hyp[_as_bool(hyp["verdict_changed"])] if "verdict_changed" in hyp
+                   else hyp.iloc[0:0])
+        blocks += [h3("Verdicts the decision rules changed"),
+                   note("The rules of docs/statistics.md against the withdrawn ones "
+                        "(stats/hypotheses.tsv, columns verdict_previous_rule, verdict)."),
+                   table_block(changed, ["hypothesis", "condition", "model", "estimate",
+                                         "statistic", "p_value", "p_adjusted",
+                                         "verdict_previous_rule", "verdict"],
+                               empty="none: every verdict is the same under the previous rules")]
+    grid = ctx.table("identification/frequency_grid")
+    if grid is not None:
+        hit = grid[_as_bool(grid["coincides"])] if "coincides" in grid else grid
+        blocks += [h3("Disturbance lines on target harmonics or intermodulation products"),
+                   note("A nonlinearity of the target-following biases the FRF at these lines, "
+                        "unseen by the remnant; the remnant skips the target harmonics "
+                        "(identification/frequency_grid.tsv)."),
+                   table_block(hit, ["condition", "axis", "k", "n", "products", "remnant_bins"],
+                               headers={"k": "line", "n": "bin", "products": "products",
+                                        "remnant_bins": "remnant bins"})]
+    costs = ctx.table("validation/cost_comparison") if ctx.simulated else None
+    if costs is not None:
+        blocks += [h3("Simulator check: Eq. 5 against the variance-weighted (ML) cost"),
+                   note("Both costs fitted to the same FRFs and compared with the simulator's "
+                        "truth (validation/cost_comparison.tsv): not a result of the "
+                        "experiment."),
+                   table_block(costs, max_rows=20)]
+    if not blocks:
+        blocks = [para("No estimation tables for this cohort.")]
+    return Section("estimation", "Estimation checks", "docs/statistics.md", blocks=blocks,
+                   nav="Estimation checks")
+
+
 #: The builders of the page's sections in page order; each returns a :class:`Section` (or
 #: None to leave it out). To add a section: write a builder here (data only) and, if the
 #: generic ``section.html.j2`` does not fit, a template ``templates/sections/<id>.html.j2``.
 SECTION_BUILDERS = (
     "section_scorecard", "section_provenance", "section_validation", "section_identification", "section_pursuit",
     "section_step", "section_gain_sweep", "section_between_subject", "section_hypotheses",
+    "section_estimation",
 )
 
 
