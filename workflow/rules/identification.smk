@@ -90,17 +90,17 @@ rule frequency_grid:
         "results/{cohort}/logs/frequency_grid/frequency_grid.log",
     benchmark:
         "results/{cohort}/benchmarks/frequency_grid.tsv"
-    params:
-        measurement_time_s=config["signals"]["measurement_time_s"],
-        conditions=config["conditions"],
-        remnant_bins_each_side=config["frf"]["remnant_bins_each_side"],
-        skip_harmonics=config["frf"]["remnant_skip_target_harmonics"],
     conda:
         "../envs/bdft.yaml"
     threads: 1
     resources:
         mem_mb=500,
         runtime=5,
+    params:
+        measurement_time_s=config["signals"]["measurement_time_s"],
+        conditions=config["conditions"],
+        remnant_bins_each_side=config["frf"]["remnant_bins_each_side"],
+        skip_harmonics=config["frf"]["remnant_skip_target_harmonics"],
     script:
         "../scripts/frequency_grid.py"
 

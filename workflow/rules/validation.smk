@@ -29,16 +29,16 @@ rule recovery_check:
         "results/{cohort}/benchmarks/recovery_check.tsv"
     conda:
         "../envs/bdft.yaml"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
     params:
         median_limits=config["validation"]["recovery_thresholds"],
         p95_limits=config["validation"]["recovery_p95_limits"],
         gross_error=config["validation"]["gross_error"],
         coverage_band=config["validation"]["coverage_band"],
         confidence=config["validation"]["confidence"],
-    threads: 1
-    resources:
-        mem_mb=1000,
-        runtime=10,
     script:
         "../scripts/recovery_check.py"
 
@@ -59,16 +59,16 @@ rule cost_comparison:
         "results/{cohort}/logs/cost_comparison/cost_comparison.log",
     benchmark:
         "results/{cohort}/benchmarks/cost_comparison.tsv"
-    params:
-        model=model_settings(),
-        fit=config["fit"],
-        gross_error=config["validation"]["gross_error"],
-        confidence=config["validation"]["confidence"],
     conda:
         "../envs/bdft.yaml"
     threads: 1
     resources:
         mem_mb=1000,
         runtime=20,
+    params:
+        model=model_settings(),
+        fit=config["fit"],
+        gross_error=config["validation"]["gross_error"],
+        confidence=config["validation"]["confidence"],
     script:
         "../scripts/cost_comparison.py"
