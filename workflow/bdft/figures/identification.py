@@ -161,6 +161,15 @@ def parameter_figure(model_table: pd.DataFrame, conditions: list[str]):
     return fig
 
 
+def _recovery_verdict(row) -> str:
+    """'pass', or 'FAIL:' and the checks of the recovery summary row that failed."""
+    if bool(row["pass"]):
+        return "pass"
+    names = {"pass_p95": "95th pct", "pass_coverage": "coverage", "pass_gross": "gross failure"}
+    failed = [text for key, text in names.items() if key in row and not bool(row[key])]
+    return "FAIL: " + ", ".join(failed) if failed else "FAIL"
+
+
 def recovery_figure(recovery: pd.DataFrame, summary: pd.DataFrame):
     """Estimate vs truth per parameter, one point per run, coloured by condition."""
     fig, axes = plt.subplots(1, 4, figsize=(13, 3.8))
@@ -190,7 +199,7 @@ def recovery_figure(recovery: pd.DataFrame, summary: pd.DataFrame):
             row = summ.loc[p]
             ax.set_title(f"95th pct |err| {row['p95_abs_error']:.3g} {row['unit']}, "
                          f"coverage {100 * row['coverage']:.0f} %\n"
-                         f"{'pass' if row['pass'] else 'FAIL'} (averaged runs)", fontsize=9)
+                         f"{_recovery_verdict(row)} (averaged runs)", fontsize=9)
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=8, loc="upper left")
     fig.tight_layout()
