@@ -206,3 +206,49 @@ def test_pursuit_reduction_equals_an_independent_recomputation(independent):
         residual = U - eq4(omega, m.G, m.omega, m.zeta, m.tau) * A
         expected = (1 - np.sum(np.abs(residual) ** 2) / np.sum(np.abs(U) ** 2)) * 100  # Eq. 6
         assert row.reduction_pct == pytest.approx(expected, abs=1.0)
+
+
+@pytest.mark.slow
+def test_standard_errors_are_calibrated_on_the_independent_generator():
+    """Coverage of the nominal 95 % intervals on 160 runs of this file's generator (not
+    bdft.simulate), analysed with the pipeline's FRF (bdft.frf) and fit (bdft.fit.fit_frfs).
+    Measured with 240 runs: G 0.945, omega 0.970, zeta 0.932, tau 0.962. With 160 runs a
+    coverage's binomial SD is ~1.7 %; the check allows 0.88-0.99 (about 4 SD below and 2.4
+    above 0.95) and median |z| within 0.5-0.9 (calibrated: 0.674); the previous SE formula
+    gave median |z| ~0.4 on the default cohort."""
+    from bdft import fit, frf, signals, validation
+
+    rng = np.random.default_rng(7)
+    bins = signals.disturbance_bins()
+    forcing = np.union1d(bins, signals.target_bins(None))
+    H, SD, truth = [], [], []
+    for pid, conds in TRUTH.items():
+        for axis in ("y", "z"):
+            for run in range(40):
+                G, w, z, tau = conds[axis]
+                G *= 1 + RUN_SPREAD * rng.standard_normal()
+                w *= 1 + RUN_SPREAD * rng.standard_normal()
+                df = run_log(rng, axis, (G, w, z, tau), run)
+                win = slice(len(df) - N_WIN, len(df))
+                lines, _ = frf.analyse_window(
+                    df[f"touch_{axis}"].to_numpy()[win], df[f"accel_{axis}"].to_numpy()[win],
+                    df[f"target_{axis}"].to_numpy()[win], bins,
+                    frf.remnant_excluded_bins(forcing, signals.target_bins(axis)), 3)
+                H.append(lines["H_re"].to_numpy() + 1j * lines["H_im"].to_numpy())
+                SD.append(lines["H_sd"].to_numpy())
+                truth.append({"participant_id": pid, "session": "ses-1", "run": len(truth),
+                              "condition": axis, "G": G, "omega": w, "zeta": z, "tau": tau})
+    settings = fit.FitSettings("gain_msd_delay", (0, 0, 0, 0), (35, 15, 2, 2),
+                               (20, 6, 0.6, 0.1))
+    results = fit.fit_frfs(DIST_N * W0, np.array(H), np.array(SD), settings)
+    est = pd.DataFrame([{**{k: t[k] for k in validation.KEYS}, **r.as_dict()}
+                        for t, r in zip(truth, results, strict=True)])
+    rec = validation.recovery_table(est, pd.DataFrame(truth))
+    sound = ~est["degenerate"].to_numpy(bool)
+    assert sound.sum() >= 150
+    for p in validation.PARAMETERS:
+        ok = sound & np.isfinite(rec[f"se_{p}"]).to_numpy()
+        coverage = rec.loc[ok, f"{p}_covered"].mean()
+        median_z = np.median(np.abs(rec.loc[ok, f"{p}_z"]))
+        assert 0.88 <= coverage <= 0.99, (p, coverage)
+        assert 0.5 <= median_z <= 0.9, (p, median_z)
