@@ -176,12 +176,26 @@ def identification_settings():
     conditions and the identification session (bdft.fit.IdentificationSettings)."""
     return {
         "model": model_settings(),
-        # fit.low_vaf_pct is the report's (which runs it lists), not the fit's
-        "fit": {k: v for k, v in config["fit"].items() if k != "low_vaf_pct"},
+        # fit.low_vaf_pct (which runs the report lists, which failed fits the SA/OSFA means
+        # leave out) and fit.include_failed_in_averages are the averaging's, not the fit's
+        "fit": {
+            k: v
+            for k, v in config["fit"].items()
+            if k not in ("low_vaf_pct", "include_failed_in_averages")
+        },
         "frf": config["frf"],
         "signals": {"measurement_time_s": config["signals"]["measurement_time_s"]},
         "conditions": config["conditions"],
         "sessions": {"identification": config["sessions"]["identification"]},
+    }
+
+
+def averaging_settings():
+    """Which run fits enter the SA/OSFA means (bdft.models.classify_fits): fit.low_vaf_pct and
+    fit.include_failed_in_averages."""
+    return {
+        "low_vaf_pct": config["fit"]["low_vaf_pct"],
+        "include_failed": config["fit"]["include_failed_in_averages"],
     }
 
 

@@ -75,6 +75,7 @@ rule analyse_participant:
         sessions=config["sessions"],
         step=config["step"],
         identification=identification_settings(),
+        averaging=averaging_settings(),
     script:
         "../scripts/analyse_participant.py"
 

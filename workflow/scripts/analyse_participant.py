@@ -64,9 +64,9 @@ with rule_logging(snakemake) as log:
     from bdft.figures.common import save_figure
 
     names = models.STRUCTURES[settings.fit.structure]
-    fit_cfg = params.identification["fit"]
+    averaging = params.averaging
     sa = (models.subject_average(models.classify_fits(
-        fits, names, fit_cfg["low_vaf_pct"], fit_cfg["include_failed_in_averages"]), names)
+        fits, names, averaging["low_vaf_pct"], averaging["include_failed"]), names)
           if len(fits) else None)
     for condition in conditions:
         points = frf_table[frf_table["condition"] == condition] if len(frf_table) else frf_table
