@@ -509,8 +509,8 @@ def degenerate_fit(H_hat: np.ndarray, H_model: np.ndarray, median_error: float =
     relative errors |e_k| (Eq. 5) of the fit: degenerate when the median of |e_k| over the lines
     other than the best-fitted one is at least ``median_error`` (config
     ``fit.degenerate_median_error``, default 0.5). The degenerate minimum gives 1; on the
-    default cohort the sound fits stay below 0.3 and the three known failures (sub-11 run 16
-    VER, sub-05 runs 14 and 15 HOR) give 1.0, 0.87 and 0.64.
+    default cohort the sound fits stay below 0.3, sub-11 run 16 VER gives 1.0 and (before
+    subject 5's renumbering, issue 16) sub-05 runs 15 and 14 HOR gave 0.87 and 0.64.
     """
     e = np.abs(relative_error(H_hat, H_model))
     if e.size < 2:
