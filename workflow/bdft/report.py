@@ -1893,8 +1893,9 @@ def section_estimation(ctx: ReportContext) -> Section:
                    table_block(costs, max_rows=20)]
     if not blocks:
         blocks = [para("No estimation tables for this cohort.")]
-    return Section("estimation", "Estimation checks", "docs/statistics.md", blocks=blocks,
-                   nav="Estimation checks")
+    blocks.insert(0, note("How the run parameters, their standard errors and the H1-H3 "
+                          "decision rules are computed: docs/statistics.md (not in the thesis)."))
+    return Section("estimation", "Estimation checks", blocks=blocks, nav="Estimation checks")
 
 
 #: The builders of the page's sections in page order; each returns a :class:`Section` (or
