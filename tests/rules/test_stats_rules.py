@@ -48,8 +48,12 @@ def test_test_hypotheses(run_rule):
     for column in ("hypothesis", "condition", "estimate", "ci_low", "ci_high", "p_value",
                    "verdict", "model", "test", "statistic", "n", "shapiro_p", "detail"):
         assert column in hyp
-    assert set(hyp["hypothesis"]) == {"H1", "H2", "H3"}
-    for hypothesis in ("H1", "H2", "H3"):
+    # H3 also under both endpoint SD definitions (step.endpoint_sd; docs/statistics.md)
+    variants = ("H1", "H2", "H3", "H3 (SD pooled)", "H3 (SD within-window)")
+    assert set(hyp["hypothesis"]) == set(variants)
+    for column in ("verdict_previous_rule", "verdict_changed", "p_adjusted"):
+        assert column in hyp
+    for hypothesis in variants:
         assert set(hyp.loc[hyp["hypothesis"] == hypothesis, "condition"]) == {*CONDITIONS, "both"}
     # two participants: estimates exist, tests do not
     per_condition = hyp[hyp["condition"] != "both"]
