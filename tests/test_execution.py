@@ -27,13 +27,20 @@ TINY = yaml.safe_load(TINY_CONFIG.read_text())
 SCHEMA = yaml.safe_load((REPO / "workflow/schemas/config.schema.yaml").read_text())
 
 ANALYSIS_OF_A_PARTICIPANT = {"analyse_participant"}
+# the identification's settings are also those of the validation rule that refits with both
+# costs (simulated cohorts only)
+FIT = {"analyse_participant", "cost_comparison"}
+AVERAGING = {"analyse_participant", "build_models", "cost_comparison"}
+RECOVERY = {"recovery_check", "cost_comparison"}
 # Which rules read which setting: config key (dotted) -> rules whose params hold it. The
-# report shows the whole config (provenance, thresholds), so every key is also html_report's.
-# Keys left out: cohorts and run_cohorts (they define the DAG, not a job's settings) and
-# power.* (the planning rules, not in the analysis DAG: they take the power block whole).
+# report shows the whole config (its digest in the provenance), so every key is also
+# html_report's. Keys left out: cohorts and run_cohorts (they define the DAG, not a job's
+# settings) and power.* (the planning rules, not in the analysis DAG: they take the power
+# block whole).
 READERS: dict[str, set[str]] = {
     "on_invalid_run": ANALYSIS_OF_A_PARTICIPANT,
-    "signals.measurement_time_s": {"simulate_cohort", "analyse_participant", "cancel_pursuit"},
+    "signals.measurement_time_s": {"simulate_cohort", "analyse_participant", "cancel_pursuit",
+                                   "frequency_grid"},
     "signals.disturbance_k6_amplitude_m": {"simulate_cohort"},
     "sessions.identification": {"simulate_cohort", "validate_cohort", "analyse_participant",
                                 "cross_run_matrices", "between_subject_stats", "plot_stats"},
@@ -41,28 +48,45 @@ READERS: dict[str, set[str]] = {
                             "plot_stats"},
     "conditions": {"simulate_cohort", "analyse_participant", "build_models",
                    "plot_identification", "cross_run_matrices", "cancel_pursuit", "cancel_step",
-                   "between_subject_stats", "test_hypotheses"},
-    "frf.remnant_bins_each_side": ANALYSIS_OF_A_PARTICIPANT,
+                   "between_subject_stats", "test_hypotheses", "frequency_grid"},
+    "frf.remnant_bins_each_side": {"analyse_participant", "frequency_grid"},
+    "frf.remnant_skip_target_harmonics": {"analyse_participant", "frequency_grid"},
     "model.structure": {"analyse_participant", "build_models", "plot_identification",
-                        "cross_run_matrices", "cancel_pursuit", "cancel_step"},
-    "model.structures.gain_msd_delay": ANALYSIS_OF_A_PARTICIPANT,
+                        "cross_run_matrices", "cancel_pursuit", "cancel_step",
+                        "cost_comparison"},
+    "model.structures.gain_msd_delay": FIT,
     "model.structures.mass_spring_damper_delay": set(),  # not the active structure
-    "fit.n_starts": ANALYSIS_OF_A_PARTICIPANT,
-    "fit.seed": ANALYSIS_OF_A_PARTICIPANT,
-    "fit.bound_tolerance": ANALYSIS_OF_A_PARTICIPANT,
-    "fit.low_vaf_pct": set(),
+    "fit.n_starts": FIT,
+    "fit.seed": FIT,
+    "fit.bound_tolerance": FIT,
+    "fit.cost": FIT,
+    "fit.degenerate_median_error": FIT,
+    "fit.low_vaf_pct": AVERAGING,
+    "fit.include_failed_in_averages": AVERAGING,
     "step.dwell_s": {"simulate_cohort", "analyse_participant", "plot_cancellation"},
     "step.endpoint_window_s": {"simulate_cohort", "analyse_participant"},
+    "step.endpoint_sd": {"cancel_step"},
     "cancellation.gain_sweep_points": {"cancel_step"},
     "cancellation.gain_sweep_max_factor": {"cancel_step"},
     "cancellation.delay_mismatch_ms": {"cancel_pursuit"},
     "cancellation.adaptive_forgetting": {"cancel_pursuit", "cancel_step"},
     "cancellation.colour_scale_pct": {"plot_cross_run"},
     "stats.h1_expected_reduction_pct": {"test_hypotheses"},
+    "stats.h1_margin_pp": {"test_hypotheses"},
     "stats.alpha": {"test_hypotheses", "between_subject_stats"},
     "stats.n_bootstrap": {"test_hypotheses"},
     "stats.seed": {"test_hypotheses"},
     "validation.recovery_thresholds": {"recovery_check"},
+    "validation.recovery_p95_limits.G": {"recovery_check"},
+    "validation.recovery_p95_limits.omega": {"recovery_check"},
+    "validation.recovery_p95_limits.zeta": {"recovery_check"},
+    "validation.recovery_p95_limits.tau": {"recovery_check"},
+    "validation.gross_error.G": RECOVERY,
+    "validation.gross_error.omega": RECOVERY,
+    "validation.gross_error.zeta": RECOVERY,
+    "validation.gross_error.tau": RECOVERY,
+    "validation.confidence": RECOVERY,
+    "validation.coverage_band": {"recovery_check"},
     "qc.screen_width_mm": ANALYSIS_OF_A_PARTICIPANT,
     "qc.screen_height_mm": ANALYSIS_OF_A_PARTICIPANT,
     "qc.max_abs_accel": ANALYSIS_OF_A_PARTICIPANT,
@@ -101,12 +125,13 @@ def changed_value(key: str, sub: dict, current):
         return spec
     if "enum" in sub:
         return next(v for v in sub["enum"] if v != current)
+    if sub.get("type") == "boolean":
+        return not current
     if sub.get("type") == "integer":
         return current + 1
     if sub.get("type") == "number":
-        if "maximum" in sub and current * 0.999 < sub.get("exclusiveMinimum", -1e300):
-            return current + 1
-        return current * 0.999 if "maximum" in sub else current * 1.25
+        bounded_above = "maximum" in sub or "exclusiveMaximum" in sub
+        return current * 0.999 if bounded_above else current * 1.25
     if sub.get("type") == "string":
         return "ses-9"
     if sub.get("type") == "array":

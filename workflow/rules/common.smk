@@ -205,8 +205,14 @@ def simulation_settings():
         "signals": config["signals"],
         "conditions": config["conditions"],
         "sessions": config["sessions"],
-        "step": config["step"],
+        "step": step_timing(),
     }
+
+
+def step_timing():
+    """The step task's dwell and endpoint window [s] (config step, without the choice of the
+    endpoint SD, which only the step analysis reads)."""
+    return {k: config["step"][k] for k in ("dwell_s", "endpoint_window_s")}
 
 
 def participant_analysis_settings():
@@ -216,7 +222,7 @@ def participant_analysis_settings():
         **identification_settings(),
         "qc": config["qc"],
         "sessions": config["sessions"],
-        "step": config["step"],
+        "step": step_timing(),
         "on_invalid_run": config["on_invalid_run"],
     }
 

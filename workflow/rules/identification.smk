@@ -73,7 +73,7 @@ rule analyse_participant:
         signals={"measurement_time_s": config["signals"]["measurement_time_s"]},
         conditions=config["conditions"],
         sessions=config["sessions"],
-        step=config["step"],
+        step=step_timing(),
         identification=identification_settings(),
         averaging=averaging_settings(),
     script:
