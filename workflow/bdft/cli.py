@@ -170,6 +170,12 @@ def cmd_identify(args) -> int:
                         f"runs with motion) in {settings.session} of {args.raw_dir}")
     t_fit = time.perf_counter()
     _, fits = fit.identify_participant(runs, settings)
+    # failed fits (degenerate, or at a bound with a low VAF) stay out of the SA model, as in
+    # the workflow's build_models, unless the config includes them
+    fit_config = config.get("fit", {})
+    fits = models.classify_fits(fits, models.STRUCTURES[structure],
+                                float(fit_config.get("low_vaf_pct", 70.0)),
+                                bool(fit_config.get("include_failed_in_averages", False)))
     sa = models.subject_average(fits, models.STRUCTURES[structure])
     out = Path(args.out or f"bdft-identify-{args.participant}")
     out.mkdir(parents=True, exist_ok=True)
