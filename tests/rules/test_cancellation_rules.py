@@ -111,6 +111,9 @@ def test_plot_cancellation(run_rule):
     workdir = run_rule("plot_cancellation", targets)
     for t in targets:
         assert (workdir / t).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # one job for every condition
+    log = (workdir / "results/tiny/logs/plot_cancellation/plot_cancellation.log").read_text()
+    assert all(f"figures of {c} written" in log for c in CONDITIONS)
 
 
 def test_plot_cross_run(run_rule):

@@ -31,18 +31,6 @@ CROSS_RUN_FIGURE = {
 }
 
 
-# Figures as report() outputs with {cohort} and {condition}.
-CANCELLATION_REPORT = {
-    name: report(
-        f"results/{{cohort}}/cancellation/figures/{{condition}}/{name}.png",
-        caption=f"../../report/{caption}",
-        category=category,
-        subcategory="{condition}",
-        labels={"figure": label, "condition": "{condition}"},
-    )
-    for name, (category, label, caption) in {**CANCELLATION_FIGURES, **CROSS_RUN_FIGURE}.items()
-}
-
 # Every output of the stage, as patterns with {cohort} (e.g. for the report or rule all):
 # CANCELLATION_OUTPUTS always (identification session only), CANCELLATION_EVALUATION_OUTPUTS
 # when has_evaluation(cohort).
@@ -182,11 +170,11 @@ rule plot_cancellation:
         # the thesis' values marked on Fig. 14, 17 and 18
         paper=os.path.join(PAPER_DIR, "reported_values.tsv"),
     output:
-        **{name: CANCELLATION_REPORT[name] for name in CANCELLATION_FIGURES},
+        **cancellation_figures(CANCELLATION_FIGURES),
     log:
-        "results/{cohort}/logs/plot_cancellation/{condition}.log",
+        "results/{cohort}/logs/plot_cancellation/plot_cancellation.log",
     benchmark:
-        "results/{cohort}/benchmarks/plot_cancellation/{condition}.tsv"
+        "results/{cohort}/benchmarks/plot_cancellation.tsv"
     conda:
         "../envs/bdft.yaml"
     threads: 1
@@ -195,6 +183,7 @@ rule plot_cancellation:
         runtime=10,
     params:
         svg=config["figures"]["svg"],
+        conditions=conditions(),
         dwell_s=config["step"]["dwell_s"],
     script:
         "../scripts/plot_cancellation.py"
@@ -206,11 +195,11 @@ rule plot_cross_run:
         validated=validated,
         cross_run="results/{cohort}/cancellation/cross_run_mean.tsv",
     output:
-        cross_run=CANCELLATION_REPORT["cross_run"],
+        **cancellation_figures(CROSS_RUN_FIGURE),
     log:
-        "results/{cohort}/logs/plot_cross_run/{condition}.log",
+        "results/{cohort}/logs/plot_cross_run/plot_cross_run.log",
     benchmark:
-        "results/{cohort}/benchmarks/plot_cross_run/{condition}.tsv"
+        "results/{cohort}/benchmarks/plot_cross_run.tsv"
     conda:
         "../envs/bdft.yaml"
     threads: 1
@@ -219,6 +208,7 @@ rule plot_cross_run:
         runtime=10,
     params:
         svg=config["figures"]["svg"],
+        conditions=conditions(),
         colour_scale=config["cancellation"]["colour_scale_pct"],
     script:
         "../scripts/plot_cancellation.py"

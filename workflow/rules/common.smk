@@ -288,6 +288,23 @@ def config_digest(settings):
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
+def cancellation_figures(figures):
+    """The cancellation figures of a rule, every condition's, as report() outputs with
+    {cohort}, named <figure>_<condition> (``figures``: name -> (report category, label,
+    caption file)); one job draws a figure family for all conditions, one Python start."""
+    return {
+        f"{name}_{c}": report(
+            f"results/{{cohort}}/cancellation/figures/{c}/{name}.png",
+            caption=f"../../report/{caption}",
+            category=category,
+            subcategory=c,
+            labels={"figure": label, "condition": c},
+        )
+        for c in conditions()
+        for name, (category, label, caption) in figures.items()
+    }
+
+
 def final_targets():
     """Everything `snakemake` builds by default, for every cohort in run_cohorts."""
     targets = []

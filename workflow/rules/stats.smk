@@ -100,49 +100,50 @@ rule test_hypotheses:
         "../scripts/test_hypotheses.py"
 
 
-# Appendix C, per condition: the Eq. C.1-normalised scatter plots (C-1 to C-6), each point
-# labelled with the participant's number and each panel with its Pearson r, and the change of
-# BDFT between sessions against the days between them (C-7, C-8).
+# Appendix C, per condition (one job draws every condition's): the Eq. C.1-normalised scatter
+# plots (C-1 to C-6), each point labelled with the participant's number and each panel with its
+# Pearson r, and the change of BDFT between sessions against the days between them (C-7, C-8).
+STATS_FIGURE_KINDS = {
+    # name: (caption file, figure label, session)
+    "bdft_identification": (
+        "stats_bdft_identification.rst",
+        "BDFT vs anthropometrics",
+        "identification",
+    ),
+    "bdft_evaluation": ("stats_bdft_evaluation.rst", "BDFT vs anthropometrics", "evaluation"),
+    "parameters": (
+        "stats_parameters.rst",
+        "SA parameters vs BDFT and anthropometrics",
+        "identification",
+    ),
+    "session_change": (
+        "stats_session_change.rst",
+        "BDFT change vs days between sessions",
+        "both",
+    ),
+}
+
+
 rule plot_stats:
     input:
         between="results/{cohort}/stats/between_subject.tsv",
         correlations="results/{cohort}/stats/correlations.tsv",
     output:
-        bdft_identification=report(
-            "results/{cohort}/stats/figures/bdft_identification_{condition}.png",
-            caption="../../report/stats_bdft_identification.rst",
-            category="Between-subject variability",
-            subcategory="{condition}",
-            labels={"figure": "BDFT vs anthropometrics", "session": "identification"},
-        ),
-        bdft_evaluation=report(
-            "results/{cohort}/stats/figures/bdft_evaluation_{condition}.png",
-            caption="../../report/stats_bdft_evaluation.rst",
-            category="Between-subject variability",
-            subcategory="{condition}",
-            labels={"figure": "BDFT vs anthropometrics", "session": "evaluation"},
-        ),
-        parameters=report(
-            "results/{cohort}/stats/figures/parameters_{condition}.png",
-            caption="../../report/stats_parameters.rst",
-            category="Between-subject variability",
-            subcategory="{condition}",
-            labels={
-                "figure": "SA parameters vs BDFT and anthropometrics",
-                "session": "identification",
-            },
-        ),
-        session_change=report(
-            "results/{cohort}/stats/figures/session_change_{condition}.png",
-            caption="../../report/stats_session_change.rst",
-            category="Between-subject variability",
-            subcategory="{condition}",
-            labels={"figure": "BDFT change vs days between sessions", "session": "both"},
-        ),
+        **{
+            f"{name}_{c}": report(
+                f"results/{{cohort}}/stats/figures/{name}_{c}.png",
+                caption=f"../../report/{caption}",
+                category="Between-subject variability",
+                subcategory=c,
+                labels={"figure": label, "session": session},
+            )
+            for c in conditions()
+            for name, (caption, label, session) in STATS_FIGURE_KINDS.items()
+        },
     log:
-        "results/{cohort}/logs/plot_stats/{condition}.log",
+        "results/{cohort}/logs/plot_stats/plot_stats.log",
     benchmark:
-        "results/{cohort}/benchmarks/plot_stats/{condition}.tsv"
+        "results/{cohort}/benchmarks/plot_stats.tsv"
     conda:
         "../envs/bdft.yaml"
     threads: 1
@@ -151,6 +152,7 @@ rule plot_stats:
         runtime=10,
     params:
         svg=config["figures"]["svg"],
+        conditions=conditions(),
         sessions=config["sessions"],
     script:
         "../scripts/plot_stats.py"

@@ -1,8 +1,10 @@
-"""Rules plot_cancellation and plot_cross_run: the figures of one condition.
+"""Rules plot_cancellation and plot_cross_run: the figures of every condition.
 
 The thesis' values of Fig. 14, 17 and 18 (resources/paper/reported_values.tsv, input
 ``paper``) are marked on those figures; with params.svg an SVG is written beside every PNG.
 """
+
+import functools
 
 import pandas as pd
 from bdft.figures import cancellation as figures
@@ -10,26 +12,29 @@ from bdft.figures.common import save_figure, thesis_value
 from bdft.runtime import rule_logging
 
 
+@functools.cache
 def table(name):
     return pd.read_csv(snakemake.input[name], sep="\t")
 
 
-def save(fig, name):
-    save_figure(fig, snakemake.output[name], dpi=120, svg=bool(snakemake.params.svg))
-
-
 with rule_logging(snakemake) as log:
-    condition = snakemake.wildcards.condition
     # the cross-run matrices (plot_cross_run) or the evaluation figures (plot_cancellation)
-    if "cross_run" in snakemake.output.keys():
-        scale = snakemake.params.colour_scale
-        save(figures.cross_run_figure(table("cross_run"), condition, scale), "cross_run")
-    else:
-        paper = pd.read_csv(snakemake.input.paper, sep="\t")
+    cross_run = any(key.startswith("cross_run_") for key in snakemake.output.keys())
+    paper = None if cross_run else pd.read_csv(snakemake.input.paper, sep="\t")
+    for condition in snakemake.params.conditions:
 
-        def thesis(quantity, models):
+        def save(fig, name, condition=condition):
+            save_figure(fig, snakemake.output[f"{name}_{condition}"], dpi=120,
+                        svg=bool(snakemake.params.svg))
+
+        def thesis(quantity, models, condition=condition):
             return {m: thesis_value(paper, quantity, condition, m) for m in models}
 
+        if cross_run:
+            scale = snakemake.params.colour_scale
+            save(figures.cross_run_figure(table("cross_run"), condition, scale), "cross_run")
+            log.info("cross-run matrices of %s written", condition)
+            continue
         save(figures.psd_figure(table("psd"), condition), "psd")
         save(figures.reduction_figure(table("pursuit"), condition,
                                       thesis("pursuit_reduction_median_pct", ("SA", "OSFA"))),
@@ -46,4 +51,4 @@ with rule_logging(snakemake) as log:
             {"G": thesis_value(paper, "gain_sweep_optimal_gain", condition, "OSFA"),
              "decrease_pct": thesis_value(paper, "gain_sweep_sd_decrease_vs_off_pct", condition,
                                           "OSFA")}), "gain_sweep")
-    log.info("figures of %s written", condition)
+        log.info("figures of %s written", condition)
