@@ -252,3 +252,22 @@ def test_standard_errors_are_calibrated_on_the_independent_generator():
         median_z = np.median(np.abs(rec.loc[ok, f"{p}_z"]))
         assert 0.88 <= coverage <= 0.99, (p, coverage)
         assert 0.5 <= median_z <= 0.9, (p, median_z)
+
+
+def test_pp_cancels_about_as_well_as_the_better_of_sa_and_osfa(independent):
+    # issue 15: PP's median reduction (over participants of their mean over the evaluation
+    # runs) reaches at least the better of SA and OSFA minus 2 percentage points, per condition
+    work, _, _ = independent
+    pursuit = pd.read_csv(work / "results/lab/cancellation/pursuit.tsv", sep="\t")
+    medians = (pursuit[pursuit["model"].isin(["SA", "OSFA", "PP"])]
+               .groupby(["condition", "model", "participant_id"])["reduction_pct"].mean()
+               .groupby(["condition", "model"]).median().unstack())
+    print("median reduction [%] by condition and model:\n", medians.round(2).to_string())
+    assert set(medians.index) == {"HOR", "VER"}
+    for condition, row in medians.iterrows():
+        assert row["PP"] >= max(row["SA"], row["OSFA"]) - 2.0, (condition, row.to_dict())
+    models = pd.read_csv(work / "results/lab/identification/models.tsv", sep="\t")
+    pp = models[models["level"] == "PP"]
+    assert len(pp) == 4  # two participants x two conditions
+    # two participants: the moment estimator, recorded in every row
+    assert set(pp["pp_method"]) == {"method of moments"}

@@ -251,9 +251,19 @@ def test_build_models_tables(tmp_path):
     m = out["models"]
     assert m.columns[:7].tolist() == ["level", "participant_id", "condition", "G", "omega",
                                       "zeta", "tau"]
-    assert set(m["level"]) == {"SA", "OSFA"} and (m[m.level == "OSFA"].participant_id == "all").all()
+    assert set(m["level"]) == {"SA", "OSFA", "PP"}
+    assert (m[m.level == "OSFA"].participant_id == "all").all()
+    assert len(m[m.level == "PP"]) == 4  # every participant x condition
+    # two participants < pp_min_participants: the moment estimator, recorded
+    assert set(m.loc[m.level == "PP", "pp_method"]) == {models.PP_MOMENTS}
+    assert set(out["pp_components"]["method"]) == {models.PP_MOMENTS}
     vaf = out["model_vaf"]
-    assert len(vaf) == 8 * 3 and set(vaf["model"]) == {"run", "SA", "OSFA"}
+    # in sample: run, SA, OSFA, PP; leave one run out: SA, OSFA, PP (each has a second run)
+    assert len(vaf) == 8 * 7
+    assert set(vaf["model"]) == {"run", "SA", "OSFA", "PP", "SA_loro", "OSFA_loro", "PP_loro"}
+    # SA without the run is the participant's other run: the other run's own model
+    loro = vaf[vaf.model == "SA_loro"].set_index(["participant_id", "condition", "run"])["vaf"]
+    assert (loro < 100).all() and (loro > 95).all()
     assert np.allclose(vaf[vaf.model == "run"]["vaf"], 100.0)
     assert (vaf[vaf.model == "SA"]["vaf"] > 99).all()
     assert out["relative_spread"]["parameter"].tolist() == list(models.SPEC_PARAMETERS) * 2

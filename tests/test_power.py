@@ -209,3 +209,61 @@ def test_power_rules_on_a_tiny_pool(tmp_path, evaluation):
     whole = table[(table["n_participants"] == 6) & table["condition"].isin(["HOR", "VER"])]
     np.testing.assert_allclose(whole["median_difference_pp"].to_numpy(),
                                summary["median_difference_pp"].to_numpy())
+    # PP and the identification runs as design variables: every run count up to the pool's
+    fits = pd.read_csv(out / "pool/fits.tsv", sep="\t")
+    assert len(fits) == sa["n_runs"].sum()
+    runs = pd.read_csv(out / "power_runs.tsv", sep="\t")
+    assert set(runs["model"]) == {"SA", "PP"}
+    assert set(runs["n_runs"]) == set(range(1, int(sa["n_runs"].min()) + 1))
+    assert set(runs["condition"]) == {"HOR", "VER", "both"}
+    one = runs[runs["n_runs"] == 1].pivot_table(index=["condition", "n_participants"],
+                                                columns="model", values="n_detected")
+    assert (one["SA"] == one["PP"]).all()  # one run: nothing to pool, PP is SA
+    assert (out / "power_runs.png").stat().st_size > 10_000
+
+
+# ------------------------------------------------------------------ PP and runs (issue 15)
+
+
+def constructed_run_pool(n: int, runs: int = 6, eval_runs: int = 3, spread: float = 0.3,
+                         within: float = 0.25, seed: int = 0) -> power.RunPool:
+    """A pool whose run fits scatter log-normally (``within``) about each participant's
+    truth, participants log-normally (``spread``) about the population, and whose evaluation
+    runs are exactly H(truth_i) A."""
+    rng = np.random.default_rng(seed)
+    base = np.array([20.0, 8.0, 0.5, 0.09])
+    truth = base * np.exp(spread * rng.standard_normal((n, 4)) * [1.0, 0.5, 0.5, 0.3])
+    theta = truth[:, None, :] * np.exp(within * rng.standard_normal((n, runs, 4))
+                                       * [1.0, 0.5, 0.5, 0.1])
+    A = rng.standard_normal((n, eval_runs, OMEGA.size)) * (1 + 0j)
+    U = power.responses(STRUCTURE, truth[:, None, :], OMEGA) * A
+    return power.RunPool([f"sub-{i:03d}" for i in range(n)], theta, np.ones((n, runs), bool),
+                         U, A, OMEGA, STRUCTURE)
+
+
+def test_signed_rank_detected_follows_signed_rank():
+    rng = np.random.default_rng(4)
+    d = rng.normal(0.8, 2.0, size=(60, 10))
+    got = power.signed_rank_detected(d, 0.05)
+    expected = [stats.signed_rank(x, "greater")["p_value"] < 0.05 for x in d]
+    assert got.tolist() == expected
+
+
+def test_runs_power_rises_with_runs_and_pp_equals_sa_with_one_run():
+    pools = {"HOR": constructed_run_pool(60, seed=1), "VER": constructed_run_pool(60, seed=2)}
+    table = power.runs_power_table(pools, [8, 14], [1, 3, 6], 120, seed=3, alpha=0.05)
+    assert set(table["model"]) == {"SA", "PP"} and set(table["condition"]) == {"HOR", "VER", "both"}
+    both = table[table["condition"] == "both"].set_index(["model", "n_runs", "n_participants"])
+    # with one run PP has no replicate and is SA: the same detections, cohort by cohort
+    sa1 = table[(table.model == "SA") & (table.n_runs == 1)]["n_detected"].to_numpy()
+    pp1 = table[(table.model == "PP") & (table.n_runs == 1)]["n_detected"].to_numpy()
+    assert (sa1 == pp1).all()
+    # within 25 % of the spread: SA(1) is a noisy estimate, SA(6) a good one; power rises with
+    # n by far more than the Monte-Carlo error (120 cohorts: SE <= 0.046)
+    for m in ("SA", "PP"):
+        for n in (8, 14):
+            assert both.loc[(m, 6, n), "power"] > both.loc[(m, 1, n), "power"] + 0.15, (m, n)
+        assert both.loc[(m, 6, 14), "power"] > 0.9
+    # deterministic
+    again = power.runs_power_table(pools, [14, 8], [6, 1, 3], 120, seed=3, alpha=0.05)
+    pd.testing.assert_frame_equal(table, again)

@@ -400,7 +400,7 @@ def test_no_evaluation_session_is_not_tested():
     hyp, mixed = run_hypotheses(None, None)
     assert set(hyp["verdict"]) == {"not tested"}
     assert hyp["estimate"].isna().all() and hyp["p_value"].isna().all()
-    assert set(hyp["hypothesis"]) == {"H1", "H2", "H3"}
+    assert set(hyp["hypothesis"]) == {"H1", "H2", "H2b", "H3"}
     assert {"HOR", "VER", "both"} <= set(hyp["condition"])
     assert (mixed["reason"] == "no evaluation session in this cohort").all()
 
@@ -408,9 +408,12 @@ def test_no_evaluation_session_is_not_tested():
 def test_two_participants_give_nan_with_reasons_not_errors():
     hyp, mixed = run_hypotheses(pursuit_cohort(n=2), step_cohort(n=2))
     assert set(hyp["verdict"]) == {"not tested"}
-    tested = hyp[hyp["condition"] != "both"]
+    tested = hyp[(hyp["condition"] != "both") & (hyp["hypothesis"] != "H2b")]
     assert tested["p_value"].isna().all()
     assert tested["detail"].str.contains("n = 2 < 3").all()
+    # this cohort has no PP rows: H2b says so
+    h2b = hyp[hyp["hypothesis"] == "H2b"]
+    assert h2b["detail"].str.contains("no PP model").all()
     assert mixed["reason"].str.contains("mixed model not fitted").all()
 
 
@@ -432,3 +435,44 @@ def test_signed_rank_reports_assumption_checks():
     assert "skewness" in out["assumptions"] and "Shapiro-Wilk" in out["assumptions"]
     # all 7 differences positive: one-sided sign test p = 0.5^7
     assert out["sign_test_p"] == pytest.approx(0.5 ** 7)
+
+
+# ----------------------------------------------------------------------------- H2b (issue 15)
+
+
+def with_pp(pursuit, shift_by_condition, noise=0.3, seed=9):
+    """``pursuit`` plus PP rows: each SA row shifted by the condition's shift [pp] plus noise."""
+    rng = np.random.default_rng(seed)
+    pp = pursuit[pursuit["model"] == "SA"].copy()
+    pp["model"] = "PP"
+    pp["reduction_pct"] += pp["condition"].map(shift_by_condition) + rng.normal(0, noise, len(pp))
+    return pd.concat([pursuit, pp], ignore_index=True)
+
+
+def test_h2b_pp_as_good_as_sa_is_accepted():
+    pursuit = with_pp(pursuit_cohort(sa=91.0, osfa=88.0, noise=0.3), {"HOR": 0.0, "VER": 0.0})
+    hyp, _ = run_hypotheses(pursuit, step_cohort())
+    for condition in CONDITIONS:
+        r = row(hyp, "H2b", condition)
+        # PP - SA ~ 0 against a 2 pp margin: 18 participants all non-inferior, p = 2^-18
+        assert r["verdict"] == "accepted" and r["p_value"] < 1e-4
+        assert r["estimate"] == pytest.approx(0.0, abs=0.3)
+    assert row(hyp, "H2b", "both")["verdict"] == "accepted"
+    # H1-H3 do not see the PP rows
+    assert set(hyp.loc[hyp["hypothesis"] != "H2b", "model"]) <= {
+        "SA", "OSFA", "SA - OSFA", "SA, OSFA"}
+
+
+def test_h2b_pp_worse_than_the_margin_in_one_condition_is_partially_accepted():
+    pursuit = with_pp(pursuit_cohort(sa=91.0, osfa=88.0, noise=0.3), {"HOR": 0.5, "VER": -4.0})
+    hyp, _ = run_hypotheses(pursuit, step_cohort())
+    assert row(hyp, "H2b", "HOR")["verdict"] == "accepted"
+    ver = row(hyp, "H2b", "VER")
+    assert ver["verdict"] == "rejected" and ver["estimate"] == pytest.approx(-4.0, abs=0.5)
+    assert "sub-01" in ver["detail"]  # listed as worse by more than the margin
+    assert row(hyp, "H2b", "both")["verdict"] == "partially accepted"
+
+
+def test_h2b_without_pp_rows_is_not_tested():
+    hyp, _ = run_hypotheses(pursuit_cohort(sa=91.0, osfa=88.0, noise=0.3), step_cohort())
+    assert set(hyp.loc[hyp["hypothesis"] == "H2b", "verdict"]) == {"not tested"}

@@ -28,8 +28,8 @@ def test_cross_run_matrices(run_rule):
     assert set(long["condition"]) == set(CONDITIONS)
     for (_, _), d in long.groupby(["participant_id", "condition"]):
         runs = d["run"].nunique()
-        # every run model plus SA and OSFA cancels every run
-        assert len(d) == (runs + 2) * runs
+        # every run model plus SA, OSFA and PP cancels every run
+        assert len(d) == (runs + 3) * runs
         own = d[d["model"].astype(str) == d["run"].astype(str)]
         assert len(own) == runs and (own["change_pct"] < 0).all()
     mean = read(workdir, "cross_run_mean.tsv")
@@ -42,7 +42,7 @@ def test_cancel_pursuit(run_rule):
                                           "bdft_sessions")]
     workdir = run_rule("cancel_pursuit", targets)
     pursuit = read(workdir, "pursuit.tsv")
-    assert set(pursuit["model"]) == {"SA", "OSFA", "adaptive"}
+    assert set(pursuit["model"]) == {"SA", "OSFA", "PP", "adaptive"}
     fixed = pursuit[pursuit["model"] != "adaptive"]
     # the two implementations of Eq. 1 agree (issue 5 item 1): within 0.5 percentage points
     # where the cancellation helps; the realisation's response differs from the continuous
@@ -68,7 +68,7 @@ def test_cancel_pursuit(run_rule):
         U = np.fft.rfft(log[c["input"]].to_numpy()[w])[lines]
         A = np.fft.rfft(log[c["acceleration"]].to_numpy()[w])[lines]
         m = table[(table["level"] == row["model"]) & (table["condition"] == row["condition"])]
-        if row["model"] == "SA":
+        if row["model"] in ("SA", "PP"):
             m = m[m["participant_id"] == row["participant_id"]]
         omega = 2 * np.pi * lines / (w.stop - w.start) * r["sampling_frequency"]
         H = models.frequency_response(STRUCTURE, m.iloc[0], omega)
@@ -87,7 +87,7 @@ def test_cancel_step(run_rule):
                                           "step_trace")]
     workdir = run_rule("cancel_step", targets)
     ep = read(workdir, "step_endpoints.tsv")
-    assert set(ep["cancellation"]) == {"nomotion", "off", "SA", "OSFA", "adaptive"}
+    assert set(ep["cancellation"]) == {"nomotion", "off", "SA", "OSFA", "PP", "adaptive"}
     assert (ep["sd_mm"] > 0).all()
     sweep = read(workdir, "gain_sweep.tsv")
     assert sweep.groupby("condition").size().eq(SWEEP_POINTS).all()
@@ -121,3 +121,34 @@ def test_plot_cross_run(run_rule):
     workdir = run_rule("plot_cross_run", targets)
     for t in targets:
         assert (workdir / t).stat().st_size > 10_000
+
+
+def test_run_budget(run_rule):
+    targets = [f"{OUT}/run_budget.tsv", f"{OUT}/run_budget_summary.tsv",
+               f"{OUT}/figures/run_budget.png"]
+    workdir = run_rule("run_budget", targets)
+    table = read(workdir, "run_budget.tsv")
+    assert set(table["model"]) == {"SA", "PP", "OSFA"}
+    assert set(table["condition"]) == set(CONDITIONS)
+    assert set(table["evaluation"]) == {"session"}
+    fits = pd.concat([pd.read_csv(workdir / BASE / f"identification/participants/{p}_fits.tsv",
+                                  sep="\t") for p in PARTICIPANTS])
+    pursuit = read(workdir, "pursuit.tsv")
+    for cond in CONDITIONS:
+        runs = fits[fits["condition"] == cond].groupby("participant_id").size().max()
+        d = table[table["condition"] == cond]
+        assert sorted(d["n_runs"].unique()) == list(range(1, runs + 1))
+        # with all runs there is one draw, and SA and OSFA are the models of models.tsv: the
+        # budget's value is pursuit.tsv's median of participant means (same Eq. 6, 1e-6 pp)
+        for model in ("SA", "OSFA"):
+            last = d[(d["model"] == model) & (d["n_runs"] == runs)].iloc[0]
+            assert last["n_draws"] == 1 and last["sd_across_draws_pp"] == 0
+            means = pursuit[(pursuit["condition"] == cond) & (pursuit["model"] == model)] \
+                .groupby("participant_id")["reduction_pct"].mean()
+            assert abs(last["reduction_pct"] - float(np.median(means))) < 1e-6
+        # n = 1: PP has no replicate to pool and is SA
+        first = d[d["n_runs"] == 1].set_index("model")["reduction_pct"]
+        assert abs(first["PP"] - first["SA"]) < 1e-9
+    summary = read(workdir, "run_budget_summary.tsv")
+    assert len(summary) == 3 * len(CONDITIONS)
+    assert (summary["n_runs_within_tolerance"] <= summary["n_runs_all"]).all()

@@ -94,7 +94,8 @@ def test_analyse_participant(run_rule):
 
 
 def test_build_models(run_rule):
-    names = ("run_parameters", "models", "model_vaf", "relative_spread", "excluded_fits")
+    names = ("run_parameters", "models", "model_vaf", "relative_spread", "excluded_fits",
+             "pp_components")
     targets = [f"{OUT}/{n}.tsv" for n in names] + [f"{OUT}/models"]
     workdir = run_rule("build_models", targets)
     runs = read(workdir / OUT / "run_parameters.tsv")
@@ -121,8 +122,21 @@ def test_build_models(run_rule):
     for cond in CONDITIONS:
         assert abs(osfa.at[cond, "tau"] - sa[sa.condition == cond]["tau"].mean()) < 1e-10
         assert osfa.at[cond, "participant_id"] == "all"
+    # PP (issue 15): every participant x condition; two participants < pp_min_participants,
+    # so the moment estimator, and PP lies between SA and OSFA parameter by parameter
+    pp = table[table["level"] == "PP"]
+    assert len(pp) == len(PARTICIPANTS) * len(CONDITIONS)
+    assert set(pp["pp_method"]) == {models.PP_MOMENTS}
+    for row in pp.itertuples():
+        s = sa[(sa.participant_id == row.participant_id) & (sa.condition == row.condition)].iloc[0]
+        for p in ("G", "omega", "zeta", "tau"):
+            lo, hi = sorted([getattr(s, p), osfa.at[row.condition, p]])
+            assert lo - 1e-12 <= getattr(row, p) <= hi + 1e-12, (row.participant_id, p)
+    components = read(workdir / OUT / "pp_components.tsv")
+    assert len(components) == 4 * len(CONDITIONS)
     vaf = read(workdir / OUT / "model_vaf.tsv")
-    assert len(vaf) == 3 * len(runs) and set(vaf["model"]) == {"run", "SA", "OSFA"}
+    assert set(vaf["model"]) == {"run", "SA", "OSFA", "PP", "SA_loro", "OSFA_loro", "PP_loro"}
+    assert len(vaf[vaf["model"].isin(["run", "SA", "OSFA", "PP"])]) == 4 * len(runs)
     # a run's own model fits its FRF best in the least-squares sense only approximately
     # (Eq. 5 is not the VAF's criterion), but it must not be far below the SA model
     piv = vaf.pivot_table(index=["participant_id", "run", "condition"], columns="model",
@@ -131,9 +145,13 @@ def test_build_models(run_rule):
     spread = read(workdir / OUT / "relative_spread.tsv")
     assert len(spread) == 4 * len(CONDITIONS)
     docs = sorted(p.name for p in (workdir / OUT / "models").glob("*.json"))
-    expected = sorted([f"SA_{p}_{c}.json" for p in PARTICIPANTS for c in CONDITIONS]
-                      + [f"OSFA_all_{c}.json" for c in CONDITIONS])
+    expected = sorted([f"{lv}_{p}_{c}.json" for lv in ("SA", "PP") for p in PARTICIPANTS
+                       for c in CONDITIONS] + [f"OSFA_all_{c}.json" for c in CONDITIONS])
     assert docs == expected
+    doc = json.loads((workdir / OUT / "models" / f"PP_{PARTICIPANTS[0]}_{CONDITIONS[0]}.json")
+                     .read_text())
+    assert doc["level"] == "PP" and doc["pp_method"] == models.PP_MOMENTS
+    assert set(doc["standard_errors"]) == set(doc["own_runs_weight"]) == set(doc["parameters"])
     doc = json.loads((workdir / OUT / "models" / f"OSFA_all_{CONDITIONS[0]}.json").read_text())
     assert doc["parameters"]["G"] == pytest.approx(osfa.at[CONDITIONS[0], "G"], rel=1e-9)
     assert doc["discrete"]["sampling_frequency_hz"] == 100.0

@@ -49,7 +49,7 @@ def test_test_hypotheses(run_rule):
                    "verdict", "model", "test", "statistic", "n", "shapiro_p", "detail"):
         assert column in hyp
     # H3 also under both endpoint SD definitions (step.endpoint_sd; docs/statistics.md)
-    variants = ("H1", "H2", "H3", "H3 (SD pooled)", "H3 (SD within-window)")
+    variants = ("H1", "H2", "H2b", "H3", "H3 (SD pooled)", "H3 (SD within-window)")
     assert set(hyp["hypothesis"]) == set(variants)
     for column in ("verdict_previous_rule", "verdict_changed", "p_adjusted"):
         assert column in hyp

@@ -262,14 +262,15 @@ def adaptive_cancel(
 
 def cross_run_matrix(
     frf: pd.DataFrame, fits: pd.DataFrame, sa: Mapping[str, float] | None,
-    osfa: Mapping[str, float] | None, structure: str,
+    osfa: Mapping[str, float] | None, structure: str, pp: Mapping[str, float] | None = None,
 ) -> pd.DataFrame:
     """Eq. 5.8 for every (model, run) pair of one participant and condition.
 
     ``frf``: the identification FRF rows of one participant and condition (run, n, omega, U_re,
     U_im, A_re, A_im); ``fits``: their per-run fits (run, the structure's parameters, var_e,
-    var_e_fd). Rows: every run's own model, then SA and OSFA (when given); columns: every run.
-    Returns a long table: model (run number as text, ``SA``, ``OSFA``), model_run (int or -1),
+    var_e_fd). Rows: every run's own model, then SA, OSFA and PP (when given); columns: every
+    run. Returns a long table: model (run number as text, ``SA``, ``OSFA``, ``PP``), model_run
+    (int or -1),
     run, change_pct (Eq. 5.8), share_pct of the cancelled run (100 var_e_fd / var_e).
     """
     names = models.STRUCTURES[structure]
@@ -290,6 +291,8 @@ def cross_run_matrix(
         candidates.append(("SA", -1, dict(sa)))
     if osfa is not None:
         candidates.append(("OSFA", -1, dict(osfa)))
+    if pp is not None:
+        candidates.append(("PP", -1, dict(pp)))
     out = []
     for label, model_run, params in candidates:
         for run in runs:
@@ -332,7 +335,7 @@ def average_cross_run(long: pd.DataFrame) -> pd.DataFrame:
     """Average the per-participant matrices by position (Tables 5-4..5-11).
 
     Returns rows: condition, ordering (``run`` or ``share``), row (model position as text,
-    ``SA``, ``OSFA``), column (run position), change_pct (mean across participants),
+    ``SA``, ``OSFA``, ``PP``), column (run position), change_pct (mean across participants),
     n_participants. Participants with fewer runs only contribute to the positions they have.
     """
     frames = []
@@ -352,7 +355,8 @@ def average_cross_run(long: pd.DataFrame) -> pd.DataFrame:
 
 
 def _row_key(label: str) -> float:
-    return {"SA": 1e9, "OSFA": 1e9 + 1}.get(label, float(label) if label.isdigit() else 1e9 + 2)
+    return {"SA": 1e9, "OSFA": 1e9 + 1, "PP": 1e9 + 2}.get(
+        label, float(label) if label.isdigit() else 1e9 + 3)
 
 
 # --------------------------------------------------------------------------------------------
@@ -667,7 +671,7 @@ def read_cohort_features(paths) -> CohortFeatures:
 # Cohort tables (what the rules write)
 # --------------------------------------------------------------------------------------------
 
-MODEL_LEVELS = ("SA", "OSFA")
+MODEL_LEVELS = ("SA", "OSFA", "PP")
 ADAPTIVE = "adaptive"
 
 
@@ -712,13 +716,13 @@ def pursuit_tables(
     ``features``: participant -> runs of :func:`read_evaluation_features`. Returns
     (pursuit, delay, psd):
 
-    - pursuit: participant_id, session, run, condition, model (SA, OSFA, adaptive),
-      reduction_pct (Eq. 6; SA/OSFA: exact frequency domain; adaptive: its causal time-domain
+    - pursuit: participant_id, session, run, condition, model (SA, OSFA, PP, adaptive),
+      reduction_pct (Eq. 6; SA/OSFA/PP: exact frequency domain; adaptive: its causal time-domain
       output), reduction_td_pct (the causal discrete realisation), bdft_ratio_pct
       (sigma^2_u_fd / sigma^2_u of the raw input), bdft_ratio_cancelled_pct;
     - delay: participant_id, run, condition, model, delay_mismatch_ms, reduction_pct
       (frequency domain, the model's tau shifted by the mismatch);
-    - psd: condition, k, omega, power of raw/SA/OSFA/adaptive input and target per bin [mm^2]
+    - psd: condition, k, omega, power of raw/SA/OSFA/PP/adaptive input and target per bin [mm^2]
       (mean over a participant's runs, then over participants), is_disturbance, is_target.
     """
     lookup = model_lookup(models_table, structure)
@@ -835,14 +839,14 @@ def step_tables(
     Returns (endpoints, sweep, optimum, trace):
 
     - endpoints: participant_id, run, condition, endpoint (1-based index of StepEndpoints),
-      endpoint_y_mm, endpoint_z_mm (its screen position), cancellation (nomotion, off, SA, OSFA,
+      endpoint_y_mm, endpoint_z_mm (its screen position), cancellation (nomotion, off, SA, OSFA, PP,
       adaptive), sd_mm, n_windows;
     - sweep (Fig. 18): condition, G, G_factor (G / G_OSFA), sd_mm (mean over participants of
       their mean over runs of the mean endpoint SD), sd_across_runs_mm (SD across run positions
       of the participant-averaged value), n_participants;
     - optimum: :func:`gain_optimum` of the sweep;
     - trace (Fig. 16): the first run of the typical participant (median off SD) per condition:
-      time, target, raw, SA, OSFA, adaptive, endpoint (-1 outside the endpoint windows).
+      time, target, raw, SA, OSFA, PP, adaptive, endpoint (-1 outside the endpoint windows).
     """
     lookup = model_lookup(models_table, structure)
     ep_rows, sweep_rows, runs_store = [], [], []
@@ -990,7 +994,8 @@ def cross_run_tables(frf: pd.DataFrame, fits: pd.DataFrame, models_table: pd.Dat
         ft = fits[(fits["participant_id"] == pid) & (fits["condition"] == cond)]
         sa = model_parameters(lookup, "SA", pid, cond, structure)
         osfa = model_parameters(lookup, "OSFA", pid, cond, structure)
-        m = order_positions(cross_run_matrix(f, ft, sa, osfa, structure))
+        pp = model_parameters(lookup, "PP", pid, cond, structure)
+        m = order_positions(cross_run_matrix(f, ft, sa, osfa, structure, pp))
         m.insert(0, "condition", cond)
         m.insert(0, "participant_id", pid)
         parts.append(m)

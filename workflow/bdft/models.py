@@ -494,19 +494,311 @@ def relative_spread(sa: pd.DataFrame, parameters=SPEC_PARAMETERS) -> pd.DataFram
                                        "sd", "n_participants"])
 
 
+# --------------------------------------------------------------------------------------------
+# Partially pooled (PP) models: one-way random effects per parameter (issue 15)
+# --------------------------------------------------------------------------------------------
+
+PP_MIXEDLM = "MixedLM REML"
+PP_MOMENTS = "method of moments"
+PP_NO_REPLICATE = "no within-participant replicate (PP = SA)"
+PP_ONE_PARTICIPANT = "one participant (PP = SA)"
+
+PP_MIN_PARTICIPANTS = 5
+"""Fewest participants for which the REML fit of MixedLM is attempted; below it the
+between-participant variance rests on too few groups for an iterative likelihood fit and the
+closed-form moment estimator is used (a deterministic choice, recorded per condition)."""
+
+LINEAR_PARAMETERS = ("tau",)
+"""Parameters pooled on their own scale (a delay can be 0); the others on the log scale."""
+
+
+def pooling_scale(structure: str) -> tuple[str, ...]:
+    """Per parameter of ``structure`` the scale of the random-effects model: ``log`` for the
+    positive parameters (G, omega, zeta; m, b, k), ``linear`` for the delay tau."""
+    return tuple("linear" if n in LINEAR_PARAMETERS else "log" for n in STRUCTURES[structure])
+
+
+def to_pooling_scale(structure: str, X: np.ndarray) -> np.ndarray:
+    """Parameters (..., P) on the scale of :func:`pooling_scale` (log of the positive ones)."""
+    X = np.asarray(X, dtype=float)
+    logs = np.array([s == "log" for s in pooling_scale(structure)])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(logs, np.log(np.where(logs, X, 1.0)), X)
+
+
+def from_pooling_scale(structure: str, Z: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`to_pooling_scale`."""
+    Z = np.asarray(Z, dtype=float)
+    logs = np.array([s == "log" for s in pooling_scale(structure)])
+    return np.where(logs, np.exp(np.where(logs, Z, 0.0)), Z)
+
+
+def moment_variance_components(values, groups) -> tuple[float, float, float]:
+    """One-way random effects y_ij = mu + b_i + e_ij by the method of moments (ANOVA).
+
+    Returns (mu, sigma2_between, sigma2_within): sigma2_within = SSW / (N - k) (mean square
+    within), sigma2_between = max(0, (MSB - MSW) / n0) with MSB = SSB / (k - 1) and
+    n0 = (N - sum n_i^2 / N) / (k - 1) (Searle, Casella & McCulloch 1992, Sec. 3.6; n0 = n in
+    a balanced design), mu the run-weighted grand mean. NaN where a component has no degrees of
+    freedom (k < 2 or N = k). Units: those of ``values`` squared.
+    """
+    y = np.asarray(values, dtype=float)
+    g = pd.factorize(pd.Series(list(groups)), sort=True)[0]
+    k, N = int(g.max()) + 1 if g.size else 0, y.size
+    counts = np.bincount(g, minlength=k).astype(float)
+    sums = np.bincount(g, weights=y, minlength=k)
+    means = sums / counts
+    mu = float(y.mean()) if N else np.nan
+    ssw = float(np.sum((y - means[g]) ** 2))
+    ssb = float(np.sum(counts * (means - mu) ** 2))
+    within = ssw / (N - k) if N > k else np.nan
+    if k < 2 or np.isnan(within):
+        return mu, np.nan, within
+    n0 = (N - np.sum(counts**2) / N) / (k - 1)
+    return mu, max(0.0, (ssb / (k - 1) - within) / n0), within
+
+
+def mixedlm_variance_components(values, groups) -> tuple[float, float, float, bool]:
+    """The same model fitted by REML with ``statsmodels`` MixedLM (random intercept per group).
+
+    Returns (mu, sigma2_between, sigma2_within, converged). Raises what MixedLM raises.
+    """
+    import warnings
+
+    import statsmodels.api as sm
+
+    y = np.asarray(values, dtype=float)
+    model = sm.MixedLM(y, np.ones((y.size, 1)), groups=np.asarray(list(groups)))
+    with warnings.catch_warnings():
+        # "MLE may be on the boundary": a between variance of 0 is a legitimate answer here
+        warnings.simplefilter("ignore")
+        try:
+            result = model.fit(reml=True, method=["bfgs", "lbfgs"])
+        except np.linalg.LinAlgError:
+            # the gradient's inner inverse can be singular along the quasi-Newton path;
+            # the derivative-free Powell search does not need it
+            result = model.fit(reml=True, method=["powell"])
+    return (float(result.fe_params[0]), float(np.asarray(result.cov_re)[0, 0]),
+            float(result.scale), bool(result.converged))
+
+
+def shrink(group_means, counts, sigma2_between: float, sigma2_within: float
+           ) -> dict[str, np.ndarray | float]:
+    """Empirical-Bayes (BLUP) estimates of the group means of a one-way random-effects model.
+
+    With the variance components given: weight of a group's own mean
+    lambda_i = s_b^2 / (s_b^2 + s_w^2 / n_i); the centre is the GLS mean
+    mu = sum w_i ybar_i / sum w_i, w_i = 1 / (s_b^2 + s_w^2 / n_i); the estimate
+    theta_i = mu + lambda_i (ybar_i - mu). Its prediction-error variance (Henderson; the
+    variance components treated as known) is
+    PEV_i = lambda_i s_w^2 / n_i + (1 - lambda_i)^2 / sum w_i.
+    Limits: s_b^2 >> s_w^2 / n_i gives lambda_i -> 1 (the group's own mean, SA);
+    s_b^2 = 0 gives lambda_i = 0 and every theta_i = the run-weighted grand mean (OSFA).
+    Returns weight, estimate, se (sqrt PEV) per group and the centre ``mu``.
+    """
+    ybar = np.asarray(group_means, dtype=float)
+    n = np.asarray(counts, dtype=float)
+    sb, sw = float(sigma2_between), float(sigma2_within)
+    if sb == 0.0 and sw == 0.0:
+        lam = np.ones_like(ybar)
+        return {"weight": lam, "estimate": ybar.copy(), "se": np.zeros_like(ybar),
+                "mu": float(np.mean(ybar))}
+    total = sb + sw / n
+    w = 1.0 / total
+    mu = float(np.sum(w * ybar) / np.sum(w))
+    lam = sb / total
+    est = mu + lam * (ybar - mu)
+    pev = lam * sw / n + (1.0 - lam) ** 2 / np.sum(w)
+    return {"weight": lam, "estimate": est, "se": np.sqrt(pev), "mu": mu}
+
+
+def pooled_components(values, groups, min_participants: int = PP_MIN_PARTICIPANTS
+                      ) -> dict:
+    """Variance components of one parameter, estimator chosen deterministically.
+
+    MixedLM (REML) when there are at least ``min_participants`` groups and some group has a
+    replicate, and the fit converges; otherwise the method of moments
+    (:func:`moment_variance_components`). Without any replicate (every group one value) the
+    within variance is unknown and PP falls back to SA (weight 1); with one group to SA too.
+    Returns mu, between, within, method, reason.
+    """
+    y = np.asarray(values, dtype=float)
+    groups = list(groups)
+    k, N = len(set(groups)), y.size
+    mu, between, within = moment_variance_components(y, groups)
+    if k < 2:
+        return {"mu": mu, "between": np.nan, "within": within, "method": PP_ONE_PARTICIPANT,
+                "reason": "one participant"}
+    if N <= k:
+        return {"mu": mu, "between": between, "within": np.nan, "method": PP_NO_REPLICATE,
+                "reason": "one run per participant: within-participant variance unknown"}
+    if k < min_participants:
+        return {"mu": mu, "between": between, "within": within, "method": PP_MOMENTS,
+                "reason": f"{k} participants < {min_participants}: MixedLM not attempted"}
+    try:
+        m_mu, m_between, m_within, converged = mixedlm_variance_components(y, groups)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        return {"mu": mu, "between": between, "within": within, "method": PP_MOMENTS,
+                "reason": f"MixedLM failed: {exc}"}
+    if not converged or not np.isfinite([m_between, m_within]).all():
+        return {"mu": mu, "between": between, "within": within, "method": PP_MOMENTS,
+                "reason": "MixedLM did not converge"}
+    return {"mu": m_mu, "between": max(0.0, m_between), "within": m_within,
+            "method": PP_MIXEDLM, "reason": ""}
+
+
+PP_COMPONENT_COLUMNS = ["condition", "parameter", "scale", "method", "mu", "between_var",
+                        "within_var", "n_participants", "n_runs", "n_runs_left_out", "reason"]
+
+
+def pp_usable_runs(fits: pd.DataFrame, structure: str, lower=None, upper=None,
+                   bound_tolerance: float = 0.001) -> np.ndarray:
+    """Runs whose parameters have a value on the pooling scale: every log-scale parameter
+    positive and, with ``lower``/``upper`` (the fit bounds, in the order of STRUCTURES), not
+    within ``bound_tolerance`` of the range from a lower bound of 0 (a fit that drove a gain or
+    damping to 0 has no logarithm in the population; e.g. the degenerate Eq. 5 minimum with
+    G, zeta -> 0). Boolean mask over ``fits``."""
+    names = list(STRUCTURES[structure])
+    X = fits[names].to_numpy(float)
+    ok = np.isfinite(to_pooling_scale(structure, X)).all(axis=1)
+    if lower is not None and upper is not None:
+        lo, hi = np.asarray(lower, float), np.asarray(upper, float)
+        logs = np.array([s == "log" for s in pooling_scale(structure)])
+        floor = lo + bound_tolerance * (hi - lo)
+        ok &= ~np.any(logs & (lo == 0) & (X <= floor), axis=1)
+    return ok
+
+
+def pp_estimate(sa, weights) -> np.ndarray:
+    """PP parameters (..., N, P) from the participants' SA parameters ``sa`` (..., N, P) and
+    their own-run weights ``weights`` (lambda, same shape): lambda SA_i + (1 - lambda) OSFA,
+    OSFA the mean of the N participants' SA (axis -2), as :func:`one_size_fits_all`."""
+    sa = np.asarray(sa, dtype=float)
+    lam = np.asarray(weights, dtype=float)
+    osfa = np.nanmean(sa, axis=-2, keepdims=True)
+    return lam * sa + (1.0 - lam) * osfa
+
+
+def pp_weights(counts, between, within) -> np.ndarray:
+    """Own-run weights lambda = s_b^2 / (s_b^2 + s_w^2 / n) of :func:`shrink`, broadcast over
+    ``counts`` (runs per participant) and the variance components; 1 where the within
+    variance is unknown (NaN: no replicate, PP = SA) or both components are 0."""
+    n = np.asarray(counts, dtype=float)
+    sb, sw = np.asarray(between, dtype=float), np.asarray(within, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = sb / (sb + sw / n)
+    return np.where(np.isnan(sw) | np.isnan(sb) | ~np.isfinite(lam), 1.0, lam)
+
+
+def partial_pooling(fits: pd.DataFrame, structure: str, included=None,
+                    min_participants: int = PP_MIN_PARTICIPANTS, usable=None,
+                    ) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Partially pooled (PP) models per participant and condition (issue 15).
+
+    Per condition and parameter a one-way random-effects model of the run parameters on the
+    scale of :func:`pooling_scale` (log G, log omega, log zeta, tau for Eq. 4; each parameter
+    on its own, so their correlation is not used), variance components from
+    :func:`pooled_components`, gives each participant the weight of their own runs
+    lambda_i = s_b^2 / (s_b^2 + s_w^2 / n_i) (:func:`shrink`). The PP parameter is
+    :func:`pp_estimate`, lambda_i SA_i + (1 - lambda_i) OSFA, with SA and OSFA the thesis'
+    arithmetic means of the same runs: PP is exactly SA when lambda = 1 (between-participant
+    variance dominant) and exactly OSFA when lambda = 0 (no between-participant variance). The
+    variance ratio is unitless, and to first order (delta method) the same on the log and the
+    natural scale; it is estimated on the log scale, where run parameters are roughly normal.
+    ``se_<name>``: the square root of the prediction-error variance of :func:`shrink` on the
+    pooling scale, times the PP value for a log-scale parameter (delta method).
+    ``included``: boolean mask over ``fits`` rows of the runs that may enter the averages
+    (default all); runs outside ``usable`` (default: :func:`pp_usable_runs` without bounds, a
+    non-positive log-scale parameter) are left out as well and counted in ``n_runs_left_out``.
+
+    Returns (pp, components): pp has level ``PP``, participant_id, condition, the structure's
+    parameters, se_<name>, weight_<name> (lambda_i: 1 = own runs only, 0 = population only),
+    n_runs, pp_method (the estimators used, per parameter when they differ); components has
+    :data:`PP_COMPONENT_COLUMNS`.
+    """
+    names = list(STRUCTURES[structure])
+    mask = np.ones(len(fits), dtype=bool) if included is None else np.asarray(included, bool)
+    if mask.shape != (len(fits),):
+        raise ValueError(f"included has {mask.size} entries for {len(fits)} fits")
+    Z_all = to_pooling_scale(structure, fits[names].to_numpy(float))
+    extra = np.ones(len(fits), bool) if usable is None else np.asarray(usable, bool)
+    usable = mask & np.isfinite(Z_all).all(axis=1) & extra
+    rows, comp_rows = [], []
+    for condition in sorted(set(fits["condition"])):
+        in_cond = (fits["condition"] == condition).to_numpy()
+        sel = in_cond & usable
+        left_out = int(np.sum(in_cond & mask & ~usable))
+        pids = fits["participant_id"].to_numpy()[sel]
+        Z = Z_all[sel]
+        ids, g = np.unique(pids, return_inverse=True)
+        counts = np.bincount(g, minlength=ids.size).astype(float)
+        X = fits[names].to_numpy(float)[sel]
+        sa = np.stack([np.bincount(g, weights=X[:, j], minlength=ids.size) / counts
+                       for j in range(len(names))], axis=1) if ids.size else X[:0]
+        part: dict[str, dict] = {}
+        methods = []
+        for j, name in enumerate(names):
+            if not ids.size:
+                continue
+            comp = pooled_components(Z[:, j], pids, min_participants)
+            ybar = np.bincount(g, weights=Z[:, j], minlength=ids.size) / counts
+            if comp["method"] in (PP_NO_REPLICATE, PP_ONE_PARTICIPANT):
+                res = {"weight": np.ones(ids.size), "estimate": ybar,
+                       "se": np.full(ids.size, np.nan), "mu": comp["mu"]}
+            else:
+                res = shrink(ybar, counts, comp["between"], comp["within"])
+            part[name] = res
+            methods.append(comp["method"])
+            comp_rows.append({"condition": condition, "parameter": name,
+                              "scale": pooling_scale(structure)[j], "method": comp["method"],
+                              "mu": comp["mu"], "between_var": comp["between"],
+                              "within_var": comp["within"], "n_participants": int(ids.size),
+                              "n_runs": int(Z.shape[0]), "n_runs_left_out": left_out,
+                              "reason": comp["reason"]})
+        if not ids.size:
+            continue
+        method = methods[0] if len(set(methods)) == 1 else "; ".join(
+            f"{n}: {m}" for n, m in zip(names, methods, strict=True))
+        weights = np.column_stack([part[n]["weight"] for n in names])
+        theta = pp_estimate(sa, weights)
+        for i, pid in enumerate(ids):
+            row = {"level": "PP", "participant_id": pid, "condition": condition}
+            for j, n in enumerate(names):
+                row[n] = float(theta[i, j])
+            for j, (n, scale) in enumerate(zip(names, pooling_scale(structure), strict=True)):
+                se = float(part[n]["se"][i])
+                row[f"se_{n}"] = se * float(theta[i, j]) if scale == "log" else se
+            for n in names:
+                row[f"weight_{n}"] = float(part[n]["weight"][i])
+            row["n_runs"] = int(counts[i])
+            row["pp_method"] = method
+            rows.append(row)
+    cols = ["level", "participant_id", "condition", *names, *[f"se_{n}" for n in names],
+            *[f"weight_{n}" for n in names], "n_runs", "pp_method"]
+    return (pd.DataFrame(rows, columns=cols),
+            pd.DataFrame(comp_rows, columns=PP_COMPONENT_COLUMNS))
+
+
 def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str,
-                 low_vaf_pct: float = 70.0, include_failed: bool = False) -> dict[str, pd.DataFrame]:
-    """Run, SA and OSFA models of a cohort and the VAF of each on every identification run.
+                 low_vaf_pct: float = 70.0, include_failed: bool = False, included=None,
+                 pp_min_participants: int = PP_MIN_PARTICIPANTS, bounds=None,
+                 bound_tolerance: float = 0.001) -> dict[str, pd.DataFrame]:
+    """Run, SA, OSFA and PP models of a cohort and the VAF of each on every identification run.
 
     Failed fits (:func:`classify_fits` with ``low_vaf_pct`` and ``include_failed``) are kept out
     of the SA and OSFA averages by default; ``left_out`` lists them with the models they would
     have entered (:func:`left_out_runs`).
 
     ``frf``, ``fits``: the concatenated per-participant tables of ``identify_participant``
-    (docs/ARCHITECTURE.md). Returns the spec section 4 tables ``run_parameters``, ``models``,
-    ``model_vaf``, ``relative_spread``, ``left_out`` plus ``sa`` and ``osfa`` in the structure's own
+    (docs/ARCHITECTURE.md). ``included``: boolean mask over ``fits`` of the runs that enter
+    the averages (default: ``in_average`` of :func:`classify_fits`; SA, OSFA and PP use the
+    same runs); ``bounds``: (lower, upper) of the fit, for :func:`pp_usable_runs`. Returns the
+    spec section 4 tables ``run_parameters``, ``models``, ``model_vaf``, ``relative_spread``,
+    ``left_out``, the PP variance components ``pp_components``, plus ``sa``, ``osfa`` and
+    ``pp`` in the structure's own
     parameters (for the JSON documents). VAF: :func:`bdft.fit.variance_accounted_for` on the
-    run's disturbance lines.
+    run's disturbance lines, in sample (models ``run``, ``SA``, ``OSFA``, ``PP``) and
+    leave-one-run-out (``SA_loro``, ``OSFA_loro``, ``PP_loro``: :func:`leave_one_run_out`).
     """
     from bdft.fit import variance_accounted_for
 
@@ -514,24 +806,38 @@ def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str,
     if len(fits) and set(fits["structure"]) != {structure}:
         raise ValueError(f"fits of structures {sorted(set(fits['structure']))}, "
                          f"expected {structure}; rerun identify_participant")
+    if included is not None:
+        fits = fits.assign(_included=np.asarray(included, dtype=bool))
     fits = fits.sort_values(list(KEYS)).reset_index(drop=True)
+    mask = fits.pop("_included").to_numpy() if "_included" in fits else None
     fits = classify_fits(fits, names, low_vaf_pct, include_failed)
+    if mask is None:
+        mask = fits["in_average"].to_numpy(bool)
+    else:
+        fits["in_average"] = mask
     run_parameters = with_spec_parameters(fits, structure)
     lead = [*KEYS, *SPEC_PARAMETERS, "vaf"]
     run_parameters = run_parameters[lead + [c for c in run_parameters.columns if c not in lead]]
 
     sa = subject_average(fits, names)
     osfa = one_size_fits_all(sa, names)
+    lower, upper = bounds if bounds is not None else (None, None)
+    usable = pp_usable_runs(fits, structure, lower, upper, bound_tolerance)
+    pp, pp_components = partial_pooling(fits, structure, mask, pp_min_participants, usable)
     models = pd.concat([with_spec_parameters(sa, structure),
-                        with_spec_parameters(osfa, structure)], ignore_index=True)
+                        with_spec_parameters(osfa, structure),
+                        with_spec_parameters(pp, structure)], ignore_index=True)
     lead = ["level", "participant_id", "condition", *SPEC_PARAMETERS]
     models = models[lead + [c for c in models.columns if c not in lead]]
     models = models.sort_values(["level", "condition", "participant_id"],
-                                key=lambda c: c.map({"SA": 0, "OSFA": 1}) if c.name == "level"
+                                key=lambda c: c.map({"SA": 0, "OSFA": 1, "PP": 2})
+                                if c.name == "level"
                                 else c).reset_index(drop=True)
 
     sa_idx = sa.set_index(["participant_id", "condition"])
     osfa_idx = osfa.set_index("condition")
+    pp_idx = pp.set_index(["participant_id", "condition"])
+    loro = leave_one_run_out(fits, structure, mask, pp_min_participants, usable)
     vaf_rows = []
     for key, lines in frf.groupby(list(KEYS), sort=True):
         ids = dict(zip(KEYS, key, strict=True))
@@ -545,14 +851,19 @@ def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str,
             "run": own.iloc[0][list(names)] if len(own) else None,
             "SA": sa_idx.loc[(ids["participant_id"], ids["condition"])][list(names)],
             "OSFA": osfa_idx.loc[ids["condition"]][list(names)],
+            "PP": (pp_idx.loc[(ids["participant_id"], ids["condition"])][list(names)]
+                   if (ids["participant_id"], ids["condition"]) in pp_idx.index else None),
         }
+        for level in LORO_LEVELS:
+            key = (ids["participant_id"], ids["session"], ids["run"], ids["condition"], level)
+            candidates[f"{level}_loro"] = loro.get(key)
         for level, params in candidates.items():
             if params is None:
                 continue
-            H = frequency_response(structure, params.to_dict(), omega)
+            H = frequency_response(structure, dict(params), omega)
             vaf_rows.append({**ids, "model": level, "vaf": variance_accounted_for(U, A, H)})
     model_vaf = pd.DataFrame(vaf_rows, columns=[*KEYS, "model", "vaf"])
-    order = {"run": 0, "SA": 1, "OSFA": 2}
+    order = {"run": 0, "SA": 1, "OSFA": 2, "PP": 3, "SA_loro": 4, "OSFA_loro": 5, "PP_loro": 6}
     model_vaf = model_vaf.sort_values(
         [*KEYS, "model"], key=lambda c: c.map(order) if c.name == "model" else c
     ).reset_index(drop=True)
@@ -561,10 +872,70 @@ def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str,
         "models": models,
         "model_vaf": model_vaf,
         "relative_spread": relative_spread(with_spec_parameters(sa, structure)),
+        "pp_components": pp_components,
         "left_out": left_out_runs(fits, sa, osfa, names),
         "sa": sa,
         "osfa": osfa,
+        "pp": pp,
     }
+
+
+LORO_LEVELS = ("SA", "OSFA", "PP")
+
+
+def leave_one_run_out(fits: pd.DataFrame, structure: str, included=None,
+                      pp_min_participants: int = PP_MIN_PARTICIPANTS, usable=None) -> dict:
+    """SA, OSFA and PP models of every run fitted without that run (Fig. 11, out of sample).
+
+    Only the runs of ``included`` enter the averages (a run left out is still evaluated).
+    For a run r of participant i: SA_-r is the mean of i's other runs; OSFA_-r the mean of the
+    participants' SA with i's SA replaced by SA_-r; PP_-r the shrinkage estimate of
+    :func:`shrink` from i's other runs, the population centre recomputed without r, and the
+    condition's variance components of all runs held fixed (one run of N moves them by
+    O(1/N); refitting MixedLM per run would cost a fit per run and parameter). A participant
+    with a single run has no SA_-r or PP_-r (its OSFA_-r leaves the participant out).
+    Returns {(participant_id, session, run, condition, level): {parameter: value}}.
+    """
+    names = list(STRUCTURES[structure])
+    fits = fits.reset_index(drop=True)
+    mask = np.ones(len(fits), dtype=bool) if included is None else np.asarray(included, bool)
+    out: dict = {}
+    usable = np.ones(len(fits), bool) if usable is None else np.asarray(usable, bool)
+    _, comp = partial_pooling(fits, structure, mask, pp_min_participants, usable)
+    comp = comp.set_index(["condition", "parameter"])
+    for condition, grp in fits.groupby("condition", sort=True):
+        X = grp[names].to_numpy(float)
+        Z = to_pooling_scale(structure, X)
+        pids = grp["participant_id"].to_numpy()
+        averaged = mask[grp.index.to_numpy()]
+        ok = (mask & usable)[grp.index.to_numpy()] & np.isfinite(Z).all(axis=1)
+        ids = sorted(set(pids[averaged]))
+        sa = {p: X[(pids == p) & averaged].mean(axis=0) for p in ids}
+        for pos, (_, row) in enumerate(grp.iterrows()):
+            pid = row["participant_id"]
+            key = (pid, row["session"], int(row["run"]), condition)
+            others = (pids == pid) & (np.arange(len(grp)) != pos) & averaged
+            sa_i = X[others].mean(axis=0) if others.any() else None
+            if sa_i is not None:
+                out[(*key, "SA")] = dict(zip(names, map(float, sa_i), strict=True))
+            members = [sa[p] for p in ids if p != pid] + ([sa_i] if sa_i is not None else [])
+            if members:
+                out[(*key, "OSFA")] = dict(zip(names, map(float, np.mean(members, axis=0)),
+                                               strict=True))
+            keep = ok & (np.arange(len(grp)) != pos)
+            if not (keep & (pids == pid)).any():
+                continue
+            k_ids, g = np.unique(pids[keep], return_inverse=True)
+            counts = np.bincount(g).astype(float)
+            sa_k = np.stack([np.bincount(g, weights=X[keep, j]) / counts
+                             for j in range(len(names))], axis=1)
+            c = comp.loc[condition].loc[names]
+            lam = pp_weights(counts[:, None], c["between_var"].to_numpy()[None, :],
+                             c["within_var"].to_numpy()[None, :])
+            me = int(np.searchsorted(k_ids, pid))
+            theta = pp_estimate(sa_k, lam)[me]
+            out[(*key, "PP")] = dict(zip(names, map(float, theta), strict=True))
+    return out
 
 
 def model_document(
@@ -598,3 +969,31 @@ def write_model_document(doc: dict, path: str) -> None:
     with open(path, "w") as fh:
         json.dump(doc, fh, indent=2, sort_keys=True)
         fh.write("\n")
+
+
+def moment_variance_components_batch(Z: np.ndarray, mask: np.ndarray
+                                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`moment_variance_components` for many data sets at once.
+
+    ``Z`` (..., N, R, P): values of N groups with up to R replicates and P parameters;
+    ``mask`` (..., N, R): which replicates exist. Groups without a replicate are left out.
+    Returns (counts (..., N), between (..., P), within (..., P)), NaN where a component has no
+    degrees of freedom.
+    """
+    m = np.asarray(mask, dtype=bool)
+    Z = np.where(m[..., None], np.asarray(Z, dtype=float), 0.0)
+    n = m.sum(axis=-1).astype(float)  # (..., N)
+    has = n > 0
+    k = has.sum(axis=-1).astype(float)  # (...)
+    N = n.sum(axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ybar = Z.sum(axis=-2) / n[..., None]  # (..., N, P)
+        ybar = np.where(has[..., None], ybar, 0.0)
+        mu = (n[..., None] * ybar).sum(axis=-2) / N[..., None]  # (..., P)
+        ssw = (np.where(m[..., None], (Z - ybar[..., None, :]) ** 2, 0.0)).sum(axis=(-3, -2))
+        ssb = (n[..., None] * (ybar - mu[..., None, :]) ** 2).sum(axis=-2)
+        within = np.where((N > k)[..., None], ssw / (N - k)[..., None], np.nan)
+        n0 = (N - (n**2).sum(axis=-1) / N) / (k - 1)
+        between = np.maximum(0.0, (ssb / (k - 1)[..., None] - within) / n0[..., None])
+        between = np.where((k >= 2)[..., None] & np.isfinite(within), between, np.nan)
+    return n, between, within

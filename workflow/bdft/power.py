@@ -151,7 +151,7 @@ def _lines_from_features(runs: list[dict], conditions: Mapping, line_n: np.ndarr
 
 
 def pool_participant(participant_dir, participant_id: str, config: Mapping, evaluation: str = "session",
-                     n_identify: int | None = None, log=None) -> tuple[pd.DataFrame, pd.DataFrame]:
+                     n_identify: int | None = None, log=None, with_fits: bool = False):
     """Analyse one pool participant as the pipeline does; returns (sa, lines).
 
     ``config``: the workflow config (conditions, sessions, signals, qc, fit, model, frf, step).
@@ -159,6 +159,7 @@ def pool_participant(participant_dir, participant_id: str, config: Mapping, eval
     (level, participant_id, condition, the structure's parameters, n_runs). ``lines``: the
     evaluation runs' line spectra at the disturbance lines (:data:`LINE_COLUMNS`; line
     amplitudes 2X/N of the measurement window, U [mm], A [m/s^2], as in the FRF table).
+    With ``with_fits`` also the per-run fits (third element), for :func:`build_run_pools`.
     """
     if evaluation not in EVALUATIONS:
         raise ValueError(f"evaluation must be one of {EVALUATIONS}, not {evaluation!r}")
@@ -183,8 +184,12 @@ def pool_participant(participant_dir, participant_id: str, config: Mapping, eval
         lines = _lines_from_features(_feature_rows(features), config["conditions"],
                                      signals.disturbance_bins(ident.measurement_time_s),
                                      ident.measurement_time_s)
-    return sa, lines.sort_values(["participant_id", "session", "condition", "run", "k"]) \
+    lines = lines.sort_values(["participant_id", "session", "condition", "run", "k"]) \
         .reset_index(drop=True)
+    if with_fits:
+        keep = [*models.KEYS, *names]
+        return sa, lines, fits[keep].sort_values(list(models.KEYS)).reset_index(drop=True)
+    return sa, lines
 
 
 def _feature_rows(arrays: Mapping[str, np.ndarray]) -> list[dict]:
@@ -463,3 +468,207 @@ def plot_power(table: pd.DataFrame, path, target: float = 0.8, title: str = "",
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+# --------------------------------------------------------------------------------------------
+# PP and the number of identification runs as design variables (issue 15)
+
+RUNS_POWER_COLUMNS = ["design", "evaluation", "condition", "model", "n_participants", "n_runs",
+                      "n_cohorts", "n_detected", "power", "ci_low", "ci_high", "alpha",
+                      "ci_method", "pool_size", "median_difference_pp"]
+POWER_MODELS = ("SA", "PP")
+"""Models whose "beats OSFA" power :func:`runs_power_table` computes."""
+
+
+class RunPool:
+    """One condition's pool with every participant's run fits (for SA(n), PP(n), OSFA(n)).
+
+    ``ids`` (P,), ``theta`` (P, R, n_parameters) run parameters (NaN-padded), ``usable``
+    (P, R) runs PP may use, ``U``, ``A`` (P, E, L) evaluation line spectra (NaN-padded),
+    ``omega`` (L,).
+    """
+
+    def __init__(self, ids, theta, usable, U, A, omega, structure: str):
+        self.ids = list(ids)
+        self.theta = np.asarray(theta, dtype=float)
+        self.usable = np.asarray(usable, dtype=bool)
+        self.U, self.A = np.asarray(U, dtype=complex), np.asarray(A, dtype=complex)
+        self.omega = np.asarray(omega, dtype=float)
+        self.structure = structure
+
+    @property
+    def runs(self) -> np.ndarray:
+        """(P,) identification runs of each participant."""
+        return np.isfinite(self.theta).all(axis=-1).sum(axis=1)
+
+
+def build_run_pools(fits: pd.DataFrame, lines: pd.DataFrame, conditions: Sequence[str],
+                    structure: str, bounds=None, bound_tolerance: float = 0.001
+                    ) -> dict[str, RunPool]:
+    """Per condition a :class:`RunPool` of the participants with run fits and evaluation runs
+    in **every** condition. ``fits``: the pool's per-run fits (participant_id, session, run,
+    condition, the structure's parameters); ``lines``: as for :func:`build_pools`;
+    ``bounds``: (lower, upper) of the fit for :func:`bdft.models.pp_usable_runs`."""
+    names = list(models.STRUCTURES[structure])
+    keep = None
+    for c in conditions:
+        have = set(fits.loc[fits["condition"] == c, "participant_id"]) & \
+            set(lines.loc[lines["condition"] == c, "participant_id"])
+        keep = have if keep is None else keep & have
+    ids = sorted(keep or [])
+    if not ids:
+        raise ValueError("no pool participant has run fits and evaluation runs in every condition")
+    lower, upper = bounds if bounds is not None else (None, None)
+    fits = fits.assign(_usable=models.pp_usable_runs(fits, structure, lower, upper,
+                                                     bound_tolerance))
+    pools = {}
+    for c in conditions:
+        f = fits[(fits["condition"] == c) & fits["participant_id"].isin(ids)]
+        f = f.sort_values(["participant_id", "session", "run"])
+        R = int(f.groupby("participant_id").size().max())
+        theta = np.full((len(ids), R, len(names)), np.nan)
+        usable = np.zeros((len(ids), R), dtype=bool)
+        for i, (_, g) in enumerate(f.groupby("participant_id", sort=True)):
+            theta[i, : len(g)] = g[names].to_numpy(float)
+            usable[i, : len(g)] = g["_usable"].to_numpy(bool)
+        sa = pd.DataFrame({"participant_id": ids, "condition": c,
+                           **{n: np.nanmean(theta[:, :, j], axis=1) for j, n in enumerate(names)}})
+        line_pool = build_pools(sa, lines, [c], structure)[c]  # the evaluation spectra
+        pools[c] = RunPool(ids, theta, usable, line_pool.U, line_pool.A, line_pool.omega,
+                           structure)
+    return pools
+
+
+def draw_run_subsets(run_counts: np.ndarray, n_runs: int, seed) -> np.ndarray:
+    """(R, N, Rmax) boolean: ``n_runs`` random runs of each member of each cohort
+    (``run_counts`` (R, N)); all of a member's runs when they have at most ``n_runs``."""
+    counts = np.asarray(run_counts, dtype=int)
+    R_max = int(counts.max())
+    rng = np.random.default_rng(seed)
+    keys = rng.random((*counts.shape, R_max))
+    keys[np.arange(R_max) >= counts[..., None]] = np.inf
+    rank = np.argsort(np.argsort(keys, axis=-1), axis=-1)
+    return rank < np.minimum(n_runs, counts)[..., None]
+
+
+def signed_rank_detected(differences: np.ndarray, alpha: float) -> np.ndarray:
+    """(R,) bool: the one-sided paired Wilcoxon signed-rank test of each row of ``differences``
+    (R, N) finds the mean above 0 at ``alpha`` (scipy.stats.wilcoxon along the rows, as
+    :func:`h2_detected` row by row; rows with fewer than 3 values or all zeros: not detected)."""
+    from scipy import stats as sps
+
+    d = np.asarray(differences, dtype=float)
+    out = np.zeros(d.shape[0], dtype=bool)
+    testable = (d.shape[1] >= stats.MIN_N_TEST) & np.isfinite(d).all(axis=1) & (d != 0).any(axis=1)
+    if testable.any():
+        with np.errstate(all="ignore"):
+            p = sps.wilcoxon(d[testable], axis=1, alternative="greater").pvalue
+        out[testable] = np.asarray(p) < alpha
+    return out
+
+
+def runs_power_table(pools: Mapping[str, RunPool], n_grid: Sequence[int],
+                     runs_grid: Sequence[int], n_cohorts: int, seed: int, alpha: float,
+                     model_names: Sequence[str] = POWER_MODELS, design: str = "",
+                     evaluation: str = "session", ci_method: str = "wilson",
+                     log=None) -> pd.DataFrame:
+    """Power of "model beats OSFA" (model SA or PP) per N participants, n identification runs
+    and condition, plus the row ``both`` (detected in every condition).
+
+    For each N the cohorts of :func:`draw_cohorts` (the same for every n and condition); for
+    each n every member's model is rebuilt from n random runs (:func:`draw_run_subsets`,
+    seeded by (seed, N, n, condition)): SA(n), the cohort's OSFA(n) and PP(n) of
+    :func:`bdft.budget.subset_models` (method-of-moments shrinkage within the cohort); Eq. 6 on
+    the member's evaluation runs; the test of :func:`signed_rank_detected` on model - OSFA.
+    Columns :data:`RUNS_POWER_COLUMNS`.
+    """
+    from bdft import budget
+
+    conditions = list(pools)
+    pool_size = len(pools[conditions[0]].ids)
+    rows = []
+    for n in sorted({int(x) for x in n_grid}):
+        members = draw_cohorts(pool_size, n, n_cohorts, seed)
+        for n_runs in sorted({int(x) for x in runs_grid}):
+            detected: dict[str, dict[str, np.ndarray]] = {m: {} for m in model_names}
+            medians: dict[str, dict[str, np.ndarray]] = {m: {} for m in model_names}
+            for ci, c in enumerate(conditions):
+                pool = pools[c]
+                theta = pool.theta[members]  # (R, N, Rmax, P)
+                chosen = draw_run_subsets(pool.runs[members], n_runs, [seed, n, n_runs, ci])
+                built = budget.subset_models(theta, chosen, pool.structure, pool.usable[members])
+                red = {}
+                for level in {*model_names, "OSFA"}:
+                    X = built[level].reshape(-1, theta.shape[-1])
+                    H = responses(pool.structure, X, pool.omega).reshape(
+                        *members.shape, 1, pool.omega.size)
+                    red[level] = np.nanmean(reduction_pct(pool.U[members], pool.A[members], H),
+                                            axis=-1)
+                for m in model_names:
+                    d = red[m] - red["OSFA"]
+                    detected[m][c] = signed_rank_detected(d, alpha)
+                    medians[m][c] = np.median(d, axis=1)
+            for m in model_names:
+                outcomes = {c: (detected[m][c], float(np.median(medians[m][c])))
+                            for c in conditions}
+                outcomes[BOTH] = (np.all([detected[m][c] for c in conditions], axis=0),
+                                  float(np.median(np.mean([medians[m][c] for c in conditions],
+                                                          axis=0))))
+                for c, (hit, med) in outcomes.items():
+                    k = int(hit.sum())
+                    low, high = proportion_ci(k, len(hit), method=ci_method)
+                    rows.append({"design": design, "evaluation": evaluation, "condition": c,
+                                 "model": m, "n_participants": n, "n_runs": n_runs,
+                                 "n_cohorts": len(hit), "n_detected": k, "power": k / len(hit),
+                                 "ci_low": low, "ci_high": high, "alpha": alpha,
+                                 "ci_method": ci_method, "pool_size": pool_size,
+                                 "median_difference_pp": med})
+            if log is not None:
+                log.info("N = %d, n = %d runs: %s", n, n_runs, ", ".join(
+                    f"{m} {np.mean(np.all([detected[m][c] for c in conditions], axis=0)):.3f}"
+                    for m in model_names))
+    order = {c: i for i, c in enumerate([*conditions, BOTH])}
+    table = pd.DataFrame(rows, columns=RUNS_POWER_COLUMNS)
+    return table.sort_values(["condition", "model", "n_runs", "n_participants"],
+                             key=lambda s: s.map(order) if s.name == "condition" else s
+                             ).reset_index(drop=True)
+
+
+def plot_runs_power(table: pd.DataFrame, path, target: float = 0.8) -> None:
+    """Power of "model beats OSFA" against N, one panel per condition (and every condition
+    together): a line per model (SA solid, PP dashed) and number of runs n (colour)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = list(dict.fromkeys(table["condition"]))
+    runs = sorted(table["n_runs"].unique())
+    cmap = plt.get_cmap("viridis")
+    colours = {r: cmap(0.1 + 0.8 * i / max(len(runs) - 1, 1)) for i, r in enumerate(runs)}
+    styles = {"SA": "-", "PP": "--"}
+    fig, axes = plt.subplots(1, len(panels), figsize=(2.5 + 3.6 * len(panels), 4.4),
+                             sharey=True, squeeze=False)
+    for ax, c in zip(axes[0], panels, strict=True):
+        for (m, r), g in table[table["condition"] == c].groupby(["model", "n_runs"]):
+            g = g.sort_values("n_participants")
+            ax.plot(g["n_participants"], g["power"], styles.get(m, ":"), color=colours[r],
+                    marker="o", ms=3, lw=1.4, label=f"{m}, n = {r} runs")
+        ax.axhline(target, color="0.3", ls="-.", lw=0.9)
+        ax.set_title("all conditions" if c == BOTH else c, fontsize=9)
+        ax.set_xlabel("participants per study N")
+        ax.grid(alpha=0.3)
+        ax.set_xticks(sorted(table["n_participants"].unique()))
+        ax.tick_params(axis="x", labelsize=7)
+    axes[0][0].set_ylabel("P(model beats OSFA): one-sided paired Wilcoxon")
+    axes[0][0].set_ylim(-0.02, 1.02)
+    axes[0][-1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+    r = table.iloc[0]
+    fig.suptitle(f"Power of SA and PP against OSFA by participants N and identification runs n "
+                 f"(design {r['design']}, {int(r['n_cohorts'])} cohorts per N from a pool of "
+                 f"{int(r['pool_size'])}, alpha = {r['alpha']:g}; dash-dot: {target:.0%})",
+                 fontsize=8.5)
+    fig.tight_layout()
+    from bdft.figures.common import save_figure
+
+    save_figure(fig, path, dpi=130)

@@ -1,4 +1,5 @@
-"""Statistics of Part I: between-subject variability (Table 4, Appendix C) and hypotheses H1-H3.
+"""Statistics of Part I: between-subject variability (Table 4, Appendix C) and hypotheses H1-H3
+(and H2b of issue 15: PP at least as good as SA).
 
 Everything here works on **per-participant means across runs**: a participant contributes one
 value per condition (and model, or cancellation level), so that the tests' independence
@@ -379,9 +380,10 @@ def _fmt(x) -> str:
 # --------------------------------------------------------------------------- H1
 
 
-def pursuit_means(pursuit: pd.DataFrame) -> pd.DataFrame:
-    """Per-participant mean reduction [%] (Eq. 6) over the evaluation runs, per condition and model."""
-    table = pursuit[pursuit["model"].isin(MODELS)]
+def pursuit_means(pursuit: pd.DataFrame, models: Sequence[str] = MODELS) -> pd.DataFrame:
+    """Per-participant mean reduction [%] (Eq. 6) over the evaluation runs, per condition and
+    model (of ``models``)."""
+    table = pursuit[pursuit["model"].isin(models)]
     return participant_means(table, "reduction_pct", ["condition", "model", "participant_id"])
 
 
@@ -724,6 +726,82 @@ def h2_rows(means: pd.DataFrame, conditions: Sequence[str], fit: dict, alpha: fl
     return rows
 
 
+# --------------------------------------------------------------------------- H2b
+
+H2B_MARGIN_PP = 2.0
+"""Non-inferiority margin of H2b [percentage points]: "at least as well" allows PP to lose
+at most this much of Eq. 6 against SA (issue 15's tolerance for "as good as")."""
+
+
+def h2b_rows(means: pd.DataFrame, conditions: Sequence[str], alpha: float = 0.05,
+             margin_pp: float = H2B_MARGIN_PP, n_bootstrap: int = 5000,
+             seed: int = 1) -> list[dict]:
+    """H2b: the partially pooled (PP) models cancel at least as well as the SA models.
+
+    The same kind of test as H2 (:func:`h2_rows`), as a non-inferiority test: per condition a
+    paired one-sided Wilcoxon signed-rank test of PP - SA + ``margin_pp`` on the
+    per-participant mean reductions (alternative: greater, i.e. PP is not worse than SA by
+    ``margin_pp`` or more), the median PP - SA difference [percentage points] with a percentile
+    bootstrap CI, the one-sided p of PP - SA alone (superiority) in the detail, and the
+    participants for whom PP is worse by more than the margin. ``means``:
+    :func:`pursuit_means` with models SA and PP.
+
+    Decision rule: per condition **accepted** if non-inferior (Holm-adjusted over the
+    conditions, as H2's per-condition rows, p < alpha), **rejected** otherwise (absence of
+    evidence does not accept). Row "both": :func:`combine_verdicts` (all accepted -> accepted,
+    some -> partially accepted, none -> rejected).
+    """
+    rows, p_raw = [], []
+    for condition in conditions:
+        pairs = paired(means[means["condition"] == condition], "reduction_pct", "model",
+                       "PP", "SA")
+        d = (pairs["PP"] - pairs["SA"]).to_numpy(float)
+        test = signed_rank(d + margin_pp, "greater")
+        superiority = signed_rank(d, "greater")
+        low, high, ci_reason = bootstrap_ci(d, np.median, n_bootstrap, seed)
+        worse = [f"{pid} ({diff:+.1f} pp)" for pid, diff in
+                 zip(pairs["participant_id"], d, strict=True) if diff < -margin_pp]
+        verdict = NOT_TESTED if test["reason"] else ""  # decided below, on the Holm p
+        p_raw.append(test["p_value"])
+        rows.append(_row(
+            "H2b", condition, "PP - SA",
+            "median over participants of PP - SA mean reduction_pct [percentage points]",
+            estimate=float(np.median(d)) if d.size else np.nan, ci_low=low, ci_high=high,
+            p_value=test["p_value"], verdict=verdict,
+            test=f"paired Wilcoxon signed-rank of PP - SA + {margin_pp:g} pp "
+                 "(non-inferiority)",
+            alternative="greater", statistic=test["statistic"], n=int(d.size),
+            shapiro_p=test["shapiro_p"], assumptions=test["assumptions"],
+            detail="; ".join(s for s in (
+                test["reason"], ci_reason, _sign_test_note(test, alpha),
+                f"superiority (PP > SA) one-sided p = {_fmt(superiority['p_value'])}",
+                f"participants worse under PP by more than {margin_pp:g} pp: "
+                f"{', '.join(worse) if worse else 'none'}",
+                f"rule: accepted if PP is non-inferior to SA with margin {margin_pp:g} pp "
+                "(one-sided p, Holm-adjusted over the conditions as H2, < alpha); "
+                "per-participant means across runs") if s),
+        ))
+    tested = [i for i, r in enumerate(rows) if r["verdict"] != NOT_TESTED]
+    if tested:
+        adjusted, _ = holm([p_raw[i] for i in tested], alpha)
+        for i, q in zip(tested, adjusted, strict=True):
+            rows[i]["p_adjusted"] = float(q)
+            rows[i]["verdict"] = "accepted" if q < alpha else "rejected"
+    rows.append(_row(
+        "H2b", "both", "PP - SA", "verdict over the condition rows",
+        verdict=combine_verdicts(r["verdict"] for r in rows), test="combination of the rows",
+        n=int(means["participant_id"].nunique()),
+        detail=f"{sum(r['verdict'] == 'accepted' for r in rows)} of {len(rows)} conditions "
+               "accepted; all -> accepted, none -> rejected, else partially accepted",
+    ))
+    return rows
+
+
+def h2b_not_tested_rows(conditions: Sequence[str], reason: str) -> list[dict]:
+    """The H2b rows of a cohort where it cannot be tested (no evaluation session, no PP)."""
+    return [_row("H2b", c, "PP - SA", "", detail=reason) for c in [*conditions, "both"]]
+
+
 # --------------------------------------------------------------------------- H3
 
 
@@ -854,10 +932,12 @@ def hypotheses_table(rows: list[dict]) -> pd.DataFrame:
 def evaluate_hypotheses(pursuit: pd.DataFrame | None, steps: pd.DataFrame | None,
                         conditions: Sequence[str], expected_pct: float = 88.0, alpha: float = 0.05,
                         n_bootstrap: int = 5000, seed: int = 1, margin_pp: float = H1_MARGIN_PP,
+                        h2b_margin_pp: float = H2B_MARGIN_PP,
                         ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """H1-H3 from the pursuit and step tables (spec section 4); returns (hypotheses, mixed model).
 
-    ``margin_pp``: H1's delta (config ``stats.h1_margin_pp``). H3 is decided on the configured
+    ``margin_pp``: H1's delta (config ``stats.h1_margin_pp``); ``h2b_margin_pp``: H2b's
+    non-inferiority margin (config ``stats.h2b_margin_pp``). H3 is decided on the configured
     endpoint SD (``sd_mm``); when ``steps`` carries both definitions (``sd_pooled_mm``,
     ``sd_within_mm``), the rows "H3 (SD pooled)" and "H3 (SD within-window)" repeat the test
     on each. Without evaluation data (``pursuit`` or ``steps`` None) every row is "not tested".
@@ -867,7 +947,8 @@ def evaluate_hypotheses(pursuit: pd.DataFrame | None, steps: pd.DataFrame | None
         empty = {"terms": pd.DataFrame(), "contrasts": {}, "between_var": np.nan,
                  "within_var": np.nan, "converged": False, "n_obs": 0, "n_groups": 0,
                  "reason": reason}
-        return hypotheses_table(not_tested_rows(conditions, reason)), mixed_model_table(empty)
+        rows = not_tested_rows(conditions, reason) + h2b_not_tested_rows(conditions, reason)
+        return hypotheses_table(rows), mixed_model_table(empty)
     means = pursuit_means(pursuit)
     fit = mixed_model(means, conditions)
     rows = h1_rows(means, conditions, expected_pct, alpha, n_bootstrap, seed, margin_pp)
@@ -877,6 +958,11 @@ def evaluate_hypotheses(pursuit: pd.DataFrame | None, steps: pd.DataFrame | None
         if column in steps:
             rows += h3_rows(step_means(steps, column), means, conditions, alpha, n_bootstrap,
                             seed, hypothesis=f"H3 (SD {label})", sd_definition=label)
+    if (pursuit["model"] == "PP").any():
+        rows += h2b_rows(pursuit_means(pursuit, ("SA", "PP")), conditions, alpha,
+                         h2b_margin_pp, n_bootstrap, seed)
+    else:
+        rows += h2b_not_tested_rows(conditions, "no PP model in cancellation/pursuit.tsv")
     return hypotheses_table(rows), mixed_model_table(fit)
 
 

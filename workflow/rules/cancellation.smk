@@ -212,3 +212,65 @@ rule plot_cross_run:
         colour_scale=config["cancellation"]["colour_scale_pct"],
     script:
         "../scripts/plot_cancellation.py"
+
+
+# Identification-run budget (issue 15): for n = 1 ... runs per condition, the SA, PP and OSFA
+# models rebuilt from n of each participant's run fits (every subset, or run_budget.max_draws
+# seeded draws; no fit is rerun) and Eq. 6 on the evaluation session, or, without one, on the
+# participant's held-out identification runs. Table: mean over draws of the cohort median of
+# the participants' mean reduction, with the spread across draws; summary: the n at which each
+# model comes within run_budget.tolerance_pp of its all-runs value.
+RUN_BUDGET_OUTPUTS = [
+    "results/{cohort}/cancellation/run_budget.tsv",
+    "results/{cohort}/cancellation/run_budget_summary.tsv",
+    "results/{cohort}/cancellation/figures/run_budget.png",
+]
+CANCELLATION_OUTPUTS += RUN_BUDGET_OUTPUTS
+
+
+rule run_budget:
+    input:
+        validated=validated,
+        run_parameters="results/{cohort}/identification/run_parameters.tsv",
+        frf=for_each_participant(
+            "results/{cohort}/identification/participants/{participant}_frf.tsv"
+        ),
+        # the evaluation features, for a cohort with an evaluation session (else none)
+        features=lambda wc: (
+            for_each_participant(
+                "results/{cohort}/qc/participants/{participant}_evaluation.npz"
+            )(wc)
+            if has_evaluation(wc.cohort)
+            else []
+        ),
+    output:
+        budget="results/{cohort}/cancellation/run_budget.tsv",
+        summary="results/{cohort}/cancellation/run_budget_summary.tsv",
+        figure=report(
+            "results/{cohort}/cancellation/figures/run_budget.png",
+            caption="../../report/cancellation_run_budget.rst",
+            category="Pursuit cancellation",
+            subcategory="All conditions",
+            labels={"figure": "Identification-run budget", "condition": "all"},
+        ),
+    log:
+        "results/{cohort}/logs/run_budget/run_budget.log",
+    benchmark:
+        "results/{cohort}/benchmarks/run_budget.tsv"
+    conda:
+        "../envs/bdft.yaml"
+    threads: 1
+    resources:
+        mem_mb=1500,
+        runtime=15,
+    params:
+        structure=config["model"]["structure"],
+        conditions=config["conditions"],
+        measurement_time_s=config["signals"]["measurement_time_s"],
+        evaluation=lambda wc: "session" if has_evaluation(wc.cohort) else "held_out",
+        run_budget=config["run_budget"],
+        bounds=config["model"]["structures"][config["model"]["structure"]],
+        bound_tolerance=config["fit"]["bound_tolerance"],
+        svg=config["figures"]["svg"],
+    script:
+        "../scripts/run_budget.py"

@@ -107,13 +107,17 @@ rule frequency_grid:
 
 
 # III.B.3: the subject-average (SA) model of a participant is the mean of their run parameters
-# per condition, the one-size-fits-all (OSFA) model the mean of the SA parameters. Each run's
-# VAF is computed for its own, its participant's SA and the OSFA model (Fig. 11); Table 3 is the
-# relative spread of the SA parameters. Failed fits (degenerate, or a parameter at a bound with a VAF
-# below fit.low_vaf_pct) stay out of the SA and OSFA means unless fit.include_failed_in_averages;
-# excluded_fits.tsv lists them next to the models they would have entered. Every SA and OSFA
-# model is also written as a JSON document with a discrete-time realisation at the logging rate
-# for a real-time canceller (docs/model_export.md).
+# per condition, the one-size-fits-all (OSFA) model the mean of the SA parameters; the partially
+# pooled (PP) model shrinks each participant's mean of log G, log omega, log zeta and tau towards
+# the population by a one-way random-effects model (issue 15; variance components in
+# pp_components.tsv). Each run's VAF is computed for its own, its participant's SA, PP and the
+# OSFA model, and for SA, OSFA and PP fitted without the run (Fig. 11); Table 3 is the relative
+# spread of the SA parameters. Failed fits (degenerate, or a parameter at a bound with a VAF
+# below fit.low_vaf_pct) stay out of the SA, OSFA and PP means unless
+# fit.include_failed_in_averages; excluded_fits.tsv lists them next to the models they would
+# have entered. Every SA, OSFA and PP model is also written as a JSON document with a
+# discrete-time realisation at the logging rate for a real-time canceller
+# (docs/model_export.md).
 rule build_models:
     input:
         validated=validated,
@@ -129,6 +133,7 @@ rule build_models:
         model_vaf="results/{cohort}/identification/model_vaf.tsv",
         relative_spread="results/{cohort}/identification/relative_spread.tsv",
         left_out="results/{cohort}/identification/excluded_fits.tsv",
+        pp_components="results/{cohort}/identification/pp_components.tsv",
         json_dir=directory("results/{cohort}/identification/models"),
     log:
         "results/{cohort}/logs/build_models/build_models.log",
@@ -145,6 +150,9 @@ rule build_models:
         conditions=config["conditions"],
         low_vaf_pct=config["fit"]["low_vaf_pct"],
         include_failed=config["fit"]["include_failed_in_averages"],
+        pp_min_participants=config["model"]["pp_min_participants"],
+        bounds=config["model"]["structures"][config["model"]["structure"]],
+        bound_tolerance=config["fit"]["bound_tolerance"],
     script:
         "../scripts/build_models.py"
 

@@ -56,6 +56,7 @@ rule analyse_power_pool:
     output:
         sa="results/planning/{name}/pool/sa.tsv",
         lines="results/planning/{name}/pool/lines.tsv",
+        fits="results/planning/{name}/pool/fits.tsv",
     log:
         "results/planning/{name}/logs/analyse_power_pool.log",
     benchmark:
@@ -77,13 +78,28 @@ rule analyse_power_pool:
 
 # H2 power: for each N of power.n_participants, power.n_cohorts cohorts of N pool members; per
 # cohort its own OSFA, Eq. 6 for SA and OSFA, the one-sided paired Wilcoxon of bdft.stats at
-# stats.alpha per condition; power = fraction detected, with a binomial CI.
+# stats.alpha per condition; power = fraction detected, with a binomial CI. power_runs (issue
+# 15): the same cohorts with every member's models rebuilt from n of their identification runs
+# (power.n_runs; default 1 ... the runs per condition), the power of each of power.models
+# (SA, PP) beating the cohort's OSFA(n).
 rule power_analysis:
     input:
         sa="results/planning/{name}/pool/sa.tsv",
         lines="results/planning/{name}/pool/lines.tsv",
+        fits="results/planning/{name}/pool/fits.tsv",
     output:
         power="results/planning/{name}/power.tsv",
+        power_runs="results/planning/{name}/power_runs.tsv",
+        runs_figure=report(
+            "results/planning/{name}/power_runs.png",
+            caption="../../report/planning_power_runs.rst",
+            category="Planning",
+            subcategory="{name}",
+            labels={
+                "figure": "SA/PP vs OSFA power by participants and runs",
+                "design": "{name}",
+            },
+        ),
         pool_summary="results/planning/{name}/pool_summary.tsv",
         figure=report(
             "results/planning/{name}/power.png",
@@ -109,5 +125,7 @@ rule power_analysis:
         conditions=list(config["conditions"]),
         structure=config["model"]["structure"],
         alpha=config["stats"]["alpha"],
+        bounds=config["model"]["structures"][config["model"]["structure"]],
+        bound_tolerance=config["fit"]["bound_tolerance"],
     script:
         "../scripts/power_analysis.py"

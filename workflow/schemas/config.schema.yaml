@@ -93,6 +93,14 @@ properties:
         type: string
         enum: [gain_msd_delay, mass_spring_damper_delay]
         default: gain_msd_delay
+      pp_min_participants:
+        description: >-
+          Partially pooled (PP) models: fewest participants of a condition for which the
+          random-effects variance components are fitted by REML (statsmodels MixedLM); with fewer,
+          the method-of-moments (ANOVA) estimator is used. The choice is recorded per condition.
+        type: integer
+        minimum: 2
+        default: 5
       structures:
         type: object
         default:
@@ -200,6 +208,29 @@ properties:
         type: array
         items: {type: number}
         default: [-80, -60, 20]
+  run_budget:
+    description: >-
+      Identification-run budget (rule run_budget): SA, PP and OSFA rebuilt from n of each
+      participant's identification runs, n = 1 ... runs per condition.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      max_draws:
+        description: >-
+          Every subset of n runs is used when a participant has at most this many; otherwise
+          this many seeded random draws per n.
+        type: integer
+        minimum: 1
+        default: 200
+      seed: {description: Seed of the subset draws., type: integer, default: 15}
+      tolerance_pp:
+        description: >-
+          run_budget_summary.tsv gives the smallest n whose reduction is within this many
+          percentage points of the all-runs value.
+        type: number
+        exclusiveMinimum: 0
+        default: 2.0
   figures:
     description: Figure files the plot rules write.
     type: object
@@ -224,6 +255,13 @@ properties:
         type: number
         minimum: 0
         default: 4.0
+      h2b_margin_pp:
+        description: >-
+          H2b (PP cancels at least as well as SA): non-inferiority margin of the paired
+          one-sided Wilcoxon test of PP - SA [percentage points of Eq. 6].
+        type: number
+        minimum: 0
+        default: 2.0
       alpha: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.05}
       n_bootstrap: {type: integer, minimum: 100, default: 5000}
       seed: {type: integer, default: 1}
@@ -326,6 +364,21 @@ properties:
         enum: [wilson, beta]
         default: wilson
       target_power: {description: Power drawn as the reference line., type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.8}
+      models:
+        description: >-
+          Models whose power of beating OSFA power_runs.tsv gives against N and the number of
+          identification runs (SA, PP: partially pooled).
+        type: array
+        items: {type: string, enum: [SA, PP]}
+        minItems: 1
+        default: [SA, PP]
+      n_runs:
+        description: >-
+          Identification runs per participant and condition of power_runs.tsv (null: 1 up to
+          the fewest runs a pool participant has in a condition).
+        type: [array, "null"]
+        items: {type: integer, minimum: 1}
+        default: null
       options:
         description: >
           Simulator options of the pool over bdft.power.BASE_SIMULATOR_OPTIONS (parameter_source

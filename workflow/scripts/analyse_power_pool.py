@@ -1,4 +1,5 @@
-"""Rule analyse_power_pool: SA parameters and evaluation line spectra of every pool participant."""
+"""Rule analyse_power_pool: SA parameters, run fits and evaluation line spectra of every pool
+participant."""
 
 import os
 import time
@@ -20,7 +21,8 @@ with rule_logging(snakemake) as log:
     block = snakemake.params.power
     pids = participant_dirs(raw)
     analyse = partial(power.pool_participant, config=dict(snakemake.params.analysis),
-                      evaluation=block["evaluation"], n_identify=block.get("split_identify_runs"))
+                      evaluation=block["evaluation"], n_identify=block.get("split_identify_runs"),
+                      with_fits=True)
     started = time.perf_counter()
     args = ([os.path.join(raw, p) for p in pids], pids)
     if snakemake.threads > 1 and len(pids) > 1:
@@ -32,8 +34,10 @@ with rule_logging(snakemake) as log:
              block["evaluation"], time.perf_counter() - started)
     sa = pd.concat([r[0] for r in results], ignore_index=True)
     lines = pd.concat([r[1] for r in results], ignore_index=True)
+    fits = pd.concat([r[2] for r in results], ignore_index=True)
     io.write_tsv(sa.sort_values(["participant_id", "condition"]), snakemake.output.sa)
     io.write_tsv(lines, snakemake.output.lines)
+    io.write_tsv(fits, snakemake.output.fits)
     for c, g in lines.groupby("condition"):
         log.info("%s: %d evaluation runs of %d participants", c,
                  len(g.drop_duplicates(["participant_id", "session", "run"])),

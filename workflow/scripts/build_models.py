@@ -1,4 +1,5 @@
-"""Rule build_models: SA and OSFA models (III.B.3), spec tables, one JSON per model."""
+"""Rule build_models: SA and OSFA models (III.B.3), PP models (issue 15), spec tables, one JSON
+per model."""
 
 import os
 
@@ -20,28 +21,42 @@ with rule_logging(snakemake) as log:
     fits = read_all(snakemake.input.fits)
     if fits.empty:
         raise ValueError("no identification run in the cohort: nothing to model")
+    bounds = snakemake.params.bounds
     out = models.build_models(frf, fits, structure, low_vaf_pct=snakemake.params.low_vaf_pct,
-                              include_failed=snakemake.params.include_failed)
-    for name in ("run_parameters", "models", "model_vaf", "relative_spread", "left_out"):
+                              include_failed=snakemake.params.include_failed,
+                              pp_min_participants=snakemake.params.pp_min_participants,
+                              bounds=(bounds["lower"], bounds["upper"]),
+                              bound_tolerance=snakemake.params.bound_tolerance)
+    for name in ("run_parameters", "models", "model_vaf", "relative_spread", "left_out",
+                 "pp_components"):
         io.write_tsv(out[name], snakemake.output[name])
         log.info("%s: %d rows", name, len(out[name]))
     os.makedirs(snakemake.output.json_dir, exist_ok=True)
     rates = fits.groupby("participant_id")["sampling_frequency"].unique()
     all_rates = sorted(set(fits["sampling_frequency"]))
-    for level, table in (("SA", out["sa"]), ("OSFA", out["osfa"])):
+    for level, table in (("SA", out["sa"]), ("OSFA", out["osfa"]), ("PP", out["pp"])):
         for row in table.to_dict("records"):
             pid, cond = row["participant_id"], row["condition"]
-            fs = rates[pid] if level == "SA" else all_rates
+            fs = all_rates if level == "OSFA" else rates[pid]
             if len(fs) != 1:
                 raise ValueError(f"{level} {pid} {cond}: runs logged at different rates {list(fs)}")
             doc = models.model_document(level, pid, cond, structure, row, float(fs[0]),
                                         conditions[cond]["acceleration"], conditions[cond]["input"])
             doc["n_runs"] = int(row["n_runs"])
+            if level == "PP":
+                names = models.STRUCTURES[structure]
+                doc["pp_method"] = row["pp_method"]
+                doc["standard_errors"] = {n: float(row[f"se_{n}"]) for n in names}
+                doc["own_runs_weight"] = {n: float(row[f"weight_{n}"]) for n in names}
             path = os.path.join(snakemake.output.json_dir, f"{level}_{pid}_{cond}.json")
             models.write_model_document(doc, path)
     for row in out["left_out"].itertuples():
         log.info("failed fit %s run %d %s (%s): %s", row.participant_id, row.run, row.condition,
                  "averaged" if row.in_average else "left out of the averages", row.failure)
-    log.info("wrote %d SA and %d OSFA model documents", len(out["sa"]), len(out["osfa"]))
+    log.info("wrote %d SA, %d OSFA and %d PP model documents", len(out["sa"]), len(out["osfa"]),
+             len(out["pp"]))
+    for row in out["pp_components"].itertuples():
+        log.info("PP %s %s (%s scale): %s, between %.3g, within %.3g", row.condition,
+                 row.parameter, row.scale, row.method, row.between_var, row.within_var)
     for row in out["relative_spread"].itertuples():
         log.info("Table 3 %s %s: %.2f %%", row.condition, row.parameter, row.relative_spread_pct)

@@ -1,4 +1,4 @@
-"""Rule plot_identification: Fig. 6 (first participant, SA and OSFA), Fig. 11, Fig. 12."""
+"""Rule plot_identification: Fig. 6 (first participant, SA, OSFA and PP), Fig. 11, Fig. 12."""
 
 import os
 
@@ -27,7 +27,7 @@ with rule_logging(snakemake) as log:
     for cond in conditions:
         d = first[first["condition"] == cond] if len(first) else first
         fig = figs.bode_figure(d, params_of("SA", pid, cond), params_of("OSFA", "all", cond),
-                               structure, pid, cond)
+                               structure, pid, cond, pp_params=params_of("PP", pid, cond))
         save_figure(fig, snakemake.output[f"fig6_{cond}"], dpi=110, svg=svg)
     log.info("Fig. 6: %s, %d conditions", pid, len(conditions))
     vaf = pd.read_csv(snakemake.input.model_vaf, sep="\t", dtype={"participant_id": str})

@@ -19,6 +19,7 @@ with rule_logging(snakemake) as log:
         pursuit, steps, p.conditions, expected_pct=p.stats["h1_expected_reduction_pct"],
         alpha=p.stats["alpha"], n_bootstrap=p.stats["n_bootstrap"], seed=p.stats["seed"],
         margin_pp=p.stats["h1_margin_pp"],
+        h2b_margin_pp=p.stats["h2b_margin_pp"],
     )
     for _, row in hypotheses.iterrows():
         log.info("%s %s %s: %s (previous rule: %s; estimate %s, p %s)", row["hypothesis"],

@@ -17,15 +17,15 @@ from matplotlib.colors import LinearSegmentedColormap, Normalize, TwoSlopeNorm  
 from bdft.figures.common import place_labels  # noqa: E402
 
 COLOURS = {
-    "raw": "#2ca02c", "SA": "#1f77b4", "OSFA": "#ff7f0e", "adaptive": "#7f7f7f",
+    "raw": "#2ca02c", "SA": "#1f77b4", "OSFA": "#ff7f0e", "PP": "#d62728", "adaptive": "#7f7f7f",
     "target": "#9467bd", "off": "#bcbd22", "nomotion": "#8c564b",
 }
 LABELS = {
-    "raw": "raw input u", "SA": "cancelled, SA", "OSFA": "cancelled, OSFA",
+    "raw": "raw input u", "SA": "cancelled, SA", "OSFA": "cancelled, OSFA", "PP": "cancelled, PP",
     "adaptive": "cancelled, adaptive (RLS)", "off": "motion, cancellation off",
     "nomotion": "no motion",
 }
-MODELS = ("SA", "OSFA", "adaptive")
+MODELS = ("SA", "OSFA", "PP", "adaptive")
 SHORT = {"off": "cancellation off", "nomotion": "no motion", "adaptive": "adaptive (extension)"}
 
 
@@ -180,7 +180,9 @@ def cross_run_figure(mean: pd.DataFrame, condition: str, scale=None):
     image = None
     for k, (ax, ordering) in enumerate(zip(axes, ("share", "run"), strict=True)):
         m = d[d["ordering"] == ordering].pivot(index="row", columns="column", values="change_pct")
-        rows = sorted(m.index, key=lambda r: (not r.isdigit(), int(r) if r.isdigit() else r == "OSFA"))
+        level_order = {"SA": 0, "OSFA": 1, "PP": 2}
+        rows = sorted(m.index, key=lambda r: (not r.isdigit(),
+                                              int(r) if r.isdigit() else level_order.get(r, 3)))
         m = m.reindex(rows)
         image = ax.imshow(m.to_numpy(float), cmap=cmap, norm=norm, aspect="auto")
         for i in range(m.shape[0]):
@@ -224,7 +226,7 @@ def step_trace_figure(trace: pd.DataFrame, condition: str, dwell_s: float, n_win
     sel = (t >= t0) & (t <= t1)
     ax.plot(t[sel], d["target"].to_numpy()[sel], color=COLOURS["target"], lw=1.5, label="target")
     ax.plot(t[sel], d["raw"].to_numpy()[sel], color=COLOURS["off"], lw=1.2, label="raw input u")
-    for name, style in (("SA", "-"), ("OSFA", "--")):
+    for name, style in (("SA", "-"), ("OSFA", "--"), ("PP", "-.")):
         if name in d:
             ax.plot(t[sel], d[name].to_numpy()[sel], style, color=COLOURS[name], lw=1.0,
                     label=f"cancelled input, {name}")
@@ -248,7 +250,8 @@ def endpoint_sd_figure(endpoints: pd.DataFrame, condition: str,
     ``thesis``: cancellation -> the thesis' median SD [mm] (Fig. 17's text), dashed lines."""
     d = endpoints[endpoints["condition"] == condition]
     per = d.groupby(["cancellation", "endpoint", "participant_id"])["sd_mm"].mean().reset_index()
-    order = [c for c in ("nomotion", "off", "SA", "OSFA", "adaptive") if c in set(per["cancellation"])]
+    order = [c for c in ("nomotion", "off", "SA", "OSFA", "PP", "adaptive")
+             if c in set(per["cancellation"])]
     locations = sorted(per["endpoint"].unique())
     fig, ax = plt.subplots(figsize=(11, 4.8))
     width = 0.8 / max(len(order), 1)

@@ -17,7 +17,7 @@ import pandas as pd  # noqa: E402
 
 from bdft import models  # noqa: E402
 
-COLOURS = {"SA": "#1f77b4", "OSFA": "#ff7f0e", "run": "#7f7f7f"}
+COLOURS = {"SA": "#1f77b4", "OSFA": "#ff7f0e", "PP": "#d62728", "run": "#7f7f7f"}
 PARAMETER_LABELS = {
     "G": r"$G_{BDFT}$ [mm/(m/s$^2$)]",
     "omega": r"$\omega_{BDFT}$ [rad/s]",
@@ -33,9 +33,10 @@ def bode_figure(
     structure: str,
     participant_id: str,
     condition: str,
+    pp_params: dict | None = None,
 ):
     """Fig. 6: FRF points of a participant's runs in one condition (error bars: +-1 SD) with
-    the SA and OSFA model responses; magnitude (log-log) and phase [deg]."""
+    the SA, OSFA (and PP, when given) model responses; magnitude (log-log) and phase [deg]."""
     fig, (ax_m, ax_p) = plt.subplots(2, 1, figsize=(7.5, 6.6), sharex=True)
     if frf.empty:  # every run of the condition excluded: say so instead of an empty frame
         ax_m.set_axis_off()
@@ -48,7 +49,7 @@ def bode_figure(
     omega_all = frf["omega"].to_numpy(dtype=float)
     w = np.logspace(np.log10(omega_all.min() / 1.5), np.log10(omega_all.max() * 1.5), 400)
     curves = {}
-    for level, params in (("SA", sa_params), ("OSFA", osfa_params)):
+    for level, params in (("SA", sa_params), ("OSFA", osfa_params), ("PP", pp_params)):
         if params is not None:
             curves[level] = models.frequency_response(structure, params, w)
     # the phase of the data is unwrapped along frequency and placed on the branch of the SA
@@ -77,8 +78,11 @@ def bode_figure(
         ax_p.errorbar(om, np.degrees(phase), yerr=dphase, fmt="o", ms=4, color=colour,
                       capsize=2, lw=0.8)
     for level, h in curves.items():
-        ax_m.plot(w, np.abs(h), color=COLOURS[level], lw=2, label=f"{level} model", zorder=1)
-        ax_p.plot(w, np.degrees(ref_phase[level]), color=COLOURS[level], lw=2, zorder=1)
+        ls = "--" if level == "PP" else "-"  # PP often lies on SA: dashed, on top
+        ax_m.plot(w, np.abs(h), color=COLOURS[level], lw=2, ls=ls, label=f"{level} model",
+                  zorder=2 if level == "PP" else 1)
+        ax_p.plot(w, np.degrees(ref_phase[level]), color=COLOURS[level], lw=2, ls=ls,
+                  zorder=2 if level == "PP" else 1)
     ax_m.set_xscale("log")
     ax_m.set_yscale("log")
     ax_m.set_ylabel(r"$|H_{BDFT}|$ [mm/(m/s$^2$)]")
@@ -103,31 +107,45 @@ def _box(ax, data, positions, colour, width=0.3):
     return bp
 
 
+VAF_LEVELS = ("SA", "PP", "OSFA")
+
+
 def vaf_figure(model_vaf: pd.DataFrame, conditions: list[str]):
-    """Fig. 11: VAF of the SA and OSFA models on every identification run, per condition."""
-    fig, ax = plt.subplots(figsize=(3.0 + 1.6 * len(conditions), 4.6))
+    """Fig. 11: VAF of the SA, PP and OSFA models on every identification run, per condition;
+    left in sample, right leave-one-run-out (models ``<level>_loro``: fitted without the run)."""
+    loro = model_vaf["model"].str.endswith("_loro").any()
+    panels = [("in sample", "")] + ([("leave one run out", "_loro")] if loro else [])
+    fig, axes = plt.subplots(1, len(panels), figsize=(1.5 + 2.4 * len(conditions) * len(panels),
+                                                      4.6), sharey=True, squeeze=False)
     rng = np.random.default_rng(0)
-    for j, level in enumerate(("SA", "OSFA")):
-        offset = (j - 0.5) * 0.36
-        data, pos = [], []
-        for i, cond in enumerate(conditions):
-            v = model_vaf[(model_vaf["condition"] == cond) & (model_vaf["model"] == level)]
-            data.append(v["vaf"].to_numpy(dtype=float))
-            pos.append(i + offset)
-        _box(ax, data, pos, COLOURS[level])
-        for p, d in zip(pos, data, strict=True):
-            ax.scatter(p + rng.uniform(-0.07, 0.07, d.size), d, s=6, color="black", alpha=0.4,
-                       zorder=3)
-        ax.plot([], [], "s", color=COLOURS[level], alpha=0.6, ms=10, label=f"{level} model")
-    ax.set_xticks(range(len(conditions)), conditions)
-    ax.set_xlim(-0.6, len(conditions) - 0.4)
-    ax.set_ylabel("VAF [%] (disturbance-frequency part of the input)")
-    all_vaf = model_vaf[model_vaf["model"].isin(["SA", "OSFA"])]["vaf"]
-    if len(all_vaf):
-        ax.set_ylim(max(min(all_vaf.min() - 3, 80.0), -100.0), 100.5)
-    ax.grid(True, axis="y", alpha=0.3)
-    ax.legend(loc="lower left", fontsize=8)
-    ax.set_title("Fig. 11: model validation (one point per run)", fontsize=10)
+    shown = model_vaf[model_vaf["model"].isin([f"{lv}{sfx}" for lv in VAF_LEVELS
+                                               for _, sfx in panels])]["vaf"]
+    for ax, (title, suffix) in zip(axes[0], panels, strict=True):
+        for j, level in enumerate(VAF_LEVELS):
+            offset = (j - 1) * 0.27
+            data, pos = [], []
+            for i, cond in enumerate(conditions):
+                v = model_vaf[(model_vaf["condition"] == cond)
+                              & (model_vaf["model"] == f"{level}{suffix}")]
+                data.append(v["vaf"].to_numpy(dtype=float))
+                pos.append(i + offset)
+            _box(ax, data, pos, COLOURS[level], width=0.24)
+            for p, d in zip(pos, data, strict=True):
+                ax.scatter(p + rng.uniform(-0.05, 0.05, d.size), d, s=5, color="black",
+                           alpha=0.35, zorder=3)
+                if d.size:
+                    ax.text(p, 100.6, f"{np.median(d):.1f}", ha="center", va="bottom",
+                            fontsize=6.5, color=COLOURS[level])
+            ax.plot([], [], "s", color=COLOURS[level], alpha=0.6, ms=10, label=f"{level} model")
+        ax.set_xticks(range(len(conditions)), conditions)
+        ax.set_xlim(-0.6, len(conditions) - 0.4)
+        ax.grid(True, axis="y", alpha=0.3)
+        ax.set_title(f"{title} (medians on top)", fontsize=9)
+    axes[0][0].set_ylabel("VAF [%] (disturbance-frequency part of the input)")
+    if len(shown):
+        axes[0][0].set_ylim(max(min(shown.min() - 3, 80.0), -100.0), 102.5)
+    axes[0][0].legend(loc="lower left", fontsize=8)
+    fig.suptitle("Fig. 11: model validation (one point per run)", fontsize=10)
     fig.tight_layout()
     return fig
 
@@ -135,15 +153,19 @@ def vaf_figure(model_vaf: pd.DataFrame, conditions: list[str]):
 def parameter_figure(model_table: pd.DataFrame, conditions: list[str]):
     """Fig. 12: box plots of the SA parameters per condition, OSFA values as red diamonds."""
     fig, axes = plt.subplots(1, 4, figsize=(12, 3.8))
-    sa = model_table[model_table["level"] == "SA"]
     osfa = model_table[model_table["level"] == "OSFA"].set_index("condition")
+    levels = [lv for lv in ("SA", "PP") if (model_table["level"] == lv).any()]
     rng = np.random.default_rng(0)
     for ax, p in zip(axes, models.SPEC_PARAMETERS, strict=True):
-        data = [sa[sa["condition"] == c][p].to_numpy(dtype=float) for c in conditions]
-        _box(ax, data, list(range(len(conditions))), COLOURS["SA"], width=0.5)
-        for i, d in enumerate(data):
-            ax.scatter(i + rng.uniform(-0.1, 0.1, d.size), d, s=8, color="black", alpha=0.4,
-                       zorder=3)
+        for k, level in enumerate(levels):
+            t = model_table[model_table["level"] == level]
+            shift = (k - (len(levels) - 1) / 2) * 0.36
+            data = [t[t["condition"] == c][p].to_numpy(dtype=float) for c in conditions]
+            _box(ax, data, [i + shift for i in range(len(conditions))], COLOURS[level],
+                 width=0.5 / len(levels))
+            for i, d in enumerate(data):
+                ax.scatter(i + shift + rng.uniform(-0.06, 0.06, d.size), d, s=7, color="black",
+                           alpha=0.4, zorder=3)
         for i, c in enumerate(conditions):
             if c in osfa.index:
                 ax.plot(i, osfa.at[c, p], "D", color="red", ms=8, zorder=4,
@@ -151,13 +173,14 @@ def parameter_figure(model_table: pd.DataFrame, conditions: list[str]):
         ax.set_xticks(range(len(conditions)), conditions)
         ax.set_ylabel(PARAMETER_LABELS[p])
         ax.grid(True, axis="y", alpha=0.3)
-    axes[0].plot([], [], "s", color=COLOURS["SA"], alpha=0.6, ms=10,
-                 label="SA models (dots: participants)")
-    fig.suptitle("Fig. 12: SA model parameters (boxes) and OSFA values (red diamonds)",
-                 fontsize=10)
+    for level in levels:
+        axes[0].plot([], [], "s", color=COLOURS[level], alpha=0.6, ms=10,
+                     label=f"{level} models (dots: participants)")
+    fig.suptitle("Fig. 12: SA" + (" and PP" if "PP" in levels else "")
+                 + " model parameters (boxes) and OSFA values (red diamonds)", fontsize=10)
     fig.tight_layout(rect=(0, 0.07, 1, 1))
     handles, labels = axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=2, fontsize=8, frameon=False)
+    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8, frameon=False)
     return fig
 
 

@@ -1,0 +1,178 @@
+"""Partially pooled (PP) models: the one-way random-effects estimator and its limits (issue 15)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from bdft import models
+
+
+def balanced(k, n, mu, sb, sw, seed):
+    rng = np.random.default_rng(seed)
+    b = rng.normal(0.0, sb, k)
+    y = mu + b[:, None] + rng.normal(0.0, sw, (k, n))
+    groups = np.repeat([f"g{i:02d}" for i in range(k)], n)
+    return y, groups
+
+
+def test_moment_estimator_is_the_balanced_anova_closed_form():
+    y, groups = balanced(k=12, n=6, mu=3.0, sb=0.4, sw=0.3, seed=1)
+    k, n = y.shape
+    means = y.mean(axis=1)
+    msw = np.sum((y - means[:, None]) ** 2) / (k * (n - 1))
+    msb = n * np.sum((means - y.mean()) ** 2) / (k - 1)
+    mu, between, within = models.moment_variance_components(y.ravel(), groups)
+    assert mu == pytest.approx(y.mean(), rel=1e-12)
+    assert within == pytest.approx(msw, rel=1e-12)
+    assert between == pytest.approx((msb - msw) / n, rel=1e-12)
+    # balanced design: the shrinkage weight is the closed form 1 - MSW / MSB
+    res = models.shrink(means, np.full(k, n), between, within)
+    assert res["weight"] == pytest.approx(np.full(k, 1.0 - msw / msb), rel=1e-12)
+    assert res["mu"] == pytest.approx(y.mean(), rel=1e-12)
+    expected = y.mean() + (1.0 - msw / msb) * (means - y.mean())
+    assert res["estimate"] == pytest.approx(expected, rel=1e-12)
+
+
+def test_shrinkage_with_known_components_is_the_posterior_mean():
+    # known components: theta_i | ybar_i is normal with mean mu + lam (ybar_i - mu) and
+    # variance lam s_w^2 / n; the GLS centre adds (1 - lam)^2 Var(mu_hat), Var(mu_hat) = 1/sum w
+    sb2, sw2, n, k = 0.09, 0.16, 4, 10
+    ybar = np.linspace(-1.0, 1.0, k)
+    res = models.shrink(ybar, np.full(k, n), sb2, sw2)
+    lam = sb2 / (sb2 + sw2 / n)
+    assert res["weight"] == pytest.approx(np.full(k, lam), rel=1e-12)
+    pev = lam * sw2 / n + (1 - lam) ** 2 * (sb2 + sw2 / n) / k
+    assert res["se"] == pytest.approx(np.full(k, np.sqrt(pev)), rel=1e-12)
+
+
+def test_mixedlm_reml_equals_anova_on_a_balanced_design():
+    # REML of the balanced one-way model is the ANOVA estimator when MSB > MSW (Searle et al.
+    # 1992, Sec. 6.7); iterative fit: agreement to 1e-4 relative
+    y, groups = balanced(k=15, n=5, mu=-1.0, sb=0.5, sw=0.2, seed=7)
+    mu, between, within = models.moment_variance_components(y.ravel(), groups)
+    m_mu, m_between, m_within, converged = models.mixedlm_variance_components(y.ravel(), groups)
+    assert converged
+    assert m_mu == pytest.approx(mu, rel=1e-6)
+    assert m_between == pytest.approx(between, rel=1e-4)
+    assert m_within == pytest.approx(within, rel=1e-4)
+
+
+def test_moment_estimator_recovers_known_components_on_average():
+    # 400 replicates: the ANOVA estimator is unbiased before truncation at 0; the mean of
+    # 400 replicates lies within about 3 standard errors (here ~5 % of the truth)
+    est = []
+    for s in range(400):
+        y, groups = balanced(20, 4, 0.0, 0.3, 0.2, s)
+        est.append(models.moment_variance_components(y.ravel(), groups)[1:])
+    est = np.array(est)
+    assert est[:, 0].mean() == pytest.approx(0.09, rel=0.06)
+    assert est[:, 1].mean() == pytest.approx(0.04, rel=0.03)
+
+
+def cohort_fits(sb_rel, sw_rel, k=12, n=6, seed=3):
+    """Run fits of Eq. 4 with log-normal between (sb_rel) and within (sw_rel) variation."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    centre = np.log([20.0, 6.0, 0.6])
+    for i in range(k):
+        person = centre + rng.normal(0.0, sb_rel, 3)
+        tau_i = 0.08 + rng.normal(0.0, 0.01 * sb_rel / max(sb_rel, sw_rel))
+        for r in range(n):
+            G, w, z = np.exp(person + rng.normal(0.0, sw_rel, 3))
+            rows.append({"participant_id": f"sub-{i:02d}", "session": "ses-1", "run": r + 1,
+                         "condition": "HOR", "G": G, "omega": w, "zeta": z,
+                         "tau": tau_i + rng.normal(0.0, 0.01 * sw_rel / max(sb_rel, sw_rel))})
+    return pd.DataFrame(rows)
+
+
+PARAMS = ["G", "omega", "zeta", "tau"]
+
+
+def test_pp_is_sa_when_between_dominates():
+    fits = cohort_fits(sb_rel=0.4, sw_rel=0.004)
+    pp, comp = models.partial_pooling(fits, "gain_msd_delay")
+    sa = models.subject_average(fits, tuple(PARAMS)).set_index("participant_id")
+    pp = pp.set_index("participant_id")
+    assert set(comp["method"]) == {models.PP_MIXEDLM}
+    weights = pp[[f"weight_{p}" for p in PARAMS]].to_numpy()
+    assert (weights > 0.999).all()
+    # PP - SA = (1 - lambda)(OSFA - SA): below 1e-3 of the between-participant spread
+    assert pp[PARAMS].to_numpy() == pytest.approx(sa.loc[pp.index, PARAMS].to_numpy(), rel=1e-3)
+
+
+@pytest.mark.parametrize("min_participants", [100, 5])  # method of moments, MixedLM
+def test_pp_is_osfa_when_participant_means_differ_less_than_runs(min_participants):
+    # log-scale run values m + c_i + d_j: offsets c_i (SD 1 %) far below what the within
+    # spread d_j (SD 20 %) lets the participants' means vary by chance, so MSB < MSW: the
+    # between variance is 0 (moments: truncated at 0; REML: on the boundary), lambda ~ 0 and
+    # PP is OSFA although the SA models differ
+    k, n = 10, 5
+    rng = np.random.default_rng(4)
+    d = rng.normal(0.0, 0.2, n)
+    d -= d.mean()
+    c = rng.normal(0.0, 0.01, k)
+    rows = []
+    for i in range(k):
+        for j in range(n):
+            G, w, z = np.exp(np.log([20.0, 6.0, 0.6]) + c[i] + d[(j + i) % n])
+            rows.append({"participant_id": f"sub-{i:02d}", "session": "ses-1", "run": j + 1,
+                         "condition": "HOR", "G": G, "omega": w, "zeta": z,
+                         "tau": 0.08 + 0.01 * (c[i] + d[(j + i) % n])})
+    fits = pd.DataFrame(rows)
+    pp, comp = models.partial_pooling(fits, "gain_msd_delay", min_participants=min_participants)
+    sa = models.subject_average(fits, tuple(PARAMS))
+    osfa = models.one_size_fits_all(sa, tuple(PARAMS)).iloc[0]
+    assert (comp["between_var"] <= 1e-6 * comp["within_var"]).all()
+    for p in PARAMS:
+        # PP - OSFA = lambda (SA - OSFA) with lambda <= 5e-6, while the SA models differ
+        assert np.ptp(sa[p]) > 0.002 * osfa[p] if p != "tau" else np.ptp(sa[p]) > 1e-4, p
+        assert np.ptp(pp[p]) <= 1e-5 * np.ptp(sa[p]), p
+        assert pp[p].to_numpy() == pytest.approx(np.full(len(pp), osfa[p]), rel=1e-6), p
+
+
+def test_pp_near_osfa_when_within_dominates():
+    fits = cohort_fits(sb_rel=0.002, sw_rel=0.2, k=30, n=8)
+    pp, comp = models.partial_pooling(fits, "gain_msd_delay")
+    sa = models.subject_average(fits, tuple(PARAMS))
+    # the estimated between variance is noise of about s_w^2 / n * sqrt(2 / (k - 1)), so the
+    # weights stay small but not 0: below 0.35 with k = 30, n = 8 (expected ~0.15)
+    assert (pp[[f"weight_{p}" for p in ["G", "omega", "zeta"]]].to_numpy() < 0.35).all()
+    for p in ["G", "omega", "zeta"]:
+        assert pp[p].std() < 0.35 * sa[p].std(), p
+
+
+def test_pp_between_the_limits_and_mask():
+    fits = cohort_fits(sb_rel=0.15, sw_rel=0.15)
+    included = np.ones(len(fits), bool)
+    included[:3] = False  # three runs of sub-00 left out
+    pp, comp = models.partial_pooling(fits, "gain_msd_delay", included=included)
+    w = pp["weight_G"].to_numpy()
+    assert ((w > 0.2) & (w < 0.98)).all()
+    row = pp.set_index("participant_id").loc["sub-00"]
+    assert row["n_runs"] == 3
+    # fewer runs, more shrinkage
+    assert row["weight_G"] < pp.set_index("participant_id").drop("sub-00")["weight_G"].min()
+    assert (comp["n_runs"] == len(fits) - 3).all()
+    assert (pp["se_G"] > 0).all()
+
+
+def test_pp_few_participants_uses_moments_and_records_it():
+    fits = cohort_fits(sb_rel=0.2, sw_rel=0.1, k=3, n=3)
+    pp, comp = models.partial_pooling(fits, "gain_msd_delay", min_participants=5)
+    assert set(comp["method"]) == {models.PP_MOMENTS}
+    assert set(pp["pp_method"]) == {models.PP_MOMENTS}
+    one_run = fits.groupby("participant_id").head(1)
+    pp1, comp1 = models.partial_pooling(one_run, "gain_msd_delay")
+    assert (pp1["weight_G"] == 1.0).all()
+    assert set(comp1["method"]) == {models.PP_NO_REPLICATE}
+    sa1 = models.subject_average(one_run, tuple(PARAMS))
+    assert pp1[PARAMS].to_numpy() == pytest.approx(sa1[PARAMS].to_numpy(), rel=1e-12)
+
+
+def test_non_positive_log_parameters_are_left_out_and_counted():
+    fits = cohort_fits(sb_rel=0.2, sw_rel=0.1)
+    fits.loc[0, "zeta"] = 0.0
+    pp, comp = models.partial_pooling(fits, "gain_msd_delay")
+    assert (comp["n_runs_left_out"] == 1).all()
+    assert np.isfinite(pp[PARAMS].to_numpy()).all()
