@@ -653,7 +653,8 @@ def plot_runs_power(table: pd.DataFrame, path, target: float = 0.8) -> None:
         for (m, r), g in table[table["condition"] == c].groupby(["model", "n_runs"]):
             g = g.sort_values("n_participants")
             ax.plot(g["n_participants"], g["power"], styles.get(m, ":"), color=colours[r],
-                    marker="o", ms=3, lw=1.4, label=f"{m}, n = {r} runs")
+                    marker="o", ms=3, lw=1.4,
+                    label=f"{m}, n = {r} run{'s' if r != 1 else ''}")
         ax.axhline(target, color="0.3", ls="-.", lw=0.9)
         ax.set_title("all conditions" if c == BOTH else c, fontsize=9)
         ax.set_xlabel("participants per study N")
