@@ -40,7 +40,7 @@ RECOVERY = {"recovery_check", "cost_comparison"}
 READERS: dict[str, set[str]] = {
     "on_invalid_run": ANALYSIS_OF_A_PARTICIPANT,
     "signals.measurement_time_s": {"simulate_cohort", "analyse_participant", "cancel_pursuit",
-                                   "frequency_grid"},
+                                   "frequency_grid", "run_budget"},
     "signals.disturbance_k6_amplitude_m": {"simulate_cohort"},
     "sessions.identification": {"simulate_cohort", "validate_cohort", "analyse_participant",
                                 "cross_run_matrices", "between_subject_stats", "plot_stats"},
@@ -48,17 +48,19 @@ READERS: dict[str, set[str]] = {
                             "plot_stats"},
     "conditions": {"simulate_cohort", "analyse_participant", "build_models",
                    "plot_identification", "cross_run_matrices", "cancel_pursuit", "cancel_step",
-                   "between_subject_stats", "test_hypotheses", "frequency_grid"},
+                   "between_subject_stats", "test_hypotheses", "frequency_grid", "run_budget"},
     "frf.remnant_bins_each_side": {"analyse_participant", "frequency_grid"},
     "frf.remnant_skip_target_harmonics": {"analyse_participant", "frequency_grid"},
     "model.structure": {"analyse_participant", "build_models", "plot_identification",
                         "cross_run_matrices", "cancel_pursuit", "cancel_step",
-                        "cost_comparison"},
-    "model.structures.gain_msd_delay": FIT,
+                        "cost_comparison", "run_budget"},
+    # the bounds: the fit's, and which parameters are at a bound for the pooled models
+    "model.structures.gain_msd_delay": FIT | {"build_models", "run_budget"},
+    "model.pp_min_participants": {"build_models"},
     "model.structures.mass_spring_damper_delay": set(),  # not the active structure
     "fit.n_starts": FIT,
     "fit.seed": FIT,
-    "fit.bound_tolerance": FIT,
+    "fit.bound_tolerance": FIT | {"build_models", "run_budget"},
     "fit.cost": FIT,
     "fit.degenerate_median_error": FIT,
     "fit.low_vaf_pct": AVERAGING,
@@ -73,6 +75,10 @@ READERS: dict[str, set[str]] = {
     "cancellation.colour_scale_pct": {"plot_cross_run"},
     "stats.h1_expected_reduction_pct": {"test_hypotheses"},
     "stats.h1_margin_pp": {"test_hypotheses"},
+    "stats.h2b_margin_pp": {"test_hypotheses"},
+    "run_budget.max_draws": {"run_budget"},
+    "run_budget.seed": {"run_budget"},
+    "run_budget.tolerance_pp": {"run_budget"},
     "stats.alpha": {"test_hypotheses", "between_subject_stats"},
     "stats.n_bootstrap": {"test_hypotheses"},
     "stats.seed": {"test_hypotheses"},
@@ -92,7 +98,7 @@ READERS: dict[str, set[str]] = {
     "qc.max_abs_accel": ANALYSIS_OF_A_PARTICIPANT,
     "qc.time_rtol": ANALYSIS_OF_A_PARTICIPANT,
     "figures.svg": {"analyse_participant", "plot_identification", "plot_cancellation",
-                    "plot_cross_run", "plot_stats"},
+                    "plot_cross_run", "plot_stats", "run_budget"},
 }
 NOT_JOB_SETTINGS = ("cohorts", "run_cohorts", "power")
 

@@ -237,9 +237,9 @@ rule run_budget:
         ),
         # the evaluation features, for a cohort with an evaluation session (else none)
         features=lambda wc: (
-            for_each_participant(
-                "results/{cohort}/qc/participants/{participant}_evaluation.npz"
-            )(wc)
+            for_each_participant("results/{cohort}/qc/participants/{participant}_evaluation.npz")(
+                wc
+            )
             if has_evaluation(wc.cohort)
             else []
         ),
