@@ -208,6 +208,25 @@ DEFAULTS: dict = {
         # as the thesis found no relation (Table 4).
         "anthropometric_effect": 0.0,
     },
+    # Session-1 measurement runs: Appendix B participant means exactly, the run-to-run
+    # deviations from them times this factor. Appendix B's runs are themselves estimates (true
+    # run-to-run change + the thesis' estimation noise), so their spread overstates the true
+    # one; 1.0 = Appendix B as printed.
+    "session1_within_scale": {"HOR": 1.0, "VER": 1.0},
+    # Model mismatch: the true feedthrough is Eq. 4 times a lightly damped second (arm) mode
+    # M(s) = (s^2 + 2 zeta_a (1 + a) w_a s + w_a^2) / (s^2 + 2 zeta_a w_a s + w_a^2): unity at
+    # DC and at high frequency, a resonance peak of 1 + a at w_a. Per participant: w_a normal,
+    # a log-normal (mean, CV). The run's truth is the Eq. 4 set closest to it (Eq. 5 cost).
+    "mismatch": {
+        "arm_mode_gain": 0.0,          # a: relative peak of the arm mode (0 = exactly Eq. 4)
+        "arm_mode_gain_cv": 0.5,
+        "arm_mode_omega_rad_s": 14.0,  # w_a: 2-2.5 Hz arm/hand mode (Venrooij et al. 2011)
+        "arm_mode_omega_sd_rad_s": 1.5,
+        "arm_mode_zeta": 0.15,
+        # Session-1 measurement runs: solve for the Eq. 4 part so that the projection of the
+        # true dynamics is the Appendix B run (True); False: Appendix B is the Eq. 4 part.
+        "project_to_appendix_b": True,
+    },
     "session2": {
         "within_scale": 0.85,      # run-to-run spread on day 2, times Appendix B's within CV
         # per-condition factor on within_scale (Appendix B's VER within CVs are larger)
@@ -258,6 +277,10 @@ DEFAULTS: dict = {
         "remnant_axis_scale": {"y": 1.0, "z": 1.0},
         "remnant_rms_cv": 0.25,        # between-participant CV of the remnant rms
         "remnant_break_rad_s": 2.0,    # remnant filter 1/(s/w_r + 1) (Levison et al. 1969)
+        "remnant_run_cv": 0.0,         # run-to-run CV of the remnant rms around the participant's
+        # speed-dependent drag latency in the pursuit task (Fig. 9, L(v) of the apparatus):
+        # the registered touch is the finger at t - (L(v(t)) - mean L); False = constant latency
+        "pursuit_latency_nonlinear": True,
     },
     "step": {
         "reaction_time_s": [0.25, 0.40],
@@ -282,6 +305,26 @@ DEFAULTS: dict = {
 }
 
 DESIGNS = ("khoshnewiszadeh2020", "mobertz2017")
+
+TRUTH_DEFINITION = (
+    "The true feedthrough of a run is Eq. 4 (columns eq4_part_*) times a lightly damped arm "
+    "mode (arm_mode_*); it is not exactly Eq. 4. The truth G, omega, zeta, tau of "
+    "run_parameters.tsv is the Eq. 4 parameter set closest to the true dynamics under the Eq. 5 "
+    "cost at the ten disturbance lines (projection_eq5_cost is that cost). For session-1 "
+    "measurement runs the Eq. 4 part is solved for so that this projection is the Appendix B "
+    "run. true_frf.tsv holds the true dynamics themselves (H_re, H_im at every line k, omega "
+    "[rad/s]) of every run and screen input.")
+
+TRUTH_README = f"""# Simulator truth (read only by validation rules)
+
+- `run_parameters.tsv`: one row per run and screen input; G, omega, zeta, tau are the truth.
+- `true_frf.tsv`: the true feedthrough at the disturbance lines (mm/(m/s^2)).
+- `design.tsv`, `participants.tsv`, `simulation.json` (seed and every option).
+
+{TRUTH_DEFINITION}
+The registered touch also carries what no linear model describes: the speed-dependent drag
+latency (Fig. 9) in pursuit and step runs, quantisation and the screen edge.
+"""
 
 
 def resolve_options(overrides: dict | None) -> dict:
@@ -461,6 +504,9 @@ def participant_parameters(p_index: int, seed: int, opts: dict, weight_z: float,
                             & (source_table["condition"] == cond)]
         if opts["parameter_source"] == "appendix_b" and len(rows):
             runs = rows[list(PARAMS)].reset_index(drop=True)
+            lam = float(opts["session1_within_scale"].get(cond, 1.0))
+            if lam != 1.0:  # shrink the run deviations around the participant's mean
+                runs = runs.mean() + lam * (runs - runs.mean())
         else:
             mean = {p: float(_lognormal(rng, st.at[p, "mean"],
                                         st.at[p, "cv_between"] * pop["between_scale"]))
@@ -478,6 +524,116 @@ def draw_runs(rng, mean: dict, cv_within: dict, n: int, gain_factor: float = 1.0
     df = pd.DataFrame({p: _lognormal(rng, mean[p], cv_within[p], n) for p in PARAMS})
     df["G"] *= gain_factor
     return df
+
+
+# --------------------------------------------------------------------------------------------
+# Model mismatch: true dynamics and their Eq. 4 projection (the run's truth)
+# --------------------------------------------------------------------------------------------
+
+EQ4_LOWER = np.array([0.0, 0.0, 0.0, 0.0])
+EQ4_UPPER = np.array([35.0, 15.0, 2.0, 2.0])
+"""Table 2 limits of Eq. 4 (G, omega, zeta, tau): the projection stays inside them."""
+
+
+def arm_mode_response(omega, gain: float, omega_a: float, zeta_a: float) -> np.ndarray:
+    """Second, lightly damped (arm) mode as a factor on Eq. 4 [-] at ``omega`` [rad/s].
+
+    M(j w) = (s^2 + 2 zeta_a (1 + a) w_a s + w_a^2) / (s^2 + 2 zeta_a w_a s + w_a^2), s = j w:
+    1 at DC and at high frequency, a resonance with |M| = 1 + a at w_a [rad/s] (a = ``gain``).
+    """
+    s = 1j * np.asarray(omega, dtype=float)
+    den = s**2 + 2 * zeta_a * omega_a * s + omega_a**2
+    return (den + 2 * zeta_a * gain * omega_a * s) / den
+
+
+def true_response(omega, eq4: dict, mode: dict | None) -> np.ndarray:
+    """True feedthrough H(j w) [mm/(m/s^2)]: Eq. 4 with ``eq4`` times the arm mode ``mode``
+    (keys gain, omega, zeta; None or gain 0 = exactly Eq. 4)."""
+    H = models.gain_msd_delay_response(omega, *(eq4[p] for p in PARAMS))
+    if mode and mode["gain"]:
+        H = H * arm_mode_response(omega, mode["gain"], mode["omega"], mode["zeta"])
+    return H
+
+
+def eq5_cost(H_true: np.ndarray, H_model: np.ndarray) -> float:
+    """Eq. 5: J = sum_k |(H_true - H_model) / H_true| over the lines [-]."""
+    return float(np.sum(np.abs((H_true - H_model) / H_true)))
+
+
+def eq4_projection(omega, H_true: np.ndarray, start: dict, iterations: int = 12) -> dict:
+    """The Eq. 4 parameters closest to ``H_true`` at ``omega`` under the Eq. 5 cost.
+
+    Least squares on the relative error from ``start`` (the smooth version of Eq. 5), then
+    iteratively reweighted least squares for Eq. 5 itself (weights 1/|e_k|: each step minimises
+    a quadratic majoriser of sum_k |e_k|, so the cost never increases); within the Table 2
+    limits. For an exact Eq. 4 response it returns its own parameters (cost 0). Returns G,
+    omega, zeta, tau and ``eq5_cost``.
+    """
+    from scipy.optimize import least_squares
+
+    omega = np.asarray(omega, dtype=float)
+    x = np.clip([start[p] for p in PARAMS], EQ4_LOWER + 1e-9, EQ4_UPPER - 1e-9)
+
+    def rel(x):
+        return (H_true - models.gain_msd_delay_response(omega, *x)) / H_true
+
+    weight = np.ones(omega.size)
+    best, best_cost = x, np.inf
+    for _ in range(iterations):
+        def resid(x, wt=weight):
+            e = rel(x) * wt
+            return np.concatenate([e.real, e.imag])
+        x = least_squares(resid, x, bounds=(EQ4_LOWER, EQ4_UPPER), x_scale=np.abs(x) + 1e-3,
+                          xtol=1e-10, ftol=1e-10).x
+        e = np.abs(rel(x))
+        cost = float(e.sum())
+        improved = cost < best_cost * (1.0 - 1e-7)
+        if cost < best_cost:
+            best, best_cost = x, cost
+        if not improved or cost < 1e-9:
+            break
+        weight = 1.0 / np.sqrt(np.maximum(e, 1e-8))
+    return {**dict(zip(PARAMS, map(float, best), strict=True)), "eq5_cost": best_cost}
+
+
+def eq4_part_for_projection(omega, target: dict, mode: dict | None,
+                            iterations: int = 8) -> dict:
+    """Eq. 4 part whose true response (times ``mode``) projects onto ``target`` (Eq. 5).
+
+    Fixed-point iteration x <- x + (target - projection(x)), starting at the target; used for
+    the session-1 runs so that their truth stays Appendix B although the dynamics are not Eq. 4.
+    """
+    if not mode or not mode["gain"]:
+        return dict(target)
+    x = {p: float(target[p]) for p in PARAMS}
+    for _ in range(iterations):
+        proj = eq4_projection(omega, true_response(omega, x, mode), target)
+        step = {p: target[p] - proj[p] for p in PARAMS}
+        x = {p: float(np.clip(x[p] + step[p], EQ4_LOWER[i] + 1e-6, EQ4_UPPER[i]))
+             for i, p in enumerate(PARAMS)}
+        if max(abs(step[p]) / max(abs(target[p]), 1e-6) for p in PARAMS) < 1e-6:
+            break
+    return x
+
+
+def participant_arm_mode(rng, mm: dict) -> dict:
+    """One participant's arm mode (gain a log-normal, omega normal, zeta fixed)."""
+    gain = float(_lognormal(rng, mm["arm_mode_gain"], mm["arm_mode_gain_cv"])) \
+        if mm["arm_mode_gain"] > 0 else 0.0
+    omega = float(max(rng.normal(mm["arm_mode_omega_rad_s"], mm["arm_mode_omega_sd_rad_s"]), 1.0))
+    return {"gain": gain, "omega": omega, "zeta": float(mm["arm_mode_zeta"])}
+
+
+def drag_latency_jitter(u_y: np.ndarray, u_z: np.ndarray, fs: float, app: dict) -> np.ndarray:
+    """Fluctuation of the speed-dependent drag latency around its run mean [s] (Fig. 9).
+
+    Finger speed v = |(du_y/dt, du_z/dt)| [mm/s] of the (unregistered) finger path; the
+    latency L(v) of :func:`drag_latency` minus its mean over the run (the mean is part of the
+    run's total delay tau).
+    """
+    speed = np.hypot(np.gradient(u_y) * fs, np.gradient(u_z) * fs)
+    lat = drag_latency(speed, app)
+    return lat - lat.mean()
 
 
 # --------------------------------------------------------------------------------------------
@@ -770,6 +926,8 @@ def simulate_participant(job: dict) -> list[dict]:
                                       + rng_p.normal(0, op_defaults["crossover_sd_rad_s"]), 1.0))
     remnant_rms = float(_lognormal(rng_p, op_defaults["remnant_rms_mm"],
                                    op_defaults["remnant_rms_cv"]))
+    mode = participant_arm_mode(_rng(seed, p_index, 7), opts["mismatch"])
+    project_b = bool(opts["mismatch"]["project_to_appendix_b"])
     latency = app["pursuit_latency_s"]
     loop_t = {a: operator_loop(tgt[a]["omega"].to_numpy(), op, latency)["target"]
               for a in SCREEN_AXES}
@@ -796,6 +954,7 @@ def simulate_participant(job: dict) -> list[dict]:
     design = job["design"]
     ses1 = job["sessions"]["identification"]
     truth_rows = []
+    frf_rows = []
     used = {c: 0 for c in ("HOR", "VER")}
     beh_root = Path(job["raw_dir"]) / pid
     files = {}
@@ -803,19 +962,32 @@ def simulate_participant(job: dict) -> list[dict]:
         rng_run = _rng(seed, p_index, 5, job["session_index"][row.session], row.run)
         # --- the run's BDFT parameters (HOR and VER sets; both screen axes use them)
         base = {}
+        from_b = set()  # conditions whose truth is a session-1 (Appendix B) run
         main = {"y": "HOR", "z": "VER"}.get(row.axis)
         for c in ("HOR", "VER"):
             if row.session == ses1:
                 if c == main and not row.training and used[c] < len(runs_s1[c]):
                     base[c] = runs_s1[c].iloc[used[c]][list(PARAMS)].to_dict()
                     used[c] += 1
+                    from_b.add(c)
                 else:
                     base[c] = draw_runs(rng_run, mean1[c], cv_w[c], 1).iloc[0].to_dict()
             else:
                 scale2 = s2["within_scale"] * s2["within_condition_scale"].get(c, 1.0)
                 cv2 = {p: v * scale2 for p, v in cv_w[c].items()}
                 base[c] = draw_runs(rng_run, mean2[c], cv2, 1, 1.0 + change[c]).iloc[0].to_dict()
-        chans = _channels(row.axis, base, opts)
+        # --- true dynamics (Eq. 4 part x arm mode) and the truth (their Eq. 4 projection)
+        eq4_part = {c: (eq4_part_for_projection(w_d, base[c], mode)
+                        if c in from_b and project_b else base[c]) for c in base}
+        chans_eq4 = _channels(row.axis, eq4_part, opts)
+        chans, H_true = {}, {}
+        for a, (prm, src) in chans_eq4.items():
+            H_true[a] = true_response(w_d, prm, mode)
+            start = base[src] if src in from_b else prm
+            proj = eq4_projection(w_d, H_true[a], {**start, "G": prm["G"]})
+            chans[a] = ({p: proj[p] for p in PARAMS}, src, prm, proj["eq5_cost"])
+        rms_run = remnant_rms * float(_lognormal(_rng(seed, p_index, 8, job["session_index"][
+            row.session], row.run), 1.0, op_defaults["remnant_run_cv"]))
         accel = {a: np.zeros(n) for a in job["accel_axes"]}
         if row.axis != "none":
             accel[row.axis] = accel_axis
@@ -830,11 +1002,14 @@ def simulate_participant(job: dict) -> list[dict]:
                 target[a] = synthesise(t, tb["omega"].to_numpy(), ph)
                 u = synthesise(t, tb["omega"].to_numpy(), loop_t[a] * ph)
                 if a in chans:
-                    H = models.gain_msd_delay_response(w_d, *(chans[a][0][p] for p in PARAMS))
-                    u = u + synthesise(t, w_d, H * accel_phasor)
+                    u = u + synthesise(t, w_d, H_true[a] * accel_phasor)
                 u = u + filtered_noise(rng_run, n, fs, remnant_shape,
-                                       remnant_rms * op["remnant_axis_scale"][a])
+                                       rms_run * op["remnant_axis_scale"][a])
                 touch[a] = u
+            if op_defaults["pursuit_latency_nonlinear"]:
+                # the screen registers the finger at t - L(v(t)); the mean latency is in tau
+                d_lat = drag_latency_jitter(touch["y"], touch["z"], fs, app)
+                touch = {a: np.interp(t - d_lat, t, u) for a, u in touch.items()}
         else:
             dwell = job["dwell_s"]
             n_dwell = int(math.ceil(app["run_duration_s"] / dwell))
@@ -848,8 +1023,8 @@ def simulate_participant(job: dict) -> list[dict]:
                 scale = st["axis_scale"][a]
                 u = vol[:, i].copy()
                 if a in chans:
-                    p_run, src = chans[a]
-                    H_p = models.gain_msd_delay_response(w_d, *(p_run[p] for p in PARAMS))
+                    p_run, src = chans[a][0], chans[a][1]
+                    H_p = H_true[a]
                     hold = {"G": p_run["G"] * st["hold_gain_ratio"][src],
                             "omega": st["hold_omega_rad_s"], "zeta": st["hold_zeta"],
                             "tau": p_run["tau"]}
@@ -910,16 +1085,24 @@ def simulate_participant(job: dict) -> list[dict]:
         if not chans:
             truth_rows.append({**common, "condition": "none", "input": "",
                                **{p: np.nan for p in PARAMS}})
-        for a, (prm, src) in sorted(chans.items()):
+        for a, (prm, src, prm_eq4, cost) in sorted(chans.items()):
             name = cond_name.get((row.axis, a), f"{row.axis.upper()}_TO_{a.upper()}")
+            for k, (wk, hk) in enumerate(zip(w_d, H_true[a], strict=True), start=1):
+                frf_rows.append({"participant_id": pid, "session": row.session,
+                                 "run": row.run, "condition": name, "input": f"touch_{a}",
+                                 "k": k, "omega": wk, "H_re": hk.real, "H_im": hk.imag})
             split = delay_split(prm["tau"], app, latency if row.task == "pursuit"
                                 else app["drag_latency_rest_s"])
             r = {**common, "condition": name, "input": f"touch_{a}", **prm, **split,
-                 "session_gain_change": change[src] if row.session != ses1 else 0.0}
+                 "session_gain_change": change[src] if row.session != ses1 else 0.0,
+                 "remnant_rms_run_mm": rms_run,
+                 **{f"eq4_part_{p}": prm_eq4[p] for p in PARAMS},
+                 "arm_mode_gain": mode["gain"], "arm_mode_omega": mode["omega"],
+                 "arm_mode_zeta": mode["zeta"], "projection_eq5_cost": cost}
             if a in extra:
                 r.update({f"step_hold_{p}": extra[a][p] for p in PARAMS})
             truth_rows.append(r)
-    return truth_rows
+    return truth_rows, frf_rows
 
 
 # --------------------------------------------------------------------------------------------
@@ -997,11 +1180,16 @@ def simulate_cohort(sim_config: dict, raw_dir, truth_dir, analysis_config: dict)
             results = list(pool.map(simulate_participant, jobs))
     else:
         results = [simulate_participant(j) for j in jobs]
-    truth = pd.DataFrame([r for rows in results for r in rows])
+    truth = pd.DataFrame([r for rows, _ in results for r in rows])
+    true_frf = pd.DataFrame([r for _, rows in results for r in rows])
     lead = ["participant_id", "session", "run", "task", "axis", "condition", *PARAMS]
     truth = truth[lead + [c for c in truth.columns if c not in lead]]
     truth = truth.sort_values(["participant_id", "session", "run", "condition"])
     write_tsv(truth, truth_dir / "run_parameters.tsv")
+    if len(true_frf):
+        true_frf = true_frf.sort_values(["participant_id", "session", "run", "condition", "k"])
+    write_tsv(true_frf, truth_dir / "true_frf.tsv")
+    (truth_dir / "README.md").write_text(TRUTH_README)
     design = design.assign(
         file=[f"{r.participant_id}/{r.session}/beh/{r.participant_id}_{r.session}_task-{r.task}"
               f"_acq-{r.axis}_run-{r.run:02d}_beh.tsv.gz" for r in design.itertuples()])
@@ -1016,5 +1204,6 @@ def simulate_cohort(sim_config: dict, raw_dir, truth_dir, analysis_config: dict)
         "appendix_b_imputation": APPENDIX_B_IMPUTATION,
         "rng": "numpy.random.default_rng([seed, participant_index, stream, ...])",
         "delay_split": "tau = tau_motion + tau_bio + tau_screen (columns of run_parameters.tsv)",
+        "truth_definition": TRUTH_DEFINITION,
     }
     (truth_dir / "simulation.json").write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")

@@ -12,6 +12,8 @@ rule simulate_cohort:
             "results/{cohort}/truth/",
             "run_parameters.tsv",
             "design.tsv",
+            "true_frf.tsv",
+            "README.md",
             "participants.tsv",
             "simulation.json",
         ),
@@ -30,3 +32,34 @@ rule simulate_cohort:
         analysis=simulation_settings(),
     script:
         "../scripts/simulate_cohort.py"
+
+
+# Calibration table of the simulator (issue 14): what this run's analysis reached against the
+# thesis bands the simulator's inputs were calibrated to (resources/paper/calibration_targets.tsv),
+# and a note of what is built into the simulated data. Reads analysis results only, never truth/.
+rule calibration_check:
+    input:
+        model_vaf="results/{cohort}/identification/model_vaf.tsv",
+        relative_spread="results/{cohort}/identification/relative_spread.tsv",
+        run_parameters="results/{cohort}/identification/run_parameters.tsv",
+        pursuit="results/{cohort}/cancellation/pursuit.tsv",
+        step_endpoints="results/{cohort}/cancellation/step_endpoints.tsv",
+        gain_optimum="results/{cohort}/cancellation/gain_optimum.tsv",
+        correlations="results/{cohort}/stats/correlations.tsv",
+        hypotheses="results/{cohort}/stats/hypotheses.tsv",
+        targets="resources/paper/calibration_targets.tsv",
+    output:
+        table="results/{cohort}/validation/calibration.tsv",
+        note="results/{cohort}/validation/built_in.md",
+    log:
+        "results/{cohort}/logs/calibration_check/calibration_check.log",
+    benchmark:
+        "results/{cohort}/benchmarks/calibration_check.tsv"
+    threads: 1
+    conda:
+        "../envs/bdft.yaml"
+    resources:
+        mem_mb=500,
+        runtime=5,
+    script:
+        "../scripts/calibration_check.py"
