@@ -140,23 +140,108 @@ def test_truth_parameters(cohort):
     assert doc["seed"] == 7 and "options" in doc
 
 
-def test_bdft_path_is_eq4_with_truth(tmp_path):
-    """Without remnant and with a fine pixel grid the FRF at the lines is Eq. 4 of the truth."""
-    opts = {"operator": {"remnant_rms_mm": 1e-9},
-            "apparatus": {"pixel_pitch_mm": 0.001, "screen_px": [4096, 4096]}}
-    raw, truth = _simulate(tmp_path, {"seed": 3, "n_participants": 1, "evaluation_session": False,
-                                      "options": opts})
-    tp = pd.read_csv(truth / "run_parameters.tsv", sep="\t")
+def _line_frfs(raw: Path, tp: pd.DataFrame) -> dict[int, np.ndarray]:
     bins = signals.disturbance_bins()
-    w = signals.disturbance_table()["omega"].to_numpy()
-    for row in tp[(tp.condition.isin(["HOR", "VER"])) & ~tp.training].itertuples():
+    out = {}
+    for row in tp[(tp.condition.isin(["HOR", "VER"])) & ~tp.training
+                  & (tp.session == "ses-1")].itertuples():
         path = next(raw.glob(f"sub-01/ses-1/beh/*run-{row.run:02d}_beh.tsv.gz"))
         win = _window(path)
         a = "y" if row.condition == "HOR" else "z"
-        H_hat = (np.fft.rfft(win[f"touch_{a}"].to_numpy())[bins]
-                 / np.fft.rfft(win[f"accel_{a}"].to_numpy())[bins])
+        out[row.run] = (np.fft.rfft(win[f"touch_{a}"].to_numpy())[bins]
+                        / np.fft.rfft(win[f"accel_{a}"].to_numpy())[bins])
+    return out
+
+
+EXACT = {"operator": {"remnant_rms_mm": 1e-9, "pursuit_latency_nonlinear": False},
+         "apparatus": {"pixel_pitch_mm": 0.001, "screen_px": [4096, 4096]}}
+
+
+def test_bdft_path_is_eq4_with_truth(tmp_path):
+    """Without remnant, mismatch and latency nonlinearity and with a fine pixel grid the FRF
+    at the lines is Eq. 4 of the truth (tolerance 2e-3: the 1 um grid and 1e-6 m/s^2 log)."""
+    opts = {**EXACT, "mismatch": {"arm_mode_gain": 0.0}}
+    raw, truth = _simulate(tmp_path, {"seed": 3, "n_participants": 1, "evaluation_session": False,
+                                      "options": opts})
+    tp = pd.read_csv(truth / "run_parameters.tsv", sep="\t")
+    w = signals.disturbance_table()["omega"].to_numpy()
+    frfs = _line_frfs(raw, tp)
+    assert len(frfs) == 8
+    for row in tp[tp.run.isin(frfs) & tp.condition.isin(["HOR", "VER"])].itertuples():
         H = models.gain_msd_delay_response(w, row.G, row.omega, row.zeta, row.tau)
-        np.testing.assert_allclose(H_hat, H, rtol=2e-3, atol=2e-3)
+        np.testing.assert_allclose(frfs[row.run], H, rtol=2e-3, atol=2e-3)
+        assert row.projection_eq5_cost < 1e-8
+
+
+def test_mismatch_truth_is_projection_and_true_frf(tmp_path):
+    """With the arm mode the FRF at the lines is true_frf.tsv (not Eq. 4 of the truth), the
+    truth of session-1 runs is still Appendix B (the Eq. 5 projection of the true dynamics),
+    and the projection is closer under Eq. 5 than the Eq. 4 part it was built from."""
+    opts = {**EXACT, "mismatch": {"arm_mode_gain": 0.8, "arm_mode_gain_cv": 0.0}}
+    raw, truth = _simulate(tmp_path, {"seed": 3, "n_participants": 1, "evaluation_session": False,
+                                      "options": opts})
+    tp = pd.read_csv(truth / "run_parameters.tsv", sep="\t")
+    frf = pd.read_csv(truth / "true_frf.tsv", sep="\t")
+    assert "Eq. 5" in (truth / "README.md").read_text()
+    assert "Eq. 5" in json.loads((truth / "simulation.json").read_text())["truth_definition"]
+    w = signals.disturbance_table()["omega"].to_numpy()
+    ab = simulate.appendix_b()
+    frfs = _line_frfs(raw, tp)
+    sel = tp[tp.run.isin(frfs) & tp.condition.isin(["HOR", "VER"])].sort_values("run")
+    for cond in ("HOR", "VER"):
+        got = sel[sel.condition == cond][list(simulate.PARAMS)].to_numpy()
+        want = ab[(ab.subject == 1) & (ab.condition == cond)][list(simulate.PARAMS)].to_numpy()
+        # the fixed-point solve stops at 1e-6 relative steps or 8 iterations: 1e-3 relative
+        np.testing.assert_allclose(got, want, rtol=1e-3)
+    for row in sel.itertuples():
+        lines = frf[(frf.run == row.run) & (frf.condition == row.condition)]
+        H_true = lines.H_re.to_numpy() + 1j * lines.H_im.to_numpy()
+        np.testing.assert_allclose(frfs[row.run], H_true, rtol=2e-3, atol=2e-3)
+        H_eq4 = models.gain_msd_delay_response(w, row.G, row.omega, row.zeta, row.tau)
+        assert np.max(np.abs(H_eq4 - H_true) / np.abs(H_true)) > 0.02  # really not Eq. 4
+        part = models.gain_msd_delay_response(
+            w, row.eq4_part_G, row.eq4_part_omega, row.eq4_part_zeta, row.eq4_part_tau)
+        cost = simulate.eq5_cost(H_true, H_eq4)
+        assert cost == pytest.approx(row.projection_eq5_cost, rel=1e-6)
+        assert cost < simulate.eq5_cost(H_true, part)
+
+
+def test_arm_mode_and_projection_exact_answers():
+    w = np.array([0.0, 1.0, 14.0, 1e4])
+    M = simulate.arm_mode_response(w, 0.5, 14.0, 0.15)
+    np.testing.assert_allclose(np.abs(M[[0, 3]]), 1.0, atol=1e-3)  # 1 at DC and high frequency
+    np.testing.assert_allclose(M[2], 1.5)                           # peak 1 + a at w_a, real
+    wd = signals.disturbance_table()["omega"].to_numpy()
+    x = {"G": 21.0, "omega": 6.0, "zeta": 0.8, "tau": 0.07}
+    H = models.gain_msd_delay_response(wd, *x.values())
+    proj = simulate.eq4_projection(wd, H, {"G": 25.0, "omega": 7.0, "zeta": 0.6, "tau": 0.1})
+    for p in simulate.PARAMS:
+        assert proj[p] == pytest.approx(x[p], rel=1e-6)
+    assert proj["eq5_cost"] < 1e-6
+
+
+def test_speed_dependent_pursuit_latency_leaks_into_the_lines(tmp_path):
+    """The drag latency L(v) (Fig. 9) is the only nonlinearity: it moves power into the
+    disturbance lines of a no-motion pursuit run (which has no BDFT at all)."""
+    app = simulate.DEFAULTS["apparatus"]
+    t = np.arange(9000) / 100
+    y = 70 * np.sin(1.457 * t)
+    jitter = simulate.drag_latency_jitter(y, 0 * y, 100.0, app)
+    assert abs(jitter.mean()) < 1e-12
+    assert jitter.max() - jitter.min() == pytest.approx(
+        app["drag_latency_rest_s"] - simulate.drag_latency(np.array([70 * 1.457]), app)[0], rel=5e-2)
+    bins = signals.disturbance_bins()
+    shares = {}
+    for flag in (False, True):
+        opts = {"operator": {"remnant_rms_mm": 1e-9, "pursuit_latency_nonlinear": flag},
+                "apparatus": {"pixel_pitch_mm": 0.001, "screen_px": [4096, 4096]}}
+        raw, _ = _simulate(tmp_path / str(flag), {"seed": 3, "n_participants": 1,
+                                                  "runs_per_condition": 1, "options": opts})
+        path = next(raw.glob("sub-01/ses-2/beh/*task-pursuit_acq-none_run-0[3-9]_beh.tsv.gz"))
+        P = _power(_window(path)["touch_y"].to_numpy())
+        shares[flag] = P[bins].sum() / P.sum()
+    assert shares[False] < 1e-9          # linear: nothing but quantisation at the lines
+    assert 1e-7 < shares[True] < 1e-2    # nonlinear: a small leak
 
 
 def test_same_seed_identical_bytes(tmp_path, cohort):

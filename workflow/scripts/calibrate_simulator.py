@@ -66,10 +66,12 @@ def analyse(lines: pd.DataFrame, identification: str = "ses-1") -> dict[str, pd.
     correlations) from the line table of :func:`pursuit_lines`."""
     w = signals.disturbance_table()["omega"].to_numpy()
     s1 = lines[lines["session"] == identification].reset_index(drop=True)
-    H_hat = np.stack([r.U / r.A for r in s1.itertuples()])
-    res = fit.fit_frfs(w, H_hat, None, FIT)
     P = list(simulate.PARAMS)
-    s1[P] = np.array([r.params for r in res])
+    est = np.empty((len(s1), len(P)))
+    for _, idx in s1.groupby("participant_id").groups.items():  # batches as the pipeline's
+        H_hat = np.stack([s1.at[i, "U"] / s1.at[i, "A"] for i in idx])
+        est[idx] = [r.params for r in fit.fit_frfs(w, H_hat, None, FIT)]
+    s1[P] = est
     sa = s1.groupby(["participant_id", "condition"])[P].mean()
     osfa = sa.groupby("condition").mean()
 
