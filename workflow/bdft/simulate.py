@@ -218,10 +218,10 @@ DEFAULTS: dict = {
     # DC and at high frequency, a resonance peak of 1 + a at w_a. Per participant: w_a normal,
     # a log-normal (mean, CV). The run's truth is the Eq. 4 set closest to it (Eq. 5 cost).
     "mismatch": {
-        "arm_mode_gain": 0.0,          # a: relative peak of the arm mode (0 = exactly Eq. 4)
-        "arm_mode_gain_cv": 0.5,
+        "arm_mode_gain": 0.3,          # a: relative peak of the arm mode (0 = exactly Eq. 4)
+        "arm_mode_gain_cv": 0.2,
         "arm_mode_omega_rad_s": 14.0,  # w_a: 2-2.5 Hz arm/hand mode (Venrooij et al. 2011)
-        "arm_mode_omega_sd_rad_s": 1.5,
+        "arm_mode_omega_sd_rad_s": 1.0,
         "arm_mode_zeta": 0.15,
         # Session-1 measurement runs: solve for the Eq. 4 part so that the projection of the
         # true dynamics is the Appendix B run (True); False: Appendix B is the Eq. 4 part.
@@ -231,14 +231,14 @@ DEFAULTS: dict = {
         "within_scale": 0.85,      # run-to-run spread on day 2, times Appendix B's within CV
         # per-condition factor on within_scale (Appendix B's VER within CVs are larger)
         "within_condition_scale": {"HOR": 1.0, "VER": 0.69},
-        "gain_change_mean": -0.12,  # mean relative change of G from day 1 to day 2 (Fig. 15)
-        "gain_change_sd": 0.10,    # between-participant SD of that change
+        "gain_change_mean": -0.06,  # mean relative change of G from day 1 to day 2 (Fig. 15)
+        "gain_change_sd": 0.08,    # between-participant SD of that change
         # day-2 participant mean moves this fraction of the way from the participant's
         # session-1 mean towards the Appendix B population mean (regression to the mean;
         # Fig. 15: subject 18, the largest HOR gain, changed most); 0 = none
         "shrink_to_population": {"HOR": 0.25, "VER": 0.2},
         # participant-specific relative change of G (Fig. 15: subject 18 much less in HOR)
-        "gain_change_override": {"sub-18": {"HOR": -0.45}},
+        "gain_change_override": {"sub-18": {"HOR": -0.27}},
     },
     "cross_axis_gain": 0.3,        # G of the off-axis screen input relative to the main one
     "surge": {                     # Mobertz-like design only (axis x)
@@ -273,10 +273,10 @@ DEFAULTS: dict = {
         "feedforward_delay_s": 0.0,    # predictable target: anticipation cancels the delay
         "nms_omega_rad_s": 10.5,       # neuromuscular system (Pool et al. 2008; Zaal 2009)
         "nms_zeta": 0.35,
-        "remnant_rms_mm": 3.0,         # rms of the remnant in the logged input (calibrated)
-        "remnant_axis_scale": {"y": 1.0, "z": 1.0},
-        "remnant_rms_cv": 0.25,        # between-participant CV of the remnant rms
-        "remnant_break_rad_s": 2.0,    # remnant filter 1/(s/w_r + 1) (Levison et al. 1969)
+        "remnant_rms_mm": 5.5,         # rms of the remnant in the logged input (calibrated)
+        "remnant_axis_scale": {"y": 1.0, "z": 0.6},  # vertical remnant relative (calibrated)
+        "remnant_rms_cv": 0.15,        # between-participant CV of the remnant rms
+        "remnant_break_rad_s": 10.0,   # remnant filter 1/(s/w_r + 1) (Levison et al. 1969)
         "remnant_run_cv": 0.0,         # run-to-run CV of the remnant rms around the participant's
         # speed-dependent drag latency in the pursuit task (Fig. 9, L(v) of the apparatus):
         # the registered touch is the finger at t - (L(v(t)) - mean L); False = constant latency
@@ -583,8 +583,13 @@ def eq4_projection(omega, H_true: np.ndarray, start: dict, iterations: int = 12)
         def resid(x, wt=weight):
             e = rel(x) * wt
             return np.concatenate([e.real, e.imag])
-        x = least_squares(resid, x, bounds=(EQ4_LOWER, EQ4_UPPER), x_scale=np.abs(x) + 1e-3,
-                          xtol=1e-10, ftol=1e-10).x
+
+        def jac(x, wt=weight):
+            d = -models.model_jacobian("gain_msd_delay", x, omega) / H_true[:, None] \
+                * wt[:, None]
+            return np.concatenate([d.real, d.imag])
+        x = least_squares(resid, x, jac=jac, bounds=(EQ4_LOWER, EQ4_UPPER),
+                          x_scale=np.abs(x) + 1e-3, xtol=1e-10, ftol=1e-10).x
         e = np.abs(rel(x))
         cost = float(e.sum())
         improved = cost < best_cost * (1.0 - 1e-7)
@@ -597,23 +602,38 @@ def eq4_projection(omega, H_true: np.ndarray, start: dict, iterations: int = 12)
 
 
 def eq4_part_for_projection(omega, target: dict, mode: dict | None,
-                            iterations: int = 8) -> dict:
+                            iterations: int = 8, tol: float = 1e-7) -> dict:
     """Eq. 4 part whose true response (times ``mode``) projects onto ``target`` (Eq. 5).
 
-    Fixed-point iteration x <- x + (target - projection(x)), starting at the target; used for
-    the session-1 runs so that their truth stays Appendix B although the dynamics are not Eq. 4.
+    Solves projection(x) = target for x by the chord method: the Jacobian of the projection
+    from forward differences at the target (4 projections), then Newton steps with it,
+    until the relative residual is below ``tol``. Used for the session-1 runs so that their
+    truth stays Appendix B although the dynamics are not Eq. 4.
     """
     if not mode or not mode["gain"]:
         return dict(target)
-    x = {p: float(target[p]) for p in PARAMS}
+    t = np.array([float(target[p]) for p in PARAMS])
+    lo, hi = EQ4_LOWER + 1e-6, EQ4_UPPER
+
+    def proj(x):
+        d = dict(zip(PARAMS, x, strict=True))
+        r = eq4_projection(omega, true_response(omega, d, mode), target)
+        return np.array([r[p] for p in PARAMS])
+
+    x = t.copy()
+    f = proj(x) - t
+    h = 1e-4 * np.maximum(np.abs(t), 1e-3)
+    J = np.empty((t.size, t.size))
+    for i in range(t.size):
+        xi = x.copy()
+        xi[i] += h[i]
+        J[:, i] = (proj(xi) - t - f) / h[i]
     for _ in range(iterations):
-        proj = eq4_projection(omega, true_response(omega, x, mode), target)
-        step = {p: target[p] - proj[p] for p in PARAMS}
-        x = {p: float(np.clip(x[p] + step[p], EQ4_LOWER[i] + 1e-6, EQ4_UPPER[i]))
-             for i, p in enumerate(PARAMS)}
-        if max(abs(step[p]) / max(abs(target[p]), 1e-6) for p in PARAMS) < 1e-6:
+        if np.max(np.abs(f) / np.maximum(np.abs(t), 1e-6)) < tol:
             break
-    return x
+        x = np.clip(x - np.linalg.solve(J, f), lo, hi)
+        f = proj(x) - t
+    return dict(zip(PARAMS, map(float, x), strict=True))
 
 
 def participant_arm_mode(rng, mm: dict) -> dict:

@@ -35,6 +35,9 @@ from bdft import calibration, fit, models, signals, simulate  # noqa: E402
 AX = {"y": ("HOR", "touch_y", "accel_y"), "z": ("VER", "touch_z", "accel_z")}
 FIT = fit.FitSettings(structure="gain_msd_delay", lower=(0.0, 0.0, 0.0, 0.0),
                       upper=(35.0, 15.0, 2.0, 2.0), initial=(20.0, 6.0, 0.6, 0.1))
+"""The default config's fit (config.yaml model, schema defaults of fit)."""
+LOW_VAF_PCT = 70.0
+"""Schema default of fit.low_vaf_pct (a run at a bound with a lower VAF is a failed fit)."""
 
 
 def pursuit_lines(raw: Path, window_start: int = 808, n: int = 8192) -> pd.DataFrame:
@@ -67,12 +70,23 @@ def analyse(lines: pd.DataFrame, identification: str = "ses-1") -> dict[str, pd.
     w = signals.disturbance_table()["omega"].to_numpy()
     s1 = lines[lines["session"] == identification].reset_index(drop=True)
     P = list(simulate.PARAMS)
-    est = np.empty((len(s1), len(P)))
+    est = [None] * len(s1)
     for _, idx in s1.groupby("participant_id").groups.items():  # batches as the pipeline's
         H_hat = np.stack([s1.at[i, "U"] / s1.at[i, "A"] for i in idx])
-        est[idx] = [r.params for r in fit.fit_frfs(w, H_hat, None, FIT)]
-    s1[P] = est
-    sa = s1.groupby(["participant_id", "condition"])[P].mean()
+        for i, r in zip(idx, fit.fit_frfs(w, H_hat, None, FIT), strict=True):
+            est[i] = r
+    s1[P] = np.array([r.params for r in est])
+    s1["degenerate"] = [bool(getattr(r, "degenerate", False)) for r in est]
+    for j, p in enumerate(P):
+        s1[f"at_bound_{p}"] = [bool(r.at_bound[j]) for r in est]
+    s1["vaf"] = [fit.variance_accounted_for(r.U, r.A, models.gain_msd_delay_response(
+        w, *r_.params)) for r, r_ in zip(s1.itertuples(), est, strict=True)]
+    if hasattr(models, "classify_fits"):  # failed fits out of the SA/OSFA means (issue 13)
+        s1 = models.classify_fits(s1, tuple(P), LOW_VAF_PCT)
+        sa = models.subject_average(s1, tuple(P)).set_index(
+            ["participant_id", "condition"])[P]
+    else:
+        sa = s1.groupby(["participant_id", "condition"])[P].mean()
     osfa = sa.groupby("condition").mean()
 
     def score(U, A, params):
