@@ -360,7 +360,9 @@ def test_session2_shrink_and_condition_scale(tmp_path):
           "gain_change_mean": 0.0, "gain_change_sd": 0.0, "gain_change_override": {},
           "shrink_to_population": {"HOR": 1.0, "VER": 0.0}}
     _, truth = _simulate(tmp_path, {"seed": 3, "n_participants": 1, "runs_per_condition": 1,
-                                    "options": {"session2": s2}})
+                                    "options": {"session2": s2,
+                                                # exactly Eq. 4: the truth is the drawn set
+                                                "mismatch": {"arm_mode_gain": 0.0}}})
     tp = pd.read_csv(truth / "run_parameters.tsv", sep="\t")
     day2 = tp[(tp.session == "ses-2") & (tp.task == "pursuit") & ~tp.training]
     stats = simulate.population_statistics().set_index(["condition", "parameter"])["mean"]

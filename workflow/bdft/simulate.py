@@ -623,6 +623,7 @@ def eq4_part_for_projection(omega, target: dict, mode: dict | None,
     x = t.copy()
     f = proj(x) - t
     h = 1e-4 * np.maximum(np.abs(t), 1e-3)
+    h = np.where(x + h > hi, -h, h)  # backward differences at an upper limit (e.g. G = 35)
     J = np.empty((t.size, t.size))
     for i in range(t.size):
         xi = x.copy()
@@ -631,7 +632,8 @@ def eq4_part_for_projection(omega, target: dict, mode: dict | None,
     for _ in range(iterations):
         if np.max(np.abs(f) / np.maximum(np.abs(t), 1e-6)) < tol:
             break
-        x = np.clip(x - np.linalg.solve(J, f), lo, hi)
+        # least squares: a parameter held at a Table 2 limit by the projection has a zero column
+        x = np.clip(x - np.linalg.lstsq(J, f, rcond=1e-10)[0], lo, hi)
         f = proj(x) - t
     return dict(zip(PARAMS, map(float, x), strict=True))
 
