@@ -5,7 +5,8 @@ from __future__ import annotations
 import json
 
 import pandas as pd
-from conftest import snakemake
+import pytest
+from conftest import REPO, snakemake
 
 
 def test_simulate_cohort_rule(tmp_path):
@@ -25,3 +26,36 @@ def test_simulate_cohort_rule(tmp_path):
     assert (tmp_path / "results/tiny/logs/simulate_cohort/simulate_cohort.log").exists()
     assert (tmp_path / "results/tiny/benchmarks/simulate_cohort.tsv").exists()
     assert not any(p.name == "truth" for p in raw.rglob("*"))
+
+
+def test_simulate_cohort_writes_true_dynamics(tmp_path):
+    snakemake(tmp_path, "results/tiny/raw", "--allowed-rules", "simulate_cohort")
+    truth = tmp_path / "results" / "tiny" / "truth"
+    frf = pd.read_csv(truth / "true_frf.tsv", sep="\t")
+    assert list(frf.columns) == ["participant_id", "session", "run", "condition", "input", "k",
+                                 "omega", "H_re", "H_im"]
+    tp = pd.read_csv(truth / "run_parameters.tsv", sep="\t")
+    moving = tp[tp["condition"] != "none"]
+    assert len(frf) == 10 * len(moving)           # ten lines per run and screen input
+    assert (moving["projection_eq5_cost"] > 0).all()  # the default dynamics are not Eq. 4
+    assert "Eq. 5" in (truth / "README.md").read_text()
+
+
+def test_calibration_check_rule(run_rule):
+    """calibration_check on the tiny run: one row per band, reached = what the tables say."""
+    workdir = run_rule("calibration_check", ["results/tiny/validation/calibration.tsv",
+                                             "results/tiny/validation/built_in.md"])
+    base = workdir / "results" / "tiny"
+    table = pd.read_csv(base / "validation" / "calibration.tsv", sep="\t")
+    targets = pd.read_csv(REPO / "resources" / "paper" / "calibration_targets.tsv", sep="\t")
+    assert len(table) >= len(targets)
+    vaf = pd.read_csv(base / "identification" / "model_vaf.tsv", sep="\t")
+    want = vaf[(vaf.condition == "HOR") & (vaf.model == "SA")]["vaf"].median()
+    row = table[(table.measure == "fig11_vaf_median") & (table.condition == "HOR")
+                & (table.model == "SA")].iloc[0]
+    assert row.reached == pytest.approx(want, rel=1e-9)
+    assert row.in_band == (88 <= want <= 97)
+    verdicts = table[table.measure == "verdict"]
+    assert set(verdicts.condition) == {"H1", "H2", "H3"} and verdicts.reached.notna().all()
+    assert "not* independent evidence" in (base / "validation" / "built_in.md").read_text()
+    assert (base / "logs" / "calibration_check" / "calibration_check.log").exists()

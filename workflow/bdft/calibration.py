@@ -203,3 +203,14 @@ tuned. What the simulated cohort can test is the pipeline itself: recovery of kn
 choices behave on data of realistic variance. Power analyses on this simulator inherit its
 variance structure, i.e. the calibration bands above.
 """
+
+
+PLANNING_NOTE = """\
+The power curves are a property of the simulator, not of the thesis' data: they depend on its
+variance structure (between-participant spread of the population fitted to Appendix B,
+run-to-run spread, the day-2 change of the feedthrough, remnant, arm-mode mismatch). That
+structure was calibrated so that the default cohort lands in the thesis bands of
+validation/calibration.tsv (Fig. 11 VAF medians and IQRs, Fig. 14 participant means and tails,
+Table 3, Table 4, Table 5-2, Figs. 17-18); bands it does not reach are listed there, and power
+inherits those misses. Another calibration within the same bands can give other power.
+"""

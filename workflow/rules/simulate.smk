@@ -55,9 +55,9 @@ rule calibration_check:
         "results/{cohort}/logs/calibration_check/calibration_check.log",
     benchmark:
         "results/{cohort}/benchmarks/calibration_check.tsv"
-    threads: 1
     conda:
         "../envs/bdft.yaml"
+    threads: 1
     resources:
         mem_mb=500,
         runtime=5,
