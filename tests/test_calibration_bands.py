@@ -32,7 +32,13 @@ TABLES = {
 # Bands the default cohort does not reach with the calibrated defaults (docs/simulator.md,
 # "Calibration"): listed, with the reason, so that the test fails if one of them starts to pass
 # unnoticed or another one stops passing.
-KNOWN_OUTSIDE: dict[tuple[str, str, str], str] = {}
+KNOWN_OUTSIDE: dict[tuple[str, str, str], str] = {
+    ("fig11_vaf_median", "HOR", "OSFA"): "92.3 % vs <= 92: trades against Table 3 HOR zeta",
+    ("table3_relative_spread", "HOR", "zeta"): "21.25 % vs <= 21.19: trades against the VAF",
+    ("fig11_vaf_iqr", "HOR", "OSFA"): "9.0 %: Appendix B's own spread gives 8.8 % noise-free",
+    ("fig11_vaf_iqr", "VER", "OSFA"): "10.3 %: Appendix B's own spread gives 9.1 % noise-free",
+    ("verdict", "H2", "both"): "accepted (HOR p = 0.041) under issue 13's rules, not tuned",
+}
 
 
 @pytest.fixture(scope="module")

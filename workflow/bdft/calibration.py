@@ -91,13 +91,16 @@ def spread_measures(relative_spread: pd.DataFrame) -> list[dict]:
 
 def step_measures(step_endpoints: pd.DataFrame, gain_optimum: pd.DataFrame | None) -> list[dict]:
     """Fig. 17: median over participants of the mean endpoint SD [mm] per cancellation; Fig. 18:
-    OSFA gain optimum [mm/(m/s^2)] and its reduction against cancellation off [%]."""
+    OSFA gain optimum [mm/(m/s^2)] and its reduction against cancellation off [%]. Both for the
+    pooled endpoint SD (the ``sd_mm`` of step_endpoints.tsv, Fig. 17's definition)."""
     rows = []
     means = step_endpoints.groupby(["condition", "cancellation", "participant_id"])["sd_mm"].mean()
     for (cond, canc), grp in means.groupby(level=["condition", "cancellation"]):
         rows.append({"measure": "fig17_endpoint_sd", "condition": cond, "model": canc,
                      "reached": float(grp.median())})
     if gain_optimum is not None:
+        if "endpoint_sd" in gain_optimum:  # issue 13: one optimum per SD definition; sd_mm's
+            gain_optimum = gain_optimum[gain_optimum["endpoint_sd"] == "pooled"]
         for r in gain_optimum.itertuples():
             rows.append({"measure": "fig18_gain_optimum", "condition": r.condition,
                          "model": "OSFA", "reached": float(r.G_opt)})
@@ -125,7 +128,8 @@ def correlation_measures(correlations: pd.DataFrame) -> list[dict]:
 
 def verdict_measures(hypotheses: pd.DataFrame) -> list[dict]:
     """Combined verdicts of H1-H3 (stats/hypotheses.tsv, rows with condition 'both')."""
-    sel = hypotheses[hypotheses["condition"] == "both"]
+    sel = hypotheses[(hypotheses["condition"] == "both")
+                     & hypotheses["hypothesis"].isin(["H1", "H2", "H3"])]
     return [{"measure": "verdict", "condition": r.hypothesis, "model": "both",
              "reached": str(r.verdict)} for r in sel.itertuples()]
 
