@@ -47,7 +47,7 @@ rule calibration_check:
         gain_optimum="results/{cohort}/cancellation/gain_optimum.tsv",
         correlations="results/{cohort}/stats/correlations.tsv",
         hypotheses="results/{cohort}/stats/hypotheses.tsv",
-        targets="resources/paper/calibration_targets.tsv",
+        targets=os.path.join(PAPER_DIR, "calibration_targets.tsv"),
     output:
         table="results/{cohort}/validation/calibration.tsv",
         note="results/{cohort}/validation/built_in.md",
