@@ -53,8 +53,9 @@ def test_calibration_check_rule(run_rule):
     want = vaf[(vaf.condition == "HOR") & (vaf.model == "SA")]["vaf"].median()
     row = table[(table.measure == "fig11_vaf_median") & (table.condition == "HOR")
                 & (table.model == "SA")].iloc[0]
-    assert row.reached == pytest.approx(want, rel=1e-9)
-    assert row.in_band == (88 <= want <= 97)
+    # reached mixes numbers and verdict strings, so the column is read as text
+    assert float(row.reached) == pytest.approx(want, rel=1e-9)
+    assert str(row.in_band) == str(88 <= want <= 97)
     verdicts = table[table.measure == "verdict"]
     assert set(verdicts.condition) == {"H1", "H2", "H3"} and verdicts.reached.notna().all()
     assert "not* independent evidence" in (base / "validation" / "built_in.md").read_text()
