@@ -1836,9 +1836,22 @@ def section_validation(ctx: ReportContext) -> Section | None:
     rec = ctx.table("validation/recovery_summary")
     if not ctx.simulated or rec is None:
         return None
-    return Section("validation", "Simulator check: parameter recovery",
-                   blocks=[recovery_flag(rec), table_block(rec, max_rows=80)],
-                   template="sections/validation.html.j2", nav="Simulator check")
+    blocks = [recovery_flag(rec), table_block(rec, max_rows=80)]
+    calibration = ctx.table("validation/calibration")
+    if calibration is not None:
+        from bdft.calibration import BUILT_IN_NOTE
+
+        inside = _as_bool(calibration["in_band"]) if "in_band" in calibration else None
+        blocks += [h3("What is built in, and what is therefore not independent evidence"),
+                   *[para(p.replace("*", "").replace("`", ""))
+                     for p in BUILT_IN_NOTE.split("\n\n") if p.strip()],
+                   h3("Calibration: the thesis bands the simulator's inputs were tuned to"),
+                   para(f"{int(inside.sum())} of {len(calibration)} bands reached "
+                        "(validation/calibration.tsv; docs/simulator.md)." if inside is not None
+                        else "validation/calibration.tsv"),
+                   long_table("Every calibration band: target, range, reached", calibration)]
+    return Section("validation", "Simulator check: parameter recovery and calibration",
+                   blocks=blocks, template="sections/validation.html.j2", nav="Simulator check")
 
 
 def recovery_flag(rec: pd.DataFrame) -> dict | None:

@@ -331,6 +331,9 @@ def final_targets():
                 f"{base}/validation/recovery.png",
                 f"{base}/validation/cost_comparison.tsv",
             ]
+            if has_evaluation(cohort):
+                # the thesis bands the simulator was calibrated to, and where this cohort lands
+                targets.append(f"{base}/validation/calibration.tsv")
     return targets
 
 
@@ -415,6 +418,8 @@ def report_inputs(wildcards):
         names += REPORT_EVALUATION_TABLES
     if is_simulated(cohort):
         names += REPORT_SIMULATED_TABLES
+        if has_evaluation(cohort):
+            names.append("validation/calibration.tsv")
     tables = [f"{base}/{n}" for n in names]
     fits = [f"{base}/identification/participants/{p}_fits.tsv" for p in participants(cohort)]
     paper = sorted(glob.glob(os.path.join(PAPER_DIR, "*.tsv")))
