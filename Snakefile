@@ -27,6 +27,7 @@ wildcard_constraints:
 
 include: "workflow/rules/common.smk"
 include: "workflow/rules/simulate.smk"
+include: "workflow/rules/import.smk"
 include: "workflow/rules/qc.smk"
 include: "workflow/rules/identification.smk"
 include: "workflow/rules/cancellation.smk"

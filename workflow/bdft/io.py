@@ -54,12 +54,14 @@ RUN_INDEX_COLUMNS = (
     "participant_id", "session", "task", "axis", "run", "condition", "training",
     "log_path", "sidecar_path", "sampling_frequency", "window_start", "window_end",
     "step_dwell", "step_endpoints", "n_samples", "status", "reason", "invalid_file",
+    "n_liftoffs", "liftoff_s", "edge_fraction",
 )
 EXCLUDED_COLUMNS = ("participant_id", "session", "run", "file", "reason")
 
 DEFAULT_SETTINGS = {
     "qc": {"screen_width_mm": 304.128, "screen_height_mm": 228.096, "max_abs_accel": 50.0,
-           "time_rtol": 1.0e-6},
+           "time_rtol": 1.0e-6, "max_liftoff_s": 0.25, "max_liftoff_fraction": 0.01,
+           "max_edge_fraction": 0.02, "edge_margin_mm": 0.3},
     "signals": {"measurement_time_s": 81.92},
     "conditions": {
         "HOR": {"motion_axis": "y", "acceleration": "accel_y", "input": "touch_y", "target": "target_y"},
@@ -608,6 +610,77 @@ def check_contact_in_window(path, contact: np.ndarray, time: np.ndarray, samples
                              f"the measurement window (first {_where(time, first)})")
 
 
+def contact_gaps(contact: np.ndarray, samples: slice) -> list[tuple[int, int]]:
+    """Lift-offs touching the measurement window: (first, stop) sample ranges of contact 0,
+    each extended to its whole length in the run (it may begin before the window)."""
+    off = np.asarray(contact) == 0
+    inside = np.zeros(off.size, dtype=bool)
+    inside[samples] = True
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], off.astype(np.int8), [0]])))
+    gaps = list(zip(edges[::2], edges[1::2], strict=True))
+    return [(int(a), int(b)) for a, b in gaps if inside[a:b].any()]
+
+
+def bridge_liftoffs(path, data: dict[str, np.ndarray], time: np.ndarray, samples: slice,
+                    fs: float, qc: dict) -> tuple[int, float, dict[str, np.ndarray]]:
+    """Tolerant contact check: brief lift-offs in the window bridged by interpolation.
+
+    A gap of contact 0 that touches the window and lasts at most ``qc.max_liftoff_s`` is bridged:
+    touch_y and touch_z are interpolated linearly between the last sample before and the first
+    after it (the finger was off, the panel held or lost its position). All gaps together may
+    cover at most ``qc.max_liftoff_fraction`` of the window. A longer gap, too many, or one
+    without contact on both sides (at the start or end of the run) is a :class:`RunError`, as
+    is any lift-off when both limits are 0 (the strict check of issue 2).
+    Returns (n_liftoffs, seconds bridged inside the window, the bridged touch columns).
+    """
+    gaps = contact_gaps(data["contact"], samples)
+    if not gaps:
+        return 0, 0.0, {}
+    n_window = samples.stop - samples.start
+    max_len = qc["max_liftoff_s"] * fs + 1e-9
+    if qc["max_liftoff_s"] <= 0 or qc["max_liftoff_fraction"] <= 0:
+        check_contact_in_window(path, data["contact"], time, samples)
+    bridged = {c: data[c].copy() for c in ("touch_y", "touch_z")}
+    in_window = 0
+    for a, b in gaps:
+        length = b - a
+        if length > max_len:
+            raise RunError(path, f"finger off the screen (contact = 0) for {length / fs:.3g} s "
+                                 f"({length} samples from {_where(time, a)}), longer than "
+                                 f"qc.max_liftoff_s = {qc['max_liftoff_s']:g} s")
+        if a == 0 or b >= len(time):
+            raise RunError(path, f"finger off the screen (contact = 0) from {_where(time, a)} to "
+                                 f"the {'start' if a == 0 else 'end'} of the run: a lift-off "
+                                 f"needs contact on both sides to be bridged")
+        for c, values in bridged.items():
+            values[a:b] = np.interp(np.arange(a, b), [a - 1, b], [values[a - 1], values[b]])
+        in_window += min(b, samples.stop) - max(a, samples.start)
+    if in_window > qc["max_liftoff_fraction"] * n_window + 1e-9:
+        raise RunError(path, f"finger off the screen (contact = 0) in {len(gaps)} lift-off(s) "
+                             f"totalling {in_window / fs:.3g} s, more than "
+                             f"qc.max_liftoff_fraction = {qc['max_liftoff_fraction']:g} of the "
+                             f"{n_window / fs:.4g} s measurement window")
+    return len(gaps), in_window / fs, bridged
+
+
+def edge_fraction(path, data: dict[str, np.ndarray], time: np.ndarray, samples: slice,
+                  qc: dict) -> float:
+    """Fraction of the window with the touch held at a screen edge (clipping): |touch_y| or
+    |touch_z| within ``qc.edge_margin_mm`` of half the screen size. More than
+    ``qc.max_edge_fraction`` is a :class:`RunError`."""
+    half = {"y": qc["screen_width_mm"] / 2.0, "z": qc["screen_height_mm"] / 2.0}
+    at_edge = np.zeros(samples.stop - samples.start, dtype=bool)
+    for ax, limit in half.items():
+        at_edge |= np.abs(data[f"touch_{ax}"][samples]) >= limit - qc["edge_margin_mm"]
+    fraction = float(at_edge.mean()) if at_edge.size else 0.0
+    if fraction > qc["max_edge_fraction"]:
+        first = samples.start + int(np.flatnonzero(at_edge)[0])
+        raise RunError(path, f"touch at the screen edge (clipped) for {100 * fraction:.3g} % of "
+                             f"the measurement window, more than qc.max_edge_fraction = "
+                             f"{100 * qc['max_edge_fraction']:g} % (first {_where(time, first)})")
+    return fraction
+
+
 # --------------------------------------------------------------------------------------------
 # Run level: one run, one participant
 
@@ -671,7 +744,13 @@ def validate_run(run: dict, settings: dict, row: dict, on_valid=None) -> dict:
     samples = check_window(log_path, sidecar_path, len(time), sidecar.sampling_frequency, sidecar.window,
                            run["task"], settings["signals"]["measurement_time_s"], qc["time_rtol"])
     check_values(log_path, data, time, qc)
-    check_contact_in_window(log_path, data["contact"], time, samples)
+    n_liftoffs, liftoff_s, bridged = bridge_liftoffs(log_path, data, time, samples,
+                                                     sidecar.sampling_frequency, qc)
+    data.update(bridged)
+    row["edge_fraction"] = edge_fraction(log_path, data, time, samples, qc)
+    row["n_liftoffs"], row["liftoff_s"] = n_liftoffs, liftoff_s
+    if bridged:  # later stages see the bridged touch
+        table = table.assign(**bridged)
     if on_valid is not None:
         on_valid(row, table)
     return row

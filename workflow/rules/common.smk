@@ -57,9 +57,65 @@ def is_simulated(cohort):
 
 def raw_dir(cohort):
     """Directory of the cohort's raw logs (spec section 2)."""
-    if is_simulated(cohort):
+    if is_simulated(cohort) or is_imported(cohort):
         return f"results/{cohort}/raw"
     return os.path.normpath(cohort_source(cohort)["raw_dir"])
+
+
+# --- cohorts imported from a lab's own export (issue 12; rules in import.smk) ---------------
+
+
+def is_imported(cohort):
+    return "import" in cohort_source(cohort)
+
+
+def import_source(cohort):
+    """The cohort's `import:` block: runs (sheet), format, participants (beside the sheet)."""
+    return cohort_source(cohort)["import"]
+
+
+def import_sheet_rows(cohort, participant=None):
+    """Rows of the cohort's run sheet as text (empty cells left out), read with the csv module
+    (no pandas while the DAG is built); one participant's only when ``participant`` is given.
+    Each row keeps its line number (sheet_row) for the error messages of the import."""
+    import csv
+
+    sheet = import_source(cohort)["runs"]
+    if not os.path.isfile(sheet):
+        raise ValueError(f"cohort {cohort}: the run sheet {sheet} does not exist")
+    with open(sheet, newline="") as fh:
+        rows = [
+            {k: v for k, v in row.items() if v not in ("", None)} | {"sheet_row": i}
+            for i, row in enumerate(csv.DictReader(fh, delimiter="\t"), start=2)
+        ]
+    if participant is not None:
+        rows = [r for r in rows if r.get("participant_id") == participant]
+    return rows
+
+
+def imported_participants(cohort):
+    return sorted({r["participant_id"] for r in import_sheet_rows(cohort) if "participant_id" in r})
+
+
+def imported_source_files(wildcards):
+    """The source files of one participant's runs (paths relative to the sheet)."""
+    base = os.path.dirname(import_source(wildcards.cohort)["runs"])
+    files = {
+        os.path.normpath(os.path.join(base, v))
+        for row in import_sheet_rows(wildcards.cohort, wildcards.participant)
+        for k, v in row.items()
+        if k == "path" or k.startswith("path_")
+    }
+    return sorted(files)
+
+
+def imported_cohort_files(cohort):
+    """What the cohort-level check of an imported cohort reads: the imported participants.tsv
+    and every participant's directory (outputs of import.smk)."""
+    root = raw_dir(cohort)
+    return [os.path.join(root, "participants.tsv")] + [
+        os.path.join(root, p) for p in participants(cohort)
+    ]
 
 
 def truth_dir(cohort):
@@ -81,6 +137,8 @@ def participants(cohort):
     if is_simulated(cohort):
         n = cohort_source(cohort)["simulate"].get("n_participants", 18)
         return [f"sub-{i:02d}" for i in range(1, n + 1)]
+    if is_imported(cohort):
+        return imported_participants(cohort)
     root = raw_dir(cohort)
     if not os.path.isdir(root):
         raise ValueError(f"cohort {cohort}: raw_dir {root} is not a directory")
@@ -96,6 +154,8 @@ def has_evaluation(cohort):
     session = config["sessions"]["evaluation"]
     if is_simulated(cohort):
         return cohort_source(cohort)["simulate"].get("evaluation_session", True)
+    if is_imported(cohort):
+        return session in {r["session"] for r in import_sheet_rows(cohort)}
     return any(
         os.path.isdir(os.path.join(raw_dir(cohort), p, session)) for p in participants(cohort)
     )
@@ -105,6 +165,8 @@ def participant_raw_inputs(wildcards):
     """Raw files one participant's job reads (never another participant's)."""
     if is_simulated(wildcards.cohort):
         return [raw_dir(wildcards.cohort)]
+    if is_imported(wildcards.cohort):
+        return [os.path.join(raw_dir(wildcards.cohort), wildcards.participant)]
     root = os.path.join(raw_dir(wildcards.cohort), wildcards.participant)
     return sorted(
         f for f in glob.glob(os.path.join(root, "**", "*"), recursive=True) if os.path.isfile(f)
@@ -115,6 +177,8 @@ def cohort_raw_inputs(wildcards):
     """What the cohort-level check reads: the directory listing and the participant tables."""
     if is_simulated(wildcards.cohort):
         return [raw_dir(wildcards.cohort)]
+    if is_imported(wildcards.cohort):
+        return imported_cohort_files(wildcards.cohort)
     root = raw_dir(wildcards.cohort)
     files = [os.path.join(root, "participants.tsv")]
     files += sorted(glob.glob(os.path.join(root, "sub-*", "sub-*_sessions.tsv")))

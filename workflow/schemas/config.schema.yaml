@@ -24,10 +24,13 @@ properties:
           type: string
         simulate:
           $ref: "#/$defs/simulate"
+        import:
+          $ref: "#/$defs/import"
         description: {type: string}
       oneOf:
         - required: [raw_dir]
         - required: [simulate]
+        - required: [import]
   run_cohorts:
     description: >-
       Names of the cohorts to analyse, each a key of cohorts; default: every cohort in
@@ -397,7 +400,88 @@ properties:
         type: number
         default: 50.0
       time_rtol: {description: Relative tolerance on the sampling interval., type: number, default: 1.0e-6}
+      max_liftoff_s:
+        description: >
+          Longest lift-off (contact 0) inside a measurement window that is bridged by linear
+          interpolation of the touch and recorded (qc/run_index.tsv n_liftoffs, liftoff_s); a
+          longer one makes the run invalid. 0 = any lift-off is invalid (docs/import.md).
+        type: number
+        minimum: 0
+        default: 0.25
+      max_liftoff_fraction:
+        description: Largest share of the measurement window that all bridged lift-offs together may cover.
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.01
+      max_edge_fraction:
+        description: >
+          Largest share of the measurement window with the touch held at a screen edge
+          (clipping, qc/run_index.tsv edge_fraction); more makes the run invalid.
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.02
+      edge_margin_mm:
+        description: A touch within this distance of an edge counts as at the edge (about one pixel).
+        type: number
+        minimum: 0
+        default: 0.3
+  models:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      osfa_exclude_diagnosed:
+        description: >
+          Leave participants with a plausibility diagnostic (identification/diagnostics.tsv:
+          flipped axis, unit error, clock offset) out of the OSFA average (true, default), or
+          average them in and only flag them (false).
+        type: boolean
+        default: true
+  diagnostics:
+    description: Plausibility checks after identification (identification/diagnostics.tsv, docs/import.md).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      flip_phase_deg:
+        description: "|phase| of the FRF at the lowest disturbance lines above which an axis is taken as flipped."
+        type: number
+        default: 135.0
+      flip_target_correlation:
+        description: Correlation of touch and target below which the touch moves opposite to the target.
+        type: number
+        default: -0.5
+      gain_factor:
+        description: A low-frequency FRF gain more than this factor outside the Appendix B range is a unit error.
+        type: number
+        minimum: 1
+        default: 3.0
+      max_tau_s:
+        description: A delay above this [s] (or at the lower bound 0) points to a clock offset between streams.
+        type: number
+        default: 0.3
+      lowest_lines:
+        description: Disturbance lines (from the lowest) used for the phase and gain checks.
+        type: integer
+        minimum: 1
+        default: 2
 $defs:
+  import:
+    description: >
+      A lab's own export (spec section 5, docs/import.md): rule import_participant writes it to
+      results/<cohort>/raw/ in the layout of spec section 2.
+    type: object
+    additionalProperties: false
+    required: [runs, format]
+    properties:
+      runs: {description: "The run sheet (TSV, workflow/schemas/runs.schema.yaml).", type: string}
+      format: {description: "The format file (YAML, workflow/schemas/format.schema.yaml).", type: string}
+      participants:
+        description: The participants table, relative to the run sheet (default participants.tsv beside it).
+        type: string
+        default: participants.tsv
   simulate:
     description: Design and seed of the built-in simulator of the thesis' experiment (bdft.simulate).
     type: object
