@@ -141,14 +141,16 @@ def _write_mat(path: Path, touch: pd.DataFrame, motion: pd.DataFrame, version: s
 
 
 def write_lab_export(raw_dir, out_dir, seed: int = 12, kinds=KINDS, liftoff_runs=1,
-                     edge_runs=1, flip_touch_z=False, accel_unit_scale=1.0) -> Path:
+                     edge_runs=1, flip_touch_z=False, accel_unit_scale=1.0,
+                     faulty=None) -> Path:
     """Export every run of the contract cohort ``raw_dir`` as a lab would to ``out_dir``.
 
     Runs cycle through ``kinds``. The first ``liftoff_runs`` analysed identification runs get
     two lift-offs (0.10 and 0.15 s); the first ``edge_runs`` training runs a 0.3 s clip at the
     left edge. ``flip_touch_z`` writes the touch rows growing upwards while the format says
     down (a flipped axis); ``accel_unit_scale`` multiplies the logged acceleration (9.80665:
-    m/s^2 written where the format says g). Returns the run sheet; the format file is
+    m/s^2 written where the format says g), both for the participants in ``faulty`` (default
+    all). Returns the run sheet; the format file is
     ``out_dir/format.yaml`` and the participants table ``out_dir/participants.tsv``.
     """
     raw_dir, out_dir = Path(raw_dir), Path(out_dir)
@@ -171,11 +173,12 @@ def write_lab_export(raw_dir, out_dir, seed: int = 12, kinds=KINDS, liftoff_runs
             if sidecar["Training"] and n_edge < edge_runs:
                 edge, n_edge = (40.0, 0.3), n_edge + 1
             touch = touch_events(log, rng, liftoffs, edge)
-            if flip_touch_z:
+            fault = faulty is None or pdir.name in faulty
+            if flip_touch_z and fault:
                 touch["touch_y_px"] = SIZE_PX[1] - touch["touch_y_px"]
             motion = motion_log(log, sidecar, run["axis"])
             for c in ("acc_sway_g", "acc_heave_g"):
-                motion[c] = motion[c] * accel_unit_scale
+                motion[c] = motion[c] * (accel_unit_scale if fault else 1.0)
             kind = kinds[i % len(kinds)]
             i += 1
             stem = f"{pdir.name[4:]}_{run['session'][4:]}_{run['task']}_{run['axis']}_{run['run']}"

@@ -652,7 +652,7 @@ def bridge_liftoffs(path, data: dict[str, np.ndarray], time: np.ndarray, samples
             raise RunError(path, f"finger off the screen (contact = 0) from {_where(time, a)} to "
                                  f"the {'start' if a == 0 else 'end'} of the run: a lift-off "
                                  f"needs contact on both sides to be bridged")
-        for c, values in bridged.items():
+        for values in bridged.values():
             values[a:b] = np.interp(np.arange(a, b), [a - 1, b], [values[a - 1], values[b]])
         in_window += min(b, samples.stop) - max(a, samples.start)
     if in_window > qc["max_liftoff_fraction"] * n_window + 1e-9:

@@ -779,10 +779,39 @@ def partial_pooling(fits: pd.DataFrame, structure: str, included=None,
             pd.DataFrame(comp_rows, columns=PP_COMPONENT_COLUMNS))
 
 
+def mark_diagnosed(sa: pd.DataFrame, diagnosed: pd.DataFrame | None, parameters,
+                   exclude: bool) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(SA with ``diagnosed`` and ``likely_cause`` columns, OSFA) for a diagnosed table of
+    participant_id, condition, likely_cause. With ``exclude`` the OSFA of a condition averages
+    only its undiagnosed participants (``excluded_participants`` names the others); otherwise
+    every participant is in and the OSFA row lists the diagnosed ones as ``diagnosed_in``."""
+    sa = sa.copy()
+    pairs = {} if diagnosed is None or diagnosed.empty else {
+        (r["participant_id"], r["condition"]): r["likely_cause"]
+        for r in diagnosed.to_dict("records")}
+    keys = list(zip(sa["participant_id"], sa["condition"], strict=True))
+    sa["diagnosed"] = [k in pairs for k in keys]
+    sa["likely_cause"] = [pairs.get(k, "") for k in keys]
+    if not pairs:
+        return sa, one_size_fits_all(sa.drop(columns=["diagnosed", "likely_cause"]), parameters)
+    kept = sa[~sa["diagnosed"]] if exclude else sa
+    osfa = one_size_fits_all(kept.drop(columns=["diagnosed", "likely_cause"]), parameters)
+    listed = sa[sa["diagnosed"]].groupby("condition")["participant_id"].agg(",".join)
+    column = "excluded_participants" if exclude else "diagnosed_in"
+    osfa[column] = osfa["condition"].map(listed).fillna("")
+    missing = sorted(set(sa["condition"]) - set(osfa["condition"]))
+    if missing:
+        raise ValueError(f"every participant of condition(s) {', '.join(missing)} is diagnosed: "
+                         f"no OSFA model is left (see identification/diagnostics.tsv; "
+                         f"models.osfa_exclude_diagnosed: false averages them in)")
+    return sa, osfa
+
+
 def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str,
                  low_vaf_pct: float = 70.0, include_failed: bool = False, included=None,
                  pp_min_participants: int = PP_MIN_PARTICIPANTS, bounds=None,
-                 bound_tolerance: float = 0.001) -> dict[str, pd.DataFrame]:
+                 bound_tolerance: float = 0.001, diagnosed: pd.DataFrame | None = None,
+                 osfa_exclude_diagnosed: bool = True) -> dict[str, pd.DataFrame]:
     """Run, SA, OSFA and PP models of a cohort and the VAF of each on every identification run.
 
     Failed fits (:func:`classify_fits` with ``low_vaf_pct`` and ``include_failed``) are kept out
@@ -799,6 +828,10 @@ def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str,
     parameters (for the JSON documents). VAF: :func:`bdft.fit.variance_accounted_for` on the
     run's disturbance lines, in sample (models ``run``, ``SA``, ``OSFA``, ``PP``) and
     leave-one-run-out (``SA_loro``, ``OSFA_loro``, ``PP_loro``: :func:`leave_one_run_out`).
+    ``diagnosed``: participants and conditions with a plausibility diagnostic
+    (:func:`bdft.diagnostics.diagnosed`), flagged beside their SA models and, with
+    ``osfa_exclude_diagnosed``, left out of that condition's (in-sample) OSFA average
+    (:func:`mark_diagnosed`).
     """
     from bdft.fit import variance_accounted_for
 
@@ -820,7 +853,7 @@ def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str,
     run_parameters = run_parameters[lead + [c for c in run_parameters.columns if c not in lead]]
 
     sa = subject_average(fits, names)
-    osfa = one_size_fits_all(sa, names)
+    sa, osfa = mark_diagnosed(sa, diagnosed, names, osfa_exclude_diagnosed)
     lower, upper = bounds if bounds is not None else (None, None)
     usable = pp_usable_runs(fits, structure, lower, upper, bound_tolerance)
     pp, pp_components = partial_pooling(fits, structure, mask, pp_min_participants, usable)

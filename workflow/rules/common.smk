@@ -381,6 +381,7 @@ def final_targets():
             f"{base}/identification/models.tsv",
             f"{base}/identification/relative_spread.tsv",
             f"{base}/identification/frequency_grid.tsv",
+            f"{base}/identification/diagnostics.tsv",
             f"{base}/report/index.html",
         ]
         targets += [p.format(cohort=cohort) for p in IDENTIFICATION_OUTPUTS]

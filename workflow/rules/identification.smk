@@ -106,6 +106,48 @@ rule frequency_grid:
         "../scripts/frequency_grid.py"
 
 
+# Plausibility checks of every identified run (issue 12; bdft.diagnostics): the touch moving
+# opposite to the target or the FRF phase near 180 deg at the lowest lines (a flipped axis),
+# the low-frequency gain far outside Appendix B or G at a bound (a unit error, naming the unit
+# that would fit), the delay above diagnostics.max_tau_s or at 0 (a clock offset). One row per
+# fired check; diagnosed.tsv lists the participants and conditions flagged in half or more of
+# their runs, which build_models marks beside their SA models (and leaves out of the OSFA
+# average with models.osfa_exclude_diagnosed).
+rule diagnose_identification:
+    input:
+        frf=for_each_participant(
+            "results/{cohort}/identification/participants/{participant}_frf.tsv"
+        ),
+        fits=for_each_participant(
+            "results/{cohort}/identification/participants/{participant}_fits.tsv"
+        ),
+        windows=for_each_participant(
+            "results/{cohort}/qc/participants/{participant}_identification.npz"
+        ),
+        appendix_b=os.path.join(
+            workflow.basedir, "resources", "paper", "appendix_b_parameters.tsv"
+        ),
+    output:
+        diagnostics="results/{cohort}/identification/diagnostics.tsv",
+        diagnosed="results/{cohort}/identification/diagnosed.tsv",
+    params:
+        structure=config["model"]["structure"],
+        conditions=config["conditions"],
+        settings=config["diagnostics"],
+    log:
+        "results/{cohort}/logs/diagnose_identification/diagnose_identification.log",
+    benchmark:
+        "results/{cohort}/benchmarks/diagnose_identification.tsv"
+    threads: 1
+    conda:
+        "../envs/bdft.yaml"
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    script:
+        "../scripts/diagnose_identification.py"
+
+
 # III.B.3: the subject-average (SA) model of a participant is the mean of their run parameters
 # per condition, the one-size-fits-all (OSFA) model the mean of the SA parameters; the partially
 # pooled (PP) model shrinks each participant's mean of log G, log omega, log zeta and tau towards
@@ -127,6 +169,7 @@ rule build_models:
         fits=for_each_participant(
             "results/{cohort}/identification/participants/{participant}_fits.tsv"
         ),
+        diagnosed="results/{cohort}/identification/diagnosed.tsv",
     output:
         run_parameters="results/{cohort}/identification/run_parameters.tsv",
         models="results/{cohort}/identification/models.tsv",
@@ -153,6 +196,7 @@ rule build_models:
         pp_min_participants=config["model"]["pp_min_participants"],
         bounds=config["model"]["structures"][config["model"]["structure"]],
         bound_tolerance=config["fit"]["bound_tolerance"],
+        osfa_exclude_diagnosed=config["models"]["osfa_exclude_diagnosed"],
     script:
         "../scripts/build_models.py"
 

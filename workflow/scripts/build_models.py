@@ -22,11 +22,19 @@ with rule_logging(snakemake) as log:
     if fits.empty:
         raise ValueError("no identification run in the cohort: nothing to model")
     bounds = snakemake.params.bounds
+    diagnosed = pd.read_csv(snakemake.input.diagnosed, sep="\t", dtype=str,
+                            keep_default_na=False)
     out = models.build_models(frf, fits, structure, low_vaf_pct=snakemake.params.low_vaf_pct,
                               include_failed=snakemake.params.include_failed,
                               pp_min_participants=snakemake.params.pp_min_participants,
                               bounds=(bounds["lower"], bounds["upper"]),
-                              bound_tolerance=snakemake.params.bound_tolerance)
+                              bound_tolerance=snakemake.params.bound_tolerance,
+                              diagnosed=diagnosed,
+                              osfa_exclude_diagnosed=snakemake.params.osfa_exclude_diagnosed)
+    for row in diagnosed.itertuples():
+        log.warning("%s %s diagnosed (%s): %s", row.participant_id, row.condition, row.checks,
+                    "left out of the OSFA" if snakemake.params.osfa_exclude_diagnosed
+                    else "averaged into the OSFA")
     for name in ("run_parameters", "models", "model_vaf", "relative_spread", "left_out",
                  "pp_components"):
         io.write_tsv(out[name], snakemake.output[name])
