@@ -466,6 +466,78 @@ def _add_plot_run(subparsers) -> None:
 
 
 # --------------------------------------------------------------------------------------------
+# bdft import, bdft validate (issue 12)
+
+
+def cmd_import(args) -> int:
+    """Convert a lab's export (run sheet + format file, spec section 5) into a cohort in the
+    layout of spec section 2 (what rule import_participant does per participant)."""
+    from bdft import labimport
+
+    config = load_config(args.config)
+    start = time.perf_counter()
+    summary = labimport.import_cohort(args.sheet, args.format, args.out_dir, args.participants,
+                                      config["signals"]["measurement_time_s"])
+    print(f"imported {summary['participant_id'].nunique()} participants, {len(summary)} runs "
+          f"into {args.out_dir} in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+def _add_import(subparsers) -> None:
+    p = subparsers.add_parser(
+        "import", help="convert a lab's own export into a cohort (spec section 5)",
+        description=cmd_import.__doc__ + "\nSee docs/import.md.",
+        formatter_class=HelpFormatter,
+    )
+    p.add_argument("sheet", help="run sheet (TSV, workflow/schemas/runs.schema.yaml)")
+    p.add_argument("format", help="format file (YAML, workflow/schemas/format.schema.yaml)")
+    p.add_argument("out_dir", help="where to write the cohort (spec section 2)")
+    p.add_argument("--participants", help="participants table relative to the sheet "
+                                          "(default: participants.tsv beside it)")
+    p.add_argument("--config", help="workflow config YAML (signals.measurement_time_s; "
+                                    "default: the thesis' settings)")
+    _add_debug(p)
+    p.set_defaults(func=cmd_import)
+
+
+def cmd_validate(args) -> int:
+    """Judge a cohort in the layout of spec section 2 without running the workflow: every
+    error and warning with its file, then a summary; exit status 1 on any error."""
+    import json
+
+    from bdft import io
+
+    config = load_config(args.config)
+    settings = {k: config[k] for k in ("qc", "signals", "conditions")}
+    result = io.judge_cohort(_raw_dir(args.raw_dir), settings,
+                             (config["sessions"]["identification"],))
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        for level in ("errors", "warnings"):
+            for issue in result[level]:
+                print(f"{level[:-1].upper()} {issue['file']}: {issue['problem']}")
+        s = result["summary"]
+        print(f"{s['raw_dir']}: {s['participants']} participants, {s['runs']} runs "
+              f"({s['runs_ok']} valid), {s['errors']} error(s), {s['warnings']} warning(s)")
+    return 1 if result["errors"] else 0
+
+
+def _add_validate(subparsers) -> None:
+    p = subparsers.add_parser(
+        "validate", help="check a cohort's raw data (spec section 2) without the workflow",
+        description=cmd_validate.__doc__ + "\nSee docs/import.md.",
+        formatter_class=HelpFormatter,
+    )
+    p.add_argument("raw_dir", help="cohort directory in the layout of spec section 2")
+    p.add_argument("--config", help="workflow config YAML (qc, signals, conditions, sessions; "
+                                    "default: the thesis' settings)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    _add_debug(p)
+    p.set_defaults(func=cmd_validate)
+
+
+# --------------------------------------------------------------------------------------------
 # the parser
 
 
@@ -515,6 +587,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_identify(subparsers)
     _add_simulate(subparsers)
     _add_plot_run(subparsers)
+    _add_import(subparsers)
+    _add_validate(subparsers)
     return parser
 
 

@@ -828,3 +828,65 @@ def combine_run_indexes(indexes: list[pd.DataFrame], participants: list[str]) ->
     extra = sorted(c for c in combined.columns if c not in RUN_INDEX_COLUMNS)
     combined = combined[[*RUN_INDEX_COLUMNS, *extra]]
     return combined.sort_values(["participant_id", "session", "run"], kind="stable").reset_index(drop=True)
+
+
+# --------------------------------------------------------------------------------------------
+# A whole cohort judged at once (`bdft validate`)
+
+
+def judge_cohort(raw_dir, settings: dict | None = None,
+                 sessions_required=("ses-1",)) -> dict:
+    """Every error and warning of a cohort in the format of spec section 2, without stopping
+    at the first (as the BIDS validator does); each log is read once.
+
+    Errors: the structural problem :func:`scan_cohort` finds first, each participant's own
+    structural problem, and every run that :func:`validate_participant_runs` would exclude.
+    Warnings: the repairs of the tolerant QC (bridged lift-offs, touch at the screen edge).
+    Returns {"errors": [...], "warnings": [...], "summary": {...}}, each issue a dict with
+    file, problem and the participant/session/run it concerns.
+    """
+    root = Path(raw_dir)
+    errors, warnings, seen = [], [], set()
+    n_runs = n_ok = 0
+
+    def add(target, path, problem, **ids):
+        key = (str(path), problem)
+        if key not in seen:
+            seen.add(key)
+            target.append({"file": str(path), "problem": problem, **ids})
+
+    try:
+        scan_cohort(root, sessions_required=sessions_required)
+    except CohortError as exc:
+        add(errors, exc.path, exc.problem)
+    try:
+        dirs = participant_dirs(root)
+    except CohortError as exc:
+        add(errors, exc.path, exc.problem)
+        dirs = []
+    for pid in dirs:
+        try:
+            index = validate_participant_runs(root / pid, pid, settings, on_invalid="exclude")
+        except CohortError as exc:
+            add(errors, exc.path, exc.problem, participant_id=pid)
+            continue
+        for row in index.to_dict("records"):
+            n_runs += 1
+            ids = {"participant_id": pid, "session": row["session"], "run": int(row["run"])}
+            if row["status"] != "ok":
+                paths = [p for p in (row["log_path"], row["sidecar_path"]) if isinstance(p, str)]
+                path = next((p for p in paths if Path(p).name == row["invalid_file"]), paths[0])
+                add(errors, path, row["reason"], **ids)
+                continue
+            n_ok += 1
+            if row["n_liftoffs"]:
+                add(warnings, row["log_path"], f"{row['n_liftoffs']} lift-off(s) totalling "
+                                              f"{row['liftoff_s']:.3g} s bridged in the "
+                                              f"measurement window", **ids)
+            if row["edge_fraction"]:
+                add(warnings, row["log_path"], f"touch at the screen edge (clipped) for "
+                                              f"{100 * row['edge_fraction']:.3g} % of the "
+                                              f"measurement window", **ids)
+    summary = {"raw_dir": str(root), "participants": len(dirs), "runs": n_runs, "runs_ok": n_ok,
+               "errors": len(errors), "warnings": len(warnings)}
+    return {"errors": errors, "warnings": warnings, "summary": summary}
