@@ -229,8 +229,16 @@ RUN_CASES = {
     "contact not 0/1": (_log(_set("contact", [50, 51], 2)), "column contact has 2 value(s) other than 0 or 1"),
     "acceleration implausible": (_log(_set("accel_y", [4000], 51.0)),
                                  "column accel_y exceeds 50 m/s^2 (qc.max_abs_accel) for 1 sample(s)"),
-    "finger off inside window": (_log(_set("contact", list(range(5000, 5010)), 0)),
-                                 "finger off the screen (contact = 0) for 10 sample(s) inside the measurement window (first at time 50 s)"),
+    # a lift-off longer than qc.max_liftoff_s (0.25 s) is not bridged
+    "finger off inside window": (_log(_set("contact", list(range(5000, 5030)), 0)),
+                                 "finger off the screen (contact = 0) for 0.3 s (30 samples, first at time 50 s), longer than qc.max_liftoff_s = 0.25 s"),
+    # four bridgeable 0.24 s lift-offs: 0.96 s, more than 1 % of the 81.92 s window
+    "lift-offs over 1 % of the window": (
+        _log(_set("contact", [i for s in (2000, 3000, 4000, 5000) for i in range(s, s + 24)], 0)),
+        "in 4 lift-off(s) totalling 0.96 s, more than qc.max_liftoff_fraction = 0.01"),
+    # 2 % of the window is 164 samples; 200 samples held at the right edge
+    "touch clipped at the edge": (_log(_set("touch_y", list(range(3000, 3200)), 152.064)),
+                                  "touch at the screen edge (clipped) for 2.44 % of the measurement window, more than qc.max_edge_fraction = 2 %"),
     "finger off in step run": (_log(_set("contact", [8999], 0), run=STEP), "finger off the screen"),
     "not gzip": (_write_raw_log(b"time\tcontact\n0\t1\n", gz=False), "cannot read the log"),
     "empty log": (_write_raw_log(b""), "the log is empty"),
@@ -437,3 +445,80 @@ def test_combine_run_indexes_checks_participants(cohort):
     assert list(combined["participant_id"].unique()) == list(factory.PARTICIPANTS)
     with pytest.raises(io.CohortError, match="differ from the cohort"):
         io.combine_run_indexes(indexes[:1], list(factory.PARTICIPANTS))
+
+
+# --------------------------------------------------------------------------------------------
+# Tolerant QC (issue 12): brief lift-offs bridged, edge clipping counted
+
+
+def _kept_tables(root, settings=None):
+    """Run index and the logs as validation hands them on (after any repair)."""
+    kept = {}
+    participants, _, _ = io.scan_cohort(root)
+    index = pd.concat([io.validate_participant_runs(
+        root / p, p, settings, on_valid=lambda row, table: kept.update({row["log_path"]: table}))
+        for p in participants["participant_id"]], ignore_index=True)
+    return index, kept
+
+
+def test_brief_liftoffs_are_bridged_by_interpolation_and_recorded(cohort):
+    log, _ = files(cohort)
+    original = io.read_run(log)
+    gaps = [range(5000, 5010), range(6000, 6015)]  # 0.10 s and 0.15 s at 100 Hz
+    _log(_set("contact", [i for g in gaps for i in g], 0))(cohort)
+    index, kept = _kept_tables(cohort)
+    row = index[index["log_path"] == str(log)].iloc[0]
+    assert row["status"] == "ok"
+    assert row["n_liftoffs"] == 2
+    assert row["liftoff_s"] == pytest.approx(0.25, abs=1e-12)
+    others = index[index["log_path"] != str(log)]
+    assert (others["n_liftoffs"] == 0).all() and (others["liftoff_s"] == 0).all()
+    bridged = kept[str(log)]
+    for gap in gaps:
+        a, b = gap.start - 1, gap.stop  # the contact samples on either side
+        for column in ("touch_y", "touch_z"):
+            expected = np.interp(np.arange(gap.start, gap.stop), [a, b],
+                                 original[column].to_numpy()[[a, b]])
+            # exact up to float rounding: linear interpolation between the two samples
+            np.testing.assert_allclose(bridged[column].to_numpy()[gap.start:gap.stop], expected,
+                                       rtol=0, atol=1e-9)
+    outside = np.ones(len(original), dtype=bool)
+    outside[[i for g in gaps for i in g]] = False
+    np.testing.assert_array_equal(bridged["touch_y"].to_numpy()[outside],
+                                  original["touch_y"].to_numpy()[outside])
+
+
+def test_liftoff_tolerance_zero_is_the_strict_check(cohort):
+    log, _ = files(cohort)
+    _log(_set("contact", list(range(5000, 5010)), 0))(cohort)
+    with pytest.raises(io.RunError, match="for 10 sample\\(s\\) inside the measurement window"):
+        validate(cohort, settings={"qc": {"max_liftoff_s": 0.0}})
+
+
+def test_edge_fraction_recorded(cohort):
+    log, _ = files(cohort)
+    _log(_set("touch_y", list(range(3000, 3050)), -152.064))(cohort)  # 50 samples at the left edge
+    index = validate(cohort)
+    row = index[index["log_path"] == str(log)].iloc[0]
+    assert row["status"] == "ok"
+    assert row["edge_fraction"] == pytest.approx(50 / 8192, abs=1e-12)
+    assert (index[index["log_path"] != str(log)]["edge_fraction"] == 0).all()
+
+
+def test_judge_cohort_lists_every_problem_with_its_file(cohort):
+    run_z = (P, "ses-1", "pursuit", "z", 3)
+    log_y, _ = files(cohort)
+    _log(_set("contact", list(range(5000, 5010)), 0))(cohort)  # bridged: a warning
+    log_z = _log(_set("touch_z", [1234], np.nan), run=run_z)(cohort)  # an error
+    sidecar = factory.run_files(cohort, "sub-01" if P == "sub-02" else "sub-02", *run_z[1:])[1]
+    sidecar.write_text("{not json")  # an error in another participant
+    result = io.judge_cohort(cohort)
+    errors = sorted((Path(e["file"]).name, e["problem"].split(" (")[0]) for e in result["errors"])
+    assert errors == sorted([(log_z.name, "column touch_z has 1 NaN value(s)"),
+                             (sidecar.name, "invalid JSON")])
+    assert [(Path(w["file"]).name, w["problem"]) for w in result["warnings"]] == [
+        (log_y.name, "1 lift-off(s) totalling 0.1 s bridged in the measurement window")]
+    assert result["summary"] == {"raw_dir": str(cohort), "participants": 2,
+                                 "runs": 2 * len(factory.DESIGN),
+                                 "runs_ok": 2 * len(factory.DESIGN) - 2, "errors": 2,
+                                 "warnings": 1}

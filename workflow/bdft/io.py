@@ -646,7 +646,7 @@ def bridge_liftoffs(path, data: dict[str, np.ndarray], time: np.ndarray, samples
         length = b - a
         if length > max_len:
             raise RunError(path, f"finger off the screen (contact = 0) for {length / fs:.3g} s "
-                                 f"({length} samples from {_where(time, a)}), longer than "
+                                 f"({length} samples, first {_where(time, a)}), longer than "
                                  f"qc.max_liftoff_s = {qc['max_liftoff_s']:g} s")
         if a == 0 or b >= len(time):
             raise RunError(path, f"finger off the screen (contact = 0) from {_where(time, a)} to "
@@ -880,7 +880,7 @@ def judge_cohort(raw_dir, settings: dict | None = None,
                 continue
             n_ok += 1
             if row["n_liftoffs"]:
-                add(warnings, row["log_path"], f"{row['n_liftoffs']} lift-off(s) totalling "
+                add(warnings, row["log_path"], f"{int(row['n_liftoffs'])} lift-off(s) totalling "
                                               f"{row['liftoff_s']:.3g} s bridged in the "
                                               f"measurement window", **ids)
             if row["edge_fraction"]:
