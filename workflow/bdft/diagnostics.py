@@ -13,7 +13,8 @@ such an error and name the likely cause:
 - ``gain_low_frequency``: the FRF's gain at the lowest lines (the static gain G of Eq. 4,
   read from the FRF itself, so it is not limited by the fit's bounds) is more than
   ``gain_factor`` outside the range of the thesis' per-run gains (Appendix B), or the fitted G
-  lies at a bound of Table 2: a unit error; the unit slip whose factor brings the gain nearest
+  lies at a bound of Table 2 while that gain is more than 1.5x outside the Appendix B range: a
+  unit error; the unit slip whose factor brings the gain nearest
   the Appendix B median is named;
 - ``delay``: the fitted delay is above ``max_tau_s`` or at its lower bound 0 (a negative
   delay cannot be fitted): a clock offset between the touch and acceleration streams.
@@ -116,13 +117,17 @@ def run_diagnostics(run: dict, lines: pd.DataFrame, correlation: float | None,
         return out
     low, _, high = reference
     factor = float(s["gain_factor"])
-    at_bound = bool(run.get("at_bound_G", False))
+    # G at a bound of Table 2 counts when the FRF's own gain is also more than 1.5x outside
+    # Appendix B (the thesis' largest per-run G is 35, the upper bound itself, and a cohort's
+    # strongest participant may exceed it a little; the unit slips are factors of 3.4 or more)
+    at_bound = bool(run.get("at_bound_G", False)) and not low / 1.5 <= gain <= high * 1.5
     if gain > high * factor or gain < low / factor or at_bound:
-        why = "at a bound of Table 2" if at_bound and low / factor <= gain <= high * factor \
-            else f"{gain / high:.3g}x the largest" if gain > high else f"{gain / low:.3g}x the smallest"
+        why = (f"{gain / high:.3g}x the largest" if gain > high
+               else f"{gain / low:.3g}x the smallest")
+        bound = ", fitted G at a bound of Table 2" if run.get("at_bound_G", False) else ""
         out.append({**ids, "check": "gain_low_frequency", "value": gain,
                     "likely_cause": f"{unit_cause(gain, reference, s['pixel_pitch_mm'])} "
-                                    f"(low-frequency gain {why} of Appendix B)"})
+                                    f"(low-frequency gain {why} of Appendix B{bound})"})
     tau = float(run["tau"])
     if tau > s["max_tau_s"] or (bool(run.get("at_bound_tau", False)) and tau < 1e-3):
         side = (f"above {1000 * s['max_tau_s']:.0f} ms" if tau > s["max_tau_s"]
@@ -142,13 +147,15 @@ def input_target_correlation(u: np.ndarray, target: np.ndarray) -> float | None:
 
 
 def plausibility_diagnostics(fits: pd.DataFrame, frf: pd.DataFrame, correlations: dict,
-                             appendix_b: pd.DataFrame, settings: dict | None = None
-                             ) -> pd.DataFrame:
+                             appendix_b: pd.DataFrame, settings: dict | None = None,
+                             conditions: dict | None = None) -> pd.DataFrame:
     """identification/diagnostics.tsv: one row per fired check of every identified run.
 
     ``fits``: per-run fits with the spec parameters G and tau (and at_bound_G, at_bound_tau);
     ``frf``: the FRF lines of the same runs; ``correlations``: {(participant_id, session, run,
-    condition): correlation of input and target}; ``appendix_b``: the thesis' per-run values.
+    condition): correlation of input and target}; ``appendix_b``: the thesis' per-run values;
+    ``conditions``: the config's conditions (their input, target and acceleration columns are
+    named in the causes).
     """
     keys = ["participant_id", "session", "run", "condition"]
     rows = []
@@ -159,6 +166,8 @@ def plausibility_diagnostics(fits: pd.DataFrame, frf: pd.DataFrame, correlations
         if lines is None:
             continue
         reference = gain_reference(appendix_b, run["condition"])
+        spec = (conditions or {}).get(run["condition"], {})
+        run = {**{c: spec[c] for c in ("input", "target", "acceleration") if c in spec}, **run}
         rows += run_diagnostics(run, lines, correlations.get(key), reference, settings or {})
     return pd.DataFrame(rows, columns=list(DIAGNOSTIC_COLUMNS))
 

@@ -300,9 +300,10 @@ def screen_to_contract(y_mm: np.ndarray, z_mm: np.ndarray, screen: dict) -> tupl
     """
     width = screen["size_px"][0] * screen["pixel_pitch_mm"]
     height = screen["size_px"][1] * screen["pixel_pitch_mm"]
-    sy = 1.0 if screen["y_direction"] == "right" else -1.0
-    sz = 1.0 if screen["z_direction"] == "up" else -1.0
-    origin = screen["origin"]
+    # the schema's defaults, for a format given as a dict (tests, scripts)
+    sy = 1.0 if screen.get("y_direction", "right") == "right" else -1.0
+    sz = 1.0 if screen.get("z_direction", "up") == "up" else -1.0
+    origin = screen.get("origin", "centre")
     # the origin's position in the contract frame [mm]
     oy = {"left": -width / 2, "right": width / 2}.get(origin.split("-")[-1], 0.0)
     oz = {"top": height / 2, "bottom": -height / 2}.get(origin.split("-")[0], 0.0)
@@ -338,8 +339,9 @@ def uniform_rate(path, time: np.ndarray, rtol: float = 1e-3) -> float:
 def bandlimited_resample(x: np.ndarray, t0: float, fs_in: float, grid: np.ndarray) -> np.ndarray:
     """``x`` sampled at ``t0 + i/fs_in`` on the output ``grid`` (uniform, rate fs_out).
 
-    Polyphase resampling (scipy.signal.resample_poly, Kaiser-windowed anti-alias filter, edges
-    padded by a line so the ends do not ring) to the output rate, then a cubic spline of that
+    Polyphase resampling (scipy.signal.resample_poly; Kaiser window beta = 10, flat to 1e-5 up to
+    60 % of the output Nyquist frequency where scipy's default beta = 5 ripples by 5e-4; edges
+    padded by a line so the ends ring less) to the output rate, then a cubic spline of that
     band-limited sequence for the sub-sample offset between the two clocks.
     """
     from scipy.interpolate import CubicSpline
@@ -351,7 +353,7 @@ def bandlimited_resample(x: np.ndarray, t0: float, fs_in: float, grid: np.ndarra
         y, fs_y = np.asarray(x, dtype=float), fs_in
     else:
         y = resample_poly(np.asarray(x, dtype=float), ratio.numerator, ratio.denominator,
-                          padtype="line")
+                          window=("kaiser", 10.0), padtype="line")
         fs_y = fs_in * ratio.numerator / ratio.denominator
     ty = t0 + np.arange(y.size) / fs_y
     k = (grid - t0) * fs_y
@@ -463,7 +465,7 @@ def import_run(row: dict, fmt: dict, measurement_time_s: float = 81.92) -> tuple
         if path not in cache:
             cache[path] = read_source(path, fmt["reader"])
         streams[name] = (path, *_stream_samples(path, cache[path], stream, pitch))
-    continuous = [n for n, s in fmt["streams"].items() if s["resample"] != "hold"] or \
+    continuous = [n for n, s in fmt["streams"].items() if s.get("resample", "linear") != "hold"] or \
         list(fmt["streams"])
     start = max(streams[n][1][0] for n in continuous)
     end = min(streams[n][1][-1] for n in continuous)
@@ -476,7 +478,7 @@ def import_run(row: dict, fmt: dict, measurement_time_s: float = 81.92) -> tuple
     sidecar_extra = {}
     for name, stream in fmt["streams"].items():
         path, time, values = streams[name]
-        method = stream["resample"]
+        method = stream.get("resample", "linear")
         if method == "hold":
             delay = hold_delay(time)
             shift = delay if stream.get("correct_hold_delay", True) else 0.0
@@ -526,7 +528,7 @@ def import_run(row: dict, fmt: dict, measurement_time_s: float = 81.92) -> tuple
         "MotionAxis": None if row["axis"] == "none" else row["axis"],
         "Training": bool(row["training"]),
         "MeasurementWindow": window,
-        **fmt.get("sidecar", {}),
+        **(fmt.get("sidecar") or {}),
         **sidecar_extra,
         "SourceFiles": sorted({Path(p).name for p in cache}),
     }

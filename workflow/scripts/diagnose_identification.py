@@ -36,11 +36,10 @@ try:
                     ids = (run["participant_id"], run["session"], run["run"], run["condition"])
                     correlations[ids] = diagnostics.input_target_correlation(
                         windows[key], windows[fit.window_key(run, "target")])
-    fits = fits.assign(**{c: fits["condition"].map({k: v[c] for k, v in conditions.items()})
-                          for c in ("input", "target", "acceleration")}) if len(fits) else fits
     appendix_b = pd.read_csv(snakemake.input.appendix_b, sep="\t")
     table = diagnostics.plausibility_diagnostics(fits, frf, correlations, appendix_b,
-                                                 dict(snakemake.params.settings))
+                                                 dict(snakemake.params.settings),
+                                                 dict(conditions))
     flagged = diagnostics.diagnosed(table, fits) if len(fits) else \
         pd.DataFrame(columns=list(diagnostics.DIAGNOSED_COLUMNS))
     io.write_tsv(table, snakemake.output.diagnostics)
