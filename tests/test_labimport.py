@@ -264,6 +264,20 @@ def test_corrupt_source_file_is_refused_with_its_name(export, tmp_path):
         assert str(bad) in str(err.value)
 
 
+def test_truncated_touch_log_is_refused(export, tmp_path):
+    """A CSV cut short still parses; the touch events then stop long before the motion log."""
+    sheet = labimport.read_run_sheet(export)
+    fmt = labimport.read_format(export.parent / "format.yaml")
+    row = sheet[sheet["path"].str.endswith(".csv")].iloc[0].to_dict()
+    text = Path(row["path_touch"]).read_bytes()
+    bad = tmp_path / "touch.csv"
+    bad.write_bytes(text[: len(text) // 3])
+    row["path_touch"] = str(bad)
+    with pytest.raises(io.RawDataError, match="s before the other streams") as err:
+        labimport.import_run(row, fmt)
+    assert str(bad) in str(err.value)
+
+
 def test_bad_sheet_and_format_name_file_and_place(export, tmp_path):
     text = export.read_text().splitlines()
     header = text[0].split("\t")

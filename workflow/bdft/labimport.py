@@ -480,6 +480,10 @@ def import_run(row: dict, fmt: dict, measurement_time_s: float = 81.92) -> tuple
         path, time, values = streams[name]
         method = stream.get("resample", "linear")
         if method == "hold":
+            if grid[-1] - time[-1] > stream.get("max_end_gap_s", 0.5):
+                raise ImportError_(path, f"stream {name} ends at {time[-1]:.6g} s, "
+                                         f"{grid[-1] - time[-1]:.3g} s before the other streams "
+                                         f"(more than max_end_gap_s: a truncated log?)")
             delay = hold_delay(time)
             shift = delay if stream.get("correct_hold_delay", True) else 0.0
             idx = zero_order_hold(time, None, grid + shift)

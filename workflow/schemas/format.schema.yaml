@@ -54,6 +54,11 @@ properties:
           type: string
           enum: [bandlimited, hold, linear]
           default: linear
+        max_end_gap_s:
+          description: "hold only: the last event may be at most this long before the end of the other streams (else the log is taken as truncated)"
+          type: number
+          exclusiveMinimum: 0
+          default: 0.5
         correct_hold_delay:
           description: "hold only: evaluate the hold E[d^2]/(2E[d]) later, removing its mean delay"
           type: boolean
