@@ -15,20 +15,20 @@ rule import_participant:
         sources=imported_source_files,
     output:
         directory("results/{cohort}/raw/{participant}"),
-    params:
-        sheet=lambda wc: import_source(wc.cohort)["runs"],
-        rows=lambda wc: import_sheet_rows(wc.cohort, wc.participant),
-        measurement_time_s=config["signals"]["measurement_time_s"],
     log:
         "results/{cohort}/logs/import_participant/{participant}.log",
     benchmark:
         "results/{cohort}/benchmarks/import_participant/{participant}.tsv"
-    threads: 1
     conda:
         "../envs/bdft.yaml"
+    threads: 1
     resources:
         mem_mb=1000,
         runtime=10,
+    params:
+        sheet=lambda wc: import_source(wc.cohort)["runs"],
+        rows=lambda wc: import_sheet_rows(wc.cohort, wc.participant),
+        measurement_time_s=config["signals"]["measurement_time_s"],
     script:
         "../scripts/import_participant.py"
 
@@ -43,18 +43,18 @@ rule import_participants_table:
         ),
     output:
         "results/{cohort}/raw/participants.tsv",
-    params:
-        sheet=lambda wc: import_source(wc.cohort)["runs"],
-        participants=lambda wc: imported_participants(wc.cohort),
     log:
         "results/{cohort}/logs/import_participants_table/import_participants_table.log",
     benchmark:
         "results/{cohort}/benchmarks/import_participants_table.tsv"
-    threads: 1
     conda:
         "../envs/bdft.yaml"
+    threads: 1
     resources:
         mem_mb=500,
         runtime=5,
+    params:
+        sheet=lambda wc: import_source(wc.cohort)["runs"],
+        participants=lambda wc: imported_participants(wc.cohort),
     script:
         "../scripts/import_participants_table.py"

@@ -17,6 +17,11 @@ Measures, each in a fresh directory (nothing is reused from results/ of the repo
      done before; wall time of the whole `snakemake` command) against a plain script that loops
      over the runs, reads each log, computes the FRF and calls bdft.fit.fit_frf once per run
      (the `plain-identification` subcommand of this file);
+  i  importing and validating (issue 12), on its own simulated cohort of 18 participants:
+     reading every contract log once (pandas) against `bdft validate RAW_DIR` (wall time of the
+     command, and of bdft.io.judge_cohort in this process: the limit is 1.5x the read); the
+     cohort exported as a lab would (tests/lab_export.py: touch events, 250 Hz motion log in g,
+     CSV/.mat v5/.mat v7.3/Parquet), reading every source file once against `bdft import`;
   e  scaling: the default workflow on simulated cohorts of 18, 90 and 180 participants: wall
      time, and per rule the jobs, their summed and longest wall time (.snakemake/metadata) and
      their peak memory (max_rss of the rules' `benchmark:` files).
@@ -29,6 +34,7 @@ README), and prints the Markdown table at the end.
     python workflow/scripts/bench.py --quick    # scaling on 18 participants only
     python workflow/scripts/bench.py --sizes 18 36 --keep --workdir /tmp/bench
     python workflow/scripts/bench.py --quick --only adg --against 7a9b0cc   # back to back
+    python workflow/scripts/bench.py --only i   # import and validate only (about 10 min)
 """
 
 from __future__ import annotations
@@ -308,7 +314,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--cores", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--workdir", type=Path, help="where the runs go (default a temp dir)")
     ap.add_argument("--keep", action="store_true", help="keep the run directories")
-    ap.add_argument("--only", default="afbcdge", help="letters of the measurements to make")
+    ap.add_argument("--only", default="afbcdgei", help="letters of the measurements to make")
     ap.add_argument("--against", metavar="REV",
                     help="first run the same measurements with the workflow of git revision REV "
                          "(a worktree of it), back to back, and write both to bench.tsv")
@@ -331,6 +337,17 @@ def main(argv: list[str] | None = None) -> None:
         pd.DataFrame(rows).to_csv(OUT / "bench.tsv", sep="\t", index=False)  # so far
         print(f"[bench] {key}: {what}: {seconds:.1f} s "
               + " ".join(f"{k}={v}" for k, v in extra.items()), flush=True)
+
+    # i: import and validate against raw reads (its own cohort; nothing else needed)
+    if "i" in args.only:
+        import_and_validate(root / "import", record, 18, int(sim["seed"]) + 12)
+        if not set(args.only) - {"i"}:
+            table = pd.DataFrame(rows)
+            table.to_csv(OUT / "bench.tsv", sep="\t", index=False)
+            print("\n" + markdown(table, args.cores))
+            if not args.keep and args.workdir is None:
+                shutil.rmtree(root)
+            return
 
     # a: cold make all (the workflow, then the Snakemake report), default cohort of 18
     cold = root / "cold"
@@ -455,6 +472,50 @@ def main(argv: list[str] | None = None) -> None:
         shutil.rmtree(root)
     else:
         print(f"[bench] runs kept in {root}")
+
+
+def import_and_validate(root: Path, record, n: int, seed: int) -> None:
+    """Measurement i (module docstring): validate and import throughput against raw reads."""
+    sys.path.insert(0, str(REPO / "tests"))
+    import lab_export  # the lab-style export of the tests (tests/lab_export.py)
+    from bdft import io, labimport
+
+    raw = root / "raw"
+    simulate(raw, root / "truth", n, seed)
+    logs = sorted(raw.rglob("*_beh.tsv.gz"))
+    mb = round(sum(p.stat().st_size for p in logs) / 1e6, 1)
+    start = time.perf_counter()
+    for p in logs:
+        pd.read_csv(p, sep="\t")
+    read_s = time.perf_counter() - start
+    record("i", f"read {len(logs)} contract logs once (pandas)", read_s, mb=mb)
+    start = time.perf_counter()
+    result = io.judge_cohort(raw)
+    judge_s = time.perf_counter() - start
+    cmd = run([BDFT, "validate", str(raw)], root / "validate.log")
+    record("i", f"bdft validate RAW_DIR ({n} participants, {len(logs)} logs)", cmd.seconds,
+           ratio_to_read=round(cmd.seconds / read_s, 2), in_process_s=round(judge_s, 2),
+           in_process_ratio_to_read=round(judge_s / read_s, 2),
+           errors=result["summary"]["errors"], cpu_s=round(cmd.cpu_s, 1),
+           max_rss_mb=round(cmd.max_rss_mb))
+    sheet = lab_export.write_lab_export(raw, root / "lab")
+    rows = labimport.read_run_sheet(sheet)
+    fmt = labimport.read_format(sheet.parent / "format.yaml")
+    sources = sorted({p for c in rows.columns if c.startswith("path") for p in rows[c].dropna()})
+    lab_mb = round(sum(Path(p).stat().st_size for p in sources) / 1e6, 1)
+    start = time.perf_counter()
+    for p in sources:
+        labimport.read_source(p, fmt["reader"])
+    lab_read_s = time.perf_counter() - start
+    record("i", f"read {len(sources)} lab source files once (CSV, .mat v5/v7.3, Parquet)",
+           lab_read_s, mb=lab_mb)
+    cmd = run([BDFT, "import", str(sheet), str(sheet.parent / "format.yaml"),
+               str(root / "imported")], root / "import.log")
+    record("i", f"bdft import SHEET FORMAT OUT_DIR ({len(rows)} runs)", cmd.seconds,
+           runs_per_s=round(len(rows) / cmd.seconds, 1),
+           ratio_to_source_read=round(cmd.seconds / lab_read_s, 2),
+           ratio_to_contract_read=round(cmd.seconds / read_s, 2), cpu_s=round(cmd.cpu_s, 1),
+           max_rss_mb=round(cmd.max_rss_mb))
 
 
 def compare_fits(workdir: Path, fits: list[str], plain: Path) -> dict:
