@@ -146,6 +146,18 @@ def input_target_correlation(u: np.ndarray, target: np.ndarray) -> float | None:
     return float(np.corrcoef(u, target)[0, 1])
 
 
+def with_input_target_correlation(fits: pd.DataFrame, windows) -> pd.DataFrame:
+    """``fits`` with ``input_target_correlation``: of each run's input and target over its
+    measurement window (``windows``: the identification windows, bdft.fit.window_key). What
+    rule analyse_participant keeps for :func:`plausibility_diagnostics`, which reads no log."""
+    from bdft.fit import window_key
+
+    values = [input_target_correlation(windows[window_key(run, "input")],
+                                       windows[window_key(run, "target")])
+              for run in fits.to_dict("records")]
+    return fits.assign(input_target_correlation=[np.nan if v is None else v for v in values])
+
+
 def plausibility_diagnostics(fits: pd.DataFrame, frf: pd.DataFrame, correlations: dict,
                              appendix_b: pd.DataFrame, settings: dict | None = None,
                              conditions: dict | None = None) -> pd.DataFrame:
@@ -153,11 +165,18 @@ def plausibility_diagnostics(fits: pd.DataFrame, frf: pd.DataFrame, correlations
 
     ``fits``: per-run fits with the spec parameters G and tau (and at_bound_G, at_bound_tau);
     ``frf``: the FRF lines of the same runs; ``correlations``: {(participant_id, session, run,
-    condition): correlation of input and target}; ``appendix_b``: the thesis' per-run values;
+    condition): correlation of input and target} (None: from the fits' column
+    ``input_target_correlation``, :func:`with_input_target_correlation`); ``appendix_b``: the
+    thesis' per-run values;
     ``conditions``: the config's conditions (their input, target and acceleration columns are
     named in the causes).
     """
     keys = ["participant_id", "session", "run", "condition"]
+    if correlations is None:
+        column = fits.get("input_target_correlation", pd.Series(np.nan, index=fits.index))
+        correlations = {tuple(r): (None if pd.isna(c) else float(c))
+                        for r, c in zip(fits[keys].itertuples(index=False, name=None), column,
+                                        strict=True)}
     rows = []
     groups = dict(iter(frf.groupby(keys, sort=False))) if len(frf) else {}
     for run in fits.sort_values(keys).to_dict("records"):

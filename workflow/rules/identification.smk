@@ -121,12 +121,7 @@ rule diagnose_identification:
         fits=for_each_participant(
             "results/{cohort}/identification/participants/{participant}_fits.tsv"
         ),
-        windows=for_each_participant(
-            "results/{cohort}/qc/participants/{participant}_identification.npz"
-        ),
-        appendix_b=os.path.join(
-            workflow.basedir, "resources", "paper", "appendix_b_parameters.tsv"
-        ),
+        appendix_b=os.path.join(PAPER_DIR, "appendix_b_parameters.tsv"),
     output:
         diagnostics="results/{cohort}/identification/diagnostics.tsv",
         diagnosed="results/{cohort}/identification/diagnosed.tsv",

@@ -4,7 +4,7 @@ features kept, the identification runs identified (FRF Eq. 3, fit Eq. 5) and dra
 import time
 
 import numpy as np
-from bdft import cancel, fit, io, models
+from bdft import cancel, diagnostics, fit, io, models
 from bdft.runtime import rule_logging
 
 params, output = snakemake.params, snakemake.output
@@ -55,6 +55,8 @@ with rule_logging(snakemake) as log:
     log.info("%d identification runs x conditions (%s), structure %s", len(runs),
              ", ".join(settings.conditions), settings.fit.structure)
     frf_table, fits = fit.identify_participant(runs, settings, log=log, windows=windows)
+    # for the plausibility checks (rule diagnose_identification), which read no log
+    fits = diagnostics.with_input_target_correlation(fits, windows)
     log.info("identified in %.2f s", time.perf_counter() - started)
     io.write_tsv(frf_table, output.frf)
     io.write_tsv(fits, output.fits)

@@ -1,15 +1,8 @@
 """Rule diagnose_identification: plausibility checks of every identified run (issue 12)."""
 
-import logging
-import os
-
-import numpy as np
 import pandas as pd
-from bdft import diagnostics, fit, io, models
-
-logging.basicConfig(filename=snakemake.log[0], level=logging.INFO,
-                    format="%(asctime)s %(levelname)s %(message)s")
-log = logging.getLogger("diagnose_identification")
+from bdft import diagnostics, io, models
+from bdft.runtime import rule_logging
 
 
 def read_all(paths):
@@ -19,27 +12,16 @@ def read_all(paths):
     return pd.concat(tables, ignore_index=True) if tables else pd.DataFrame()
 
 
-try:
+with rule_logging(snakemake) as log:
     structure = snakemake.params.structure
-    conditions = snakemake.params.conditions
     fits = read_all(snakemake.input.fits)
     frf = read_all(snakemake.input.frf)
     fits = models.with_spec_parameters(fits, structure) if len(fits) else fits
-    correlations = {}
-    for path in snakemake.input.windows:
-        # qc/participants/<participant>_identification.npz: the keys name no participant
-        participant = os.path.basename(path).removesuffix("_identification.npz")
-        with np.load(path, allow_pickle=False) as windows:
-            for run in fits[fits["participant_id"] == participant].to_dict("records"):
-                key = fit.window_key(run, "input")
-                if key in windows:
-                    ids = (run["participant_id"], run["session"], run["run"], run["condition"])
-                    correlations[ids] = diagnostics.input_target_correlation(
-                        windows[key], windows[fit.window_key(run, "target")])
     appendix_b = pd.read_csv(snakemake.input.appendix_b, sep="\t")
-    table = diagnostics.plausibility_diagnostics(fits, frf, correlations, appendix_b,
+    # the touch/target correlation is a column of the fits (rule analyse_participant)
+    table = diagnostics.plausibility_diagnostics(fits, frf, None, appendix_b,
                                                  dict(snakemake.params.settings),
-                                                 dict(conditions))
+                                                 dict(snakemake.params.conditions))
     flagged = diagnostics.diagnosed(table, fits) if len(fits) else \
         pd.DataFrame(columns=list(diagnostics.DIAGNOSED_COLUMNS))
     io.write_tsv(table, snakemake.output.diagnostics)
@@ -49,6 +31,3 @@ try:
     for row in flagged.itertuples():
         log.warning("%s %s: %d of %d runs: %s", row.participant_id, row.condition,
                     row.n_runs_diagnosed, row.n_runs, row.likely_cause)
-except Exception:
-    log.exception("diagnose_identification failed")
-    raise
