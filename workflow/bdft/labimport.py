@@ -422,17 +422,21 @@ def _stream_samples(path, data: dict, stream: dict, pitch: float) -> tuple[np.nd
         keep &= np.isfinite(contact_num)
         values["contact"] = contact_num
     elif contact_raw is not None:
-        kind = np.array([str(v).strip() for v in contact_raw], dtype=object)
-        if contact_raw.dtype.kind in "fiu":  # numeric codes (MATLAB)
-            kind = np.array([f"{float(v):g}" for v in contact_raw], dtype=object)
         events = stream["contact"]["events"]
-        names = {str(c if not isinstance(c, float | int) else f"{float(c):g}"): state
+        names = {(f"{float(c):g}" if isinstance(c, float | int) else str(c)): state
                  for state in ("down", "move", "up") for c in events[state]}
-        unknown = sorted(set(kind[keep]) - set(names))
+        # the distinct codes decoded once (a run has thousands of events of a few kinds)
+        codes, inverse = np.unique(np.asarray(contact_raw).astype(str), return_inverse=True)
+        if contact_raw.dtype.kind in "fiu":  # numeric codes (MATLAB)
+            codes = np.array([f"{float(c):g}" for c in codes])
+        else:
+            codes = np.char.strip(codes)
+        unknown = sorted(set(codes[np.unique(inverse[keep])]) - set(names))
         if unknown:
             raise ImportError_(path, f"touch event type(s) {unknown[:5]} in column "
                                      f"{stream['contact']['column']} are none of down/move/up")
-        values["contact"] = np.array([0.0 if names.get(k) == "up" else 1.0 for k in kind])
+        is_up = np.array([names.get(c) == "up" for c in codes], dtype=bool)
+        values["contact"] = np.where(is_up[inverse.ravel()], 0.0, 1.0)
     time = time[keep]
     values = {k: v[keep] for k, v in values.items()}
     order = np.argsort(time, kind="stable")
@@ -563,7 +567,8 @@ def write_run(log: pd.DataFrame, sidecar: dict, beh_dir, stem: str) -> None:
         decimals = LOG_DECIMALS.get(column, 6)
         values = log[column].to_numpy(dtype=float)
         columns[column] = (np.rint(values * 10**decimals).astype(np.int64), decimals)
-    (beh_dir / f"{stem}.tsv.gz").write_bytes(gzip_bytes(format_table(columns), 6))
+    # gzip level 1, as the simulator writes: level 6 takes 10x the time for 15 % less space
+    (beh_dir / f"{stem}.tsv.gz").write_bytes(gzip_bytes(format_table(columns), 1))
     (beh_dir / f"{stem}.json").write_text(json.dumps(sidecar, indent=2) + "\n")
 
 
