@@ -1253,6 +1253,9 @@ def section_provenance(ctx: ReportContext) -> Section:
         items.append(("participants simulated", str(sim.get("n_participants", "default"))))
         if sim.get("options"):
             items.append(("simulator options", json.dumps(sim["options"], sort_keys=True)))
+    elif "import" in src:
+        items.append(("source", f"lab export imported (docs/import.md): run sheet "
+                                f"{src['import']['runs']}, format {src['import']['format']}"))
     if src.get("description"):
         items.append(("description", src["description"]))
     items.append(("evaluation session", "yes" if ctx.has_evaluation else "no"))
@@ -1286,9 +1289,74 @@ def section_provenance(ctx: ReportContext) -> Section:
         h3("Design found (qc/run_index.tsv)"), design_intro,
         table_block(design, empty="no runs"),
         h3("Excluded runs (qc/excluded_runs.tsv)"), *excl,
+        *qc_repair_blocks(run_index, ctx.config.get("qc", {})),
         h3("Software"), table_block(versions, empty="unknown"),
     ]
     return Section("provenance", "Provenance", blocks=blocks)
+
+
+def qc_repairs(run_index: pd.DataFrame | None) -> pd.DataFrame:
+    """Runs whose tolerant QC repaired or flagged something (qc/run_index.tsv): bridged
+    lift-offs (n_liftoffs, liftoff_s) or touches at the screen edge (edge_fraction)."""
+    cols = ["participant_id", "session", "run", "condition", "n_liftoffs", "liftoff_s",
+            "edge_fraction"]
+    if run_index is None or not {"n_liftoffs", "edge_fraction"} <= set(run_index.columns):
+        return pd.DataFrame(columns=cols)
+    ok = run_index[run_index["status"] == "ok"]
+    hit = ok[(ok["n_liftoffs"].fillna(0) > 0) | (ok["edge_fraction"].fillna(0) > 0)]
+    return hit[[c for c in cols if c in hit.columns]].reset_index(drop=True)
+
+
+def qc_repair_blocks(run_index: pd.DataFrame | None, qc: dict) -> list[dict]:
+    """Report blocks of the tolerant QC (docs/import.md section 3): its limits and every
+    valid run with a bridged lift-off or a touch at the screen edge."""
+    limits = (f"lift-offs of at most {fmt_value(qc.get('max_liftoff_s', 0.25))} s bridged, "
+              f"together at most {fmt_value(100 * qc.get('max_liftoff_fraction', 0.01))} % of "
+              f"a window; at most {fmt_value(100 * qc.get('max_edge_fraction', 0.02))} % of a "
+              f"window at the screen edge (config qc)")
+    blocks = [h3("Repairs and flags of the QC (qc/run_index.tsv)"), para(limits)]
+    repairs = qc_repairs(run_index)
+    if run_index is None or "n_liftoffs" not in run_index.columns:
+        blocks.append(note("qc/run_index.tsv has no QC repair columns."))
+    elif repairs.empty:
+        blocks.append(para("No run needed a repair: no lift-off in a measurement window and "
+                           "no touch at the screen edge."))
+    else:
+        n_lift = int((repairs["n_liftoffs"] > 0).sum())
+        n_edge = int((repairs["edge_fraction"] > 0).sum())
+        blocks.append(flag(f"{n_lift} run(s) with bridged lift-offs "
+                           f"({fmt_value(float(repairs['liftoff_s'].sum()))} s in all), "
+                           f"{n_edge} run(s) with the touch at the screen edge "
+                           f"(at most {fmt_value(100 * float(repairs['edge_fraction'].max()))} "
+                           f"% of a window):"))
+        blocks.append(table_block(repairs, max_rows=200))
+    return blocks
+
+
+def diagnostics_blocks(ctx: ReportContext) -> list[dict]:
+    """Report blocks of the plausibility diagnostics (docs/import.md section 5): the diagnosed
+    participants, how the OSFA treats them (models.osfa_exclude_diagnosed), every fired check."""
+    table = ctx.table("identification/diagnostics")
+    flagged = ctx.table("identification/diagnosed")
+    exclude = ctx.config.get("models", {}).get("osfa_exclude_diagnosed", True)
+    blocks = [h3("Plausibility diagnostics (identification/diagnostics.tsv)")]
+    if table is None:
+        return blocks + [note("identification/diagnostics.tsv not available.")]
+    if table.empty:
+        return blocks + [para("No run looks like a flipped axis, a unit error or a clock "
+                              "offset.")]
+    if flagged is not None and not flagged.empty:
+        blocks.append(flag(f"{len(flagged)} participant-condition(s) diagnosed (half or more "
+                           f"of their runs): "
+                           + ("left out of the OSFA average" if exclude else
+                              "averaged into the OSFA as they are")
+                           + " (config models.osfa_exclude_diagnosed)."))
+        blocks.append(table_block(flagged, max_rows=200))
+    else:
+        blocks.append(para("Single runs are flagged below; no participant is diagnosed (that "
+                           "needs half or more of a condition's runs)."))
+    blocks.append(details(f"Every fired check ({len(table)})", table_block(table, max_rows=500)))
+    return blocks
 
 
 def identification_verdict(ctx: ReportContext, vaf: dict[tuple[str, str], float]
@@ -1376,7 +1444,8 @@ def section_identification(ctx: ReportContext) -> Section:
 
     models = ctx.table("identification/models")
     if models is not None:
-        cols = [c for c in ("level", "participant_id", "condition", "G", "omega", "zeta", "tau")
+        cols = [c for c in ("level", "participant_id", "condition", "G", "omega", "zeta", "tau",
+                            "diagnosed", "excluded_participants", "diagnosed_in")
                 if c in models.columns]
         sort = [c for c in ("level", "condition", "participant_id") if c in models.columns]
         parts.append(details("SA and OSFA model parameters "
@@ -1429,6 +1498,7 @@ def section_identification(ctx: ReportContext) -> Section:
     else:
         parts.append(flag(f"{len(low)} run(s) with a low VAF:"))
         parts.append(table_block(low, max_rows=200))
+    parts += diagnostics_blocks(ctx)
     parts.append(paper_section_details(ctx, "identification"))
     return make_section("identification", assemble(verdict, kind, parts, ctx.figures.get("identification", []), section="identification"))
 

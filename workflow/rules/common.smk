@@ -317,6 +317,12 @@ def report_settings(cohort):
         "fit": {k: fit[k] for k in ("low_vaf_pct", "bound_tolerance") if k in fit},
         "stats": {k: stats[k] for k in ("alpha", "h1_expected_reduction_pct") if k in stats},
         "on_invalid_run": config.get("on_invalid_run", "error"),
+        # issue 12: the tolerant QC's limits and the OSFA's treatment of diagnosed participants
+        "qc": {
+            k: config["qc"][k]
+            for k in ("max_liftoff_s", "max_liftoff_fraction", "max_edge_fraction")
+        },
+        "models": {"osfa_exclude_diagnosed": config["models"]["osfa_exclude_diagnosed"]},
     }
 
 
@@ -418,6 +424,8 @@ REPORT_TABLES = [
     "identification/pp_components.tsv",
     "cancellation/run_budget.tsv",
     "cancellation/run_budget_summary.tsv",
+    "identification/diagnostics.tsv",
+    "identification/diagnosed.tsv",
     "stats/correlations.tsv",
     "stats/session_change.tsv",
     "stats/hypotheses.tsv",
