@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from bdft import cancel, fit, io, models
+from bdft import cancel, diagnostics, fit, io, models
 from conftest import REPO, TINY_CONFIG
 from snakemake.utils import validate
 
@@ -69,6 +69,9 @@ def test_analyse_participant(run_rule):
     runs = fit.identification_runs(index, settings.session, settings.conditions)
     runs["log_path"] = [str(workdir / p) for p in runs["log_path"]]
     frf_again, fits_again = fit.identify_participant(runs, settings)
+    # the job adds each run's touch/target correlation for the plausibility checks (issue 12)
+    fits_again = diagnostics.with_input_target_correlation(
+        fits_again, fit.identification_windows(runs))
     # written as the job writes them, the tables are the job's, byte for byte
     io.write_tsv(frf_again, workdir / "frf_again.tsv")
     assert (workdir / "frf_again.tsv").read_bytes() == (workdir / targets[0]).read_bytes()
