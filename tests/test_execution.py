@@ -97,6 +97,17 @@ READERS: dict[str, set[str]] = {
     "qc.screen_height_mm": ANALYSIS_OF_A_PARTICIPANT,
     "qc.max_abs_accel": ANALYSIS_OF_A_PARTICIPANT,
     "qc.time_rtol": ANALYSIS_OF_A_PARTICIPANT,
+    # issue 12: the tolerant QC, the plausibility checks, the OSFA of diagnosed participants
+    "qc.max_liftoff_s": ANALYSIS_OF_A_PARTICIPANT,
+    "qc.max_liftoff_fraction": ANALYSIS_OF_A_PARTICIPANT,
+    "qc.max_edge_fraction": ANALYSIS_OF_A_PARTICIPANT,
+    "qc.edge_margin_mm": ANALYSIS_OF_A_PARTICIPANT,
+    "models.osfa_exclude_diagnosed": {"build_models"},
+    "diagnostics.flip_phase_deg": {"diagnose_identification"},
+    "diagnostics.flip_target_correlation": {"diagnose_identification"},
+    "diagnostics.gain_factor": {"diagnose_identification"},
+    "diagnostics.max_tau_s": {"diagnose_identification"},
+    "diagnostics.lowest_lines": {"diagnose_identification"},
     "figures.svg": {"analyse_participant", "plot_identification", "plot_cancellation",
                     "plot_cross_run", "plot_stats", "run_budget"},
 }
