@@ -67,7 +67,8 @@ def test_import_then_identify_and_diagnose(tmp_path, export):
     osfa = models[models["level"] == "OSFA"].set_index("condition")
     assert osfa.loc["VER", "excluded_participants"] == "sub-02"
     assert int(osfa.loc["VER", "n_participants"]) == 1
-    assert osfa.loc["VER", "G"] == pytest.approx(sa.loc[("sub-01", "VER"), "G"], rel=1e-12)
+    # the tables hold 10 significant digits
+    assert osfa.loc["VER", "G"] == pytest.approx(sa.loc[("sub-01", "VER"), "G"], rel=1e-9)
     assert int(osfa.loc["HOR", "n_participants"]) == 2
 
 
@@ -80,8 +81,9 @@ def test_osfa_keeps_diagnosed_participants_when_configured(tmp_path, export):
     sa = models[models["level"] == "SA"]
     assert int(osfa.loc["VER", "n_participants"]) == 2
     assert osfa.loc["VER", "diagnosed_in"] == "sub-02"
+    # the mean of the SA gains as written (10 significant digits)
     assert osfa.loc["VER", "G"] == pytest.approx(sa[sa["condition"] == "VER"]["G"].mean(),
-                                                 rel=1e-12)
+                                                 rel=1e-9)
 
 
 def test_corrupt_source_stops_the_import_naming_the_file(tmp_path, export):
