@@ -209,7 +209,8 @@ def test_a_changed_setting_reruns_exactly_the_rules_that_read_it(tiny_workflow, 
     sub = dict(schema_keys(SCHEMA))[key]
     changed = set_key(config, key, changed_value(key, sub, get_key(config, key)))
     path = tmp_path / "changed.yaml"
-    path.write_text(yaml.safe_dump(changed))
+    # key order kept: Snakemake compares params by their text, so a reordered mapping differs
+    path.write_text(yaml.safe_dump(changed, sort_keys=False))
     proc = snakemake(tiny_workflow, "--dry-run", "--rerun-triggers", "params", configfile=path)
     assert rules_with_changed_params(proc.stdout) == READERS[key] | {"html_report"}
 
