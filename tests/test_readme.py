@@ -54,7 +54,10 @@ def test_readme_results_table_matches_the_workflow(tiny_workflow):
     paths = results_table_paths(README.read_text())
     assert len(paths) > 20
     # every path in the README exists in the run
-    missing = [p for p in paths if not any(fnmatch.fnmatch(f, _pattern(p)) for f in files)]
+    # Snakemake's own report is written by `snakemake --report` after the DAG (make all does
+    # both; test_end_to_end builds it), so the DAG of the fixture need not have written it yet
+    missing = [p for p in paths if not any(fnmatch.fnmatch(f, _pattern(p)) for f in files)
+               and p != "snakemake-report.html"]
     assert not missing, f"README lists paths the workflow does not write: {missing}"
     # every file the run writes is in the README
     unlisted = [f for f in files if not any(fnmatch.fnmatch(f, _pattern(p)) for p in paths)]
