@@ -1911,12 +1911,15 @@ def section_validation(ctx: ReportContext) -> Section | None:
     if calibration is not None:
         from bdft.calibration import BUILT_IN_NOTE
 
-        inside = _as_bool(calibration["in_band"]) if "in_band" in calibration else None
+        # rows without a band (e.g. a value the thesis gives no range for) are not counted
+        judged = calibration[calibration["in_band"].notna()] if "in_band" in calibration \
+            else None
+        inside = _as_bool(judged["in_band"]) if judged is not None else None
         blocks += [h3("What is built in, and what is therefore not independent evidence"),
                    *[para(p.replace("*", "").replace("`", ""))
                      for p in BUILT_IN_NOTE.split("\n\n") if p.strip()],
                    h3("Calibration: the thesis bands the simulator's inputs were tuned to"),
-                   para(f"{int(inside.sum())} of {len(calibration)} bands reached "
+                   para(f"{int(inside.sum())} of {len(judged)} bands reached "
                         "(validation/calibration.tsv; docs/simulator.md)." if inside is not None
                         else "validation/calibration.tsv"),
                    long_table("Every calibration band: target, range, reached", calibration)]
