@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import copy
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -202,9 +203,33 @@ def test_every_schema_setting_has_its_readers_listed():
         f"READERS keys not in the schema: {sorted(set(READERS) - keys)}")
 
 
+@pytest.fixture(scope="module")
+def upstream(tiny_workflow) -> dict[str, set[str]]:
+    """rule -> every rule upstream of it in the tiny workflow's rule graph."""
+    dot = snakemake(tiny_workflow, "--rulegraph").stdout
+    names = dict(re.findall(r'^\s*(\d+)\[label = "(\w+)"', dot, flags=re.M))
+    parents: dict[str, set[str]] = {n: set() for n in names.values()}
+    for a, b in re.findall(r"^\s*(\d+) -> (\d+)", dot, flags=re.M):
+        parents[names[b]].add(names[a])
+
+    def ancestors(rule, seen=None):
+        seen = set() if seen is None else seen
+        for p in parents.get(rule, ()):
+            if p not in seen:
+                seen.add(p)
+                ancestors(p, seen)
+        return seen
+
+    return {rule: ancestors(rule) for rule in parents}
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("key", sorted(READERS))
-def test_a_changed_setting_reruns_exactly_the_rules_that_read_it(tiny_workflow, tmp_path, key):
+def test_a_changed_setting_reruns_exactly_the_rules_that_read_it(tiny_workflow, upstream,
+                                                                 tmp_path, key):
+    """A dry run gives a job the reason "Params have changed" unless an upstream job reruns
+    anyway (then the reason is its updated input): so the rules so marked must be exactly the
+    readers of the key that have no other reader upstream."""
     config = effective_config()
     sub = dict(schema_keys(SCHEMA))[key]
     changed = set_key(config, key, changed_value(key, sub, get_key(config, key)))
@@ -212,7 +237,11 @@ def test_a_changed_setting_reruns_exactly_the_rules_that_read_it(tiny_workflow, 
     # key order kept: Snakemake compares params by their text, so a reordered mapping differs
     path.write_text(yaml.safe_dump(changed, sort_keys=False))
     proc = snakemake(tiny_workflow, "--dry-run", "--rerun-triggers", "params", configfile=path)
-    assert rules_with_changed_params(proc.stdout) == READERS[key] | {"html_report"}
+    readers = READERS[key] | {"html_report"}
+    in_dag = {r for r in readers if r in upstream}
+    first = {r for r in in_dag if not (upstream[r] & in_dag)}
+    assert rules_with_changed_params(proc.stdout) == first
+    assert in_dag, f"no reader of {key} in the tiny workflow"
 
 
 def repository_copy(destination: Path) -> Path:
