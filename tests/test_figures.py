@@ -226,12 +226,12 @@ def test_vaf_figure_boxes_per_model_and_condition():
             for c in ("HOR", "VER") for m, v in (("SA", 90.0), ("OSFA", 80.0)) for r in (1, 2, 3)]
     fig = identification.vaf_figure(pd.DataFrame(rows), ["HOR", "VER"])
     ax = fig.axes[0]
-    # one scatter of the runs per box: SA HOR, SA VER, OSFA HOR, OSFA VER
+    # one scatter of the runs per box: SA HOR, SA VER, OSFA HOR, OSFA VER (no PP rows: no PP)
     ys = [sorted(c.get_offsets()[:, 1]) for c in ax.collections]
     assert ys == [[91, 92, 93], [91, 92, 93], [81, 82, 83], [81, 82, 83]]
     assert legend_texts(ax) == ["SA model", "OSFA model"]
     assert [t.get_text() for t in ax.get_xticklabels()] == ["HOR", "VER"]
-    assert "VAF [%]" in ax.get_ylabel() and "Fig. 11" in ax.get_title()
+    assert "VAF [%]" in ax.get_ylabel() and "Fig. 11" in fig.get_suptitle()
 
 
 def test_bode_figure_plots_the_model_response():

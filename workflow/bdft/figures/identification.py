@@ -120,9 +120,11 @@ def vaf_figure(model_vaf: pd.DataFrame, conditions: list[str]):
     rng = np.random.default_rng(0)
     shown = model_vaf[model_vaf["model"].isin([f"{lv}{sfx}" for lv in VAF_LEVELS
                                                for _, sfx in panels])]["vaf"]
+    # the model levels the table has (a cohort without the pooled models draws SA and OSFA)
+    levels = [lv for lv in VAF_LEVELS if (model_vaf["model"] == lv).any()] or list(VAF_LEVELS)
     for ax, (title, suffix) in zip(axes[0], panels, strict=True):
-        for j, level in enumerate(VAF_LEVELS):
-            offset = (j - 1) * 0.27
+        for j, level in enumerate(levels):
+            offset = (j - (len(levels) - 1) / 2) * 0.27
             data, pos = [], []
             for i, cond in enumerate(conditions):
                 v = model_vaf[(model_vaf["condition"] == cond)
