@@ -44,7 +44,7 @@ def test_identification_covers_both_participants_and_conditions(tiny_workflow):
     assert counts.to_dict() == {(p, c): 4 for p in ("sub-01", "sub-02") for c in ("HOR", "VER")}
     assert set(runs["session"]) == {"ses-1"}
     models = read(tiny_workflow, "identification/models.tsv")
-    assert sorted(models["level"].unique()) == ["OSFA", "SA"]
+    assert sorted(models["level"].unique()) == ["OSFA", "PP", "SA"]
     assert (models["level"] == "SA").sum() == 4 and (models["level"] == "OSFA").sum() == 2
 
 
