@@ -110,11 +110,14 @@ def test_frf_points_and_model_are_the_runs(cohort):
     model_phase = np.degrees(np.angle(models.frequency_response("gain_msd_delay", params,
                                                                 points.get_xdata())))
     assert np.max(np.abs(phase - model_phase - 360 * np.round((phase - model_phase) / 360))) < 30
-    # a single run at remnant 3 mm: the recovery check's median errors are 3.6 % (G), 1.4 %
-    # (omega), 1.5 ms (tau); one run is allowed about three times that
-    assert params["G"] == pytest.approx(row["G"], rel=0.12)
-    assert params["omega"] == pytest.approx(row["omega"], rel=0.05)
-    assert params["tau"] == pytest.approx(row["tau"], abs=0.005)
+    # the model is the Eq. 5 fit of this run's FRF (what the pipeline fits), not another one;
+    # how well such fits recover the truth is the recovery check's (validation/)
+    direct = fit.fit_frf(points.get_xdata(), H, lines["H_sd"].to_numpy(), settings.fit)
+    np.testing.assert_allclose([params[n] for n in settings.fit.names], direct.params,
+                               rtol=1e-9)
+    # and it is a fit of the same run: the gain within the default cohort's 95th percentile of
+    # |error| (12.4 %, validation/recovery_summary.tsv) plus a margin
+    assert params["G"] == pytest.approx(row["G"], rel=0.15)
     assert ax_mag.get_title(loc="left").startswith(f"(c) FRF magnitude, VAF {view.vaf:.1f} %")
     assert view.vaf > 90.0
     plt.close(fig)
