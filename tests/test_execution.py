@@ -112,6 +112,7 @@ READERS: dict[str, set[str]] = {
     "figures.svg": {"analyse_participant", "plot_identification", "plot_cancellation",
                     "plot_cross_run", "plot_stats", "run_budget"},
 }
+INACTIVE = {"model.structures.mass_spring_damper_delay"}
 NOT_JOB_SETTINGS = ("cohorts", "run_cohorts", "power")
 
 
@@ -237,7 +238,9 @@ def test_a_changed_setting_reruns_exactly_the_rules_that_read_it(tiny_workflow, 
     # key order kept: Snakemake compares params by their text, so a reordered mapping differs
     path.write_text(yaml.safe_dump(changed, sort_keys=False))
     proc = snakemake(tiny_workflow, "--dry-run", "--rerun-triggers", "params", configfile=path)
-    readers = READERS[key] | {"html_report"}
+    # the report shows every setting but the inactive model structure's (only the active
+    # structure's bounds are in its provenance)
+    readers = READERS[key] | ({"html_report"} if key not in INACTIVE else set())
     in_dag = {r for r in readers if r in upstream}
     first = {r for r in in_dag if not (upstream[r] & in_dag)}
     assert rules_with_changed_params(proc.stdout) == first
