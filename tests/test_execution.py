@@ -94,6 +94,8 @@ READERS: dict[str, set[str]] = {
     "validation.gross_error.tau": RECOVERY,
     "validation.confidence": RECOVERY,
     "validation.coverage_band": {"recovery_check"},
+    "validation.pseudo_truth.draws": {"recovery_check"},
+    "validation.pseudo_truth.seed": {"recovery_check"},
     "qc.screen_width_mm": ANALYSIS_OF_A_PARTICIPANT,
     "qc.screen_height_mm": ANALYSIS_OF_A_PARTICIPANT,
     "qc.max_abs_accel": ANALYSIS_OF_A_PARTICIPANT,

@@ -244,6 +244,61 @@ def test_speed_dependent_pursuit_latency_leaks_into_the_lines(tmp_path):
     assert 1e-7 < shares[True] < 1e-2    # nonlinear: a small leak
 
 
+def test_registration_delay_shift_exact_answer_and_small_signal_phase():
+    """kappa of a 1-D sine path below the saturation speed is L' mean|u'| = L' (2/pi) A w
+    exactly; and a small sine added to a large path and registered at t - d(t) (what the
+    simulator does) comes out with the phase exp(-j w kappa) that the first-order derivation
+    predicts (tolerance 3 % of the predicted phase shift: second-order terms and the
+    interpolation)."""
+    app = simulate.DEFAULTS["apparatus"]
+    fs = 100.0
+    t = np.arange(2**14) / fs
+    big_w, A = 2 * np.pi * 8 / (len(t) / fs) * 7, 15.0     # on a bin; speed A w < 250 mm/s
+    y = A * np.sin(big_w * t)
+    kappa = simulate.registration_delay_shift(y, 0 * y, fs, app, "y")
+    slope = -(app["drag_latency_rest_s"] - app["drag_latency_fast_s"]) / app["drag_latency_speed_mm_s"]
+    assert kappa == pytest.approx(slope * 2 / np.pi * A * big_w, rel=2e-3)
+    assert simulate.registration_delay_shift(y, 0 * y, fs, app, "z") == 0.0
+    # small component at 2*pi*301/T rad/s (not a harmonic of the path's line 56)
+    k_small = 301
+    w_small = 2 * np.pi * k_small / (len(t) / fs)
+    small = 0.01 * np.cos(w_small * t)
+    u = y + small
+    d = simulate.drag_latency_jitter(u, 0 * u, fs, app)
+    registered = np.interp(t - d, t, u)
+    ratio = np.fft.rfft(registered)[k_small] / np.fft.rfft(small)[k_small]
+    predicted = simulate.registered_response(np.array([w_small]), np.array([1.0]), kappa)[0]
+    assert np.angle(ratio) == pytest.approx(np.angle(predicted), rel=0.03)
+    assert np.angle(predicted) > 0.005                     # a lead (about 0.5 degrees here)
+
+
+def test_noise_free_frf_is_the_registered_true_dynamics(tmp_path):
+    """With the speed-dependent latency and no remnant, the FRF at the lines is true_frf.tsv's
+    H_registered (the true dynamics e^{-j w kappa}), not the unregistered H. Measured at lines
+    3-10 (the two lowest carry products of the target lines, a leak no linear model has):
+    the phase of FRF / H leads by 0.5-2.5 degrees, growing with frequency; FRF / H_registered
+    is within 0.6 degrees, and its mean over the runs and lines is 5x closer to zero."""
+    opts = {**EXACT, "operator": {**EXACT["operator"], "pursuit_latency_nonlinear": True}}
+    raw, truth = _simulate(tmp_path, {"seed": 3, "n_participants": 1, "evaluation_session": False,
+                                      "options": opts})
+    tp = pd.read_csv(truth / "run_parameters.tsv", sep="\t")
+    frf = pd.read_csv(truth / "true_frf.tsv", sep="\t")
+    frfs = _line_frfs(raw, tp)
+    sel = tp[tp.run.isin(frfs) & tp.condition.isin(["HOR", "VER"])]
+    assert (sel.registration_delay_shift_s < -5e-4).all()
+    phase, phase_registered = [], []
+    for row in sel.itertuples():
+        lines = frf[(frf.run == row.run) & (frf.condition == row.condition)]
+        H = lines.H_re.to_numpy() + 1j * lines.H_im.to_numpy()
+        H_reg = lines.H_registered_re.to_numpy() + 1j * lines.H_registered_im.to_numpy()
+        phase.append(np.degrees(np.angle(frfs[row.run] / H))[2:])
+        phase_registered.append(np.degrees(np.angle(frfs[row.run] / H_reg))[2:])
+    phase, phase_registered = np.array(phase), np.array(phase_registered)
+    assert phase.mean() > 0.5
+    assert np.abs(phase_registered).max() < 0.6
+    assert abs(phase_registered.mean()) < phase.mean() / 5
+
+
 def test_same_seed_identical_bytes(tmp_path, cohort):
     raw2, _ = _simulate(tmp_path, {"seed": 7, "n_participants": 2})
     raw1 = cohort[0]

@@ -326,6 +326,23 @@ def _refine_eq5(structure, omega, H_hat, X0, lo, hi, iterations, run_of_row=None
     return X, J
 
 
+def refine_eq5(omega: np.ndarray, H_hat: np.ndarray, X0: np.ndarray, settings: FitSettings,
+               iterations: int = 500) -> tuple[np.ndarray, np.ndarray]:
+    """Minimise Eq. 5 from given start points only: no screening, no multi-start.
+
+    ``omega`` (K,) [rad/s]; ``H_hat`` (R, K) complex FRFs [mm/(m/s^2)]; ``X0`` (R, P) a start
+    per row in ``settings.structure``'s parameters. The majorise-minimise refinement of
+    :func:`fit_frfs` (SQUAREM-accelerated, J never increases) for every row at once, until J
+    falls by less than 1e-10 of itself; returns (X (R, P), J (R,)). For cost surfaces whose
+    minimum near the start is the one wanted (e.g. the validation's pseudo-true values).
+    """
+    lo, hi = np.array(settings.lower), np.array(settings.upper)
+    H_hat = np.atleast_2d(np.asarray(H_hat, dtype=complex))
+    X0 = np.clip(np.atleast_2d(np.asarray(X0, dtype=float)), lo, hi)
+    return _refine_eq5(settings.structure, np.asarray(omega, dtype=float), H_hat, X0, lo, hi,
+                       iterations, np.arange(len(X0)))
+
+
 def _solve_runs(structure, omega, H_hat, X0, lo, hi, weights, max_nfev=None):
     """Bounded trust-region-reflective least squares (scipy ``trf``) of sqrt(w_k) e_k for the
     rows of X0 (one run each, H_hat and weights (R, K)) as one problem.
@@ -437,9 +454,36 @@ def _free_covariance(bread: np.ndarray, meat: np.ndarray, free: np.ndarray) -> n
     return out
 
 
+def rice_moments(nu: np.ndarray, n_grid: int = 2001) -> dict[str, np.ndarray]:
+    """Moments of the direction u = e/|e| of a 2-D residual e ~ N(m, sigma^2 I), |m| = nu sigma.
+
+    In the frame of m (first axis along m), with e = rho (cos phi, sin phi) and the Rice
+    density, for each noncentrality ``nu`` [-] (array): ``cos2`` = E cos^2 phi, ``sin2`` =
+    E sin^2 phi, ``cos`` = E cos phi (E sin phi = 0), and ``cos2_rho``, ``sin2_rho`` =
+    sigma E[cos^2 phi / rho], sigma E[sin^2 phi / rho] (dimensionless). The angle integrals
+    are Bessel functions (int e^{a cos phi} cos^n phi dphi), the radial ones a trapezoid rule
+    on t = rho/sigma in [0, nu + 12] with ``n_grid`` points (relative error about 1e-5). At
+    nu = 0: cos2 = sin2 = 1/2, cos = 0, cos2_rho = sin2_rho = sqrt(pi/2)/2; for nu >> 1:
+    cos2 -> 1, sin2 -> 1/nu^2, cos2_rho -> 1/nu, sin2_rho -> 1/nu^3.
+    """
+    from scipy.special import ive  # imported when first needed (start-up time)
+
+    nu = np.atleast_1d(np.asarray(nu, dtype=float))
+    t = np.linspace(0.0, 1.0, n_grid)[None, :] * (nu[:, None] + 12.0)
+    a = t * nu[:, None]
+    gauss = np.exp(-0.5 * (t - nu[:, None]) ** 2)
+    i0, i1, i2 = ive(0, a), ive(1, a), ive(2, a)
+    moments = {
+        "cos2": t * gauss * (i0 + i2) / 2, "sin2": t * gauss * (i0 - i2) / 2,
+        "cos": t * gauss * i1,
+        "cos2_rho": gauss * (i0 + i2) / 2, "sin2_rho": gauss * (i0 - i2) / 2,
+    }
+    return {k: np.trapezoid(v, t, axis=1) for k, v in moments.items()}
+
+
 def m_estimator_covariance(
     structure: str, params: np.ndarray, omega: np.ndarray, H_hat: np.ndarray, H_sd: np.ndarray,
-    free: np.ndarray | None = None,
+    free: np.ndarray | None = None, mismatch: bool = True,
 ) -> np.ndarray:
     """Sandwich covariance of the Eq. 5 estimate, an M-estimator with rho(e_k) = |e_k|.
 
@@ -463,9 +507,27 @@ def m_estimator_covariance(
     H_model = frequency_response(structure, params, omega)
     Jc = -model_jacobian(structure, params, omega) / np.asarray(H_hat)[:, None]  # (K, P)
     s = np.maximum(relative_error_sd(H_hat, H_model, H_sd), 1e-12)
-    JtJ_k = np.einsum("kp,kq->kpq", Jc.real, Jc.real) + np.einsum("kp,kq->kpq", Jc.imag, Jc.imag)
-    meat = JtJ_k.sum(axis=0) / 2.0
-    bread = np.einsum("k,kpq->pq", np.sqrt(np.pi) / (2.0 * s), JtJ_k)
+    e = relative_error(H_hat, H_model)
+    if mismatch:
+        # noncentrality of each line's residual (moment estimate, E|e|^2 = |m|^2 + s^2)
+        nu = np.sqrt(2.0 * np.clip(np.abs(e) ** 2 / s**2 - 1.0, 0.0, None))
+    else:
+        nu = np.zeros_like(s)
+    mom = rice_moments(nu)
+    sigma = s / np.sqrt(2.0)                            # SD of each real component of e
+    # per line, in the frame of e: J_k rotated so that its first row is along e
+    c, sn = np.cos(np.angle(e)), np.sin(np.angle(e))
+    J_along = c[:, None] * Jc.real + sn[:, None] * Jc.imag      # (K, P)
+    J_across = -sn[:, None] * Jc.real + c[:, None] * Jc.imag
+
+    def weighted(w_along, w_across):
+        return (np.einsum("k,kp,kq->pq", w_along, J_along, J_along)
+                + np.einsum("k,kp,kq->pq", w_across, J_across, J_across))
+
+    # score psi_k = J_k' u_k: variance (centred, E u = (E cos, 0) in the frame of m)
+    meat = weighted(mom["cos2"] - mom["cos"] ** 2, mom["sin2"])
+    # curvature of |e|: (I - u u') / |e|, i.e. sin^2/rho along m and cos^2/rho across it
+    bread = weighted(mom["sin2_rho"] / sigma, mom["cos2_rho"] / sigma)
     free = np.ones(Jc.shape[1], dtype=bool) if free is None else np.asarray(free, dtype=bool)
     n_res, n_free = 2 * Jc.shape[0], int(free.sum())
     factor = n_res / (n_res - n_free) if n_res > n_free else np.nan

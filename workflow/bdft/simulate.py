@@ -313,7 +313,14 @@ TRUTH_DEFINITION = (
     "cost at the ten disturbance lines (projection_eq5_cost is that cost). For session-1 "
     "measurement runs the Eq. 4 part is solved for so that this projection is the Appendix B "
     "run. true_frf.tsv holds the true dynamics themselves (H_re, H_im at every line k, omega "
-    "[rad/s]) of every run and screen input.")
+    "[rad/s]) of every run and screen input, and as the screen registers them "
+    "(H_registered_re, H_registered_im): the speed-dependent drag latency gives a small "
+    "feedthrough component a delay that differs from the run's mean latency by "
+    "registration_delay_shift_s (run_parameters.tsv; 0 where the latency is constant), and a "
+    "noise-free FRF converges to the registered dynamics. The validation's pseudo-true "
+    "parameters (validation/recovery.tsv) are the Eq. 4 set that minimises the Eq. 5 cost of "
+    "the registered dynamics in expectation over the run's FRF noise: what the estimator "
+    "targets, and what its standard errors are checked against.")
 
 TRUTH_README = f"""# Simulator truth (read only by validation rules)
 
@@ -663,6 +670,44 @@ def drag_latency_jitter(u_y: np.ndarray, u_z: np.ndarray, fs: float, app: dict) 
 # --------------------------------------------------------------------------------------------
 
 
+def drag_latency_slope(speed_mm_s: np.ndarray, app: dict) -> np.ndarray:
+    """dL/dv of :func:`drag_latency` [s/(mm/s)]: negative below the saturation speed, 0 above."""
+    slope = -(app["drag_latency_rest_s"] - app["drag_latency_fast_s"]) \
+        / app["drag_latency_speed_mm_s"]
+    return np.where(np.asarray(speed_mm_s) < app["drag_latency_speed_mm_s"], slope, 0.0)
+
+
+def registration_delay_shift(u_y: np.ndarray, u_z: np.ndarray, fs: float, app: dict,
+                             axis: str) -> float:
+    """Delay change kappa [s] that the speed-dependent registration gives a small component.
+
+    The screen registers the finger path u at r(t) = u(t - d(t)), d = L(v) - mean L (Fig. 9,
+    :func:`drag_latency_jitter`), v = |u'| [mm/s]. A small addition du on screen axis a (the
+    feedthrough) changes v by u_a' du_a' / v, so to first order
+    dr_a = du_a - (d + L'(v) u_a'^2 / v) du_a'. Averaged over the measurement window (mean d =
+    0), the best linear approximation from du_a to dr_a is 1 - j w kappa ~ exp(-j w kappa),
+    kappa = mean(L'(v) u_a'^2 / v): negative, because L falls with speed, so the feedthrough
+    sees a shorter delay than the mean latency that tau includes (about -2.7 ms in HOR and
+    -1.8 ms in VER on the default cohort). ``u_y``, ``u_z`` the unregistered path [mm] at
+    ``fs`` [Hz] over the measurement window.
+    """
+    v_y, v_z = np.gradient(u_y) * fs, np.gradient(u_z) * fs
+    speed = np.hypot(v_y, v_z)
+    along = {"y": v_y, "z": v_z}[axis]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        term = np.where(speed > 0, drag_latency_slope(speed, app) * along**2 / speed, 0.0)
+    return float(np.mean(term))
+
+
+def registered_response(omega, H_true: np.ndarray, shift_s: float) -> np.ndarray:
+    """The true feedthrough as the screen registers it: H e^{-j w kappa} [mm/(m/s^2)].
+
+    The best linear approximation of acceleration -> registered touch at ``omega`` [rad/s]
+    (:func:`registration_delay_shift` gives kappa [s]); what a noise-free FRF converges to.
+    """
+    return np.asarray(H_true) * np.exp(-1j * np.asarray(omega, dtype=float) * shift_s)
+
+
 def nms_response(omega, omega_nms: float, zeta_nms: float) -> np.ndarray:
     """Neuromuscular lag H_nms = w^2 / (s^2 + 2 zeta w s + w^2) at ``omega`` [rad/s]."""
     s = 1j * np.asarray(omega, dtype=float)
@@ -1002,7 +1047,7 @@ def simulate_participant(job: dict) -> list[dict]:
         eq4_part = {c: (eq4_part_for_projection(w_d, base[c], mode)
                         if c in from_b and project_b else base[c]) for c in base}
         chans_eq4 = _channels(row.axis, eq4_part, opts)
-        chans, H_true = {}, {}
+        chans, H_true, registration_shift = {}, {}, {}
         for a, (prm, src) in chans_eq4.items():
             H_true[a] = true_response(w_d, prm, mode)
             start = base[src] if src in from_b else prm
@@ -1031,6 +1076,10 @@ def simulate_participant(job: dict) -> list[dict]:
             if op_defaults["pursuit_latency_nonlinear"]:
                 # the screen registers the finger at t - L(v(t)); the mean latency is in tau
                 d_lat = drag_latency_jitter(touch["y"], touch["z"], fs, app)
+                measured = t >= window[0]
+                registration_shift = {
+                    a: registration_delay_shift(touch["y"][measured], touch["z"][measured],
+                                                fs, app, a) for a in chans}
                 touch = {a: np.interp(t - d_lat, t, u) for a, u in touch.items()}
         else:
             dwell = job["dwell_s"]
@@ -1109,10 +1158,14 @@ def simulate_participant(job: dict) -> list[dict]:
                                **{p: np.nan for p in PARAMS}})
         for a, (prm, src, prm_eq4, cost) in sorted(chans.items()):
             name = cond_name.get((row.axis, a), f"{row.axis.upper()}_TO_{a.upper()}")
-            for k, (wk, hk) in enumerate(zip(w_d, H_true[a], strict=True), start=1):
+            shift = registration_shift.get(a, 0.0)
+            H_registered = registered_response(w_d, H_true[a], shift)
+            for k, (wk, hk, hr) in enumerate(zip(w_d, H_true[a], H_registered, strict=True),
+                                             start=1):
                 frf_rows.append({"participant_id": pid, "session": row.session,
                                  "run": row.run, "condition": name, "input": f"touch_{a}",
-                                 "k": k, "omega": wk, "H_re": hk.real, "H_im": hk.imag})
+                                 "k": k, "omega": wk, "H_re": hk.real, "H_im": hk.imag,
+                                 "H_registered_re": hr.real, "H_registered_im": hr.imag})
             split = delay_split(prm["tau"], app, latency if row.task == "pursuit"
                                 else app["drag_latency_rest_s"])
             r = {**common, "condition": name, "input": f"touch_{a}", **prm, **split,
@@ -1120,7 +1173,8 @@ def simulate_participant(job: dict) -> list[dict]:
                  "remnant_rms_run_mm": rms_run,
                  **{f"eq4_part_{p}": prm_eq4[p] for p in PARAMS},
                  "arm_mode_gain": mode["gain"], "arm_mode_omega": mode["omega"],
-                 "arm_mode_zeta": mode["zeta"], "projection_eq5_cost": cost}
+                 "arm_mode_zeta": mode["zeta"], "projection_eq5_cost": cost,
+                 "registration_delay_shift_s": shift}
             if a in extra:
                 r.update({f"step_hold_{p}": extra[a][p] for p in PARAMS})
             truth_rows.append(r)

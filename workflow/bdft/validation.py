@@ -23,6 +23,9 @@ from bdft import models
 
 KEYS = ["participant_id", "session", "run", "condition"]
 PARAMETERS = models.SPEC_PARAMETERS
+#: Bounds of the pseudo-true Eq. 4 parameters (G [mm/(m/s^2)], omega [rad/s], zeta, tau [s]):
+#: wide, since the truth is not held to the analysis' Table 2 bounds.
+PSEUDO_TRUTH_BOUNDS = ((0.0, 0.1, 0.0, 0.0), (1000.0, 100.0, 10.0, 2.0))
 #: A calibrated |z| (standard normal) has median Phi^-1(0.75).
 CALIBRATED_MEDIAN_Z = float(stats.norm.ppf(0.75))
 
@@ -32,13 +35,18 @@ def _flag(column: pd.Series) -> np.ndarray:
 
 
 def recovery_table(estimates: pd.DataFrame, truth: pd.DataFrame,
-                   confidence: float = 0.95) -> pd.DataFrame:
+                   confidence: float = 0.95, pseudo_truth: pd.DataFrame | None = None,
+                   ) -> pd.DataFrame:
     """Per run: estimates, SEs and truth of G, omega, zeta, tau; errors, z and coverage.
 
     ``estimates``: identification/run_parameters.tsv (with ``se_<p>``, ``in_average``,
     ``failed``, ``degenerate`` where present); ``truth``: truth/run_parameters.tsv. Columns per
-    parameter p: p_estimate, p_true, se_p, p_error, p_relative_error_pct, p_z, p_covered
-    (NaN-free bool; False where there is no SE) plus the run's flags. Raises when a run has no
+    parameter p: p_estimate, p_true, se_p, p_error, p_relative_error_pct (against the truth),
+    p_z, p_covered (NaN-free bool; False where there is no SE) plus the run's flags. With
+    ``pseudo_truth`` (:func:`pseudo_true_parameters`), z and coverage are taken against the
+    pseudo-true value the estimator targets (p_pseudo_true), the interval's coverage of the
+    truth itself is p_covered_truth, and p_mismatch_bias = pseudo-true - truth (the part of the
+    error that model mismatch causes at the run's noise level). Raises when a run has no
     truth row.
     """
     params = list(PARAMETERS)
@@ -53,17 +61,84 @@ def recovery_table(estimates: pd.DataFrame, truth: pd.DataFrame,
     if missing.any():
         raise ValueError(f"{int(missing.sum())} estimated runs have no truth row, e.g. "
                          f"{merged.loc[missing, KEYS].iloc[0].to_dict()}")
+    if pseudo_truth is not None:
+        pseudo = pseudo_truth[KEYS + params].rename(columns={p: f"{p}_pseudo_true"
+                                                            for p in params})
+        merged = merged.merge(pseudo, on=KEYS, how="left")
+        if merged[f"{params[0]}_pseudo_true"].isna().any():
+            raise ValueError("some estimated runs have no pseudo-true parameters")
     q = float(stats.norm.ppf(0.5 + confidence / 2.0))
     for p in params:
         e, t = merged[f"{p}_estimate"], merged[f"{p}_true"]
+        target = merged[f"{p}_pseudo_true"] if pseudo_truth is not None else t
         se = merged[f"se_{p}"] if f"se_{p}" in merged else pd.Series(np.nan, index=merged.index)
         merged[f"se_{p}"] = se
         merged[f"{p}_error"] = e - t
         merged[f"{p}_relative_error_pct"] = 100.0 * (e - t) / t
         with np.errstate(divide="ignore", invalid="ignore"):
-            merged[f"{p}_z"] = (e - t) / se
+            merged[f"{p}_z"] = (e - target) / se
+            z_truth = (e - t) / se
         merged[f"{p}_covered"] = (merged[f"{p}_z"].abs() <= q).fillna(False)
+        if pseudo_truth is not None:
+            merged[f"{p}_covered_truth"] = (z_truth.abs() <= q).fillna(False)
+            merged[f"{p}_mismatch_bias"] = target - t
     return merged.sort_values(KEYS).reset_index(drop=True)
+
+
+def expected_cost_draws(n_draws: int, n_lines: int, seed: int) -> np.ndarray:
+    """Fixed standard circular complex normal draws (n_draws, n_lines), E|z|^2 = 1 (seeded)."""
+    rng = np.random.default_rng(seed)
+    return (rng.standard_normal((n_draws, n_lines))
+            + 1j * rng.standard_normal((n_draws, n_lines))) / np.sqrt(2.0)
+
+
+def pseudo_true_parameters(true_frf: pd.DataFrame, frf: pd.DataFrame, truth: pd.DataFrame,
+                           n_draws: int = 200, seed: int = 0) -> pd.DataFrame:
+    """Per run: the Eq. 4 set the Eq. 5 estimator targets at the run's noise level [spec units].
+
+    With model mismatch the Eq. 5 estimate does not converge to the noise-free projection of
+    the true dynamics (the truth of run_parameters.tsv) but to the minimiser of the expected
+    cost, theta* = argmin E_delta sum_k |(H_k + delta_k - H_k(theta)) / (H_k + delta_k)|, the
+    pseudo-true value of an M-estimator under misspecification (Huber 1967; White 1982). Its
+    standard errors describe the scatter around theta*, so their coverage is checked there;
+    theta* minus the projection is the mismatch bias at this noise level, reported apart.
+    H_k: the registered true dynamics (true_frf.tsv H_registered_*, or H_* where absent),
+    delta_k ~ CN(0, sigma_H,k^2) with the run's estimated FRF SD (the participants' _frf.tsv
+    H_sd, Eq. 3 remnant). The expectation is the mean over ``n_draws`` fixed draws (common
+    random numbers: deterministic for a ``seed``), minimised by :func:`bdft.fit.refine_eq5`
+    from the projection truth, within :data:`PSEUDO_TRUTH_BOUNDS`. Returns KEYS + G, omega,
+    zeta, tau.
+    """
+    from bdft import fit
+
+    lower, upper = PSEUDO_TRUTH_BOUNDS
+    settings = fit.FitSettings("gain_msd_delay", lower, upper, upper)
+    params = list(PARAMETERS)
+    re, im = (("H_registered_re", "H_registered_im") if "H_registered_re" in true_frf
+              else ("H_re", "H_im"))
+    lines = frf[KEYS + ["k", "omega", "H_sd"]].merge(
+        true_frf[KEYS + ["k", re, im]], on=KEYS + ["k"], how="inner")
+    runs = truth[KEYS + params].merge(lines[KEYS].drop_duplicates(), on=KEYS, how="inner")
+    runs = runs.sort_values(KEYS).reset_index(drop=True)
+    if runs.empty:
+        return pd.DataFrame(columns=KEYS + params)
+    lines = lines.sort_values(KEYS + ["k"])
+    grouped = {key: g for key, g in lines.groupby(KEYS, sort=True)}
+    first = next(iter(grouped.values()))
+    n_lines = len(first)
+    draws = expected_cost_draws(n_draws, n_lines, seed)
+    omega = np.tile(first["omega"].to_numpy(float), n_draws)
+    H_rows = []
+    for key in runs[KEYS].itertuples(index=False, name=None):
+        g = grouped[key]
+        if len(g) != n_lines or not np.allclose(g["omega"].to_numpy(float), first["omega"]):
+            raise ValueError(f"run {dict(zip(KEYS, key, strict=True))} has other lines")
+        H = g[re].to_numpy(float) + 1j * g[im].to_numpy(float)
+        H_rows.append((H[None, :] + draws * g["H_sd"].to_numpy(float)[None, :]).ravel())
+    X, _ = fit.refine_eq5(omega, np.array(H_rows), runs[params].to_numpy(float), settings)
+    out = runs[KEYS].copy()
+    out[params] = X
+    return out
 
 
 def absolute_error(recovery: pd.DataFrame, p: str) -> tuple[pd.Series, str]:
@@ -102,6 +177,11 @@ def recovery_summary(recovery: pd.DataFrame, p95_limits: dict, gross_error: dict
         err_used = err[used]
         has_se = used & np.isfinite(recovery[f"se_{p}"].to_numpy(float))
         coverage = float(recovery.loc[has_se, f"{p}_covered"].mean()) if has_se.any() else np.nan
+        coverage_truth = (float(recovery.loc[has_se, f"{p}_covered_truth"].mean())
+                          if has_se.any() and f"{p}_covered_truth" in recovery else coverage)
+        bias = (recovery[f"{p}_mismatch_bias"] / recovery[f"se_{p}"])[has_se] \
+            if f"{p}_mismatch_bias" in recovery else pd.Series(dtype=float)
+        median_bias_z = float(np.median(np.abs(bias))) if len(bias) else np.nan
         median_z = float(np.median(np.abs(recovery.loc[has_se, f"{p}_z"]))) if has_se.any() \
             else np.nan
         is_gross = gross.str.contains(rf"\b{p}\b", regex=True).to_numpy()
@@ -116,6 +196,7 @@ def recovery_summary(recovery: pd.DataFrame, p95_limits: dict, gross_error: dict
             "median_limit": float(median_limits[p]) if median_limits else np.nan,
             "p95_abs_error": p95, "p95_limit": float(p95_limits[p]),
             "coverage": coverage, "coverage_low": low, "coverage_high": high,
+            "coverage_of_truth": coverage_truth, "median_abs_mismatch_bias_z": median_bias_z,
             "n_with_se": int(has_se.sum()), "median_abs_z": median_z,
             "calibrated_median_abs_z": CALIBRATED_MEDIAN_Z,
             "gross_limit": float(gross_error[p]), "n_gross": int(is_gross.sum()),

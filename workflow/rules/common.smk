@@ -132,6 +132,11 @@ def simulated_truth(wildcards):
     return f"{truth_dir(wildcards.cohort)}/run_parameters.tsv"
 
 
+def simulated_true_frf(wildcards):
+    """The simulator's true dynamics at the disturbance lines (truth/true_frf.tsv)."""
+    return simulated_truth(wildcards).replace("run_parameters.tsv", "true_frf.tsv")
+
+
 def participants(cohort):
     """Participants of the DAG: from the design of a simulated cohort, else sub-* directories."""
     if is_simulated(cohort):

@@ -6,13 +6,20 @@
 # 95th percentile of |error| (validation.recovery_p95_limits), coverage of the nominal
 # validation.confidence intervals within validation.coverage_band, median |z|, and gross
 # failures (|error| beyond validation.gross_error). A gross failure that entered an SA/OSFA
-# average stops the rule with an error.
+# average stops the rule with an error. The errors are against the truth (the noise-free Eq. 5
+# projection of the true dynamics); the standard errors are checked against the pseudo-true
+# value the estimator targets at each run's noise level (validation.pseudo_truth), and the
+# difference between the two, the model-mismatch bias, is reported beside them.
 
 
 rule recovery_check:
     input:
         truth=simulated_truth,
+        true_frf=simulated_true_frf,
         estimates="results/{cohort}/identification/run_parameters.tsv",
+        frf=for_each_participant(
+            "results/{cohort}/identification/participants/{participant}_frf.tsv"
+        ),
     output:
         recovery="results/{cohort}/validation/recovery.tsv",
         summary="results/{cohort}/validation/recovery_summary.tsv",
@@ -39,6 +46,7 @@ rule recovery_check:
         gross_error=config["validation"]["gross_error"],
         coverage_band=config["validation"]["coverage_band"],
         confidence=config["validation"]["confidence"],
+        pseudo_truth=config["validation"]["pseudo_truth"],
     script:
         "../scripts/recovery_check.py"
 

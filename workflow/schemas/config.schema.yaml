@@ -316,8 +316,19 @@ properties:
         exclusiveMinimum: 0
         exclusiveMaximum: 1
         default: 0.95
+      pseudo_truth:
+        description: >
+          The pseudo-true parameters the standard errors are checked against: the minimiser of
+          the Eq. 5 cost of the true dynamics in expectation over the run's FRF noise, the
+          expectation a mean over this many seeded draws (bdft.validation.pseudo_true_parameters).
+        type: object
+        additionalProperties: false
+        default: {draws: 200, seed: 0}
+        properties:
+          draws: {type: integer, minimum: 10, default: 200}
+          seed: {type: integer, minimum: 0, default: 0}
       coverage_band:
-        description: Share of runs whose interval covers the truth that passes, per parameter (low, high).
+        description: Share of runs whose interval covers the pseudo-true value (validation.pseudo_truth) that passes, per parameter (low, high).
         type: array
         items: {type: number}
         minItems: 2

@@ -11,16 +11,21 @@ with rule_logging(snakemake) as log:
     dtypes = {"participant_id": str, "session": str}
     truth = pd.read_csv(snakemake.input.truth, sep="\t", dtype=dtypes)
     est = pd.read_csv(snakemake.input.estimates, sep="\t", dtype=dtypes)
-    recovery = validation.recovery_table(est, truth, p.confidence)
+    true_frf = pd.read_csv(snakemake.input.true_frf, sep="\t", dtype=dtypes)
+    frf = pd.concat([pd.read_csv(f, sep="\t", dtype=dtypes) for f in snakemake.input.frf])
+    pseudo = validation.pseudo_true_parameters(true_frf, frf, truth,
+                                               p.pseudo_truth["draws"], p.pseudo_truth["seed"])
+    recovery = validation.recovery_table(est, truth, p.confidence, pseudo)
     summary = validation.recovery_summary(recovery, p.p95_limits, p.gross_error,
                                           tuple(p.coverage_band), p.median_limits)
     recovery["gross_failure"] = validation.gross_failures(recovery, p.gross_error)
     io.write_tsv(recovery, snakemake.output.recovery)
     io.write_tsv(summary, snakemake.output.summary)
     for row in summary.to_dict("records"):
-        log.info("%s: p95 |error| %s %s, coverage %s, median |z| %s, gross %s (%s in an "
-                 "average): %s", row["parameter"], row["p95_abs_error"], row["unit"],
-                 row["coverage"], row["median_abs_z"], row["n_gross"],
+        log.info("%s: p95 |error| %s %s, coverage %s (of the truth %s), median |z| %s, gross "
+                 "%s (%s in an average): %s", row["parameter"], row["p95_abs_error"],
+                 row["unit"], row["coverage"], row["coverage_of_truth"], row["median_abs_z"],
+                 row["n_gross"],
                  row["n_gross_in_average"], "pass" if row["pass"] else "FAIL")
     fig = figs.recovery_figure(recovery, summary)
     fig.savefig(snakemake.output.figure, dpi=120)

@@ -1,0 +1,109 @@
+"""Unit tests of bdft.validation: the pseudo-true value the Eq. 5 estimator targets."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from bdft import fit, models, signals, simulate, validation
+
+KEYS = validation.KEYS
+N_MC = 300
+#: relative FRF noise per line like the default cohort's (0.40 at line 1 to ~0.03 at lines 7-10)
+RELATIVE_SD = np.array([0.40, 0.15, 0.08, 0.06, 0.05, 0.04, 0.03, 0.03, 0.03, 0.03])
+
+
+def _mismatched_run():
+    """Eq. 4 times a lightly damped arm mode (bdft.simulate), its Eq. 5 projection, noise SDs."""
+    omega = signals.disturbance_table()["omega"].to_numpy()
+    eq4 = {"G": 21.0, "omega": 6.0, "zeta": 0.7, "tau": 0.06}
+    H = simulate.true_response(omega, eq4, {"gain": 0.6, "omega": 13.0, "zeta": 0.15})
+    proj = simulate.eq4_projection(omega, H, eq4)
+    return omega, H, RELATIVE_SD * np.abs(H), np.array([proj[p] for p in simulate.PARAMS])
+
+
+def _tables(omega, H, sd, truth, n_runs=1):
+    runs = [{"participant_id": "sub-01", "session": "ses-1", "run": r, "condition": "HOR"}
+            for r in range(n_runs)]
+    lines = pd.DataFrame([{**run, "k": k + 1, "omega": omega[k], "H_sd": sd[k],
+                           "H_re": H[k].real, "H_im": H[k].imag}
+                          for run in runs for k in range(omega.size)])
+    truth_table = pd.DataFrame([{**run, **dict(zip(simulate.PARAMS, truth, strict=True))}
+                                for run in runs])
+    return lines, truth_table
+
+
+@pytest.fixture(scope="module")
+def monte_carlo():
+    """N_MC noisy FRFs of the mismatched run (circular Gaussian noise of SD sd per line), each
+    fitted by the pipeline's Eq. 5 fit with its M-estimator SEs."""
+    omega, H, sd, proj = _mismatched_run()
+    rng = np.random.default_rng(11)
+    noise = (rng.standard_normal((N_MC, omega.size))
+             + 1j * rng.standard_normal((N_MC, omega.size))) / np.sqrt(2)
+    settings = fit.FitSettings("gain_msd_delay", (0, 0, 0, 0), (35, 15, 2, 2), (20, 6, 0.6, 0.1))
+    results = fit.fit_frfs(omega, H + noise * sd, np.tile(sd, (N_MC, 1)), settings)
+    estimates = np.array([r.params for r in results])
+    se = np.array([r.se for r in results])
+    return omega, H, sd, proj, estimates, se
+
+
+def test_pseudo_truth_is_what_the_estimator_converges_to(monte_carlo):
+    """The mean of 300 Eq. 5 estimates agrees with the pseudo-true value within 3 standard
+    errors of that mean (plus 0.1 SD for the 200-draw expectation) for every parameter, while
+    it differs from the noise-free projection (the truth of run_parameters.tsv) in omega by
+    more than 4 of them: with mismatch the noise moves the Eq. 5 target."""
+    omega, H, sd, proj, estimates, _ = monte_carlo
+    lines, truth = _tables(omega, H, sd, proj)
+    true_frf = lines.drop(columns=["omega", "H_sd"])
+    pseudo = validation.pseudo_true_parameters(true_frf, lines, truth, n_draws=200, seed=0)
+    theta = pseudo[list(validation.PARAMETERS)].to_numpy()[0]
+    mean, spread = estimates.mean(axis=0), estimates.std(axis=0, ddof=1)
+    sem = spread / np.sqrt(N_MC)
+    assert np.all(np.abs(mean - theta) < 3 * sem + 0.1 * spread), (mean, theta, sem)
+    assert abs(mean[1] - proj[1]) > 4 * sem[1], (mean[1], proj[1], sem[1])
+
+
+def test_pseudo_truth_of_exact_eq4_dynamics_is_close_to_the_truth():
+    """Without mismatch the expected-cost minimiser stays within 0.25 SE of the Eq. 4 truth.
+    What remains is the noisy denominator of Eq. 5's relative error at these noise levels:
+    measured -0.19 (G), +0.06 (omega), -0.17 (zeta), -0.01 (tau) SE."""
+    omega = signals.disturbance_table()["omega"].to_numpy()
+    truth = np.array([21.0, 6.0, 0.7, 0.06])
+    H = models.gain_msd_delay_response(omega, *truth)
+    sd = RELATIVE_SD * np.abs(H)
+    lines, truth_table = _tables(omega, H, sd, truth)
+    pseudo = validation.pseudo_true_parameters(lines.drop(columns=["omega", "H_sd"]), lines,
+                                               truth_table, n_draws=200, seed=0)
+    theta = pseudo[list(validation.PARAMETERS)].to_numpy()[0]
+    se = np.sqrt(np.diag(fit.m_estimator_covariance("gain_msd_delay", truth, omega, H, sd)))
+    assert np.all(np.abs(theta - truth) < 0.25 * se), ((theta - truth) / se)
+
+
+def test_coverage_of_the_pseudo_truth_and_deterministic_draws(monte_carlo):
+    """The M-estimator intervals cover the pseudo-true value in 92-98 % of the 300 fits (the
+    binomial SD of a coverage is 1.3 %), and the pseudo-true value is the same for the same
+    seed and draws."""
+    omega, H, sd, proj, estimates, se = monte_carlo
+    lines, truth = _tables(omega, H, sd, proj)
+    true_frf = lines.drop(columns=["omega", "H_sd"])
+    first = validation.pseudo_true_parameters(true_frf, lines, truth, n_draws=200, seed=0)
+    again = validation.pseudo_true_parameters(true_frf, lines, truth, n_draws=200, seed=0)
+    pd.testing.assert_frame_equal(first, again)
+    theta = first[list(validation.PARAMETERS)].to_numpy()[0]
+    covered = np.abs(estimates - theta) <= 1.96 * se
+    for p, share in zip(validation.PARAMETERS, covered.mean(axis=0), strict=True):
+        assert 0.92 <= share <= 0.98, (p, share)
+
+
+def test_recovery_table_takes_z_against_the_pseudo_truth():
+    est = pd.DataFrame([{"participant_id": "sub-01", "session": "ses-1", "run": 1,
+                         "condition": "HOR", "G": 20.0, "omega": 6.0, "zeta": 0.7, "tau": 0.06,
+                         "se_G": 1.0, "se_omega": 0.1, "se_zeta": 0.05, "se_tau": 0.005}])
+    truth = est[KEYS].assign(G=22.5, omega=6.0, zeta=0.7, tau=0.06)
+    pseudo = est[KEYS].assign(G=21.0, omega=6.0, zeta=0.7, tau=0.06)
+    rec = validation.recovery_table(est, truth, 0.95, pseudo)
+    assert rec.loc[0, "G_z"] == pytest.approx(-1.0)            # against the pseudo-truth
+    assert rec.loc[0, "G_error"] == pytest.approx(-2.5)        # errors against the truth
+    assert rec.loc[0, "G_mismatch_bias"] == pytest.approx(-1.5)
+    assert bool(rec.loc[0, "G_covered"]) and not bool(rec.loc[0, "G_covered_truth"])
