@@ -487,22 +487,30 @@ def m_estimator_covariance(
 ) -> np.ndarray:
     """Sandwich covariance of the Eq. 5 estimate, an M-estimator with rho(e_k) = |e_k|.
 
-    Per line, with J_k = de_k/dtheta (2 x P, real and imaginary part) and e_k circular with
-    complex SD s_k (:func:`relative_error_sd`) at the solution:
+    Per line, with J_k = de_k/dtheta (2 x P, real and imaginary part), the residual e_k at the
+    solution is 2-D Gaussian around its systematic part m_k (the model mismatch) with SD
+    s_k / sqrt(2) per component (:func:`relative_error_sd`, the FRF noise):
 
-    - score psi_k = J_k' u_k with u_k = e_k / |e_k| a random unit vector, E[u u'] = I/2, so the
-      meat is B = sum_k J_k' J_k / 2;
-    - curvature of |e|: (I - u u') / |e|; |e| is Rayleigh with E[1/|e|] = sqrt(pi) / s_k, so the
-      bread is A = sum_k sqrt(pi) / (2 s_k) J_k' J_k;
+    - score psi_k = J_k' u_k with u_k = e_k / |e_k|; the meat is B = sum_k J_k' Var(u_k) J_k;
+    - curvature of |e|: (I - u u') / |e|; the bread is A = sum_k J_k' E[(I - u u')/|e|] J_k.
 
-    Cov = c A^-1 B A^-1 (Huber 1967), with the degrees-of-freedom factor c = 2K / (2K - P_free)
-    (the HC1 correction of MacKinnon & White 1985: 2K real residuals, P_free fitted
-    parameters), without which the asymptotic formula is about 10 % low for K = 10 lines in a
-    seeded Monte Carlo (tests/test_fit.py). Lines with a precise e_k (small s_k) weigh ~1/s_k, which is
-    what the L1 cost does (it weights each line by about 1/|e_k|); the unweighted
-    least-squares formula (:func:`linearised_covariance`) lets the noisy low lines dominate.
-    ``free`` (P,) bool: parameters not at a bound; the others are held fixed (active
-    constraint) and get NaN. Units: those of the parameters squared.
+    The expectations are those of the Rice distribution of e_k (:func:`rice_moments`), with
+    the noncentrality |m_k| / (s_k / sqrt 2) estimated from the fitted residual by
+    E|e_k|^2 = |m_k|^2 + s_k^2 and the direction of m_k taken as that of e_k. Where a line is
+    noise-dominated (m_k = 0) this is E[u u'] = I/2 and E[1/|e|] = sqrt(pi)/s_k, the sandwich
+    of a correct model; where the mismatch dominates, the line's curvature is ~1/|m_k| across
+    m_k and ~0 along it, so it informs the fit like a least-squares line of SD s_k. Without
+    this (``mismatch=False``, the correct-model formula) the SEs of a run with a strong arm
+    mode are about 30 % too small (tests/test_validation.py: G 0.70 against an empirical SD
+    of 0.99; with it 0.94). Huber (1967), White (1982) for misspecified M-estimators.
+
+    Cov = c A^-1 B A^-1 with the degrees-of-freedom factor c = 2K / (2K - P_free) (the HC1
+    correction of MacKinnon & White 1985: 2K real residuals, P_free fitted parameters),
+    without which the asymptotic formula is about 10 % low for K = 10 lines in a seeded Monte
+    Carlo (tests/test_fit.py). The unweighted least-squares formula
+    (:func:`linearised_covariance`) lets the noisy low lines dominate. ``free`` (P,) bool:
+    parameters not at a bound; the others are held fixed (active constraint) and get NaN.
+    Units: those of the parameters squared.
     """
     H_model = frequency_response(structure, params, omega)
     Jc = -model_jacobian(structure, params, omega) / np.asarray(H_hat)[:, None]  # (K, P)
