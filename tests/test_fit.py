@@ -189,3 +189,26 @@ def test_vaf():
     assert fit.variance_accounted_for(U, A, 0 * H) == pytest.approx(0.0)
     # residual 10 % of the amplitude on every line: 1 - 0.01 = 99 %
     assert fit.variance_accounted_for(U, A, 0.9 * H) == pytest.approx(99.0)
+
+
+def test_rice_moments_exact_limits_and_monte_carlo():
+    """nu = 0: the Rayleigh values (1/2, 0, sqrt(pi/2)/2) to 1e-4; nu = 50: the asymptotics
+    (cos2 -> 1, sin2 -> 1/nu^2, cos2_rho -> 1/nu, sin2_rho -> 1/nu^3) to 2 %; nu = 1.5: a
+    seeded Monte Carlo of 400 000 draws (SE of each mean below 0.2 %) within 1 %."""
+    m = fit.rice_moments(np.array([0.0, 50.0, 1.5]))
+    assert m["cos2"][0] == pytest.approx(0.5, abs=1e-4)
+    assert m["sin2"][0] == pytest.approx(0.5, abs=1e-4)
+    assert m["cos"][0] == pytest.approx(0.0, abs=1e-12)
+    assert m["cos2_rho"][0] == pytest.approx(np.sqrt(np.pi / 2) / 2, rel=1e-4)
+    assert m["sin2_rho"][0] == pytest.approx(np.sqrt(np.pi / 2) / 2, rel=1e-4)
+    nu = 50.0
+    for key, value in {"cos2": 1.0, "sin2": nu**-2, "cos2_rho": 1 / nu,
+                       "sin2_rho": nu**-3}.items():
+        assert m[key][1] == pytest.approx(value, rel=0.02), key
+    rng = np.random.default_rng(5)
+    x, y = 1.5 + rng.standard_normal(400_000), rng.standard_normal(400_000)
+    rho, c, s = np.hypot(x, y), x / np.hypot(x, y), y / np.hypot(x, y)
+    mc = {"cos2": np.mean(c**2), "sin2": np.mean(s**2), "cos": np.mean(c),
+          "cos2_rho": np.mean(c**2 / rho), "sin2_rho": np.mean(s**2 / rho)}
+    for key, value in mc.items():
+        assert m[key][2] == pytest.approx(value, rel=0.01), key

@@ -107,3 +107,21 @@ def test_recovery_table_takes_z_against_the_pseudo_truth():
     assert rec.loc[0, "G_error"] == pytest.approx(-2.5)        # errors against the truth
     assert rec.loc[0, "G_mismatch_bias"] == pytest.approx(-1.5)
     assert bool(rec.loc[0, "G_covered"]) and not bool(rec.loc[0, "G_covered_truth"])
+
+
+def test_rice_sandwich_matches_the_monte_carlo_spread_under_mismatch(monte_carlo):
+    """Median SE / empirical SD of the 300 fits within 0.85-1.2 for every parameter (measured
+    0.96 / 1.01 / 1.14 / 1.06); the correct-model formula (mismatch=False) is too small for G
+    and zeta (measured 0.71 and 0.68 of the SD)."""
+    omega, H, sd, _, estimates, se = monte_carlo
+    spread = estimates.std(axis=0, ddof=1)
+    ratio = np.median(se, axis=0) / spread
+    assert np.all((ratio > 0.85) & (ratio < 1.2)), ratio
+    rng = np.random.default_rng(11)
+    noise = (rng.standard_normal((N_MC, omega.size))
+             + 1j * rng.standard_normal((N_MC, omega.size))) / np.sqrt(2)
+    naive = np.array([np.sqrt(np.diag(fit.m_estimator_covariance(
+        "gain_msd_delay", x, omega, H + noise[i] * sd, sd, mismatch=False)))
+        for i, x in enumerate(estimates)])
+    naive_ratio = np.median(naive, axis=0) / spread
+    assert naive_ratio[0] < 0.8 and naive_ratio[2] < 0.8, naive_ratio

@@ -1906,7 +1906,16 @@ def section_validation(ctx: ReportContext) -> Section | None:
     rec = ctx.table("validation/recovery_summary")
     if not ctx.simulated or rec is None:
         return None
-    blocks = [recovery_flag(rec), table_block(rec, max_rows=80)]
+    blocks = [recovery_flag(rec),
+              note("Errors and their tails are against the truth: the noise-free Eq. 5 "
+                   "projection of the simulated dynamics onto Eq. 4. The standard errors are "
+                   "checked (coverage, median |z|) against the pseudo-true value, the Eq. 4 set "
+                   "that the Eq. 5 estimator targets at each run's noise level "
+                   "(validation.pseudo_truth). With model mismatch the two differ: "
+                   "coverage_of_truth is the share of intervals that contain the truth itself, "
+                   "and median_abs_mismatch_bias_z the size of that difference in standard "
+                   "errors, a bias no standard error includes (docs/statistics.md, section 4)."),
+              table_block(rec, max_rows=80)]
     calibration = ctx.table("validation/calibration")
     if calibration is not None:
         from bdft.calibration import BUILT_IN_NOTE
