@@ -64,6 +64,7 @@ READERS: dict[str, set[str]] = {
     "fit.bound_tolerance": FIT | {"build_models", "run_budget"},
     "fit.cost": FIT,
     "fit.degenerate_median_error": FIT,
+    "fit.se_mismatch": FIT,
     "fit.low_vaf_pct": AVERAGING,
     "fit.include_failed_in_averages": AVERAGING,
     "step.dwell_s": {"simulate_cohort", "analyse_participant", "plot_cancellation"},

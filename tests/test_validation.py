@@ -36,12 +36,14 @@ def _tables(omega, H, sd, truth, n_runs=1):
 @pytest.fixture(scope="module")
 def monte_carlo():
     """N_MC noisy FRFs of the mismatched run (circular Gaussian noise of SD sd per line), each
-    fitted by the pipeline's Eq. 5 fit with its M-estimator SEs."""
+    fitted by the pipeline's Eq. 5 fit with its mismatch-aware M-estimator SEs
+    (fit.se_mismatch: true)."""
     omega, H, sd, proj = _mismatched_run()
     rng = np.random.default_rng(11)
     noise = (rng.standard_normal((N_MC, omega.size))
              + 1j * rng.standard_normal((N_MC, omega.size))) / np.sqrt(2)
-    settings = fit.FitSettings("gain_msd_delay", (0, 0, 0, 0), (35, 15, 2, 2), (20, 6, 0.6, 0.1))
+    settings = fit.FitSettings("gain_msd_delay", (0, 0, 0, 0), (35, 15, 2, 2), (20, 6, 0.6, 0.1),
+                               se_mismatch=True)
     results = fit.fit_frfs(omega, H + noise * sd, np.tile(sd, (N_MC, 1)), settings)
     estimates = np.array([r.params for r in results])
     se = np.array([r.se for r in results])
@@ -81,9 +83,9 @@ def test_pseudo_truth_of_exact_eq4_dynamics_is_close_to_the_truth():
 
 
 def test_coverage_of_the_pseudo_truth_and_deterministic_draws(monte_carlo):
-    """The M-estimator intervals cover the pseudo-true value in 92-98 % of the 300 fits (the
-    binomial SD of a coverage is 1.3 %), and the pseudo-true value is the same for the same
-    seed and draws."""
+    """The mismatch-aware M-estimator intervals cover the pseudo-true value in 92-98 % of the
+    300 fits (the binomial SD of a coverage is 1.3 %), and the pseudo-true value is the same
+    for the same seed and draws."""
     omega, H, sd, proj, estimates, se = monte_carlo
     lines, truth = _tables(omega, H, sd, proj)
     true_frf = lines.drop(columns=["omega", "H_sd"])

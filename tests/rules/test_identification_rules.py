@@ -198,6 +198,16 @@ def test_recovery_check(run_rule):
     np.testing.assert_allclose(summary.at["G", "coverage"],
                                np.mean(np.abs(has_se["G_z"]) <= 1.959964))
     assert summary.at["all", "n_gross_in_average"] == 0  # else the rule would have failed
+    # z and coverage against the pseudo-true value, errors against the truth (docs/statistics.md)
+    np.testing.assert_allclose(rec["G_z"], (rec["G_estimate"] - rec["G_pseudo_true"])
+                               / rec["se_G"])
+    np.testing.assert_allclose(rec["omega_mismatch_bias"],
+                               rec["omega_pseudo_true"] - rec["omega_true"])
+    np.testing.assert_allclose(summary.at["G", "coverage_of_truth"],
+                               np.mean(np.abs(has_se["G_estimate"] - has_se["G_true"])
+                                       <= 1.959964 * has_se["se_G"]))
+    # the mismatch bias is a fraction of the noise: median below 1.5 SE for every parameter
+    assert (summary.loc[["G", "omega", "zeta", "tau"], "median_abs_mismatch_bias_z"] < 1.5).all()
     # the estimates are noisy but unbiased in the large: within 25 % on median
     assert (summary.loc[["G", "omega", "zeta"], "median_abs_error"] < 25).all()
 

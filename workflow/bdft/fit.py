@@ -58,6 +58,7 @@ class FitSettings:
     n_refine: int = 3
     cost: str = "eq5"
     degenerate_median_error: float = 0.5
+    se_mismatch: bool = False
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -83,6 +84,7 @@ class FitSettings:
             bound_tolerance=float(fit.get("bound_tolerance", 1e-3)),
             cost=str(fit.get("cost", "eq5")),
             degenerate_median_error=float(fit.get("degenerate_median_error", 0.5)),
+            se_mismatch=bool(fit.get("se_mismatch", False)),
         )
 
     def __post_init__(self):
@@ -483,7 +485,7 @@ def rice_moments(nu: np.ndarray, n_grid: int = 2001) -> dict[str, np.ndarray]:
 
 def m_estimator_covariance(
     structure: str, params: np.ndarray, omega: np.ndarray, H_hat: np.ndarray, H_sd: np.ndarray,
-    free: np.ndarray | None = None, mismatch: bool = True,
+    free: np.ndarray | None = None, mismatch: bool = False,
 ) -> np.ndarray:
     """Sandwich covariance of the Eq. 5 estimate, an M-estimator with rho(e_k) = |e_k|.
 
@@ -494,15 +496,20 @@ def m_estimator_covariance(
     - score psi_k = J_k' u_k with u_k = e_k / |e_k|; the meat is B = sum_k J_k' Var(u_k) J_k;
     - curvature of |e|: (I - u u') / |e|; the bread is A = sum_k J_k' E[(I - u u')/|e|] J_k.
 
-    The expectations are those of the Rice distribution of e_k (:func:`rice_moments`), with
-    the noncentrality |m_k| / (s_k / sqrt 2) estimated from the fitted residual by
-    E|e_k|^2 = |m_k|^2 + s_k^2 and the direction of m_k taken as that of e_k. Where a line is
-    noise-dominated (m_k = 0) this is E[u u'] = I/2 and E[1/|e|] = sqrt(pi)/s_k, the sandwich
-    of a correct model; where the mismatch dominates, the line's curvature is ~1/|m_k| across
-    m_k and ~0 along it, so it informs the fit like a least-squares line of SD s_k. Without
-    this (``mismatch=False``, the correct-model formula) the SEs of a run with a strong arm
-    mode are about 30 % too small (tests/test_validation.py: G 0.70 against an empirical SD
-    of 0.99; with it 0.94). Huber (1967), White (1982) for misspecified M-estimators.
+    ``mismatch=False`` (the default, config ``fit.se_mismatch: false``) takes every line as
+    noise-dominated (m_k = 0): E[u u'] = I/2 and E[1/|e|] = sqrt(pi)/s_k (Rayleigh), so
+    B = sum_k J_k' J_k / 2 and A = sum_k sqrt(pi)/(2 s_k) J_k' J_k. ``mismatch=True`` takes the
+    expectations of the Rice distribution of e_k (:func:`rice_moments`), with the noncentrality
+    |m_k| / (s_k / sqrt 2) estimated from the fitted residual by E|e_k|^2 = |m_k|^2 + s_k^2 and
+    the direction of m_k taken as that of e_k: where the mismatch dominates a line, its
+    curvature is ~1/|m_k| across m_k and ~0 along it, so it informs the fit like a
+    least-squares line of SD s_k, not like a precise L1 line. Measured (tests/test_validation.py
+    and docs/statistics.md): with a strong arm mode (relative mismatch 8-28 % at lines 7-10
+    against 3 % noise) the default formula's SEs are about 30 % small (G 0.70 against an
+    empirical SD of 0.99) and the Rice one's right (0.94); at the default cohort's mismatch
+    the default formula is right (SE/SD 0.96-1.12, coverage 0.95-0.96 in a Monte Carlo of 8
+    of its runs) and the Rice one 8-20 % conservative (coverage 0.97-0.98), because one
+    noisy residual per line overstates a moderate noncentrality. Huber (1967), White (1982).
 
     Cov = c A^-1 B A^-1 with the degrees-of-freedom factor c = 2K / (2K - P_free) (the HC1
     correction of MacKinnon & White 1985: 2K real residuals, P_free fitted parameters),
@@ -664,8 +671,11 @@ def fit_frfs(
             se = np.full(x.size, np.nan)
         else:
             sd_r = np.asarray(H_sd, dtype=float)[r]
-            covariance = m_estimator_covariance if settings.cost == "eq5" else weighted_ls_covariance
-            cov = covariance(structure, x, omega, H_hat[r], sd_r, free=~at_bound)
+            if settings.cost == "eq5":
+                cov = m_estimator_covariance(structure, x, omega, H_hat[r], sd_r, free=~at_bound,
+                                             mismatch=settings.se_mismatch)
+            else:
+                cov = weighted_ls_covariance(structure, x, omega, H_hat[r], sd_r, free=~at_bound)
             se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
         H_model = frequency_response(structure, x, omega)
         results.append(FitResult(

@@ -166,6 +166,14 @@ properties:
         type: number
         exclusiveMinimum: 0
         default: 0.5
+      se_mismatch:
+        description: >
+          eq5 standard errors that allow for model mismatch (the Rice-distribution sandwich,
+          bdft.fit.m_estimator_covariance): right where the mismatch dominates the FRF noise at
+          some lines, 8-20 % conservative at the default cohort's moderate mismatch (false: the
+          correct-model sandwich; docs/statistics.md).
+        type: boolean
+        default: false
       include_failed_in_averages:
         description: Average failed fits (degenerate, or at a bound with low VAF) into the SA/OSFA models too.
         type: boolean
