@@ -125,20 +125,20 @@ rule diagnose_identification:
     output:
         diagnostics="results/{cohort}/identification/diagnostics.tsv",
         diagnosed="results/{cohort}/identification/diagnosed.tsv",
-    params:
-        structure=config["model"]["structure"],
-        conditions=config["conditions"],
-        settings=config["diagnostics"],
     log:
         "results/{cohort}/logs/diagnose_identification/diagnose_identification.log",
     benchmark:
         "results/{cohort}/benchmarks/diagnose_identification.tsv"
-    threads: 1
     conda:
         "../envs/bdft.yaml"
+    threads: 1
     resources:
         mem_mb=1000,
         runtime=10,
+    params:
+        structure=config["model"]["structure"],
+        conditions=config["conditions"],
+        settings=config["diagnostics"],
     script:
         "../scripts/diagnose_identification.py"
 
