@@ -195,9 +195,19 @@ def _recovery_verdict(row) -> str:
     return "FAIL: " + ", ".join(failed) if failed else "FAIL"
 
 
+def _coverage_text(row) -> str:
+    """'131/135 = 97.04 %': the count as well, so a share at a band's edge reads exactly."""
+    n = row.get("n_with_se", np.nan)
+    if not np.isfinite(n) or not np.isfinite(row["coverage"]):
+        return f"{100 * row['coverage']:.2f} %"
+    return f"{int(round(row['coverage'] * n))}/{int(n)} = {100 * row['coverage']:.2f} %"
+
+
 def recovery_figure(recovery: pd.DataFrame, summary: pd.DataFrame):
-    """Estimate vs truth per parameter, one point per run, coloured by condition."""
-    fig, axes = plt.subplots(1, 4, figsize=(13, 3.8))
+    """Estimate vs truth per parameter, one point per run, coloured by condition; the titles
+    give the 95th percentile of |error| against the truth and the SE coverage of the
+    pseudo-true value (bdft.validation.recovery_summary) with their limits."""
+    fig, axes = plt.subplots(1, 4, figsize=(13, 4.1))
     conds = sorted(recovery["condition"].unique())
     colours = plt.get_cmap("tab10")
     summ = summary.set_index("parameter")
@@ -222,8 +232,11 @@ def recovery_figure(recovery: pd.DataFrame, summary: pd.DataFrame):
         ax.set_ylabel("estimate")
         if p in summ.index:
             row = summ.loc[p]
-            ax.set_title(f"95th pct |err| {row['p95_abs_error']:.3g} {row['unit']}, "
-                         f"coverage {100 * row['coverage']:.0f} %\n"
+            band = (f" [{100 * row['coverage_low']:.0f}-{100 * row['coverage_high']:.0f}]"
+                    if "coverage_low" in row else "")
+            ax.set_title(f"95th pct |err| {row['p95_abs_error']:.3g} {row['unit']}"
+                         f" (limit {row['p95_limit']:.3g})\n"
+                         f"SE coverage {_coverage_text(row)}{band}\n"
                          f"{_recovery_verdict(row)} (averaged runs)", fontsize=9)
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=8, loc="upper left")
