@@ -93,7 +93,8 @@ def expected_cost_draws(n_draws: int, n_lines: int, seed: int) -> np.ndarray:
 
 
 def pseudo_true_parameters(true_frf: pd.DataFrame, frf: pd.DataFrame, truth: pd.DataFrame,
-                           n_draws: int = 200, seed: int = 0) -> pd.DataFrame:
+                           n_draws: int = 200, seed: int = 0, cost: str = "eq5",
+                           ) -> pd.DataFrame:
     """Per run: the Eq. 4 set the Eq. 5 estimator targets at the run's noise level [spec units].
 
     With model mismatch the Eq. 5 estimate does not converge to the noise-free projection of
@@ -106,8 +107,10 @@ def pseudo_true_parameters(true_frf: pd.DataFrame, frf: pd.DataFrame, truth: pd.
     delta_k ~ CN(0, sigma_H,k^2) with the run's estimated FRF SD (the participants' _frf.tsv
     H_sd, Eq. 3 remnant). The expectation is the mean over ``n_draws`` fixed draws (common
     random numbers: deterministic for a ``seed``), minimised by :func:`bdft.fit.refine_eq5`
-    from the projection truth, within :data:`PSEUDO_TRUTH_BOUNDS`. Returns KEYS + G, omega,
-    zeta, tau.
+    from the projection truth, within :data:`PSEUDO_TRUTH_BOUNDS`. ``cost="ml"`` (config
+    ``fit.cost``): the expected cost sum_k E|H_k + delta_k - H_k(theta)|^2 / sigma_k^2 is the
+    noise-free one plus a constant, so theta* is the variance-weighted fit of the registered
+    dynamics themselves (no draws). Returns KEYS + G, omega, zeta, tau.
     """
     from bdft import fit
 
@@ -126,6 +129,16 @@ def pseudo_true_parameters(true_frf: pd.DataFrame, frf: pd.DataFrame, truth: pd.
     grouped = {key: g for key, g in lines.groupby(KEYS, sort=True)}
     first = next(iter(grouped.values()))
     n_lines = len(first)
+    if cost == "ml":
+        H_true = np.array([grouped[key][re].to_numpy(float) + 1j * grouped[key][im].to_numpy(float)
+                           for key in runs[KEYS].itertuples(index=False, name=None)])
+        sd = np.array([grouped[key]["H_sd"].to_numpy(float)
+                       for key in runs[KEYS].itertuples(index=False, name=None)])
+        ml = fit.FitSettings("gain_msd_delay", lower, upper, upper, cost="ml")
+        out = runs[KEYS].copy()
+        out[params] = np.array([r.params for r in fit.fit_frfs(
+            first["omega"].to_numpy(float), H_true, sd, ml)])
+        return out
     draws = expected_cost_draws(n_draws, n_lines, seed)
     omega = np.tile(first["omega"].to_numpy(float), n_draws)
     H_rows = []
