@@ -1943,9 +1943,31 @@ def recovery_flag(rec: pd.DataFrame) -> dict | None:
     failed = rec[~_as_bool(rec["pass"])]
     if failed.empty:
         return para("Every recovery statistic is within its threshold.")
-    what = ", ".join(str(v) for v in failed.get("parameter", failed.index))
-    return flag(f"{len(failed)} of {len(rec)} recovery statistic(s) outside their "
-                f"threshold: {what}.")
+    params = failed[failed.get("parameter", pd.Series("", index=failed.index)) != "all"] \
+        if "parameter" in failed else failed
+    reasons = [f"{row['parameter']}: {'; '.join(recovery_reasons(row))}"
+               for row in params.to_dict("records")] if "parameter" in failed else []
+    what = ", ".join(reasons) if reasons else ", ".join(str(v) for v in failed.index)
+    return flag(f"{len(params)} of {int((rec.get('parameter') != 'all').sum())} parameters "
+                f"outside a recovery threshold: {what}.")
+
+
+def recovery_reasons(row: dict) -> list[str]:
+    """Why a recovery summary row fails, with its numbers, e.g. 'coverage 131/135 = 97.04 %
+    outside 92-97 %'."""
+    out = []
+    if "pass_p95" in row and not _as_bool(pd.Series([row["pass_p95"]])).iloc[0]:
+        out.append(f"95th pct |error| {row['p95_abs_error']:.3g} {row['unit']} above "
+                   f"{row['p95_limit']:.3g}")
+    if "pass_coverage" in row and not _as_bool(pd.Series([row["pass_coverage"]])).iloc[0]:
+        n = row.get("n_with_se")
+        count = (f"{int(round(row['coverage'] * n))}/{int(n)} = "
+                 if n is not None and np.isfinite(n) and np.isfinite(row["coverage"]) else "")
+        out.append(f"SE coverage {count}{100 * row['coverage']:.2f} % outside "
+                   f"{100 * row['coverage_low']:.0f}-{100 * row['coverage_high']:.0f} %")
+    if "pass_gross" in row and not _as_bool(pd.Series([row["pass_gross"]])).iloc[0]:
+        out.append(f"{int(row['n_gross_in_average'])} gross failure(s) in an average")
+    return out or ["fails"]
 
 
 def section_estimation(ctx: ReportContext) -> Section:
