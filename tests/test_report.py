@@ -558,6 +558,17 @@ def test_recovery_flag_names_failures():
     ok = report.recovery_flag(rec.assign(**{"pass": True}))
     assert ok["kind"] == "p" and "within its threshold" in ok["text"]
     assert report.recovery_flag(rec.drop(columns="pass")) is None
+    full = pd.DataFrame({"parameter": ["G", "omega", "all"], "unit": ["%", "%", ""],
+                         "p95_abs_error": [12.4, 12.3, None], "p95_limit": [20.0, 10.0, None],
+                         "coverage": [131 / 135, 0.95, None], "n_with_se": [135, 140, None],
+                         "coverage_low": [0.92, 0.92, None], "coverage_high": [0.97, 0.97, None],
+                         "n_gross_in_average": [0, 0, 0],
+                         "pass_p95": [True, False, False], "pass_coverage": [False, True, False],
+                         "pass_gross": [True, True, True], "pass": [False, False, False]})
+    text = report.recovery_flag(full)["text"]
+    assert text.startswith("2 of 2 parameters")
+    assert "G: SE coverage 131/135 = 97.04 % outside 92-97 %" in text
+    assert "omega: 95th pct |error| 12.3 % above 10" in text
 
 
 # --------------------------------------------------------------------------------------------
