@@ -206,6 +206,16 @@ tuned. What the simulated cohort can test is the pipeline itself: recovery of kn
 (validation/recovery.tsv, also on cohorts whose truth is not Appendix B), and how analysis
 choices behave on data of realistic variance. Power analyses on this simulator inherit its
 variance structure, i.e. the calibration bands above.
+
+**Bands the built-in truth puts out of reach.** Noise-free, with the session-1 truth and the
+SA/OSFA models taken from it (workflow/scripts/noise_free_vaf.py), the per-run OSFA VAF of
+Fig. 11 already has an IQR of 8.8 % (HOR) and 9.1 % (VER) with Appendix B as exact Eq. 4
+dynamics, 8.4 / 9.5 % with the simulator's arm mode, against the band of 3-8 %. A residual
+common to all models narrows it only by 1/(1 + rho) while lowering the SA median: for VER the
+IQR band would need rho >= 0.13, which leaves an SA median of at most 87 %, below its band
+(88-97 %), so the VER OSFA IQR cannot be reached while session-1 truth is Appendix B. For HOR it
+is reachable in principle, but its expected value with the calibrated inputs is 8.0 +- 0.8 %
+over remnant realisations (docs/simulator.md, Calibration), i.e. at the edge of the band.
 """
 
 

@@ -218,7 +218,7 @@ DEFAULTS: dict = {
     # DC and at high frequency, a resonance peak of 1 + a at w_a. Per participant: w_a normal,
     # a log-normal (mean, CV). The run's truth is the Eq. 4 set closest to it (Eq. 5 cost).
     "mismatch": {
-        "arm_mode_gain": 0.3,          # a: relative peak of the arm mode (0 = exactly Eq. 4)
+        "arm_mode_gain": 0.25,         # a: relative peak of the arm mode (0 = exactly Eq. 4)
         "arm_mode_gain_cv": 0.2,
         "arm_mode_omega_rad_s": 14.0,  # w_a: 2-2.5 Hz arm/hand mode (Venrooij et al. 2011)
         "arm_mode_omega_sd_rad_s": 1.0,
@@ -273,11 +273,15 @@ DEFAULTS: dict = {
         "feedforward_delay_s": 0.0,    # predictable target: anticipation cancels the delay
         "nms_omega_rad_s": 10.5,       # neuromuscular system (Pool et al. 2008; Zaal 2009)
         "nms_zeta": 0.35,
-        "remnant_rms_mm": 5.5,         # rms of the remnant in the logged input (calibrated)
-        "remnant_axis_scale": {"y": 1.0, "z": 0.6},  # vertical remnant relative (calibrated)
+        "remnant_rms_mm": 5.8,         # rms of the remnant in the logged input (calibrated)
+        "remnant_axis_scale": {"y": 1.0, "z": 0.569},  # vertical relative (3.3 mm; calibrated)
         "remnant_rms_cv": 0.15,        # between-participant CV of the remnant rms
         "remnant_break_rad_s": 10.0,   # remnant filter 1/(s/w_r + 1) (Levison et al. 1969)
         "remnant_run_cv": 0.0,         # run-to-run CV of the remnant rms around the participant's
+        # remnant level per participant and screen axis: x (G1 / G_pop)^exponent, G1 the
+        # participant's session-1 mean gain of the axis' condition (y: HOR, z: VER), G_pop the
+        # Appendix B mean; 0 = the same level for everyone, 1 = remnant-to-BDFT ratio alike
+        "remnant_gain_exponent": {"y": 1.0, "z": 0.0},
         # speed-dependent drag latency in the pursuit task (Fig. 9, L(v) of the apparatus):
         # the registered touch is the finger at t - (L(v(t)) - mean L); False = constant latency
         "pursuit_latency_nonlinear": True,
@@ -646,6 +650,23 @@ def participant_arm_mode(rng, mm: dict) -> dict:
     return {"gain": gain, "omega": omega, "zeta": float(mm["arm_mode_zeta"])}
 
 
+def remnant_axis_level(op: dict, axis: str, gain_participant: float, gain_population: float
+                       ) -> float:
+    """Remnant rms of a screen axis relative to ``operator.remnant_rms_mm`` [-].
+
+    remnant_axis_scale[axis] * (G1 / G_pop)^remnant_gain_exponent: G1 the participant's
+    session-1 mean gain [mm/(m/s^2)] of the axis' condition, G_pop the Appendix B mean. With
+    exponent 1 the remnant-to-BDFT ratio at the disturbance lines is about the same for every
+    participant (remnant level per participant; Levison et al. 1969 model the remnant as noise
+    whose power scales with the power of the signals the operator acts on).
+    """
+    level = float(op["remnant_axis_scale"][axis])
+    beta = float((op.get("remnant_gain_exponent") or {}).get(axis, 0.0))
+    if beta and gain_participant > 0 and gain_population > 0:
+        level *= (gain_participant / gain_population) ** beta
+    return level
+
+
 def drag_latency_jitter(u_y: np.ndarray, u_z: np.ndarray, fs: float, app: dict) -> np.ndarray:
     """Fluctuation of the speed-dependent drag latency around its run mean [s] (Fig. 9).
 
@@ -967,6 +988,8 @@ def simulate_participant(job: dict) -> list[dict]:
     mean2 = {c: {p: (1.0 - rho[c]) * mean1[c][p] + rho[c] * stats.at[(c, p), "mean"]
                  for p in PARAMS} for c in ("HOR", "VER")}
     cv_w = {c: {p: stats.at[(c, p), "cv_within"] for p in PARAMS} for c in ("HOR", "VER")}
+    remnant_level = {a: remnant_axis_level(op, a, mean1[c]["G"], stats.at[(c, "G"), "mean"])
+                     for a, c in (("y", "HOR"), ("z", "VER"))}
     rng_g = _rng(seed, p_index, 4)
     change = {c: float(rng_g.normal(s2["gain_change_mean"], s2["gain_change_sd"]))
               for c in ("HOR", "VER")}
@@ -1026,7 +1049,7 @@ def simulate_participant(job: dict) -> list[dict]:
                 if a in chans:
                     u = u + synthesise(t, w_d, H_true[a] * accel_phasor)
                 u = u + filtered_noise(rng_run, n, fs, remnant_shape,
-                                       rms_run * op["remnant_axis_scale"][a])
+                                       rms_run * remnant_level[a])
                 touch[a] = u
             if op_defaults["pursuit_latency_nonlinear"]:
                 # the screen registers the finger at t - L(v(t)); the mean latency is in tau
@@ -1118,6 +1141,7 @@ def simulate_participant(job: dict) -> list[dict]:
             r = {**common, "condition": name, "input": f"touch_{a}", **prm, **split,
                  "session_gain_change": change[src] if row.session != ses1 else 0.0,
                  "remnant_rms_run_mm": rms_run,
+                 "remnant_rms_input_mm": rms_run * remnant_level.get(a, 0.0),
                  **{f"eq4_part_{p}": prm_eq4[p] for p in PARAMS},
                  "arm_mode_gain": mode["gain"], "arm_mode_omega": mode["omega"],
                  "arm_mode_zeta": mode["zeta"], "projection_eq5_cost": cost}

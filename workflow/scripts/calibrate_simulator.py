@@ -135,6 +135,67 @@ def measure(options: dict, n: int = 18, seed: int = 2020, raw: Path | None = Non
     return table[table["reached"].notna()].reset_index(drop=True), tables
 
 
+def line_level_realisations(truth: Path, options: dict, seeds=range(6)) -> pd.DataFrame:
+    """Mean and SD of the pursuit bands over remnant realisations, at the line level.
+
+    Keeps a simulated cohort's true dynamics (``truth/true_frf.tsv``, its arm modes and
+    operators) and replaces the time-domain synthesis by its line-level equivalent:
+    U_k = H_true(j w_k) A_k + R_k with R_k complex Gaussian of the remnant spectrum of
+    :func:`bdft.simulate.simulate_participant` (filter x closed-loop sensitivity, the rms of
+    ``options``; no latency nonlinearity, quantisation or screen edge, which add 5-30 % to the
+    line residual). Each seed is another realisation of the remnant (and of the per-participant
+    remnant level); the analysis is :func:`analyse`. Shows how far one cohort's bands move with
+    the noise alone, for the same inputs (docs/simulator.md, Calibration).
+    """
+    op = simulate.resolve_options({"operator": options.get("operator", {})})["operator"]
+    runs = pd.read_csv(truth / "run_parameters.tsv", sep="\t")
+    frf = pd.read_csv(truth / "true_frf.tsv", sep="\t").set_index(
+        ["participant_id", "session", "run", "condition"]).sort_index()
+    runs = runs[(runs["task"] == "pursuit") & ~runs["training"].astype(bool)]
+    runs = runs[np.array([AX.get(a, ("",))[0] == c
+                          for a, c in zip(runs["axis"], runs["condition"], strict=True)])]
+    stats = simulate.population_statistics().set_index(["condition", "parameter"])
+    g1 = runs[runs["session"] == sorted(runs["session"].unique())[0]].groupby(
+        ["participant_id", "condition"])["G"].mean()
+    dist = signals.disturbance_table()
+    w = dist["omega"].to_numpy()
+    A = -dist["accel_amplitude"].to_numpy() / 2 * np.exp(1j * dist["phase"].to_numpy())
+    n, fs = 8192, 100.0
+    wk = 2 * np.pi * np.arange(1, n // 2 + 1) * fs / n
+    targets = pd.read_csv(ROOT / "resources/paper/calibration_targets.tsv", sep="\t")
+    out = []
+    for seed in seeds:
+        rng = np.random.default_rng([int(seed), 99])
+        level, rows = {}, []
+        for r in runs.itertuples():
+            if r.participant_id not in level:
+                o = {**op, "crossover_rad_s": r.crossover_rad_s,
+                     "visual_delay_s": r.visual_delay_s}
+                shape = np.abs(simulate.operator_loop(np.r_[w, wk], o, 0.073)["sensitivity"]
+                               / (1j * np.r_[w, wk] / op["remnant_break_rad_s"] + 1))
+                unit = shape[:w.size] ** 2 / (2 * np.sum(shape[w.size:] ** 2))
+                level[r.participant_id] = (unit, float(simulate._lognormal(
+                    rng, op["remnant_rms_mm"], op["remnant_rms_cv"])))
+            unit, rms = level[r.participant_id]
+            axis = "y" if r.condition == "HOR" else "z"
+            rms = rms * simulate.remnant_axis_level(op, axis, g1[(r.participant_id, r.condition)],
+                                                    stats.at[(r.condition, "G"), "mean"])
+            f = frf.loc[(r.participant_id, r.session, r.run, r.condition)].sort_values("k")
+            H = f["H_re"].to_numpy() + 1j * f["H_im"].to_numpy()
+            R = rms * np.sqrt(unit / 2) * (rng.standard_normal(w.size)
+                                           + 1j * rng.standard_normal(w.size))
+            rows.append({"participant_id": r.participant_id, "session": r.session, "run": r.run,
+                         "condition": r.condition, "U": H * A + R, "A": A,
+                         "bdft_ratio_pct": np.nan})
+        tables = analyse(pd.DataFrame(rows))
+        tables.pop("correlations")
+        tab = calibration.calibration_table(calibration.calibration_measures(tables), targets)
+        tab = tab[tab["reached"].notna() & (tab["measure"] != "table5_2_share")]
+        out.append(tab.set_index(["measure", "condition", "model"])["reached"].astype(float))
+    df = pd.concat(out, axis=1)
+    return pd.DataFrame({"mean": df.mean(axis=1), "sd": df.std(axis=1, ddof=1)}).reset_index()
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=18)
@@ -143,8 +204,19 @@ def main(argv=None):
     ap.add_argument("--options", default="{}", help="JSON overrides of simulate.DEFAULTS")
     ap.add_argument("--participants", action="store_true",
                     help="also print the per-participant Fig. 14 means")
+    ap.add_argument("--line-level", metavar="TRUTH_DIR",
+                    help="instead: mean and SD over remnant realisations at the line level, "
+                         "keeping this truth/ directory's true dynamics")
+    ap.add_argument("--realisations", type=int, default=6)
     args = ap.parse_args(argv)
     t0 = time.time()
+    if args.line_level:
+        res = line_level_realisations(Path(args.line_level), json.loads(args.options),
+                                      range(args.realisations))
+        with pd.option_context("display.width", 200, "display.max_rows", 200):
+            print(res.round(2).to_string(index=False))
+        print(f"{time.time() - t0:.1f} s")
+        return
     table, tables = measure(json.loads(args.options), args.n, args.seed,
                             Path(args.raw) if args.raw else None)
     with pd.option_context("display.width", 200, "display.max_rows", 200):
