@@ -33,10 +33,8 @@ TABLES = {
 # "Calibration"): listed, with the reason, so that the test fails if one of them starts to pass
 # unnoticed or another one stops passing.
 KNOWN_OUTSIDE: dict[tuple[str, str, str], str] = {
-    ("fig11_vaf_median", "HOR", "OSFA"): "92.3 % vs <= 92: trades against Table 3 HOR zeta",
-    ("table3_relative_spread", "HOR", "zeta"): "21.25 % vs <= 21.19: trades against the VAF",
-    ("fig11_vaf_iqr", "HOR", "OSFA"): "9.0 %: Appendix B's own spread gives 8.8 % noise-free",
-    ("fig11_vaf_iqr", "VER", "OSFA"): "10.3 %: Appendix B's own spread gives 9.1 % noise-free",
+    ("fig11_vaf_iqr", "HOR", "OSFA"): "8.3 %: noise-free truth gives 8.4 %, expected 8.1 +- 0.8 %",
+    ("fig11_vaf_iqr", "VER", "OSFA"): "10.4 %: unreachable with Appendix B (noise-free 9.1-9.5 %)",
     ("verdict", "H2", "both"): "accepted (HOR p = 0.041) under issue 13's rules, not tuned",
 }
 

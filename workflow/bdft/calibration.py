@@ -214,7 +214,7 @@ dynamics, 8.4 / 9.5 % with the simulator's arm mode, against the band of 3-8 %. 
 common to all models narrows it only by 1/(1 + rho) while lowering the SA median: for VER the
 IQR band would need rho >= 0.13, which leaves an SA median of at most 87 %, below its band
 (88-97 %), so the VER OSFA IQR cannot be reached while session-1 truth is Appendix B. For HOR it
-is reachable in principle, but its expected value with the calibrated inputs is 8.0 +- 0.8 %
+is reachable in principle, but its expected value with the calibrated inputs is 8.1 +- 0.8 %
 over remnant realisations (docs/simulator.md, Calibration), i.e. at the edge of the band.
 """
 

@@ -218,7 +218,7 @@ DEFAULTS: dict = {
     # DC and at high frequency, a resonance peak of 1 + a at w_a. Per participant: w_a normal,
     # a log-normal (mean, CV). The run's truth is the Eq. 4 set closest to it (Eq. 5 cost).
     "mismatch": {
-        "arm_mode_gain": 0.25,         # a: relative peak of the arm mode (0 = exactly Eq. 4)
+        "arm_mode_gain": 0.3,          # a: relative peak of the arm mode (0 = exactly Eq. 4)
         "arm_mode_gain_cv": 0.2,
         "arm_mode_omega_rad_s": 14.0,  # w_a: 2-2.5 Hz arm/hand mode (Venrooij et al. 2011)
         "arm_mode_omega_sd_rad_s": 1.0,
