@@ -23,6 +23,7 @@ wildcard_constraints:
     cohort=r"[A-Za-z0-9][A-Za-z0-9_.-]*",
     participant=r"sub-[A-Za-z0-9]+",
     condition=r"[A-Za-z0-9_]+",
+    batch=r"[A-Za-z0-9]+",
 
 
 include: "workflow/rules/common.smk"

@@ -40,7 +40,7 @@ RECOVERY = {"recovery_check", "cost_comparison"}
 # block whole).
 READERS: dict[str, set[str]] = {
     "on_invalid_run": ANALYSIS_OF_A_PARTICIPANT,
-    "signals.measurement_time_s": {"simulate_cohort", "analyse_participant", "cancel_pursuit",
+    "signals.measurement_time_s": {"simulate_cohort", "analyse_participant", "cancel_evaluation",
                                    "frequency_grid", "run_budget"},
     "signals.disturbance_k6_amplitude_m": {"simulate_cohort"},
     "sessions.identification": {"simulate_cohort", "validate_cohort", "analyse_participant",
@@ -48,12 +48,12 @@ READERS: dict[str, set[str]] = {
     "sessions.evaluation": {"simulate_cohort", "analyse_participant", "between_subject_stats",
                             "plot_stats"},
     "conditions": {"simulate_cohort", "analyse_participant", "build_models",
-                   "plot_identification", "cross_run_matrices", "cancel_pursuit", "cancel_step",
+                   "plot_identification", "cross_run_matrices", "cancel_evaluation",
                    "between_subject_stats", "test_hypotheses", "frequency_grid", "run_budget"},
     "frf.remnant_bins_each_side": {"analyse_participant", "frequency_grid"},
     "frf.remnant_skip_target_harmonics": {"analyse_participant", "frequency_grid"},
     "model.structure": {"analyse_participant", "build_models", "plot_identification",
-                        "cross_run_matrices", "cancel_pursuit", "cancel_step",
+                        "cross_run_matrices", "cancel_evaluation",
                         "cost_comparison", "run_budget"},
     # the bounds: the fit's, and which parameters are at a bound for the pooled models
     "model.structures.gain_msd_delay": FIT | {"build_models", "run_budget"},
@@ -68,11 +68,11 @@ READERS: dict[str, set[str]] = {
     "fit.include_failed_in_averages": AVERAGING,
     "step.dwell_s": {"simulate_cohort", "analyse_participant", "plot_cancellation"},
     "step.endpoint_window_s": {"simulate_cohort", "analyse_participant"},
-    "step.endpoint_sd": {"cancel_step"},
-    "cancellation.gain_sweep_points": {"cancel_step"},
-    "cancellation.gain_sweep_max_factor": {"cancel_step"},
-    "cancellation.delay_mismatch_ms": {"cancel_pursuit"},
-    "cancellation.adaptive_forgetting": {"cancel_pursuit", "cancel_step"},
+    "step.endpoint_sd": {"cancel_evaluation"},
+    "cancellation.gain_sweep_points": {"cancel_evaluation"},
+    "cancellation.gain_sweep_max_factor": {"cancel_evaluation"},
+    "cancellation.delay_mismatch_ms": {"cancel_evaluation"},
+    "cancellation.adaptive_forgetting": {"cancel_evaluation"},
     "cancellation.colour_scale_pct": {"plot_cross_run"},
     "stats.h1_expected_reduction_pct": {"test_hypotheses"},
     "stats.h1_margin_pp": {"test_hypotheses"},
@@ -104,15 +104,20 @@ READERS: dict[str, set[str]] = {
     "qc.max_edge_fraction": ANALYSIS_OF_A_PARTICIPANT,
     "qc.edge_margin_mm": ANALYSIS_OF_A_PARTICIPANT,
     "models.osfa_exclude_diagnosed": {"build_models"},
-    "diagnostics.flip_phase_deg": {"diagnose_identification"},
-    "diagnostics.flip_target_correlation": {"diagnose_identification"},
-    "diagnostics.gain_factor": {"diagnose_identification"},
-    "diagnostics.max_tau_s": {"diagnose_identification"},
-    "diagnostics.lowest_lines": {"diagnose_identification"},
+    "diagnostics.flip_phase_deg": ANALYSIS_OF_A_PARTICIPANT,
+    "diagnostics.flip_target_correlation": ANALYSIS_OF_A_PARTICIPANT,
+    "diagnostics.gain_factor": ANALYSIS_OF_A_PARTICIPANT,
+    "diagnostics.max_tau_s": ANALYSIS_OF_A_PARTICIPANT,
+    "diagnostics.lowest_lines": ANALYSIS_OF_A_PARTICIPANT,
+    # the batches of a large cohort (tests/test_batching.py): the tiny cohort is not batched
+    "batching.above": set(),
+    "batching.size": set(),
     "figures.svg": {"analyse_participant", "plot_identification", "plot_cancellation",
                     "plot_cross_run", "plot_stats", "run_budget"},
 }
 INACTIVE = {"model.structures.mass_spring_damper_delay"}
+# how the participants' analysis is divided into jobs: no result and no report depends on it
+EXECUTION = {"batching.above", "batching.size"}
 NOT_JOB_SETTINGS = ("cohorts", "run_cohorts", "power")
 
 
@@ -240,7 +245,7 @@ def test_a_changed_setting_reruns_exactly_the_rules_that_read_it(tiny_workflow, 
     proc = snakemake(tiny_workflow, "--dry-run", "--rerun-triggers", "params", configfile=path)
     # the report shows every setting but the inactive model structure's (only the active
     # structure's bounds are in its provenance)
-    readers = READERS[key] | ({"html_report"} if key not in INACTIVE else set())
+    readers = READERS[key] | ({"html_report"} if key not in INACTIVE | EXECUTION else set())
     in_dag = {r for r in readers if r in upstream}
     first = {r for r in in_dag if not (upstream[r] & in_dag)}
     assert rules_with_changed_params(proc.stdout) == first
@@ -266,7 +271,7 @@ def run(cmd: list[str], cwd: Path) -> subprocess.CompletedProcess:
 @pytest.mark.slow
 def test_an_edited_script_makes_its_rule_alone_out_of_date(tiny_workflow, tmp_path):
     copy_dir = repository_copy(tmp_path / "repo")
-    script = copy_dir / "workflow/scripts/cancel_step.py"
+    script = copy_dir / "workflow/scripts/cancel_evaluation.py"
     script.write_text(script.read_text() + "\n# an edit\n")
     proc = run([SNAKEMAKE, "--snakefile", str(copy_dir / "Snakefile"), "--directory",
                 str(tiny_workflow), "--configfile", str(TINY_CONFIG), "--list-changes", "code"],
@@ -274,8 +279,9 @@ def test_an_edited_script_makes_its_rule_alone_out_of_date(tiny_workflow, tmp_pa
     assert proc.returncode == 0, proc.stderr
     changed = {line.strip() for line in proc.stdout.splitlines() if line.startswith("results/")}
     assert changed == {f"results/tiny/cancellation/{name}.tsv"
-                       for name in ("step_endpoints", "gain_sweep", "gain_optimum",
-                                    "step_trace")}
+                       for name in ("pursuit", "delay_sensitivity", "pursuit_psd",
+                                    "bdft_sessions", "step_endpoints", "gain_sweep",
+                                    "gain_optimum", "step_trace")}
 
 
 @pytest.mark.slow

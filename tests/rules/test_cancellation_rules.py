@@ -37,10 +37,10 @@ def test_cross_run_matrices(run_rule):
     assert mean["n_participants"].max() == len(PARTICIPANTS)
 
 
-def test_cancel_pursuit(run_rule):
+def test_cancel_evaluation_pursuit(run_rule):
     targets = [f"{OUT}/{n}.tsv" for n in ("pursuit", "delay_sensitivity", "pursuit_psd",
                                           "bdft_sessions")]
-    workdir = run_rule("cancel_pursuit", targets)
+    workdir = run_rule("cancel_evaluation", targets)
     pursuit = read(workdir, "pursuit.tsv")
     assert set(pursuit["model"]) == {"SA", "OSFA", "PP", "adaptive"}
     fixed = pursuit[pursuit["model"] != "adaptive"]
@@ -82,10 +82,10 @@ def test_cancel_pursuit(run_rule):
     assert len(sessions) == len(PARTICIPANTS) * len(CONDITIONS)
 
 
-def test_cancel_step(run_rule):
+def test_cancel_evaluation_step(run_rule):
     targets = [f"{OUT}/{n}.tsv" for n in ("step_endpoints", "gain_sweep", "gain_optimum",
                                           "step_trace")]
-    workdir = run_rule("cancel_step", targets)
+    workdir = run_rule("cancel_evaluation", targets)
     ep = read(workdir, "step_endpoints.tsv")
     assert set(ep["cancellation"]) == {"nomotion", "off", "SA", "OSFA", "PP", "adaptive"}
     assert (ep["sd_mm"] > 0).all()

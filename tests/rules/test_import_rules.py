@@ -1,4 +1,4 @@
-"""Rules import_participant, import_participants_table and diagnose_identification on a
+"""Rules import_participant, import_participants_table and the plausibility checks on a
 lab-style export (tests/lab_export.py) of a simulated cohort, one participant with a flipped
 vertical touch axis."""
 

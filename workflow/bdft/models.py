@@ -565,10 +565,11 @@ def mixedlm_variance_components(values, groups) -> tuple[float, float, float, bo
     """
     import warnings
 
-    import statsmodels.api as sm
+    # the class itself, not statsmodels.api (which imports every model of statsmodels)
+    from statsmodels.regression.mixed_linear_model import MixedLM
 
     y = np.asarray(values, dtype=float)
-    model = sm.MixedLM(y, np.ones((y.size, 1)), groups=np.asarray(list(groups)))
+    model = MixedLM(y, np.ones((y.size, 1)), groups=np.asarray(list(groups)))
     with warnings.catch_warnings():
         # "MLE may be on the boundary": a between variance of 0 is a legitimate answer here
         warnings.simplefilter("ignore")

@@ -46,3 +46,56 @@ def rule_logging(snakemake, name: str | None = None):
             log.info("...")
     """
     return job_logging(snakemake.log[0] if len(snakemake.log) else None, name or snakemake.rule)
+
+
+#: The files of one participant's analysis (rules analyse_participant and analyse_batch), as
+#: paths relative to ``results/<cohort>/`` (and to a batch directory) with {participant}; the
+#: Bode plots add ``identification/figures/bode/<condition>/{participant}.png``.
+PARTICIPANT_FILES = {
+    "index": "qc/participants/{participant}.tsv",
+    "evaluation": "qc/participants/{participant}_evaluation.npz",
+    "frf": "identification/participants/{participant}_frf.tsv",
+    "fits": "identification/participants/{participant}_fits.tsv",
+    "diagnostics": "identification/participants/{participant}_diagnostics.tsv",
+}
+
+
+def participant_paths(root, participant: str, conditions) -> dict[str, str]:
+    """Where one participant's analysis writes below ``root`` (``results/<cohort>`` or a batch
+    directory): :data:`PARTICIPANT_FILES` and ``bode_<condition>`` for every condition."""
+    import os
+
+    paths = {k: os.path.join(root, v.format(participant=participant))
+             for k, v in PARTICIPANT_FILES.items()}
+    for c in conditions:
+        paths[f"bode_{c}"] = os.path.join(root, "identification", "figures", "bode", c,
+                                          f"{participant}.png")
+    return paths
+
+
+def participant_files(paths, kind: str) -> list[str]:
+    """One file per participant of a cohort-level rule's input ``paths``: the files themselves,
+    or, for a batched cohort (rule analyse_batch), the ``kind`` file (a key of
+    :data:`PARTICIPANT_FILES`) of every participant in each batch directory, in the order of
+    the batches and, within a batch, of the participant numbers."""
+    import os
+    import re
+
+    pattern = PARTICIPANT_FILES[kind]
+    head, tail = pattern.split("{participant}")
+    name = re.compile(re.escape(os.path.basename(head)) + r"(sub-[A-Za-z0-9]+)" + re.escape(tail)
+                      + "$")
+
+    def number_order(participant):
+        return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", participant)]
+
+    files = []
+    for path in map(str, paths):
+        if not os.path.isdir(path):
+            files.append(path)
+            continue
+        folder = os.path.join(path, os.path.dirname(head))
+        found = {m.group(1): os.path.join(folder, f) for f in sorted(os.listdir(folder))
+                 if (m := name.match(f))}
+        files += [found[p] for p in sorted(found, key=number_order)]
+    return files

@@ -24,10 +24,16 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy import stats
-from statsmodels.stats.multitest import multipletests
 
 from bdft import io
+
+
+def _scipy_stats():
+    """scipy.stats, imported when a test first needs it: a job that uses only this module's
+    tables and constants (the Appendix C figures, the run budget) does not pay its import."""
+    from scipy import stats
+
+    return stats
 
 #: Parameters of Table 4 (Eq. 4; every models table carries them, also for Eq. 5.3).
 PARAMETERS = ("G", "omega", "zeta", "tau")
@@ -207,7 +213,7 @@ def pearson(x, y, confidence: float = 0.95) -> dict:
     elif np.ptp(x) == 0 or np.ptp(y) == 0:
         out["reason"] = "a variable is constant"
     else:
-        res = stats.pearsonr(x, y)
+        res = _scipy_stats().pearsonr(x, y)
         ci = res.confidence_interval(confidence_level=confidence)
         out.update(r=float(res.statistic), p_value=float(res.pvalue), ci_low=float(ci.low),
                    ci_high=float(ci.high))
@@ -221,6 +227,8 @@ def holm(p_values, alpha: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
     reject = np.zeros(p.shape, dtype=bool)
     ok = ~np.isnan(p)
     if ok.any():
+        from statsmodels.stats.multitest import multipletests
+
         rej, adj, _, _ = multipletests(p[ok], alpha=alpha, method="holm")
         adjusted[ok], reject[ok] = adj, rej
     return adjusted, reject
@@ -287,7 +295,7 @@ def bootstrap_ci(sample, statistic: Callable = np.median, n_resamples: int = 500
     if np.ptp(x) == 0:
         value = float(statistic(x))
         return value, value, "all values equal"
-    res = stats.bootstrap((x,), statistic, n_resamples=n_resamples, confidence_level=confidence,
+    res = _scipy_stats().bootstrap((x,), statistic, n_resamples=n_resamples, confidence_level=confidence,
                           method="percentile", rng=np.random.default_rng(seed))
     return float(res.confidence_interval.low), float(res.confidence_interval.high), ""
 
@@ -310,18 +318,18 @@ def signed_rank(differences, alternative: str) -> dict:
     if np.all(d == 0):
         out["reason"] = "all differences are zero"
         return out
-    res = stats.wilcoxon(d, alternative=alternative)
+    res = _scipy_stats().wilcoxon(d, alternative=alternative)
     out["statistic"], out["p_value"] = float(res.statistic), float(res.pvalue)
     notes = []
     if np.ptp(d) > 0:
-        out["shapiro_p"] = float(stats.shapiro(d).pvalue)
-        skew = float(stats.skew(d))
+        out["shapiro_p"] = float(_scipy_stats().shapiro(d).pvalue)
+        skew = float(_scipy_stats().skew(d))
         symmetric = "roughly symmetric" if abs(skew) < 1 else "skewed: signed-rank p approximate"
         notes.append(f"skewness of differences {skew:.2f} ({symmetric})")
     notes.append(f"Shapiro-Wilk p = {out['shapiro_p']:.3g}")
     # the sign test (scipy.stats.binomtest) needs no symmetry: a check of the signed-rank p
     nonzero = d[d != 0]
-    out["sign_test_p"] = float(stats.binomtest(int((nonzero > 0).sum()), nonzero.size, 0.5,
+    out["sign_test_p"] = float(_scipy_stats().binomtest(int((nonzero > 0).sum()), nonzero.size, 0.5,
                                                alternative=alternative).pvalue)
     notes.append(f"sign test p = {out['sign_test_p']:.3g}")
     out["assumptions"] = "; ".join(notes)
@@ -402,7 +410,7 @@ def median_sign_test(x, threshold: float, confidence: float = 0.95) -> dict:
     if x.size < MIN_N_TEST:
         out["reason"] = f"n = {x.size} < {MIN_N_TEST}: not tested"
         return out
-    res = stats.quantile_test(x, q=threshold, p=0.5, alternative="greater")
+    res = _scipy_stats().quantile_test(x, q=threshold, p=0.5, alternative="greater")
     out["lower"] = float(res.confidence_interval(confidence).low)
     out["p_value"] = float(res.pvalue)
     if not np.isfinite(out["lower"]):
@@ -497,7 +505,8 @@ def mixed_model(means: pd.DataFrame, conditions: Sequence[str]) -> dict:
     Keys: terms (DataFrame), contrasts (dict condition -> (estimate, se, low, high, z, p)),
     between_var, within_var, converged, n_obs, n_groups, reason.
     """
-    import statsmodels.formula.api as smf
+    # MixedLM.from_formula is statsmodels.formula.api.mixedlm, without importing every model
+    from statsmodels.regression.mixed_linear_model import MixedLM
 
     data = means[means["model"].isin(MODELS) & means["condition"].isin(conditions)].copy()
     n_groups = int(data["participant_id"].nunique())
@@ -515,7 +524,8 @@ def mixed_model(means: pd.DataFrame, conditions: Sequence[str]) -> dict:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            result = smf.mixedlm(formula, data, groups=data["participant_id"]).fit(reml=True)
+            result = MixedLM.from_formula(formula, data, groups=data["participant_id"]).fit(
+                reml=True)
         except (np.linalg.LinAlgError, ValueError) as exc:
             out["reason"] = f"mixed model failed: {exc}"
             return out
@@ -598,9 +608,9 @@ def participant_bootstrap_mean(differences, n_resamples: int = 5000, seed: int =
                    p_value=0.0 if d[0] > 0 else 1.0, reason="all differences equal")
         return out
     rng = np.random.default_rng(seed)
-    res = stats.bootstrap((d,), np.mean, n_resamples=n_resamples, method="percentile",
+    res = _scipy_stats().bootstrap((d,), np.mean, n_resamples=n_resamples, method="percentile",
                           alternative="greater", confidence_level=1.0 - alpha, rng=rng)
-    two = stats.bootstrap((d,), np.mean, n_resamples=n_resamples, method="percentile",
+    two = _scipy_stats().bootstrap((d,), np.mean, n_resamples=n_resamples, method="percentile",
                           confidence_level=1.0 - alpha, rng=np.random.default_rng(seed))
     out["lower"] = float(res.confidence_interval.low)
     out["ci_low"], out["ci_high"] = (float(two.confidence_interval.low),

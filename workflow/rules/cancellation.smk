@@ -60,10 +60,10 @@ CANCELLATION_EVALUATION_OUTPUTS = [
 rule cross_run_matrices:
     input:
         validated=validated,
-        frf=for_each_participant(
+        frf=participant_outputs(
             "results/{cohort}/identification/participants/{participant}_frf.tsv"
         ),
-        fits=for_each_participant(
+        fits=participant_outputs(
             "results/{cohort}/identification/participants/{participant}_fits.tsv"
         ),
         models="results/{cohort}/identification/models.tsv",
@@ -88,13 +88,21 @@ rule cross_run_matrices:
         "../scripts/cross_run_matrices.py"
 
 
-rule cancel_pursuit:
+# The evaluation session cancelled with the identified models (Eq. 1), both tasks in one job
+# (one Python start and one import of scipy.signal for the two; each participant's features
+# are read once per task, one participant at a time):
+# - pursuit: Eq. 6 reduction of every evaluation pursuit run per model (SA, OSFA, PP and the
+#   adaptive canceller), in the frequency and the time domain, its sensitivity to a delay
+#   mismatch, the PSD of raw and cancelled input, and the BDFT share per session;
+# - step: endpoint SDs with cancellation off, SA, OSFA, PP and adaptive, and without motion,
+#   and the OSFA gain sweep (Fig. 18) with its optimum.
+rule cancel_evaluation:
     input:
         validated=validated,
-        features=for_each_participant(
+        features=participant_outputs(
             "results/{cohort}/qc/participants/{participant}_evaluation.npz"
         ),
-        fits=for_each_participant(
+        fits=participant_outputs(
             "results/{cohort}/identification/participants/{participant}_fits.tsv"
         ),
         models="results/{cohort}/identification/models.tsv",
@@ -103,57 +111,31 @@ rule cancel_pursuit:
         delay="results/{cohort}/cancellation/delay_sensitivity.tsv",
         psd="results/{cohort}/cancellation/pursuit_psd.tsv",
         sessions="results/{cohort}/cancellation/bdft_sessions.tsv",
+        endpoints="results/{cohort}/cancellation/step_endpoints.tsv",
+        sweep="results/{cohort}/cancellation/gain_sweep.tsv",
+        optimum="results/{cohort}/cancellation/gain_optimum.tsv",
+        trace="results/{cohort}/cancellation/step_trace.tsv",
     log:
-        "results/{cohort}/logs/cancel_pursuit/cancel_pursuit.log",
+        "results/{cohort}/logs/cancel_evaluation/cancel_evaluation.log",
     benchmark:
-        "results/{cohort}/benchmarks/cancel_pursuit.tsv"
+        "results/{cohort}/benchmarks/cancel_evaluation.tsv"
     conda:
         "../envs/bdft.yaml"
     threads: 1
     resources:
         mem_mb=2000,
-        runtime=30,
+        runtime=40,
     params:
         structure=config["model"]["structure"],
         conditions=config["conditions"],
         measurement_time_s=config["signals"]["measurement_time_s"],
         adaptive_forgetting=config["cancellation"]["adaptive_forgetting"],
         delay_mismatch_ms=config["cancellation"]["delay_mismatch_ms"],
-    script:
-        "../scripts/cancel_pursuit.py"
-
-
-rule cancel_step:
-    input:
-        validated=validated,
-        features=for_each_participant(
-            "results/{cohort}/qc/participants/{participant}_evaluation.npz"
-        ),
-        models="results/{cohort}/identification/models.tsv",
-    output:
-        endpoints="results/{cohort}/cancellation/step_endpoints.tsv",
-        sweep="results/{cohort}/cancellation/gain_sweep.tsv",
-        optimum="results/{cohort}/cancellation/gain_optimum.tsv",
-        trace="results/{cohort}/cancellation/step_trace.tsv",
-    log:
-        "results/{cohort}/logs/cancel_step/cancel_step.log",
-    benchmark:
-        "results/{cohort}/benchmarks/cancel_step.tsv"
-    conda:
-        "../envs/bdft.yaml"
-    threads: 1
-    resources:
-        mem_mb=2000,
-        runtime=30,
-    params:
-        structure=config["model"]["structure"],
-        conditions=config["conditions"],
-        adaptive_forgetting=config["cancellation"]["adaptive_forgetting"],
         gain_sweep_max_factor=config["cancellation"]["gain_sweep_max_factor"],
         gain_sweep_points=config["cancellation"]["gain_sweep_points"],
         endpoint_sd=config["step"]["endpoint_sd"],
     script:
-        "../scripts/cancel_step.py"
+        "../scripts/cancel_evaluation.py"
 
 
 rule plot_cancellation:
@@ -232,12 +214,12 @@ rule run_budget:
     input:
         validated=validated,
         run_parameters="results/{cohort}/identification/run_parameters.tsv",
-        frf=for_each_participant(
+        frf=participant_outputs(
             "results/{cohort}/identification/participants/{participant}_frf.tsv"
         ),
         # the evaluation features, for a cohort with an evaluation session (else none)
         features=lambda wc: (
-            for_each_participant("results/{cohort}/qc/participants/{participant}_evaluation.npz")(
+            participant_outputs("results/{cohort}/qc/participants/{participant}_evaluation.npz")(
                 wc
             )
             if has_evaluation(wc.cohort)

@@ -210,6 +210,67 @@ def conditions():
     return list(config["conditions"])
 
 
+# --- batches of participants (very large cohorts; rule analyse_batch) ------------------------
+
+TRAILING_NUMBER = re.compile(r"^sub-(.*?)(\d+)$")
+
+
+def batch_of(participant):
+    """The batch of a participant, from its id alone (config batching.size): sub-0137 with
+    size 10 is in batch n13 (sub-0130 to sub-0139), sub-P0137 in batch Pn13; an id without a
+    trailing number is a batch of its own (x<label>). The id alone decides, so a participant
+    added later leaves every other participant's batch as it was."""
+    m = TRAILING_NUMBER.match(participant)
+    if m is None:
+        return f"x{participant.removeprefix('sub-')}"
+    return f"{m.group(1)}n{int(m.group(2)) // config['batching']['size']}"
+
+
+def is_batched(cohort):
+    """Whether the cohort's participants are analysed in batches (more than batching.above)."""
+    return len(participants(cohort)) > config["batching"]["above"]
+
+
+def batches(cohort):
+    """Batch name -> its participants (in the cohort's order), batches in the order of their
+    first participant."""
+    out = {}
+    for p in participants(cohort):
+        out.setdefault(batch_of(p), []).append(p)
+    return out
+
+
+def batch_members(wildcards):
+    members = batches(wildcards.cohort).get(wildcards.batch)
+    if not members:
+        raise ValueError(f"cohort {wildcards.cohort} has no participant in batch {wildcards.batch}")
+    return members
+
+
+def batch_raw_inputs(wildcards):
+    """Raw files the batch's job reads: its participants' (never another participant's)."""
+    from types import SimpleNamespace
+
+    files = []
+    for p in batch_members(wildcards):
+        files += participant_raw_inputs(SimpleNamespace(cohort=wildcards.cohort, participant=p))
+    return sorted(set(files))
+
+
+def participant_outputs(pattern):
+    """Input function: ``pattern`` (an output of analyse_participant, with {cohort} and
+    {participant}) for every participant; for a batched cohort the batch directories, which
+    hold the same files under the same names (bdft.runtime.participant_files finds them)."""
+
+    def inputs(wildcards):
+        cohort = wildcards.cohort
+        if is_batched(cohort):
+            return [f"results/{cohort}/batches/{b}" for b in batches(cohort)]
+        return [pattern.format(cohort=cohort, participant=p) for p in participants(cohort)]
+
+    return inputs
+
+
 def for_each_participant_and_condition(patterns, cohort):
     """``patterns`` (with {cohort}, {participant}, {condition}) for every participant of the
     cohort and every configured condition."""
@@ -219,6 +280,14 @@ def for_each_participant_and_condition(patterns, cohort):
         for pid in participants(cohort)
         for c in conditions()
     ]
+
+
+def participant_figures(patterns, cohort):
+    """The per-participant figures (``patterns`` with {cohort}, {participant}, {condition}) of
+    every participant and condition; for a batched cohort the batch directories holding them."""
+    if is_batched(cohort):
+        return [f"results/{cohort}/batches/{b}" for b in batches(cohort)]
+    return for_each_participant_and_condition(patterns, cohort)
 
 
 # --- the settings rules declare as params ----------------------------------------------------
@@ -294,7 +363,10 @@ def participant_analysis_settings():
 def report_config(wildcards):
     """The config as the report shows it (provenance, thresholds, fit limits): every setting,
     and of the cohorts only this one (another cohort's settings do not change this report)."""
-    shown = {k: v for k, v in config.items() if k not in ("cohorts", "run_cohorts", "power")}
+    # batching divides the same work into other jobs: it changes no result
+    shown = {
+        k: v for k, v in config.items() if k not in ("cohorts", "run_cohorts", "power", "batching")
+    }
     shown["model"] = model_settings()
     shown["cohorts"] = {wildcards.cohort: cohort_source(wildcards.cohort)}
     return shown
@@ -391,7 +463,7 @@ def final_targets():
             f"{base}/report/index.html",
         ]
         targets += [p.format(cohort=cohort) for p in IDENTIFICATION_OUTPUTS]
-        targets += for_each_participant_and_condition(IDENTIFICATION_PARTICIPANT_OUTPUTS, cohort)
+        targets += participant_figures(IDENTIFICATION_PARTICIPANT_OUTPUTS, cohort)
         targets += [p.format(cohort=cohort) for p in CANCELLATION_OUTPUTS]
         if has_evaluation(cohort):
             targets += [p.format(cohort=cohort) for p in CANCELLATION_EVALUATION_OUTPUTS]
@@ -466,11 +538,16 @@ def _published_figures(stage, cohort):
     if isinstance(per_participant, list | tuple):
         files += for_each_participant_and_condition(per_participant, cohort)
     # PNGs and directories of PNGs; tables are not figures.
-    return [
+    files = [
         f
         for f in files
         if f.startswith(prefix) and (f.endswith(".png") or "." not in os.path.basename(f))
     ]
+    if isinstance(per_participant, list | tuple) and is_batched(cohort):
+        # the per-participant figures are in the batch directories (with their tables)
+        keep = set(for_each_participant_and_condition(per_participant, cohort))
+        files = [f for f in files if f not in keep] + participant_figures(per_participant, cohort)
+    return files
 
 
 def report_figures(cohort):
@@ -494,7 +571,9 @@ def report_inputs(wildcards):
         if has_evaluation(cohort):
             names.append("validation/calibration.tsv")
     tables = [f"{base}/{n}" for n in names]
-    fits = [f"{base}/identification/participants/{p}_fits.tsv" for p in participants(cohort)]
+    fits = participant_outputs(
+        "results/{cohort}/identification/participants/{participant}_fits.tsv"
+    )(wildcards)
     paper = sorted(glob.glob(os.path.join(PAPER_DIR, "*.tsv")))
     if not paper:
         raise ValueError(f"no thesis tables in {PAPER_DIR}: the report compares against them")

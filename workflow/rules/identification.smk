@@ -35,11 +35,17 @@ IDENTIFICATION_PARTICIPANT_OUTPUTS = [
 #   neighbouring free bins gives each FRF point an SD, and Eq. 4 (or Eq. 5.3) is fitted with
 #   the cost of Eq. 5 within the bounds of Table 2 (Table 5-3) from several starts, the
 #   participant's runs in one vectorised batch.
+# - plausibility checks of every identified run (issue 12; bdft.diagnostics): the touch moving
+#   opposite to the target or the FRF phase near 180 deg at the lowest lines (a flipped axis),
+#   the low-frequency gain far outside Appendix B or G at a bound (a unit error, naming the
+#   unit that would fit), the delay above diagnostics.max_tau_s or at 0 (a clock offset); one
+#   row per fired check.
 # - a Bode plot per condition: the FRF points of the runs (error bars 1 SD) and the SA model.
 rule analyse_participant:
     input:
         raw=participant_raw_inputs,
         cohort=ancient("results/{cohort}/qc/cohort.tsv"),
+        appendix_b=os.path.join(PAPER_DIR, "appendix_b_parameters.tsv"),
     output:
         **{
             f"bode_{c}": report(
@@ -55,6 +61,7 @@ rule analyse_participant:
         evaluation="results/{cohort}/qc/participants/{participant}_evaluation.npz",
         frf="results/{cohort}/identification/participants/{participant}_frf.tsv",
         fits="results/{cohort}/identification/participants/{participant}_fits.tsv",
+        diagnostics="results/{cohort}/identification/participants/{participant}_diagnostics.tsv",
     log:
         "results/{cohort}/logs/analyse_participant/{participant}.log",
     benchmark:
@@ -76,8 +83,49 @@ rule analyse_participant:
         step=step_timing(),
         identification=identification_settings(),
         averaging=averaging_settings(),
+        diagnostics=config["diagnostics"],
     script:
         "../scripts/analyse_participant.py"
+
+
+# A batch of participants (a cohort of more than batching.above participants; see
+# batching_settings in the schema): the analysis of analyse_participant for each participant of
+# the batch in turn, in one job, which pays the Python start and the imports once. The batch
+# directory holds each participant's files under the names analyse_participant gives them;
+# the cohort-level rules read them there (participant_outputs, bdft.runtime.participant_files).
+rule analyse_batch:
+    input:
+        raw=batch_raw_inputs,
+        cohort=ancient("results/{cohort}/qc/cohort.tsv"),
+        appendix_b=os.path.join(PAPER_DIR, "appendix_b_parameters.tsv"),
+    output:
+        directory("results/{cohort}/batches/{batch}"),
+    log:
+        "results/{cohort}/logs/analyse_batch/{batch}.log",
+    benchmark:
+        "results/{cohort}/benchmarks/analyse_batch/{batch}.tsv"
+    conda:
+        "../envs/bdft.yaml"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=lambda wc: 15 * len(batch_members(wc)),
+    params:
+        participants=batch_members,
+        raw_dir=lambda wc: raw_dir(wc.cohort),
+        conditions_list=conditions(),
+        svg=config["figures"]["svg"],
+        on_invalid_run=config["on_invalid_run"],
+        qc=config["qc"],
+        signals={"measurement_time_s": config["signals"]["measurement_time_s"]},
+        conditions=config["conditions"],
+        sessions=config["sessions"],
+        step=step_timing(),
+        identification=identification_settings(),
+        averaging=averaging_settings(),
+        diagnostics=config["diagnostics"],
+    script:
+        "../scripts/analyse_batch.py"
 
 
 # The frequency grid (III.A.1, Table 1): the disturbance lines that coincide with 2nd- or
@@ -106,43 +154,9 @@ rule frequency_grid:
         "../scripts/frequency_grid.py"
 
 
-# Plausibility checks of every identified run (issue 12; bdft.diagnostics): the touch moving
-# opposite to the target or the FRF phase near 180 deg at the lowest lines (a flipped axis),
-# the low-frequency gain far outside Appendix B or G at a bound (a unit error, naming the unit
-# that would fit), the delay above diagnostics.max_tau_s or at 0 (a clock offset). One row per
-# fired check; diagnosed.tsv lists the participants and conditions flagged in half or more of
-# their runs, which build_models marks beside their SA models (and leaves out of the OSFA
-# average with models.osfa_exclude_diagnosed).
-rule diagnose_identification:
-    input:
-        frf=for_each_participant(
-            "results/{cohort}/identification/participants/{participant}_frf.tsv"
-        ),
-        fits=for_each_participant(
-            "results/{cohort}/identification/participants/{participant}_fits.tsv"
-        ),
-        appendix_b=os.path.join(PAPER_DIR, "appendix_b_parameters.tsv"),
-    output:
-        diagnostics="results/{cohort}/identification/diagnostics.tsv",
-        diagnosed="results/{cohort}/identification/diagnosed.tsv",
-    params:
-        structure=config["model"]["structure"],
-        conditions=config["conditions"],
-        settings=config["diagnostics"],
-    log:
-        "results/{cohort}/logs/diagnose_identification/diagnose_identification.log",
-    benchmark:
-        "results/{cohort}/benchmarks/diagnose_identification.tsv"
-    threads: 1
-    conda:
-        "../envs/bdft.yaml"
-    resources:
-        mem_mb=1000,
-        runtime=10,
-    script:
-        "../scripts/diagnose_identification.py"
-
-
+# The plausibility checks of the participants' runs joined into diagnostics.tsv; diagnosed.tsv
+# lists the participants and conditions flagged in half or more of their runs, which are marked
+# beside their SA models (and left out of the OSFA average with models.osfa_exclude_diagnosed).
 # III.B.3: the subject-average (SA) model of a participant is the mean of their run parameters
 # per condition, the one-size-fits-all (OSFA) model the mean of the SA parameters; the partially
 # pooled (PP) model shrinks each participant's mean of log G, log omega, log zeta and tau towards
@@ -158,14 +172,18 @@ rule diagnose_identification:
 rule build_models:
     input:
         validated=validated,
-        frf=for_each_participant(
+        frf=participant_outputs(
             "results/{cohort}/identification/participants/{participant}_frf.tsv"
         ),
-        fits=for_each_participant(
+        fits=participant_outputs(
             "results/{cohort}/identification/participants/{participant}_fits.tsv"
         ),
-        diagnosed="results/{cohort}/identification/diagnosed.tsv",
+        diagnostics=participant_outputs(
+            "results/{cohort}/identification/participants/{participant}_diagnostics.tsv"
+        ),
     output:
+        diagnostics="results/{cohort}/identification/diagnostics.tsv",
+        diagnosed="results/{cohort}/identification/diagnosed.tsv",
         run_parameters="results/{cohort}/identification/run_parameters.tsv",
         models="results/{cohort}/identification/models.tsv",
         model_vaf="results/{cohort}/identification/model_vaf.tsv",
@@ -201,7 +219,7 @@ rule build_models:
 # and Fig. 12 (SA parameters per condition, OSFA values as red diamonds).
 rule plot_identification:
     input:
-        frf=for_each_participant(
+        frf=participant_outputs(
             "results/{cohort}/identification/participants/{participant}_frf.tsv"
         ),
         models="results/{cohort}/identification/models.tsv",

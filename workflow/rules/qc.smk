@@ -37,7 +37,7 @@ rule validate_cohort:
 rule validation_complete:
     input:
         cohort="results/{cohort}/qc/cohort.tsv",
-        participants=for_each_participant("results/{cohort}/qc/participants/{participant}.tsv"),
+        participants=participant_outputs("results/{cohort}/qc/participants/{participant}.tsv"),
     output:
         run_index="results/{cohort}/qc/run_index.tsv",
         excluded="results/{cohort}/qc/excluded_runs.tsv",

@@ -31,7 +31,7 @@ rule between_subject_stats:
         validated=validated,
         raw=cohort_raw_inputs,
         models="results/{cohort}/identification/models.tsv",
-        fits=for_each_participant(
+        fits=participant_outputs(
             "results/{cohort}/identification/participants/{participant}_fits.tsv"
         ),
     output:

@@ -50,7 +50,7 @@ rule recovery_check:
 rule cost_comparison:
     input:
         truth=simulated_truth,
-        frf=for_each_participant(
+        frf=participant_outputs(
             "results/{cohort}/identification/participants/{participant}_frf.tsv"
         ),
     output:

@@ -467,6 +467,28 @@ properties:
         type: integer
         minimum: 1
         default: 2
+  batching:
+    description: >
+      Very large cohorts: the analysis of each participant's logs (validation, identification,
+      plausibility checks, Bode plots) runs in jobs of several participants instead of one job
+      per participant, which saves a Python start and its imports per participant. A batch is
+      fixed by the participant ids alone (sub-0137 with size 10 is in the batch of sub-0130 to
+      sub-0139; an id without a trailing number is a batch of its own), so a new participant
+      reruns its own batch only. Results are the same either way (docs/ARCHITECTURE.md).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      above:
+        description: Cohorts with more participants than this are batched (0 batches every cohort).
+        type: integer
+        minimum: 0
+        default: 100
+      size:
+        description: Participants per batch (the span of participant numbers a batch covers).
+        type: integer
+        minimum: 1
+        default: 10
 $defs:
   import:
     description: >

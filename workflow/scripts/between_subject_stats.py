@@ -2,7 +2,7 @@
 
 import pandas as pd
 from bdft import stats
-from bdft.runtime import rule_logging
+from bdft.runtime import participant_files, rule_logging
 
 
 def read_tsv(path):
@@ -13,7 +13,7 @@ with rule_logging(snakemake) as log:
     p = snakemake.params
     people = stats.read_participants(p.raw_dir)
     sessions = stats.read_sessions(p.raw_dir, people["participant_id"])
-    fits = pd.concat([read_tsv(f) for f in snakemake.input.fits], ignore_index=True)
+    fits = pd.concat([read_tsv(f) for f in participant_files(snakemake.input.fits, "fits")], ignore_index=True)
     pursuit = read_tsv(snakemake.input.pursuit) if "pursuit" in snakemake.input.keys() else None
     log.info("%d participants, %d identification runs, evaluation data: %s",
              len(people), len(fits), pursuit is not None)

@@ -1,11 +1,11 @@
-"""Rule build_models: SA and OSFA models (III.B.3), PP models (issue 15), spec tables, one JSON
-per model."""
+"""Rule build_models: the cohort's plausibility checks joined and its diagnosed participants,
+SA and OSFA models (III.B.3), PP models (issue 15), spec tables, one JSON per model."""
 
 import os
 
 import pandas as pd
-from bdft import io, models
-from bdft.runtime import rule_logging
+from bdft import diagnostics, io, models
+from bdft.runtime import participant_files, rule_logging
 
 
 def read_all(paths):
@@ -17,12 +17,29 @@ def read_all(paths):
 with rule_logging(snakemake) as log:
     structure = snakemake.params.structure
     conditions = snakemake.params.conditions
-    frf = read_all(snakemake.input.frf)
-    fits = read_all(snakemake.input.fits)
+    frf = read_all(participant_files(snakemake.input.frf, "frf"))
+    fits = read_all(participant_files(snakemake.input.fits, "fits"))
     if fits.empty:
         raise ValueError("no identification run in the cohort: nothing to model")
     bounds = snakemake.params.bounds
-    diagnosed = pd.read_csv(snakemake.input.diagnosed, sep="\t", dtype=str,
+
+    # the participants' plausibility checks (rule analyse_participant) as one table, in the
+    # order of the participant ids (each participant's rows in the order of its runs), and the
+    # participants and conditions flagged in half or more of their runs
+    checks = [pd.read_csv(p, sep="\t", dtype=str, keep_default_na=False)
+              for p in participant_files(snakemake.input.diagnostics, "diagnostics")]
+    checks = pd.concat(checks, ignore_index=True).sort_values("participant_id", kind="stable")
+    checks.to_csv(snakemake.output.diagnostics, sep="\t", index=False)
+    checks = pd.read_csv(snakemake.output.diagnostics, sep="\t",
+                         dtype={"participant_id": str, "session": str})
+    flagged = diagnostics.diagnosed(checks, models.with_spec_parameters(fits, structure))
+    io.write_tsv(flagged, snakemake.output.diagnosed)
+    log.info("%d runs checked, %d diagnostics, %d participant-conditions diagnosed",
+             len(fits), len(checks), len(flagged))
+    for row in flagged.itertuples():
+        log.warning("%s %s: %d of %d runs: %s", row.participant_id, row.condition,
+                    row.n_runs_diagnosed, row.n_runs, row.likely_cause)
+    diagnosed = pd.read_csv(snakemake.output.diagnosed, sep="\t", dtype=str,
                             keep_default_na=False)
     out = models.build_models(frf, fits, structure, low_vaf_pct=snakemake.params.low_vaf_pct,
                               include_failed=snakemake.params.include_failed,

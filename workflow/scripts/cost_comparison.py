@@ -2,13 +2,13 @@
 
 import pandas as pd
 from bdft import fit, io, validation
-from bdft.runtime import rule_logging
+from bdft.runtime import participant_files, rule_logging
 
 with rule_logging(snakemake) as log:
     p = snakemake.params
     dtypes = {"participant_id": str, "session": str}
     truth = pd.read_csv(snakemake.input.truth, sep="\t", dtype=dtypes)
-    frf = pd.concat([pd.read_csv(f, sep="\t", dtype=dtypes) for f in snakemake.input.frf],
+    frf = pd.concat([pd.read_csv(f, sep="\t", dtype=dtypes) for f in participant_files(snakemake.input.frf, "frf")],
                     ignore_index=True)
     recoveries = {}
     for cost in fit.COSTS:

@@ -2,7 +2,7 @@
 
 import pandas as pd
 from bdft import cancel
-from bdft.runtime import rule_logging
+from bdft.runtime import participant_files, rule_logging
 
 
 def read_all(paths):
@@ -11,8 +11,8 @@ def read_all(paths):
 
 with rule_logging(snakemake) as log:
     p = snakemake.params
-    frf = read_all(snakemake.input.frf)
-    fits = read_all(snakemake.input.fits)
+    frf = read_all(participant_files(snakemake.input.frf, "frf"))
+    fits = read_all(participant_files(snakemake.input.fits, "fits"))
     frf, fits = (d[d["session"] == p.session] if "session" in d else d for d in (frf, fits))
     models = pd.read_csv(snakemake.input.models, sep="\t")
     long, mean = cancel.cross_run_tables(frf, fits, models, p.structure, p.conditions)

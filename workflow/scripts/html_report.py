@@ -4,7 +4,7 @@ import os
 from pathlib import Path
 
 from bdft import report
-from bdft.runtime import rule_logging
+from bdft.runtime import participant_files, rule_logging
 
 with rule_logging(snakemake) as log:
     cohort = snakemake.params.cohort
@@ -13,7 +13,7 @@ with rule_logging(snakemake) as log:
     for path in snakemake.input.tables:
         key = str(Path(path).relative_to(base).with_suffix(""))
         tables[key] = path
-    tables["identification/fits"] = list(snakemake.input.fits)
+    tables["identification/fits"] = participant_files(snakemake.input.fits, "fits")
     loaded = report.load_tables(tables)
     log.info("tables: %s", ", ".join(sorted(loaded)))
     page_dir = Path(snakemake.output.html).parent

@@ -6,7 +6,7 @@ import pandas as pd
 from bdft import models
 from bdft.figures import identification as figs
 from bdft.figures.common import save_figure
-from bdft.runtime import rule_logging
+from bdft.runtime import participant_files, rule_logging
 
 with rule_logging(snakemake) as log:
     structure = snakemake.params.structure
@@ -22,8 +22,9 @@ with rule_logging(snakemake) as log:
         return None if row.empty else {n: float(row.iloc[0][own[n]]) for n in names}
 
     # Fig. 6: the cohort's first participant (the thesis shows Subject 1)
-    first = pd.read_csv(snakemake.input.frf[0], sep="\t", dtype={"participant_id": str, "session": str})
-    pid = os.path.basename(snakemake.input.frf[0]).removesuffix("_frf.tsv")
+    first_frf = participant_files(snakemake.input.frf, "frf")[0]
+    first = pd.read_csv(first_frf, sep="\t", dtype={"participant_id": str, "session": str})
+    pid = os.path.basename(first_frf).removesuffix("_frf.tsv")
     for cond in conditions:
         d = first[first["condition"] == cond] if len(first) else first
         fig = figs.bode_figure(d, params_of("SA", pid, cond), params_of("OSFA", "all", cond),

@@ -3,7 +3,7 @@
 import pandas as pd
 from bdft import budget, cancel, models, power, signals
 from bdft.figures.common import save_figure
-from bdft.runtime import rule_logging
+from bdft.runtime import participant_files, rule_logging
 
 
 def read_all(paths):
@@ -24,13 +24,14 @@ with rule_logging(snakemake) as log:
     usable = models.pp_usable_runs(fits, p.structure, p.bounds["lower"], p.bounds["upper"],
                                    p.bound_tolerance)
     if p.evaluation == "session":
-        features = cancel.read_cohort_features(snakemake.input.features)
+        features = cancel.read_cohort_features(
+            participant_files(snakemake.input.features, "evaluation"))
         line_n = signals.disturbance_bins(p.measurement_time_s)
         lines = pd.concat([power._lines_from_features(features[pid], p.conditions, line_n,
                                                       p.measurement_time_s)
                            for pid in features], ignore_index=True)
     else:
-        lines = read_all(snakemake.input.frf)
+        lines = read_all(participant_files(snakemake.input.frf, "frf"))
     log.info("%d fits, %d line rows, evaluation %s", len(fits), len(lines), p.evaluation)
     cfg = p.run_budget
     table = budget.run_budget(fits, lines, p.structure, list(p.conditions), p.evaluation,

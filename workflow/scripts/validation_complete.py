@@ -2,11 +2,12 @@
 
 import pandas as pd
 from bdft import io
-from bdft.runtime import rule_logging
+from bdft.runtime import participant_files, rule_logging
 
 with rule_logging(snakemake) as log:
     cohort = pd.read_csv(snakemake.input.cohort, sep="\t", dtype={"participant_id": str})
-    indexes = [io.load_run_index(path) for path in snakemake.input.participants]
+    indexes = [io.load_run_index(path) for path in
+               participant_files(snakemake.input.participants, "index")]
     run_index = io.combine_run_indexes(indexes, list(cohort["participant_id"]))
     excluded = io.excluded_runs(run_index)
     for row in excluded.itertuples():

@@ -40,12 +40,18 @@ def _overlap(a, b) -> float:
     return w * h if w > 0 and h > 0 else 0.0
 
 
-def place_labels(ax, x, y, labels, fontsize: float = 7, **kwargs) -> list:
+def place_labels(ax, x, y, labels, fontsize: float = 7, draw: bool = True, **kwargs) -> list:
     """Label points without overlaps: each label takes the first offset of
     :data:`LABEL_OFFSETS` whose box overlaps no label placed before and no other point (the
-    least overlapping one if every offset collides). Returns the annotations."""
+    least overlapping one if every offset collides). Returns the annotations.
+
+    The figure is drawn first so that the boxes are in final coordinates (layout and aspect
+    applied); ``draw=False`` when the caller has just drawn it (:func:`label_axes`: one draw
+    for the labels of every axes of a figure, since a label does not take part in the layout).
+    """
     fig = ax.figure
-    fig.canvas.draw()  # apply the layout and the aspect: label boxes in final coordinates
+    if draw:
+        fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
     pts = ax.transData.transform(np.column_stack([np.asarray(x, float), np.asarray(y, float)]))
     r = 3.0 * fig.dpi / 72.0  # marker radius in pixels (s = 20 scatter markers)
@@ -74,6 +80,19 @@ def place_labels(ax, x, y, labels, fontsize: float = 7, **kwargs) -> list:
         placed.append(best[2])
         out.append(best[1])
     return out
+
+
+def label_axes(fig, pending: dict, fontsize: float = 7) -> None:
+    """:func:`place_labels` for every axes of ``fig`` in ``pending`` (axes -> (x, y, labels),
+    removed from it), after a single draw of the figure: labels are kept out of the layout,
+    so placing one axes' labels moves no other axes."""
+    todo = [(ax, pending.pop(ax)) for ax in fig.axes if ax in pending]
+    todo = [(ax, pts) for ax, pts in todo if len(pts[2])]
+    if not todo:
+        return
+    fig.canvas.draw()
+    for ax, (x, y, labels) in todo:
+        place_labels(ax, x, y, labels, fontsize=fontsize, draw=False)
 
 
 def thesis_value(reported: pd.DataFrame | None, quantity: str, condition: str,

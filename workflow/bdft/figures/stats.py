@@ -18,7 +18,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from bdft.figures.common import place_labels  # noqa: E402
+from bdft.figures.common import label_axes  # noqa: E402
 from bdft.stats import (  # noqa: E402
     ANTHROPOMETRICS,
     MIN_N_CORRELATION,
@@ -45,11 +45,7 @@ PENDING_LABELS: dict = {}
 def label_points(fig, fontsize: float = 7) -> None:
     """Label the points of every axes of ``fig`` drawn by :func:`scatter_labelled`, each label
     placed clear of the other labels and points (:func:`bdft.figures.common.place_labels`)."""
-    for ax in fig.axes:
-        if ax in PENDING_LABELS:
-            x, y, labels = PENDING_LABELS.pop(ax)
-            if len(labels):
-                place_labels(ax, x, y, labels, fontsize=fontsize)
+    label_axes(fig, PENDING_LABELS, fontsize=fontsize)
 
 
 def participant_label(participant_id: str) -> str:
