@@ -201,3 +201,16 @@ def refit_runs(frf: pd.DataFrame, settings, low_vaf_pct: float) -> pd.DataFrame:
     table = pd.DataFrame(rows)
     table = models.classify_fits(table, settings.names, low_vaf_pct)
     return models.with_spec_parameters(table, settings.structure)
+
+
+def refit_participants(frfs, settings, low_vaf_pct: float) -> pd.DataFrame:
+    """:func:`refit_runs` of each participant's FRF table in turn (``frfs``: the
+    identification/participants/<id>_frf.tsv tables), concatenated.
+
+    A participant's runs are one batch, as in their identification (bdft.fit.identify_participant):
+    the polish of a batch is one scipy problem whose cost grows faster than the number of runs
+    (the 144 runs of the default cohort in one batch take about 60 times as long as 18 batches
+    of 8), and a participant's refit does not depend on the other participants.
+    """
+    tables = [refit_runs(frf, settings, low_vaf_pct) for frf in frfs if len(frf)]
+    return pd.concat(tables, ignore_index=True)

@@ -1,4 +1,5 @@
-"""Rule cost_comparison: the cohort fitted with both costs (Eq. 5 and ML) against the truth."""
+"""Rule cost_comparison: the cohort fitted with both costs (Eq. 5 and ML) against the truth,
+each participant's runs refitted as one batch."""
 
 import pandas as pd
 from bdft import fit, io, validation
@@ -8,12 +9,13 @@ with rule_logging(snakemake) as log:
     p = snakemake.params
     dtypes = {"participant_id": str, "session": str}
     truth = pd.read_csv(snakemake.input.truth, sep="\t", dtype=dtypes)
-    frf = pd.concat([pd.read_csv(f, sep="\t", dtype=dtypes) for f in participant_files(snakemake.input.frf, "frf")],
-                    ignore_index=True)
+    frfs = [pd.read_csv(f, sep="\t", dtype=dtypes)
+            for f in participant_files(snakemake.input.frf, "frf")]
     recoveries = {}
     for cost in fit.COSTS:
         settings = fit.FitSettings.from_config({"model": p.model, "fit": {**p.fit, "cost": cost}})
-        runs = validation.refit_runs(frf, settings, p.fit["low_vaf_pct"])
+        # each participant's runs refitted as one batch, as in their identification
+        runs = validation.refit_participants(frfs, settings, p.fit["low_vaf_pct"])
         recoveries[cost] = validation.recovery_table(runs, truth, p.confidence)
         log.info("%s: %d runs, %d degenerate, %d failed", cost, len(runs),
                  int(runs["degenerate"].sum()), int(runs["failed"].sum()))
