@@ -95,8 +95,11 @@ rule analyse_participant:
 # the cohort-level rules read them there (participant_outputs, bdft.runtime.participant_files).
 rule analyse_batch:
     input:
+        # (not after the cohort check, as analyse_participant: a participant joining a batch
+        # changes participants.tsv, which reruns the cohort check, and Snakemake would not
+        # rerun a job in the same run whose ancient() input another job updates; the cohort
+        # check still comes before every cohort-level rule, through validation.ok)
         raw=batch_raw_inputs,
-        cohort=ancient("results/{cohort}/qc/cohort.tsv"),
         appendix_b=os.path.join(PAPER_DIR, "appendix_b_parameters.tsv"),
     output:
         directory("results/{cohort}/batches/{batch}"),
