@@ -236,8 +236,10 @@ def cost_comparison(recoveries: dict[str, pd.DataFrame], gross_error: dict) -> p
 
     ``recoveries``: cost name (eq5, ml) -> :func:`recovery_table` of the cohort fitted with it.
     Over all runs (failed ones included, so the costs are compared on the same runs): median
-    and 95th percentile |error|, coverage and median |z| (runs with an SE), gross failures,
-    and the runs flagged degenerate / failed by each cost.
+    and 95th percentile |error| (against the truth), coverage and median |z| (runs with an SE;
+    against each cost's own pseudo-true value where the recovery tables have one) and the
+    coverage of the truth, gross failures, and the runs flagged degenerate / failed by each
+    cost.
     """
     rows = []
     for cost, rec in recoveries.items():
@@ -252,6 +254,8 @@ def cost_comparison(recoveries: dict[str, pd.DataFrame], gross_error: dict) -> p
                 "max_abs_error": float(np.max(err)),
                 "coverage": float(rec.loc[has_se, f"{p}_covered"].mean()) if has_se.any()
                 else np.nan,
+                "coverage_of_truth": float(rec.loc[has_se, f"{p}_covered_truth"].mean())
+                if has_se.any() and f"{p}_covered_truth" in rec else np.nan,
                 "median_abs_z": float(np.median(np.abs(rec.loc[has_se, f"{p}_z"])))
                 if has_se.any() else np.nan,
                 "median_se": float(np.median(rec.loc[has_se, f"se_{p}"])) if has_se.any()

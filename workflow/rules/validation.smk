@@ -17,7 +17,7 @@ rule recovery_check:
         truth=simulated_truth,
         true_frf=simulated_true_frf,
         estimates="results/{cohort}/identification/run_parameters.tsv",
-        frf=for_each_participant(
+        frf=participant_outputs(
             "results/{cohort}/identification/participants/{participant}_frf.tsv"
         ),
     output:
@@ -53,11 +53,13 @@ rule recovery_check:
 
 # Both costs of config fit.cost (eq5: Eq. 5, the thesis' method; ml: the variance-weighted
 # sum |H_hat - H|^2 / sigma_H^2) fitted to the same FRFs, compared against the truth: recovery
-# (median, 95th percentile, largest |error|), coverage and median |z| of their standard errors,
-# gross failures and the runs each flags as degenerate or failed.
+# (median, 95th percentile, largest |error|), coverage and median |z| of their standard errors
+# (each against the value its cost targets, validation.pseudo_truth), gross failures and the runs
+# each flags as degenerate or failed.
 rule cost_comparison:
     input:
         truth=simulated_truth,
+        true_frf=simulated_true_frf,
         frf=participant_outputs(
             "results/{cohort}/identification/participants/{participant}_frf.tsv"
         ),
@@ -78,5 +80,6 @@ rule cost_comparison:
         fit=config["fit"],
         gross_error=config["validation"]["gross_error"],
         confidence=config["validation"]["confidence"],
+        pseudo_truth=config["validation"]["pseudo_truth"],
     script:
         "../scripts/cost_comparison.py"

@@ -9,6 +9,7 @@ with rule_logging(snakemake) as log:
     p = snakemake.params
     dtypes = {"participant_id": str, "session": str}
     truth = pd.read_csv(snakemake.input.truth, sep="\t", dtype=dtypes)
+    true_frf = pd.read_csv(snakemake.input.true_frf, sep="\t", dtype=dtypes)
     frfs = [pd.read_csv(f, sep="\t", dtype=dtypes)
             for f in participant_files(snakemake.input.frf, "frf")]
     recoveries = {}
@@ -16,7 +17,11 @@ with rule_logging(snakemake) as log:
         settings = fit.FitSettings.from_config({"model": p.model, "fit": {**p.fit, "cost": cost}})
         # each participant's runs refitted as one batch, as in their identification
         runs = validation.refit_participants(frfs, settings, p.fit["low_vaf_pct"])
-        recoveries[cost] = validation.recovery_table(runs, truth, p.confidence)
+        # each cost's SEs against the value that cost targets (bdft.validation)
+        pseudo = validation.pseudo_true_parameters(
+            true_frf, pd.concat(frfs), truth, p.pseudo_truth["draws"], p.pseudo_truth["seed"],
+            cost)
+        recoveries[cost] = validation.recovery_table(runs, truth, p.confidence, pseudo)
         log.info("%s: %d runs, %d degenerate, %d failed", cost, len(runs),
                  int(runs["degenerate"].sum()), int(runs["failed"].sum()))
     table = validation.cost_comparison(recoveries, p.gross_error)

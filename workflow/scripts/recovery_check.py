@@ -4,7 +4,7 @@ import matplotlib.pyplot as plt
 import pandas as pd
 from bdft import io, validation
 from bdft.figures import identification as figs
-from bdft.runtime import rule_logging
+from bdft.runtime import participant_files, rule_logging
 
 with rule_logging(snakemake) as log:
     p = snakemake.params
@@ -12,7 +12,8 @@ with rule_logging(snakemake) as log:
     truth = pd.read_csv(snakemake.input.truth, sep="\t", dtype=dtypes)
     est = pd.read_csv(snakemake.input.estimates, sep="\t", dtype=dtypes)
     true_frf = pd.read_csv(snakemake.input.true_frf, sep="\t", dtype=dtypes)
-    frf = pd.concat([pd.read_csv(f, sep="\t", dtype=dtypes) for f in snakemake.input.frf])
+    frf = pd.concat([pd.read_csv(f, sep="\t", dtype=dtypes)
+                     for f in participant_files(snakemake.input.frf, "frf")])
     pseudo = validation.pseudo_true_parameters(true_frf, frf, truth,
                                                p.pseudo_truth["draws"], p.pseudo_truth["seed"])
     recovery = validation.recovery_table(est, truth, p.confidence, pseudo)
