@@ -2007,9 +2007,10 @@ def section_estimation(ctx: ReportContext) -> Section:
     costs = ctx.table("validation/cost_comparison") if ctx.simulated else None
     if costs is not None:
         blocks += [h3("Simulator check: Eq. 5 against the variance-weighted (ML) cost"),
-                   note("Both costs fitted to the same FRFs and compared with the simulator's "
-                        "truth (validation/cost_comparison.tsv): not a result of the "
-                        "experiment."),
+                   note("Both costs fitted to the same FRFs (validation/cost_comparison.tsv): "
+                        "errors against the simulator's truth, coverage and |z| against the "
+                        "value each cost targets at the run's noise level (its pseudo-true "
+                        "value; coverage of truth beside it). Not a result of the experiment."),
                    table_block(costs, max_rows=20)]
     if not blocks:
         blocks = [para("No estimation tables for this cohort.")]
