@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pandas as pd
 import pytest
 from conftest import REPO, snakemake
@@ -33,11 +34,20 @@ def test_simulate_cohort_writes_true_dynamics(tmp_path):
     truth = tmp_path / "results" / "tiny" / "truth"
     frf = pd.read_csv(truth / "true_frf.tsv", sep="\t")
     assert list(frf.columns) == ["participant_id", "session", "run", "condition", "input", "k",
-                                 "omega", "H_re", "H_im"]
+                                 "omega", "H_re", "H_im", "H_registered_re", "H_registered_im"]
     tp = pd.read_csv(truth / "run_parameters.tsv", sep="\t")
     moving = tp[tp["condition"] != "none"]
     assert len(frf) == 10 * len(moving)           # ten lines per run and screen input
     assert (moving["projection_eq5_cost"] > 0).all()  # the default dynamics are not Eq. 4
+    # pursuit identification runs: the speed-dependent registration shortens the delay
+    # (bdft.simulate.registration_delay_shift, -1 to -4 ms); elsewhere 0
+    pursuit = moving[moving["task"] == "pursuit"]
+    assert pursuit["registration_delay_shift_s"].between(-0.004, -0.001).all()
+    assert (moving.loc[moving["task"] != "pursuit", "registration_delay_shift_s"] == 0).all()
+    H = frf["H_re"] + 1j * frf["H_im"]
+    H_reg = frf["H_registered_re"] + 1j * frf["H_registered_im"]
+    # a pure delay change (1e-8: the TSV holds 10 significant digits)
+    np.testing.assert_allclose(np.abs(H_reg), np.abs(H), rtol=1e-8)
     assert "Eq. 5" in (truth / "README.md").read_text()
 
 
