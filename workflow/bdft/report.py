@@ -1955,17 +1955,20 @@ def recovery_flag(rec: pd.DataFrame) -> dict | None:
 def recovery_reasons(row: dict) -> list[str]:
     """Why a recovery summary row fails, with its numbers, e.g. 'coverage 131/135 = 97.04 %
     outside 92-97 %'."""
+    def failed(key):
+        return key in row and not _as_bool(pd.Series([row[key]])).iloc[0]
+
     out = []
-    if "pass_p95" in row and not _as_bool(pd.Series([row["pass_p95"]])).iloc[0]:
+    if failed("pass_p95"):
         out.append(f"95th pct |error| {row['p95_abs_error']:.3g} {row['unit']} above "
                    f"{row['p95_limit']:.3g}")
-    if "pass_coverage" in row and not _as_bool(pd.Series([row["pass_coverage"]])).iloc[0]:
+    if failed("pass_coverage"):
         n = row.get("n_with_se")
         count = (f"{int(round(row['coverage'] * n))}/{int(n)} = "
                  if n is not None and np.isfinite(n) and np.isfinite(row["coverage"]) else "")
         out.append(f"SE coverage {count}{100 * row['coverage']:.2f} % outside "
                    f"{100 * row['coverage_low']:.0f}-{100 * row['coverage_high']:.0f} %")
-    if "pass_gross" in row and not _as_bool(pd.Series([row["pass_gross"]])).iloc[0]:
+    if failed("pass_gross"):
         out.append(f"{int(row['n_gross_in_average'])} gross failure(s) in an average")
     return out or ["fails"]
 
