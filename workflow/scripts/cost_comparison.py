@@ -12,6 +12,7 @@ with rule_logging(snakemake) as log:
     true_frf = pd.read_csv(snakemake.input.true_frf, sep="\t", dtype=dtypes)
     frfs = [pd.read_csv(f, sep="\t", dtype=dtypes)
             for f in participant_files(snakemake.input.frf, "frf")]
+    lines = pd.concat(frfs)
     recoveries = {}
     for cost in fit.COSTS:
         settings = fit.FitSettings.from_config({"model": p.model, "fit": {**p.fit, "cost": cost}})
@@ -19,8 +20,7 @@ with rule_logging(snakemake) as log:
         runs = validation.refit_participants(frfs, settings, p.fit["low_vaf_pct"])
         # each cost's SEs against the value that cost targets (bdft.validation)
         pseudo = validation.pseudo_true_parameters(
-            true_frf, pd.concat(frfs), truth, p.pseudo_truth["draws"], p.pseudo_truth["seed"],
-            cost)
+            true_frf, lines, truth, p.pseudo_truth["draws"], p.pseudo_truth["seed"], cost)
         recoveries[cost] = validation.recovery_table(runs, truth, p.confidence, pseudo)
         log.info("%s: %d runs, %d degenerate, %d failed", cost, len(runs),
                  int(runs["degenerate"].sum()), int(runs["failed"].sum()))
