@@ -93,6 +93,8 @@ READERS: dict[str, set[str]] = {
     "validation.gross_error.omega": RECOVERY,
     "validation.gross_error.zeta": RECOVERY,
     "validation.gross_error.tau": RECOVERY,
+    "validation.gross_z": RECOVERY,
+    "validation.stop_on_gross_failure": {"recovery_check"},
     "validation.confidence": RECOVERY,
     "validation.coverage_band": {"recovery_check"},
     "validation.pseudo_truth.draws": RECOVERY,

@@ -127,3 +127,42 @@ def test_rice_sandwich_matches_the_monte_carlo_spread_under_mismatch(monte_carlo
         for i, x in enumerate(estimates)])
     naive_ratio = np.median(naive, axis=0) / spread
     assert naive_ratio[0] < 0.8 and naive_ratio[2] < 0.8, naive_ratio
+
+
+def _recovery_rows(errors_pct, z):
+    """A recovery table of omega errors [% of the truth 10 rad/s] and their z (other
+    parameters exact, z 0)."""
+    rows = []
+    for i, (e, zi) in enumerate(zip(errors_pct, z, strict=True)):
+        row = {"participant_id": "sub-01", "session": "ses-1", "run": i, "condition": "HOR"}
+        for p in validation.PARAMETERS:
+            row[f"{p}_error"] = 0.0
+            row[f"{p}_relative_error_pct"] = 0.0
+            row[f"{p}_z"] = 0.0
+        row["omega_relative_error_pct"] = e
+        row["omega_error"] = e / 10.0
+        row["omega_z"] = zi
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def test_a_gross_failure_is_a_large_error_its_interval_does_not_explain():
+    """Limit 25 %: 30 % at z 1.5 is a noisy run (no failure with gross_z 4), 30 % at z 6 and 30 %
+    without an SE (z NaN: a parameter at a bound) are failures, 10 % at z 9 is not (within the
+    limit); without gross_z every error beyond the limit is one."""
+    limits = {"G": 40.0, "omega": 25.0, "zeta": 100.0, "tau": 40.0}
+    rec = _recovery_rows([30.0, 30.0, 30.0, 10.0], [1.5, 6.0, np.nan, 9.0])
+    assert validation.gross_failures(rec, limits, 4.0).tolist() == ["", "omega", "omega", ""]
+    assert validation.gross_failures(rec, limits).tolist() == ["omega", "omega", "omega", ""]
+
+
+def test_coverage_interval_is_the_wilson_interval():
+    """131 of 135: the Wilson (1927) score interval by hand, 0.926-0.988; 95 of 100 contains 0.95."""
+    low, high = validation.coverage_interval(131, 135)
+    n, p, q = 135, 131 / 135, 1.959963985
+    centre = (p + q**2 / (2 * n)) / (1 + q**2 / n)
+    half = q * np.sqrt(p * (1 - p) / n + q**2 / (4 * n**2)) / (1 + q**2 / n)
+    np.testing.assert_allclose([low, high], [centre - half, centre + half], rtol=1e-9)
+    low, high = validation.coverage_interval(95, 100)
+    assert low < 0.95 < high
+    assert np.isnan(validation.coverage_interval(0, 0)[0])

@@ -210,6 +210,43 @@ def test_recovery_check(run_rule):
     assert (summary.loc[["G", "omega", "zeta", "tau"], "median_abs_mismatch_bias_z"] < 1.5).all()
     # the estimates are noisy but unbiased in the large: within 25 % on median
     assert (summary.loc[["G", "omega", "zeta"], "median_abs_error"] < 25).all()
+    # the coverage's binomial interval contains the coverage
+    assert (summary.loc["G", "coverage_ci_low"] <= summary.at["G", "coverage"]
+            <= summary.loc["G", "coverage_ci_high"])
+
+
+@pytest.mark.parametrize("stop", [False, True])
+def test_recovery_check_records_or_stops_on_gross_failures(tiny_workflow, tmp_path, stop):
+    """With limits that every run exceeds (errors above 0.001 %, |z| above 1e-6), every run in
+    an average is a gross failure: the check records them (pass false, the runs named in the
+    log) or, with validation.stop_on_gross_failure, stops with an error naming a run."""
+    import shutil
+
+    from conftest import snakemake
+
+    shutil.copytree(tiny_workflow / "results", tmp_path / "results")
+    targets = [f"{BASE}/validation/recovery.tsv", f"{BASE}/validation/recovery_summary.tsv"]
+    for target in targets:
+        (tmp_path / target).unlink()
+    config = yaml.safe_load(TINY_CONFIG.read_text())
+    config["validation"] = {**config.get("validation", {}),
+                            "gross_error": {p: 0.001 for p in ("G", "omega", "zeta", "tau")},
+                            "gross_z": 1e-6, "stop_on_gross_failure": stop}
+    path = tmp_path / "strict.yaml"
+    path.write_text(yaml.safe_dump(config, sort_keys=False))
+    proc = snakemake(tmp_path, *targets, "--allowed-rules", "recovery_check",
+                     "--rerun-triggers", "mtime", configfile=path, check=not stop)
+    log = (tmp_path / BASE / "logs/recovery_check/recovery_check.log").read_text()
+    if stop:
+        assert proc.returncode != 0
+        assert "gross failure(s) entered the SA/OSFA averages" in log
+        assert not (tmp_path / targets[0]).exists()  # no partial output left behind
+        return
+    summary = read(tmp_path / targets[1]).set_index("parameter")
+    rec = read(tmp_path / targets[0])
+    assert summary.at["all", "n_gross_in_average"] == int(rec["in_average"].sum()) > 0
+    assert not summary.at["all", "pass"] and not summary.at["all", "pass_gross"]
+    assert log.count("gross failure in an average") == int(rec["in_average"].sum())
 
 
 def test_frequency_grid(run_rule):

@@ -1916,6 +1916,15 @@ def section_validation(ctx: ReportContext) -> Section | None:
                    "and median_abs_mismatch_bias_z the size of that difference in standard "
                    "errors, a bias no standard error includes (docs/statistics.md, section 4)."),
               table_block(rec, max_rows=80)]
+    runs = ctx.table("validation/recovery")
+    gross = gross_failure_rows(runs)
+    if gross is not None:
+        blocks += [h3("Gross failures that entered an average"),
+                   note("|error| beyond validation.gross_error and not explained by the run's "
+                        "own interval (|z| above validation.gross_z, or no SE: a parameter at a "
+                        "bound). They fail the check above; validation.stop_on_gross_failure "
+                        "makes them stop the workflow instead."),
+                   table_block(gross, max_rows=50, empty="none")]
     calibration = ctx.table("validation/calibration")
     if calibration is not None:
         from bdft.calibration import BUILT_IN_NOTE
@@ -1934,6 +1943,23 @@ def section_validation(ctx: ReportContext) -> Section | None:
                    long_table("Every calibration band: target, range, reached", calibration)]
     return Section("validation", "Simulator check: parameter recovery and calibration",
                    blocks=blocks, template="sections/validation.html.j2", nav="Simulator check")
+
+
+def gross_failure_rows(runs: pd.DataFrame | None) -> pd.DataFrame | None:
+    """The runs of validation/recovery.tsv whose gross failure entered an SA/OSFA average: keys,
+    the failed parameters, and estimate, truth, SE and z of each parameter that failed."""
+    if runs is None or "gross_failure" not in runs:
+        return None
+    failed = runs["gross_failure"].fillna("").astype(str)
+    bad = runs[(failed != "") & _as_bool(runs["in_average"])]
+    keys = ["participant_id", "session", "run", "condition"]
+    rows = []
+    for row in bad.to_dict("records"):
+        for p in str(row["gross_failure"]).split(", "):
+            rows.append({**{k: row[k] for k in keys}, "parameter": p,
+                         "estimate": row[f"{p}_estimate"], "truth": row[f"{p}_true"],
+                         "se": row[f"se_{p}"], "z": row[f"{p}_z"]})
+    return pd.DataFrame(rows, columns=keys + ["parameter", "estimate", "truth", "se", "z"])
 
 
 def recovery_flag(rec: pd.DataFrame) -> dict | None:
@@ -1966,7 +1992,10 @@ def recovery_reasons(row: dict) -> list[str]:
         n = row.get("n_with_se")
         count = (f"{int(round(row['coverage'] * n))}/{int(n)} = "
                  if n is not None and np.isfinite(n) and np.isfinite(row["coverage"]) else "")
-        out.append(f"SE coverage {count}{100 * row['coverage']:.2f} % outside "
+        ci = (f" (binomial 95 % CI {100 * row['coverage_ci_low']:.1f}-"
+              f"{100 * row['coverage_ci_high']:.1f} %)"
+              if np.isfinite(row.get("coverage_ci_low", np.nan)) else "")
+        out.append(f"SE coverage {count}{100 * row['coverage']:.2f} %{ci} outside "
                    f"{100 * row['coverage_low']:.0f}-{100 * row['coverage_high']:.0f} %")
     if failed("pass_gross"):
         out.append(f"{int(row['n_gross_in_average'])} gross failure(s) in an average")

@@ -161,27 +161,47 @@ def absolute_error(recovery: pd.DataFrame, p: str) -> tuple[pd.Series, str]:
     return recovery[f"{p}_relative_error_pct"].abs(), "%"
 
 
-def gross_failures(recovery: pd.DataFrame, gross_error: dict) -> pd.Series:
-    """Per run: the parameters whose |error| exceeds ``gross_error[p]`` (% or ms), as text."""
-    over = {p: absolute_error(recovery, p)[0] > float(gross_error[p]) for p in PARAMETERS}
-    return pd.Series([", ".join(p for p in PARAMETERS if over[p].iloc[i])
+def gross_failures(recovery: pd.DataFrame, gross_error: dict,
+                   gross_z: float | None = None) -> pd.Series:
+    """Per run: the parameters whose estimate failed grossly, as text (e.g. ``"omega, zeta"``).
+
+    A parameter p fails grossly when its |error| against the truth exceeds ``gross_error[p]``
+    (% of the truth for G, omega, zeta; ms for tau) and, with ``gross_z`` (config
+    ``validation.gross_z``), the run's own interval does not explain it: |z| > gross_z, z the
+    error against the value the estimator targets over its SE (``p_z`` of
+    :func:`recovery_table`). A large error that the run's SE explains (a noisy run, not a failed
+    fit) is in the tails (95th percentile, coverage), not here; an estimate without an SE (at a
+    bound) that misses by more than the limit is always a gross failure.
+    """
+    over = {}
+    for p in PARAMETERS:
+        beyond = absolute_error(recovery, p)[0] > float(gross_error[p])
+        if gross_z is not None and f"{p}_z" in recovery:
+            z = recovery[f"{p}_z"].abs()
+            beyond &= ~(z <= float(gross_z))  # NaN z (no SE) stays a failure
+        over[p] = beyond.to_numpy()
+    return pd.Series([", ".join(p for p in PARAMETERS if over[p][i])
                       for i in range(len(recovery))], index=recovery.index, dtype=str)
 
 
 def recovery_summary(recovery: pd.DataFrame, p95_limits: dict, gross_error: dict,
                      coverage_band: tuple[float, float], median_limits: dict | None = None,
-                     ) -> pd.DataFrame:
+                     gross_z: float | None = None) -> pd.DataFrame:
     """One row per parameter and an ``all`` row: tails, coverage, median |z|, pass flags.
 
     Per parameter p (runs that entered the averages, ``in_average``):
     median_abs_error and p95_abs_error (% or ms, column ``unit``), coverage (share of runs with
-    an SE whose interval covers the truth), n_with_se, median_abs_z (calibrated: 0.674),
-    n_gross (all runs) and n_gross_in_average; pass = p95 <= ``p95_limits[p]`` and coverage
+    an SE whose interval covers the truth) with its 95 % Wilson interval (coverage_ci_low,
+    coverage_ci_high: the binomial uncertainty of a share of about 140 runs is +-3.6 points, so
+    a calibrated estimator lands outside a 92-97 % band by chance in about a quarter of the
+    cohorts), n_with_se, median_abs_z (calibrated: 0.674), n_gross (all runs;
+    :func:`gross_failures` with ``gross_z``) and n_gross_in_average; pass = p95 <=
+    ``p95_limits[p]`` and coverage
     within ``coverage_band`` and no gross failure in an average. ``median_limits`` (issue 4's
     fixed limits) are reported as ``median_limit`` but are not part of the pass rule. The
     ``all`` row: pass when every parameter passes; n_gross counts runs.
     """
-    gross = gross_failures(recovery, gross_error)
+    gross = gross_failures(recovery, gross_error, gross_z)
     used = recovery["in_average"].to_numpy(bool)
     low, high = coverage_band
     rows = []
@@ -190,6 +210,8 @@ def recovery_summary(recovery: pd.DataFrame, p95_limits: dict, gross_error: dict
         err_used = err[used]
         has_se = used & np.isfinite(recovery[f"se_{p}"].to_numpy(float))
         coverage = float(recovery.loc[has_se, f"{p}_covered"].mean()) if has_se.any() else np.nan
+        ci_low, ci_high = coverage_interval(int(recovery.loc[has_se, f"{p}_covered"].sum()),
+                                            int(has_se.sum()))
         coverage_truth = (float(recovery.loc[has_se, f"{p}_covered_truth"].mean())
                           if has_se.any() and f"{p}_covered_truth" in recovery else coverage)
         bias = (recovery[f"{p}_mismatch_bias"] / recovery[f"se_{p}"])[has_se] \
@@ -208,7 +230,8 @@ def recovery_summary(recovery: pd.DataFrame, p95_limits: dict, gross_error: dict
             "median_abs_error": float(np.median(err_used)) if len(err_used) else np.nan,
             "median_limit": float(median_limits[p]) if median_limits else np.nan,
             "p95_abs_error": p95, "p95_limit": float(p95_limits[p]),
-            "coverage": coverage, "coverage_low": low, "coverage_high": high,
+            "coverage": coverage, "coverage_ci_low": ci_low, "coverage_ci_high": ci_high,
+            "coverage_low": low, "coverage_high": high,
             "coverage_of_truth": coverage_truth, "median_abs_mismatch_bias_z": median_bias_z,
             "n_with_se": int(has_se.sum()), "median_abs_z": median_z,
             "calibrated_median_abs_z": CALIBRATED_MEDIAN_Z,
@@ -231,7 +254,18 @@ def recovery_summary(recovery: pd.DataFrame, p95_limits: dict, gross_error: dict
     return pd.DataFrame(rows)
 
 
-def cost_comparison(recoveries: dict[str, pd.DataFrame], gross_error: dict) -> pd.DataFrame:
+def coverage_interval(covered: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval [share] of a coverage of ``covered`` runs out of ``n`` (Wilson
+    1927; scipy.stats.binomtest): how far a cohort's coverage may stray from its expectation by
+    the binomial chance of which runs happen to miss. (nan, nan) for n = 0."""
+    if n == 0:
+        return np.nan, np.nan
+    ci = stats.binomtest(covered, n).proportion_ci(confidence, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+def cost_comparison(recoveries: dict[str, pd.DataFrame], gross_error: dict,
+                    gross_z: float | None = None) -> pd.DataFrame:
     """validation/cost_comparison.tsv: recovery, coverage and failures per cost and parameter.
 
     ``recoveries``: cost name (eq5, ml) -> :func:`recovery_table` of the cohort fitted with it.
@@ -243,7 +277,7 @@ def cost_comparison(recoveries: dict[str, pd.DataFrame], gross_error: dict) -> p
     """
     rows = []
     for cost, rec in recoveries.items():
-        gross = gross_failures(rec, gross_error)
+        gross = gross_failures(rec, gross_error, gross_z)
         for p in PARAMETERS:
             err, unit = absolute_error(rec, p)
             has_se = np.isfinite(rec[f"se_{p}"].to_numpy(float))

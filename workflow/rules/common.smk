@@ -516,7 +516,11 @@ REPORT_EVALUATION_TABLES = [
     "cancellation/delay_sensitivity.tsv",
     "cancellation/cross_run_mean.tsv",
 ]
-REPORT_SIMULATED_TABLES = ["validation/recovery_summary.tsv", "validation/cost_comparison.tsv"]
+REPORT_SIMULATED_TABLES = [
+    "validation/recovery_summary.tsv",
+    "validation/recovery.tsv",
+    "validation/cost_comparison.tsv",
+]
 REPORT_FIGURE_STAGES = ("identification", "cancellation", "stats")
 
 

@@ -5,8 +5,9 @@
 # tails (issue 13; issue 4's fixed median limits are withdrawn, issue 14, and only reported):
 # 95th percentile of |error| (validation.recovery_p95_limits), coverage of the nominal
 # validation.confidence intervals within validation.coverage_band, median |z|, and gross
-# failures (|error| beyond validation.gross_error). A gross failure that entered an SA/OSFA
-# average stops the rule with an error. The errors are against the truth (the noise-free Eq. 5
+# failures (|error| beyond validation.gross_error that the run's interval does not explain,
+# validation.gross_z). A gross failure that entered an SA/OSFA average fails the check; with
+# validation.stop_on_gross_failure it also stops the rule with an error. The errors are against the truth (the noise-free Eq. 5
 # projection of the true dynamics); the standard errors are checked against the pseudo-true
 # value the estimator targets at each run's noise level (validation.pseudo_truth), and the
 # difference between the two, the model-mismatch bias, is reported beside them.
@@ -44,6 +45,8 @@ rule recovery_check:
         median_limits=config["validation"]["recovery_thresholds"],
         p95_limits=config["validation"]["recovery_p95_limits"],
         gross_error=config["validation"]["gross_error"],
+        gross_z=config["validation"]["gross_z"],
+        stop_on_gross_failure=config["validation"]["stop_on_gross_failure"],
         coverage_band=config["validation"]["coverage_band"],
         confidence=config["validation"]["confidence"],
         pseudo_truth=config["validation"]["pseudo_truth"],
@@ -79,6 +82,7 @@ rule cost_comparison:
         model=model_settings(),
         fit=config["fit"],
         gross_error=config["validation"]["gross_error"],
+        gross_z=config["validation"]["gross_z"],
         confidence=config["validation"]["confidence"],
         pseudo_truth=config["validation"]["pseudo_truth"],
     script:

@@ -318,6 +318,23 @@ properties:
           omega: {type: number}
           zeta: {type: number}
           tau: {type: number}
+      gross_z:
+        description: >
+          A large error is a gross failure only when the run's own interval does not explain
+          it: |estimate - pseudo-true value| / SE above this (an estimate without an SE, at a
+          bound, always counts). 4 is beyond the 99.99th percentile of a calibrated |z|, and
+          beyond the largest |z| of the default cohort's sound fits (3.8).
+        type: number
+        exclusiveMinimum: 0
+        default: 4.0
+      stop_on_gross_failure:
+        description: >
+          true: a gross failure that entered an SA/OSFA average stops the recovery check with an
+          error (for a CI of the pipeline). false (default): the check records it (pass false,
+          the runs listed in validation/recovery.tsv and in the report) and the workflow goes
+          on, so that a simulated cohort of another seed or design still gets its report.
+        type: boolean
+        default: false
       confidence:
         description: Nominal coverage of the intervals estimate +- z SE checked against the truth.
         type: number

@@ -24,6 +24,6 @@ with rule_logging(snakemake) as log:
         recoveries[cost] = validation.recovery_table(runs, truth, p.confidence, pseudo)
         log.info("%s: %d runs, %d degenerate, %d failed", cost, len(runs),
                  int(runs["degenerate"].sum()), int(runs["failed"].sum()))
-    table = validation.cost_comparison(recoveries, p.gross_error)
+    table = validation.cost_comparison(recoveries, p.gross_error, p.gross_z)
     io.write_tsv(table, snakemake.output.comparison)
     log.info("cost comparison:\n%s", table.to_string(index=False))

@@ -18,8 +18,8 @@ with rule_logging(snakemake) as log:
                                                p.pseudo_truth["draws"], p.pseudo_truth["seed"])
     recovery = validation.recovery_table(est, truth, p.confidence, pseudo)
     summary = validation.recovery_summary(recovery, p.p95_limits, p.gross_error,
-                                          tuple(p.coverage_band), p.median_limits)
-    recovery["gross_failure"] = validation.gross_failures(recovery, p.gross_error)
+                                          tuple(p.coverage_band), p.median_limits, p.gross_z)
+    recovery["gross_failure"] = validation.gross_failures(recovery, p.gross_error, p.gross_z)
     io.write_tsv(recovery, snakemake.output.recovery)
     io.write_tsv(summary, snakemake.output.summary)
     for row in summary.to_dict("records"):
@@ -32,8 +32,11 @@ with rule_logging(snakemake) as log:
     fig.savefig(snakemake.output.figure, dpi=120)
     plt.close(fig)
     bad = recovery[(recovery["gross_failure"] != "") & recovery["in_average"]]
-    if len(bad):
+    if len(bad) and p.stop_on_gross_failure:
         raise ValueError(
             f"{len(bad)} gross failure(s) entered the SA/OSFA averages (validation.gross_error), "
             f"e.g. {bad.iloc[0][validation.KEYS].to_dict()}: {bad.iloc[0]['gross_failure']}; "
-            f"see {snakemake.output.recovery}")
+            f"see {snakemake.output.recovery} (validation.stop_on_gross_failure)")
+    for row in bad.to_dict("records"):
+        log.warning("gross failure in an average: %s %s run %s %s: %s", row["participant_id"],
+                    row["session"], row["run"], row["condition"], row["gross_failure"])

@@ -1,0 +1,98 @@
+"""Calibration of the standard errors over several simulated cohorts (issue 13; not a rule).
+
+One cohort's coverage is a share of about 140 runs: its binomial uncertainty is +-3.6 points,
+so a calibrated estimator lands outside a 92-97 % band by chance in about a quarter of the
+cohorts, per parameter. Whether the SEs are calibrated is therefore judged here on the runs of
+several cohorts pooled: the default study simulated with each seed, analysed by the workflow
+(the recovery check and the cost comparison only), and the recovery tables pooled.
+
+    python workflow/scripts/coverage_over_seeds.py --seeds 2020 2021 2022 2023 2024 2025 \\
+        --workdir /tmp/seeds --out docs/coverage_over_seeds.tsv
+
+Writes one row per seed (and ``pooled``) and parameter: runs with an SE, coverage against the
+pseudo-true value with its Wilson 95 % interval, coverage of the truth, mean and SD of z,
+median |z|, and the gross failures that entered an average (validation.gross_error, gross_z).
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import yaml
+
+REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO / "workflow"))
+
+from bdft import validation  # noqa: E402
+
+COHORT = "khoshnewiszadeh2020"
+
+
+def run_seed(workdir: Path, seed: int, cores: int) -> Path:
+    """The default study simulated with ``seed`` and checked; returns its recovery.tsv."""
+    config = yaml.safe_load((REPO / "config.yaml").read_text())
+    config["cohorts"][COHORT]["simulate"]["seed"] = seed
+    work = workdir / f"seed{seed}"
+    work.mkdir(parents=True, exist_ok=True)
+    path = work / "config.yaml"
+    path.write_text(yaml.safe_dump(config, sort_keys=False))
+    base = f"results/{COHORT}/validation"
+    subprocess.run([str(Path(sys.executable).parent / "snakemake"), "--snakefile",
+                    str(REPO / "Snakefile"), "--directory", str(work), "--cores", str(cores),
+                    f"{base}/recovery.tsv", f"{base}/cost_comparison.tsv",
+                    "--configfile", str(path), "--quiet", "rules"], check=True)
+    return work / base / "recovery.tsv"
+
+
+def coverage_rows(label: str, recovery: pd.DataFrame) -> list[dict]:
+    """Per parameter: the calibration statistics of one recovery table (runs in an average)."""
+    used = validation._flag(recovery["in_average"])
+    gross = recovery["gross_failure"].fillna("").astype(str) if "gross_failure" in recovery \
+        else pd.Series("", index=recovery.index)
+    rows = []
+    for p in validation.PARAMETERS:
+        has_se = used & np.isfinite(recovery[f"se_{p}"].to_numpy(float))
+        z = recovery.loc[has_se, f"{p}_z"].to_numpy(float)
+        covered = int(recovery.loc[has_se, f"{p}_covered"].astype(bool).sum())
+        low, high = validation.coverage_interval(covered, int(has_se.sum()))
+        rows.append({
+            "cohort": label, "parameter": p, "n_with_se": int(has_se.sum()),
+            "coverage": covered / max(int(has_se.sum()), 1), "coverage_ci_low": low,
+            "coverage_ci_high": high,
+            "coverage_of_truth": float(recovery.loc[has_se, f"{p}_covered_truth"]
+                                       .astype(bool).mean()),
+            "mean_z": float(np.mean(z)), "sd_z": float(np.std(z, ddof=1)),
+            "median_abs_z": float(np.median(np.abs(z))),
+            "n_gross_in_average": int((gross.str.contains(rf"\b{p}\b", regex=True)
+                                       & used).sum()),
+        })
+    return rows
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[2020, 2021, 2022, 2023, 2024])
+    ap.add_argument("--workdir", type=Path, required=True)
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--cores", type=int, default=2)
+    args = ap.parse_args(argv)
+    tables, rows = [], []
+    for seed in args.seeds:
+        recovery = pd.read_csv(run_seed(args.workdir, seed, args.cores), sep="\t",
+                               dtype={"participant_id": str, "session": str})
+        rows += coverage_rows(str(seed), recovery)
+        tables.append(recovery)
+    rows += coverage_rows("pooled", pd.concat(tables, ignore_index=True))
+    table = pd.DataFrame(rows)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    table.to_csv(args.out, sep="\t", index=False, float_format="%.4g")
+    print(table.to_string(index=False))
+
+
+if __name__ == "__main__":
+    main()
