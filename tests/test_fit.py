@@ -119,6 +119,33 @@ def test_standard_error_at_an_active_bound_is_nan():
         assert np.isnan(r.se[0]) and np.all(np.isfinite(r.se[1:])) and np.all(r.se[1:] > 0)
 
 
+def test_free_parameters_at_a_bound_get_the_marginal_standard_errors():
+    """With omega at its bound, the SEs of G, zeta, tau are those of the whole sandwich (the
+    bound parameter's uncertainty propagated), larger than with omega held fixed: omega and
+    zeta of a lightly damped mode are strongly correlated (here their conditional SE is less
+    than half the marginal one)."""
+    x = np.array([20.0, 15.0, 0.9, 0.08])
+    H = models.frequency_response("gain_msd_delay", x, OMEGA)
+    sd = 0.05 * np.abs(H)
+    full = fit.m_estimator_covariance("gain_msd_delay", x, OMEGA, H, sd)
+    at = fit.m_estimator_covariance("gain_msd_delay", x, OMEGA, H, sd,
+                                    free=np.array([True, False, True, True]))
+    assert np.isnan(at[1]).all() and np.isnan(at[:, 1]).all()
+    keep = [0, 2, 3]
+    np.testing.assert_allclose(at[np.ix_(keep, keep)], full[np.ix_(keep, keep)], rtol=1e-12)
+    # the conditional covariance (omega known) of the free block alone, for comparison
+    H_model = models.frequency_response("gain_msd_delay", x, OMEGA)
+    Jc = -models.model_jacobian("gain_msd_delay", x, OMEGA) / H[:, None]
+    s = fit.relative_error_sd(H, H_model, sd)
+    Jr = np.vstack([Jc.real, Jc.imag])
+    w = np.tile(np.sqrt(np.pi) / (2 * s), 2)
+    bread = (Jr * w[:, None]).T @ Jr
+    meat = Jr.T @ Jr / 2
+    b, m = bread[np.ix_(keep, keep)], meat[np.ix_(keep, keep)]
+    conditional = np.linalg.inv(b) @ m @ np.linalg.inv(b) * 20 / 16
+    assert np.sqrt(conditional[1, 1]) < 0.5 * np.sqrt(at[2, 2])
+
+
 def test_ml_cost_recovers_exact_frf_and_is_the_weighted_sum():
     true = (27.0, 6.5, 0.7, 0.1)
     H = models.frequency_response("gain_msd_delay", true, OMEGA)

@@ -442,17 +442,25 @@ def relative_error_sd(H_hat: np.ndarray, H_model: np.ndarray, H_sd: np.ndarray) 
 
 
 def _free_covariance(bread: np.ndarray, meat: np.ndarray, free: np.ndarray) -> np.ndarray:
-    """A^-1 B A^-1 over the free parameters; the parameters at a bound get NaN rows/columns."""
+    """A^-1 B A^-1 over all parameters, with NaN rows/columns for those at a bound.
+
+    The free parameters' SEs are the marginal ones of the whole sandwich, not those with the
+    bounded parameter held fixed. Held fixed (the conditional covariance of the free block
+    alone) assumes the bound is the truth; where noise pinned the estimate there, the other
+    parameters absorb the difference, and the conditional SEs are far too small: on three
+    seeds of the default cohort, runs with omega or zeta at a bound gave |z| of 4.4-7.4 for
+    the other parameters against their pseudo-true values, and 0.2-2.0 with the marginal SEs
+    (docs/statistics.md, section 1). With G at a bound the two differ by about 10 %.
+    """
     n = bread.shape[0]
     out = np.full((n, n), np.nan)
+    free = np.asarray(free, dtype=bool)
+    if not free.any() or not np.all(np.isfinite(bread)) or np.linalg.cond(bread) > 1e12:
+        return out
+    inv = np.linalg.inv(bread)
+    full = inv @ meat @ inv
     idx = np.flatnonzero(free)
-    if idx.size == 0:
-        return out
-    A = bread[np.ix_(idx, idx)]
-    if not np.all(np.isfinite(A)) or np.linalg.cond(A) > 1e12:
-        return out
-    inv = np.linalg.inv(A)
-    out[np.ix_(idx, idx)] = inv @ meat[np.ix_(idx, idx)] @ inv
+    out[np.ix_(idx, idx)] = full[np.ix_(idx, idx)]
     return out
 
 
@@ -511,12 +519,13 @@ def m_estimator_covariance(
     of its runs) and the Rice one 8-20 % conservative (coverage 0.97-0.98), because one
     noisy residual per line overstates a moderate noncentrality. Huber (1967), White (1982).
 
-    Cov = c A^-1 B A^-1 with the degrees-of-freedom factor c = 2K / (2K - P_free) (the HC1
-    correction of MacKinnon & White 1985: 2K real residuals, P_free fitted parameters),
+    Cov = c A^-1 B A^-1 with the degrees-of-freedom factor c = 2K / (2K - P) (the HC1
+    correction of MacKinnon & White 1985: 2K real residuals, P parameters),
     without which the asymptotic formula is about 10 % low for K = 10 lines in a seeded Monte
     Carlo (tests/test_fit.py). The unweighted least-squares formula
     (:func:`linearised_covariance`) lets the noisy low lines dominate. ``free`` (P,) bool:
-    parameters not at a bound; the others are held fixed (active constraint) and get NaN.
+    parameters not at a bound; the others get NaN, and the free ones their marginal SEs of the
+    whole sandwich (:func:`_free_covariance`).
     Units: those of the parameters squared.
     """
     H_model = frequency_response(structure, params, omega)
@@ -544,8 +553,8 @@ def m_estimator_covariance(
     # curvature of |e|: (I - u u') / |e|, i.e. sin^2/rho along m and cos^2/rho across it
     bread = weighted(mom["sin2_rho"] / sigma, mom["cos2_rho"] / sigma)
     free = np.ones(Jc.shape[1], dtype=bool) if free is None else np.asarray(free, dtype=bool)
-    n_res, n_free = 2 * Jc.shape[0], int(free.sum())
-    factor = n_res / (n_res - n_free) if n_res > n_free else np.nan
+    n_res, n_par = 2 * Jc.shape[0], Jc.shape[1]
+    factor = n_res / (n_res - n_par) if n_res > n_par else np.nan
     return factor * _free_covariance(bread, meat, free)
 
 
