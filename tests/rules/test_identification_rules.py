@@ -174,6 +174,31 @@ def test_plot_identification(run_rule):
     assert f"Fig. 6: {PARTICIPANTS[0]}, {len(CONDITIONS)} conditions" in log
 
 
+def test_pseudo_truth(run_rule):
+    """Both costs for every identified run; the Eq. 5 rows are the expected-cost minimiser of
+    the inputs (recomputed here from the same tables), the ML rows the weighted fit of the
+    registered dynamics, and the two differ."""
+    from bdft import validation
+
+    target = f"{BASE}/validation/pseudo_truth.tsv"
+    workdir = run_rule("pseudo_truth", [target])
+    table = read(workdir / target)
+    runs = read(workdir / OUT / "run_parameters.tsv")
+    assert sorted(table["cost"].unique()) == sorted(fit.COSTS)
+    for cost in fit.COSTS:
+        assert len(table[table["cost"] == cost]) == len(runs)
+    truth = read(workdir / BASE / "truth/run_parameters.tsv")
+    true_frf = read(workdir / BASE / "truth/true_frf.tsv")
+    frf = pd.concat([read(workdir / OUT / f"participants/{p}_frf.tsv") for p in PARTICIPANTS])
+    again = validation.pseudo_true_parameters(true_frf, frf, truth, 200, 0, "eq5")
+    eq5 = validation.pseudo_truth_of(table, "eq5")
+    params = list(validation.PARAMETERS)
+    # written with 10 significant digits
+    np.testing.assert_allclose(eq5[params].to_numpy(), again[params].to_numpy(), rtol=1e-9)
+    ml = validation.pseudo_truth_of(table, "ml")
+    assert not np.allclose(eq5["omega"], ml["omega"], rtol=1e-6)
+
+
 def test_recovery_check(run_rule):
     targets = [f"{BASE}/validation/recovery.tsv", f"{BASE}/validation/recovery_summary.tsv",
                f"{BASE}/validation/recovery.png"]

@@ -154,6 +154,28 @@ def pseudo_true_parameters(true_frf: pd.DataFrame, frf: pd.DataFrame, truth: pd.
     return out
 
 
+def pseudo_truth_table(true_frf: pd.DataFrame, frf: pd.DataFrame, truth: pd.DataFrame,
+                       costs, n_draws: int = 200, seed: int = 0) -> pd.DataFrame:
+    """validation/pseudo_truth.tsv: :func:`pseudo_true_parameters` of every run for each cost
+    of ``costs`` (config fit.cost's choices), one row per run and cost: KEYS, cost, G, omega,
+    zeta, tau [spec units]."""
+    tables = []
+    for cost in costs:
+        table = pseudo_true_parameters(true_frf, frf, truth, n_draws, seed, cost)
+        table.insert(len(KEYS), "cost", cost)
+        tables.append(table)
+    return pd.concat(tables, ignore_index=True)
+
+
+def pseudo_truth_of(table: pd.DataFrame, cost: str) -> pd.DataFrame:
+    """The rows of a :func:`pseudo_truth_table` for one cost (KEYS + parameters); raises when
+    the table has none (written for other costs)."""
+    rows = table[table["cost"].astype(str) == cost]
+    if rows.empty:
+        raise ValueError(f"the pseudo-truth table has no rows for cost {cost!r}")
+    return rows.drop(columns="cost").reset_index(drop=True)
+
+
 def absolute_error(recovery: pd.DataFrame, p: str) -> tuple[pd.Series, str]:
     """|error| of parameter p per run in the unit the checks use: tau in ms, others in %."""
     if p == "tau":

@@ -7,20 +7,49 @@
 # validation.confidence intervals within validation.coverage_band, median |z|, and gross
 # failures (|error| beyond validation.gross_error that the run's interval does not explain,
 # validation.gross_z). A gross failure that entered an SA/OSFA average fails the check; with
-# validation.stop_on_gross_failure it also stops the rule with an error. The errors are against the truth (the noise-free Eq. 5
-# projection of the true dynamics); the standard errors are checked against the pseudo-true
-# value the estimator targets at each run's noise level (validation.pseudo_truth), and the
-# difference between the two, the model-mismatch bias, is reported beside them.
+# validation.stop_on_gross_failure it also stops the rule with an error. The errors are against
+# the truth (the noise-free Eq. 5 projection of the true dynamics); the standard errors are
+# checked against the pseudo-true value the estimator targets at each run's noise level (rule
+# pseudo_truth), and the difference between the two, the model-mismatch bias, is reported
+# beside them.
+
+
+# What the standard errors are checked against: per run and cost (config fit.cost's choices),
+# the Eq. 4 set the estimator converges to at that run's noise level, the pseudo-true value of
+# an M-estimator under model mismatch (Huber 1967; White 1982). For Eq. 5 the minimiser of the
+# cost of the registered true dynamics in expectation over validation.pseudo_truth.draws seeded
+# draws of the run's FRF noise (Eq. 3's sigma_H per line); for the ML cost the weighted fit of
+# those dynamics themselves. One job for the recovery check and the cost comparison.
+rule pseudo_truth:
+    input:
+        truth=simulated_truth,
+        true_frf=simulated_true_frf,
+        frf=participant_outputs(
+            "results/{cohort}/identification/participants/{participant}_frf.tsv"
+        ),
+    output:
+        table="results/{cohort}/validation/pseudo_truth.tsv",
+    log:
+        "results/{cohort}/logs/pseudo_truth/pseudo_truth.log",
+    benchmark:
+        "results/{cohort}/benchmarks/pseudo_truth.tsv"
+    conda:
+        "../envs/bdft.yaml"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    params:
+        pseudo_truth=config["validation"]["pseudo_truth"],
+    script:
+        "../scripts/pseudo_truth.py"
 
 
 rule recovery_check:
     input:
         truth=simulated_truth,
-        true_frf=simulated_true_frf,
+        pseudo_truth="results/{cohort}/validation/pseudo_truth.tsv",
         estimates="results/{cohort}/identification/run_parameters.tsv",
-        frf=participant_outputs(
-            "results/{cohort}/identification/participants/{participant}_frf.tsv"
-        ),
     output:
         recovery="results/{cohort}/validation/recovery.tsv",
         summary="results/{cohort}/validation/recovery_summary.tsv",
@@ -49,7 +78,6 @@ rule recovery_check:
         stop_on_gross_failure=config["validation"]["stop_on_gross_failure"],
         coverage_band=config["validation"]["coverage_band"],
         confidence=config["validation"]["confidence"],
-        pseudo_truth=config["validation"]["pseudo_truth"],
     script:
         "../scripts/recovery_check.py"
 
@@ -62,7 +90,7 @@ rule recovery_check:
 rule cost_comparison:
     input:
         truth=simulated_truth,
-        true_frf=simulated_true_frf,
+        pseudo_truth="results/{cohort}/validation/pseudo_truth.tsv",
         frf=participant_outputs(
             "results/{cohort}/identification/participants/{participant}_frf.tsv"
         ),
@@ -84,6 +112,5 @@ rule cost_comparison:
         gross_error=config["validation"]["gross_error"],
         gross_z=config["validation"]["gross_z"],
         confidence=config["validation"]["confidence"],
-        pseudo_truth=config["validation"]["pseudo_truth"],
     script:
         "../scripts/cost_comparison.py"

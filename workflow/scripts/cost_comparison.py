@@ -9,18 +9,16 @@ with rule_logging(snakemake) as log:
     p = snakemake.params
     dtypes = {"participant_id": str, "session": str}
     truth = pd.read_csv(snakemake.input.truth, sep="\t", dtype=dtypes)
-    true_frf = pd.read_csv(snakemake.input.true_frf, sep="\t", dtype=dtypes)
+    pseudo_truth = pd.read_csv(snakemake.input.pseudo_truth, sep="\t", dtype=dtypes)
     frfs = [pd.read_csv(f, sep="\t", dtype=dtypes)
             for f in participant_files(snakemake.input.frf, "frf")]
-    lines = pd.concat(frfs)
     recoveries = {}
     for cost in fit.COSTS:
         settings = fit.FitSettings.from_config({"model": p.model, "fit": {**p.fit, "cost": cost}})
         # each participant's runs refitted as one batch, as in their identification
         runs = validation.refit_participants(frfs, settings, p.fit["low_vaf_pct"])
         # each cost's SEs against the value that cost targets (bdft.validation)
-        pseudo = validation.pseudo_true_parameters(
-            true_frf, lines, truth, p.pseudo_truth["draws"], p.pseudo_truth["seed"], cost)
+        pseudo = validation.pseudo_truth_of(pseudo_truth, cost)
         recoveries[cost] = validation.recovery_table(runs, truth, p.confidence, pseudo)
         log.info("%s: %d runs, %d degenerate, %d failed", cost, len(runs),
                  int(runs["degenerate"].sum()), int(runs["failed"].sum()))

@@ -4,18 +4,17 @@ import matplotlib.pyplot as plt
 import pandas as pd
 from bdft import io, validation
 from bdft.figures import identification as figs
-from bdft.runtime import participant_files, rule_logging
+from bdft.runtime import rule_logging
 
 with rule_logging(snakemake) as log:
     p = snakemake.params
     dtypes = {"participant_id": str, "session": str}
     truth = pd.read_csv(snakemake.input.truth, sep="\t", dtype=dtypes)
     est = pd.read_csv(snakemake.input.estimates, sep="\t", dtype=dtypes)
-    true_frf = pd.read_csv(snakemake.input.true_frf, sep="\t", dtype=dtypes)
-    frf = pd.concat([pd.read_csv(f, sep="\t", dtype=dtypes)
-                     for f in participant_files(snakemake.input.frf, "frf")])
-    pseudo = validation.pseudo_true_parameters(true_frf, frf, truth,
-                                               p.pseudo_truth["draws"], p.pseudo_truth["seed"])
+    # the SEs against the value of the cost the estimates were fitted with
+    cost = str(est["cost_function"].iloc[0]) if len(est) else "eq5"
+    pseudo = validation.pseudo_truth_of(
+        pd.read_csv(snakemake.input.pseudo_truth, sep="\t", dtype=dtypes), cost)
     recovery = validation.recovery_table(est, truth, p.confidence, pseudo)
     summary = validation.recovery_summary(recovery, p.p95_limits, p.gross_error,
                                           tuple(p.coverage_band), p.median_limits, p.gross_z)
