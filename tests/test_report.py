@@ -569,6 +569,27 @@ def test_recovery_flag_names_failures():
     assert text.startswith("2 of 2 parameters")
     assert "G: SE coverage 131/135 = 97.04 % outside 92-97 %" in text
     assert "omega: 95th pct |error| 12.3 % above 10" in text
+    with_ci = full.assign(coverage_ci_low=[0.926, 0.9, None], coverage_ci_high=[0.988, 0.97, None])
+    assert ("G: SE coverage 131/135 = 97.04 % (binomial 95 % CI 92.6-98.8 %) outside 92-97 %"
+            in report.recovery_flag(with_ci)["text"])
+
+
+def test_gross_failure_rows_list_the_failed_parameters_in_an_average():
+    """One row per failed parameter of a run that entered an average; runs outside the
+    averages and runs without a failure are not listed."""
+    keys = {"participant_id": ["sub-01", "sub-02", "sub-03"], "session": ["ses-1"] * 3,
+            "run": [13, 9, 10], "condition": ["VER", "HOR", "HOR"]}
+    runs = pd.DataFrame({**keys, "gross_failure": ["omega, tau", "omega", ""],
+                         "in_average": ["True", "False", "True"],
+                         "omega_estimate": [15.0, 14.0, 7.0], "omega_true": [8.0, 7.0, 7.1],
+                         "se_omega": [np.nan, np.nan, 0.2], "omega_z": [np.nan, np.nan, -0.5],
+                         "tau_estimate": [0.12, 0.1, 0.1], "tau_true": [0.07, 0.1, 0.1],
+                         "se_tau": [0.008, 0.01, 0.01], "tau_z": [4.8, 0.0, 0.0]})
+    rows = report.gross_failure_rows(runs)
+    assert rows[["participant_id", "parameter"]].values.tolist() == [["sub-01", "omega"],
+                                                                     ["sub-01", "tau"]]
+    assert rows["estimate"].tolist() == [15.0, 0.12] and rows["z"].iloc[1] == 4.8
+    assert report.gross_failure_rows(runs.drop(columns="gross_failure")) is None
 
 
 # --------------------------------------------------------------------------------------------

@@ -51,7 +51,7 @@ def run_seed(workdir: Path, seed: int, cores: int) -> Path:
 
 def coverage_rows(label: str, recovery: pd.DataFrame) -> list[dict]:
     """Per parameter: the calibration statistics of one recovery table (runs in an average)."""
-    used = validation._flag(recovery["in_average"])
+    used = (recovery["in_average"].astype(str).str.lower() == "true").to_numpy()
     gross = recovery["gross_failure"].fillna("").astype(str) if "gross_failure" in recovery \
         else pd.Series("", index=recovery.index)
     rows = []
