@@ -572,6 +572,11 @@ def test_recovery_flag_names_failures():
     with_ci = full.assign(coverage_ci_low=[0.926, 0.9, None], coverage_ci_high=[0.988, 0.97, None])
     assert ("G: SE coverage 131/135 = 97.04 % (binomial 95 % CI 92.6-98.8 %) outside 92-97 %"
             in report.recovery_flag(with_ci)["text"])
+    # with the nominal level the flag says whether the interval contains it
+    text = report.recovery_flag(with_ci.assign(coverage_nominal=0.95))["text"]
+    assert "98.8 %) outside 92-97 %, which contains the nominal 95 %: consistent" in text
+    text = report.recovery_flag(with_ci.assign(coverage_nominal=0.99))["text"]
+    assert "contains the nominal" not in text
 
 
 def test_gross_failure_rows_list_the_failed_parameters_in_an_average():

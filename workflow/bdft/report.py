@@ -1995,8 +1995,14 @@ def recovery_reasons(row: dict) -> list[str]:
         ci = (f" (binomial 95 % CI {100 * row['coverage_ci_low']:.1f}-"
               f"{100 * row['coverage_ci_high']:.1f} %)"
               if np.isfinite(row.get("coverage_ci_low", np.nan)) else "")
+        chance = ""
+        nominal = row.get("coverage_nominal", np.nan)
+        if ci and np.isfinite(nominal) and row["coverage_ci_low"] <= nominal \
+                <= row["coverage_ci_high"]:
+            chance = (f", which contains the nominal {100 * nominal:.0f} %: consistent with "
+                      "calibrated SEs and a binomial draw of which runs miss")
         out.append(f"SE coverage {count}{100 * row['coverage']:.2f} %{ci} outside "
-                   f"{100 * row['coverage_low']:.0f}-{100 * row['coverage_high']:.0f} %")
+                   f"{100 * row['coverage_low']:.0f}-{100 * row['coverage_high']:.0f} %{chance}")
     if failed("pass_gross"):
         out.append(f"{int(row['n_gross_in_average'])} gross failure(s) in an average")
     return out or ["fails"]

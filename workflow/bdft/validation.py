@@ -208,7 +208,7 @@ def gross_failures(recovery: pd.DataFrame, gross_error: dict,
 
 def recovery_summary(recovery: pd.DataFrame, p95_limits: dict, gross_error: dict,
                      coverage_band: tuple[float, float], median_limits: dict | None = None,
-                     gross_z: float | None = None) -> pd.DataFrame:
+                     gross_z: float | None = None, confidence: float = 0.95) -> pd.DataFrame:
     """One row per parameter and an ``all`` row: tails, coverage, median |z|, pass flags.
 
     Per parameter p (runs that entered the averages, ``in_average``):
@@ -253,7 +253,7 @@ def recovery_summary(recovery: pd.DataFrame, p95_limits: dict, gross_error: dict
             "median_limit": float(median_limits[p]) if median_limits else np.nan,
             "p95_abs_error": p95, "p95_limit": float(p95_limits[p]),
             "coverage": coverage, "coverage_ci_low": ci_low, "coverage_ci_high": ci_high,
-            "coverage_low": low, "coverage_high": high,
+            "coverage_nominal": float(confidence), "coverage_low": low, "coverage_high": high,
             "coverage_of_truth": coverage_truth, "median_abs_mismatch_bias_z": median_bias_z,
             "n_with_se": int(has_se.sum()), "median_abs_z": median_z,
             "calibrated_median_abs_z": CALIBRATED_MEDIAN_Z,
