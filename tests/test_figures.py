@@ -317,3 +317,29 @@ def test_appendix_c_grid_labels_do_not_overlap():
         clash = [(texts[i].get_text(), texts[j].get_text()) for i in range(n)
                  for j in range(i + 1, n) if boxes[i].overlaps(boxes[j])]
         assert not clash, f"{ax.get_ylabel()} / {ax.get_xlabel()}: overlapping labels {clash}"
+
+
+def test_recovery_figure_rings_the_gross_failures():
+    """Two runs per condition, one omega estimate run to its bound (a gross failure): the omega
+    panel rings exactly that point and names the ring in its legend; the other panels have
+    no ring and no legend of their own."""
+    rows = []
+    for i, (c, failed) in enumerate([("HOR", ""), ("HOR", ""), ("VER", "omega"), ("VER", "")]):
+        row = {"condition": c, "in_average": "True", "gross_failure": failed}
+        for p, (true, est) in {"G": (20.0, 20.5), "omega": (8.0, 15.0 if failed else 8.1),
+                               "zeta": (0.8, 0.82), "tau": (0.09, 0.091)}.items():
+            row[f"{p}_true"], row[f"{p}_estimate"] = true + i, est + i
+        rows.append(row)
+    summary = pd.DataFrame([{"parameter": p, "p95_abs_error": 1.0, "unit": "%", "p95_limit": 10.0,
+                             "coverage": 1.0, "n_with_se": 4, "coverage_low": 0.92,
+                             "coverage_high": 0.97, "pass": True}
+                            for p in models.SPEC_PARAMETERS])
+    fig = identification.recovery_figure(pd.DataFrame(rows), summary)
+    omega_ax = fig.axes[1]
+    rings = [c for c in omega_ax.collections if c.get_label() == "gross failure"]
+    assert len(rings) == 1
+    np.testing.assert_allclose(rings[0].get_offsets(), [[10.0, 17.0]])
+    assert legend_texts(omega_ax) == ["gross failure"]
+    for ax in (fig.axes[2], fig.axes[3]):
+        assert not [c for c in ax.collections if c.get_label() == "gross failure"]
+        assert ax.get_legend() is None

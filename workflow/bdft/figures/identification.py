@@ -206,7 +206,8 @@ def _coverage_text(row) -> str:
 def recovery_figure(recovery: pd.DataFrame, summary: pd.DataFrame):
     """Estimate vs truth per parameter, one point per run, coloured by condition; the titles
     give the 95th percentile of |error| against the truth and the SE coverage of the
-    pseudo-true value (bdft.validation.recovery_summary) with their limits."""
+    pseudo-true value (bdft.validation.recovery_summary) with their limits; a red ring marks a
+    gross failure of that parameter (column ``gross_failure``, where present)."""
     fig, axes = plt.subplots(1, 4, figsize=(13, 4.1))
     conds = sorted(recovery["condition"].unique())
     colours = plt.get_cmap("tab10")
@@ -221,6 +222,11 @@ def recovery_figure(recovery: pd.DataFrame, summary: pd.DataFrame):
             ax.scatter(t[sel & kept], e[sel & kept], s=10, color=colours(i), alpha=0.7, label=c)
             ax.scatter(t[sel & ~kept], e[sel & ~kept], s=30, color=colours(i), marker="x",
                        label=f"{c}, failed fit (not averaged)" if (sel & ~kept).any() else None)
+        if "gross_failure" in recovery:
+            gross = recovery["gross_failure"].fillna("").astype(str).str.contains(
+                rf"\b{p}\b", regex=True).to_numpy()
+            ax.scatter(t[gross], e[gross], s=70, facecolors="none", edgecolors="red", lw=1.2,
+                       label="gross failure" if gross.any() else None)
         lo = np.nanmin(np.r_[t, e])
         hi = np.nanmax(np.r_[t, e])
         pad = 0.05 * (hi - lo if hi > lo else 1.0)
@@ -240,5 +246,12 @@ def recovery_figure(recovery: pd.DataFrame, summary: pd.DataFrame):
                          f"{_recovery_verdict(row)} (averaged runs)", fontsize=9)
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=8, loc="upper left")
+    for ax in axes[1:]:
+        # another panel's legend only for its gross-failure ring (bottom right: the rings lie
+        # off the diagonal, where an estimate ran far above its truth, e.g. to a bound)
+        rings = [(h, lab) for h, lab in zip(*ax.get_legend_handles_labels(), strict=True)
+                 if lab == "gross failure"]
+        if rings:
+            ax.legend(*zip(*rings, strict=True), fontsize=8, loc="lower right")
     fig.tight_layout()
     return fig
