@@ -58,7 +58,7 @@ class FitSettings:
     n_refine: int = 3
     cost: str = "eq5"
     degenerate_median_error: float = 0.5
-    se_mismatch: bool = False
+    se_mismatch: bool = True
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -84,7 +84,7 @@ class FitSettings:
             bound_tolerance=float(fit.get("bound_tolerance", 1e-3)),
             cost=str(fit.get("cost", "eq5")),
             degenerate_median_error=float(fit.get("degenerate_median_error", 0.5)),
-            se_mismatch=bool(fit.get("se_mismatch", False)),
+            se_mismatch=bool(fit.get("se_mismatch", True)),
         )
 
     def __post_init__(self):
@@ -493,7 +493,7 @@ def rice_moments(nu: np.ndarray, n_grid: int = 2001) -> dict[str, np.ndarray]:
 
 def m_estimator_covariance(
     structure: str, params: np.ndarray, omega: np.ndarray, H_hat: np.ndarray, H_sd: np.ndarray,
-    free: np.ndarray | None = None, mismatch: bool = False,
+    free: np.ndarray | None = None, mismatch: bool = False, mismatch_alpha: float = 0.05,
 ) -> np.ndarray:
     """Sandwich covariance of the Eq. 5 estimate, an M-estimator with rho(e_k) = |e_k|.
 
@@ -504,20 +504,24 @@ def m_estimator_covariance(
     - score psi_k = J_k' u_k with u_k = e_k / |e_k|; the meat is B = sum_k J_k' Var(u_k) J_k;
     - curvature of |e|: (I - u u') / |e|; the bread is A = sum_k J_k' E[(I - u u')/|e|] J_k.
 
-    ``mismatch=False`` (the default, config ``fit.se_mismatch: false``) takes every line as
-    noise-dominated (m_k = 0): E[u u'] = I/2 and E[1/|e|] = sqrt(pi)/s_k (Rayleigh), so
-    B = sum_k J_k' J_k / 2 and A = sum_k sqrt(pi)/(2 s_k) J_k' J_k. ``mismatch=True`` takes the
-    expectations of the Rice distribution of e_k (:func:`rice_moments`), with the noncentrality
-    |m_k| / (s_k / sqrt 2) estimated from the fitted residual by E|e_k|^2 = |m_k|^2 + s_k^2 and
-    the direction of m_k taken as that of e_k: where the mismatch dominates a line, its
-    curvature is ~1/|m_k| across m_k and ~0 along it, so it informs the fit like a
-    least-squares line of SD s_k, not like a precise L1 line. Measured (tests/test_validation.py
-    and docs/statistics.md): with a strong arm mode (relative mismatch 8-28 % at lines 7-10
-    against 3 % noise) the default formula's SEs are about 30 % small (G 0.70 against an
-    empirical SD of 0.99) and the Rice one's right (0.94); at the default cohort's mismatch
-    the default formula is right (SE/SD 0.96-1.12, coverage 0.95-0.96 in a Monte Carlo of 8
-    of its runs) and the Rice one 8-20 % conservative (coverage 0.97-0.98), because one
-    noisy residual per line overstates a moderate noncentrality. Huber (1967), White (1982).
+    ``mismatch=False`` takes every line as noise-dominated (m_k = 0): E[u u'] = I/2 and
+    E[1/|e|] = sqrt(pi)/s_k (Rayleigh), so B = sum_k J_k' J_k / 2 and A = sum_k sqrt(pi)/(2 s_k)
+    J_k' J_k. ``mismatch=True`` (the default of config ``fit.se_mismatch``) takes, at the lines
+    whose residual its noise does not explain, the expectations of the Rice distribution of
+    e_k (:func:`rice_moments`): where the mismatch dominates a line, its curvature is ~1/|m_k|
+    across m_k and ~0 along it, so it informs the fit like a least-squares line of SD s_k, not
+    like a precise L1 line. The noncentrality |m_k| / (s_k / sqrt 2) is estimated from the
+    fitted residual by E|e_k|^2 = |m_k|^2 + s_k^2, the direction of m_k taken as that of e_k,
+    at the lines where |e_k|^2 / s_k^2 exceeds ln(K / mismatch_alpha) (noise alone makes
+    |e_k|^2 / s_k^2 ~ Exp(1), so no line of a run passes by chance with probability about
+    1 - mismatch_alpha); the other lines are taken as noise-dominated. Estimated at every line
+    from one noisy residual each, the noncentrality is overstated where the mismatch is
+    moderate, and the SEs were 3-7 % too large in coverage on six seeds of the default cohort
+    (G 0.972, zeta 0.977); without the Rice moments omega's were too small (coverage 0.918).
+    With the test: G 0.962, omega 0.941, zeta 0.967, tau 0.964 (about 860 runs,
+    docs/statistics.md). With a strong arm mode (relative mismatch 8-28 % at lines 7-10 against
+    3 % noise) the noise-only formula's SEs are about 30 % small (tests/test_validation.py).
+    Huber (1967), White (1982).
 
     Cov = c A^-1 B A^-1 with the degrees-of-freedom factor c = 2K / (2K - P) (the HC1
     correction of MacKinnon & White 1985: 2K real residuals, P parameters),
@@ -533,8 +537,11 @@ def m_estimator_covariance(
     s = np.maximum(relative_error_sd(H_hat, H_model, H_sd), 1e-12)
     e = relative_error(H_hat, H_model)
     if mismatch:
-        # noncentrality of each line's residual (moment estimate, E|e|^2 = |m|^2 + s^2)
-        nu = np.sqrt(2.0 * np.clip(np.abs(e) ** 2 / s**2 - 1.0, 0.0, None))
+        # noncentrality of each line's residual (moment estimate, E|e|^2 = |m|^2 + s^2), at
+        # the lines whose residual the noise does not explain (family-wise over the K lines)
+        ratio = np.abs(e) ** 2 / s**2
+        mismatched = ratio > np.log(e.size / mismatch_alpha)
+        nu = np.where(mismatched, np.sqrt(2.0 * np.clip(ratio - 1.0, 0.0, None)), 0.0)
     else:
         nu = np.zeros_like(s)
     mom = rice_moments(nu)

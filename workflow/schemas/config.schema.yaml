@@ -168,12 +168,13 @@ properties:
         default: 0.5
       se_mismatch:
         description: >
-          eq5 standard errors that allow for model mismatch (the Rice-distribution sandwich,
-          bdft.fit.m_estimator_covariance): right where the mismatch dominates the FRF noise at
-          some lines, 8-20 % conservative at the default cohort's moderate mismatch (false: the
-          correct-model sandwich; docs/statistics.md).
+          eq5 standard errors that allow for model mismatch (bdft.fit.m_estimator_covariance):
+          at the lines whose residual the FRF noise does not explain (family-wise 5 % over the
+          lines), the Rice-distribution moments of the residual; false: every line taken as
+          noise-dominated (the correct-model sandwich), whose omega intervals covered 0.918 of
+          the runs on six seeds of the default cohort (docs/statistics.md).
         type: boolean
-        default: false
+        default: true
       include_failed_in_averages:
         description: Average failed fits (degenerate, or at a bound with low VAF) into the SA/OSFA models too.
         type: boolean
