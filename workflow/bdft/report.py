@@ -407,6 +407,12 @@ def note(text: str) -> dict:
     return para(text, "note")
 
 
+def explained_table(title: str, explanation: str, df: pd.DataFrame | None, **table) -> list[dict]:
+    """A sub-heading, a note saying what the table holds, and the table (``table``: keywords of
+    :func:`table_block`)."""
+    return [h3(title), note(explanation), table_block(df, **table)]
+
+
 def flag(text: str) -> dict:
     """A highlighted warning (runs excluded, fits at a bound, ...)."""
     return {"kind": "flag", "text": text}
@@ -1919,12 +1925,12 @@ def section_validation(ctx: ReportContext) -> Section | None:
     runs = ctx.table("validation/recovery")
     gross = gross_failure_rows(runs)
     if gross is not None:
-        blocks += [h3("Gross failures that entered an average"),
-                   note("|error| beyond validation.gross_error and not explained by the run's "
-                        "own interval (|z| above validation.gross_z, or no SE: a parameter at a "
-                        "bound). They fail the check above; validation.stop_on_gross_failure "
-                        "makes them stop the workflow instead."),
-                   table_block(gross, max_rows=50, empty="none")]
+        blocks += explained_table(
+            "Gross failures that entered an average",
+            "|error| beyond validation.gross_error and not explained by the run's own interval "
+            "(|z| above validation.gross_z, or no SE: a parameter at a bound). They fail the "
+            "check above; validation.stop_on_gross_failure makes them stop the workflow instead.",
+            gross, max_rows=50, empty="none")
     calibration = ctx.table("validation/calibration")
     if calibration is not None:
         from bdft.calibration import BUILT_IN_NOTE
@@ -2015,12 +2021,12 @@ def section_estimation(ctx: ReportContext) -> Section:
     blocks: list[dict | None] = []
     left = ctx.table("identification/excluded_fits")
     if left is not None:
-        blocks += [h3("Failed fits and the models they would have entered"),
-                   note("Degenerate (one line fitted, the others not) or at a bound with a low "
-                        "VAF; kept out of the SA/OSFA means unless "
-                        "fit.include_failed_in_averages (column in_average). SA_<p>: the model "
-                        "used; SA_<p>_other: had this run been treated the other way."),
-                   table_block(left, max_rows=100, empty="none: every fit is sound")]
+        blocks += explained_table(
+            "Failed fits and the models they would have entered",
+            "Degenerate (one line fitted, the others not) or at a bound with a low VAF; kept "
+            "out of the SA/OSFA means unless fit.include_failed_in_averages (column "
+            "in_average). SA_<p>: the model used; SA_<p>_other: had this run been treated the "
+            "other way.", left, max_rows=100, empty="none: every fit is sound")
     hyp = ctx.table("stats/hypotheses")
     if hyp is not None and "verdict_previous_rule" in hyp:
         changed = (hyp[_as_bool(hyp["verdict_changed"])] if "verdict_changed" in hyp
