@@ -239,3 +239,17 @@ def test_rice_moments_exact_limits_and_monte_carlo():
           "cos2_rho": np.mean(c**2 / rho), "sin2_rho": np.mean(s**2 / rho)}
     for key, value in mc.items():
         assert m[key][2] == pytest.approx(value, rel=0.01), key
+
+
+def test_mismatch_threshold_is_the_family_wise_noise_quantile():
+    """10 lines, alpha 0.05: ln(200) = 5.298 with the SD known; with an SD of 12 degrees of
+    freedom the F(2, 12) quantile 0.995, which a seeded Monte Carlo of |e|^2 / s_hat^2 exceeds
+    in 0.5 % of draws (within 0.1 % at 400 000 draws, 7 binomial SDs)."""
+    assert fit.mismatch_threshold(10) == pytest.approx(np.log(200.0))
+    q = fit.mismatch_threshold(10, 0.05, np.array([12.0, 8.0]))
+    assert q[0] == pytest.approx(8.51, abs=0.01) and q[1] == pytest.approx(11.04, abs=0.01)
+    rng = np.random.default_rng(3)
+    n = 400_000
+    e2 = rng.exponential(size=n)                         # |e|^2 / s^2, s known
+    s2 = rng.chisquare(12, size=n) / 12                  # s_hat^2 / s^2 from 12 dof
+    assert abs(np.mean(e2 / s2 > q[0]) - 0.005) < 0.001

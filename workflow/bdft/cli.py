@@ -57,8 +57,9 @@ def _one_line(exc: BaseException) -> str:
 
 def load_config(path: str | None) -> dict:
     """The workflow config from ``path`` (or empty), validated with the schema's defaults filled."""
-    import jsonschema
     import yaml
+
+    from bdft import io
 
     config = {}
     if path is not None:
@@ -72,26 +73,7 @@ def load_config(path: str | None) -> dict:
     config.setdefault("cohorts", {"cli": {"raw_dir": "."}})
     with open(SCHEMA) as fh:
         schema = yaml.safe_load(fh)
-    base = jsonschema.Draft202012Validator
-    set_defaults = _default_filling(base)
-    set_defaults(schema).validate(config)
-    return config
-
-
-def _default_filling(validator_class):
-    """A validator class that fills in ``default`` values of object properties (jsonschema FAQ)."""
-    import jsonschema
-
-    validate_properties = validator_class.VALIDATORS["properties"]
-
-    def set_defaults(validator, properties, instance, schema):
-        if isinstance(instance, dict):
-            for name, sub in properties.items():
-                if "default" in sub:
-                    instance.setdefault(name, copy.deepcopy(sub["default"]))
-        yield from validate_properties(validator, properties, instance, schema)
-
-    return jsonschema.validators.extend(validator_class, {"properties": set_defaults})
+    return io.validate_with_defaults(config, schema)
 
 
 def _raw_dir(path: str) -> Path:
@@ -204,19 +186,12 @@ def cmd_identify(args) -> int:
 
 
 def _add_identify(subparsers) -> None:
-    p = subparsers.add_parser(
-        "identify", help="identify one participant's SA models from their session-1 logs",
-        description=IDENTIFY_DESCRIPTION, formatter_class=HelpFormatter,
-    )
-    p.add_argument("raw_dir", metavar="RAW_DIR",
-                   help="cohort directory in the raw-data layout (docs/spec.md section 2)")
-    p.add_argument("participant", metavar="PARTICIPANT", help="participant id, e.g. sub-01")
-    p.add_argument("--config", metavar="YAML",
-                   help="workflow config (default: the thesis' settings)")
+    p = _subcommand(subparsers, "identify",
+                    "identify one participant's SA models from their session-1 logs",
+                    IDENTIFY_DESCRIPTION, raw_dir=COHORT_DIR_HELP, participant=True)
     p.add_argument("--out", metavar="DIR",
                    help="output directory (default: bdft-identify-PARTICIPANT)")
-    _add_debug(p)
-    p.set_defaults(func=cmd_identify)
+    _finish(p, cmd_identify)
 
 
 # --------------------------------------------------------------------------------------------
@@ -310,11 +285,9 @@ def cmd_simulate(args) -> int:
 
 
 def _add_simulate(subparsers) -> None:
-    p = subparsers.add_parser(
-        "simulate", help="simulate a cohort of the thesis' experiment (raw logs + truth)",
-        description=SIMULATE_DESCRIPTION, formatter_class=HelpFormatter,
-    )
-    p.add_argument("raw_dir", metavar="RAW_DIR", help="where to write the raw logs")
+    p = _subcommand(subparsers, "simulate",
+                    "simulate a cohort of the thesis' experiment (raw logs + truth)",
+                    SIMULATE_DESCRIPTION, raw_dir="where to write the raw logs")
     p.add_argument("truth_dir", metavar="TRUTH_DIR",
                    help="where to write the simulator's truth (not inside RAW_DIR)")
     p.add_argument("--design", default="khoshnewiszadeh2020", choices=sorted(DESIGN_CONFIGS),
@@ -330,14 +303,11 @@ def _add_simulate(subparsers) -> None:
     p.add_argument("--evaluation-session", action=argparse.BooleanOptionalAction,
                    help="whether to add the evaluation session ses-2 (default: the design's, "
                         "yes for khoshnewiszadeh2020, no for mobertz2017)")
-    p.add_argument("--config", metavar="YAML",
-                   help="workflow config whose signals, conditions, sessions and step settings "
-                        "to use (default: the design's config)")
     p.add_argument("--force", action="store_true",
                    help="write into non-empty directories, first removing the participants.tsv, "
                         "sub-* directories and truth files of an earlier simulation")
-    _add_debug(p)
-    p.set_defaults(func=cmd_simulate)
+    _finish(p, cmd_simulate, "workflow config whose signals, conditions, sessions and step "
+                             "settings to use (default: the design's config)")
 
 
 # --------------------------------------------------------------------------------------------
@@ -441,13 +411,8 @@ def cmd_plot_run(args) -> int:
 
 
 def _add_plot_run(subparsers) -> None:
-    p = subparsers.add_parser(
-        "plot-run", help="draw one run's traces, FRF, model and cancelled input",
-        description=PLOT_RUN_DESCRIPTION, formatter_class=HelpFormatter,
-    )
-    p.add_argument("raw_dir", metavar="RAW_DIR",
-                   help="cohort directory in the raw-data layout (docs/spec.md section 2)")
-    p.add_argument("participant", metavar="PARTICIPANT", help="participant id, e.g. sub-01")
+    p = _subcommand(subparsers, "plot-run", "draw one run's traces, FRF, model and cancelled input",
+                    PLOT_RUN_DESCRIPTION, raw_dir=COHORT_DIR_HELP, participant=True)
     p.add_argument("session", metavar="SESSION", help="session, e.g. ses-1 (or 1)")
     p.add_argument("run", metavar="RUN", type=_run_number,
                    help="run number of the file name, e.g. 7")
@@ -459,10 +424,7 @@ def _add_plot_run(subparsers) -> None:
     p.add_argument("--model", metavar="JSON",
                    help="model document (e.g. SA_sub-01_HOR.json of bdft identify) to use "
                         "instead of a fit to this run")
-    p.add_argument("--config", metavar="YAML",
-                   help="workflow config (default: the thesis' settings)")
-    _add_debug(p)
-    p.set_defaults(func=cmd_plot_run)
+    _finish(p, cmd_plot_run)
 
 
 # --------------------------------------------------------------------------------------------
@@ -484,20 +446,15 @@ def cmd_import(args) -> int:
 
 
 def _add_import(subparsers) -> None:
-    p = subparsers.add_parser(
-        "import", help="convert a lab's own export into a cohort (spec section 5)",
-        description=cmd_import.__doc__ + "\nSee docs/import.md.",
-        formatter_class=HelpFormatter,
-    )
+    p = _subcommand(subparsers, "import", "convert a lab's own export into a cohort (spec section 5)",
+                    cmd_import.__doc__ + "\nSee docs/import.md.")
     p.add_argument("sheet", help="run sheet (TSV, workflow/schemas/runs.schema.yaml)")
     p.add_argument("format", help="format file (YAML, workflow/schemas/format.schema.yaml)")
     p.add_argument("out_dir", help="where to write the cohort (spec section 2)")
     p.add_argument("--participants", help="participants table relative to the sheet "
                                           "(default: participants.tsv beside it)")
-    p.add_argument("--config", help="workflow config YAML (signals.measurement_time_s; "
-                                    "default: the thesis' settings)")
-    _add_debug(p)
-    p.set_defaults(func=cmd_import)
+    _finish(p, cmd_import, "workflow config (signals.measurement_time_s; default: the thesis' "
+                           "settings)")
 
 
 def cmd_validate(args) -> int:
@@ -524,17 +481,12 @@ def cmd_validate(args) -> int:
 
 
 def _add_validate(subparsers) -> None:
-    p = subparsers.add_parser(
-        "validate", help="check a cohort's raw data (spec section 2) without the workflow",
-        description=cmd_validate.__doc__ + "\nSee docs/import.md.",
-        formatter_class=HelpFormatter,
-    )
-    p.add_argument("raw_dir", help="cohort directory in the layout of spec section 2")
-    p.add_argument("--config", help="workflow config YAML (qc, signals, conditions, sessions; "
-                                    "default: the thesis' settings)")
+    p = _subcommand(subparsers, "validate",
+                    "check a cohort's raw data (spec section 2) without the workflow",
+                    cmd_validate.__doc__ + "\nSee docs/import.md.", raw_dir=COHORT_DIR_HELP)
     p.add_argument("--json", action="store_true", help="print the result as JSON")
-    _add_debug(p)
-    p.set_defaults(func=cmd_validate)
+    _finish(p, cmd_validate, "workflow config (qc, signals, conditions, sessions; default: the "
+                             "thesis' settings)")
 
 
 # --------------------------------------------------------------------------------------------
@@ -556,6 +508,30 @@ class Parser(argparse.ArgumentParser):
 
     def error(self, message):
         self.exit(EXIT_USER_ERROR, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+COHORT_DIR_HELP = "cohort directory in the raw-data layout (docs/spec.md section 2)"
+
+
+def _subcommand(subparsers, name: str, summary: str, description: str, raw_dir: str | None = None,
+                participant: bool = False) -> argparse.ArgumentParser:
+    """A subcommand's parser, with the positional RAW_DIR (help ``raw_dir``) and PARTICIPANT
+    where given; :func:`_finish` adds the options every subcommand has."""
+    p = subparsers.add_parser(name, help=summary, description=description,
+                              formatter_class=HelpFormatter)
+    if raw_dir is not None:
+        p.add_argument("raw_dir", metavar="RAW_DIR", help=raw_dir)
+    if participant:
+        p.add_argument("participant", metavar="PARTICIPANT", help="participant id, e.g. sub-01")
+    return p
+
+
+def _finish(p: argparse.ArgumentParser, func,
+            config_help: str = "workflow config (default: the thesis' settings)") -> None:
+    """--config YAML and --debug, and the function the subcommand runs."""
+    p.add_argument("--config", metavar="YAML", help=config_help)
+    _add_debug(p)
+    p.set_defaults(func=func)
 
 
 def _add_debug(parser) -> None:

@@ -491,9 +491,28 @@ def rice_moments(nu: np.ndarray, n_grid: int = 2001) -> dict[str, np.ndarray]:
     return {k: np.trapezoid(v, t, axis=1) for k, v in moments.items()}
 
 
+def mismatch_threshold(n_lines: int, alpha: float = 0.05,
+                       H_dof: np.ndarray | None = None) -> np.ndarray | float:
+    """The value of |e_k|^2 / s_k^2 [-] that noise alone exceeds at one of a run's ``n_lines``
+    lines with probability ``alpha`` (Bonferroni: alpha / n_lines per line).
+
+    With s_k known the ratio is Exp(1) (|e|^2 of a circular complex normal of variance s^2),
+    threshold ln(n_lines / alpha); with s_k estimated from a remnant of ``H_dof`` degrees of
+    freedom (2 per remnant bin) it is F(2, H_dof): the quantile 1 - alpha / n_lines of
+    scipy.stats.f (per line, the shape of ``H_dof``). E.g. 10 lines, alpha 0.05: 5.30 known,
+    8.51 with 12 degrees of freedom (6 remnant bins), 11.0 with 8.
+    """
+    if H_dof is None:
+        return float(np.log(n_lines / alpha))
+    from scipy import stats
+
+    return stats.f.ppf(1.0 - alpha / n_lines, 2, np.asarray(H_dof, dtype=float))
+
+
 def m_estimator_covariance(
     structure: str, params: np.ndarray, omega: np.ndarray, H_hat: np.ndarray, H_sd: np.ndarray,
     free: np.ndarray | None = None, mismatch: bool = False, mismatch_alpha: float = 0.05,
+    H_dof: np.ndarray | None = None,
 ) -> np.ndarray:
     """Sandwich covariance of the Eq. 5 estimate, an M-estimator with rho(e_k) = |e_k|.
 
@@ -512,14 +531,16 @@ def m_estimator_covariance(
     across m_k and ~0 along it, so it informs the fit like a least-squares line of SD s_k, not
     like a precise L1 line. The noncentrality |m_k| / (s_k / sqrt 2) is estimated from the
     fitted residual by E|e_k|^2 = |m_k|^2 + s_k^2, the direction of m_k taken as that of e_k,
-    at the lines where |e_k|^2 / s_k^2 exceeds ln(K / mismatch_alpha) (noise alone makes
-    |e_k|^2 / s_k^2 ~ Exp(1), so no line of a run passes by chance with probability about
-    1 - mismatch_alpha); the other lines are taken as noise-dominated. Estimated at every line
-    from one noisy residual each, the noncentrality is overstated where the mismatch is
-    moderate, and the SEs were 3-7 % too large in coverage on six seeds of the default cohort
-    (G 0.972, zeta 0.977); without the Rice moments omega's were too small (coverage 0.918).
-    With the test: G 0.962, omega 0.941, zeta 0.967, tau 0.964 (about 860 runs,
-    docs/statistics.md). With a strong arm mode (relative mismatch 8-28 % at lines 7-10 against
+    at the lines where the noise does not explain the residual: |e_k|^2 / s_k^2 above the
+    1 - mismatch_alpha / K quantile of its distribution under noise alone, F(2, H_dof_k) with
+    s_k from a remnant of H_dof_k degrees of freedom (2 per remnant bin, Eq. 3), Exp(1) where
+    ``H_dof`` is None (s_k known). So no line of a run passes by chance with probability about
+    1 - mismatch_alpha (family-wise over its K lines); the other lines are taken as
+    noise-dominated. Estimated at every line from one noisy residual each, the noncentrality is
+    overstated where the mismatch is moderate, and the SEs were too wide (coverage G 0.972,
+    zeta 0.977 on six seeds of the default cohort); without the Rice moments omega's were too
+    narrow (coverage 0.918). With the test: G 0.955, omega 0.933, zeta 0.962, tau 0.952 (about
+    860 runs, docs/statistics.md). With a strong arm mode (relative mismatch 8-28 % at lines 7-10 against
     3 % noise) the noise-only formula's SEs are about 30 % small (tests/test_validation.py).
     Huber (1967), White (1982).
 
@@ -540,7 +561,7 @@ def m_estimator_covariance(
         # noncentrality of each line's residual (moment estimate, E|e|^2 = |m|^2 + s^2), at
         # the lines whose residual the noise does not explain (family-wise over the K lines)
         ratio = np.abs(e) ** 2 / s**2
-        mismatched = ratio > np.log(e.size / mismatch_alpha)
+        mismatched = ratio > mismatch_threshold(e.size, mismatch_alpha, H_dof)
         nu = np.where(mismatched, np.sqrt(2.0 * np.clip(ratio - 1.0, 0.0, None)), 0.0)
     else:
         nu = np.zeros_like(s)
@@ -613,26 +634,30 @@ def degenerate_fit(H_hat: np.ndarray, H_model: np.ndarray, median_error: float =
 
 
 def fit_frf(
-    omega: np.ndarray, H_hat: np.ndarray, H_sd: np.ndarray | None, settings: FitSettings
+    omega: np.ndarray, H_hat: np.ndarray, H_sd: np.ndarray | None, settings: FitSettings,
+    H_dof: np.ndarray | None = None,
 ) -> FitResult:
     """Fit ``settings.structure`` to an FRF by minimising Eq. 5 (see the module docstring).
 
     ``omega`` [rad/s], ``H_hat`` complex FRF [mm/(m/s^2)] and ``H_sd`` its SD per line (or
-    None: no standard errors). Deterministic for given settings. One run of
-    :func:`fit_frfs`.
+    None: no standard errors), ``H_dof`` the degrees of freedom of each SD (2 per remnant bin:
+    frf.analyse_window's n_remnant_bins; None: taken as known). Deterministic for given
+    settings. One run of :func:`fit_frfs`.
     """
     H_hat = np.asarray(H_hat, dtype=complex)[None, :]
     sd = None if H_sd is None else np.asarray(H_sd, dtype=float)[None, :]
-    return fit_frfs(omega, H_hat, sd, settings)[0]
+    dof = None if H_dof is None else np.asarray(H_dof, dtype=float)[None, :]
+    return fit_frfs(omega, H_hat, sd, settings, dof)[0]
 
 
 def fit_frfs(
-    omega: np.ndarray, H_hat: np.ndarray, H_sd: np.ndarray | None, settings: FitSettings
+    omega: np.ndarray, H_hat: np.ndarray, H_sd: np.ndarray | None, settings: FitSettings,
+    H_dof: np.ndarray | None = None,
 ) -> list[FitResult]:
     """Fit ``settings.structure`` to R FRFs at the same lines at once (Eq. 5 per run).
 
     ``omega`` (K,) [rad/s]; ``H_hat`` (R, K) complex FRFs [mm/(m/s^2)]; ``H_sd`` (R, K) their
-    SDs or None. Every run's starts are screened and refined in one vectorised batch (the
+    SDs or None; ``H_dof`` (R, K) the SDs' degrees of freedom (:func:`fit_frf`). Every run's starts are screened and refined in one vectorised batch (the
     Python overhead of an iteration is paid once for all runs); each row of the batch stops on
     its own, so screening and refinement do not depend on the other runs. The polish is one
     scipy problem for all runs (:func:`_polish_eq5`), whose shared trust region couples them
@@ -688,8 +713,9 @@ def fit_frfs(
         else:
             sd_r = np.asarray(H_sd, dtype=float)[r]
             if settings.cost == "eq5":
+                dof_r = None if H_dof is None else np.asarray(H_dof, dtype=float)[r]
                 cov = m_estimator_covariance(structure, x, omega, H_hat[r], sd_r, free=~at_bound,
-                                             mismatch=settings.se_mismatch)
+                                             mismatch=settings.se_mismatch, H_dof=dof_r)
             else:
                 cov = weighted_ls_covariance(structure, x, omega, H_hat[r], sd_r, free=~at_bound)
             se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
@@ -842,6 +868,12 @@ def run_identification_windows(row: dict, log: pd.DataFrame, session: str,
     return windows
 
 
+def remnant_dof(lines: pd.DataFrame) -> np.ndarray:
+    """Degrees of freedom of each line's FRF SD (H_sd): 2 per remnant bin (real and imaginary
+    part of each neighbouring free bin, Eq. 3's remnant; column n_remnant_bins)."""
+    return 2.0 * lines["n_remnant_bins"].to_numpy(dtype=float)
+
+
 def _complex_column(lines: pd.DataFrame, name: str) -> np.ndarray:
     """``<name>_re + j <name>_im`` of a per-line FRF table (U, A or H)."""
     return lines[f"{name}_re"].to_numpy() + 1j * lines[f"{name}_im"].to_numpy()
@@ -892,7 +924,9 @@ def identify_participant(
         omega = frf_parts[members[0]]["omega"].to_numpy()
         H_hat = np.array([_complex_column(frf_parts[i], "H") for i in members])
         H_sd = np.array([frf_parts[i]["H_sd"].to_numpy() for i in members])
-        for i, result in zip(members, fit_frfs(omega, H_hat, H_sd, settings.fit), strict=True):
+        H_dof = np.array([remnant_dof(frf_parts[i]) for i in members])
+        for i, result in zip(members, fit_frfs(omega, H_hat, H_sd, settings.fit, H_dof),
+                             strict=True):
             results[i] = result
     fit_rows, frf_tables = [], []
     for run, lines, summary, result in zip(records, frf_parts, summaries, results, strict=True):

@@ -95,6 +95,29 @@ class RunError(RawDataError):
 # Reading
 
 
+def validate_with_defaults(document: dict, schema: dict) -> dict:
+    """``document`` validated against a JSON schema, the schema's ``default`` values filled in
+    where a property is missing (in place, like ``snakemake.utils.validate(set_default=True)``;
+    the jsonschema FAQ's extended validator). Raises jsonschema.ValidationError; returns
+    ``document``."""
+    import copy
+
+    import jsonschema
+
+    base = jsonschema.Draft202012Validator
+    validate_properties = base.VALIDATORS["properties"]
+
+    def set_defaults(validator, properties, instance, sub):
+        if isinstance(instance, dict):
+            for name, prop in properties.items():
+                if "default" in prop:
+                    instance.setdefault(name, copy.deepcopy(prop["default"]))
+        yield from validate_properties(validator, properties, instance, sub)
+
+    jsonschema.validators.extend(base, {"properties": set_defaults})(schema).validate(document)
+    return document
+
+
 def read_sidecar(path) -> dict:
     """Read a run's ``_beh.json`` sidecar (a JSON object)."""
     try:

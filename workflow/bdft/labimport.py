@@ -79,26 +79,6 @@ def _validate(document, schema: dict, path, what: str) -> None:
         raise ImportError_(path, f"{what} is not valid at {where}: {e.message}")
 
 
-def _fill_defaults(document: dict, schema: dict) -> dict:
-    """``document`` validated with the schema's defaults filled in (as the config is)."""
-    import copy
-
-    import jsonschema
-
-    base = jsonschema.Draft202012Validator
-    validate_properties = base.VALIDATORS["properties"]
-
-    def set_defaults(validator, properties, instance, sub):
-        if isinstance(instance, dict):
-            for name, prop in properties.items():
-                if "default" in prop:
-                    instance.setdefault(name, copy.deepcopy(prop["default"]))
-        yield from validate_properties(validator, properties, instance, sub)
-
-    jsonschema.validators.extend(base, {"properties": set_defaults})(schema).validate(document)
-    return document
-
-
 def read_format(path) -> dict:
     """The format file (YAML), validated against format.schema.yaml with defaults filled."""
     import yaml
@@ -110,7 +90,7 @@ def read_format(path) -> dict:
         raise ImportError_(path, f"cannot read the format file as YAML ({exc})") from None
     schema = _schema("format.schema.yaml")
     _validate(document, schema, path, "the format file")
-    document = _fill_defaults(document, schema)
+    document = io.validate_with_defaults(document, schema)
     contacts = [n for n, s in document["streams"].items() if "contact" in s]
     if len(contacts) != 1:
         raise ImportError_(path, f"exactly one stream must give contact (found: {contacts or 'none'})")

@@ -263,19 +263,27 @@ class Pool:
         return self.sa_reduction[np.asarray(members, dtype=int)] - self.osfa_reduction(members)
 
 
+def participants_in_every_condition(models_table: pd.DataFrame, lines: pd.DataFrame,
+                                    conditions: Sequence[str], what: str) -> list[str]:
+    """The participants (sorted) with rows of ``models_table`` (their ``what``, e.g. "an SA
+    model") and evaluation lines in **every** condition; raises when there are none."""
+    keep = None
+    for c in conditions:
+        have = set(models_table.loc[models_table["condition"] == c, "participant_id"]) & \
+            set(lines.loc[lines["condition"] == c, "participant_id"])
+        keep = have if keep is None else keep & have
+    ids = sorted(keep or [])
+    if not ids:
+        raise ValueError(f"no pool participant has {what} and evaluation runs in every condition")
+    return ids
+
+
 def build_pools(sa: pd.DataFrame, lines: pd.DataFrame, conditions: Sequence[str],
                 structure: str) -> dict[str, Pool]:
     """Per condition a :class:`Pool` of the participants that have an SA model and evaluation
     runs in **every** condition (so that a cohort is the same people in all conditions)."""
     names = list(models.STRUCTURES[structure])
-    keep = None
-    for c in conditions:
-        have = set(sa.loc[sa["condition"] == c, "participant_id"]) & \
-            set(lines.loc[lines["condition"] == c, "participant_id"])
-        keep = have if keep is None else keep & have
-    ids = sorted(keep or [])
-    if not ids:
-        raise ValueError("no pool participant has an SA model and evaluation runs in every condition")
+    ids = participants_in_every_condition(sa, lines, conditions, "an SA model")
     pools = {}
     for c in conditions:
         s = sa[sa["condition"] == c].set_index("participant_id").loc[ids]
@@ -510,14 +518,7 @@ def build_run_pools(fits: pd.DataFrame, lines: pd.DataFrame, conditions: Sequenc
     condition, the structure's parameters); ``lines``: as for :func:`build_pools`;
     ``bounds``: (lower, upper) of the fit for :func:`bdft.models.pp_usable_runs`."""
     names = list(models.STRUCTURES[structure])
-    keep = None
-    for c in conditions:
-        have = set(fits.loc[fits["condition"] == c, "participant_id"]) & \
-            set(lines.loc[lines["condition"] == c, "participant_id"])
-        keep = have if keep is None else keep & have
-    ids = sorted(keep or [])
-    if not ids:
-        raise ValueError("no pool participant has run fits and evaluation runs in every condition")
+    ids = participants_in_every_condition(fits, lines, conditions, "run fits")
     lower, upper = bounds if bounds is not None else (None, None)
     fits = fits.assign(_usable=models.pp_usable_runs(fits, structure, lower, upper,
                                                      bound_tolerance))

@@ -345,7 +345,8 @@ def refit_runs(frf: pd.DataFrame, settings, low_vaf_pct: float) -> pd.DataFrame:
         H = np.array([groups[i][1]["H_re"].to_numpy() + 1j * groups[i][1]["H_im"].to_numpy()
                       for i in members])
         sd = np.array([groups[i][1]["H_sd"].to_numpy(float) for i in members])
-        for i, res in zip(members, fit.fit_frfs(omega, H, sd, settings), strict=True):
+        dof = np.array([fit.remnant_dof(groups[i][1]) for i in members])
+        for i, res in zip(members, fit.fit_frfs(omega, H, sd, settings, dof), strict=True):
             ids, lines = groups[i]
             U = lines["U_re"].to_numpy() + 1j * lines["U_im"].to_numpy()
             A = lines["A_re"].to_numpy() + 1j * lines["A_im"].to_numpy()

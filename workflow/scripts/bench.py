@@ -250,7 +250,7 @@ def plain_identification(raw: Path, out: Path) -> None:
     """
     import numpy as np
     from bdft import frf, io, signals
-    from bdft.fit import FitSettings, fit_frf
+    from bdft.fit import FitSettings, fit_frf, remnant_dof
     from snakemake.utils import validate
 
     cfg = yaml.safe_load(DEFAULT_CONFIG.read_text())
@@ -277,7 +277,7 @@ def plain_identification(raw: Path, out: Path) -> None:
                 bins, excited, cfg["frf"]["remnant_bins_each_side"])
             omega = bins * 2.0 * np.pi / (len(window) / fs)
             H = lines["H_re"].to_numpy() + 1j * lines["H_im"].to_numpy()
-            fit = fit_frf(omega, H, lines["H_sd"].to_numpy(), settings)
+            fit = fit_frf(omega, H, lines["H_sd"].to_numpy(), settings, remnant_dof(lines))
             rows.append({"participant_id": ident["participant"], "session": session,
                          "run": int(ident["run"]), "condition": condition,
                          **dict(zip(fit.names, fit.params, strict=True)), "cost": fit.cost})

@@ -105,7 +105,8 @@ def analyse_run(log: pd.DataFrame, sidecar: dict, entities: dict, condition: str
         H = lines["H_re"].to_numpy() + 1j * lines["H_im"].to_numpy()
         view.frf = pd.DataFrame({"omega": omega, "H": H, "H_sd": lines["H_sd"].to_numpy()})
         if model is None:
-            result = fit.fit_frf(omega, H, view.frf["H_sd"].to_numpy(), settings.fit)
+            result = fit.fit_frf(omega, H, view.frf["H_sd"].to_numpy(), settings.fit,
+                                 fit.remnant_dof(lines))
             model = {"structure": settings.fit.structure,
                      "parameters": dict(zip(settings.fit.names, map(float, result.params),
                                             strict=True)),
@@ -210,21 +211,25 @@ def run_view_figure(view: RunView):
                   loc="lower right", bbox_to_anchor=(1.0, 1.0), frameon=False)
 
     if view.frf is None:
-        _blank(ax_mag, view.note or "no FRF")
-        _blank(ax_ph, "")
-        ax_mag.set_title("(c) FRF magnitude", fontsize=10, loc="left")
-        ax_ph.set_title("(d) FRF phase", fontsize=10, loc="left")
+        _blank_pair((ax_mag, "(c) FRF magnitude"), (ax_ph, "(d) FRF phase"),
+                    view.note or "no FRF")
     else:
         _frf_panels(ax_mag, ax_ph, view)
 
     if view.cancelled is None:
-        _blank(ax_ex, view.note or "no model: no cancellation")
-        _blank(ax_ln, "")
-        ax_ex.set_title("(e) cancellation (Eq. 1)", fontsize=10, loc="left")
-        ax_ln.set_title("(f) input at the disturbance lines", fontsize=10, loc="left")
+        _blank_pair((ax_ex, "(e) cancellation (Eq. 1)"),
+                    (ax_ln, "(f) input at the disturbance lines"),
+                    view.note or "no model: no cancellation")
     else:
         _cancel_panels(ax_ex, ax_ln, view)
     return fig
+
+
+def _blank_pair(first, second, why: str) -> None:
+    """Two (axes, title) panels with nothing to show: titled, the first saying why."""
+    for (ax, title), text in ((first, why), (second, "")):
+        _blank(ax, text)
+        ax.set_title(title, fontsize=10, loc="left")
 
 
 def _frf_panels(ax_mag, ax_ph, view: RunView) -> None:
