@@ -212,7 +212,8 @@ def test_pursuit_reduction_equals_an_independent_recomputation(independent):
 def test_standard_errors_are_calibrated_on_the_independent_generator():
     """Coverage of the nominal 95 % intervals on 160 runs of this file's generator (not
     bdft.simulate), analysed with the pipeline's FRF (bdft.frf) and fit (bdft.fit.fit_frfs).
-    Measured with 240 runs: G 0.945, omega 0.970, zeta 0.932, tau 0.962. With 160 runs a
+    Measured with 400 runs (seed 2026): G 0.952, omega 0.957, zeta 0.967, tau 0.967
+    (docs/statistics.md, section 4). With 160 runs a
     coverage's binomial SD is ~1.7 %; the check allows 0.88-0.99 (about 4 SD below and 2.4
     above 0.95) and median |z| within 0.5-0.9 (calibrated: 0.674); the previous SE formula
     gave median |z| ~0.4 on the default cohort."""
