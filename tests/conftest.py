@@ -46,7 +46,7 @@ def tiny_workflow(tmp_path_factory) -> Path:
 def run_rule(tiny_workflow, tmp_path):
     """Run one rule alone on copies of its inputs from the tiny workflow.
 
-    ``run_rule("analyse_participant", ["results/tiny/identification/participants/sub-01_frf.tsv"])``
+    ``run_rule("analyse_participant", ["results/tiny/qc/participants/sub-01.tsv"])``
     copies ``results/`` of the tiny run into a fresh directory, removes the targets, and runs
     only that rule to rebuild them. Returns the fresh directory.
     """

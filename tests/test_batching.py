@@ -1,10 +1,10 @@
 """Very large cohorts: the participants' analysis in batch jobs (config batching, rule
-analyse_batch).
+analyse_batch); the identification is in batches of every cohort (rule identify_batch).
 
 - A batched cohort gives the same tables, and in its batch directories the same
   per-participant files, as the same cohort analysed one participant per job.
 - A batch is fixed by the participant ids: a participant added later reruns its own batch
-  only, and the other batches stay up to date.
+  only (its analysis and its identification), and the other batches stay up to date.
 """
 
 from __future__ import annotations
@@ -29,8 +29,14 @@ def write_config(path: Path, cohorts: dict, batching: dict) -> Path:
     return path
 
 
-def analysed_batches(jobs: list[dict]) -> set[str]:
-    return {j["wildcards"]["batch"] for j in jobs if j["rule"] == "analyse_batch"}
+def analysed_batches(jobs: list[dict], rule: str = "analyse_batch") -> set[str]:
+    return {j["wildcards"]["batch"] for j in jobs if j["rule"] == rule}
+
+
+def identification_tables(root: Path) -> dict[str, Path]:
+    """The per-participant tables of the identification batches below ``root``
+    (results/<cohort>), by file name (the batches' names depend on batching.size)."""
+    return {p.name: p for p in (root / "identification/batches").glob("*/*.tsv")}
 
 
 @pytest.mark.slow
@@ -47,12 +53,13 @@ def test_a_batched_cohort_gives_the_same_results_and_a_new_participant_reruns_it
     rules = Counter(j["rule"] for j in jobs)
     assert rules["analyse_participant"] == 0
     assert analysed_batches(jobs) == {"n0", "n1"}
+    assert analysed_batches(jobs, "identify_batch") == {"n0", "n1"}
 
     snakemake(work, configfile=config)
     # every table as in the tiny run (one job per participant), its raw_dir aside
     ours, theirs = work / "results/tiny", tiny_workflow / "results/tiny"
     tables = [p.relative_to(ours) for p in ours.rglob("*.tsv") if p.relative_to(ours).parts[0]
-              not in SKIP]
+              not in SKIP and "batches" not in p.relative_to(ours).parts]
     assert len(tables) > 25
 
     def same_bytes(path: Path, expected: Path) -> bool:
@@ -69,6 +76,10 @@ def test_a_batched_cohort_gives_the_same_results_and_a_new_participant_reruns_it
         assert files and all(participant in str(f) for f in files), files
         for f in files:
             assert same_bytes(folder / f, theirs / f), f
+    # the identification's tables of each participant, in the identification batches
+    ours_id, theirs_id = identification_tables(ours), identification_tables(theirs)
+    assert sorted(ours_id) == sorted(theirs_id) and len(ours_id) == 6
+    assert all(same_bytes(ours_id[name], theirs_id[name]) for name in ours_id)
     assert not (ours / "identification/participants").exists()
     # the report shows the batches' Bode plots
     assert "bode/HOR/sub-02.png" in (ours / "report/gallery.html").read_text()
@@ -82,6 +93,7 @@ def test_a_batched_cohort_gives_the_same_results_and_a_new_participant_reruns_it
         raw / "participants.tsv", sep="\t", index=False)
     jobs = parse_dry_run(snakemake(work, "--dry-run", configfile=config).stdout)
     assert analysed_batches(jobs) == {"n1"}
+    assert analysed_batches(jobs, "identify_batch") == {"n1"}
     assert not any(j["rule"] == "analyse_participant" for j in jobs)
 
 
@@ -92,3 +104,5 @@ def test_below_the_threshold_every_participant_has_its_own_job(tmp_path):
     jobs = parse_dry_run(snakemake(tmp_path / "work", "--dry-run", configfile=config).stdout)
     rules = Counter(j["rule"] for j in jobs)
     assert rules["analyse_participant"] == 2 and rules["analyse_batch"] == 0
+    # the identification in batches all the same: sub-01 and sub-02 are batch n0
+    assert rules["identify_batch"] == 1

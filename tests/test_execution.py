@@ -27,10 +27,13 @@ from conftest import REPO, SNAKEMAKE, TINY_CONFIG, snakemake
 TINY = yaml.safe_load(TINY_CONFIG.read_text())
 SCHEMA = yaml.safe_load((REPO / "workflow/schemas/config.schema.yaml").read_text())
 
-ANALYSIS_OF_A_PARTICIPANT = {"analyse_participant"}
+# a participant's validation (its run index) and the identification of its batch, which checks
+# the identification logs with the same per-log checks
+ANALYSIS_OF_A_PARTICIPANT = {"analyse_participant", "identify_batch"}
 # the identification's settings are also those of the validation rule that refits with both
-# costs (simulated cohorts only)
-FIT = {"analyse_participant", "cost_comparison"}
+# costs (simulated cohorts only), and of the participant's job (its Bode plots draw the
+# identification, an ancient() input, so its params decide when they are redrawn)
+FIT = {"identify_batch", "analyse_participant", "cost_comparison"}
 AVERAGING = {"analyse_participant", "build_models", "cost_comparison"}
 RECOVERY = {"recovery_check", "cost_comparison"}
 # Which rules read which setting: config key (dotted) -> rules whose params hold it. The
@@ -40,19 +43,23 @@ RECOVERY = {"recovery_check", "cost_comparison"}
 # block whole).
 READERS: dict[str, set[str]] = {
     "on_invalid_run": ANALYSIS_OF_A_PARTICIPANT,
-    "signals.measurement_time_s": {"simulate_cohort", "analyse_participant", "cancel_evaluation",
+    "signals.measurement_time_s": {"simulate_cohort", "analyse_participant", "identify_batch",
+                                   "cancel_evaluation",
                                    "frequency_grid", "run_budget"},
     "signals.disturbance_k6_amplitude_m": {"simulate_cohort"},
     "sessions.identification": {"simulate_cohort", "validate_cohort", "analyse_participant",
+                                "identify_batch",
                                 "cross_run_matrices", "between_subject_stats", "plot_stats"},
     "sessions.evaluation": {"simulate_cohort", "analyse_participant", "between_subject_stats",
                             "plot_stats"},
-    "conditions": {"simulate_cohort", "analyse_participant", "build_models",
+    "conditions": {"simulate_cohort", "analyse_participant", "identify_batch", "build_models",
                    "plot_identification", "cross_run_matrices", "cancel_evaluation",
                    "between_subject_stats", "test_hypotheses", "frequency_grid", "run_budget"},
-    "frf.remnant_bins_each_side": {"analyse_participant", "frequency_grid"},
-    "frf.remnant_skip_target_harmonics": {"analyse_participant", "frequency_grid"},
-    "model.structure": {"analyse_participant", "build_models", "plot_identification",
+    "frf.remnant_bins_each_side": {"analyse_participant", "identify_batch", "frequency_grid"},
+    "frf.remnant_skip_target_harmonics": {"analyse_participant", "identify_batch",
+                                          "frequency_grid"},
+    "model.structure": {"analyse_participant", "identify_batch", "build_models",
+                        "plot_identification",
                         "cross_run_matrices", "cancel_evaluation",
                         "cost_comparison", "run_budget"},
     # the bounds: the fit's, and which parameters are at a bound for the pooled models
@@ -107,11 +114,11 @@ READERS: dict[str, set[str]] = {
     "qc.max_edge_fraction": ANALYSIS_OF_A_PARTICIPANT,
     "qc.edge_margin_mm": ANALYSIS_OF_A_PARTICIPANT,
     "models.osfa_exclude_diagnosed": {"build_models"},
-    "diagnostics.flip_phase_deg": ANALYSIS_OF_A_PARTICIPANT,
-    "diagnostics.flip_target_correlation": ANALYSIS_OF_A_PARTICIPANT,
-    "diagnostics.gain_factor": ANALYSIS_OF_A_PARTICIPANT,
-    "diagnostics.max_tau_s": ANALYSIS_OF_A_PARTICIPANT,
-    "diagnostics.lowest_lines": ANALYSIS_OF_A_PARTICIPANT,
+    "diagnostics.flip_phase_deg": {"identify_batch"},
+    "diagnostics.flip_target_correlation": {"identify_batch"},
+    "diagnostics.gain_factor": {"identify_batch"},
+    "diagnostics.max_tau_s": {"identify_batch"},
+    "diagnostics.lowest_lines": {"identify_batch"},
     # the batches of a large cohort (tests/test_batching.py): the tiny cohort is not batched
     "batching.above": set(),
     "batching.size": set(),
@@ -352,8 +359,7 @@ def test_a_killed_job_fails_alone(tiny_workflow, tmp_path):
     config.write_text(yaml.safe_dump({"cohorts": {"k": {"raw_dir": str(work / "raw")}}}))
     cmd = [SNAKEMAKE, "--snakefile", str(REPO / "Snakefile"), "--directory", str(work),
            "--configfile", str(config), "--cores", "2", "--keep-going", "--nolock",
-           "results/k/identification/participants/sub-01_fits.tsv",
-           "results/k/identification/participants/sub-02_fits.tsv"]
+           "results/k/qc/participants/sub-01.tsv", "results/k/qc/participants/sub-02.tsv"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=dict(os.environ, MPLBACKEND="Agg"))
     # the job of sub-01 is the process that has sub-01's job log open (it opens it first)
@@ -369,8 +375,8 @@ def test_a_killed_job_fails_alone(tiny_workflow, tmp_path):
     os.kill(victim, signal.SIGKILL)
     stdout, stderr = proc.communicate(timeout=300)
     assert proc.returncode != 0
-    assert (work / "results/k/identification/participants/sub-02_fits.tsv").exists()
-    assert not (work / "results/k/identification/participants/sub-01_fits.tsv").exists()
+    assert (work / "results/k/qc/participants/sub-02.tsv").exists()
+    assert not (work / "results/k/qc/participants/sub-01.tsv").exists()
     assert "Error in rule analyse_participant" in stderr and "participant=sub-01" in stderr
     assert "-9" in stderr or "SIGKILL" in stderr or "signal 9" in stderr
 

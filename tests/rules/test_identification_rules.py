@@ -1,5 +1,6 @@
-"""Rules analyse_participant, build_models, plot_identification and recovery_check on the tiny
-two-participant cohort, one test per rule (tests/conftest.py's run_rule)."""
+"""Rules identify_batch, analyse_participant, build_models, plot_identification and
+recovery_check on the tiny two-participant cohort, one test per rule (tests/conftest.py's
+run_rule)."""
 
 from __future__ import annotations
 
@@ -25,19 +26,21 @@ def read(path):
     return pd.read_csv(path, sep="\t", dtype={"participant_id": str, "session": str})
 
 
-def test_analyse_participant(run_rule):
-    """One participant's job: run index, evaluation features, FRF and fits, Bode plots."""
-    qc_dir = f"{BASE}/qc/participants"
-    targets = [f"{OUT}/participants/sub-01_frf.tsv", f"{OUT}/participants/sub-01_fits.tsv",
-               f"{qc_dir}/sub-01.tsv", f"{qc_dir}/sub-01_evaluation.npz",
-               *(f"{OUT}/figures/bode/{c}/sub-01.png" for c in CONDITIONS)]
-    workdir = run_rule("analyse_participant", targets)
-    frf = read(workdir / targets[0])
-    fits = read(workdir / targets[1])
-    index = io.load_run_index(workdir / BASE / "qc/participants/sub-01.tsv")
-    ok = index[(index["status"] == "ok") & ~index["training"].astype(bool)
-               & (index["session"] == "ses-1") & (index["task"] == "pursuit")
-               & (index["axis"] != "none")]
+def test_identify_batch(run_rule):
+    """A batch's identification (both participants of the tiny cohort, batch n0): FRF, fits
+    and plausibility checks of every participant, from the identification logs alone."""
+    batch = f"{OUT}/batches/n0"
+    workdir = run_rule("identify_batch", [batch])
+    index = pd.concat([io.load_run_index(workdir / BASE / f"qc/participants/{p}.tsv")
+                       for p in PARTICIPANTS], ignore_index=True)
+    names = sorted(p.name for p in (workdir / batch).iterdir())
+    assert names == sorted(f"{p}_{k}.tsv" for p in PARTICIPANTS
+                           for k in ("frf", "fits", "diagnostics"))
+    frf = read(workdir / batch / "sub-01_frf.tsv")
+    fits = read(workdir / batch / "sub-01_fits.tsv")
+    ok = index[(index["participant_id"] == "sub-01") & (index["status"] == "ok")
+               & ~index["training"].astype(bool) & (index["session"] == "ses-1")
+               & (index["task"] == "pursuit") & (index["axis"] != "none")]
     assert len(fits) == len(ok) > 0
     assert set(fits["condition"]) == set(CONDITIONS)
     for column in ("U_re", "U_im", "A_re", "A_im", "H_re", "H_im", "H_sd", "remnant_var",
@@ -46,7 +49,7 @@ def test_analyse_participant(run_rule):
     assert (frf.groupby(["run", "condition"]).size() == 10).all()
     for column in (*NAMES, *(f"se_{n}" for n in NAMES), *(f"at_bound_{n}" for n in NAMES),
                    "cost", "vaf", "var_u", "var_u_fd", "var_e", "var_e_fd", "bdft_ratio_pct",
-                   "n_starts_converged"):
+                   "n_starts_converged", "input_target_correlation"):
         assert column in fits
     # the FRF points are U/A of the lines written next to them
     H = (frf["U_re"] + 1j * frf["U_im"]) / (frf["A_re"] + 1j * frf["A_im"])
@@ -60,25 +63,42 @@ def test_analyse_participant(run_rule):
         assert fit.relative_error_cost(H_hat, H_model) == pytest.approx(row.cost, rel=1e-8)
     assert (fits["vaf"] > 50).all() and (fits["bdft_ratio_pct"] > 0).all()
 
-
-    # the windows kept in memory are the logs' windows: the same FRF and fits as a
-    # recomputation that reads every identification log itself
+    # fitted in one batch with the other participant, each participant's tables are those of
+    # its own identification (one participant at a time, reading every identification log),
+    # byte for byte
     config = yaml.safe_load(TINY_CONFIG.read_text())
     validate(config, str(REPO / "workflow/schemas/config.schema.yaml"))  # the schema's defaults
     settings = fit.IdentificationSettings.from_config(config)
-    runs = fit.identification_runs(index, settings.session, settings.conditions)
-    runs["log_path"] = [str(workdir / p) for p in runs["log_path"]]
-    frf_again, fits_again = fit.identify_participant(runs, settings)
-    # the job adds each run's touch/target correlation for the plausibility checks (issue 12)
-    fits_again = diagnostics.with_input_target_correlation(
-        fits_again, fit.identification_windows(runs))
-    # written as the job writes them, the tables are the job's, byte for byte
-    io.write_tsv(frf_again, workdir / "frf_again.tsv")
-    assert (workdir / "frf_again.tsv").read_bytes() == (workdir / targets[0]).read_bytes()
-    io.write_tsv(fits_again, workdir / "fits_again.tsv")
-    assert (workdir / "fits_again.tsv").read_bytes() == (workdir / targets[1]).read_bytes()
+    for participant in PARTICIPANTS:
+        own = index[index["participant_id"] == participant]
+        runs = fit.identification_runs(own, settings.session, settings.conditions)
+        runs["log_path"] = [str(workdir / p) for p in runs["log_path"]]
+        frf_again, fits_again = fit.identify_participant(runs, settings)
+        # the job adds each run's touch/target correlation for the plausibility checks
+        fits_again = diagnostics.with_input_target_correlation(
+            fits_again, fit.identification_windows(runs))
+        io.write_tsv(frf_again, workdir / "frf_again.tsv")
+        assert ((workdir / "frf_again.tsv").read_bytes()
+                == (workdir / batch / f"{participant}_frf.tsv").read_bytes())
+        io.write_tsv(fits_again, workdir / "fits_again.tsv")
+        assert ((workdir / "fits_again.tsv").read_bytes()
+                == (workdir / batch / f"{participant}_fits.tsv").read_bytes())
+    checks = pd.read_csv(workdir / batch / "sub-01_diagnostics.tsv", sep="\t")
+    assert list(checks.columns) == list(diagnostics.DIAGNOSTIC_COLUMNS)
+    log = (workdir / BASE / "logs/identify_batch/n0.log").read_text()
+    assert "2 participants" in log and "one batch" in log
 
-    features = cancel.read_evaluation_features(workdir / targets[3])
+
+def test_analyse_participant(run_rule):
+    """One participant's job: run index, evaluation features, Bode plots of its
+    identification."""
+    qc_dir = f"{BASE}/qc/participants"
+    targets = [f"{qc_dir}/sub-01.tsv", f"{qc_dir}/sub-01_evaluation.npz",
+               *(f"{OUT}/figures/bode/{c}/sub-01.png" for c in CONDITIONS)]
+    workdir = run_rule("analyse_participant", targets)
+    index = io.load_run_index(workdir / targets[0])
+    assert set(index["session"]) == {"ses-1", "ses-2"}
+    features = cancel.read_evaluation_features(workdir / targets[1])
     evaluation = index[(index["session"] == "ses-2") & ~index["training"].astype(bool)]
     for task in ("pursuit", "step"):
         motion = evaluation[(evaluation["task"] == task) & (evaluation["axis"] != "none")]
@@ -90,7 +110,7 @@ def test_analyse_participant(run_rule):
     widths = step["windows"][:, 1] - step["windows"][:, 0]
     assert np.all(widths == round(TINY.get("step", {}).get("endpoint_window_s", 1.5)
                                   * step["sampling_frequency"]))
-    for target in targets[4:]:
+    for target in targets[2:]:
         assert (workdir / target).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     log = (workdir / BASE / "logs/analyse_participant/sub-01.log").read_text()
     assert "runs validated" in log and "Bode plots of" in log
@@ -102,7 +122,7 @@ def test_build_models(run_rule):
     targets = [f"{OUT}/{n}.tsv" for n in names] + [f"{OUT}/models"]
     workdir = run_rule("build_models", targets)
     runs = read(workdir / OUT / "run_parameters.tsv")
-    fits = pd.concat([read(workdir / OUT / f"participants/{p}_fits.tsv") for p in PARTICIPANTS])
+    fits = pd.concat([read(workdir / OUT / f"batches/n0/{p}_fits.tsv") for p in PARTICIPANTS])
     assert len(runs) == len(fits)
     assert runs.columns[:9].tolist() == ["participant_id", "session", "run", "condition", "G",
                                          "omega", "zeta", "tau", "vaf"]

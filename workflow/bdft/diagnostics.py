@@ -149,7 +149,7 @@ def input_target_correlation(u: np.ndarray, target: np.ndarray) -> float | None:
 def with_input_target_correlation(fits: pd.DataFrame, windows) -> pd.DataFrame:
     """``fits`` with ``input_target_correlation``: of each run's input and target over its
     measurement window (``windows``: the identification windows, bdft.fit.window_key). What
-    rule analyse_participant keeps for :func:`plausibility_diagnostics`, which reads no log."""
+    rule identify_batch keeps for :func:`plausibility_diagnostics`, which reads no log."""
     from bdft.fit import window_key
 
     values = [input_target_correlation(windows[window_key(run, "input")],

@@ -611,7 +611,8 @@ def fit_frf(
 
 
 def fit_frfs(
-    omega: np.ndarray, H_hat: np.ndarray, H_sd: np.ndarray | None, settings: FitSettings
+    omega: np.ndarray, H_hat: np.ndarray, H_sd: np.ndarray | None, settings: FitSettings,
+    groups=None,
 ) -> list[FitResult]:
     """Fit ``settings.structure`` to R FRFs at the same lines at once (Eq. 5 per run).
 
@@ -619,8 +620,12 @@ def fit_frfs(
     SDs or None. Every run's starts are screened and refined in one vectorised batch (the
     Python overhead of an iteration is paid once for all runs); each row of the batch stops on
     its own, so screening and refinement do not depend on the other runs. The polish is one
-    scipy problem for all runs (:func:`_polish_eq5`), whose shared trust region couples them
-    slightly: one run at a time gives the same costs within about 1e-10 (relative).
+    scipy problem per group of runs (:func:`_polish_eq5`; ``groups`` (R,) labels the runs'
+    groups, default one group of all), whose shared trust region couples the runs of a group
+    slightly: one run at a time gives the same costs within about 1e-10 (relative). Its dense
+    Jacobian makes a group's polish grow with the cube of its runs (a participant's 8 runs:
+    0.1 s; 72 runs: 20 s), so a batch of many participants is polished participant by
+    participant (``groups``), which gives each run the result of its participant's own call.
     """
     omega = np.asarray(omega, dtype=float)
     H_hat = np.atleast_2d(np.asarray(H_hat, dtype=complex))
@@ -652,16 +657,20 @@ def fit_frfs(
     costs = np.where(np.isfinite(costs), costs, np.inf).reshape(n_runs, n_starts)
     X = X.reshape(n_runs, n_starts, -1)
     n_conv = [int(np.sum(costs[r] <= costs[r].min() * 1.01 + 1e-12)) for r in range(n_runs)]
+    group_rows = _group_rows(groups, n_runs)
     if settings.cost == "ml":
         # the weighted LM minimised the ML cost itself: polish the best start of each run
         best_x = X[np.arange(n_runs), np.argmin(costs, axis=1)]
-        X_final = _solve_runs(structure, omega, H_hat, best_x, lo, hi, W, 200)
+        X_final = np.empty_like(best_x)
+        for g in group_rows:
+            X_final[g] = _solve_runs(structure, omega, H_hat[g], best_x[g], lo, hi, W[g], 200)
         J_final = _ml_costs(structure, omega, H_hat, sd, X_final)
         J_best = _ml_costs(structure, omega, H_hat, sd, best_x)
         keep = ~(J_final <= J_best)  # scipy's solution unless it is worse
         X_final[keep], J_final[keep] = best_x[keep], J_best[keep]
     else:
-        X_final, J_final = _fit_eq5(structure, omega, H_hat, X, costs, lo, hi, settings)
+        X_final, J_final = _fit_eq5(structure, omega, H_hat, X, costs, lo, hi, settings,
+                                    group_rows)
     results = []
     tol = settings.bound_tolerance * span
     for r in range(n_runs):
@@ -687,14 +696,28 @@ def fit_frfs(
     return results
 
 
+def _group_rows(groups, n_runs: int) -> list[np.ndarray]:
+    """The run indices of each group (in the order of first appearance); one group of all runs
+    when ``groups`` is None."""
+    if groups is None:
+        return [np.arange(n_runs)]
+    groups = np.asarray(groups)
+    if groups.shape != (n_runs,):
+        raise ValueError(f"groups must label each of the {n_runs} runs, not {groups.shape}")
+    _, first = np.unique(groups, return_index=True)
+    return [np.flatnonzero(groups == groups[i]) for i in np.sort(first)]
+
+
 def _ml_costs(structure, omega, H_hat, H_sd, X):
     H, _ = _batch_model(structure, X, omega, jac=False)
     return np.sum(np.abs(H_hat - H) ** 2 / H_sd**2, axis=1)
 
 
-def _fit_eq5(structure, omega, H_hat, X, costs, lo, hi, settings):
+def _fit_eq5(structure, omega, H_hat, X, costs, lo, hi, settings, group_rows=None):
     """Step 3 of the module docstring: refine each run's best distinct screened solutions on
-    Eq. 5 itself and polish the best one; returns (X (R, P), J (R,))."""
+    Eq. 5 itself and polish the best one, one scipy problem per group of runs
+    (``group_rows``: :func:`_group_rows`, default all runs together); returns (X (R, P),
+    J (R,))."""
     n_runs = H_hat.shape[0]
     span = hi - lo
     chosen, run_of_row = [], []
@@ -711,7 +734,13 @@ def _fit_eq5(structure, omega, H_hat, X, costs, lo, hi, settings):
     Xr, Jr = _refine_eq5(structure, omega, H_hat[run_of_row], np.array(chosen), lo, hi,
                          settings.mm_iterations, run_of_row)
     best = [np.flatnonzero(run_of_row == r)[np.argmin(Jr[run_of_row == r])] for r in range(n_runs)]
-    return _polish_eq5(structure, omega, H_hat, Xr[best], lo, hi)
+    X_best = Xr[best]
+    if group_rows is None:
+        return _polish_eq5(structure, omega, H_hat, X_best, lo, hi)
+    X_out, J_out = np.empty_like(X_best), np.empty(n_runs)
+    for g in group_rows:
+        X_out[g], J_out[g] = _polish_eq5(structure, omega, H_hat[g], X_best[g], lo, hi)
+    return X_out, J_out
 
 
 # --------------------------------------------------------------------------------------------
@@ -813,8 +842,8 @@ def run_identification_windows(row: dict, log: pd.DataFrame, session: str,
                                conditions: dict) -> dict[str, np.ndarray]:
     """The windows of :func:`identification_windows` for one validated run (its run-index
     ``row`` and ``log``): empty unless it is an identification run. What
-    ``validate_participant`` keeps of each log it checks
-    (qc/participants/<id>_identification.npz), so identification never reads a log again."""
+    rule identify_batch keeps of each log it checks, so the identification reads each log
+    once."""
     if (row["status"] != "ok" or bool(row["training"]) or row["session"] != session
             or row["task"] != "pursuit"):
         return {}
@@ -842,9 +871,43 @@ def identify_participant(
     fitted together (:func:`fit_frfs`: one vectorised batch per window length). Returns (FRF
     table, fits table) in the formats of docs/ARCHITECTURE.md, rows sorted.
     """
-    keys = ["participant_id", "session", "run", "condition"]
     if windows is None:
         windows = identification_windows(runs, read)
+    return identify_participants([(runs, windows)], settings, log=log)[0]
+
+
+def identify_participants(
+    participants: list[tuple[pd.DataFrame, dict]], settings: IdentificationSettings, log=None,
+) -> list[tuple[pd.DataFrame, pd.DataFrame]]:
+    """:func:`identify_participant` of several participants at once (rule identify_batch).
+
+    ``participants``: (runs, windows) of each participant (:func:`identification_runs`,
+    :func:`identification_windows`). Every run's FRF is computed on its own; the runs of all
+    participants are then fitted in one :func:`fit_frfs` call per window length, polished
+    participant by participant (its ``groups``), so each participant's fits are those of its
+    own :func:`identify_participant` call, bit for bit, whoever shares the batch. Returns
+    (FRF table, fits table) per participant, in the given order.
+    """
+    prepared = [_run_frfs(runs, windows, settings) for runs, windows in participants]
+    flat = [(p, i) for p, (records, _, _) in enumerate(prepared) for i in range(len(records))]
+    results: dict[tuple[int, int], FitResult] = {}
+    lengths = np.array([prepared[p][2][i]["n_samples"] / prepared[p][2][i]["sampling_frequency"]
+                        for p, i in flat])
+    for duration in np.unique(lengths):
+        members = [flat[j] for j in np.flatnonzero(lengths == duration)]
+        omega = prepared[members[0][0]][1][members[0][1]]["omega"].to_numpy()
+        H_hat = np.array([_complex_column(prepared[p][1][i], "H") for p, i in members])
+        H_sd = np.array([prepared[p][1][i]["H_sd"].to_numpy() for p, i in members])
+        groups = np.array([p for p, _ in members])
+        fitted = fit_frfs(omega, H_hat, H_sd, settings.fit, groups=groups)
+        results.update(zip(members, fitted, strict=True))
+    return [_identification_tables(records, frf_parts, summaries,
+                                   [results[(p, i)] for i in range(len(records))], settings, log)
+            for p, (records, frf_parts, summaries) in enumerate(prepared)]
+
+
+def _run_frfs(runs: pd.DataFrame, windows, settings: IdentificationSettings):
+    """The FRF of each row of ``runs`` from its windows: (records, per-line tables, summaries)."""
     bins = signals.disturbance_bins()
     forcing = excited_bins()
     records = runs.to_dict("records")
@@ -868,16 +931,12 @@ def identify_participant(
         lines.insert(0, "omega", bins * 2.0 * np.pi / duration)
         frf_parts.append(lines)
         summaries.append({**summary, "sampling_frequency": fs, "n_samples": u.size})
-    # one batch per window length (the lines' frequencies depend on it)
-    results: list[FitResult | None] = [None] * len(records)
-    lengths = np.array([s["n_samples"] / s["sampling_frequency"] for s in summaries])
-    for duration in np.unique(lengths):
-        members = np.flatnonzero(lengths == duration)
-        omega = frf_parts[members[0]]["omega"].to_numpy()
-        H_hat = np.array([_complex_column(frf_parts[i], "H") for i in members])
-        H_sd = np.array([frf_parts[i]["H_sd"].to_numpy() for i in members])
-        for i, result in zip(members, fit_frfs(omega, H_hat, H_sd, settings.fit), strict=True):
-            results[i] = result
+    return records, frf_parts, summaries
+
+
+def _identification_tables(records, frf_parts, summaries, results, settings, log):
+    """(FRF table, fits table) of one participant's fitted runs, rows sorted."""
+    keys = ["participant_id", "session", "run", "condition"]
     fit_rows, frf_tables = [], []
     for run, lines, summary, result in zip(records, frf_parts, summaries, results, strict=True):
         H_model = frequency_response(settings.fit.structure, result.params,

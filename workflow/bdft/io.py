@@ -765,7 +765,8 @@ def _settings(settings: dict | None) -> dict:
 
 
 def validate_participant_runs(participant_dir, participant_id: str, settings: dict | None = None,
-                              on_invalid: str = "error", on_valid=None) -> pd.DataFrame:
+                              on_invalid: str = "error", on_valid=None,
+                              select=None) -> pd.DataFrame:
     """Check every run of one participant (logs read fully); return its run index.
 
     ``settings`` holds the config sections ``qc``, ``signals`` and ``conditions``.
@@ -773,6 +774,9 @@ def validate_participant_runs(participant_dir, participant_id: str, settings: di
     (the run gets status ``excluded`` and the problem as ``reason``; ``invalid_file`` names the
     file). Structural problems raise :class:`CohortError` in both modes. Rows are sorted by
     session and run. ``on_valid`` is passed to :func:`validate_run` (called for valid runs).
+    ``select(run)``, if given, picks the runs to check by their file names (a row of
+    :func:`list_participant_runs`: session, task, axis, run); the others are left out of the
+    index (e.g. the identification stage checks the identification session's logs only).
     """
     if on_invalid not in ("error", "exclude"):
         raise ValueError(f"on_invalid must be 'error' or 'exclude', not {on_invalid!r}")
@@ -780,6 +784,8 @@ def validate_participant_runs(participant_dir, participant_id: str, settings: di
     runs = list_participant_runs(participant_dir, participant_id)
     if runs.empty:
         raise CohortError(participant_dir, f"participant {participant_id} has no run logs")
+    if select is not None:
+        runs = runs[[bool(select(run)) for run in runs.to_dict("records")]]
     rows = []
     for run in runs.to_dict("records"):
         run = {k: (None if v is None or (isinstance(v, float) and math.isnan(v)) else v)
@@ -792,7 +798,7 @@ def validate_participant_runs(participant_dir, participant_id: str, settings: di
                 raise
             row.update(status="excluded", reason=exc.problem, invalid_file=Path(exc.path).name)
             rows.append(row)
-    index = pd.DataFrame(rows)
+    index = pd.DataFrame(rows, columns=None if rows else list(RUN_INDEX_COLUMNS))
     extra = sorted(c for c in index.columns if c not in RUN_INDEX_COLUMNS)
     index = index[[*RUN_INDEX_COLUMNS, *extra]]
     return index.sort_values(["participant_id", "session", "run"], kind="stable").reset_index(drop=True)

@@ -1,16 +1,39 @@
-"""One participant's analysis as the workflow runs it (rules analyse_participant and
-analyse_batch): every log validated (spec section 2), the evaluation features kept, the
-identification runs identified (FRF Eq. 3, fit Eq. 5), checked for plausibility, and a Bode
-plot per condition. Reads that participant's logs only; writes to the paths it is given."""
+"""A participant's analysis as the workflow runs it, in two stages:
+
+- :func:`identify_batch` (rule identify_batch): the identification of a batch of participants:
+  each one's identification-session logs validated (spec section 2), its runs' FRFs (Eq. 3),
+  the fits of all runs of the batch in one vectorised call (Eq. 5), and the plausibility
+  checks of every run. Reads those logs only, draws nothing.
+- :func:`analyse_participant` (rules analyse_participant and analyse_batch): every log of the
+  participant validated (its run index), the evaluation features kept, and a Bode plot per
+  condition of its identification, which it computes from the windows it validated (the
+  batch's numbers, bit for bit: :func:`bdft.fit.identify_participants`), so that a
+  participant's figures depend on that participant's logs alone.
+"""
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
 import pandas as pd
 
 from bdft import cancel, diagnostics, fit, io, models
+
+#: The tables of one participant in an identification batch's directory (rule identify_batch),
+#: names relative to the directory (bdft.runtime.participant_files finds them).
+IDENTIFICATION_FILES = {
+    "frf": "{participant}_frf.tsv",
+    "fits": "{participant}_fits.tsv",
+    "diagnostics": "{participant}_diagnostics.tsv",
+}
+
+
+def identification_paths(directory, participant: str) -> dict[str, str]:
+    """Where :func:`identify_batch` writes one participant's tables below ``directory``."""
+    return {k: os.path.join(str(directory), v.format(participant=participant))
+            for k, v in IDENTIFICATION_FILES.items()}
 
 
 def write_npz(path, arrays) -> None:
@@ -20,14 +43,95 @@ def write_npz(path, arrays) -> None:
         np.savez(fh, **arrays)
 
 
-def analyse_participant(participant: str, params, outputs, appendix_b: str, log) -> None:
-    """The analysis of ``participant`` (e.g. ``sub-01``).
+def identify_batch(participants: list[str], params, directory, appendix_b: str, log) -> None:
+    """The identification of ``participants`` (e.g. ``["sub-01", "sub-02"]``) into
+    ``directory``: per participant its FRF lines, fits and plausibility checks
+    (:data:`IDENTIFICATION_FILES`).
+
+    ``params``: the rule's params (keys raw_dir, on_invalid_run, qc, signals, conditions,
+    identification, diagnostics); ``appendix_b``: the thesis' per-run parameters (the
+    plausibility checks' reference); ``log``: a logger. Of each participant only the logs of
+    the identified runs are read (pursuit, identification session, a condition's motion axis,
+    not training), each checked as the validation checks it
+    (:func:`bdft.io.validate_participant_runs`, the same per-log checks); a faulty run stops
+    the job or, with on_invalid_run: exclude, is left out (the participant's run index, rule
+    analyse_participant, lists it with its reason).
+    """
+    settings = fit.IdentificationSettings.from_config(params["identification"])
+    conditions = params["conditions"]
+    qc_settings = {"qc": params["qc"], "signals": params["signals"], "conditions": conditions}
+
+    axes = {spec["motion_axis"] for spec in conditions.values()}
+
+    def identification_log(run):
+        """A log the identification reads: a pursuit run of the identification session on a
+        condition's motion axis, not a training run (its sidecar says; a sidecar that cannot
+        be read is checked, so that the check names the problem)."""
+        if (run["session"] != settings.session or run["task"] != "pursuit"
+                or run["axis"] not in axes):
+            return False
+        try:
+            return not bool(io.read_sidecar(run["sidecar_path"]).get("Training"))
+        except Exception:  # noqa: BLE001 - any problem is the validation's to report
+            return True
+
+    started = time.perf_counter()
+    prepared = []
+    for participant in participants:
+        windows: dict = {}
+
+        def keep(row, run_log, windows=windows):
+            windows.update(fit.run_identification_windows(row, run_log, settings.session,
+                                                          conditions))
+
+        index = io.validate_participant_runs(
+            os.path.join(params["raw_dir"], participant), participant, qc_settings,
+            on_invalid=params["on_invalid_run"], on_valid=keep, select=identification_log)
+        for run in index[index["status"] == "excluded"].itertuples():
+            log.warning("%s: excluded %s run %02d: %s: %s", participant, run.session, run.run,
+                        run.invalid_file, run.reason)
+        runs = fit.identification_runs(index, settings.session, settings.conditions)
+        prepared.append((runs, windows))
+    n_runs = sum(len(runs) for runs, _ in prepared)
+    log.info("%d participants: %d identification runs x conditions (%s) read and checked in "
+             "%.2f s", len(participants), n_runs, ", ".join(settings.conditions),
+             time.perf_counter() - started)
+
+    started = time.perf_counter()
+    identified = fit.identify_participants(prepared, settings, log=log)
+    log.info("identified in %.2f s (structure %s, one batch)", time.perf_counter() - started,
+             settings.fit.structure)
+
+    os.makedirs(directory, exist_ok=True)
+    reference = pd.read_csv(appendix_b, sep="\t")
+    dtypes = {"participant_id": str, "session": str}
+    for participant, (_, windows), (frf_table, fits) in zip(participants, prepared, identified,
+                                                            strict=True):
+        paths = identification_paths(directory, participant)
+        # for the plausibility checks (below), which read no log
+        fits = diagnostics.with_input_target_correlation(fits, windows)
+        io.write_tsv(frf_table, paths["frf"])
+        io.write_tsv(fits, paths["fits"])
+        # plausibility checks of every run (flipped axis, unit error, clock offset), on the
+        # tables as written (10 significant digits), as the cohort's tables hold them
+        checks = pd.DataFrame(columns=list(diagnostics.DIAGNOSTIC_COLUMNS))
+        if len(fits) and len(frf_table):
+            checked, lines = (pd.read_csv(paths[k], sep="\t", dtype=dtypes)
+                              for k in ("fits", "frf"))
+            checks = diagnostics.plausibility_diagnostics(
+                models.with_spec_parameters(checked, settings.fit.structure), lines, None,
+                reference, dict(params["diagnostics"]), dict(conditions))
+        io.write_tsv(checks, paths["diagnostics"])
+        log.info("%s: %d runs identified, %d plausibility checks fired", participant, len(fits),
+                 len(checks))
+
+
+def analyse_participant(participant: str, params, outputs, log) -> None:
+    """The analysis of ``participant`` (e.g. ``sub-01``) beside its identification.
 
     ``params``: the rule's params (keys participant_dir, on_invalid_run, qc, signals,
-    conditions, sessions, step, identification, averaging, diagnostics, svg); ``outputs``: the
-    paths to write (keys index, evaluation, frf, fits, diagnostics and bode_<condition>);
-    ``appendix_b``: the thesis' per-run parameters (the plausibility checks' reference);
-    ``log``: a logger.
+    conditions, sessions, step, identification, averaging, svg); ``outputs``: the paths to
+    write (keys index, evaluation and bode_<condition>); ``log``: a logger.
     """
     settings = fit.IdentificationSettings.from_config(params["identification"])
     sessions, conditions, step = params["sessions"], params["conditions"], params["step"]
@@ -60,30 +164,15 @@ def analyse_participant(participant: str, params, outputs, appendix_b: str, log)
     io.write_tsv(index, outputs["index"])
     write_npz(outputs["evaluation"], cancel.features_archive(features, arrays))
 
+    # the participant's identification for its figures: the runs identify_batch identifies,
+    # from the windows validated above, fitted as identify_batch fits them (the tables are
+    # identify_batch's; this job depends on its participant's logs alone, so a participant
+    # joining the batch redraws no other participant's figures)
     started = time.perf_counter()
     runs = fit.identification_runs(index, settings.session, settings.conditions)
-    log.info("%d identification runs x conditions (%s), structure %s", len(runs),
-             ", ".join(settings.conditions), settings.fit.structure)
-    frf_table, fits = fit.identify_participant(runs, settings, log=log, windows=windows)
-    # for the plausibility checks (below), which read no log
-    fits = diagnostics.with_input_target_correlation(fits, windows)
-    log.info("identified in %.2f s", time.perf_counter() - started)
-    io.write_tsv(frf_table, outputs["frf"])
-    io.write_tsv(fits, outputs["fits"])
-
-    # plausibility checks of every run (flipped axis, unit error, clock offset), on the tables
-    # as written (10 significant digits), as the cohort's tables hold them
-    checks = pd.DataFrame(columns=list(diagnostics.DIAGNOSTIC_COLUMNS))
-    if len(fits) and len(frf_table):
-        dtypes = {"participant_id": str, "session": str}
-        checked, lines = (pd.read_csv(path, sep="\t", dtype=dtypes)
-                          for path in (outputs["fits"], outputs["frf"]))
-        checks = diagnostics.plausibility_diagnostics(
-            models.with_spec_parameters(checked, settings.fit.structure), lines, None,
-            pd.read_csv(appendix_b, sep="\t"), dict(params["diagnostics"]),
-            dict(conditions))
-    io.write_tsv(checks, outputs["diagnostics"])
-    log.info("plausibility: %d checks fired on %d runs", len(checks), len(fits))
+    frf_table, fits = fit.identify_participant(runs, settings, windows=windows)
+    log.info("%d identification runs x conditions identified for the Bode plots in %.2f s",
+             len(runs), time.perf_counter() - started)
 
     # matplotlib only now: a failed validation or fit has not paid for its import
     from bdft.figures import identification as figures

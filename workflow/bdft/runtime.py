@@ -50,7 +50,10 @@ def rule_logging(snakemake, name: str | None = None):
 
 #: The files of one participant's analysis (rules analyse_participant and analyse_batch), as
 #: paths relative to ``results/<cohort>/`` (and to a batch directory) with {participant}; the
-#: Bode plots add ``identification/figures/bode/<condition>/{participant}.png``.
+#: Bode plots add ``identification/figures/bode/<condition>/{participant}.png``. The
+#: identification's tables (frf, fits, diagnostics) are in the directory of the participant's
+#: identification batch (rule identify_batch, ``identification/batches/<batch>/``), under the
+#: file names given here.
 PARTICIPANT_FILES = {
     "index": "qc/participants/{participant}.tsv",
     "evaluation": "qc/participants/{participant}_evaluation.npz",
@@ -58,15 +61,17 @@ PARTICIPANT_FILES = {
     "fits": "identification/participants/{participant}_fits.tsv",
     "diagnostics": "identification/participants/{participant}_diagnostics.tsv",
 }
+IDENTIFICATION_KINDS = ("frf", "fits", "diagnostics")
 
 
 def participant_paths(root, participant: str, conditions) -> dict[str, str]:
     """Where one participant's analysis writes below ``root`` (``results/<cohort>`` or a batch
-    directory): :data:`PARTICIPANT_FILES` and ``bode_<condition>`` for every condition."""
+    directory): :data:`PARTICIPANT_FILES` (without the identification's tables) and
+    ``bode_<condition>`` for every condition."""
     import os
 
     paths = {k: os.path.join(root, v.format(participant=participant))
-             for k, v in PARTICIPANT_FILES.items()}
+             for k, v in PARTICIPANT_FILES.items() if k not in IDENTIFICATION_KINDS}
     for c in conditions:
         paths[f"bode_{c}"] = os.path.join(root, "identification", "figures", "bode", c,
                                           f"{participant}.png")
@@ -75,7 +80,8 @@ def participant_paths(root, participant: str, conditions) -> dict[str, str]:
 
 def participant_files(paths, kind: str) -> list[str]:
     """One file per participant of a cohort-level rule's input ``paths``: the files themselves,
-    or, for a batched cohort (rule analyse_batch), the ``kind`` file (a key of
+    or, for a batch directory (rule analyse_batch of a batched cohort, or rule identify_batch,
+    whose directory holds the tables themselves), the ``kind`` file (a key of
     :data:`PARTICIPANT_FILES`) of every participant in each batch directory, in the order of
     the batches and, within a batch, of the participant numbers."""
     import os
@@ -95,6 +101,8 @@ def participant_files(paths, kind: str) -> list[str]:
             files.append(path)
             continue
         folder = os.path.join(path, os.path.dirname(head))
+        if not os.path.isdir(folder):  # an identification batch: its tables at the top
+            folder = path
         found = {m.group(1): os.path.join(folder, f) for f in sorted(os.listdir(folder))
                  if (m := name.match(f))}
         files += [found[p] for p in sorted(found, key=number_order)]

@@ -262,13 +262,31 @@ def batch_raw_inputs(wildcards):
     return sorted(set(files))
 
 
+def identification_raw_inputs(wildcards):
+    """Raw files an identification batch reads: its participants' files of the identification
+    session (all of them for a simulated or imported cohort: its raw directories)."""
+    files = batch_raw_inputs(wildcards)
+    if is_simulated(wildcards.cohort) or is_imported(wildcards.cohort):
+        return files
+    session = config["sessions"]["identification"]
+    return [f for f in files if f"{os.sep}{session}{os.sep}" in f]
+
+
+# the per-participant tables of the identification, in its batch directories
+IDENTIFICATION_PARTICIPANT_TABLES = "results/{cohort}/identification/participants/"
+
+
 def participant_outputs(pattern):
     """Input function: ``pattern`` (an output of analyse_participant, with {cohort} and
     {participant}) for every participant; for a batched cohort the batch directories, which
-    hold the same files under the same names (bdft.runtime.participant_files finds them)."""
+    hold the same files under the same names (bdft.runtime.participant_files finds them). The
+    identification's tables (identification/participants/{participant}_*.tsv) are in the
+    identification batch directories (rule identify_batch) of every cohort."""
 
     def inputs(wildcards):
         cohort = wildcards.cohort
+        if pattern.startswith(IDENTIFICATION_PARTICIPANT_TABLES):
+            return [f"results/{cohort}/identification/batches/{b}" for b in batches(cohort)]
         if is_batched(cohort):
             return [f"results/{cohort}/batches/{b}" for b in batches(cohort)]
         return [pattern.format(cohort=cohort, participant=p) for p in participants(cohort)]

@@ -1,8 +1,9 @@
 # Stage: identification (Part I Section III.B, Chapter 5 Section 5-3-1; docs/ARCHITECTURE.md).
 #
-# Per participant, `analyse_participant` validates the logs and identifies the runs; the
-# cohort-level rules read only the small per-participant tables it writes, so adding a
-# participant reruns one participant's job plus the aggregates.
+# Per batch of participants, `identify_batch` identifies the runs (reading the identification
+# logs only); per participant, `analyse_participant` validates every log and draws the Bode
+# plots. The cohort-level rules read only the small per-participant tables they write, so
+# adding a participant reruns its own job, its identification batch, plus the aggregates.
 
 
 # The identification figures of a cohort, as patterns with {cohort} (final targets, HTML
@@ -18,9 +19,61 @@ IDENTIFICATION_PARTICIPANT_OUTPUTS = [
 ]
 
 
-# One participant, from logs to identified runs, in one job (its steps read one participant's
-# files only, so a new participant adds one job; one job rather than three saves two Python
-# starts per participant):
+# III.B.1-2, the identification of a batch of participants (batch_of: the participant ids'
+# batches of batching.size, which a new participant does not reshuffle), one job per batch:
+# - of each participant only the logs of the runs to identify are read (the non-training
+#   pursuit runs of the identification session whose motion axis is that of a configured
+#   condition), each checked with the validation's per-log checks (bdft.io; a faulty run stops
+#   the job or, with on_invalid_run: exclude, is left out);
+# - for every such run and condition, the DFT of
+#   the 81.92 s measurement window gives the FRF of Eq. 3 (input over acceleration) at the ten
+#   disturbance lines, the remnant from neighbouring free bins gives each FRF point an SD;
+# - Eq. 4 (or Eq. 5.3) is fitted with the cost of Eq. 5 within the bounds of Table 2 (Table 5-3)
+#   from several starts, all runs of the batch in one vectorised call, polished participant by
+#   participant (so a participant's fits do not depend on who shares its batch);
+# - plausibility checks of every identified run (issue 12; bdft.diagnostics): the touch moving
+#   opposite to the target or the FRF phase near 180 deg at the lowest lines (a flipped axis),
+#   the low-frequency gain far outside Appendix B or G at a bound (a unit error, naming the
+#   unit that would fit), the delay above diagnostics.max_tau_s or at 0 (a clock offset); one
+#   row per fired check.
+# The batch directory holds per participant <id>_frf.tsv, <id>_fits.tsv and
+# <id>_diagnostics.tsv; the cohort-level rules read them there (participant_outputs,
+# bdft.runtime.participant_files). Nothing is drawn here (the Bode plots are the participant's
+# job), so identifying a cohort pays no figures.
+rule identify_batch:
+    input:
+        # (not after the cohort check, as analyse_batch: a participant joining a batch changes
+        # participants.tsv, which reruns the cohort check, and Snakemake would not rerun a job in
+        # the same run whose ancient() input another job updates)
+        raw=identification_raw_inputs,
+        appendix_b=os.path.join(PAPER_DIR, "appendix_b_parameters.tsv"),
+    output:
+        directory("results/{cohort}/identification/batches/{batch}"),
+    log:
+        "results/{cohort}/logs/identify_batch/{batch}.log",
+    benchmark:
+        "results/{cohort}/benchmarks/identify_batch/{batch}.tsv"
+    conda:
+        "../envs/bdft.yaml"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=lambda wc: 5 * len(batch_members(wc)),
+    params:
+        participants=batch_members,
+        raw_dir=lambda wc: raw_dir(wc.cohort),
+        on_invalid_run=config["on_invalid_run"],
+        qc=config["qc"],
+        signals={"measurement_time_s": config["signals"]["measurement_time_s"]},
+        conditions=config["conditions"],
+        identification=identification_settings(),
+        diagnostics=config["diagnostics"],
+    script:
+        "../scripts/identify_batch.py"
+
+
+# One participant beside its identification, in one job (its steps read one participant's
+# files only, so a new participant adds one job):
 # - validation (spec section 2): every log is read once, fully, and checked against its sidecar
 #   (keys, task and axis agree with the file name, complete numeric columns without NaN or
 #   inf, time uniform at the sidecar's rate, the measurement window inside the run, positions
@@ -29,23 +82,16 @@ IDENTIFICATION_PARTICIPANT_OUTPUTS = [
 #   run is kept as 'excluded' with its reason. Of the evaluation session's valid logs the job
 #   keeps the features cancellation needs (window spectra, time arrays, endpoint windows), so
 #   no later stage reads a raw log again.
-# - III.B.1-2: for every non-training pursuit run of the identification session whose motion
-#   axis is that of a configured condition, the DFT of the 81.92 s measurement window gives the
-#   FRF of Eq. 3 (input over acceleration) at the ten disturbance lines, the remnant from
-#   neighbouring free bins gives each FRF point an SD, and Eq. 4 (or Eq. 5.3) is fitted with
-#   the cost of Eq. 5 within the bounds of Table 2 (Table 5-3) from several starts, the
-#   participant's runs in one vectorised batch.
-# - plausibility checks of every identified run (issue 12; bdft.diagnostics): the touch moving
-#   opposite to the target or the FRF phase near 180 deg at the lowest lines (a flipped axis),
-#   the low-frequency gain far outside Appendix B or G at a bound (a unit error, naming the
-#   unit that would fit), the delay above diagnostics.max_tau_s or at 0 (a clock offset); one
-#   row per fired check.
-# - a Bode plot per condition: the FRF points of the runs (error bars 1 SD) and the SA model.
+# - a Bode plot per condition of the participant's identification: the FRF points of the runs
+#   (error bars 1 SD) and the SA model. The job identifies its runs for the figure from the
+#   windows it validated, as identify_batch does (bit for bit the numbers of the tables), so
+#   that the figures depend on this participant's logs alone: a participant joining an
+#   identification batch reruns that batch (seconds) but redraws no other participant's
+#   figures.
 rule analyse_participant:
     input:
         raw=participant_raw_inputs,
         cohort=ancient("results/{cohort}/qc/cohort.tsv"),
-        appendix_b=os.path.join(PAPER_DIR, "appendix_b_parameters.tsv"),
     output:
         **{
             f"bode_{c}": report(
@@ -59,9 +105,6 @@ rule analyse_participant:
         },
         index="results/{cohort}/qc/participants/{participant}.tsv",
         evaluation="results/{cohort}/qc/participants/{participant}_evaluation.npz",
-        frf="results/{cohort}/identification/participants/{participant}_frf.tsv",
-        fits="results/{cohort}/identification/participants/{participant}_fits.tsv",
-        diagnostics="results/{cohort}/identification/participants/{participant}_diagnostics.tsv",
     log:
         "results/{cohort}/logs/analyse_participant/{participant}.log",
     benchmark:
@@ -83,7 +126,6 @@ rule analyse_participant:
         step=step_timing(),
         identification=identification_settings(),
         averaging=averaging_settings(),
-        diagnostics=config["diagnostics"],
     script:
         "../scripts/analyse_participant.py"
 
@@ -100,7 +142,6 @@ rule analyse_batch:
         # rerun a job in the same run whose ancient() input another job updates; the cohort
         # check still comes before every cohort-level rule, through validation.ok)
         raw=batch_raw_inputs,
-        appendix_b=os.path.join(PAPER_DIR, "appendix_b_parameters.tsv"),
     output:
         directory("results/{cohort}/batches/{batch}"),
     log:
@@ -126,7 +167,6 @@ rule analyse_batch:
         step=step_timing(),
         identification=identification_settings(),
         averaging=averaging_settings(),
-        diagnostics=config["diagnostics"],
     script:
         "../scripts/analyse_batch.py"
 

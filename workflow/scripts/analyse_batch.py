@@ -15,5 +15,5 @@ with rule_logging(snakemake) as log:
         for path in paths.values():
             os.makedirs(os.path.dirname(path), exist_ok=True)
         log.info("participant %s", participant)
-        analyse_participant(participant, settings, paths, snakemake.input.appendix_b, log)
+        analyse_participant(participant, settings, paths, log)
     log.info("batch of %d participants: %s", len(p.participants), ", ".join(p.participants))

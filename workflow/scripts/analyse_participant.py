@@ -1,10 +1,8 @@
 """Rule analyse_participant: one participant's logs validated (spec section 2), the evaluation
-features kept, the identification runs identified (FRF Eq. 3, fit Eq. 5), checked for
-plausibility and drawn (Bode): bdft.participant.analyse_participant."""
+features kept, and its identification drawn as Bode plots: bdft.participant.analyse_participant."""
 
 from bdft.participant import analyse_participant
 from bdft.runtime import rule_logging
 
 with rule_logging(snakemake) as log:
-    analyse_participant(snakemake.wildcards.participant, snakemake.params, snakemake.output,
-                        snakemake.input.appendix_b, log)
+    analyse_participant(snakemake.wildcards.participant, snakemake.params, snakemake.output, log)

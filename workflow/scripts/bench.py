@@ -12,11 +12,12 @@ Measures, each in a fresh directory (nothing is reused from results/ of the repo
      and its participants.tsv row), against a full run of the enlarged cohort from scratch,
      and whether both wrote the same tables;
   g  identification of every run of an independent simulated cohort (18 participants, and the
-     largest scaling size up to 90) by the workflow (its analyse_participant jobs, which also
-     validate every log, keep the evaluation features and draw the Bode plots; the cohort check
-     done before; wall time of the whole `snakemake` command) against a plain script that loops
-     over the runs, reads each log, computes the FRF and calls bdft.fit.fit_frf once per run
-     (the `plain-identification` subcommand of this file);
+     largest scaling size up to 90) by the workflow (its identification stage: the
+     identify_batch jobs, which check each identification log as the validation does, fit the
+     runs of ten participant numbers in one batch and run the plausibility checks; the cohort
+     check done before; wall time of the whole `snakemake` command) against a plain script
+     that loops over the runs, reads each log, computes the FRF and calls bdft.fit.fit_frf
+     once per run (the `plain-identification` subcommand of this file);
   i  importing and validating (issue 12), on its own simulated cohort of 18 participants:
      reading every contract log once (pandas) against `bdft validate RAW_DIR` (wall time of the
      command, and of bdft.io.judge_cohort in this process: the limit is 1.5x the read); the
@@ -422,8 +423,7 @@ def main(argv: list[str] | None = None) -> None:
             cfg = write_config(root / f"{name}.yaml", {name: {"raw_dir": str(indep_raw)}})
             snakemake(work, cfg, f"results/{name}/qc/cohort.tsv", cores=args.cores,
                       name="validate")
-            fits = [f"results/{name}/identification/participants/{p}_fits.tsv"
-                    for p in participants_of(indep_raw)]
+            fits = identification_targets(REPO, name, participants_of(indep_raw))
             wf_id = snakemake(work, cfg, *fits, cores=args.cores, name="identify")
             plain = run([sys.executable, __file__, "plain-identification", str(indep_raw),
                          str(root / f"{name}_plain_fits.tsv")],
@@ -524,9 +524,23 @@ def import_and_validate(root: Path, record, n: int, seed: int) -> None:
            max_rss_mb=round(cmd.max_rss_mb))
 
 
+def identification_targets(tree: Path, cohort: str, participants: list[str]) -> list[str]:
+    """The outputs of a cohort's identification stage: its identification batch directories
+    (identification/batches/<batch>, rule identify_batch) when the workflow of ``tree`` has
+    them, else (earlier revisions) the per-participant fits of analyse_participant."""
+    base = f"results/{cohort}/identification"
+    if "rule identify_batch" not in (tree / "workflow/rules/identification.smk").read_text():
+        return [f"{base}/participants/{p}_fits.tsv" for p in participants]
+    size = yaml.safe_load(DEFAULT_CONFIG.read_text()).get("batching", {}).get("size", 10)
+    batches = sorted({f"n{int(p.removeprefix('sub-')) // size}" for p in participants})
+    return [f"{base}/batches/{b}" for b in batches]
+
+
 def compare_fits(workdir: Path, fits: list[str], plain: Path) -> dict:
     keys = ["participant_id", "session", "run", "condition"]
-    wf = pd.concat([pd.read_csv(workdir / f, sep="\t") for f in fits])
+    files = [f for t in fits for f in ([workdir / t] if t.endswith(".tsv")
+                                       else sorted((workdir / t).glob("*_fits.tsv")))]
+    wf = pd.concat([pd.read_csv(f, sep="\t") for f in files])
     pl = pd.read_csv(plain, sep="\t")
     both = wf.merge(pl, on=keys, suffixes=("", "_plain"))
     params = [c for c in pl.columns if c not in keys and c != "cost"]

@@ -23,7 +23,7 @@ with rule_logging(snakemake) as log:
         raise ValueError("no identification run in the cohort: nothing to model")
     bounds = snakemake.params.bounds
 
-    # the participants' plausibility checks (rule analyse_participant) as one table, in the
+    # the participants' plausibility checks (rule identify_batch) as one table, in the
     # order of the participant ids (each participant's rows in the order of its runs), and the
     # participants and conditions flagged in half or more of their runs
     checks = [pd.read_csv(p, sep="\t", dtype=str, keep_default_na=False)
