@@ -33,7 +33,7 @@ def test_identify_batch(run_rule):
     workdir = run_rule("identify_batch", [batch])
     index = pd.concat([io.load_run_index(workdir / BASE / f"qc/participants/{p}.tsv")
                        for p in PARTICIPANTS], ignore_index=True)
-    names = sorted(p.name for p in (workdir / batch).iterdir())
+    names = sorted(p.name for p in (workdir / batch).iterdir() if not p.name.startswith("."))
     assert names == sorted(f"{p}_{k}.tsv" for p in PARTICIPANTS
                            for k in ("frf", "fits", "diagnostics"))
     frf = read(workdir / batch / "sub-01_frf.tsv")
