@@ -63,9 +63,11 @@ def test_readme_results_table_matches_the_workflow(tiny_workflow):
     unlisted = [f for f in files if not any(fnmatch.fnmatch(f, _pattern(p)) for p in paths)]
     assert not unlisted, f"the workflow writes files the README does not list: {unlisted}"
     # and every table is named in it by its own path (not only through a directory entry),
-    # except the per-participant ones under the participants/ directories and the truth
+    # except the per-participant ones under the participants/ and batches/ directories (the
+    # identification batches) and the truth
     named = {p for p in paths if not p.endswith("/")}
     tables = [f for f in files if f.endswith(".tsv") and "participants/" not in f
+              and "batches/" not in f
               and not f.startswith(("raw/", "truth/", "logs/", "benchmarks/"))]
     assert tables and not [t for t in tables if t not in named], (
         [t for t in tables if t not in named])
