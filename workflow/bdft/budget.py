@@ -2,7 +2,7 @@
 
 For n = 1 ... R identification runs per participant and condition, the SA, OSFA and PP models
 are rebuilt from n of each participant's run fits (no fit is rerun: the run parameters of
-``identification/participants/*_fits.tsv`` are averaged) and Eq. 6 is evaluated:
+``identification/batches/*/<id>_fits.tsv`` are averaged) and Eq. 6 is evaluated:
 
 - ``session``: on the evaluation session's pursuit runs (the Eq. 6 of ``cancellation/
   pursuit.tsv``, exact continuous model at the disturbance lines);

@@ -1479,7 +1479,7 @@ def section_identification(ctx: ReportContext) -> Section:
     at_bound = fits_at_bound(ctx.table("identification/fits"))
     parts.append(h3("Fits at a bound"))
     if ctx.table("identification/fits") is None:
-        parts.append(note("identification/participants/*_fits.tsv not available."))
+        parts.append(note("the participants' fits (identification/batches/*/<id>_fits.tsv) are not available."))
     elif at_bound.empty:
         parts.append(para("No fitted parameter is at a bound of the fit limits."))
     else:

@@ -273,7 +273,7 @@ def refit_runs(frf: pd.DataFrame, settings, low_vaf_pct: float) -> pd.DataFrame:
     e.g. another ``cost``); returns a run table like identification/run_parameters.tsv
     (parameters, SEs, flags, ``vaf``, ``failed``, ``in_average``; spec parameter columns).
 
-    ``frf``: the concatenated identification/participants/<id>_frf.tsv tables. Runs sharing
+    ``frf``: the concatenated identification/batches/<batch>/<id>_frf.tsv tables. Runs sharing
     their lines are fitted in one batch (:func:`bdft.fit.fit_frfs`).
     """
     from bdft import fit
@@ -303,7 +303,7 @@ def refit_runs(frf: pd.DataFrame, settings, low_vaf_pct: float) -> pd.DataFrame:
 
 def refit_participants(frfs, settings, low_vaf_pct: float) -> pd.DataFrame:
     """:func:`refit_runs` of each participant's FRF table in turn (``frfs``: the
-    identification/participants/<id>_frf.tsv tables), concatenated.
+    identification/batches/<batch>/<id>_frf.tsv tables), concatenated.
 
     A participant's runs are one batch, as in their identification (bdft.fit.identify_participant):
     the polish of a batch is one scipy problem whose cost grows faster than the number of runs
