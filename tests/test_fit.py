@@ -248,6 +248,9 @@ def test_mismatch_threshold_is_the_family_wise_noise_quantile():
     assert fit.mismatch_threshold(10) == pytest.approx(np.log(200.0))
     q = fit.mismatch_threshold(10, 0.05, np.array([12.0, 8.0]))
     assert q[0] == pytest.approx(8.51, abs=0.01) and q[1] == pytest.approx(11.04, abs=0.01)
+    from scipy import stats
+
+    np.testing.assert_allclose(q, stats.f.isf(0.005, 2, [12.0, 8.0]), rtol=1e-12)
     rng = np.random.default_rng(3)
     n = 400_000
     e2 = rng.exponential(size=n)                         # |e|^2 / s^2, s known

@@ -497,16 +497,17 @@ def mismatch_threshold(n_lines: int, alpha: float = 0.05,
     lines with probability ``alpha`` (Bonferroni: alpha / n_lines per line).
 
     With s_k known the ratio is Exp(1) (|e|^2 of a circular complex normal of variance s^2),
-    threshold ln(n_lines / alpha); with s_k estimated from a remnant of ``H_dof`` degrees of
-    freedom (2 per remnant bin) it is F(2, H_dof): the quantile 1 - alpha / n_lines of
-    scipy.stats.f (per line, the shape of ``H_dof``). E.g. 10 lines, alpha 0.05: 5.30 known,
-    8.51 with 12 degrees of freedom (6 remnant bins), 11.0 with 8.
+    threshold ln(n_lines / alpha); with s_k estimated from a remnant of ``H_dof`` = d degrees
+    of freedom (2 per remnant bin) it is F(2, d), whose upper tail P(F > x) = (1 + 2x/d)^(-d/2)
+    gives the quantile in closed form, x = d/2 ((alpha / n_lines)^(-2/d) - 1) (per line, the
+    shape of ``H_dof``; scipy.stats.f.isf to 1e-12, tests/test_fit.py). E.g. 10 lines, alpha
+    0.05: 5.30 known, 8.51 with 12 degrees of freedom (6 remnant bins), 11.0 with 8.
     """
+    p = alpha / n_lines
     if H_dof is None:
-        return float(np.log(n_lines / alpha))
-    from scipy import stats
-
-    return stats.f.ppf(1.0 - alpha / n_lines, 2, np.asarray(H_dof, dtype=float))
+        return float(-np.log(p))
+    d = np.asarray(H_dof, dtype=float)
+    return d / 2.0 * (p ** (-2.0 / d) - 1.0)
 
 
 def m_estimator_covariance(
