@@ -256,3 +256,19 @@ def test_mismatch_threshold_is_the_family_wise_noise_quantile():
     e2 = rng.exponential(size=n)                         # |e|^2 / s^2, s known
     s2 = rng.chisquare(12, size=n) / 12                  # s_hat^2 / s^2 from 12 dof
     assert abs(np.mean(e2 / s2 > q[0]) - 0.005) < 0.001
+
+
+def test_rice_moments_of_noise_lines_are_those_of_a_row_wise_call():
+    """Lines with nu = 0 take one shared row (computed once), lines with nu > 0 their own: the
+    values are bit for bit those of each line computed alone, and at nu = 0 the closed forms
+    (cos2 = sin2 = 1/2, cos = 0, cos2_rho = sin2_rho = sqrt(pi/2)/2) to the rule's 1e-5."""
+    nu = np.array([0.0, 3.0, 0.0, 0.7])
+    mixed = fit.rice_moments(nu)
+    for i, v in enumerate(nu):
+        alone = fit.rice_moments(np.array([v]))
+        for k in mixed:
+            assert mixed[k][i] == alone[k][0], (k, v)
+    zero = fit.rice_moments(np.zeros(1))
+    np.testing.assert_allclose([zero["cos2"][0], zero["sin2"][0], zero["cos2_rho"][0]],
+                               [0.5, 0.5, np.sqrt(np.pi / 2) / 2], rtol=1e-5)
+    assert abs(zero["cos"][0]) < 1e-12

@@ -24,6 +24,7 @@ errors are linearised (:func:`linearised_covariance`), VAF as in :func:`variance
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -476,9 +477,28 @@ def rice_moments(nu: np.ndarray, n_grid: int = 2001) -> dict[str, np.ndarray]:
     nu = 0: cos2 = sin2 = 1/2, cos = 0, cos2_rho = sin2_rho = sqrt(pi/2)/2; for nu >> 1:
     cos2 -> 1, sin2 -> 1/nu^2, cos2_rho -> 1/nu, sin2_rho -> 1/nu^3.
     """
+    nu = np.atleast_1d(np.asarray(nu, dtype=float))
+    mismatched = nu != 0.0
+    if mismatched.all():
+        return _rice_moments(nu, n_grid)
+    # the noise-dominated lines (nu = 0, most of them) share one row, computed once per n_grid;
+    # each row of the trapezoid rule is its own, so the values are those of a row-wise call
+    noise = _rice_moments_of_noise(n_grid)
+    out = {k: np.full(nu.shape, v) for k, v in noise.items()}
+    if mismatched.any():
+        for k, v in _rice_moments(nu[mismatched], n_grid).items():
+            out[k][mismatched] = v
+    return out
+
+
+@functools.lru_cache(maxsize=4)
+def _rice_moments_of_noise(n_grid: int) -> dict[str, float]:
+    return {k: float(v[0]) for k, v in _rice_moments(np.zeros(1), n_grid).items()}
+
+
+def _rice_moments(nu: np.ndarray, n_grid: int) -> dict[str, np.ndarray]:
     from scipy.special import ive  # imported when first needed (start-up time)
 
-    nu = np.atleast_1d(np.asarray(nu, dtype=float))
     t = np.linspace(0.0, 1.0, n_grid)[None, :] * (nu[:, None] + 12.0)
     a = t * nu[:, None]
     gauss = np.exp(-0.5 * (t - nu[:, None]) ** 2)
