@@ -57,8 +57,8 @@ def unit_slips(pitch_mm: float = 0.297) -> list[tuple[float, str]]:
 def low_frequency_response(lines: pd.DataFrame, n_lines: int) -> tuple[float, float]:
     """(median gain [mm/(m/s^2)], mean phase [deg]) of the FRF at the ``n_lines`` lowest
     disturbance lines; the phase is the angle of the mean unit phasor (wraps at +-180)."""
-    lowest = lines.sort_values("omega").head(n_lines)
-    H = lowest["H_re"].to_numpy() + 1j * lowest["H_im"].to_numpy()
+    lowest = np.argsort(lines["omega"].to_numpy(), kind="stable")[:n_lines]
+    H = lines["H_re"].to_numpy()[lowest] + 1j * lines["H_im"].to_numpy()[lowest]
     gain = float(np.median(np.abs(H)))
     phase = float(np.degrees(np.angle(np.mean(H / np.abs(H)))))
     return gain, phase
@@ -91,10 +91,15 @@ def unit_cause(gain: float, reference: tuple[float, float, float], pitch_mm: flo
     return f"unit error: {best[1]}; corrected gain {best[2]:.3g} mm/(m/s^2)"
 
 
+#: What :func:`run_diagnostics` reads of a run's fits row (besides the run's keys): the delay,
+#: the bound flags, and the signal columns it names in its causes.
+RUN_FIELDS = ("tau", "at_bound_G", "at_bound_tau", "input", "target", "acceleration")
+
+
 def run_diagnostics(run: dict, lines: pd.DataFrame, correlation: float | None,
                     reference: tuple[float, float, float], settings: dict) -> list[dict]:
-    """The fired checks of one identified run (``run``: its fits row with G, tau and the
-    at_bound flags; ``lines``: its FRF lines; ``correlation``: of input and target)."""
+    """The fired checks of one identified run (``run``: its fits row with the run's keys and
+    :data:`RUN_FIELDS`; ``lines``: its FRF lines; ``correlation``: of input and target)."""
     s = {**DEFAULTS, **settings}
     ids = {k: run[k] for k in ("participant_id", "session", "run", "condition")}
     out = []
@@ -154,7 +159,7 @@ def with_input_target_correlation(fits: pd.DataFrame, windows) -> pd.DataFrame:
 
     values = [input_target_correlation(windows[window_key(run, "input")],
                                        windows[window_key(run, "target")])
-              for run in fits.to_dict("records")]
+              for run in fits[["session", "run", "condition"]].to_dict("records")]
     return fits.assign(input_target_correlation=[np.nan if v is None else v for v in values])
 
 
@@ -179,12 +184,17 @@ def plausibility_diagnostics(fits: pd.DataFrame, frf: pd.DataFrame, correlations
                                         strict=True)}
     rows = []
     groups = dict(iter(frf.groupby(keys, sort=False))) if len(frf) else {}
-    for run in fits.sort_values(keys).to_dict("records"):
+    references: dict[str, tuple[float, float, float]] = {}
+    # the columns run_diagnostics reads: a whole fits row costs more to build than the checks
+    fields = [*keys, *(c for c in RUN_FIELDS if c in fits.columns)]
+    for run in fits.sort_values(keys)[fields].to_dict("records"):
         key = tuple(run[k] for k in keys)
         lines = groups.get(key)
         if lines is None:
             continue
-        reference = gain_reference(appendix_b, run["condition"])
+        if run["condition"] not in references:
+            references[run["condition"]] = gain_reference(appendix_b, run["condition"])
+        reference = references[run["condition"]]
         spec = (conditions or {}).get(run["condition"], {})
         run = {**{c: spec[c] for c in ("input", "target", "acceleration") if c in spec}, **run}
         rows += run_diagnostics(run, lines, correlations.get(key), reference, settings or {})

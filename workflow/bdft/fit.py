@@ -844,18 +844,20 @@ def identification_runs(index: pd.DataFrame, session: str, conditions: dict) -> 
     name), ``acceleration``, ``input``, ``target``.
     """
     runs = io.analysable_runs(index, session, "pursuit")
-    parts = []
-    for name, spec in conditions.items():
-        sel = runs[runs["axis"] == spec["motion_axis"]].copy()
-        sel["condition"] = name
-        sel["acceleration"] = spec["acceleration"]
-        sel["input"] = spec["input"]
-        sel["target"] = spec["target"]
-        parts.append(sel)
-    if not parts:
+    if not conditions:
         return runs.iloc[0:0]
-    out = pd.concat(parts, ignore_index=True)
-    return out.sort_values(["participant_id", "session", "run", "condition"]).reset_index(drop=True)
+    # runs is sorted by participant, session and run (each once), so the rows sorted by those
+    # and the condition are: each run's row position, then the condition's name
+    axis = runs["axis"].to_numpy()
+    matches = [(np.flatnonzero(axis == spec["motion_axis"]), name, spec)
+               for name, spec in conditions.items()]
+    position = np.concatenate([rows for rows, _, _ in matches])
+    columns = {c: np.concatenate([np.full(rows.size, name if c == "condition" else spec[c])
+                                  for rows, name, spec in matches])
+               for c in ("condition", "acceleration", "input", "target")}
+    order = np.lexsort((columns["condition"], position))
+    out = runs.iloc[position[order]].reset_index(drop=True)
+    return out.assign(**{c: values[order] for c, values in columns.items()})
 
 
 def excited_bins() -> np.ndarray:
@@ -1006,13 +1008,11 @@ def _run_frfs(runs: pd.DataFrame, windows, settings: IdentificationSettings):
 def _identification_tables(records, frf_parts, summaries, results, settings, log):
     """(FRF table, fits table) of one participant's fitted runs, rows sorted."""
     keys = ["participant_id", "session", "run", "condition"]
-    fit_rows, frf_tables = [], []
+    fit_rows = []
     for run, lines, summary, result in zip(records, frf_parts, summaries, results, strict=True):
         H_model = frequency_response(settings.fit.structure, result.params,
                                      lines["omega"].to_numpy())
         ids = {k: run[k] for k in keys}
-        rest = [c for c in lines.columns if c not in ("k", "n", "omega")]
-        frf_tables.append(lines.assign(**ids)[[*ids, "k", "n", "omega", *rest]])
         row = {**ids, "structure": settings.fit.structure, **result.as_dict(),
                "vaf": variance_accounted_for(_complex_column(lines, "U"),
                                              _complex_column(lines, "A"), H_model),
@@ -1026,8 +1026,16 @@ def _identification_tables(records, frf_parts, summaries, results, settings, log
                 row["n_starts_converged"], row["n_starts"],
             )
         fit_rows.append(row)
-    if frf_tables:
-        frf_table = pd.concat(frf_tables, ignore_index=True).sort_values([*keys, "k"])
+    if frf_parts:
+        # one table of all runs' lines with the run's keys in front (built once: a per-run
+        # assign and column reorder cost more than the FRFs themselves)
+        lines = pd.concat(frf_parts, ignore_index=True)
+        n_lines = [len(part) for part in frf_parts]
+        ids = {k: np.repeat([run[k] for run in records], n_lines) for k in keys}
+        rest = [c for c in lines.columns if c not in ("k", "n", "omega")]
+        frf_table = pd.concat([pd.DataFrame(ids),
+                               lines[["k", "n", "omega", *rest]]], axis=1)
+        frf_table = frf_table.sort_values([*keys, "k"])
     else:
         frf_table = pd.DataFrame(columns=[*keys, "k", "n", "omega"])
     fits = pd.DataFrame(fit_rows, columns=None if fit_rows else keys)

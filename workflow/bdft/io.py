@@ -508,10 +508,12 @@ def check_columns(path, run: pd.DataFrame, columns) -> None:
                              f"(the log has: {', '.join(map(str, run.columns))})")
     if run.empty:
         raise RunError(path, "the log has no samples (only a header row)")
+    dtypes = run.dtypes
     for column in columns:
-        values = run[column]
-        if pd.api.types.is_numeric_dtype(values) and not pd.api.types.is_bool_dtype(values):
+        dtype = dtypes[column]
+        if pd.api.types.is_numeric_dtype(dtype) and not pd.api.types.is_bool_dtype(dtype):
             continue
+        values = run[column]
         bad = pd.to_numeric(values, errors="coerce").isna() & values.notna()
         first = int(np.flatnonzero(bad.to_numpy())[0]) if bad.any() else 0
         raise RunError(path, f"column {column} is not numeric: {int(bad.sum())} value(s) such "
@@ -807,10 +809,11 @@ def validate_participant_runs(participant_dir, participant_id: str, settings: di
     runs = list_participant_runs(participant_dir, participant_id)
     if runs.empty:
         raise CohortError(participant_dir, f"participant {participant_id} has no run logs")
+    listed = runs.to_dict("records")
     if select is not None:
-        runs = runs[[bool(select(run)) for run in runs.to_dict("records")]]
+        listed = [run for run in listed if select(run)]
     rows = []
-    for run in runs.to_dict("records"):
+    for run in listed:
         run = {k: (None if v is None or (isinstance(v, float) and math.isnan(v)) else v)
                for k, v in run.items()}
         row = _run_row(run, settings["conditions"])

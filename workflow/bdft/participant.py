@@ -87,7 +87,8 @@ def identify_batch(participants: list[str], params, directory, appendix_b: str, 
         index = io.validate_participant_runs(
             os.path.join(params["raw_dir"], participant), participant, qc_settings,
             on_invalid=params["on_invalid_run"], on_valid=keep, select=identification_log)
-        for run in index[index["status"] == "excluded"].itertuples():
+        excluded = index["status"] == "excluded"
+        for run in index[excluded].itertuples() if excluded.any() else ():
             log.warning("%s: excluded %s run %02d: %s: %s", participant, run.session, run.run,
                         run.invalid_file, run.reason)
         runs = fit.identification_runs(index, settings.session, settings.conditions)

@@ -135,14 +135,19 @@ def target_signal(t: np.ndarray, axis: str, realisation: int = 0) -> np.ndarray:
 
 
 def disturbance_bins(measurement_time_s: float = MEASUREMENT_TIME_S) -> np.ndarray:
-    """DFT bin indices n_d of the ten disturbance lines in a window of T_m seconds."""
-    return disturbance_table(measurement_time_s=measurement_time_s)["n"].to_numpy()
+    """DFT bin indices n_d of the ten disturbance lines in a window of T_m seconds (the same
+    bins for every T_m: the lines are defined as multiples of the base frequency 1/T_m)."""
+    return np.array(_DISTURBANCE_N, dtype=int)
 
 
 def target_bins(axis: str | None = None) -> np.ndarray:
     """DFT bin indices of the target lines of one screen axis, or of both when ``axis=None``."""
     axes = ("y", "z") if axis is None else (axis,)
-    return np.unique(np.concatenate([target_table(a)["n"].to_numpy() for a in axes]))
+    for a in axes:
+        if a not in _TARGET:
+            raise ValueError(f"target axis must be 'y' or 'z', got {a!r}")
+    # from Table 1's bins directly: this is called per run, building target_table costs more
+    return np.unique(np.concatenate([np.array(_TARGET[a][0], dtype=int) for a in axes]))
 
 
 def check_frequency_grid(
