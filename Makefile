@@ -15,12 +15,15 @@ all: $(STAMP)
 install: $(STAMP)
 
 # The exact versions and hashes of requirements.lock (every package, test and Slurm tools
-# included), then the package itself without resolving anything again.
+# included), then the package itself without resolving anything again. An editable install
+# leaves the package uncompiled: where bytecode cannot be written (PYTHONDONTWRITEBYTECODE, as in
+# many container images) every job would compile it again, so it is compiled here once.
 $(STAMP): pyproject.toml $(LOCK)
 	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet --require-hashes -r $(LOCK)
 	$(BIN)/python -m pip install --quiet --no-deps -e .
+	$(BIN)/python -m compileall -q workflow/bdft
 	touch $(STAMP)
 
 # Refresh the lock (and the conda env's pins, workflow/envs/bdft.yaml) after a change of

@@ -166,3 +166,36 @@ def test_coverage_interval_is_the_wilson_interval():
     low, high = validation.coverage_interval(95, 100)
     assert low < 0.95 < high
     assert np.isnan(validation.coverage_interval(0, 0)[0])
+
+
+def test_recovery_summary_reports_the_z_moments_and_takes_the_tables_gross_failures(tmp_path):
+    """Four runs in the average with omega z of -1, 0, 1, 2: mean 0.5, SD sqrt(5/3) by hand.
+    The recovery check writes gross_failure beside the table; the summary counts that column
+    (one run named 'omega', though its 30 % error at z 2 is no failure by gross_z 4), also as
+    recovery.tsv holds it when read back (an empty column is NaN)."""
+    rec = _recovery_rows([0.0, 0.0, 0.0, 30.0], [-1.0, 0.0, 1.0, 2.0])
+    for p in validation.PARAMETERS:
+        rec[f"se_{p}"] = 1.0
+        rec[f"{p}_covered"] = rec[f"{p}_z"].abs() <= 1.96
+        rec[f"{p}_covered_truth"] = rec[f"{p}_covered"]
+    rec = rec.assign(in_average=True, failed=False, degenerate=False)
+    limits = {"G": 40.0, "omega": 25.0, "zeta": 100.0, "tau": 40.0}
+    p95 = dict.fromkeys(validation.PARAMETERS, 50.0)
+
+    def summary(table):
+        out = validation.recovery_summary(table, p95, limits, (0.92, 0.97), gross_z=4.0)
+        return out.set_index("parameter")
+
+    computed = summary(rec)
+    assert computed.loc["omega", "mean_z"] == pytest.approx(0.5)
+    assert computed.loc["omega", "sd_z"] == pytest.approx(np.sqrt(5.0 / 3.0))
+    assert computed.loc["omega", "coverage"] == pytest.approx(0.75)
+    assert computed.loc["omega", "n_gross"] == 0
+    marked = rec.assign(gross_failure=["", "", "", "omega"])
+    assert summary(marked).loc["omega", "n_gross_in_average"] == 1
+    assert not summary(marked).loc["omega", "pass"]
+    path = tmp_path / "recovery.tsv"
+    rec.assign(gross_failure="").to_csv(path, sep="\t", index=False)
+    back = pd.read_csv(path, sep="\t", dtype={"participant_id": str, "session": str})
+    assert back["gross_failure"].isna().all()
+    assert summary(back).loc["all", "n_gross"] == 0

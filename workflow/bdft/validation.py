@@ -216,14 +216,19 @@ def recovery_summary(recovery: pd.DataFrame, p95_limits: dict, gross_error: dict
     an SE whose interval covers the truth) with its 95 % Wilson interval (coverage_ci_low,
     coverage_ci_high: the binomial uncertainty of a share of about 140 runs is +-3.6 points, so
     a calibrated estimator lands outside a 92-97 % band by chance in about a quarter of the
-    cohorts), n_with_se, median_abs_z (calibrated: 0.674), n_gross (all runs;
-    :func:`gross_failures` with ``gross_z``) and n_gross_in_average; pass = p95 <=
+    cohorts), n_with_se, median_abs_z (calibrated: 0.674), mean_z and sd_z (0 and 1), n_gross
+    (all runs; the table's ``gross_failure`` column, else :func:`gross_failures` with
+    ``gross_z``) and n_gross_in_average; pass = p95 <=
     ``p95_limits[p]`` and coverage
     within ``coverage_band`` and no gross failure in an average. ``median_limits`` (issue 4's
     fixed limits) are reported as ``median_limit`` but are not part of the pass rule. The
     ``all`` row: pass when every parameter passes; n_gross counts runs.
     """
-    gross = gross_failures(recovery, gross_error, gross_z)
+    if "gross_failure" in recovery:  # as recovery.tsv holds it (read back: empty is NaN)
+        gross = pd.Series(["" if pd.isna(v) else str(v) for v in recovery["gross_failure"]],
+                          index=recovery.index, dtype=str)
+    else:
+        gross = gross_failures(recovery, gross_error, gross_z)
     used = recovery["in_average"].to_numpy(bool)
     low, high = coverage_band
     rows = []
@@ -239,8 +244,8 @@ def recovery_summary(recovery: pd.DataFrame, p95_limits: dict, gross_error: dict
         bias = (recovery[f"{p}_mismatch_bias"] / recovery[f"se_{p}"])[has_se] \
             if f"{p}_mismatch_bias" in recovery else pd.Series(dtype=float)
         median_bias_z = float(np.median(np.abs(bias))) if len(bias) else np.nan
-        median_z = float(np.median(np.abs(recovery.loc[has_se, f"{p}_z"]))) if has_se.any() \
-            else np.nan
+        z = recovery.loc[has_se, f"{p}_z"].to_numpy(float)
+        median_z = float(np.median(np.abs(z))) if z.size else np.nan
         is_gross = gross.str.contains(rf"\b{p}\b", regex=True).to_numpy()
         n_gross_avg = int(np.sum(is_gross & used))
         p95 = float(np.percentile(err_used, 95)) if len(err_used) else np.nan
@@ -257,6 +262,8 @@ def recovery_summary(recovery: pd.DataFrame, p95_limits: dict, gross_error: dict
             "coverage_of_truth": coverage_truth, "median_abs_mismatch_bias_z": median_bias_z,
             "n_with_se": int(has_se.sum()), "median_abs_z": median_z,
             "calibrated_median_abs_z": CALIBRATED_MEDIAN_Z,
+            "mean_z": float(np.mean(z)) if z.size else np.nan,
+            "sd_z": float(np.std(z, ddof=1)) if z.size > 1 else np.nan,
             "gross_limit": float(gross_error[p]), "n_gross": int(is_gross.sum()),
             "n_gross_in_average": n_gross_avg,
             "pass_p95": ok_p95, "pass_coverage": ok_cov, "pass_gross": n_gross_avg == 0,

@@ -17,7 +17,8 @@ Measures, each in a fresh directory (nothing is reused from results/ of the repo
      runs of ten participant numbers in one batch and run the plausibility checks; the cohort
      check done before; wall time of the whole `snakemake` command) against a plain script
      that loops over the runs, reads each log, computes the FRF and calls bdft.fit.fit_frf
-     once per run (the `plain-identification` subcommand of this file);
+     once per run (the `plain-identification` subcommand of this file); each side three
+     times, alternating, and the medians compared;
   i  importing and validating (issue 12), on its own simulated cohort of 18 participants:
      reading every contract log once (pandas) against `bdft validate RAW_DIR` (wall time of the
      command, and of bdft.io.judge_cohort in this process: the limit is 1.5x the read); the
@@ -51,6 +52,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import yaml
 
@@ -62,6 +64,8 @@ DEFAULT_CONFIG = REPO / "config.yaml"
 OUT = REPO / "results" / "bench"
 ENV = dict(os.environ, PYTHONHASHSEED="0", MPLBACKEND="Agg")
 SKIP_TABLE = re.compile(r"(^|/)(benchmarks|logs)/")
+#: runs of each side of (g), whose medians are compared
+G_REPEATS = 3
 
 
 # --- running things -------------------------------------------------------------------------
@@ -424,15 +428,26 @@ def main(argv: list[str] | None = None) -> None:
             snakemake(work, cfg, f"results/{name}/qc/cohort.tsv", cores=args.cores,
                       name="validate")
             fits = identification_targets(REPO, name, participants_of(indep_raw))
-            wf_id = snakemake(work, cfg, *fits, cores=args.cores, name="identify")
-            plain = run([sys.executable, __file__, "plain-identification", str(indep_raw),
-                         str(root / f"{name}_plain_fits.tsv")],
-                        root / "bench-logs" / f"{name}_plain.log")
+            # each side G_REPEATS times, alternating (the identification forced to rerun):
+            # the medians, so that one disturbed run does not decide a ratio of a few seconds
+            wf_runs, plain_runs = [], []
+            for i in range(G_REPEATS):
+                extra = ("--forcerun", "identify_batch") if i else ()
+                wf_runs.append(snakemake(work, cfg, *fits, cores=args.cores, extra=extra,
+                                         name=f"identify{i}"))
+                plain_runs.append(run([sys.executable, __file__, "plain-identification",
+                                       str(indep_raw), str(root / f"{name}_plain_fits.tsv")],
+                                      root / "bench-logs" / f"{name}_plain{i}.log"))
+            wf_s = float(np.median([t.seconds for t in wf_runs]))
+            plain_s = float(np.median([t.seconds for t in plain_runs]))
             agreement = compare_fits(work, fits, root / f"{name}_plain_fits.tsv")
             record("g", f"identification of an independent cohort ({n} participants), workflow",
-                   wf_id.seconds, plain_script_s=round(plain.seconds, 1),
-                   speedup=round(plain.seconds / wf_id.seconds, 2), participants=n,
-                   cpu_s=round(wf_id.cpu_s, 1), plain_script_cpu_s=round(plain.cpu_s, 1),
+                   wf_s, plain_script_s=round(plain_s, 2),
+                   speedup=round(plain_s / wf_s, 2), participants=n, repeats=G_REPEATS,
+                   workflow_runs_s="/".join(f"{t.seconds:.2f}" for t in wf_runs),
+                   plain_runs_s="/".join(f"{t.seconds:.2f}" for t in plain_runs),
+                   cpu_s=round(float(np.median([t.cpu_s for t in wf_runs])), 1),
+                   plain_script_cpu_s=round(float(np.median([t.cpu_s for t in plain_runs])), 1),
                    **agreement)
             if not args.keep:
                 shutil.rmtree(root / name)

@@ -21,7 +21,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import yaml
 
@@ -49,29 +48,30 @@ def run_seed(workdir: Path, seed: int, cores: int) -> Path:
     return work / base / "recovery.tsv"
 
 
-def coverage_rows(label: str, recovery: pd.DataFrame) -> list[dict]:
-    """Per parameter: the calibration statistics of one recovery table (runs in an average)."""
-    used = (recovery["in_average"].astype(str).str.lower() == "true").to_numpy()
-    gross = recovery["gross_failure"].fillna("").astype(str) if "gross_failure" in recovery \
-        else pd.Series("", index=recovery.index)
-    rows = []
-    for p in validation.PARAMETERS:
-        has_se = used & np.isfinite(recovery[f"se_{p}"].to_numpy(float))
-        z = recovery.loc[has_se, f"{p}_z"].to_numpy(float)
-        covered = int(recovery.loc[has_se, f"{p}_covered"].astype(bool).sum())
-        low, high = validation.coverage_interval(covered, int(has_se.sum()))
-        rows.append({
-            "cohort": label, "parameter": p, "n_with_se": int(has_se.sum()),
-            "coverage": covered / max(int(has_se.sum()), 1), "coverage_ci_low": low,
-            "coverage_ci_high": high,
-            "coverage_of_truth": float(recovery.loc[has_se, f"{p}_covered_truth"]
-                                       .astype(bool).mean()),
-            "mean_z": float(np.mean(z)), "sd_z": float(np.std(z, ddof=1)),
-            "median_abs_z": float(np.median(np.abs(z))),
-            "n_gross_in_average": int((gross.str.contains(rf"\b{p}\b", regex=True)
-                                       & used).sum()),
-        })
-    return rows
+#: The columns of validation.recovery_summary this script pools over seeds.
+COLUMNS = ["parameter", "n_with_se", "coverage", "coverage_ci_low", "coverage_ci_high",
+           "coverage_of_truth", "mean_z", "sd_z", "median_abs_z", "n_gross_in_average"]
+
+
+def validation_settings() -> dict:
+    """The default study's validation settings, with the schema's defaults filled in."""
+    from snakemake.utils import validate
+
+    config = yaml.safe_load((REPO / "config.yaml").read_text())
+    validate(config, str(REPO / "workflow/schemas/config.schema.yaml"))
+    return config["validation"]
+
+
+def coverage_rows(label: str, recovery: pd.DataFrame, settings: dict) -> list[dict]:
+    """Per parameter: the calibration statistics of one recovery table (runs in an average),
+    as the recovery check computes them (validation.recovery_summary with ``settings``, the
+    config's validation section)."""
+    summary = validation.recovery_summary(
+        recovery, settings["recovery_p95_limits"], settings["gross_error"],
+        tuple(settings["coverage_band"]), gross_z=settings["gross_z"],
+        confidence=settings["confidence"])
+    summary = summary[summary["parameter"].isin(validation.PARAMETERS)]
+    return [{"cohort": label, **row} for row in summary[COLUMNS].to_dict("records")]
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -81,13 +81,14 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--cores", type=int, default=2)
     args = ap.parse_args(argv)
+    settings = validation_settings()
     tables, rows = [], []
     for seed in args.seeds:
         recovery = pd.read_csv(run_seed(args.workdir, seed, args.cores), sep="\t",
                                dtype={"participant_id": str, "session": str})
-        rows += coverage_rows(str(seed), recovery)
+        rows += coverage_rows(str(seed), recovery, settings)
         tables.append(recovery)
-    rows += coverage_rows("pooled", pd.concat(tables, ignore_index=True))
+    rows += coverage_rows("pooled", pd.concat(tables, ignore_index=True), settings)
     table = pd.DataFrame(rows)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     table.to_csv(args.out, sep="\t", index=False, float_format="%.4g")

@@ -16,10 +16,10 @@ with rule_logging(snakemake) as log:
     pseudo = validation.pseudo_truth_of(
         pd.read_csv(snakemake.input.pseudo_truth, sep="\t", dtype=dtypes), cost)
     recovery = validation.recovery_table(est, truth, p.confidence, pseudo)
+    recovery["gross_failure"] = validation.gross_failures(recovery, p.gross_error, p.gross_z)
     summary = validation.recovery_summary(recovery, p.p95_limits, p.gross_error,
                                           tuple(p.coverage_band), p.median_limits, p.gross_z,
                                           p.confidence)
-    recovery["gross_failure"] = validation.gross_failures(recovery, p.gross_error, p.gross_z)
     io.write_tsv(recovery, snakemake.output.recovery)
     io.write_tsv(summary, snakemake.output.summary)
     for row in summary.to_dict("records"):
