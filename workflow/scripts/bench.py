@@ -432,7 +432,8 @@ def main(argv: list[str] | None = None) -> None:
             # the medians, so that one disturbed run does not decide a ratio of a few seconds
             wf_runs, plain_runs = [], []
             for i in range(G_REPEATS):
-                extra = ("--forcerun", "identify_batch") if i else ()
+                # (one token: --forcerun takes every word after it, the targets too)
+                extra = ("--forcerun=identify_batch",) if i else ()
                 wf_runs.append(snakemake(work, cfg, *fits, cores=args.cores, extra=extra,
                                          name=f"identify{i}"))
                 plain_runs.append(run([sys.executable, __file__, "plain-identification",
