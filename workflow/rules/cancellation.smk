@@ -119,6 +119,9 @@ rule cancel_evaluation:
         "results/{cohort}/logs/cancel_evaluation/cancel_evaluation.log",
     benchmark:
         "results/{cohort}/benchmarks/cancel_evaluation.tsv"
+    # the longest chain to the report (cancellation, then the statistics and their figures):
+    # started before the other jobs that become ready with the SA/OSFA models
+    priority: 10
     conda:
         "../envs/bdft.yaml"
     threads: 1

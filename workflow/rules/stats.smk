@@ -100,9 +100,10 @@ rule test_hypotheses:
         "../scripts/test_hypotheses.py"
 
 
-# Appendix C, per condition (one job draws every condition's): the Eq. C.1-normalised scatter
-# plots (C-1 to C-6), each point labelled with the participant's number and each panel with its
-# Pearson r, and the change of BDFT between sessions against the days between them (C-7, C-8).
+# Appendix C, per condition (a job per condition: the figures are the last step before the
+# report, and the two conditions' run side by side): the Eq. C.1-normalised scatter plots (C-1
+# to C-6), each point labelled with the participant's number and each panel with its Pearson r,
+# and the change of BDFT between sessions against the days between them (C-7, C-8).
 STATS_FIGURE_KINDS = {
     # name: (caption file, figure label, session)
     "bdft_identification": (
@@ -130,20 +131,19 @@ rule plot_stats:
         correlations="results/{cohort}/stats/correlations.tsv",
     output:
         **{
-            f"{name}_{c}": report(
-                f"results/{{cohort}}/stats/figures/{name}_{c}.png",
+            name: report(
+                f"results/{{cohort}}/stats/figures/{name}_{{condition}}.png",
                 caption=f"../../report/{caption}",
                 category="Between-subject variability",
-                subcategory=c,
+                subcategory="{condition}",
                 labels={"figure": label, "session": session},
             )
-            for c in conditions()
             for name, (caption, label, session) in STATS_FIGURE_KINDS.items()
         },
     log:
-        "results/{cohort}/logs/plot_stats/plot_stats.log",
+        "results/{cohort}/logs/plot_stats/{condition}.log",
     benchmark:
-        "results/{cohort}/benchmarks/plot_stats.tsv"
+        "results/{cohort}/benchmarks/plot_stats/{condition}.tsv"
     conda:
         "../envs/bdft.yaml"
     threads: 1
@@ -152,7 +152,6 @@ rule plot_stats:
         runtime=10,
     params:
         svg=config["figures"]["svg"],
-        conditions=conditions(),
         sessions=config["sessions"],
     script:
         "../scripts/plot_stats.py"

@@ -51,7 +51,7 @@ def place_labels(ax, x, y, labels, fontsize: float = 7, draw: bool = True, **kwa
     """
     fig = ax.figure
     if draw:
-        fig.canvas.draw()
+        fig.draw_without_rendering()  # the layout, without rasterising the figure
     renderer = fig.canvas.get_renderer()
     pts = ax.transData.transform(np.column_stack([np.asarray(x, float), np.asarray(y, float)]))
     r = 3.0 * fig.dpi / 72.0  # marker radius in pixels (s = 20 scatter markers)
@@ -90,7 +90,7 @@ def label_axes(fig, pending: dict, fontsize: float = 7) -> None:
     todo = [(ax, pts) for ax, pts in todo if len(pts[2])]
     if not todo:
         return
-    fig.canvas.draw()
+    fig.draw_without_rendering()
     for ax, (x, y, labels) in todo:
         place_labels(ax, x, y, labels, fontsize=fontsize, draw=False)
 
