@@ -871,7 +871,8 @@ def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str,
     sa_idx = sa.set_index(["participant_id", "condition"])
     osfa_idx = osfa.set_index("condition")
     pp_idx = pp.set_index(["participant_id", "condition"])
-    loro = leave_one_run_out(fits, structure, mask, pp_min_participants, usable)
+    # the variance components just estimated (a second estimate would refit every MixedLM)
+    loro = leave_one_run_out(fits, structure, mask, pp_min_participants, usable, pp_components)
     vaf_rows = []
     for key, lines in frf.groupby(list(KEYS), sort=True):
         ids = dict(zip(KEYS, key, strict=True))
@@ -918,7 +919,8 @@ LORO_LEVELS = ("SA", "OSFA", "PP")
 
 
 def leave_one_run_out(fits: pd.DataFrame, structure: str, included=None,
-                      pp_min_participants: int = PP_MIN_PARTICIPANTS, usable=None) -> dict:
+                      pp_min_participants: int = PP_MIN_PARTICIPANTS, usable=None,
+                      components: pd.DataFrame | None = None) -> dict:
     """SA, OSFA and PP models of every run fitted without that run (Fig. 11, out of sample).
 
     Only the runs of ``included`` enter the averages (a run left out is still evaluated).
@@ -928,6 +930,8 @@ def leave_one_run_out(fits: pd.DataFrame, structure: str, included=None,
     condition's variance components of all runs held fixed (one run of N moves them by
     O(1/N); refitting MixedLM per run would cost a fit per run and parameter). A participant
     with a single run has no SA_-r or PP_-r (its OSFA_-r leaves the participant out).
+    ``components``: those variance components when the caller has them (the second return
+    value of :func:`partial_pooling` with the same runs and settings), else computed here.
     Returns {(participant_id, session, run, condition, level): {parameter: value}}.
     """
     names = list(STRUCTURES[structure])
@@ -935,7 +939,9 @@ def leave_one_run_out(fits: pd.DataFrame, structure: str, included=None,
     mask = np.ones(len(fits), dtype=bool) if included is None else np.asarray(included, bool)
     out: dict = {}
     usable = np.ones(len(fits), bool) if usable is None else np.asarray(usable, bool)
-    _, comp = partial_pooling(fits, structure, mask, pp_min_participants, usable)
+    comp = components
+    if comp is None:
+        _, comp = partial_pooling(fits, structure, mask, pp_min_participants, usable)
     comp = comp.set_index(["condition", "parameter"])
     for condition, grp in fits.groupby("condition", sort=True):
         X = grp[names].to_numpy(float)
