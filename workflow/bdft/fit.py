@@ -797,10 +797,8 @@ def _fit_eq5(structure, omega, H_hat, X, costs, lo, hi, settings, group_rows=Non
                          settings.mm_iterations, run_of_row)
     best = [np.flatnonzero(run_of_row == r)[np.argmin(Jr[run_of_row == r])] for r in range(n_runs)]
     X_best = Xr[best]
-    if group_rows is None:
-        return _polish_eq5(structure, omega, H_hat, X_best, lo, hi)
     X_out, J_out = np.empty_like(X_best), np.empty(n_runs)
-    for g in group_rows:
+    for g in group_rows if group_rows is not None else _group_rows(None, n_runs):
         X_out[g], J_out[g] = _polish_eq5(structure, omega, H_hat[g], X_best[g], lo, hi)
     return X_out, J_out
 

@@ -20,14 +20,11 @@ import numpy as np
 import pandas as pd
 
 from bdft import cancel, diagnostics, fit, io, models
+from bdft.runtime import IDENTIFICATION_KINDS, PARTICIPANT_FILES
 
-#: The tables of one participant in an identification batch's directory (rule identify_batch),
-#: names relative to the directory (bdft.runtime.participant_files finds them).
-IDENTIFICATION_FILES = {
-    "frf": "{participant}_frf.tsv",
-    "fits": "{participant}_fits.tsv",
-    "diagnostics": "{participant}_diagnostics.tsv",
-}
+#: The tables of one participant in an identification batch's directory (rule identify_batch):
+#: the file names of bdft.runtime.PARTICIPANT_FILES, which participant_files finds there.
+IDENTIFICATION_FILES = {k: os.path.basename(PARTICIPANT_FILES[k]) for k in IDENTIFICATION_KINDS}
 
 
 def identification_paths(directory, participant: str) -> dict[str, str]:
