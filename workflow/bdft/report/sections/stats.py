@@ -1,0 +1,140 @@
+"""Sections between-subject variability (IV.A.3, Table 4, App. C) and hypotheses H1-H3."""
+
+from __future__ import annotations
+
+import pandas as pd
+
+from ..blocks import Section, details, h3, long_table, note, readable_variables, table_block
+from ..context import ReportContext
+from ..format import (
+    NOT_TRANSCRIBED,
+    PAPER_LABEL,
+    SKIPPED_NO_EVALUATION,
+    VARIABLE_LABELS,
+    _as_bool,
+    _fmt,
+)
+from ..paper import paper_r, table4_compare, thesis_verdicts
+from ..scorecard import OUTCOME_STYLE, judge_verdict, scorecard_rows, worst
+from ..summaries import condition_order, table4_r
+from .common import _skipped, assemble, make_section, paper_section_details
+
+
+def between_subject_verdict(ctx: ReportContext, table4: pd.DataFrame, alpha: float
+                            ) -> tuple[str, str]:
+    """Table 4 verdict: r of BDFT share ~ G beside the thesis' r, then significance (Holm and
+    uncorrected, since the thesis applied no correction)."""
+    conds = condition_order(table4["condition"].astype(str), ctx.config)
+    row = next((r for r in scorecard_rows(ctx) if r["claim"].startswith("Table 4")), None)
+    outcome = row["outcome"] if row else "n/a"
+    rs = ", ".join(f"{_fmt(table4_r(table4, 'bdft_identification_pct', 'G', c), '', 2)} {c}"
+                   for c in conds)
+    thesis_r = paper_r(ctx.paper.get("table4_correlations"), "fd_variance_share", "G")
+    text = (f"BDFT share ~ G: r = {rs} (thesis Table 4: r = {thesis_r}; reproduced: {outcome})")
+    n = int(table4["r"].notna().sum())
+    if "significant_holm" in table4.columns:
+        sig = table4[_as_bool(table4["significant_holm"])]
+        names = [f"{VARIABLE_LABELS.get(r.x, r.x)} ~ {VARIABLE_LABELS.get(r.y, r.y)} "
+                 f"{r.condition} (r = {r.r:.2f})" for r in sig.itertuples()]
+        text += (f"; {len(sig)} of {n} Table 4 correlations significant after Holm "
+                 f"(α = {alpha:g})" + (": " + "; ".join(names) if names else ""))
+    if "p_value" in table4.columns:
+        raw = int((table4["p_value"] < alpha).sum())
+        text += (f"; {raw} of {n} with uncorrected p < {alpha:g}. The thesis applied no "
+                 "multiple-comparison correction, so compare r, not significance")
+    return text, OUTCOME_STYLE[outcome]
+
+
+def section_between_subject(ctx: ReportContext) -> Section:
+    """Table 4 correlations with the thesis' r; session change (App. C)."""
+    parts: list[dict] = []
+    corr = ctx.table("stats/correlations")
+    verdict, kind = "stats/correlations.tsv not available", "bad"
+    alpha = float(ctx.config.get("stats", {}).get("alpha", 0.05))
+    if corr is not None and not corr.empty:
+        table4 = corr[corr["analysis"] == "table4"] if "analysis" in corr.columns else corr
+        others = corr[corr["analysis"] != "table4"] if "analysis" in corr.columns else None
+        table4 = table4_compare(table4, ctx.paper.get("table4_correlations"))
+        cols = ["condition", "x", "y", "n", "r", "ci_low", "ci_high", "p_value", "p_holm",
+                "thesis r (Table 4)", "reason"]
+        cols = [c for c in cols if c in table4.columns
+                and not (c == "reason" and table4[c].isna().all())]
+        shown = readable_variables(table4[cols])
+        key = table4["x"].astype(str).eq("bdft_identification_pct").to_numpy()
+        table_args = dict(paper_columns=["thesis r (Table 4)"], max_rows=120,
+                          headers={"x": "row variable", "y": "column variable",
+                                   "ci_low": "r CI low", "ci_high": "r CI high"},
+                          decimals={"ci_low": 2, "ci_high": 2})
+        parts.append(h3("Pearson correlations (Table 4), identification session: "
+                        "BDFT share vs the SA parameters"))
+        parts.append(table_block(
+            shown[key], **table_args,
+            caption=f"95 % Fisher-z CI, Holm-corrected p over the {len(table4)} correlations "
+                    f"of the table; {PAPER_LABEL} r shaded"))
+        if (~key).any():
+            parts.append(details(f"The other Table 4 correlations: anthropometrics vs BDFT share "
+                                 f"and parameters ({int((~key).sum())} rows)",
+                                 table_block(shown[~key], **table_args)))
+        if others is not None and not others.empty:
+            oc = [c for c in ("analysis", "session", "condition", "x", "y", "n", "r", "ci_low",
+                              "ci_high", "p_value", "p_holm", "reason") if c in others.columns]
+            parts.append(long_table(
+                "Evaluation-day BDFT and change between sessions (App. C)",
+                readable_variables(others[oc]), decimals={"ci_low": 2, "ci_high": 2},
+                headers={"x": "x", "y": "y", "ci_low": "r CI low", "ci_high": "r CI high"}))
+        computed = table4["r"].notna().sum() if "r" in table4.columns else 0
+        if computed == 0:
+            reason = (str(table4["reason"].dropna().iloc[0]) if "reason" in table4.columns
+                      and table4["reason"].notna().any() else "no data")
+            verdict, kind = f"Table 4 correlations not computed ({reason})", "skip"
+        else:
+            verdict, kind = between_subject_verdict(ctx, table4, alpha)
+    change = ctx.table("stats/session_change")
+    if change is not None:
+        if ctx.has_evaluation:
+            parts.append(long_table("Change of BDFT between sessions (Fig. 15, C-7, C-8)",
+                                    change, max_rows=400))
+        else:
+            parts.append(note(f"Session change: {SKIPPED_NO_EVALUATION}."))
+    parts.append(paper_section_details(ctx, "between-subject"))
+    return make_section("between-subject", assemble(verdict, kind, parts, ctx.figures.get("between-subject", []), section="between-subject"))
+
+
+def section_hypotheses(ctx: ReportContext) -> Section:
+    """H1-H3: estimate, CI, p, verdict beside the thesis' verdicts."""
+    skipped = _skipped(ctx, "hypotheses")
+    if skipped:
+        return skipped
+    parts: list[dict] = []
+    hyp = ctx.table("stats/hypotheses")
+    verdict, kind = "stats/hypotheses.tsv not available", "bad"
+    if hyp is not None and not hyp.empty:
+        hyp = hyp.copy()
+        thesis = thesis_verdicts(ctx.paper.get("hypotheses_verdicts"))
+        hyp["thesis verdict"] = [thesis.get(str(h), NOT_TRANSCRIBED) if str(c) == "both" else ""
+                                 for h, c in zip(hyp["hypothesis"], hyp["condition"], strict=True)]
+        first = ["hypothesis", "condition", "model", "estimand", "estimate", "ci_low", "ci_high",
+                 "p_value", "n", "verdict", "thesis verdict"]
+        cols = [c for c in first if c in hyp.columns]
+        parts.append(h3("Tests (stats/hypotheses.tsv)"))
+        parts.append(table_block(hyp[cols], paper_columns=["thesis verdict"],
+                                caption="the row with condition 'both' is the hypothesis' verdict; "
+                                f"{PAPER_LABEL} verdict shaded"))
+        detail = [c for c in ("hypothesis", "condition", "model", "test", "alternative",
+                              "statistic", "shapiro_p", "assumptions", "detail") if c in hyp.columns]
+        if len(detail) > 3:
+            parts.append(details("Tests, assumption checks and details", table_block(hyp[detail])))
+        overall = hyp[hyp["condition"].astype(str) == "both"] if "condition" in hyp else hyp
+        if overall.empty:
+            overall = hyp
+        summary = (overall.groupby("hypothesis")["verdict"]
+                   .apply(lambda v: "/".join(sorted(set(map(str, v))))))
+        verdict = "; ".join(
+            f"{h} {v} (thesis: {thesis.get(str(h), NOT_TRANSCRIBED)})" for h, v in summary.items())
+        kind = OUTCOME_STYLE[worst(judge_verdict(str(v), thesis.get(str(h)))
+                                   for h, v in summary.items())]
+    mixed = ctx.table("stats/mixed_model")
+    if mixed is not None:
+        parts.extend([h3("Linear mixed model for H2 (stats/mixed_model.tsv)"), table_block(mixed)])
+    parts.append(paper_section_details(ctx, "hypotheses"))
+    return make_section("hypotheses", assemble(verdict, kind, parts, ctx.figures.get("hypotheses", []), section="hypotheses", optional=True))
