@@ -17,10 +17,10 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from bdft import cli, diagnostics, fit, io, labimport, simulate
+from bdft import cli, diagnostics, identification, io, labimport, simulate
 
 CONFIG = cli.load_config(None)
-SETTINGS = fit.IdentificationSettings.from_config(CONFIG)
+SETTINGS = identification.IdentificationSettings.from_config(CONFIG)
 
 
 @pytest.fixture(scope="module")
@@ -52,10 +52,10 @@ def identify(raw: Path) -> pd.DataFrame:
         windows: dict = {}
         index = io.validate_participant_runs(
             raw / pid, pid, {k: CONFIG[k] for k in ("qc", "signals", "conditions")},
-            on_valid=lambda row, table, w=windows: w.update(fit.run_identification_windows(
+            on_valid=lambda row, table, w=windows: w.update(identification.run_identification_windows(
                 row, table, SETTINGS.session, SETTINGS.conditions)))
-        runs = fit.identification_runs(index, SETTINGS.session, SETTINGS.conditions)
-        fits.append(fit.identify_participant(runs, SETTINGS, windows=windows)[1].assign(
+        runs = identification.identification_runs(index, SETTINGS.session, SETTINGS.conditions)
+        fits.append(identification.identify_participant(runs, SETTINGS, windows=windows)[1].assign(
             n_liftoffs=runs["n_liftoffs"].to_numpy()))
     return pd.concat(fits, ignore_index=True)
 
@@ -316,13 +316,13 @@ def _diagnose(raw: Path) -> pd.DataFrame:
         windows: dict = {}
         index = io.validate_participant_runs(
             raw / pid, pid, on_valid=lambda row, table, w=windows: w.update(
-                fit.run_identification_windows(row, table, SETTINGS.session, SETTINGS.conditions)))
-        runs = fit.identification_runs(index, SETTINGS.session, SETTINGS.conditions)
-        frf_tables.append(fit.identify_participant(runs, SETTINGS, windows=windows)[0])
+                identification.run_identification_windows(row, table, SETTINGS.session, SETTINGS.conditions)))
+        runs = identification.identification_runs(index, SETTINGS.session, SETTINGS.conditions)
+        frf_tables.append(identification.identify_participant(runs, SETTINGS, windows=windows)[0])
         for run in runs.to_dict("records"):
             correlations[(pid, run["session"], run["run"], run["condition"])] = \
-                diagnostics.input_target_correlation(windows[fit.window_key(run, "input")],
-                                                     windows[fit.window_key(run, "target")])
+                diagnostics.input_target_correlation(windows[identification.window_key(run, "input")],
+                                                     windows[identification.window_key(run, "target")])
     appendix_b = pd.read_csv(Path(__file__).parents[1] / "resources/paper/appendix_b_parameters.tsv",
                              sep="\t")
     table = diagnostics.plausibility_diagnostics(fits, pd.concat(frf_tables), correlations,

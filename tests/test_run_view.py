@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from bdft import cancel, cli, fit, frf, io, models, signals, simulate
+from bdft import cancel, cli, fit, frf, identification, io, models, signals, simulate
 from bdft.figures import run_view
 
 REPO = Path(__file__).resolve().parents[1]
@@ -27,7 +27,7 @@ def cohort(tmp_path_factory):
 
 def _view(root: Path, run: int, condition: str | None = None, model=None):
     config = cli.load_config(None)
-    settings = fit.IdentificationSettings.from_config(config)
+    settings = identification.IdentificationSettings.from_config(config)
     runs = io.list_participant_runs(root / "raw" / "sub-01", "sub-01")
     entities = runs[(runs["session"] == "ses-1") & (runs["run"] == run)].iloc[0].to_dict()
     condition = condition or io.condition_of(entities["axis"], config["conditions"])
@@ -89,7 +89,7 @@ def test_frf_points_and_model_are_the_runs(cohort):
     bins = signals.disturbance_bins()
     lines, _ = frf.analyse_window(log["touch_y"].to_numpy()[window],
                                   log["accel_y"].to_numpy()[window],
-                                  log["target_y"].to_numpy()[window], bins, fit.excited_bins(), 3)
+                                  log["target_y"].to_numpy()[window], bins, identification.excited_bins(), 3)
     H = lines["H_re"].to_numpy() + 1j * lines["H_im"].to_numpy()
     points, model_line = ax_mag.get_lines()[0], ax_mag.get_lines()[-1]
     np.testing.assert_allclose(points.get_xdata(), bins * 2 * np.pi / 81.92)

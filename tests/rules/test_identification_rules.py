@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from bdft import cancel, diagnostics, fit, io, models
+from bdft import cancel, diagnostics, fit, identification, io, models
 from conftest import REPO, TINY_CONFIG
 from snakemake.utils import validate
 
@@ -68,15 +68,15 @@ def test_identify_batch(run_rule):
     # byte for byte
     config = yaml.safe_load(TINY_CONFIG.read_text())
     validate(config, str(REPO / "workflow/schemas/config.schema.yaml"))  # the schema's defaults
-    settings = fit.IdentificationSettings.from_config(config)
+    settings = identification.IdentificationSettings.from_config(config)
     for participant in PARTICIPANTS:
         own = index[index["participant_id"] == participant]
-        runs = fit.identification_runs(own, settings.session, settings.conditions)
+        runs = identification.identification_runs(own, settings.session, settings.conditions)
         runs["log_path"] = [str(workdir / p) for p in runs["log_path"]]
-        frf_again, fits_again = fit.identify_participant(runs, settings)
+        frf_again, fits_again = identification.identify_participant(runs, settings)
         # the job adds each run's touch/target correlation for the plausibility checks
         fits_again = diagnostics.with_input_target_correlation(
-            fits_again, fit.identification_windows(runs))
+            fits_again, identification.identification_windows(runs))
         io.write_tsv(frf_again, workdir / "frf_again.tsv")
         assert ((workdir / "frf_again.tsv").read_bytes()
                 == (workdir / batch / f"{participant}_frf.tsv").read_bytes())

@@ -140,18 +140,18 @@ The settings (sessions, conditions, fit bounds) are those of the workflow config
 
 def cmd_identify(args) -> int:
     started = time.perf_counter()
-    from bdft import fit, io, models
+    from bdft import identification, io, models
 
     config = load_config(args.config)
-    settings = fit.IdentificationSettings.from_config(config)
+    settings = identification.IdentificationSettings.from_config(config)
     structure = settings.fit.structure
     index = participant_run_index(args.raw_dir, args.participant, settings.session)
-    runs = fit.identification_runs(index, settings.session, settings.conditions)
+    runs = identification.identification_runs(index, settings.session, settings.conditions)
     if runs.empty:
         raise UserError(f"{args.participant} has no identification runs (non-training pursuit "
                         f"runs with motion) in {settings.session} of {args.raw_dir}")
     t_fit = time.perf_counter()
-    _, fits = fit.identify_participant(runs, settings)
+    _, fits = identification.identify_participant(runs, settings)
     # failed fits (degenerate, or at a bound with a low VAF) stay out of the SA model, as in
     # the workflow's build_models, unless the config includes them
     fit_config = config.get("fit", {})
@@ -357,11 +357,11 @@ def _read_model(path: str) -> dict:
 
 
 def cmd_plot_run(args) -> int:
-    from bdft import fit, io
+    from bdft import identification, io
     from bdft.figures import run_view
 
     config = load_config(args.config)
-    settings = fit.IdentificationSettings.from_config(config)
+    settings = identification.IdentificationSettings.from_config(config)
     session = _session_label(args.session)
     runs = io.list_participant_runs(_participant_dir(args.raw_dir, args.participant),
                                     args.participant)

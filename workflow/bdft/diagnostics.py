@@ -153,9 +153,9 @@ def input_target_correlation(u: np.ndarray, target: np.ndarray) -> float | None:
 
 def with_input_target_correlation(fits: pd.DataFrame, windows) -> pd.DataFrame:
     """``fits`` with ``input_target_correlation``: of each run's input and target over its
-    measurement window (``windows``: the identification windows, bdft.fit.window_key). What
+    measurement window (``windows``: the identification windows, bdft.identification.window_key). What
     rule identify_batch keeps for :func:`plausibility_diagnostics`, which reads no log."""
-    from bdft.fit import window_key
+    from bdft.identification import window_key
 
     values = [input_target_correlation(windows[window_key(run, "input")],
                                        windows[window_key(run, "target")])

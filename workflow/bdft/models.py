@@ -112,6 +112,19 @@ def batch_response(structure: str, X: np.ndarray, omega: np.ndarray, jac: bool =
     raise ValueError(f"unknown model structure {structure!r}; known: {sorted(STRUCTURES)}")
 
 
+def variance_accounted_for(U_line: np.ndarray, A_line: np.ndarray, H_model: np.ndarray) -> float:
+    """VAF [%] of the disturbance-frequency part of the input explained by a model.
+
+    VAF = (1 - sum_k |U_k - H(j w_k) A_k|^2 / sum_k |U_k|^2) * 100 over the disturbance lines
+    k, with U_k, A_k the DFT line amplitudes of input and acceleration. sum_k |U_k|^2 / 2 is
+    the variance of u at the disturbance frequencies (Parseval), sum_k |U_k - H A_k|^2 / 2 the
+    variance of the model's residual there; 100 % means the model reproduces that part of u.
+    """
+    U_line = np.asarray(U_line)
+    resid = U_line - np.asarray(H_model) * np.asarray(A_line)
+    return float(100.0 * (1.0 - np.sum(np.abs(resid) ** 2) / np.sum(np.abs(U_line) ** 2)))
+
+
 def parameter_vector(structure: str, params) -> np.ndarray:
     """Parameters as a float vector in the order of ``STRUCTURES[structure]``."""
     names = STRUCTURES[structure]
@@ -826,7 +839,7 @@ def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str,
     spec section 4 tables ``run_parameters``, ``models``, ``model_vaf``, ``relative_spread``,
     ``left_out``, the PP variance components ``pp_components``, plus ``sa``, ``osfa`` and
     ``pp`` in the structure's own
-    parameters (for the JSON documents). VAF: :func:`bdft.fit.variance_accounted_for` on the
+    parameters (for the JSON documents). VAF: :func:`variance_accounted_for` on the
     run's disturbance lines, in sample (models ``run``, ``SA``, ``OSFA``, ``PP``) and
     leave-one-run-out (``SA_loro``, ``OSFA_loro``, ``PP_loro``: :func:`leave_one_run_out`).
     ``diagnosed``: participants and conditions with a plausibility diagnostic
@@ -834,8 +847,6 @@ def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str,
     ``osfa_exclude_diagnosed``, left out of that condition's (in-sample) OSFA average
     (:func:`mark_diagnosed`).
     """
-    from bdft.fit import variance_accounted_for
-
     names = STRUCTURES[structure]
     if len(fits) and set(fits["structure"]) != {structure}:
         raise ValueError(f"fits of structures {sorted(set(fits['structure']))}, "

@@ -7,7 +7,7 @@
 - :func:`analyse_participant` (rules analyse_participant and analyse_batch): every log of the
   participant validated (its run index), the evaluation features kept, and a Bode plot per
   condition of its identification, which it computes from the windows it validated (the
-  batch's numbers, bit for bit: :func:`bdft.fit.identify_participants`), so that a
+  batch's numbers, bit for bit: :func:`bdft.identification.identify_participants`), so that a
   participant's figures depend on that participant's logs alone.
 """
 
@@ -19,7 +19,7 @@ import time
 import numpy as np
 import pandas as pd
 
-from bdft import cancel, diagnostics, fit, io, models
+from bdft import cancel, diagnostics, identification, io, models
 from bdft.runtime import IDENTIFICATION_KINDS, PARTICIPANT_FILES
 
 #: The tables of one participant in an identification batch's directory (rule identify_batch):
@@ -54,7 +54,7 @@ def identify_batch(participants: list[str], params, directory, appendix_b: str, 
     the job or, with on_invalid_run: exclude, is left out (the participant's run index, rule
     analyse_participant, lists it with its reason).
     """
-    settings = fit.IdentificationSettings.from_config(params["identification"])
+    settings = identification.IdentificationSettings.from_config(params["identification"])
     conditions = params["conditions"]
     qc_settings = {"qc": params["qc"], "signals": params["signals"], "conditions": conditions}
 
@@ -78,7 +78,7 @@ def identify_batch(participants: list[str], params, directory, appendix_b: str, 
         windows: dict = {}
 
         def keep(row, run_log, windows=windows):
-            windows.update(fit.run_identification_windows(row, run_log, settings.session,
+            windows.update(identification.run_identification_windows(row, run_log, settings.session,
                                                           conditions))
 
         index = io.validate_participant_runs(
@@ -88,7 +88,7 @@ def identify_batch(participants: list[str], params, directory, appendix_b: str, 
         for run in index[excluded].itertuples() if excluded.any() else ():
             log.warning("%s: excluded %s run %02d: %s: %s", participant, run.session, run.run,
                         run.invalid_file, run.reason)
-        runs = fit.identification_runs(index, settings.session, settings.conditions)
+        runs = identification.identification_runs(index, settings.session, settings.conditions)
         prepared.append((runs, windows))
     n_runs = sum(len(runs) for runs, _ in prepared)
     log.info("%d participants: %d identification runs x conditions (%s) read and checked in "
@@ -96,7 +96,7 @@ def identify_batch(participants: list[str], params, directory, appendix_b: str, 
              time.perf_counter() - started)
 
     started = time.perf_counter()
-    identified = fit.identify_participants(prepared, settings, log=log)
+    identified = identification.identify_participants(prepared, settings, log=log)
     log.info("identified in %.2f s (structure %s, one batch)", time.perf_counter() - started,
              settings.fit.structure)
 
@@ -131,14 +131,14 @@ def analyse_participant(participant: str, params, outputs, log) -> None:
     conditions, sessions, step, identification, averaging, svg); ``outputs``: the paths to
     write (keys index, evaluation and bode_<condition>); ``log``: a logger.
     """
-    settings = fit.IdentificationSettings.from_config(params["identification"])
+    settings = identification.IdentificationSettings.from_config(params["identification"])
     sessions, conditions, step = params["sessions"], params["conditions"], params["step"]
     windows, features, arrays = {}, [], {}
 
     def keep(row, run_log):
         """What the analysis needs of a valid log; computed in full before anything is kept,
         so that a run which raises here is excluded (or stops the job) like any faulty run."""
-        run_windows = fit.run_identification_windows(
+        run_windows = identification.run_identification_windows(
             row, run_log, sessions["identification"], conditions)
         rows, run_arrays = [], {}
         if cancel.is_evaluation_run(row, sessions["evaluation"], conditions):
@@ -167,8 +167,8 @@ def analyse_participant(participant: str, params, outputs, log) -> None:
     # identify_batch's; this job depends on its participant's logs alone, so a participant
     # joining the batch redraws no other participant's figures)
     started = time.perf_counter()
-    runs = fit.identification_runs(index, settings.session, settings.conditions)
-    frf_table, fits = fit.identify_participant(runs, settings, windows=windows)
+    runs = identification.identification_runs(index, settings.session, settings.conditions)
+    frf_table, fits = identification.identify_participant(runs, settings, windows=windows)
     log.info("%d identification runs x conditions identified for the Bode plots in %.2f s",
              len(runs), time.perf_counter() - started)
 

@@ -11,7 +11,7 @@ Method (pool resampling):
 1. One pool of P simulated participants (:func:`bdft.simulate.simulate_cohort`, parameter
    source ``population``) is analysed once per participant with the package:
    :func:`pool_participant` validates the logs (:func:`bdft.io.validate_participant_runs`),
-   identifies the identification runs (:func:`bdft.fit.identify_participant`: FRF of Eq. 3, fit
+   identifies the identification runs (:func:`bdft.identification.identify_participant`: FRF of Eq. 3, fit
    of Eq. 5), averages them to the SA parameters (:func:`bdft.models.subject_average`) and keeps
    the line spectra U, A of the evaluation runs at the ten disturbance lines (evaluation session:
    :func:`bdft.cancel.extract_evaluation_features`; ``split``: the later identification-session
@@ -39,7 +39,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from bdft import cancel, fit, io, models, signals, stats
+from bdft import cancel, identification, io, models, signals, stats
 
 EVALUATIONS = ("session", "split")
 """``session``: evaluate on the design's evaluation session; ``split``: cross-validation within
@@ -166,13 +166,13 @@ def pool_participant(participant_dir, participant_id: str, config: Mapping, eval
     settings = {k: config[k] for k in ("qc", "signals", "conditions") if k in config}
     index = io.validate_participant_runs(participant_dir, participant_id, settings,
                                          on_invalid=config.get("on_invalid_run", "error"))
-    ident = fit.IdentificationSettings.from_config(config)
-    runs = fit.identification_runs(index, ident.session, ident.conditions)
+    ident = identification.IdentificationSettings.from_config(config)
+    runs = identification.identification_runs(index, ident.session, ident.conditions)
     if evaluation == "split":
         runs, evaluate = split_runs(runs, n_identify)
-        frf_eval, _ = fit.identify_participant(evaluate, ident, log=log)
+        frf_eval, _ = identification.identify_participant(evaluate, ident, log=log)
         lines = _lines_from_frf(frf_eval)
-    _, fits = fit.identify_participant(runs, ident, log=log)
+    _, fits = identification.identify_participant(runs, ident, log=log)
     names = models.STRUCTURES[ident.fit.structure]
     sa = models.subject_average(fits, names)
     if evaluation == "session":

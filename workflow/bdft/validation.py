@@ -339,7 +339,7 @@ def refit_runs(frf: pd.DataFrame, settings, low_vaf_pct: float) -> pd.DataFrame:
     ``frf``: the concatenated identification/batches/<batch>/<id>_frf.tsv tables. Runs sharing
     their lines are fitted in one batch (:func:`bdft.fit.fit_frfs`).
     """
-    from bdft import fit
+    from bdft import fit, identification
 
     groups = [(dict(zip(KEYS, key, strict=True)), lines.sort_values("k"))
               for key, lines in frf.groupby(KEYS, sort=True)]
@@ -352,7 +352,7 @@ def refit_runs(frf: pd.DataFrame, settings, low_vaf_pct: float) -> pd.DataFrame:
         H = np.array([groups[i][1]["H_re"].to_numpy() + 1j * groups[i][1]["H_im"].to_numpy()
                       for i in members])
         sd = np.array([groups[i][1]["H_sd"].to_numpy(float) for i in members])
-        dof = np.array([fit.remnant_dof(groups[i][1]) for i in members])
+        dof = np.array([identification.remnant_dof(groups[i][1]) for i in members])
         for i, res in zip(members, fit.fit_frfs(omega, H, sd, settings, dof), strict=True):
             ids, lines = groups[i]
             U = lines["U_re"].to_numpy() + 1j * lines["U_im"].to_numpy()
@@ -369,7 +369,7 @@ def refit_participants(frfs, settings, low_vaf_pct: float) -> pd.DataFrame:
     """:func:`refit_runs` of each participant's FRF table in turn (``frfs``: the
     identification/batches/<batch>/<id>_frf.tsv tables), concatenated.
 
-    A participant's runs are one batch, as in their identification (bdft.fit.identify_participant):
+    A participant's runs are one batch, as in their identification (bdft.identification.identify_participant):
     the polish of a batch is one scipy problem whose cost grows faster than the number of runs
     (the 144 runs of the default cohort in one batch take about 60 times as long as 18 batches
     of 8), and a participant's refit does not depend on the other participants.

@@ -329,7 +329,7 @@ def model_settings():
 
 def identification_settings():
     """What the identification of a run reads: model, fit, FRF and window settings, the
-    conditions and the identification session (bdft.fit.IdentificationSettings)."""
+    conditions and the identification session (bdft.identification.IdentificationSettings)."""
     return {
         "model": model_settings(),
         # fit.low_vaf_pct (which runs the report lists, which failed fits the SA/OSFA means

@@ -255,7 +255,8 @@ def plain_identification(raw: Path, out: Path) -> None:
     """
     import numpy as np
     from bdft import frf, io, signals
-    from bdft.fit import FitSettings, fit_frf, remnant_dof
+    from bdft.fit import FitSettings, fit_frf
+    from bdft.identification import remnant_dof
     from snakemake.utils import validate
 
     cfg = yaml.safe_load(DEFAULT_CONFIG.read_text())

@@ -4,7 +4,7 @@ For every run the noise-free input at the disturbance lines is U_k = H_true(j w_
 remnant, no latency nonlinearity, no quantisation); a noise-free estimate of the run is its
 truth (the Eq. 5 projection of H_true, which a noise-free fit recovers exactly, docs/simulator.md).
 So the noise-free SA model of a participant is the mean of its session-1 truths, the OSFA model
-the mean of the SAs, and the per-run VAF (:func:`bdft.fit.variance_accounted_for`, the
+the mean of the SAs, and the per-run VAF (:func:`bdft.models.variance_accounted_for`, the
 pipeline's) of these models is the part of Fig. 11 (session 1) and Fig. 14 (session 2, Eq. 6 in
 the frequency domain = the same expression) that is set by the truth itself.
 

@@ -21,7 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from bdft import cancel, fit, frf, io, models, signals  # noqa: E402
+from bdft import cancel, fit, frf, identification, io, models, signals  # noqa: E402
 
 EXCERPT_S = 10.0
 """Length [s] of the stretch of the measurement window that the cancellation panel shows."""
@@ -60,7 +60,7 @@ class RunView:
 
 
 def analyse_run(log: pd.DataFrame, sidecar: dict, entities: dict, condition: str, spec: dict,
-                settings: fit.IdentificationSettings, model: dict | None = None) -> RunView:
+                settings: identification.IdentificationSettings, model: dict | None = None) -> RunView:
     """The contents of the run view of one run.
 
     ``log``: the run's samples (spec section 2); ``sidecar``: its ``_beh.json``; ``entities``:
@@ -100,13 +100,13 @@ def analyse_run(log: pd.DataFrame, sidecar: dict, entities: dict, condition: str
     else:
         bins = signals.disturbance_bins(settings.measurement_time_s)
         lines, _ = frf.analyse_window(u[samples], a[samples], target[samples], bins,
-                                      fit.excited_bins(), settings.remnant_bins_each_side)
+                                      identification.excited_bins(), settings.remnant_bins_each_side)
         omega = bins * 2.0 * np.pi / duration
         H = lines["H_re"].to_numpy() + 1j * lines["H_im"].to_numpy()
         view.frf = pd.DataFrame({"omega": omega, "H": H, "H_sd": lines["H_sd"].to_numpy()})
         if model is None:
             result = fit.fit_frf(omega, H, view.frf["H_sd"].to_numpy(), settings.fit,
-                                 fit.remnant_dof(lines))
+                                 identification.remnant_dof(lines))
             model = {"structure": settings.fit.structure,
                      "parameters": dict(zip(settings.fit.names, map(float, result.params),
                                             strict=True)),

@@ -1,0 +1,95 @@
+"""The house's shape: no import circle between two bdft modules."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "workflow" / "bdft"
+
+
+def bdft_modules() -> dict[str, Path]:
+    """Dotted name -> file of every module of the bdft package (``bdft.figures.common`` etc.;
+    a package is its ``__init__``)."""
+    modules = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        parts = list(path.relative_to(PACKAGE).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        modules[".".join(["bdft", *parts])] = path
+    return modules
+
+
+def _resolve(name: str, modules) -> str | None:
+    """The bdft module that importing ``name`` names: itself, else its nearest enclosing
+    module (``bdft.fit.fit_frf`` -> ``bdft.fit``); None outside bdft."""
+    parts = name.split(".")
+    while parts:
+        candidate = ".".join(parts)
+        if candidate in modules:
+            return candidate
+        parts.pop()
+    return None
+
+
+def imported_modules(module: str, path: Path, modules) -> set[str]:
+    """The bdft modules that ``module`` imports anywhere in its file (module level or inside a
+    function): ``import bdft.x``, ``from bdft import x``, ``from bdft.x import y`` and relative
+    imports (``from . import x``, ``from .x import y``)."""
+    is_package = path.name == "__init__.py"
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                package = module.split(".") if is_package else module.split(".")[:-1]
+                package = package[: len(package) - (node.level - 1)]
+                base = ".".join([*package, *([base] if base else [])])
+            # ``from bdft import fit`` names the module bdft.fit; ``from bdft.fit import x``
+            # names bdft.fit (x is no module of its own)
+            names = [f"{base}.{alias.name}" for alias in node.names]
+        else:
+            continue
+        for name in names:
+            target = _resolve(name, modules)
+            if target is not None and target != module:
+                found.add(target)
+    return found
+
+
+def import_graph() -> dict[str, set[str]]:
+    modules = bdft_modules()
+    return {name: imported_modules(name, path, modules) for name, path in modules.items()}
+
+
+def mutual_imports(graph: dict[str, set[str]]) -> list[tuple[str, str]]:
+    return sorted({tuple(sorted((a, b))) for a, targets in graph.items() for b in targets
+                   if a in graph.get(b, set())})
+
+
+def test_import_graph_sees_every_kind_of_import(tmp_path):
+    modules = {"bdft": tmp_path / "__init__.py", "bdft.a": tmp_path / "a.py",
+               "bdft.b": tmp_path / "b.py", "bdft.c": tmp_path / "c.py",
+               "bdft.pkg": tmp_path / "pkg" / "__init__.py",
+               "bdft.pkg.d": tmp_path / "pkg" / "d.py"}
+    (tmp_path / "pkg").mkdir()
+    for path in modules.values():
+        path.write_text("")
+    modules["bdft.a"].write_text(
+        "from bdft import b\nimport bdft.c\n\ndef f():\n    from bdft.pkg.d import g\n")
+    modules["bdft.pkg.d"].write_text("from . import b_not_here\nfrom ..a import thing\n")
+    graph = {name: imported_modules(name, path, modules) for name, path in modules.items()}
+    assert graph["bdft.a"] == {"bdft.b", "bdft.c", "bdft.pkg.d"}
+    assert graph["bdft.pkg.d"] == {"bdft.pkg", "bdft.a"}
+    assert mutual_imports(graph) == [("bdft.a", "bdft.pkg.d")]
+
+
+def test_no_two_bdft_modules_import_each_other():
+    graph = import_graph()
+    assert "bdft.fit" in graph and "bdft.identification" in graph
+    pairs = mutual_imports(graph)
+    assert not pairs, "bdft modules that import each other: " + ", ".join(
+        f"{a} <-> {b}" for a, b in pairs)
