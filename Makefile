@@ -34,7 +34,7 @@ lock:
 	$(BIN)/uv pip compile pyproject.toml --extra test --extra slurm --generate-hashes \
 		--python-version 3.11 --python-platform x86_64-unknown-linux-gnu --no-header --quiet \
 		-o $(LOCK)
-	$(BIN)/python workflow/scripts/pin_conda_env.py $(LOCK) workflow/envs/bdft.yaml
+	$(BIN)/python tools/pin_conda_env.py $(LOCK) workflow/envs/bdft.yaml
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
@@ -45,7 +45,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 
 bench: $(STAMP)
-	$(BIN)/python workflow/scripts/bench.py
+	$(BIN)/python tools/bench.py
 
 test-slurm: $(STAMP)
 	bash tests/slurm/run_slurm_test.sh

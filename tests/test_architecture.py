@@ -93,3 +93,31 @@ def test_no_two_bdft_modules_import_each_other():
     pairs = mutual_imports(graph)
     assert not pairs, "bdft modules that import each other: " + ", ".join(
         f"{a} <-> {b}" for a, b in pairs)
+
+
+RULES = ROOT / "workflow" / "rules"
+
+
+def rule_scripts() -> set[str]:
+    """The files that the rules' ``script:`` directives name (``"../scripts/x.py"``, on the
+    directive's line or the next), relative to the repository."""
+    named = set()
+    for smk in sorted(RULES.glob("*.smk")):
+        lines = smk.read_text().splitlines()
+        for i, line in enumerate(lines):
+            if line.strip().startswith("script:"):
+                rest = line.split("script:", 1)[1].strip() or (
+                    lines[i + 1].strip() if i + 1 < len(lines) else "")
+                path = (smk.parent / rest.strip("\"'")).resolve()
+                named.add(str(path.relative_to(ROOT)))
+    return named
+
+
+def test_every_file_in_workflow_scripts_is_a_rules_script():
+    named = rule_scripts()
+    assert "workflow/scripts/simulate_cohort.py" in named
+    files = {str(p.relative_to(ROOT)) for p in (ROOT / "workflow" / "scripts").iterdir()
+             if p.is_file()}
+    assert not files - named, (f"in workflow/scripts/ but no rule's script: "
+                               f"{sorted(files - named)} (programs no rule runs go to tools/)")
+    assert not named - files, f"rules name scripts that do not exist: {sorted(named - files)}"

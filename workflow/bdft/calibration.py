@@ -4,7 +4,7 @@ The simulator (:mod:`bdft.simulate`) is calibrated on its inputs so that the def
 *analysis results* land in bands taken from the thesis (issue 14; the bands are the table
 ``resources/paper/calibration_targets.tsv``). This module measures those results from the
 pipeline's own tables (identification, cancellation, stats); it never reads the simulator's truth
-and it never feeds anything back into the data. ``workflow/scripts/calibrate_simulator.py`` uses
+and it never feeds anything back into the data. ``tools/calibrate_simulator.py`` uses
 the same functions on a quick in-memory analysis, the rule ``calibration_check`` on a full run.
 
 Every measure is one row: ``measure``, ``condition``, ``model``, ``reached`` (a number or, for
@@ -194,7 +194,7 @@ session-1 truth: every identification run of participants 1-18 *is* the thesis' 
 estimate of that run (the true dynamics are Eq. 4 times an arm mode, solved so that their
 Eq. 5 projection is the Appendix B run); (2) the simulator's inputs (remnant level, arm-mode
 mismatch, session-2 change, step-hold feedthrough) were tuned, by the documented procedure of
-`workflow/scripts/calibrate_simulator.py`, until this pipeline's results landed in bands taken
+`tools/calibrate_simulator.py`, until this pipeline's results landed in bands taken
 from the thesis: Fig. 11 (SA/OSFA VAF medians and IQRs), Fig. 14 (participant means, the
 subject-18 exception, the tails), Table 3, Table 4 r(share, G), Table 5-2 (HOR share),
 Fig. 17 and Fig. 18 (`validation/calibration.tsv` lists each target and what was reached).
@@ -208,7 +208,7 @@ choices behave on data of realistic variance. Power analyses on this simulator i
 variance structure, i.e. the calibration bands above.
 
 **Bands the built-in truth puts out of reach.** Noise-free, with the session-1 truth and the
-SA/OSFA models taken from it (workflow/scripts/noise_free_vaf.py), the per-run OSFA VAF of
+SA/OSFA models taken from it (tools/noise_free_vaf.py), the per-run OSFA VAF of
 Fig. 11 already has an IQR of 8.8 % (HOR) and 9.1 % (VER) with Appendix B as exact Eq. 4
 dynamics, 8.4 / 9.5 % with the simulator's arm mode, against the band of 3-8 %. A residual
 common to all models narrows it only by 1/(1 + rho) while lowering the SA median: for VER the

@@ -1,5 +1,5 @@
 # Software of every rule, for `snakemake --software-deployment-method conda`. Written by
-# `make lock` (workflow/scripts/pin_conda_env.py) from requirements.lock: the same versions as
+# `make lock` (tools/pin_conda_env.py) from requirements.lock: the same versions as
 # the .venv that `make all` installs. Do not edit by hand; change pyproject.toml and run
 # `make lock`.
 channels:

@@ -11,7 +11,7 @@ pipeline (`snakemake --cores 2`, then validation/calibration.tsv).
 Nothing measured here is written into the data: only the simulator's *inputs* (options) are
 changed between calls. The procedure used for the defaults is in docs/simulator.md.
 
-    .venv/bin/python workflow/scripts/calibrate_simulator.py [--n 18] [--seed 2020]
+    .venv/bin/python tools/calibrate_simulator.py [--n 18] [--seed 2020]
         [--options '{"operator": {"remnant_rms_mm": 5}}'] [--raw DIR]
 """
 
@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "workflow"))
 
 from bdft import calibration, fit, models, signals, simulate  # noqa: E402

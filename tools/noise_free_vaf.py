@@ -18,7 +18,7 @@ A residual r common to all models (remnant, mismatch) with a share rho = sum|r|^
 turns a VAF of 100 (1 - m) into 100 (1 - (m + rho) / (1 + rho)): it lowers the median and
 compresses the IQR of m by 1 / (1 + rho). The script prints the rho that an IQR band needs.
 
-    .venv/bin/python workflow/scripts/noise_free_vaf.py [--truth results/<cohort>/truth]
+    .venv/bin/python tools/noise_free_vaf.py [--truth results/<cohort>/truth]
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "workflow"))
 
 from bdft import fit, models, signals, simulate  # noqa: E402
@@ -97,7 +97,7 @@ def simulated_rows(truth: Path) -> list[dict]:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--truth", help="truth/ directory of a simulated cohort")
-    ap.add_argument("--iqr-high", type=float, default=8.0, help="upper end of the IQR band [%]")
+    ap.add_argument("--iqr-high", type=float, default=8.0, help="upper end of the IQR band [%%]")
     args = ap.parse_args(argv)
     rows = appendix_b_rows()
     if args.truth:

@@ -6,7 +6,7 @@ cohorts, per parameter. Whether the SEs are calibrated is therefore judged here 
 several cohorts pooled: the default study simulated with each seed, analysed by the workflow
 (the recovery check and the cost comparison only), and the recovery tables pooled.
 
-    python workflow/scripts/coverage_over_seeds.py --seeds 2020 2021 2022 2023 2024 2025 \\
+    python tools/coverage_over_seeds.py --seeds 2020 2021 2022 2023 2024 2025 \\
         --workdir /tmp/seeds --out docs/coverage_over_seeds.tsv
 
 Writes one row per seed (and ``pooled``) and parameter: runs with an SE, coverage against the
@@ -24,7 +24,7 @@ from pathlib import Path
 import pandas as pd
 import yaml
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "workflow"))
 
 from bdft import validation  # noqa: E402

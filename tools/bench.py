@@ -32,11 +32,11 @@ Writes results/bench/bench.tsv (one row per measurement), results/bench/rules.ts
 cohort size), results/bench/scaling.png and results/bench/bench.md (the Markdown table for the
 README), and prints the Markdown table at the end.
 
-    python workflow/scripts/bench.py            # everything (about 15 min on 2 cores)
-    python workflow/scripts/bench.py --quick    # scaling on 18 participants only
-    python workflow/scripts/bench.py --sizes 18 36 --keep --workdir /tmp/bench
-    python workflow/scripts/bench.py --quick --only adg --against 7a9b0cc   # back to back
-    python workflow/scripts/bench.py --only i   # import and validate only (about 10 min)
+    python tools/bench.py            # everything (about 15 min on 2 cores)
+    python tools/bench.py --quick    # scaling on 18 participants only
+    python tools/bench.py --sizes 18 36 --keep --workdir /tmp/bench
+    python tools/bench.py --quick --only adg --against 7a9b0cc   # back to back
+    python tools/bench.py --only i   # import and validate only (about 10 min)
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 SNAKEMAKE = str(BIN / "snakemake")
 BDFT = str(BIN / "bdft")
@@ -299,7 +299,10 @@ def baseline_rows(args, root: Path) -> list[dict]:
     subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(tree),
                     args.against], check=True, capture_output=True)
     try:
-        cmd = [sys.executable, str(tree / "workflow/scripts/bench.py"), "--only", args.only,
+        # the bench of that revision: tools/bench.py, or workflow/scripts/bench.py before
+        bench = next(b for b in (tree / "tools/bench.py", tree / "workflow/scripts/bench.py")
+                     if b.exists())
+        cmd = [sys.executable, str(bench), "--only", args.only,
                "--workdir", str(root / "baseline-runs"), "--cores", str(args.cores),
                "--sizes", *map(str, [18] if args.quick else args.sizes)]
         env = dict(ENV, PYTHONPATH=str(tree / "workflow"))

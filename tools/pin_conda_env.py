@@ -4,17 +4,17 @@
 and `make all` run the same versions: every runtime dependency of pyproject.toml, pinned
 exactly, from conda-forge (the package itself is installed into the env by pip).
 
-Usage: python workflow/scripts/pin_conda_env.py requirements.lock workflow/envs/bdft.yaml
+Usage: python tools/pin_conda_env.py requirements.lock workflow/envs/bdft.yaml
 """
 
+import argparse
 import re
-import sys
 import tomllib
 from pathlib import Path
 
 HEADER = """\
 # Software of every rule, for `snakemake --software-deployment-method conda`. Written by
-# `make lock` (workflow/scripts/pin_conda_env.py) from requirements.lock: the same versions as
+# `make lock` (tools/pin_conda_env.py) from requirements.lock: the same versions as
 # the .venv that `make all` installs. Do not edit by hand; change pyproject.toml and run
 # `make lock`.
 channels:
@@ -38,7 +38,7 @@ def runtime_dependencies(pyproject: Path) -> list[str]:
 
 def main(lock: str, env: str) -> None:
     versions = locked_versions(Path(lock).read_text())
-    root = Path(__file__).resolve().parents[2]
+    root = Path(__file__).resolve().parents[1]
     lines = []
     for name in runtime_dependencies(root / "pyproject.toml"):
         if name not in versions:
@@ -51,4 +51,8 @@ def main(lock: str, env: str) -> None:
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:3])
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("lock", help="the lock file (requirements.lock)")
+    ap.add_argument("env", help="the conda env file to write (workflow/envs/bdft.yaml)")
+    args = ap.parse_args()
+    main(args.lock, args.env)
