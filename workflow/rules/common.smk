@@ -199,18 +199,6 @@ def validated(wildcards):
     return ancient(f"results/{wildcards.cohort}/qc/validation.ok")
 
 
-def for_each_participant(pattern):
-    """Input function: ``pattern`` (with {cohort} and {participant}) for every participant."""
-
-    def inputs(wildcards):
-        return [
-            pattern.format(cohort=wildcards.cohort, participant=p)
-            for p in participants(wildcards.cohort)
-        ]
-
-    return inputs
-
-
 def conditions():
     return list(config["conditions"])
 
@@ -315,7 +303,8 @@ def participant_figures(patterns, cohort):
 
 # --- the settings rules declare as params ----------------------------------------------------
 # Each returns only the part of the config a rule reads, so that a changed setting reruns the
-# jobs that read it and no other (tests/test_params.py changes every key of the schema).
+# jobs that read it and no other (tests/test_execution.py changes every key of the schema:
+# test_a_changed_setting_reruns_exactly_the_rules_that_read_it).
 
 
 def model_settings():
@@ -539,7 +528,17 @@ REPORT_SIMULATED_TABLES = [
     "validation/recovery.tsv",
     "validation/cost_comparison.tsv",
 ]
-REPORT_FIGURE_STAGES = ("identification", "cancellation", "stats")
+# The figure registry: the rules whose PNG outputs the report shows, and for which cohorts:
+# "cohort" every cohort, "evaluation" a cohort with an evaluation session, "participant" one
+# figure per participant and condition (in the batch directories for a batched cohort).
+REPORT_FIGURE_RULES = {
+    "plot_identification": "cohort",
+    "analyse_participant": "participant",
+    "plot_cross_run": "cohort",
+    "run_budget": "cohort",
+    "plot_cancellation": "evaluation",
+    "plot_stats": "cohort",
+}
 
 
 def _producible(path):
@@ -547,42 +546,19 @@ def _producible(path):
     return any(r.name != "html_report" and r.is_producer(path) for r in workflow.rules)
 
 
-def _published_figures(stage, cohort):
-    """The figures a stage publishes as pattern lists with {cohort}.
-
-    Looked up: ``<STAGE>_OUTPUTS``, ``<STAGE>_EVALUATION_OUTPUTS`` (only for a cohort with an
-    evaluation session), ``<STAGE>_FIGURES`` (e.g. ``STATS_FIGURES``) and
-    ``<STAGE>_PARTICIPANT_OUTPUTS`` (patterns also with {participant} and {condition}).
-    """
-    g = globals()
-    names = [f"{stage.upper()}_OUTPUTS", f"{stage.upper()}_FIGURES"]
-    if has_evaluation(cohort):
-        names.append(f"{stage.upper()}_EVALUATION_OUTPUTS")
-    lists = [g[n] for n in names if isinstance(g.get(n), list | tuple)]
-    prefix = f"results/{cohort}/{stage}/figures/"
-    files = [str(p).format(cohort=cohort) for lst in lists for p in lst]
-    per_participant = g.get(f"{stage.upper()}_PARTICIPANT_OUTPUTS")
-    if isinstance(per_participant, list | tuple):
-        files += for_each_participant_and_condition(per_participant, cohort)
-    # PNGs and directories of PNGs; tables are not figures.
-    files = [
-        f
-        for f in files
-        if f.startswith(prefix) and (f.endswith(".png") or "." not in os.path.basename(f))
-    ]
-    if isinstance(per_participant, list | tuple) and is_batched(cohort):
-        # the per-participant figures are in the batch directories (with their tables)
-        keep = set(for_each_participant_and_condition(per_participant, cohort))
-        files = [f for f in files if f not in keep] + participant_figures(per_participant, cohort)
-    return files
-
-
 def report_figures(cohort):
-    """Every figure the stages publish for a cohort (:func:`_published_figures`); the
-    evaluation stages' lists are left out for a cohort without an evaluation session."""
+    """Every figure of the rules of REPORT_FIGURE_RULES for a cohort: their PNG outputs, for
+    every condition and participant; the evaluation rules' only for a cohort with an evaluation
+    session."""
     files = []
-    for stage in REPORT_FIGURE_STAGES:
-        files += _published_figures(stage, cohort)
+    for rule, scope in REPORT_FIGURE_RULES.items():
+        if scope == "evaluation" and not has_evaluation(cohort):
+            continue
+        patterns = [str(p) for p in getattr(rules, rule).output if str(p).endswith(".png")]
+        if scope == "participant":
+            files += participant_figures(patterns, cohort)
+        else:
+            files += [p.format(cohort=cohort, condition=c) for p in patterns for c in conditions()]
     return sorted(set(files))
 
 
