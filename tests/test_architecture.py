@@ -1,8 +1,10 @@
-"""The house's shape: no import circle between two bdft modules."""
+"""The house's shape: no import circle between two bdft modules, workflow/scripts/ holds the
+rules' scripts only, and docs/ARCHITECTURE.md's module and rule tables match the code."""
 
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -121,3 +123,64 @@ def test_every_file_in_workflow_scripts_is_a_rules_script():
     assert not files - named, (f"in workflow/scripts/ but no rule's script: "
                                f"{sorted(files - named)} (programs no rule runs go to tools/)")
     assert not named - files, f"rules name scripts that do not exist: {sorted(named - files)}"
+
+
+ARCHITECTURE = ROOT / "docs" / "ARCHITECTURE.md"
+
+
+def markdown_table(heading: str) -> list[list[str]]:
+    """The rows (cells without their backticks) of the first table under the ``## heading``
+    of docs/ARCHITECTURE.md whose title starts with ``heading``."""
+    lines = ARCHITECTURE.read_text().splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith(f"## {heading}"))
+    rows, seen = [], False
+    for line in lines[start + 1:]:
+        if line.startswith("## "):
+            break
+        if line.startswith("|"):
+            seen = True
+            cells = [c.strip().replace("`", "") for c in line.strip().strip("|").split("|")]
+            if not set("".join(cells)) <= set("-: "):
+                rows.append(cells)
+        elif seen:
+            break
+    return rows[1:]  # without the header
+
+
+def package_modules() -> set[str]:
+    """The modules of workflow/bdft/: its .py files and its packages (a package is one entry)."""
+    return ({p.stem for p in PACKAGE.glob("*.py") if p.name != "__init__.py"}
+            | {p.name for p in PACKAGE.iterdir() if (p / "__init__.py").is_file()})
+
+
+def smk_rules() -> dict[str, str]:
+    """rule name -> the file of workflow/rules/ that defines it."""
+    rules = {}
+    for smk in sorted(RULES.glob("*.smk")):
+        for line in smk.read_text().splitlines():
+            m = re.match(r"^(?:local)?(?:rule|checkpoint) (\w+):", line)
+            if m:
+                rules[m.group(1)] = smk.name
+    return rules
+
+
+def test_architecture_module_table_lists_every_bdft_module():
+    documented = [row[0].rstrip("/") for row in markdown_table("Package `bdft`")]
+    assert len(documented) == len(set(documented)), "a module listed twice"
+    modules = package_modules()
+    assert {"fit", "identification", "figures"} <= modules
+    assert not modules - set(documented), (
+        f"modules missing in docs/ARCHITECTURE.md: {sorted(modules - set(documented))}")
+    assert not set(documented) - modules, f"no such module: {sorted(set(documented) - modules)}"
+
+
+def test_architecture_rule_table_lists_every_rule_with_its_file():
+    documented = {row[0]: row[1] for row in markdown_table("Rules")}
+    rules = smk_rules()
+    assert len(rules) > 20
+    assert not rules.keys() - documented.keys(), (
+        f"rules missing in docs/ARCHITECTURE.md: {sorted(rules.keys() - documented.keys())}")
+    assert not documented.keys() - rules.keys(), (
+        f"no such rule: {sorted(documented.keys() - rules.keys())}")
+    wrong = {r: (documented[r], f) for r, f in rules.items() if documented[r] != f}
+    assert not wrong, f"rules listed with the wrong file (docs, actual): {wrong}"
