@@ -1,6 +1,6 @@
-"""Rule html_report alone on the tiny workflow's tables: sections, inlined images, the gallery
-page, the script's settings from params only, and determinism with and without
-SOURCE_DATE_EPOCH."""
+"""Rules scorecard and html_report alone on the tiny workflow's tables: the scorecard's
+verdicts as data, sections, inlined images, the gallery page, the script's settings from params
+only, and determinism with and without SOURCE_DATE_EPOCH."""
 
 from __future__ import annotations
 
@@ -13,13 +13,53 @@ import subprocess
 import time
 from pathlib import Path
 
+import pandas as pd
 import pytest
 from bdft import report
+from bdft.report import scorecard
 from conftest import REPO, SNAKEMAKE, TINY_CONFIG
 
 TARGET = "results/tiny/report/index.html"
 GALLERY = "results/tiny/report/gallery.html"
+SCORECARD = "results/tiny/report/scorecard.tsv"
 SECTION_IDS = ("scorecard", "provenance", *report.SECTION_IDS)
+
+
+@pytest.mark.slow
+def test_scorecard_rule(run_rule, tiny_workflow):
+    """The verdicts of the tiny cohort's tables against the repository's thesis values: one row
+    per claim with its reason, the same as bdft computes from the tables, and index.html shows
+    exactly these verdicts."""
+    workdir = run_rule("scorecard", [SCORECARD])
+    table = pd.read_csv(workdir / SCORECARD, sep="\t", dtype=str, keep_default_na=False)
+    assert list(table.columns) == list(scorecard.SCORECARD_COLUMNS)
+    assert table["id"].tolist() == [
+        "H1", "H2", "H3", "fig11_vaf_SA", "fig11_vaf_OSFA", "table3_spread", "table4_share_G",
+        "fig14_pursuit_SA", "fig14_pursuit_OSFA", "fig17_sd_off", "fig17_sd_on", "fig17_ratio",
+        "fig18_gain", "fig18_decrease"]
+    assert set(table["verdict"]) <= {"yes", "partly", "no", "n/a"}
+    assert (table["reason"] != "").all() and (table["thesis_value"] != "").all()
+    # the thesis' verdicts and values come from resources/paper
+    h = table.set_index("id")
+    assert h.at["H2", "thesis_value"] == "partially accepted"
+    assert h.at["table4_share_G", "thesis_value"] == "HOR r = 0.77, VER r = 0.67"
+    assert h.at["fig17_ratio", "note"].startswith("the thesis contradicts itself")
+    # the same verdicts bdft computes from the tables the rule read
+    base = workdir / "results/tiny"
+    names = [*scorecard.SCORECARD_TABLES, *scorecard.SCORECARD_EVALUATION_TABLES]
+    tables = report.load_tables({n.removesuffix(".tsv"): base / n for n in names})
+    paper = report.load_paper_files(REPO / "resources/paper" / f"{n}.tsv"
+                                    for n in scorecard.SCORECARD_PAPER)
+    expected = scorecard.compute_scorecard(tables, paper, ["HOR", "VER"], True, "tiny")
+    assert scorecard.read_scorecard(workdir / SCORECARD) == expected
+    # the rule's log names every verdict; Snakemake wrote its benchmark
+    log = (base / "logs/scorecard/scorecard.log").read_text()
+    assert "H1: " in log and re.search(r"wrote results/tiny/report/scorecard.tsv \(14 claims\)", log)
+    assert (base / "benchmarks/scorecard.tsv").exists()
+    # the page renders the file: the same outcome in the same order
+    page = (tiny_workflow / TARGET).read_text(encoding="utf-8")
+    shown = re.findall(r'<td class="outcome [a-z]+"(?: title="[^"]*")?>([^<]+)</td>', page)
+    assert shown == table["verdict"].tolist()
 
 
 @pytest.mark.slow

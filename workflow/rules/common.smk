@@ -410,36 +410,9 @@ def report_settings(cohort):
     }
 
 
-def report_git_commit():
-    """The workflow's git commit (with a note when tracked files have uncommitted changes)."""
-    import subprocess
-
-    def git(*args):
-        return subprocess.run(
-            ["git", "-C", WORKFLOW_ROOT, *args], capture_output=True, text=True, timeout=20
-        )
-
-    try:
-        head = git("rev-parse", "HEAD")
-        if head.returncode != 0:
-            return ""
-        dirty = git("status", "--porcelain", "--untracked-files=no").stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return ""
-    return head.stdout.strip() + (" (with uncommitted changes)" if dirty else "")
-
-
-def config_digest(settings):
-    """sha256 of the canonical JSON of ``settings`` (sorted keys, compact separators), as
-    bdft.report.config_digest computes it (not imported: the Snakemake process stays free of
-    the numeric stack)."""
-    import hashlib
-    import json
-
-    text = json.dumps(
-        settings, sort_keys=True, separators=(",", ":"), default=str, ensure_ascii=False
-    )
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+# sha256 of the canonical JSON of the config the report shows (rule html_report's params); the
+# one definition, which imports no numeric stack (the git commit is read by the report job).
+from bdft.report.provenance import config_digest
 
 
 def cancellation_figures(figures):
@@ -490,6 +463,27 @@ def final_targets():
                 # the thesis bands the simulator was calibrated to, and where this cohort lands
                 targets.append(f"{base}/validation/calibration.tsv")
     return targets
+
+
+# --- Inputs of the scorecard (rule scorecard in report.smk) -------------------------------
+
+from bdft.report.inputs import SCORECARD_EVALUATION_TABLES, SCORECARD_PAPER, SCORECARD_TABLES
+
+
+def scorecard_inputs(wildcards):
+    """Named inputs of the scorecard (report.smk): the result tables it reads (the lists of
+    bdft.report.inputs; the evaluation tables only for a cohort with an evaluation session) and
+    the thesis tables it compares against."""
+    cohort = wildcards.cohort
+    names = list(SCORECARD_TABLES)
+    if has_evaluation(cohort):
+        names += SCORECARD_EVALUATION_TABLES
+    tables = [f"results/{cohort}/{n}" for n in names]
+    paper = [os.path.join(PAPER_DIR, f"{n}.tsv") for n in SCORECARD_PAPER]
+    return {
+        "tables": [t for t in tables if _producible(t) or os.path.exists(t)],
+        "paper": [f for f in paper if os.path.exists(f)],
+    }
 
 
 # --- Inputs of the HTML report (rule html_report in report.smk) ---------------------------

@@ -4,12 +4,45 @@
 # with its figures inlined, the cohort's numbers beside the thesis' (resources/paper) and a
 # verdict. The page itself is also part of `snakemake --report` (category "Report").
 # The script reads no config: every setting it shows comes through params (report_settings).
+# The scorecard's verdicts are data: rule scorecard judges the thesis' claims on the result
+# tables and writes report/scorecard.tsv, which html_report only renders.
+
+
+rule scorecard:
+    input:
+        unpack(scorecard_inputs),
+        validated=validated,
+    output:
+        scorecard=report(
+            "results/{cohort}/report/scorecard.tsv",
+            caption="../../report/report_scorecard.rst",
+            category="Report",
+            labels={"cohort": "{cohort}", "file": "scorecard.tsv"},
+        ),
+    log:
+        "results/{cohort}/logs/scorecard/scorecard.log",
+    benchmark:
+        "results/{cohort}/benchmarks/scorecard.tsv"
+    conda:
+        "../envs/bdft.yaml"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    params:
+        cohort=lambda wildcards: wildcards.cohort,
+        conditions=conditions(),
+        has_evaluation=lambda wildcards: has_evaluation(wildcards.cohort),
+    script:
+        "../scripts/scorecard.py"
 
 
 rule html_report:
     input:
         unpack(report_inputs),
         validated=validated,
+        # the verdicts of the scorecard (rule scorecard): the page renders them
+        scorecard="results/{cohort}/report/scorecard.tsv",
         # the exact software of the run: its digest is in the report's provenance
         lock=LOCK_FILE,
     output:
@@ -40,7 +73,9 @@ rule html_report:
         has_evaluation=lambda wildcards: has_evaluation(wildcards.cohort),
         settings=lambda wildcards: report_settings(wildcards.cohort),
         config_digest=lambda wildcards: config_digest(report_config(wildcards)),
-        git_commit=report_git_commit(),
+        # the checkout whose git commit the provenance shows (the job runs git, not the parse):
+        # the directory of its requirements.lock
+        workflow_root=lambda wildcards, input: os.path.dirname(input.lock),
         svg=config["figures"]["svg"],
     script:
         "../scripts/html_report.py"

@@ -16,6 +16,9 @@ with rule_logging(snakemake) as log:
     tables["identification/fits"] = participant_files(snakemake.input.fits, "fits")
     loaded = report.load_tables(tables)
     log.info("tables: %s", ", ".join(sorted(loaded)))
+    # the verdicts come from rule scorecard; the page only renders them
+    scorecard = report.read_scorecard(snakemake.input.scorecard)
+    log.info("scorecard: %d claims", len(scorecard))
     page_dir = Path(snakemake.output.html).parent
     figures = report.load_figures(snakemake.input.figures, page_dir)
     log.info("figures: %s", {k: len(v) for k, v in sorted(figures.items())})
@@ -35,9 +38,11 @@ with rule_logging(snakemake) as log:
         versions=report.software_versions(),
         generated=report.report_date(inputs=list(snakemake.input)),
         config_digest=snakemake.params.config_digest,
-        git_commit=snakemake.params.git_commit,
+        git_commit=report.git_commit(snakemake.params.workflow_root),
         lock_digest=report.file_digest(snakemake.input.lock),
+        scorecard=scorecard,
     )
+    log.info("git commit: %s", context.git_commit or "unknown (not a git checkout)")
     size = report.write_report(context, snakemake.output.html)
     log.info("wrote %s (%d bytes)", snakemake.output.html, size)
     gallery = report.render_gallery(context)

@@ -63,9 +63,9 @@ import types
 
 #: The modules whose public names ``bdft.report`` offers, searched in this order.
 MODULES = (
-    "format", "blocks", "figures", "context", "summaries", "paper", "scorecard", "provenance",
-    "sections.common", "sections.headline", "sections.identification", "sections.cancellation",
-    "sections.stats", "sections.checks", "sections.pooling", "page",
+    "format", "blocks", "figures", "context", "summaries", "paper", "scorecard", "inputs",
+    "provenance", "sections.common", "sections.headline", "sections.identification",
+    "sections.cancellation", "sections.stats", "sections.checks", "sections.pooling", "page",
 )
 
 

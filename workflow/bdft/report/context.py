@@ -51,6 +51,9 @@ class ReportContext:
     config_digest: str = ""
     git_commit: str = ""
     lock_digest: str = ""
+    #: The scorecard's rows (``report/scorecard.tsv``, bdft.report.scorecard.read_scorecard);
+    #: None: computed from ``tables`` when the page is rendered.
+    scorecard: list[dict] | None = None
 
     def table(self, key: str) -> pd.DataFrame | None:
         """The table ``key`` or None when it was not produced."""

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import os
 import re
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -213,3 +213,8 @@ def load_paper(directory: str | os.PathLike) -> dict[str, pd.DataFrame]:
     if not d.is_dir():
         return {}
     return {f.stem: pd.read_csv(f, sep="\t") for f in sorted(d.glob("*.tsv"))}
+
+
+def load_paper_files(paths: Iterable[str | os.PathLike]) -> dict[str, pd.DataFrame]:
+    """The thesis tables ``paths`` (``resources/paper/*.tsv``) by file stem."""
+    return {Path(f).stem: pd.read_csv(f, sep="\t") for f in sorted(map(str, paths))}

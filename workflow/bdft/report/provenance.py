@@ -82,3 +82,27 @@ def newest_mtime(paths: Iterable[str | os.PathLike]) -> float | None:
         elif p.exists():
             times.append(p.stat().st_mtime)
     return max(times) if times else None
+
+
+def git_commit(directory: str | os.PathLike, timeout: float = 20) -> str:
+    """The git commit of the checkout ``directory`` (the workflow's own tree), with a note when
+    tracked files have uncommitted changes; '' when it is not a git checkout, git is not
+    installed or does not answer within ``timeout`` seconds (the page then says "unknown").
+
+    Read by the report job (workflow/scripts/html_report.py), not when Snakemake parses the
+    workflow: a dry run or a job that does not show it never runs git.
+    """
+    import subprocess
+
+    def git(*args):
+        return subprocess.run(["git", "-C", str(directory), *args], capture_output=True,
+                              text=True, timeout=timeout)
+
+    try:
+        head = git("rev-parse", "HEAD")
+        if head.returncode != 0:
+            return ""
+        dirty = git("status", "--porcelain", "--untracked-files=no").stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return head.stdout.strip() + (" (with uncommitted changes)" if dirty else "")

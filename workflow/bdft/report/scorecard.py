@@ -1,9 +1,18 @@
 """The scorecard's scientific verdicts: does this cohort reproduce each headline claim of the
-thesis? (pure; rule ``scorecard`` writes them to ``report/scorecard.tsv``)."""
+thesis?
+
+:func:`scorecard_rows` judges the claims from the cohort's result tables and the thesis' values
+(``resources/paper/``) by :data:`SCORECARD_RULE` (pure). Rule ``scorecard``
+(``workflow/scripts/scorecard.py``) writes them to ``results/<cohort>/report/scorecard.tsv``
+(:func:`scorecard_table`, columns :data:`SCORECARD_COLUMNS`), one row per claim with the reason
+of its verdict; rule ``html_report`` reads that file back (:func:`read_scorecard`) and only
+renders it: the page's scorecard and the sections' verdicts that cite it.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+import os
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 import pandas as pd
@@ -43,49 +52,98 @@ def judge(value: float, row: pd.Series | None, tolerance: tuple[float, float] = 
           ) -> str:
     """Whether a cohort value reproduces a ``reported_values.tsv`` row (:data:`SCORECARD_RULE`).
 
-    Returns "yes", "partly", "no", or "n/a" (no value or no thesis value).
+    Returns "yes", "partly", "no", or "n/a" (no value or no thesis value); why: :func:`judge_why`.
     """
-    if row is None or value is None or not np.isfinite(value):
-        return "n/a"
+    return judge_why(value, row, tolerance)[0]
+
+
+def _num(v: float) -> str:
+    return f"{v:.4g}"
+
+
+def judge_why(value: float, row: pd.Series | None, tolerance: tuple[float, float] = TOLERANCE
+              ) -> tuple[str, str]:
+    """:func:`judge`'s outcome and its reason, e.g. ``("partly", "93 is 3.3 % above the range
+    85–90 (at most 10 %)")``."""
+    if row is None:
+        return "n/a", "no thesis value"
+    if value is None or not np.isfinite(value):
+        return "n/a", "no value in this cohort"
     yes, partly = tolerance
     relation = str(row.get("relation", "=")).strip()
     if relation == "range" or _missing(row.get("value")):
         lo, hi = row.get("value_low"), row.get("value_high")
         if _missing(lo) or _missing(hi):
-            return "n/a"
+            return "n/a", "no thesis value"
         lo, hi = float(lo), float(hi)
+        span = f"the range {fmt_paper(lo)}–{fmt_paper(hi)}"
         if lo <= value <= hi:
-            return "yes"
+            return "yes", f"{_num(value)} inside {span}"
         bound = lo if value < lo else hi
-        return "partly" if abs(value - bound) <= yes * abs(bound) else "no"
+        off = abs(value - bound) / abs(bound) if bound else float("inf")
+        side = "below" if value < lo else "above"
+        within = abs(value - bound) <= yes * abs(bound)
+        return ("partly" if within else "no",
+                f"{_num(value)} is {100 * off:.1f} % {side} {span} "
+                f"({'at most' if within else 'more than'} {100 * yes:g} %)")
     v = float(row["value"])
     if relation in (">", "≥", "<", "≤"):
         beyond = value > v if relation in (">", "≥") else value < v
+        bound = f"the bound {relation} {fmt_paper(v)}"
         if beyond or value == v:
-            return "yes"
-        return "partly" if abs(value - v) <= yes * abs(v) else "no"
+            return "yes", f"{_num(value)} meets {bound}"
+        within = abs(value - v) <= yes * abs(v)
+        off = abs(value - v) / abs(v) if v else float("inf")
+        return ("partly" if within else "no",
+                f"{_num(value)} misses {bound} by {100 * off:.1f} % "
+                f"({'at most' if within else 'more than'} {100 * yes:g} %)")
     d = abs(value - v)
     scale = abs(v) if v else 1.0
-    return "yes" if d <= yes * scale else "partly" if d <= partly * scale else "no"
+    outcome = "yes" if d <= yes * scale else "partly" if d <= partly * scale else "no"
+    limit = {"yes": f"at most {100 * yes:g} %", "partly": f"at most {100 * partly:g} %",
+             "no": f"more than {100 * partly:g} %"}[outcome]
+    return outcome, (f"{_num(value)} is {100 * (value - v) / scale:+.1f} % from "
+                     f"{relation} {fmt_paper(v)} ({limit})")
 
 
 def judge_r(r: float, r_thesis: float, tolerance: tuple[float, float] = R_TOLERANCE) -> str:
     """A correlation against the thesis' r: yes, partly (same sign), no; n/a if missing."""
-    if r is None or r_thesis is None or not (np.isfinite(r) and np.isfinite(r_thesis)):
-        return "n/a"
+    return judge_r_why(r, r_thesis, tolerance)[0]
+
+
+def judge_r_why(r: float, r_thesis: float, tolerance: tuple[float, float] = R_TOLERANCE
+                ) -> tuple[str, str]:
+    """:func:`judge_r`'s outcome and its reason."""
+    if r_thesis is None or not np.isfinite(r_thesis):
+        return "n/a", "no thesis r"
+    if r is None or not np.isfinite(r):
+        return "n/a", "no r in this cohort"
     d = abs(r - r_thesis)
+    text = f"|r − r_thesis| = |{r:.2f} − {r_thesis:.2f}| = {d:.2f}"
     if d <= tolerance[0]:
-        return "yes"
-    return "partly" if d <= tolerance[1] and np.sign(r) == np.sign(r_thesis) else "no"
+        return "yes", f"{text} ≤ {tolerance[0]:g}"
+    same = np.sign(r) == np.sign(r_thesis)
+    if d <= tolerance[1] and same:
+        return "partly", f"{text} ≤ {tolerance[1]:g}, same sign"
+    return "no", f"{text} > {tolerance[1]:g}" if same else f"{text}, the other sign"
 
 
 def judge_verdict(verdict: str, thesis: str | None) -> str:
     """A hypothesis verdict against the thesis' (:data:`SCORECARD_RULE`)."""
-    if not verdict or not thesis:
-        return "n/a"
+    return judge_verdict_why(verdict, thesis)[0]
+
+
+def judge_verdict_why(verdict: str, thesis: str | None) -> tuple[str, str]:
+    """:func:`judge_verdict`'s outcome and its reason."""
+    if not thesis:
+        return "n/a", "no thesis verdict"
+    if not verdict:
+        return "n/a", "not tested in this cohort"
     if verdict == thesis:
-        return "yes"
-    return "partly" if "partially" in verdict + thesis else "no"
+        return "yes", "the thesis' verdict"
+    if "partially" in verdict + thesis:
+        return "partly", f"“{verdict}” vs the thesis' “{thesis}”: one is “partially accepted”"
+    return "no", f"“{verdict}” vs the thesis' “{thesis}”"
 
 
 def worst(outcomes: Iterable[str]) -> str:
@@ -94,16 +152,34 @@ def worst(outcomes: Iterable[str]) -> str:
     return max(known, key=OUTCOMES.index) if known else "n/a"
 
 
+def worst_why(parts: Iterable[tuple[str, tuple[str, str]]]) -> tuple[str, str]:
+    """The worst outcome of a claim over several conditions or models, and the reasons of
+    each part: ``[(label, (outcome, reason)), ...]`` -> ``("partly", "HOR yes: ...; VER ...")``."""
+    parts = list(parts)
+    outcome = worst(o for _, (o, _) in parts)
+    if len(parts) == 1:
+        return outcome, parts[0][1][1]
+    return outcome, "; ".join(f"{label} {o}: {why}" for label, (o, why) in parts)
+
+
 def scorecard_rows(ctx: ReportContext) -> list[dict]:
-    """One row per headline claim of the thesis: claim, thesis value, this cohort's value,
-    reproduced (yes / partly / no / n/a by :data:`SCORECARD_RULE`), section anchor, note."""
+    """One row per headline claim of the thesis: id, claim, thesis section (``source``), thesis
+    value, this cohort's value, reproduced (``outcome``: yes / partly / no / n/a by
+    :data:`SCORECARD_RULE`) and why (``reason``), the report section (anchor), a note.
+
+    Reads only the tables of ``bdft.report.inputs.SCORECARD_TABLES`` (and, with an evaluation
+    session, ``SCORECARD_EVALUATION_TABLES``), the thesis tables of ``SCORECARD_PAPER`` and the
+    config's conditions.
+    """
     reported = ctx.paper.get("reported_values")
     conds = list(ctx.config.get("conditions", {}) or ["HOR", "VER"])
     rows: list[dict] = []
 
-    def add(claim, source, thesis, cohort, outcome, section, note=""):
-        rows.append({"claim": claim, "source": source, "thesis": thesis, "cohort": cohort,
-                     "outcome": outcome, "section": section, "note": note})
+    def add(id, claim, source, thesis, cohort, judged, section, note=""):
+        outcome, reason = judged
+        rows.append({"id": id, "claim": claim, "source": source, "thesis": thesis,
+                     "cohort": cohort, "outcome": outcome, "reason": reason, "section": section,
+                     "note": note})
 
     # H1-H3
     hyp = ctx.table("stats/hypotheses")
@@ -118,21 +194,27 @@ def scorecard_rows(ctx: ReportContext) -> list[dict]:
             if "condition" in sel.columns and (sel["condition"].astype(str) == "both").any():
                 sel = sel[sel["condition"].astype(str) == "both"]
             v = "/".join(sorted(set(map(str, sel["verdict"])))) if len(sel) else ""
-        add(f"{h}: {text}", "Part I, V", thesis_v.get(h, NOT_TRANSCRIBED),
+        judged = judge_verdict_why(v, thesis_v.get(h))
+        if not ctx.has_evaluation:
+            judged = (judged[0], "no evaluation session")
+        add(h, f"{h}: {text}", "Part I, V", thesis_v.get(h, NOT_TRANSCRIBED),
             v or ("not tested (no evaluation session)" if not ctx.has_evaluation else "–"),
-            judge_verdict(v, thesis_v.get(h)), "hypotheses")
+            judged, "hypotheses")
 
     # Fig. 11: median VAF over runs
     vaf = vaf_medians(ctx.table("identification/model_vaf"))
     for model in ("SA", "OSFA"):
-        outs = [judge(vaf.get((c, model), np.nan), first_row(reported, "vaf_median_pct", c, model))
-                for c in conds]
-        add(f"Fig. 11: median VAF of the {model} models (over runs)", "IV.A.1",
+        judged = worst_why(
+            (c, judge_why(vaf.get((c, model), np.nan),
+                          first_row(reported, "vaf_median_pct", c, model))) for c in conds)
+        add(f"fig11_vaf_{model}", f"Fig. 11: median VAF of the {model} models (over runs)",
+            "IV.A.1",
             _per((c, paper_value(reported, "vaf_median_pct", c, model) + " %") for c in conds),
             _per((c, _fmt(vaf.get((c, model), np.nan), "%")) for c in conds),
-            worst(outs), "identification")
+            judged, "identification")
 
     # Table 3
+    claim3 = "Table 3: relative spread (SD/mean) of the SA parameters"
     spread = ctx.table("identification/relative_spread")
     paper3 = paper_long(ctx.paper.get("table3_relative_spread"), "thesis")
     if spread is not None and not paper3.empty and {"condition", "parameter"} <= set(paper3):
@@ -141,12 +223,18 @@ def scorecard_rows(ctx: ReportContext) -> list[dict]:
         close = (abs(m["relative_spread_pct"] - m["thesis"]) <= TOLERANCE[1] * m["thesis"].abs())
         n, k = len(m), int(close.sum())
         outcome = "n/a" if n == 0 else "yes" if k == n else "partly" if 2 * k >= n else "no"
-        add("Table 3: relative spread (SD/mean) of the SA parameters", "IV.A.2",
+        far = [f"{r.parameter} {r.condition} {r.relative_spread_pct:.1f} vs {r.thesis:g} %"
+               for r, ok in zip(m.itertuples(), close, strict=True) if not ok]
+        reason = ("no value of the thesis' Table 3 in this cohort" if n == 0 else
+                  f"{k} of {n} within {100 * TOLERANCE[1]:g} % (yes: all; partly: at least half)"
+                  + (f"; beyond: {', '.join(far)}" if far else ""))
+        add("table3_spread", claim3, "IV.A.2",
             f"{n} values, {min(m['thesis']):.1f}–{max(m['thesis']):.1f} %" if n else NOT_TRANSCRIBED,
-            f"{k} of {n} within 25 % of the thesis' value", outcome, "identification")
+            f"{k} of {n} within 25 % of the thesis' value", (outcome, reason), "identification")
     else:
-        add("Table 3: relative spread (SD/mean) of the SA parameters", "IV.A.2",
-            NOT_TRANSCRIBED if paper3.empty else "–", "–", "n/a", "identification")
+        add("table3_spread", claim3, "IV.A.2", NOT_TRANSCRIBED if paper3.empty else "–", "–",
+            ("n/a", "no thesis Table 3" if paper3.empty
+             else "identification/relative_spread.tsv not available"), "identification")
 
     # Table 4: BDFT share ~ G
     corr = ctx.table("stats/correlations")
@@ -157,43 +245,50 @@ def scorecard_rows(ctx: ReportContext) -> list[dict]:
                      & (paper4["column_variable"] == "G")]
         r_thesis = {str(c): float(r) for c, r in zip(sel["condition"], sel["r"], strict=True)}
     r_cohort = {c: table4_r(corr, "bdft_identification_pct", "G", c) for c in conds}
-    add("Table 4: correlation of the BDFT share with G_BDFT", "IV.A.3",
+    add("table4_share_G", "Table 4: correlation of the BDFT share with G_BDFT", "IV.A.3",
         _per((c, f"r = {r_thesis[c]:.2f}" if c in r_thesis else NOT_TRANSCRIBED) for c in conds),
         _per((c, f"r = {_fmt(r_cohort[c], '', 2)}") for c in conds),
-        worst(judge_r(r_cohort[c], r_thesis.get(c, np.nan)) for c in conds), "between-subject",
-        "the thesis reports r without a multiple-comparison correction")
+        worst_why((c, judge_r_why(r_cohort[c], r_thesis.get(c, np.nan))) for c in conds),
+        "between-subject", "the thesis reports r without a multiple-comparison correction")
 
     if not ctx.has_evaluation:
-        for claim, source, section in (
-                ("Fig. 14: median pursuit reduction (participant means)", "IV.B", "pursuit"),
-                ("Fig. 17: endpoint SD, cancellation on vs off", "IV.C.1", "step"),
-                ("Fig. 18: optimal OSFA gain of the step task", "IV.C.2", "gain-sweep")):
-            add(claim, source, "", SKIPPED_NO_EVALUATION, "n/a", section)
+        for id, claim, source, section in (
+                ("fig14_pursuit", "Fig. 14: median pursuit reduction (participant means)", "IV.B",
+                 "pursuit"),
+                ("fig17_sd", "Fig. 17: endpoint SD, cancellation on vs off", "IV.C.1", "step"),
+                ("fig18_gain", "Fig. 18: optimal OSFA gain of the step task", "IV.C.2",
+                 "gain-sweep")):
+            add(id, claim, source, "", SKIPPED_NO_EVALUATION, ("n/a", "no evaluation session"),
+                section)
         return rows
 
     # Fig. 14: median of participant means
     red = pursuit_medians(ctx.table("cancellation/pursuit"))
     for model in ("SA", "OSFA"):
         q = "pursuit_reduction_median_pct"
-        outs = [judge(red.get((c, model), np.nan), first_row(reported, q, c, model)) for c in conds]
-        add(f"Fig. 14: median pursuit reduction, {model} (median of participant means)", "IV.B",
+        judged = worst_why((c, judge_why(red.get((c, model), np.nan),
+                                         first_row(reported, q, c, model))) for c in conds)
+        add(f"fig14_pursuit_{model}",
+            f"Fig. 14: median pursuit reduction, {model} (median of participant means)", "IV.B",
             _per((c, paper_value(reported, q, c, model) + " %") for c in conds),
-            _per((c, _fmt(red.get((c, model), np.nan), "%")) for c in conds), worst(outs),
+            _per((c, _fmt(red.get((c, model), np.nan), "%")) for c in conds), judged,
             "pursuit")
 
     # Fig. 17: endpoint SD medians and the on/off ratio
     sd = step_medians(ctx.table("cancellation/step_endpoints"))
     q = "step_endpoint_sd_median_mm"
-    for label, levels in (("cancellation off", ("off",)), ("SA and OSFA cancellation", ("SA", "OSFA"))):
-        outs = [judge(sd.get((c, m), np.nan), first_row(reported, q, c, m))
-                for c in conds for m in levels]
-        add(f"Fig. 17: median endpoint SD, {label}", "IV.C.1",
+    for id, label, levels in (("fig17_sd_off", "cancellation off", ("off",)),
+                              ("fig17_sd_on", "SA and OSFA cancellation", ("SA", "OSFA"))):
+        judged = worst_why((f"{c} {m}" if len(levels) > 1 else c,
+                            judge_why(sd.get((c, m), np.nan), first_row(reported, q, c, m)))
+                           for c in conds for m in levels)
+        add(id, f"Fig. 17: median endpoint SD, {label}", "IV.C.1",
             _per((c, paper_value(reported, q, c, levels[0]) + " mm") for c in conds),
             _per((f"{c} {m}" if len(levels) > 1 else c, _fmt(sd.get((c, m), np.nan), "mm", 2))
-                 for c in conds for m in levels), worst(outs), "step")
+                 for c in conds for m in levels), judged, "step")
     ratio = {(c, m): sd.get((c, m), np.nan) / sd.get((c, "off"), np.nan)
              for c in conds for m in ("SA", "OSFA")}
-    outs, thesis_txt, notes = [], [], []
+    parts, thesis_txt, notes = [], [], []
     for c in conds:
         discussion = first_row(reported, "step_endpoint_sd_ratio_on_over_off", c, "SA")
         on, off = first_row(reported, q, c, "SA"), first_row(reported, q, c, "off")
@@ -201,10 +296,15 @@ def scorecard_rows(ctx: ReportContext) -> list[dict]:
                  and not _missing(on["value"]) and not _missing(off["value"]) else np.nan)
         disc = float(discussion["value"]) if discussion is not None else np.nan
         for m in ("SA", "OSFA"):
-            o_disc = judge(ratio[c, m], discussion)
-            o_fig = judge(ratio[c, m], pd.Series({"value": fig17, "relation": "≈"}))
-            outs.append(o_disc if o_disc == "yes" or not np.isfinite(fig17)
-                        else "partly" if o_fig == "yes" else worst([o_disc, o_fig]))
+            o_disc, why_disc = judge_why(ratio[c, m], discussion)
+            o_fig, why_fig = judge_why(ratio[c, m], pd.Series({"value": fig17, "relation": "≈"}))
+            if o_disc == "yes" or not np.isfinite(fig17):
+                judged = (o_disc, f"Discussion: {why_disc}")
+            elif o_fig == "yes":
+                judged = ("partly", f"Fig. 17: {why_fig}; Discussion: {why_disc}")
+            else:
+                judged = (worst([o_disc, o_fig]), f"Discussion: {why_disc}; Fig. 17: {why_fig}")
+            parts.append((f"{c} {m}", judged))
         contradicts = (np.isfinite(fig17) and np.isfinite(disc)
                        and abs(fig17 - disc) > TOLERANCE[1] * disc)
         if contradicts:
@@ -214,23 +314,83 @@ def scorecard_rows(ctx: ReportContext) -> list[dict]:
             thesis_txt.append((c, f"≈ {fmt_paper(disc)} (Discussion) or {fig17:.1f} (Fig. 17)"))
         else:
             thesis_txt.append((c, f"≈ {fmt_paper(disc)}" if np.isfinite(disc) else NOT_TRANSCRIBED))
-    add("Fig. 17 / Discussion: endpoint SD with cancellation ÷ without", "IV.C.1, V",
-        _per(thesis_txt), _per((f"{c} {m}", _fmt(v, "", 2)) for (c, m), v in ratio.items()),
-        worst(outs), "step", ("the thesis contradicts itself. " + "; ".join(notes)) if notes else "")
+    add("fig17_ratio", "Fig. 17 / Discussion: endpoint SD with cancellation ÷ without",
+        "IV.C.1, V", _per(thesis_txt),
+        _per((f"{c} {m}", _fmt(v, "", 2)) for (c, m), v in ratio.items()),
+        worst_why(parts), "step",
+        ("the thesis contradicts itself. " + "; ".join(notes)) if notes else "")
 
     # Fig. 18
     opt = gain_optimum(ctx.table("cancellation/gain_optimum"), ctx.table("cancellation/gain_sweep"))
     og = opt.set_index("condition") if not opt.empty else pd.DataFrame()
     g = {c: float(og.at[c, "G"]) if c in og.index else np.nan for c in conds}
     dec = {c: float(og.at[c, "decrease_pct"]) if c in og.index else np.nan for c in conds}
-    add("Fig. 18: optimal OSFA gain G_BDFT of the step task", "IV.C.2",
+    add("fig18_gain", "Fig. 18: optimal OSFA gain G_BDFT of the step task", "IV.C.2",
         _per((c, paper_value(reported, "gain_sweep_optimal_gain", c, "OSFA")) for c in conds)
         + " mm/(m/s²)", _per((c, _fmt(g[c], "", 1)) for c in conds) + " mm/(m/s²)",
-        worst(judge(g[c], first_row(reported, "gain_sweep_optimal_gain", c, "OSFA"))
-              for c in conds), "gain-sweep")
-    add("Fig. 18: decrease of the endpoint SD at the optimum vs cancellation off", "IV.C.2",
-        _per((c, paper_value(reported, "gain_sweep_sd_decrease_vs_off_pct", c, "OSFA") + " %")
-             for c in conds), _per((c, _fmt(dec[c], "%")) for c in conds),
-        worst(judge(dec[c], first_row(reported, "gain_sweep_sd_decrease_vs_off_pct", c, "OSFA"))
-              for c in conds), "gain-sweep")
+        worst_why((c, judge_why(g[c], first_row(reported, "gain_sweep_optimal_gain", c, "OSFA")))
+                  for c in conds), "gain-sweep")
+    q = "gain_sweep_sd_decrease_vs_off_pct"
+    add("fig18_decrease", "Fig. 18: decrease of the endpoint SD at the optimum vs cancellation off",
+        "IV.C.2", _per((c, paper_value(reported, q, c, "OSFA") + " %") for c in conds),
+        _per((c, _fmt(dec[c], "%")) for c in conds),
+        worst_why((c, judge_why(dec[c], first_row(reported, q, c, "OSFA"))) for c in conds),
+        "gain-sweep")
     return rows
+
+
+# --------------------------------------------------------------------------------------------
+# The scorecard as data: computed by rule scorecard, rendered by rule html_report
+# --------------------------------------------------------------------------------------------
+
+#: Columns of ``report/scorecard.tsv`` -> the keys of :func:`scorecard_rows`' rows.
+SCORECARD_COLUMNS = {
+    "id": "id",  # a stable name of the claim (H1, fig11_vaf_SA, table4_share_G, ...)
+    "claim": "claim",  # the claim as the page states it
+    "thesis_section": "source",  # where the thesis makes it
+    "thesis_value": "thesis",  # the thesis' value (resources/paper), as printed
+    "cohort_value": "cohort",  # this cohort's value
+    "verdict": "outcome",  # reproduced? yes / partly / no / n/a (SCORECARD_RULE)
+    "reason": "reason",  # why: the comparison the verdict rests on
+    "note": "note",  # a remark (e.g. the thesis contradicts itself)
+    "report_section": "section",  # the section of index.html that shows the claim
+}
+
+
+def compute_scorecard(tables: dict[str, pd.DataFrame], paper: dict[str, pd.DataFrame],
+                      conditions: Sequence[str], has_evaluation: bool,
+                      cohort: str = "") -> list[dict]:
+    """:func:`scorecard_rows` of a cohort's tables (``{"stats/hypotheses": df, ...}``, keys as
+    in :class:`ReportContext`), the thesis tables by file stem and the conditions in order."""
+    ctx = ReportContext(cohort=cohort, config={"conditions": {c: {} for c in conditions}},
+                        tables=dict(tables), paper=dict(paper), has_evaluation=has_evaluation)
+    return scorecard_rows(ctx)
+
+
+def scorecard_table(rows: Sequence[dict]) -> pd.DataFrame:
+    """The rows as the table ``report/scorecard.tsv`` (columns :data:`SCORECARD_COLUMNS`)."""
+    return pd.DataFrame([{c: str(r.get(k, "")) for c, k in SCORECARD_COLUMNS.items()}
+                         for r in rows], columns=list(SCORECARD_COLUMNS))
+
+
+def write_scorecard(rows: Sequence[dict], path: str | os.PathLike) -> pd.DataFrame:
+    """Write ``report/scorecard.tsv``; returns the table."""
+    table = scorecard_table(rows)
+    table.to_csv(path, sep="\t", index=False, lineterminator="\n")
+    return table
+
+
+def read_scorecard(path: str | os.PathLike) -> list[dict]:
+    """The rows of a ``report/scorecard.tsv`` as :func:`scorecard_rows` returns them (every
+    cell text: "n/a" stays "n/a", an empty note stays empty)."""
+    table = pd.read_csv(path, sep="\t", dtype=str, keep_default_na=False)
+    missing = [c for c in SCORECARD_COLUMNS if c not in table.columns]
+    if missing:
+        raise ValueError(f"{path}: not a scorecard table, columns {missing} missing")
+    return [{k: r[c] for c, k in SCORECARD_COLUMNS.items()} for r in table.to_dict("records")]
+
+
+def scorecard_of(ctx: ReportContext) -> list[dict]:
+    """The context's scorecard: the rows read from ``report/scorecard.tsv``
+    (``ctx.scorecard``), else computed from its tables (a context built in memory)."""
+    return ctx.scorecard if ctx.scorecard is not None else scorecard_rows(ctx)

@@ -9,7 +9,7 @@ from ..blocks import Section, details, flag, h3, table_block, thesis_note
 from ..context import ReportContext
 from ..format import PAPER_LABEL, fmt_value
 from ..paper import first_row, paper_value
-from ..scorecard import OUTCOME_STYLE, judge, scorecard_rows, worst
+from ..scorecard import OUTCOME_STYLE, judge, scorecard_of, worst
 from ..summaries import (
     MODEL_ORDER,
     condition_order,
@@ -169,7 +169,7 @@ def section_step(ctx: ReportContext) -> Section:
                 worse += [v > off for v in on.values() if np.isfinite(v)]
         if bits:
             harmful = all(worse)
-            rows = [r for r in scorecard_rows(ctx) if r["section"] == "step"]
+            rows = [r for r in scorecard_of(ctx) if r["section"] == "step"]
             outcome = worst(r["outcome"] for r in rows) if harmful else "no"
             thesis = "; ".join(
                 f"{c} ≈ {paper_value(reported, 'step_endpoint_sd_median_mm', c, 'SA')} vs "
@@ -232,7 +232,7 @@ def section_gain_sweep(ctx: ReportContext) -> Section:
             f"{c} G = {g}, {d} % below off"
             for c, g, d in zip(opt["condition"], opt["thesis optimal G"],
                                opt["thesis decrease [%]"], strict=True))
-        outcome = worst(r["outcome"] for r in scorecard_rows(ctx) if r["section"] == "gain-sweep")
+        outcome = worst(r["outcome"] for r in scorecard_of(ctx) if r["section"] == "gain-sweep")
         verdict = (f"optimum {', '.join(bits)} (thesis Fig. 18: {thesis}; reproduced: {outcome})")
         kind = OUTCOME_STYLE[outcome]
     parts.append(paper_section_details(ctx, "gain-sweep"))

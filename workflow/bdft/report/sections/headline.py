@@ -9,13 +9,13 @@ import pandas as pd
 from ..blocks import Section, flag, h3, kv, note, para, table_block
 from ..context import ReportContext
 from ..format import PAPER_LABEL, fmt_value
-from ..scorecard import OUTCOMES, SCORECARD_RULE, scorecard_rows
+from ..scorecard import OUTCOMES, SCORECARD_RULE, scorecard_of
 from ..summaries import design_table, qc_repairs
 
 
 def section_scorecard(ctx: ReportContext) -> Section:
     """The headline: one row per thesis claim, reproduced or not (``sections/scorecard.html.j2``)."""
-    rows = scorecard_rows(ctx)
+    rows = scorecard_of(ctx)
     counts = {o: sum(r["outcome"] == o for r in rows) for o in OUTCOMES}
     return Section("scorecard", "Headline: does this cohort reproduce the thesis?",
                    ref="IV, V", template="sections/scorecard.html.j2", nav="Scorecard",

@@ -15,7 +15,7 @@ from ..format import (
     _fmt,
 )
 from ..paper import paper_r, table4_compare, thesis_verdicts
-from ..scorecard import OUTCOME_STYLE, judge_verdict, scorecard_rows, worst
+from ..scorecard import OUTCOME_STYLE, judge_verdict, scorecard_of, worst
 from ..summaries import condition_order, table4_r
 from .common import _skipped, assemble, make_section, paper_section_details
 
@@ -25,7 +25,7 @@ def between_subject_verdict(ctx: ReportContext, table4: pd.DataFrame, alpha: flo
     """Table 4 verdict: r of BDFT share ~ G beside the thesis' r, then significance (Holm and
     uncorrected, since the thesis applied no correction)."""
     conds = condition_order(table4["condition"].astype(str), ctx.config)
-    row = next((r for r in scorecard_rows(ctx) if r["claim"].startswith("Table 4")), None)
+    row = next((r for r in scorecard_of(ctx) if r["id"] == "table4_share_G"), None)
     outcome = row["outcome"] if row else "n/a"
     rs = ", ".join(f"{_fmt(table4_r(table4, 'bdft_identification_pct', 'G', c), '', 2)} {c}"
                    for c in conds)
