@@ -44,8 +44,11 @@ lint: $(STAMP)
 	$(BIN)/snakefmt --check Snakefile workflow/rules
 	$(BIN)/ruff check .
 
+# The README's Speed table: a cold run of the default cohort, its benchmark files summed
+# (`make bench MAKE_TEST_S=280` adds a measured `make test`); `$(BIN)/python tools/bench.py`
+# makes every measurement of docs/bench.md.
 bench: $(STAMP)
-	$(BIN)/python tools/bench.py
+	$(BIN)/python tools/bench.py --readme $(if $(MAKE_TEST_S),--make-test-s $(MAKE_TEST_S))
 
 test-slurm: $(STAMP)
 	bash tests/slurm/run_slurm_test.sh

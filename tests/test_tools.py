@@ -126,3 +126,95 @@ def test_calibrate_simulator_recovers_noise_free_runs():
     assert (tables["model_vaf"].query("model == 'SA'")["vaf"] > 99.99).all()
     assert len(tables["pursuit"]) == 2 * len(truth)
     assert set(tables["correlations"]["condition"]) == {"HOR", "VER"}
+
+
+BENCHMARK_HEADER = "s\th:m:s\tmax_rss\tmax_vms\tmax_uss\tmax_pss\tio_in\tio_out\tmean_load\tcpu_time\n"
+
+
+def write_benchmark(path: Path, *rows: tuple[float, float, float]) -> None:
+    """A Snakemake benchmark file with rows of (wall s, max_rss MB, cpu_time s)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(BENCHMARK_HEADER + "".join(
+        f"{s}\t0:00:0{int(s)}\t{rss}\t900.0\t100.0\t110.0\t0.00\t0.10\t50.0\t{cpu}\n"
+        for s, rss, cpu in rows))
+
+
+@pytest.fixture()
+def results(tmp_path):
+    """A hand-made results directory: two cohorts' benchmark files."""
+    root = tmp_path / "results"
+    bench = root / "study" / "benchmarks"
+    write_benchmark(bench / "simulate_cohort.tsv", (9.5, 250.0, 12.25))
+    for i, cpu in enumerate((2.0, 3.0, 7.5), start=1):
+        write_benchmark(bench / "analyse_participant" / f"sub-0{i}.tsv", (cpu + 1, 200.0, cpu))
+    write_benchmark(bench / "plot_stats" / "HOR.tsv", (2.0, 300.0, 1.5), (2.5, 310.0, 1.75))
+    write_benchmark(root / "other" / "benchmarks" / "simulate_cohort.tsv", (1.0, 100.0, 99.0))
+    (root / "study" / "qc").mkdir()
+    (root / "study" / "qc" / "run_index.tsv").write_text("not\ta benchmark\n")
+    return root
+
+
+def test_bench_reads_the_benchmark_files_of_a_results_dir(results):
+    bench = load("bench")
+    table = bench.benchmark_table(results)
+    assert len(table) == 6
+    study = table[table["cohort"] == "study"].set_index("job")
+    assert sorted(study["rule"]) == ["analyse_participant"] * 3 + ["plot_stats", "simulate_cohort"]
+    assert study.loc["analyse_participant/sub-03", "cpu_s"] == 7.5
+    # a repeated benchmark: its rows summed (CPU and wall), the largest memory
+    assert study.loc["plot_stats/HOR", ["cpu_s", "wall_s", "max_rss_mb"]].tolist() == [
+        3.25, 4.5, 310.0]
+    summary = bench.speed_summary(results, "study")
+    assert summary == {"jobs": 5, "cpu_s": 12.25 + 2.0 + 3.0 + 7.5 + 3.25,
+                       "simulate_cohort_cpu_s": 12.25, "analyse_participant_jobs": 3,
+                       "analyse_participant_median_cpu_s": 3.0}
+    with pytest.raises(ValueError, match="no benchmark files"):
+        bench.speed_summary(results, "nobody")
+
+
+def test_bench_writes_one_table_into_the_readme(results, tmp_path):
+    bench = load("bench")
+    host = {"cores": 2, "cpu": "Some CPU @ 2.0GHz", "python": "3.11.7"}
+    table = bench.speed_table(bench.speed_summary(results, "study"), 61.23, "study", 3,
+                              "abc1234", host, cores=2, date="2026-12-19")
+    assert table.startswith(bench.BENCH_START + "\n") and table.endswith(bench.BENCH_END + "\n")
+    assert "2026-12-19 at commit abc1234" in table and "2 cores (Some CPU @ 2.0GHz)" in table
+    assert "Python 3.11.7" in table
+    for cell in ("| 61.2 s |", "| 28.0 CPU-s |", "| 12.2 CPU-s |", "| 3.00 CPU-s |",
+                 "median of 3 jobs", "| not measured |", "of its 5 jobs"):
+        assert cell in table, cell
+    timed = bench.speed_table(bench.speed_summary(results, "study"), 61.23, "study", 3,
+                              "abc1234", host, cores=2, make_test_s=287.4)
+    assert "| `make test`, wall time | 287 s |" in timed
+
+    readme = tmp_path / "README.md"
+    readme.write_text(f"# x\n\n## Speed\n\nTwo sentences.\n\n{bench.BENCH_START}\nold table\n"
+                      f"{bench.BENCH_END}\n\n## Next\n")
+    bench.write_readme_table(readme, table)
+    bench.write_readme_table(readme, timed)  # again: one table, the newest
+    text = readme.read_text()
+    assert text.count(bench.BENCH_START) == 1 and "old table" not in text
+    assert "287 s" in text and text.endswith(f"{bench.BENCH_END}\n\n## Next\n")
+    assert text.startswith("# x\n\n## Speed\n\nTwo sentences.\n\n")
+    readme.write_text("# no markers\n")
+    with pytest.raises(SystemExit, match="bench:start"):
+        bench.write_readme_table(readme, table)
+
+
+def test_the_readme_has_the_bench_markers_once():
+    bench = load("bench")
+    text = (REPO / "README.md").read_text()
+    speed = text[text.index("## Speed\n"):]
+    speed = speed[:speed.index("\n## ", 1)]
+    assert speed.count(bench.BENCH_START) == 1 and speed.count(bench.BENCH_END) == 1
+
+
+def test_bench_draws_the_scaling_figure_with_the_current_rules(tmp_path):
+    bench = load("bench")
+    timed = {n: (bench.Timed(1.5 * n, 300.0, ""), None) for n in (18, 36)}
+    rules = pd.DataFrame({"participants": [18, 18, 36, 36],
+                          "rule": ["identify_batch", "build_models"] * 2,
+                          "max_rss_mb": [200.0, 250.0, 210.0, 260.0]})
+    path = tmp_path / "docs" / "bench_scaling.png"
+    bench.plot_scaling(timed, rules, path, cores=2)
+    assert path.read_bytes().startswith(b"\x89PNG")

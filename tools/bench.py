@@ -1,6 +1,13 @@
 """`make bench`: how fast the workflow is on this machine.
 
-Measures, each in a fresh directory (nothing is reused from results/ of the repository):
+`make bench` (``--readme``) writes the README's Speed table: a cold `snakemake` of the default
+cohort in a fresh directory (its wall time), the CPU time of its jobs from their benchmark files
+(the sum, simulate_cohort's, the median of analyse_participant's) and, when given, the time of
+`make test` (``--make-test-s``), stamped with the commit and the machine, between the README's
+``<!-- bench:start -->`` and ``<!-- bench:end -->``.
+
+Without ``--readme`` it measures, each in a fresh directory (nothing is reused from results/ of
+the repository):
 
   a  cold `make all` without the install: the default workflow (simulation of the 18-participant
      cohort, the whole DAG) plus the Snakemake report, as the Makefile runs them;
@@ -29,10 +36,12 @@ Measures, each in a fresh directory (nothing is reused from results/ of the repo
      their peak memory (max_rss of the rules' `benchmark:` files).
 
 Writes results/bench/bench.tsv (one row per measurement), results/bench/rules.tsv (per rule and
-cohort size), results/bench/scaling.png and results/bench/bench.md (the Markdown table for the
-README), and prints the Markdown table at the end.
+cohort size), results/bench/scaling.png (``--scaling-png``) and results/bench/bench.md (the
+Markdown table), and prints the Markdown table at the end.
 
+    python tools/bench.py --readme --make-test-s 280   # the README's Speed table (make bench)
     python tools/bench.py            # everything (about 15 min on 2 cores)
+    python tools/bench.py --only e --scaling-png docs/bench_scaling.png   # the docs' figure
     python tools/bench.py --quick    # scaling on 18 participants only
     python tools/bench.py --sizes 18 36 --keep --workdir /tmp/bench
     python tools/bench.py --quick --only adg --against 7a9b0cc   # back to back
@@ -44,6 +53,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import platform
 import re
 import shutil
 import subprocess
@@ -62,6 +72,9 @@ SNAKEMAKE = str(BIN / "snakemake")
 BDFT = str(BIN / "bdft")
 DEFAULT_CONFIG = REPO / "config.yaml"
 OUT = REPO / "results" / "bench"
+README = REPO / "README.md"
+#: the README's Speed table lies between these lines (written by :func:`write_readme_table`)
+BENCH_START, BENCH_END = "<!-- bench:start -->", "<!-- bench:end -->"
 ENV = dict(os.environ, PYTHONHASHSEED="0", MPLBACKEND="Agg")
 SKIP_TABLE = re.compile(r"(^|/)(benchmarks|logs)/")
 #: runs of each side of (g), whose medians are compared
@@ -244,6 +257,120 @@ def job_table(workdir: Path) -> pd.DataFrame:
     return per_rule.reset_index()
 
 
+# --- the README's Speed table -------------------------------------------------------------------
+
+def benchmark_table(results: Path) -> pd.DataFrame:
+    """One row per benchmark file of a results directory (``results/<cohort>/benchmarks/``):
+    cohort, rule (the file's name, or its directory's for a rule of many jobs, e.g.
+    ``benchmarks/analyse_participant/sub-01.tsv``), job (the path below ``benchmarks/``),
+    cpu_s (the sum of the file's ``cpu_time`` column: one row per repeat of a job), wall_s
+    (the sum of ``s``) and max_rss_mb."""
+    rows = []
+    for path in sorted(Path(results).glob("*/benchmarks/**/*.tsv")):
+        cohort_dir = path.relative_to(results).parts[0]
+        rel = path.relative_to(Path(results) / cohort_dir / "benchmarks")
+        table = pd.read_csv(path, sep="\t")
+        rows.append({"cohort": cohort_dir, "rule": rel.parts[0] if len(rel.parts) > 1 else rel.stem,
+                     "job": str(rel.with_suffix("")),
+                     "cpu_s": float(pd.to_numeric(table["cpu_time"], errors="coerce").sum()),
+                     "wall_s": float(pd.to_numeric(table["s"], errors="coerce").sum()),
+                     "max_rss_mb": float(pd.to_numeric(table["max_rss"], errors="coerce").max())})
+    return pd.DataFrame(rows, columns=["cohort", "rule", "job", "cpu_s", "wall_s", "max_rss_mb"])
+
+
+def speed_summary(results: Path, cohort: str) -> dict:
+    """The CPU time of a cohort's jobs from their benchmark files (:func:`benchmark_table`):
+    the sum over every job, simulate_cohort's, and the median of analyse_participant's."""
+    jobs = benchmark_table(results)
+    jobs = jobs[jobs["cohort"] == cohort]
+    if jobs.empty:
+        raise ValueError(f"no benchmark files in {results}/{cohort}/benchmarks")
+    per_participant = jobs.loc[jobs["rule"] == "analyse_participant", "cpu_s"]
+    return {"jobs": len(jobs), "cpu_s": float(jobs["cpu_s"].sum()),
+            "simulate_cohort_cpu_s": float(jobs.loc[jobs["rule"] == "simulate_cohort",
+                                                    "cpu_s"].sum()),
+            "analyse_participant_jobs": len(per_participant),
+            "analyse_participant_median_cpu_s": (float(per_participant.median())
+                                                 if len(per_participant) else float("nan"))}
+
+
+def git_commit() -> str:
+    """``git rev-parse --short HEAD`` of this tree, noted when tracked files have changes."""
+    def git(*args):
+        return subprocess.run(["git", "-C", str(REPO), *args], capture_output=True,
+                              text=True).stdout.strip()
+
+    head = git("rev-parse", "--short", "HEAD") or "unknown"
+    dirty = git("status", "--porcelain", "--untracked-files=no")
+    return head + (" (with uncommitted changes)" if dirty else "")
+
+
+def machine() -> dict:
+    """Cores, CPU model (/proc/cpuinfo, else platform.processor()) and Python version."""
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cores": os.cpu_count() or 1, "cpu": model, "python": platform.python_version()}
+
+
+def speed_table(summary: dict, wall_s: float, cohort: str, participants: int, commit: str,
+                host: dict, cores: int, make_test_s: float | None = None,
+                date: str | None = None) -> str:
+    """The README's Speed table (Markdown, with its stamp line), markers included."""
+    date = date or time.strftime("%Y-%m-%d")
+    rows = [
+        (f"cold `snakemake --cores {cores}` of the default cohort ({participants} "
+         f"participants, simulation included), wall time", f"{wall_s:.1f} s"),
+        (f"CPU time of its {summary['jobs']} jobs (sum of their benchmark files)",
+         f"{summary['cpu_s']:.1f} CPU-s"),
+        ("simulate_cohort", f"{summary['simulate_cohort_cpu_s']:.1f} CPU-s"),
+        (f"analyse_participant, median of {summary['analyse_participant_jobs']} jobs",
+         f"{summary['analyse_participant_median_cpu_s']:.2f} CPU-s"),
+        ("`make test`, wall time",
+         "not measured" if make_test_s is None else f"{make_test_s:.0f} s"),
+    ]
+    lines = [BENCH_START,
+             f"Measured by `make bench` on {date} at commit {commit}, cohort `{cohort}`: "
+             f"{host['cores']} cores ({host['cpu']}), Python {host['python']}, load "
+             f"{os.getloadavg()[0]:.1f} at the end.", "",
+             "| measurement | |", "|---|---:|"]
+    lines += [f"| {what} | {value} |" for what, value in rows]
+    return "\n".join(lines + [BENCH_END]) + "\n"
+
+
+def write_readme_table(readme: Path, table: str) -> None:
+    """Replace what lies between the README's bench markers (the markers included) by
+    ``table``; the README must hold each marker once."""
+    text = Path(readme).read_text()
+    if text.count(BENCH_START) != 1 or text.count(BENCH_END) != 1:
+        raise SystemExit(f"{readme}: needs one {BENCH_START} and one {BENCH_END} line")
+    head, rest = text.split(BENCH_START)
+    _, tail = rest.split(BENCH_END)
+    Path(readme).write_text(head + table.rstrip("\n") + tail)
+
+
+def readme_speed(args, root: Path) -> None:
+    """``--readme``: a cold `snakemake` of the default cohort in ``root``, its benchmark files
+    summed, the table written into the README (and results/bench/speed.md)."""
+    cohort, _ = default_cohort()
+    cold = root / "cold"
+    t = snakemake(cold, DEFAULT_CONFIG, cores=args.cores, name="all")
+    summary = speed_summary(cold / "results", cohort)
+    n = len(participants_of(cold / "results" / cohort / "raw"))
+    table = speed_table(summary, t.seconds, cohort, n, git_commit(), machine(), args.cores,
+                        args.make_test_s)
+    OUT.mkdir(parents=True, exist_ok=True)
+    (OUT / "speed.md").write_text(table)
+    benchmark_table(cold / "results").to_csv(OUT / "benchmarks.tsv", sep="\t", index=False)
+    write_readme_table(args.readme_path, table)
+    print(table)
+
+
 # --- the plain baseline of (g) -----------------------------------------------------------------
 
 def plain_identification(raw: Path, out: Path) -> None:
@@ -327,10 +454,24 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--against", metavar="REV",
                     help="first run the same measurements with the workflow of git revision REV "
                          "(a worktree of it), back to back, and write both to bench.tsv")
+    ap.add_argument("--readme", action="store_true",
+                    help="only the README's Speed table (make bench): a cold run of the default "
+                         "cohort, its benchmark files summed, written into README.md")
+    ap.add_argument("--readme-path", type=Path, default=README, help=argparse.SUPPRESS)
+    ap.add_argument("--make-test-s", type=float, metavar="S",
+                    help="with --readme: the measured wall time of `make test` [s], for the table")
+    ap.add_argument("--scaling-png", type=Path, default=OUT / "scaling.png",
+                    help="where (e) draws the scaling figure (docs/bench_scaling.png to "
+                         "regenerate the docs' one; default results/bench/scaling.png)")
     args = ap.parse_args(argv)
     sizes = [18] if args.quick else args.sizes
     root = args.workdir or Path(tempfile.mkdtemp(prefix="bdft-bench-"))
     root.mkdir(parents=True, exist_ok=True)
+    if args.readme:
+        readme_speed(args, root)
+        if not args.keep and args.workdir is None:
+            shutil.rmtree(root)
+        return
     OUT.mkdir(parents=True, exist_ok=True)
     cohort, sim = default_cohort()
     rows: list[dict] = []
@@ -479,7 +620,7 @@ def main(argv: list[str] | None = None) -> None:
             per_rule.append(jobs.assign(participants=n))
         rules = pd.concat(per_rule)
         rules.to_csv(OUT / "rules.tsv", sep="\t", index=False, float_format="%.4g")
-        plot_scaling(scaling, rules, OUT / "scaling.png")
+        plot_scaling(scaling, rules, args.scaling_png, args.cores)
 
     table = pd.DataFrame(rows)
     table.to_csv(OUT / "bench.tsv", sep="\t", index=False)
@@ -569,7 +710,10 @@ def compare_fits(workdir: Path, fits: list[str], plain: Path) -> dict:
     return {"runs": len(pl), "runs_matched": len(both), "max_rel_param_diff": f"{worst:.1e}"}
 
 
-def plot_scaling(scaling: dict, rules: pd.DataFrame, path: Path) -> None:
+def plot_scaling(scaling: dict, rules: pd.DataFrame, path: Path, cores: int) -> None:
+    """Wall time of the default workflow against the participants, and the peak memory of each
+    rule's jobs (the rules of this tree: their names from the runs' metadata and benchmark
+    files), stamped with the commit and the machine."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -581,8 +725,9 @@ def plot_scaling(scaling: dict, rules: pd.DataFrame, path: Path) -> None:
     ax1.plot(sizes, wall, "o-", label="measured")
     ax1.plot([0, sizes[-1]], [0, wall[0] / sizes[0] * sizes[-1]], "--", color="grey",
              label=f"linear from {sizes[0]}")
+    host = machine()
     ax1.set(xlabel="participants", ylabel="wall time [s]",
-            title=f"default workflow, {os.cpu_count()} cores")
+            title=f"default workflow, {cores} cores, commit {git_commit().split()[0]}")
     ax1.legend()
     peak = rules.pivot_table(index="participants", columns="rule", values="max_rss_mb")
     colours = plt.get_cmap("tab20").colors
@@ -593,7 +738,9 @@ def plot_scaling(scaling: dict, rules: pd.DataFrame, path: Path) -> None:
     ax2.set_ylim(bottom=0)
     # Outside the axes: with a dozen rules inside it would cover the lines.
     ax2.legend(fontsize=7, ncol=1, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+    fig.suptitle(f"{host['cpu']}, Python {host['python']}", fontsize=8, y=0.995)
     fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
 
 
