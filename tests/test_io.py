@@ -522,3 +522,67 @@ def test_judge_cohort_lists_every_problem_with_its_file(cohort):
                                  "runs": 2 * len(factory.DESIGN),
                                  "runs_ok": 2 * len(factory.DESIGN) - 2, "errors": 2,
                                  "warnings": 1}
+
+
+# --------------------------------------------------------------------------------------------
+# The raw-log writer (bdft.io.write_run_log and its parts)
+
+
+def _python_text(q: int, decimals: int) -> str:
+    """Python's own text of the fixed-point value q / 10^decimals."""
+    whole, frac = divmod(abs(q), 10**decimals)
+    return ("-" if q < 0 else "") + str(whole) + (f".{frac:0{decimals}d}" if decimals else "")
+
+
+def test_fixed_point_text_is_pythons_formatting():
+    """Known values and their exact text; then 2000 random integers of 1-19 digits at every
+    number of decimals 0-9 against Python's own formatting."""
+    known = {(0, 3): "0.000", (5, 3): "0.005", (-5, 3): "-0.005", (-1000, 3): "-1.000",
+             (139203, 3): "139.203", (-2004025, 6): "-2.004025", (8999, 2): "89.99",
+             (1, 0): "1", (-7, 0): "-7", (123456789012, 4): "12345678.9012",
+             (2**62, 0): str(2**62), (-(10**12), 2): "-10000000000.00"}
+    text = io.format_table({f"c{i}": (np.array([q]), d) for i, (q, d) in enumerate(known)})
+    assert text.decode().split("\n")[1].split("\t") == list(known.values())
+    rng = np.random.default_rng(24)
+    q = rng.integers(-(10 ** rng.integers(1, 19, 2000)), 10 ** rng.integers(1, 19, 2000))
+    q[:4] = [0, -1, 10**18, -(10**18)]
+    for decimals in range(10):
+        lines = io.format_table({"a": (q, decimals), "b": (q[::-1], 2)}).decode().split("\n")
+        assert lines[0] == "a\tb" and lines[-1] == ""
+        assert lines[1:-1] == [f"{_python_text(int(x), decimals)}\t{_python_text(int(y), 2)}"
+                               for x, y in zip(q, q[::-1], strict=True)]
+
+
+def test_format_table_takes_precomputed_records():
+    """A column given as its records (with its end character) is written as from (q, d)."""
+    q = np.arange(-50, 50) * 37
+    records = io._fixed_point_chars(q, 3, "\t")
+    assert records.dtype == np.uint8 and records.shape[1] % 4 == 0
+    assert io.format_table({"a": records, "b": (q, 0)}) == io.format_table({"a": (q, 3),
+                                                                             "b": (q, 0)})
+    assert io.format_table({"a": (q[:0], 3)}) == b"a\n"
+
+
+def test_write_run_log_round_trip_and_identical_bytes(tmp_path):
+    """write_run_log -> bdft.io's reader gives q / 10^d exactly (to the float of the text);
+    a rerun gives identical bytes; the gzip header has mtime 0 and no file name."""
+    n = 9000
+    t = np.arange(n)
+    columns = {"time": (t, 2),
+               "target_y": (np.rint(70e3 * np.sin(t / 50)).astype(np.int64), 3),
+               "accel_y": (np.rint(-2e6 * np.cos(t / 7)).astype(np.int64), 6),
+               "touch_y": (297 * np.rint(230 * np.sin(t / 50)).astype(np.int64), 3),
+               "contact": (np.ones(n, dtype=np.int64), 0)}
+    sidecar = {"SamplingFrequency": 100, "TaskName": "pursuit", "MeasurementWindow": [8.08, 90.0]}
+    log = io.write_run_log(tmp_path / "a", "sub-01_ses-1_task-pursuit_acq-y_run-01_beh",
+                           columns, sidecar)
+    again = io.write_run_log(tmp_path / "b", log.name[:-len(".tsv.gz")], columns, sidecar)
+    assert log.read_bytes() == again.read_bytes()
+    head = log.read_bytes()[:10]
+    assert head[:3] == b"\x1f\x8b\x08" and head[3] == 0 and head[4:8] == b"\0\0\0\0"
+    run = io.read_run(log)
+    assert list(run.columns) == list(columns)
+    for name, (q, decimals) in columns.items():
+        np.testing.assert_array_equal(run[name].to_numpy(dtype=float), q / 10**decimals)
+    assert io.read_sidecar(log.with_name(log.name.replace(".tsv.gz", ".json"))) == sidecar
+    assert gzip.decompress(log.read_bytes()) == io.format_table(columns)

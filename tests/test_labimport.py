@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import gzip
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import lab_export
@@ -212,6 +214,13 @@ def test_import_is_byte_identical_on_a_rerun(export, imported, tmp_path):
     for path in imported.rglob("*"):
         if path.is_file():
             assert path.read_bytes() == (tmp_path / "again" / path.relative_to(imported)).read_bytes()
+
+
+def test_importer_writes_with_bdft_io_and_does_not_import_the_simulator():
+    """The raw-log writer is bdft.io's (issue 24): importing bdft.labimport loads no simulator."""
+    code = "import sys, bdft.labimport; print('bdft.simulate' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False"]
 
 
 def test_identification_round_trip(contract, imported):

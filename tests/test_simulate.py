@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gzip
 import json
+from io import BytesIO
 from pathlib import Path
 
 import numpy as np
@@ -399,10 +400,9 @@ def test_format_table_round_trip():
     rng = np.random.default_rng(0)
     x = rng.normal(0, 300, 1000)
     q = np.rint(x * 1e4).astype(np.int64)
-    text = simulate.format_table({"a": (q, 4), "b": (np.arange(1000), 2),
-                                  "c": (np.zeros(1000, dtype=np.int64), 0)})
-    import io as _io
-    df = pd.read_csv(_io.BytesIO(text), sep="\t")
+    text = io.format_table({"a": (q, 4), "b": (np.arange(1000), 2),
+                            "c": (np.zeros(1000, dtype=np.int64), 0)})
+    df = pd.read_csv(BytesIO(text), sep="\t")
     np.testing.assert_allclose(df["a"], q / 1e4, atol=1e-12)
     np.testing.assert_allclose(df["b"], np.arange(1000) / 100)
     assert text.splitlines()[1].split(b"\t")[1] == b"0.00"

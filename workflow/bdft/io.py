@@ -13,15 +13,21 @@ what is wrong. Two kinds:
 The two entry points are :func:`scan_cohort` (cohort level, reads only the small tables and the
 directory listing) and :func:`validate_participant_runs` (every log of one participant, read
 fully).
+
+Writing the contract: :func:`write_run_log` writes one run's log and sidecar, the one writer of
+the simulator (:mod:`bdft.simulate`) and the lab importer (:mod:`bdft.labimport`);
+:func:`format_table` and :func:`gzip_bytes` are its parts.
 """
 
 from __future__ import annotations
 
+import gzip
 import json
 import math
 import re
 import zlib
 from dataclasses import dataclass
+from io import BytesIO
 from pathlib import Path
 
 import numpy as np
@@ -922,3 +928,128 @@ def judge_cohort(raw_dir, settings: dict | None = None,
     summary = {"raw_dir": str(root), "participants": len(dirs), "runs": n_runs, "runs_ok": n_ok,
                "errors": len(errors), "warnings": len(warnings)}
     return {"errors": errors, "warnings": warnings, "summary": summary}
+
+
+# --------------------------------------------------------------------------------------------
+# Writing run logs (spec section 2): fixed-point text, gzip without a timestamp
+#
+# A log column is written as integers q with a number of decimals d: the value is q / 10^d in
+# the column's unit (time s, positions mm, acceleration m/s^2). The text of one value is
+# Python's  ("-" if q < 0 else "") + f"{abs(q) // 10**d}" + (f".{abs(q) % 10**d:0{d}d}" if d
+# else "")  built for whole columns at once from tables of four-byte words; the same integers
+# always give the same bytes.
+
+
+def _words(texts, right: bool = False) -> np.ndarray:
+    """Little-endian uint32 words of up to four ASCII characters, padded with NUL bytes on the
+    left (``right``-aligned) or on the right."""
+    return np.array([int.from_bytes((t.rjust if right else t.ljust)(4, "\0").encode(), "little")
+                     for t in texts], dtype="<u4")
+
+
+_INTEGER_LEAD = _words([str(v) for v in range(1000)] + [f"-{v}" for v in range(1000)], True)
+"""The leading group of an integer part v < 1000 right-aligned; index v + 1000: with '-'."""
+_INTEGER_GROUP = _words([f"{v:03d}" for v in range(1000)], True)
+"""A following group of an integer part: three digits with leading zeros (one NUL first)."""
+_POINT_WORDS = {n: _words([f".{v:0{n}d}" for v in range(10**n)]) for n in (1, 2, 3)}
+"""The point and the first n = 1..3 decimals (NUL-padded on the right)."""
+_DIGIT_WORDS = {n: _words([f"{v:0{n}d}" for v in range(10**n)]) for n in (1, 2, 3, 4)}
+"""n = 1..4 further decimals with leading zeros (NUL-padded on the right)."""
+
+
+def _fixed_point_chars(q: np.ndarray, decimals: int, end: str = "") -> np.ndarray:
+    """The text of the fixed-point values q / 10^decimals, one fixed-width record per value.
+
+    ``q``: integers, the value in units of 10^-``decimals`` of the column's unit (e.g. q in
+    1e-3 mm with ``decimals`` 3 for mm). Returns a (len(q), width) uint8 array, width a
+    multiple of 4: per value the sign and the integer part without leading zeros (at least
+    one digit), then, if ``decimals`` > 0, the point and exactly ``decimals`` digits, then the
+    character ``end`` (if any, e.g. a tab), with NUL bytes between and around them (filler;
+    the text never contains NUL). Removing the NUL bytes of a row leaves the value's text.
+    """
+    q = np.asarray(q, dtype=np.int64).ravel()
+    n = q.size
+    a = np.abs(q)
+    scale = 10**decimals
+    whole = a // scale
+    n_groups = max(-(-len(str(int(whole.max(initial=0)))) // 3), 1)
+    neg = 1000 * (q < 0)
+    words = []
+    higher_zero = np.ones(n, dtype=bool)
+    for g in range(n_groups):  # integer part, three digits per word, sign before the first
+        v = whole // 1000 ** (n_groups - 1 - g) % 1000 if n_groups > 1 else whole
+        lead = _INTEGER_LEAD[v + neg]
+        if g < n_groups - 1:    # an all-zero leading group is filler; the last one shows 0
+            lead = np.where(v == 0, 0, lead)
+            words.append(np.where(higher_zero, lead, _INTEGER_GROUP[v]))
+            higher_zero &= v == 0
+        else:
+            words.append(lead if n_groups == 1 else np.where(higher_zero, lead,
+                                                              _INTEGER_GROUP[v]))
+    width = 0  # characters in the last word
+    if decimals:
+        frac = a % scale
+        first = min(decimals, 3)
+        rest = decimals - first
+        words.append(_POINT_WORDS[first][frac // 10**rest])
+        width = 1 + first
+        while rest:
+            c = min(rest, 4)
+            rest -= c
+            words.append(_DIGIT_WORDS[c][frac // 10**rest % 10**c])
+            width = c
+    if end:
+        if 0 < width < 4:       # room in the last word of the decimals
+            words[-1] = words[-1] | np.uint32(ord(end) << (8 * width))
+        else:
+            words.append(np.full(n, ord(end), dtype="<u4"))
+    return np.stack(words, axis=1).view(np.uint8)
+
+
+def format_table(columns: dict) -> bytes:
+    """Tab-separated text of fixed-point columns {name: (q, decimals)}, header line first.
+
+    Every column's values as in :func:`_fixed_point_chars` (value = q / 10^decimals in the
+    column's unit), columns separated by a tab, rows ended by a newline. A column may also be
+    given as its records, ``_fixed_point_chars(q, decimals, end)`` with ``end`` a tab (a
+    newline for the last column), to reuse the text of a column that repeats from log to log.
+    Vectorised: the records of all columns side by side, row by row, and the NUL filler
+    removed.
+    """
+    names = list(columns)
+    header = ("\t".join(names) + "\n").encode()
+    last = len(names) - 1
+    text = [value if isinstance(value, np.ndarray)
+            else _fixed_point_chars(value[0], value[1], "\n" if i == last else "\t")
+            for i, value in enumerate(columns.values())]
+    if not text or not text[0].shape[0]:
+        return header
+    text = np.concatenate(text, axis=1)
+    return header + text[text != 0].tobytes()
+
+
+def gzip_bytes(data: bytes, level: int) -> bytes:
+    """gzip of ``data`` at compression ``level`` (1-9) with mtime 0 and no file name in the
+    header: identical input gives identical bytes."""
+    buf = BytesIO()
+    with gzip.GzipFile(filename="", fileobj=buf, mode="wb", compresslevel=level, mtime=0) as gz:
+        gz.write(data)
+    return buf.getvalue()
+
+
+def write_run_log(beh_dir, stem: str, columns: dict[str, tuple[np.ndarray, int]],
+                  sidecar: dict, gzip_level: int = 1) -> Path:
+    """Write one run of the contract: ``<stem>.tsv.gz`` and its sidecar ``<stem>.json``.
+
+    ``columns``: {name: (q, decimals)} in the order of the log (value = q / 10^decimals in the
+    column's unit: time s, target and touch mm, accel m/s^2, contact 0/1), formatted by
+    :func:`format_table`; gzip at ``gzip_level`` (1: level 6 takes about 10x the time for
+    15 % less space) without a timestamp, so a rerun gives identical bytes. The sidecar is
+    JSON with an indent of 2 and a final newline. Creates ``beh_dir``; returns the log's path.
+    """
+    beh_dir = Path(beh_dir)
+    beh_dir.mkdir(parents=True, exist_ok=True)
+    log = beh_dir / f"{stem}.tsv.gz"
+    log.write_bytes(gzip_bytes(format_table(columns), int(gzip_level)))
+    (beh_dir / f"{stem}.json").write_text(json.dumps(sidecar, indent=2) + "\n")
+    return log

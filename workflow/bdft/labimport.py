@@ -32,7 +32,6 @@ Each problem raises :class:`bdft.io.RawDataError` (``ImportError_`` below) namin
 
 from __future__ import annotations
 
-import json
 import math
 from fractions import Fraction
 from pathlib import Path
@@ -536,20 +535,15 @@ LOG_DECIMALS = {"time": 6, "target_y": 4, "target_z": 4, "touch_y": 4, "touch_z"
 
 
 def write_run(log: pd.DataFrame, sidecar: dict, beh_dir, stem: str) -> None:
-    """The run's ``_beh.tsv.gz`` (fixed decimals, gzip without a timestamp: byte-identical on a
-    rerun; the simulator's vectorised writer) and ``_beh.json``."""
-    from bdft.simulate import format_table, gzip_bytes
-
-    beh_dir = Path(beh_dir)
-    beh_dir.mkdir(parents=True, exist_ok=True)
+    """The run's ``_beh.tsv.gz`` and ``_beh.json`` by :func:`bdft.io.write_run_log` (fixed
+    decimals of :data:`LOG_DECIMALS`, gzip level 1 without a timestamp: byte-identical on a
+    rerun)."""
     columns = {}
     for column in log.columns:
         decimals = LOG_DECIMALS.get(column, 6)
         values = log[column].to_numpy(dtype=float)
         columns[column] = (np.rint(values * 10**decimals).astype(np.int64), decimals)
-    # gzip level 1, as the simulator writes: level 6 takes 10x the time for 15 % less space
-    (beh_dir / f"{stem}.tsv.gz").write_bytes(gzip_bytes(format_table(columns), 1))
-    (beh_dir / f"{stem}.json").write_text(json.dumps(sidecar, indent=2) + "\n")
+    io.write_run_log(beh_dir, stem, columns, sidecar, gzip_level=1)
 
 
 def import_participant(sheet, fmt: dict, participant_id: str, out_dir,

@@ -25,18 +25,18 @@ Units: time s, frequency rad/s, screen positions mm, acceleration m/s^2, G mm/(m
 from __future__ import annotations
 
 import copy
-import gzip
-import io
 import json
 import math
 from concurrent.futures import ProcessPoolExecutor
 from datetime import date, timedelta
+from io import StringIO
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
 
-from . import models, signals
+from . import io, models, signals
 
 PARAMS = ("G", "omega", "zeta", "tau")
 AXES = ("x", "y", "z")
@@ -147,7 +147,7 @@ def appendix_b(impute: bool = True) -> pd.DataFrame:
     """
     cols = ["subject", "run", "G_HOR", "G_VER", "w_HOR", "w_VER", "z_HOR", "z_VER",
             "t_HOR", "t_VER"]
-    wide = pd.read_csv(io.StringIO(_APPENDIX_B), sep=" ", names=cols, na_values="NA")
+    wide = pd.read_csv(StringIO(_APPENDIX_B), sep=" ", names=cols, na_values="NA")
     rows = []
     for cond in ("HOR", "VER"):
         part = wide[["subject", "run"]].copy()
@@ -571,82 +571,210 @@ def eq5_cost(H_true: np.ndarray, H_model: np.ndarray) -> float:
     return float(np.sum(np.abs((H_true - H_model) / H_true)))
 
 
-def eq4_projection(omega, H_true: np.ndarray, start: dict, iterations: int = 12) -> dict:
-    """The Eq. 4 parameters closest to ``H_true`` at ``omega`` under the Eq. 5 cost.
+def true_responses(omega, X: np.ndarray, modes: np.ndarray | None) -> np.ndarray:
+    """True feedthrough of many runs at once [mm/(m/s^2)], shape (B, K).
 
-    Least squares on the relative error from ``start`` (the smooth version of Eq. 5), then
-    iteratively reweighted least squares for Eq. 5 itself (weights 1/|e_k|: each step minimises
-    a quadratic majoriser of sum_k |e_k|, so the cost never increases); within the Table 2
-    limits. For an exact Eq. 4 response it returns its own parameters (cost 0). Returns G,
-    omega, zeta, tau and ``eq5_cost``.
+    Row b: Eq. 4 with the parameters ``X[b]`` (G, omega, zeta, tau) times the arm mode
+    ``modes[b]`` (gain a, omega_a [rad/s], zeta_a; a = 0 or ``modes`` None: exactly Eq. 4), at
+    the K frequencies ``omega`` [rad/s]. The batched form of :func:`true_response`.
     """
-    from scipy.optimize import least_squares
-
     omega = np.asarray(omega, dtype=float)
-    x = np.clip([start[p] for p in PARAMS], EQ4_LOWER + 1e-9, EQ4_UPPER - 1e-9)
+    H, _ = models.batch_response("gain_msd_delay", np.asarray(X, dtype=float), omega, jac=False)
+    if modes is not None:
+        modes = np.asarray(modes, dtype=float)
+        M = arm_mode_response(omega[None, :], modes[:, :1], modes[:, 1:2], modes[:, 2:3])
+        H = np.where(modes[:, :1] != 0, H * M, H)
+    return H
 
-    def rel(x):
-        return (H_true - models.gain_msd_delay_response(omega, *x)) / H_true
 
-    weight = np.ones(omega.size)
-    best, best_cost = x, np.inf
-    for _ in range(iterations):
-        def resid(x, wt=weight):
-            e = rel(x) * wt
-            return np.concatenate([e.real, e.imag])
+def _relative_errors(omega, H_true: np.ndarray, X: np.ndarray, jac: bool = True):
+    """Eq. 5's relative errors e_k = (H_true - H_Eq4(X)) / H_true [-], shape (B, K), and, with
+    ``jac``, their derivatives de_k/dX, shape (B, 4, K) (complex, per unit of G, omega, zeta,
+    tau)."""
+    H, dH = models.batch_response("gain_msd_delay", X, omega, jac=jac)
+    e = 1.0 - H / H_true
+    if not jac:
+        return e, None
+    return e, np.ascontiguousarray(np.moveaxis(-dH / H_true[:, :, None], 2, 1))
 
-        def jac(x, wt=weight):
-            d = -models.model_jacobian("gain_msd_delay", x, omega) / H_true[:, None] \
-                * wt[:, None]
-            return np.concatenate([d.real, d.imag])
-        x = least_squares(resid, x, jac=jac, bounds=(EQ4_LOWER, EQ4_UPPER),
-                          x_scale=np.abs(x) + 1e-3, xtol=1e-10, ftol=1e-10).x
-        e = np.abs(rel(x))
-        cost = float(e.sum())
-        improved = cost < best_cost * (1.0 - 1e-7)
-        if cost < best_cost:
-            best, best_cost = x, cost
-        if not improved or cost < 1e-9:
+
+def _weighted_least_squares(omega, H_true: np.ndarray, W: np.ndarray, X0: np.ndarray,
+                            scale: np.ndarray, max_iter: int = 100, xtol: float = 1e-12
+                            ) -> np.ndarray:
+    """Batched bounded Levenberg-Marquardt: row b minimises sum_k W_bk^2 |e_bk(x)|^2 [-].
+
+    ``e`` the relative errors of :func:`_relative_errors`, ``W`` (B, K) weights [-], from ``X0``
+    (B, 4) inside the Table 2 limits :data:`EQ4_LOWER`, :data:`EQ4_UPPER`. Steps solve
+    (A + lambda diag(A)) d = -g in the variables x / ``scale`` (Marquardt's scaling, ``scale``
+    in the units of x, as scipy's ``x_scale``); a parameter at a limit whose gradient points
+    out of the box is held there (projected step), the step is clipped to the box, and a
+    step is taken only if it lowers the cost. A row stops when its accepted step is below
+    ``xtol`` in scaled units or lambda exceeds 1e10 (no lower cost within machine precision).
+    Only elementwise operations, sums over the last axis and per-matrix LAPACK solves: a
+    row's result does not depend on the other rows of the batch.
+    """
+    X = np.array(X0, dtype=float)
+    B, P = X.shape
+    W2 = np.asarray(W, dtype=float) ** 2
+
+    def terms(x, rows):
+        e, J = _relative_errors(omega, H_true[rows], x)
+        w2 = W2[rows]
+        cost = np.sum(w2 * (e.real**2 + e.imag**2), axis=-1)
+        Jw = J * w2[:, None, :]
+        grad = np.sum((e.conj()[:, None, :] * Jw).real, axis=-1)
+        hess = np.sum((J.conj()[:, :, None, :] * Jw[:, None, :, :]).real, axis=-1)
+        return cost, grad, hess
+
+    rows = np.arange(B)
+    cost, grad, hess = terms(X, rows)
+    lam = np.full(B, 1e-3)
+    live = np.ones(B, dtype=bool)
+    eye = np.eye(P, dtype=bool)
+    for _ in range(max_iter):
+        idx = np.flatnonzero(live)
+        if idx.size == 0:
             break
-        weight = 1.0 / np.sqrt(np.maximum(e, 1e-8))
-    return {**dict(zip(PARAMS, map(float, best), strict=True)), "eq5_cost": best_cost}
+        x, g, D = X[idx], grad[idx], scale[idx]
+        held = ((x <= EQ4_LOWER) & (g > 0)) | ((x >= EQ4_UPPER) & (g < 0))
+        A = hess[idx] * (D[:, :, None] * D[:, None, :])
+        A = A + (lam[idx, None] * np.einsum("bii->bi", A))[:, :, None] * eye
+        free = ~held
+        A = np.where(free[:, :, None] & free[:, None, :], A, eye)
+        step = -np.linalg.solve(A, np.where(free, g * D, 0.0)[:, :, None])[:, :, 0] * D
+        x_new = np.clip(x + step, EQ4_LOWER, EQ4_UPPER)
+        c_new, g_new, h_new = terms(x_new, idx)
+        ok = c_new < cost[idx]
+        take = idx[ok]
+        X[take], cost[take], grad[take], hess[take] = x_new[ok], c_new[ok], g_new[ok], h_new[ok]
+        lam[take] = np.maximum(lam[take] / 5.0, 1e-12)
+        lam[idx[~ok]] *= 10.0
+        moved = np.max(np.abs(x_new - x) / D, axis=1)
+        live[idx[(ok & (moved < xtol)) | (lam[idx] > 1e10)]] = False
+    return X
+
+
+def eq4_projections(omega, H_true: np.ndarray, starts: np.ndarray, iterations: int = 12
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """The Eq. 4 parameters closest to each row of ``H_true`` under the Eq. 5 cost, at once.
+
+    ``H_true`` (B, K) [mm/(m/s^2)] at the K lines ``omega`` [rad/s], ``starts`` (B, 4) (G,
+    omega, zeta, tau). Per row: least squares on the relative error e_k (the smooth version
+    of Eq. 5) from the start, then iteratively reweighted least squares for Eq. 5 itself,
+    J = sum_k |e_k|: weights 1/sqrt(|e_k|), each weighted problem solved to convergence by
+    :func:`_weighted_least_squares` (a quadratic majoriser of J, so J never increases), until
+    J improves by less than 1e-7 relative, falls below 1e-9 (an exact Eq. 4 response) or
+    ``iterations`` problems are solved; the iterate of lowest J is returned. Within the Table 2
+    limits. Returns the parameters (B, 4) and their Eq. 5 cost J (B,) [-].
+    """
+    omega = np.asarray(omega, dtype=float)
+    H_true = np.atleast_2d(np.asarray(H_true, dtype=complex))
+    X = np.clip(np.atleast_2d(np.asarray(starts, dtype=float)), EQ4_LOWER + 1e-9,
+                EQ4_UPPER - 1e-9)
+    B = X.shape[0]
+    W = np.ones(H_true.shape)
+    best, best_cost = X.copy(), np.full(B, np.inf)
+    live = np.ones(B, dtype=bool)
+    for _ in range(iterations):
+        idx = np.flatnonzero(live)
+        if idx.size == 0:
+            break
+        x = _weighted_least_squares(omega, H_true[idx], W[idx], X[idx],
+                                    np.abs(X[idx]) + 1e-3)
+        X[idx] = x
+        e = np.abs(_relative_errors(omega, H_true[idx], x, jac=False)[0])
+        cost = np.sum(e, axis=-1)
+        improved = cost < best_cost[idx] * (1.0 - 1e-7)
+        better = cost < best_cost[idx]
+        best[idx[better]], best_cost[idx[better]] = x[better], cost[better]
+        live[idx[~improved | (cost < 1e-9)]] = False
+        W[idx] = 1.0 / np.sqrt(np.maximum(e, 1e-8))
+    return best, best_cost
+
+
+def eq4_projection(omega, H_true: np.ndarray, start: dict, iterations: int = 12) -> dict:
+    """The Eq. 4 parameters closest to ``H_true`` at ``omega`` [rad/s] under the Eq. 5 cost.
+
+    One row of :func:`eq4_projections` (relative-error least squares from ``start``, then
+    iteratively reweighted least squares on Eq. 5; within the Table 2 limits). For an exact
+    Eq. 4 response it returns its own parameters (cost 0). Returns G, omega, zeta, tau and
+    ``eq5_cost``.
+    """
+    X, cost = eq4_projections(omega, np.asarray(H_true)[None, :],
+                              np.array([[float(start[p]) for p in PARAMS]]), iterations)
+    return {**dict(zip(PARAMS, map(float, X[0]), strict=True)), "eq5_cost": float(cost[0])}
+
+
+def _lstsq_rows(J: np.ndarray, f: np.ndarray, rcond: float = 1e-10) -> np.ndarray:
+    """Minimum-norm least-squares solutions of J_b d = f_b for a stack of square matrices J
+    (B, n, n) (singular values below ``rcond`` times the largest treated as zero, as
+    ``numpy.linalg.lstsq``)."""
+    U, s, Vt = np.linalg.svd(J)
+    inv = np.where(s > rcond * s[:, :1], 1.0 / np.where(s > 0, s, 1.0), 0.0)
+    Utf = np.sum(np.swapaxes(U, 1, 2) * f[:, None, :], axis=-1)
+    return np.sum(np.swapaxes(Vt, 1, 2) * (inv * Utf)[:, None, :], axis=-1)
+
+
+def eq4_parts_for_projection(omega, targets: np.ndarray, modes: np.ndarray,
+                             iterations: int = 8, tol: float = 1e-7
+                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eq. 4 parts whose true responses (times the arm modes) project onto ``targets`` (Eq. 5).
+
+    ``targets`` (B, 4) (G, omega, zeta, tau), ``modes`` (B, 3) (gain a, omega_a [rad/s],
+    zeta_a). Solves projection(x) = target per row by the chord method: the Jacobian of the
+    projection from forward differences at the target (step 1e-4 relative, backward at an
+    upper limit such as G = 35; the four perturbed projections of every row in one batch),
+    then Newton steps with it (minimum-norm least squares: a parameter held at a Table 2 limit
+    by the projection has a zero row), clipped to the limits, until the relative residual is
+    below ``tol`` or after ``iterations`` steps. Every projection starts from the target.
+    Returns the Eq. 4 parts (B, 4), the projections of their true responses (B, 4, the
+    run's truth) and the Eq. 5 costs of those projections (B,).
+    """
+    omega = np.asarray(omega, dtype=float)
+    t = np.atleast_2d(np.asarray(targets, dtype=float))
+    modes = np.atleast_2d(np.asarray(modes, dtype=float))
+    B, P = t.shape
+    lo, hi = EQ4_LOWER + 1e-6, EQ4_UPPER
+
+    def project(x, rows):
+        return eq4_projections(omega, true_responses(omega, x, modes[rows]), t[rows])
+
+    h = 1e-4 * np.maximum(np.abs(t), 1e-3)
+    h = np.where(t + h > hi, -h, h)
+    # the target and its four perturbations, every row in one batch
+    X5 = np.concatenate([t] + [t + h * np.eye(P)[i] for i in range(P)])
+    proj5, cost5 = project(X5, np.tile(np.arange(B), P + 1))
+    proj, cost = proj5[:B].copy(), cost5[:B].copy()
+    f = proj - t
+    J = np.stack([(proj5[(i + 1) * B:(i + 2) * B] - t - f) / h[:, i:i + 1] for i in range(P)],
+                 axis=2)
+    x = t.copy()
+    live = np.ones(B, dtype=bool)
+    for _ in range(iterations):
+        live &= np.max(np.abs(f) / np.maximum(np.abs(t), 1e-6), axis=1) >= tol
+        idx = np.flatnonzero(live)
+        if idx.size == 0:
+            break
+        x[idx] = np.clip(x[idx] - _lstsq_rows(J[idx], f[idx]), lo, hi)
+        proj[idx], cost[idx] = project(x[idx], idx)
+        f[idx] = proj[idx] - t[idx]
+    return x, proj, cost
 
 
 def eq4_part_for_projection(omega, target: dict, mode: dict | None,
                             iterations: int = 8, tol: float = 1e-7) -> dict:
     """Eq. 4 part whose true response (times ``mode``) projects onto ``target`` (Eq. 5).
 
-    Solves projection(x) = target for x by the chord method: the Jacobian of the projection
-    from forward differences at the target (4 projections), then Newton steps with it,
-    until the relative residual is below ``tol``. Used for the session-1 runs so that their
-    truth stays Appendix B although the dynamics are not Eq. 4.
+    One row of :func:`eq4_parts_for_projection`; without an arm mode the target itself. Used
+    for the session-1 runs so that their truth stays Appendix B although the dynamics are not
+    Eq. 4.
     """
     if not mode or not mode["gain"]:
         return dict(target)
-    t = np.array([float(target[p]) for p in PARAMS])
-    lo, hi = EQ4_LOWER + 1e-6, EQ4_UPPER
-
-    def proj(x):
-        d = dict(zip(PARAMS, x, strict=True))
-        r = eq4_projection(omega, true_response(omega, d, mode), target)
-        return np.array([r[p] for p in PARAMS])
-
-    x = t.copy()
-    f = proj(x) - t
-    h = 1e-4 * np.maximum(np.abs(t), 1e-3)
-    h = np.where(x + h > hi, -h, h)  # backward differences at an upper limit (e.g. G = 35)
-    J = np.empty((t.size, t.size))
-    for i in range(t.size):
-        xi = x.copy()
-        xi[i] += h[i]
-        J[:, i] = (proj(xi) - t - f) / h[i]
-    for _ in range(iterations):
-        if np.max(np.abs(f) / np.maximum(np.abs(t), 1e-6)) < tol:
-            break
-        # least squares: a parameter held at a Table 2 limit by the projection has a zero column
-        x = np.clip(x - np.linalg.lstsq(J, f, rcond=1e-10)[0], lo, hi)
-        f = proj(x) - t
-    return dict(zip(PARAMS, map(float, x), strict=True))
+    x, _, _ = eq4_parts_for_projection(
+        omega, np.array([[float(target[p]) for p in PARAMS]]),
+        np.array([[mode["gain"], mode["omega"], mode["zeta"]]]), iterations, tol)
+    return dict(zip(PARAMS, map(float, x[0]), strict=True))
 
 
 def participant_arm_mode(rng, mm: dict) -> dict:
@@ -882,74 +1010,9 @@ def step_voluntary(t: np.ndarray, seq: np.ndarray, dwell: float, rng, st: dict,
     return registered, arrival
 
 
-# --------------------------------------------------------------------------------------------
-# Writing (vectorised fixed-point formatting; gzip without timestamp)
-# --------------------------------------------------------------------------------------------
-
-
-def _fixed_point_chars(q: np.ndarray, decimals: int) -> tuple[np.ndarray, np.ndarray]:
-    """ASCII digits of integers ``q`` (value = q / 10^decimals) as a (n, width) uint8 array and
-    the mask of characters to keep (sign, significant integer digits, point, decimals)."""
-    q = np.asarray(q, dtype=np.int64)
-    if not q.any():
-        text = np.frombuffer(("0." + "0" * decimals if decimals else "0").encode(), np.uint8)
-        return np.broadcast_to(text, (q.size, text.size)), np.ones((q.size, text.size), bool)
-    neg = q < 0
-    a = np.abs(q)
-    if a.max() < 2**31 - 1:
-        a = a.astype(np.int32)
-    n_int = max(int(np.max(a, initial=0) // 10**decimals), 0)
-    int_digits = max(len(str(n_int)), 1)
-    total = int_digits + decimals
-    powers = 10 ** np.arange(total - 1, -1, -1, dtype=a.dtype)
-    digits = (a[:, None] // powers[None, :]) % 10
-    chars = np.empty((q.size, 1 + total + (decimals > 0)), dtype=np.uint8)
-    keep = np.zeros(chars.shape, dtype=bool)
-    chars[:, 0] = ord("-")
-    keep[:, 0] = neg & (a > 0)
-    int_part = a // 10**decimals
-    chars[:, 1:1 + int_digits] = digits[:, :int_digits] + 48
-    # integer digit at power 10^p (p = int_digits-1 .. 0) is shown if int_part >= 10^p or p == 0
-    pw = 10 ** np.arange(int_digits - 1, -1, -1, dtype=a.dtype)
-    keep[:, 1:1 + int_digits] = (int_part[:, None] >= pw[None, :]) | (pw[None, :] == 1)
-    if decimals:
-        chars[:, 1 + int_digits] = ord(".")
-        keep[:, 1 + int_digits] = True
-        chars[:, 2 + int_digits:] = digits[:, int_digits:] + 48
-        keep[:, 2 + int_digits:] = True
-    return chars, keep
-
-
-def format_table(columns: dict[str, tuple[np.ndarray, int]]) -> bytes:
-    """Tab-separated text of integer fixed-point columns {name: (q, decimals)}, header first.
-
-    Fully vectorised (no per-value Python formatting): every value becomes a fixed-width row of
-    characters with a keep-mask; flattening the kept characters row-major yields the table.
-    """
-    blocks, masks = [], []
-    names = list(columns)
-    n = len(next(iter(columns.values()))[0])
-    for i, name in enumerate(names):
-        q, decimals = columns[name]
-        chars, keep = _fixed_point_chars(q, decimals)
-        sep = np.full((n, 1), ord("\t" if i < len(names) - 1 else "\n"), dtype=np.uint8)
-        blocks += [chars, sep]
-        masks += [keep, np.ones((n, 1), dtype=bool)]
-    body = np.concatenate(blocks, axis=1)[np.concatenate(masks, axis=1)]
-    return ("\t".join(names) + "\n").encode() + body.tobytes()
-
-
-def gzip_bytes(data: bytes, level: int) -> bytes:
-    """gzip with mtime=0 and no file name: identical input gives identical bytes."""
-    buf = io.BytesIO()
-    with gzip.GzipFile(filename="", fileobj=buf, mode="wb", compresslevel=level, mtime=0) as gz:
-        gz.write(data)
-    return buf.getvalue()
-
-
 def write_tsv(df: pd.DataFrame, path) -> None:
-    """Small tables: the project's TSV convention (docs/ARCHITECTURE.md)."""
-    df.to_csv(path, sep="\t", index=False, float_format="%.10g")
+    """Small tables: the project's TSV convention (:func:`bdft.io.write_tsv`)."""
+    io.write_tsv(df, path)
 
 
 # --------------------------------------------------------------------------------------------
@@ -986,26 +1049,15 @@ def _channels(axis: str, base: dict[str, dict], opts: dict) -> dict:
     return chans
 
 
-def simulate_participant(job: dict) -> list[dict]:
-    """Simulate and write every run of one participant; return its truth rows."""
-    opts, app, op_defaults, st = job["options"], job["options"]["apparatus"], \
-        job["options"]["operator"], job["options"]["step"]
+def _participant_draws(job: dict) -> dict:
+    """One participant's own draws and means, everything the run parameters need.
+
+    The operator (visual delay, crossover, remnant rms), the arm mode, the session-1 means
+    (``mean1``) and day-2 means (``mean2``) per condition, the within CVs, the remnant level
+    per screen axis and the session-2 gain change; each from its own random stream.
+    """
+    opts, op_defaults = job["options"], job["options"]["operator"]
     seed, p_index, pid = job["seed"], job["p_index"], job["participant_id"]
-    fs = float(app["sampling_frequency"])
-    n = int(round(app["run_duration_s"] * fs))
-    t = np.arange(n) / fs
-    tm = job["measurement_time_s"]
-    window = [round(app["run_duration_s"] - tm, 6), float(app["run_duration_s"])]
-    pitch = app["pixel_pitch_mm"]
-    # time = i / fs exactly: i/100 has two decimals; other rates are written to 1 us
-    time_column = ((np.arange(n, dtype=np.int64), 2) if fs == 100
-                   else (np.rint(t * 1e6).astype(np.int64), 6))
-    dist = signals.disturbance_table(job["k6_amplitude"], tm)
-    w_d = dist["omega"].to_numpy()
-    # a(t) = -sum A w^2 sin(w t + phi): complex amplitudes of the acceleration lines
-    accel_phasor = -line_phasors(dist["accel_amplitude"], dist["phase"])
-    accel_axis = synthesise(t, w_d, accel_phasor)
-    tgt = {a: signals.target_table(a, tm) for a in SCREEN_AXES}
     rng_p = _rng(seed, p_index, 3)
     op = dict(op_defaults)
     op["visual_delay_s"] = float(op_defaults["visual_delay_s"]
@@ -1015,16 +1067,6 @@ def simulate_participant(job: dict) -> list[dict]:
     remnant_rms = float(_lognormal(rng_p, op_defaults["remnant_rms_mm"],
                                    op_defaults["remnant_rms_cv"]))
     mode = participant_arm_mode(_rng(seed, p_index, 7), opts["mismatch"])
-    project_b = bool(opts["mismatch"]["project_to_appendix_b"])
-    latency = app["pursuit_latency_s"]
-    loop_t = {a: operator_loop(tgt[a]["omega"].to_numpy(), op, latency)["target"]
-              for a in SCREEN_AXES}
-    w_r = op["remnant_break_rad_s"]
-
-    def remnant_shape(w):
-        return np.abs(operator_loop(w, op, latency)["sensitivity"] / (1j * w / w_r + 1))
-
-    cond_name = _condition_names(job["conditions"])
     runs_s1 = job["session1_parameters"]
     stats = job["stats"].set_index(["condition", "parameter"])
     s2 = opts["session2"]
@@ -1040,19 +1082,27 @@ def simulate_participant(job: dict) -> list[dict]:
               for c in ("HOR", "VER")}
     for c, v in (s2["gain_change_override"].get(pid) or {}).items():
         change[c] = float(v)
+    return {"op": op, "remnant_rms": remnant_rms, "mode": mode, "mean1": mean1,
+            "mean2": mean2, "cv_w": cv_w, "remnant_level": remnant_level, "change": change}
 
-    design = job["design"]
+
+def _run_plans(job: dict, draws: dict) -> list[dict]:
+    """The BDFT parameters of every run of one participant, in the design's order.
+
+    Per run: the design row, its random generator (after the parameter draws; the synthesis
+    continues it), ``base`` (the HOR and VER parameter sets; both screen axes use them) and
+    ``from_b`` (the conditions whose truth is a session-1 Appendix B run).
+    """
+    s2 = job["options"]["session2"]
+    runs_s1 = job["session1_parameters"]
     ses1 = job["sessions"]["identification"]
-    truth_rows = []
-    frf_rows = []
     used = {c: 0 for c in ("HOR", "VER")}
-    beh_root = Path(job["raw_dir"]) / pid
-    files = {}
-    for row in design.itertuples(index=False):
-        rng_run = _rng(seed, p_index, 5, job["session_index"][row.session], row.run)
-        # --- the run's BDFT parameters (HOR and VER sets; both screen axes use them)
+    plans = []
+    for row in job["design"].itertuples(index=False):
+        rng_run = _rng(job["seed"], job["p_index"], 5, job["session_index"][row.session],
+                       row.run)
         base = {}
-        from_b = set()  # conditions whose truth is a session-1 (Appendix B) run
+        from_b = set()
         main = {"y": "HOR", "z": "VER"}.get(row.axis)
         for c in ("HOR", "VER"):
             if row.session == ses1:
@@ -1061,23 +1111,138 @@ def simulate_participant(job: dict) -> list[dict]:
                     used[c] += 1
                     from_b.add(c)
                 else:
-                    base[c] = draw_runs(rng_run, mean1[c], cv_w[c], 1).iloc[0].to_dict()
+                    base[c] = draw_runs(rng_run, draws["mean1"][c], draws["cv_w"][c],
+                                        1).iloc[0].to_dict()
             else:
                 scale2 = s2["within_scale"] * s2["within_condition_scale"].get(c, 1.0)
-                cv2 = {p: v * scale2 for p, v in cv_w[c].items()}
-                base[c] = draw_runs(rng_run, mean2[c], cv2, 1, 1.0 + change[c]).iloc[0].to_dict()
-        # --- true dynamics (Eq. 4 part x arm mode) and the truth (their Eq. 4 projection)
-        eq4_part = {c: (eq4_part_for_projection(w_d, base[c], mode)
-                        if c in from_b and project_b else base[c]) for c in base}
-        chans_eq4 = _channels(row.axis, eq4_part, opts)
-        chans, H_true, registration_shift = {}, {}, {}
-        for a, (prm, src) in chans_eq4.items():
-            H_true[a] = true_response(w_d, prm, mode)
-            start = base[src] if src in from_b else prm
-            proj = eq4_projection(w_d, H_true[a], {**start, "G": prm["G"]})
-            chans[a] = ({p: proj[p] for p in PARAMS}, src, prm, proj["eq5_cost"])
-        rms_run = remnant_rms * float(_lognormal(_rng(seed, p_index, 8, job["session_index"][
-            row.session], row.run), 1.0, op_defaults["remnant_run_cv"]))
+                cv2 = {p: v * scale2 for p, v in draws["cv_w"][c].items()}
+                base[c] = draw_runs(rng_run, draws["mean2"][c], cv2, 1,
+                                    1.0 + draws["change"][c]).iloc[0].to_dict()
+        plans.append({"row": SimpleNamespace(**row._asdict()), "rng": rng_run, "base": base,
+                      "from_b": from_b})
+    return plans
+
+
+def _mode_row(mode: dict | None) -> list[float]:
+    """An arm mode as the row (gain a, omega_a [rad/s], zeta_a) of :func:`true_responses`."""
+    return [0.0, 1.0, 1.0] if not mode or not mode["gain"] else \
+        [float(mode["gain"]), float(mode["omega"]), float(mode["zeta"])]
+
+
+def _solve_truth(omega, participants: list[tuple[dict, dict, list[dict]]]) -> None:
+    """The true dynamics and the truth of every run of the given participants, in two batches.
+
+    ``participants``: (job, draws, plans) as of :func:`_participant_draws` and
+    :func:`_run_plans`; ``omega`` the disturbance lines [rad/s]. First the Eq. 4 parts of all
+    session-1 Appendix B runs (:func:`eq4_parts_for_projection`, one chord solve for all),
+    then the Eq. 5 projections of every other screen channel of every run
+    (:func:`eq4_projections`, one batch). Adds to each plan ``channels``: {screen axis:
+    (truth, source condition, Eq. 4 part, Eq. 5 cost)} and ``H_true``: {screen axis: true
+    dynamics at ``omega``}. A row's result does not depend on the others in its batch.
+    """
+    solve = []  # (plan, condition) of the Eq. 4 parts to solve for
+    for job, draws, plans in participants:
+        project_b = bool(job["options"]["mismatch"]["project_to_appendix_b"])
+        mode = draws["mode"]
+        for plan in plans:
+            plan["eq4_part"] = dict(plan["base"])
+            if project_b and mode and mode["gain"]:
+                solve += [(plan, c, mode) for c in sorted(plan["from_b"])]
+    solved = {}
+    if solve:
+        targets = np.array([[plan["base"][c][p] for p in PARAMS] for plan, c, _ in solve])
+        modes = np.array([_mode_row(m) for _, _, m in solve])
+        x, proj, cost = eq4_parts_for_projection(omega, targets, modes)
+        for i, (plan, c, _) in enumerate(solve):
+            plan["eq4_part"][c] = dict(zip(PARAMS, map(float, x[i]), strict=True))
+            solved[(id(plan), c)] = (proj[i], cost[i])
+    pending, H_rows, starts = [], [], []
+    for job, draws, plans in participants:
+        mode = draws["mode"]
+        for plan in plans:
+            plan["channels"], plan["H_true"] = {}, {}
+            for a, (prm, src) in _channels(plan["row"].axis, plan["eq4_part"], job["options"]
+                                           ).items():
+                plan["H_true"][a] = true_response(omega, prm, mode)
+                if src in plan["from_b"] and (id(plan), src) in solved and prm == \
+                        plan["eq4_part"][src]:
+                    proj, cost = solved[(id(plan), src)]
+                    plan["channels"][a] = (dict(zip(PARAMS, map(float, proj), strict=True)),
+                                           src, prm, float(cost))
+                    continue
+                start = plan["base"][src] if src in plan["from_b"] else prm
+                pending.append((plan, a, src, prm))
+                H_rows.append(plan["H_true"][a])
+                starts.append([{**start, "G": prm["G"]}[p] for p in PARAMS])
+    if pending:
+        X, cost = eq4_projections(omega, np.array(H_rows), np.array(starts))
+        for i, (plan, a, src, prm) in enumerate(pending):
+            plan["channels"][a] = (dict(zip(PARAMS, map(float, X[i]), strict=True)), src, prm,
+                                   float(cost[i]))
+
+
+def simulate_participant(job: dict) -> tuple[list[dict], list[dict]]:
+    """Simulate and write every run of one participant; return its truth and true-FRF rows.
+
+    ``job`` may carry the participant's ``draws`` and solved ``plans`` (:func:`simulate_cohort`
+    solves the truth of all participants in one batch); otherwise they are made here.
+    """
+    opts, app, op_defaults, st = job["options"], job["options"]["apparatus"], \
+        job["options"]["operator"], job["options"]["step"]
+    pid = job["participant_id"]
+    fs = float(app["sampling_frequency"])
+    n = int(round(app["run_duration_s"] * fs))
+    t = np.arange(n) / fs
+    tm = job["measurement_time_s"]
+    window = [round(app["run_duration_s"] - tm, 6), float(app["run_duration_s"])]
+    pitch = app["pixel_pitch_mm"]
+    dist = signals.disturbance_table(job["k6_amplitude"], tm)
+    w_d = dist["omega"].to_numpy()
+    draws, plans = job.get("draws"), job.get("plans")
+    if plans is None:
+        draws = _participant_draws(job)
+        plans = _run_plans(job, draws)
+        _solve_truth(w_d, [(job, draws, plans)])
+    op, remnant_rms, mode = draws["op"], draws["remnant_rms"], draws["mode"]
+    remnant_level, change = draws["remnant_level"], draws["change"]
+    # a(t) = -sum A w^2 sin(w t + phi): complex amplitudes of the acceleration lines
+    accel_phasor = -line_phasors(dist["accel_amplitude"], dist["phase"])
+    accel_axis = synthesise(t, w_d, accel_phasor)
+    tgt = {a: signals.target_table(a, tm) for a in SCREEN_AXES}
+    latency = app["pursuit_latency_s"]
+    loop_t = {a: operator_loop(tgt[a]["omega"].to_numpy(), op, latency)["target"]
+              for a in SCREEN_AXES}
+    w_r = op["remnant_break_rad_s"]
+
+    def remnant_shape(w):
+        return np.abs(operator_loop(w, op, latency)["sensitivity"] / (1j * w / w_r + 1))
+
+    drift_w = 1.0 / st["drift_time_s"]
+
+    def drift_shape(w):
+        return 1 / np.abs(1j * w + drift_w)
+
+    def tremor_shape(w):
+        return ((w > 2 * np.pi * 8) & (w < 2 * np.pi * 12)).astype(float)
+
+    shapes = _ShapeCache(n, fs)
+    cond_name = _condition_names(job["conditions"])
+    ses1 = job["sessions"]["identification"]
+    # log columns that repeat from run to run: their text once (bdft.io records)
+    records = _LogRecords()
+    # time = i / fs exactly: i/100 has two decimals; other rates are written to 1 us
+    time_column = ((np.arange(n, dtype=np.int64), 2) if fs == 100
+                   else (np.rint(t * 1e6).astype(np.int64), 6))
+    truth_rows, frf_rows = [], []
+    beh_root = Path(job["raw_dir"]) / pid
+    for plan in plans:
+        row, rng_run = plan["row"], plan["rng"]
+        chans, H_true = plan["channels"], plan["H_true"]
+        registration_shift = {}
+        rms_run = remnant_rms * float(_lognormal(_rng(job["seed"], job["p_index"], 8,
+                                                      job["session_index"][row.session],
+                                                      row.run), 1.0,
+                                                 op_defaults["remnant_run_cv"]))
         accel = {a: np.zeros(n) for a in job["accel_axes"]}
         if row.axis != "none":
             accel[row.axis] = accel_axis
@@ -1093,7 +1258,7 @@ def simulate_participant(job: dict) -> list[dict]:
                 u = synthesise(t, tb["omega"].to_numpy(), loop_t[a] * ph)
                 if a in chans:
                     u = u + synthesise(t, w_d, H_true[a] * accel_phasor)
-                u = u + filtered_noise(rng_run, n, fs, remnant_shape,
+                u = u + filtered_noise(rng_run, n, fs, shapes.get("remnant", remnant_shape),
                                        rms_run * remnant_level[a])
                 touch[a] = u
             if op_defaults["pursuit_latency_nonlinear"]:
@@ -1127,33 +1292,30 @@ def simulate_participant(job: dict) -> list[dict]:
                     b_h = synthesise(t, w_d, H_h * accel_phasor)
                     u = u + blend * b_p + (1 - blend) * b_h
                     extra[a] = hold
-                drift_w = 1.0 / st["drift_time_s"]
-                u = u + filtered_noise(rng_run, n, fs, lambda w, c=drift_w: 1 / np.abs(1j * w + c),
+                u = u + filtered_noise(rng_run, n, fs, shapes.get("drift", drift_shape),
                                        st["drift_sd_mm"] * scale)
-                u = u + filtered_noise(
-                    rng_run, n, fs,
-                    lambda w: ((w > 2 * np.pi * 8) & (w < 2 * np.pi * 12)).astype(float),
-                    st["tremor_sd_mm"] * scale)
+                u = u + filtered_noise(rng_run, n, fs, shapes.get("tremor", tremor_shape),
+                                       st["tremor_sd_mm"] * scale)
                 touch[a] = u
         # --- write the log and sidecar
-        ses_dir = beh_root / row.session / "beh"
-        ses_dir.mkdir(parents=True, exist_ok=True)
         stem = (f"{pid}_{row.session}_task-{row.task}_acq-{row.axis}_run-{row.run:02d}_beh")
-        cols = {"time": time_column}
+        cols = {"time": records.get(("time",), *time_column)}
         for a in SCREEN_AXES:
-            cols[f"target_{a}"] = (np.rint(target[a] * 1e3).astype(np.int64), 3)
+            key = ("target", a, row.task, row.realisation % 4) if row.task == "pursuit" \
+                else None
+            cols[f"target_{a}"] = records.get(key, np.rint(target[a] * 1e3).astype(np.int64), 3)
         for a in job["accel_axes"]:
-            cols[f"accel_{a}"] = (np.rint(accel[a] * 1e6).astype(np.int64), 6)
+            moving = a == row.axis
+            cols[f"accel_{a}"] = records.get(("accel", a, moving),
+                                             np.rint(accel[a] * 1e6).astype(np.int64), 6)
         pitch_um = int(round(pitch * 1000))
         for i, a in enumerate(SCREEN_AXES):
             half_px = int(app["screen_px"][i] * 0.297 / pitch) // 2
             px = np.clip(quantise(touch[a], pitch), -half_px, half_px)
             cols[f"touch_{a}"] = (px * pitch_um, 3)
-        cols["contact"] = (np.ones(n, dtype=np.int64), 0)
+        cols["contact"] = records.get(("contact",), np.ones(n, dtype=np.int64), 0, last=True)
         order = ["time", "target_y", "target_z"] + [f"accel_{a}" for a in job["accel_axes"]] \
             + ["touch_y", "touch_z", "contact"]
-        data = gzip_bytes(format_table({c: cols[c] for c in order}), int(opts["gzip_level"]))
-        (ses_dir / f"{stem}.tsv.gz").write_bytes(data)
         sidecar = {
             "SamplingFrequency": int(fs) if float(fs).is_integer() else fs,
             "TaskName": row.task,
@@ -1168,8 +1330,8 @@ def simulate_participant(job: dict) -> list[dict]:
         else:
             sidecar["StepDwell"] = float(job["dwell_s"])
             sidecar["StepEndpoints"] = [list(e) for e in STEP_ENDPOINTS]
-        (ses_dir / f"{stem}.json").write_text(json.dumps(sidecar, indent=2) + "\n")
-        files[stem] = True
+        io.write_run_log(beh_root / row.session / "beh", stem, {c: cols[c] for c in order},
+                         sidecar, int(opts["gzip_level"]))
         # --- truth rows: one per screen channel of a moving run, one "none" row otherwise
         common = {"participant_id": pid, "session": row.session, "run": row.run,
                   "task": row.task, "axis": row.axis, "training": bool(row.training),
@@ -1203,6 +1365,36 @@ def simulate_participant(job: dict) -> list[dict]:
                 r.update({f"step_hold_{p}": extra[a][p] for p in PARAMS})
             truth_rows.append(r)
     return truth_rows, frf_rows
+
+
+class _ShapeCache:
+    """Amplitude spectra of :func:`filtered_noise` on one run's FFT grid, computed once per
+    name (the remnant, drift and tremor filters of a participant)."""
+
+    def __init__(self, n: int, fs: float):
+        self.n, self.fs, self.values = n, fs, {}
+
+    def get(self, name: str, shape):
+        if name not in self.values:
+            w = 2 * np.pi * np.arange(self.n // 2 + 1) * self.fs / self.n
+            spectrum = shape(w)
+            self.values[name] = lambda _w, s=spectrum: s
+        return self.values[name]
+
+
+class _LogRecords:
+    """The text records (:func:`bdft.io._fixed_point_chars`) of log columns that repeat from
+    run to run (time, contact, the acceleration and the pursuit targets), made once per key."""
+
+    def __init__(self):
+        self.values = {}
+
+    def get(self, key, q: np.ndarray, decimals: int, last: bool = False):
+        if key is None:
+            return (q, decimals)
+        if key not in self.values:
+            self.values[key] = io._fixed_point_chars(q, decimals, "\n" if last else "\t")
+        return self.values[key]
 
 
 # --------------------------------------------------------------------------------------------
@@ -1274,6 +1466,13 @@ def simulate_cohort(sim_config: dict, raw_dir, truth_dir, analysis_config: dict)
             "conditions": conditions, "measurement_time_s": tm, "k6_amplitude": k6,
             "dwell_s": float(step_cfg.get("dwell_s", 3.0)), "accel_axes": accel_axes,
         })
+    # the truth of every participant's runs in one batch (rows independent of each other)
+    solving = []
+    for job in jobs:
+        job["draws"] = _participant_draws(job)
+        job["plans"] = _run_plans(job, job["draws"])
+        solving.append((job, job["draws"], job["plans"]))
+    _solve_truth(signals.disturbance_table(k6, tm)["omega"].to_numpy(), solving)
     n_jobs = max(1, int(opts["n_jobs"]))
     if n_jobs > 1 and n > 1:
         with ProcessPoolExecutor(max_workers=min(n_jobs, n)) as pool:
