@@ -530,6 +530,13 @@ def participant_parameters(p_index: int, seed: int, opts: dict, weight_z: float,
     return out
 
 
+def _draw_run(rng, mean: dict, cv_within: dict, gain_factor: float = 1.0) -> dict:
+    """One run of :func:`draw_runs` as a dict (the same draws, in the same order)."""
+    run = {p: float(_lognormal(rng, mean[p], cv_within[p], 1)[0]) for p in PARAMS}
+    run["G"] *= gain_factor
+    return run
+
+
 def draw_runs(rng, mean: dict, cv_within: dict, n: int, gain_factor: float = 1.0) -> pd.DataFrame:
     """``n`` runs around a participant mean (log-normal, within CV); G times ``gain_factor``."""
     df = pd.DataFrame({p: _lognormal(rng, mean[p], cv_within[p], n) for p in PARAMS})
@@ -1094,7 +1101,8 @@ def _run_plans(job: dict, draws: dict) -> list[dict]:
     ``from_b`` (the conditions whose truth is a session-1 Appendix B run).
     """
     s2 = job["options"]["session2"]
-    runs_s1 = job["session1_parameters"]
+    runs_s1 = {c: runs[list(PARAMS)].to_dict("records")
+               for c, runs in job["session1_parameters"].items()}
     ses1 = job["sessions"]["identification"]
     used = {c: 0 for c in ("HOR", "VER")}
     plans = []
@@ -1107,17 +1115,15 @@ def _run_plans(job: dict, draws: dict) -> list[dict]:
         for c in ("HOR", "VER"):
             if row.session == ses1:
                 if c == main and not row.training and used[c] < len(runs_s1[c]):
-                    base[c] = runs_s1[c].iloc[used[c]][list(PARAMS)].to_dict()
+                    base[c] = dict(runs_s1[c][used[c]])
                     used[c] += 1
                     from_b.add(c)
                 else:
-                    base[c] = draw_runs(rng_run, draws["mean1"][c], draws["cv_w"][c],
-                                        1).iloc[0].to_dict()
+                    base[c] = _draw_run(rng_run, draws["mean1"][c], draws["cv_w"][c])
             else:
                 scale2 = s2["within_scale"] * s2["within_condition_scale"].get(c, 1.0)
                 cv2 = {p: v * scale2 for p, v in draws["cv_w"][c].items()}
-                base[c] = draw_runs(rng_run, draws["mean2"][c], cv2, 1,
-                                    1.0 + draws["change"][c]).iloc[0].to_dict()
+                base[c] = _draw_run(rng_run, draws["mean2"][c], cv2, 1.0 + draws["change"][c])
         plans.append({"row": SimpleNamespace(**row._asdict()), "rng": rng_run, "base": base,
                       "from_b": from_b})
     return plans
