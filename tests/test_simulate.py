@@ -154,6 +154,8 @@ def _line_frfs(raw: Path, tp: pd.DataFrame) -> dict[int, np.ndarray]:
     return out
 
 
+ONE_SESSION = {"n_participants": 1, "evaluation_session": False, "runs_per_condition": 2}
+"""One participant, session 1 only, two measurement runs per condition (and the 8 training)."""
 EXACT = {"operator": {"remnant_rms_mm": 1e-9, "pursuit_latency_nonlinear": False},
          "apparatus": {"pixel_pitch_mm": 0.001, "screen_px": [4096, 4096]}}
 
@@ -162,12 +164,11 @@ def test_bdft_path_is_eq4_with_truth(tmp_path):
     """Without remnant, mismatch and latency nonlinearity and with a fine pixel grid the FRF
     at the lines is Eq. 4 of the truth (tolerance 2e-3: the 1 um grid and 1e-6 m/s^2 log)."""
     opts = {**EXACT, "mismatch": {"arm_mode_gain": 0.0}}
-    raw, truth = _simulate(tmp_path, {"seed": 3, "n_participants": 1, "evaluation_session": False,
-                                      "options": opts})
+    raw, truth = _simulate(tmp_path, {**ONE_SESSION, "seed": 3, "options": opts})
     tp = pd.read_csv(truth / "run_parameters.tsv", sep="\t")
     w = signals.disturbance_table()["omega"].to_numpy()
     frfs = _line_frfs(raw, tp)
-    assert len(frfs) == 8
+    assert len(frfs) == 4  # runs_per_condition 2: two sway and two heave runs
     for row in tp[tp.run.isin(frfs) & tp.condition.isin(["HOR", "VER"])].itertuples():
         H = models.gain_msd_delay_response(w, row.G, row.omega, row.zeta, row.tau)
         np.testing.assert_allclose(frfs[row.run], H, rtol=2e-3, atol=2e-3)
@@ -179,8 +180,7 @@ def test_mismatch_truth_is_projection_and_true_frf(tmp_path):
     truth of session-1 runs is still Appendix B (the Eq. 5 projection of the true dynamics),
     and the projection is closer under Eq. 5 than the Eq. 4 part it was built from."""
     opts = {**EXACT, "mismatch": {"arm_mode_gain": 0.8, "arm_mode_gain_cv": 0.0}}
-    raw, truth = _simulate(tmp_path, {"seed": 3, "n_participants": 1, "evaluation_session": False,
-                                      "options": opts})
+    raw, truth = _simulate(tmp_path, {**ONE_SESSION, "seed": 3, "options": opts})
     tp = pd.read_csv(truth / "run_parameters.tsv", sep="\t")
     frf = pd.read_csv(truth / "true_frf.tsv", sep="\t")
     assert "Eq. 5" in (truth / "README.md").read_text()
@@ -192,8 +192,10 @@ def test_mismatch_truth_is_projection_and_true_frf(tmp_path):
     for cond in ("HOR", "VER"):
         got = sel[sel.condition == cond][list(simulate.PARAMS)].to_numpy()
         want = ab[(ab.subject == 1) & (ab.condition == cond)][list(simulate.PARAMS)].to_numpy()
-        # the fixed-point solve stops at 1e-6 relative steps or 8 iterations: 1e-3 relative
-        np.testing.assert_allclose(got, want, rtol=1e-3)
+        want = want[:len(got)]  # Appendix B runs 1-2 (runs_per_condition 2)
+        assert len(got) == 2
+        # the chord solve stops at a relative residual of 1e-7 (or after 8 steps)
+        np.testing.assert_allclose(got, want, rtol=1e-6)
     for row in sel.itertuples():
         lines = frf[(frf.run == row.run) & (frf.condition == row.condition)]
         H_true = lines.H_re.to_numpy() + 1j * lines.H_im.to_numpy()
@@ -219,6 +221,101 @@ def test_arm_mode_and_projection_exact_answers():
     for p in simulate.PARAMS:
         assert proj[p] == pytest.approx(x[p], rel=1e-6)
     assert proj["eq5_cost"] < 1e-6
+
+
+def _scipy_projection(omega, H_true, start, iterations=12):
+    """The scalar projection of simulate.py before issue 24: scipy's least_squares (TRF, Table 2
+    bounds) for each weighted problem of the same IRLS, one run at a time. The reference."""
+    from scipy.optimize import least_squares
+
+    lo, hi = simulate.EQ4_LOWER, simulate.EQ4_UPPER
+    x = np.clip(start, lo + 1e-9, hi - 1e-9)
+
+    def rel(x):
+        return (H_true - models.gain_msd_delay_response(omega, *x)) / H_true
+
+    weight = np.ones(omega.size)
+    best, best_cost = x, np.inf
+    for _ in range(iterations):
+        def resid(x, wt=weight):
+            e = rel(x) * wt
+            return np.concatenate([e.real, e.imag])
+
+        def jac(x, wt=weight):
+            d = -models.model_jacobian("gain_msd_delay", x, omega) / H_true[:, None] * wt[:, None]
+            return np.concatenate([d.real, d.imag])
+        x = least_squares(resid, x, jac=jac, bounds=(lo, hi), x_scale=np.abs(x) + 1e-3,
+                          xtol=1e-10, ftol=1e-10).x
+        e = np.abs(rel(x))
+        cost = float(e.sum())
+        improved = cost < best_cost * (1.0 - 1e-7)
+        if cost < best_cost:
+            best, best_cost = x, cost
+        if not improved or cost < 1e-9:
+            break
+        weight = 1.0 / np.sqrt(np.maximum(e, 1e-8))
+    return best, best_cost
+
+
+KNOWN = np.array([[21.0, 6.0, 0.8, 0.07], [35.0, 7.34, 0.78, 0.11], [12.6, 10.52, 0.61, 0.11],
+                  [9.16, 8.94, 0.99, 0.08], [24.3, 4.6, 1.38, 0.05]])
+"""Eq. 4 sets (G, omega, zeta, tau) of Appendix B's range: G at its Table 2 limit of 35, a high
+omega, a light and a heavy damping."""
+
+
+def test_batched_projection_matches_the_scalar_scipy_solution():
+    """eq4_projections (all rows in one numpy batch) against the former scalar scipy solution.
+
+    Exact Eq. 4 responses return their own parameters from a start 20 % off (rtol 1e-8: the
+    first, unweighted problem has zero residual, so Levenberg-Marquardt converges
+    quadratically to the 1e-12 step tolerance; 1e-8 leaves room for the conditioning) at a
+    cost below 1e-9. With an arm mode (a = 0.3 and 0.8) the Eq. 5 cost is no higher than
+    scipy's, up to 1e-7 relative (both stop the IRLS when J improves by less than 1e-7), and
+    the parameters agree to 1e-5 relative (scipy's inner solves stop at ftol 1e-10, and the
+    IRLS stop rule turns such differences into at most ~1e-6 in the flattest direction; on
+    the default cohort the largest was 8e-7). A row's result is bit for bit the same alone as
+    in a batch."""
+    w = signals.disturbance_table()["omega"].to_numpy()
+    starts = KNOWN * np.array([1.2, 0.85, 1.2, 1.3])
+    H = np.array([models.gain_msd_delay_response(w, *x) for x in KNOWN])
+    X, cost = simulate.eq4_projections(w, H, starts)
+    np.testing.assert_allclose(X, KNOWN, rtol=1e-8)
+    assert (cost < 1e-9).all()
+    for a in (0.3, 0.8):
+        mode = {"gain": a, "omega": 14.0, "zeta": 0.15}
+        H = np.array([simulate.true_response(w, dict(zip(simulate.PARAMS, x, strict=True)), mode)
+                      for x in KNOWN])
+        X, cost = simulate.eq4_projections(w, H, KNOWN)
+        for i, x in enumerate(KNOWN):
+            ref, ref_cost = _scipy_projection(w, H[i], x)
+            assert cost[i] <= ref_cost * (1 + 1e-7)
+            assert cost[i] == pytest.approx(simulate.eq5_cost(
+                H[i], models.gain_msd_delay_response(w, *X[i])), rel=1e-12)
+            np.testing.assert_allclose(X[i], ref, rtol=1e-5)
+            alone, alone_cost = simulate.eq4_projections(w, H[i:i + 1], KNOWN[i:i + 1])
+            assert np.array_equal(alone[0], X[i]) and alone_cost[0] == cost[i]
+        assert 0.01 < cost.min() and X[1, 0] == pytest.approx(35.0)  # G held at its limit
+
+
+def test_batched_chord_solve_projects_onto_its_targets():
+    """eq4_parts_for_projection: the projection of each solved Eq. 4 part (times its arm mode)
+    is its target to the solve's tolerance (1e-7 relative residual; 2e-7 allowed for the
+    independent re-projection, which starts elsewhere), except a parameter the projection
+    holds at a Table 2 limit; the returned projection and cost are those of the part."""
+    w = signals.disturbance_table()["omega"].to_numpy()
+    modes = np.array([[0.3, 13.0, 0.15], [0.5, 14.5, 0.15], [0.3, 12.9, 0.15],
+                      [0.2, 15.0, 0.15], [0.4, 14.0, 0.15]])
+    x, proj, cost = simulate.eq4_parts_for_projection(w, KNOWN, modes)
+    np.testing.assert_allclose(proj, KNOWN, rtol=2e-7)
+    assert not np.allclose(x, KNOWN, rtol=1e-3)  # the parts are not the targets
+    H = simulate.true_responses(w, x, modes)
+    again, again_cost = simulate.eq4_projections(w, H, KNOWN)
+    np.testing.assert_allclose(again, KNOWN, rtol=2e-7)
+    np.testing.assert_allclose(again_cost, cost, rtol=1e-6)
+    one = simulate.eq4_part_for_projection(
+        w, dict(zip(simulate.PARAMS, KNOWN[2], strict=True)),
+        {"gain": 0.3, "omega": 12.9, "zeta": 0.15})
+    np.testing.assert_array_equal([one[p] for p in simulate.PARAMS], x[2])
 
 
 def test_speed_dependent_pursuit_latency_leaks_into_the_lines(tmp_path):
@@ -280,8 +377,7 @@ def test_noise_free_frf_is_the_registered_true_dynamics(tmp_path):
     the phase of FRF / H leads by 0.5-2.5 degrees, growing with frequency; FRF / H_registered
     is within 0.6 degrees, and its mean over the runs and lines is 5x closer to zero."""
     opts = {**EXACT, "operator": {**EXACT["operator"], "pursuit_latency_nonlinear": True}}
-    raw, truth = _simulate(tmp_path, {"seed": 3, "n_participants": 1, "evaluation_session": False,
-                                      "options": opts})
+    raw, truth = _simulate(tmp_path, {**ONE_SESSION, "seed": 3, "options": opts})
     tp = pd.read_csv(truth / "run_parameters.tsv", sep="\t")
     frf = pd.read_csv(truth / "true_frf.tsv", sep="\t")
     frfs = _line_frfs(raw, tp)
@@ -301,7 +397,8 @@ def test_noise_free_frf_is_the_registered_true_dynamics(tmp_path):
 
 
 def test_same_seed_identical_bytes(tmp_path, cohort):
-    raw2, _ = _simulate(tmp_path, {"seed": 7, "n_participants": 2})
+    # the rerun in two processes: the same bytes whatever n_jobs
+    raw2, _ = _simulate(tmp_path, {"seed": 7, "n_participants": 2, "options": {"n_jobs": 2}})
     raw1 = cohort[0]
     files1 = sorted(p.relative_to(raw1) for p in raw1.rglob("*") if p.is_file())
     files2 = sorted(p.relative_to(raw2) for p in raw2.rglob("*") if p.is_file())
