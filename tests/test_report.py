@@ -844,3 +844,23 @@ def test_gallery_page_in_browser(tmp_path):
         assert back.endswith("/report/index.html")
     finally:
         driver.quit()
+
+
+def test_every_prose_text_the_sections_use_is_in_a_template():
+    """The prose lives in templates/sections/<name>.txt.j2 (one macro per text): every
+    ``prose(name, key)`` of the package names a macro there, and a text is one line of plain
+    text (the page escapes it once)."""
+    package = Path(report.__file__).parent
+    calls = set()
+    for path in package.rglob("*.py"):
+        calls |= set(re.findall(r'prose\(\s*"([a-z_]+)",\s*"([a-z_0-9]+)"', path.read_text()))
+    assert {c[0] for c in calls} >= {"checks", "identification", "cancellation", "provenance",
+                                     "pooling", "stats", "scorecard"}
+    env = report.prose_environment()
+    for name, key in sorted(calls):
+        module = env.get_template(f"sections/{name}.txt.j2").module
+        assert callable(getattr(module, key, None)), f"no macro {key} in sections/{name}.txt.j2"
+    assert report.prose("identification", "diagnosed", n=2, exclude=False) == (
+        "2 participant-condition(s) diagnosed (half or more of their runs): averaged into the "
+        "OSFA as they are (config models.osfa_exclude_diagnosed).")
+    assert "≤ 0.15" in report.scorecard_rule() and "within 25 %" in report.scorecard_rule()

@@ -16,7 +16,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 from bdft import report
-from bdft.report import scorecard
+from bdft.report import inputs, scorecard
 from conftest import REPO, SNAKEMAKE, TINY_CONFIG
 
 TARGET = "results/tiny/report/index.html"
@@ -46,10 +46,10 @@ def test_scorecard_rule(run_rule, tiny_workflow):
     assert h.at["fig17_ratio", "note"].startswith("the thesis contradicts itself")
     # the same verdicts bdft computes from the tables the rule read
     base = workdir / "results/tiny"
-    names = [*scorecard.SCORECARD_TABLES, *scorecard.SCORECARD_EVALUATION_TABLES]
+    names = [*inputs.SCORECARD_TABLES, *inputs.SCORECARD_EVALUATION_TABLES]
     tables = report.load_tables({n.removesuffix(".tsv"): base / n for n in names})
     paper = report.load_paper_files(REPO / "resources/paper" / f"{n}.tsv"
-                                    for n in scorecard.SCORECARD_PAPER)
+                                    for n in inputs.SCORECARD_PAPER)
     expected = scorecard.compute_scorecard(tables, paper, ["HOR", "VER"], True, "tiny")
     assert scorecard.read_scorecard(workdir / SCORECARD) == expected
     # the rule's log names every verdict; Snakemake wrote its benchmark

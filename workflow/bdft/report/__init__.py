@@ -3,7 +3,7 @@ its gallery of per-participant figures (``gallery.html`` beside it).
 
 A researcher reads this page instead of the results chapter of the thesis (Part I, Section IV):
 a headline scorecard (one row per claim of the thesis, reproduced yes / partly / no by
-:data:`~bdft.report.scorecard.SCORECARD_RULE`), provenance of the cohort, then one section per
+:func:`~bdft.report.scorecard.scorecard_rule`), provenance of the cohort, then one section per
 stage in the thesis' order, each with a verdict styled by its outcome, its figures, and this
 cohort's numbers beside the thesis' values transcribed in ``resources/paper/``. Fits at a bound,
 runs with a low VAF and excluded runs are listed.
@@ -36,7 +36,8 @@ Design:
   ``long_table``, ``figures_block``, ``details``, ``thesis_note`` ...) holding formatted text
   only; the Jinja2 templates in ``bdft/templates/`` (``report.html.j2``, ``section.html.j2``,
   ``macros.html.j2``, ``sections/<id>.html.j2``, ``gallery.html.j2``, ``report.css``) hold all
-  markup, with autoescaping on, and the long prose (``templates/prose/``). Adding a section: a
+  markup, with autoescaping on; the prose is in ``templates/sections/<name>.txt.j2`` (one macro
+  per text, filled in by :func:`~bdft.report.blocks.prose`). Adding a section: a
   builder listed in :data:`~bdft.report.page.SECTION_BUILDERS` (page order), and a template
   ``sections/<id>.html.j2`` only if the generic one does not fit (it gets ``section`` with
   ``section.data`` for free-form data).

@@ -166,6 +166,22 @@ def environment() -> jinja2.Environment:
     return env
 
 
+@functools.cache
+def prose_environment() -> jinja2.Environment:
+    """The Jinja2 environment of the prose (``templates/sections/<name>.txt.j2``): plain text,
+    no autoescaping, since the page escapes a block's text once, when it renders the block."""
+    return jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATE_DIR), autoescape=False,
+                              undefined=jinja2.StrictUndefined)
+
+
+def prose(name: str, key: str, **values) -> str:
+    """The text ``key`` (a macro) of ``templates/sections/<name>.txt.j2`` filled in with
+    ``values`` (already formatted); the template's line breaks and indentation become single
+    spaces, so that a paragraph can be wrapped there as it reads best."""
+    macro = getattr(prose_environment().get_template(f"sections/{name}.txt.j2").module, key)
+    return " ".join(str(macro(**values)).split())
+
+
 def _unknown_block(kind: str):
     raise ValueError(f"report block of unknown kind {kind!r} (see the macros in "
                      f"{TEMPLATE_DIR / 'macros.html.j2'})")

@@ -42,11 +42,9 @@ def render_report(ctx: ReportContext) -> str:
 
 def _report_page(ctx: ReportContext):
     title = f"BDFT reproduction report: {ctx.cohort}"
-    intro = ("Reproduction of Khoshnewiszadeh (2020), Part I Section IV, for this cohort. "
-             f"Values marked “{PAPER_LABEL}” are transcribed from the thesis (resources/paper/).")
     return environment().get_template("report.html.j2"), dict(
-        title=title, intro=intro, sections=build_sections(ctx), generated=ctx.generated,
-        config_digest=ctx.config_digest)
+        title=title, paper_label=PAPER_LABEL, sections=build_sections(ctx),
+        generated=ctx.generated, config_digest=ctx.config_digest)
 
 
 def write_report(ctx: ReportContext, path: str | os.PathLike) -> int:

@@ -2,7 +2,7 @@
 thesis?
 
 :func:`scorecard_rows` judges the claims from the cohort's result tables and the thesis' values
-(``resources/paper/``) by :data:`SCORECARD_RULE` (pure). Rule ``scorecard``
+(``resources/paper/``) by the rule :func:`scorecard_rule` states (pure). Rule ``scorecard``
 (``workflow/scripts/scorecard.py``) writes them to ``results/<cohort>/report/scorecard.tsv``
 (:func:`scorecard_table`, columns :data:`SCORECARD_COLUMNS`), one row per claim with the reason
 of its verdict; rule ``html_report`` reads that file back (:func:`read_scorecard`) and only
@@ -24,33 +24,16 @@ from .summaries import gain_optimum, pursuit_medians, step_medians, table4_r, va
 
 #: Relative tolerances of :func:`judge`: "yes" within the first, "partly" within the second.
 TOLERANCE = (0.10, 0.25)
-
-
 #: |r - r_thesis| for "yes" and (same sign) "partly" (:func:`judge_r`).
 R_TOLERANCE = (0.15, 0.30)
-
-
 OUTCOMES = ("yes", "partly", "no", "n/a")
-
-
 #: Scorecard outcome -> verdict box style.
 OUTCOME_STYLE = {"yes": "ok", "partly": "partly", "no": "bad", "n/a": "skip"}
 
 
-SCORECARD_RULE = (
-    "Reproduced? yes: within 10 % of a value the thesis gives as “=” or “≈”, beyond a “>” or "
-    "“<” bound, or inside a range; partly: within 25 % of the value, or within 10 % of the bound "
-    "or of the range's nearer end; no: otherwise. A claim over several conditions or models "
-    "takes its worst outcome. Hypotheses: yes if the verdict is the thesis' verdict, partly if "
-    "one of the two is “partially accepted”, no otherwise. Correlations: yes if |r − r_thesis| "
-    "≤ 0.15, partly if r has the thesis' sign and |r − r_thesis| ≤ 0.30. Table 3: yes if every "
-    "relative spread is within 25 % of the thesis' value, partly if at least half are."
-)
-
-
 def judge(value: float, row: pd.Series | None, tolerance: tuple[float, float] = TOLERANCE
           ) -> str:
-    """Whether a cohort value reproduces a ``reported_values.tsv`` row (:data:`SCORECARD_RULE`).
+    """Whether a cohort value reproduces a ``reported_values.tsv`` row (:func:`scorecard_rule`).
 
     Returns "yes", "partly", "no", or "n/a" (no value or no thesis value); why: :func:`judge_why`.
     """
@@ -129,7 +112,7 @@ def judge_r_why(r: float, r_thesis: float, tolerance: tuple[float, float] = R_TO
 
 
 def judge_verdict(verdict: str, thesis: str | None) -> str:
-    """A hypothesis verdict against the thesis' (:data:`SCORECARD_RULE`)."""
+    """A hypothesis verdict against the thesis' (:func:`scorecard_rule`)."""
     return judge_verdict_why(verdict, thesis)[0]
 
 
@@ -165,7 +148,7 @@ def worst_why(parts: Iterable[tuple[str, tuple[str, str]]]) -> tuple[str, str]:
 def scorecard_rows(ctx: ReportContext) -> list[dict]:
     """One row per headline claim of the thesis: id, claim, thesis section (``source``), thesis
     value, this cohort's value, reproduced (``outcome``: yes / partly / no / n/a by
-    :data:`SCORECARD_RULE`) and why (``reason``), the report section (anchor), a note.
+    :func:`scorecard_rule`) and why (``reason``), the report section (anchor), a note.
 
     Reads only the tables of ``bdft.report.inputs.SCORECARD_TABLES`` (and, with an evaluation
     session, ``SCORECARD_EVALUATION_TABLES``), the thesis tables of ``SCORECARD_PAPER`` and the
@@ -350,7 +333,7 @@ SCORECARD_COLUMNS = {
     "thesis_section": "source",  # where the thesis makes it
     "thesis_value": "thesis",  # the thesis' value (resources/paper), as printed
     "cohort_value": "cohort",  # this cohort's value
-    "verdict": "outcome",  # reproduced? yes / partly / no / n/a (SCORECARD_RULE)
+    "verdict": "outcome",  # reproduced? yes / partly / no / n/a (scorecard_rule)
     "reason": "reason",  # why: the comparison the verdict rests on
     "note": "note",  # a remark (e.g. the thesis contradicts itself)
     "report_section": "section",  # the section of index.html that shows the claim
@@ -394,3 +377,13 @@ def scorecard_of(ctx: ReportContext) -> list[dict]:
     """The context's scorecard: the rows read from ``report/scorecard.tsv``
     (``ctx.scorecard``), else computed from its tables (a context built in memory)."""
     return ctx.scorecard if ctx.scorecard is not None else scorecard_rows(ctx)
+
+
+def scorecard_rule() -> str:
+    """The rule of the verdicts as the page states it (``templates/sections/scorecard.txt.j2``,
+    macro ``rule``), with the tolerances of :data:`TOLERANCE` and :data:`R_TOLERANCE`."""
+    from .blocks import prose
+
+    return prose("scorecard", "rule", yes_pct=f"{100 * TOLERANCE[0]:g}",
+                 partly_pct=f"{100 * TOLERANCE[1]:g}", r_yes=f"{R_TOLERANCE[0]:.2f}",
+                 r_partly=f"{R_TOLERANCE[1]:.2f}")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from ..blocks import Section, details, flag, h3, table_block, thesis_note
+from ..blocks import Section, details, flag, h3, prose, table_block, thesis_note
 from ..context import ReportContext
 from ..format import PAPER_LABEL, fmt_value
 from ..paper import first_row, paper_value
@@ -33,7 +33,7 @@ def delay_summary_block(delay: pd.DataFrame) -> dict:
     return table_block(summary, ["condition", "model", "delay_mismatch_ms", "n", "median",
                                  "q25", "q75"], max_rows=200,
                        decimals=stat_decimals("reduction_pct"), headers={"n": "participants"},
-                       caption="reduction [%] of the participant means at each delay mismatch")
+                       caption=prose("cancellation", "delay_caption"))
 
 
 def pursuit_verdict(ctx: ReportContext, red: pd.DataFrame) -> tuple[str, str]:
@@ -51,11 +51,9 @@ def pursuit_verdict(ctx: ReportContext, red: pd.DataFrame) -> tuple[str, str]:
     thesis = ", ".join(f"{c} {m} {paper_value(reported, q, str(c), str(m))} %"
                        for c, m in med.index)
     outcome = worst(judge(v, first_row(reported, q, str(c), str(m))) for (c, m), v in med.items())
-    text = ("median of participant means: " + ", ".join(bits) + " — "
-            + (f"every one reaches the expected {expected:g} %" if not below else
-               (f"{', '.join(reach)} reach the expected {expected:g} %, " if reach else "")
-               + f"{', '.join(below)} below it")
-            + f" (thesis Fig. 14: {thesis}; reproduced: {outcome})")
+    text = prose("cancellation", "pursuit_verdict", medians=", ".join(bits),
+                 expected=f"{expected:g}", reach=", ".join(reach), below=", ".join(below),
+                 thesis=thesis, outcome=outcome)
     return text, OUTCOME_STYLE[outcome]
 
 
@@ -81,8 +79,7 @@ def section_pursuit(ctx: ReportContext) -> Section:
             red, ["condition", "model", "n", "median", "q25", "q75", "min", "max", "thesis median"],
             paper_columns=["thesis median"], decimals=stat_decimals("reduction_pct"),
             headers={"n": "participants"},
-            caption=f"per participant the mean over evaluation runs, then median and quartiles "
-                    f"over participants (as Fig. 14 and H1); {PAPER_LABEL} shaded"))
+            caption=prose("cancellation", "pursuit_caption", paper_label=PAPER_LABEL)))
         runs = sort_levels(median_iqr(pursuit, ["condition", "model"], "reduction_pct"), ctx.config)
         parts.append(details(
             "The same over single runs (not the statistic of Fig. 14)",
@@ -101,8 +98,7 @@ def section_pursuit(ctx: ReportContext) -> Section:
                                              decimals=dict.fromkeys(wide.columns, 1))))
             poor = per[per["mean"] < 50]
             if not poor.empty:
-                parts.append(flag(f"{len(poor)} participant/condition/model "
-                                  "combination(s) with a mean reduction below 50 %:"))
+                parts.append(flag(prose("cancellation", "poor_reduction", n=len(poor))))
                 parts.append(table_block(
                     poor.rename(columns={"mean": "reduction_pct", "std": "SD over runs [%]",
                                          "count": "runs"})))
@@ -156,8 +152,7 @@ def section_step(ctx: ReportContext) -> Section:
             paper_columns=["thesis median [mm]"], decimals=stat_decimals("sd_mm"),
             headers={"n": "participant × endpoint means", "median": "median [mm]",
                      "q25": "q25 [mm]", "q75": "q75 [mm]", "min": "min [mm]", "max": "max [mm]"},
-            caption=f"per participant and endpoint the mean SD over runs (the points of Fig. 17), "
-                    f"then statistics over them; {PAPER_LABEL} shaded"))
+            caption=prose("cancellation", "step_caption", paper_label=PAPER_LABEL)))
         med = sd.set_index(["condition", "cancellation"])["median"]
         bits, worse = [], []
         for cond in condition_order(sd["condition"], ctx.config):
@@ -176,20 +171,13 @@ def section_step(ctx: ReportContext) -> Section:
                 f"≈ {paper_value(reported, 'step_endpoint_sd_median_mm', c, 'off')} mm".replace(
                     "≈ ≈", "≈")
                 for c in condition_order(sd["condition"], ctx.config))
-            verdict = ("median of participant × endpoint means (the table below): "
-                       + "; ".join(bits)
-                       + (" — cancellation increases the endpoint variation, as in the thesis"
-                          if harmful else
-                          " — cancellation does not increase the endpoint variation everywhere, "
-                          "unlike the thesis")
-                       + f" (thesis Fig. 17, cancellation on vs off: {thesis}; "
-                       f"reproduced: {outcome})")
+            verdict = prose("cancellation", "step_verdict", medians="; ".join(bits),
+                            harmful=harmful, thesis=thesis, outcome=outcome)
             kind = OUTCOME_STYLE[outcome]
             notes = [r["note"] for r in rows if r["note"]]
             if notes:
-                parts.insert(2, thesis_note(
-                    "Note: " + "; ".join(notes) + ". This cohort is compared with both; "
-                    "matching only one of them counts as “partly”."))
+                parts.insert(2, thesis_note(prose("cancellation", "step_thesis_note",
+                                                  notes="; ".join(notes))))
                 main = 3
         else:
             verdict = "no 'off' reference in step_endpoints.tsv"
@@ -224,8 +212,8 @@ def section_gain_sweep(ctx: ReportContext) -> Section:
                      "sd_off_mm": "SD at G = 0 (off) [mm]", "decrease_pct": "decrease vs off [%]",
                      "thesis optimal G": "thesis optimal G [mm/(m/s²)]"},
             decimals={"G": 2, "sd_mm": 2, "sd_off_mm": 2, "decrease_pct": 1},
-            caption=f"OSFA model with the gain swept, endpoint SD averaged over participants, "
-                    f"endpoints and runs; from {source}; {PAPER_LABEL} shaded"))
+            caption=prose("cancellation", "gain_caption", source=source,
+                          paper_label=PAPER_LABEL)))
         bits = [f"{r.condition} G = {r.G:.1f} mm/(m/s²) ({r.decrease_pct:.1f} % below off)"
                 for r in opt.itertuples()]
         thesis = ", ".join(
@@ -233,7 +221,8 @@ def section_gain_sweep(ctx: ReportContext) -> Section:
             for c, g, d in zip(opt["condition"], opt["thesis optimal G"],
                                opt["thesis decrease [%]"], strict=True))
         outcome = worst(r["outcome"] for r in scorecard_of(ctx) if r["section"] == "gain-sweep")
-        verdict = (f"optimum {', '.join(bits)} (thesis Fig. 18: {thesis}; reproduced: {outcome})")
+        verdict = prose("cancellation", "gain_verdict", optima=", ".join(bits), thesis=thesis,
+                        outcome=outcome)
         kind = OUTCOME_STYLE[outcome]
     parts.append(paper_section_details(ctx, "gain-sweep"))
     return make_section("gain-sweep", assemble(verdict, kind, parts, ctx.figures.get("gain-sweep", []), section="gain-sweep"))

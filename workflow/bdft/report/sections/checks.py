@@ -6,7 +6,17 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from ..blocks import Section, explained_table, flag, h3, long_table, note, para, table_block
+from ..blocks import (
+    Section,
+    explained_table,
+    flag,
+    h3,
+    long_table,
+    note,
+    para,
+    prose,
+    table_block,
+)
 from ..context import ReportContext
 from ..format import _as_bool
 from ..summaries import gross_failure_rows
@@ -18,24 +28,13 @@ def section_validation(ctx: ReportContext) -> Section | None:
     if not ctx.simulated or rec is None:
         return None
     blocks = [recovery_flag(rec),
-              note("Errors and their tails are against the truth: the noise-free Eq. 5 "
-                   "projection of the simulated dynamics onto Eq. 4. The standard errors are "
-                   "checked (coverage, median |z|) against the pseudo-true value, the Eq. 4 set "
-                   "that the Eq. 5 estimator targets at each run's noise level "
-                   "(validation.pseudo_truth). With model mismatch the two differ: "
-                   "coverage_of_truth is the share of intervals that contain the truth itself, "
-                   "and median_abs_mismatch_bias_z the size of that difference in standard "
-                   "errors, a bias no standard error includes (docs/statistics.md, section 4)."),
+              note(prose("checks", "recovery_truth")),
               table_block(rec, max_rows=80)]
     runs = ctx.table("validation/recovery")
     gross = gross_failure_rows(runs)
     if gross is not None:
         blocks += explained_table(
-            "Gross failures that entered an average",
-            "|error| beyond validation.gross_error and not explained by the run's own interval "
-            "(|z| above validation.gross_z, or no SE: a parameter at a bound). They fail the "
-            "check above; validation.stop_on_gross_failure makes them stop the workflow instead.",
-            gross, max_rows=50, empty="none")
+            "Gross failures that entered an average", prose("checks", "gross_failures"), gross, max_rows=50, empty="none")
     calibration = ctx.table("validation/calibration")
     if calibration is not None:
         from bdft.calibration import BUILT_IN_NOTE
@@ -48,8 +47,8 @@ def section_validation(ctx: ReportContext) -> Section | None:
                    *[para(p.replace("*", "").replace("`", ""))
                      for p in BUILT_IN_NOTE.split("\n\n") if p.strip()],
                    h3("Calibration: the thesis bands the simulator's inputs were tuned to"),
-                   para(f"{int(inside.sum())} of {len(judged)} bands reached "
-                        "(validation/calibration.tsv; docs/simulator.md)." if inside is not None
+                   para(prose("checks", "calibration_reached", reached=int(inside.sum()),
+                              bands=len(judged)) if inside is not None
                         else "validation/calibration.tsv"),
                    long_table("Every calibration band: target, range, reached", calibration)]
     return Section("validation", "Simulator check: parameter recovery and calibration",
@@ -62,7 +61,7 @@ def recovery_flag(rec: pd.DataFrame) -> dict | None:
         return None
     failed = rec[~_as_bool(rec["pass"])]
     if failed.empty:
-        return para("Every recovery statistic is within its threshold.")
+        return para(prose("checks", "recovery_passed"))
     params = failed[failed.get("parameter", pd.Series("", index=failed.index)) != "all"] \
         if "parameter" in failed else failed
     reasons = [f"{row['parameter']}: {'; '.join(recovery_reasons(row))}"
@@ -110,18 +109,14 @@ def section_estimation(ctx: ReportContext) -> Section:
     left = ctx.table("identification/excluded_fits")
     if left is not None:
         blocks += explained_table(
-            "Failed fits and the models they would have entered",
-            "Degenerate (one line fitted, the others not) or at a bound with a low VAF; kept "
-            "out of the SA/OSFA means unless fit.include_failed_in_averages (column "
-            "in_average). SA_<p>: the model used; SA_<p>_other: had this run been treated the "
-            "other way.", left, max_rows=100, empty="none: every fit is sound")
+            "Failed fits and the models they would have entered", prose("checks", "failed_fits"),
+            left, max_rows=100, empty="none: every fit is sound")
     hyp = ctx.table("stats/hypotheses")
     if hyp is not None and "verdict_previous_rule" in hyp:
         changed = (hyp[_as_bool(hyp["verdict_changed"])] if "verdict_changed" in hyp
                    else hyp.iloc[0:0])
         blocks += [h3("Verdicts the decision rules changed"),
-                   note("The rules of docs/statistics.md against the withdrawn ones "
-                        "(stats/hypotheses.tsv, columns verdict_previous_rule, verdict)."),
+                   note(prose("checks", "verdicts_changed")),
                    table_block(changed, ["hypothesis", "condition", "model", "estimate",
                                          "statistic", "p_value", "p_adjusted",
                                          "verdict_previous_rule", "verdict"],
@@ -130,22 +125,16 @@ def section_estimation(ctx: ReportContext) -> Section:
     if grid is not None:
         hit = grid[_as_bool(grid["coincides"])] if "coincides" in grid else grid
         blocks += [h3("Disturbance lines on target harmonics or intermodulation products"),
-                   note("A nonlinearity of the target-following biases the FRF at these lines, "
-                        "unseen by the remnant; the remnant skips the target harmonics "
-                        "(identification/frequency_grid.tsv)."),
+                   note(prose("checks", "harmonics")),
                    table_block(hit, ["condition", "axis", "k", "n", "products", "remnant_bins"],
                                headers={"k": "line", "n": "bin", "products": "products",
                                         "remnant_bins": "remnant bins"})]
     costs = ctx.table("validation/cost_comparison") if ctx.simulated else None
     if costs is not None:
         blocks += [h3("Simulator check: Eq. 5 against the variance-weighted (ML) cost"),
-                   note("Both costs fitted to the same FRFs (validation/cost_comparison.tsv): "
-                        "errors against the simulator's truth, coverage and |z| against the "
-                        "value each cost targets at the run's noise level (its pseudo-true "
-                        "value; coverage of truth beside it). Not a result of the experiment."),
+                   note(prose("checks", "cost_comparison")),
                    table_block(costs, max_rows=20)]
     if not blocks:
-        blocks = [para("No estimation tables for this cohort.")]
-    blocks.insert(0, note("How the run parameters, their standard errors and the H1-H3 "
-                          "decision rules are computed: docs/statistics.md (not in the thesis)."))
+        blocks = [para(prose("checks", "no_tables"))]
+    blocks.insert(0, note(prose("checks", "estimation_intro")))
     return Section("estimation", "Estimation checks", blocks=blocks, nav="Estimation checks")

@@ -6,10 +6,10 @@ import json
 
 import pandas as pd
 
-from ..blocks import Section, flag, h3, kv, note, para, table_block
+from ..blocks import Section, flag, h3, kv, note, para, prose, table_block
 from ..context import ReportContext
 from ..format import PAPER_LABEL, fmt_value
-from ..scorecard import OUTCOMES, SCORECARD_RULE, scorecard_of
+from ..scorecard import OUTCOMES, scorecard_of, scorecard_rule
 from ..summaries import design_table, qc_repairs
 
 
@@ -19,7 +19,7 @@ def section_scorecard(ctx: ReportContext) -> Section:
     counts = {o: sum(r["outcome"] == o for r in rows) for o in OUTCOMES}
     return Section("scorecard", "Headline: does this cohort reproduce the thesis?",
                    ref="IV, V", template="sections/scorecard.html.j2", nav="Scorecard",
-                   data={"rows": rows, "counts": counts, "rule": SCORECARD_RULE,
+                   data={"rows": rows, "counts": counts, "rule": scorecard_rule(),
                          "paper_label": PAPER_LABEL})
 
 
@@ -57,16 +57,18 @@ def section_provenance(ctx: ReportContext) -> Section:
     if run_index is not None and "participant_id" in run_index.columns:
         found = sorted(run_index["participant_id"].astype(str).unique())
         sessions = sorted(run_index["session"].astype(str).unique()) if "session" in run_index else []
-        design_intro = para(f"{len(found)} participants ({', '.join(found)}); sessions "
-                            f"{', '.join(sessions) or '–'}; {len(run_index)} runs in the run index.")
+        design_intro = para(prose("provenance", "design", n=len(found),
+                                  participants=", ".join(found),
+                                  sessions=", ".join(sessions) or "–", runs=len(run_index)))
     else:
         design_intro = note("qc/run_index.tsv not available.")
     excluded = ctx.table("qc/excluded_runs")
     if excluded is None or excluded.empty:
-        excl = [para("No run was excluded.")]
+        excl = [para(prose("provenance", "no_exclusion"))]
     else:
-        excl = [flag(f"{len(excluded)} run(s) excluded (config on_invalid_run = "
-                     f"{ctx.config.get('on_invalid_run', 'error')}):"), table_block(excluded)]
+        excl = [flag(prose("provenance", "excluded", n=len(excluded),
+                           on_invalid_run=ctx.config.get("on_invalid_run", "error"))),
+                table_block(excluded)]
     versions = pd.DataFrame(sorted(ctx.versions.items()), columns=["software", "version"])
     blocks = [
         kv(items),
@@ -82,24 +84,22 @@ def section_provenance(ctx: ReportContext) -> Section:
 def qc_repair_blocks(run_index: pd.DataFrame | None, qc: dict) -> list[dict]:
     """Report blocks of the tolerant QC (docs/import.md section 3): its limits and every
     valid run with a bridged lift-off or a touch at the screen edge."""
-    limits = (f"lift-offs of at most {fmt_value(qc.get('max_liftoff_s', 0.25))} s bridged, "
-              f"together at most {fmt_value(100 * qc.get('max_liftoff_fraction', 0.01))} % of "
-              f"a window; at most {fmt_value(100 * qc.get('max_edge_fraction', 0.02))} % of a "
-              f"window at the screen edge (config qc)")
+    limits = prose("provenance", "qc_limits",
+                   liftoff_s=fmt_value(qc.get("max_liftoff_s", 0.25)),
+                   liftoff_pct=fmt_value(100 * qc.get("max_liftoff_fraction", 0.01)),
+                   edge_pct=fmt_value(100 * qc.get("max_edge_fraction", 0.02)))
     blocks = [h3("Repairs and flags of the QC (qc/run_index.tsv)"), para(limits)]
     repairs = qc_repairs(run_index)
     if run_index is None or "n_liftoffs" not in run_index.columns:
         blocks.append(note("qc/run_index.tsv has no QC repair columns."))
     elif repairs.empty:
-        blocks.append(para("No run needed a repair: no lift-off in a measurement window and "
-                           "no touch at the screen edge."))
+        blocks.append(para(prose("provenance", "no_repair")))
     else:
         n_lift = int((repairs["n_liftoffs"] > 0).sum())
         n_edge = int((repairs["edge_fraction"] > 0).sum())
-        blocks.append(flag(f"{n_lift} run(s) with bridged lift-offs "
-                           f"({fmt_value(float(repairs['liftoff_s'].sum()))} s in all), "
-                           f"{n_edge} run(s) with the touch at the screen edge "
-                           f"(at most {fmt_value(100 * float(repairs['edge_fraction'].max()))} "
-                           f"% of a window):"))
+        blocks.append(flag(prose(
+            "provenance", "repairs", n_lift=n_lift,
+            liftoff_s=fmt_value(float(repairs["liftoff_s"].sum())), n_edge=n_edge,
+            edge_pct=fmt_value(100 * float(repairs["edge_fraction"].max())))))
         blocks.append(table_block(repairs, max_rows=200))
     return blocks

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from ..blocks import Section, details, flag, h3, note, para, table_block
+from ..blocks import Section, details, flag, h3, note, para, prose, table_block
 from ..context import ReportContext
 from ..format import NOT_TRANSCRIBED, PAPER_LABEL, _fmt, _missing, fmt_value, header
 from ..paper import appendix_b_summary, compare, first_row, fit_limits_compare, paper_value
@@ -34,18 +34,13 @@ def diagnostics_blocks(ctx: ReportContext) -> list[dict]:
     if table is None:
         return blocks + [note("identification/diagnostics.tsv not available.")]
     if table.empty:
-        return blocks + [para("No run looks like a flipped axis, a unit error or a clock "
-                              "offset.")]
+        return blocks + [para(prose("identification", "no_diagnosis"))]
     if flagged is not None and not flagged.empty:
-        blocks.append(flag(f"{len(flagged)} participant-condition(s) diagnosed (half or more "
-                           f"of their runs): "
-                           + ("left out of the OSFA average" if exclude else
-                              "averaged into the OSFA as they are")
-                           + " (config models.osfa_exclude_diagnosed)."))
+        blocks.append(flag(prose("identification", "diagnosed", n=len(flagged),
+                                 exclude=exclude)))
         blocks.append(table_block(flagged, max_rows=200))
     else:
-        blocks.append(para("Single runs are flagged below; no participant is diagnosed (that "
-                           "needs half or more of a condition's runs)."))
+        blocks.append(para(prose("identification", "single_runs_flagged")))
     blocks.append(details(f"Every fired check ({len(table)})", table_block(table, max_rows=500)))
     return blocks
 
@@ -68,20 +63,15 @@ def identification_verdict(ctx: ReportContext, vaf: dict[tuple[str, str], float]
         hi = row.get("value_high") if row is not None else None
         above = [c for c in conds if outs[c] != "yes" and not _missing(hi)
                  and vaf.get((c, model), np.nan) > float(hi)]
-        if row is None:
-            comparisons.append(f"{model}: thesis value {NOT_TRANSCRIBED}")
-        elif all(o == "yes" for o in outs.values()):
-            comparisons.append(f"{model} within the thesis' {thesis} %")
-        elif above:
-            comparisons.append(f"{model} above the thesis' {thesis} % in {', '.join(above)} "
-                               "(this cohort's models fit better than the thesis')")
-        else:
-            comparisons.append(f"{model} outside the thesis' {thesis} % in "
-                               + ", ".join(c for c in conds if outs[c] != "yes"))
-    order = ("SA fits at least as well as OSFA, as in the thesis" if better
-             else "OSFA fits better than SA somewhere, unlike the thesis")
-    text = ("median VAF over runs: " + "; ".join(bits) + f" — {order}; "
-            + "; ".join(comparisons))
+        case = ("missing" if row is None else "within" if all(o == "yes" for o in outs.values())
+                else "above" if above else "outside")
+        comparisons.append(prose(
+            "identification", "vaf_comparison", model=model, case=case, thesis=thesis,
+            conditions=", ".join(above if case == "above" else
+                                 [c for c in conds if outs[c] != "yes"]),
+            not_transcribed=NOT_TRANSCRIBED))
+    text = prose("identification", "vaf_verdict", medians="; ".join(bits), better=better,
+                 comparisons="; ".join(comparisons))
     outcome = worst(outcomes) if better else "no"
     return text, OUTCOME_STYLE[outcome]
 
@@ -108,7 +98,7 @@ def section_identification(ctx: ReportContext) -> Section:
             vaf, ["condition", "model", "n", "median", "q25", "q75", "IQR", "min", "max",
                   "thesis median", "thesis IQR"],
             paper_columns=["thesis median", "thesis IQR"], decimals=stat_decimals("vaf"),
-            caption=f"this cohort vs {PAPER_LABEL}; VAF of the disturbance-frequency part of the input"))
+            caption=prose("identification", "vaf_caption", paper_label=PAPER_LABEL)))
         verdict, kind = identification_verdict(ctx, vaf_medians(model_vaf))
 
     run_params = ctx.table("identification/run_parameters")
@@ -131,7 +121,7 @@ def section_identification(ctx: ReportContext) -> Section:
             summary.drop(columns=["IQR"]), paper_columns=["thesis median (App. B)"],
             align_right=STAT_COLUMNS,
             headers={"median": "median", "q25": "q25", "q75": "q75"},
-            caption=f"identification runs of this cohort vs the per-run estimates of Appendix B ({PAPER_LABEL})"))
+            caption=prose("identification", "parameters_caption", paper_label=PAPER_LABEL)))
 
     models = ctx.table("identification/models")
     if models is not None:
@@ -170,13 +160,12 @@ def section_identification(ctx: ReportContext) -> Section:
     at_bound = fits_at_bound(ctx.table("identification/fits"))
     parts.append(h3("Fits at a bound"))
     if ctx.table("identification/fits") is None:
-        parts.append(note("the participants' fits (identification/batches/*/<id>_fits.tsv) are not available."))
+        parts.append(note(prose("identification", "no_fits")))
     elif at_bound.empty:
-        parts.append(para("No fitted parameter is at a bound of the fit limits."))
+        parts.append(para(prose("identification", "no_bound")))
     else:
-        parts.append(flag(f"{len(at_bound)} run(s) have a parameter at a bound "
-                          f"(tolerance {fit_cfg.get('bound_tolerance', 0.001)} of the range); "
-                          "their estimates are limited by the fit, not by the data."))
+        parts.append(flag(prose("identification", "at_bound", n=len(at_bound),
+                                tolerance=fit_cfg.get("bound_tolerance", 0.001))))
         parts.append(table_block(at_bound, max_rows=200))
 
     threshold = float(fit_cfg.get("low_vaf_pct", 70.0))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..blocks import Section, details, h3, table_block
+from ..blocks import Section, details, h3, prose, table_block
 from ..context import ReportContext
 from ..format import fmt_value
 from .common import assemble, make_section
@@ -36,8 +36,7 @@ def section_pooling(ctx: ReportContext) -> Section:
             decimals={"between_var": 5, "within_var": 5},
             headers={"between_var": "between-participant variance",
                      "within_var": "within-participant variance"},
-            caption="MixedLM (REML) from enough participants, else the method of moments; "
-                    "weight of a participant's own runs λ = s_b² / (s_b² + s_w² / n)"))
+            caption=prose("pooling", "components_caption")))
     else:
         kind = "bad"
         bits.append("identification/pp_components.tsv not available")
@@ -62,8 +61,7 @@ def section_pooling(ctx: ReportContext) -> Section:
             med = med[[m for m in POOLING_MODELS if m in med]].reset_index()
             parts.append(h3("VAF [%] of the runs (median), in sample and leave one run out"))
             parts.append(table_block(med, decimals=dict.fromkeys(POOLING_MODELS, 1),
-                                     caption="leave one run out: the model fitted without the "
-                                             "run it is evaluated on"))
+                                     caption=prose("pooling", "loro_caption")))
     pursuit = ctx.table("cancellation/pursuit") if ctx.has_evaluation else None
     if pursuit is not None and not pursuit.empty and (pursuit["model"] == "PP").any():
         per = (pursuit[pursuit["model"].isin(POOLING_MODELS)]
@@ -72,8 +70,7 @@ def section_pooling(ctx: ReportContext) -> Section:
         per = per[[m for m in POOLING_MODELS if m in per]]
         parts.insert(0, table_block(
             per.reset_index(), decimals=dict.fromkeys(POOLING_MODELS, 1),
-            caption="Eq. 6 on the evaluation session [%]: median over participants of their "
-                    "mean over runs"))
+            caption=prose("pooling", "pursuit_caption")))
         parts.insert(0, h3("Pursuit cancellation of SA, PP and OSFA"))
         for cond, row in per.iterrows():
             bits.append(f"{cond}: PP {fmt_value(row.get('PP'), 'reduction_pct')} %, "

@@ -4,7 +4,16 @@ from __future__ import annotations
 
 import pandas as pd
 
-from ..blocks import Section, details, h3, long_table, note, readable_variables, table_block
+from ..blocks import (
+    Section,
+    details,
+    h3,
+    long_table,
+    note,
+    prose,
+    readable_variables,
+    table_block,
+)
 from ..context import ReportContext
 from ..format import (
     NOT_TRANSCRIBED,
@@ -40,8 +49,7 @@ def between_subject_verdict(ctx: ReportContext, table4: pd.DataFrame, alpha: flo
                  f"(α = {alpha:g})" + (": " + "; ".join(names) if names else ""))
     if "p_value" in table4.columns:
         raw = int((table4["p_value"] < alpha).sum())
-        text += (f"; {raw} of {n} with uncorrected p < {alpha:g}. The thesis applied no "
-                 "multiple-comparison correction, so compare r, not significance")
+        text += prose("stats", "uncorrected", raw=raw, n=n, alpha=f"{alpha:g}")
     return text, OUTCOME_STYLE[outcome]
 
 
@@ -69,8 +77,7 @@ def section_between_subject(ctx: ReportContext) -> Section:
                         "BDFT share vs the SA parameters"))
         parts.append(table_block(
             shown[key], **table_args,
-            caption=f"95 % Fisher-z CI, Holm-corrected p over the {len(table4)} correlations "
-                    f"of the table; {PAPER_LABEL} r shaded"))
+            caption=prose("stats", "table4_caption", n=len(table4), paper_label=PAPER_LABEL)))
         if (~key).any():
             parts.append(details(f"The other Table 4 correlations: anthropometrics vs BDFT share "
                                  f"and parameters ({int((~key).sum())} rows)",
@@ -118,8 +125,8 @@ def section_hypotheses(ctx: ReportContext) -> Section:
         cols = [c for c in first if c in hyp.columns]
         parts.append(h3("Tests (stats/hypotheses.tsv)"))
         parts.append(table_block(hyp[cols], paper_columns=["thesis verdict"],
-                                caption="the row with condition 'both' is the hypothesis' verdict; "
-                                f"{PAPER_LABEL} verdict shaded"))
+                                caption=prose("stats", "hypotheses_caption",
+                                              paper_label=PAPER_LABEL)))
         detail = [c for c in ("hypothesis", "condition", "model", "test", "alternative",
                               "statistic", "shapiro_p", "assumptions", "detail") if c in hyp.columns]
         if len(detail) > 3:
