@@ -696,6 +696,20 @@ def model_parameters(lookup: dict, level: str, participant_id: str,
     return None if params is None else dict(params)
 
 
+_REALISATIONS: dict = {}
+
+
+def realisation_of(structure: str, params: Mapping[str, float], fs: float) -> dict:
+    """:func:`bdft.models.discretise` of a model at ``fs``, computed once per model and rate:
+    every evaluation run of a participant and condition is cancelled with the same SA, PP and
+    OSFA models (about 70 distinct realisations for some 1200 uses in the default cohort).
+    The realisation is shared: callers only read it."""
+    key = (structure, tuple(params.items()), float(fs))
+    if key not in _REALISATIONS:
+        _REALISATIONS[key] = models.discretise(structure, params, fs)
+    return _REALISATIONS[key]
+
+
 def _line_bins(n_samples: int, fs: float, measurement_time_s: float, line_n) -> np.ndarray:
     if abs(n_samples / fs - measurement_time_s) > 1.5 / fs:
         raise ValueError(
@@ -752,7 +766,7 @@ def pursuit_tables(
                     continue
                 H = models.frequency_response(structure, params, omega_all)
                 U_can = cancelled_spectrum(U, A, H)
-                real = models.discretise(structure, params, fs)
+                real = realisation_of(structure, params, fs)
                 rows.append({
                     **base, "model": level,
                     "reduction_pct": feedthrough_variance_reduction(U[bins], U_can[bins]),
@@ -769,7 +783,7 @@ def pursuit_tables(
                             U, A, bins, n, fs, structure, p),
                     })
             if osfa is not None:
-                real = models.discretise(structure, osfa, fs)
+                real = realisation_of(structure, osfa, fs)
                 u_can, _ = adaptive_cancel(r["u"], r["a"], real, forgetting)
                 U_can = window_spectrum(u_can, win)
                 red = feedthrough_variance_reduction(U[bins], U_can[bins])
@@ -879,12 +893,12 @@ def step_tables(
                 params = model_parameters(lookup, level, pid, cond, structure)
                 if params is None:
                     continue
-                real = models.discretise(structure, params, fs)
+                real = realisation_of(structure, params, fs)
                 outputs[level] = models.apply_realisation(real, r["a"])
                 add(level, u - outputs[level])
             osfa = model_parameters(lookup, "OSFA", pid, cond, structure)
             if osfa is not None:
-                u_ad, _ = adaptive_cancel(u, r["a"], models.discretise(structure, osfa, fs),
+                u_ad, _ = adaptive_cancel(u, r["a"], realisation_of(structure, osfa, fs),
                                           forgetting)
                 add(ADAPTIVE, u_ad)
                 gains = gain_sweep_grid(osfa["G"], sweep_max_factor, sweep_points)
@@ -958,10 +972,10 @@ def _typical_trace(endpoints: pd.DataFrame, runs_store: list, features: Mapping,
         for level in MODEL_LEVELS:
             params = model_parameters(lookup, level, pid, cond, structure)
             if params is not None:
-                outputs[level] = models.apply_realisation(models.discretise(structure, params, fs),
+                outputs[level] = models.apply_realisation(realisation_of(structure, params, fs),
                                                           r["a"])
         osfa = model_parameters(lookup, "OSFA", pid, cond, structure)
-        u_ad, _ = adaptive_cancel(r["u"], r["a"], models.discretise(structure, osfa, fs),
+        u_ad, _ = adaptive_cancel(r["u"], r["a"], realisation_of(structure, osfa, fs),
                                   forgetting)
         n = r["u"].size
         marker = np.full(n, -1)

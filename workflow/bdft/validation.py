@@ -15,9 +15,11 @@ Units: G [mm/(m/s^2)], omega [rad/s], zeta [-], tau [s] (errors of tau reported 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pandas as pd
-from scipy import stats
+from scipy.special import ndtri
 
 from bdft import models
 
@@ -26,8 +28,9 @@ PARAMETERS = models.SPEC_PARAMETERS
 #: Bounds of the pseudo-true Eq. 4 parameters (G [mm/(m/s^2)], omega [rad/s], zeta, tau [s]):
 #: wide, since the truth is not held to the analysis' Table 2 bounds.
 PSEUDO_TRUTH_BOUNDS = ((0.0, 0.1, 0.0, 0.0), (1000.0, 100.0, 10.0, 2.0))
-#: A calibrated |z| (standard normal) has median Phi^-1(0.75).
-CALIBRATED_MEDIAN_Z = float(stats.norm.ppf(0.75))
+#: A calibrated |z| (standard normal) has median Phi^-1(0.75). (scipy.special's ndtri is
+#: scipy.stats.norm.ppf, bit for bit; scipy.stats costs these jobs half a second to import.)
+CALIBRATED_MEDIAN_Z = float(ndtri(0.75))
 
 
 def _flag(column: pd.Series) -> np.ndarray:
@@ -67,7 +70,7 @@ def recovery_table(estimates: pd.DataFrame, truth: pd.DataFrame,
         merged = merged.merge(pseudo, on=KEYS, how="left")
         if merged[f"{params[0]}_pseudo_true"].isna().any():
             raise ValueError("some estimated runs have no pseudo-true parameters")
-    q = float(stats.norm.ppf(0.5 + confidence / 2.0))
+    q = float(ndtri(0.5 + confidence / 2.0))
     for p in params:
         e, t = merged[f"{p}_estimate"], merged[f"{p}_true"]
         target = merged[f"{p}_pseudo_true"] if pseudo_truth is not None else t
@@ -285,12 +288,22 @@ def recovery_summary(recovery: pd.DataFrame, p95_limits: dict, gross_error: dict
 
 def coverage_interval(covered: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
     """Wilson score interval [share] of a coverage of ``covered`` runs out of ``n`` (Wilson
-    1927; scipy.stats.binomtest): how far a cohort's coverage may stray from its expectation by
-    the binomial chance of which runs happen to miss. (nan, nan) for n = 0."""
+    1927): how far a cohort's coverage may stray from its expectation by the binomial chance
+    of which runs happen to miss. (nan, nan) for n = 0.
+
+    The closed form of ``scipy.stats.binomtest(covered, n).proportion_ci(confidence,
+    method="wilson")`` (Newcombe 1998), the same operations in the same order (bit for bit
+    scipy's interval), without importing scipy.stats."""
     if n == 0:
         return np.nan, np.nan
-    ci = stats.binomtest(covered, n).proportion_ci(confidence, method="wilson")
-    return float(ci.low), float(ci.high)
+    p = covered / n
+    z = ndtri(0.5 + 0.5 * confidence)
+    denom = 2 * (n + z**2)
+    center = (2 * n * p + z**2) / denom
+    delta = z / denom * math.sqrt(4 * n * p * (1 - p) + z**2)
+    low = 0.0 if covered == 0 else center - delta
+    high = 1.0 if covered == n else center + delta
+    return float(low), float(high)
 
 
 def cost_comparison(recoveries: dict[str, pd.DataFrame], gross_error: dict,
@@ -339,10 +352,39 @@ def refit_runs(frf: pd.DataFrame, settings, low_vaf_pct: float) -> pd.DataFrame:
     ``frf``: the concatenated identification/batches/<batch>/<id>_frf.tsv tables. Runs sharing
     their lines are fitted in one batch (:func:`bdft.fit.fit_frfs`).
     """
+    return _refit([_run_lines(frf)], settings, low_vaf_pct, polish_apart=False)
+
+
+def refit_participants(frfs, settings, low_vaf_pct: float) -> pd.DataFrame:
+    """:func:`refit_runs` of each participant's FRF table (``frfs``: the
+    identification/batches/<batch>/<id>_frf.tsv tables), concatenated in their order.
+
+    The runs of all participants are screened and refined in one vectorised call of
+    :func:`bdft.fit.fit_frfs` (each row stops on its own: the Python overhead of an iteration
+    is paid once, not once per participant), and polished participant by participant (its
+    ``groups``), as in their identification (bdft.identification.identify_participants): a
+    participant's refit is bit for bit that of its own call. (One polish of all the cohort's
+    runs would be one scipy problem whose cost grows faster than the number of runs: the 144
+    runs of the default cohort in one problem take about 60 times as long as 18 problems of 8.)
+    """
+    parts = [_run_lines(frf) for frf in frfs if len(frf)]
+    return _refit(parts, settings, low_vaf_pct, polish_apart=True)
+
+
+def _run_lines(frf: pd.DataFrame) -> list[tuple[dict, pd.DataFrame]]:
+    """(the run's KEYS, its lines sorted by k) of every run of an FRF table, sorted by KEYS."""
+    return [(dict(zip(KEYS, key, strict=True)), lines.sort_values("k"))
+            for key, lines in frf.groupby(KEYS, sort=True)]
+
+
+def _refit(parts, settings, low_vaf_pct: float, polish_apart: bool) -> pd.DataFrame:
+    """The refit of the runs of ``parts`` (lists of :func:`_run_lines`), rows in their order:
+    the runs sharing their lines in one :func:`bdft.fit.fit_frfs` call, polished part by part
+    when ``polish_apart`` (else all together)."""
     from bdft import fit, identification
 
-    groups = [(dict(zip(KEYS, key, strict=True)), lines.sort_values("k"))
-              for key, lines in frf.groupby(KEYS, sort=True)]
+    groups = [run for part in parts for run in part]
+    part_of = np.repeat(np.arange(len(parts)), [len(part) for part in parts])
     by_lines: dict[tuple, list[int]] = {}
     for i, (_, lines) in enumerate(groups):
         by_lines.setdefault(tuple(np.round(lines["omega"].to_numpy(float), 12)), []).append(i)
@@ -353,7 +395,9 @@ def refit_runs(frf: pd.DataFrame, settings, low_vaf_pct: float) -> pd.DataFrame:
                       for i in members])
         sd = np.array([groups[i][1]["H_sd"].to_numpy(float) for i in members])
         dof = np.array([identification.remnant_dof(groups[i][1]) for i in members])
-        for i, res in zip(members, fit.fit_frfs(omega, H, sd, settings, dof), strict=True):
+        labels = part_of[members] if polish_apart else None
+        for i, res in zip(members, fit.fit_frfs(omega, H, sd, settings, dof, groups=labels),
+                          strict=True):
             ids, lines = groups[i]
             U = lines["U_re"].to_numpy() + 1j * lines["U_im"].to_numpy()
             A = lines["A_re"].to_numpy() + 1j * lines["A_im"].to_numpy()
@@ -363,16 +407,3 @@ def refit_runs(frf: pd.DataFrame, settings, low_vaf_pct: float) -> pd.DataFrame:
     table = pd.DataFrame(rows)
     table = models.classify_fits(table, settings.names, low_vaf_pct)
     return models.with_spec_parameters(table, settings.structure)
-
-
-def refit_participants(frfs, settings, low_vaf_pct: float) -> pd.DataFrame:
-    """:func:`refit_runs` of each participant's FRF table in turn (``frfs``: the
-    identification/batches/<batch>/<id>_frf.tsv tables), concatenated.
-
-    A participant's runs are one batch, as in their identification (bdft.identification.identify_participant):
-    the polish of a batch is one scipy problem whose cost grows faster than the number of runs
-    (the 144 runs of the default cohort in one batch take about 60 times as long as 18 batches
-    of 8), and a participant's refit does not depend on the other participants.
-    """
-    tables = [refit_runs(frf, settings, low_vaf_pct) for frf in frfs if len(frf)]
-    return pd.concat(tables, ignore_index=True)

@@ -13,16 +13,31 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from matplotlib.layout_engine import PlaceHolderLayoutEngine  # noqa: E402
 
 #: Offsets (points) tried in turn for a point label: right-up first, then around the point.
 LABEL_OFFSETS = ((3, 3), (3, -9), (-10, 3), (-10, -9), (6, -3), (-14, -3), (0, 7), (0, -12),
                  (8, 8), (-16, 8), (8, -14), (-16, -14), (12, -3), (-20, -3))
 
 
+def without_layout_engine(fig):
+    """``fig`` without the placeholder layout engine ``Figure.tight_layout`` leaves behind.
+
+    The layout is done and fixed by then, but ``savefig`` treats any layout engine as one to
+    run and draws the whole figure once more before it renders it (ticks, text and mathtext
+    laid out twice: a third of a figure's saving time), to the same pixels. Returns ``fig``."""
+    if isinstance(fig.get_layout_engine(), PlaceHolderLayoutEngine):
+        with matplotlib.rc_context({"figure.autolayout": False,
+                                    "figure.constrained_layout.use": False}):
+            fig.set_layout_engine(None)
+    return fig
+
+
 def save_figure(fig, png_path, dpi: int = 120, svg: bool = False) -> list[Path]:
     """Write ``fig`` as PNG (and, with ``svg``, as SVG beside it: same name, ``.svg``), without
     date metadata so the same figure gives the same bytes; close it. Returns the files."""
     png_path = Path(png_path)
+    without_layout_engine(fig)
     fig.savefig(png_path, dpi=dpi, metadata={"Software": None})
     written = [png_path]
     if svg:
