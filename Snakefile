@@ -42,3 +42,9 @@ rule all:
     default_target: True
     input:
         final_targets(),
+
+
+# `snakemake tables`: every table of the analysis, without a figure or the report.
+rule tables:
+    input:
+        table_targets(),

@@ -1,45 +1,73 @@
-"""Shared fixtures: the tiny two-participant workflow run and a runner for one rule alone."""
+"""Shared fixtures: the tiny two-participant workflow run and a runner for one rule alone.
+
+The tiny run (and the three-participant simulation the incremental tests grow a cohort from)
+is built once per test session, shared by every xdist worker (tests/shared_runs.py), and
+started in the background as soon as a worker has collected a test that needs it.
+"""
 
 from __future__ import annotations
 
 import os
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from shared_runs import REPO, SNAKEMAKE, TINY_CONFIG, build, snakemake, start_in_background
 
-REPO = Path(__file__).resolve().parents[1]
-TINY_CONFIG = REPO / "tests" / "config" / "tiny.yaml"
-SNAKEMAKE = str(Path(sys.executable).with_name("snakemake"))
+__all__ = ["REPO", "SNAKEMAKE", "TINY_CONFIG", "snakemake"]
+
+# fixture -> the shared run it waits for
+SHARED = {"tiny_workflow": "tiny_workflow", "run_rule": "tiny_workflow", "sim3_raw": "sim3"}
+# the simulator's inputs: a rule under test never writes them, so its copy may link them
+LINKED = ("raw", "truth")
 
 
-def snakemake(workdir: Path, *args: str, configfile: Path = TINY_CONFIG, check: bool = True,
-              cores: int = 2) -> subprocess.CompletedProcess:
-    """Run snakemake on the repository's Snakefile in ``workdir``; return the finished process."""
-    cmd = [
-        SNAKEMAKE, "--snakefile", str(REPO / "Snakefile"), "--directory", str(workdir),
-        "--configfile", str(configfile), "--cores", str(cores), "--nolock",
-        *args,
-    ]
-    # SOURCE_DATE_EPOCH fixes the one date in the report, so two runs give identical bytes.
-    env = dict(os.environ, PYTHONHASHSEED="0", MPLBACKEND="Agg", SOURCE_DATE_EPOCH="1700000000")
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
-    if check and proc.returncode != 0:
-        raise AssertionError(
-            f"snakemake failed ({proc.returncode}): {' '.join(args)}\n"
-            f"--- stdout ---\n{proc.stdout[-6000:]}\n--- stderr ---\n{proc.stderr[-12000:]}"
-        )
-    return proc
+def shared_root(tmp_path_factory) -> Path:
+    """The directory every xdist worker of this session shares (one level above its own)."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
+def pytest_collection_modifyitems(session, config, items):
+    wanted = {SHARED[f] for item in items for f in getattr(item, "fixturenames", ())
+              if f in SHARED}
+    root = shared_root(config._tmp_path_factory)
+    for name in sorted(wanted):
+        start_in_background(name, root)
 
 
 @pytest.fixture(scope="session")
 def tiny_workflow(tmp_path_factory) -> Path:
-    """The whole DAG run once on the two-participant tiny cohort; returns its directory."""
-    workdir = tmp_path_factory.mktemp("tiny_workflow")
-    snakemake(workdir)
-    return workdir
+    """The whole DAG run once on the two-participant tiny cohort; returns its directory.
+
+    Shared by every test of the session: a test that writes into it may only add files that
+    no other test reads (the Snakemake report).
+    """
+    return build("tiny_workflow", shared_root(tmp_path_factory))
+
+
+@pytest.fixture(scope="session")
+def sim3_raw(tmp_path_factory) -> Path:
+    """Raw logs of a simulated three-participant cohort (seed 11); read-only."""
+    return build("sim3", shared_root(tmp_path_factory)) / "results" / "sim3" / "raw"
+
+
+def copy_results(source: Path, destination: Path) -> None:
+    """``source/results`` into ``destination/results``: the simulator's raw logs and truth as
+    hard links (no rule under test writes them; 29 MB of 318 files), every other file copied
+    with its modification time."""
+
+    def copy(src, dst):
+        rel = Path(src).relative_to(source / "results")
+        if len(rel.parts) > 2 and rel.parts[1] in LINKED:
+            try:
+                os.link(src, dst)
+                return dst
+            except OSError:  # another file system
+                pass
+        return shutil.copy2(src, dst)
+
+    shutil.copytree(source / "results", destination / "results", copy_function=copy)
 
 
 @pytest.fixture()
@@ -52,7 +80,7 @@ def run_rule(tiny_workflow, tmp_path):
     """
 
     def _run(rule: str, targets: list[str], extra_args: tuple[str, ...] = ()) -> Path:
-        shutil.copytree(tiny_workflow / "results", tmp_path / "results", copy_function=shutil.copy2)
+        copy_results(tiny_workflow, tmp_path)
         for target in targets:
             path = tmp_path / target
             if path.is_dir():

@@ -12,11 +12,13 @@
 from __future__ import annotations
 
 import copy
+import json
 import os
 import re
 import shutil
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -241,27 +243,68 @@ def upstream(tiny_workflow) -> dict[str, set[str]]:
     return {rule: ancestors(rule) for rule in parents}
 
 
-@pytest.mark.slow
+def changed_config(key: str) -> dict:
+    """The tiny config with the schema's defaults filled in and ``key`` changed."""
+    config = effective_config()
+    sub = dict(schema_keys(SCHEMA))[key]
+    return set_key(config, key, changed_value(key, sub, get_key(config, key)))
+
+
+@pytest.fixture(scope="module")
+def settings_matrix(tiny_workflow, tmp_path_factory) -> dict[str, dict]:
+    """key -> the dry run (``--rerun-triggers params``) on the tiny run with that key changed.
+
+    All dry runs in one process (tests/dry_runs.py): the same DAG and reasons as one
+    ``snakemake --dry-run`` per key, without a Snakemake start for each.
+    """
+    folder = tmp_path_factory.mktemp("settings_matrix")
+    spec = []
+    for i, key in enumerate(sorted(READERS)):
+        path = folder / f"changed_{i:02d}.yaml"
+        # key order kept: Snakemake compares params by their text, so a reordered mapping
+        # differs
+        path.write_text(yaml.safe_dump(changed_config(key), sort_keys=False))
+        spec.append({"workdir": str(tiny_workflow), "configfile": str(path),
+                     "rerun_triggers": ["params"]})
+    (folder / "spec.json").write_text(json.dumps(spec))
+    proc = subprocess.run([sys.executable, str(REPO / "tests" / "dry_runs.py"),
+                           str(folder / "spec.json"), str(folder / "result.json")],
+                          capture_output=True, text=True,
+                          env=dict(os.environ, PYTHONHASHSEED="0", MPLBACKEND="Agg"))
+    assert proc.returncode == 0, proc.stderr[-6000:]
+    results = json.loads((folder / "result.json").read_text())
+    return dict(zip(sorted(READERS), results, strict=True))
+
+
+@pytest.mark.xdist_group("settings_matrix")
 @pytest.mark.parametrize("key", sorted(READERS))
-def test_a_changed_setting_reruns_exactly_the_rules_that_read_it(tiny_workflow, upstream,
-                                                                 tmp_path, key):
+def test_a_changed_setting_reruns_exactly_the_rules_that_read_it(settings_matrix, upstream, key):
     """A dry run gives a job the reason "Params have changed" unless an upstream job reruns
     anyway (then the reason is its updated input): so the rules so marked must be exactly the
     readers of the key that have no other reader upstream."""
-    config = effective_config()
-    sub = dict(schema_keys(SCHEMA))[key]
-    changed = set_key(config, key, changed_value(key, sub, get_key(config, key)))
-    path = tmp_path / "changed.yaml"
-    # key order kept: Snakemake compares params by their text, so a reordered mapping differs
-    path.write_text(yaml.safe_dump(changed, sort_keys=False))
-    proc = snakemake(tiny_workflow, "--dry-run", "--rerun-triggers", "params", configfile=path)
+    result = settings_matrix[key]
+    assert result["error"] is None, result["error"]
+    marked = {job["rule"] for job in result["jobs"] if "Params have changed" in job["reason"]}
     # the report shows every setting but the inactive model structure's (only the active
     # structure's bounds are in its provenance)
     readers = READERS[key] | ({"html_report"} if key not in INACTIVE | EXECUTION else set())
     in_dag = {r for r in readers if r in upstream}
     first = {r for r in in_dag if not (upstream[r] & in_dag)}
-    assert rules_with_changed_params(proc.stdout) == first
+    assert marked == first
     assert in_dag or not readers, f"no reader of {key} in the tiny workflow"
+
+
+def test_the_settings_matrix_sees_what_the_command_line_sees(tiny_workflow, tmp_path,
+                                                             settings_matrix):
+    """The one-process dry runs mark the same rules as ``snakemake --dry-run`` (one key)."""
+    key = "fit.n_starts"
+    path = tmp_path / "changed.yaml"
+    path.write_text(yaml.safe_dump(changed_config(key), sort_keys=False))
+    proc = snakemake(tiny_workflow, "--dry-run", "--rerun-triggers", "params", configfile=path)
+    marked = {job["rule"] for job in settings_matrix[key]["jobs"]
+              if "Params have changed" in job["reason"]}
+    assert rules_with_changed_params(proc.stdout) == marked
+    assert marked  # fit.n_starts has readers in the tiny workflow
 
 
 def repository_copy(destination: Path) -> Path:

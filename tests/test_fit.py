@@ -81,7 +81,9 @@ def monte_carlo_fits(settings, n=120, seed=11):
     sd = MC_REL_SD * np.abs(H)
     rng = np.random.default_rng(seed)
     noise = sd / np.sqrt(2) * (rng.standard_normal((n, 10)) + 1j * rng.standard_normal((n, 10)))
-    results = fit.fit_frfs(OMEGA, H + noise, np.tile(sd, (n, 1)), settings)
+    # each run polished on its own (groups): the runs are independent, and one polish of all
+    # 120 would cost the cube of their number
+    results = fit.fit_frfs(OMEGA, H + noise, np.tile(sd, (n, 1)), settings, groups=np.arange(n))
     return H, sd, results
 
 

@@ -241,7 +241,9 @@ def test_standard_errors_are_calibrated_on_the_independent_generator():
                               "condition": axis, "G": G, "omega": w, "zeta": z, "tau": tau})
     settings = fit.FitSettings("gain_msd_delay", (0, 0, 0, 0), (35, 15, 2, 2),
                                (20, 6, 0.6, 0.1))
-    results = fit.fit_frfs(DIST_N * W0, np.array(H), np.array(SD), settings)
+    # each run polished on its own (groups): one polish of all 160 costs the cube of their number
+    results = fit.fit_frfs(DIST_N * W0, np.array(H), np.array(SD), settings,
+                           groups=np.arange(len(H)))
     est = pd.DataFrame([{**{k: t[k] for k in validation.KEYS}, **r.as_dict()}
                         for t, r in zip(truth, results, strict=True)])
     rec = validation.recovery_table(est, pd.DataFrame(truth))

@@ -44,7 +44,9 @@ def monte_carlo():
              + 1j * rng.standard_normal((N_MC, omega.size))) / np.sqrt(2)
     settings = fit.FitSettings("gain_msd_delay", (0, 0, 0, 0), (35, 15, 2, 2), (20, 6, 0.6, 0.1),
                                se_mismatch=True)
-    results = fit.fit_frfs(omega, H + noise * sd, np.tile(sd, (N_MC, 1)), settings)
+    # each draw polished on its own (groups): one polish of all 300 costs the cube of their number
+    results = fit.fit_frfs(omega, H + noise * sd, np.tile(sd, (N_MC, 1)), settings,
+                           groups=np.arange(N_MC))
     estimates = np.array([r.params for r in results])
     se = np.array([r.se for r in results])
     return omega, H, sd, proj, estimates, se

@@ -6,6 +6,7 @@
 import glob
 import os
 import re
+from types import SimpleNamespace
 
 from snakemake.logging import logger
 from snakemake.utils import validate
@@ -501,6 +502,16 @@ def final_targets():
                 # the thesis bands the simulator was calibrated to, and where this cohort lands
                 targets.append(f"{base}/validation/calibration.tsv")
     return targets
+
+
+def table_targets():
+    """The analysis' tables of every cohort in run_cohorts, without a figure or the report:
+    the target of `snakemake tables` (a quick look at the numbers; the figure rules and
+    html_report do not run)."""
+    tables = [t for t in final_targets() if t.endswith(".tsv")]
+    for cohort in run_cohorts():
+        tables += report_inputs(SimpleNamespace(cohort=cohort))["tables"]
+    return sorted(set(tables))
 
 
 # --- Inputs of the HTML report (rule html_report in report.smk) ---------------------------

@@ -1,0 +1,70 @@
+"""Many Snakemake dry runs in one process (Snakemake's Python API), for the settings matrix.
+
+A dry run on the command line pays Snakemake's start and imports (about 2 s of its 3) every
+time; here they are paid once. Every run builds the workflow and its DAG anew from its own
+config file, exactly as ``snakemake --dry-run --configfile FILE --rerun-triggers ...`` does,
+and yields the jobs it would run with their reasons.
+
+    python dry_runs.py SPEC.json RESULT.json
+
+SPEC is a list of ``{"workdir", "configfile", "rerun_triggers": [...]}``; RESULT the list of
+``{"jobs": [{"rule", "reason", "wildcards", "output"}], "error": null | message}``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+from pathlib import Path
+
+SNAKEFILE = Path(__file__).resolve().parents[1] / "Snakefile"
+
+
+class _JobInfo(logging.Handler):
+    """Collects the job records that Snakemake's dry run logs."""
+
+    def __init__(self):
+        super().__init__()
+        self.jobs: list[dict] = []
+
+    def emit(self, record):
+        if str(getattr(record, "event", "")).endswith("JOB_INFO"):
+            self.jobs.append({"rule": record.rule_name, "reason": str(record.reason),
+                              "wildcards": dict(record.wildcards or {}),
+                              "output": list(record.output or [])})
+
+
+def dry_run(workdir: str, configfile: str, rerun_triggers: list[str]) -> dict:
+    from snakemake.api import (ConfigSettings, DAGSettings, OutputSettings, ResourceSettings,
+                               SnakemakeApi, StorageSettings)
+    from snakemake.logging import logger
+    from snakemake.settings.enums import RerunTrigger
+
+    handler = _JobInfo()
+    try:
+        with SnakemakeApi(OutputSettings(dryrun=True, quiet=None)) as api:
+            logger.addHandler(handler)
+            workflow = api.workflow(
+                resource_settings=ResourceSettings(cores=1),
+                config_settings=ConfigSettings(configfiles=[Path(configfile)]),
+                storage_settings=StorageSettings(), snakefile=SNAKEFILE,
+                workdir=Path(workdir))
+            triggers = frozenset(RerunTrigger[t.upper()] for t in rerun_triggers)
+            workflow.dag(DAGSettings(rerun_triggers=triggers)).execute_workflow(
+                executor="dryrun")
+        return {"jobs": handler.jobs, "error": None}
+    except Exception as error:  # one bad config must not hide the others' results
+        return {"jobs": handler.jobs, "error": f"{type(error).__name__}: {error}"}
+    finally:
+        logger.removeHandler(handler)
+
+
+def main(spec_path: str, result_path: str) -> None:
+    spec = json.loads(Path(spec_path).read_text())
+    results = [dry_run(s["workdir"], s["configfile"], s.get("rerun_triggers", [])) for s in spec]
+    Path(result_path).write_text(json.dumps(results))
+
+
+if __name__ == "__main__":
+    main(*sys.argv[1:3])

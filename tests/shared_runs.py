@@ -1,0 +1,98 @@
+"""Workflow runs that many tests read, built once per test session and shared by every xdist
+worker.
+
+A shared run lives in the directory all workers of a session share (the parent of each
+worker's base temp). The first worker whose tests need a run starts building it in the
+background as soon as its tests are collected, so the other tests of both workers keep the
+cores busy meanwhile; a test that needs the run waits for it under a file lock. A run that
+failed fails every test that needs it with the same message, instead of being built again.
+
+Run as a program (``python shared_runs.py NAME ROOT``) it builds one run under ``ROOT``.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from filelock import FileLock
+
+TESTS = Path(__file__).resolve().parent
+REPO = TESTS.parent
+TINY_CONFIG = TESTS / "config" / "tiny.yaml"
+SNAKEMAKE = str(Path(sys.executable).with_name("snakemake"))
+ENV = {"PYTHONHASHSEED": "0", "MPLBACKEND": "Agg", "SOURCE_DATE_EPOCH": "1700000000"}
+
+# the simulated cohort of three participants that the incremental and batching tests grow a
+# raw cohort from (seed 11, only the simulation rule)
+SIM3_CONFIG = {"cohorts": {"sim3": {"simulate": {"seed": 11, "n_participants": 3}}},
+               "run_cohorts": ["sim3"]}
+
+
+def snakemake(workdir: Path, *args: str, configfile: Path = TINY_CONFIG, check: bool = True,
+              cores: int = 2) -> subprocess.CompletedProcess:
+    """Run snakemake on the repository's Snakefile in ``workdir``; return the finished process."""
+    cmd = [
+        SNAKEMAKE, "--snakefile", str(REPO / "Snakefile"), "--directory", str(workdir),
+        "--configfile", str(configfile), "--cores", str(cores), "--nolock",
+        *args,
+    ]
+    # SOURCE_DATE_EPOCH fixes the one date in the report, so two runs give identical bytes.
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ, **ENV))
+    if check and proc.returncode != 0:
+        raise AssertionError(
+            f"snakemake failed ({proc.returncode}): {' '.join(args)}\n"
+            f"--- stdout ---\n{proc.stdout[-6000:]}\n--- stderr ---\n{proc.stderr[-12000:]}"
+        )
+    return proc
+
+
+def _build_tiny(path: Path) -> None:
+    snakemake(path)
+
+
+def _build_sim3(path: Path) -> None:
+    import yaml
+
+    config = path / "sim3.yaml"
+    config.write_text(yaml.safe_dump(SIM3_CONFIG))
+    snakemake(path, "results/sim3/raw", configfile=config)
+
+
+BUILDS = {"tiny_workflow": _build_tiny, "sim3": _build_sim3}
+
+
+def build(name: str, root: Path) -> Path:
+    """The shared run ``name`` under ``root``: built now unless it is built or failed."""
+    path, done, failed = root / name, root / f"{name}.done", root / f"{name}.failed"
+    with FileLock(str(root / f"{name}.lock")):
+        if failed.exists():
+            raise AssertionError(f"the shared run {name} failed:\n{failed.read_text()}")
+        if not done.exists():
+            path.mkdir(parents=True, exist_ok=True)
+            try:
+                BUILDS[name](path)
+            except BaseException as error:
+                failed.write_text(str(error))
+                raise
+            done.touch()
+    return path
+
+
+def start_in_background(name: str, root: Path) -> None:
+    """Start building ``name`` in a process of its own, once per session (whoever asks first)."""
+    started = root / f"{name}.started"
+    with FileLock(str(root / f"{name}.start.lock")):
+        if started.exists():
+            return
+        started.touch()
+    log = open(root / f"{name}.background.log", "w")  # noqa: SIM115 (the child owns it)
+    subprocess.Popen([sys.executable, str(Path(__file__)), name, str(root)], stdout=log,
+                     stderr=subprocess.STDOUT, env=dict(os.environ, **ENV),
+                     start_new_session=True)
+
+
+if __name__ == "__main__":
+    build(sys.argv[1], Path(sys.argv[2]))
