@@ -6,7 +6,7 @@ CORES ?= all
 STAMP := $(VENV)/.installed
 LOCK := requirements.lock
 
-.PHONY: all test lint bench test-slurm install lock clean report
+.PHONY: all test test-heavy lint bench test-slurm install lock clean report
 
 all: $(STAMP)
 	$(BIN)/snakemake --cores $(CORES)
@@ -36,8 +36,15 @@ lock:
 		-o $(LOCK)
 	$(BIN)/python workflow/scripts/pin_conda_env.py $(LOCK) workflow/envs/bdft.yaml
 
+# The test suite on every core (pytest-xdist): the tests that share a module's fixture or a
+# workflow run are kept on one worker (--dist loadgroup). The checks that must stay heavy
+# (marker `heavy`, and the Slurm cluster) are `make test-heavy`, which CI runs after this.
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n auto --dist loadgroup -m "not heavy"
+
+test-heavy: $(STAMP)
+	$(BIN)/python -m pytest -n auto --dist loadgroup -m heavy
+	bash tests/slurm/run_slurm_test.sh
 
 lint: $(STAMP)
 	$(BIN)/snakemake --lint

@@ -29,7 +29,9 @@ class _JobInfo(logging.Handler):
         self.jobs: list[dict] = []
 
     def emit(self, record):
-        if str(getattr(record, "event", "")).endswith("JOB_INFO"):
+        from snakemake_interface_logger_plugins.common import LogEvent
+
+        if getattr(record, "event", None) == LogEvent.JOB_INFO:
             self.jobs.append({"rule": record.rule_name, "reason": str(record.reason),
                               "wildcards": dict(record.wildcards or {}),
                               "output": list(record.output or [])})

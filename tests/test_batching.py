@@ -17,7 +17,7 @@ import pandas as pd
 import pytest
 import yaml
 from conftest import snakemake
-from test_incremental import base_config, parse_dry_run, simulate_raw
+from test_incremental import base_config, parse_dry_run
 
 SKIP = ("logs", "benchmarks", "batches")
 
@@ -41,7 +41,7 @@ def identification_tables(root: Path) -> dict[str, Path]:
 
 @pytest.mark.slow
 def test_a_batched_cohort_gives_the_same_results_and_a_new_participant_reruns_its_batch(
-        tiny_workflow, tmp_path):
+        tiny_workflow, tmp_path, sim3_raw):
     # the tiny cohort's logs (sub-01, sub-02) as a cohort of raw logs, in batches of two
     # participant numbers: n0 = {sub-01}, n1 = {sub-02, sub-03}
     raw = tmp_path / "raw"
@@ -85,7 +85,7 @@ def test_a_batched_cohort_gives_the_same_results_and_a_new_participant_reruns_it
     assert "bode/HOR/sub-02.png" in (ours / "report/gallery.html").read_text()
 
     # a third participant's logs and participants.tsv row arrive: batch n1 alone reruns
-    sim = simulate_raw(tmp_path / "sim", "sim3", {"seed": 11, "n_participants": 3})
+    sim = sim3_raw
     shutil.copytree(sim / "sub-03", raw / "sub-03")
     table = pd.read_csv(raw / "participants.tsv", sep="\t", dtype=str, keep_default_na=False)
     row = pd.read_csv(sim / "participants.tsv", sep="\t", dtype=str, keep_default_na=False)

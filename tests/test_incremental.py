@@ -69,13 +69,6 @@ def write_config(path: Path, cohorts: dict) -> Path:
     return path
 
 
-def simulate_raw(tmp: Path, name: str, simulate: dict) -> Path:
-    """Raw logs of a simulated cohort (only the simulate rule runs); returns the raw dir."""
-    config = write_config(tmp / f"{name}.yaml", {name: {"simulate": simulate}})
-    snakemake(tmp, f"results/{name}/raw", configfile=config)
-    return tmp / "results" / name / "raw"
-
-
 def copy_participants(source: Path, dest: Path, keep: list[str]) -> None:
     """A raw dir holding only ``keep`` of ``source``'s participants (logs and table rows)."""
     dest.mkdir(parents=True, exist_ok=True)
@@ -123,25 +116,26 @@ job      count
 
 
 @pytest.mark.slow
-def test_adding_a_participant_reruns_only_its_jobs_and_the_aggregates(tmp_path):
-    sim = simulate_raw(tmp_path / "sim", "sim3", {"seed": 11, "n_participants": 3})
+def test_adding_a_participant_reruns_only_its_jobs_and_the_aggregates(tmp_path, sim3_raw):
+    sim = sim3_raw
     everyone = sorted(p.name for p in sim.glob("sub-*"))
     old, new = everyone[:2], everyone[2]
     raw = tmp_path / "raw"
     copy_participants(sim, raw, old)
     work = tmp_path / "work"
+    # the tables only (`snakemake tables`): no figure is checked here
     config = write_config(tmp_path / "grow.yaml", {"grow": {"raw_dir": str(raw)}})
 
-    snakemake(work, configfile=config)
+    snakemake(work, "tables", configfile=config)
     old_jobs = [j for j in parse_dry_run(
-        snakemake(work, "--dry-run", "--forceall", configfile=config).stdout)
+        snakemake(work, "tables", "--dry-run", "--forceall", configfile=config).stdout)
         if job_participant(j) in old]
     per_participant_rules = {j["rule"] for j in old_jobs}
     assert per_participant_rules, "no per-participant jobs in the DAG"
     # what the per-participant jobs wrote (cohort-level jobs may also write per-participant
     # files, e.g. figures with the cohort's OSFA model: those are aggregates and may change)
     before = {work / out: (work / out).stat().st_mtime_ns for j in old_jobs for out in j["output"]}
-    assert not parse_dry_run(snakemake(work, "--dry-run", configfile=config).stdout), \
+    assert not parse_dry_run(snakemake(work, "tables", "--dry-run", configfile=config).stdout), \
         "the analysed cohort is not up to date"
 
     # the new participant's logs arrive: its directory and its row of participants.tsv
@@ -150,7 +144,7 @@ def test_adding_a_participant_reruns_only_its_jobs_and_the_aggregates(tmp_path):
     table[table["participant_id"].isin(everyone)].to_csv(raw / "participants.tsv", sep="\t",
                                                           index=False)
 
-    jobs = parse_dry_run(snakemake(work, "--dry-run", configfile=config).stdout)
+    jobs = parse_dry_run(snakemake(work, "tables", "--dry-run", configfile=config).stdout)
     scheduled = {(j["rule"], job_participant(j)) for j in jobs}
     others = sorted(f"{rule} {p}" for rule, p in scheduled if p in old)
     assert not others, f"jobs of the participants already analysed were scheduled: {others}"
@@ -161,12 +155,12 @@ def test_adding_a_participant_reruns_only_its_jobs_and_the_aggregates(tmp_path):
     aggregates = {rule for rule, p in scheduled if p is None}
     assert aggregates, "no cohort-level aggregate was scheduled"
 
-    snakemake(work, configfile=config)
+    snakemake(work, "tables", configfile=config)
     changed = sorted(str(f.relative_to(work)) for f, t in before.items()
                      if f.stat().st_mtime_ns != t)
     assert not changed, f"outputs of the other participants' jobs were rewritten: {changed}"
     assert outputs_by_participant(work, "grow").get(new), "nothing written for the new participant"
-    assert not parse_dry_run(snakemake(work, "--dry-run", configfile=config).stdout)
+    assert not parse_dry_run(snakemake(work, "tables", "--dry-run", configfile=config).stdout)
 
 
 @pytest.mark.slow
