@@ -34,7 +34,7 @@ lock:
 	$(BIN)/uv pip compile pyproject.toml --extra test --extra slurm --generate-hashes \
 		--python-version 3.11 --python-platform x86_64-unknown-linux-gnu --no-header --quiet \
 		-o $(LOCK)
-	$(BIN)/python workflow/scripts/pin_conda_env.py $(LOCK) workflow/envs/bdft.yaml
+	$(BIN)/python tools/pin_conda_env.py $(LOCK) workflow/envs/bdft.yaml
 
 # The test suite on every core (pytest-xdist): the tests that share a module's fixture or a
 # workflow run are kept on one worker (--dist loadgroup). The checks that must stay heavy
@@ -51,8 +51,11 @@ lint: $(STAMP)
 	$(BIN)/snakefmt --check Snakefile workflow/rules
 	$(BIN)/ruff check .
 
+# The README's Speed table: a cold run of the default cohort, its benchmark files summed
+# (`make bench MAKE_TEST_S=280` adds a measured `make test`); `$(BIN)/python tools/bench.py`
+# makes every measurement of docs/bench.md.
 bench: $(STAMP)
-	$(BIN)/python workflow/scripts/bench.py
+	$(BIN)/python tools/bench.py --readme $(if $(MAKE_TEST_S),--make-test-s $(MAKE_TEST_S))
 
 test-slurm: $(STAMP)
 	bash tests/slurm/run_slurm_test.sh

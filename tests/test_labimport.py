@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import gzip
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import lab_export
@@ -17,10 +19,10 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from bdft import cli, diagnostics, fit, io, labimport, simulate
+from bdft import cli, diagnostics, identification, io, labimport, simulate
 
 CONFIG = cli.load_config(None)
-SETTINGS = fit.IdentificationSettings.from_config(CONFIG)
+SETTINGS = identification.IdentificationSettings.from_config(CONFIG)
 
 
 @pytest.fixture(scope="module")
@@ -52,10 +54,10 @@ def identify(raw: Path) -> pd.DataFrame:
         windows: dict = {}
         index = io.validate_participant_runs(
             raw / pid, pid, {k: CONFIG[k] for k in ("qc", "signals", "conditions")},
-            on_valid=lambda row, table, w=windows: w.update(fit.run_identification_windows(
+            on_valid=lambda row, table, w=windows: w.update(identification.run_identification_windows(
                 row, table, SETTINGS.session, SETTINGS.conditions)))
-        runs = fit.identification_runs(index, SETTINGS.session, SETTINGS.conditions)
-        fits.append(fit.identify_participant(runs, SETTINGS, windows=windows)[1].assign(
+        runs = identification.identification_runs(index, SETTINGS.session, SETTINGS.conditions)
+        fits.append(identification.identify_participant(runs, SETTINGS, windows=windows)[1].assign(
             n_liftoffs=runs["n_liftoffs"].to_numpy()))
     return pd.concat(fits, ignore_index=True)
 
@@ -214,6 +216,13 @@ def test_import_is_byte_identical_on_a_rerun(export, imported, tmp_path):
             assert path.read_bytes() == (tmp_path / "again" / path.relative_to(imported)).read_bytes()
 
 
+def test_importer_writes_with_bdft_io_and_does_not_import_the_simulator():
+    """The raw-log writer is bdft.io's (issue 24): importing bdft.labimport loads no simulator."""
+    code = "import sys, bdft.labimport; print('bdft.simulate' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False"]
+
+
 def test_identification_round_trip(contract, imported):
     """Importing the lab export and identifying it gives the contract cohort's parameters."""
     keys = ["participant_id", "session", "run", "condition"]
@@ -316,13 +325,13 @@ def _diagnose(raw: Path) -> pd.DataFrame:
         windows: dict = {}
         index = io.validate_participant_runs(
             raw / pid, pid, on_valid=lambda row, table, w=windows: w.update(
-                fit.run_identification_windows(row, table, SETTINGS.session, SETTINGS.conditions)))
-        runs = fit.identification_runs(index, SETTINGS.session, SETTINGS.conditions)
-        frf_tables.append(fit.identify_participant(runs, SETTINGS, windows=windows)[0])
+                identification.run_identification_windows(row, table, SETTINGS.session, SETTINGS.conditions)))
+        runs = identification.identification_runs(index, SETTINGS.session, SETTINGS.conditions)
+        frf_tables.append(identification.identify_participant(runs, SETTINGS, windows=windows)[0])
         for run in runs.to_dict("records"):
             correlations[(pid, run["session"], run["run"], run["condition"])] = \
-                diagnostics.input_target_correlation(windows[fit.window_key(run, "input")],
-                                                     windows[fit.window_key(run, "target")])
+                diagnostics.input_target_correlation(windows[identification.window_key(run, "input")],
+                                                     windows[identification.window_key(run, "target")])
     appendix_b = pd.read_csv(Path(__file__).parents[1] / "resources/paper/appendix_b_parameters.tsv",
                              sep="\t")
     table = diagnostics.plausibility_diagnostics(fits, pd.concat(frf_tables), correlations,

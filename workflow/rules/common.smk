@@ -200,18 +200,6 @@ def validated(wildcards):
     return ancient(f"results/{wildcards.cohort}/qc/validation.ok")
 
 
-def for_each_participant(pattern):
-    """Input function: ``pattern`` (with {cohort} and {participant}) for every participant."""
-
-    def inputs(wildcards):
-        return [
-            pattern.format(cohort=wildcards.cohort, participant=p)
-            for p in participants(wildcards.cohort)
-        ]
-
-    return inputs
-
-
 def conditions():
     return list(config["conditions"])
 
@@ -255,8 +243,6 @@ def batch_members(wildcards):
 
 def batch_raw_inputs(wildcards):
     """Raw files the batch's job reads: its participants' (never another participant's)."""
-    from types import SimpleNamespace
-
     files = []
     for p in batch_members(wildcards):
         files += participant_raw_inputs(SimpleNamespace(cohort=wildcards.cohort, participant=p))
@@ -316,7 +302,8 @@ def participant_figures(patterns, cohort):
 
 # --- the settings rules declare as params ----------------------------------------------------
 # Each returns only the part of the config a rule reads, so that a changed setting reruns the
-# jobs that read it and no other (tests/test_params.py changes every key of the schema).
+# jobs that read it and no other (tests/test_execution.py changes every key of the schema:
+# test_a_changed_setting_reruns_exactly_the_rules_that_read_it).
 
 
 def model_settings():
@@ -330,7 +317,7 @@ def model_settings():
 
 def identification_settings():
     """What the identification of a run reads: model, fit, FRF and window settings, the
-    conditions and the identification session (bdft.fit.IdentificationSettings)."""
+    conditions and the identification session (bdft.identification.IdentificationSettings)."""
     return {
         "model": model_settings(),
         # fit.low_vaf_pct (which runs the report lists, which failed fits the SA/OSFA means
@@ -422,36 +409,9 @@ def report_settings(cohort):
     }
 
 
-def report_git_commit():
-    """The workflow's git commit (with a note when tracked files have uncommitted changes)."""
-    import subprocess
-
-    def git(*args):
-        return subprocess.run(
-            ["git", "-C", WORKFLOW_ROOT, *args], capture_output=True, text=True, timeout=20
-        )
-
-    try:
-        head = git("rev-parse", "HEAD")
-        if head.returncode != 0:
-            return ""
-        dirty = git("status", "--porcelain", "--untracked-files=no").stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return ""
-    return head.stdout.strip() + (" (with uncommitted changes)" if dirty else "")
-
-
-def config_digest(settings):
-    """sha256 of the canonical JSON of ``settings`` (sorted keys, compact separators), as
-    bdft.report.config_digest computes it (not imported: the Snakemake process stays free of
-    the numeric stack)."""
-    import hashlib
-    import json
-
-    text = json.dumps(
-        settings, sort_keys=True, separators=(",", ":"), default=str, ensure_ascii=False
-    )
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+# sha256 of the canonical JSON of the config the report shows (rule html_report's params); the
+# one definition, which imports no numeric stack (the git commit is read by the report job).
+from bdft.report.provenance import config_digest
 
 
 def cancellation_figures(figures):
@@ -511,7 +471,29 @@ def table_targets():
     tables = [t for t in final_targets() if t.endswith(".tsv")]
     for cohort in run_cohorts():
         tables += report_inputs(SimpleNamespace(cohort=cohort))["tables"]
+        tables.append(f"results/{cohort}/report/scorecard.tsv")
     return sorted(set(tables))
+
+
+# --- Inputs of the scorecard (rule scorecard in report.smk) -------------------------------
+
+from bdft.report.inputs import SCORECARD_EVALUATION_TABLES, SCORECARD_PAPER, SCORECARD_TABLES
+
+
+def scorecard_inputs(wildcards):
+    """Named inputs of the scorecard (report.smk): the result tables it reads (the lists of
+    bdft.report.inputs; the evaluation tables only for a cohort with an evaluation session) and
+    the thesis tables it compares against."""
+    cohort = wildcards.cohort
+    names = list(SCORECARD_TABLES)
+    if has_evaluation(cohort):
+        names += SCORECARD_EVALUATION_TABLES
+    tables = [f"results/{cohort}/{n}" for n in names]
+    paper = [os.path.join(PAPER_DIR, f"{n}.tsv") for n in SCORECARD_PAPER]
+    return {
+        "tables": [t for t in tables if _producible(t) or os.path.exists(t)],
+        "paper": [f for f in paper if os.path.exists(f)],
+    }
 
 
 # --- Inputs of the HTML report (rule html_report in report.smk) ---------------------------
@@ -550,7 +532,17 @@ REPORT_SIMULATED_TABLES = [
     "validation/recovery.tsv",
     "validation/cost_comparison.tsv",
 ]
-REPORT_FIGURE_STAGES = ("identification", "cancellation", "stats")
+# The figure registry: the rules whose PNG outputs the report shows, and for which cohorts:
+# "cohort" every cohort, "evaluation" a cohort with an evaluation session, "participant" one
+# figure per participant and condition (in the batch directories for a batched cohort).
+REPORT_FIGURE_RULES = {
+    "plot_identification": "cohort",
+    "analyse_participant": "participant",
+    "plot_cross_run": "cohort",
+    "run_budget": "cohort",
+    "plot_cancellation": "evaluation",
+    "plot_stats": "cohort",
+}
 
 
 def _producible(path):
@@ -558,42 +550,19 @@ def _producible(path):
     return any(r.name != "html_report" and r.is_producer(path) for r in workflow.rules)
 
 
-def _published_figures(stage, cohort):
-    """The figures a stage publishes as pattern lists with {cohort}.
-
-    Looked up: ``<STAGE>_OUTPUTS``, ``<STAGE>_EVALUATION_OUTPUTS`` (only for a cohort with an
-    evaluation session), ``<STAGE>_FIGURES`` (e.g. ``STATS_FIGURES``) and
-    ``<STAGE>_PARTICIPANT_OUTPUTS`` (patterns also with {participant} and {condition}).
-    """
-    g = globals()
-    names = [f"{stage.upper()}_OUTPUTS", f"{stage.upper()}_FIGURES"]
-    if has_evaluation(cohort):
-        names.append(f"{stage.upper()}_EVALUATION_OUTPUTS")
-    lists = [g[n] for n in names if isinstance(g.get(n), list | tuple)]
-    prefix = f"results/{cohort}/{stage}/figures/"
-    files = [str(p).format(cohort=cohort) for lst in lists for p in lst]
-    per_participant = g.get(f"{stage.upper()}_PARTICIPANT_OUTPUTS")
-    if isinstance(per_participant, list | tuple):
-        files += for_each_participant_and_condition(per_participant, cohort)
-    # PNGs and directories of PNGs; tables are not figures.
-    files = [
-        f
-        for f in files
-        if f.startswith(prefix) and (f.endswith(".png") or "." not in os.path.basename(f))
-    ]
-    if isinstance(per_participant, list | tuple) and is_batched(cohort):
-        # the per-participant figures are in the batch directories (with their tables)
-        keep = set(for_each_participant_and_condition(per_participant, cohort))
-        files = [f for f in files if f not in keep] + participant_figures(per_participant, cohort)
-    return files
-
-
 def report_figures(cohort):
-    """Every figure the stages publish for a cohort (:func:`_published_figures`); the
-    evaluation stages' lists are left out for a cohort without an evaluation session."""
+    """Every figure of the rules of REPORT_FIGURE_RULES for a cohort: their PNG outputs, for
+    every condition and participant; the evaluation rules' only for a cohort with an evaluation
+    session."""
     files = []
-    for stage in REPORT_FIGURE_STAGES:
-        files += _published_figures(stage, cohort)
+    for rule, scope in REPORT_FIGURE_RULES.items():
+        if scope == "evaluation" and not has_evaluation(cohort):
+            continue
+        patterns = [str(p) for p in getattr(rules, rule).output if str(p).endswith(".png")]
+        if scope == "participant":
+            files += participant_figures(patterns, cohort)
+        else:
+            files += [p.format(cohort=cohort, condition=c) for p in patterns for c in conditions()]
     return sorted(set(files))
 
 
