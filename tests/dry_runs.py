@@ -38,8 +38,14 @@ class _JobInfo(logging.Handler):
 
 
 def dry_run(workdir: str, configfile: str, rerun_triggers: list[str]) -> dict:
-    from snakemake.api import (ConfigSettings, DAGSettings, OutputSettings, ResourceSettings,
-                               SnakemakeApi, StorageSettings)
+    from snakemake.api import (
+        ConfigSettings,
+        DAGSettings,
+        OutputSettings,
+        ResourceSettings,
+        SnakemakeApi,
+        StorageSettings,
+    )
     from snakemake.logging import logger
     from snakemake.settings.enums import RerunTrigger
 
