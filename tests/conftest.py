@@ -29,6 +29,13 @@ def shared_root(tmp_path_factory) -> Path:
 
 
 def pytest_collection_modifyitems(session, config, items):
+    # the tests of a module that share one of its module-scoped fixtures run on one xdist
+    # worker (--dist loadgroup), so the fixture is built once, not once per worker
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        defs = info.name2fixturedefs.values() if info else ()
+        if any(d and d[-1].scope in ("module", "class") for d in defs):
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
     wanted = {SHARED[f] for item in items for f in getattr(item, "fixturenames", ())
               if f in SHARED}
     root = shared_root(config._tmp_path_factory)

@@ -55,6 +55,7 @@ READERS: dict[str, set[str]] = {
     "sessions.evaluation": {"simulate_cohort", "analyse_participant", "between_subject_stats",
                             "plot_stats"},
     "conditions": {"simulate_cohort", "analyse_participant", "identify_batch", "build_models",
+                   "scorecard",
                    "plot_identification", "cross_run_matrices", "cancel_evaluation",
                    "between_subject_stats", "test_hypotheses", "frequency_grid", "run_budget"},
     "frf.remnant_bins_each_side": {"analyse_participant", "identify_batch", "frequency_grid"},
