@@ -38,13 +38,13 @@ lock:
 
 # The test suite on every core (pytest-xdist): the tests that share a module's fixture or a
 # workflow run are kept on one worker (--dist loadgroup). The checks that must stay heavy
-# (marker `heavy`, and the Slurm cluster) are `make test-heavy`, which CI runs after this.
+# (marker `heavy`: 90 participants, the Slurm cluster) are `make test-heavy`, which CI runs
+# after this.
 test: $(STAMP)
 	$(BIN)/python -m pytest -n auto --dist loadgroup -m "not heavy"
 
 test-heavy: $(STAMP)
 	$(BIN)/python -m pytest -n auto --dist loadgroup -m heavy
-	bash tests/slurm/run_slurm_test.sh
 
 lint: $(STAMP)
 	$(BIN)/snakemake --lint
