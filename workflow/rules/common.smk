@@ -6,6 +6,7 @@
 import glob
 import os
 import re
+from types import SimpleNamespace
 
 from snakemake.logging import logger
 from snakemake.utils import validate
@@ -242,8 +243,6 @@ def batch_members(wildcards):
 
 def batch_raw_inputs(wildcards):
     """Raw files the batch's job reads: its participants' (never another participant's)."""
-    from types import SimpleNamespace
-
     files = []
     for p in batch_members(wildcards):
         files += participant_raw_inputs(SimpleNamespace(cohort=wildcards.cohort, participant=p))
@@ -463,6 +462,17 @@ def final_targets():
                 # the thesis bands the simulator was calibrated to, and where this cohort lands
                 targets.append(f"{base}/validation/calibration.tsv")
     return targets
+
+
+def table_targets():
+    """The analysis' tables of every cohort in run_cohorts, without a figure or the report:
+    the target of `snakemake tables` (a quick look at the numbers; the figure rules and
+    html_report do not run)."""
+    tables = [t for t in final_targets() if t.endswith(".tsv")]
+    for cohort in run_cohorts():
+        tables += report_inputs(SimpleNamespace(cohort=cohort))["tables"]
+        tables.append(f"results/{cohort}/report/scorecard.tsv")
+    return sorted(set(tables))
 
 
 # --- Inputs of the scorecard (rule scorecard in report.smk) -------------------------------
