@@ -1,8 +1,9 @@
 """A cohort this pipeline did not simulate, analysed as a real one (issue 4 and 5 "done when").
 
 The logs are written here with an independent generator: the Table 1 multisines typed in again,
-the BDFT path simulated in the time domain with ``scipy.signal.lsim`` at 1 kHz (transients run
-out over 40 s before the run starts, the delay applied by interpolation), white remnant through
+the BDFT path simulated in the time domain at 1 kHz (the first-order-hold discretisation that
+``scipy.signal.lsim`` uses; transients run out over 40 s before the run starts, the delay
+applied by interpolation), white remnant through
 a first-order filter, touch quantised to the 0.297 mm pixel pitch. Nothing of ``bdft.simulate``
 or ``bdft.signals`` is used, and no truth is written beside the raw directory.
 
@@ -55,8 +56,13 @@ def target(t, axis, sign):
 
 
 def bdft_response(accel_fine, t_fine, G, w, z, tau):
-    system = signal.lti([G * w**2], [1.0, 2 * z * w, w**2])
-    _, y, _ = signal.lsim(system, accel_fine, t_fine - t_fine[0])
+    """The mass-spring-damper's response to ``accel_fine`` from rest, by the exact discretisation
+    for a piecewise-linear input (first-order hold), which is what ``scipy.signal.lsim``
+    simulates; as a recursive filter it takes 3 ms instead of lsim's 0.7 s per run, and after
+    the 40 s run-in the two agree to 1e-10 mm. The delay is applied by interpolation."""
+    num, den, _ = signal.cont2discrete(([G * w**2], [1.0, 2 * z * w, w**2]),
+                                       t_fine[1] - t_fine[0], method="foh")
+    y = signal.lfilter(np.ravel(num), den, accel_fine)
     return np.interp(t_fine - tau, t_fine, y)
 
 

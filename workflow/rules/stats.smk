@@ -3,14 +3,6 @@
 # condition (and model or cancellation level), the participant being the sampled unit.
 
 
-# The Appendix C figures of a cohort, as patterns with {cohort} (e.g. for the HTML report).
-STATS_FIGURES = [
-    f"results/{{cohort}}/stats/figures/{name}_{condition}.png"
-    for condition in conditions()
-    for name in ("bdft_identification", "bdft_evaluation", "parameters", "session_change")
-]
-
-
 # Between-subject variability (IV.A.3, Table 4). Per participant and condition, the BDFT share
 # sigma^2_u_fd / sigma^2_u is the mean over the identification runs; the SA parameters come from
 # identification/models.tsv; BMI = weight / height^2 [kg/m^2]. Pearson r with a two-sided p and a
