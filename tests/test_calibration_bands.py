@@ -1,23 +1,22 @@
-"""Slow: the default cohort's results (``make all`` / ``snakemake --cores 2``) land in the
-calibration bands of issue 14 (resources/paper/calibration_targets.tsv).
+"""Heavy (``make test-heavy``): the default cohort's results land in the calibration bands
+taken from the thesis (resources/paper/calibration_targets.tsv).
 
-Reads ``results/khoshnewiszadeh2020/`` of the working tree; skipped when that run is missing or
-older than the simulator (run ``snakemake --cores 2`` first). The bands are the issue's, taken
-from the thesis; the measures are computed here from the analysis tables with
-:mod:`bdft.calibration` (the same code as the rule calibration_check), so the test also holds
-when the rule is not part of the run.
+The default cohort (config.yaml, 18 simulated participants) is run here into a temporary
+directory, its tables only (``snakemake tables``); the checkout's own ``results/`` is never
+read. The measures are computed from the analysis tables with :mod:`bdft.calibration` (the
+same code as the rule calibration_check), so the test also holds when the rule is not part of
+the run.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pandas as pd
 import pytest
 from bdft import calibration
+from conftest import REPO, snakemake
 
-ROOT = Path(__file__).resolve().parents[1]
-RESULTS = ROOT / "results" / "khoshnewiszadeh2020"
+pytestmark = pytest.mark.heavy
+
 TABLES = {
     "model_vaf": "identification/model_vaf.tsv",
     "relative_spread": "identification/relative_spread.tsv",
@@ -40,27 +39,21 @@ KNOWN_OUTSIDE: dict[tuple[str, str, str], str] = {
 
 
 @pytest.fixture(scope="module")
-def table():
-    paths = {k: RESULTS / v for k, v in TABLES.items()}
-    missing = [str(p) for p in paths.values() if not p.exists()]
-    if missing:
-        pytest.skip(f"run `snakemake --cores 2` first; missing {missing[0]}")
-    sim = ROOT / "workflow" / "bdft" / "simulate.py"
-    if paths["model_vaf"].stat().st_mtime < sim.stat().st_mtime:
-        pytest.skip("results/ older than bdft/simulate.py: rerun `snakemake --cores 2`")
-    tables = {k: pd.read_csv(p, sep="\t", dtype={"participant_id": str})
-              for k, p in paths.items()}
-    targets = pd.read_csv(ROOT / "resources/paper/calibration_targets.tsv", sep="\t")
+def table(tmp_path_factory):
+    work = tmp_path_factory.mktemp("default_cohort")
+    snakemake(work, "tables", configfile=REPO / "config.yaml")
+    results = work / "results" / "khoshnewiszadeh2020"
+    tables = {k: pd.read_csv(results / v, sep="\t", dtype={"participant_id": str})
+              for k, v in TABLES.items()}
+    targets = pd.read_csv(REPO / "resources/paper/calibration_targets.tsv", sep="\t")
     return calibration.calibration_table(calibration.calibration_measures(tables), targets)
 
 
-@pytest.mark.slow
 def test_every_band_measured(table):
     banded = table[table["low"].notna() | (table["measure"] == "verdict")]
     assert banded["reached"].notna().all(), banded[banded["reached"].isna()]
 
 
-@pytest.mark.slow
 def test_default_cohort_in_the_calibration_bands(table):
     banded = table[table["in_band"].notna()]
     assert len(banded) >= 40

@@ -22,12 +22,13 @@ import sys
 import time
 from pathlib import Path
 
+import pandas as pd
 import pytest
 import yaml
 from conftest import REPO, SNAKEMAKE, TINY_CONFIG, snakemake
 
 TINY = yaml.safe_load(TINY_CONFIG.read_text())
-SCHEMA = yaml.safe_load((REPO / "workflow/schemas/config.schema.yaml").read_text())
+SCHEMA = json.loads((REPO / "workflow/schemas/config.schema.json").read_text())
 
 # a participant's validation (its run index) and the identification of its batch, which checks
 # the identification logs with the same per-log checks
@@ -185,7 +186,7 @@ def effective_config() -> dict:
     from snakemake.utils import validate
 
     config = copy.deepcopy(TINY)
-    validate(config, str(REPO / "workflow/schemas/config.schema.yaml"))
+    validate(config, str(REPO / "workflow/schemas/config.schema.json"))
     return config
 
 
@@ -352,15 +353,20 @@ def test_the_workflow_runs_as_a_module_of_a_host_workflow(tiny_workflow, tmp_pat
         '    config:\n        config["bdft"]\n\n\n'
         "use rule * from bdft as bdft_*\n\n\n"
         "rule all:\n    input:\n        rules.bdft_all.input,\n    default_target: True\n")
-    proc = run([SNAKEMAKE, "--cores", "2", "--nolock"], host)
+    # the tables (the module's `tables` target): no figure is checked here
+    proc = run([SNAKEMAKE, "--cores", "2", "--nolock", "bdft_tables"], host)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-6000:]
     tables = sorted(p.relative_to(tiny_workflow) for p in (tiny_workflow / "results").rglob("*.tsv")
                     if "benchmarks" not in p.parts)
     assert len(tables) > 30
     for table in tables:
         assert (host / table).read_bytes() == (tiny_workflow / table).read_bytes(), table
-    html = (host / "results/tiny/report/index.html").read_text()
-    assert "Table 2" in html  # the thesis tables of resources/paper were found
+    # the thesis values of resources/paper were found: the scorecard compares with them
+    scorecard = pd.read_csv(host / "results/tiny/report/scorecard.tsv", sep="\t")
+    assert scorecard["thesis_value"].notna().all()
+    # and the host's default target would draw the figures and the report
+    dry = run([SNAKEMAKE, "--cores", "2", "--nolock", "--dry-run"], host)
+    assert dry.returncode == 0 and "bdft_html_report" in dry.stdout, dry.stdout[-3000:]
 
 
 def dry_run_targets(config: dict, tmp_path: Path) -> tuple[str, str]:

@@ -167,14 +167,17 @@ def test_adding_a_participant_reruns_only_its_jobs_and_the_aggregates(tmp_path, 
 def test_cohort_with_eight_runs_per_condition(tmp_path):
     config = write_config(tmp_path / "eight.yaml", {
         "eight": {"simulate": {"seed": 8, "n_participants": 2, "runs_per_condition": 8}}})
-    snakemake(tmp_path, configfile=config)
+    # the tables only (`snakemake tables`): no figure is checked here
+    snakemake(tmp_path, "tables", configfile=config)
     base = tmp_path / "results" / "eight"
     runs = pd.read_csv(base / "identification" / "run_parameters.tsv", sep="\t")
     per_cell = runs.groupby(["participant_id", "condition"]).size()
     assert set(per_cell) == {8}, per_cell.to_dict()
     assert set(runs["participant_id"]) == {"sub-01", "sub-02"}
     assert (base / "cancellation" / "pursuit.tsv").exists()
-    assert (base / "report" / "index.html").exists()
+    # the scorecard is what the report renders of the verdicts
+    scorecard = pd.read_csv(base / "report" / "scorecard.tsv", sep="\t")
+    assert len(scorecard) and scorecard["verdict"].notna().all()
 
 
 @pytest.mark.slow

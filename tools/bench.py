@@ -142,7 +142,7 @@ def analysis_config() -> dict:
     from snakemake.utils import validate
 
     cfg = yaml.safe_load(DEFAULT_CONFIG.read_text())
-    validate(cfg, str(REPO / "workflow/schemas/config.schema.yaml"))
+    validate(cfg, str(REPO / "workflow/schemas/config.schema.json"))
     return {k: cfg[k] for k in ("signals", "conditions", "sessions", "step")}
 
 
@@ -387,7 +387,7 @@ def plain_identification(raw: Path, out: Path) -> None:
     from snakemake.utils import validate
 
     cfg = yaml.safe_load(DEFAULT_CONFIG.read_text())
-    validate(cfg, str(REPO / "workflow/schemas/config.schema.yaml"))
+    validate(cfg, str(REPO / "workflow/schemas/config.schema.json"))
     settings = FitSettings.from_config(cfg)
     session = cfg["sessions"]["identification"]
     bins = signals.disturbance_bins()

@@ -58,7 +58,7 @@ def validation_settings() -> dict:
     from snakemake.utils import validate
 
     config = yaml.safe_load((REPO / "config.yaml").read_text())
-    validate(config, str(REPO / "workflow/schemas/config.schema.yaml"))
+    validate(config, str(REPO / "workflow/schemas/config.schema.json"))
     return config["validation"]
 
 

@@ -67,7 +67,7 @@ def test_identify_batch(run_rule):
     # its own identification (one participant at a time, reading every identification log),
     # byte for byte
     config = yaml.safe_load(TINY_CONFIG.read_text())
-    validate(config, str(REPO / "workflow/schemas/config.schema.yaml"))  # the schema's defaults
+    validate(config, str(REPO / "workflow/schemas/config.schema.json"))  # the schema's defaults
     settings = identification.IdentificationSettings.from_config(config)
     for participant in PARTICIPANTS:
         own = index[index["participant_id"] == participant]

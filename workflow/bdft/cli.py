@@ -13,12 +13,13 @@ from __future__ import annotations
 
 import argparse
 import copy
+import json
 import sys
 import time
 from pathlib import Path
 
 PACKAGE_DIR = Path(__file__).resolve().parent
-SCHEMA = PACKAGE_DIR.parent / "schemas" / "config.schema.yaml"
+SCHEMA = PACKAGE_DIR.parent / "schemas" / "config.schema.json"
 REPO = PACKAGE_DIR.parents[1]
 DESIGN_CONFIGS = {
     "khoshnewiszadeh2020": REPO / "config.yaml",
@@ -72,7 +73,7 @@ def load_config(path: str | None) -> dict:
     config = copy.deepcopy(config)
     config.setdefault("cohorts", {"cli": {"raw_dir": "."}})
     with open(SCHEMA) as fh:
-        schema = yaml.safe_load(fh)
+        schema = json.load(fh)
     return io.validate_with_defaults(config, schema)
 
 

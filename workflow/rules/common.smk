@@ -11,7 +11,7 @@ from types import SimpleNamespace
 from snakemake.logging import logger
 from snakemake.utils import validate
 
-validate(config, schema="../schemas/config.schema.yaml")
+validate(config, schema="../schemas/config.schema.json")
 
 # Files of this workflow's own tree (resources/, the lock file), resolved through the rule
 # file's location so that they are found when the workflow is used as a module of another.

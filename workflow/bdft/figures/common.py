@@ -33,6 +33,21 @@ def without_layout_engine(fig):
     return fig
 
 
+def plain_log_ticks(*axes) -> None:
+    """Tick labels of log-scaled ``axes`` (matplotlib Axis objects) as plain numbers: the
+    decades and the 2 and 5 of each (0.2, 0.5, 1, 2, 5, 10, 20), instead of powers of ten
+    (2×10⁰); a Bode plot spans one to three decades."""
+    from matplotlib.ticker import FuncFormatter
+
+    def label(value, _position):
+        mantissa = value / 10 ** math.floor(math.log10(value) + 1e-9)
+        return f"{value:g}" if any(abs(mantissa - m) < 1e-6 for m in (1, 2, 5)) else ""
+
+    for axis in axes:
+        axis.set_major_formatter(FuncFormatter(label))
+        axis.set_minor_formatter(FuncFormatter(label))
+
+
 def save_figure(fig, png_path, dpi: int = 120, svg: bool = False) -> list[Path]:
     """Write ``fig`` as PNG (and, with ``svg``, as SVG beside it: same name, ``.svg``), without
     date metadata so the same figure gives the same bytes; close it. Returns the files."""

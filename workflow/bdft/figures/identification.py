@@ -16,6 +16,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from bdft import models  # noqa: E402
+from bdft.figures.common import plain_log_ticks  # noqa: E402
 
 COLOURS = {"SA": "#1f77b4", "OSFA": "#ff7f0e", "PP": "#d62728", "run": "#7f7f7f"}
 PARAMETER_LABELS = {
@@ -85,6 +86,7 @@ def bode_figure(
                   zorder=2 if level == "PP" else 1)
     ax_m.set_xscale("log")
     ax_m.set_yscale("log")
+    plain_log_ticks(ax_m.xaxis, ax_m.yaxis)
     ax_m.set_ylabel(r"$|H_{BDFT}|$ [mm/(m/s$^2$)]")
     ax_p.set_ylabel(r"$\angle H_{BDFT}$ [deg]")
     ax_p.set_xlabel(r"$\omega$ [rad/s]")
@@ -93,7 +95,7 @@ def bode_figure(
     ax_m.legend(fontsize=8, ncol=2, loc="lower left")
     ax_m.set_title(f"{participant_id}, {condition}: FRF (error bars 1 SD) and "
                    f"{' and '.join(curves) or 'no'} model{'s' if len(curves) != 1 else ''}")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.1, right=0.98, bottom=0.08, top=0.95, hspace=0.08)
     return fig
 
 
