@@ -187,7 +187,8 @@ def effective_config() -> dict:
 
     config = copy.deepcopy(TINY)
     validate(config, str(REPO / "workflow/schemas/config.schema.json"))
-    return config
+    # the schema's defaults arrive as OrderedDict (Snakemake reads JSON so): plain dicts, in order
+    return json.loads(json.dumps(config))
 
 
 def get_key(config: dict, key: str):

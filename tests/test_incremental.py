@@ -176,8 +176,8 @@ def test_cohort_with_eight_runs_per_condition(tmp_path):
     assert set(runs["participant_id"]) == {"sub-01", "sub-02"}
     assert (base / "cancellation" / "pursuit.tsv").exists()
     # the scorecard is what the report renders of the verdicts
-    scorecard = pd.read_csv(base / "report" / "scorecard.tsv", sep="\t")
-    assert len(scorecard) and scorecard["verdict"].notna().all()
+    scorecard = pd.read_csv(base / "report" / "scorecard.tsv", sep="\t", keep_default_na=False)
+    assert len(scorecard) and set(scorecard["verdict"]) <= {"yes", "partly", "no", "n/a"}
 
 
 @pytest.mark.slow

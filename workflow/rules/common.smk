@@ -4,6 +4,7 @@
 # setting it reads is in its params (or an input file), so Snakemake reruns exactly the jobs
 # whose settings, code, inputs or software changed. Nothing here reads a simulator's truth.
 import glob
+import json
 import os
 import re
 from types import SimpleNamespace
@@ -12,6 +13,9 @@ from snakemake.logging import logger
 from snakemake.utils import validate
 
 validate(config, schema="../schemas/config.schema.json")
+# Snakemake reads a JSON schema with OrderedDict mappings, and the defaults it fills in are
+# those: plain dicts (the same keys in the same order), so that params read as from YAML.
+config.update(json.loads(json.dumps(config)))
 
 # Files of this workflow's own tree (resources/, the lock file), resolved through the rule
 # file's location so that they are found when the workflow is used as a module of another.
