@@ -17,7 +17,8 @@ from shared_runs import REPO, SNAKEMAKE, TINY_CONFIG, build, snakemake, start_in
 __all__ = ["REPO", "SNAKEMAKE", "TINY_CONFIG", "snakemake"]
 
 # fixture -> the shared run it waits for
-SHARED = {"tiny_workflow": "tiny_workflow", "run_rule": "tiny_workflow", "sim3_raw": "sim3"}
+SHARED = {"tiny_workflow": "tiny_workflow", "run_rule": "tiny_workflow", "sim3_raw": "sim3",
+          "module_host": "module_host"}
 # the simulator's inputs: a rule under test never writes them, so its copy may link them
 LINKED = ("raw", "truth")
 
@@ -28,6 +29,7 @@ def shared_root(tmp_path_factory) -> Path:
     return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
 
 
+@pytest.hookimpl(trylast=True)  # after -m and -k have deselected: only the runs still wanted
 def pytest_collection_modifyitems(session, config, items):
     # the tests of a module that share one of its module-scoped fixtures run on one xdist
     # worker (--dist loadgroup), so the fixture is built once, not once per worker
@@ -57,6 +59,13 @@ def tiny_workflow(tmp_path_factory) -> Path:
 def sim3_raw(tmp_path_factory) -> Path:
     """Raw logs of a simulated three-participant cohort (seed 11); read-only."""
     return build("sim3", shared_root(tmp_path_factory)) / "results" / "sim3" / "raw"
+
+
+@pytest.fixture(scope="session")
+def module_host(tmp_path_factory) -> Path:
+    """The tiny config's tables run a second time, as a module of a host workflow; its
+    directory (tests/shared_runs.py); read-only."""
+    return build("module_host", shared_root(tmp_path_factory))
 
 
 def copy_results(source: Path, destination: Path) -> None:

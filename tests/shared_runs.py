@@ -61,7 +61,30 @@ def _build_sim3(path: Path) -> None:
     snakemake(path, "results/sim3/raw", configfile=config)
 
 
-BUILDS = {"tiny_workflow": _build_tiny, "sim3": _build_sim3}
+def _build_module_host(path: Path) -> None:
+    """The tiny config run a second time, as a module of a host workflow (``use rule * from
+    bdft as bdft_*``), its tables only (the module's ``tables`` target): the module test reads
+    it, and the byte-identity test compares its tables with the first run's."""
+    import yaml
+
+    (path / "config.yaml").write_text(yaml.safe_dump({"bdft": yaml.safe_load(
+        TINY_CONFIG.read_text())}))
+    (path / "Snakefile").write_text(
+        'configfile: "config.yaml"\n\n\n'
+        "module bdft:\n"
+        f'    snakefile:\n        "{REPO / "Snakefile"}"\n'
+        '    config:\n        config["bdft"]\n\n\n'
+        "use rule * from bdft as bdft_*\n\n\n"
+        "rule all:\n    input:\n        rules.bdft_all.input,\n    default_target: True\n")
+    proc = subprocess.run([SNAKEMAKE, "--cores", "2", "--nolock", "bdft_tables"], cwd=path,
+                          capture_output=True, text=True, env=dict(os.environ, **ENV))
+    if proc.returncode != 0:
+        raise AssertionError(f"the host workflow failed ({proc.returncode}):\n"
+                             f"{proc.stdout[-3000:]}\n{proc.stderr[-6000:]}")
+
+
+BUILDS = {"tiny_workflow": _build_tiny, "sim3": _build_sim3,
+          "module_host": _build_module_host}
 
 
 def build(name: str, root: Path) -> Path:

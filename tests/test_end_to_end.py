@@ -77,18 +77,18 @@ def test_truth_is_beside_not_inside_the_raw_directory(tiny_workflow):
 
 
 @pytest.mark.slow
-def test_same_config_and_seed_give_byte_identical_tables(tiny_workflow, tmp_path):
-    # a second run of the same config, of the tables only (`snakemake tables`: the figure rules
-    # and the report, which write no table the analysis reads, do not run)
-    snakemake(tmp_path, "tables")
+def test_same_config_and_seed_give_byte_identical_tables(tiny_workflow, module_host):
+    # a second run of the same config and seed in another directory and process: the shared
+    # host-workflow run (tests/shared_runs.py), of the tables only (the figure rules and the
+    # report, which write no table the analysis reads, do not run)
     first = sorted(p.relative_to(tiny_workflow) for p in (tiny_workflow / "results").rglob("*.tsv")
                    if "benchmarks" not in p.parts)
-    second = sorted(p.relative_to(tmp_path) for p in (tmp_path / "results").rglob("*.tsv")
+    second = sorted(p.relative_to(module_host) for p in (module_host / "results").rglob("*.tsv")
                     if "benchmarks" not in p.parts)
     assert set(second) <= set(first) and len(second) > 30, sorted(set(second) - set(first))
     # every table of the analysis is in the second run (the figure jobs write none)
     assert not set(first) - set(second), sorted(set(first) - set(second))
-    different = [str(p) for p in second if not filecmp.cmp(tiny_workflow / p, tmp_path / p,
+    different = [str(p) for p in second if not filecmp.cmp(tiny_workflow / p, module_host / p,
                                                            shallow=False)]
     assert not different, f"tables differ between two runs: {different}"
 

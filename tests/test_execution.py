@@ -343,20 +343,11 @@ def test_an_edited_script_makes_its_rule_alone_out_of_date(tiny_workflow, tmp_pa
 
 
 @pytest.mark.slow
-def test_the_workflow_runs_as_a_module_of_a_host_workflow(tiny_workflow, tmp_path):
-    host = tmp_path / "host"
-    host.mkdir()
-    (host / "config.yaml").write_text(yaml.safe_dump({"bdft": TINY}))
-    (host / "Snakefile").write_text(
-        'configfile: "config.yaml"\n\n\n'
-        "module bdft:\n"
-        f'    snakefile:\n        "{REPO / "Snakefile"}"\n'
-        '    config:\n        config["bdft"]\n\n\n'
-        "use rule * from bdft as bdft_*\n\n\n"
-        "rule all:\n    input:\n        rules.bdft_all.input,\n    default_target: True\n")
-    # the tables (the module's `tables` target): no figure is checked here
-    proc = run([SNAKEMAKE, "--cores", "2", "--nolock", "bdft_tables"], host)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-6000:]
+def test_the_workflow_runs_as_a_module_of_a_host_workflow(tiny_workflow, module_host):
+    """The tiny config as a module of a host workflow (tests/shared_runs.py, the module's
+    tables): every table as in the plain run, the thesis' files of resources/paper found
+    through the module, and the host's default target would draw the figures and the report."""
+    host = module_host
     tables = sorted(p.relative_to(tiny_workflow) for p in (tiny_workflow / "results").rglob("*.tsv")
                     if "benchmarks" not in p.parts)
     assert len(tables) > 30
@@ -365,7 +356,6 @@ def test_the_workflow_runs_as_a_module_of_a_host_workflow(tiny_workflow, tmp_pat
     # the thesis values of resources/paper were found: the scorecard compares with them
     scorecard = pd.read_csv(host / "results/tiny/report/scorecard.tsv", sep="\t")
     assert scorecard["thesis_value"].notna().all()
-    # and the host's default target would draw the figures and the report
     dry = run([SNAKEMAKE, "--cores", "2", "--nolock", "--dry-run"], host)
     assert dry.returncode == 0 and "bdft_html_report" in dry.stdout, dry.stdout[-3000:]
 
