@@ -89,14 +89,16 @@ def test_a_participants_fits_do_not_depend_on_its_batch_at_scale(large):
 
 def test_ninety_participants_recover_the_truth(large):
     """Median relative error of each parameter against the simulator's truth (read here, in a
-    validation test, never by the analysis): within 10 % for G, omega and zeta and 15 % for
-    tau. The default cohort's medians are 2-6 % (docs/statistics.md); these bounds fail on a
-    unit or sign error, or a batch mixing up its members."""
+    validation test, never by the analysis). Measured on this cohort (seed 90, 720 runs):
+    G 3.6 %, omega 3.7 %, zeta 6.9 %, tau 4.9 %; with 720 runs a median's sampling SD is about
+    0.2 %, so the bounds (G and omega 6 %, zeta 10 %, tau 8 %) leave room for a changed
+    simulator draw and fail on a unit or sign error, a worse fit or a batch mixing up its
+    members."""
     est = fits(large["work"], "large")
     truth = pd.read_csv(large["tmp"] / "sim/results/sim/truth/run_parameters.tsv", sep="\t")
     both = est.merge(truth, on=KEYS, suffixes=("", "_true"))
     assert len(both) == len(est)
-    for p, limit in (("G", 0.10), ("omega", 0.10), ("zeta", 0.10), ("tau", 0.15)):
+    for p, limit in (("G", 0.06), ("omega", 0.06), ("zeta", 0.10), ("tau", 0.08)):
         error = np.median(np.abs(both[p] / both[f"{p}_true"] - 1))
         assert error < limit, (p, error)
 
