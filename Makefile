@@ -15,15 +15,16 @@ all: $(STAMP)
 install: $(STAMP)
 
 # The exact versions and hashes of requirements.lock (every package, test and Slurm tools
-# included), then the package itself without resolving anything again. An editable install
-# leaves the package uncompiled: where bytecode cannot be written (PYTHONDONTWRITEBYTECODE, as in
-# many container images) every job would compile it again, so it is compiled here once.
+# included), then the package itself without resolving anything again. Where bytecode cannot be
+# written at import (PYTHONDONTWRITEBYTECODE, as in many container images) every job would
+# compile what it imports again, so everything is compiled here once: by compileall on every
+# core (about 14 s on two) rather than by pip one file at a time (about 22 s more).
 $(STAMP): pyproject.toml $(LOCK)
 	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet --require-hashes -r $(LOCK)
-	$(BIN)/python -m pip install --quiet --no-deps -e .
-	$(BIN)/python -m compileall -q workflow/bdft
+	$(BIN)/python -m pip install --quiet --no-compile --require-hashes -r $(LOCK)
+	$(BIN)/python -m pip install --quiet --no-compile --no-deps -e .
+	$(BIN)/python -m compileall -q -j 0 $(VENV)/lib workflow/bdft > /dev/null
 	touch $(STAMP)
 
 # Refresh the lock (and the conda env's pins, workflow/envs/bdft.yaml) after a change of
