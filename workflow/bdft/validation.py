@@ -139,8 +139,11 @@ def pseudo_true_parameters(true_frf: pd.DataFrame, frf: pd.DataFrame, truth: pd.
                        for key in runs[KEYS].itertuples(index=False, name=None)])
         ml = fit.FitSettings("gain_msd_delay", lower, upper, upper, cost="ml")
         out = runs[KEYS].copy()
+        # polished participant by participant (groups), as in the identification: one polish
+        # of all runs would cost the cube of their number and a dense Jacobian of them all
         out[params] = np.array([r.params for r in fit.fit_frfs(
-            first["omega"].to_numpy(float), H_true, sd, ml)])
+            first["omega"].to_numpy(float), H_true, sd, ml,
+            groups=runs["participant_id"].to_numpy())])
         return out
     draws = expected_cost_draws(n_draws, n_lines, seed)
     omega = np.tile(first["omega"].to_numpy(float), n_draws)
