@@ -11,8 +11,21 @@ import os
 import shutil
 from pathlib import Path
 
-import pytest
-from shared_runs import REPO, SNAKEMAKE, TINY_CONFIG, build, snakemake, start_in_background
+# one BLAS thread per process, before numpy loads: the xdist workers, the commands they start and
+# the shared runs share the cores, and oversubscribed BLAS threads spin (the workflow's jobs
+# get the same from common.smk)
+for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_variable, "1")
+
+import pytest  # noqa: E402
+from shared_runs import (  # noqa: E402
+    REPO,
+    SNAKEMAKE,
+    TINY_CONFIG,
+    build,
+    snakemake,
+    start_in_background,
+)
 
 __all__ = ["REPO", "SNAKEMAKE", "TINY_CONFIG", "snakemake"]
 

@@ -12,6 +12,14 @@ from types import SimpleNamespace
 from snakemake.logging import logger
 from snakemake.utils import validate
 
+# A job's numerical libraries (OpenBLAS, OpenMP, MKL) use one thread, the one its script
+# declares, as Snakemake sets for shell commands. At their default (a thread per core) jobs
+# running side by side oversubscribe the cores and idle BLAS threads spin, burning CPU time.
+# A value the user has set is kept.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+
 validate(config, schema="../schemas/config.schema.json")
 # Snakemake reads a JSON schema with OrderedDict mappings, and the defaults it fills in are
 # those: plain dicts (the same keys in the same order), so that params read as from YAML.
