@@ -97,7 +97,7 @@ fi
 
 # --- 2b. one-node Slurm cluster -------------------------------------------------------------
 HOST=$(hostname -s)
-CPUS=$(nproc)
+CPUS=$(env -u OMP_NUM_THREADS -u OMP_THREAD_LIMIT nproc)  # nproc obeys OMP_NUM_THREADS, which the tests set to 1
 MEM_MB=$(awk '/MemTotal/ {printf "%d", $2 / 1024 * 0.9}' /proc/meminfo)
 mkdir -p "$WORK"/{etc,spool/ctld,spool/d,log,run}
 # The executor's job step strips SLURM_* variables (SLURM_CONF too) before it calls srun, so
