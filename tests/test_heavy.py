@@ -122,6 +122,7 @@ def test_the_slurm_cluster_gives_the_same_tables_as_a_local_run():
     byte."""
     if shutil.which("apt-get") is None and shutil.which("slurmctld") is None:
         pytest.skip("neither Slurm nor apt-get to install it on this machine")
+    # a job Slurm cannot place stays pending forever: stop after 20 minutes (a pass takes 3-5)
     proc = subprocess.run(["bash", str(REPO / "tests/slurm/run_slurm_test.sh")],
-                          capture_output=True, text=True, cwd=REPO)
+                          capture_output=True, text=True, cwd=REPO, timeout=1200)
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-4000:]
