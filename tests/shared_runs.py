@@ -39,11 +39,19 @@ def snakemake(workdir: Path, *args: str, configfile: Path = TINY_CONFIG, check: 
         "--configfile", str(configfile), "--cores", str(cores), "--nolock",
         *args,
     ]
+    return run_snakemake(cmd, check=check)
+
+
+def run_snakemake(cmd: list[str], cwd: Path | None = None,
+                  check: bool = True) -> subprocess.CompletedProcess:
+    """Run the snakemake command ``cmd`` (in ``cwd``) with the tests' environment; with
+    ``check``, a failure raises with the end of its output. Returns the finished process."""
     # SOURCE_DATE_EPOCH fixes the one date in the report, so two runs give identical bytes.
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ, **ENV))
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd,
+                          env=dict(os.environ, **ENV))
     if check and proc.returncode != 0:
         raise AssertionError(
-            f"snakemake failed ({proc.returncode}): {' '.join(args)}\n"
+            f"snakemake failed ({proc.returncode}): {' '.join(cmd[1:])}\n"
             f"--- stdout ---\n{proc.stdout[-6000:]}\n--- stderr ---\n{proc.stderr[-12000:]}"
         )
     return proc
@@ -76,11 +84,7 @@ def _build_module_host(path: Path) -> None:
         '    config:\n        config["bdft"]\n\n\n'
         "use rule * from bdft as bdft_*\n\n\n"
         "rule all:\n    input:\n        rules.bdft_all.input,\n    default_target: True\n")
-    proc = subprocess.run([SNAKEMAKE, "--cores", "2", "--nolock", "bdft_tables"], cwd=path,
-                          capture_output=True, text=True, env=dict(os.environ, **ENV))
-    if proc.returncode != 0:
-        raise AssertionError(f"the host workflow failed ({proc.returncode}):\n"
-                             f"{proc.stdout[-3000:]}\n{proc.stderr[-6000:]}")
+    run_snakemake([SNAKEMAKE, "--cores", "2", "--nolock", "bdft_tables"], cwd=path)
 
 
 BUILDS = {"tiny_workflow": _build_tiny, "sim3": _build_sim3,
