@@ -699,18 +699,23 @@ def model_parameters(lookup: dict, level: str, participant_id: str,
 _REALISATIONS: dict = {}
 
 
-def realisation_of(structure: str, params: Mapping[str, float], fs: float) -> dict:
+def realisation_of(structure: str, params: Mapping[str, float], fs: float,
+                   band: tuple[float, float] | None = None) -> dict:
     """:func:`bdft.models.discretise` of a model at ``fs``, computed once per model and rate:
     every evaluation run of a participant and condition is cancelled with the same SA, PP and
     OSFA models (about 70 distinct realisations for some 1200 uses in the default cohort).
     The realisation is shared: callers only read it."""
-    key = (structure, tuple(params.items()), float(fs))
+    key = (structure, tuple(params.items()), float(fs), band)
     if key not in _REALISATIONS:
-        _REALISATIONS[key] = models.discretise(structure, params, fs)
+        _REALISATIONS[key] = models.discretise(structure, params, fs, band=band)
     return _REALISATIONS[key]
 
 
-def _line_bins(n_samples: int, fs: float, measurement_time_s: float, line_n) -> np.ndarray:
+def _line_bins(n_samples: int, fs: float, measurement_time_s: float, line_n,
+               condition: str | None = None) -> np.ndarray:
+    """The disturbance bins of a run: ``line_n`` (bins, or a mapping condition -> bins)."""
+    if isinstance(line_n, Mapping):
+        line_n = line_n[condition]
     if abs(n_samples / fs - measurement_time_s) > 1.5 / fs:
         raise ValueError(
             f"pursuit window of {n_samples / fs:.3f} s is not the measurement time "
@@ -723,12 +728,14 @@ def pursuit_tables(
     features: Mapping[str, list[dict]], models_table: pd.DataFrame, structure: str,
     conditions: Mapping, measurement_time_s: float, line_n: np.ndarray, target_n: Mapping,
     forgetting: float, delay_mismatch_ms: Iterable[float], psd_max_omega: float = 30.0,
-    log=None,
+    log=None, bands: Mapping | None = None,
 ) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     """Pursuit-task cancellation of the evaluation session (Eq. 1, Eq. 6).
 
-    ``features``: participant -> runs of :func:`read_evaluation_features`. Returns
-    (pursuit, delay, psd):
+    ``features``: participant -> runs of :func:`read_evaluation_features`; ``line_n``: the
+    disturbance bins (or condition -> bins); ``bands``: condition -> the band [rad/s] of the
+    discrete realisations (:func:`bdft.signals.condition_bands`; the thesis' when None).
+    Returns (pursuit, delay, psd):
 
     - pursuit: participant_id, session, run, condition, model (SA, OSFA, PP, adaptive),
       reduction_pct (Eq. 6; SA/OSFA/PP: exact frequency domain; adaptive: its causal time-domain
@@ -750,7 +757,8 @@ def pursuit_tables(
             cond, fs = r["condition"], float(r["sampling_frequency"])
             win = slice(int(r["window_start_sample"]), int(r["window_stop_sample"]))
             n = win.stop - win.start
-            bins = _line_bins(n, fs, measurement_time_s, line_n)
+            bins = _line_bins(n, fs, measurement_time_s, line_n, cond)
+            band = None if bands is None else tuple(bands[cond])
             omega_all = bin_omega(n, fs)
             U, A = r["U"], r["A"]
             share = feedthrough_share(U, bins)
@@ -766,7 +774,7 @@ def pursuit_tables(
                     continue
                 H = models.frequency_response(structure, params, omega_all)
                 U_can = cancelled_spectrum(U, A, H)
-                real = realisation_of(structure, params, fs)
+                real = realisation_of(structure, params, fs, band)
                 rows.append({
                     **base, "model": level,
                     "reduction_pct": feedthrough_variance_reduction(U[bins], U_can[bins]),
@@ -783,7 +791,7 @@ def pursuit_tables(
                             U, A, bins, n, fs, structure, p),
                     })
             if osfa is not None:
-                real = realisation_of(structure, osfa, fs)
+                real = realisation_of(structure, osfa, fs, band)
                 u_can, _ = adaptive_cancel(r["u"], r["a"], real, forgetting)
                 U_can = window_spectrum(u_can, win)
                 red = feedthrough_variance_reduction(U[bins], U_can[bins])
@@ -841,7 +849,7 @@ def bdft_sessions(pursuit: pd.DataFrame, fits: pd.DataFrame) -> pd.DataFrame:
 def step_tables(
     features: Mapping[str, list[dict]], models_table: pd.DataFrame, structure: str,
     conditions: Mapping, forgetting: float, sweep_max_factor: float, sweep_points: int,
-    log=None, endpoint_sd_definition: str = "pooled",
+    log=None, endpoint_sd_definition: str = "pooled", bands: Mapping | None = None,
 ) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     """Step-task cancellation (Section IV.C), all with the causal time-domain realisation.
 
@@ -869,6 +877,7 @@ def step_tables(
             if r["task"] != "step" or r["condition"] not in conditions:
                 continue
             cond, fs, windows = r["condition"], float(r["sampling_frequency"]), r["windows"]
+            band = None if bands is None else tuple(bands[cond])
             base = {"participant_id": pid, "run": int(r["run"]), "condition": cond}
             u = r["u"]
 
@@ -893,12 +902,12 @@ def step_tables(
                 params = model_parameters(lookup, level, pid, cond, structure)
                 if params is None:
                     continue
-                real = realisation_of(structure, params, fs)
+                real = realisation_of(structure, params, fs, band)
                 outputs[level] = models.apply_realisation(real, r["a"])
                 add(level, u - outputs[level])
             osfa = model_parameters(lookup, "OSFA", pid, cond, structure)
             if osfa is not None:
-                u_ad, _ = adaptive_cancel(u, r["a"], realisation_of(structure, osfa, fs),
+                u_ad, _ = adaptive_cancel(u, r["a"], realisation_of(structure, osfa, fs, band),
                                           forgetting)
                 add(ADAPTIVE, u_ad)
                 gains = gain_sweep_grid(osfa["G"], sweep_max_factor, sweep_points)
@@ -941,12 +950,14 @@ def step_tables(
             part.insert(1, "endpoint_sd", d)
             parts.append(part)
         optimum = pd.concat(parts, ignore_index=True)
-    trace = _typical_trace(endpoints, runs_store, features, models_table, structure, forgetting)
+    trace = _typical_trace(endpoints, runs_store, features, models_table, structure, forgetting,
+                           bands)
     return endpoints, sweep, optimum, trace
 
 
 def _typical_trace(endpoints: pd.DataFrame, runs_store: list, features: Mapping,
-                   models_table: pd.DataFrame, structure: str, forgetting: float) -> pd.DataFrame:
+                   models_table: pd.DataFrame, structure: str, forgetting: float,
+                   bands: Mapping | None = None) -> pd.DataFrame:
     """Fig. 16: the first motion step run of the typical participant (median off SD).
 
     ``runs_store`` lists (participant, condition, run) of the runs with all models; the chosen
@@ -968,14 +979,15 @@ def _typical_trace(endpoints: pd.DataFrame, runs_store: list, features: Mapping,
         r = next(x for x in features[pid] if x["task"] == "step" and x["condition"] == cond
                  and int(x["run"]) == candidates[0])
         fs = float(r["sampling_frequency"])
+        band = None if bands is None else tuple(bands[cond])
         outputs = {}
         for level in MODEL_LEVELS:
             params = model_parameters(lookup, level, pid, cond, structure)
             if params is not None:
-                outputs[level] = models.apply_realisation(realisation_of(structure, params, fs),
-                                                          r["a"])
+                outputs[level] = models.apply_realisation(
+                    realisation_of(structure, params, fs, band), r["a"])
         osfa = model_parameters(lookup, "OSFA", pid, cond, structure)
-        u_ad, _ = adaptive_cancel(r["u"], r["a"], realisation_of(structure, osfa, fs),
+        u_ad, _ = adaptive_cancel(r["u"], r["a"], realisation_of(structure, osfa, fs, band),
                                   forgetting)
         n = r["u"].size
         marker = np.full(n, -1)

@@ -10,7 +10,7 @@ of all at once (:func:`bdft.fit.fit_frfs`) and the FRF and fits tables of docs/A
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
@@ -30,6 +30,8 @@ class IdentificationSettings:
     remnant_bins_each_side: int = 3
     measurement_time_s: float = signals.MEASUREMENT_TIME_S
     remnant_skip_target_harmonics: bool = True
+    forcing: pd.DataFrame = field(default_factory=signals.forcing_table, compare=False)
+    """The design's forcing table (bdft.signals; config ``signals.forcing``)."""
 
     @classmethod
     def from_config(cls, config: dict) -> IdentificationSettings:
@@ -43,6 +45,7 @@ class IdentificationSettings:
             measurement_time_s=float(
                 config.get("signals", {}).get("measurement_time_s", signals.MEASUREMENT_TIME_S)
             ),
+            forcing=signals.forcing_from_config(config.get("signals")),
         )
 
 
@@ -71,9 +74,10 @@ def identification_runs(index: pd.DataFrame, session: str, conditions: dict) -> 
     return out.assign(**{c: values[order] for c, values in columns.items()})
 
 
-def excited_bins() -> np.ndarray:
-    """Bins of every forcing line: the disturbance and the targets of both screen axes."""
-    return np.union1d(signals.disturbance_bins(), signals.target_bins(None))
+def excited_bins(forcing=None, axis: str | None = None) -> np.ndarray:
+    """Bins of every forcing line of a run with motion axis ``axis``: its disturbance and the
+    targets of both screen axes (:func:`bdft.signals.excited_bins`)."""
+    return signals.excited_bins(forcing, axis)
 
 
 def window_key(run: dict, column: str) -> str:
@@ -190,8 +194,8 @@ def identify_participants(
 
 def _run_frfs(runs: pd.DataFrame, windows, settings: IdentificationSettings):
     """The FRF of each row of ``runs`` from its windows: (records, per-line tables, summaries)."""
-    bins = signals.disturbance_bins()
-    forcing = excited_bins()
+    design = settings.forcing
+    line_bins: dict[tuple[str, str], tuple[np.ndarray, np.ndarray]] = {}
     records = runs.to_dict("records")
     frf_parts, summaries = [], []
     for run in records:
@@ -204,10 +208,15 @@ def _run_frfs(runs: pd.DataFrame, windows, settings: IdentificationSettings):
                 f"{run.get('log_path', 'run')}: measurement window of {duration:g} s, but the "
                 f"forcing functions have period {settings.measurement_time_s:g} s"
             )
-        excluded = forcing
-        if settings.remnant_skip_target_harmonics:
-            axis = str(run["target"])[-1]  # target_y / target_z
-            excluded = frf.remnant_excluded_bins(forcing, signals.target_bins(axis))
+        # the lines of the run's motion axis (a design may give each axis its own disturbance)
+        key = (str(run["axis"]), str(run["target"])[-1])  # target_y / target_z
+        if key not in line_bins:
+            excluded = signals.excited_bins(design, key[0])
+            if settings.remnant_skip_target_harmonics:
+                excluded = frf.remnant_excluded_bins(excluded,
+                                                     signals.target_bins(key[1], design))
+            line_bins[key] = (signals.disturbance_bins(design, key[0]), excluded)
+        bins, excluded = line_bins[key]
         lines, summary = frf.analyse_window(u, a, target, bins, excluded,
                                             settings.remnant_bins_each_side)
         lines.insert(0, "omega", bins * 2.0 * np.pi / duration)

@@ -33,6 +33,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from bdft import signals
+
 LOG_COLUMNS = ("time", "target_y", "target_z", "accel_y", "accel_z", "touch_y", "touch_z", "contact")
 SIDECAR_KEYS = ("SamplingFrequency", "TaskName", "MotionAxis", "Training", "MeasurementWindow")
 TASKS = ("pursuit", "step")
@@ -67,8 +69,9 @@ EXCLUDED_COLUMNS = ("participant_id", "session", "run", "file", "reason")
 DEFAULT_SETTINGS = {
     "qc": {"screen_width_mm": 304.128, "screen_height_mm": 228.096, "max_abs_accel": 50.0,
            "time_rtol": 1.0e-6, "max_liftoff_s": 0.25, "max_liftoff_fraction": 0.01,
-           "max_edge_fraction": 0.02, "edge_margin_mm": 0.3},
-    "signals": {"measurement_time_s": 81.92},
+           "max_edge_fraction": 0.02, "edge_margin_mm": 0.3, "min_disturbance_power_share": 0.9},
+    # the thesis' design (bdft.signals): forcing None is resources/design/table1_forcing.tsv
+    "signals": {"measurement_time_s": signals.MEASUREMENT_TIME_S, "forcing": None},
     "conditions": {
         "HOR": {"motion_axis": "y", "acceleration": "accel_y", "input": "touch_y", "target": "target_y"},
         "VER": {"motion_axis": "z", "acceleration": "accel_z", "input": "touch_z", "target": "target_z"},
@@ -606,6 +609,75 @@ def check_window(log_path, sidecar_path, n_samples: int, fs: float, window: tupl
     return samples
 
 
+def design_lines(signals_settings: dict) -> dict:
+    """The bins the logs must carry power at, from a config's ``signals`` section: per motion
+    axis its disturbance bins, per screen axis its target bins (bdft.signals), and T_m."""
+    forcing = signals.forcing_from_config(signals_settings)
+    disturbance = {}
+    for axis in ("x", "y", "z"):
+        try:
+            disturbance[axis] = signals.disturbance_bins(forcing, axis)
+        except ValueError:  # no disturbance declared for this axis
+            disturbance[axis] = np.array([], dtype=int)
+    return {"measurement_time_s": float(signals_settings["measurement_time_s"]),
+            "disturbance": disturbance,
+            "target": {axis: signals.target_bins(axis, forcing) for axis in ("y", "z")}}
+
+
+def line_power_share(x: np.ndarray, bins: np.ndarray) -> tuple[float, np.ndarray]:
+    """Share of the power of ``x`` (one period of T_m seconds, mean removed) at DFT ``bins``,
+    and the bins that hold the most power (as many as ``bins``, strongest first).
+
+    The DFT over exactly one period puts each line of the design on its bin n, so a log that
+    carries the declared multisine has nearly all its power there (Parseval over bins >= 1)."""
+    X = np.fft.rfft(np.asarray(x, dtype=float) - np.mean(x))
+    power = np.abs(X[1:]) ** 2
+    total = float(power.sum())
+    bins = np.asarray(bins, dtype=int)
+    inside = bins[(bins >= 1) & (bins <= power.size)]
+    share = float(power[inside - 1].sum() / total) if total > 0 else 0.0
+    strongest = np.argsort(power, kind="stable")[::-1][: max(bins.size, 1)] + 1
+    return share, strongest
+
+
+def _design_failure(label: str, column: str, share: float, strongest: np.ndarray,
+                    declared: np.ndarray, minimum: float) -> str:
+    where = ""
+    elsewhere = sorted(int(b) for b in strongest if b not in set(declared.tolist()))
+    if elsewhere:
+        where = f"; the strongest bins are n = {', '.join(map(str, elsewhere[:12]))}"
+    return (f"{column} carries {100 * share:.1f} % of its power at the declared {label} lines "
+            f"n = {', '.join(map(str, declared.tolist()))} (signals.forcing), less than "
+            f"qc.min_disturbance_power_share = {100 * minimum:g} %{where}: the log does not carry "
+            f"the declared design")
+
+
+def check_design(path, data: dict[str, np.ndarray], samples: slice, fs: float, axis: str,
+                 task: str, lines: dict, minimum: float) -> None:
+    """The log carries the declared design: in the last T_m seconds of the measurement window,
+    at least ``minimum`` of the acceleration power of a motion run is at its axis' disturbance
+    lines, and of a pursuit run's target power at its targets' lines (:func:`line_power_share`).
+    A window shorter than T_m is not checked. Raises :class:`RunError` naming the signal, the
+    share found and the bins that hold the power instead."""
+    n_period = int(round(lines["measurement_time_s"] * fs))
+    if n_period < 2 or samples.stop - n_period < 0 or samples.stop - samples.start < n_period - 1:
+        return
+    period = slice(samples.stop - n_period, samples.stop)
+    checks = []
+    if axis in lines["disturbance"] and lines["disturbance"][axis].size:
+        checks.append(("disturbance", f"accel_{axis}", lines["disturbance"][axis]))
+    if task == "pursuit":
+        checks += [("target", f"target_{a}", lines["target"][a]) for a in ("y", "z")
+                   if lines["target"][a].size and f"target_{a}" in data]
+    for label, column, declared in checks:
+        if column not in data:
+            continue
+        share, strongest = line_power_share(data[column][period], declared)
+        if share < minimum:
+            raise RunError(path, _design_failure(label, column, share, strongest, declared,
+                                                 minimum))
+
+
 def check_values(path, data: dict[str, np.ndarray], time: np.ndarray, qc: dict) -> None:
     """Values a touchscreen and the motion base can produce: on screen, contact 0/1, accel bounded."""
     half = {"y": qc["screen_width_mm"] / 2.0, "z": qc["screen_height_mm"] / 2.0}
@@ -775,6 +847,9 @@ def validate_run(run: dict, settings: dict, row: dict, on_valid=None) -> dict:
     samples = check_window(log_path, sidecar_path, len(time), sidecar.sampling_frequency, sidecar.window,
                            run["task"], settings["signals"]["measurement_time_s"], qc["time_rtol"])
     check_values(log_path, data, time, qc)
+    lines = settings.get("design_lines") or design_lines(settings["signals"])
+    check_design(log_path, data, samples, sidecar.sampling_frequency, run["axis"], run["task"],
+                 lines, qc["min_disturbance_power_share"])
     n_liftoffs, liftoff_s, bridged = bridge_liftoffs(log_path, data, time, samples,
                                                      sidecar.sampling_frequency, qc)
     data.update(bridged)
@@ -812,6 +887,7 @@ def validate_participant_runs(participant_dir, participant_id: str, settings: di
     if on_invalid not in ("error", "exclude"):
         raise ValueError(f"on_invalid must be 'error' or 'exclude', not {on_invalid!r}")
     settings = _settings(settings)
+    settings["design_lines"] = design_lines(settings["signals"])  # once per participant
     runs = list_participant_runs(participant_dir, participant_id)
     if runs.empty:
         raise CohortError(participant_dir, f"participant {participant_id} has no run logs")

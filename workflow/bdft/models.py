@@ -218,15 +218,27 @@ samples of fractional delay."""
 
 
 @functools.lru_cache(maxsize=1)
-def disturbance_lines() -> tuple[float, ...]:
-    """The disturbance lines [rad/s] of Table 1 (bdft.signals)."""
+def _default_lines() -> tuple[float, ...]:
     from bdft import signals
 
     return tuple(float(w) for w in signals.disturbance_table()["omega"])
 
 
+def disturbance_lines(forcing=None, measurement_time_s: float | None = None,
+                      axis: str | None = None) -> tuple[float, ...]:
+    """The disturbance lines [rad/s] of a design (bdft.signals; the thesis' Table 1 when
+    ``forcing`` is None) for motion axis ``axis``."""
+    from bdft import signals
+
+    if forcing is None and measurement_time_s is None and axis is None:
+        return _default_lines()
+    tm = signals.MEASUREMENT_TIME_S if measurement_time_s is None else measurement_time_s
+    return tuple(float(w) for w in signals.disturbance_table(forcing, tm, axis)["omega"])
+
+
 def default_band() -> tuple[float, float]:
-    """The band [rad/s] a realisation must match: the lowest to the highest disturbance line."""
+    """The band [rad/s] a realisation must match when none is given: the lowest to the highest
+    disturbance line of the thesis' design."""
     lines = disturbance_lines()
     return min(lines), max(lines)
 
@@ -266,7 +278,8 @@ def discretise(structure: str, params, sampling_frequency_hz: float,
     - B: ``NUMERATOR_TAPS`` taps fitted by linear least squares to the rest of Eq. 4 /
       Eq. 5.3 (rational part and remaining delay) on a grid over ``band`` [rad/s] (default the
       disturbance lines' band, :func:`default_band`) plus the ``lines``, each point weighted by
-      the inverse of the target's magnitude, i.e. minimising the relative complex error.
+      the inverse of the target's magnitude, i.e. minimising the relative complex error. With
+      ``lines`` and no ``band``, the band is the lines' (the design's disturbance).
 
     Bilinear (Tustin) mapping, even prewarped, is exact at one frequency only (2 % magnitude
     error at the top line at 50 Hz); the fitted numerator keeps the error over the whole band
@@ -274,7 +287,9 @@ def discretise(structure: str, params, sampling_frequency_hz: float,
     worst error at the lines and over the band.
     """
     fs = float(sampling_frequency_hz)
-    band = default_band() if band is None else (float(band[0]), float(band[1]))
+    if band is None:
+        band = (min(lines), max(lines)) if lines is not None and len(lines) else default_band()
+    band = (float(band[0]), float(band[1]))
     num, den = rational_part(structure, params)
     poles = np.roots(den)
     a = np.real(np.poly(np.exp(poles / fs)))
@@ -998,8 +1013,11 @@ def model_document(
     sampling_frequency_hz: float,
     input_column: str,
     output_column: str,
+    lines=None,
 ) -> dict:
-    """The JSON document of one model that a real-time canceller loads."""
+    """The JSON document of one model that a real-time canceller loads; its discrete
+    realisation matches the model over ``lines`` [rad/s] (the condition's disturbance lines;
+    the thesis' when None)."""
     names = STRUCTURES[structure]
     values = parameter_vector(structure, params)
     return {
@@ -1012,7 +1030,7 @@ def model_document(
         "parameters": {n: float(v) for n, v in zip(names, values, strict=True)},
         "units": {n: UNITS[n] for n in names},
         "discrete": discretise(structure, values, sampling_frequency_hz,
-                               lines=disturbance_lines()),
+                               lines=disturbance_lines() if lines is None else tuple(lines)),
     }
 
 

@@ -138,7 +138,7 @@ def _lines_from_features(runs: list[dict], conditions: Mapping, line_n: np.ndarr
             continue
         n = int(r["window_stop_sample"]) - int(r["window_start_sample"])
         fs = float(r["sampling_frequency"])
-        bins = cancel._line_bins(n, fs, measurement_time_s, line_n)
+        bins = cancel._line_bins(n, fs, measurement_time_s, line_n, r["condition"])
         omega = cancel.bin_omega(n, fs)[bins]
         # line amplitudes 2X/N like the FRF table (the features are X/N); Eq. 6 is a ratio
         U, A = 2.0 * np.asarray(r["U"])[bins], 2.0 * np.asarray(r["A"])[bins]
@@ -182,7 +182,8 @@ def pool_participant(participant_dir, participant_id: str, config: Mapping, eval
             dwell_s=step.get("dwell_s", 3.0), endpoint_window_s=step.get("endpoint_window_s", 1.5),
             read_run=io.read_run, read_sidecar=io.read_sidecar)
         lines = _lines_from_features(_feature_rows(features), config["conditions"],
-                                     signals.disturbance_bins(ident.measurement_time_s),
+                                     signals.condition_bins(ident.forcing, config["conditions"],
+                                                            "disturbance"),
                                      ident.measurement_time_s)
     lines = lines.sort_values(["participant_id", "session", "condition", "run", "k"]) \
         .reset_index(drop=True)

@@ -1135,6 +1135,20 @@ def _mode_row(mode: dict | None) -> list[float]:
         [float(mode["gain"]), float(mode["omega"]), float(mode["zeta"])]
 
 
+def simulated_disturbance(forcing, measurement_time_s: float, axes) -> pd.DataFrame:
+    """The disturbance the simulator moves every motion axis with (bdft.signals): the design's
+    disturbance of ``axes``, which must be the same lines on every axis (the simulator's truth
+    is solved on one set of lines). Raises ``ValueError`` for a design whose axes differ."""
+    tables = [signals.disturbance_table(forcing, measurement_time_s, a) for a in axes]
+    first = tables[0]
+    for axis, table in zip(axes, tables, strict=True):
+        if not first[["n", "amplitude_m", "phase"]].equals(table[["n", "amplitude_m", "phase"]]):
+            raise ValueError(
+                f"the forcing design gives motion axis {axis} its own disturbance; the "
+                "simulator moves every axis with one disturbance (signal 'disturbance')")
+    return first
+
+
 def _solve_truth(omega, participants: list[tuple[dict, dict, list[dict]]]) -> None:
     """The true dynamics and the truth of every run of the given participants, in two batches.
 
@@ -1202,7 +1216,7 @@ def simulate_participant(job: dict) -> tuple[list[dict], list[dict]]:
     tm = job["measurement_time_s"]
     window = [round(app["run_duration_s"] - tm, 6), float(app["run_duration_s"])]
     pitch = app["pixel_pitch_mm"]
-    dist = signals.disturbance_table(job["k6_amplitude"], tm)
+    dist = simulated_disturbance(job["forcing"], tm, job["accel_axes"])
     w_d = dist["omega"].to_numpy()
     draws, plans = job.get("draws"), job.get("plans")
     if plans is None:
@@ -1214,7 +1228,7 @@ def simulate_participant(job: dict) -> tuple[list[dict], list[dict]]:
     # a(t) = -sum A w^2 sin(w t + phi): complex amplitudes of the acceleration lines
     accel_phasor = -line_phasors(dist["accel_amplitude"], dist["phase"])
     accel_axis = synthesise(t, w_d, accel_phasor)
-    tgt = {a: signals.target_table(a, tm) for a in SCREEN_AXES}
+    tgt = {a: signals.target_table(a, job["forcing"], tm) for a in SCREEN_AXES}
     latency = app["pursuit_latency_s"]
     loop_t = {a: operator_loop(tgt[a]["omega"].to_numpy(), op, latency)["target"]
               for a in SCREEN_AXES}
@@ -1434,7 +1448,7 @@ def simulate_cohort(sim_config: dict, raw_dir, truth_dir, analysis_config: dict)
         "VER": {"motion_axis": "z", "input": "touch_z"}}
     step_cfg = analysis_config.get("step") or {}
     tm = float(sig.get("measurement_time_s", signals.MEASUREMENT_TIME_S))
-    k6 = float(sig.get("disturbance_k6_amplitude_m", signals.K6_AMPLITUDE_CORRECTED_M))
+    forcing = signals.forcing_records(sig.get("forcing"))
     if tm > opts["apparatus"]["run_duration_s"]:
         raise ValueError("measurement_time_s is longer than the run")
 
@@ -1469,7 +1483,7 @@ def simulate_cohort(sim_config: dict, raw_dir, truth_dir, analysis_config: dict)
             "design": design[design["participant_id"] == pid], "raw_dir": str(raw_dir),
             "session1_parameters": participant_parameters(p_index, seed, opts, wz, stats, table),
             "stats": stats, "sessions": sessions, "session_index": session_index,
-            "conditions": conditions, "measurement_time_s": tm, "k6_amplitude": k6,
+            "conditions": conditions, "measurement_time_s": tm, "forcing": forcing,
             "dwell_s": float(step_cfg.get("dwell_s", 3.0)), "accel_axes": accel_axes,
         })
     # the truth of every participant's runs in one batch (rows independent of each other)
@@ -1478,7 +1492,7 @@ def simulate_cohort(sim_config: dict, raw_dir, truth_dir, analysis_config: dict)
         job["draws"] = _participant_draws(job)
         job["plans"] = _run_plans(job, job["draws"])
         solving.append((job, job["draws"], job["plans"]))
-    _solve_truth(signals.disturbance_table(k6, tm)["omega"].to_numpy(), solving)
+    _solve_truth(simulated_disturbance(forcing, tm, accel_axes)["omega"].to_numpy(), solving)
     n_jobs = max(1, int(opts["n_jobs"]))
     if n_jobs > 1 and n > 1:
         with ProcessPoolExecutor(max_workers=min(n_jobs, n)) as pool:

@@ -131,7 +131,7 @@ rule cancel_evaluation:
     params:
         structure=config["model"]["structure"],
         conditions=config["conditions"],
-        measurement_time_s=config["signals"]["measurement_time_s"],
+        signals=signal_design(),
         adaptive_forgetting=config["cancellation"]["adaptive_forgetting"],
         delay_mismatch_ms=config["cancellation"]["delay_mismatch_ms"],
         gain_sweep_max_factor=config["cancellation"]["gain_sweep_max_factor"],
@@ -251,7 +251,7 @@ rule run_budget:
     params:
         structure=config["model"]["structure"],
         conditions=config["conditions"],
-        measurement_time_s=config["signals"]["measurement_time_s"],
+        signals=signal_design(),
         evaluation=lambda wc: "session" if has_evaluation(wc.cohort) else "held_out",
         run_budget=config["run_budget"],
         bounds=config["model"]["structures"][config["model"]["structure"]],

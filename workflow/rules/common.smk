@@ -30,6 +30,8 @@ config.update(json.loads(json.dumps(config)))
 WORKFLOW_ROOT = os.path.normpath(os.path.join(workflow.current_basedir, "..", ".."))
 PAPER_DIR = os.path.join(WORKFLOW_ROOT, "resources", "paper")
 LOCK_FILE = os.path.join(WORKFLOW_ROOT, "requirements.lock")
+# The thesis' Table 1, the design of signals.forcing when the config names none.
+THESIS_FORCING = os.path.join(WORKFLOW_ROOT, "resources", "design", "table1_forcing.tsv")
 
 
 PARTICIPANT_DIR = re.compile(r"^sub-[A-Za-z0-9]+$")
@@ -327,6 +329,25 @@ def model_settings():
     }
 
 
+def forcing_path():
+    """The design's forcing TSV: signals.forcing (relative to the working directory), or the
+    thesis' Table 1 of this workflow's resources/design."""
+    path = config["signals"].get("forcing")
+    return THESIS_FORCING if path is None else os.path.normpath(path)
+
+
+def signal_design():
+    """The experiment's design as every rule reads it (bdft.signals): T_m and the forcing
+    table's rows. The rows themselves, not the file's name, are the param, so that an edited
+    design file reruns every job that reads the design."""
+    from bdft import signals
+
+    return {
+        "measurement_time_s": config["signals"]["measurement_time_s"],
+        "forcing": signals.forcing_records(forcing_path()),
+    }
+
+
 def identification_settings():
     """What the identification of a run reads: model, fit, FRF and window settings, the
     conditions and the identification session (bdft.identification.IdentificationSettings)."""
@@ -340,7 +361,7 @@ def identification_settings():
             if k not in ("low_vaf_pct", "include_failed_in_averages")
         },
         "frf": config["frf"],
-        "signals": {"measurement_time_s": config["signals"]["measurement_time_s"]},
+        "signals": signal_design(),
         "conditions": config["conditions"],
         "sessions": {"identification": config["sessions"]["identification"]},
     }
@@ -358,7 +379,7 @@ def averaging_settings():
 def simulation_settings():
     """What the simulator reads of the analysis config: signals, conditions, sessions, step."""
     return {
-        "signals": config["signals"],
+        "signals": signal_design(),
         "conditions": config["conditions"],
         "sessions": config["sessions"],
         "step": step_timing(),

@@ -17,11 +17,15 @@ with rule_logging(snakemake) as log:
     models = pd.read_csv(snakemake.input.models, sep="\t")
 
     # pursuit task: Eq. 6 per run and model, delay mismatch, PSD, BDFT share per session
-    line_n = signals.disturbance_bins(p.measurement_time_s)
-    target_n = {c: signals.target_bins(v["input"].split("_")[-1]) for c, v in p.conditions.items()}
+    # the design's lines of each condition (config signals.forcing)
+    design, tm = p.signals["forcing"], p.signals["measurement_time_s"]
+    line_n = signals.condition_bins(design, p.conditions, "disturbance")
+    target_n = signals.condition_bins(design, p.conditions, "target")
+    bands = signals.condition_bands(design, p.conditions, tm)
     pursuit, delay, psd = cancel.pursuit_tables(
-        features, models, p.structure, p.conditions, p.measurement_time_s, line_n, target_n,
+        features, models, p.structure, p.conditions, tm, line_n, target_n,
         forgetting=p.adaptive_forgetting, delay_mismatch_ms=p.delay_mismatch_ms, log=log,
+        bands=bands,
     )
     fits = pd.concat([pd.read_csv(f, sep="\t") for f in participant_files(snakemake.input.fits, "fits")], ignore_index=True)
     sessions = cancel.bdft_sessions(pursuit, fits)
@@ -35,7 +39,7 @@ with rule_logging(snakemake) as log:
     endpoints, sweep, optimum, trace = cancel.step_tables(
         features, models, p.structure, p.conditions, forgetting=p.adaptive_forgetting,
         sweep_max_factor=p.gain_sweep_max_factor, sweep_points=p.gain_sweep_points, log=log,
-        endpoint_sd_definition=p.endpoint_sd,
+        endpoint_sd_definition=p.endpoint_sd, bands=bands,
     )
     for df, path in ((endpoints, out.endpoints), (sweep, out.sweep), (optimum, out.optimum),
                      (trace, out.trace)):

@@ -26,9 +26,9 @@ with rule_logging(snakemake) as log:
     if p.evaluation == "session":
         features = cancel.read_cohort_features(
             participant_files(snakemake.input.features, "evaluation"))
-        line_n = signals.disturbance_bins(p.measurement_time_s)
+        line_n = signals.condition_bins(p.signals["forcing"], p.conditions, "disturbance")
         lines = pd.concat([power._lines_from_features(features[pid], p.conditions, line_n,
-                                                      p.measurement_time_s)
+                                                      p.signals["measurement_time_s"])
                            for pid in features], ignore_index=True)
     else:
         lines = read_all(participant_files(snakemake.input.frf, "frf"))

@@ -98,9 +98,11 @@ def analyse_run(log: pd.DataFrame, sidecar: dict, entities: dict, condition: str
         view.note = (f"measurement window of {duration:g} s, but the forcing functions have "
                      f"period {settings.measurement_time_s:g} s: no FRF")
     else:
-        bins = signals.disturbance_bins(settings.measurement_time_s)
+        design, motion = settings.forcing, spec["motion_axis"]
+        bins = signals.disturbance_bins(design, motion)
         lines, _ = frf.analyse_window(u[samples], a[samples], target[samples], bins,
-                                      identification.excited_bins(), settings.remnant_bins_each_side)
+                                      signals.excited_bins(design, motion),
+                                      settings.remnant_bins_each_side)
         omega = bins * 2.0 * np.pi / duration
         H = lines["H_re"].to_numpy() + 1j * lines["H_im"].to_numpy()
         view.frf = pd.DataFrame({"omega": omega, "H": H, "H_sd": lines["H_sd"].to_numpy()})
@@ -119,11 +121,15 @@ def analyse_run(log: pd.DataFrame, sidecar: dict, entities: dict, condition: str
         view.structure = model["structure"]
         view.params = dict(model["parameters"])
         view.model_label = model.get("label", "model")
-        realisation = models.discretise(view.structure, _vector(model), fs)
+        omega_m = signals.base_frequency(settings.measurement_time_s)
+        motion_bins = signals.disturbance_bins(settings.forcing, spec["motion_axis"])
+        realisation = models.discretise(view.structure, _vector(model), fs,
+                                        band=(motion_bins.min() * omega_m,
+                                              motion_bins.max() * omega_m))
         view.cancelled = cancel.cancelled_input_time_domain(u, a, realisation)
         if moving and periodic:
             N = samples.stop - samples.start
-            line_bins = signals.disturbance_bins(settings.measurement_time_s)
+            line_bins = motion_bins
             U = cancel.window_spectrum(u, samples)[line_bins]
             U_can = cancel.window_spectrum(view.cancelled, samples)[line_bins]
             view.line_omega = cancel.bin_omega(N, fs)[line_bins]
