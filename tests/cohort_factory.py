@@ -1,7 +1,9 @@
 """Writer of a small VALID synthetic cohort in the raw-data format of spec section 2.
 
 Tests build it once, copy it, and break the copy one way at a time. The signals are plausible
-(sines on the screen, a small cabin acceleration), not a simulation of the thesis' experiment.
+(sines on the screen, a small cabin acceleration), not a simulation of the thesis' experiment;
+they sit on lines of its design (Table 1, T_m = 81.92 s), as validation requires, with made-up
+amplitudes.
 
     root = write_cohort(tmp_path / "raw")
     log, sidecar = run_files(root, "sub-01", "ses-1", "pursuit", "y", 2)
@@ -20,6 +22,7 @@ import pandas as pd
 
 FS = 100.0
 DURATION_S = 90.0
+TM = 81.92  # T_m of the thesis' design [s]
 WINDOW = (8.08, 90.0)  # the last 81.92 s
 STEP_DWELL = 3.0
 STEP_ENDPOINTS = [[-60.0, 40.0], [60.0, -40.0], [0.0, 0.0]]
@@ -58,12 +61,16 @@ def make_log(axis: str, seed: int, fs: float = FS, duration_s: float = DURATION_
     if task == "step":
         dwell = (time // STEP_DWELL).astype(int) % len(STEP_ENDPOINTS)
         target_y, target_z = np.asarray(STEP_ENDPOINTS)[dwell].T
-    else:
-        target_y = 100.0 * np.sin(2 * np.pi * 0.1 * time)
-        target_z = 70.0 * np.sin(2 * np.pi * 0.15 * time + 1.0)
+    else:  # on Table 1's target lines (y: n = 3, 7, 19; z: n = 2, 13, 17)
+        target_y = (60.0 * np.sin(2 * np.pi * 3 / TM * time)
+                    + 40.0 * np.sin(2 * np.pi * 19 / TM * time + 0.5))
+        target_z = (40.0 * np.sin(2 * np.pi * 2 / TM * time + 1.0)
+                    + 30.0 * np.sin(2 * np.pi * 13 / TM * time))
     accel = {a: np.zeros(n) for a in ("x", "y", "z")}
-    if axis in accel:
-        accel[axis] = 1.5 * np.sin(2 * np.pi * 1.2 * time) + 0.05 * rng.standard_normal(n)
+    if axis in accel:  # on two of Table 1's disturbance lines (n = 51, 101)
+        accel[axis] = (1.0 * np.sin(2 * np.pi * 101 / TM * time)
+                       + 0.5 * np.sin(2 * np.pi * 51 / TM * time + 1.0)
+                       + 0.05 * rng.standard_normal(n))
     contact = np.ones(n)
     contact[: int(0.5 * fs)] = 0.0  # finger lands after 0.5 s, well before the window
     table = pd.DataFrame({

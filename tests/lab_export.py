@@ -96,11 +96,11 @@ def touch_events(log: pd.DataFrame, rng, liftoffs=(), edge=None):
                          "touch_y_px": y_px[keep], "event": kind[keep]})
 
 
-def motion_log(log: pd.DataFrame, sidecar: dict, axis: str, k6: float = 7.568e-3):
+def motion_log(log: pd.DataFrame, sidecar: dict, axis: str, forcing=None):
     """The motion computer's 250 Hz log (t_motion_s, acc_sway_g, acc_heave_g, target px)."""
     duration = len(log) / 100.0  # the logger runs as long as the contract run (90 s)
     t = np.arange(int(round(duration * MOTION_RATE))) / MOTION_RATE
-    accel = signals.disturbance_acceleration(t, signals.disturbance_table(k6))
+    accel = signals.disturbance_acceleration(t, signals.disturbance_table(forcing))
     acc = {a: accel if axis == a else np.zeros(t.size) for a in ("y", "z")}
     if sidecar["TaskName"] == "pursuit":
         mirror = tuple(float(v) for v in sidecar.get("TargetMirror", (1.0, 1.0)))

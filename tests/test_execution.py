@@ -49,7 +49,9 @@ READERS: dict[str, set[str]] = {
     "signals.measurement_time_s": {"simulate_cohort", "analyse_participant", "identify_batch",
                                    "cancel_evaluation",
                                    "frequency_grid", "run_budget"},
-    "signals.disturbance_k6_amplitude_m": {"simulate_cohort"},
+    # the design (its rows are the param): whatever reads a line, and the simulator
+    "signals.forcing": {"simulate_cohort", "analyse_participant", "identify_batch",
+                        "cancel_evaluation", "frequency_grid", "run_budget"},
     "sessions.identification": {"simulate_cohort", "validate_cohort", "analyse_participant",
                                 "identify_batch",
                                 "cross_run_matrices", "between_subject_stats", "plot_stats"},
@@ -119,6 +121,7 @@ READERS: dict[str, set[str]] = {
     "qc.max_liftoff_fraction": ANALYSIS_OF_A_PARTICIPANT,
     "qc.max_edge_fraction": ANALYSIS_OF_A_PARTICIPANT,
     "qc.edge_margin_mm": ANALYSIS_OF_A_PARTICIPANT,
+    "qc.min_disturbance_power_share": ANALYSIS_OF_A_PARTICIPANT,
     "models.osfa_exclude_diagnosed": {"build_models"},
     "diagnostics.flip_phase_deg": {"identify_batch"},
     "diagnostics.flip_target_correlation": {"identify_batch"},
@@ -159,6 +162,8 @@ def changed_value(key: str, sub: dict, current):
     """A valid value of the setting other than ``current``."""
     if key == "conditions":
         return {"HOR": current["HOR"]}
+    if key == "signals.forcing":  # another design file: Table 1 with k = 6 as printed
+        return str(REPO / "resources" / "design" / "table1_forcing_as_printed.tsv")
     if key.startswith("model.structures."):
         spec = copy.deepcopy(current)
         spec["upper"][-1] = 0.05 if spec["upper"][-1] != 0.05 else 0.5  # the delay's bound

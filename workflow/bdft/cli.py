@@ -491,6 +491,53 @@ def _add_validate(subparsers) -> None:
 
 
 # --------------------------------------------------------------------------------------------
+# bdft propose-forcing
+
+
+PROPOSE_FORCING_DESCRIPTION = """\
+Propose the experiment's forcing design (signals.forcing, resources/design/README.md) from a
+cohort's logs, for a lab whose design file is lost: over the last T_m seconds of every run's
+measurement window, the DFT bins whose power stands out of the noise floor (--min-snr times
+the median bin) in the acceleration of the motion runs (the disturbance, as a position
+amplitude [m]) and in the targets of the pursuit runs [mm], with each line's amplitude and
+phase. Check the proposal (its power_share column, ignored when read) before you use it.
+"""
+
+
+def cmd_propose_forcing(args) -> int:
+    from bdft import design
+
+    config = load_config(args.config)
+    tm = float(args.measurement_time_s or config["signals"]["measurement_time_s"])
+    table = design.propose_forcing(_raw_dir(args.raw_dir), tm, args.min_snr)
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise UserError(f"{out} exists; give --force to replace it")
+    tmp = out.with_name(f".{out.name}.tmp")
+    design.write_forcing(table, tmp, f"proposed by bdft propose-forcing from {args.raw_dir}, "
+                                     f"T_m = {tm:g} s")
+    tmp.replace(out)
+    for name, rows in table.groupby("signal", sort=False):
+        print(f"{name}: {len(rows)} lines, n = {', '.join(map(str, rows['n']))} "
+              f"({100 * rows['power_share'].sum():.1f} % of the power)")
+    print(f"wrote {out}")
+    return 0
+
+
+def _add_propose_forcing(subparsers) -> None:
+    p = _subcommand(subparsers, "propose-forcing",
+                    "propose a forcing design TSV from a cohort's logs",
+                    PROPOSE_FORCING_DESCRIPTION, raw_dir=COHORT_DIR_HELP)
+    p.add_argument("-o", "--out", default="forcing.tsv", help="the forcing TSV to write")
+    p.add_argument("--measurement-time-s", type=float, metavar="T_M",
+                   help="the period T_m [s] (default: the config's signals.measurement_time_s)")
+    p.add_argument("--min-snr", type=float, default=100.0,
+                   help="a line's power over the median bin power, at least")
+    p.add_argument("--force", action="store_true", help="replace an existing --out file")
+    _finish(p, cmd_propose_forcing)
+
+
+# --------------------------------------------------------------------------------------------
 # the parser
 
 
@@ -566,6 +613,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_plot_run(subparsers)
     _add_import(subparsers)
     _add_validate(subparsers)
+    _add_propose_forcing(subparsers)
     return parser
 
 

@@ -1519,7 +1519,7 @@ def simulate_cohort(sim_config: dict, raw_dir, truth_dir, analysis_config: dict)
         "runs_per_condition": rpc, "evaluation_session": evaluation,
         "options": {k: v for k, v in opts.items() if k != "n_jobs"},  # n_jobs: no effect
         "sessions": sessions, "conditions": conditions,
-        "measurement_time_s": tm, "disturbance_k6_amplitude_m": k6,
+        "measurement_time_s": tm, "forcing": forcing,
         "appendix_b_imputation": APPENDIX_B_IMPUTATION,
         "rng": "numpy.random.default_rng([seed, participant_index, stream, ...])",
         "delay_split": "tau = tau_motion + tau_bio + tau_screen (columns of run_parameters.tsv)",

@@ -337,9 +337,9 @@ def forcing_path():
 
 
 def signal_design():
-    """The experiment's design as every rule reads it (bdft.signals): T_m and the forcing
-    table's rows. The rows themselves, not the file's name, are the param, so that an edited
-    design file reruns every job that reads the design."""
+    """The experiment's design (bdft.signals): T_m and the forcing table's rows. The rows
+    themselves, not the file's name, are the param, so that an edited design file reruns
+    every job that reads the design."""
     from bdft import signals
 
     return {
