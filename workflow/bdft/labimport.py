@@ -33,6 +33,7 @@ Each problem raises :class:`bdft.io.RawDataError` (``ImportError_`` below) namin
 from __future__ import annotations
 
 import math
+import re
 from fractions import Fraction
 from pathlib import Path
 
@@ -93,6 +94,16 @@ def read_format(path) -> dict:
     contacts = [n for n, s in document["streams"].items() if "contact" in s]
     if len(contacts) != 1:
         raise ImportError_(path, f"exactly one stream must give contact (found: {contacts or 'none'})")
+    for name, stream in document["streams"].items():
+        named = {"time": stream["time"]["column"],
+                 **{c: spec["column"] for c, spec in stream.get("columns", {}).items()
+                    if "column" in spec},
+                 **({"contact": stream["contact"]["column"]} if "contact" in stream else {})}
+        for where, column in named.items():
+            try:
+                parse_selection(column)
+            except ValueError as exc:
+                raise ImportError_(path, f"streams/{name}/{where}: {exc}") from None
     mapped = [c for s in document["streams"].values() for c in s.get("columns", {})]
     for column in (*POSITION_COLUMNS, "accel_y", "accel_z"):
         if mapped.count(column) != 1:
@@ -202,16 +213,54 @@ def _mat_version(path: Path) -> str:
 
 
 def _flatten(prefix: str, value, out: dict) -> None:
+    """Variables of a loaded .mat v5 file by name: struct fields joined with dots (``a.b``),
+    the elements of a struct array 1-based in parentheses (``a.signals(2).values``)."""
     if isinstance(value, dict):
         for k, v in value.items():
             if not k.startswith("__"):
                 _flatten(f"{prefix}.{k}" if prefix else k, v, out)
+    elif (isinstance(value, list | np.ndarray) and len(value) > 0
+          and all(isinstance(v, dict) for v in value)
+          and (not isinstance(value, np.ndarray) or value.dtype == object)):
+        for i, v in enumerate(value, start=1):
+            _flatten(f"{prefix}({i})", v, out)
     else:
-        out[prefix] = value
+        out[prefix] = np.asarray(value)
+
+
+def _read_mat73(path: Path) -> dict[str, np.ndarray]:
+    """Every numeric dataset of a .mat v7.3 file (HDF5), in MATLAB's orientation.
+
+    MATLAB stores arrays column-major, so HDF5 (row-major) holds the transpose: an N x 5 matrix
+    is a 5 x N dataset. Each dataset is transposed back and, as ``scipy.io.loadmat(...,
+    simplify_cells=True)`` does for v5, squeezed (an N x 1 column is a vector of N values).
+    Struct fields are groups (names joined with dots); MATLAB's own ``#refs#`` and
+    ``#subsystem#`` groups are skipped.
+    """
+    import h5py
+
+    out: dict = {}
+    with h5py.File(path, "r") as fh:
+        def visit(name, obj):
+            if name.startswith("#") or not isinstance(obj, h5py.Dataset):
+                return
+            if obj.attrs.get("MATLAB_empty", 0):
+                value = np.zeros(0)
+            else:
+                value = np.asarray(obj[()])
+                value = np.squeeze(value.T) if value.dtype.kind in "fiub" else value
+            out[name.replace("/", ".")] = value
+        fh.visititems(visit)
+    return out
 
 
 def read_source(path, reader: dict) -> dict[str, np.ndarray]:
-    """Every column (CSV/TSV, Parquet) or variable (.mat; struct fields as ``a.b``) of a file."""
+    """Every column (CSV/TSV, Parquet) or variable (.mat; struct fields as ``a.b``) of a file.
+
+    Columns of a table are vectors; a .mat variable keeps its MATLAB shape (vectors squeezed
+    to one dimension, matrices N x k as N x k in both v5 and v7.3): :func:`_column` selects a
+    matrix column by the format's ``name(:,k)``.
+    """
     path = Path(path)
     if not path.is_file():
         raise ImportError_(path, "source file is missing")
@@ -236,21 +285,13 @@ def read_source(path, reader: dict) -> dict[str, np.ndarray]:
             if version == "auto":
                 version = _mat_version(path)
             if version == "7.3":
-                import h5py
-
-                out: dict = {}
-                with h5py.File(path, "r") as fh:
-                    def visit(name, obj):
-                        if isinstance(obj, h5py.Dataset):
-                            out[name.replace("/", ".")] = np.asarray(obj[()]).ravel()
-                    fh.visititems(visit)
-                return out
+                return _read_mat73(path)
             import scipy.io
 
             data = scipy.io.loadmat(path, simplify_cells=True)
-            out = {}
+            out: dict = {}
             _flatten("", data, out)
-            return {k: np.asarray(v).ravel() for k, v in out.items()}
+            return out
     except ImportError_:
         raise
     except Exception as exc:  # the readers raise many kinds: name the file and the reader
@@ -345,11 +386,72 @@ def bandlimited_resample(x: np.ndarray, t0: float, fs_in: float, grid: np.ndarra
 # One run
 
 
+SELECTION = re.compile(r"^(?P<variable>.+?)\(\s*(?P<row>:|\d+)\s*,\s*(?P<col>:|\d+)\s*\)$")
+
+
+def parse_selection(name: str) -> tuple[str, int | None, int | None]:
+    """A format column as (variable, row, column): ``log.motion(:,2)`` is ``("log.motion",
+    None, 2)`` (MATLAB's 1-based column 2 of the matrix), ``data(3,:)`` its row 3, a plain name
+    ``(name, None, None)``. Raises ValueError for a selection that is not one row or column."""
+    m = SELECTION.match(name)
+    if m is None:
+        return name, None, None
+    row, col = m["row"], m["col"]
+    if (row == ":") == (col == ":"):
+        raise ValueError(f"{name!r} must select one column (name(:,k)) or one row (name(k,:))")
+    index = int(col if row == ":" else row)
+    if index < 1:
+        raise ValueError(f"{name!r}: MATLAB indices start at 1")
+    return (m["variable"], None, index) if row == ":" else (m["variable"], index, None)
+
+
+def _shape(value) -> str:
+    shape = np.shape(value)
+    return " x ".join(map(str, shape)) if len(shape) > 1 else \
+        (f"vector of {shape[0]}" if shape else "scalar")
+
+
 def _column(path, data: dict, name: str, what: str) -> np.ndarray:
-    if name not in data:
-        raise ImportError_(path, f"{what}: no column or variable {name!r} (the file has: "
-                                 f"{', '.join(sorted(data)[:20])})")
-    return np.asarray(data[name])
+    """The vector ``name`` of a source file: a column or 1-D variable, or one column (row) of a
+    2-D variable selected MATLAB style, 1-based, ``log.motion(:,2)`` (``log.motion(2,:)``).
+
+    A matrix without a selection, or a selection outside the matrix, is an error naming the
+    file, the variable and its shape (a matrix is never flattened into one vector)."""
+    if name in data:  # a table's column may itself be called so
+        variable, row, col = name, None, None
+    else:
+        try:
+            variable, row, col = parse_selection(name)
+        except ValueError as exc:
+            raise ImportError_(path, f"{what}: {exc}") from None
+    if variable not in data:
+        listed = ", ".join(f"{k} ({_shape(data[k])})" if np.ndim(data[k]) > 1 else k
+                           for k in sorted(data)[:20])
+        raise ImportError_(path, f"{what}: no column or variable {variable!r} (the file has: "
+                                 f"{listed})")
+    value = np.asarray(data[variable])
+    if value.ndim > 2:
+        raise ImportError_(path, f"{what}: variable {variable} is a {_shape(value)} array; "
+                                 f"only vectors and 2-D matrices can be read")
+    if row is None and col is None:
+        if value.ndim == 2:
+            raise ImportError_(path, f"{what}: variable {variable} is a {_shape(value)} matrix; "
+                                     f"select one column as {variable}(:,k), k = 1.."
+                                     f"{value.shape[1]}")
+        if value.ndim == 0:
+            raise ImportError_(path, f"{what}: variable {variable} is a scalar, not a signal")
+        return value
+    if value.ndim < 2:  # a vector is an N x 1 column (or a 1 x N row): index 1 is the vector
+        if (col or row) != 1:
+            raise ImportError_(path, f"{what}: {name} is out of range: {variable} is a "
+                                     f"{_shape(value)} values (index 1 only)")
+        return np.atleast_1d(value)
+    axis, index = (1, col) if col is not None else (0, row)
+    if index > value.shape[axis]:
+        kind = "column" if axis == 1 else "row"
+        raise ImportError_(path, f"{what}: {name} is out of range: {variable} is a "
+                                 f"{_shape(value)} matrix ({kind}s 1..{value.shape[axis]})")
+    return value[:, index - 1] if axis == 1 else value[index - 1, :]
 
 
 def _numeric(path, values: np.ndarray, name: str) -> np.ndarray:
@@ -578,15 +680,66 @@ def import_participant(sheet, fmt: dict, participant_id: str, out_dir,
     return summary
 
 
-def write_participants_table(sheet_path, out_dir, participants=None,
-                             wanted=None) -> pd.DataFrame:
-    """``participants.tsv`` of the imported cohort: the table beside the sheet (or
-    ``participants``, relative to it), checked (spec section 2 columns), restricted to the
-    sheet's participants (``wanted``, default read from the sheet; each must be listed)."""
-    source = participants_table_path(sheet_path, participants)
-    table = io._read_table(source, io.PARTICIPANT_COLUMNS, "the participants table")
+def read_lab_participants(source, mapping: dict | None = None) -> pd.DataFrame:
+    """The lab's participants table ``source`` as the contract's (spec section 2 columns).
+
+    ``mapping`` is the format file's ``participants`` block: ``columns`` renames the lab's
+    columns (``{ID: participant_id, height: height_cm}``), ``values`` maps the values of a lab
+    column (``{gender: {male: M, female: F}}``; every value of a mapped column must be listed),
+    ``id_prefix`` is put before every participant id (``sub-``). A ``.csv`` table is comma
+    separated, any other tab separated. Each problem is one line naming ``source``.
+    """
+    source = Path(source)
+    mapping = mapping or {}
+    columns = {str(k): str(v) for k, v in (mapping.get("columns") or {}).items()}
+    values = {str(c): {str(k).strip(): str(v) for k, v in m.items()}
+              for c, m in (mapping.get("values") or {}).items()}
+    if not source.is_file():
+        raise ImportError_(source, "the participants table is missing")
+    try:
+        table = pd.read_csv(source, sep="," if source.suffix.lower() == ".csv" else "\t",
+                            dtype=str, keep_default_na=False)
+    except (pd.errors.EmptyDataError, pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise ImportError_(source, f"cannot read the participants table ({exc})") from None
+    table.columns = [str(c).strip() for c in table.columns]
+    for column in [*columns, *values]:
+        if column not in table.columns:
+            raise ImportError_(source, f"the format file maps column {column}, which the "
+                                       f"participants table lacks (it has: "
+                                       f"{', '.join(table.columns)})")
+    targets = [columns.get(c, c) for c in table.columns]
+    doubled = sorted({t for t in targets if targets.count(t) > 1})
+    if doubled:
+        raise ImportError_(source, f"column(s) {', '.join(doubled)} would appear twice after "
+                                   f"the format file's column mapping")
+    for column, value_map in values.items():
+        text = table[column].str.strip()
+        unmapped = sorted(set(text) - set(value_map))
+        if unmapped:
+            raise ImportError_(source, f"column {column}: value {unmapped[0]!r} is not in the "
+                                       f"format file's value map ({', '.join(value_map)})")
+        table[column] = text.map(value_map)
+    table = table.rename(columns=columns)
+    if "participant_id" in table.columns:
+        table["participant_id"] = mapping.get("id_prefix", "") + table["participant_id"].str.strip()
+    missing = [c for c in io.PARTICIPANT_COLUMNS if c not in table.columns]
+    if missing:
+        raise ImportError_(source, f"the participants table lacks the column(s) "
+                                   f"{', '.join(missing)} (after the format file's mapping it "
+                                   f"has: {', '.join(table.columns)})")
     io._check_entity_ids(source, table["participant_id"], "participant_id", "sub-",
                          "participant")
+    return table
+
+
+def write_participants_table(sheet_path, out_dir, participants=None, wanted=None,
+                             mapping: dict | None = None) -> pd.DataFrame:
+    """``participants.tsv`` of the imported cohort: the table beside the sheet (or
+    ``participants``, relative to it) read by :func:`read_lab_participants` (``mapping``: the
+    format file's ``participants`` block), restricted to the sheet's participants (``wanted``,
+    default read from the sheet; each must be listed)."""
+    source = participants_table_path(sheet_path, participants)
+    table = read_lab_participants(source, mapping)
     wanted = sheet_participants(sheet_path) if wanted is None else wanted
     missing = sorted(set(wanted) - set(table["participant_id"]))
     if missing:
@@ -603,7 +756,7 @@ def import_cohort(sheet_path, format_path, out_dir, participants=None,
     """The whole run sheet into ``out_dir`` (``bdft import``); returns the per-run summary."""
     sheet = read_run_sheet(sheet_path)
     fmt = read_format(format_path)
-    write_participants_table(sheet_path, out_dir, participants)
+    write_participants_table(sheet_path, out_dir, participants, mapping=fmt["participants"])
     rows = []
     for pid in sorted(set(sheet["participant_id"])):
         rows += import_participant(sheet, fmt, pid, out_dir, measurement_time_s, log)

@@ -27,6 +27,33 @@ properties:
       origin: {description: "where the source's (0, 0) lies", type: string, enum: [centre, center, top-left, top-right, bottom-left, bottom-right], default: centre}
       y_direction: {description: "direction in which the horizontal coordinate grows", type: string, enum: [right, left], default: right}
       z_direction: {description: "direction in which the vertical coordinate grows (pixel rows: down)", type: string, enum: [up, down], default: up}
+  participants:
+    description: >
+      The lab's own participants table (the file beside the run sheet, or the cohort's
+      import.participants / bdft import --participants; .csv comma separated, else tab
+      separated) mapped onto the contract's columns (spec section 2): columns renamed, values of
+      a column mapped (every value of a mapped column must be listed), a prefix put before the
+      ids. The defaults leave a table already in the contract unchanged.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      columns:
+        description: "the lab's column -> the contract's, e.g. {ID: participant_id, gender: sex, height: height_cm}"
+        type: object
+        additionalProperties: {type: string}
+        default: {}
+      values:
+        description: "per lab column, each value -> the contract's, e.g. {gender: {male: M, female: F}}"
+        type: object
+        additionalProperties:
+          type: object
+          additionalProperties: {type: [string, number]}
+        default: {}
+      id_prefix:
+        description: "put before every participant id (sub-: the lab's 01 becomes sub-01)"
+        type: string
+        default: ""
   sidecar:
     description: "extra keys for every run's sidecar (e.g. StepDwell, StepEndpoints in contract mm)"
     type: object
@@ -46,7 +73,7 @@ properties:
           additionalProperties: false
           required: [column, unit]
           properties:
-            column: {type: string}
+            column: {description: "a column or variable; a matrix column MATLAB style, 1-based: log.motion(:,1)", type: string}
             unit: {type: string, enum: [s, ms, us, "µs"]}
             offset_s: {description: "added to this stream's time (a known clock offset)", type: number, default: 0}
         resample:
@@ -70,7 +97,7 @@ properties:
             type: object
             additionalProperties: false
             properties:
-              column: {type: string}
+              column: {description: "a column or variable (struct fields with dots); a matrix column MATLAB style, 1-based: log.motion(:,2), log.signals.values(:,2)", type: string}
               unit: {description: "positions px, mm, m; acceleration g, m/s^2", type: string, enum: [px, mm, m, g, "m/s^2", "m/s2", "m/s²"]}
               sign: {type: number, enum: [1, -1], default: 1}
               constant: {description: "a constant value instead of a column (e.g. 0 for an axis without motion)", type: number}
