@@ -26,9 +26,9 @@ import numpy as np
 import pandas as pd
 import yaml
 from bdft import io, signals
+from bdft.labexample import PITCH, SIZE_PX, touch_events
+from bdft.labexample import to_px as _to_px
 
-PITCH = 0.297
-SIZE_PX = (1024, 768)
 MOTION_RATE = 250.0
 KINDS = ("csv", "mat5", "mat73", "parquet")
 
@@ -57,43 +57,6 @@ FORMAT = {
     },
 }
 EVENT_CODES = {"down": 0, "up": 1, "move": 2}
-
-
-def _to_px(y_mm, z_mm):
-    return y_mm / PITCH + SIZE_PX[0] / 2, SIZE_PX[1] / 2 - z_mm / PITCH
-
-
-def touch_events(log: pd.DataFrame, rng, liftoffs=(), edge=None):
-    """Event table (t_ms, x_px, y_px, kind) of one run: irregular 60-120 Hz events sampling the
-    contract touch; ``liftoffs``: (start_s, duration_s) gaps; ``edge``: (start_s, duration_s)
-    with the touch held at x = 0 px (the left edge)."""
-    t_log = log["time"].to_numpy()
-    end = t_log[-1]
-    intervals = rng.uniform(1 / 120, 1 / 60, size=int(end * 130) + 10)
-    t = rng.uniform(0, 0.01) + np.concatenate([[0.0], np.cumsum(intervals)])
-    t = t[t <= end]
-    kind = np.full(t.size, "move", dtype=object)
-    kind[0] = "down"
-    keep = np.ones(t.size, dtype=bool)
-    for start, duration in liftoffs:
-        inside = (t >= start) & (t < start + duration)
-        first = np.flatnonzero(t >= start)[0]
-        after = np.flatnonzero(t >= start + duration)[0]
-        keep[inside] = False
-        keep[first] = True
-        kind[first] = "up"
-        kind[after] = "down"
-    y = np.interp(t, t_log, log["touch_y"].to_numpy())
-    z = np.interp(t, t_log, log["touch_z"].to_numpy())
-    x_px, y_px = _to_px(y, z)
-    x_px, y_px = np.rint(x_px), np.rint(y_px)
-    if edge is not None:
-        x_px[(t >= edge[0]) & (t < edge[0] + edge[1])] = 0.0
-    for start, _ in liftoffs:  # an up event reports where the finger left
-        first = np.flatnonzero(t >= start)[0]
-        x_px[first], y_px[first] = x_px[first - 1], y_px[first - 1]
-    return pd.DataFrame({"t_touch_ms": np.round(t[keep] * 1000, 3), "touch_x_px": x_px[keep],
-                         "touch_y_px": y_px[keep], "event": kind[keep]})
 
 
 def motion_log(log: pd.DataFrame, sidecar: dict, axis: str, k6: float = 7.568e-3):

@@ -3,6 +3,7 @@
     bdft identify RAW_DIR sub-01 [--config config.yaml] [--out DIR]
     bdft simulate RAW_DIR TRUTH_DIR [--design NAME] [--seed N] [--n-participants N] [--force]
     bdft plot-run RAW_DIR sub-01 ses-1 7 [--out FILE.png]
+    bdft example-import DIR [--touch-in-mat] [--mat-version 7.3]
 
 A mistake of the user (a participant or run that is not there, a missing directory, an invalid
 config or argument) is reported in one line on stderr with exit status 2; ``--debug`` shows the
@@ -491,6 +492,70 @@ def _add_validate(subparsers) -> None:
 
 
 # --------------------------------------------------------------------------------------------
+# bdft example-import (issue 22)
+
+
+EXAMPLE_IMPORT_DESCRIPTION = """\
+Write a small lab-style export to DIR, with the run sheet and the format file that import it:
+a start for a lab's own import (docs/import.md section 1 walks through these files).
+
+A simulated cohort (2 participants, one run per condition, the identification session) is
+written as a lab's loggers would write it: per run a MATLAB file files/<run>.mat holding the
+motion computer's log as the N x 5 matrix log.motion (250 Hz: t [s], a_y and a_z [g, heave
+positive down], target x and y [px]) and the touch panel's events as files/<run>_touch.csv
+(60-120 Hz, pixels from the top-left corner), or with --touch-in-mat as the M x 4 matrix
+log.touch in the .mat; the lab's own participants table participants.csv (ID, gender, ...);
+runs.tsv (the run sheet) and format.yaml (the format file). Then:
+
+    bdft import DIR/runs.tsv DIR/format.yaml RAW_DIR --participants participants.csv
+    bdft validate RAW_DIR
+"""
+
+
+def cmd_example_import(args) -> int:
+    from bdft import labexample
+
+    out = Path(args.dir)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"{out} exists and is not a directory")
+    if _non_empty(out) and not args.force:
+        raise UserError(f"{out} is not empty; give --force to write the example there")
+    if args.n_participants < 1:
+        raise UserError(f"--n-participants must be at least 1, not {args.n_participants}")
+    start = time.perf_counter()
+    sheet = labexample.write_example_export(
+        out, load_config(args.config), seed=args.seed, n_participants=args.n_participants,
+        touch="mat" if args.touch_in_mat else "csv", mat_version=args.mat_version)
+    n_runs = sum(1 for _ in open(sheet)) - 1
+    print(f"wrote a lab-style export of {args.n_participants} participants ({n_runs} runs) to "
+          f"{out} in {time.perf_counter() - start:.1f} s: runs.tsv, format.yaml, "
+          f"participants.csv, files/")
+    print(f"import it with: bdft import {sheet} {out / 'format.yaml'} RAW_DIR "
+          f"--participants participants.csv")
+    return 0
+
+
+def _add_example_import(subparsers) -> None:
+    p = subparsers.add_parser("example-import", help="write a small lab-style export with the "
+                                                     "run sheet and format file that import it",
+                              description=EXAMPLE_IMPORT_DESCRIPTION,
+                              formatter_class=HelpFormatter)
+    p.add_argument("dir", metavar="DIR", help="where to write the example export")
+    p.add_argument("--touch-in-mat", action="store_true",
+                   help="the touch events as the matrix log.touch in each run's .mat instead "
+                        "of a CSV file of their own")
+    p.add_argument("--mat-version", choices=("5", "7.3"), default="5",
+                   help="MATLAB file version (7.3: HDF5, written with h5py)")
+    p.add_argument("--seed", type=int, default=22, help="random seed of the simulated cohort")
+    p.add_argument("--n-participants", type=int, default=2, metavar="N",
+                   help="participants sub-01 .. sub-N")
+    p.add_argument("--force", action="store_true", help="write into a non-empty DIR")
+    _finish(p, cmd_example_import, "workflow config whose signals, conditions, sessions and "
+                                   "step settings the simulated cohort follows (default: the "
+                                   "thesis' settings)")
+
+
+# --------------------------------------------------------------------------------------------
 # the parser
 
 
@@ -566,6 +631,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_plot_run(subparsers)
     _add_import(subparsers)
     _add_validate(subparsers)
+    _add_example_import(subparsers)
     return parser
 
 

@@ -42,8 +42,9 @@ EVENT_CODES = {"down": 0, "up": 1, "move": 2}  # Android's MotionEvent actions
 SEED = 22
 
 LAB_PARTICIPANT_COLUMNS = {  # the lab's own column -> the contract's (spec section 2)
-    "ID": "participant_id", "gender": "sex", "age": "age", "height": "height_cm",
-    "weight": "weight_kg", "hand": "handedness", "years_touchscreen": "touchscreen_years"}
+    "ID": "participant_id", "gender": "sex", "height": "height_cm", "weight": "weight_kg",
+    "hand": "handedness", "years_touchscreen": "touchscreen_years"}
+LAB_TABLE = ("ID", "gender", "age", "height", "weight", "hand", "years_touchscreen")
 LAB_VALUES = {"gender": {"male": "M", "female": "F"}, "hand": {"right": "R", "left": "L"}}
 
 
@@ -157,19 +158,18 @@ def format_document(touch: str = "csv", sidecar: dict | None = None) -> dict:
     file; "mat": as the matrix ``log.touch`` of the run's .mat)."""
     if touch == "csv":
         touch_stream = {
-            "file": "touch", "time": {"column": "t_ms", "unit": "ms"},
+            "file": "touch", "time": {"column": "t_ms", "unit": "ms"}, "resample": "hold",
             "columns": {"touch_y": {"column": "x_px", "unit": "px"},
                         "touch_z": {"column": "y_px", "unit": "px"}},
             "contact": {"column": "event",
                         "events": {"down": ["down"], "move": ["move"], "up": ["up"]}}}
     else:
         touch_stream = {
-            "time": {"column": "log.touch(:,1)", "unit": "s"},
+            "time": {"column": "log.touch(:,1)", "unit": "s"}, "resample": "hold",
             "columns": {"touch_y": {"column": "log.touch(:,2)", "unit": "px"},
                         "touch_z": {"column": "log.touch(:,3)", "unit": "px"}},
             "contact": {"column": "log.touch(:,4)",
                         "events": {"down": [0], "move": [2], "up": [1]}}}
-    touch_stream = {**touch_stream, "resample": "hold"}
     document = {
         "reader": {"type": "auto"},
         "output_rate_hz": 100,
@@ -196,8 +196,8 @@ def format_document(touch: str = "csv", sidecar: dict | None = None) -> dict:
 def lab_participants_table(contract: pd.DataFrame) -> pd.DataFrame:
     """The contract's participants table as the lab keeps it (:data:`LAB_PARTICIPANT_COLUMNS`,
     :data:`LAB_VALUES`; ids without ``sub-``)."""
-    back = {contract_col: lab for lab, contract_col in LAB_PARTICIPANT_COLUMNS.items()}
-    table = contract[list(back)].rename(columns=back)
+    table = contract.rename(columns={c: lab for lab, c in LAB_PARTICIPANT_COLUMNS.items()})
+    table = table[list(LAB_TABLE)].copy()
     table["ID"] = table["ID"].str.removeprefix("sub-")
     for column, values in LAB_VALUES.items():
         table[column] = table[column].map({v: k for k, v in values.items()})
@@ -214,8 +214,6 @@ def write_example_export(out_dir, config: dict | None = None, seed: int = SEED,
     simulated cohort follows (default: the thesis'); one run per condition, the identification
     session only (module docstring for the files).
     """
-    import yaml
-
     from bdft import simulate
 
     if touch not in ("csv", "mat"):
@@ -266,6 +264,32 @@ def write_example_export(out_dir, config: dict | None = None, seed: int = SEED,
     sheet = out_dir / "runs.tsv"
     pd.DataFrame(rows).to_csv(sheet, sep="\t", index=False)
     lab_participants_table(people).to_csv(out_dir / "participants.csv", index=False)
-    (out_dir / "format.yaml").write_text(
-        yaml.safe_dump(format_document(touch, step_sidecar), sort_keys=False))
+    (out_dir / "format.yaml").write_text(format_text(format_document(touch, step_sidecar)))
     return sheet
+
+
+FORMAT_COMMENTS = {
+    "reader": "how to read each file: auto picks the reader by the suffix (.csv, .mat v5/v7.3)",
+    "output_rate_hz": "the imported logs' uniform clock (the contract's SamplingFrequency)",
+    "screen": "the tablet: pixels from the top-left corner, rows growing downwards",
+    "participants": "the lab's participants table (participants.csv) onto the contract's columns",
+    "sidecar": "extra keys of every run's sidecar (the step task's dwell and endpoints)",
+    "streams": "each stream: its file (the sheet's column path_<file>, else path), its time, how\n"
+               "it is resampled, per contract column its source column, unit and sign;\n"
+               "log.motion(:,2) is column 2 of the matrix log.motion (1-based, as in MATLAB)",
+}
+
+
+def format_text(document: dict) -> str:
+    """The format file as YAML with a comment before each section (docs/import.md)."""
+    import yaml
+
+    parts = ["# Format file of the example export (bdft example-import; docs/import.md,",
+             "# schema workflow/schemas/format.schema.yaml)."]
+    for key, value in document.items():
+        parts += [f"# {line}" for line in FORMAT_COMMENTS.get(key, "").splitlines()]
+        text = yaml.safe_dump(value, sort_keys=False, default_flow_style=None, width=96,
+                              allow_unicode=True).rstrip().removesuffix("\n...")
+        parts.append(f"{key}: {text}" if "\n" not in text else
+                     f"{key}:\n" + "\n".join(f"  {line}" for line in text.splitlines()))
+    return "\n".join(parts) + "\n"

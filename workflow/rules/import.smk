@@ -33,10 +33,12 @@ rule import_participant:
         "../scripts/import_participant.py"
 
 
-# The imported cohort's participants.tsv: the participants table beside the sheet (spec
-# section 2 columns), the sheet's participants only, each of them listed.
+# The imported cohort's participants.tsv: the participants table beside the sheet (the lab's
+# own columns and values mapped by the format file's `participants` block onto spec section 2's),
+# the sheet's participants only, each of them listed.
 rule import_participants_table:
     input:
+        format=lambda wc: import_source(wc.cohort)["format"],
         participants=lambda wc: os.path.join(
             os.path.dirname(import_source(wc.cohort)["runs"]),
             import_source(wc.cohort).get("participants", "participants.tsv"),

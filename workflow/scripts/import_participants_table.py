@@ -9,5 +9,6 @@ with rule_logging(snakemake) as log:
     table = labimport.write_participants_table(
         snakemake.params.sheet, Path(snakemake.output[0]).parent,
         Path(snakemake.input.participants).resolve(),  # absolute: not relative to the sheet
-        wanted=list(snakemake.params.participants))
+        wanted=list(snakemake.params.participants),
+        mapping=labimport.read_format(snakemake.input.format)["participants"])
     log.info("participants.tsv: %d participants", len(table))
