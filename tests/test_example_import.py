@@ -106,6 +106,15 @@ def test_matrix_without_a_column_or_out_of_range_is_a_one_line_error(tmp_path, v
         assert str(path) in text and message in text and "\n" not in text, text
 
 
+@pytest.mark.parametrize("touch", ["csv", "mat"])
+def test_commented_format_file_is_the_format_document(touch):
+    import yaml
+
+    document = labexample.format_document(touch, {"StepDwell": 3.0})
+    text = labexample.format_text(document)
+    assert yaml.safe_load(text) == document and text.count("\n# ") >= 5
+
+
 def test_bad_selection_in_the_format_file_names_the_format_file(tmp_path):
     sheet = labexample.format_document("mat")
     sheet["streams"]["motion"]["columns"]["accel_y"]["column"] = "log.motion(:,0)"
@@ -146,8 +155,8 @@ def simulated(tmp_path_factory) -> Path:
 @pytest.mark.parametrize("version", VERSIONS)
 def test_mat_export_with_motion_and_touch_matrices_imports_and_validates(tmp_path, simulated,
                                                                          version):
-    sheet = labexample.write_example_export(tmp_path / "lab", n_participants=1, touch="mat",
-                                            mat_version=version)
+    sheet = labexample.write_example_export(tmp_path / "lab", CONFIG, n_participants=1,
+                                            touch="mat", mat_version=version)
     fmt = labimport.read_format(tmp_path / "lab" / "format.yaml")
     assert fmt["streams"]["motion"]["columns"]["accel_y"]["column"] == "log.motion(:,2)"
     assert fmt["streams"]["touch"]["contact"]["column"] == "log.touch(:,4)"

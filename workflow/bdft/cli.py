@@ -531,7 +531,7 @@ def cmd_example_import(args) -> int:
           f"{out} in {time.perf_counter() - start:.1f} s: runs.tsv, format.yaml, "
           f"participants.csv, files/")
     print(f"import it with: bdft import {sheet} {out / 'format.yaml'} RAW_DIR "
-          f"--participants participants.csv")
+          f"--participants participants.csv; then: bdft validate RAW_DIR (docs/import.md)")
     return 0
 
 

@@ -106,7 +106,8 @@ def motion_matrix(log: pd.DataFrame, fs: float, rate: float = MOTION_RATE) -> np
         return x[:n]
 
     tx, ty = to_px(up("target_y"), up("target_z"))
-    return np.column_stack([np.arange(n) / rate, up("accel_y") / G0, -up("accel_z") / G0,
+    # (+ 0.0: heave of a sway run is 0, not -0)
+    return np.column_stack([np.arange(n) / rate, up("accel_y") / G0, -up("accel_z") / G0 + 0.0,
                             np.round(tx, 4), np.round(ty, 4)])
 
 
@@ -204,24 +205,20 @@ def lab_participants_table(contract: pd.DataFrame) -> pd.DataFrame:
     return table
 
 
-def write_example_export(out_dir, config: dict | None = None, seed: int = SEED,
+def write_example_export(out_dir, config: dict, seed: int = SEED,
                          n_participants: int = 2, touch: str = "csv",
                          mat_version: str = "5") -> Path:
     """Write the example export to ``out_dir`` and return its run sheet (``runs.tsv``; beside
     it ``format.yaml``, ``participants.csv`` and ``files/``).
 
-    ``config``: the workflow config whose signals, conditions, sessions and step settings the
-    simulated cohort follows (default: the thesis'); one run per condition, the identification
-    session only (module docstring for the files).
+    ``config``: the workflow config (``bdft.cli.load_config``) whose signals, conditions,
+    sessions and step settings the simulated cohort follows; one run per condition, the
+    identification session only (module docstring for the files).
     """
     from bdft import simulate
 
     if touch not in ("csv", "mat"):
         raise ValueError(f"touch must be csv or mat, not {touch!r}")
-    if config is None:
-        from bdft import cli
-
-        config = cli.load_config(None)
     out_dir = Path(out_dir)
     files = out_dir / "files"
     files.mkdir(parents=True, exist_ok=True)
@@ -286,10 +283,19 @@ def format_text(document: dict) -> str:
 
     parts = ["# Format file of the example export (bdft example-import; docs/import.md,",
              "# schema workflow/schemas/format.schema.yaml)."]
+    def dump(key, value, indent="", flow=None):
+        text = yaml.safe_dump(value, sort_keys=False, default_flow_style=flow, width=96,
+                              allow_unicode=True).rstrip().removesuffix("\n...")
+        if "\n" not in text and not (flow is False and isinstance(value, dict)):
+            return [f"{indent}{key}: {text}"]
+        return [f"{indent}{key}:", *(f"{indent}  {line}" for line in text.splitlines())]
+
     for key, value in document.items():
         parts += [f"# {line}" for line in FORMAT_COMMENTS.get(key, "").splitlines()]
-        text = yaml.safe_dump(value, sort_keys=False, default_flow_style=None, width=96,
-                              allow_unicode=True).rstrip().removesuffix("\n...")
-        parts.append(f"{key}: {text}" if "\n" not in text else
-                     f"{key}:\n" + "\n".join(f"  {line}" for line in text.splitlines()))
+        if key == "participants":  # the column mapping one per line: the lab's: the contract's
+            parts.append(f"{key}:")
+            for sub, v in value.items():
+                parts += dump(sub, v, "  ", False if sub == "columns" else None)
+        else:
+            parts += dump(key, value)
     return "\n".join(parts) + "\n"
