@@ -219,10 +219,9 @@ def _flatten(prefix: str, value, out: dict) -> None:
         for k, v in value.items():
             if not k.startswith("__"):
                 _flatten(f"{prefix}.{k}" if prefix else k, v, out)
-    elif (isinstance(value, list | np.ndarray) and len(value) > 0
-          and all(isinstance(v, dict) for v in value)
-          and (not isinstance(value, np.ndarray) or value.dtype == object)):
-        for i, v in enumerate(value, start=1):
+    elif (isinstance(value, list) or (isinstance(value, np.ndarray) and value.dtype == object)) \
+            and len(value) > 0 and all(isinstance(v, dict) for v in np.ravel(value)):
+        for i, v in enumerate(np.ravel(value), start=1):
             _flatten(f"{prefix}({i})", v, out)
     else:
         out[prefix] = np.asarray(value)
