@@ -234,6 +234,16 @@ def test_example_command_output_imports_and_validates(example, tmp_path):
     assert "is not empty; give --force" in proc.stderr
 
 
+def test_example_command_help_is_for_users():
+    sub = cli.build_parser()._subparsers._group_actions[0].choices["example-import"]
+    text = " ".join(sub.format_help().split())
+    assert "_add_" not in text and "cmd_" not in text and "log.motion" in text
+    for action in sub._actions:
+        assert action.help, action.dest
+        if action.option_strings and action.default not in (None, False, "==SUPPRESS=="):
+            assert f"(default: {action.default})" in text, action.dest
+
+
 def test_unmapped_participant_value_is_a_one_line_error(example, tmp_path):
     lab = pd.read_csv(example / "participants.csv", dtype=str)
     lab.loc[1, "gender"] = "diverse"

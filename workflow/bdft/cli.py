@@ -499,8 +499,8 @@ EXAMPLE_IMPORT_DESCRIPTION = """\
 Write a small lab-style export to DIR, with the run sheet and the format file that import it:
 a start for a lab's own import (docs/import.md section 1 walks through these files).
 
-A simulated cohort (2 participants, one run per condition, the identification session) is
-written as a lab's loggers would write it: per run a MATLAB file files/<run>.mat holding the
+A simulated cohort (by default 2 participants; the identification session, one measurement
+run per condition and the training runs) is written as a lab's loggers would write it: per run a MATLAB file files/<run>.mat holding the
 motion computer's log as the N x 5 matrix log.motion (250 Hz: t [s], a_y and a_z [g, heave
 positive down], target x and y [px]) and the touch panel's events as files/<run>_touch.csv
 (60-120 Hz, pixels from the top-left corner), or with --touch-in-mat as the M x 4 matrix
