@@ -7,12 +7,14 @@ documents describe such an export:
   ``participant_id, session, task, axis, run, training, path`` (file relative to the sheet),
   optional ``path_<stream>`` (a stream's own file), ``acq_date``, ``window_start_s`` and
   ``window_end_s`` (the measurement window on the source clock); a participants table
-  (spec section 2 columns) beside it, ``participants.tsv`` unless the cohort source names another;
+  beside it, ``participants.tsv`` unless the cohort source names another, in spec section 2's
+  columns or the lab's own (mapped by the format file's ``participants`` block);
 - the **format file** (YAML, ``workflow/schemas/format.schema.yaml``): the reader (CSV/TSV with
   delimiter and compression, MATLAB .mat v5 or v7.3, Parquet), the screen (size in pixels, pixel
   pitch, origin, axis directions), and per stream (a set of columns on one time base) its time
   column and unit, how it is brought onto the output clock, and for each contract column its
-  source column or variable, unit and sign; contact as a 0/1 column or as touch events.
+  source column or variable (a MATLAB matrix's column 1-based, ``log.motion(:,2)``), unit and
+  sign; contact as a 0/1 column or as touch events.
 
 Every stream is brought onto one uniform clock at ``output_rate_hz``:
 
@@ -201,7 +203,7 @@ def sheet_sessions(sheet_path) -> list[str]:
 
 
 # --------------------------------------------------------------------------------------------
-# Readers: a source file as a mapping from column/variable name to a 1-D array
+# Readers: a source file as a mapping from column/variable name to an array (.mat: its shape)
 
 
 def _mat_version(path: Path) -> str:
