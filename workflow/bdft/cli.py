@@ -526,7 +526,7 @@ def cmd_example_import(args) -> int:
     sheet = labexample.write_example_export(
         out, load_config(args.config), seed=args.seed, n_participants=args.n_participants,
         touch="mat" if args.touch_in_mat else "csv", mat_version=args.mat_version)
-    n_runs = sum(1 for _ in open(sheet)) - 1
+    n_runs = len(sheet.read_text().splitlines()) - 1  # the header
     print(f"wrote a lab-style export of {args.n_participants} participants ({n_runs} runs) to "
           f"{out} in {time.perf_counter() - start:.1f} s: runs.tsv, format.yaml, "
           f"participants.csv, files/")
