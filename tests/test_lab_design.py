@@ -192,3 +192,26 @@ def test_logs_declared_with_the_disturbance_one_bin_off_are_refused(lab, tmp_pat
     good.write_text(f"signals:\n  measurement_time_s: {T_M}\n"
                     f"  forcing: {forcing_tsv(tmp_path / 'good.tsv')}\n")
     assert _bdft("validate", raw, "--config", good).returncode == 0
+
+
+def test_the_simulator_runs_the_declared_design(tmp_path):
+    """`bdft simulate` takes the same two settings: its logs carry the lab's lines (found back
+    by propose-forcing, which does not know the design) and validate against it."""
+    forcing = forcing_tsv(tmp_path / "forcing.tsv")
+    raw = tmp_path / "raw"
+    result = _bdft("simulate", raw, tmp_path / "truth", "--n-participants", 1,
+                   "--runs-per-condition", 1, "--no-evaluation-session", "--forcing", forcing,
+                   "--measurement-time-s", T_M)
+    assert result.returncode == 0, result.stderr
+    out = tmp_path / "proposed.tsv"
+    assert _bdft("propose-forcing", raw, "-o", out, "--measurement-time-s", T_M).returncode == 0
+    proposed = pd.read_csv(out, sep="\t", comment="#")
+    assert proposed.loc[proposed["signal"] == "disturbance", "n"].tolist() == DIST_N.tolist()
+    assert proposed.loc[proposed["signal"] == "target_y", "n"].tolist() == TARGET_N["y"].tolist()
+    config = tmp_path / "lab.yaml"
+    config.write_text(f"signals:\n  measurement_time_s: {T_M}\n  forcing: {forcing}\n")
+    assert _bdft("validate", raw, "--config", config).returncode == 0
+    missing = _bdft("simulate", tmp_path / "r2", tmp_path / "t2", "--forcing", tmp_path / "no.tsv")
+    assert missing.returncode == 2
+    assert missing.stderr.strip().splitlines() == [
+        f"bdft simulate: error: {tmp_path / 'no.tsv'}: forcing file not found (signals.forcing)"]

@@ -40,9 +40,10 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     import jsonschema
     import yaml
 
-    from bdft import io
+    from bdft import io, signals
 
-    return (UserError, io.RawDataError, jsonschema.ValidationError, yaml.YAMLError, OSError)
+    return (UserError, io.RawDataError, signals.DesignError, jsonschema.ValidationError,
+            yaml.YAMLError, OSError)
 
 
 def _one_line(exc: BaseException) -> str:
@@ -267,6 +268,13 @@ def cmd_simulate(args) -> int:
     if args.config is not None:
         config = load_config(args.config)
         analysis = {k: config[k] for k in ("signals", "conditions", "sessions", "step")}
+    # the design, as the workflow's signals.forcing and signals.measurement_time_s
+    signals_config = dict(analysis.get("signals") or {})
+    if args.forcing is not None:
+        signals_config["forcing"] = args.forcing
+    if args.measurement_time_s is not None:
+        signals_config["measurement_time_s"] = args.measurement_time_s
+    analysis = {**analysis, "signals": signals_config}
     for key in ("seed", "n_participants", "runs_per_condition", "evaluation_session"):
         value = getattr(args, key)
         if value is not None:
@@ -305,6 +313,12 @@ def _add_simulate(subparsers) -> None:
     p.add_argument("--evaluation-session", action=argparse.BooleanOptionalAction,
                    help="whether to add the evaluation session ses-2 (default: the design's, "
                         "yes for khoshnewiszadeh2020, no for mobertz2017)")
+    p.add_argument("--forcing", metavar="TSV",
+                   help="the design's forcing functions (signals.forcing, "
+                        "resources/design/README.md; default: the config's, else Table 1)")
+    p.add_argument("--measurement-time-s", type=float, metavar="T_M",
+                   help="T_m [s], the period of the forcing functions (signals."
+                        "measurement_time_s; default: the config's, else 81.92)")
     p.add_argument("--force", action="store_true",
                    help="write into non-empty directories, first removing the participants.tsv, "
                         "sub-* directories and truth files of an earlier simulation")

@@ -89,8 +89,9 @@ def propose_forcing(raw_dir, measurement_time_s: float, min_snr: float = 100.0) 
     when every axis carries the same lines they are one ``disturbance``, else
     ``disturbance_<axis>``. The position amplitude is the acceleration's over omega^2, the
     phase that of the position (a = -omega^2 A sin(omega t + phi)). Targets: target_y and
-    target_z of the pursuit runs (mirrored between runs). Raises ``ValueError`` when no run
-    holds a period of T_m, or a signal has runs of different lengths."""
+    target_z of the pursuit runs (mirrored between runs). Raises when no run
+    holds a period of T_m, or a signal has runs of different lengths
+    (:class:`bdft.signals.DesignError`)."""
     spectra: dict[str, list[np.ndarray]] = {}
     for run, log, fs, start in _periods(raw_dir, measurement_time_s):
         axis = run["axis"]
@@ -104,13 +105,13 @@ def propose_forcing(raw_dir, measurement_time_s: float, min_snr: float = 100.0) 
                         period_spectrum(log[f"target_{a}"].to_numpy(), start, fs,
                                         measurement_time_s))
     if not spectra:
-        raise ValueError(f"{raw_dir}: no run whose measurement window holds one period of "
+        raise signals.DesignError(f"{raw_dir}: no run whose measurement window holds one period of "
                          f"T_m = {measurement_time_s:g} s (signals.measurement_time_s)")
     omega_m = signals.base_frequency(measurement_time_s)
     parts = {}
     for name, runs in sorted(spectra.items()):
         if len({s.size for s in runs}) != 1:
-            raise ValueError(f"{raw_dir}: the runs of {name} are logged at different rates; "
+            raise signals.DesignError(f"{raw_dir}: the runs of {name} are logged at different rates; "
                              "propose the design from runs of one rate")
         lines = line_estimates(runs, min_snr, mirrored=name.startswith("target"))
         if name.startswith("disturbance"):

@@ -38,6 +38,11 @@ SIGNALS = DISTURBANCE_SIGNALS + TARGET_SIGNALS
 MIRROR_SIGNS = ((1.0, 1.0), (-1.0, 1.0), (1.0, -1.0), (-1.0, -1.0))
 
 
+class DesignError(ValueError):
+    """A forcing design that cannot be used (a bad forcing file, a design without a line a
+    stage needs): a user's mistake, reported in one line."""
+
+
 def thesis_forcing_path() -> Path:
     """The thesis' Table 1 as a forcing TSV (``resources/design/table1_forcing.tsv``)."""
     return Path(__file__).resolve().parents[2] / "resources" / "design" / "table1_forcing.tsv"
@@ -51,17 +56,17 @@ def check_forcing(table: pd.DataFrame, source: str = "forcing table") -> pd.Data
     ``source`` and the problem."""
     missing = [c for c in FORCING_COLUMNS if c not in table.columns]
     if missing:
-        raise ValueError(f"{source}: missing column(s) {', '.join(missing)} "
+        raise DesignError(f"{source}: missing column(s) {', '.join(missing)} "
                          f"(a forcing table has {', '.join(FORCING_COLUMNS)})")
     out = table.loc[:, list(FORCING_COLUMNS)].reset_index(drop=True)
     out["signal"] = out["signal"].astype(str).str.strip()
     unknown = sorted(set(out["signal"]) - set(SIGNALS))
     if unknown:
-        raise ValueError(f"{source}: unknown signal(s) {unknown} (known: {', '.join(SIGNALS)})")
+        raise DesignError(f"{source}: unknown signal(s) {unknown} (known: {', '.join(SIGNALS)})")
     n = pd.to_numeric(out["n"], errors="coerce").to_numpy(dtype=float)
     bad = ~np.isfinite(n) | (n < 1) | (n != np.round(n))
     if bad.any():
-        raise ValueError(f"{source}: n must be a whole number >= 1 (the multiple of 2*pi/T_m); "
+        raise DesignError(f"{source}: n must be a whole number >= 1 (the multiple of 2*pi/T_m); "
                          f"row(s) {(np.flatnonzero(bad) + 2).tolist()} are not")
     out["n"] = n.astype(int)
     for column, positive in (("amplitude", True), ("phase", False)):
@@ -69,22 +74,22 @@ def check_forcing(table: pd.DataFrame, source: str = "forcing table") -> pd.Data
         bad = ~np.isfinite(values) | ((values <= 0) if positive else False)
         if bad.any():
             what = "finite and > 0" if positive else "finite"
-            raise ValueError(f"{source}: {column} must be {what}; row(s) "
+            raise DesignError(f"{source}: {column} must be {what}; row(s) "
                              f"{(np.flatnonzero(bad) + 2).tolist()} are not")
         out[column] = values
     repeated = out[out.duplicated(["signal", "n"], keep=False)]
     if len(repeated):
         first = repeated.iloc[0]
-        raise ValueError(f"{source}: {first.signal} lists n = {first.n} twice")
+        raise DesignError(f"{source}: {first.signal} lists n = {first.n} twice")
     if not out["signal"].isin(DISTURBANCE_SIGNALS).any():
-        raise ValueError(f"{source}: no disturbance line (signal 'disturbance' or "
+        raise DesignError(f"{source}: no disturbance line (signal 'disturbance' or "
                          "'disturbance_x|y|z')")
     for axis in ("x", "y", "z"):
         lines = _disturbance_rows(out, axis)
         for target in TARGET_SIGNALS:
             shared = np.intersect1d(lines["n"], out.loc[out["signal"] == target, "n"])
             if shared.size and len(lines):
-                raise ValueError(f"{source}: the disturbance of axis {axis} and {target} share "
+                raise DesignError(f"{source}: the disturbance of axis {axis} and {target} share "
                                  f"bin(s) n = {shared.tolist()}")
     return out
 
@@ -94,11 +99,11 @@ def read_forcing(path: str | Path) -> pd.DataFrame:
     begin with ``#`` are comments."""
     path = Path(path)
     if not path.is_file():
-        raise ValueError(f"{path}: forcing file not found (signals.forcing)")
+        raise DesignError(f"{path}: forcing file not found (signals.forcing)")
     try:
         table = pd.read_csv(path, sep="\t", comment="#")
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path}: not a forcing TSV ({exc})") from None
+        raise DesignError(f"{path}: not a forcing TSV ({exc})") from None
     return check_forcing(table, str(path))
 
 
@@ -158,7 +163,7 @@ def disturbance_table(forcing=None, measurement_time_s: float = MEASUREMENT_TIME
     """
     rows = _disturbance_rows(forcing_table(forcing), axis)
     if rows.empty:
-        raise ValueError(f"the forcing design has no disturbance for motion axis {axis!r} "
+        raise DesignError(f"the forcing design has no disturbance for motion axis {axis!r} "
                          "(signal 'disturbance' or 'disturbance_<axis>')")
     n = rows["n"].to_numpy(dtype=int)
     omega = n * base_frequency(measurement_time_s)

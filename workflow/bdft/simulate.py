@@ -1138,12 +1138,13 @@ def _mode_row(mode: dict | None) -> list[float]:
 def simulated_disturbance(forcing, measurement_time_s: float, axes) -> pd.DataFrame:
     """The disturbance the simulator moves every motion axis with (bdft.signals): the design's
     disturbance of ``axes``, which must be the same lines on every axis (the simulator's truth
-    is solved on one set of lines). Raises ``ValueError`` for a design whose axes differ."""
+    is solved on one set of lines). Raises :class:`bdft.signals.DesignError` for a design
+    whose axes differ."""
     tables = [signals.disturbance_table(forcing, measurement_time_s, a) for a in axes]
     first = tables[0]
     for axis, table in zip(axes, tables, strict=True):
         if not first[["n", "amplitude_m", "phase"]].equals(table[["n", "amplitude_m", "phase"]]):
-            raise ValueError(
+            raise signals.DesignError(
                 f"the forcing design gives motion axis {axis} its own disturbance; the "
                 "simulator moves every axis with one disturbance (signal 'disturbance')")
     return first
