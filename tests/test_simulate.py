@@ -15,7 +15,7 @@ from bdft import io, models, signals, simulate
 REPO = Path(__file__).resolve().parents[1]
 
 ANALYSIS = {
-    "signals": {"measurement_time_s": 81.92, "disturbance_k6_amplitude_m": 7.568e-3},
+    "signals": {"measurement_time_s": 81.92, "forcing": None},
     "sessions": {"identification": "ses-1", "evaluation": "ses-2"},
     "conditions": {
         "HOR": {"motion_axis": "y", "acceleration": "accel_y", "input": "touch_y",
