@@ -47,11 +47,11 @@ RECOVERY = {"recovery_check", "cost_comparison"}
 READERS: dict[str, set[str]] = {
     "on_invalid_run": ANALYSIS_OF_A_PARTICIPANT,
     "signals.measurement_time_s": {"simulate_cohort", "analyse_participant", "identify_batch",
-                                   "cancel_evaluation",
+                                   "build_models", "cancel_evaluation",
                                    "frequency_grid", "run_budget"},
     # the design (its rows are the param): whatever reads a line, and the simulator
     "signals.forcing": {"simulate_cohort", "analyse_participant", "identify_batch",
-                        "cancel_evaluation", "frequency_grid", "run_budget"},
+                        "build_models", "cancel_evaluation", "frequency_grid", "run_budget"},
     "sessions.identification": {"simulate_cohort", "validate_cohort", "analyse_participant",
                                 "identify_batch",
                                 "cross_run_matrices", "between_subject_stats", "plot_stats"},

@@ -253,6 +253,7 @@ rule build_models:
         bounds=config["model"]["structures"][config["model"]["structure"]],
         bound_tolerance=config["fit"]["bound_tolerance"],
         osfa_exclude_diagnosed=config["models"]["osfa_exclude_diagnosed"],
+        signals=signal_design(),
     script:
         "../scripts/build_models.py"
 

@@ -57,6 +57,12 @@ with rule_logging(snakemake) as log:
         io.write_tsv(out[name], snakemake.output[name])
         log.info("%s: %d rows", name, len(out[name]))
     os.makedirs(snakemake.output.json_dir, exist_ok=True)
+    # each condition's disturbance lines [rad/s] (config signals.forcing): where the discrete
+    # realisation of a model document must be exact
+    design = snakemake.params.signals
+    lines = {cond: models.disturbance_lines(design["forcing"], design["measurement_time_s"],
+                                            spec["motion_axis"])
+             for cond, spec in conditions.items()}
     rates = fits.groupby("participant_id")["sampling_frequency"].unique()
     all_rates = sorted(set(fits["sampling_frequency"]))
     for level, table in (("SA", out["sa"]), ("OSFA", out["osfa"]), ("PP", out["pp"])):
@@ -66,7 +72,8 @@ with rule_logging(snakemake) as log:
             if len(fs) != 1:
                 raise ValueError(f"{level} {pid} {cond}: runs logged at different rates {list(fs)}")
             doc = models.model_document(level, pid, cond, structure, row, float(fs[0]),
-                                        conditions[cond]["acceleration"], conditions[cond]["input"])
+                                        conditions[cond]["acceleration"], conditions[cond]["input"],
+                                        lines=lines[cond])
             doc["n_runs"] = int(row["n_runs"])
             if level == "PP":
                 names = models.STRUCTURES[structure]
