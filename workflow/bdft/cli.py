@@ -97,29 +97,6 @@ def _participant_dir(raw_dir: str, participant: str) -> Path:
     return directory
 
 
-def participant_run_index(raw_dir: str, participant: str, session: str):
-    """A run index (the columns identification needs) of one participant's ``session``,
-    from the file names and sidecars alone (no full validation of the logs)."""
-    import pandas as pd
-
-    from bdft import io
-
-    runs = io.list_participant_runs(_participant_dir(raw_dir, participant), participant)
-    runs = runs[runs["session"] == session]
-    rows = []
-    for run in runs.to_dict("records"):
-        if run["log_path"] is None or run["sidecar_path"] is None:
-            raise io.RawDataError(run["log_path"] or run["sidecar_path"], "log or sidecar missing")
-        sidecar = io.read_sidecar(run["sidecar_path"])
-        window = sidecar["MeasurementWindow"]
-        rows.append({**run, "training": bool(sidecar.get("Training", False)),
-                     "sampling_frequency": float(sidecar["SamplingFrequency"]),
-                     "window_start": float(window[0]), "window_end": float(window[1]),
-                     "status": "ok", "reason": ""})
-    return pd.DataFrame(rows, columns=[*runs.columns, "training", "sampling_frequency",
-                                       "window_start", "window_end", "status", "reason"])
-
-
 # --------------------------------------------------------------------------------------------
 # bdft identify
 
@@ -129,67 +106,228 @@ Identify one participant's subject-average (SA) BDFT models from their identific
 logs alone, e.g. between the two sessions of an experiment.
 
 Every non-training pursuit run of the identification session whose motion axis is that of a
-configured condition is read, its frequency response (Eq. 3) is fitted with the cost of Eq. 5,
-and the SA model of each condition (the mean of the run parameters) is written as the JSON
-document a real-time canceller loads (SA_<participant>_<condition>.json), together with
-runs.tsv (one fit per run) and models.tsv (the SA models).
+configured condition is read and checked as the workflow checks it (the validation of spec
+section 2), its frequency response (Eq. 3) is fitted with the cost of Eq. 5, and the SA model
+of each condition (the mean of the run parameters, failed fits left out as the workflow leaves
+them out) is written as the JSON document a real-time canceller loads
+(SA_<participant>_<condition>.json), together with runs.tsv (one fit per run) and models.tsv
+(the SA models).
 
-The settings (sessions, conditions, fit bounds) are those of the workflow config given with
---config; without it, the thesis' values.
+The workflow's checks run on the participant's runs: the validation (a faulty run stops the
+command or, with on_invalid_run: exclude, is left out), the fit classification (failed,
+degenerate, at a bound) and the plausibility checks (a flipped axis, a unit error, a clock
+offset; docs/import.md). Each finding is one warning line on stderr naming the run and the
+likely cause. A condition with a plausibility finding in half or more of its runs is diagnosed
+as the workflow diagnoses it: its JSON is still written, with "diagnosed": true and the
+"causes".
+
+The settings (sessions, conditions, qc, fit bounds, diagnostics) are those of the workflow
+config given with --config; without it, the thesis' values. The outputs are written into a
+temporary directory beside --out and moved there only when all are written: on an error
+nothing is left behind.
 """
+
+IDENTIFY_EPILOG = """\
+exit status:
+  0  the models are written, no condition is diagnosed (warnings may still name runs, e.g. a
+     failed fit left out of the SA model)
+  2  a user error, in one line on stderr, and nothing written: a participant, directory or
+     config that is not there or not valid, a log the validation refuses (e.g. a measurement
+     window that does not last signals.measurement_time_s, a time column that contradicts the
+     sidecar's SamplingFrequency), runs of a condition logged at different rates
+  3  the models are written, but a condition is diagnosed: its JSON has "diagnosed": true and
+     the likely "causes"; the model is not fit for a canceller
+"""
+
+EXIT_DIAGNOSED = 3
+"""Exit status of ``bdft identify`` when a model is written but diagnosed (not fit for a
+canceller)."""
+
+
+def _run_label(run: dict) -> str:
+    """'sub-01 ses-1 run 07 HOR' (the run's condition, else its motion axis)."""
+    condition = run.get("condition")
+    if not isinstance(condition, str) or not condition:
+        condition = f"acq-{run.get('axis')}"
+    return f"{run['participant_id']} {run['session']} run {int(run['run']):02d} {condition}"
+
+
+def validation_findings(index) -> list[str]:
+    """One line per finding of the validation of the identification logs (a run index of
+    :func:`bdft.io.validate_participant_runs`): excluded runs, bridged lift-offs, touch at the
+    screen edge (the errors and warnings of ``bdft validate``)."""
+    lines = []
+    for row in index.to_dict("records"):
+        label = _run_label(row)
+        if row["status"] != "ok":
+            lines.append(f"{label}: excluded (on_invalid_run: exclude): {row['invalid_file']}: "
+                         f"{row['reason']}")
+            continue
+        if row.get("n_liftoffs"):
+            lines.append(f"{label}: {int(row['n_liftoffs'])} lift-off(s) totalling "
+                         f"{row['liftoff_s']:.3g} s bridged in the measurement window")
+        if row.get("edge_fraction"):
+            lines.append(f"{label}: touch at the screen edge (clipped) for "
+                         f"{100 * row['edge_fraction']:.3g} % of the measurement window")
+    return lines
+
+
+def fit_findings(fits, parameters: tuple[str, ...], structure: str,
+                 include_failed: bool) -> list[str]:
+    """One line per run whose fit failed (:func:`bdft.models.classify_fits`: degenerate, or at
+    a bound with a low VAF), saying whether it is left out of the SA model, and per sound fit
+    with a parameter at a bound of the fit."""
+    lines = []
+    for row in fits.to_dict("records"):
+        label = _run_label(row)
+        if row["failed"]:
+            if not row["in_average"]:
+                fate = "left out of the SA model"
+            elif include_failed:
+                fate = "averaged into the SA model (fit.include_failed_in_averages)"
+            else:
+                fate = ("averaged into the SA model all the same: every run of the condition "
+                        "failed, there is no other estimate")
+            lines.append(f"{label}: fit failed: {row['failure']}: {fate}")
+            continue
+        bound = [p for p in parameters if str(row.get(f"at_bound_{p}", "")).lower() == "true"]
+        if bound:
+            lines.append(f"{label}: {', '.join(bound)} at a bound of the fit with VAF "
+                         f"{row['vaf']:.1f} % (kept in the SA model): the participant's "
+                         f"{', '.join(bound)} lies at or beyond the bound "
+                         f"(model.structures.{structure}.lower/upper), or a unit error "
+                         f"(see the plausibility checks)")
+    return lines
+
+
+def diagnostic_findings(checks) -> list[str]:
+    """One line per fired plausibility check (:func:`bdft.diagnostics.plausibility_diagnostics`)."""
+    return [f"{_run_label(row)}: {row['check']}: {row['likely_cause']}"
+            for row in checks.to_dict("records")]
+
+
+def write_outputs(out: Path, files: dict) -> None:
+    """Write ``files`` ({name: writer(path)}) into a temporary directory beside ``out``, then
+    move them into ``out`` (os.replace) once all are written: on an error nothing is left
+    behind (neither the files nor the directories made for them)."""
+    import os
+    import shutil
+    import tempfile
+
+    made = [d for d in (out, *out.parents) if not d.exists()]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name or 'out'}.", suffix=".tmp",
+                                    dir=out.parent))
+    try:
+        for name, write in files.items():
+            write(staging / name)
+        out.mkdir(exist_ok=True)
+        for name in files:
+            os.replace(staging / name, out / name)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        for directory in made:  # the deepest first
+            try:
+                directory.rmdir()
+            except OSError:
+                pass
+        raise
+    staging.rmdir()
 
 
 def cmd_identify(args) -> int:
     started = time.perf_counter()
-    from bdft import identification, io, models
+    import pandas as pd
+
+    from bdft import diagnostics, identification, io, models, participant
 
     config = load_config(args.config)
     settings = identification.IdentificationSettings.from_config(config)
     structure = settings.fit.structure
-    index = participant_run_index(args.raw_dir, args.participant, settings.session)
+    names = models.STRUCTURES[structure]
+    conditions = config["conditions"]
+    # the identification logs, checked as the workflow's validation checks them
+    index, windows = participant.read_identification_logs(
+        _participant_dir(args.raw_dir, args.participant), args.participant,
+        {k: config[k] for k in ("qc", "signals", "conditions")}, settings,
+        config["on_invalid_run"])
+    warnings = validation_findings(index)
     runs = identification.identification_runs(index, settings.session, settings.conditions)
     if runs.empty:
+        excluded = int((index["status"] != "ok").sum()) if len(index) else 0
+        why = f" ({excluded} excluded by the validation)" if excluded else ""
         raise UserError(f"{args.participant} has no identification runs (non-training pursuit "
-                        f"runs with motion) in {settings.session} of {args.raw_dir}")
+                        f"runs with motion) in {settings.session} of {args.raw_dir}{why}")
     t_fit = time.perf_counter()
-    _, fits = identification.identify_participant(runs, settings)
+    frf_table, fits = identification.identify_participant(runs, settings, windows=windows)
+    # the workflow's plausibility checks and its diagnosis (rules identify_batch, build_models)
+    fits = diagnostics.with_input_target_correlation(fits, windows)
+    reference = pd.read_csv(REPO / "resources" / "paper" / "appendix_b_parameters.tsv", sep="\t")
+    checks = participant.plausibility_checks(frf_table, fits, reference, config["diagnostics"],
+                                             conditions, structure)
+    flagged = diagnostics.diagnosed(checks, models.with_spec_parameters(fits, structure))
+    causes = diagnostics.causes(checks)
     # failed fits (degenerate, or at a bound with a low VAF) stay out of the SA model, as in
     # the workflow's build_models, unless the config includes them
     fit_config = config.get("fit", {})
-    fits = models.classify_fits(fits, models.STRUCTURES[structure],
-                                float(fit_config.get("low_vaf_pct", 70.0)),
-                                bool(fit_config.get("include_failed_in_averages", False)))
-    sa = models.subject_average(fits, models.STRUCTURES[structure])
-    out = Path(args.out or f"bdft-identify-{args.participant}")
-    out.mkdir(parents=True, exist_ok=True)
-    io.write_tsv(models.with_spec_parameters(fits, structure), out / "runs.tsv")
-    io.write_tsv(models.with_spec_parameters(sa, structure), out / "models.tsv")
+    include_failed = bool(fit_config.get("include_failed_in_averages", False))
+    fits = models.classify_fits(fits, names, float(fit_config.get("low_vaf_pct", 70.0)),
+                                include_failed)
+    sa = models.subject_average(fits, names)
+    sa, _ = models.mark_diagnosed(sa, flagged, names, exclude=False)
+    warnings += fit_findings(fits, names, structure, include_failed)
+    warnings += diagnostic_findings(checks)
+    warnings.sort(key=lambda line: line.split(":", 1)[0])  # by run, stable
+
+    files = {"runs.tsv": lambda path: io.write_tsv(models.with_spec_parameters(fits, structure),
+                                                   path),
+             "models.tsv": lambda path: io.write_tsv(models.with_spec_parameters(sa, structure),
+                                                     path)}
     for row in sa.to_dict("records"):
         cond = row["condition"]
         fs = sorted(set(fits.loc[fits["condition"] == cond, "sampling_frequency"]))
         if len(fs) != 1:
-            raise UserError(f"{args.participant} {cond}: runs logged at different rates {fs}")
-        spec = settings.conditions[cond]
+            raise UserError(f"{args.participant} {cond}: runs logged at different rates "
+                            f"{', '.join(f'{f:g}' for f in fs)} Hz (a model is realised at one "
+                            f"rate)")
+        spec = conditions[cond]
         doc = models.model_document("SA", args.participant, cond, structure, row, fs[0],
                                     spec["acceleration"], spec["input"])
         doc["n_runs"] = int(row["n_runs"])
-        models.write_model_document(doc, str(out / f"SA_{args.participant}_{cond}.json"))
+        doc["diagnosed"] = bool(row["diagnosed"])
+        doc["causes"] = causes.get((args.participant, cond), []) if doc["diagnosed"] else []
+        files[f"SA_{args.participant}_{cond}.json"] = \
+            lambda path, doc=doc: models.write_model_document(doc, str(path))
+    out = Path(args.out or f"bdft-identify-{args.participant}")
+    write_outputs(out, files)
     done = time.perf_counter()
+    for row in flagged.to_dict("records"):
+        warnings.append(
+            f"{row['participant_id']} {row['condition']}: diagnosed ({row['checks']} in "
+            f"{row['n_runs_diagnosed']} of {row['n_runs']} runs): {row['likely_cause']}; "
+            f"SA_{row['participant_id']}_{row['condition']}.json is written with "
+            f"\"diagnosed\": true and is not fit for a canceller")
+    for line in warnings:
+        print(f"bdft identify: warning: {line}", file=sys.stderr)
     for row in models.with_spec_parameters(sa, structure).to_dict("records"):
         vaf = fits.loc[fits["condition"] == row["condition"], "vaf"].median()
-        print(f"{args.participant} {row['condition']}: SA of {row['n_runs']} runs: "
+        left_out = (f" ({row['n_runs_left_out']} failed fit(s) left out)"
+                    if row["n_runs_left_out"] else "")
+        state = "; DIAGNOSED, not fit for a canceller" if row["diagnosed"] else ""
+        print(f"{args.participant} {row['condition']}: SA of {row['n_runs']} runs{left_out}: "
               f"G = {row['G']:.2f} mm/(m/s^2), omega = {row['omega']:.2f} rad/s, "
               f"zeta = {row['zeta']:.3f}, tau = {1000 * row['tau']:.1f} ms "
-              f"(median run VAF {vaf:.1f} %)")
+              f"(median run VAF {vaf:.1f} %){state}")
     print(f"wrote {out}/ ({len(sa)} SA models); {len(runs)} runs identified in "
           f"{done - t_fit:.2f} s, {done - started:.2f} s in all")
-    return 0
+    return EXIT_DIAGNOSED if len(flagged) else 0
 
 
 def _add_identify(subparsers) -> None:
     p = _subcommand(subparsers, "identify",
                     "identify one participant's SA models from their session-1 logs",
                     IDENTIFY_DESCRIPTION, raw_dir=COHORT_DIR_HELP, participant=True)
+    p.epilog = IDENTIFY_EPILOG
     p.add_argument("--out", metavar="DIR",
                    help="output directory (default: bdft-identify-PARTICIPANT)")
     _finish(p, cmd_identify)

@@ -218,3 +218,19 @@ def diagnosed(diagnostics: pd.DataFrame, fits: pd.DataFrame) -> pd.DataFrame:
     table["checks"] = [checks[tuple(r)] for r in table[keys].to_numpy()]
     table["likely_cause"] = [causes[tuple(r)] for r in table[keys].to_numpy()]
     return table[list(DIAGNOSED_COLUMNS)].sort_values(keys).reset_index(drop=True)
+
+
+def causes(diagnostics: pd.DataFrame) -> dict[tuple[str, str], list[str]]:
+    """{(participant_id, condition): its likely causes}: one per fired check, the check's most
+    frequent cause, the check that fired on the most runs first (ties: by name). What
+    ``bdft identify`` writes into the model document of a diagnosed condition."""
+    out: dict[tuple[str, str], list[str]] = {}
+    if diagnostics.empty:
+        return out
+    for (pid, condition), rows in diagnostics.groupby(["participant_id", "condition"], sort=True):
+        per_check = []
+        for check, fired in rows.groupby("check", sort=True):
+            n_runs = len(fired[["session", "run"]].drop_duplicates())
+            per_check.append((-n_runs, check, fired["likely_cause"].value_counts().index[0]))
+        out[(pid, condition)] = [cause for _, _, cause in sorted(per_check)]
+    return out

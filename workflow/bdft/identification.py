@@ -188,6 +188,16 @@ def identify_participants(
             for p, (records, frf_parts, summaries) in enumerate(prepared)]
 
 
+def check_window_duration(run: dict, duration: float, fs: float, measurement_time_s: float) -> None:
+    """A run's measurement window of ``duration`` s (its samples at ``fs`` Hz) lasts the
+    forcing functions' period T_m (``measurement_time_s``) to half a sample; else a
+    :class:`bdft.io.RunError` naming the log (a user's mistake, reported in one line)."""
+    if abs(duration - measurement_time_s) > 0.5 / fs:
+        raise io.RunError(run.get("log_path", "run"),
+                          f"measurement window of {duration:g} s, but the forcing functions "
+                          f"have period {measurement_time_s:g} s (signals.measurement_time_s)")
+
+
 def _run_frfs(runs: pd.DataFrame, windows, settings: IdentificationSettings):
     """The FRF of each row of ``runs`` from its windows: (records, per-line tables, summaries)."""
     bins = signals.disturbance_bins()
@@ -199,11 +209,7 @@ def _run_frfs(runs: pd.DataFrame, windows, settings: IdentificationSettings):
                         for c in WINDOW_COLUMNS)
         fs = float(run["sampling_frequency"])
         duration = u.size / fs
-        if abs(duration - settings.measurement_time_s) > 0.5 / fs:
-            raise ValueError(
-                f"{run.get('log_path', 'run')}: measurement window of {duration:g} s, but the "
-                f"forcing functions have period {settings.measurement_time_s:g} s"
-            )
+        check_window_duration(run, duration, fs, settings.measurement_time_s)
         excluded = forcing
         if settings.remnant_skip_target_harmonics:
             axis = str(run["target"])[-1]  # target_y / target_z

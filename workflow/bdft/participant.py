@@ -40,6 +40,78 @@ def write_npz(path, arrays) -> None:
         np.savez(fh, **arrays)
 
 
+def identification_log_selector(session: str, conditions: dict):
+    """``select(run)`` for :func:`bdft.io.validate_participant_runs`: whether a run (a row of
+    :func:`bdft.io.list_participant_runs`) is a log the identification reads: a pursuit run of
+    ``session`` on a condition's motion axis, not a training run (its sidecar says; a sidecar
+    that cannot be read is checked, so that the check names the problem)."""
+    axes = {spec["motion_axis"] for spec in conditions.values()}
+
+    def identification_log(run) -> bool:
+        if run["session"] != session or run["task"] != "pursuit" or run["axis"] not in axes:
+            return False
+        try:
+            return not bool(io.read_sidecar(run["sidecar_path"]).get("Training"))
+        except Exception:  # noqa: BLE001 - any problem is the validation's to report
+            return True
+
+    return identification_log
+
+
+def read_identification_logs(participant_dir, participant: str, qc_settings: dict,
+                             settings: identification.IdentificationSettings,
+                             on_invalid: str) -> tuple[pd.DataFrame, dict]:
+    """(run index, measurement windows) of the logs one participant's identification reads.
+
+    Each log the identification reads (:func:`identification_log_selector`) is checked as the
+    validation checks it (:func:`bdft.io.validate_participant_runs`; ``qc_settings``: the
+    config sections qc, signals and conditions; ``on_invalid``: config ``on_invalid_run``, a
+    faulty run raises :class:`bdft.io.RunError` or is excluded), and of each valid one the
+    windows of :func:`bdft.identification.run_identification_windows` are kept, so each log is
+    read once. Rule identify_batch and ``bdft identify``.
+    """
+    conditions = qc_settings["conditions"]
+    windows: dict = {}
+
+    def keep(row, run_log):
+        windows.update(identification.run_identification_windows(row, run_log, settings.session,
+                                                                 conditions))
+
+    index = io.validate_participant_runs(
+        participant_dir, participant, qc_settings, on_invalid=on_invalid, on_valid=keep,
+        select=identification_log_selector(settings.session, conditions))
+    return index, windows
+
+
+def as_written(table: pd.DataFrame) -> pd.DataFrame:
+    """``table`` as the workflow's TSV holds it (:func:`bdft.io.write_tsv`: 10 significant
+    digits) and reads it back (participant_id and session as text)."""
+    from io import StringIO
+
+    text = StringIO()
+    io.write_tsv(table, text)
+    text.seek(0)
+    return pd.read_csv(text, sep="\t", dtype={"participant_id": str, "session": str})
+
+
+def plausibility_checks(frf_table: pd.DataFrame, fits: pd.DataFrame, reference: pd.DataFrame,
+                        settings: dict, conditions: dict, structure: str) -> pd.DataFrame:
+    """The plausibility checks (:func:`bdft.diagnostics.plausibility_diagnostics`) of one
+    participant's identified runs, on the tables as written (10 significant digits), as the
+    cohort's tables hold them: one row per fired check (diagnostics.tsv).
+
+    ``frf_table``, ``fits``: of :func:`bdft.identification.identify_participant`, the fits
+    with ``input_target_correlation`` (:func:`bdft.diagnostics.with_input_target_correlation`);
+    ``reference``: the thesis' Appendix B; ``settings``: config ``diagnostics``;
+    ``conditions``: config ``conditions``; ``structure``: the model structure.
+    """
+    if not (len(fits) and len(frf_table)):
+        return pd.DataFrame(columns=list(diagnostics.DIAGNOSTIC_COLUMNS))
+    return diagnostics.plausibility_diagnostics(
+        models.with_spec_parameters(as_written(fits), structure), as_written(frf_table), None,
+        reference, dict(settings), dict(conditions))
+
+
 def identify_batch(participants: list[str], params, directory, appendix_b: str, log) -> None:
     """The identification of ``participants`` (e.g. ``["sub-01", "sub-02"]``) into
     ``directory``: per participant its FRF lines, fits and plausibility checks
@@ -58,32 +130,12 @@ def identify_batch(participants: list[str], params, directory, appendix_b: str, 
     conditions = params["conditions"]
     qc_settings = {"qc": params["qc"], "signals": params["signals"], "conditions": conditions}
 
-    axes = {spec["motion_axis"] for spec in conditions.values()}
-
-    def identification_log(run):
-        """A log the identification reads: a pursuit run of the identification session on a
-        condition's motion axis, not a training run (its sidecar says; a sidecar that cannot
-        be read is checked, so that the check names the problem)."""
-        if (run["session"] != settings.session or run["task"] != "pursuit"
-                or run["axis"] not in axes):
-            return False
-        try:
-            return not bool(io.read_sidecar(run["sidecar_path"]).get("Training"))
-        except Exception:  # noqa: BLE001 - any problem is the validation's to report
-            return True
-
     started = time.perf_counter()
     prepared = []
     for participant in participants:
-        windows: dict = {}
-
-        def keep(row, run_log, windows=windows):
-            windows.update(identification.run_identification_windows(row, run_log, settings.session,
-                                                          conditions))
-
-        index = io.validate_participant_runs(
-            os.path.join(params["raw_dir"], participant), participant, qc_settings,
-            on_invalid=params["on_invalid_run"], on_valid=keep, select=identification_log)
+        index, windows = read_identification_logs(
+            os.path.join(params["raw_dir"], participant), participant, qc_settings, settings,
+            params["on_invalid_run"])
         excluded = index["status"] == "excluded"
         for run in index[excluded].itertuples() if excluded.any() else ():
             log.warning("%s: excluded %s run %02d: %s: %s", participant, run.session, run.run,
@@ -102,7 +154,6 @@ def identify_batch(participants: list[str], params, directory, appendix_b: str, 
 
     os.makedirs(directory, exist_ok=True)
     reference = pd.read_csv(appendix_b, sep="\t")
-    dtypes = {"participant_id": str, "session": str}
     for participant, (_, windows), (frf_table, fits) in zip(participants, prepared, identified,
                                                             strict=True):
         paths = identification_paths(directory, participant)
@@ -110,15 +161,9 @@ def identify_batch(participants: list[str], params, directory, appendix_b: str, 
         fits = diagnostics.with_input_target_correlation(fits, windows)
         io.write_tsv(frf_table, paths["frf"])
         io.write_tsv(fits, paths["fits"])
-        # plausibility checks of every run (flipped axis, unit error, clock offset), on the
-        # tables as written (10 significant digits), as the cohort's tables hold them
-        checks = pd.DataFrame(columns=list(diagnostics.DIAGNOSTIC_COLUMNS))
-        if len(fits) and len(frf_table):
-            checked, lines = (pd.read_csv(paths[k], sep="\t", dtype=dtypes)
-                              for k in ("fits", "frf"))
-            checks = diagnostics.plausibility_diagnostics(
-                models.with_spec_parameters(checked, settings.fit.structure), lines, None,
-                reference, dict(params["diagnostics"]), dict(conditions))
+        # plausibility checks of every run (flipped axis, unit error, clock offset)
+        checks = plausibility_checks(frf_table, fits, reference, params["diagnostics"],
+                                     conditions, settings.fit.structure)
         io.write_tsv(checks, paths["diagnostics"])
         log.info("%s: %d runs identified, %d plausibility checks fired", participant, len(fits),
                  len(checks))
