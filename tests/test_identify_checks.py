@@ -223,3 +223,20 @@ def test_help_documents_the_exit_status(capsys):
     assert "exit status:" in text
     for status in ("0  the models are written", "2  a user error", "3  the models are written"):
         assert status in text
+
+
+def test_excluded_run_is_named_with_its_reason(clean_raw, tmp_path, capsys):
+    """With on_invalid_run: exclude, a run the validation refuses is left out, as the
+    workflow leaves it out, and the warning names it and why."""
+    raw = _copy(clean_raw, tmp_path)
+    _rate_contradicts(raw)
+    (tmp_path / "exclude.yaml").write_text("on_invalid_run: exclude\n")
+    out = tmp_path / "out"
+    status, said, err = _identify(raw, out, capsys, "--config", str(tmp_path / "exclude.yaml"))
+    assert status == 0, err
+    excluded = [x for x in err.splitlines() if "excluded" in x]
+    assert len(excluded) == 1 and "run 12 HOR: excluded (on_invalid_run: exclude): " in excluded[0]
+    assert excluded[0].endswith("not at the sidecar's SamplingFrequency of 50 Hz")
+    runs = pd.read_csv(out / "runs.tsv", sep="\t")
+    assert sorted(runs.loc[runs["condition"] == "HOR", "run"]) == [10]
+    assert _document(out, "HOR")["n_runs"] == 1
