@@ -19,7 +19,7 @@ import time
 import numpy as np
 import pandas as pd
 
-from bdft import cancel, diagnostics, identification, io, models
+from bdft import diagnostics, identification, io, models
 from bdft.runtime import IDENTIFICATION_KINDS, PARTICIPANT_FILES
 
 #: The tables of one participant in an identification batch's directory (rule identify_batch):
@@ -176,6 +176,10 @@ def analyse_participant(participant: str, params, outputs, log) -> None:
     conditions, sessions, step, identification, averaging, svg); ``outputs``: the paths to
     write (keys index, evaluation and bode_<condition>); ``log``: a logger.
     """
+    # the evaluation features' module only here: bdft identify, which reads and checks the
+    # identification logs with this module, does not pay its import
+    from bdft import cancel
+
     settings = identification.IdentificationSettings.from_config(params["identification"])
     sessions, conditions, step = params["sessions"], params["conditions"], params["step"]
     windows, features, arrays = {}, [], {}
