@@ -118,6 +118,22 @@ def test_discrete_matches_continuous(structure, params, fs):
     assert np.sqrt(np.mean((y - y_exact) ** 2)) < 0.005 * np.std(y_exact)
 
 
+def test_freqz_is_scipys_bit_for_bit():
+    """The realisation's frequency response without scipy.signal (its import is half of
+    `bdft identify`'s run): equal to scipy.signal.freqz, bit for bit, so the model documents'
+    recorded errors are unchanged."""
+    from scipy import signal
+
+    rng = np.random.default_rng(22)
+    for _ in range(200):
+        b = rng.normal(size=rng.integers(1, 6)) * 10.0 ** rng.uniform(-3, 3)
+        a = np.concatenate([[1.0], rng.normal(size=rng.integers(0, 3))])
+        w = rng.uniform(0.0, np.pi, size=rng.integers(1, 250))
+        expected = signal.freqz(list(b), list(a), worN=w)[1]
+        got = models._freqz(b, a, w)
+        assert got.dtype == expected.dtype and np.array_equal(got, expected)
+
+
 def test_old_tustin_export_missed_the_band_at_50_hz():
     """Why the export changed: the plain bilinear map of Eq. 4 at 50 Hz is > 0.5 % off at the
     top line (frequency warping), the fitted realisation is not."""

@@ -311,13 +311,29 @@ def discretise(structure: str, params, sampling_frequency_hz: float,
     return realisation
 
 
+def _freqz(b, a, w: np.ndarray) -> np.ndarray:
+    """B(e^{jw}) / A(e^{jw}) at ``w`` [rad/sample] for taps ``b``, ``a`` in ascending powers of
+    z^-1: ``scipy.signal.freqz(b, a, worN=w)[1]`` bit for bit (the same Horner evaluation in
+    z^-1 and scaling of w; tested), written out so that the between-sessions command does not
+    pay scipy.signal's import time (half its run)."""
+    w = 2 * np.pi * np.atleast_1d(np.asarray(w, dtype=np.result_type(b, a))) / (2 * np.pi)
+    zm1 = np.exp(-1j * w)
+
+    def horner(c):
+        c = np.atleast_1d(np.asarray(c))
+        c0 = np.broadcast_to(np.asarray(c[-1], dtype=np.result_type(c, zm1)), zm1.shape)
+        for i in range(2, c.shape[0] + 1):
+            c0 = c[-i] + c0 * zm1
+        return c0
+
+    return horner(b) / horner(a)
+
+
 def discrete_frequency_response(realisation: dict, omega: np.ndarray) -> np.ndarray:
     """Frequency response of a realisation from :func:`discretise` at ``omega`` [rad/s]."""
-    from scipy import signal
-
     fs = realisation["sampling_frequency_hz"]
     w = np.asarray(omega, dtype=float) / fs
-    _, h = signal.freqz(realisation["b"], realisation["a"], worN=w)
+    h = _freqz(np.asarray(realisation["b"]), np.asarray(realisation["a"]), w)
     return h * np.exp(-1j * w * realisation["delay_samples"])
 
 
