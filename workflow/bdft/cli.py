@@ -6,7 +6,9 @@
 
 A mistake of the user (a participant or run that is not there, a missing directory, an invalid
 config or argument) is reported in one line on stderr with exit status 2; ``--debug`` shows the
-traceback instead. Anything else is a bug and keeps its traceback.
+traceback instead. Anything else is a bug and keeps its traceback. ``bdft identify`` exits with
+status 3 when it has written a model that the workflow's plausibility checks diagnose (not fit
+for a canceller).
 """
 
 from __future__ import annotations
