@@ -208,6 +208,33 @@ def diagnostic_findings(checks) -> list[str]:
             for row in checks.to_dict("records")]
 
 
+def sa_documents(participant: str, sa, fits, causes: dict, conditions: dict,
+                 structure: str) -> dict[str, dict]:
+    """{file name: model document} of each SA model of ``sa`` (with ``diagnosed``,
+    :func:`bdft.models.mark_diagnosed`): :func:`bdft.models.model_document` at the rate of the
+    condition's runs (a user error if they were logged at different rates), with ``n_runs``,
+    ``diagnosed`` and, of a diagnosed condition, its ``causes``
+    (:func:`bdft.diagnostics.causes`)."""
+    from bdft import models
+
+    documents = {}
+    for row in sa.to_dict("records"):
+        cond = row["condition"]
+        fs = sorted(set(fits.loc[fits["condition"] == cond, "sampling_frequency"]))
+        if len(fs) != 1:
+            raise UserError(f"{participant} {cond}: runs logged at different rates "
+                            f"{', '.join(f'{f:g}' for f in fs)} Hz (a model is realised at one "
+                            f"rate)")
+        spec = conditions[cond]
+        doc = models.model_document("SA", participant, cond, structure, row, fs[0],
+                                    spec["acceleration"], spec["input"])
+        doc["n_runs"] = int(row["n_runs"])
+        doc["diagnosed"] = bool(row["diagnosed"])
+        doc["causes"] = causes.get((participant, cond), []) if doc["diagnosed"] else []
+        documents[f"SA_{participant}_{cond}.json"] = doc
+    return documents
+
+
 def write_outputs(out: Path, files: dict) -> None:
     """Write ``files`` ({name: writer(path)}) into a temporary directory beside ``out``, then
     move them into ``out`` (os.replace) once all are written: on an error nothing is left
@@ -285,21 +312,9 @@ def cmd_identify(args) -> int:
                                                    path),
              "models.tsv": lambda path: io.write_tsv(models.with_spec_parameters(sa, structure),
                                                      path)}
-    for row in sa.to_dict("records"):
-        cond = row["condition"]
-        fs = sorted(set(fits.loc[fits["condition"] == cond, "sampling_frequency"]))
-        if len(fs) != 1:
-            raise UserError(f"{args.participant} {cond}: runs logged at different rates "
-                            f"{', '.join(f'{f:g}' for f in fs)} Hz (a model is realised at one "
-                            f"rate)")
-        spec = conditions[cond]
-        doc = models.model_document("SA", args.participant, cond, structure, row, fs[0],
-                                    spec["acceleration"], spec["input"])
-        doc["n_runs"] = int(row["n_runs"])
-        doc["diagnosed"] = bool(row["diagnosed"])
-        doc["causes"] = causes.get((args.participant, cond), []) if doc["diagnosed"] else []
-        files[f"SA_{args.participant}_{cond}.json"] = \
-            lambda path, doc=doc: models.write_model_document(doc, str(path))
+    for name, doc in sa_documents(args.participant, sa, fits, causes, conditions,
+                                  structure).items():
+        files[name] = lambda path, doc=doc: models.write_model_document(doc, str(path))
     out = Path(args.out or f"bdft-identify-{args.participant}")
     write_outputs(out, files)
     done = time.perf_counter()
