@@ -43,12 +43,14 @@ ANTHROPOMETRICS = ("height_cm", "weight_kg", "bmi")
 MODELS = ("SA", "OSFA")
 #: Pearson r with a Fisher-z CI needs n > 3 (standard error 1/sqrt(n - 3)).
 MIN_N_CORRELATION = 4
-#: Fewest participants for a test, a bootstrap CI or the mixed model.
+#: Fewest participants for a test, a bootstrap CI or the mixed model: the default of config
+#: ``hypotheses.min_participants`` (the ``min_n`` of the tests below).
 MIN_N_TEST = 3
 #: Previous H3 rule only (column ``verdict_previous_rule``): the pursuit cancellation counted as
-#: "large" when its median reduction (Eq. 6) was at least this [%].
+#: "large" when its median reduction (Eq. 6) was at least this [%] (default of config
+#: ``hypotheses.h3_large_reduction_pct``).
 PURSUIT_LARGE_REDUCTION_PCT = 50.0
-#: H1 margin delta [percentage points]: accepted when the one-sided 95 % lower confidence bound
+#: H1 margin delta [percentage points] (default of config ``hypotheses.h1_margin_pp``): accepted when the one-sided 95 % lower confidence bound
 #: of the median reduction is at least expected - delta. Default 4 pp: the 88 % expectation is
 #: the mean SA VAF of Mobertz' data (87.87 %, SD 3.92 % across subjects, Part I III.B), which the
 #: thesis calls "close to 88 %"; a median within one between-subject SD of it is "close".
@@ -282,16 +284,17 @@ def correlation_table(
 
 
 def bootstrap_ci(sample, statistic: Callable = np.median, n_resamples: int = 5000,
-                 seed: int = 1, confidence: float = 0.95) -> tuple[float, float, str]:
+                 seed: int = 1, confidence: float = 0.95,
+                 min_n: int = MIN_N_TEST) -> tuple[float, float, str]:
     """Percentile bootstrap CI of ``statistic`` of one sample (scipy.stats.bootstrap, seeded).
 
     The percentile method is used because BCa's jackknife acceleration is unreliable for the
-    median of small samples. Returns (low, high, reason).
+    median of small samples. Returns (low, high, reason); none with fewer than ``min_n`` values.
     """
     x = np.asarray(sample, dtype=float)
     x = x[~np.isnan(x)]
-    if x.size < MIN_N_TEST:
-        return np.nan, np.nan, f"n = {x.size} < {MIN_N_TEST}: no bootstrap CI"
+    if x.size < min_n:
+        return np.nan, np.nan, f"n = {x.size} < {min_n}: no bootstrap CI"
     if np.ptp(x) == 0:
         value = float(statistic(x))
         return value, value, "all values equal"
@@ -300,8 +303,9 @@ def bootstrap_ci(sample, statistic: Callable = np.median, n_resamples: int = 500
     return float(res.confidence_interval.low), float(res.confidence_interval.high), ""
 
 
-def signed_rank(differences, alternative: str) -> dict:
-    """Wilcoxon signed-rank test of ``differences`` against 0 (scipy.stats.wilcoxon).
+def signed_rank(differences, alternative: str, min_n: int = MIN_N_TEST) -> dict:
+    """Wilcoxon signed-rank test of ``differences`` against 0 (scipy.stats.wilcoxon); not
+    tested (``reason``) with fewer than ``min_n`` values.
 
     Zero differences are dropped (zero_method "wilcox"). Also checks the assumptions: the
     Shapiro-Wilk p of the differences (normality, to say whether a t-test would also have been
@@ -312,8 +316,8 @@ def signed_rank(differences, alternative: str) -> dict:
     d = d[~np.isnan(d)]
     out = {"statistic": np.nan, "p_value": np.nan, "n": int(d.size), "shapiro_p": np.nan,
            "sign_test_p": np.nan, "assumptions": "", "reason": ""}
-    if d.size < MIN_N_TEST:
-        out["reason"] = f"n = {d.size} < {MIN_N_TEST}: not tested"
+    if d.size < min_n:
+        out["reason"] = f"n = {d.size} < {min_n}: not tested"
         return out
     if np.all(d == 0):
         out["reason"] = "all differences are zero"
@@ -395,7 +399,8 @@ def pursuit_means(pursuit: pd.DataFrame, models: Sequence[str] = MODELS) -> pd.D
     return participant_means(table, "reduction_pct", ["condition", "model", "participant_id"])
 
 
-def median_sign_test(x, threshold: float, confidence: float = 0.95) -> dict:
+def median_sign_test(x, threshold: float, confidence: float = 0.95,
+                     min_n: int = MIN_N_TEST) -> dict:
     """One-sided sign test that the median of ``x`` exceeds ``threshold``, with the one-sided
     lower confidence bound of the median (``scipy.stats.quantile_test``, p = 0.5, alternative
     "greater": an order statistic of x, exact binomial coverage >= ``confidence``).
@@ -407,8 +412,8 @@ def median_sign_test(x, threshold: float, confidence: float = 0.95) -> dict:
     x = np.asarray(x, dtype=float)
     x = x[~np.isnan(x)]
     out = {"lower": np.nan, "p_value": np.nan, "n": int(x.size), "reason": ""}
-    if x.size < MIN_N_TEST:
-        out["reason"] = f"n = {x.size} < {MIN_N_TEST}: not tested"
+    if x.size < min_n:
+        out["reason"] = f"n = {x.size} < {min_n}: not tested"
         return out
     res = _scipy_stats().quantile_test(x, q=threshold, p=0.5, alternative="greater")
     out["lower"] = float(res.confidence_interval(confidence).low)
@@ -427,7 +432,7 @@ def _h1_previous_verdict(median, test, expected_pct, alpha) -> str:
 
 def h1_rows(means: pd.DataFrame, conditions: Sequence[str], expected_pct: float = 88.0,
             alpha: float = 0.05, n_bootstrap: int = 5000, seed: int = 1,
-            margin_pp: float = H1_MARGIN_PP) -> list[dict]:
+            margin_pp: float = H1_MARGIN_PP, min_n: int = MIN_N_TEST) -> list[dict]:
     """H1: the pursuit-task cancellation reaches the expected reduction (88 %, Part I III.G).
 
     Per condition and model: the median of the per-participant mean reductions (Eq. 6), its
@@ -448,9 +453,9 @@ def h1_rows(means: pd.DataFrame, conditions: Sequence[str], expected_pct: float 
             x = means.loc[(means["condition"] == condition) & (means["model"] == model),
                           "reduction_pct"].to_numpy(float)
             median = float(np.median(x)) if x.size else np.nan
-            low, high, ci_reason = bootstrap_ci(x, np.median, n_bootstrap, seed)
-            test = signed_rank(x - expected_pct, "less")
-            sign = median_sign_test(x, threshold, 1.0 - alpha)
+            low, high, ci_reason = bootstrap_ci(x, np.median, n_bootstrap, seed, min_n=min_n)
+            test = signed_rank(x - expected_pct, "less", min_n)
+            sign = median_sign_test(x, threshold, 1.0 - alpha, min_n)
             if sign["reason"]:
                 verdict, rule = NOT_TESTED, sign["reason"]
             elif sign["lower"] >= threshold:
@@ -495,7 +500,8 @@ def paired(means: pd.DataFrame, value: str, key: str, a: str, b: str) -> pd.Data
     return wide[[a, b]].dropna().reset_index().sort_values("participant_id")
 
 
-def mixed_model(means: pd.DataFrame, conditions: Sequence[str]) -> dict:
+def mixed_model(means: pd.DataFrame, conditions: Sequence[str],
+                min_n: int = MIN_N_TEST) -> dict:
     """Linear mixed model reduction_pct ~ model * condition + (1 | participant) (statsmodels, REML).
 
     Reference levels: model OSFA, the first condition. Returns the fitted terms, the SA - OSFA
@@ -513,8 +519,8 @@ def mixed_model(means: pd.DataFrame, conditions: Sequence[str]) -> dict:
     out = {"terms": pd.DataFrame(), "contrasts": {}, "between_var": np.nan,
            "within_var": np.nan, "converged": False, "n_obs": int(len(data)),
            "n_groups": n_groups, "reason": ""}
-    if n_groups < MIN_N_TEST:
-        out["reason"] = f"{n_groups} participants < {MIN_N_TEST}: mixed model not fitted"
+    if n_groups < min_n:
+        out["reason"] = f"{n_groups} participants < {min_n}: mixed model not fitted"
         return out
     levels = [c for c in conditions if c in set(data["condition"])]
     data["model"] = pd.Categorical(data["model"], categories=["OSFA", "SA"])
@@ -586,7 +592,7 @@ def mixed_model_table(fit: dict) -> pd.DataFrame:
 
 
 def participant_bootstrap_mean(differences, n_resamples: int = 5000, seed: int = 1,
-                               alpha: float = 0.05) -> dict:
+                               alpha: float = 0.05, min_n: int = MIN_N_TEST) -> dict:
     """Participant-level bootstrap of the mean SA - OSFA difference [percentage points].
 
     ``differences``: one value per participant (their mean over conditions of SA - OSFA).
@@ -600,8 +606,8 @@ def participant_bootstrap_mean(differences, n_resamples: int = 5000, seed: int =
     d = d[~np.isnan(d)]
     out = {"estimate": float(np.mean(d)) if d.size else np.nan, "lower": np.nan,
            "ci_low": np.nan, "ci_high": np.nan, "p_value": np.nan, "n": int(d.size), "reason": ""}
-    if d.size < MIN_N_TEST:
-        out["reason"] = f"n = {d.size} < {MIN_N_TEST}: no bootstrap"
+    if d.size < min_n:
+        out["reason"] = f"n = {d.size} < {min_n}: no bootstrap"
         return out
     if np.ptp(d) == 0:
         out.update(lower=float(d[0]), ci_low=float(d[0]), ci_high=float(d[0]),
@@ -638,7 +644,7 @@ def _h2_previous_verdict(rows, worse_all, fit, alpha) -> tuple[str, str]:
 
 
 def h2_rows(means: pd.DataFrame, conditions: Sequence[str], fit: dict, alpha: float = 0.05,
-            n_bootstrap: int = 5000, seed: int = 1) -> list[dict]:
+            n_bootstrap: int = 5000, seed: int = 1, min_n: int = MIN_N_TEST) -> list[dict]:
     """H2: individualised (SA) models cancel better than the one-size-fits-all (OSFA) model.
 
     Per condition (primary test): paired one-sided Wilcoxon signed-rank test of SA - OSFA
@@ -664,8 +670,8 @@ def h2_rows(means: pd.DataFrame, conditions: Sequence[str], fit: dict, alpha: fl
                        "SA", "OSFA")
         d = (pairs["SA"] - pairs["OSFA"]).to_numpy(float)
         per_pid.append(pd.Series(d, index=pairs["participant_id"].to_numpy(), name=condition))
-        test = signed_rank(d, "greater")
-        low, high, ci_reason = bootstrap_ci(d, np.median, n_bootstrap, seed)
+        test = signed_rank(d, "greater", min_n)
+        low, high, ci_reason = bootstrap_ci(d, np.median, n_bootstrap, seed, min_n=min_n)
         worse_pairs = [(pid, diff) for pid, diff in zip(pairs["participant_id"], d, strict=True)
                        if diff < 0]
         worse = [f"{pid} ({diff:+.1f} pp)" for pid, diff in worse_pairs]
@@ -693,7 +699,7 @@ def h2_rows(means: pd.DataFrame, conditions: Sequence[str], fit: dict, alpha: fl
         r["verdict_changed"] = r["verdict"] != r["verdict_previous_rule"]
     significant = [r["verdict"] == "accepted" for r in rows]
     pooled_d = pd.concat(per_pid, axis=1).mean(axis=1) if per_pid else pd.Series(dtype=float)
-    boot = participant_bootstrap_mean(pooled_d.to_numpy(float), n_bootstrap, seed, alpha)
+    boot = participant_bootstrap_mean(pooled_d.to_numpy(float), n_bootstrap, seed, alpha, min_n)
     overall_better = bool(np.isfinite(boot["lower"]) and boot["lower"] > 0)
     if any(r["verdict"] == NOT_TESTED for r in rows) or (boot["reason"] and
                                                           "equal" not in boot["reason"]):
@@ -745,7 +751,7 @@ at most this much of Eq. 6 against SA (issue 15's tolerance for "as good as").""
 
 def h2b_rows(means: pd.DataFrame, conditions: Sequence[str], alpha: float = 0.05,
              margin_pp: float = H2B_MARGIN_PP, n_bootstrap: int = 5000,
-             seed: int = 1) -> list[dict]:
+             seed: int = 1, min_n: int = MIN_N_TEST) -> list[dict]:
     """H2b: the partially pooled (PP) models cancel at least as well as the SA models.
 
     The same kind of test as H2 (:func:`h2_rows`), as a non-inferiority test: per condition a
@@ -766,9 +772,9 @@ def h2b_rows(means: pd.DataFrame, conditions: Sequence[str], alpha: float = 0.05
         pairs = paired(means[means["condition"] == condition], "reduction_pct", "model",
                        "PP", "SA")
         d = (pairs["PP"] - pairs["SA"]).to_numpy(float)
-        test = signed_rank(d + margin_pp, "greater")
-        superiority = signed_rank(d, "greater")
-        low, high, ci_reason = bootstrap_ci(d, np.median, n_bootstrap, seed)
+        test = signed_rank(d + margin_pp, "greater", min_n)
+        superiority = signed_rank(d, "greater", min_n)
+        low, high, ci_reason = bootstrap_ci(d, np.median, n_bootstrap, seed, min_n=min_n)
         worse = [f"{pid} ({diff:+.1f} pp)" for pid, diff in
                  zip(pairs["participant_id"], d, strict=True) if diff < -margin_pp]
         verdict = NOT_TESTED if test["reason"] else ""  # decided below, on the Holm p
@@ -841,7 +847,7 @@ def _h3_previous_verdict(test, low, high, pursuit_median, large_pct) -> str:
 def h3_rows(steps: pd.DataFrame, pursuit: pd.DataFrame, conditions: Sequence[str],
             alpha: float = 0.05, n_bootstrap: int = 5000, seed: int = 1,
             large_pct: float = PURSUIT_LARGE_REDUCTION_PCT, hypothesis: str = "H3",
-            sd_definition: str = "") -> list[dict]:
+            sd_definition: str = "", min_n: int = MIN_N_TEST) -> list[dict]:
     """H3: model cancellation is ineffective on the step task compared with the pursuit task.
 
     Per condition and model, two one-sided tests on per-participant means:
@@ -868,13 +874,13 @@ def h3_rows(steps: pd.DataFrame, pursuit: pd.DataFrame, conditions: Sequence[str
             pairs = paired(cond, "sd_mm", "cancellation", model, "off")
             ratio = (pairs[model] / pairs["off"]).to_numpy(float)
             diff = (pairs[model] - pairs["off"]).to_numpy(float)
-            test = signed_rank(diff, "two-sided")
-            step_test = signed_rank(diff, "less")
-            low, high, ci_reason = bootstrap_ci(ratio, np.median, n_bootstrap, seed)
+            test = signed_rank(diff, "two-sided", min_n)
+            step_test = signed_rank(diff, "less", min_n)
+            low, high, ci_reason = bootstrap_ci(ratio, np.median, n_bootstrap, seed, min_n=min_n)
             pursuit_x = pursuit.loc[(pursuit["condition"] == condition)
                                     & (pursuit["model"] == model), "reduction_pct"].to_numpy(float)
             pursuit_median = float(np.median(pursuit_x)) if pursuit_x.size else np.nan
-            pursuit_test = signed_rank(pursuit_x, "greater")
+            pursuit_test = signed_rank(pursuit_x, "greater", min_n)
             if step_test["reason"] or pursuit_test["reason"]:
                 verdict = NOT_TESTED
             elif step_test["p_value"] < alpha:
@@ -943,11 +949,17 @@ def evaluate_hypotheses(pursuit: pd.DataFrame | None, steps: pd.DataFrame | None
                         conditions: Sequence[str], expected_pct: float = 88.0, alpha: float = 0.05,
                         n_bootstrap: int = 5000, seed: int = 1, margin_pp: float = H1_MARGIN_PP,
                         h2b_margin_pp: float = H2B_MARGIN_PP,
+                        large_pct: float = PURSUIT_LARGE_REDUCTION_PCT,
+                        min_n: int = MIN_N_TEST,
                         ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """H1-H3 from the pursuit and step tables (spec section 4); returns (hypotheses, mixed model).
 
-    ``margin_pp``: H1's delta (config ``stats.h1_margin_pp``); ``h2b_margin_pp``: H2b's
-    non-inferiority margin (config ``stats.h2b_margin_pp``). H3 is decided on the configured
+    The thresholds and margins are the config's ``hypotheses`` section (the thesis' values by
+    default): ``expected_pct`` H1's expected reduction (``h1_expected_reduction_pct``),
+    ``margin_pp`` H1's delta (``h1_margin_pp``), ``h2b_margin_pp`` H2b's non-inferiority
+    margin, ``large_pct`` the withdrawn H3 rule's "large" pursuit reduction
+    (``h3_large_reduction_pct``) and ``min_n`` the fewest participants of a test
+    (``min_participants``: with fewer, "not tested"). H3 is decided on the configured
     endpoint SD (``sd_mm``); when ``steps`` carries both definitions (``sd_pooled_mm``,
     ``sd_within_mm``), the rows "H3 (SD pooled)" and "H3 (SD within-window)" repeat the test
     on each. Without evaluation data (``pursuit`` or ``steps`` None) every row is "not tested".
@@ -960,17 +972,19 @@ def evaluate_hypotheses(pursuit: pd.DataFrame | None, steps: pd.DataFrame | None
         rows = not_tested_rows(conditions, reason) + h2b_not_tested_rows(conditions, reason)
         return hypotheses_table(rows), mixed_model_table(empty)
     means = pursuit_means(pursuit)
-    fit = mixed_model(means, conditions)
-    rows = h1_rows(means, conditions, expected_pct, alpha, n_bootstrap, seed, margin_pp)
-    rows += h2_rows(means, conditions, fit, alpha, n_bootstrap, seed)
-    rows += h3_rows(step_means(steps), means, conditions, alpha, n_bootstrap, seed)
+    fit = mixed_model(means, conditions, min_n)
+    rows = h1_rows(means, conditions, expected_pct, alpha, n_bootstrap, seed, margin_pp, min_n)
+    rows += h2_rows(means, conditions, fit, alpha, n_bootstrap, seed, min_n)
+    rows += h3_rows(step_means(steps), means, conditions, alpha, n_bootstrap, seed, large_pct,
+                    min_n=min_n)
     for column, label in (("sd_pooled_mm", "pooled"), ("sd_within_mm", "within-window")):
         if column in steps:
             rows += h3_rows(step_means(steps, column), means, conditions, alpha, n_bootstrap,
-                            seed, hypothesis=f"H3 (SD {label})", sd_definition=label)
+                            seed, large_pct, hypothesis=f"H3 (SD {label})",
+                            sd_definition=label, min_n=min_n)
     if (pursuit["model"] == "PP").any():
         rows += h2b_rows(pursuit_means(pursuit, ("SA", "PP")), conditions, alpha,
-                         h2b_margin_pp, n_bootstrap, seed)
+                         h2b_margin_pp, n_bootstrap, seed, min_n)
     else:
         rows += h2b_not_tested_rows(conditions, "no PP model in cancellation/pursuit.tsv")
     return hypotheses_table(rows), mixed_model_table(fit)

@@ -398,7 +398,7 @@ def report_config(wildcards):
 def report_settings(cohort):
     """The config keys the report shows, in the shape of the config (bdft.report.ReportContext):
     the cohort's source, the conditions (order), the model structure and its fit limits, the
-    VAF and bound thresholds of the fit, the H1 threshold and alpha, on_invalid_run."""
+    VAF and bound thresholds of the fit, alpha and the hypotheses' thresholds, on_invalid_run."""
     structure = config["model"]["structure"]
     fit = config.get("fit", {})
     stats = config.get("stats", {})
@@ -410,7 +410,9 @@ def report_settings(cohort):
             "structures": {structure: config["model"]["structures"][structure]},
         },
         "fit": {k: fit[k] for k in ("low_vaf_pct", "bound_tolerance") if k in fit},
-        "stats": {k: stats[k] for k in ("alpha", "h1_expected_reduction_pct") if k in stats},
+        "stats": {k: stats[k] for k in ("alpha",) if k in stats},
+        # the thresholds and margins of the H1-H3 decisions (the study report states them)
+        "hypotheses": dict(config["hypotheses"]),
         "on_invalid_run": config.get("on_invalid_run", "error"),
         # issue 12: the tolerant QC's limits and the OSFA's treatment of diagnosed participants
         "qc": {

@@ -51,13 +51,15 @@ rule between_subject_stats:
 
 # Hypotheses H1-H3 (III.G), on per-participant means across the evaluation runs.
 # H1: median pursuit reduction (Eq. 6) per condition and model with a seeded percentile bootstrap
-# CI, one-sided one-sample Wilcoxon signed-rank test against config stats.h1_expected_reduction_pct.
+# CI, one-sided sign test against config hypotheses.h1_expected_reduction_pct - h1_margin_pp.
 # H2: one-sided paired Wilcoxon SA vs OSFA per condition, and a linear mixed model
 # reduction ~ model * condition + (1 | participant) (REML) for the SA - OSFA difference and the
 # between- vs within-participant variance. H3: step-task endpoint SD with cancellation (SA, OSFA)
 # vs cancellation off: paired two-sided Wilcoxon and the median ratio SD_model / SD_off with a
-# bootstrap CI. Decision rules: bdft.stats.h1_rows, h2_rows, h3_rows. Without an evaluation
-# session every row is "not tested" and no cancellation table is needed.
+# bootstrap CI. Decision rules: bdft.stats.h1_rows, h2_rows, h3_rows; their thresholds and
+# margins are config hypotheses (the thesis' values by default), the significance level
+# stats.alpha. Without an evaluation session every row is "not tested" (no cancellation table
+# is needed); a test with fewer than hypotheses.min_participants participants is "not tested".
 rule test_hypotheses:
     input:
         # the cancellation tables; nothing when the cohort has no evaluation session
@@ -88,6 +90,7 @@ rule test_hypotheses:
     params:
         conditions=conditions(),
         stats=config["stats"],
+        hypotheses=config["hypotheses"],
     script:
         "../scripts/test_hypotheses.py"
 

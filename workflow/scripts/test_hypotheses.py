@@ -15,11 +15,13 @@ with rule_logging(snakemake) as log:
     pursuit = read_tsv(snakemake.input.pursuit) if "pursuit" in names else None
     steps = read_tsv(snakemake.input.steps) if "steps" in names else None
     log.info("evaluation data: %s", pursuit is not None and steps is not None)
+    h = p.hypotheses  # the thresholds and margins of the decisions (config hypotheses)
+    log.info("hypotheses settings: %s", h)
     hypotheses, mixed = stats.evaluate_hypotheses(
-        pursuit, steps, p.conditions, expected_pct=p.stats["h1_expected_reduction_pct"],
+        pursuit, steps, p.conditions, expected_pct=h["h1_expected_reduction_pct"],
         alpha=p.stats["alpha"], n_bootstrap=p.stats["n_bootstrap"], seed=p.stats["seed"],
-        margin_pp=p.stats["h1_margin_pp"],
-        h2b_margin_pp=p.stats["h2b_margin_pp"],
+        margin_pp=h["h1_margin_pp"], h2b_margin_pp=h["h2b_margin_pp"],
+        large_pct=h["h3_large_reduction_pct"], min_n=h["min_participants"],
     )
     for _, row in hypotheses.iterrows():
         log.info("%s %s %s: %s (previous rule: %s; estimate %s, p %s)", row["hypothesis"],

@@ -45,7 +45,7 @@ def pursuit_verdict(ctx: ReportContext, red: pd.DataFrame) -> tuple[str, str]:
     thesis_models = med.index.get_level_values("model").isin(["SA", "OSFA"])
     med = med[thesis_models] if thesis_models.any() else med
     bits = [f"{c} {m} {fmt_value(v, 'reduction_pct')} %" for (c, m), v in med.items()]
-    expected = float(ctx.config.get("stats", {}).get("h1_expected_reduction_pct", 88.0))
+    expected = float(ctx.config.get("hypotheses", {}).get("h1_expected_reduction_pct", 88.0))
     reach = [f"{c} {m}" for (c, m), v in med.items() if v >= expected]
     below = [f"{c} {m}" for (c, m), v in med.items() if v < expected]
     thesis = ", ".join(f"{c} {m} {paper_value(reported, q, str(c), str(m))} %"
