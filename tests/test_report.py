@@ -673,7 +673,7 @@ def test_scorecard_without_evaluation(tmp_path):
     rows = report.scorecard_rows(ctx)
     skipped = [r for r in rows if r["cohort"] == report.SKIPPED_NO_EVALUATION]
     assert len(skipped) == 3 and {r["outcome"] for r in skipped} == {"n/a"}
-    assert next(r for r in rows if r["claim"].startswith("H1"))["outcome"] == "n/a"
+    assert next(r for r in rows if r["claim"].startswith("H1"))["outcome"] == "not tested"
 
 
 def test_verdicts_name_their_statistic_and_match_the_table(tmp_path):

@@ -71,8 +71,11 @@ def test_verdicts_without_an_evaluation_session():
     got = by_id(rows)
     assert list(got) == ["H1", "H2", "H3", "fig11_vaf_SA", "fig11_vaf_OSFA", "table3_spread",
                          "table4_share_G", "fig14_pursuit", "fig17_sd", "fig18_gain"]
-    # no evaluation session: the hypotheses and the evaluation claims are not assessable
-    for i in ("H1", "H2", "H3", "fig14_pursuit", "fig17_sd", "fig18_gain"):
+    # no evaluation session: the hypotheses are "not tested" (never "no"), the evaluation
+    # claims not assessable
+    for i in ("H1", "H2", "H3"):
+        assert (got[i]["outcome"], got[i]["reason"]) == ("not tested", "no evaluation session")
+    for i in ("fig14_pursuit", "fig17_sd", "fig18_gain"):
         assert (got[i]["outcome"], got[i]["reason"]) == ("n/a", "no evaluation session"), i
     # Fig. 11, SA "> 90": HOR 93 meets it, VER 82 misses it by 8.9 % (partly); worst: partly
     sa = got["fig11_vaf_SA"]
@@ -172,7 +175,7 @@ def test_missing_tables_are_not_assessable():
     # a thesis value, but no cohort value
     rows = scorecard.compute_scorecard({}, evaluation_paper(), ["HOR"], has_evaluation=True)
     assert by_id(rows)["fig14_pursuit_SA"]["reason"] == "no value in this cohort"
-    assert by_id(rows)["H1"]["reason"] == "not tested in this cohort"
+    assert by_id(rows)["H1"]["reason"] == "no verdict in this cohort"
 
 
 def test_the_tsv_round_trip_and_its_columns(tmp_path):

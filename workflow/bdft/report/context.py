@@ -54,6 +54,11 @@ class ReportContext:
     #: The scorecard's rows (``report/scorecard.tsv``, bdft.report.scorecard.read_scorecard);
     #: None: computed from ``tables`` when the page is rendered.
     scorecard: list[dict] | None = None
+    #: Whether the cohort replicates the thesis' design (bdft.report.replication): its page is
+    #: a reproduction report with the thesis scorecard; else a study report of its own results,
+    #: with no thesis verdict. ``design_differences``: how its design differs from the thesis'.
+    replication: bool = True
+    design_differences: list[str] = field(default_factory=list)
 
     def table(self, key: str) -> pd.DataFrame | None:
         """The table ``key`` or None when it was not produced."""
@@ -65,6 +70,8 @@ class ReportContext:
 
     @property
     def simulated(self) -> bool:
+        """Whether the workflow built the cohort's logs (a ``simulate:`` section in the config);
+        never read from a simulator's truth files."""
         return "simulate" in self.source
 
 

@@ -41,10 +41,13 @@ def render_report(ctx: ReportContext) -> str:
 
 
 def _report_page(ctx: ReportContext):
-    title = f"BDFT reproduction report: {ctx.cohort}"
+    # a replication of the thesis' design is a reproduction report; any other cohort a study
+    # report of its own results (bdft.report.replication)
+    kind = "reproduction" if ctx.replication else "study"
     return environment().get_template("report.html.j2"), dict(
-        title=title, paper_label=PAPER_LABEL, sections=build_sections(ctx),
-        generated=ctx.generated, config_digest=ctx.config_digest)
+        title=f"BDFT {kind} report: {ctx.cohort}", replication=ctx.replication,
+        paper_label=PAPER_LABEL, sections=build_sections(ctx), generated=ctx.generated,
+        config_digest=ctx.config_digest)
 
 
 def write_report(ctx: ReportContext, path: str | os.PathLike) -> int:

@@ -1,5 +1,6 @@
 """The scorecard's scientific verdicts: does this cohort reproduce each headline claim of the
-thesis?
+thesis? Only for a replication of the thesis' design (:mod:`.replication`); any other cohort's
+headline is its own results and H1-H3 decisions (:func:`study_rows`), judged against nothing.
 
 :func:`scorecard_rows` judges the claims from the cohort's result tables and the thesis' values
 (``resources/paper/``) by the rule :func:`scorecard_rule` states (pure). Rule ``scorecard``
@@ -12,6 +13,7 @@ renders it: the page's scorecard and the sections' verdicts that cite it.
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Iterable, Sequence
 
 import numpy as np
@@ -26,9 +28,14 @@ from .summaries import gain_optimum, pursuit_medians, step_medians, table4_r, va
 TOLERANCE = (0.10, 0.25)
 #: |r - r_thesis| for "yes" and (same sign) "partly" (:func:`judge_r`).
 R_TOLERANCE = (0.15, 0.30)
-OUTCOMES = ("yes", "partly", "no", "n/a")
+#: "not tested": a hypothesis this cohort could not test (no evaluation session, too few
+#: participants); never scored as not reproduced, counted apart. "n/a": no value to compare.
+NOT_TESTED = "not tested"
+OUTCOMES = ("yes", "partly", "no", NOT_TESTED, "n/a")
 #: Scorecard outcome -> verdict box style.
-OUTCOME_STYLE = {"yes": "ok", "partly": "partly", "no": "bad", "n/a": "skip"}
+OUTCOME_STYLE = {"yes": "ok", "partly": "partly", "no": "bad", NOT_TESTED: "skip", "n/a": "skip"}
+#: Outcomes that judge nothing: :func:`worst` passes over them.
+UNJUDGED = (NOT_TESTED, "n/a")
 
 
 def judge(value: float, row: pd.Series | None, tolerance: tuple[float, float] = TOLERANCE
@@ -117,11 +124,14 @@ def judge_verdict(verdict: str, thesis: str | None) -> str:
 
 
 def judge_verdict_why(verdict: str, thesis: str | None) -> tuple[str, str]:
-    """:func:`judge_verdict`'s outcome and its reason."""
+    """:func:`judge_verdict`'s outcome and its reason. A verdict that is (or includes) "not
+    tested" is "not tested", whatever the thesis says: never "no"."""
+    if verdict and NOT_TESTED in verdict:
+        return NOT_TESTED, "not tested in this cohort"
     if not thesis:
         return "n/a", "no thesis verdict"
     if not verdict:
-        return "n/a", "not tested in this cohort"
+        return "n/a", "no verdict in this cohort"
     if verdict == thesis:
         return "yes", "the thesis' verdict"
     if "partially" in verdict + thesis:
@@ -130,9 +140,13 @@ def judge_verdict_why(verdict: str, thesis: str | None) -> tuple[str, str]:
 
 
 def worst(outcomes: Iterable[str]) -> str:
-    """The worst of several outcomes ("n/a" only if all are)."""
-    known = [o for o in outcomes if o != "n/a"]
-    return max(known, key=OUTCOMES.index) if known else "n/a"
+    """The worst of several judged outcomes; "not tested" or "n/a" (in this order) only if
+    nothing was judged."""
+    outcomes = list(outcomes)
+    known = [o for o in outcomes if o not in UNJUDGED]
+    if known:
+        return max(known, key=OUTCOMES.index)
+    return NOT_TESTED if NOT_TESTED in outcomes else "n/a"
 
 
 def worst_why(parts: Iterable[tuple[str, tuple[str, str]]]) -> tuple[str, str]:
@@ -179,7 +193,9 @@ def scorecard_rows(ctx: ReportContext) -> list[dict]:
             v = "/".join(sorted(set(map(str, sel["verdict"])))) if len(sel) else ""
         judged = judge_verdict_why(v, thesis_v.get(h))
         if not ctx.has_evaluation:
-            judged = (judged[0], "no evaluation session")
+            judged = (NOT_TESTED, "no evaluation session")
+        elif judged[0] == NOT_TESTED:
+            judged = (NOT_TESTED, f"not tested in this cohort: {not_tested_reason(hyp, h)}")
         add(h, f"{h}: {text}", "Part I, V", thesis_v.get(h, NOT_TRANSCRIBED),
             v or ("not tested (no evaluation session)" if not ctx.has_evaluation else "–"),
             judged, "hypotheses")
@@ -322,6 +338,123 @@ def scorecard_rows(ctx: ReportContext) -> list[dict]:
     return rows
 
 
+def hypothesis_verdict(hyp: pd.DataFrame | None, hypothesis: str) -> str:
+    """The overall verdict of ``hypothesis`` in ``stats/hypotheses.tsv`` (its row "both", else
+    its rows' verdicts joined by "/"); "" when the table has none."""
+    if hyp is None or not {"hypothesis", "verdict"} <= set(hyp):
+        return ""
+    sel = hyp[hyp["hypothesis"].astype(str) == hypothesis]
+    if "condition" in sel.columns and (sel["condition"].astype(str) == "both").any():
+        sel = sel[sel["condition"].astype(str) == "both"]
+    return "/".join(sorted(set(map(str, sel["verdict"])))) if len(sel) else ""
+
+
+def not_tested_reason(hyp: pd.DataFrame | None, hypothesis: str) -> str:
+    """Why ``hypothesis`` was not tested, from the details of its rows in
+    ``stats/hypotheses.tsv``: e.g. "n = 2 < 3 participants" or "no evaluation session"."""
+    if hyp is None or not {"hypothesis", "detail"} <= set(hyp):
+        return "too few data"
+    details_ = " ; ".join(map(str, hyp.loc[hyp["hypothesis"].astype(str) == hypothesis,
+                                          "detail"].dropna()))
+    m = re.search(r"n = (\d+) < (\d+)", details_)
+    if m:
+        return f"n = {m.group(1)} < {m.group(2)} participants with the data of a test"
+    if "no evaluation session" in details_:
+        return "no evaluation session"
+    return "too few data"
+
+
+def _hypothesis_statements(settings: dict | None) -> dict[str, str]:
+    """H1-H3 as a study states them, with the config's thresholds (``hypotheses:``)."""
+    s = settings or {}
+    expected = float(s.get("h1_expected_reduction_pct", 88.0))
+    margin = float(s.get("h1_margin_pp", 4.0))
+    return {
+        "H1": f"H1: the pursuit cancellation reaches {expected:g} % (one-sided lower bound of "
+              f"the median ≥ {expected - margin:g} %)",
+        "H2": "H2: individual (SA) models cancel better than the one-size-fits-all (OSFA) model",
+        "H3": "H3: the cancellation is ineffective in the step task, compared with the "
+              "pursuit task",
+    }
+
+
+def study_rows(ctx: ReportContext, hypotheses: dict | None = None) -> list[dict]:
+    """The headline of a cohort that is not a replication of the thesis (a study): its own H1-H3
+    decisions and main results, judged against nothing. The rows have the keys of
+    :func:`scorecard_rows`; ``outcome`` is the hypothesis' decision (accepted / partially
+    accepted / rejected / not tested) or empty for a result, ``thesis`` is empty, ``source``
+    the thesis section whose method the row applies. ``hypotheses``: the config's
+    ``hypotheses:`` section (the thresholds the statements name)."""
+    conds = list(ctx.config.get("conditions", {}) or ["HOR", "VER"])
+    rows: list[dict] = []
+
+    def add(id, claim, source, cohort, outcome, reason, section):
+        rows.append({"id": id, "claim": claim, "source": source, "thesis": "",
+                     "cohort": cohort, "outcome": outcome, "reason": reason,
+                     "section": section, "note": ""})
+
+    hyp = ctx.table("stats/hypotheses")
+    for h, text in _hypothesis_statements(hypotheses).items():
+        v = hypothesis_verdict(hyp, h) if ctx.has_evaluation else ""
+        if not ctx.has_evaluation:
+            outcome, reason = NOT_TESTED, "no evaluation session"
+        elif not v:
+            outcome, reason = "n/a", "stats/hypotheses.tsv not available"
+        elif NOT_TESTED in v:
+            outcome, reason = NOT_TESTED, not_tested_reason(hyp, h)
+        else:
+            outcome, reason = v, "stats/hypotheses.tsv, the decision over the conditions"
+        add(h, text, "Part I, III.G", v or f"{NOT_TESTED} ({reason})", outcome, reason,
+            "hypotheses")
+
+    vaf = vaf_medians(ctx.table("identification/model_vaf"))
+    for model in ("SA", "OSFA"):
+        add(f"vaf_{model}", f"median VAF of the {model} models (over runs)", "IV.A.1",
+            _per((c, _fmt(vaf.get((c, model), np.nan), "%")) for c in conds), "", "",
+            "identification")
+    spread = ctx.table("identification/relative_spread")
+    if spread is not None and {"condition", "parameter", "relative_spread_pct"} <= set(spread):
+        add("relative_spread", "relative spread (SD/mean) of the SA parameters", "IV.A.2",
+            _per((c, ", ".join(f"{r.parameter} {r.relative_spread_pct:.1f} %" for r in
+                               spread[spread["condition"].astype(str) == c].itertuples()))
+                 for c in conds), "", "", "identification")
+    corr = ctx.table("stats/correlations")
+    add("share_G", "correlation of the BDFT share with G_BDFT", "IV.A.3",
+        _per((c, f"r = {_fmt(table4_r(corr, 'bdft_identification_pct', 'G', c), '', 2)}")
+             for c in conds), "", "", "between-subject")
+    if not ctx.has_evaluation:
+        for id, claim, source, section in (
+                ("pursuit", "median pursuit reduction (participant means)", "IV.B", "pursuit"),
+                ("step_sd", "endpoint SD, cancellation on vs off", "IV.C.1", "step"),
+                ("gain", "optimal OSFA gain of the step task", "IV.C.2", "gain-sweep")):
+            add(id, claim, source, SKIPPED_NO_EVALUATION, "", "", section)
+        return rows
+    red = pursuit_medians(ctx.table("cancellation/pursuit"))
+    for model in ("SA", "OSFA"):
+        add(f"pursuit_{model}", f"median pursuit reduction, {model} (median of participant "
+            "means)", "IV.B", _per((c, _fmt(red.get((c, model), np.nan), "%")) for c in conds),
+            "", "", "pursuit")
+    sd = step_medians(ctx.table("cancellation/step_endpoints"))
+    add("step_sd", "median endpoint SD: off, SA, OSFA", "IV.C.1",
+        _per((c, ", ".join(f"{m} {_fmt(sd.get((c, m), np.nan), 'mm', 2)}"
+                           for m in ("off", "SA", "OSFA"))) for c in conds), "", "", "step")
+    opt = gain_optimum(ctx.table("cancellation/gain_optimum"), ctx.table("cancellation/gain_sweep"))
+    og = opt.set_index("condition") if not opt.empty else pd.DataFrame()
+    add("gain", "optimal OSFA gain G_BDFT of the step task, and the endpoint SD decrease vs off",
+        "IV.C.2", _per((c, f"G = {_fmt(float(og.at[c, 'G']), 'mm/(m/s²)', 1)}, "
+                           f"{_fmt(float(og.at[c, 'decrease_pct']), '%')} below off"
+                        if c in og.index else "–") for c in conds), "", "", "gain-sweep")
+    return rows
+
+
+def headline_counts(rows: Sequence[dict]) -> dict[str, int]:
+    """How many rows have each outcome (:data:`OUTCOMES`), and ``assessed``: yes + partly + no
+    (the claims judged; "not tested" and "n/a" count apart)."""
+    counts = {o: sum(r["outcome"] == o for r in rows) for o in OUTCOMES}
+    counts["assessed"] = counts["yes"] + counts["partly"] + counts["no"]
+    return counts
+
+
 # --------------------------------------------------------------------------------------------
 # The scorecard as data: computed by rule scorecard, rendered by rule html_report
 # --------------------------------------------------------------------------------------------
@@ -333,7 +466,8 @@ SCORECARD_COLUMNS = {
     "thesis_section": "source",  # where the thesis makes it
     "thesis_value": "thesis",  # the thesis' value (resources/paper), as printed
     "cohort_value": "cohort",  # this cohort's value
-    "verdict": "outcome",  # reproduced? yes / partly / no / n/a (scorecard_rule)
+    # reproduced? yes / partly / no / not tested / n/a (scorecard_rule); a study: the decision
+    "verdict": "outcome",
     "reason": "reason",  # why: the comparison the verdict rests on
     "note": "note",  # a remark (e.g. the thesis contradicts itself)
     "report_section": "section",  # the section of index.html that shows the claim
@@ -342,12 +476,16 @@ SCORECARD_COLUMNS = {
 
 def compute_scorecard(tables: dict[str, pd.DataFrame], paper: dict[str, pd.DataFrame],
                       conditions: Sequence[str], has_evaluation: bool,
-                      cohort: str = "") -> list[dict]:
-    """:func:`scorecard_rows` of a cohort's tables (``{"stats/hypotheses": df, ...}``, keys as
-    in :class:`ReportContext`), the thesis tables by file stem and the conditions in order."""
+                      cohort: str = "", replication: bool = True,
+                      hypotheses: dict | None = None) -> list[dict]:
+    """The headline rows of a cohort's tables (``{"stats/hypotheses": df, ...}``, keys as in
+    :class:`ReportContext`), the thesis tables by file stem and the conditions in order: for a
+    ``replication`` of the thesis the thesis scorecard (:func:`scorecard_rows`), else the
+    study's own results and decisions (:func:`study_rows`, with the config's ``hypotheses``)."""
     ctx = ReportContext(cohort=cohort, config={"conditions": {c: {} for c in conditions}},
-                        tables=dict(tables), paper=dict(paper), has_evaluation=has_evaluation)
-    return scorecard_rows(ctx)
+                        tables=dict(tables), paper=dict(paper), has_evaluation=has_evaluation,
+                        replication=replication)
+    return scorecard_rows(ctx) if replication else study_rows(ctx, hypotheses)
 
 
 def scorecard_table(rows: Sequence[dict]) -> pd.DataFrame:
@@ -374,9 +512,14 @@ def read_scorecard(path: str | os.PathLike) -> list[dict]:
 
 
 def scorecard_of(ctx: ReportContext) -> list[dict]:
-    """The context's scorecard: the rows read from ``report/scorecard.tsv``
-    (``ctx.scorecard``), else computed from its tables (a context built in memory)."""
-    return ctx.scorecard if ctx.scorecard is not None else scorecard_rows(ctx)
+    """The context's headline rows: read from ``report/scorecard.tsv`` (``ctx.scorecard``),
+    else computed from its tables (a context built in memory): the thesis scorecard of a
+    replication, the study rows of any other cohort."""
+    if ctx.scorecard is not None:
+        return ctx.scorecard
+    if ctx.replication:
+        return scorecard_rows(ctx)
+    return study_rows(ctx, ctx.config.get("hypotheses"))
 
 
 def scorecard_rule() -> str:

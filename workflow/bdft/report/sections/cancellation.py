@@ -53,8 +53,9 @@ def pursuit_verdict(ctx: ReportContext, red: pd.DataFrame) -> tuple[str, str]:
     outcome = worst(judge(v, first_row(reported, q, str(c), str(m))) for (c, m), v in med.items())
     text = prose("cancellation", "pursuit_verdict", medians=", ".join(bits),
                  expected=f"{expected:g}", reach=", ".join(reach), below=", ".join(below),
-                 thesis=thesis, outcome=outcome)
-    return text, OUTCOME_STYLE[outcome]
+                 thesis=thesis, outcome=outcome if ctx.replication else "")
+    # a study report compares with no thesis value: an unstyled verdict
+    return text, OUTCOME_STYLE[outcome] if ctx.replication else ""
 
 
 def section_pursuit(ctx: ReportContext) -> Section:
@@ -172,8 +173,9 @@ def section_step(ctx: ReportContext) -> Section:
                     "≈ ≈", "≈")
                 for c in condition_order(sd["condition"], ctx.config))
             verdict = prose("cancellation", "step_verdict", medians="; ".join(bits),
-                            harmful=harmful, thesis=thesis, outcome=outcome)
-            kind = OUTCOME_STYLE[outcome]
+                            harmful=harmful, thesis=thesis,
+                            outcome=outcome if ctx.replication else "")
+            kind = OUTCOME_STYLE[outcome] if ctx.replication else ""
             notes = [r["note"] for r in rows if r["note"]]
             if notes:
                 parts.insert(2, thesis_note(prose("cancellation", "step_thesis_note",
@@ -222,7 +224,7 @@ def section_gain_sweep(ctx: ReportContext) -> Section:
                                opt["thesis decrease [%]"], strict=True))
         outcome = worst(r["outcome"] for r in scorecard_of(ctx) if r["section"] == "gain-sweep")
         verdict = prose("cancellation", "gain_verdict", optima=", ".join(bits), thesis=thesis,
-                        outcome=outcome)
-        kind = OUTCOME_STYLE[outcome]
+                        outcome=outcome if ctx.replication else "")
+        kind = OUTCOME_STYLE[outcome] if ctx.replication else ""
     parts.append(paper_section_details(ctx, "gain-sweep"))
     return make_section("gain-sweep", assemble(verdict, kind, parts, ctx.figures.get("gain-sweep", []), section="gain-sweep"))

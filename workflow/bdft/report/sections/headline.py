@@ -9,18 +9,72 @@ import pandas as pd
 from ..blocks import Section, flag, h3, kv, note, para, prose, table_block
 from ..context import ReportContext
 from ..format import PAPER_LABEL, fmt_value
-from ..scorecard import OUTCOMES, scorecard_of, scorecard_rule
+from ..scorecard import NOT_TESTED, headline_counts, scorecard_of, scorecard_rule
 from ..summaries import design_table, qc_repairs
 
 
+def origin_text(ctx: ReportContext) -> str:
+    """The headline's first line: simulated (a ``simulate:`` section in the config; the
+    simulator was calibrated to the thesis, so agreement is not independent evidence) or
+    measured, and where the logs come from."""
+    src = ctx.source
+    if ctx.simulated:
+        sim = src.get("simulate") or {}
+        source = (f"bdft.simulate, design {sim.get('design', 'khoshnewiszadeh2020')}, "
+                  f"seed {sim.get('seed')}")
+    elif "import" in src:
+        source = f"a lab export imported with the run sheet {src['import'].get('runs')}"
+    elif "raw_dir" in src:
+        source = f"raw logs in {src['raw_dir']}"
+    else:
+        source = "source not stated"
+    return prose("scorecard", "origin", simulated=ctx.simulated, source=source)
+
+
 def section_scorecard(ctx: ReportContext) -> Section:
-    """The headline: one row per thesis claim, reproduced or not (``sections/scorecard.html.j2``)."""
+    """The headline. A replication of the thesis: one row per thesis claim, reproduced or not
+    (``sections/scorecard.html.j2``); any other cohort: its own results and H1-H3 decisions
+    (:func:`section_study_headline`). Its first line says simulated or measured."""
+    if not ctx.replication:
+        return section_study_headline(ctx)
     rows = scorecard_of(ctx)
-    counts = {o: sum(r["outcome"] == o for r in rows) for o in OUTCOMES}
+    counts = headline_counts(rows)
+    not_tested = "; ".join(f"{r['id']}: {r['reason']}" for r in rows
+                           if r["outcome"] == NOT_TESTED)
+    summary = prose("scorecard", "summary", yes=counts["yes"], partly=counts["partly"],
+                    no=counts["no"], assessed=counts["assessed"], not_tested=not_tested,
+                    n_not_tested=counts[NOT_TESTED], n_na=counts["n/a"])
     return Section("scorecard", "Headline: does this cohort reproduce the thesis?",
                    ref="IV, V", template="sections/scorecard.html.j2", nav="Scorecard",
                    data={"rows": rows, "counts": counts, "rule": scorecard_rule(),
-                         "paper_label": PAPER_LABEL})
+                         "paper_label": PAPER_LABEL, "origin": origin_text(ctx),
+                         "summary": summary})
+
+
+def section_study_headline(ctx: ReportContext) -> Section:
+    """The headline of a study (a cohort whose design is not the thesis'): the first line, how
+    its design differs, its H1-H3 decisions and main results (``sections/study.html.j2``); no
+    thesis verdict."""
+    rows = scorecard_of(ctx)
+    decisions = ", ".join(
+        f"{r['id']} {r['outcome']}" + (f" ({r['reason']})" if r["outcome"] == NOT_TESTED
+                                       else "")
+        for r in rows if r["section"] == "hypotheses")
+    h = ctx.config.get("hypotheses", {})
+    alpha = ctx.config.get("stats", {}).get("alpha", 0.05)
+    rule = prose("scorecard", "study_rule",
+                 expected=f"{float(h.get('h1_expected_reduction_pct', 88.0)):g}",
+                 margin=f"{float(h.get('h1_margin_pp', 4.0)):g}",
+                 h2b_margin=f"{float(h.get('h2b_margin_pp', 2.0)):g}",
+                 min_participants=h.get("min_participants", 3), alpha=f"{float(alpha):g}")
+    differences = "; ".join(ctx.design_differences) or "its design is not the thesis'"
+    return Section("scorecard", "Headline: this study's results", ref="III.G, IV",
+                   template="sections/study.html.j2", nav="Headline",
+                   data={"rows": rows, "origin": origin_text(ctx),
+                         "intro": prose("scorecard", "study_intro", differences=differences),
+                         "decisions": prose("scorecard", "study_decisions",
+                                            decisions=decisions or "none"),
+                         "rule": rule})
 
 
 def section_provenance(ctx: ReportContext) -> Section:

@@ -70,6 +70,9 @@ def identification_verdict(ctx: ReportContext, vaf: dict[tuple[str, str], float]
             conditions=", ".join(above if case == "above" else
                                  [c for c in conds if outs[c] != "yes"]),
             not_transcribed=NOT_TRANSCRIBED))
+    if not ctx.replication:  # a study: its own medians, judged against nothing
+        return prose("identification", "vaf_verdict", medians="; ".join(bits), better=better,
+                     comparisons=""), ""
     text = prose("identification", "vaf_verdict", medians="; ".join(bits), better=better,
                  comparisons="; ".join(comparisons))
     outcome = worst(outcomes) if better else "no"

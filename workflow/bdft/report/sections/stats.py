@@ -39,7 +39,9 @@ def between_subject_verdict(ctx: ReportContext, table4: pd.DataFrame, alpha: flo
     rs = ", ".join(f"{_fmt(table4_r(table4, 'bdft_identification_pct', 'G', c), '', 2)} {c}"
                    for c in conds)
     thesis_r = paper_r(ctx.paper.get("table4_correlations"), "fd_variance_share", "G")
-    text = (f"BDFT share ~ G: r = {rs} (thesis Table 4: r = {thesis_r}; reproduced: {outcome})")
+    text = f"BDFT share ~ G: r = {rs}"
+    if ctx.replication:  # a study report compares with no thesis value
+        text += f" (thesis Table 4: r = {thesis_r}; reproduced: {outcome})"
     n = int(table4["r"].notna().sum())
     if "significant_holm" in table4.columns:
         sig = table4[_as_bool(table4["significant_holm"])]
@@ -50,7 +52,7 @@ def between_subject_verdict(ctx: ReportContext, table4: pd.DataFrame, alpha: flo
     if "p_value" in table4.columns:
         raw = int((table4["p_value"] < alpha).sum())
         text += prose("stats", "uncorrected", raw=raw, n=n, alpha=f"{alpha:g}")
-    return text, OUTCOME_STYLE[outcome]
+    return text, OUTCOME_STYLE[outcome] if ctx.replication else ""
 
 
 def section_between_subject(ctx: ReportContext) -> Section:
@@ -117,16 +119,21 @@ def section_hypotheses(ctx: ReportContext) -> Section:
     verdict, kind = "stats/hypotheses.tsv not available", "bad"
     if hyp is not None and not hyp.empty:
         hyp = hyp.copy()
-        thesis = thesis_verdicts(ctx.paper.get("hypotheses_verdicts"))
-        hyp["thesis verdict"] = [thesis.get(str(h), NOT_TRANSCRIBED) if str(c) == "both" else ""
-                                 for h, c in zip(hyp["hypothesis"], hyp["condition"], strict=True)]
+        # a study report sets its decisions beside no thesis verdict
+        thesis = (thesis_verdicts(ctx.paper.get("hypotheses_verdicts")) if ctx.replication
+                  else {})
+        if ctx.replication:
+            hyp["thesis verdict"] = [thesis.get(str(h), NOT_TRANSCRIBED) if str(c) == "both"
+                                     else "" for h, c in zip(hyp["hypothesis"],
+                                                             hyp["condition"], strict=True)]
         first = ["hypothesis", "condition", "model", "estimand", "estimate", "ci_low", "ci_high",
                  "p_value", "n", "verdict", "thesis verdict"]
         cols = [c for c in first if c in hyp.columns]
         parts.append(h3("Tests (stats/hypotheses.tsv)"))
         parts.append(table_block(hyp[cols], paper_columns=["thesis verdict"],
                                 caption=prose("stats", "hypotheses_caption",
-                                              paper_label=PAPER_LABEL)))
+                                              paper_label=PAPER_LABEL if ctx.replication
+                                              else "")))
         detail = [c for c in ("hypothesis", "condition", "model", "test", "alternative",
                               "statistic", "shapiro_p", "assumptions", "detail") if c in hyp.columns]
         if len(detail) > 3:
@@ -136,10 +143,13 @@ def section_hypotheses(ctx: ReportContext) -> Section:
             overall = hyp
         summary = (overall.groupby("hypothesis")["verdict"]
                    .apply(lambda v: "/".join(sorted(set(map(str, v))))))
-        verdict = "; ".join(
-            f"{h} {v} (thesis: {thesis.get(str(h), NOT_TRANSCRIBED)})" for h, v in summary.items())
-        kind = OUTCOME_STYLE[worst(judge_verdict(str(v), thesis.get(str(h)))
-                                   for h, v in summary.items())]
+        if ctx.replication:
+            verdict = "; ".join(f"{h} {v} (thesis: {thesis.get(str(h), NOT_TRANSCRIBED)})"
+                                for h, v in summary.items())
+            kind = OUTCOME_STYLE[worst(judge_verdict(str(v), thesis.get(str(h)))
+                                       for h, v in summary.items())]
+        else:
+            verdict, kind = "; ".join(f"{h} {v}" for h, v in summary.items()), ""
     mixed = ctx.table("stats/mixed_model")
     if mixed is not None:
         parts.extend([h3("Linear mixed model for H2 (stats/mixed_model.tsv)"), table_block(mixed)])
