@@ -489,6 +489,20 @@ def table_targets():
     return sorted(set(tables))
 
 
+# --- Is the cohort a replication of the thesis? (rules scorecard and html_report) ------------
+
+from bdft.report.replication import replication_summary
+
+
+def replication(cohort):
+    """Whether the cohort replicates the thesis' design, decided from the config and the
+    sessions found (bdft.report.replication.design_differences: the signals and forcing file,
+    the conditions, the evaluation session, the simulator design), never from its name:
+    {"replication": bool, "differences": [...], "simulated": bool}. A param of rules scorecard
+    and html_report: a replication gets the thesis scorecard, any other cohort a study report."""
+    return replication_summary(config, cohort, has_evaluation(cohort), workdir=os.getcwd())
+
+
 # --- Inputs of the scorecard (rule scorecard in report.smk) -------------------------------
 
 from bdft.report.inputs import SCORECARD_EVALUATION_TABLES, SCORECARD_PAPER, SCORECARD_TABLES

@@ -5,7 +5,10 @@
 # verdict. The page itself is also part of `snakemake --report` (category "Report").
 # The script reads no config: every setting it shows comes through params (report_settings).
 # The scorecard's verdicts are data: rule scorecard judges the thesis' claims on the result
-# tables and writes report/scorecard.tsv, which html_report only renders.
+# tables and writes report/scorecard.tsv, which html_report only renders. Only a replication of
+# the thesis' design (common.smk replication(): forcing, window, conditions, sessions) is judged
+# against the thesis; any other cohort's scorecard.tsv and page are a study report: its own
+# results and H1-H3 decisions, with no thesis verdict.
 
 
 rule scorecard:
@@ -33,6 +36,10 @@ rule scorecard:
         cohort=lambda wildcards: wildcards.cohort,
         conditions=conditions(),
         has_evaluation=lambda wildcards: has_evaluation(wildcards.cohort),
+        # the thesis scorecard for a replication of its design, else the study's own headline
+        replication=lambda wildcards: replication(wildcards.cohort),
+        # the thresholds the study headline's H1-H3 statements name
+        hypotheses=config["hypotheses"],
     script:
         "../scripts/scorecard.py"
 
@@ -71,6 +78,7 @@ rule html_report:
     params:
         cohort=lambda wildcards: wildcards.cohort,
         has_evaluation=lambda wildcards: has_evaluation(wildcards.cohort),
+        replication=lambda wildcards: replication(wildcards.cohort),
         settings=lambda wildcards: report_settings(wildcards.cohort),
         config_digest=lambda wildcards: config_digest(report_config(wildcards)),
         # the checkout whose git commit the provenance shows (the job runs git, not the parse):

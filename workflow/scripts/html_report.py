@@ -41,6 +41,8 @@ with rule_logging(snakemake) as log:
         git_commit=report.git_commit(snakemake.params.workflow_root),
         lock_digest=report.file_digest(snakemake.input.lock),
         scorecard=scorecard,
+        replication=bool(snakemake.params.replication["replication"]),
+        design_differences=list(snakemake.params.replication["differences"]),
     )
     log.info("git commit: %s", context.git_commit or "unknown (not a git checkout)")
     size = report.write_report(context, snakemake.output.html)

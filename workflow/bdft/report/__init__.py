@@ -10,8 +10,12 @@ runs with a low VAF and excluded runs are listed.
 
 Modules (a newcomer's map):
 
-- :mod:`.scorecard`: the scientific verdicts, one row per headline claim of the thesis (pure).
-  Rule ``scorecard`` writes them to ``report/scorecard.tsv``; the page only renders that file.
+- :mod:`.replication`: whether a cohort replicates the thesis' design (forcing, window,
+  conditions, sessions; standard library only). Only a replication gets the thesis scorecard;
+  any other cohort a *study report*: its own results and H1-H3 decisions, no thesis verdict.
+- :mod:`.scorecard`: the scientific verdicts, one row per headline claim of the thesis (pure),
+  or a study's headline rows. Rule ``scorecard`` writes them to ``report/scorecard.tsv``; the
+  page only renders that file.
 - :mod:`.context`: :class:`ReportContext`, everything the page shows, and reading the tables.
 - :mod:`.summaries`: summaries of the cohort's tables (medians of the thesis' figures ...).
 - :mod:`.paper`: the thesis' values of ``resources/paper/`` (lookup, formatting, joins).
@@ -65,7 +69,7 @@ import types
 #: The modules whose public names ``bdft.report`` offers, searched in this order.
 MODULES = (
     "format", "blocks", "figures", "context", "summaries", "paper", "scorecard", "inputs",
-    "provenance", "sections.common", "sections.headline", "sections.identification",
+    "provenance", "replication", "sections.common", "sections.headline", "sections.identification",
     "sections.cancellation", "sections.stats", "sections.checks", "sections.pooling", "page",
 )
 

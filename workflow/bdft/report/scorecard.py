@@ -143,7 +143,7 @@ def worst(outcomes: Iterable[str]) -> str:
     """The worst of several judged outcomes; "not tested" or "n/a" (in this order) only if
     nothing was judged."""
     outcomes = list(outcomes)
-    known = [o for o in outcomes if o not in UNJUDGED]
+    known = [o for o in outcomes if o in OUTCOMES and o not in UNJUDGED]
     if known:
         return max(known, key=OUTCOMES.index)
     return NOT_TESTED if NOT_TESTED in outcomes else "n/a"

@@ -166,7 +166,9 @@ def section_step(ctx: ReportContext) -> Section:
         if bits:
             harmful = all(worse)
             rows = [r for r in scorecard_of(ctx) if r["section"] == "step"]
-            outcome = worst(r["outcome"] for r in rows) if harmful else "no"
+            # a study's rows judge nothing: its verdict is unstyled (below)
+            outcome = (worst(r["outcome"] for r in rows) if harmful else "no") \
+                if ctx.replication else ""
             thesis = "; ".join(
                 f"{c} ≈ {paper_value(reported, 'step_endpoint_sd_median_mm', c, 'SA')} vs "
                 f"≈ {paper_value(reported, 'step_endpoint_sd_median_mm', c, 'off')} mm".replace(
@@ -222,7 +224,8 @@ def section_gain_sweep(ctx: ReportContext) -> Section:
             f"{c} G = {g}, {d} % below off"
             for c, g, d in zip(opt["condition"], opt["thesis optimal G"],
                                opt["thesis decrease [%]"], strict=True))
-        outcome = worst(r["outcome"] for r in scorecard_of(ctx) if r["section"] == "gain-sweep")
+        outcome = (worst(r["outcome"] for r in scorecard_of(ctx) if r["section"] == "gain-sweep")
+                   if ctx.replication else "")
         verdict = prose("cancellation", "gain_verdict", optima=", ".join(bits), thesis=thesis,
                         outcome=outcome if ctx.replication else "")
         kind = OUTCOME_STYLE[outcome] if ctx.replication else ""
