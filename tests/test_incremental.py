@@ -177,7 +177,8 @@ def test_cohort_with_eight_runs_per_condition(tmp_path):
     assert (base / "cancellation" / "pursuit.tsv").exists()
     # the scorecard is what the report renders of the verdicts
     scorecard = pd.read_csv(base / "report" / "scorecard.tsv", sep="\t", keep_default_na=False)
-    assert len(scorecard) and set(scorecard["verdict"]) <= {"yes", "partly", "no", "n/a"}
+    assert len(scorecard) and set(scorecard["verdict"]) <= {
+        "yes", "partly", "no", "not tested", "n/a"}
 
 
 @pytest.mark.slow

@@ -347,3 +347,30 @@ def test_the_withdrawn_h3_threshold_is_a_setting():
     assert row(high, "H3", "HOR", "SA")["verdict_previous_rule"] == "rejected"
     assert row(low, "H3", "HOR", "SA")["verdict_previous_rule"] != "rejected"
     pd.testing.assert_series_equal(low["verdict"], high["verdict"])
+
+
+# --------------------------------------------------------------------------------------------
+# The workflow: the shared tiny run (tests/shared_runs.py), a replication of two participants
+# --------------------------------------------------------------------------------------------
+
+
+def test_the_tiny_cohort_is_a_replication_with_untested_hypotheses(tiny_workflow):
+    """The tiny cohort has the thesis' design (simulated, both sessions) and two participants:
+    the thesis scorecard, its first line "Simulated cohort", H1-H3 "not tested" (n = 2 < 3)
+    and counted apart in the summary line, never "no"."""
+    base = tiny_workflow / "results" / "tiny" / "report"
+    card = pd.read_csv(base / "scorecard.tsv", sep="\t", dtype=str, keep_default_na=False)
+    hyp = card[card["report_section"] == "hypotheses"].set_index("id")
+    assert list(hyp.index) == ["H1", "H2", "H3"]
+    assert set(hyp["verdict"]) == {"not tested"}
+    assert all("n = 2 < 3 participants" in r for r in hyp["reason"])
+    assert card["thesis_value"].ne("").all()  # compared with the thesis: a replication
+    page = (base / "index.html").read_text(encoding="utf-8")
+    assert "<title>BDFT reproduction report: tiny</title>" in page
+    head = _paragraphs(_headline(page))
+    assert head[0].startswith("Simulated cohort: its logs were built by the workflow's "
+                              "simulator (bdft.simulate, design khoshnewiszadeh2020, seed 7)")
+    n_na = int((card["verdict"] == "n/a").sum())
+    assessed = len(card) - 3 - n_na
+    assert re.match(rf"\d+ of {assessed} assessed claims reproduced, \d+ partly, \d+ not; "
+                    r"3 not tested \(H1: not tested in this cohort: n = 2 < 3", head[1]), head[1]
