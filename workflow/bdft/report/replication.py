@@ -13,6 +13,7 @@ param of rules ``scorecard`` and ``html_report``, so a changed design reruns the
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import math
 import os
@@ -29,10 +30,13 @@ THESIS_SIMULATOR_DESIGN = "khoshnewiszadeh2020"
 RTOL = 1e-9
 
 
-def _schema(schema: Mapping | None) -> Mapping:
-    if schema is not None:
-        return schema
+@functools.lru_cache(maxsize=1)
+def _default_schema() -> Mapping:
     return json.loads(SCHEMA.read_text(encoding="utf-8"))
+
+
+def _schema(schema: Mapping | None) -> Mapping:
+    return schema if schema is not None else _default_schema()
 
 
 def _same_number(a, b) -> bool:
