@@ -374,3 +374,33 @@ def test_the_tiny_cohort_is_a_replication_with_untested_hypotheses(tiny_workflow
     assessed = len(card) - 3 - n_na
     assert re.match(rf"\d+ of {assessed} assessed claims reproduced, \d+ partly, \d+ not; "
                     r"3 not tested \(H1: not tested in this cohort: n = 2 < 3", head[1]), head[1]
+
+
+def test_a_study_through_the_workflow_gets_a_study_report(tiny_workflow, tmp_path):
+    """The tiny run's tables with another window declared (signals.measurement_time_s 40.96):
+    rules scorecard and html_report alone (the upstream tables kept, ``--rerun-triggers
+    mtime``) write a study report: the headline names the difference, H1-H3 are "not tested"
+    (two participants), and no word of reproducing is on the page."""
+    import yaml
+    from conftest import TINY_CONFIG, copy_results, snakemake
+
+    config = tmp_path / "study.yaml"
+    config.write_text(yaml.safe_dump({**yaml.safe_load(TINY_CONFIG.read_text()),
+                                      "signals": {"measurement_time_s": 40.96}}))
+    copy_results(tiny_workflow, tmp_path)
+    base = tmp_path / "results" / "tiny" / "report"
+    for name in ("scorecard.tsv", "index.html", "gallery.html"):
+        (base / name).unlink()
+    snakemake(tmp_path, str(base.relative_to(tmp_path) / "index.html"), "--allowed-rules",
+              "scorecard", "html_report", "--rerun-triggers", "mtime", configfile=config)
+    card = pd.read_csv(base / "scorecard.tsv", sep="\t", dtype=str, keep_default_na=False)
+    assert card["thesis_value"].eq("").all()
+    hyp = card[card["report_section"] == "hypotheses"]
+    assert list(hyp["verdict"]) == ["not tested"] * 3
+    page = (base / "index.html").read_text(encoding="utf-8")
+    assert "reproduc" not in page.lower()
+    assert "<title>BDFT study report: tiny</title>" in page
+    head = _paragraphs(_headline(page))
+    assert head[0].startswith("Simulated cohort:")
+    assert "signals.measurement_time_s 40.96, the thesis' 81.92" in head[1]
+    assert head[2].startswith("Hypotheses: H1 not tested (n = 2 < 3 participants")
