@@ -419,7 +419,7 @@ def report_config(wildcards):
 def report_settings(cohort):
     """The config keys the report shows, in the shape of the config (bdft.report.ReportContext):
     the cohort's source, the conditions (order), the model structure and its fit limits, the
-    VAF and bound thresholds of the fit, the H1 threshold and alpha, on_invalid_run."""
+    VAF and bound thresholds of the fit, alpha and the hypotheses' thresholds, on_invalid_run."""
     structure = config["model"]["structure"]
     fit = config.get("fit", {})
     stats = config.get("stats", {})
@@ -431,7 +431,9 @@ def report_settings(cohort):
             "structures": {structure: config["model"]["structures"][structure]},
         },
         "fit": {k: fit[k] for k in ("low_vaf_pct", "bound_tolerance") if k in fit},
-        "stats": {k: stats[k] for k in ("alpha", "h1_expected_reduction_pct") if k in stats},
+        "stats": {k: stats[k] for k in ("alpha",) if k in stats},
+        # the thresholds and margins of the H1-H3 decisions (the study report states them)
+        "hypotheses": dict(config["hypotheses"]),
         "on_invalid_run": config.get("on_invalid_run", "error"),
         # issue 12: the tolerant QC's limits and the OSFA's treatment of diagnosed participants
         "qc": {
@@ -506,6 +508,20 @@ def table_targets():
         tables += report_inputs(SimpleNamespace(cohort=cohort))["tables"]
         tables.append(f"results/{cohort}/report/scorecard.tsv")
     return sorted(set(tables))
+
+
+# --- Is the cohort a replication of the thesis? (rules scorecard and html_report) ------------
+
+from bdft.report.replication import replication_summary
+
+
+def replication(cohort):
+    """Whether the cohort replicates the thesis' design, decided from the config and the
+    sessions found (bdft.report.replication.design_differences: the signals and forcing file,
+    the conditions, the evaluation session, the simulator design), never from its name:
+    {"replication": bool, "differences": [...], "simulated": bool}. A param of rules scorecard
+    and html_report: a replication gets the thesis scorecard, any other cohort a study report."""
+    return replication_summary(config, cohort, has_evaluation(cohort), workdir=os.getcwd())
 
 
 # --- Inputs of the scorecard (rule scorecard in report.smk) -------------------------------

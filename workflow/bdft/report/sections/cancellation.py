@@ -45,7 +45,7 @@ def pursuit_verdict(ctx: ReportContext, red: pd.DataFrame) -> tuple[str, str]:
     thesis_models = med.index.get_level_values("model").isin(["SA", "OSFA"])
     med = med[thesis_models] if thesis_models.any() else med
     bits = [f"{c} {m} {fmt_value(v, 'reduction_pct')} %" for (c, m), v in med.items()]
-    expected = float(ctx.config.get("stats", {}).get("h1_expected_reduction_pct", 88.0))
+    expected = float(ctx.config.get("hypotheses", {}).get("h1_expected_reduction_pct", 88.0))
     reach = [f"{c} {m}" for (c, m), v in med.items() if v >= expected]
     below = [f"{c} {m}" for (c, m), v in med.items() if v < expected]
     thesis = ", ".join(f"{c} {m} {paper_value(reported, q, str(c), str(m))} %"
@@ -53,8 +53,9 @@ def pursuit_verdict(ctx: ReportContext, red: pd.DataFrame) -> tuple[str, str]:
     outcome = worst(judge(v, first_row(reported, q, str(c), str(m))) for (c, m), v in med.items())
     text = prose("cancellation", "pursuit_verdict", medians=", ".join(bits),
                  expected=f"{expected:g}", reach=", ".join(reach), below=", ".join(below),
-                 thesis=thesis, outcome=outcome)
-    return text, OUTCOME_STYLE[outcome]
+                 thesis=thesis, outcome=outcome if ctx.replication else "")
+    # a study report compares with no thesis value: an unstyled verdict
+    return text, OUTCOME_STYLE[outcome] if ctx.replication else ""
 
 
 def section_pursuit(ctx: ReportContext) -> Section:
@@ -165,15 +166,18 @@ def section_step(ctx: ReportContext) -> Section:
         if bits:
             harmful = all(worse)
             rows = [r for r in scorecard_of(ctx) if r["section"] == "step"]
-            outcome = worst(r["outcome"] for r in rows) if harmful else "no"
+            # a study's rows judge nothing: its verdict is unstyled (below)
+            outcome = (worst(r["outcome"] for r in rows) if harmful else "no") \
+                if ctx.replication else ""
             thesis = "; ".join(
                 f"{c} ≈ {paper_value(reported, 'step_endpoint_sd_median_mm', c, 'SA')} vs "
                 f"≈ {paper_value(reported, 'step_endpoint_sd_median_mm', c, 'off')} mm".replace(
                     "≈ ≈", "≈")
                 for c in condition_order(sd["condition"], ctx.config))
             verdict = prose("cancellation", "step_verdict", medians="; ".join(bits),
-                            harmful=harmful, thesis=thesis, outcome=outcome)
-            kind = OUTCOME_STYLE[outcome]
+                            harmful=harmful, thesis=thesis,
+                            outcome=outcome if ctx.replication else "")
+            kind = OUTCOME_STYLE[outcome] if ctx.replication else ""
             notes = [r["note"] for r in rows if r["note"]]
             if notes:
                 parts.insert(2, thesis_note(prose("cancellation", "step_thesis_note",
@@ -220,9 +224,10 @@ def section_gain_sweep(ctx: ReportContext) -> Section:
             f"{c} G = {g}, {d} % below off"
             for c, g, d in zip(opt["condition"], opt["thesis optimal G"],
                                opt["thesis decrease [%]"], strict=True))
-        outcome = worst(r["outcome"] for r in scorecard_of(ctx) if r["section"] == "gain-sweep")
+        outcome = (worst(r["outcome"] for r in scorecard_of(ctx) if r["section"] == "gain-sweep")
+                   if ctx.replication else "")
         verdict = prose("cancellation", "gain_verdict", optima=", ".join(bits), thesis=thesis,
-                        outcome=outcome)
-        kind = OUTCOME_STYLE[outcome]
+                        outcome=outcome if ctx.replication else "")
+        kind = OUTCOME_STYLE[outcome] if ctx.replication else ""
     parts.append(paper_section_details(ctx, "gain-sweep"))
     return make_section("gain-sweep", assemble(verdict, kind, parts, ctx.figures.get("gain-sweep", []), section="gain-sweep"))
