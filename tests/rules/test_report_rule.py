@@ -37,7 +37,7 @@ def test_scorecard_rule(run_rule, tiny_workflow):
         "H1", "H2", "H3", "fig11_vaf_SA", "fig11_vaf_OSFA", "table3_spread", "table4_share_G",
         "fig14_pursuit_SA", "fig14_pursuit_OSFA", "fig17_sd_off", "fig17_sd_on", "fig17_ratio",
         "fig18_gain", "fig18_decrease"]
-    assert set(table["verdict"]) <= {"yes", "partly", "no", "n/a"}
+    assert set(table["verdict"]) <= {"yes", "partly", "no", "n/a", "not tested"}
     assert (table["reason"] != "").all() and (table["thesis_value"] != "").all()
     # the thesis' verdicts and values come from resources/paper
     h = table.set_index("id")
