@@ -1,8 +1,8 @@
 """Very large cohorts: the participants' analysis in batch jobs (config batching, rule
 analyse_batch); the identification is in batches of every cohort (rule identify_batch).
 
-- A batched cohort gives the same tables, and in its batch directories the same
-  per-participant files, as the same cohort analysed one participant per job.
+- A batched cohort gives the same tables, and in its batch files the same rows and
+  features of each participant, as the same cohort analysed one participant per job.
 - A batch is fixed by the participant ids: a participant added later reruns its own batch
   only (its analysis and its identification), and the other batches stay up to date.
 """
@@ -13,9 +13,11 @@ import shutil
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 import yaml
+from bdft import cancel, io
 from conftest import snakemake
 from test_incremental import base_config, parse_dry_run
 
@@ -33,10 +35,13 @@ def analysed_batches(jobs: list[dict], rule: str = "analyse_batch") -> set[str]:
     return {j["wildcards"]["batch"] for j in jobs if j["rule"] == rule}
 
 
-def identification_tables(root: Path) -> dict[str, Path]:
-    """The per-participant tables of the identification batches below ``root``
-    (results/<cohort>), by file name (the batches' names depend on batching.size)."""
-    return {p.name: p for p in (root / "identification/batches").glob("*/*.tsv")}
+def identification_rows(root: Path, kind: str) -> pd.DataFrame:
+    """Every participant's rows of the identification's ``kind`` tables below ``root``
+    (results/<cohort>), the batches' tables one after the other (their names depend on
+    batching.size)."""
+    paths = sorted((root / "identification/batches").glob(f"*_{kind}.tsv"))
+    return pd.concat([pd.read_csv(p, sep="\t", dtype=str, keep_default_na=False)
+                      for p in paths], ignore_index=True)
 
 
 @pytest.mark.slow
@@ -68,21 +73,31 @@ def test_a_batched_cohort_gives_the_same_results_and_a_new_participant_reruns_it
 
     different = [str(t) for t in tables if not same_bytes(ours / t, theirs / t)]
     assert not different, f"tables that differ from the unbatched run: {different}"
-    # the per-participant files, in the batch directories under their usual names
+    # each batch's files: its participants' run indexes in one table, their evaluation
+    # features in one archive, the same as the participants' own files
     for batch, participant in (("n0", "sub-01"), ("n1", "sub-02")):
-        folder = ours / "batches" / batch
-        files = sorted(p.relative_to(folder) for p in folder.rglob("*")
-                       if p.is_file() and not p.name.startswith("."))
-        assert files and all(participant in str(f) for f in files), files
-        for f in files:
-            assert same_bytes(folder / f, theirs / f), f
-    # the identification's tables of each participant, in the identification batches
-    ours_id, theirs_id = identification_tables(ours), identification_tables(theirs)
-    assert sorted(ours_id) == sorted(theirs_id) and len(ours_id) == 6
-    assert all(same_bytes(ours_id[name], theirs_id[name]) for name in ours_id)
-    assert not (ours / "identification/participants").exists()
-    # the report shows the batches' Bode plots
-    assert "bode/HOR/sub-02.png" in (ours / "report/gallery.html").read_text()
+        index = io.load_run_index(ours / f"batches/{batch}_index.tsv")
+        alone = io.load_run_index(theirs / f"qc/participants/{participant}.tsv")
+        assert set(index["participant_id"]) == {participant}
+        pd.testing.assert_frame_equal(
+            index.drop(columns=["log_path", "sidecar_path"]),
+            alone.drop(columns=["log_path", "sidecar_path"]))
+        got = cancel.read_evaluation_features(ours / f"batches/{batch}_evaluation.npz",
+                                              participant)
+        expected = cancel.read_evaluation_features(
+            theirs / f"qc/participants/{participant}_evaluation.npz")
+        assert [r["key"] for r in got] == [r["key"] for r in expected]
+        for a, b in zip(got, expected, strict=True):
+            for name in ("u", "a", "U", "A"):
+                if name in b:
+                    np.testing.assert_array_equal(a[name], b[name])
+    assert not [p for p in (ours / "batches").iterdir() if p.is_dir()]
+    # the identification's rows of each participant, whatever batch they are in
+    for kind in ("frf", "fits", "diagnostics"):
+        pd.testing.assert_frame_equal(identification_rows(ours, kind),
+                                      identification_rows(theirs, kind))
+    # the report shows the batches' Bode plots (of the identification batches)
+    assert "bode/HOR/n1.png" in (ours / "report/gallery.html").read_text()
 
     # a third participant's logs and participants.tsv row arrive: batch n1 alone reruns
     sim = sim3_raw

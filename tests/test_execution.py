@@ -34,10 +34,9 @@ SCHEMA = json.loads((REPO / "workflow/schemas/config.schema.json").read_text())
 # the identification logs with the same per-log checks
 ANALYSIS_OF_A_PARTICIPANT = {"analyse_participant", "identify_batch"}
 # the identification's settings are also those of the validation rule that refits with both
-# costs (simulated cohorts only), and of the participant's job (its Bode plots draw the
-# identification, an ancient() input, so its params decide when they are redrawn)
-FIT = {"identify_batch", "analyse_participant", "cost_comparison"}
-AVERAGING = {"analyse_participant", "build_models", "cost_comparison"}
+# costs (simulated cohorts only); the Bode plots read the identification's tables
+FIT = {"identify_batch", "cost_comparison"}
+AVERAGING = {"build_models", "cost_comparison"}
 RECOVERY = {"recovery_check", "cost_comparison"}
 # Which rules read which setting: config key (dotted) -> rules whose params hold it. The
 # report shows the whole config (its digest in the provenance), so every key is also
@@ -60,13 +59,12 @@ READERS: dict[str, set[str]] = {
     "sessions.evaluation": {"simulate_cohort", "analyse_participant", "between_subject_stats",
                             "plot_stats"},
     "conditions": {"simulate_cohort", "analyse_participant", "identify_batch", "build_models",
-                   "scorecard",
+                   "scorecard", "plot_bode",
                    "plot_identification", "cross_run_matrices", "cancel_evaluation",
                    "between_subject_stats", "test_hypotheses", "frequency_grid", "run_budget"},
-    "frf.remnant_bins_each_side": {"analyse_participant", "identify_batch", "frequency_grid"},
-    "frf.remnant_skip_target_harmonics": {"analyse_participant", "identify_batch",
-                                          "frequency_grid"},
-    "model.structure": {"analyse_participant", "identify_batch", "build_models",
+    "frf.remnant_bins_each_side": {"identify_batch", "frequency_grid"},
+    "frf.remnant_skip_target_harmonics": {"identify_batch", "frequency_grid"},
+    "model.structure": {"plot_bode", "identify_batch", "build_models",
                         "plot_identification",
                         "cross_run_matrices", "cancel_evaluation",
                         "cost_comparison", "run_budget"},
@@ -135,7 +133,7 @@ READERS: dict[str, set[str]] = {
     # the batches of a large cohort (tests/test_batching.py): the tiny cohort is not batched
     "batching.above": set(),
     "batching.size": set(),
-    "figures.svg": {"analyse_participant", "plot_identification", "plot_cancellation",
+    "figures.svg": {"plot_bode", "plot_identification", "plot_cancellation",
                     "plot_cross_run", "plot_stats", "run_budget"},
 }
 INACTIVE = {"model.structures.mass_spring_damper_delay"}

@@ -37,11 +37,12 @@ def write_config(path: Path, cohorts: dict) -> Path:
 def batch_targets(cohort: str, participants: list[str]) -> list[str]:
     """The identification batches of ``participants`` (ten participant numbers a batch)."""
     numbers = sorted({int(p.removeprefix("sub-")) // 10 for p in participants})
-    return [f"results/{cohort}/identification/batches/n{n}" for n in numbers]
+    return [f"results/{cohort}/identification/batches/n{n}_{kind}.tsv" for n in numbers
+            for kind in ("frf", "fits", "diagnostics")]
 
 
 def fits(workdir: Path, cohort: str) -> pd.DataFrame:
-    files = sorted((workdir / "results" / cohort / "identification/batches").glob("*/*_fits.tsv"))
+    files = sorted((workdir / "results" / cohort / "identification/batches").glob("*_fits.tsv"))
     return pd.concat([pd.read_csv(f, sep="\t") for f in files], ignore_index=True)
 
 
@@ -82,9 +83,13 @@ def test_a_participants_fits_do_not_depend_on_its_batch_at_scale(large):
     snakemake(work, *batch_targets("alone", alone), configfile=config)
     for p in alone:
         batch = f"n{int(p.removeprefix('sub-')) // 10}"
-        ours = large["work"] / f"results/large/identification/batches/{batch}/{p}_fits.tsv"
-        theirs = work / f"results/alone/identification/batches/{batch}/{p}_fits.tsv"
-        assert ours.read_bytes() == theirs.read_bytes(), p
+        ours = pd.read_csv(large["work"] / f"results/large/identification/batches/{batch}_fits.tsv",
+                           sep="\t", dtype=str, keep_default_na=False)
+        theirs = pd.read_csv(work / f"results/alone/identification/batches/{batch}_fits.tsv",
+                             sep="\t", dtype=str, keep_default_na=False)
+        pd.testing.assert_frame_equal(  # the participant's rows, as text: the same bytes
+            ours[ours["participant_id"] == p].reset_index(drop=True),
+            theirs[theirs["participant_id"] == p].reset_index(drop=True))
 
 
 def test_ninety_participants_recover_the_truth(large):

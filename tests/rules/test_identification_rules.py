@@ -1,4 +1,4 @@
-"""Rules identify_batch, analyse_participant, build_models, plot_identification and
+"""Rules identify_batch, analyse_participant, plot_bode, build_models, plot_identification and
 recovery_check on the tiny two-participant cohort, one test per rule (tests/conftest.py's
 run_rule)."""
 
@@ -28,16 +28,18 @@ def read(path):
 
 def test_identify_batch(run_rule):
     """A batch's identification (both participants of the tiny cohort, batch n0): FRF, fits
-    and plausibility checks of every participant, from the identification logs alone."""
+    and plausibility checks of every participant, from the identification logs alone, one
+    table each for the batch."""
     batch = f"{OUT}/batches/n0"
-    workdir = run_rule("identify_batch", [batch])
+    tables = {k: f"{batch}_{k}.tsv" for k in ("frf", "fits", "diagnostics")}
+    workdir = run_rule("identify_batch", list(tables.values()))
     index = pd.concat([io.load_run_index(workdir / BASE / f"qc/participants/{p}.tsv")
                        for p in PARTICIPANTS], ignore_index=True)
-    names = sorted(p.name for p in (workdir / batch).iterdir() if not p.name.startswith("."))
-    assert names == sorted(f"{p}_{k}.tsv" for p in PARTICIPANTS
-                           for k in ("frf", "fits", "diagnostics"))
-    frf = read(workdir / batch / "sub-01_frf.tsv")
-    fits = read(workdir / batch / "sub-01_fits.tsv")
+    batch_frf, batch_fits = read(workdir / tables["frf"]), read(workdir / tables["fits"])
+    # the participants' rows one after the other
+    assert list(dict.fromkeys(batch_fits["participant_id"])) == list(PARTICIPANTS)
+    frf = batch_frf[batch_frf["participant_id"] == "sub-01"]
+    fits = batch_fits[batch_fits["participant_id"] == "sub-01"]
     ok = index[(index["participant_id"] == "sub-01") & (index["status"] == "ok")
                & ~index["training"].astype(bool) & (index["session"] == "ses-1")
                & (index["task"] == "pursuit") & (index["axis"] != "none")]
@@ -63,7 +65,7 @@ def test_identify_batch(run_rule):
         assert fit.relative_error_cost(H_hat, H_model) == pytest.approx(row.cost, rel=1e-8)
     assert (fits["vaf"] > 50).all() and (fits["bdft_ratio_pct"] > 0).all()
 
-    # fitted in one batch with the other participant, each participant's tables are those of
+    # fitted in one batch with the other participant, each participant's rows are those of
     # its own identification (one participant at a time, reading every identification log),
     # byte for byte
     config = yaml.safe_load(TINY_CONFIG.read_text())
@@ -77,24 +79,22 @@ def test_identify_batch(run_rule):
         # the job adds each run's touch/target correlation for the plausibility checks
         fits_again = diagnostics.with_input_target_correlation(
             fits_again, identification.identification_windows(runs))
-        io.write_tsv(frf_again, workdir / "frf_again.tsv")
-        assert ((workdir / "frf_again.tsv").read_bytes()
-                == (workdir / batch / f"{participant}_frf.tsv").read_bytes())
-        io.write_tsv(fits_again, workdir / "fits_again.tsv")
-        assert ((workdir / "fits_again.tsv").read_bytes()
-                == (workdir / batch / f"{participant}_fits.tsv").read_bytes())
-    checks = pd.read_csv(workdir / batch / "sub-01_diagnostics.tsv", sep="\t")
+        for kind, again in (("frf", frf_again), ("fits", fits_again)):
+            table = read(workdir / tables[kind])
+            io.write_tsv(table[table["participant_id"] == participant], workdir / "ours.tsv")
+            io.write_tsv(again, workdir / "again.tsv")
+            assert (workdir / "ours.tsv").read_bytes() == (workdir / "again.tsv").read_bytes()
+    checks = pd.read_csv(workdir / tables["diagnostics"], sep="\t")
     assert list(checks.columns) == list(diagnostics.DIAGNOSTIC_COLUMNS)
     log = (workdir / BASE / "logs/identify_batch/n0.log").read_text()
     assert "2 participants" in log and "one batch" in log
 
 
 def test_analyse_participant(run_rule):
-    """One participant's job: run index, evaluation features, Bode plots of its
-    identification."""
+    """One participant's job: its run index and evaluation features (its identification is
+    the batch's, its Bode plots plot_bode's)."""
     qc_dir = f"{BASE}/qc/participants"
-    targets = [f"{qc_dir}/sub-01.tsv", f"{qc_dir}/sub-01_evaluation.npz",
-               *(f"{OUT}/figures/bode/{c}/sub-01.png" for c in CONDITIONS)]
+    targets = [f"{qc_dir}/sub-01.tsv", f"{qc_dir}/sub-01_evaluation.npz"]
     workdir = run_rule("analyse_participant", targets)
     index = io.load_run_index(workdir / targets[0])
     assert set(index["session"]) == {"ses-1", "ses-2"}
@@ -110,19 +110,29 @@ def test_analyse_participant(run_rule):
     widths = step["windows"][:, 1] - step["windows"][:, 0]
     assert np.all(widths == round(TINY.get("step", {}).get("endpoint_window_s", 1.5)
                                   * step["sampling_frequency"]))
-    for target in targets[2:]:
-        assert (workdir / target).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     log = (workdir / BASE / "logs/analyse_participant/sub-01.log").read_text()
-    assert "runs validated" in log and "Bode plots of" in log
+    assert "runs validated" in log
+
+
+def test_plot_bode(run_rule):
+    """The Bode plots of a batch, per condition, from the identification's FRF table and the
+    SA models: nothing is fitted again (the job imports no solver)."""
+    targets = [f"{OUT}/figures/bode/{c}/n0.png" for c in CONDITIONS]
+    workdir = run_rule("plot_bode", targets)
+    for target in targets:
+        assert (workdir / target).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert (workdir / target).stat().st_size > 20000  # two participants' panels
+    log = (workdir / BASE / "logs/plot_bode/n0.log").read_text()
+    assert f"Bode plots of {', '.join(PARTICIPANTS)}" in log
 
 
 def test_build_models(run_rule):
     names = ("run_parameters", "models", "model_vaf", "relative_spread", "excluded_fits",
              "pp_components")
-    targets = [f"{OUT}/{n}.tsv" for n in names] + [f"{OUT}/models"]
+    targets = [f"{OUT}/{n}.tsv" for n in names] + [f"{OUT}/model_documents.json"]
     workdir = run_rule("build_models", targets)
     runs = read(workdir / OUT / "run_parameters.tsv")
-    fits = pd.concat([read(workdir / OUT / f"batches/n0/{p}_fits.tsv") for p in PARTICIPANTS])
+    fits = read(workdir / OUT / "batches/n0_fits.tsv")
     assert len(runs) == len(fits)
     assert runs.columns[:9].tolist() == ["participant_id", "session", "run", "condition", "G",
                                          "omega", "zeta", "tau", "vaf"]
@@ -167,15 +177,14 @@ def test_build_models(run_rule):
     assert (piv["run"] >= piv["SA"] - 5).all()
     spread = read(workdir / OUT / "relative_spread.tsv")
     assert len(spread) == 4 * len(CONDITIONS)
-    docs = sorted(p.name for p in (workdir / OUT / "models").glob("*.json"))
-    expected = sorted([f"{lv}_{p}_{c}.json" for lv in ("SA", "PP") for p in PARTICIPANTS
-                       for c in CONDITIONS] + [f"OSFA_all_{c}.json" for c in CONDITIONS])
-    assert docs == expected
-    doc = json.loads((workdir / OUT / "models" / f"PP_{PARTICIPANTS[0]}_{CONDITIONS[0]}.json")
-                     .read_text())
+    documents = json.loads((workdir / OUT / "model_documents.json").read_text())
+    expected = sorted([f"{lv}_{p}_{c}" for lv in ("SA", "PP") for p in PARTICIPANTS
+                       for c in CONDITIONS] + [f"OSFA_all_{c}" for c in CONDITIONS])
+    assert sorted(documents) == expected
+    doc = documents[f"PP_{PARTICIPANTS[0]}_{CONDITIONS[0]}"]
     assert doc["level"] == "PP" and doc["pp_method"] == models.PP_MOMENTS
     assert set(doc["standard_errors"]) == set(doc["own_runs_weight"]) == set(doc["parameters"])
-    doc = json.loads((workdir / OUT / "models" / f"OSFA_all_{CONDITIONS[0]}.json").read_text())
+    doc = documents[f"OSFA_all_{CONDITIONS[0]}"]
     assert doc["parameters"]["G"] == pytest.approx(osfa.at[CONDITIONS[0], "G"], rel=1e-9)
     assert doc["discrete"]["sampling_frequency_hz"] == 100.0
     assert doc["discrete"]["max_magnitude_error_pct"] < 0.5

@@ -624,14 +624,40 @@ def write_evaluation_features(path, arrays: Mapping[str, np.ndarray]) -> None:
     np.savez_compressed(path, **arrays)
 
 
-def read_evaluation_features(path) -> list[dict]:
-    """The runs of an evaluation npz: the run-table rows with their arrays attached."""
+def batch_features_archive(archives: Mapping[str, Mapping[str, np.ndarray]]
+                           ) -> dict[str, np.ndarray]:
+    """The npz content of a batch of participants' evaluation features (rule analyse_batch):
+    each participant's :func:`features_archive` under ``<participant_id>/``, and
+    ``participants``, their ids as a JSON list."""
+    out = {"participants": np.array(json.dumps(list(archives)))}
+    for pid, arrays in archives.items():
+        out.update({f"{pid}/{k}": v for k, v in arrays.items()})
+    return out
+
+
+def archive_participants(path) -> list[str]:
+    """The participants of an evaluation npz: those of a batch archive, else the one its name
+    gives (``<participant_id>_evaluation.npz``)."""
     with np.load(path, allow_pickle=False) as z:
-        table = json.loads(str(z["runs"]))
+        if "participants" in z.files:
+            return list(json.loads(str(z["participants"])))
+    return [Path(path).name.split("_evaluation")[0]]
+
+
+def read_evaluation_features(path, participant_id: str | None = None) -> list[dict]:
+    """The runs of an evaluation npz: the run-table rows with their arrays attached (of
+    ``participant_id`` in a batch archive, :func:`batch_features_archive`)."""
+    prefix = "" if participant_id is None else f"{participant_id}/"
+    with np.load(path, allow_pickle=False) as z:
+        if not prefix and "participants" in z.files:
+            raise ValueError(f"{path}: a batch archive; name the participant")
+        if prefix and f"{prefix}runs" not in z.files:
+            prefix = ""  # a participant's own archive
+        table = json.loads(str(z[f"{prefix}runs"]))
         files = set(z.files)
         for row in table:
             for name in ("u", "a", "U", "A", "T", "target", "windows", "endpoints"):
-                k = f"{row['key']}_{name}"
+                k = f"{prefix}{row['key']}_{name}"
                 if k in files:
                     arr = z[k]
                     if arr.dtype == np.float32:
@@ -650,10 +676,10 @@ class CohortFeatures(Mapping):
     """
 
     def __init__(self, paths):
-        self._paths = {Path(p).name.split("_evaluation")[0]: str(p) for p in paths}
+        self._paths = {pid: str(p) for p in paths for pid in archive_participants(p)}
 
     def __getitem__(self, participant_id: str) -> list[dict]:
-        return read_evaluation_features(self._paths[participant_id])
+        return read_evaluation_features(self._paths[participant_id], participant_id)
 
     def __iter__(self):
         return iter(sorted(self._paths))

@@ -331,6 +331,29 @@ def read_participants(raw_dir) -> pd.DataFrame:
     return table
 
 
+def check_participant_entry(raw_dir, participant_id: str, entry: dict) -> None:
+    """A participant's own part of the cohort-level checks (:func:`scan_cohort`), from its
+    entry of ``participants.tsv`` as the workflow read it when it built the jobs: ``entry`` is
+    ``{"columns": the table's header or None (no file), "row": the participant's row or
+    None}``. The table has the required columns, the participant is listed, its sessions file
+    is valid (:func:`read_sessions`). Raises :class:`CohortError` naming the file.
+
+    A participant's job checks these itself, so that it writes nothing for a participant the
+    cohort does not list, and an edit of another participant's row does not rerun it."""
+    root = Path(raw_dir)
+    table = root / "participants.tsv"
+    if entry.get("columns") is None:
+        raise CohortError(table, "participants.tsv is missing")
+    missing = [c for c in PARTICIPANT_COLUMNS if c not in entry["columns"]]
+    if missing:
+        raise CohortError(table, f"participants.tsv lacks the required column(s) "
+                                 f"{', '.join(missing)} (it has: {', '.join(entry['columns'])})")
+    if entry.get("row") is None:
+        raise CohortError(root / participant_id, f"participant {participant_id} has logs but "
+                                                 f"is not listed in {table}")
+    read_sessions(root / participant_id, participant_id)
+
+
 def read_sessions(participant_dir, participant_id: str) -> pd.DataFrame:
     """``sub-<ID>_sessions.tsv`` of one participant, checked (columns, identifiers, dates)."""
     path = Path(participant_dir) / f"{participant_id}_sessions.tsv"

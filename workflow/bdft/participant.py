@@ -5,10 +5,8 @@
   the fits of all runs of the batch in one vectorised call (Eq. 5), and the plausibility
   checks of every run. Reads those logs only, draws nothing.
 - :func:`analyse_participant` (rules analyse_participant and analyse_batch): every log of the
-  participant validated (its run index), the evaluation features kept, and a Bode plot per
-  condition of its identification, which it computes from the windows it validated (the
-  batch's numbers, bit for bit: :func:`bdft.identification.identify_participants`), so that a
-  participant's figures depend on that participant's logs alone.
+  participant validated (its run index) and the evaluation features kept. The Bode plots
+  are drawn from the identification's tables (rule plot_bode), so each run is fitted once.
 """
 
 from __future__ import annotations
@@ -20,17 +18,16 @@ import numpy as np
 import pandas as pd
 
 from bdft import diagnostics, identification, io, models
-from bdft.runtime import IDENTIFICATION_KINDS, PARTICIPANT_FILES
-
-#: The tables of one participant in an identification batch's directory (rule identify_batch):
-#: the file names of bdft.runtime.PARTICIPANT_FILES, which participant_files finds there.
-IDENTIFICATION_FILES = {k: os.path.basename(PARTICIPANT_FILES[k]) for k in IDENTIFICATION_KINDS}
+from bdft.runtime import IDENTIFICATION_KINDS
 
 
-def identification_paths(directory, participant: str) -> dict[str, str]:
-    """Where :func:`identify_batch` writes one participant's tables below ``directory``."""
-    return {k: os.path.join(str(directory), v.format(participant=participant))
-            for k, v in IDENTIFICATION_FILES.items()}
+def batch_table(parts: list[pd.DataFrame]) -> pd.DataFrame:
+    """The tables of a batch's participants one after the other (their columns united in
+    order of appearance); the header of the first when every part is empty."""
+    filled = [p for p in parts if len(p)]
+    if not filled:
+        return parts[0] if parts else pd.DataFrame()
+    return pd.concat(filled, ignore_index=True)
 
 
 def write_npz(path, arrays) -> None:
@@ -112,10 +109,11 @@ def plausibility_checks(frf_table: pd.DataFrame, fits: pd.DataFrame, reference: 
         reference, dict(settings), dict(conditions))
 
 
-def identify_batch(participants: list[str], params, directory, appendix_b: str, log) -> None:
-    """The identification of ``participants`` (e.g. ``["sub-01", "sub-02"]``) into
-    ``directory``: per participant its FRF lines, fits and plausibility checks
-    (:data:`IDENTIFICATION_FILES`).
+def identify_batch(participants: list[str], params, outputs, appendix_b: str, log) -> None:
+    """The identification of ``participants`` (e.g. ``["sub-01", "sub-02"]``): the batch's
+    FRF lines, fits and plausibility checks, one table each (``outputs``: paths under the keys
+    of :data:`bdft.runtime.IDENTIFICATION_KINDS`, frf, fits and diagnostics), the
+    participants' rows one after the other (column participant_id).
 
     ``params``: the rule's params (keys raw_dir, on_invalid_run, qc, signals, conditions,
     identification, diagnostics); ``appendix_b``: the thesis' per-run parameters (the
@@ -152,49 +150,51 @@ def identify_batch(participants: list[str], params, directory, appendix_b: str, 
     log.info("identified in %.2f s (structure %s, one batch)", time.perf_counter() - started,
              settings.fit.structure)
 
-    os.makedirs(directory, exist_ok=True)
     reference = pd.read_csv(appendix_b, sep="\t")
+    tables: dict[str, list[pd.DataFrame]] = {k: [] for k in IDENTIFICATION_KINDS}
     for participant, (_, windows), (frf_table, fits) in zip(participants, prepared, identified,
                                                             strict=True):
-        paths = identification_paths(directory, participant)
         # for the plausibility checks (below), which read no log
         fits = diagnostics.with_input_target_correlation(fits, windows)
-        io.write_tsv(frf_table, paths["frf"])
-        io.write_tsv(fits, paths["fits"])
         # plausibility checks of every run (flipped axis, unit error, clock offset)
         checks = plausibility_checks(frf_table, fits, reference, params["diagnostics"],
                                      conditions, settings.fit.structure)
-        io.write_tsv(checks, paths["diagnostics"])
+        for kind, table in (("frf", frf_table), ("fits", fits), ("diagnostics", checks)):
+            tables[kind].append(as_written(table) if len(table) else table)
         log.info("%s: %d runs identified, %d plausibility checks fired", participant, len(fits),
                  len(checks))
+    for kind, parts in tables.items():
+        io.write_tsv(batch_table(parts), outputs[kind])
 
 
 def analyse_participant(participant: str, params, outputs, log) -> None:
-    """The analysis of ``participant`` (e.g. ``sub-01``) beside its identification.
+    """The validation of ``participant`` (e.g. ``sub-01``): its run index and the features
+    of its evaluation runs.
 
     ``params``: the rule's params (keys participant_dir, on_invalid_run, qc, signals,
-    conditions, sessions, step, identification, averaging, svg); ``outputs``: the paths to
-    write (keys index, evaluation and bode_<condition>); ``log``: a logger.
+    conditions, sessions, step, identification and cohort_entry: the participant's entry of
+    participants.tsv, checked by :func:`bdft.io.check_participant_entry`, or None for a cohort
+    the workflow wrote itself); ``outputs``: the paths to write (keys index and evaluation);
+    ``log``: a logger. Nothing is written before the participant's checks have passed.
     """
+    if params.get("cohort_entry") is not None:
+        io.check_participant_entry(os.path.dirname(os.path.normpath(params["participant_dir"])),
+                                   participant, params["cohort_entry"])
     # the evaluation features' module only here: bdft identify, which reads and checks the
     # identification logs with this module, does not pay its import
     from bdft import cancel
 
-    settings = identification.IdentificationSettings.from_config(params["identification"])
     sessions, conditions, step = params["sessions"], params["conditions"], params["step"]
-    windows, features, arrays = {}, [], {}
+    features, arrays = [], {}
 
     def keep(row, run_log):
         """What the analysis needs of a valid log; computed in full before anything is kept,
         so that a run which raises here is excluded (or stops the job) like any faulty run."""
-        run_windows = identification.run_identification_windows(
-            row, run_log, sessions["identification"], conditions)
         rows, run_arrays = [], {}
         if cancel.is_evaluation_run(row, sessions["evaluation"], conditions):
             rows, run_arrays = cancel.evaluation_run_features(
                 row, run_log, conditions, step["dwell_s"], step["endpoint_window_s"],
                 io.read_sidecar)
-        windows.update(run_windows)
         features.extend(rows)
         arrays.update(run_arrays)
 
@@ -210,31 +210,3 @@ def analyse_participant(participant: str, params, outputs, log) -> None:
              n_ok, len(index) - n_ok, time.perf_counter() - started)
     io.write_tsv(index, outputs["index"])
     write_npz(outputs["evaluation"], cancel.features_archive(features, arrays))
-
-    # the participant's identification for its figures: the runs identify_batch identifies,
-    # from the windows validated above, fitted as identify_batch fits them (the tables are
-    # identify_batch's; this job depends on its participant's logs alone, so a participant
-    # joining the batch redraws no other participant's figures)
-    started = time.perf_counter()
-    runs = identification.identification_runs(index, settings.session, settings.conditions)
-    frf_table, fits = identification.identify_participant(runs, settings, windows=windows)
-    log.info("%d identification runs x conditions identified for the Bode plots in %.2f s",
-             len(runs), time.perf_counter() - started)
-
-    # matplotlib only now: a failed validation or fit has not paid for its import
-    from bdft.figures import identification as figures
-    from bdft.figures.common import save_figure
-
-    names = models.STRUCTURES[settings.fit.structure]
-    averaging = params["averaging"]
-    sa = (models.subject_average(models.classify_fits(
-        fits, names, averaging["low_vaf_pct"], averaging["include_failed"]), names)
-          if len(fits) else None)
-    for condition in conditions:
-        points = frf_table[frf_table["condition"] == condition] if len(frf_table) else frf_table
-        row = None if sa is None else sa[sa["condition"] == condition]
-        sa_params = None if row is None or row.empty else {n: float(row.iloc[0][n]) for n in names}
-        fig = figures.bode_figure(points, sa_params, None, settings.fit.structure, participant,
-                                  condition)
-        save_figure(fig, outputs[f"bode_{condition}"], dpi=110, svg=bool(params["svg"]))
-    log.info("Bode plots of %s written", ", ".join(conditions))

@@ -48,62 +48,20 @@ def rule_logging(snakemake, name: str | None = None):
     return job_logging(snakemake.log[0] if len(snakemake.log) else None, name or snakemake.rule)
 
 
-#: The files of one participant's analysis (rules analyse_participant and analyse_batch), as
-#: paths relative to ``results/<cohort>/`` (and to a batch directory) with {participant}; the
-#: Bode plots add ``identification/figures/bode/<condition>/{participant}.png``. The
-#: identification's tables (frf, fits, diagnostics) are in the directory of the participant's
-#: identification batch (rule identify_batch, ``identification/batches/<batch>/``), under the
-#: file names given here.
-PARTICIPANT_FILES = {
-    "index": "qc/participants/{participant}.tsv",
-    "evaluation": "qc/participants/{participant}_evaluation.npz",
-    "frf": "identification/participants/{participant}_frf.tsv",
-    "fits": "identification/participants/{participant}_fits.tsv",
-    "diagnostics": "identification/participants/{participant}_diagnostics.tsv",
-}
+#: The tables of the identification (rule identify_batch), one file of each kind per batch.
 IDENTIFICATION_KINDS = ("frf", "fits", "diagnostics")
 
 
-def participant_paths(root, participant: str, conditions) -> dict[str, str]:
-    """Where one participant's analysis writes below ``root`` (``results/<cohort>`` or a batch
-    directory): :data:`PARTICIPANT_FILES` (without the identification's tables) and
-    ``bode_<condition>`` for every condition."""
-    import os
-
-    paths = {k: os.path.join(root, v.format(participant=participant))
-             for k, v in PARTICIPANT_FILES.items() if k not in IDENTIFICATION_KINDS}
-    for c in conditions:
-        paths[f"bode_{c}"] = os.path.join(root, "identification", "figures", "bode", c,
-                                          f"{participant}.png")
-    return paths
-
-
 def participant_files(paths, kind: str) -> list[str]:
-    """One file per participant of a cohort-level rule's input ``paths``: the files themselves,
-    or, for a batch directory (rule analyse_batch of a batched cohort, or rule identify_batch,
-    whose directory holds the tables themselves), the ``kind`` file (a key of
-    :data:`PARTICIPANT_FILES`) of every participant in each batch directory, in the order of
-    the batches and, within a batch, of the participant numbers."""
+    """The files of the ``kind`` of per-participant result (index, evaluation, frf, fits,
+    diagnostics) that a cohort-level rule declared as its inputs, in their order: one per
+    participant or one per batch of participants (each table with a participant_id column,
+    each batch archive with its participants). Every such file is a declared output of the
+    job that writes it; a directory is refused (nothing may hide in one)."""
     import os
-    import re
 
-    pattern = PARTICIPANT_FILES[kind]
-    head, tail = pattern.split("{participant}")
-    name = re.compile(re.escape(os.path.basename(head)) + r"(sub-[A-Za-z0-9]+)" + re.escape(tail)
-                      + "$")
-
-    def number_order(participant):
-        return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", participant)]
-
-    files = []
-    for path in map(str, paths):
-        if not os.path.isdir(path):
-            files.append(path)
-            continue
-        folder = os.path.join(path, os.path.dirname(head))
-        if not os.path.isdir(folder):  # an identification batch: its tables at the top
-            folder = path
-        found = {m.group(1): os.path.join(folder, f) for f in sorted(os.listdir(folder))
-                 if (m := name.match(f))}
-        files += [found[p] for p in sorted(found, key=number_order)]
+    files = [str(p) for p in paths]
+    folders = [f for f in files if os.path.isdir(f)]
+    if folders:
+        raise ValueError(f"{folders[0]}: a directory where {kind} files were expected")
     return files

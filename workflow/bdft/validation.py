@@ -359,8 +359,8 @@ def refit_runs(frf: pd.DataFrame, settings, low_vaf_pct: float) -> pd.DataFrame:
 
 
 def refit_participants(frfs, settings, low_vaf_pct: float) -> pd.DataFrame:
-    """:func:`refit_runs` of each participant's FRF table (``frfs``: the
-    identification/batches/<batch>/<id>_frf.tsv tables), concatenated in their order.
+    """:func:`refit_runs` of each participant's FRF lines (``frfs``: the
+    identification/batches/<batch>_frf.tsv tables), concatenated in their order.
 
     The runs of all participants are screened and refined in one vectorised call of
     :func:`bdft.fit.fit_frfs` (each row stops on its own: the Python overhead of an iteration
@@ -370,7 +370,9 @@ def refit_participants(frfs, settings, low_vaf_pct: float) -> pd.DataFrame:
     runs would be one scipy problem whose cost grows faster than the number of runs: the 144
     runs of the default cohort in one problem take about 60 times as long as 18 problems of 8.)
     """
-    parts = [_run_lines(frf) for frf in frfs if len(frf)]
+    # a table may hold several participants (an identification batch's): one part each
+    parts = [_run_lines(own) for frf in frfs if len(frf)
+             for _, own in frf.groupby("participant_id", sort=False)]
     return _refit(parts, settings, low_vaf_pct, polish_apart=True)
 
 

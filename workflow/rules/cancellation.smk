@@ -60,12 +60,8 @@ CANCELLATION_EVALUATION_OUTPUTS = [
 rule cross_run_matrices:
     input:
         validated=validated,
-        frf=participant_outputs(
-            "results/{cohort}/identification/participants/{participant}_frf.tsv"
-        ),
-        fits=participant_outputs(
-            "results/{cohort}/identification/participants/{participant}_fits.tsv"
-        ),
+        frf=identification_tables("frf"),
+        fits=identification_tables("fits"),
         models="results/{cohort}/identification/models.tsv",
     output:
         long="results/{cohort}/cancellation/cross_run.tsv",
@@ -102,9 +98,7 @@ rule cancel_evaluation:
         features=participant_outputs(
             "results/{cohort}/qc/participants/{participant}_evaluation.npz"
         ),
-        fits=participant_outputs(
-            "results/{cohort}/identification/participants/{participant}_fits.tsv"
-        ),
+        fits=identification_tables("fits"),
         models="results/{cohort}/identification/models.tsv",
     output:
         pursuit="results/{cohort}/cancellation/pursuit.tsv",
@@ -217,9 +211,7 @@ rule run_budget:
     input:
         validated=validated,
         run_parameters="results/{cohort}/identification/run_parameters.tsv",
-        frf=participant_outputs(
-            "results/{cohort}/identification/participants/{participant}_frf.tsv"
-        ),
+        frf=identification_tables("frf"),
         # the evaluation features, for a cohort with an evaluation session (else none)
         features=lambda wc: (
             participant_outputs("results/{cohort}/qc/participants/{participant}_evaluation.npz")(

@@ -3,6 +3,7 @@
 # Every job runs a script in a Python process of its own (`script` rules), and every
 # setting it reads is in its params (or an input file), so Snakemake reruns exactly the jobs
 # whose settings, code, inputs or software changed. Nothing here reads a simulator's truth.
+import csv
 import glob
 import json
 import os
@@ -206,12 +207,9 @@ def cohort_raw_inputs(wildcards):
 
 
 def validated(wildcards):
-    """Flag that every participant of the cohort passed validation.
-
-    Marked ancient: it orders analysis after validation, but a participant added later does
-    not make the other participants' analysis jobs out of date.
-    """
-    return ancient(f"results/{wildcards.cohort}/qc/validation.ok")
+    """Flag that the cohort passed validation: every cohort-level analysis waits for it, and
+    reruns when it changes (a participant added, removed, or validated again)."""
+    return f"results/{wildcards.cohort}/qc/validation.ok"
 
 
 def conditions():
@@ -273,45 +271,73 @@ def identification_raw_inputs(wildcards):
     return [f for f in files if f"{os.sep}{session}{os.sep}" in f]
 
 
-# the per-participant tables of the identification, in its batch directories
-IDENTIFICATION_PARTICIPANT_TABLES = "results/{cohort}/identification/participants/"
-
-
 def participant_outputs(pattern):
     """Input function: ``pattern`` (an output of analyse_participant, with {cohort} and
-    {participant}) for every participant; for a batched cohort the batch directories, which
-    hold the same files under the same names (bdft.runtime.participant_files finds them). The
-    identification's tables (identification/participants/{participant}_*.tsv) are in the
-    identification batch directories (rule identify_batch) of every cohort."""
+    {participant}: the run index or the evaluation features) for every participant; for a
+    batched cohort the batches' files of that kind (rule analyse_batch), which hold the same
+    rows and archives for their participants."""
+    kind = "evaluation" if pattern.endswith("_evaluation.npz") else "index"
 
     def inputs(wildcards):
         cohort = wildcards.cohort
-        if pattern.startswith(IDENTIFICATION_PARTICIPANT_TABLES):
-            return [f"results/{cohort}/identification/batches/{b}" for b in batches(cohort)]
         if is_batched(cohort):
-            return [f"results/{cohort}/batches/{b}" for b in batches(cohort)]
+            suffix = "_evaluation.npz" if kind == "evaluation" else "_index.tsv"
+            return [f"results/{cohort}/batches/{b}{suffix}" for b in batches(cohort)]
         return [pattern.format(cohort=cohort, participant=p) for p in participants(cohort)]
 
     return inputs
 
 
-def for_each_participant_and_condition(patterns, cohort):
-    """``patterns`` (with {cohort}, {participant}, {condition}) for every participant of the
-    cohort and every configured condition."""
+def identification_tables(kind):
+    """Input function: the identification's ``kind`` table (frf, fits or diagnostics) of
+    every identification batch of the cohort (rule identify_batch)."""
+
+    def inputs(wildcards):
+        return [
+            f"results/{wildcards.cohort}/identification/batches/{b}_{kind}.tsv"
+            for b in batches(wildcards.cohort)
+        ]
+
+    return inputs
+
+
+def batch_validation(wildcards):
+    """The validation of an identification batch's participants (their run indexes, or the
+    analysis batch's): the identification starts after it, and only then."""
+    if is_batched(wildcards.cohort):
+        return [f"results/{wildcards.cohort}/batches/{wildcards.batch}_index.tsv"]
     return [
-        p.format(cohort=cohort, participant=pid, condition=c)
-        for p in patterns
-        for pid in participants(cohort)
-        for c in conditions()
+        f"results/{wildcards.cohort}/qc/participants/{p}.tsv" for p in batch_members(wildcards)
     ]
 
 
-def participant_figures(patterns, cohort):
-    """The per-participant figures (``patterns`` with {cohort}, {participant}, {condition}) of
-    every participant and condition; for a batched cohort the batch directories holding them."""
-    if is_batched(cohort):
-        return [f"results/{cohort}/batches/{b}" for b in batches(cohort)]
-    return for_each_participant_and_condition(patterns, cohort)
+def cohort_entry(cohort, participant):
+    """A participant's entry of its cohort's participants.tsv, as the job that validates the
+    participant checks it (bdft.io.check_participant_entry): the table's header and the
+    participant's row (None: no such file or row). None for a cohort the workflow writes itself
+    (simulated or imported: its validate_cohort checks the table it wrote). A param, so that an
+    edit of the table reruns only the participants whose row changed."""
+    if is_simulated(cohort) or is_imported(cohort):
+        return None
+    path = os.path.join(raw_dir(cohort), "participants.tsv")
+    if not os.path.isfile(path):
+        return {"columns": None, "row": None}
+    with open(path, newline="", encoding="utf-8", errors="replace") as fh:
+        reader = csv.DictReader(fh, delimiter="\t")
+        rows = [r for r in reader if (r.get("participant_id") or "").strip() == participant]
+        columns = list(reader.fieldnames or [])
+    return {"columns": columns, "row": rows[0] if len(rows) == 1 else None}
+
+
+def batch_figures(patterns, cohort):
+    """The figures of each identification batch (``patterns`` with {cohort}, {batch},
+    {condition}) for every batch and condition."""
+    return [
+        p.format(cohort=cohort, batch=b, condition=c)
+        for p in patterns
+        for b in batches(cohort)
+        for c in conditions()
+    ]
 
 
 # --- the settings rules declare as params ----------------------------------------------------
@@ -482,7 +508,7 @@ def final_targets():
             f"{base}/report/index.html",
         ]
         targets += [p.format(cohort=cohort) for p in IDENTIFICATION_OUTPUTS]
-        targets += participant_figures(IDENTIFICATION_PARTICIPANT_OUTPUTS, cohort)
+        targets += batch_figures(IDENTIFICATION_BATCH_OUTPUTS, cohort)
         targets += [p.format(cohort=cohort) for p in CANCELLATION_OUTPUTS]
         if has_evaluation(cohort):
             targets += [p.format(cohort=cohort) for p in CANCELLATION_EVALUATION_OUTPUTS]
@@ -586,7 +612,7 @@ REPORT_SIMULATED_TABLES = [
 # figure per participant and condition (in the batch directories for a batched cohort).
 REPORT_FIGURE_RULES = {
     "plot_identification": "cohort",
-    "analyse_participant": "participant",
+    "plot_bode": "batch",
     "plot_cross_run": "cohort",
     "run_budget": "cohort",
     "plot_cancellation": "evaluation",
@@ -608,8 +634,8 @@ def report_figures(cohort):
         if scope == "evaluation" and not has_evaluation(cohort):
             continue
         patterns = [str(p) for p in getattr(rules, rule).output if str(p).endswith(".png")]
-        if scope == "participant":
-            files += participant_figures(patterns, cohort)
+        if scope == "batch":
+            files += batch_figures(patterns, cohort)
         else:
             files += [p.format(cohort=cohort, condition=c) for p in patterns for c in conditions()]
     return sorted(set(files))
@@ -627,9 +653,7 @@ def report_inputs(wildcards):
         if has_evaluation(cohort):
             names.append("validation/calibration.tsv")
     tables = [f"{base}/{n}" for n in names]
-    fits = participant_outputs(
-        "results/{cohort}/identification/participants/{participant}_fits.tsv"
-    )(wildcards)
+    fits = identification_tables("fits")(wildcards)
     paper = sorted(glob.glob(os.path.join(PAPER_DIR, "*.tsv")))
     if not paper:
         raise ValueError(f"no thesis tables in {PAPER_DIR}: the report compares against them")

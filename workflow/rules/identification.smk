@@ -8,25 +8,103 @@
 
 # The identification figures of a cohort, as patterns with {cohort} (final targets, HTML
 # report): Fig. 6 (the cohort's first participant with the SA and OSFA models), Fig. 11,
-# Fig. 12; and per participant and condition a Bode plot of the FRF with the SA model
-# (patterns also with {participant} and {condition}).
+# Fig. 12; and per identification batch and condition the Bode plots of its participants
+# with their SA models (patterns also with {batch} and {condition}).
 IDENTIFICATION_OUTPUTS = [
     "results/{cohort}/identification/figures/vaf.png",
     "results/{cohort}/identification/figures/parameters.png",
 ] + [f"results/{{cohort}}/identification/figures/fig6_bode_{c}.png" for c in conditions()]
-IDENTIFICATION_PARTICIPANT_OUTPUTS = [
-    "results/{cohort}/identification/figures/bode/{condition}/{participant}.png",
+IDENTIFICATION_BATCH_OUTPUTS = [
+    "results/{cohort}/identification/figures/bode/{condition}/{batch}.png",
 ]
 
 
+# One participant's validation, in one job (its steps read one participant's files only, so a
+# new participant adds one job): its own entry of the cohort (its row of participants.tsv, as
+# read when the jobs were built, and its sessions file), then every log, read once, fully, and
+# checked against its sidecar (keys, task and axis agree with the file name, complete numeric
+# columns without NaN or inf, time uniform at the sidecar's rate, the measurement window inside
+# the run, positions on the screen, contact 0/1, bounded acceleration, the finger on the screen
+# throughout the window, the design's lines in the acceleration and the targets). The result
+# is the participant's run index; with on_invalid_run: exclude a faulty run is kept as
+# 'excluded' with its reason. Of the evaluation session's valid logs the job keeps the
+# features cancellation needs (window spectra, time arrays, endpoint windows), so no later
+# stage reads a raw log again. Nothing is written for a participant whose checks fail.
+rule analyse_participant:
+    input:
+        raw=participant_raw_inputs,
+    output:
+        index="results/{cohort}/qc/participants/{participant}.tsv",
+        evaluation="results/{cohort}/qc/participants/{participant}_evaluation.npz",
+    log:
+        "results/{cohort}/logs/analyse_participant/{participant}.log",
+    benchmark:
+        "results/{cohort}/benchmarks/analyse_participant/{participant}.tsv"
+    conda:
+        "../envs/bdft.yaml"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=15,
+    params:
+        participant_dir=lambda wc: os.path.join(raw_dir(wc.cohort), wc.participant),
+        cohort_entry=lambda wc: cohort_entry(wc.cohort, wc.participant),
+        on_invalid_run=config["on_invalid_run"],
+        qc=config["qc"],
+        signals=signal_design(),
+        conditions=config["conditions"],
+        sessions=config["sessions"],
+        step=step_timing(),
+    script:
+        "../scripts/analyse_participant.py"
+
+
+# A batch of participants (a cohort of more than batching.above participants; see
+# batching_settings in the schema): the validation of analyse_participant for each participant
+# of the batch in turn, in one job, which pays the Python start and the imports once; the
+# batch's run indexes in one table (column participant_id), its evaluation features in one
+# archive (bdft.cancel.batch_features_archive).
+rule analyse_batch:
+    input:
+        raw=batch_raw_inputs,
+    output:
+        index="results/{cohort}/batches/{batch}_index.tsv",
+        evaluation="results/{cohort}/batches/{batch}_evaluation.npz",
+    log:
+        "results/{cohort}/logs/analyse_batch/{batch}.log",
+    benchmark:
+        "results/{cohort}/benchmarks/analyse_batch/{batch}.tsv"
+    conda:
+        "../envs/bdft.yaml"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=lambda wc: 15 * len(batch_members(wc)),
+    params:
+        participants=batch_members,
+        raw_dir=lambda wc: raw_dir(wc.cohort),
+        cohort_entries=lambda wc: {
+            p: cohort_entry(wc.cohort, p) for p in batch_members(wc)
+        },
+        on_invalid_run=config["on_invalid_run"],
+        qc=config["qc"],
+        signals=signal_design(),
+        conditions=config["conditions"],
+        sessions=config["sessions"],
+        step=step_timing(),
+    script:
+        "../scripts/analyse_batch.py"
+
+
 # III.B.1-2, the identification of a batch of participants (batch_of: the participant ids'
-# batches of batching.size, which a new participant does not reshuffle), one job per batch:
+# batches of batching.size, which a new participant does not reshuffle), one job per batch,
+# after its participants' validation (their run indexes are its inputs):
 # - of each participant only the logs of the runs to identify are read (the non-training
 #   pursuit runs of the identification session whose motion axis is that of a configured
 #   condition), each checked with the validation's per-log checks (bdft.io; a faulty run stops
 #   the job or, with on_invalid_run: exclude, is left out);
-# - for every such run and condition, the DFT of
-#   the 81.92 s measurement window gives the FRF of Eq. 3 (input over acceleration) at the ten
+# - for every such run and condition, the DFT of the measurement window (one period T_m of
+#   the design, signals.forcing) gives the FRF of Eq. 3 (input over acceleration) at the
 #   disturbance lines, the remnant from neighbouring free bins gives each FRF point an SD;
 # - Eq. 4 (or Eq. 5.3) is fitted with the cost of Eq. 5 within the bounds of Table 2 (Table 5-3)
 #   from several starts, all runs of the batch in one vectorised call, polished participant by
@@ -36,19 +114,17 @@ IDENTIFICATION_PARTICIPANT_OUTPUTS = [
 #   the low-frequency gain far outside Appendix B or G at a bound (a unit error, naming the
 #   unit that would fit), the delay above diagnostics.max_tau_s or at 0 (a clock offset); one
 #   row per fired check.
-# The batch directory holds per participant <id>_frf.tsv, <id>_fits.tsv and
-# <id>_diagnostics.tsv; the cohort-level rules read them there (participant_outputs,
-# bdft.runtime.participant_files). Nothing is drawn here (the Bode plots are the participant's
-# job), so identifying a cohort pays no figures.
+# The batch's FRF lines, fits and checks are one table each, with column participant_id. Each
+# run is fitted here once: every later stage, the Bode plots included, reads these tables.
 rule identify_batch:
     input:
-        # (not after the cohort check, as analyse_batch: a participant joining a batch changes
-        # participants.tsv, which reruns the cohort check, and Snakemake would not rerun a job in
-        # the same run whose ancient() input another job updates)
         raw=identification_raw_inputs,
+        validated=batch_validation,
         appendix_b=os.path.join(PAPER_DIR, "appendix_b_parameters.tsv"),
     output:
-        directory("results/{cohort}/identification/batches/{batch}"),
+        frf="results/{cohort}/identification/batches/{batch}_frf.tsv",
+        fits="results/{cohort}/identification/batches/{batch}_fits.tsv",
+        diagnostics="results/{cohort}/identification/batches/{batch}_diagnostics.tsv",
     log:
         "results/{cohort}/logs/identify_batch/{batch}.log",
     benchmark:
@@ -72,103 +148,41 @@ rule identify_batch:
         "../scripts/identify_batch.py"
 
 
-# One participant beside its identification, in one job (its steps read one participant's
-# files only, so a new participant adds one job):
-# - validation (spec section 2): every log is read once, fully, and checked against its sidecar
-#   (keys, task and axis agree with the file name, complete numeric columns without NaN or
-#   inf, time uniform at the sidecar's rate, the measurement window inside the run, positions
-#   on the screen, contact 0/1, bounded acceleration, the finger on the screen throughout the
-#   window). The result is the participant's run index; with on_invalid_run: exclude a faulty
-#   run is kept as 'excluded' with its reason. Of the evaluation session's valid logs the job
-#   keeps the features cancellation needs (window spectra, time arrays, endpoint windows), so
-#   no later stage reads a raw log again.
-# - a Bode plot per condition of the participant's identification: the FRF points of the runs
-#   (error bars 1 SD) and the SA model. The job identifies its runs for the figure from the
-#   windows it validated, as identify_batch does (bit for bit the numbers of the tables), so
-#   that the figures depend on this participant's logs alone: a participant joining an
-#   identification batch reruns that batch (seconds) but redraws no other participant's
-#   figures.
-rule analyse_participant:
+# The Bode plots of an identification batch's participants, per condition one figure of the
+# participants side by side on shared axes: the FRF points of each run (error bars 1 SD) from
+# the identification's table and the participant's SA model of models.tsv.
+rule plot_bode:
     input:
-        raw=participant_raw_inputs,
-        cohort=ancient("results/{cohort}/qc/cohort.tsv"),
+        frf="results/{cohort}/identification/batches/{batch}_frf.tsv",
+        models="results/{cohort}/identification/models.tsv",
     output:
         **{
             f"bode_{c}": report(
-                f"results/{{cohort}}/identification/figures/bode/{c}/{{participant}}.png",
+                f"results/{{cohort}}/identification/figures/bode/{c}/{{batch}}.png",
                 caption="../../report/identification_bode.rst",
                 category="Identification",
                 subcategory=c,
-                labels={"participant": "{participant}", "figure": "Bode plot, SA model"},
+                labels={"participants": "batch {batch}", "figure": "Bode plots, SA models"},
             )
             for c in conditions()
         },
-        index="results/{cohort}/qc/participants/{participant}.tsv",
-        evaluation="results/{cohort}/qc/participants/{participant}_evaluation.npz",
     log:
-        "results/{cohort}/logs/analyse_participant/{participant}.log",
+        "results/{cohort}/logs/plot_bode/{batch}.log",
     benchmark:
-        "results/{cohort}/benchmarks/analyse_participant/{participant}.tsv"
+        "results/{cohort}/benchmarks/plot_bode/{batch}.tsv"
     conda:
         "../envs/bdft.yaml"
     threads: 1
     resources:
         mem_mb=1000,
-        runtime=15,
-    params:
-        svg=config["figures"]["svg"],
-        participant_dir=lambda wc: os.path.join(raw_dir(wc.cohort), wc.participant),
-        on_invalid_run=config["on_invalid_run"],
-        qc=config["qc"],
-        signals=signal_design(),
-        conditions=config["conditions"],
-        sessions=config["sessions"],
-        step=step_timing(),
-        identification=identification_settings(),
-        averaging=averaging_settings(),
-    script:
-        "../scripts/analyse_participant.py"
-
-
-# A batch of participants (a cohort of more than batching.above participants; see
-# batching_settings in the schema): the analysis of analyse_participant for each participant of
-# the batch in turn, in one job, which pays the Python start and the imports once. The batch
-# directory holds each participant's files under the names analyse_participant gives them;
-# the cohort-level rules read them there (participant_outputs, bdft.runtime.participant_files).
-rule analyse_batch:
-    input:
-        # (not after the cohort check, as analyse_participant: a participant joining a batch
-        # changes participants.tsv, which reruns the cohort check, and Snakemake would not
-        # rerun a job in the same run whose ancient() input another job updates; the cohort
-        # check still comes before every cohort-level rule, through validation.ok)
-        raw=batch_raw_inputs,
-    output:
-        directory("results/{cohort}/batches/{batch}"),
-    log:
-        "results/{cohort}/logs/analyse_batch/{batch}.log",
-    benchmark:
-        "results/{cohort}/benchmarks/analyse_batch/{batch}.tsv"
-    conda:
-        "../envs/bdft.yaml"
-    threads: 1
-    resources:
-        mem_mb=1000,
-        runtime=lambda wc: 15 * len(batch_members(wc)),
+        runtime=10,
     params:
         participants=batch_members,
-        raw_dir=lambda wc: raw_dir(wc.cohort),
-        conditions_list=conditions(),
+        structure=config["model"]["structure"],
+        conditions=conditions(),
         svg=config["figures"]["svg"],
-        on_invalid_run=config["on_invalid_run"],
-        qc=config["qc"],
-        signals=signal_design(),
-        conditions=config["conditions"],
-        sessions=config["sessions"],
-        step=step_timing(),
-        identification=identification_settings(),
-        averaging=averaging_settings(),
     script:
-        "../scripts/analyse_batch.py"
+        "../scripts/plot_bode.py"
 
 
 # The frequency grid (III.A.1, Table 1): the disturbance lines that coincide with 2nd- or
@@ -210,20 +224,14 @@ rule frequency_grid:
 # below fit.low_vaf_pct) stay out of the SA, OSFA and PP means unless
 # fit.include_failed_in_averages; excluded_fits.tsv lists them next to the models they would
 # have entered. Every SA, OSFA and PP model is also written as a JSON document with a
-# discrete-time realisation at the logging rate for a real-time canceller
-# (docs/model_export.md).
+# discrete-time realisation at the logging rate for a real-time canceller, all in one file
+# keyed <level>_<participant>_<condition> (docs/model_export.md).
 rule build_models:
     input:
         validated=validated,
-        frf=participant_outputs(
-            "results/{cohort}/identification/participants/{participant}_frf.tsv"
-        ),
-        fits=participant_outputs(
-            "results/{cohort}/identification/participants/{participant}_fits.tsv"
-        ),
-        diagnostics=participant_outputs(
-            "results/{cohort}/identification/participants/{participant}_diagnostics.tsv"
-        ),
+        frf=identification_tables("frf"),
+        fits=identification_tables("fits"),
+        diagnostics=identification_tables("diagnostics"),
     output:
         diagnostics="results/{cohort}/identification/diagnostics.tsv",
         diagnosed="results/{cohort}/identification/diagnosed.tsv",
@@ -233,7 +241,7 @@ rule build_models:
         relative_spread="results/{cohort}/identification/relative_spread.tsv",
         left_out="results/{cohort}/identification/excluded_fits.tsv",
         pp_components="results/{cohort}/identification/pp_components.tsv",
-        json_dir=directory("results/{cohort}/identification/models"),
+        documents="results/{cohort}/identification/model_documents.json",
     log:
         "results/{cohort}/logs/build_models/build_models.log",
     benchmark:
@@ -263,9 +271,7 @@ rule build_models:
 # and Fig. 12 (SA parameters per condition, OSFA values as red diamonds).
 rule plot_identification:
     input:
-        frf=participant_outputs(
-            "results/{cohort}/identification/participants/{participant}_frf.tsv"
-        ),
+        frf=identification_tables("frf"),
         models="results/{cohort}/identification/models.tsv",
         model_vaf="results/{cohort}/identification/model_vaf.tsv",
         run_parameters="results/{cohort}/identification/run_parameters.tsv",
@@ -308,5 +314,6 @@ rule plot_identification:
         svg=config["figures"]["svg"],
         structure=config["model"]["structure"],
         conditions=list(config["conditions"]),
+        first_participant=lambda wc: participants(wc.cohort)[0],
     script:
         "../scripts/plot_identification.py"

@@ -23,9 +23,7 @@ rule between_subject_stats:
         validated=validated,
         raw=cohort_raw_inputs,
         models="results/{cohort}/identification/models.tsv",
-        fits=participant_outputs(
-            "results/{cohort}/identification/participants/{participant}_fits.tsv"
-        ),
+        fits=identification_tables("fits"),
     output:
         correlations="results/{cohort}/stats/correlations.tsv",
         session_change="results/{cohort}/stats/session_change.tsv",

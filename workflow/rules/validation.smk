@@ -24,9 +24,7 @@ rule pseudo_truth:
     input:
         truth=simulated_truth,
         true_frf=simulated_true_frf,
-        frf=participant_outputs(
-            "results/{cohort}/identification/participants/{participant}_frf.tsv"
-        ),
+        frf=identification_tables("frf"),
     output:
         table="results/{cohort}/validation/pseudo_truth.tsv",
     log:
@@ -91,9 +89,7 @@ rule cost_comparison:
     input:
         truth=simulated_truth,
         pseudo_truth="results/{cohort}/validation/pseudo_truth.tsv",
-        frf=participant_outputs(
-            "results/{cohort}/identification/participants/{participant}_frf.tsv"
-        ),
+        frf=identification_tables("frf"),
     output:
         comparison="results/{cohort}/validation/cost_comparison.tsv",
     log:

@@ -1,5 +1,5 @@
-"""Rule analyse_participant: one participant's logs validated (spec section 2), the evaluation
-features kept, and its identification drawn as Bode plots: bdft.participant.analyse_participant."""
+"""Rule analyse_participant: one participant's entry and logs validated (spec section 2) and
+the evaluation features kept: bdft.participant.analyse_participant."""
 
 from bdft.participant import analyse_participant
 from bdft.runtime import rule_logging

@@ -1,7 +1,6 @@
 """Rule build_models: the cohort's plausibility checks joined and its diagnosed participants,
 SA and OSFA models (III.B.3), PP models (issue 15), spec tables, one JSON per model."""
 
-import os
 
 import pandas as pd
 from bdft import diagnostics, io, models
@@ -56,7 +55,7 @@ with rule_logging(snakemake) as log:
                  "pp_components"):
         io.write_tsv(out[name], snakemake.output[name])
         log.info("%s: %d rows", name, len(out[name]))
-    os.makedirs(snakemake.output.json_dir, exist_ok=True)
+    documents = {}
     # each condition's disturbance lines [rad/s] (config signals.forcing): where the discrete
     # realisation of a model document must be exact
     design = snakemake.params.signals
@@ -80,8 +79,9 @@ with rule_logging(snakemake) as log:
                 doc["pp_method"] = row["pp_method"]
                 doc["standard_errors"] = {n: float(row[f"se_{n}"]) for n in names}
                 doc["own_runs_weight"] = {n: float(row[f"weight_{n}"]) for n in names}
-            path = os.path.join(snakemake.output.json_dir, f"{level}_{pid}_{cond}.json")
-            models.write_model_document(doc, path)
+            documents[f"{level}_{pid}_{cond}"] = doc
+    # every model's document in one declared file, keyed <level>_<participant>_<condition>
+    models.write_model_document(documents, snakemake.output.documents)
     for row in out["left_out"].itertuples():
         log.info("failed fit %s run %d %s (%s): %s", row.participant_id, row.run, row.condition,
                  "averaged" if row.in_average else "left out of the averages", row.failure)

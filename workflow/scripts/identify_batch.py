@@ -6,5 +6,5 @@ from bdft.participant import identify_batch
 from bdft.runtime import rule_logging
 
 with rule_logging(snakemake) as log:
-    identify_batch(list(snakemake.params.participants), snakemake.params, snakemake.output[0],
+    identify_batch(list(snakemake.params.participants), snakemake.params, snakemake.output,
                    snakemake.input.appendix_b, log)

@@ -1,6 +1,5 @@
 """Rule plot_identification: Fig. 6 (first participant, SA, OSFA and PP), Fig. 11, Fig. 12."""
 
-import os
 
 import pandas as pd
 from bdft import models
@@ -22,9 +21,10 @@ with rule_logging(snakemake) as log:
         return None if row.empty else {n: float(row.iloc[0][own[n]]) for n in names}
 
     # Fig. 6: the cohort's first participant (the thesis shows Subject 1)
-    first_frf = participant_files(snakemake.input.frf, "frf")[0]
-    first = pd.read_csv(first_frf, sep="\t", dtype={"participant_id": str, "session": str})
-    pid = os.path.basename(first_frf).removesuffix("_frf.tsv")
+    first = pd.read_csv(participant_files(snakemake.input.frf, "frf")[0], sep="\t",
+                        dtype={"participant_id": str, "session": str})
+    pid = snakemake.params.first_participant  # in the first identification batch
+    first = first[first["participant_id"] == pid] if len(first) else first
     for cond in conditions:
         d = first[first["condition"] == cond] if len(first) else first
         fig = figs.bode_figure(d, params_of("SA", pid, cond), params_of("OSFA", "all", cond),

@@ -27,32 +27,17 @@ PARAMETER_LABELS = {
 }
 
 
-def bode_figure(
-    frf: pd.DataFrame,
-    sa_params: dict | None,
-    osfa_params: dict | None,
-    structure: str,
-    participant_id: str,
-    condition: str,
-    pp_params: dict | None = None,
-):
-    """Fig. 6: FRF points of a participant's runs in one condition (error bars: +-1 SD) with
-    the SA, OSFA (and PP, when given) model responses; magnitude (log-log) and phase [deg]."""
-    fig, (ax_m, ax_p) = plt.subplots(2, 1, figsize=(7.5, 6.6), sharex=True)
-    if frf.empty:  # every run of the condition excluded: say so instead of an empty frame
-        ax_m.set_axis_off()
-        ax_p.set_axis_off()
-        ax_m.text(0.5, 0.5, f"{participant_id}, {condition}: no identification run",
-                  ha="center", va="center", transform=ax_m.transAxes)
-        return fig
+def _draw_bode(ax_m, ax_p, frf: pd.DataFrame, curves_params: dict, structure: str,
+               marker_size: float = 4) -> list[str]:
+    """FRF points of a participant's runs in one condition (error bars +-1 SD) and the model
+    responses of ``curves_params`` (level -> parameters, None to skip) on a magnitude axis
+    (log-log) and a phase axis [deg]; returns the levels drawn."""
     runs = sorted(frf["run"].unique())
     cmap = plt.get_cmap("Greys")
     omega_all = frf["omega"].to_numpy(dtype=float)
     w = np.logspace(np.log10(omega_all.min() / 1.5), np.log10(omega_all.max() * 1.5), 400)
-    curves = {}
-    for level, params in (("SA", sa_params), ("OSFA", osfa_params), ("PP", pp_params)):
-        if params is not None:
-            curves[level] = models.frequency_response(structure, params, w)
+    curves = {level: models.frequency_response(structure, params, w)
+              for level, params in curves_params.items() if params is not None}
     # the phase of the data is unwrapped along frequency and placed on the branch of the SA
     # model (or OSFA), so that points and curves are comparable
     ref_level = "SA" if "SA" in curves else ("OSFA" if curves else None)
@@ -74,10 +59,10 @@ def bode_figure(
         dphase = np.degrees(np.arcsin(np.clip(sd / mag, 0.0, 1.0)))
         colour = cmap(0.45 + 0.5 * i / max(len(runs) - 1, 1))
         om = om * (1.0 + 0.025 * (i - (len(runs) - 1) / 2))  # small offset: runs side by side
-        ax_m.errorbar(om, mag, yerr=[mag - lo, sd], fmt="o", ms=4, color=colour, capsize=2,
-                      lw=0.8, label=f"FRF run {run}")
-        ax_p.errorbar(om, np.degrees(phase), yerr=dphase, fmt="o", ms=4, color=colour,
-                      capsize=2, lw=0.8)
+        ax_m.errorbar(om, mag, yerr=[mag - lo, sd], fmt="o", ms=marker_size, color=colour,
+                      capsize=2, lw=0.8, label=f"FRF run {run}")
+        ax_p.errorbar(om, np.degrees(phase), yerr=dphase, fmt="o", ms=marker_size,
+                      color=colour, capsize=2, lw=0.8)
     for level, h in curves.items():
         ls = "--" if level == "PP" else "-"  # PP often lies on SA: dashed, on top
         ax_m.plot(w, np.abs(h), color=COLOURS[level], lw=2, ls=ls, label=f"{level} model",
@@ -87,15 +72,82 @@ def bode_figure(
     ax_m.set_xscale("log")
     ax_m.set_yscale("log")
     plain_log_ticks(ax_m.xaxis, ax_m.yaxis)
+    for ax in (ax_m, ax_p):
+        ax.grid(True, which="both", alpha=0.3)
+    return list(curves)
+
+
+def bode_figure(
+    frf: pd.DataFrame,
+    sa_params: dict | None,
+    osfa_params: dict | None,
+    structure: str,
+    participant_id: str,
+    condition: str,
+    pp_params: dict | None = None,
+):
+    """Fig. 6: FRF points of a participant's runs in one condition (error bars: +-1 SD) with
+    the SA, OSFA (and PP, when given) model responses; magnitude (log-log) and phase [deg]."""
+    fig, (ax_m, ax_p) = plt.subplots(2, 1, figsize=(7.5, 6.6), sharex=True)
+    if frf.empty:  # every run of the condition excluded: say so instead of an empty frame
+        ax_m.set_axis_off()
+        ax_p.set_axis_off()
+        ax_m.text(0.5, 0.5, f"{participant_id}, {condition}: no identification run",
+                  ha="center", va="center", transform=ax_m.transAxes)
+        return fig
+    curves = _draw_bode(ax_m, ax_p, frf, {"SA": sa_params, "OSFA": osfa_params,
+                                          "PP": pp_params}, structure)
     ax_m.set_ylabel(r"$|H_{BDFT}|$ [mm/(m/s$^2$)]")
     ax_p.set_ylabel(r"$\angle H_{BDFT}$ [deg]")
     ax_p.set_xlabel(r"$\omega$ [rad/s]")
-    for ax in (ax_m, ax_p):
-        ax.grid(True, which="both", alpha=0.3)
     ax_m.legend(fontsize=8, ncol=2, loc="lower left")
     ax_m.set_title(f"{participant_id}, {condition}: FRF (error bars 1 SD) and "
                    f"{' and '.join(curves) or 'no'} model{'s' if len(curves) != 1 else ''}")
     fig.subplots_adjust(left=0.1, right=0.98, bottom=0.08, top=0.95, hspace=0.08)
+    return fig
+
+
+def bode_grid_figure(frf: pd.DataFrame, sa_models: dict, structure: str, condition: str,
+                     participants: list[str], columns: int = 5):
+    """The Bode plots of several participants in one condition, side by side on shared axes
+    (so that participants compare at a glance): per participant its runs' FRF points (error
+    bars 1 SD) and its SA model (``sa_models``: participant -> parameters or None)."""
+    n = max(len(participants), 1)
+    ncols = min(columns, n)
+    nrows = -(-n // ncols)
+    fig, axes = plt.subplots(2 * nrows, ncols, figsize=(2.9 * ncols + 0.9, 4.1 * nrows + 0.5),
+                             sharex=True, squeeze=False,
+                             gridspec_kw={"height_ratios": [1.4, 1.0] * nrows})
+    mag_axes, phase_axes = axes[0::2].ravel(), axes[1::2].ravel()
+    for ax in (*mag_axes[1:], ):
+        ax.sharey(mag_axes[0])
+    for ax in (*phase_axes[1:], ):
+        ax.sharey(phase_axes[0])
+    drew = set()
+    for i, (ax_m, ax_p) in enumerate(zip(mag_axes, phase_axes, strict=True)):
+        if i >= len(participants):
+            ax_m.set_axis_off()
+            ax_p.set_axis_off()
+            continue
+        pid = participants[i]
+        points = frf[frf["participant_id"] == pid] if len(frf) else frf
+        ax_m.set_title(pid, fontsize=10)
+        if points.empty:
+            ax_m.text(0.5, 0.5, "no identification run", ha="center", va="center",
+                      transform=ax_m.transAxes, fontsize=9)
+            continue
+        drew.update(_draw_bode(ax_m, ax_p, points, {"SA": sa_models.get(pid)}, structure,
+                               marker_size=3))
+        if i % ncols == 0:
+            ax_m.set_ylabel(r"$|H_{BDFT}|$ [mm/(m/s$^2$)]")
+            ax_p.set_ylabel(r"$\angle H_{BDFT}$ [deg]")
+        if i >= len(participants) - ncols:
+            ax_p.set_xlabel(r"$\omega$ [rad/s]")
+    fig.suptitle(f"{condition}: FRF of each identification run (grey, error bars 1 SD)"
+                 + (" and the participant's SA model (blue)" if "SA" in drew else ""),
+                 fontsize=11)
+    fig.subplots_adjust(left=0.07 if ncols > 2 else 0.16, right=0.99, bottom=0.07, top=0.92,
+                        hspace=0.12, wspace=0.12)
     return fig
 
 

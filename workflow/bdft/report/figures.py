@@ -133,8 +133,11 @@ def gallery_groups(figures: Sequence[Figure], section: str = "") -> list[dict]:
         g = figure_group(f.name)
         if g and not f.inline:
             cond = Path(f.name).parts[1]
-            # the group and the condition are the headings: the caption names the participant
-            entry = {**figure_data(f, section), "caption": f"{Path(f.name).stem}, {cond}"}
+            # the group and the condition are the headings: the caption names the participant,
+            # or the batch of participants a figure shows side by side
+            stem = Path(f.name).stem
+            who = stem if stem.startswith("sub-") else f"participants of batch {stem}"
+            entry = {**figure_data(f, section), "caption": f"{who}, {cond}"}
             groups.setdefault(g, {}).setdefault(cond, []).append(entry)
     return [{"id": f"{section}-{g}" if section else g, "caption": figure_caption(g),
              "n": sum(len(v) for v in conds.values()),
@@ -185,7 +188,7 @@ FIGURE_ORDER = ("fig6", "vaf", "param", "spread", "psd", "reduction", "bdft_sess
 FIGURE_CAPTIONS = (
     ("identification:parameters", "Fig. 12: SA parameters (boxes) and OSFA values (red diamonds)"),
     ("fig6_bode", "Fig. 6: Bode plot of the FRF with the SA and OSFA models"),
-    ("bode", "Bode plot of the FRF with the participant's SA model"),
+    ("bode", "Bode plots of the FRF with each participant's SA model"),
     ("run_budget", "Identification-run budget: Eq. 6 reduction of SA, PP and OSFA against the "
                    "identification runs per participant (extension)"),
     ("vaf", "Fig. 11: VAF of the SA, PP and OSFA models on every identification run, in sample "

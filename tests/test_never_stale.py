@@ -1,0 +1,120 @@
+"""Never stale (issue 23): on a raw cohort, whatever a user changes is caught by the first run.
+
+One raw cohort (the tiny run's logs, copied), analysed to its tables, then changed the ways a
+lab changes a cohort; after each change one run, then a dry run that has nothing to do:
+
+- every result file is a declared output (``--list-untracked`` lists none under
+  ``results/<cohort>/`` but logs and benchmarks);
+- an evaluation log replaced and ``participants.tsv`` edited in one go: the cancellation
+  tables change in that same run;
+- a deleted identification table reruns the job that writes it;
+- a removed participant leaves every aggregate;
+- a participant with logs but no row in participants.tsv stops the run with a message naming
+  the table, and nothing is identified for its batch.
+"""
+
+from __future__ import annotations
+
+import gzip
+import hashlib
+import shutil
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from conftest import snakemake
+from test_incremental import parse_dry_run, write_config
+
+pytestmark = pytest.mark.xdist_group("never_stale")
+
+
+def digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def nothing_to_do(work: Path, config: Path) -> list[str]:
+    """The jobs a dry run would run (none when the results are up to date), with reasons."""
+    jobs = parse_dry_run(snakemake(work, "tables", "--dry-run", configfile=config).stdout)
+    return [f"{j['rule']} {j['wildcards']}: {j['reason']}" for j in jobs]
+
+
+@pytest.fixture(scope="module")
+def cohort(tiny_workflow, tmp_path_factory):
+    """The tiny cohort's logs as a raw cohort, analysed to its tables."""
+    root = tmp_path_factory.mktemp("never_stale")
+    raw = root / "raw"
+    shutil.copytree(tiny_workflow / "results/tiny/raw", raw)
+    config = write_config(root / "study.yaml", {"lab": {"raw_dir": str(raw)}})
+    work = root / "work"
+    snakemake(work, "tables", configfile=config)
+    return {"raw": raw, "config": config, "work": work, "results": work / "results/lab"}
+
+
+def test_every_result_file_is_a_declared_output(cohort):
+    listed = snakemake(cohort["work"], "tables", "--list-untracked",
+                       configfile=cohort["config"]).stdout.split()
+    results = [f for f in listed if f.startswith("results/lab/")
+               and not f.startswith(("results/lab/logs/", "results/lab/benchmarks/"))]
+    assert not results, f"result files no job declares: {results}"
+    assert not nothing_to_do(cohort["work"], cohort["config"])
+
+
+def test_a_replaced_log_and_an_edited_table_are_caught_by_the_first_run(cohort):
+    raw, work, config, results = (cohort[k] for k in ("raw", "work", "config", "results"))
+    before = digest(results / "cancellation/pursuit.tsv")
+    # an evaluation log replaced: the touch of a pursuit run with motion, 2 % larger
+    log = sorted((raw / "sub-02/ses-2/beh").glob("*task-pursuit_acq-y_run-*_beh.tsv.gz"))[0]
+    table = pd.read_csv(log, sep="\t")
+    table["touch_y"] = (table["touch_y"] * 1.02).round(4)
+    with gzip.open(log, "wt") as fh:
+        table.to_csv(fh, sep="\t", index=False)
+    # and participants.tsv edited in the same go (another participant's age)
+    people = pd.read_csv(raw / "participants.tsv", sep="\t", dtype=str, keep_default_na=False)
+    people.loc[people["participant_id"] == "sub-01", "age"] = "41"
+    people.to_csv(raw / "participants.tsv", sep="\t", index=False)
+
+    snakemake(work, "tables", configfile=config)
+    assert digest(results / "cancellation/pursuit.tsv") != before
+    assert not nothing_to_do(work, config)
+
+
+def test_a_deleted_result_reruns_its_job(cohort):
+    work, config, results = cohort["work"], cohort["config"], cohort["results"]
+    fits = results / "identification/batches/n0_fits.tsv"
+    before = fits.read_bytes()
+    fits.unlink()
+    jobs = parse_dry_run(snakemake(work, "tables", "--dry-run", configfile=config).stdout)
+    assert ("identify_batch", "n0") in {(j["rule"], j["wildcards"].get("batch")) for j in jobs}
+    snakemake(work, "tables", configfile=config)
+    assert fits.read_bytes() == before  # the same identification again
+    assert not nothing_to_do(work, config)
+
+
+def test_a_removed_participant_leaves_every_aggregate(cohort):
+    raw, work, config, results = (cohort[k] for k in ("raw", "work", "config", "results"))
+    shutil.rmtree(raw / "sub-02")
+    people = pd.read_csv(raw / "participants.tsv", sep="\t", dtype=str, keep_default_na=False)
+    people[people["participant_id"] != "sub-02"].to_csv(raw / "participants.tsv", sep="\t",
+                                                         index=False)
+    snakemake(work, "tables", configfile=config)
+    assert not nothing_to_do(work, config)
+    for table in ("qc/run_index.tsv", "identification/run_parameters.tsv",
+                  "identification/models.tsv", "identification/batches/n0_fits.tsv",
+                  "cancellation/pursuit.tsv"):
+        ids = set(pd.read_csv(results / table, sep="\t", dtype=str)["participant_id"])
+        assert "sub-02" not in ids, table
+
+
+def test_an_unlisted_participant_stops_the_run_before_its_batch_is_identified(cohort,
+                                                                               tiny_workflow):
+    raw, work, config, results = (cohort[k] for k in ("raw", "work", "config", "results"))
+    shutil.copytree(tiny_workflow / "results/tiny/raw/sub-02", raw / "sub-02")  # no table row
+    fits = results / "identification/batches/n0_fits.tsv"
+    before = fits.stat().st_mtime_ns
+    proc = snakemake(work, "tables", configfile=config, check=False)
+    assert proc.returncode != 0
+    log = (results / "logs/analyse_participant/sub-02.log").read_text()
+    assert "participant sub-02 has logs but is not listed in" in log
+    assert "participants.tsv" in log
+    assert not (results / "qc/participants/sub-02.tsv").exists()
+    assert fits.stat().st_mtime_ns == before  # its batch was not identified again

@@ -1,0 +1,26 @@
+"""Rule plot_bode: the Bode plots of an identification batch's participants, one figure per
+condition, from the identification's tables (each run fitted once, in identify_batch) and the
+participants' SA models (models.tsv)."""
+
+import pandas as pd
+from bdft import models
+from bdft.figures import identification as figures
+from bdft.figures.common import save_figure
+from bdft.runtime import rule_logging
+
+with rule_logging(snakemake) as log:
+    p = snakemake.params
+    frf = pd.read_csv(snakemake.input.frf, sep="\t", dtype={"participant_id": str, "session": str})
+    table = pd.read_csv(snakemake.input.models, sep="\t", dtype={"participant_id": str})
+    names = models.STRUCTURES[p.structure]
+    own = models.native_columns(p.structure)
+    sa = table[table["level"] == "SA"]
+    for condition in p.conditions:
+        rows = sa[sa["condition"] == condition]
+        sa_models = {r["participant_id"]: {n: float(r[own[n]]) for n in names}
+                     for r in rows.to_dict("records")}
+        points = frf[frf["condition"] == condition] if len(frf) else frf
+        fig = figures.bode_grid_figure(points, sa_models, p.structure, condition,
+                                       list(p.participants))
+        save_figure(fig, snakemake.output[f"bode_{condition}"], dpi=110, svg=bool(p.svg))
+    log.info("Bode plots of %s, %s", ", ".join(p.participants), ", ".join(p.conditions))
