@@ -84,6 +84,7 @@ rule cross_run_matrices:
         structure=config["model"]["structure"],
         conditions=list(config["conditions"]),
         session=config["sessions"]["identification"],
+        code=code_digest("../scripts/cross_run_matrices.py"),
     script:
         "../scripts/cross_run_matrices.py"
 
@@ -137,6 +138,7 @@ rule cancel_evaluation:
         gain_sweep_max_factor=config["cancellation"]["gain_sweep_max_factor"],
         gain_sweep_points=config["cancellation"]["gain_sweep_points"],
         endpoint_sd=config["step"]["endpoint_sd"],
+        code=code_digest("../scripts/cancel_evaluation.py"),
     script:
         "../scripts/cancel_evaluation.py"
 
@@ -170,6 +172,7 @@ rule plot_cancellation:
         svg=config["figures"]["svg"],
         conditions=conditions(),
         dwell_s=config["step"]["dwell_s"],
+        code=code_digest("../scripts/plot_cancellation.py"),
     script:
         "../scripts/plot_cancellation.py"
 
@@ -195,6 +198,7 @@ rule plot_cross_run:
         svg=config["figures"]["svg"],
         conditions=conditions(),
         colour_scale=config["cancellation"]["colour_scale_pct"],
+        code=code_digest("../scripts/plot_cancellation.py"),
     script:
         "../scripts/plot_cancellation.py"
 
@@ -257,5 +261,6 @@ rule run_budget:
         bounds=config["model"]["structures"][config["model"]["structure"]],
         bound_tolerance=config["fit"]["bound_tolerance"],
         svg=config["figures"]["svg"],
+        code=code_digest("../scripts/run_budget.py"),
     script:
         "../scripts/run_budget.py"

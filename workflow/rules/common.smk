@@ -639,3 +639,15 @@ def report_inputs(wildcards):
         "figures": report_figures(cohort),
         "paper": paper,
     }
+
+
+# --- the code each job runs (bdft.codeversion) -------------------------------------------
+
+
+def code_digest(script):
+    """The param ``code`` of a rule: the digest of its script (a path relative to the rule
+    files, as in ``script:``) and of every bdft module the script imports, from their code
+    without comments or docstrings; an edit of bdft/fit.py reruns the jobs that import it."""
+    from bdft import codeversion
+
+    return codeversion.code_digest(os.path.join(WORKFLOW_ROOT, "workflow", "rules", script))

@@ -68,6 +68,7 @@ rule identify_batch:
         conditions=config["conditions"],
         identification=identification_settings(),
         diagnostics=config["diagnostics"],
+        code=code_digest("../scripts/identify_batch.py"),
     script:
         "../scripts/identify_batch.py"
 
@@ -126,6 +127,7 @@ rule analyse_participant:
         step=step_timing(),
         identification=identification_settings(),
         averaging=averaging_settings(),
+        code=code_digest("../scripts/analyse_participant.py"),
     script:
         "../scripts/analyse_participant.py"
 
@@ -167,6 +169,7 @@ rule analyse_batch:
         step=step_timing(),
         identification=identification_settings(),
         averaging=averaging_settings(),
+        code=code_digest("../scripts/analyse_batch.py"),
     script:
         "../scripts/analyse_batch.py"
 
@@ -193,6 +196,7 @@ rule frequency_grid:
         conditions=config["conditions"],
         remnant_bins_each_side=config["frf"]["remnant_bins_each_side"],
         skip_harmonics=config["frf"]["remnant_skip_target_harmonics"],
+        code=code_digest("../scripts/frequency_grid.py"),
     script:
         "../scripts/frequency_grid.py"
 
@@ -254,6 +258,7 @@ rule build_models:
         bound_tolerance=config["fit"]["bound_tolerance"],
         osfa_exclude_diagnosed=config["models"]["osfa_exclude_diagnosed"],
         signals=signal_design(),
+        code=code_digest("../scripts/build_models.py"),
     script:
         "../scripts/build_models.py"
 
@@ -308,5 +313,6 @@ rule plot_identification:
         svg=config["figures"]["svg"],
         structure=config["model"]["structure"],
         conditions=list(config["conditions"]),
+        code=code_digest("../scripts/plot_identification.py"),
     script:
         "../scripts/plot_identification.py"

@@ -29,6 +29,7 @@ rule import_participant:
         sheet=lambda wc: import_source(wc.cohort)["runs"],
         rows=lambda wc: import_sheet_rows(wc.cohort, wc.participant),
         measurement_time_s=config["signals"]["measurement_time_s"],
+        code=code_digest("../scripts/import_participant.py"),
     script:
         "../scripts/import_participant.py"
 
@@ -58,5 +59,6 @@ rule import_participants_table:
     params:
         sheet=lambda wc: import_source(wc.cohort)["runs"],
         participants=lambda wc: imported_participants(wc.cohort),
+        code=code_digest("../scripts/import_participants_table.py"),
     script:
         "../scripts/import_participants_table.py"

@@ -42,6 +42,7 @@ rule simulate_power_pool:
         power=POWER,
         truth_dir=lambda wc: f"results/planning/{wc.name}/pool/truth",
         analysis=simulation_settings(),
+        code=code_digest("../scripts/simulate_power_pool.py"),
     script:
         "../scripts/simulate_power_pool.py"
 
@@ -72,6 +73,7 @@ rule analyse_power_pool:
     params:
         power=POWER,
         analysis=participant_analysis_settings(),
+        code=code_digest("../scripts/analyse_power_pool.py"),
     script:
         "../scripts/analyse_power_pool.py"
 
@@ -127,5 +129,6 @@ rule power_analysis:
         alpha=config["stats"]["alpha"],
         bounds=config["model"]["structures"][config["model"]["structure"]],
         bound_tolerance=config["fit"]["bound_tolerance"],
+        code=code_digest("../scripts/power_analysis.py"),
     script:
         "../scripts/power_analysis.py"

@@ -28,6 +28,7 @@ rule validate_cohort:
     params:
         raw_dir=lambda wc: raw_dir(wc.cohort),
         identification_session=config["sessions"]["identification"],
+        code=code_digest("../scripts/validate_cohort.py"),
     script:
         "../scripts/validate_cohort.py"
 
@@ -53,5 +54,7 @@ rule validation_complete:
     resources:
         mem_mb=500,
         runtime=5,
+    params:
+        code=code_digest("../scripts/validation_complete.py"),
     script:
         "../scripts/validation_complete.py"

@@ -40,6 +40,7 @@ rule scorecard:
         replication=lambda wildcards: replication(wildcards.cohort),
         # the thresholds the study headline's H1-H3 statements name
         hypotheses=config["hypotheses"],
+        code=code_digest("../scripts/scorecard.py"),
     script:
         "../scripts/scorecard.py"
 
@@ -85,5 +86,6 @@ rule html_report:
         # the directory of its requirements.lock
         workflow_root=lambda wildcards, input: os.path.dirname(input.lock),
         svg=config["figures"]["svg"],
+        code=code_digest("../scripts/html_report.py"),
     script:
         "../scripts/html_report.py"

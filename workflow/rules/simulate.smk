@@ -30,6 +30,7 @@ rule simulate_cohort:
     params:
         simulate=lambda wc: config["cohorts"][wc.cohort]["simulate"],
         analysis=simulation_settings(),
+        code=code_digest("../scripts/simulate_cohort.py"),
     script:
         "../scripts/simulate_cohort.py"
 
@@ -61,5 +62,7 @@ rule calibration_check:
     resources:
         mem_mb=500,
         runtime=5,
+    params:
+        code=code_digest("../scripts/calibration_check.py"),
     script:
         "../scripts/calibration_check.py"

@@ -45,6 +45,7 @@ rule between_subject_stats:
         conditions=conditions(),
         sessions=config["sessions"],
         alpha=config["stats"]["alpha"],
+        code=code_digest("../scripts/between_subject_stats.py"),
     script:
         "../scripts/between_subject_stats.py"
 
@@ -91,6 +92,7 @@ rule test_hypotheses:
         conditions=conditions(),
         stats=config["stats"],
         hypotheses=config["hypotheses"],
+        code=code_digest("../scripts/test_hypotheses.py"),
     script:
         "../scripts/test_hypotheses.py"
 
@@ -148,5 +150,6 @@ rule plot_stats:
     params:
         svg=config["figures"]["svg"],
         sessions=config["sessions"],
+        code=code_digest("../scripts/plot_stats.py"),
     script:
         "../scripts/plot_stats.py"

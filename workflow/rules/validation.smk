@@ -41,6 +41,7 @@ rule pseudo_truth:
         runtime=10,
     params:
         pseudo_truth=config["validation"]["pseudo_truth"],
+        code=code_digest("../scripts/pseudo_truth.py"),
     script:
         "../scripts/pseudo_truth.py"
 
@@ -78,6 +79,7 @@ rule recovery_check:
         stop_on_gross_failure=config["validation"]["stop_on_gross_failure"],
         coverage_band=config["validation"]["coverage_band"],
         confidence=config["validation"]["confidence"],
+        code=code_digest("../scripts/recovery_check.py"),
     script:
         "../scripts/recovery_check.py"
 
@@ -112,5 +114,6 @@ rule cost_comparison:
         gross_error=config["validation"]["gross_error"],
         gross_z=config["validation"]["gross_z"],
         confidence=config["validation"]["confidence"],
+        code=code_digest("../scripts/cost_comparison.py"),
     script:
         "../scripts/cost_comparison.py"
