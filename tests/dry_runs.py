@@ -8,7 +8,11 @@ and yields the jobs it would run with their reasons.
     python dry_runs.py SPEC.json RESULT.json
 
 SPEC is a list of ``{"workdir", "configfile", "rerun_triggers": [...]}``; RESULT the list of
-``{"jobs": [{"rule", "reason", "wildcards", "output"}], "error": null | message}``.
+``{"jobs": [{"rule", "reason", "wildcards", "output"}], "error": null | message}``. With
+``"params_changes": true`` the result also has ``"params_changes": [{"rule", "change"}]``, every
+job of the DAG whose recorded params differ from the workflow's, also those scheduled for
+another reason (an updated input), whose dry-run reason does not say it (``snakemake
+--list-changes params`` of Snakemake 9.27 lists every output that has metadata instead).
 """
 
 from __future__ import annotations
@@ -37,7 +41,8 @@ class _JobInfo(logging.Handler):
                               "output": list(record.output or [])})
 
 
-def dry_run(workdir: str, configfile: str, rerun_triggers: list[str]) -> dict:
+def dry_run(workdir: str, configfile: str, rerun_triggers: list[str],
+            params_changes: bool = False) -> dict:
     from snakemake.api import (
         ConfigSettings,
         DAGSettings,
@@ -59,9 +64,16 @@ def dry_run(workdir: str, configfile: str, rerun_triggers: list[str]) -> dict:
                 storage_settings=StorageSettings(), snakefile=SNAKEFILE,
                 workdir=Path(workdir))
             triggers = frozenset(RerunTrigger[t.upper()] for t in rerun_triggers)
-            workflow.dag(DAGSettings(rerun_triggers=triggers)).execute_workflow(
-                executor="dryrun")
-        return {"jobs": handler.jobs, "error": None}
+            dag = workflow.dag(DAGSettings(rerun_triggers=triggers))
+            dag.execute_workflow(executor="dryrun")
+            result = {"jobs": handler.jobs, "error": None}
+            if params_changes:
+                built = dag.workflow_api._workflow  # the DAG the dry run built
+                result["params_changes"] = [
+                    {"rule": job.rule.name, "change": str(change)}
+                    for job in built.dag.jobs
+                    if (change := built.persistence.params_changed(job))]
+        return result
     except Exception as error:  # one bad config must not hide the others' results
         return {"jobs": handler.jobs, "error": f"{type(error).__name__}: {error}"}
     finally:
@@ -70,7 +82,8 @@ def dry_run(workdir: str, configfile: str, rerun_triggers: list[str]) -> dict:
 
 def main(spec_path: str, result_path: str) -> None:
     spec = json.loads(Path(spec_path).read_text())
-    results = [dry_run(s["workdir"], s["configfile"], s.get("rerun_triggers", [])) for s in spec]
+    results = [dry_run(s["workdir"], s["configfile"], s.get("rerun_triggers", []),
+                       s.get("params_changes", False)) for s in spec]
     Path(result_path).write_text(json.dumps(results))
 
 

@@ -3,6 +3,8 @@
 - every setting a job reads is a declared param: changing one config key of the schema makes
   exactly the rules that read it out of date ("Params have changed");
 - an edited script makes its rule alone out of date ("Code has changed");
+- an edit of the bdft package's code reruns the jobs whose scripts import the edited module
+  (their param code, bdft.codeversion), a comment or docstring edit nothing;
 - the workflow runs as a module of a host workflow;
 - a user's cohorts are never analysed together with the default study by accident, and a
   user's mapping replaces the default (conditions can be narrowed);
@@ -349,6 +351,131 @@ def test_an_edited_script_makes_its_rule_alone_out_of_date(tiny_workflow, tmp_pa
                        for name in ("pursuit", "delay_sensitivity", "pursuit_psd",
                                     "bdft_sessions", "step_endpoints", "gain_sweep",
                                     "gain_optimum", "step_trace")}
+
+
+# --- the package's code (bdft.codeversion; every script rule's param code) ------------------
+
+RULE_BLOCK = re.compile(r"^rule (\w+):\n(.*?)(?=^\S|\Z)", flags=re.M | re.S)
+
+
+def rule_scripts() -> dict[str, str]:
+    """rule -> its script (``script:``) for every rule of workflow/rules; asserts that each
+    such rule declares the param ``code=code_digest(<the same script>)``."""
+    scripts = {}
+    for path in sorted((REPO / "workflow/rules").glob("*.smk")):
+        for name, body in RULE_BLOCK.findall(path.read_text()):
+            script = re.search(r'^    script:\n\s+"([^"]+)"', body, flags=re.M)
+            if script is None:
+                continue
+            code = re.findall(r'^        code=code_digest\("([^"]+)"\),$', body, flags=re.M)
+            assert code == [script.group(1)], f"rule {name} ({path.name}): no param code of its script"
+            scripts[name] = script.group(1)
+    return scripts
+
+
+def test_every_script_rule_declares_its_code():
+    scripts = rule_scripts()
+    assert {"identify_batch", "analyse_participant", "cost_comparison", "html_report",
+            "validation_complete"} <= set(scripts)
+
+
+# An edit of bdft/fit.py that changes its code, and one that changes only comments, a docstring
+# and the formatting.
+FIT_EDITS = {
+    "code": lambda text: text + "\n\ndef _added_by_a_test():\n    return 1\n",
+    "comment": lambda text: "# an added comment\n" + text.replace('"""', '"""Edited: ', 1)
+    + "\n\n# a trailing comment\n",
+}
+
+
+def package_overlay(destination: Path, edit) -> Path:
+    """A tree shaped as this repository whose workflow/bdft is a copy of the package with
+    ``edit`` applied to fit.py, everything else linked to the repository (the package reads
+    resources/ and workflow/schemas/ relative to itself); returns its workflow/, to put first
+    on PYTHONPATH: then the Snakefile (the repository's) imports that bdft, and its code
+    digests are of it. The repository's fit.py is never written."""
+    (destination / "workflow").mkdir(parents=True)
+    for entry in REPO.iterdir():
+        if entry.name not in ("workflow", ".git"):
+            (destination / entry.name).symlink_to(entry)
+    for entry in (REPO / "workflow").iterdir():
+        if entry.name != "bdft":
+            (destination / "workflow" / entry.name).symlink_to(entry)
+    shutil.copytree(REPO / "workflow/bdft", destination / "workflow/bdft",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    fit = destination / "workflow/bdft/fit.py"
+    fit.write_text(edit(fit.read_text()))
+    return destination / "workflow"
+
+
+def test_an_edit_of_the_package_reruns_the_jobs_that_import_it(tiny_workflow, upstream,
+                                                               tmp_path):
+    """On the up-to-date tiny run, with the package's fit.py edited (an overlay, see
+    package_overlay): a code edit schedules the jobs whose scripts import bdft.fit (directly
+    or through other bdft modules: identify_batch, analyse_participant, cost_comparison ...)
+    and what is downstream of them, nothing else; the first of them with the reason that
+    their param code changed, and every one of them has that param changed (the code alone).
+    A comment and docstring edit schedules nothing. Snakemake's default rerun triggers."""
+    from bdft import codeversion
+
+    triggers = ["mtime", "params", "input", "software_env", "code"]
+    procs = {}
+    for name, edit in FIT_EDITS.items():
+        overlay = package_overlay(tmp_path / name, edit)
+        spec = [{"workdir": str(tiny_workflow), "configfile": str(TINY_CONFIG),
+                 "rerun_triggers": triggers, "params_changes": True}]
+        (tmp_path / f"{name}.json").write_text(json.dumps(spec))
+        env = dict(os.environ, PYTHONHASHSEED="0", MPLBACKEND="Agg",
+                   PYTHONPATH=os.pathsep.join([str(overlay), os.environ.get("PYTHONPATH", "")]))
+        procs[name] = subprocess.Popen(
+            [sys.executable, str(REPO / "tests/dry_runs.py"), str(tmp_path / f"{name}.json"),
+             str(tmp_path / f"{name}.result.json")], env=env, stderr=subprocess.PIPE, text=True)
+    results = {}
+    for name, proc in procs.items():
+        _, stderr = proc.communicate()
+        assert proc.returncode == 0, stderr[-6000:]
+        results[name] = json.loads((tmp_path / f"{name}.result.json").read_text())
+    for result in results["code"] + results["comment"]:
+        assert result["error"] is None, result["error"]
+
+    # a comment-only edit: nothing to do, no param changed
+    assert results["comment"][0]["jobs"] == []
+    assert results["comment"][0]["params_changes"] == []
+
+    dry = results["code"][0]
+    scripts = rule_scripts()
+    rules_dir = REPO / "workflow/rules"
+    importers = {rule for rule, script in scripts.items() if rule in upstream
+                 and "bdft.fit" in codeversion.imported_modules(str(rules_dir / script))}
+    assert {"identify_batch", "analyse_participant", "cost_comparison"} <= importers
+    scheduled = {job["rule"] for job in dry["jobs"]}
+    assert importers <= scheduled
+    # nothing else: whatever else is scheduled is downstream of an importer
+    assert all(upstream[r] & importers for r in scheduled - importers - {"all"}), scheduled
+    # the first importers (no other upstream) give the reason: the param code changed
+    first = {r for r in importers if not (upstream[r] & importers)}
+    marked = {}
+    for job in dry["jobs"]:
+        if "Params have changed" in job["reason"]:
+            marked.setdefault(job["rule"], []).append(job["reason"])
+    assert set(marked) == first
+    assert {"identify_batch", "analyse_participant"} <= first
+    for rule, reasons in marked.items():
+        for reason in reasons:
+            script = re.escape(os.path.basename(scripts[rule]))
+            assert re.search(rf"now: 'code [0-9a-f]{{16}}: {script} and \d+ bdft modules'",
+                             reason), reason
+    # every importer's params changed (the code alone), those rerun for an updated input too
+    changed = {}
+    for job in dry["params_changes"]:
+        changed.setdefault(job["rule"], []).append(job["change"])
+    assert set(changed) == importers
+    for rule, changes in changed.items():
+        script = re.escape(os.path.basename(scripts[rule]))
+        for change in changes:
+            assert re.fullmatch(rf".*before: 'code [0-9a-f]{{16}}: {script} and \d+ bdft modules'"
+                                rf" now: 'code [0-9a-f]{{16}}: {script} and \d+ bdft modules' ",
+                                change), change
 
 
 @pytest.mark.slow

@@ -11,7 +11,7 @@ tree dumped without positions and without docstrings (module, class, function), 
 a docstring or a reformatting changes nothing (:func:`normalised_code`).
 
 The Snakefile imports this module while it builds the DAG: it uses the standard library only,
-never imports another `bdft` module (it reads their files), and caches per process. Parsing the
+never imports another `bdft` module (it reads their files), and caches per process (functools.cache). Parsing the
 package takes about 0.5 s, so what one file's parse gives (:func:`file_summary`: its normalised
 code's sha256 and its import statements) is also kept on disk, content-addressed (the sha256 of
 the file's bytes and the Python version name the entry), in ``$XDG_CACHE_HOME/bdft/code`` (else
@@ -27,7 +27,7 @@ import hashlib
 import json
 import os
 import sys
-from functools import lru_cache
+from functools import cache
 
 PACKAGE = "bdft"
 # the package whose modules are digested: the one this module belongs to, which is the `bdft`
@@ -81,7 +81,7 @@ def _cache_dir() -> str | None:
     return os.path.join(base, "bdft", "code")
 
 
-@lru_cache(maxsize=None)
+@cache
 def file_summary(path: str) -> dict:
     """What the digest needs of one Python file: ``{"code": sha256 of its normalised code,
     "imports": its import records, "dynamic": bool}`` (cached per process and on disk)."""
@@ -191,14 +191,14 @@ def _imports(summary: dict, module: str | None, is_package: bool, package_dir: s
     return found
 
 
-@lru_cache(maxsize=None)
+@cache
 def _module_imports(name: str, package_dir: str, package: str) -> frozenset[str]:
     path = module_file(name, package_dir, package)
     return frozenset(_imports(file_summary(path), name, path.endswith("__init__.py"),
                               package_dir, package))
 
 
-@lru_cache(maxsize=None)
+@cache
 def _script_modules(path: str, package_dir: str, package: str) -> tuple[str, ...]:
     todo = _imports(file_summary(path), None, False, package_dir, package)
     seen: set[str] = set()
@@ -218,7 +218,7 @@ def imported_modules(script: str, package_dir: str = PACKAGE_DIR,
     return _script_modules(os.path.abspath(script), os.path.abspath(package_dir), package)
 
 
-@lru_cache(maxsize=None)
+@cache
 def code_digest(script: str, package_dir: str = PACKAGE_DIR, package: str = PACKAGE) -> str:
     """The code version of the job that runs ``script``, as a rule's param: the sha256 (first
     16 hex digits) of the normalised code of the script and of each module of
