@@ -72,6 +72,7 @@ def digest(package):
     codeversion._module_imports.cache_clear()
     codeversion._script_modules.cache_clear()
     codeversion.code_digest.cache_clear()
+    codeversion._data_digest.cache_clear()
     return codeversion.code_digest(str(script), package_dir=str(root))
 
 
@@ -151,6 +152,23 @@ def test_a_code_edit_changes_the_digest(package, module, old, new):
     before = digest(package)
     edit((root / module).resolve(), old, new)
     assert digest(package) != before
+
+
+def test_the_report_templates_count_for_the_jobs_that_render_them(tmp_path, monkeypatch):
+    """A module of PACKAGE_DATA (bdft.report.blocks loads the Jinja2 templates) brings the
+    files of its folder: a template edit changes the digest of a script that imports it."""
+    monkeypatch.setenv("BDFT_CODE_CACHE", "off")
+    root = tmp_path / "bdft"
+    write(root / "__init__.py", "")
+    write(root / "report" / "__init__.py", "")
+    write(root / "report" / "blocks.py", "")
+    template = write(root / "templates" / "page.html.j2", "<p>{{ x }}</p>\n")
+    renders = write(tmp_path / "render.py", "from bdft.report import blocks\n")
+    other = write(tmp_path / "other.py", "import bdft\n")
+    before = {s: digest((root, s)) for s in (renders, other)}
+    template.write_text("<p>{{ x }} !</p>\n")
+    assert digest((root, renders)) != before[renders]
+    assert digest((root, other)) == before[other]
 
 
 def test_the_on_disk_cache_gives_the_same_digest(package, tmp_path, monkeypatch):

@@ -35,6 +35,9 @@ PACKAGE = "bdft"
 PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__))
 # hex digits of the sha256 kept in the param
 DIGEST_LENGTH = 16
+# files of the package that a module reads as code: module -> folder of the package (its files'
+# bytes count, with their names); the report's Jinja2 templates (bdft.report.blocks loads them)
+PACKAGE_DATA = {"bdft.report.blocks": "templates"}
 
 
 # the version of what a cache entry holds (change it when normalised_code or _import_records do)
@@ -219,10 +222,24 @@ def imported_modules(script: str, package_dir: str = PACKAGE_DIR,
 
 
 @cache
+def _data_digest(folder: str) -> str:
+    """sha256 of the files under ``folder``: their paths (relative) and bytes."""
+    sha = hashlib.sha256()
+    for root, dirs, files in os.walk(folder):
+        dirs.sort()
+        for name in sorted(files):
+            path = os.path.join(root, name)
+            with open(path, "rb") as fh:
+                sha.update(f"\0{os.path.relpath(path, folder)}\0".encode() + fh.read())
+    return sha.hexdigest()
+
+
+@cache
 def code_digest(script: str, package_dir: str = PACKAGE_DIR, package: str = PACKAGE) -> str:
     """The code version of the job that runs ``script``, as a rule's param: the sha256 (first
     16 hex digits) of the normalised code of the script and of each module of
-    :func:`imported_modules` with its name, written so that the reason of a rerun says what it
+    :func:`imported_modules` with its name (and of the files of :data:`PACKAGE_DATA` that an
+    imported module reads: the report's templates), written so that the reason of a rerun says what it
     is: ``"code 0123456789abcdef: identify_batch.py and 9 bdft modules"``. Comments,
     docstrings and formatting do not change it; the files' location and modification times
     do not either."""
@@ -233,5 +250,7 @@ def code_digest(script: str, package_dir: str = PACKAGE_DIR, package: str = PACK
     for name in modules:
         code = file_summary(module_file(name, package_dir, package))["code"]
         sha.update(f"\0{name}\0{code}".encode())
+        if name in PACKAGE_DATA:
+            sha.update(_data_digest(os.path.join(package_dir, PACKAGE_DATA[name])).encode())
     digest = sha.hexdigest()[:DIGEST_LENGTH]
     return f"code {digest}: {os.path.basename(script)} and {len(modules)} {package} modules"
