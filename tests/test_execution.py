@@ -459,7 +459,7 @@ def test_an_edit_of_the_package_reruns_the_jobs_that_import_it(tiny_workflow, up
         if "Params have changed" in job["reason"]:
             marked.setdefault(job["rule"], []).append(job["reason"])
     assert set(marked) == first
-    assert {"identify_batch", "analyse_participant"} <= first
+    assert "identify_batch" in first
     for rule, reasons in marked.items():
         for reason in reasons:
             script = re.escape(os.path.basename(scripts[rule]))

@@ -4,20 +4,22 @@ Every rule of the workflow runs a script (workflow/scripts); the script imports 
 package, which import others. Snakemake reruns a job when its params change, so each rule
 declares, as a param, the digest :func:`code_digest` of its script and of every `bdft` module
 the script imports, directly or through the package's own imports (:func:`imported_modules`).
-An edit of bdft/fit.py then reruns exactly the jobs whose scripts import fit, and nothing else.
+An edit of bdft/fit.py then reruns the jobs whose scripts import fit (and, through their
+outputs, what is downstream of them), and no other.
 
 The digest is of the code, not of the text: each file is parsed (:mod:`ast`) and its syntax
 tree dumped without positions and without docstrings (module, class, function), so a comment,
 a docstring or a reformatting changes nothing (:func:`normalised_code`).
 
 The Snakefile imports this module while it builds the DAG: it uses the standard library only,
-never imports another `bdft` module (it reads their files), and caches per process (functools.cache). Parsing the
-package takes about 0.5 s, so what one file's parse gives (:func:`file_summary`: its normalised
-code's sha256 and its import statements) is also kept on disk, content-addressed (the sha256 of
-the file's bytes and the Python version name the entry), in ``$XDG_CACHE_HOME/bdft/code`` (else
-``~/.cache/bdft/code``; ``BDFT_CODE_CACHE`` overrides, ``BDFT_CODE_CACHE=off`` disables): a DAG
-build then reads the files and hashes their bytes only. An entry is never stale (another content
-is another entry), and a cache that cannot be written is skipped.
+never imports another `bdft` module (it reads their files), and caches per process
+(functools.cache). Parsing the package takes about 0.7 s, so what one file's parse gives
+(:func:`file_summary`: its normalised code's sha256 and its import statements) is also kept on
+disk, content-addressed (the sha256 of the file's bytes and the Python version name the entry),
+in ``$XDG_CACHE_HOME/bdft/code`` (else ``~/.cache/bdft/code``; ``BDFT_CODE_CACHE=DIR``
+elsewhere, ``BDFT_CODE_CACHE=off`` none): a DAG build then reads the files and hashes their
+bytes only (about 0.04 s for every rule). An entry is never stale (another content is another
+entry), and a cache that cannot be written is skipped.
 """
 
 from __future__ import annotations
