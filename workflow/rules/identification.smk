@@ -55,6 +55,7 @@ rule analyse_participant:
         conditions=config["conditions"],
         sessions=config["sessions"],
         step=step_timing(),
+        code=code_digest("../scripts/analyse_participant.py"),
     script:
         "../scripts/analyse_participant.py"
 
@@ -92,6 +93,7 @@ rule analyse_batch:
         conditions=config["conditions"],
         sessions=config["sessions"],
         step=step_timing(),
+        code=code_digest("../scripts/analyse_batch.py"),
     script:
         "../scripts/analyse_batch.py"
 
@@ -144,6 +146,7 @@ rule identify_batch:
         conditions=config["conditions"],
         identification=identification_settings(),
         diagnostics=config["diagnostics"],
+        code=code_digest("../scripts/identify_batch.py"),
     script:
         "../scripts/identify_batch.py"
 
@@ -181,6 +184,7 @@ rule plot_bode:
         structure=config["model"]["structure"],
         conditions=conditions(),
         svg=config["figures"]["svg"],
+        code=code_digest("../scripts/plot_bode.py"),
     script:
         "../scripts/plot_bode.py"
 
@@ -207,6 +211,7 @@ rule frequency_grid:
         conditions=config["conditions"],
         remnant_bins_each_side=config["frf"]["remnant_bins_each_side"],
         skip_harmonics=config["frf"]["remnant_skip_target_harmonics"],
+        code=code_digest("../scripts/frequency_grid.py"),
     script:
         "../scripts/frequency_grid.py"
 
@@ -262,6 +267,7 @@ rule build_models:
         bound_tolerance=config["fit"]["bound_tolerance"],
         osfa_exclude_diagnosed=config["models"]["osfa_exclude_diagnosed"],
         signals=signal_design(),
+        code=code_digest("../scripts/build_models.py"),
     script:
         "../scripts/build_models.py"
 
@@ -315,5 +321,6 @@ rule plot_identification:
         structure=config["model"]["structure"],
         conditions=list(config["conditions"]),
         first_participant=lambda wc: participants(wc.cohort)[0],
+        code=code_digest("../scripts/plot_identification.py"),
     script:
         "../scripts/plot_identification.py"
