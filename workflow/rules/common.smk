@@ -306,9 +306,7 @@ def batch_validation(wildcards):
     analysis batch's): the identification starts after it, and only then."""
     if is_batched(wildcards.cohort):
         return [f"results/{wildcards.cohort}/batches/{wildcards.batch}_index.tsv"]
-    return [
-        f"results/{wildcards.cohort}/qc/participants/{p}.tsv" for p in batch_members(wildcards)
-    ]
+    return [f"results/{wildcards.cohort}/qc/participants/{p}.tsv" for p in batch_members(wildcards)]
 
 
 def cohort_entry(cohort, participant):

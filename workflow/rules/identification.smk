@@ -84,9 +84,7 @@ rule analyse_batch:
     params:
         participants=batch_members,
         raw_dir=lambda wc: raw_dir(wc.cohort),
-        cohort_entries=lambda wc: {
-            p: cohort_entry(wc.cohort, p) for p in batch_members(wc)
-        },
+        cohort_entries=lambda wc: {p: cohort_entry(wc.cohort, p) for p in batch_members(wc)},
         on_invalid_run=config["on_invalid_run"],
         qc=config["qc"],
         signals=signal_design(),
