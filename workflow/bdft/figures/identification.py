@@ -115,13 +115,17 @@ def bode_grid_figure(frf: pd.DataFrame, sa_models: dict, structure: str, conditi
     n = max(len(participants), 1)
     ncols = min(columns, n)
     nrows = -(-n // ncols)
-    fig, axes = plt.subplots(2 * nrows, ncols, figsize=(2.9 * ncols + 0.9, 4.1 * nrows + 0.5),
-                             sharex=True, squeeze=False,
-                             gridspec_kw={"height_ratios": [1.4, 1.0] * nrows})
-    mag_axes, phase_axes = axes[0::2].ravel(), axes[1::2].ravel()
-    for ax in (*mag_axes[1:], ):
+    # per row of participants: magnitude, phase, and a thin spacer that keeps a title off the
+    # phase axis above it
+    ratios = ([1.4, 1.0, 0.3] * nrows)[:-1]
+    fig, grid = plt.subplots(len(ratios), ncols, figsize=(2.9 * ncols + 0.9, 4.4 * nrows + 0.4),
+                             sharex=True, squeeze=False, gridspec_kw={"height_ratios": ratios})
+    for spacer in grid[2::3].ravel():
+        spacer.set_axis_off()
+    mag_axes, phase_axes = grid[0::3].ravel(), grid[1::3].ravel()
+    for ax in mag_axes[1:]:
         ax.sharey(mag_axes[0])
-    for ax in (*phase_axes[1:], ):
+    for ax in phase_axes[1:]:
         ax.sharey(phase_axes[0])
     drew = set()
     for i, (ax_m, ax_p) in enumerate(zip(mag_axes, phase_axes, strict=True)):
@@ -141,13 +145,19 @@ def bode_grid_figure(frf: pd.DataFrame, sa_models: dict, structure: str, conditi
         if i % ncols == 0:
             ax_m.set_ylabel(r"$|H_{BDFT}|$ [mm/(m/s$^2$)]")
             ax_p.set_ylabel(r"$\angle H_{BDFT}$ [deg]")
-        if i >= len(participants) - ncols:
+        if i >= len(participants) - ncols:  # the lowest panel of its column
             ax_p.set_xlabel(r"$\omega$ [rad/s]")
-    fig.suptitle(f"{condition}: FRF of each identification run (grey, error bars 1 SD)"
-                 + (" and the participant's SA model (blue)" if "SA" in drew else ""),
-                 fontsize=11)
-    fig.subplots_adjust(left=0.07 if ncols > 2 else 0.16, right=0.99, bottom=0.07, top=0.92,
-                        hspace=0.12, wspace=0.12)
+            ax_p.tick_params(which="both", labelbottom=True)
+    for i, (ax_m, ax_p) in enumerate(zip(mag_axes, phase_axes, strict=True)):
+        if i % ncols:  # shared axes: the values once, on the left of each row
+            ax_m.tick_params(which="both", labelleft=False)
+            ax_p.tick_params(which="both", labelleft=False)
+    fig.suptitle(f"{condition}: FRF of each run (grey, error bars 1 SD)"
+                 + (" and SA model (blue)" if "SA" in drew else ""), fontsize=11)
+    width, height = fig.get_size_inches()
+    # margins in inches, so that labels fit a grid of any size
+    fig.subplots_adjust(left=0.8 / width, right=1 - 0.1 / width, bottom=0.6 / height,
+                        top=1 - 0.75 / height, hspace=0.1, wspace=0.06)
     return fig
 
 
