@@ -686,14 +686,17 @@ def import_and_validate(root: Path, record, n: int, seed: int) -> None:
 
 
 def identification_targets(tree: Path, cohort: str, participants: list[str]) -> list[str]:
-    """The outputs of a cohort's identification stage: its identification batch directories
-    (identification/batches/<batch>, rule identify_batch) when the workflow of ``tree`` has
-    them, else (earlier revisions) the per-participant fits of analyse_participant."""
+    """The outputs of a cohort's identification stage: its identification batches' fits
+    (identification/batches/<batch>_fits.tsv, rule identify_batch; earlier revisions: the
+    batch directories, or the per-participant fits of analyse_participant)."""
     base = f"results/{cohort}/identification"
-    if "rule identify_batch" not in (tree / "workflow/rules/identification.smk").read_text():
+    rules = (tree / "workflow/rules/identification.smk").read_text()
+    if "rule identify_batch" not in rules:
         return [f"{base}/participants/{p}_fits.tsv" for p in participants]
     size = yaml.safe_load(DEFAULT_CONFIG.read_text()).get("batching", {}).get("size", 10)
     batches = sorted({f"n{int(p.removeprefix('sub-')) // size}" for p in participants})
+    if "{batch}_fits.tsv" in rules:  # one table per batch
+        return [f"{base}/batches/{b}_fits.tsv" for b in batches]
     return [f"{base}/batches/{b}" for b in batches]
 
 
