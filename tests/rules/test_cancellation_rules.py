@@ -131,8 +131,7 @@ def test_run_budget(run_rule):
     assert set(table["model"]) == {"SA", "PP", "OSFA"}
     assert set(table["condition"]) == set(CONDITIONS)
     assert set(table["evaluation"]) == {"session"}
-    fits = pd.concat([pd.read_csv(workdir / BASE / f"identification/batches/n0/{p}_fits.tsv",
-                                  sep="\t") for p in PARTICIPANTS])
+    fits = pd.read_csv(workdir / BASE / "identification/batches/n0_fits.tsv", sep="\t")
     pursuit = read(workdir, "pursuit.tsv")
     for cond in CONDITIONS:
         runs = fits[fits["condition"] == cond].groupby("participant_id").size().max()

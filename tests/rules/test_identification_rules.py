@@ -218,7 +218,7 @@ def test_pseudo_truth(run_rule):
         assert len(table[table["cost"] == cost]) == len(runs)
     truth = read(workdir / BASE / "truth/run_parameters.tsv")
     true_frf = read(workdir / BASE / "truth/true_frf.tsv")
-    frf = pd.concat([read(workdir / OUT / f"batches/n0/{p}_frf.tsv") for p in PARTICIPANTS])
+    frf = read(workdir / OUT / "batches/n0_frf.tsv")
     again = validation.pseudo_true_parameters(true_frf, frf, truth, 200, 0, "eq5")
     eq5 = validation.pseudo_truth_of(table, "eq5")
     params = list(validation.PARAMETERS)

@@ -68,9 +68,8 @@ def test_valid_cohort_is_indexed(tmp_path, valid_raw):
     assert excluded.empty and list(excluded.columns) == list(io.EXCLUDED_COLUMNS)
     flag = (tmp_path / TARGET).read_text()
     assert "runs\t10" in flag and "excluded\t0" in flag
-    # validation is part of each participant's job (analyse_participant), which also draws its
-    # identification (identify_batch)
-    assert written_dirs(tmp_path) == {"qc", "logs", "benchmarks", "identification"}
+    # validation is each participant's job (analyse_participant): nothing else is written
+    assert written_dirs(tmp_path) == {"qc", "logs", "benchmarks"}
 
 
 def _nan_in_touch(raw: Path) -> Path:

@@ -78,7 +78,7 @@ def test_html_report_rule(run_rule, tiny_workflow):
     # every figure the stages wrote is on index.html (inlined) or on the gallery (linked)
     figures = sorted((workdir / "results/tiny").glob("*/figures/**/*.png"))
     per_participant = [f for f in figures if "/bode/" in f.as_posix()]
-    assert len(per_participant) == 4  # 2 participants x 2 conditions
+    assert len(per_participant) == 2  # 1 identification batch x 2 conditions
     assert len(sources) == len(figures) - len(per_participant)
     gallery = (workdir / GALLERY).read_text(encoding="utf-8")
     linked = re.findall(r'<img[^>]*\ssrc="([^"]*)"', gallery)
