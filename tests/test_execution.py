@@ -457,7 +457,9 @@ def test_an_edit_of_the_package_reruns_the_jobs_that_import_it(tiny_workflow, up
         if "Params have changed" in job["reason"]:
             marked.setdefault(job["rule"], []).append(job["reason"])
     assert set(marked) == first
-    assert "identify_batch" in first
+    # the participants' analysis, upstream of the identification (which waits for its
+    # validation): the identification's own code change is in its params (below)
+    assert "analyse_participant" in first
     for rule, reasons in marked.items():
         for reason in reasons:
             script = re.escape(os.path.basename(scripts[rule]))

@@ -62,10 +62,11 @@ def test_every_result_file_is_a_declared_output(cohort):
 def test_a_replaced_log_and_an_edited_table_are_caught_by_the_first_run(cohort):
     raw, work, config, results = (cohort[k] for k in ("raw", "work", "config", "results"))
     before = digest(results / "cancellation/pursuit.tsv")
-    # an evaluation log replaced: the touch of a pursuit run with motion, 2 % larger
+    # an evaluation log replaced: the touch of a pursuit run with motion, 2 % smaller (still
+    # on the screen)
     log = sorted((raw / "sub-02/ses-2/beh").glob("*task-pursuit_acq-y_run-*_beh.tsv.gz"))[0]
     table = pd.read_csv(log, sep="\t")
-    table["touch_y"] = (table["touch_y"] * 1.02).round(4)
+    table["touch_y"] = (table["touch_y"] * 0.98).round(4)
     with gzip.open(log, "wt") as fh:
         table.to_csv(fh, sep="\t", index=False)
     # and participants.tsv edited in the same go (another participant's age)
@@ -83,8 +84,10 @@ def test_a_deleted_result_reruns_its_job(cohort):
     fits = results / "identification/batches/n0_fits.tsv"
     before = fits.read_bytes()
     fits.unlink()
-    jobs = parse_dry_run(snakemake(work, "tables", "--dry-run", configfile=config).stdout)
-    assert ("identify_batch", "n0") in {(j["rule"], j["wildcards"].get("batch")) for j in jobs}
+    dry = snakemake(work, "tables", "--dry-run", configfile=config)
+    jobs = parse_dry_run(dry.stdout)
+    assert ("identify_batch", "n0") in {(j["rule"], j["wildcards"].get("batch")) for j in jobs}, (
+        dry.stdout[-3000:], dry.stderr[-3000:])
     snakemake(work, "tables", configfile=config)
     assert fits.read_bytes() == before  # the same identification again
     assert not nothing_to_do(work, config)

@@ -327,6 +327,21 @@ def cohort_entry(cohort, participant):
     return {"columns": columns, "row": rows[0] if len(rows) == 1 else None}
 
 
+def participant_results(cohort):
+    """The per-participant and per-batch result files of a cohort (run indexes, evaluation
+    features, the identification's tables): targets of their own, so that a deleted one is
+    written again by the next run (Snakemake leaves a missing intermediate file missing while
+    what was made from it is up to date)."""
+    wildcards = SimpleNamespace(cohort=cohort)
+    files = participant_outputs("results/{cohort}/qc/participants/{participant}.tsv")(wildcards)
+    files += participant_outputs("results/{cohort}/qc/participants/{participant}_evaluation.npz")(
+        wildcards
+    )
+    for kind in ("frf", "fits", "diagnostics"):
+        files += identification_tables(kind)(wildcards)
+    return files
+
+
 def batch_figures(patterns, cohort):
     """The figures of each identification batch (``patterns`` with {cohort}, {batch},
     {condition}) for every batch and condition."""
@@ -507,6 +522,7 @@ def final_targets():
         ]
         targets += [p.format(cohort=cohort) for p in IDENTIFICATION_OUTPUTS]
         targets += batch_figures(IDENTIFICATION_BATCH_OUTPUTS, cohort)
+        targets += participant_results(cohort)
         targets += [p.format(cohort=cohort) for p in CANCELLATION_OUTPUTS]
         if has_evaluation(cohort):
             targets += [p.format(cohort=cohort) for p in CANCELLATION_EVALUATION_OUTPUTS]
@@ -527,7 +543,7 @@ def table_targets():
     """The analysis' tables of every cohort in run_cohorts, without a figure or the report:
     the target of `snakemake tables` (a quick look at the numbers; the figure rules and
     html_report do not run)."""
-    tables = [t for t in final_targets() if t.endswith(".tsv")]
+    tables = [t for t in final_targets() if t.endswith((".tsv", ".npz"))]
     for cohort in run_cohorts():
         tables += report_inputs(SimpleNamespace(cohort=cohort))["tables"]
         tables.append(f"results/{cohort}/report/scorecard.tsv")
