@@ -570,7 +570,8 @@ def main(argv: list[str] | None = None) -> None:
             simulate(indep_raw, root / name / "truth", n, int(sim["seed"]) + 100 + n)
             work = root / f"{name}-run"
             cfg = write_config(root / f"{name}.yaml", {name: {"raw_dir": str(indep_raw)}})
-            snakemake(work, cfg, f"results/{name}/qc/cohort.tsv", cores=args.cores,
+            # validated first (the identification waits for its participants' run indexes)
+            snakemake(work, cfg, f"results/{name}/qc/run_index.tsv", cores=args.cores,
                       name="validate")
             fits = identification_targets(REPO, name, participants_of(indep_raw))
             # each side G_REPEATS times, alternating (the identification forced to rerun):
