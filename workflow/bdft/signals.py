@@ -91,6 +91,7 @@ def check_forcing(table: pd.DataFrame, source: str = "forcing table") -> pd.Data
             if shared.size and len(lines):
                 raise DesignError(f"{source}: the disturbance of axis {axis} and {target} share "
                                  f"bin(s) n = {shared.tolist()}")
+    out.attrs["checked"] = True  # forcing_table passes it on without checking it again
     return out
 
 
@@ -112,17 +113,24 @@ def _read_cached(path: str) -> pd.DataFrame:
     return read_forcing(path)
 
 
+@functools.lru_cache(maxsize=8)
+def _rows_cached(rows: tuple) -> pd.DataFrame:
+    return check_forcing(pd.DataFrame([dict(r) for r in rows]), "signals.forcing")
+
+
 def forcing_table(forcing=None) -> pd.DataFrame:
-    """The forcing table that ``forcing`` designates: a DataFrame (checked), a list of row
-    mappings (a rule's params), a path to a forcing TSV, or ``None`` for the thesis' Table 1.
-    Returns a new DataFrame each call."""
+    """The forcing table that ``forcing`` designates: a DataFrame (checked unless this module
+    checked it), a list of row mappings (a rule's params), a path to a forcing TSV, or
+    ``None`` for the thesis' Table 1. A table read or checked once is kept (the stages ask for
+    the lines of every run), so callers must not modify what they get."""
     if forcing is None:
-        return _read_cached(str(thesis_forcing_path())).copy()
+        return _read_cached(str(thesis_forcing_path()))
     if isinstance(forcing, str | Path):
-        return _read_cached(str(Path(forcing).resolve())).copy()
+        return _read_cached(str(Path(forcing).resolve()))
     if isinstance(forcing, pd.DataFrame):
-        return check_forcing(forcing)
-    return check_forcing(pd.DataFrame(list(forcing)), "signals.forcing")
+        return forcing if forcing.attrs.get("checked") else check_forcing(forcing)
+    rows = tuple(tuple(sorted(dict(r).items())) for r in forcing)
+    return _rows_cached(rows)
 
 
 def forcing_records(forcing=None) -> list[dict]:
