@@ -14,6 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from matplotlib.ticker import LogLocator, NullLocator  # noqa: E402
 
 from bdft import models  # noqa: E402
 from bdft.figures.common import plain_log_ticks  # noqa: E402
@@ -149,6 +150,12 @@ def bode_grid_figure(frf: pd.DataFrame, sa_models: dict, structure: str, conditi
             ax_p.set_xlabel(r"$\omega$ [rad/s]")
             ax_p.tick_params(which="both", labelbottom=True)
     for i, (ax_m, ax_p) in enumerate(zip(mag_axes, phase_axes, strict=True)):
+        # ticks at 1, 2, 5 of each decade and no minor ticks: each tick is an artist, and
+        # the eight minor ticks of every decade on every panel made most of the drawing time
+        for axis in (ax_m.xaxis, ax_m.yaxis, ax_p.xaxis):
+            axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+            axis.set_minor_locator(NullLocator())
+        ax_p.yaxis.set_minor_locator(NullLocator())
         if i % ncols:  # shared axes: the values once, on the left of each row
             ax_m.tick_params(which="both", labelleft=False)
             ax_p.tick_params(which="both", labelleft=False)
