@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from bdft import frf, identification, models, signals
+from bdft import frf, models, signals
 
 FS = 100.0
 N = 8192
@@ -31,7 +31,7 @@ def synthetic_run(remnant_sd=0.0, seed=0):
 
 def test_exact_frf_at_all_ten_lines():
     u, accel, target, H = synthetic_run()
-    lines, _ = frf.analyse_window(u, accel, target, BINS, identification.excited_bins(), 3)
+    lines, _ = frf.analyse_window(u, accel, target, BINS, signals.excited_bins(), 3)
     H_hat = lines["H_re"].to_numpy() + 1j * lines["H_im"].to_numpy()
     assert len(lines) == 10
     # only floating-point error: the lines are exact DFT bins, no leakage from the target
@@ -49,7 +49,7 @@ def test_line_amplitude_is_sine_amplitude_and_parseval():
 
 
 def test_remnant_bins_skip_forcing_lines_and_dc():
-    excluded = identification.excited_bins()
+    excluded = signals.excited_bins()
     nb = frf.remnant_bins(5, 3, excluded, N // 2 - 1)
     # below 5: 4, (3 = target y, 2 = target z skipped), 1, (0 = DC); above: 6, (7 target), 8, 9
     assert nb.tolist() == [1, 4, 6, 8, 9]
@@ -64,7 +64,7 @@ def test_frf_sd_matches_monte_carlo_spread():
     H_hats, sds = [], []
     for seed in range(200):
         u, accel, target, H = synthetic_run(sd_remnant, seed)
-        lines, _ = frf.analyse_window(u, accel, target, BINS, identification.excited_bins(), 3)
+        lines, _ = frf.analyse_window(u, accel, target, BINS, signals.excited_bins(), 3)
         H_hats.append(lines["H_re"].to_numpy() + 1j * lines["H_im"].to_numpy())
         sds.append(lines["H_sd"].to_numpy())
     H_hats = np.array(H_hats)
@@ -75,7 +75,7 @@ def test_frf_sd_matches_monte_carlo_spread():
 
 def test_variance_decomposition():
     u, accel, target, H = synthetic_run(1.0)
-    _, summary = frf.analyse_window(u, accel, target, BINS, identification.excited_bins(), 3)
+    _, summary = frf.analyse_window(u, accel, target, BINS, signals.excited_bins(), 3)
     assert summary["var_u"] == pytest.approx(np.var(u))
     # the disturbance-frequency variance is the BDFT sines' variance: sum (A |H|)^2 / 2,
     # plus the white remnant's share at 10 bins (10 * 2 sigma^2 / N)

@@ -89,7 +89,7 @@ def test_frf_points_and_model_are_the_runs(cohort):
     bins = signals.disturbance_bins()
     lines, _ = frf.analyse_window(log["touch_y"].to_numpy()[window],
                                   log["accel_y"].to_numpy()[window],
-                                  log["target_y"].to_numpy()[window], bins, identification.excited_bins(), 3)
+                                  log["target_y"].to_numpy()[window], bins, signals.excited_bins(), 3)
     H = lines["H_re"].to_numpy() + 1j * lines["H_im"].to_numpy()
     points, model_line = ax_mag.get_lines()[0], ax_mag.get_lines()[-1]
     np.testing.assert_allclose(points.get_xdata(), bins * 2 * np.pi / 81.92)

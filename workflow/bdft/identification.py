@@ -74,12 +74,6 @@ def identification_runs(index: pd.DataFrame, session: str, conditions: dict) -> 
     return out.assign(**{c: values[order] for c, values in columns.items()})
 
 
-def excited_bins(forcing=None, axis: str | None = None) -> np.ndarray:
-    """Bins of every forcing line of a run with motion axis ``axis``: its disturbance and the
-    targets of both screen axes (:func:`bdft.signals.excited_bins`)."""
-    return signals.excited_bins(forcing, axis)
-
-
 def window_key(run: dict, column: str) -> str:
     """Key of one measurement-window array of an identification run (see
     :func:`identification_windows`)."""

@@ -168,14 +168,21 @@ def identify_batch(participants: list[str], params, outputs, appendix_b: str, lo
 
 
 def analyse_participant(participant: str, params, outputs, log) -> None:
-    """The validation of ``participant`` (e.g. ``sub-01``): its run index and the features
-    of its evaluation runs.
+    """:func:`validate_participant`, written to ``outputs`` (keys index and evaluation)."""
+    index, archive = validate_participant(participant, params, log)
+    io.write_tsv(index, outputs["index"])
+    write_npz(outputs["evaluation"], archive)
+
+
+def validate_participant(participant: str, params, log) -> tuple[pd.DataFrame, dict]:
+    """The validation of ``participant`` (e.g. ``sub-01``): (its run index, the npz content of
+    the features of its evaluation runs, :func:`bdft.cancel.features_archive`).
 
     ``params``: the rule's params (keys participant_dir, on_invalid_run, qc, signals,
     conditions, sessions, step, identification and cohort_entry: the participant's entry of
     participants.tsv, checked by :func:`bdft.io.check_participant_entry`, or None for a cohort
-    the workflow wrote itself); ``outputs``: the paths to write (keys index and evaluation);
-    ``log``: a logger. Nothing is written before the participant's checks have passed.
+    the workflow wrote itself); ``log``: a logger. Raises before anything is returned when
+    the participant's checks fail.
     """
     if params.get("cohort_entry") is not None:
         io.check_participant_entry(os.path.dirname(os.path.normpath(params["participant_dir"])),
@@ -208,5 +215,4 @@ def analyse_participant(participant: str, params, outputs, log) -> None:
     n_ok = int((index["status"] == "ok").sum())
     log.info("%s: %d runs validated (%d ok, %d excluded) in %.2f s", participant, len(index),
              n_ok, len(index) - n_ok, time.perf_counter() - started)
-    io.write_tsv(index, outputs["index"])
-    write_npz(outputs["evaluation"], cancel.features_archive(features, arrays))
+    return index, cancel.features_archive(features, arrays)

@@ -1,6 +1,5 @@
 """Rule frequency_grid: disturbance lines hit by target harmonics / intermodulation (bdft.frf)."""
 
-import numpy as np
 import pandas as pd
 from bdft import frf, io, signals
 from bdft.runtime import rule_logging
@@ -13,7 +12,7 @@ with rule_logging(snakemake) as log:
         # raises on off-grid lines or a bin shared by the condition's disturbance and a target
         grid = signals.frequency_grid(design, tm, spec["motion_axis"])
         axis = spec["target"][-1]
-        forcing = np.union1d(grid["disturbance"], np.union1d(grid["target_y"], grid["target_z"]))
+        forcing = signals.excited_bins(design, spec["motion_axis"])
         part = frf.frequency_grid_table(
             grid["disturbance"], {axis: grid[f"target_{axis}"]}, signals.base_frequency(tm),
             p.remnant_bins_each_side, forcing, p.skip_harmonics)
