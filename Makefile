@@ -5,6 +5,7 @@ BIN := $(VENV)/bin
 CORES ?= all
 STAMP := $(VENV)/.installed
 LOCK := requirements.lock
+UV_VERSION := 0.13.15
 
 .PHONY: all test test-heavy lint bench test-slurm install lock clean report
 
@@ -15,15 +16,16 @@ all: $(STAMP)
 install: $(STAMP)
 
 # The exact versions and hashes of requirements.lock (every package, test and Slurm tools
-# included), then the package itself without resolving anything again. Where bytecode cannot be
+# included), then the package itself without resolving anything again. uv installs them (about
+# 10 s against pip's 30-50 s; pip installs uv itself, at a pinned version). Where bytecode cannot be
 # written at import (PYTHONDONTWRITEBYTECODE, as in many container images) every job would
 # compile what it imports again, so everything is compiled here once: by compileall on every
 # core (about 14 s on two) rather than by pip one file at a time (about 22 s more).
 $(STAMP): pyproject.toml $(LOCK)
 	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet --no-compile --require-hashes -r $(LOCK)
-	$(BIN)/python -m pip install --quiet --no-compile --no-deps -e .
+	$(BIN)/python -m pip install --quiet uv==$(UV_VERSION)
+	$(BIN)/uv pip install --python $(BIN)/python --quiet --require-hashes --no-deps -r $(LOCK)
+	$(BIN)/uv pip install --python $(BIN)/python --quiet --no-deps -e .
 	$(BIN)/python -m compileall -q -j 0 $(VENV)/lib workflow/bdft > /dev/null
 	touch $(STAMP)
 

@@ -31,7 +31,8 @@ __all__ = ["REPO", "SNAKEMAKE", "TINY_CONFIG", "snakemake"]
 
 # fixture -> the shared run it waits for
 SHARED = {"tiny_workflow": "tiny_workflow", "run_rule": "tiny_workflow", "sim3_raw": "sim3",
-          "module_host": "module_host"}
+          "module_host": "module_host", "raw_lab": "raw_lab",
+          "raw_lab_run": "raw_lab"}
 # the simulator's inputs: a rule under test never writes them, so its copy may link them
 LINKED = ("raw", "truth")
 
@@ -79,6 +80,29 @@ def module_host(tmp_path_factory) -> Path:
     """The tiny config's tables run a second time, as a module of a host workflow; its
     directory (tests/shared_runs.py); read-only."""
     return build("module_host", shared_root(tmp_path_factory))
+
+
+@pytest.fixture(scope="session")
+def raw_lab_run(tmp_path_factory) -> Path:
+    """The raw cohort ``lab`` analysed to its tables (tests/shared_runs.py); read-only: copy
+    it (``copy_raw_lab``) to change it."""
+    return build("raw_lab", shared_root(tmp_path_factory))
+
+
+def copy_raw_lab(run: Path, destination: Path) -> dict:
+    """A copy at ``destination``, for a test to change, of the raw cohort ``lab`` (sim3's
+    sub-01 and sub-02) analysed to its tables (``run``): ``work`` (the working
+    directory), ``raw`` (its raw_dir, inside it), ``config`` and ``results``. Modification
+    times are kept, so the copy is up to date: a dry run has nothing to do."""
+    shutil.copytree(run, destination, symlinks=True)
+    return {"work": destination, "raw": destination / "raw",
+            "config": destination / "study.yaml", "results": destination / "results" / "lab"}
+
+
+@pytest.fixture()
+def raw_lab(raw_lab_run, tmp_path) -> dict:
+    """This test's own copy of the analysed raw cohort ``lab`` (``copy_raw_lab``)."""
+    return copy_raw_lab(raw_lab_run, tmp_path / "raw_lab")
 
 
 def copy_results(source: Path, destination: Path) -> None:

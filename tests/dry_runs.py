@@ -25,6 +25,40 @@ from pathlib import Path
 SNAKEFILE = Path(__file__).resolve().parents[1] / "Snakefile"
 
 
+def cache_snakefile_parsing() -> None:
+    """Translate each Snakefile to Python once per process, not once per dry run.
+
+    Snakemake's parser (``snakemake.parser.parse``) turns a Snakefile into Python source; its
+    result depends only on the file's text and the rule count it starts from, and it fills the
+    file's line map. A dry run spends about a third of its time there. The cached result is
+    keyed by both and replays the line map, so each dry run still builds its workflow and DAG
+    anew from its own config.
+    """
+    import snakemake.api  # noqa: F401 (imports snakemake.workflow in its order)
+    import snakemake.workflow
+
+    parse = snakemake.workflow.parse
+    cache: dict = {}
+
+    def cached_parse(snakefile, workflow, rulecount=0, linemap=None, **kwargs):
+        path = snakefile.get_path_or_uri(secret_free=True)
+        key = (path, Path(path).read_bytes() if Path(path).is_file() else None, rulecount,
+               bool(kwargs))
+        if key[1] is None or key not in cache:
+            filled: dict = {}
+            code, count = parse(snakefile, workflow, rulecount=rulecount, linemap=filled,
+                                **kwargs)
+            if key[1] is None:
+                linemap.update(filled)
+                return code, count
+            cache[key] = (code, count, filled)
+        code, count, filled = cache[key]
+        linemap.update(filled)
+        return code, count
+
+    snakemake.workflow.parse = cached_parse
+
+
 class _JobInfo(logging.Handler):
     """Collects the job records that Snakemake's dry run logs."""
 
@@ -82,6 +116,7 @@ def dry_run(workdir: str, configfile: str, rerun_triggers: list[str],
 
 def main(spec_path: str, result_path: str) -> None:
     spec = json.loads(Path(spec_path).read_text())
+    cache_snakefile_parsing()
     results = [dry_run(s["workdir"], s["configfile"], s.get("rerun_triggers", []),
                        s.get("params_changes", False)) for s in spec]
     Path(result_path).write_text(json.dumps(results))

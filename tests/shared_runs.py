@@ -87,8 +87,34 @@ def _build_module_host(path: Path) -> None:
     run_snakemake([SNAKEMAKE, "--cores", "2", "--nolock", "bdft_tables"], cwd=path)
 
 
+# the raw cohort the never-stale and incremental tests change: sim3's first two participants,
+# analysed to their tables. Its raw_dir is relative to the working directory, so a copy of the
+# whole directory (modification times kept) is up to date where it lands.
+RAW_LAB_PARTICIPANTS = ("sub-01", "sub-02")
+
+
+def _build_raw_lab(path: Path) -> None:
+    import shutil
+
+    import pandas as pd
+    import yaml
+
+    sim = build("sim3", path.parent) / "results" / "sim3" / "raw"
+    raw = path / "raw"
+    raw.mkdir()
+    for participant in RAW_LAB_PARTICIPANTS:
+        shutil.copytree(sim / participant, raw / participant)
+    table = pd.read_csv(sim / "participants.tsv", sep="\t", dtype=str, keep_default_na=False)
+    table[table["participant_id"].isin(RAW_LAB_PARTICIPANTS)].to_csv(
+        raw / "participants.tsv", sep="\t", index=False)
+    settings = yaml.safe_load(TINY_CONFIG.read_text())
+    settings.update({"cohorts": {"lab": {"raw_dir": "raw"}}, "run_cohorts": ["lab"]})
+    (path / "study.yaml").write_text(yaml.safe_dump(settings))
+    snakemake(path, "tables", configfile=path / "study.yaml")
+
+
 BUILDS = {"tiny_workflow": _build_tiny, "sim3": _build_sim3,
-          "module_host": _build_module_host}
+          "module_host": _build_module_host, "raw_lab": _build_raw_lab}
 
 
 def build(name: str, root: Path) -> Path:

@@ -116,17 +116,13 @@ job      count
 
 
 @pytest.mark.slow
-def test_adding_a_participant_reruns_only_its_jobs_and_the_aggregates(tmp_path, sim3_raw):
-    sim = sim3_raw
+def test_adding_a_participant_reruns_only_its_jobs_and_the_aggregates(raw_lab, sim3_raw):
+    # the shared raw cohort: sub-01 and sub-02 of the simulated sim3, analysed to its tables
+    # (`snakemake tables`: no figure is checked here); sim3's sub-03 arrives later
+    sim, work, raw, config = sim3_raw, raw_lab["work"], raw_lab["raw"], raw_lab["config"]
     everyone = sorted(p.name for p in sim.glob("sub-*"))
     old, new = everyone[:2], everyone[2]
-    raw = tmp_path / "raw"
-    copy_participants(sim, raw, old)
-    work = tmp_path / "work"
-    # the tables only (`snakemake tables`): no figure is checked here
-    config = write_config(tmp_path / "grow.yaml", {"grow": {"raw_dir": str(raw)}})
-
-    snakemake(work, "tables", configfile=config)
+    assert sorted(p.name for p in raw.glob("sub-*")) == old
     old_jobs = [j for j in parse_dry_run(
         snakemake(work, "tables", "--dry-run", "--forceall", configfile=config).stdout)
         if job_participant(j) in old]
@@ -159,7 +155,7 @@ def test_adding_a_participant_reruns_only_its_jobs_and_the_aggregates(tmp_path, 
     changed = sorted(str(f.relative_to(work)) for f, t in before.items()
                      if f.stat().st_mtime_ns != t)
     assert not changed, f"outputs of the other participants' jobs were rewritten: {changed}"
-    assert outputs_by_participant(work, "grow").get(new), "nothing written for the new participant"
+    assert outputs_by_participant(work, "lab").get(new), "nothing written for the new participant"
     assert not parse_dry_run(snakemake(work, "tables", "--dry-run", configfile=config).stdout)
 
 
@@ -184,7 +180,8 @@ def test_cohort_with_eight_runs_per_condition(tmp_path):
 @pytest.mark.slow
 def test_cohort_without_evaluation_session(tmp_path):
     config = write_config(tmp_path / "idonly.yaml", {
-        "idonly": {"simulate": {"seed": 9, "n_participants": 2, "evaluation_session": False}}})
+        "idonly": {"simulate": {"seed": 9, "n_participants": 2, "evaluation_session": False,
+                                "runs_per_condition": 2}}})
     snakemake(tmp_path, configfile=config)
     base = tmp_path / "results" / "idonly"
     assert not list((base / "raw").glob("sub-*/ses-2")), "the simulator wrote an evaluation day"

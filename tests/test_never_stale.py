@@ -1,6 +1,6 @@
 """Never stale (issue 23): on a raw cohort, whatever a user changes is caught by the first run.
 
-One raw cohort (the tiny run's logs, copied), analysed to its tables, then changed the ways a
+One raw cohort (two participants' simulated logs, copied), analysed to its tables, then changed the ways a
 lab changes a cohort; after each change one run, then a dry run that has nothing to do:
 
 - every result file is a declared output (``--list-untracked`` lists none under
@@ -22,8 +22,8 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from conftest import snakemake
-from test_incremental import parse_dry_run, write_config
+from conftest import copy_raw_lab, snakemake
+from test_incremental import parse_dry_run
 
 pytestmark = pytest.mark.xdist_group("never_stale")
 
@@ -39,15 +39,10 @@ def nothing_to_do(work: Path, config: Path) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def cohort(tiny_workflow, tmp_path_factory):
-    """The tiny cohort's logs as a raw cohort, analysed to its tables."""
-    root = tmp_path_factory.mktemp("never_stale")
-    raw = root / "raw"
-    shutil.copytree(tiny_workflow / "results/tiny/raw", raw)
-    config = write_config(root / "study.yaml", {"lab": {"raw_dir": str(raw)}})
-    work = root / "work"
-    snakemake(work, "tables", configfile=config)
-    return {"raw": raw, "config": config, "work": work, "results": work / "results/lab"}
+def cohort(raw_lab_run, tmp_path_factory):
+    """The shared raw cohort ``lab`` (two participants of a simulated cohort, analysed to its
+    tables; tests/shared_runs.py), copied for this module's changes."""
+    return copy_raw_lab(raw_lab_run, tmp_path_factory.mktemp("never_stale") / "lab")
 
 
 def test_every_result_file_is_a_declared_output(cohort):
@@ -109,9 +104,9 @@ def test_a_removed_participant_leaves_every_aggregate(cohort):
 
 
 def test_an_unlisted_participant_stops_the_run_before_its_batch_is_identified(cohort,
-                                                                               tiny_workflow):
+                                                                               sim3_raw):
     raw, work, config, results = (cohort[k] for k in ("raw", "work", "config", "results"))
-    shutil.copytree(tiny_workflow / "results/tiny/raw/sub-02", raw / "sub-02")  # no table row
+    shutil.copytree(sim3_raw / "sub-02", raw / "sub-02")  # its logs back, but no table row
     fits = results / "identification/batches/n0_fits.tsv"
     before = fits.stat().st_mtime_ns
     proc = snakemake(work, "tables", configfile=config, check=False)
