@@ -42,13 +42,51 @@ def snakemake(workdir: Path, *args: str, configfile: Path = TINY_CONFIG, check: 
     return run_snakemake(cmd, check=check)
 
 
+def snakemake_in_process(args: list[str], cwd: Path | None = None
+                         ) -> subprocess.CompletedProcess:
+    """``snakemake ARGS`` (in ``cwd``) by Snakemake's own command-line entry point, in this
+    process: the same arguments, output and exit status as the command, without a Python
+    start and Snakemake's imports (about 1.5 CPU-s) for every call. The jobs still run in
+    processes of their own, with the tests' environment; the working directory and the
+    environment are restored afterwards."""
+    import contextlib
+    import io
+
+    from snakemake.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    saved_cwd, saved_env = os.getcwd(), dict(os.environ)
+    os.environ.update(ENV)
+    code = 0
+    try:
+        if cwd is not None:
+            os.chdir(cwd)
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                main(list(args))
+            except SystemExit as exit_:
+                code = exit_.code if isinstance(exit_.code, int) else int(exit_.code is not None)
+    finally:
+        os.chdir(saved_cwd)
+        os.environ.clear()
+        os.environ.update(saved_env)
+    return subprocess.CompletedProcess(["snakemake", *args], code, out.getvalue(),
+                                       err.getvalue())
+
+
 def run_snakemake(cmd: list[str], cwd: Path | None = None,
                   check: bool = True) -> subprocess.CompletedProcess:
     """Run the snakemake command ``cmd`` (in ``cwd``) with the tests' environment; with
-    ``check``, a failure raises with the end of its output. Returns the finished process."""
+    ``check``, a failure raises with the end of its output. Returns the finished process.
+
+    ``cmd`` runs in this process (``snakemake_in_process``) unless BDFT_TESTS_SUBPROCESS is
+    set."""
     # SOURCE_DATE_EPOCH fixes the one date in the report, so two runs give identical bytes.
-    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd,
-                          env=dict(os.environ, **ENV))
+    if cmd[0] == SNAKEMAKE and not os.environ.get("BDFT_TESTS_SUBPROCESS"):
+        proc = snakemake_in_process(cmd[1:], cwd=cwd)
+    else:
+        proc = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd,
+                              env=dict(os.environ, **ENV))
     if check and proc.returncode != 0:
         raise AssertionError(
             f"snakemake failed ({proc.returncode}): {' '.join(cmd[1:])}\n"

@@ -59,8 +59,13 @@ def test_a_batched_cohort_gives_the_same_results_and_a_new_participant_reruns_it
     assert rules["analyse_participant"] == 0
     assert analysed_batches(jobs) == {"n0", "n1"}
     assert analysed_batches(jobs, "identify_batch") == {"n0", "n1"}
+    # the report's gallery gets the Bode plots of the identification batches (the figures
+    # are not drawn here: the tables are what is compared)
+    bode = {out for j in jobs if j["rule"] == "plot_bode" for out in j["output"]}
+    assert {f"results/tiny/identification/figures/bode/{c}/{b}.png"
+            for c in ("HOR", "VER") for b in ("n0", "n1")} <= bode, sorted(bode)
 
-    snakemake(work, configfile=config)
+    snakemake(work, "tables", configfile=config)
     # every table as in the tiny run (one job per participant), its raw_dir aside
     ours, theirs = work / "results/tiny", tiny_workflow / "results/tiny"
     tables = [p.relative_to(ours) for p in ours.rglob("*.tsv") if p.relative_to(ours).parts[0]
@@ -96,8 +101,6 @@ def test_a_batched_cohort_gives_the_same_results_and_a_new_participant_reruns_it
     for kind in ("frf", "fits", "diagnostics"):
         pd.testing.assert_frame_equal(identification_rows(ours, kind),
                                       identification_rows(theirs, kind))
-    # the report shows the batches' Bode plots (of the identification batches)
-    assert "bode/HOR/n1.png" in (ours / "report/gallery.html").read_text()
 
     # a third participant's logs and participants.tsv row arrive: batch n1 alone reruns
     sim = sim3_raw
@@ -106,7 +109,7 @@ def test_a_batched_cohort_gives_the_same_results_and_a_new_participant_reruns_it
     row = pd.read_csv(sim / "participants.tsv", sep="\t", dtype=str, keep_default_na=False)
     pd.concat([table, row[row["participant_id"] == "sub-03"]]).to_csv(
         raw / "participants.tsv", sep="\t", index=False)
-    jobs = parse_dry_run(snakemake(work, "--dry-run", configfile=config).stdout)
+    jobs = parse_dry_run(snakemake(work, "tables", "--dry-run", configfile=config).stdout)
     assert analysed_batches(jobs) == {"n1"}
     assert analysed_batches(jobs, "identify_batch") == {"n1"}
     assert not any(j["rule"] == "analyse_participant" for j in jobs)
