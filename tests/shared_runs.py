@@ -50,28 +50,46 @@ def snakemake_in_process(args: list[str], cwd: Path | None = None
     processes of their own, with the tests' environment; the working directory and the
     environment are restored afterwards."""
     import contextlib
-    import io
+    import tempfile
 
     from snakemake.cli import main
 
-    out, err = io.StringIO(), io.StringIO()
     saved_cwd, saved_env = os.getcwd(), dict(os.environ)
-    os.environ.update(ENV)
+    saved_fds = os.dup(1), os.dup(2)
     code = 0
-    try:
-        if cwd is not None:
-            os.chdir(cwd)
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-            try:
-                main(list(args))
-            except SystemExit as exit_:
-                code = exit_.code if isinstance(exit_.code, int) else int(exit_.code is not None)
-    finally:
-        os.chdir(saved_cwd)
-        os.environ.clear()
-        os.environ.update(saved_env)
-    return subprocess.CompletedProcess(["snakemake", *args], code, out.getvalue(),
-                                       err.getvalue())
+    with tempfile.TemporaryDirectory() as folder:
+        # the jobs write to the inherited descriptors 1 and 2, Snakemake to sys.stdout and
+        # sys.stderr: both go to the same two files, in append mode, as they would in a process
+        paths = Path(folder) / "stdout", Path(folder) / "stderr"
+        streams = [open(path, "a", buffering=1) for path in paths]  # noqa: SIM115
+        try:
+            os.environ.update(ENV)
+            if cwd is not None:
+                os.chdir(cwd)
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os.dup2(streams[0].fileno(), 1)
+            os.dup2(streams[1].fileno(), 2)
+            with contextlib.redirect_stdout(streams[0]), contextlib.redirect_stderr(streams[1]):
+                try:
+                    main(list(args))
+                except SystemExit as exit_:
+                    code = (exit_.code if isinstance(exit_.code, int)
+                            else int(exit_.code is not None))
+        finally:
+            for stream in streams:
+                stream.flush()
+            os.dup2(saved_fds[0], 1)
+            os.dup2(saved_fds[1], 2)
+            for fd in saved_fds:
+                os.close(fd)
+            for stream in streams:
+                stream.close()
+            os.chdir(saved_cwd)
+            os.environ.clear()
+            os.environ.update(saved_env)
+        stdout, stderr = (path.read_text(errors="replace") for path in paths)
+    return subprocess.CompletedProcess(["snakemake", *args], code, stdout, stderr)
 
 
 def run_snakemake(cmd: list[str], cwd: Path | None = None,
