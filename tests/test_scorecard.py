@@ -245,3 +245,42 @@ def test_the_snakemake_process_imports_no_numeric_stack():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.strip()
     assert out == "[]"
+
+
+def test_hypothesis_verdicts_show_their_decision_rule_and_margin_sensitivity():
+    """Beside H1's verdict: its rows' outcomes, the operating characteristics of
+    stats/decision_rules.tsv (false acceptance under the null = accepted + partially accepted)
+    and the verdicts of stats/margin_sensitivity.tsv; an inconclusive verdict is no
+    reproduction of an accepted one."""
+    tables = evaluation_tables()
+    tables["stats/hypotheses"] = pd.DataFrame(
+        [("H1", "HOR", "SA", "accepted"), ("H1", "HOR", "OSFA", "inconclusive"),
+         ("H1", "both", "SA, OSFA", "partially accepted")],
+        columns=["hypothesis", "condition", "model", "verdict"])
+    shares = {"null_at_margin": (0.0, 0.013, 0.012, 0.975),
+              "alternative": (0.34, 0.65, 0.0, 0.01)}
+    tables["stats/decision_rules"] = pd.DataFrame(
+        [("H1", s, 2000, o, v) for s, vs in shares.items()
+         for o, v in zip(("accepted", "partially accepted", "rejected", "inconclusive"), vs,
+                         strict=True)],
+        columns=["hypothesis", "scenario", "n_cohorts", "outcome", "share"])
+    tables["stats/margin_sensitivity"] = pd.DataFrame(
+        [("H1", "both", "SA, OSFA", m, v) for m, v in
+         ((3.0, "inconclusive"), (4.0, "partially accepted"), (5.0, "accepted"))],
+        columns=["hypothesis", "condition", "model", "margin_pp", "verdict"])
+    got = by_id(scorecard.compute_scorecard(tables, evaluation_paper(), ["HOR"],
+                                            has_evaluation=True))
+    note = got["H1"]["note"]
+    assert note.startswith("rows: HOR SA accepted, HOR OSFA inconclusive; ")
+    assert ("null (effect at the margin), 2000 simulated cohorts: false acceptance 1.3 % "
+            "(accepted 0.0 %, partially accepted 1.3 %, rejected 1.2 %, inconclusive 97.5 %)"
+            ) in note
+    assert "alternative (observed effect), 2000 simulated cohorts: accepted 34.0 %" in note
+    assert note.endswith("margin δ = 3 / 4 / 5 pp: inconclusive / partially accepted / "
+                         "accepted")
+    assert got["H1"]["cohort"] == "partially accepted" and got["H1"]["outcome"] == "partly"
+    assert scorecard.judge_verdict_why("inconclusive", "accepted")[0] == "no"
+    # a study report shows the same note beside its decision
+    study = by_id(scorecard.compute_scorecard(tables, {}, ["HOR"], has_evaluation=True,
+                                              replication=False))
+    assert study["H1"]["outcome"] == "partially accepted" and study["H1"]["note"] == note

@@ -217,28 +217,64 @@ def test_h1_clearly_below_expectation_is_rejected():
     assert row(hyp, "H1", "both")["verdict_previous_rule"] == "rejected"
 
 
-def test_h1_lower_bound_rule_accepts_partially_accepts_and_rejects():
-    """Accepted: every median shown >= 88 - 4 pp. Partially: the OSFA model's median is near the
-    thesis' OSFA VER (85.7 %) but the participants spread 8 pp, so its one-sided lower bound
-    falls below 84 % (not shown close to 88 %); the withdrawn rule accepted it (not
-    significantly below 88 %). Rejected: all medians at 80 %."""
+def pursuit_from(levels, conditions=CONDITIONS):
+    """Pursuit table with one run per participant: ``levels[(condition, model)]`` the
+    per-participant reductions [%] (participant i gets element i)."""
+    rows = []
+    for (condition, model), values in levels.items():
+        for i, v in enumerate(values, start=1):
+            rows.append({"participant_id": f"sub-{i:02d}", "session": "ses-2", "run": 1,
+                         "condition": condition, "model": model, "reduction_pct": float(v),
+                         "bdft_ratio_pct": 10.0})
+    return pd.DataFrame(rows)
+
+
+def above(k, n=18, threshold=84.0):
+    """n values, k of them above ``threshold`` (threshold + 1 ... ), the rest below."""
+    return np.r_[threshold + 1.0 + np.arange(k), threshold - 1.0 - np.arange(n - k)]
+
+
+def test_h1_three_outcomes_with_exact_sign_test_p_and_holm():
+    """18 participants; participants above 84 %: HOR SA 16, HOR OSFA 13, VER SA 3, VER OSFA 9.
+    Sign test p (> 84): P(X >= 16) = 0.000656, P(X >= 13) = 0.0481 (X ~ Bin(18, 1/2)); Holm over
+    the four rows: 4 x 0.000656 accepted, 3 x 0.0481 = 0.144 inconclusive (significant alone);
+    VER SA is shown below (P(X >= 15 below) = 0.00377, x 4 = 0.0151): rejected. Overall:
+    partially accepted (some accepted)."""
+    from scipy.stats import binom
+
+    levels = {("HOR", "SA"): above(16), ("HOR", "OSFA"): above(13), ("VER", "SA"): above(3),
+              ("VER", "OSFA"): above(9)}
+    hyp, _ = run_hypotheses(pursuit_from(levels), step_cohort())
+    hor_sa, hor_osfa = row(hyp, "H1", "HOR", "SA"), row(hyp, "H1", "HOR", "OSFA")
+    assert hor_sa["p_value"] == pytest.approx(binom.sf(15, 18, 0.5), rel=1e-12)
+    assert hor_sa["p_adjusted"] == pytest.approx(4 * binom.sf(15, 18, 0.5), rel=1e-12)
+    assert hor_sa["verdict"] == "accepted" and hor_sa["threshold"] == 84.0
+    assert hor_osfa["p_value"] == pytest.approx(0.048126, abs=1e-6)
+    assert hor_osfa["p_adjusted"] == pytest.approx(3 * 0.048126, abs=1e-5)
+    assert hor_osfa["verdict"] == "inconclusive"
+    ver_sa = row(hyp, "H1", "VER", "SA")
+    assert ver_sa["p_reject_adjusted"] == pytest.approx(4 * binom.sf(14, 18, 0.5), rel=1e-12)
+    assert ver_sa["verdict"] == "rejected"
+    assert row(hyp, "H1", "VER", "OSFA")["verdict"] == "inconclusive"
+    assert row(hyp, "H1", "both")["verdict"] == "partially accepted"
+    # the median and its order-statistic CI (18 values: the 5th and 14th, 95 % coverage)
+    x = np.sort(above(16))
+    assert hor_sa["estimate"] == np.median(x)
+    assert (hor_sa["ci_low"], hor_sa["ci_high"]) == (x[4], x[13])
+
+
+def test_h1_overall_rejected_and_inconclusive():
+    """No row accepted: one shown below -> rejected; none shown either way -> inconclusive."""
+    nine = above(9)
+    levels = {(c, m): nine for c in CONDITIONS for m in ("SA", "OSFA")}
+    hyp, _ = run_hypotheses(pursuit_from(levels), step_cohort())
+    assert row(hyp, "H1", "both")["verdict"] == "inconclusive"
+    levels[("VER", "OSFA")] = above(1)
+    hyp, _ = run_hypotheses(pursuit_from(levels), step_cohort())
+    assert row(hyp, "H1", "VER", "OSFA")["verdict"] == "rejected"
+    assert row(hyp, "H1", "both")["verdict"] == "rejected"
     hyp, _ = run_hypotheses(pursuit_cohort(sa=90.0, osfa=89.0, spread=1.5), step_cohort())
     assert row(hyp, "H1", "both")["verdict"] == "accepted"
-    for condition in CONDITIONS:
-        for model in stats.MODELS:
-            r = row(hyp, "H1", condition, model)
-            assert r["statistic"] >= 84.0 and r["p_value"] < 0.05
-
-    hyp, _ = run_hypotheses(pursuit_cohort(sa=93.0, osfa=85.7, spread=8.0, seed=2),
-                            step_cohort())
-    osfa = row(hyp, "H1", "VER", "OSFA")
-    assert osfa["verdict"] == "rejected" and osfa["statistic"] < 84.0
-    assert osfa["verdict_previous_rule"] == "accepted" and osfa["verdict_changed"]
-    assert row(hyp, "H1", "VER", "SA")["verdict"] == "accepted"
-    assert row(hyp, "H1", "both")["verdict"] == "partially accepted"
-
-    hyp, _ = run_hypotheses(pursuit_cohort(sa=80.0, osfa=80.0, spread=1.0), step_cohort())
-    assert row(hyp, "H1", "both")["verdict"] == "rejected"
 
 
 def test_h1_margin_changes_the_threshold():
@@ -267,11 +303,12 @@ def test_h2_sa_beats_osfa_by_set_margin_is_supported():
     hyp, mixed = run_hypotheses(pursuit_cohort(sa=91.0, osfa=88.0, noise=0.3), step_cohort())
     for condition in CONDITIONS:
         r = row(hyp, "H2", condition)
-        assert r["verdict"] == "accepted" and r["p_value"] < 1e-3
+        # every participant better under SA: sign test p = 2^-18, Holm 2 x 2^-18
+        assert r["verdict"] == "accepted" and r["p_value"] == pytest.approx(2.0 ** -18)
+        assert r["p_adjusted"] == pytest.approx(2 * 2.0 ** -18)
         assert r["estimate"] == pytest.approx(3.0, abs=0.5)
-    both = row(hyp, "H2", "both")
-    assert both["verdict"] == "accepted"
-    assert both["ci_low"] < 3.0 < both["ci_high"]
+        assert r["ci_low"] < 3.0 < r["ci_high"]
+    assert row(hyp, "H2", "both")["verdict"] == "accepted"
     contrast = mixed.set_index("term").loc["SA - OSFA (both)"]
     assert contrast["estimate"] == pytest.approx(3.0, abs=0.3)
     # participants differ (spread 2) much more than runs (noise 0.3): between > within variance
@@ -279,14 +316,17 @@ def test_h2_sa_beats_osfa_by_set_margin_is_supported():
     assert var["between-participant (random intercept)"] > var["within-participant (residual)"]
 
 
-def test_h2_equal_models_are_not_supported():
-    hyp, mixed = run_hypotheses(pursuit_cohort(sa=88.0, osfa=88.0, noise=1.0, seed=4),
-                                step_cohort())
-    assert row(hyp, "H2", "HOR")["verdict"] == "rejected"
-    assert row(hyp, "H2", "VER")["verdict"] == "rejected"
-    both = row(hyp, "H2", "both")
-    assert both["verdict"] == "rejected"
-    assert both["ci_low"] < 0 < both["ci_high"]
+def test_h2_equal_models_are_rejected_by_the_margin():
+    """SA = OSFA up to run noise: the gain is shown below the 4 pp margin (every difference
+    is), so H2 is rejected; with a margin of 0 it is neither shown above nor below 0."""
+    pursuit = pursuit_cohort(sa=88.0, osfa=88.0, noise=1.0, seed=4)
+    hyp, _ = run_hypotheses(pursuit, step_cohort())
+    for condition in CONDITIONS:
+        r = row(hyp, "H2", condition)
+        assert r["verdict"] == "rejected" and r["p_reject_adjusted"] < 1e-4
+    assert row(hyp, "H2", "both")["verdict"] == "rejected"
+    hyp, _ = run_hypotheses(pursuit, step_cohort(), h2_margin_pp=0.0)
+    assert row(hyp, "H2", "both")["verdict"] == "inconclusive"
 
 
 def test_h2_better_in_one_condition_only_is_partially_accepted():
@@ -299,46 +339,39 @@ def test_h2_better_in_one_condition_only_is_partially_accepted():
 
 
 def test_h2_some_participants_worse_under_sa_is_still_accepted():
-    """One participant worse under SA no longer blocks "accepted" (noise makes that
-    unreachable); the previous rule's verdict is kept in its column."""
+    """One participant 15 pp worse under SA (the thesis' Subject 18 in HOR): 17 of 18 better,
+    sign test p = 19 / 2^18, accepted."""
     pursuit = pursuit_cohort(sa=91.0, osfa=88.0, noise=0.3)
     worse = (pursuit["participant_id"] == "sub-18") & (pursuit["model"] == "SA") & (
         pursuit["condition"] == "HOR")
-    pursuit.loc[worse, "reduction_pct"] -= 15.0  # the thesis' Subject 18 in HOR
+    pursuit.loc[worse, "reduction_pct"] -= 15.0
     hyp, _ = run_hypotheses(pursuit, step_cohort())
-    assert row(hyp, "H2", "HOR")["verdict"] == "accepted"
-    both = row(hyp, "H2", "both")
-    assert both["verdict"] == "accepted"
-    assert both["verdict_previous_rule"] == "partially accepted" and both["verdict_changed"]
-    assert "sub-18 (HOR, -" in both["detail"]
+    hor = row(hyp, "H2", "HOR")
+    assert hor["p_value"] == pytest.approx(19 / 2 ** 18) and hor["statistic"] == 17
+    assert hor["verdict"] == "accepted" and "1 worse" in hor["detail"]
+    assert row(hyp, "H2", "both")["verdict"] == "accepted"
 
 
 def test_h2_holm_controls_the_two_conditions():
-    """SA - OSFA differences linspace(-1, 1, 18) + 0.3 pp in both conditions: one-sided
-    Wilcoxon p = 0.030 each, significant alone, not after Holm (0.030 > 0.025); the pooled
-    participant bootstrap's lower bound (~0.06 pp) is above 0: partially accepted. With +0.0
-    (p ~ 0.4) nothing holds: rejected."""
-    def cohort(shift):
-        pursuit = pursuit_cohort(n=18, spread=2.0, noise=0.0, runs=1)
-        d = dict(zip([f"sub-{i:02d}" for i in range(1, 19)], np.linspace(-1, 1, 18) + shift,
-                     strict=True))
-        sa = pursuit["model"] == "SA"
-        osfa = pursuit[~sa].set_index(["participant_id", "condition"])["reduction_pct"]
-        keys = list(zip(pursuit.loc[sa, "participant_id"], pursuit.loc[sa, "condition"],
-                        strict=True))
-        pursuit.loc[sa, "reduction_pct"] = [osfa[k] + d[k[0]] for k in keys]
-        return pursuit
-
-    hyp, _ = run_hypotheses(cohort(0.3), step_cohort(), n_bootstrap=2000)
+    """13 of 18 participants 5 pp better under SA, 5 of them 1 pp worse, in both conditions:
+    sign test p = P(X >= 13) = 0.0481 each, significant alone, not after Holm (0.096), and the
+    gain is not shown below 4 pp: inconclusive. With one condition, Holm is the p: accepted."""
+    d = np.r_[np.full(13, 5.0), np.full(5, -1.0)]
+    osfa = np.full(18, 85.0)
+    levels = {(c, m): (osfa + d if m == "SA" else osfa) for c in CONDITIONS
+              for m in ("SA", "OSFA")}
+    hyp, _ = run_hypotheses(pursuit_from(levels), step_cohort())
     for c in CONDITIONS:
         r = row(hyp, "H2", c)
-        assert r["p_value"] == pytest.approx(0.02997, abs=1e-4)
-        assert r["verdict_previous_rule"] == "accepted" and r["verdict"] == "rejected"
-        assert r["p_adjusted"] == pytest.approx(2 * r["p_value"])  # Holm: both 2 p_min
-    both = row(hyp, "H2", "both")
-    assert both["statistic"] > 0 and both["verdict"] == "partially accepted"
-    hyp, _ = run_hypotheses(cohort(0.0), step_cohort(), n_bootstrap=2000)
-    assert row(hyp, "H2", "both")["verdict"] == "rejected"
+        assert r["p_value"] == pytest.approx(0.048126, abs=1e-6)
+        assert r["p_adjusted"] == pytest.approx(2 * r["p_value"])
+        assert r["verdict"] == "inconclusive"
+        assert r["verdict_previous_rule"] != "inconclusive"  # round one had no such outcome
+    assert row(hyp, "H2", "both")["verdict"] == "inconclusive"
+    hor = {k: v for k, v in levels.items() if k[0] == "HOR"}
+    one, _ = stats.evaluate_hypotheses(pursuit_from(hor, ["HOR"]), step_cohort(), ["HOR"],
+                                       n_bootstrap=200)
+    assert row(one, "H2", "HOR")["verdict"] == "accepted"
 
 
 def test_participant_bootstrap_mean_is_robust_to_a_heavy_tail():
@@ -353,31 +386,44 @@ def test_participant_bootstrap_mean_is_robust_to_a_heavy_tail():
 
 
 def test_h3_cancellation_doubling_endpoint_sd_is_accepted():
+    """SD with cancellation twice SD off: step reduction 100 (1 - 2^2) = -300 %, far below the
+    4 % margin, and the contrast with the ~88 % pursuit reduction is > 0: accepted."""
     hyp, _ = run_hypotheses(pursuit_cohort(), step_cohort(ratio=2.0))
     for condition in CONDITIONS:
         for model in stats.MODELS:
             r = row(hyp, "H3", condition, model)
-            assert r["estimate"] == pytest.approx(2.0, abs=0.05)
-            assert r["ci_low"] >= 1 and r["verdict"] == "accepted"
+            assert r["estimate"] == pytest.approx(-300.0, abs=10.0)
+            assert r["ci_high"] < 4.0 and r["verdict"] == "accepted"
+            assert r["p_value"] == pytest.approx(2.0 ** -18)  # max of the two sign tests
     assert row(hyp, "H3", "both")["verdict"] == "accepted"
 
 
 def test_h3_cancellation_halving_endpoint_sd_is_rejected():
     hyp, _ = run_hypotheses(pursuit_cohort(), step_cohort(ratio=0.5))
-    assert row(hyp, "H3", "HOR", "SA")["ci_high"] < 1
+    r = row(hyp, "H3", "HOR", "SA")
+    assert r["estimate"] == pytest.approx(75.0, abs=3.0)  # 100 (1 - 0.5^2)
+    assert r["verdict"] == "rejected"
     assert row(hyp, "H3", "both")["verdict"] == "rejected"
 
 
-def test_h3_partially_accepted_when_pursuit_cancellation_is_not_shown_effective():
-    """Step cancellation ineffective, but the pursuit cancellation is not shown effective
-    either (reductions around 0): H3's contrast is not established."""
-    hyp, _ = run_hypotheses(pursuit_cohort(sa=0.0, osfa=0.0, spread=2.0, noise=1.0),
-                            step_cohort(ratio=2.0))
-    assert row(hyp, "H3", "both")["verdict"] == "partially accepted"
-    # a small but significant pursuit reduction (20 %) is effective: no fixed 50 % threshold
-    hyp, _ = run_hypotheses(pursuit_cohort(sa=20.0, osfa=15.0), step_cohort(ratio=2.0))
-    both = row(hyp, "H3", "both")
-    assert both["verdict"] == "accepted" and both["verdict_previous_rule"] == "rejected"
+def test_h3_inconclusive_at_the_margin():
+    """Step reductions 4 +- 1 % alternately (SD_model / SD_off = sqrt(1 - r / 100)): the median
+    is the margin, neither side is shown: inconclusive."""
+    steps = step_cohort(ratio=1.0)
+    pids = sorted(steps["participant_id"].unique())
+    r = dict(zip(pids, np.where(np.arange(len(pids)) % 2 == 0, 5.0, 3.0), strict=True))
+    on = steps["cancellation"].isin(["SA", "OSFA"])
+    off = steps[steps["cancellation"] == "off"].set_index(
+        ["participant_id", "run", "condition", "endpoint"])["sd_mm"]
+    keys = list(zip(*(steps.loc[on, k] for k in ("participant_id", "run", "condition",
+                                                 "endpoint")), strict=True))
+    steps.loc[on, "sd_mm"] = [off[k] * np.sqrt(1 - r[k[0]] / 100) for k in keys]
+    hyp, _ = run_hypotheses(pursuit_cohort(), steps)
+    assert row(hyp, "H3", "HOR", "SA")["estimate"] == pytest.approx(4.0, abs=1.2)
+    assert row(hyp, "H3", "both")["verdict"] == "inconclusive"
+    # a larger margin makes the same data ineffective
+    hyp, _ = run_hypotheses(pursuit_cohort(), steps, h3_margin_pp=8.0)
+    assert row(hyp, "H3", "both")["verdict"] == "accepted"
 
 
 def test_h3_under_both_endpoint_sd_definitions():
@@ -389,8 +435,32 @@ def test_h3_under_both_endpoint_sd_definitions():
     assert row(hyp, "H3", "both")["verdict"] == "accepted"
     assert row(hyp, "H3 (SD pooled)", "both")["verdict"] == "accepted"
     within = row(hyp, "H3 (SD within-window)", "HOR", "SA")
-    assert within["estimate"] == pytest.approx(0.5 / 0.9, rel=0.05)
+    assert within["estimate"] == pytest.approx(100 * (1 - (0.5 / 0.9) ** 2), abs=1.0)
     assert row(hyp, "H3 (SD within-window)", "both")["verdict"] == "rejected"
+
+
+def test_margin_sensitivity_and_decision_rules_tables():
+    """H1 medians at 85.5 % (all 18 participants within 85-86 %): accepted with delta 4 and 5
+    (threshold 84, 83), rejected with delta 2 (threshold 86). The decision rules: every
+    hypothesis and scenario with its cohorts, the shares summing to 1."""
+    levels = {(c, m): np.linspace(85.0, 86.0, 18) for c in CONDITIONS for m in ("SA", "OSFA")}
+    pursuit = pursuit_from(levels)
+    sens = stats.margin_sensitivity(pursuit, step_cohort(), CONDITIONS, [2.0, 4.0, 5.0])
+    h1 = sens[(sens["hypothesis"] == "H1") & (sens["condition"] == "both")]
+    assert list(h1["verdict"]) == ["rejected", "accepted", "accepted"]
+    assert set(sens["hypothesis"]) == {"H1", "H2", "H3"}
+    rules = stats.decision_characteristics(pursuit_cohort(), step_cohort(), CONDITIONS,
+                                           n_cohorts=200, seed=1)
+    assert list(rules.columns) == ["hypothesis", "scenario", "n_cohorts", "outcome", "share"]
+    assert set(rules["hypothesis"]) == {"H1", "H2", "H3"}
+    assert (rules["n_cohorts"] == 200).all()
+    sums = rules.groupby(["hypothesis", "scenario"])["share"].sum()
+    assert np.allclose(sums, 1.0)
+    again = stats.decision_characteristics(pursuit_cohort(), step_cohort(), CONDITIONS,
+                                           n_cohorts=200, seed=1)
+    pd.testing.assert_frame_equal(rules, again)
+    none = stats.decision_characteristics(None, None, CONDITIONS, n_cohorts=200, seed=1)
+    assert (none["outcome"] == "not tested").all() and (none["n_cohorts"] == 0).all()
 
 
 # ----------------------------------------------------------------------------- edge cases
@@ -424,7 +494,8 @@ def test_hypotheses_table_is_deterministic_and_complete():
     for column in ["hypothesis", "condition", "estimate", "ci_low", "ci_high", "p_value",
                    "verdict"]:
         assert column in first
-    assert set(first["verdict"]) <= {"accepted", "partially accepted", "rejected", "not tested"}
+    assert set(first["verdict"]) <= {"accepted", "partially accepted", "rejected", "inconclusive",
+                                     "not tested"}
     keys = first[["hypothesis", "condition", "model"]].apply(tuple, axis=1).tolist()
     assert keys == sorted(keys)
 

@@ -43,7 +43,8 @@ def test_between_subject_stats(run_rule):
 
 
 def test_test_hypotheses(run_rule):
-    workdir = run_rule("test_hypotheses", [f"{STATS}/hypotheses.tsv", f"{STATS}/mixed_model.tsv"])
+    workdir = run_rule("test_hypotheses", [f"{STATS}/{name}" for name in (
+        "hypotheses.tsv", "mixed_model.tsv", "decision_rules.tsv", "margin_sensitivity.tsv")])
     hyp = read(workdir, "hypotheses.tsv")
     for column in ("hypothesis", "condition", "estimate", "ci_low", "ci_high", "p_value",
                    "verdict", "model", "test", "statistic", "n", "shapiro_p", "detail"):
@@ -62,6 +63,15 @@ def test_test_hypotheses(run_rule):
     assert (hyp["verdict"] == "not tested").all()
     mixed = read(workdir, "mixed_model.tsv")
     assert mixed["reason"].str.contains("not fitted").all()
+    # the operating characteristics: two participants are too few, no cohort simulated
+    rules = pd.read_csv(workdir / STATS / "decision_rules.tsv", sep="\t", keep_default_na=False)
+    assert list(rules.columns) == ["hypothesis", "scenario", "n_cohorts", "outcome", "share"]
+    assert set(rules["hypothesis"]) == {"H1", "H2", "H3"}
+    assert set(rules["scenario"]) == {"null_at_margin", "alternative"}
+    assert (rules["outcome"] == "not tested").all() and (rules["n_cohorts"] == 0).all()
+    sens = read(workdir, "margin_sensitivity.tsv")
+    assert sorted(set(sens["margin_pp"])) == [3.0, 4.0, 5.0]
+    assert (sens["verdict"] == "not tested").all()
 
 
 def test_plot_stats(run_rule, tiny_workflow):

@@ -59,7 +59,8 @@ H1_MARGIN_PP = 4.0
 HYPOTHESIS_COLUMNS = [
     "hypothesis", "condition", "model", "estimand", "estimate", "ci_low", "ci_high",
     "p_value", "verdict", "test", "alternative", "statistic", "n", "shapiro_p",
-    "assumptions", "detail", "p_adjusted", "verdict_previous_rule", "verdict_changed",
+    "assumptions", "detail", "p_adjusted", "p_reject", "p_reject_adjusted", "threshold",
+    "margin_pp", "verdict_previous_rule", "verdict_changed",
 ]
 CORRELATION_COLUMNS = [
     "analysis", "session", "condition", "x", "y", "n", "r", "p_value", "ci_low", "ci_high",
@@ -430,7 +431,7 @@ def _h1_previous_verdict(median, test, expected_pct, alpha) -> str:
     return "accepted" if median >= expected_pct or test["p_value"] >= alpha else "rejected"
 
 
-def h1_rows(means: pd.DataFrame, conditions: Sequence[str], expected_pct: float = 88.0,
+def h1_rows_round_one(means: pd.DataFrame, conditions: Sequence[str], expected_pct: float = 88.0,
             alpha: float = 0.05, n_bootstrap: int = 5000, seed: int = 1,
             margin_pp: float = H1_MARGIN_PP, min_n: int = MIN_N_TEST) -> list[dict]:
     """H1: the pursuit-task cancellation reaches the expected reduction (88 %, Part I III.G).
@@ -643,7 +644,7 @@ def _h2_previous_verdict(rows, worse_all, fit, alpha) -> tuple[str, str]:
     return "rejected", "SA not significantly better in any condition nor overall"
 
 
-def h2_rows(means: pd.DataFrame, conditions: Sequence[str], fit: dict, alpha: float = 0.05,
+def h2_rows_round_one(means: pd.DataFrame, conditions: Sequence[str], fit: dict, alpha: float = 0.05,
             n_bootstrap: int = 5000, seed: int = 1, min_n: int = MIN_N_TEST) -> list[dict]:
     """H2: individualised (SA) models cancel better than the one-size-fits-all (OSFA) model.
 
@@ -754,7 +755,7 @@ def h2b_rows(means: pd.DataFrame, conditions: Sequence[str], alpha: float = 0.05
              seed: int = 1, min_n: int = MIN_N_TEST) -> list[dict]:
     """H2b: the partially pooled (PP) models cancel at least as well as the SA models.
 
-    The same kind of test as H2 (:func:`h2_rows`), as a non-inferiority test: per condition a
+    The same kind of test as H2 (:func:`h2_rows_round_one`), as a non-inferiority test: per condition a
     paired one-sided Wilcoxon signed-rank test of PP - SA + ``margin_pp`` on the
     per-participant mean reductions (alternative: greater, i.e. PP is not worse than SA by
     ``margin_pp`` or more), the median PP - SA difference [percentage points] with a percentile
@@ -844,7 +845,7 @@ def _h3_previous_verdict(test, low, high, pursuit_median, large_pct) -> str:
     return "rejected"
 
 
-def h3_rows(steps: pd.DataFrame, pursuit: pd.DataFrame, conditions: Sequence[str],
+def h3_rows_round_one(steps: pd.DataFrame, pursuit: pd.DataFrame, conditions: Sequence[str],
             alpha: float = 0.05, n_bootstrap: int = 5000, seed: int = 1,
             large_pct: float = PURSUIT_LARGE_REDUCTION_PCT, hypothesis: str = "H3",
             sd_definition: str = "", min_n: int = MIN_N_TEST) -> list[dict]:
@@ -938,6 +939,259 @@ def not_tested_rows(conditions: Sequence[str], reason: str) -> list[dict]:
     return rows
 
 
+# --------------------------------------------------------------------------- three-outcome rules
+
+#: H2 margin [percentage points] (default of config ``hypotheses.h2_margin_pp``): rejected when
+#: the median SA - OSFA gain is shown smaller than this (the smallest gain worth individual
+#: models: one between-subject SD of the Mobertz SA VAF, as H1's margin).
+H2_MARGIN_PP = 4.0
+#: H3 margin [percentage points of the step-task reduction] (default of config
+#: ``hypotheses.h3_margin_pp``): the step cancellation is ineffective when it lowers the endpoint
+#: variance by less than this.
+H3_MARGIN_PP = 4.0
+#: Margins of the sensitivity table (default of config ``hypotheses.margin_sensitivity_pp``).
+SENSITIVITY_MARGINS_PP = (3.0, 4.0, 5.0)
+
+
+def median_ci(x, confidence: float = 0.95) -> tuple[float, float]:
+    """Distribution-free two-sided CI of the median: order statistics with exact binomial
+    coverage >= ``confidence`` (``scipy.stats.quantile_test``); NaN when n is too small."""
+    x = np.asarray(x, dtype=float)
+    x = x[~np.isnan(x)]
+    if x.size < 2:
+        return np.nan, np.nan
+    ci = _scipy_stats().quantile_test(x, q=float(np.median(x)), p=0.5).confidence_interval(
+        confidence)
+    low, high = float(ci.low), float(ci.high)
+    return (low if np.isfinite(low) else np.nan), (high if np.isfinite(high) else np.nan)
+
+
+def _wide(means: pd.DataFrame, value: str, keys: Sequence[tuple], columns: Sequence[str]
+          ) -> tuple[list[str], np.ndarray]:
+    """Participants x rows matrix of ``value`` (NaN where a participant lacks a row): the rows
+    are ``keys``, tuples of the values of ``columns``."""
+    wide = means.pivot_table(index="participant_id", columns=list(columns), values=value,
+                             aggfunc="mean")
+    pids = sorted(map(str, wide.index))
+    out = np.full((len(pids), len(keys)), np.nan)
+    for j, key in enumerate(keys):
+        col = key if len(columns) > 1 else key[0]
+        if col in wide.columns:
+            out[:, j] = wide[col].reindex(pids).to_numpy(float)
+    return pids, out
+
+
+def _skew_note(x) -> str:
+    x = np.asarray(x, float)
+    x = x[~np.isnan(x)]
+    if x.size < 3 or np.ptp(x) == 0:
+        return ""
+    return f"skewness {float(_scipy_stats().skew(x)):.2f}; the sign test needs no symmetry"
+
+
+def _decided(hypothesis, keys, values, p_accept, p_reject, alpha, min_n, reject_first,
+             describe) -> list[dict]:
+    """Rows of one hypothesis decided by :func:`bdft.decisions.decide`, plus its row "both".
+    ``describe(j, x)`` gives the fields of row j (values column x) besides the decision."""
+    from bdft import decisions
+
+    n = np.sum(~np.isnan(values), axis=0)
+    qa, qr, outcomes, overall = decisions.decide(p_accept, p_reject, alpha, reject_first,
+                                                 min_n=min_n, n=n)
+    rows = []
+    for j, (condition, model) in enumerate(keys):
+        x = values[:, j]
+        fields = describe(j, x[~np.isnan(x)])
+        reason = f"n = {int(n[j])} < {min_n}: not tested" if n[j] < min_n else ""
+        detail = "; ".join(s for s in (reason, *fields.pop("detail")) if s)
+        tested = not reason
+        rows.append(_row(
+            hypothesis, condition, model, verdict=str(outcomes[j]), n=int(n[j]),
+            p_value=float(p_accept[j]) if tested else np.nan,
+            p_adjusted=float(qa[j]), p_reject=float(p_reject[j]) if tested else np.nan,
+            p_reject_adjusted=float(qr[j]), assumptions=_skew_note(x), detail=detail,
+            **fields))
+    counts = {o: int(np.sum(outcomes == o)) for o in
+              (decisions.ACCEPTED, decisions.REJECTED, decisions.INCONCLUSIVE)}
+    rows.append(_row(
+        hypothesis, "both", ", ".join(dict.fromkeys(m for _, m in keys)),
+        "verdict over the rows", verdict=str(overall), test="combination of the rows",
+        n=int(values.shape[0]),
+        detail=f"{counts['accepted']} of {len(keys)} rows accepted, {counts['rejected']} "
+               f"rejected, {counts['inconclusive']} inconclusive; all accepted -> accepted, "
+               "some -> partially accepted, none accepted and some rejected -> rejected, else "
+               "inconclusive (acceptance and rejection p Holm-adjusted over the rows)"))
+    return rows
+
+
+def h1_rows(means: pd.DataFrame, conditions: Sequence[str], expected_pct: float = 88.0,
+            alpha: float = 0.05, margin_pp: float = H1_MARGIN_PP,
+            min_n: int = MIN_N_TEST) -> list[dict]:
+    """H1: the pursuit cancellation reaches the expected reduction (88 %, Part I III.G).
+
+    Estimand per condition x model: the median over participants of their mean reduction
+    (Eq. 6) [%]. Threshold theta = ``expected_pct - margin_pp``. Accepted if the sign test shows
+    median > theta, rejected if it shows median < theta (Holm over the four rows each;
+    :mod:`bdft.decisions`), else inconclusive. CI: the order-statistic 95 % CI of the median.
+    """
+    from bdft import decisions
+
+    keys = [(c, m) for c in conditions for m in MODELS]
+    _, x = _wide(means, "reduction_pct", keys, ["condition", "model"])
+    threshold = expected_pct - margin_pp
+    pa, pr = decisions.h1_row_p(x, threshold)
+
+    def describe(j, v):
+        low, high = median_ci(v, 1 - alpha)
+        return dict(
+            estimand="median over participants of mean reduction_pct [%]",
+            estimate=float(np.median(v)) if v.size else np.nan, ci_low=low, ci_high=high,
+            threshold=threshold, margin_pp=margin_pp, statistic=float(np.sum(v > threshold)),
+            test=f"sign tests of the median vs {threshold:g} % (expected {expected_pct:g} % - "
+                 f"margin {margin_pp:g} pp), Holm over the rows",
+            alternative="greater (accept) / less (reject)",
+            detail=[f"statistic = participants above {threshold:g} %",
+                    f"rule: accepted if median > {threshold:g} % is shown, rejected if "
+                    f"median < {threshold:g} % is shown, else inconclusive"])
+
+    return _decided("H1", keys, x, pa, pr, alpha, min_n, False, describe)
+
+
+def h2_rows(means: pd.DataFrame, conditions: Sequence[str], fit: dict, alpha: float = 0.05,
+            margin_pp: float = H2_MARGIN_PP, min_n: int = MIN_N_TEST) -> list[dict]:
+    """H2: individualised (SA) models cancel better than the one-size-fits-all (OSFA) model.
+
+    Estimand per condition: the median over participants of SA - OSFA (their mean reductions,
+    Eq. 6) [percentage points]. Accepted if the sign test shows the median > 0, else rejected if
+    it shows the median < ``margin_pp`` (SA's gain smaller than the smallest worth individual
+    models), else inconclusive; Holm over the conditions. The linear mixed model
+    (:func:`mixed_model`) is reported in the row "both", not deciding.
+    """
+    from bdft import decisions
+
+    keys = [(c, "SA - OSFA") for c in conditions]
+    _, sa = _wide(means[means["model"] == "SA"], "reduction_pct", [(c,) for c in conditions],
+                  ["condition"])
+    _, osfa = _wide(means[means["model"] == "OSFA"], "reduction_pct",
+                    [(c,) for c in conditions], ["condition"])
+    pids_sa = sorted(set(means.loc[means["model"] == "SA", "participant_id"].astype(str)))
+    pids_osfa = sorted(set(means.loc[means["model"] == "OSFA", "participant_id"].astype(str)))
+    if pids_sa != pids_osfa:
+        raise ValueError("H2: the SA and OSFA rows of cancellation/pursuit.tsv have different "
+                         f"participants ({len(pids_sa)} vs {len(pids_osfa)})")
+    d = sa - osfa
+    pa, pr = decisions.h2_row_p(d, margin_pp)
+
+    def describe(j, v):
+        low, high = median_ci(v, 1 - alpha)
+        worse = int(np.sum(v < 0))
+        return dict(
+            estimand="median over participants of SA - OSFA mean reduction_pct "
+                     "[percentage points]",
+            estimate=float(np.median(v)) if v.size else np.nan, ci_low=low, ci_high=high,
+            threshold=0.0, margin_pp=margin_pp, statistic=float(np.sum(v > 0)),
+            test=f"paired sign tests of SA - OSFA: > 0 (accept), < {margin_pp:g} pp (reject), "
+                 "Holm over the conditions",
+            alternative="greater (accept) / less (reject)",
+            detail=[f"statistic = participants better under SA; {worse} worse "
+                    f"(down to {float(np.min(v)) if v.size else np.nan:+.1f} pp); mean "
+                    f"{float(np.mean(v)) if v.size else np.nan:+.2f} pp",
+                    f"rule: accepted if median > 0 is shown, else rejected if median < "
+                    f"{margin_pp:g} pp is shown, else inconclusive"])
+
+    rows = _decided("H2", keys, d, pa, pr, alpha, min_n, False, describe)
+    contrast = fit["contrasts"].get("both")
+    est, _, low, high, _, p = contrast if contrast else (np.nan,) * 6
+    both = rows[-1]
+    both["model"] = "SA - OSFA"
+    both["assumptions"] = f"mixed model converged: {fit['converged']}" + (
+        f"; {fit['reason']}" if fit["reason"] else "")
+    both["detail"] += (f"; mixed model reduction ~ model * condition + (1 | participant) (REML, "
+                       f"reported, not deciding): SA - OSFA {_fmt(est)} pp [{_fmt(low)}, "
+                       f"{_fmt(high)}], p = {_fmt(p)}; variance between participants "
+                       f"{_fmt(fit['between_var'])} %^2, within {_fmt(fit['within_var'])} %^2")
+    return rows
+
+
+def step_reductions(steps_means: pd.DataFrame, conditions: Sequence[str]
+                    ) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """Per-participant step reductions [%] (:func:`bdft.decisions.step_reduction_pct` of their
+    mean endpoint SD with SA / OSFA vs off) and SD ratios, participants x (condition, model)."""
+    from bdft import decisions
+
+    keys = [(c, m) for c in conditions for m in MODELS]
+    pids, on = _wide(steps_means, "sd_mm", keys, ["condition", "cancellation"])
+    _, off = _wide(steps_means, "sd_mm", [(c, "off") for c, _ in keys],
+                   ["condition", "cancellation"])
+    return pids, decisions.step_reduction_pct(on, off), on / off
+
+
+def h3_rows(steps_means: pd.DataFrame, means: pd.DataFrame, conditions: Sequence[str],
+            alpha: float = 0.05, margin_pp: float = H3_MARGIN_PP, hypothesis: str = "H3",
+            sd_definition: str = "", min_n: int = MIN_N_TEST) -> list[dict]:
+    """H3: model cancellation is ineffective on the step task, compared with the pursuit task.
+
+    Per condition x model, on per-participant values (``steps_means``: :func:`step_means`,
+    ``means``: :func:`pursuit_means`): the step reduction, Eq. 6's analogue on the endpoint
+    variance (:func:`bdft.decisions.step_reduction_pct`), and the paired contrast pursuit
+    reduction - step reduction [pp]. Pre-specified question: the step reduction is below the
+    margin (non-superiority: ineffective) and the pursuit reduction exceeds it (contrast > 0).
+    Accepted if both are shown; rejected if the step cancellation is shown effective (median
+    step reduction > margin) or the contrast < 0; else inconclusive
+    (:func:`bdft.decisions.h3_row_p`, Holm over the rows).
+    """
+    from bdft import decisions
+
+    keys = [(c, m) for c in conditions for m in MODELS]
+    pids, step, ratio = step_reductions(steps_means, conditions)
+    _, pursuit = _wide(means, "reduction_pct", keys, ["condition", "model"])
+    pursuit_pids = sorted(set(means["participant_id"].astype(str)))
+    pursuit = pd.DataFrame(pursuit, index=pursuit_pids).reindex(pids).to_numpy(float)
+    contrast = pursuit - step
+    pa, pr = decisions.h3_row_p(step, contrast, margin_pp)
+    label = f", endpoint SD {sd_definition}" if sd_definition else ""
+
+    def describe(j, v):
+        low, high = median_ci(v, 1 - alpha)
+        c = contrast[:, j][~np.isnan(contrast[:, j])]
+        r = ratio[:, j][~np.isnan(ratio[:, j])]
+        c_low, c_high = median_ci(c, 1 - alpha)
+        p_ineffective = decisions.sign_test_p(step[:, [j]], margin_pp, "less")[0]
+        p_contrast = decisions.sign_test_p(contrast[:, [j]], 0.0, "greater")[0]
+        return dict(
+            estimand="median over participants of the step reduction 100 (1 - (SD_model / "
+                     f"SD_off)^2) [%]{label}",
+            estimate=float(np.median(v)) if v.size else np.nan, ci_low=low, ci_high=high,
+            threshold=margin_pp, margin_pp=margin_pp, statistic=float(np.sum(v < margin_pp)),
+            test=f"sign tests: step reduction < {margin_pp:g} % (non-superiority) and pursuit - "
+                 "step > 0 (paired contrast), both to accept; Holm over the rows",
+            alternative="less (step) and greater (contrast)",
+            detail=[f"statistic = participants with a step reduction below {margin_pp:g} %",
+                    f"median SD_model / SD_off {float(np.median(r)) if r.size else np.nan:.3g}",
+                    f"step ineffective p = {_fmt(float(p_ineffective))}",
+                    f"contrast pursuit - step: median "
+                    f"{float(np.median(c)) if c.size else np.nan:.1f} pp [{_fmt(c_low)}, "
+                    f"{_fmt(c_high)}], p (> 0) = {_fmt(float(p_contrast))}",
+                    f"rule: accepted if step reduction < {margin_pp:g} % and contrast > 0 are "
+                    f"both shown; rejected if step reduction > {margin_pp:g} % or contrast < 0 "
+                    "is shown; else inconclusive"])
+
+    rows = _decided(hypothesis, keys, step, pa, pr, alpha, min_n, True, describe)
+    if sd_definition:
+        rows[-1]["estimand"] += f" (endpoint SD {sd_definition})"
+    return rows
+
+
+def _previous(rows: list[dict], previous: list[dict]) -> list[dict]:
+    """``verdict_previous_rule``: the verdict of the round-one rule (issue 21) on the same data."""
+    old = {(r["hypothesis"], r["condition"], r["model"]): r["verdict"] for r in previous}
+    for r in rows:
+        r["verdict_previous_rule"] = old.get((r["hypothesis"], r["condition"], r["model"]),
+                                             r["verdict"])
+        r["verdict_changed"] = r["verdict"] != r["verdict_previous_rule"]
+    return rows
+
+
 def hypotheses_table(rows: list[dict]) -> pd.DataFrame:
     """Rows as the ``stats/hypotheses.tsv`` table, sorted by hypothesis, condition, model."""
     table = pd.DataFrame(rows, columns=HYPOTHESIS_COLUMNS)
@@ -950,19 +1204,24 @@ def evaluate_hypotheses(pursuit: pd.DataFrame | None, steps: pd.DataFrame | None
                         n_bootstrap: int = 5000, seed: int = 1, margin_pp: float = H1_MARGIN_PP,
                         h2b_margin_pp: float = H2B_MARGIN_PP,
                         large_pct: float = PURSUIT_LARGE_REDUCTION_PCT,
-                        min_n: int = MIN_N_TEST,
+                        min_n: int = MIN_N_TEST, h2_margin_pp: float = H2_MARGIN_PP,
+                        h3_margin_pp: float = H3_MARGIN_PP,
                         ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """H1-H3 from the pursuit and step tables (spec section 4); returns (hypotheses, mixed model).
 
-    The thresholds and margins are the config's ``hypotheses`` section (the thesis' values by
-    default): ``expected_pct`` H1's expected reduction (``h1_expected_reduction_pct``),
-    ``margin_pp`` H1's delta (``h1_margin_pp``), ``h2b_margin_pp`` H2b's non-inferiority
-    margin, ``large_pct`` the withdrawn H3 rule's "large" pursuit reduction
+    The three-outcome rules of :func:`h1_rows`, :func:`h2_rows`, :func:`h3_rows`
+    (:mod:`bdft.decisions`, docs/statistics.md). The thresholds and margins are the config's
+    ``hypotheses`` section (the thesis' values by default): ``expected_pct`` H1's expected
+    reduction (``h1_expected_reduction_pct``), ``margin_pp`` H1's delta (``h1_margin_pp``),
+    ``h2_margin_pp`` and ``h3_margin_pp`` the margins of H2 and H3, ``h2b_margin_pp`` H2b's
+    non-inferiority margin, ``large_pct`` the withdrawn H3 rule's "large" pursuit reduction
     (``h3_large_reduction_pct``) and ``min_n`` the fewest participants of a test
-    (``min_participants``: with fewer, "not tested"). H3 is decided on the configured
-    endpoint SD (``sd_mm``); when ``steps`` carries both definitions (``sd_pooled_mm``,
-    ``sd_within_mm``), the rows "H3 (SD pooled)" and "H3 (SD within-window)" repeat the test
-    on each. Without evaluation data (``pursuit`` or ``steps`` None) every row is "not tested".
+    (``min_participants``: with fewer, "not tested"). ``verdict_previous_rule`` is the
+    round-one rule's verdict (:func:`h1_rows_round_one` ...; ``n_bootstrap``, ``seed`` their
+    bootstrap). H3 is decided on the configured endpoint SD (``sd_mm``); when ``steps`` carries
+    both definitions (``sd_pooled_mm``, ``sd_within_mm``), the rows "H3 (SD pooled)" and "H3
+    (SD within-window)" repeat the test on each. Without evaluation data (``pursuit`` or
+    ``steps`` None) every row is "not tested".
     """
     if pursuit is None or steps is None:
         reason = "no evaluation session in this cohort"
@@ -973,21 +1232,95 @@ def evaluate_hypotheses(pursuit: pd.DataFrame | None, steps: pd.DataFrame | None
         return hypotheses_table(rows), mixed_model_table(empty)
     means = pursuit_means(pursuit)
     fit = mixed_model(means, conditions, min_n)
-    rows = h1_rows(means, conditions, expected_pct, alpha, n_bootstrap, seed, margin_pp, min_n)
-    rows += h2_rows(means, conditions, fit, alpha, n_bootstrap, seed, min_n)
-    rows += h3_rows(step_means(steps), means, conditions, alpha, n_bootstrap, seed, large_pct,
-                    min_n=min_n)
-    for column, label in (("sd_pooled_mm", "pooled"), ("sd_within_mm", "within-window")):
-        if column in steps:
-            rows += h3_rows(step_means(steps, column), means, conditions, alpha, n_bootstrap,
-                            seed, large_pct, hypothesis=f"H3 (SD {label})",
-                            sd_definition=label, min_n=min_n)
+    rows = _previous(h1_rows(means, conditions, expected_pct, alpha, margin_pp, min_n),
+                     h1_rows_round_one(means, conditions, expected_pct, alpha, n_bootstrap,
+                                       seed, margin_pp, min_n))
+    rows += _previous(h2_rows(means, conditions, fit, alpha, h2_margin_pp, min_n),
+                      h2_rows_round_one(means, conditions, fit, alpha, n_bootstrap, seed, min_n))
+    variants = [("sd_mm", "H3", "")] + [
+        (column, f"H3 (SD {label})", label)
+        for column, label in (("sd_pooled_mm", "pooled"), ("sd_within_mm", "within-window"))
+        if column in steps]
+    for column, hypothesis, label in variants:
+        sd = step_means(steps, column)
+        rows += _previous(
+            h3_rows(sd, means, conditions, alpha, h3_margin_pp, hypothesis, label, min_n),
+            h3_rows_round_one(sd, means, conditions, alpha, n_bootstrap, seed, large_pct,
+                              hypothesis=hypothesis, sd_definition=label, min_n=min_n))
     if (pursuit["model"] == "PP").any():
         rows += h2b_rows(pursuit_means(pursuit, ("SA", "PP")), conditions, alpha,
                          h2b_margin_pp, n_bootstrap, seed, min_n)
     else:
         rows += h2b_not_tested_rows(conditions, "no PP model in cancellation/pursuit.tsv")
     return hypotheses_table(rows), mixed_model_table(fit)
+
+
+def margin_sensitivity(pursuit: pd.DataFrame | None, steps: pd.DataFrame | None,
+                       conditions: Sequence[str], margins_pp: Sequence[float],
+                       expected_pct: float = 88.0, alpha: float = 0.05,
+                       min_n: int = MIN_N_TEST) -> pd.DataFrame:
+    """``stats/margin_sensitivity.tsv``: the verdict of every row of H1, H2 and H3 with each
+    margin of ``margins_pp`` (H1's delta, H2's and H3's margin alike). Columns hypothesis,
+    condition, model, margin_pp, verdict; "not tested" without evaluation data."""
+    columns = ["hypothesis", "condition", "model", "margin_pp", "verdict"]
+    out = []
+    for delta in margins_pp:
+        if pursuit is None or steps is None:
+            rows = not_tested_rows(conditions, "no evaluation session in this cohort")
+        else:
+            means = pursuit_means(pursuit)
+            fit = {"contrasts": {}, "converged": False, "reason": "",
+                   "between_var": np.nan, "within_var": np.nan}
+            rows = (h1_rows(means, conditions, expected_pct, alpha, delta, min_n)
+                    + h2_rows(means, conditions, fit, alpha, delta, min_n)
+                    + h3_rows(step_means(steps), means, conditions, alpha, delta, min_n=min_n))
+        out += [{"hypothesis": r["hypothesis"], "condition": r["condition"],
+                 "model": r["model"], "margin_pp": float(delta), "verdict": r["verdict"]}
+                for r in rows]
+    table = pd.DataFrame(out, columns=columns)
+    return table.sort_values(["hypothesis", "condition", "model", "margin_pp"]).reset_index(
+        drop=True)
+
+
+def decision_characteristics(pursuit: pd.DataFrame | None, steps: pd.DataFrame | None,
+                             conditions: Sequence[str], n_cohorts: int, seed: int,
+                             expected_pct: float = 88.0, alpha: float = 0.05,
+                             margin_pp: float = H1_MARGIN_PP,
+                             h2_margin_pp: float = H2_MARGIN_PP,
+                             h3_margin_pp: float = H3_MARGIN_PP,
+                             min_n: int = MIN_N_TEST) -> pd.DataFrame:
+    """``stats/decision_rules.tsv``: the operating characteristics of the H1-H3 rules at the
+    cohort's N (:mod:`bdft.decisions`). Per hypothesis, ``n_cohorts`` cohorts resampled from the
+    cohort's own per-participant values (participants with every row), under the null (each
+    row's effect at its margin: H1 median at expected - delta, H2 median gain 0, H3 median
+    step reduction at its margin) and the alternative (the observed values), each decided by
+    the rule the cohort is decided by; the share of each outcome. Seeded by ``seed``."""
+    from bdft import decisions
+
+    hypotheses = ("H1", "H2", "H3")
+    if pursuit is None or steps is None:
+        return decisions.not_tested_characteristics(hypotheses)
+    means = pursuit_means(pursuit)
+    keys = [(c, m) for c in conditions for m in MODELS]
+    pids, x = _wide(means, "reduction_pct", keys, ["condition", "model"])
+    d = np.stack([x[:, keys.index((c, "SA"))] - x[:, keys.index((c, "OSFA"))]
+                  for c in conditions], axis=1)
+    step_pids, step, _ = step_reductions(step_means(steps), conditions)
+    pursuit_x = pd.DataFrame(x, index=pids).reindex(step_pids).to_numpy(float)
+    specs = {
+        "H1": (x, lambda: decisions.h1_scenarios(x, expected_pct - margin_pp, alpha, n_cohorts)),
+        "H2": (d, lambda: decisions.h2_scenarios(d, h2_margin_pp, alpha, n_cohorts)),
+        "H3": (np.concatenate([step, pursuit_x], axis=1),
+               lambda: decisions.h3_scenarios(step, pursuit_x, h3_margin_pp, alpha, n_cohorts)),
+    }
+    frames = []
+    for i, (hypothesis, (values, scenarios)) in enumerate(specs.items()):
+        if decisions.complete_rows(values).shape[0] < min_n:
+            frames.append(decisions.not_tested_characteristics([hypothesis]))
+            continue
+        frames.append(decisions.operating_characteristics(hypothesis, scenarios(), n_cohorts,
+                                                          seed + i))
+    return pd.concat(frames, ignore_index=True)
 
 
 # --------------------------------------------------------------------------- between-subject

@@ -607,6 +607,8 @@ REPORT_TABLES = [
     "stats/session_change.tsv",
     "stats/hypotheses.tsv",
     "stats/mixed_model.tsv",
+    "stats/decision_rules.tsv",
+    "stats/margin_sensitivity.tsv",
 ]
 REPORT_EVALUATION_TABLES = [
     "cancellation/pursuit.tsv",

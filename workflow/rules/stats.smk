@@ -48,17 +48,22 @@ rule between_subject_stats:
         "../scripts/between_subject_stats.py"
 
 
-# Hypotheses H1-H3 (III.G), on per-participant means across the evaluation runs.
-# H1: median pursuit reduction (Eq. 6) per condition and model with a seeded percentile bootstrap
-# CI, one-sided sign test against config hypotheses.h1_expected_reduction_pct - h1_margin_pp.
-# H2: one-sided paired Wilcoxon SA vs OSFA per condition, and a linear mixed model
-# reduction ~ model * condition + (1 | participant) (REML) for the SA - OSFA difference and the
-# between- vs within-participant variance. H3: step-task endpoint SD with cancellation (SA, OSFA)
-# vs cancellation off: paired two-sided Wilcoxon and the median ratio SD_model / SD_off with a
-# bootstrap CI. Decision rules: bdft.stats.h1_rows, h2_rows, h3_rows; their thresholds and
-# margins are config hypotheses (the thesis' values by default), the significance level
-# stats.alpha. Without an evaluation session every row is "not tested" (no cancellation table
-# is needed); a test with fewer than hypotheses.min_participants participants is "not tested".
+# Hypotheses H1-H3 (III.G), on per-participant means across the evaluation runs, three outcomes
+# each (accepted / rejected / inconclusive per row; over the rows also partially accepted): two
+# one-sided sign tests per row (the estimand is the median over participants), Holm over the
+# rows of a hypothesis (bdft.decisions). H1: median pursuit reduction (Eq. 6) vs
+# h1_expected_reduction_pct - h1_margin_pp. H2: median paired SA - OSFA > 0 (accept) or
+# < h2_margin_pp (reject); the linear mixed model reduction ~ model * condition +
+# (1 | participant) (REML) is reported. H3: median step reduction 100 (1 - (SD_model /
+# SD_off)^2) < h3_margin_pp and the paired contrast pursuit - step > 0 (accept); step reduction
+# > margin or contrast < 0 (reject). The operating characteristics of the rules at the cohort's
+# N (stats/decision_rules.tsv: hypotheses.decision_cohorts cohorts per scenario, resampled from
+# the cohort's own per-participant values, null at the margin and alternative at the observed
+# effect, seeded by stats.seed) and the verdicts with the margins of
+# hypotheses.margin_sensitivity_pp (stats/margin_sensitivity.tsv). The thresholds and margins
+# are config hypotheses (the thesis' values by default), the significance level stats.alpha.
+# Without an evaluation session every row is "not tested" (no cancellation table is needed); a
+# test with fewer than hypotheses.min_participants participants is "not tested".
 rule test_hypotheses:
     input:
         # the cancellation tables; nothing when the cohort has no evaluation session
@@ -76,6 +81,8 @@ rule test_hypotheses:
     output:
         hypotheses="results/{cohort}/stats/hypotheses.tsv",
         mixed_model="results/{cohort}/stats/mixed_model.tsv",
+        decision_rules="results/{cohort}/stats/decision_rules.tsv",
+        margin_sensitivity="results/{cohort}/stats/margin_sensitivity.tsv",
     log:
         "results/{cohort}/logs/test_hypotheses/test_hypotheses.log",
     benchmark:

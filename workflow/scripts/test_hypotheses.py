@@ -22,10 +22,25 @@ with rule_logging(snakemake) as log:
         alpha=p.stats["alpha"], n_bootstrap=p.stats["n_bootstrap"], seed=p.stats["seed"],
         margin_pp=h["h1_margin_pp"], h2b_margin_pp=h["h2b_margin_pp"],
         large_pct=h["h3_large_reduction_pct"], min_n=h["min_participants"],
+        h2_margin_pp=h["h2_margin_pp"], h3_margin_pp=h["h3_margin_pp"],
     )
+    margins = dict(expected_pct=h["h1_expected_reduction_pct"], alpha=p.stats["alpha"],
+                   min_n=h["min_participants"])
+    rules = stats.decision_characteristics(
+        pursuit, steps, p.conditions, n_cohorts=h["decision_cohorts"], seed=p.stats["seed"],
+        margin_pp=h["h1_margin_pp"], h2_margin_pp=h["h2_margin_pp"],
+        h3_margin_pp=h["h3_margin_pp"], **margins)
+    sensitivity = stats.margin_sensitivity(pursuit, steps, p.conditions,
+                                           h["margin_sensitivity_pp"], **margins)
     for _, row in hypotheses.iterrows():
         log.info("%s %s %s: %s (previous rule: %s; estimate %s, p %s)", row["hypothesis"],
                  row["condition"], row["model"], row["verdict"], row["verdict_previous_rule"],
                  row["estimate"], row["p_value"])
     hypotheses.to_csv(snakemake.output.hypotheses, sep="\t", index=False, float_format="%.10g")
     mixed.to_csv(snakemake.output.mixed_model, sep="\t", index=False, float_format="%.10g")
+    for _, row in rules.iterrows():
+        log.info("decision rule %s %s: %s %.4f of %d cohorts", row["hypothesis"],
+                 row["scenario"], row["outcome"], row["share"], row["n_cohorts"])
+    rules.to_csv(snakemake.output.decision_rules, sep="\t", index=False, float_format="%.10g")
+    sensitivity.to_csv(snakemake.output.margin_sensitivity, sep="\t", index=False,
+                       float_format="%.10g")

@@ -10,6 +10,8 @@ SCORECARD_TABLES = (
     "identification/model_vaf.tsv",
     "identification/relative_spread.tsv",
     "stats/correlations.tsv",
+    "stats/decision_rules.tsv",
+    "stats/margin_sensitivity.tsv",
 )
 #: ... and, for a cohort with an evaluation session, these.
 SCORECARD_EVALUATION_TABLES = (

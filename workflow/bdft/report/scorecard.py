@@ -181,7 +181,7 @@ def scorecard_rows(ctx: ReportContext) -> list[dict]:
     # H1-H3
     hyp = ctx.table("stats/hypotheses")
     thesis_v = thesis_verdicts(ctx.paper.get("hypotheses_verdicts"))
-    statements = {"H1": "pursuit cancellation up to 88 %",
+    statements = {"H1": "pursuit cancellation up to 88 %",  # the thesis' words
                   "H2": "individual (SA) models cancel better than OSFA",
                   "H3": "cancellation ineffective in the step task"}
     for h, text in statements.items():
@@ -198,7 +198,7 @@ def scorecard_rows(ctx: ReportContext) -> list[dict]:
             judged = (NOT_TESTED, f"not tested in this cohort: {not_tested_reason(hyp, h)}")
         add(h, f"{h}: {text}", "Part I, V", thesis_v.get(h, NOT_TRANSCRIBED),
             v or ("not tested (no evaluation session)" if not ctx.has_evaluation else "–"),
-            judged, "hypotheses")
+            judged, "hypotheses", decision_note(ctx, h) if ctx.has_evaluation else "")
 
     # Fig. 11: median VAF over runs
     vaf = vaf_medians(ctx.table("identification/model_vaf"))
@@ -338,6 +338,45 @@ def scorecard_rows(ctx: ReportContext) -> list[dict]:
     return rows
 
 
+def decision_note(ctx: ReportContext, hypothesis: str) -> str:
+    """The three-outcome decision of ``hypothesis`` beside its verdict: its rows' outcomes
+    (``stats/hypotheses.tsv``), the rule's operating characteristics at the cohort's N
+    (``stats/decision_rules.tsv``: the share of each outcome among the simulated cohorts of the
+    null, the effect at the margin, and of the alternative, the observed effect) and the
+    verdict with each margin of ``stats/margin_sensitivity.tsv``; "" when none is available."""
+    parts = []
+    hyp = ctx.table("stats/hypotheses")
+    if hyp is not None and {"hypothesis", "condition", "model", "verdict"} <= set(hyp):
+        sel = hyp[(hyp["hypothesis"].astype(str) == hypothesis)
+                  & (hyp["condition"].astype(str) != "both")]
+        if len(sel):
+            parts.append("rows: " + ", ".join(
+                f"{r.condition} {r.model} {r.verdict}" for r in sel.itertuples()))
+    rules = ctx.table("stats/decision_rules")
+    if rules is not None and {"hypothesis", "scenario", "outcome", "share"} <= set(rules):
+        sel = rules[(rules["hypothesis"].astype(str) == hypothesis)
+                    & (rules["n_cohorts"].astype(float) > 0)]
+        labels = {"null_at_margin": "null (effect at the margin)", "alternative": "alternative (observed "
+                  "effect)"}
+        for scenario, group in sel.groupby("scenario", sort=False):
+            share = dict(zip(group["outcome"].astype(str), group["share"].astype(float),
+                             strict=True))
+            shares = ", ".join(f"{o} {100 * v:.1f} %" for o, v in share.items())
+            if scenario == "null_at_margin":  # a false acceptance: accepted in full or in part
+                false = share.get("accepted", 0.0) + share.get("partially accepted", 0.0)
+                shares = f"false acceptance {100 * false:.1f} % ({shares})"
+            parts.append(f"{labels.get(str(scenario), scenario)}, "
+                         f"{int(group['n_cohorts'].iloc[0])} simulated cohorts: {shares}")
+    sens = ctx.table("stats/margin_sensitivity")
+    if sens is not None and {"hypothesis", "condition", "margin_pp", "verdict"} <= set(sens):
+        sel = sens[(sens["hypothesis"].astype(str) == hypothesis)
+                   & (sens["condition"].astype(str) == "both")].sort_values("margin_pp")
+        if len(sel):
+            parts.append("margin δ = " + " / ".join(f"{float(m):g}" for m in sel["margin_pp"])
+                         + " pp: " + " / ".join(map(str, sel["verdict"])))
+    return "; ".join(parts)
+
+
 def hypothesis_verdict(hyp: pd.DataFrame | None, hypothesis: str) -> str:
     """The overall verdict of ``hypothesis`` in ``stats/hypotheses.tsv`` (its row "both", else
     its rows' verdicts joined by "/"); "" when the table has none."""
@@ -370,8 +409,8 @@ def _hypothesis_statements(settings: dict | None) -> dict[str, str]:
     expected = float(s.get("h1_expected_reduction_pct", 88.0))
     margin = float(s.get("h1_margin_pp", 4.0))
     return {
-        "H1": f"H1: the pursuit cancellation reaches {expected:g} % (one-sided lower bound of "
-              f"the median ≥ {expected - margin:g} %)",
+        "H1": f"H1: the pursuit cancellation reaches {expected:g} % (median shown above "
+              f"{expected - margin:g} %)",
         "H2": "H2: individual (SA) models cancel better than the one-size-fits-all (OSFA) model",
         "H3": "H3: the cancellation is ineffective in the step task, compared with the "
               "pursuit task",
@@ -388,10 +427,10 @@ def study_rows(ctx: ReportContext, hypotheses: dict | None = None) -> list[dict]
     conds = list(ctx.config.get("conditions", {}) or ["HOR", "VER"])
     rows: list[dict] = []
 
-    def add(id, claim, source, cohort, outcome, reason, section):
+    def add(id, claim, source, cohort, outcome, reason, section, note=""):
         rows.append({"id": id, "claim": claim, "source": source, "thesis": "",
                      "cohort": cohort, "outcome": outcome, "reason": reason,
-                     "section": section, "note": ""})
+                     "section": section, "note": note})
 
     hyp = ctx.table("stats/hypotheses")
     for h, text in _hypothesis_statements(hypotheses).items():
@@ -405,7 +444,7 @@ def study_rows(ctx: ReportContext, hypotheses: dict | None = None) -> list[dict]
         else:
             outcome, reason = v, "stats/hypotheses.tsv, the decision over the conditions"
         add(h, text, "Part I, III.G", v or f"{NOT_TESTED} ({reason})", outcome, reason,
-            "hypotheses")
+            "hypotheses", decision_note(ctx, h) if ctx.has_evaluation else "")
 
     vaf = vaf_medians(ctx.table("identification/model_vaf"))
     for model in ("SA", "OSFA"):

@@ -109,6 +109,35 @@ def section_between_subject(ctx: ReportContext) -> Section:
     return make_section("between-subject", assemble(verdict, kind, parts, ctx.figures.get("between-subject", []), section="between-subject"))
 
 
+def decision_rule_blocks(ctx: ReportContext) -> list[dict]:
+    """The operating characteristics of the H1-H3 rules (stats/decision_rules.tsv, one row per
+    hypothesis and scenario, a column per outcome [%]) and the verdicts with each margin
+    (stats/margin_sensitivity.tsv, a column per margin)."""
+    parts: list[dict] = []
+    rules = ctx.table("stats/decision_rules")
+    if rules is not None and not rules.empty:
+        wide = rules.assign(share=100 * rules["share"].astype(float)).pivot_table(
+            index=["hypothesis", "scenario", "n_cohorts"], columns="outcome", values="share",
+            aggfunc="first", sort=False).reset_index()
+        wide.columns.name = None
+        parts.append(h3("Operating characteristics of the decision rules "
+                        "(stats/decision_rules.tsv)"))
+        parts.append(table_block(wide, caption=prose("stats", "decision_rules_caption"),
+                                 decimals={c: 1 for c in wide.columns
+                                           if c not in ("hypothesis", "scenario", "n_cohorts")}))
+    sens = ctx.table("stats/margin_sensitivity")
+    if sens is not None and not sens.empty:
+        wide = sens.assign(margin=[f"δ = {float(m):g} pp" for m in sens["margin_pp"]]).pivot(
+            index=["hypothesis", "condition", "model"], columns="margin",
+            values="verdict").reset_index()
+        wide.columns.name = None
+        parts.append(details("Verdicts with the margin δ = "
+                             + " / ".join(f"{float(m):g}" for m in
+                                          sorted(set(sens["margin_pp"]))) + " pp "
+                             "(stats/margin_sensitivity.tsv)", table_block(wide)))
+    return parts
+
+
 def section_hypotheses(ctx: ReportContext) -> Section:
     """H1-H3: estimate, CI, p, verdict beside the thesis' verdicts."""
     skipped = _skipped(ctx, "hypotheses")
@@ -127,7 +156,7 @@ def section_hypotheses(ctx: ReportContext) -> Section:
                                      else "" for h, c in zip(hyp["hypothesis"],
                                                              hyp["condition"], strict=True)]
         first = ["hypothesis", "condition", "model", "estimand", "estimate", "ci_low", "ci_high",
-                 "p_value", "n", "verdict", "thesis verdict"]
+                 "p_value", "p_adjusted", "p_reject_adjusted", "n", "verdict", "thesis verdict"]
         cols = [c for c in first if c in hyp.columns]
         parts.append(h3("Tests (stats/hypotheses.tsv)"))
         parts.append(table_block(hyp[cols], paper_columns=["thesis verdict"],
@@ -150,6 +179,7 @@ def section_hypotheses(ctx: ReportContext) -> Section:
                                        for h, v in summary.items())]
         else:
             verdict, kind = "; ".join(f"{h} {v}" for h, v in summary.items()), ""
+    parts.extend(decision_rule_blocks(ctx))
     mixed = ctx.table("stats/mixed_model")
     if mixed is not None:
         parts.extend([h3("Linear mixed model for H2 (stats/mixed_model.tsv)"), table_block(mixed)])
