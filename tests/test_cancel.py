@@ -298,3 +298,29 @@ def test_endpoint_sd_pooled_and_within_window():
         assert sds[0] == pytest.approx(cancel.mean_endpoint_sd(u, windows, d))
     with pytest.raises(ValueError, match="endpoint_sd"):
         cancel.endpoint_sd(u, windows, "median")
+
+
+def test_model_lookup_cancels_with_the_participant_left_out():
+    """cancellation.centres: with leave_one_participant_out (default) OSFA and PP of a
+    participant are their OSFA_lopo and PP_lopo rows, the exported OSFA stays the
+    all-participant one; with all_participants the thesis' models."""
+    table = pd.DataFrame([
+        {"level": "SA", "participant_id": "sub-01", "condition": "HOR", **TRUE},
+        {"level": "OSFA", "participant_id": "all", "condition": "HOR", **TRUE, "G": 25.0},
+        {"level": "PP", "participant_id": "sub-01", "condition": "HOR", **TRUE, "G": 21.0},
+        {"level": "OSFA_lopo", "participant_id": "sub-01", "condition": "HOR", **TRUE,
+         "G": 27.0},
+        {"level": "PP_lopo", "participant_id": "sub-01", "condition": "HOR", **TRUE, "G": 22.0},
+    ])
+    lopo = cancel.model_lookup(table, STRUCTURE)
+    get = cancel.model_parameters
+    assert get(lopo, "OSFA", "sub-01", "HOR", STRUCTURE)["G"] == 27.0
+    assert get(lopo, "PP", "sub-01", "HOR", STRUCTURE)["G"] == 22.0
+    assert get(lopo, "SA", "sub-01", "HOR", STRUCTURE)["G"] == 20.0
+    assert get(lopo, "OSFA", "sub-02", "HOR", STRUCTURE)["G"] == 25.0  # no lopo row: exported
+    assert cancel.exported_osfa(lopo, "HOR")["G"] == 25.0
+    both = cancel.model_lookup(table, STRUCTURE, "all_participants")
+    assert get(both, "OSFA", "sub-01", "HOR", STRUCTURE)["G"] == 25.0
+    assert get(both, "PP", "sub-01", "HOR", STRUCTURE)["G"] == 21.0
+    with pytest.raises(ValueError, match="cancellation.centres"):
+        cancel.model_lookup(table, STRUCTURE, "everyone")

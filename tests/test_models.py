@@ -267,16 +267,23 @@ def test_build_models_tables(tmp_path):
     m = out["models"]
     assert m.columns[:7].tolist() == ["level", "participant_id", "condition", "G", "omega",
                                       "zeta", "tau"]
-    assert set(m["level"]) == {"SA", "OSFA", "PP"}
+    assert set(m["level"]) == {"SA", "OSFA", "PP", "OSFA_lopo", "PP_lopo"}
     assert (m[m.level == "OSFA"].participant_id == "all").all()
     assert len(m[m.level == "PP"]) == 4  # every participant x condition
     # two participants < pp_min_participants: the moment estimator, recorded
     assert set(m.loc[m.level == "PP", "pp_method"]) == {models.PP_MOMENTS}
     assert set(out["pp_components"]["method"]) == {models.PP_MOMENTS}
     vaf = out["model_vaf"]
-    # in sample: run, SA, OSFA, PP; leave one run out: SA, OSFA, PP (each has a second run)
-    assert len(vaf) == 8 * 7
-    assert set(vaf["model"]) == {"run", "SA", "OSFA", "PP", "SA_loro", "OSFA_loro", "PP_loro"}
+    # in sample: run, SA, OSFA, PP; the participant left out: OSFA_lopo, PP_lopo; leave one
+    # run out: SA, OSFA, PP (each has a second run)
+    assert len(vaf) == 8 * 9
+    assert set(vaf["model"]) == {"run", "SA", "OSFA", "PP", "OSFA_lopo", "PP_lopo", "SA_loro",
+                                 "OSFA_loro", "PP_loro"}
+    # two participants: a participant's OSFA_lopo is the other's SA
+    sa_rows = m[m.level == "SA"].set_index(["condition", "participant_id"])
+    for row in m[m.level == "OSFA_lopo"].itertuples():
+        other = [p for p in sa_rows.loc[row.condition].index if p != row.participant_id]
+        assert row.G == pytest.approx(sa_rows.loc[(row.condition, other[0]), "G"], rel=1e-12)
     # SA without the run is the participant's other run: the other run's own model
     loro = vaf[vaf.model == "SA_loro"].set_index(["participant_id", "condition", "run"])["vaf"]
     assert (loro < 100).all() and (loro > 95).all()
@@ -292,3 +299,33 @@ def test_build_models_tables(tmp_path):
     assert loaded["parameters"]["G"] == pytest.approx(sa.G)
     assert loaded["discrete"]["sampling_frequency_hz"] == 100.0
     assert fit.variance_accounted_for(A, A, np.ones(10)) == pytest.approx(100.0)
+
+
+def test_leave_one_out_mean_exact():
+    x = np.array([[1.0, 10.0], [2.0, np.nan], [6.0, 30.0]])
+    out = models.leave_one_out_mean(x)
+    # column 0: (2 + 6) / 2, (1 + 6) / 2, (1 + 2) / 2; column 1: 30, mean of all 20, 10
+    assert out.tolist() == [[4.0, 30.0], [3.5, 20.0], [1.5, 10.0]]
+    assert np.isnan(models.leave_one_out_mean(np.array([[5.0]]))).all()  # one alone
+    sa = np.array([[1.0], [2.0], [6.0]])
+    lam = np.array([[0.5], [0.5], [0.5]])
+    # PP_lopo: 0.5 SA_i + 0.5 mean of the others; PP: 0.5 SA_i + 0.5 mean of all (3)
+    assert models.pp_estimate(sa, lam, leave_one_out=True).ravel().tolist() == [2.5, 2.75, 3.75]
+    assert models.pp_estimate(sa, lam).ravel().tolist() == [2.0, 2.5, 4.5]
+
+
+def test_leave_one_participant_out_keeps_the_osfa_pool():
+    """OSFA_lopo of each participant: the mean of the *other* pool members' SA. A participant
+    outside the pool (diagnosed, left out of the OSFA) gets the pool's mean."""
+    sa = pd.DataFrame({"participant_id": ["a", "b", "c", "a", "b", "c"],
+                       "condition": ["HOR"] * 3 + ["VER"] * 3,
+                       "G": [10.0, 20.0, 60.0, 1.0, 2.0, 3.0]})
+    out = models.leave_one_participant_out(sa, ["G"]).set_index(["condition", "participant_id"])
+    assert out.loc[("HOR", "a"), "G"] == 40.0 and out.loc[("HOR", "c"), "G"] == 15.0
+    assert out.loc[("VER", "b"), "G"] == 2.0 and (out["n_participants"] == 2).all()
+    assert set(out["level"]) == {"OSFA_lopo"}
+    pool = np.array([True, True, False, True, True, True])
+    out = models.leave_one_participant_out(sa, ["G"], pool).set_index(
+        ["condition", "participant_id"])
+    assert out.loc[("HOR", "c"), "G"] == 15.0  # outside the pool: the mean of a and b
+    assert out.loc[("HOR", "a"), "G"] == 20.0  # only b is left in the pool

@@ -67,9 +67,10 @@ def test_cancel_evaluation_pursuit(run_rule):
         c = conditions[row["condition"]]
         U = np.fft.rfft(log[c["input"]].to_numpy()[w])[lines]
         A = np.fft.rfft(log[c["acceleration"]].to_numpy()[w])[lines]
-        m = table[(table["level"] == row["model"]) & (table["condition"] == row["condition"])]
-        if row["model"] in ("SA", "PP"):
-            m = m[m["participant_id"] == row["participant_id"]]
+        # the default cancellation.centres: OSFA and PP with the participant left out
+        level = {"OSFA": "OSFA_lopo", "PP": "PP_lopo"}.get(row["model"], row["model"])
+        m = table[(table["level"] == level) & (table["condition"] == row["condition"])
+                  & (table["participant_id"] == row["participant_id"])]
         omega = 2 * np.pi * lines / (w.stop - w.start) * r["sampling_frequency"]
         H = models.frequency_response(STRUCTURE, m.iloc[0], omega)
         expected = 100 * (1 - np.sum(np.abs(U - H * A) ** 2) / np.sum(np.abs(U) ** 2))

@@ -168,7 +168,16 @@ def test_build_models(run_rule):
     components = read(workdir / OUT / "pp_components.tsv")
     assert len(components) == 4 * len(CONDITIONS)
     vaf = read(workdir / OUT / "model_vaf.tsv")
-    assert set(vaf["model"]) == {"run", "SA", "OSFA", "PP", "SA_loro", "OSFA_loro", "PP_loro"}
+    assert set(vaf["model"]) == {"run", "SA", "OSFA", "PP", "OSFA_lopo", "PP_lopo", "SA_loro",
+                                 "OSFA_loro", "PP_loro"}
+    # leave one participant out (issue 25): one OSFA_lopo and PP_lopo per participant and
+    # condition; with two participants a participant's OSFA_lopo is the other's SA
+    lopo = table[table["level"] == "OSFA_lopo"]
+    assert len(lopo) == len(PARTICIPANTS) * len(CONDITIONS)
+    assert len(table[table["level"] == "PP_lopo"]) == len(PARTICIPANTS) * len(CONDITIONS)
+    for row in lopo.itertuples():
+        other = sa[(sa.participant_id != row.participant_id) & (sa.condition == row.condition)]
+        assert row.G == pytest.approx(other["G"].mean(), rel=1e-9)
     assert len(vaf[vaf["model"].isin(["run", "SA", "OSFA", "PP"])]) == 4 * len(runs)
     # a run's own model fits its FRF best in the least-squares sense only approximately
     # (Eq. 5 is not the VAF's criterion), but it must not be far below the SA model

@@ -87,7 +87,8 @@ def draw_subsets(run_counts: Sequence[int], n: int, max_draws: int, seed: int
 
 
 def subset_models(theta: np.ndarray, chosen: np.ndarray, structure: str,
-                  pp_usable: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                  pp_usable: np.ndarray | None = None, leave_one_out: bool = False
+                  ) -> dict[str, np.ndarray]:
     """SA, OSFA and PP parameters (D, N, P) of every draw from the chosen runs.
 
     ``theta`` (N, R, P) run parameters (NaN-padded; or (D, N, R, P), other participants in
@@ -95,7 +96,9 @@ def subset_models(theta: np.ndarray, chosen: np.ndarray, structure: str,
     chosen runs; OSFA: mean of the SA over participants; PP: :func:`bdft.models.pp_estimate`
     of the chosen runs that are ``pp_usable`` (N, R) or (D, N, R) with method-of-moments weights on the
     pooling scale (:func:`bdft.models.pp_weights`; PP = SA where no participant has a
-    replicate)."""
+    replicate). ``leave_one_out``: OSFA and PP's centre per participant the mean of the other
+    participants' SA (:func:`bdft.models.leave_one_out_mean`), as the cancellation's
+    OSFA_lopo and PP_lopo."""
     theta = np.asarray(theta, dtype=float)
     if theta.ndim == 3:  # the same participants in every draw
         theta = theta[None]
@@ -106,7 +109,8 @@ def subset_models(theta: np.ndarray, chosen: np.ndarray, structure: str,
     with np.errstate(invalid="ignore", divide="ignore"):
         sa = np.where(sel[..., None], theta, 0.0).sum(axis=-2) / n[..., None]
     sa = np.where((n > 0)[..., None], sa, np.nan)
-    osfa = np.broadcast_to(np.nanmean(sa, axis=-2, keepdims=True), sa.shape)
+    osfa = (models.leave_one_out_mean(sa) if leave_one_out
+            else np.broadcast_to(np.nanmean(sa, axis=-2, keepdims=True), sa.shape))
     ok = sel if pp_usable is None else sel & np.asarray(pp_usable, bool)
     Z = models.to_pooling_scale(structure, np.where(np.isfinite(theta), theta, 1.0))
     counts, between, within = models.moment_variance_components_batch(
@@ -115,7 +119,7 @@ def subset_models(theta: np.ndarray, chosen: np.ndarray, structure: str,
         sa_pp = np.where(ok[..., None], theta, 0.0).sum(axis=-2) / counts[..., None]
     sa_pp = np.where((counts > 0)[..., None], sa_pp, np.nan)
     lam = models.pp_weights(counts[..., None], between[..., None, :], within[..., None, :])
-    pp = models.pp_estimate(sa_pp, lam)
+    pp = models.pp_estimate(sa_pp, lam, leave_one_out)
     return {"SA": sa, "OSFA": np.array(osfa), "PP": pp}
 
 
@@ -159,7 +163,8 @@ def _arrays(fits: pd.DataFrame, lines: pd.DataFrame, condition: str, names, mask
 
 def run_budget(fits: pd.DataFrame, lines: pd.DataFrame, structure: str,
                conditions: Sequence[str], evaluation: str, max_draws: int = 200, seed: int = 15,
-               included=None, usable=None, log=None) -> pd.DataFrame:
+               included=None, usable=None, log=None, leave_one_out: bool = True
+               ) -> pd.DataFrame:
     """The run-budget table (:data:`BUDGET_COLUMNS`) of a cohort.
 
     ``fits``: identification run fits (participant_id, session, run, condition, the
@@ -167,7 +172,9 @@ def run_budget(fits: pd.DataFrame, lines: pd.DataFrame, structure: str,
     omega, U_re, U_im, A_re, A_im) of the evaluation-session pursuit runs (``evaluation`` =
     ``session``) or of the identification runs themselves (``held_out``); ``included``: mask
     over ``fits`` of the runs the averages may use (default all); ``usable``: mask of the runs
-    PP may use (default :func:`bdft.models.pp_usable_runs` without bounds).
+    PP may use (default :func:`bdft.models.pp_usable_runs` without bounds);
+    ``leave_one_out``: OSFA and PP with centres that leave the participant out
+    (:func:`subset_models`; config ``cancellation.centres``).
     """
     if evaluation not in EVALUATIONS:
         raise ValueError(f"evaluation must be one of {EVALUATIONS}, not {evaluation!r}")
@@ -203,7 +210,7 @@ def run_budget(fits: pd.DataFrame, lines: pd.DataFrame, structure: str,
             n_grid = range(1, int(counts.max()))
         for n in n_grid:
             chosen, how = draw_subsets(counts, n, max_draws, seed)
-            built = subset_models(theta, chosen, structure, ok)
+            built = subset_models(theta, chosen, structure, ok, leave_one_out)
             D = chosen.shape[0]
             for level in BUDGET_MODELS:
                 X = built[level].reshape(-1, len(names))

@@ -701,24 +701,64 @@ MODEL_LEVELS = ("SA", "OSFA", "PP")
 ADAPTIVE = "adaptive"
 
 
-def model_lookup(models_table: pd.DataFrame, structure: str) -> dict:
+#: ``cancellation.centres``: the OSFA and PP models a participant is cancelled with.
+#: ``leave_one_participant_out`` (default): OSFA_lopo and PP_lopo of identification/models.tsv,
+#: whose centres leave that participant out (an out-of-sample prediction, as for a new user);
+#: ``all_participants``: the all-participant OSFA (the exported model) and PP.
+CENTRES = ("leave_one_participant_out", "all_participants")
+#: Levels of models.tsv the cancellation uses under the label OSFA / PP with lopo centres.
+LOPO_LEVELS = {"OSFA_lopo": "OSFA", "PP_lopo": "PP"}
+
+
+def model_lookup(models_table: pd.DataFrame, structure: str,
+                 centres: str = "leave_one_participant_out") -> dict:
     """The models of ``identification/models.tsv`` as {(level, participant_id, condition):
-    parameters} (OSFA under participant_id ``all``), for :func:`model_parameters`."""
+    parameters}, for :func:`model_parameters`: SA per participant; the all-participant OSFA
+    under participant_id ``all``; with ``centres`` ``leave_one_participant_out`` (:data:`CENTRES`)
+    the OSFA_lopo and PP_lopo rows under (``OSFA`` / ``PP``, participant, condition), so that a
+    participant is cancelled with the models that leave them out, else PP per participant."""
+    if centres not in CENTRES:
+        raise ValueError(f"cancellation.centres {centres!r}: one of {CENTRES}")
     names = models.STRUCTURES[structure]
+    lopo = centres == CENTRES[0]
     lookup: dict = {}
-    for row in models_table.to_dict("records"):
-        key = (row["level"], "all" if row["level"] == "OSFA" else row["participant_id"],
-               row["condition"])
+    table = models_table.to_dict("records")
+    for row in table:
+        level = row["level"]
+        if level in LOPO_LEVELS:
+            if not lopo:
+                continue
+            key = (LOPO_LEVELS[level], row["participant_id"], row["condition"])
+        elif lopo and level == "PP":
+            continue
+        else:
+            key = (level, "all" if level == "OSFA" else row["participant_id"], row["condition"])
         lookup.setdefault(key, {n: float(row[n]) for n in names})
+    if lopo and not any(r["level"] in LOPO_LEVELS for r in table):
+        # a models table without the lopo levels (before issue 25): PP as it is
+        for row in table:
+            if row["level"] == "PP":
+                lookup.setdefault(("PP", row["participant_id"], row["condition"]),
+                                  {n: float(row[n]) for n in names})
     return lookup
 
 
 def model_parameters(lookup: dict, level: str, participant_id: str,
                      condition: str, structure: str) -> dict[str, float] | None:
-    """Parameters of one model of ``identification/models.tsv`` from its :func:`model_lookup`
-    (``participant_id`` is ignored for OSFA, whose row has ``all``); None when the table has
-    no such model. ``structure`` names the parameters (those of the lookup)."""
-    params = lookup.get((level, "all" if level == "OSFA" else participant_id, condition))
+    """Parameters of one model of ``identification/models.tsv`` from its :func:`model_lookup`:
+    the participant's own (SA, PP, and OSFA with leave-one-participant-out centres), else the
+    condition's all-participant model (OSFA, participant ``all``); None when the table has no
+    such model. ``structure`` names the parameters (those of the lookup)."""
+    params = lookup.get((level, participant_id, condition))
+    if params is None:
+        params = lookup.get((level, "all", condition))
+    return None if params is None else dict(params)
+
+
+def exported_osfa(lookup: dict, condition: str) -> dict[str, float] | None:
+    """The all-participant OSFA of a condition (the exported model): the prior of the adaptive
+    canceller and the centre of the gain sweep (Fig. 18)."""
+    params = lookup.get(("OSFA", "all", condition))
     return None if params is None else dict(params)
 
 
@@ -754,7 +794,7 @@ def pursuit_tables(
     features: Mapping[str, list[dict]], models_table: pd.DataFrame, structure: str,
     conditions: Mapping, measurement_time_s: float, line_n: np.ndarray, target_n: Mapping,
     forgetting: float, delay_mismatch_ms: Iterable[float], psd_max_omega: float = 30.0,
-    log=None, bands: Mapping | None = None,
+    log=None, bands: Mapping | None = None, centres: str = CENTRES[0],
 ) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     """Pursuit-task cancellation of the evaluation session (Eq. 1, Eq. 6).
 
@@ -772,7 +812,7 @@ def pursuit_tables(
     - psd: condition, k, omega, power of raw/SA/OSFA/PP/adaptive input and target per bin [mm^2]
       (mean over a participant's runs, then over participants), is_disturbance, is_target.
     """
-    lookup = model_lookup(models_table, structure)
+    lookup = model_lookup(models_table, structure, centres)
     rows, delay_rows, psd_means = [], [], []
     mismatch = [float(x) for x in delay_mismatch_ms]
     for pid in sorted(features):
@@ -876,6 +916,7 @@ def step_tables(
     features: Mapping[str, list[dict]], models_table: pd.DataFrame, structure: str,
     conditions: Mapping, forgetting: float, sweep_max_factor: float, sweep_points: int,
     log=None, endpoint_sd_definition: str = "pooled", bands: Mapping | None = None,
+    centres: str = CENTRES[0],
 ) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     """Step-task cancellation (Section IV.C), all with the causal time-domain realisation.
 
@@ -896,7 +937,7 @@ def step_tables(
     - trace (Fig. 16): the first run of the typical participant (median off SD) per condition:
       time, target, raw, SA, OSFA, PP, adaptive, endpoint (-1 outside the endpoint windows).
     """
-    lookup = model_lookup(models_table, structure)
+    lookup = model_lookup(models_table, structure, centres)
     ep_rows, sweep_rows, runs_store = [], [], []
     for pid in sorted(features):
         for r in features[pid]:
@@ -936,11 +977,16 @@ def step_tables(
                 u_ad, _ = adaptive_cancel(u, r["a"], realisation_of(structure, osfa, fs, band),
                                           forgetting)
                 add(ADAPTIVE, u_ad)
-                gains = gain_sweep_grid(osfa["G"], sweep_max_factor, sweep_points)
-                sds = {d: gain_sweep_sd(u, outputs["OSFA"], osfa["G"], gains, windows, d)
+                # the sweep scales the exported (all-participant) OSFA: one gain grid
+                exported = exported_osfa(lookup, cond) or osfa
+                y = (outputs["OSFA"] if exported == osfa else models.apply_realisation(
+                    realisation_of(structure, exported, fs, band), r["a"]))
+                gains = gain_sweep_grid(exported["G"], sweep_max_factor, sweep_points)
+                sds = {d: gain_sweep_sd(u, y, exported["G"], gains, windows, d)
                        for d in ENDPOINT_SD_DEFINITIONS}
                 for i, g in enumerate(gains):
-                    sweep_rows.append({**base, "G": g, "G_factor": g / osfa["G"] if osfa["G"] else 0.0,
+                    sweep_rows.append({**base, "G": g,
+                                       "G_factor": g / exported["G"] if exported["G"] else 0.0,
                                        "sd_mm": sds[endpoint_sd_definition][i],
                                        **{ENDPOINT_SD_COLUMNS[d]: sds[d][i] for d in sds}})
                 runs_store.append((pid, cond, int(r["run"])))
@@ -977,20 +1023,20 @@ def step_tables(
             parts.append(part)
         optimum = pd.concat(parts, ignore_index=True)
     trace = _typical_trace(endpoints, runs_store, features, models_table, structure, forgetting,
-                           bands)
+                           bands, centres)
     return endpoints, sweep, optimum, trace
 
 
 def _typical_trace(endpoints: pd.DataFrame, runs_store: list, features: Mapping,
                    models_table: pd.DataFrame, structure: str, forgetting: float,
-                   bands: Mapping | None = None) -> pd.DataFrame:
+                   bands: Mapping | None = None, centres: str = CENTRES[0]) -> pd.DataFrame:
     """Fig. 16: the first motion step run of the typical participant (median off SD).
 
     ``runs_store`` lists (participant, condition, run) of the runs with all models; the chosen
     run is read again and cancelled again, so no run's arrays are kept while the cohort is
     walked.
     """
-    lookup = model_lookup(models_table, structure)
+    lookup = model_lookup(models_table, structure, centres)
     parts = []
     if endpoints.empty:
         return pd.DataFrame()
@@ -1031,14 +1077,15 @@ def _typical_trace(endpoints: pd.DataFrame, runs_store: list, features: Mapping,
 
 
 def cross_run_tables(frf: pd.DataFrame, fits: pd.DataFrame, models_table: pd.DataFrame,
-                     structure: str, conditions: Iterable[str]) -> tuple[pd.DataFrame, pd.DataFrame]:
+                     structure: str, conditions: Iterable[str], centres: str = CENTRES[0]
+                     ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Cross-run matrices of every participant and condition, and their average.
 
     ``frf``/``fits``: the identification tables of all participants. Returns (long, mean):
     long has participant_id, condition, model, model_run, run, change_pct (Eq. 5.8),
     share_pct and the positions of :func:`order_positions`; mean is :func:`average_cross_run`.
     """
-    lookup = model_lookup(models_table, structure)
+    lookup = model_lookup(models_table, structure, centres)
     parts = []
     for (pid, cond), f in frf.groupby(["participant_id", "condition"], sort=True):
         if cond not in conditions:

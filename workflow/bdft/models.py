@@ -15,6 +15,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import pandas as pd
@@ -714,14 +715,57 @@ def pp_usable_runs(fits: pd.DataFrame, structure: str, lower=None, upper=None,
     return ok
 
 
-def pp_estimate(sa, weights) -> np.ndarray:
+def leave_one_out_mean(values) -> np.ndarray:
+    """Per participant (axis -2 of ``values`` (..., N, P)) the mean of the *other*
+    participants' values, NaN ignored: (sum_j x_j - x_i) / (n - 1). A participant without a
+    value gets the mean of all; one alone gets NaN. The centre of OSFA_lopo and PP_lopo."""
+    x = np.asarray(values, dtype=float)
+    finite = np.isfinite(x)
+    total = np.where(finite, x, 0.0).sum(axis=-2, keepdims=True)
+    count = finite.sum(axis=-2, keepdims=True)
+    own = np.where(finite, x, 0.0)
+    others = count - finite
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = (total - own) / others
+    return np.where(others > 0, out, np.nan)
+
+
+def pp_estimate(sa, weights, leave_one_out: bool = False) -> np.ndarray:
     """PP parameters (..., N, P) from the participants' SA parameters ``sa`` (..., N, P) and
     their own-run weights ``weights`` (lambda, same shape): lambda SA_i + (1 - lambda) OSFA,
-    OSFA the mean of the N participants' SA (axis -2), as :func:`one_size_fits_all`."""
+    OSFA the mean of the N participants' SA (axis -2), as :func:`one_size_fits_all`; with
+    ``leave_one_out`` the mean of the other participants' (:func:`leave_one_out_mean`: PP_lopo,
+    whose centre does not contain the participant it is applied to)."""
     sa = np.asarray(sa, dtype=float)
     lam = np.asarray(weights, dtype=float)
-    osfa = np.nanmean(sa, axis=-2, keepdims=True)
+    osfa = leave_one_out_mean(sa) if leave_one_out else np.nanmean(sa, axis=-2, keepdims=True)
     return lam * sa + (1.0 - lam) * osfa
+
+
+def leave_one_participant_out(sa: pd.DataFrame, parameters: Sequence[str],
+                              pool: pd.Series | np.ndarray | None = None) -> pd.DataFrame:
+    """OSFA_lopo models: per participant and condition, the mean of the *other* participants'
+    SA parameters (the OSFA average of Section III.B.3 without the participant it is applied
+    to, so that its cancellation is an out-of-sample prediction). ``pool``: which SA rows enter
+    the averages (default all; e.g. the undiagnosed ones, as the OSFA model). Columns: level
+    ``OSFA_lopo``, participant_id, condition, the parameters, n_participants (in its mean)."""
+    names = list(parameters)
+    pool = np.ones(len(sa), bool) if pool is None else np.asarray(pool, bool)
+    rows = []
+    for condition, grp in sa.groupby("condition", sort=True):
+        members = pool[sa.index.get_indexer(grp.index)]
+        X = grp[names].to_numpy(float)
+        total, count = X[members].sum(axis=0), int(members.sum())
+        for i, (pid, x) in enumerate(zip(grp["participant_id"], X, strict=True)):
+            n = count - int(members[i])
+            if n == 0:
+                continue
+            mean = (total - x * members[i]) / n
+            rows.append({"level": "OSFA_lopo", "participant_id": pid, "condition": condition,
+                         **dict(zip(names, map(float, mean), strict=True)),
+                         "n_participants": n})
+    return pd.DataFrame(rows, columns=["level", "participant_id", "condition", *names,
+                                       "n_participants"])
 
 
 def pp_weights(counts, between, within) -> np.ndarray:
@@ -737,7 +781,7 @@ def pp_weights(counts, between, within) -> np.ndarray:
 
 def partial_pooling(fits: pd.DataFrame, structure: str, included=None,
                     min_participants: int = PP_MIN_PARTICIPANTS, usable=None,
-                    ) -> tuple[pd.DataFrame, pd.DataFrame]:
+                    with_lopo: bool = False) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Partially pooled (PP) models per participant and condition (issue 15).
 
     Per condition and parameter a one-way random-effects model of the run parameters on the
@@ -755,6 +799,10 @@ def partial_pooling(fits: pd.DataFrame, structure: str, included=None,
     ``included``: boolean mask over ``fits`` rows of the runs that may enter the averages
     (default all); runs outside ``usable`` (default: :func:`pp_usable_runs` without bounds, a
     non-positive log-scale parameter) are left out as well and counted in ``n_runs_left_out``.
+
+    ``with_lopo``: also the rows of level ``PP_lopo``, the same weights with the centre the
+    mean of the other participants' SA (:func:`pp_estimate` with ``leave_one_out``; their
+    ``se_<name>`` are PP's).
 
     Returns (pp, components): pp has level ``PP``, participant_id, condition, the structure's
     parameters, se_<name>, weight_<name> (lambda_i: 1 = own runs only, 0 = population only),
@@ -805,19 +853,23 @@ def partial_pooling(fits: pd.DataFrame, structure: str, included=None,
         method = methods[0] if len(set(methods)) == 1 else "; ".join(
             f"{n}: {m}" for n, m in zip(names, methods, strict=True))
         weights = np.column_stack([part[n]["weight"] for n in names])
-        theta = pp_estimate(sa, weights)
-        for i, pid in enumerate(ids):
-            row = {"level": "PP", "participant_id": pid, "condition": condition}
-            for j, n in enumerate(names):
-                row[n] = float(theta[i, j])
-            for j, (n, scale) in enumerate(zip(names, pooling_scale(structure), strict=True)):
-                se = float(part[n]["se"][i])
-                row[f"se_{n}"] = se * float(theta[i, j]) if scale == "log" else se
-            for n in names:
-                row[f"weight_{n}"] = float(part[n]["weight"][i])
-            row["n_runs"] = int(counts[i])
-            row["pp_method"] = method
-            rows.append(row)
+        levels = {"PP": pp_estimate(sa, weights)}
+        if with_lopo and ids.size > 1:
+            levels["PP_lopo"] = pp_estimate(sa, weights, leave_one_out=True)
+        for level, theta in levels.items():
+            for i, pid in enumerate(ids):
+                row = {"level": level, "participant_id": pid, "condition": condition}
+                for j, n in enumerate(names):
+                    row[n] = float(theta[i, j])
+                for j, (n, scale) in enumerate(zip(names, pooling_scale(structure),
+                                                   strict=True)):
+                    se = float(part[n]["se"][i])
+                    row[f"se_{n}"] = se * float(theta[i, j]) if scale == "log" else se
+                for n in names:
+                    row[f"weight_{n}"] = float(part[n]["weight"][i])
+                row["n_runs"] = int(counts[i])
+                row["pp_method"] = method
+                rows.append(row)
     cols = ["level", "participant_id", "condition", *names, *[f"se_{n}" for n in names],
             *[f"weight_{n}" for n in names], "n_runs", "pp_method"]
     return (pd.DataFrame(rows, columns=cols),
@@ -871,7 +923,9 @@ def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str,
     ``left_out``, the PP variance components ``pp_components``, plus ``sa``, ``osfa`` and
     ``pp`` in the structure's own
     parameters (for the JSON documents). VAF: :func:`variance_accounted_for` on the
-    run's disturbance lines, in sample (models ``run``, ``SA``, ``OSFA``, ``PP``) and
+    run's disturbance lines, in sample (models ``run``, ``SA``, ``OSFA``, ``PP``), with the
+    participant left out of the centre (``OSFA_lopo``, ``PP_lopo``:
+    :func:`leave_one_participant_out`, :func:`pp_estimate`) and
     leave-one-run-out (``SA_loro``, ``OSFA_loro``, ``PP_loro``: :func:`leave_one_run_out`).
     ``diagnosed``: participants and conditions with a plausibility diagnostic
     (:func:`bdft.diagnostics.diagnosed`), flagged beside their SA models and, with
@@ -899,20 +953,25 @@ def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str,
     sa, osfa = mark_diagnosed(sa, diagnosed, names, osfa_exclude_diagnosed)
     lower, upper = bounds if bounds is not None else (None, None)
     usable = pp_usable_runs(fits, structure, lower, upper, bound_tolerance)
-    pp, pp_components = partial_pooling(fits, structure, mask, pp_min_participants, usable)
-    models = pd.concat([with_spec_parameters(sa, structure),
-                        with_spec_parameters(osfa, structure),
-                        with_spec_parameters(pp, structure)], ignore_index=True)
+    pp_both, pp_components = partial_pooling(fits, structure, mask, pp_min_participants,
+                                             usable, with_lopo=True)
+    pp = pp_both[pp_both["level"] == "PP"].reset_index(drop=True)
+    pp_lopo = pp_both[pp_both["level"] == "PP_lopo"].reset_index(drop=True)
+    pool = ~sa["diagnosed"].to_numpy(bool) if osfa_exclude_diagnosed else None
+    osfa_lopo = leave_one_participant_out(sa, names, pool)
+    models = pd.concat([with_spec_parameters(t, structure)
+                        for t in (sa, osfa, pp, osfa_lopo, pp_lopo)], ignore_index=True)
     lead = ["level", "participant_id", "condition", *SPEC_PARAMETERS]
     models = models[lead + [c for c in models.columns if c not in lead]]
     models = models.sort_values(["level", "condition", "participant_id"],
-                                key=lambda c: c.map({"SA": 0, "OSFA": 1, "PP": 2})
-                                if c.name == "level"
+                                key=lambda c: c.map(MODEL_LEVEL_ORDER) if c.name == "level"
                                 else c).reset_index(drop=True)
 
     sa_idx = sa.set_index(["participant_id", "condition"])
     osfa_idx = osfa.set_index("condition")
     pp_idx = pp.set_index(["participant_id", "condition"])
+    lopo_idx = {"OSFA_lopo": osfa_lopo.set_index(["participant_id", "condition"]),
+                "PP_lopo": pp_lopo.set_index(["participant_id", "condition"])}
     # the variance components just estimated (a second estimate would refit every MixedLM)
     loro = leave_one_run_out(fits, structure, mask, pp_min_participants, usable, pp_components)
     vaf_rows = []
@@ -931,6 +990,9 @@ def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str,
             "PP": (pp_idx.loc[(ids["participant_id"], ids["condition"])][list(names)]
                    if (ids["participant_id"], ids["condition"]) in pp_idx.index else None),
         }
+        for level, idx in lopo_idx.items():
+            pair = (ids["participant_id"], ids["condition"])
+            candidates[level] = idx.loc[pair][list(names)] if pair in idx.index else None
         for level in LORO_LEVELS:
             key = (ids["participant_id"], ids["session"], ids["run"], ids["condition"], level)
             candidates[f"{level}_loro"] = loro.get(key)
@@ -940,7 +1002,8 @@ def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str,
             H = frequency_response(structure, dict(params), omega)
             vaf_rows.append({**ids, "model": level, "vaf": variance_accounted_for(U, A, H)})
     model_vaf = pd.DataFrame(vaf_rows, columns=[*KEYS, "model", "vaf"])
-    order = {"run": 0, "SA": 1, "OSFA": 2, "PP": 3, "SA_loro": 4, "OSFA_loro": 5, "PP_loro": 6}
+    order = {"run": 0, "SA": 1, "OSFA": 2, "PP": 3, "OSFA_lopo": 4, "PP_lopo": 5, "SA_loro": 6,
+             "OSFA_loro": 7, "PP_loro": 8}
     model_vaf = model_vaf.sort_values(
         [*KEYS, "model"], key=lambda c: c.map(order) if c.name == "model" else c
     ).reset_index(drop=True)
@@ -954,10 +1017,16 @@ def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str,
         "sa": sa,
         "osfa": osfa,
         "pp": pp,
+        "osfa_lopo": osfa_lopo,
+        "pp_lopo": pp_lopo,
     }
 
 
 LORO_LEVELS = ("SA", "OSFA", "PP")
+#: The levels of ``identification/models.tsv`` in their order: the thesis' SA and OSFA, the
+#: partially pooled PP (issue 15), and OSFA and PP with centres that leave the participant out
+#: (issue 25: one row per participant and condition, the models the cancellation applies).
+MODEL_LEVEL_ORDER = {"SA": 0, "OSFA": 1, "PP": 2, "OSFA_lopo": 3, "PP_lopo": 4}
 
 
 def leave_one_run_out(fits: pd.DataFrame, structure: str, included=None,

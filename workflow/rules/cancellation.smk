@@ -80,6 +80,7 @@ rule cross_run_matrices:
         structure=config["model"]["structure"],
         conditions=list(config["conditions"]),
         session=config["sessions"]["identification"],
+        centres=config["cancellation"]["centres"],
         code=code_digest("../scripts/cross_run_matrices.py"),
     script:
         "../scripts/cross_run_matrices.py"
@@ -132,6 +133,7 @@ rule cancel_evaluation:
         gain_sweep_max_factor=config["cancellation"]["gain_sweep_max_factor"],
         gain_sweep_points=config["cancellation"]["gain_sweep_points"],
         endpoint_sd=config["step"]["endpoint_sd"],
+        centres=config["cancellation"]["centres"],
         code=code_digest("../scripts/cancel_evaluation.py"),
     script:
         "../scripts/cancel_evaluation.py"
@@ -250,6 +252,7 @@ rule run_budget:
         signals=signal_design(),
         evaluation=lambda wc: "session" if has_evaluation(wc.cohort) else "held_out",
         run_budget=config["run_budget"],
+        centres=config["cancellation"]["centres"],
         bounds=config["model"]["structures"][config["model"]["structure"]],
         bound_tolerance=config["fit"]["bound_tolerance"],
         svg=config["figures"]["svg"],

@@ -25,7 +25,7 @@ with rule_logging(snakemake) as log:
     pursuit, delay, psd = cancel.pursuit_tables(
         features, models, p.structure, p.conditions, tm, line_n, target_n,
         forgetting=p.adaptive_forgetting, delay_mismatch_ms=p.delay_mismatch_ms, log=log,
-        bands=bands,
+        bands=bands, centres=p.centres,
     )
     fits = pd.concat([pd.read_csv(f, sep="\t") for f in participant_files(snakemake.input.fits, "fits")], ignore_index=True)
     sessions = cancel.bdft_sessions(pursuit, fits)
@@ -39,7 +39,7 @@ with rule_logging(snakemake) as log:
     endpoints, sweep, optimum, trace = cancel.step_tables(
         features, models, p.structure, p.conditions, forgetting=p.adaptive_forgetting,
         sweep_max_factor=p.gain_sweep_max_factor, sweep_points=p.gain_sweep_points, log=log,
-        endpoint_sd_definition=p.endpoint_sd, bands=bands,
+        endpoint_sd_definition=p.endpoint_sd, bands=bands, centres=p.centres,
     )
     for df, path in ((endpoints, out.endpoints), (sweep, out.sweep), (optimum, out.optimum),
                      (trace, out.trace)):

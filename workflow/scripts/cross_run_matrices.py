@@ -15,7 +15,8 @@ with rule_logging(snakemake) as log:
     fits = read_all(participant_files(snakemake.input.fits, "fits"))
     frf, fits = (d[d["session"] == p.session] if "session" in d else d for d in (frf, fits))
     models = pd.read_csv(snakemake.input.models, sep="\t")
-    long, mean = cancel.cross_run_tables(frf, fits, models, p.structure, p.conditions)
+    long, mean = cancel.cross_run_tables(frf, fits, models, p.structure, p.conditions,
+                                         p.centres)
     log.info("%d matrix cells of %d participants", len(long), long["participant_id"].nunique())
     long.to_csv(snakemake.output.long, sep="\t", index=False, float_format="%.10g")
     mean.to_csv(snakemake.output.mean, sep="\t", index=False, float_format="%.10g")
