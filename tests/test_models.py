@@ -329,3 +329,22 @@ def test_leave_one_participant_out_keeps_the_osfa_pool():
         ["condition", "participant_id"])
     assert out.loc[("HOR", "c"), "G"] == 15.0  # outside the pool: the mean of a and b
     assert out.loc[("HOR", "a"), "G"] == 20.0  # only b is left in the pool
+
+
+def test_sa_intervals_from_the_scatter_of_the_runs():
+    """SA se = SD / sqrt(n) of the runs in the average, CI mean +- t_{n-1} se: runs G 10, 12,
+    14, 16 -> mean 13, SD sqrt(20 / 3), se sqrt(5 / 3), t_{3, 0.975} = 3.1824."""
+    from scipy.stats import t
+
+    runs = pd.DataFrame({"participant_id": ["a"] * 5 + ["b"], "condition": ["HOR"] * 6,
+                         "G": [10.0, 12.0, 14.0, 16.0, 99.0, 5.0],
+                         "in_average": [True, True, True, True, False, True]})
+    out = models.sa_intervals(runs, parameters=["G"]).set_index("participant_id")
+    se = np.sqrt(5 / 3)
+    assert out.at["a", "se_G"] == pytest.approx(se, rel=1e-12)
+    q = t.ppf(0.975, 3)
+    assert out.at["a", "ci_low_G"] == pytest.approx(13 - q * se, rel=1e-12)
+    assert out.at["a", "ci_high_G"] == pytest.approx(13 + q * se, rel=1e-12)
+    assert np.isnan(out.at["b", "se_G"]) and np.isnan(out.at["b", "ci_low_G"])  # one run
+    pp = models.normal_intervals(pd.DataFrame({"G": [20.0], "se_G": [1.0]}), ["G"], 0.95)
+    assert pp.at[0, "ci_low_G"] == pytest.approx(20 - 1.959964, abs=1e-6)

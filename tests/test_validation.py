@@ -201,3 +201,24 @@ def test_recovery_summary_reports_the_z_moments_and_takes_the_tables_gross_failu
     back = pd.read_csv(path, sep="\t", dtype={"participant_id": str, "session": str})
     assert back["gross_failure"].isna().all()
     assert summary(back).loc["all", "n_gross"] == 0
+
+
+def test_model_interval_coverage_against_the_mean_truth_of_the_averaged_runs():
+    keys = dict(session="ses-1", condition="HOR")
+    est = pd.DataFrame([{"participant_id": "a", "run": r, **keys, "in_average": r < 3}
+                        for r in (1, 2, 3)])
+    truth = pd.DataFrame([{"participant_id": "a", "run": r, **keys, "G": g, "omega": 6.0,
+                           "zeta": 0.7, "tau": 0.1} for r, g in ((1, 10.0), (2, 14.0),
+                                                                 (3, 100.0))])
+    row = {"level": "SA", "participant_id": "a", "condition": "HOR"}
+    for p, (value, low, high) in {"G": (12.5, 11.0, 13.0), "omega": (6.0, 6.1, 7.0),
+                                  "zeta": (0.7, 0.6, 0.8), "tau": (0.1, 0.09, 0.11)}.items():
+        row.update({p: value, f"ci_low_{p}": low, f"ci_high_{p}": high})
+    models_table = pd.DataFrame([row, {**row, "level": "OSFA"}])
+    intervals, summary = validation.model_interval_coverage(models_table, est, truth)
+    g = intervals.set_index("parameter").loc["G"]
+    assert g["truth_mean"] == 12.0 and g["covered"]  # runs 1 and 2 only: (10 + 14) / 2
+    assert not intervals.set_index("parameter").loc["omega", "covered"]  # 6 below [6.1, 7]
+    assert set(intervals["level"]) == {"SA"}
+    total = summary[(summary["level"] == "SA") & (summary["condition"] == "all")].iloc[0]
+    assert (total["n_intervals"], total["n_covered"]) == (4, 3)

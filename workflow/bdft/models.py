@@ -471,6 +471,55 @@ def subject_average(run_parameters: pd.DataFrame, parameters: tuple[str, ...],
     return sa
 
 
+def sa_intervals(run_parameters: pd.DataFrame, include=None,
+                 parameters: Sequence[str] = SPEC_PARAMETERS,
+                 confidence: float = 0.95) -> pd.DataFrame:
+    """Standard errors and CIs of the SA models from their runs (issue 25).
+
+    Per participant and condition, over the runs that enter the SA average (``include``,
+    default ``in_average``): se_<p> = SD(run estimates) / sqrt(n) (ddof 1; the scatter between
+    runs, estimation noise and the participant's run-to-run change together) and the Student t
+    interval mean +- t_{n-1, (1 + confidence) / 2} se_<p> (``ci_low_<p>``, ``ci_high_<p>``). It
+    covers the mean over those runs of what the estimator converges to; under model mismatch
+    that is the pseudo-true value, not the truth (docs/statistics.md). NaN with one run.
+    """
+    from scipy.stats import t as student_t
+
+    names = list(parameters)
+    table = run_parameters
+    if include is None:
+        include = table["in_average"] if "in_average" in table else np.ones(len(table), bool)
+    used = table[np.asarray(include, dtype=bool)]
+    grouped = used.groupby(["participant_id", "condition"], sort=True)
+    n = grouped.size()
+    sd = grouped[names].std(ddof=1)
+    mean = grouped[names].mean()
+    se = sd.div(np.sqrt(n), axis=0)
+    with np.errstate(invalid="ignore"):
+        q = pd.Series(student_t.ppf(0.5 + confidence / 2, n.to_numpy() - 1), index=n.index)
+    out = pd.DataFrame(index=n.index)
+    for p in names:
+        out[f"se_{p}"] = se[p].where(n > 1)
+        out[f"ci_low_{p}"] = (mean[p] - q * se[p]).where(n > 1)
+        out[f"ci_high_{p}"] = (mean[p] + q * se[p]).where(n > 1)
+    return out.reset_index()
+
+
+def normal_intervals(table: pd.DataFrame, parameters: Sequence[str] = SPEC_PARAMETERS,
+                     confidence: float = 0.95) -> pd.DataFrame:
+    """``table`` with ``ci_low_<p>``, ``ci_high_<p>`` = p -+ z se_<p> (the PP rows: their
+    prediction-error SE, :func:`shrink`); NaN where se_<p> is."""
+    from scipy.stats import norm
+
+    out = table.copy()
+    z = float(norm.ppf(0.5 + confidence / 2))
+    for p in parameters:
+        se = out[f"se_{p}"] if f"se_{p}" in out else np.nan
+        out[f"ci_low_{p}"] = out[p] - z * se
+        out[f"ci_high_{p}"] = out[p] + z * se
+    return out
+
+
 def left_out_runs(run_parameters: pd.DataFrame, sa: pd.DataFrame, osfa: pd.DataFrame,
                   parameters: tuple[str, ...]) -> pd.DataFrame:
     """The failed runs and the models they would have entered (identification/excluded_fits.tsv).
@@ -908,7 +957,8 @@ def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str,
                  low_vaf_pct: float = 70.0, include_failed: bool = False, included=None,
                  pp_min_participants: int = PP_MIN_PARTICIPANTS, bounds=None,
                  bound_tolerance: float = 0.001, diagnosed: pd.DataFrame | None = None,
-                 osfa_exclude_diagnosed: bool = True) -> dict[str, pd.DataFrame]:
+                 osfa_exclude_diagnosed: bool = True, interval_confidence: float = 0.95
+                 ) -> dict[str, pd.DataFrame]:
     """Run, SA, OSFA and PP models of a cohort and the VAF of each on every identification run.
 
     Failed fits (:func:`classify_fits` with ``low_vaf_pct`` and ``include_failed``) are kept out
@@ -930,7 +980,10 @@ def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str,
     ``diagnosed``: participants and conditions with a plausibility diagnostic
     (:func:`bdft.diagnostics.diagnosed`), flagged beside their SA models and, with
     ``osfa_exclude_diagnosed``, left out of that condition's (in-sample) OSFA average
-    (:func:`mark_diagnosed`).
+    (:func:`mark_diagnosed`). The SA rows of ``models`` carry ``se_<p>`` and the
+    ``interval_confidence`` CIs ``ci_low_<p>``, ``ci_high_<p>`` from their runs
+    (:func:`sa_intervals`); the PP rows their prediction SE and normal CIs
+    (:func:`normal_intervals`).
     """
     names = STRUCTURES[structure]
     if len(fits) and set(fits["structure"]) != {structure}:
@@ -959,8 +1012,15 @@ def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str,
     pp_lopo = pp_both[pp_both["level"] == "PP_lopo"].reset_index(drop=True)
     pool = ~sa["diagnosed"].to_numpy(bool) if osfa_exclude_diagnosed else None
     osfa_lopo = leave_one_participant_out(sa, names, pool)
-    models = pd.concat([with_spec_parameters(t, structure)
-                        for t in (sa, osfa, pp, osfa_lopo, pp_lopo)], ignore_index=True)
+    sa_spec = with_spec_parameters(sa, structure).merge(
+        sa_intervals(run_parameters, mask, SPEC_PARAMETERS, interval_confidence),
+        on=["participant_id", "condition"], how="left")
+    pp_spec = [with_spec_parameters(t, structure) for t in (pp, pp_lopo)]
+    if structure == "gain_msd_delay":  # PP's SE are of its own (here the spec) parameters
+        pp_spec = [normal_intervals(t, SPEC_PARAMETERS, interval_confidence) for t in pp_spec]
+    models = pd.concat([sa_spec, with_spec_parameters(osfa, structure), pp_spec[0],
+                        with_spec_parameters(osfa_lopo, structure), pp_spec[1]],
+                       ignore_index=True)
     lead = ["level", "participant_id", "condition", *SPEC_PARAMETERS]
     models = models[lead + [c for c in models.columns if c not in lead]]
     models = models.sort_values(["level", "condition", "participant_id"],

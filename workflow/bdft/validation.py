@@ -412,3 +412,73 @@ def _refit(parts, settings, low_vaf_pct: float, polish_apart: bool) -> pd.DataFr
     table = pd.DataFrame(rows)
     table = models.classify_fits(table, settings.names, low_vaf_pct)
     return models.with_spec_parameters(table, settings.structure)
+
+
+MODEL_INTERVAL_COLUMNS = ["level", "participant_id", "condition", "parameter", "estimate",
+                          "ci_low", "ci_high", "truth_mean", "pseudo_truth_mean", "covered",
+                          "covered_pseudo_truth"]
+MODEL_COVERAGE_COLUMNS = ["level", "condition", "parameter", "n_intervals", "n_covered",
+                          "coverage", "n_covered_pseudo_truth", "coverage_pseudo_truth"]
+
+
+def model_interval_coverage(models_table: pd.DataFrame, estimates: pd.DataFrame,
+                            truth: pd.DataFrame, pseudo_truth: pd.DataFrame | None = None,
+                            levels: tuple[str, ...] = ("SA", "PP"),
+                            ) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Do the intervals of ``identification/models.tsv`` (``ci_low_<p>``, ``ci_high_<p>``) cover
+    the participant's mean truth? Per model of ``levels`` and parameter, the truth is the mean of
+    ``truth`` (truth/run_parameters.tsv) over the runs that entered the SA average
+    (``in_average`` of ``estimates``, identification/run_parameters.tsv); with ``pseudo_truth``
+    (:func:`pseudo_truth_of`) also the mean of the pseudo-true values, what the runs'
+    estimates converge to under model mismatch. Returns (intervals, summary): one row per
+    interval (:data:`MODEL_INTERVAL_COLUMNS`) and per level, condition and parameter, plus
+    "all" (:data:`MODEL_COVERAGE_COLUMNS`)."""
+    keys = ["participant_id", "session", "run", "condition"]
+    est = estimates.copy()
+    est["in_average"] = _flag(est["in_average"]) if "in_average" in est else True
+    used = est.loc[est["in_average"], keys]
+    params = list(PARAMETERS)
+    means = {}
+    for name, table in (("truth_mean", truth), ("pseudo_truth_mean", pseudo_truth)):
+        if table is None:
+            continue
+        joined = used.merge(table[keys + params], on=keys, how="left")
+        if joined[params].isna().any().any() and name == "truth_mean":
+            missing = joined[joined[params].isna().any(axis=1)].iloc[0]
+            raise ValueError(f"truth/run_parameters.tsv: no truth for {missing['participant_id']} "
+                             f"{missing['session']} run {missing['run']} {missing['condition']}")
+        means[name] = joined.groupby(["participant_id", "condition"])[params].mean()
+    rows = []
+    for row in models_table[models_table["level"].isin(levels)].to_dict("records"):
+        key = (row["participant_id"], row["condition"])
+        for p in params:
+            low, high = row.get(f"ci_low_{p}", np.nan), row.get(f"ci_high_{p}", np.nan)
+            out = {"level": row["level"], "participant_id": key[0], "condition": key[1],
+                   "parameter": p, "estimate": row[p], "ci_low": low, "ci_high": high}
+            for name in ("truth_mean", "pseudo_truth_mean"):
+                value = (float(means[name].loc[key, p]) if name in means
+                         and key in means[name].index else np.nan)
+                out[name] = value
+            out["covered"] = bool(low <= out["truth_mean"] <= high)
+            out["covered_pseudo_truth"] = bool(low <= out["pseudo_truth_mean"] <= high)
+            rows.append(out)
+    intervals = pd.DataFrame(rows, columns=MODEL_INTERVAL_COLUMNS)
+    summary = []
+    for (level, condition, parameter), g in intervals.groupby(["level", "condition",
+                                                               "parameter"], sort=True):
+        summary.append(_coverage_row(level, condition, parameter, g))
+    for level, g in intervals.groupby("level", sort=True):
+        summary.append(_coverage_row(level, "all", "all", g))
+    return intervals, pd.DataFrame(summary, columns=MODEL_COVERAGE_COLUMNS)
+
+
+def _coverage_row(level, condition, parameter, g: pd.DataFrame) -> dict:
+    n = int(g["ci_low"].notna().sum())
+    ok = g["ci_low"].notna()
+    covered = int(g.loc[ok, "covered"].sum())
+    pseudo = int(g.loc[ok, "covered_pseudo_truth"].sum())
+    return {"level": level, "condition": condition, "parameter": parameter, "n_intervals": n,
+            "n_covered": covered, "coverage": covered / n if n else np.nan,
+            "n_covered_pseudo_truth": pseudo,
+            "coverage_pseudo_truth": pseudo / n if n else np.nan}
+

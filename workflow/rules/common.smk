@@ -532,6 +532,7 @@ def final_targets():
                 f"{base}/validation/recovery_summary.tsv",
                 f"{base}/validation/recovery.png",
                 f"{base}/validation/cost_comparison.tsv",
+                f"{base}/validation/model_coverage.tsv",
             ]
             if has_evaluation(cohort):
                 # the thesis bands the simulator was calibrated to, and where this cohort lands

@@ -264,6 +264,7 @@ rule build_models:
         bounds=config["model"]["structures"][config["model"]["structure"]],
         bound_tolerance=config["fit"]["bound_tolerance"],
         osfa_exclude_diagnosed=config["models"]["osfa_exclude_diagnosed"],
+        interval_confidence=config["models"]["interval_confidence"],
         signals=signal_design(),
         code=code_digest("../scripts/build_models.py"),
     script:

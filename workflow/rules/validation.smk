@@ -82,6 +82,38 @@ rule recovery_check:
         "../scripts/recovery_check.py"
 
 
+# Coverage of the model intervals (issue 25): the SA and PP rows of identification/models.tsv
+# carry CIs from their runs (SA: Student t from the scatter of the runs in the average; PP:
+# normal from the prediction-error SE). Per interval, does it cover the participant's mean
+# truth over those runs, and the mean pseudo-truth (what the estimates converge to under model
+# mismatch)? On an exact Eq. 4 cohort (simulate: options: mismatch: arm_mode_gain: 0) the two
+# agree; with the default mismatch the bias of the Eq. 4 projection shows as undercoverage.
+rule model_coverage:
+    input:
+        truth=simulated_truth,
+        pseudo_truth="results/{cohort}/validation/pseudo_truth.tsv",
+        estimates="results/{cohort}/identification/run_parameters.tsv",
+        models="results/{cohort}/identification/models.tsv",
+    output:
+        intervals="results/{cohort}/validation/model_intervals.tsv",
+        summary="results/{cohort}/validation/model_coverage.tsv",
+    log:
+        "results/{cohort}/logs/model_coverage/model_coverage.log",
+    benchmark:
+        "results/{cohort}/benchmarks/model_coverage.tsv"
+    conda:
+        "../envs/bdft.yaml"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    params:
+        levels=["SA", "PP"],
+        code=code_digest("../scripts/model_coverage.py"),
+    script:
+        "../scripts/model_coverage.py"
+
+
 # Both costs of config fit.cost (eq5: Eq. 5, the thesis' method; ml: the variance-weighted
 # sum |H_hat - H|^2 / sigma_H^2) fitted to the same FRFs, compared against the truth: recovery
 # (median, 95th percentile, largest |error|), coverage and median |z| of their standard errors

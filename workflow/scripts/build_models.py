@@ -46,7 +46,8 @@ with rule_logging(snakemake) as log:
                               bounds=(bounds["lower"], bounds["upper"]),
                               bound_tolerance=snakemake.params.bound_tolerance,
                               diagnosed=diagnosed,
-                              osfa_exclude_diagnosed=snakemake.params.osfa_exclude_diagnosed)
+                              osfa_exclude_diagnosed=snakemake.params.osfa_exclude_diagnosed,
+                              interval_confidence=snakemake.params.interval_confidence)
     for row in diagnosed.itertuples():
         log.warning("%s %s diagnosed (%s): %s", row.participant_id, row.condition, row.checks,
                     "left out of the OSFA" if snakemake.params.osfa_exclude_diagnosed
