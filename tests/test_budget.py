@@ -136,3 +136,37 @@ def test_held_out_evaluation_and_summary():
         assert abs(g[row.n_runs_within_tolerance] - g[4]) <= 2.0
         earlier = g[g.index < row.n_runs_within_tolerance]
         assert (np.abs(earlier - g[4]) > 2.0).all()
+
+
+def test_pooled_components_make_pp_pool_at_one_run():
+    """With the cohort's pooled components PP(1) is not SA(1): lambda = b / (b + w / 1 + c)
+    exactly, centre the mean of the other participants' single runs (leave one out)."""
+    rng = np.random.default_rng(5)
+    theta = np.exp(np.log([20.0, 6.0, 0.6, 0.1]) + rng.normal(0, 0.15, (5, 3, 4)))
+    chosen = np.zeros((1, 5, 3), bool)
+    chosen[0, :, 0] = True  # one run each
+    b, w, c = np.full(4, 0.02), np.full(4, 0.01), np.full(4, 0.005)
+    built = budget.subset_models(theta, chosen, "gain_msd_delay", leave_one_out=True,
+                                 components=(b, w, c))
+    sa = theta[:, 0, :]
+    lam = 0.02 / (0.02 + 0.01 + 0.005)
+    centre = (sa.sum(axis=0) - sa) / 4
+    assert built["PP"][0] == pytest.approx(lam * sa + (1 - lam) * centre, rel=1e-12)
+    assert built["OSFA"][0] == pytest.approx(centre, rel=1e-12)
+    assert not np.allclose(built["PP"][0], built["SA"][0])
+
+
+def test_budget_table_has_intervals_over_participants():
+    fits, lines = simulated_cohort(3, k=8, runs=4)
+    comp = pd.DataFrame([{"condition": "HOR", "parameter": p, "between_var": 0.02,
+                          "within_var": 0.02, "change_var": 0.0} for p in NAMES])
+    table = budget.run_budget(fits, lines, "gain_msd_delay", ["HOR"], "session", max_draws=100,
+                              components=comp, n_bootstrap=500)
+    assert (table["ci_low_pct"] <= table["reduction_pct"]).all()
+    assert (table["reduction_pct"] <= table["ci_high_pct"]).all()
+    assert (table["q10_pct"] <= table["reduction_pct"]).all()  # the 10th percentile <= median
+    # every subset of n runs: C(4, n) draws
+    draws = table[table["model"] == "SA"].set_index("n_runs")["n_draws"]
+    assert draws.to_dict() == {1: 4, 2: 6, 3: 4, 4: 1}
+    one = table[table["n_runs"] == 1].set_index("model")["reduction_pct"]
+    assert one["PP"] != one["SA"]

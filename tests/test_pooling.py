@@ -176,3 +176,61 @@ def test_non_positive_log_parameters_are_left_out_and_counted():
     pp, comp = models.partial_pooling(fits, "gain_msd_delay")
     assert (comp["n_runs_left_out"] == 1).all()
     assert np.isfinite(pp[PARAMS].to_numpy()).all()
+
+
+def test_shrinkage_with_a_session_change_variance():
+    """s_c^2 in the weight: lambda = s_b^2 / (s_b^2 + s_w^2 / n + s_c^2), the next session's
+    PEV lambda (s_w^2 / n + s_c^2) + (1 - lambda)^2 / sum w."""
+    sb2, sw2, sc2, n, k = 0.09, 0.16, 0.03, 4, 10
+    ybar = np.linspace(-1.0, 1.0, k)
+    res = models.shrink(ybar, np.full(k, n), sb2, sw2, sc2)
+    total = sb2 + sw2 / n + sc2
+    lam = sb2 / total
+    assert res["weight"] == pytest.approx(np.full(k, lam), rel=1e-12)
+    pev = lam * (sw2 / n + sc2) + (1 - lam) ** 2 * total / k
+    assert res["se"] == pytest.approx(np.full(k, np.sqrt(pev)), rel=1e-12)
+    assert models.pp_weights(1, sb2, sw2, sc2) == pytest.approx(sb2 / (sb2 + sw2 + sc2))
+
+
+def _cv_cohort(second_half_at_centre: bool):
+    """6 participants x 4 runs, FRF lines U = H(theta) A exactly; runs 3-4 at the participant's
+    own parameters, or (``second_half_at_centre``) at the population centre."""
+    omega = np.linspace(2.0, 20.0, 10)
+    A = np.full(omega.size, 2.0 + 0j)
+    centre = np.array([20.0, 6.0, 0.6, 0.1])
+    fits, frf = [], []
+    for i in range(6):
+        own = centre * np.array([1 + 0.15 * (i - 2.5), 1 + 0.05 * (i - 2.5), 1.0, 1.0])
+        for run in range(1, 5):
+            theta = centre if (second_half_at_centre and run > 2) else own
+            theta = theta * (1 + 0.01 * (run % 2))  # a little run scatter
+            ids = {"participant_id": f"sub-{i}", "session": "ses-1", "run": run,
+                   "condition": "HOR"}
+            fits.append({**ids, **dict(zip(["G", "omega", "zeta", "tau"], theta, strict=True))})
+            U = models.frequency_response("gain_msd_delay", theta, omega) * A
+            frf.append(pd.DataFrame({**ids, "omega": omega, "U_re": U.real, "U_im": U.imag,
+                                     "A_re": A.real, "A_im": A.imag}))
+    return pd.DataFrame(fits), pd.concat(frf, ignore_index=True)
+
+
+def test_change_factor_by_cv_follows_what_the_second_half_does():
+    """Second halves at the participant's own parameters: no shrinkage helps, f = 0. Second
+    halves at the population centre: the most shrinkage helps, f = the grid's largest."""
+    between, within = [0.02, 0.002, 0.001, 0.001], [0.001, 0.001, 0.001, 0.001]
+    fits, frf = _cv_cohort(False)
+    f, scores = models.change_factor_by_cv(fits, frf, "gain_msd_delay", between, within,
+                                           (0.0, 1.0, 3.0))
+    assert f == 0.0 and list(scores["factor"]) == [0.0, 1.0, 3.0]
+    assert scores["score_pct"].is_monotonic_decreasing
+    fits, frf = _cv_cohort(True)
+    f, _ = models.change_factor_by_cv(fits, frf, "gain_msd_delay", between, within,
+                                      (0.0, 1.0, 3.0))
+    assert f == 3.0
+    # partial_pooling for the next session records the factor and s_c^2 = f s_b^2
+    _, comp = models.partial_pooling(fits, "gain_msd_delay", frf=frf, target="next_session",
+                                     change_factors=(0.0, 3.0), min_participants=100)
+    assert (comp["change_factor"] == 3.0).all()
+    assert np.allclose(comp["change_var"], 3.0 * comp["between_var"])
+    _, comp = models.partial_pooling(fits, "gain_msd_delay", min_participants=100)
+    assert (comp["change_factor"] == 0.0).all() and (comp["target"] == "identification_session"
+                                                     ).all()

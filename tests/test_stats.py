@@ -547,3 +547,25 @@ def test_h2b_pp_worse_than_the_margin_in_one_condition_is_partially_accepted():
 def test_h2b_without_pp_rows_is_not_tested():
     hyp, _ = run_hypotheses(pursuit_cohort(sa=91.0, osfa=88.0, noise=0.3), step_cohort())
     assert set(hyp.loc[hyp["hypothesis"] == "H2b", "verdict"]) == {"not tested"}
+
+
+def test_bootstrap_r_ci_and_table3_bootstrap():
+    """r of y = x + noise: the bootstrap CI brackets r, is seeded, and is NaN below 4 pairs.
+    Table 3: with SA se the between-participant spread is sqrt(SD^2 - mean se^2) / mean."""
+    from bdft import models
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=18)
+    y = x + rng.normal(scale=0.5, size=18)
+    r = np.corrcoef(x, y)[0, 1]
+    low, high = stats.bootstrap_r_ci(x, y, 2000, 1)
+    assert low < r < high and (low, high) == stats.bootstrap_r_ci(x, y, 2000, 1)
+    assert np.isnan(stats.bootstrap_r_ci(x[:3], y[:3], 2000, 1)[0])
+    sa = pd.DataFrame({"condition": "HOR", "G": [10.0, 12.0, 14.0, 16.0],
+                       "se_G": [1.0, 1.0, 1.0, 1.0]})
+    t3 = models.relative_spread(sa, ["G"], n_bootstrap=500, seed=2).iloc[0]
+    sd2 = np.var([10, 12, 14, 16], ddof=1)  # 20 / 3
+    assert t3["relative_spread_pct"] == pytest.approx(100 * np.sqrt(sd2) / 13)
+    assert t3["relative_spread_between_pct"] == pytest.approx(100 * np.sqrt(sd2 - 1) / 13)
+    assert t3["within_share_pct"] == pytest.approx(100 / sd2)
+    assert t3["ci_low_pct"] <= t3["relative_spread_pct"] <= t3["ci_high_pct"]

@@ -19,9 +19,12 @@ is one cohort: its OSFA is the mean of the participants' SA(n), its PP the shrin
 would cost a fit per draw, parameter and n). All draws and participants go through one
 batched frequency response (:func:`bdft.models.batch_response`) per n.
 
-Per draw the cohort value is the median over participants of their mean reduction over the
-evaluation runs; the table gives the mean over draws (``reduction_pct``) and the spread across
-draws (SD and 5-95 % percentiles).
+A participant's value at n is their mean reduction over the evaluation runs, averaged over
+every subset of n of their runs; the table gives the median over participants
+(``reduction_pct``) with a bootstrap CI over participants, the mean and the 10th percentile,
+and the spread of the cohort median across draws (SD and 5-95 % percentiles). PP uses the
+cohort's pooled variance components (``identification/pp_components.tsv``, with its
+session-change term) for every n, so PP(1) pools too.
 """
 
 from __future__ import annotations
@@ -35,9 +38,9 @@ import pandas as pd
 
 from bdft import models
 
-BUDGET_COLUMNS = ["condition", "model", "evaluation", "n_runs", "reduction_pct",
-                  "sd_across_draws_pp", "q05_pct", "q95_pct", "n_draws", "n_participants",
-                  "subsets"]
+BUDGET_COLUMNS = ["condition", "model", "evaluation", "n_runs", "reduction_pct", "ci_low_pct",
+                  "ci_high_pct", "mean_pct", "q10_pct", "sd_across_draws_pp", "q05_pct",
+                  "q95_pct", "n_draws", "n_participants", "subsets"]
 SUMMARY_COLUMNS = ["condition", "model", "evaluation", "n_runs_all", "reduction_all_pct",
                    "tolerance_pp", "n_runs_within_tolerance", "reduction_at_n_pct"]
 BUDGET_MODELS = ("SA", "PP", "OSFA")
@@ -87,8 +90,8 @@ def draw_subsets(run_counts: Sequence[int], n: int, max_draws: int, seed: int
 
 
 def subset_models(theta: np.ndarray, chosen: np.ndarray, structure: str,
-                  pp_usable: np.ndarray | None = None, leave_one_out: bool = False
-                  ) -> dict[str, np.ndarray]:
+                  pp_usable: np.ndarray | None = None, leave_one_out: bool = False,
+                  components: tuple | None = None) -> dict[str, np.ndarray]:
     """SA, OSFA and PP parameters (D, N, P) of every draw from the chosen runs.
 
     ``theta`` (N, R, P) run parameters (NaN-padded; or (D, N, R, P), other participants in
@@ -98,7 +101,10 @@ def subset_models(theta: np.ndarray, chosen: np.ndarray, structure: str,
     pooling scale (:func:`bdft.models.pp_weights`; PP = SA where no participant has a
     replicate). ``leave_one_out``: OSFA and PP's centre per participant the mean of the other
     participants' SA (:func:`bdft.models.leave_one_out_mean`), as the cancellation's
-    OSFA_lopo and PP_lopo."""
+    OSFA_lopo and PP_lopo. ``components``: (between, within, change) per parameter (P,) on
+    the pooling scale, the cohort's pooled variance components of ``identification/
+    pp_components.tsv``, used for every draw and n (so that PP at one run, with no replicate
+    in the draw, still pools: PP(1) is not SA(1)); default the method of moments per draw."""
     theta = np.asarray(theta, dtype=float)
     if theta.ndim == 3:  # the same participants in every draw
         theta = theta[None]
@@ -112,13 +118,21 @@ def subset_models(theta: np.ndarray, chosen: np.ndarray, structure: str,
     osfa = (models.leave_one_out_mean(sa) if leave_one_out
             else np.broadcast_to(np.nanmean(sa, axis=-2, keepdims=True), sa.shape))
     ok = sel if pp_usable is None else sel & np.asarray(pp_usable, bool)
-    Z = models.to_pooling_scale(structure, np.where(np.isfinite(theta), theta, 1.0))
-    counts, between, within = models.moment_variance_components_batch(
-        np.broadcast_to(Z, (*ok.shape, Z.shape[-1])), ok)
+    if components is None:
+        Z = models.to_pooling_scale(structure, np.where(np.isfinite(theta), theta, 1.0))
+        counts, between, within = models.moment_variance_components_batch(
+            np.broadcast_to(Z, (*ok.shape, Z.shape[-1])), ok)
+        change = np.zeros_like(between)
+    else:
+        counts = ok.sum(axis=-1).astype(float)
+        between, within, change = (np.broadcast_to(np.asarray(c, float), (*ok.shape[:-2],
+                                                                          theta.shape[-1]))
+                                   for c in components)
     with np.errstate(invalid="ignore", divide="ignore"):
         sa_pp = np.where(ok[..., None], theta, 0.0).sum(axis=-2) / counts[..., None]
     sa_pp = np.where((counts > 0)[..., None], sa_pp, np.nan)
-    lam = models.pp_weights(counts[..., None], between[..., None, :], within[..., None, :])
+    lam = models.pp_weights(counts[..., None], between[..., None, :], within[..., None, :],
+                            change[..., None, :])
     pp = models.pp_estimate(sa_pp, lam, leave_one_out)
     return {"SA": sa, "OSFA": np.array(osfa), "PP": pp}
 
@@ -161,10 +175,44 @@ def _arrays(fits: pd.DataFrame, lines: pd.DataFrame, condition: str, names, mask
     return ids, theta, ok, runs, spectra, omega
 
 
+def component_arrays(components: pd.DataFrame | None, condition: str, names: Sequence[str]
+                     ) -> tuple | None:
+    """(between, within, change) per parameter of one condition from a
+    ``pp_components.tsv`` table (change 0 where it has none); None without the table, or when
+    the condition has no pooled within variance (PP = SA there)."""
+    if components is None or components.empty:
+        return None
+    c = components[components["condition"].astype(str) == condition].set_index("parameter")
+    if not set(names) <= set(c.index):
+        return None
+    c = c.loc[list(names)]
+    between, within = c["between_var"].to_numpy(float), c["within_var"].to_numpy(float)
+    if not np.isfinite(within).all():
+        return None
+    change = (c["change_var"].to_numpy(float) if "change_var" in c
+              else np.zeros(len(names)))
+    return between, within, np.where(np.isfinite(change), change, 0.0)
+
+
+def participant_ci(values: np.ndarray, n_resamples: int, seed: int, confidence: float
+                   ) -> tuple[float, float]:
+    """Percentile bootstrap CI over participants of the median of ``values`` (one per
+    participant, NaN ignored; numpy, seeded)."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if v.size < 2:
+        return np.nan, np.nan
+    idx = np.random.default_rng(seed).integers(0, v.size, (n_resamples, v.size))
+    medians = np.median(v[idx], axis=1)
+    a = 100 * (1 - confidence) / 2
+    return float(np.percentile(medians, a)), float(np.percentile(medians, 100 - a))
+
+
 def run_budget(fits: pd.DataFrame, lines: pd.DataFrame, structure: str,
                conditions: Sequence[str], evaluation: str, max_draws: int = 200, seed: int = 15,
-               included=None, usable=None, log=None, leave_one_out: bool = True
-               ) -> pd.DataFrame:
+               included=None, usable=None, log=None, leave_one_out: bool = True,
+               components: pd.DataFrame | None = None, n_bootstrap: int = 2000,
+               confidence: float = 0.95) -> pd.DataFrame:
     """The run-budget table (:data:`BUDGET_COLUMNS`) of a cohort.
 
     ``fits``: identification run fits (participant_id, session, run, condition, the
@@ -174,7 +222,16 @@ def run_budget(fits: pd.DataFrame, lines: pd.DataFrame, structure: str,
     over ``fits`` of the runs the averages may use (default all); ``usable``: mask of the runs
     PP may use (default :func:`bdft.models.pp_usable_runs` without bounds);
     ``leave_one_out``: OSFA and PP with centres that leave the participant out
-    (:func:`subset_models`; config ``cancellation.centres``).
+    (:func:`subset_models`; config ``cancellation.centres``); ``components``: the cohort's
+    ``identification/pp_components.tsv`` (PP's pooled variance components for every n).
+
+    Per n, every subset of n runs of each participant is used once (``subsets`` ``all``, when
+    there are at most ``max_draws``). A participant's value is their mean reduction over
+    their subsets; ``reduction_pct`` is the median over participants of it, ``ci_low_pct`` /
+    ``ci_high_pct`` its ``confidence`` percentile bootstrap CI over participants
+    (``n_bootstrap`` resamples, seeded), ``mean_pct`` and ``q10_pct`` the mean and the 10th
+    percentile over participants; ``sd_across_draws_pp``, ``q05_pct``, ``q95_pct`` the spread
+    of the cohort median across draws (the subset combinations alone).
     """
     if evaluation not in EVALUATIONS:
         raise ValueError(f"evaluation must be one of {EVALUATIONS}, not {evaluation!r}")
@@ -210,7 +267,8 @@ def run_budget(fits: pd.DataFrame, lines: pd.DataFrame, structure: str,
             n_grid = range(1, int(counts.max()))
         for n in n_grid:
             chosen, how = draw_subsets(counts, n, max_draws, seed)
-            built = subset_models(theta, chosen, structure, ok, leave_one_out)
+            built = subset_models(theta, chosen, structure, ok, leave_one_out,
+                                  component_arrays(components, cond, names))
             D = chosen.shape[0]
             for level in BUDGET_MODELS:
                 X = built[level].reshape(-1, len(names))
@@ -228,9 +286,13 @@ def run_budget(fits: pd.DataFrame, lines: pd.DataFrame, structure: str,
                 has = valid.any(-1)
                 per_pid = np.where(has, per_pid, np.nan)
                 cohort = np.nanmedian(per_pid, axis=1)  # (D,)
+                person = np.nanmean(np.where(has, per_pid, np.nan), axis=0)  # (N,)
+                low, high = participant_ci(person, n_bootstrap, seed + n, confidence)
                 rows.append({
                     "condition": cond, "model": level, "evaluation": evaluation, "n_runs": n,
-                    "reduction_pct": float(np.mean(cohort)),
+                    "reduction_pct": float(np.nanmedian(person)), "ci_low_pct": low,
+                    "ci_high_pct": high, "mean_pct": float(np.nanmean(person)),
+                    "q10_pct": float(np.nanpercentile(person, 10)),
                     "sd_across_draws_pp": float(np.std(cohort, ddof=1)) if D > 1 else 0.0,
                     "q05_pct": float(np.percentile(cohort, 5)),
                     "q95_pct": float(np.percentile(cohort, 95)),
@@ -265,8 +327,9 @@ def budget_summary(table: pd.DataFrame, tolerance_pp: float = 2.0) -> pd.DataFra
 
 def budget_figure(table: pd.DataFrame, summary: pd.DataFrame, title: str = ""):
     """Eq. 6 reduction against the number of identification runs, one panel per condition:
-    mean over draws of the cohort median (line), 5-95 % of the draws (band), and the n at which
-    each model comes within the tolerance of its all-runs value (marker)."""
+    the median over participants of their mean over every subset of n runs (line), its 95 %
+    bootstrap CI over participants (band), and the n at which each model comes within the
+    tolerance of its all-runs value (marker)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -290,8 +353,8 @@ def budget_figure(table: pd.DataFrame, summary: pd.DataFrame, title: str = ""):
                     f"{int(s['n_runs_within_tolerance'].iloc[0])}" if len(s) else ""
             ax.plot(x, g["reduction_pct"], "o-", color=COLOURS[model], ms=4,
                     label=f"{model}{reach}")
-            ax.fill_between(x, g["q05_pct"], g["q95_pct"], color=COLOURS[model], alpha=0.15,
-                            lw=0)
+            ax.fill_between(x, g["ci_low_pct"], g["ci_high_pct"], color=COLOURS[model],
+                            alpha=0.15, lw=0)
             if len(s):
                 n_at = int(s["n_runs_within_tolerance"].iloc[0])
                 y_at = float(g.loc[g["n_runs"] == n_at, "reduction_pct"].iloc[0])
@@ -311,7 +374,8 @@ def budget_figure(table: pd.DataFrame, summary: pd.DataFrame, title: str = ""):
         fig.text(0.01, 0.005, f"Held out: a participant's runs not fitted, {R - 1} at n = 1 down "
                  f"to 1 at n = {R - 1}; the evaluation set changes with n, so OSFA's curve moves "
                  "too.", fontsize=7.5, color="0.35", va="bottom")
-    fig.suptitle(title or "Identification-run budget: line = mean over draws, band = 5-95 % of "
-                 "draws, star = first n within tolerance of all runs", fontsize=9)
+    fig.suptitle(title or "Identification-run budget: line = median over participants (each "
+                 "the mean over all subsets of n runs), band = 95 % CI over participants, star = "
+                 "first n within tolerance of all runs", fontsize=9)
     fig.tight_layout(rect=(0, 0.04 if ev == "held_out" else 0, 1, 1))
     return fig

@@ -569,23 +569,64 @@ def one_size_fits_all(sa: pd.DataFrame, parameters: tuple[str, ...]) -> pd.DataF
     return osfa
 
 
-def relative_spread(sa: pd.DataFrame, parameters=SPEC_PARAMETERS) -> pd.DataFrame:
+def relative_spread(sa: pd.DataFrame, parameters=SPEC_PARAMETERS, n_bootstrap: int = 0,
+                    seed: int = 1, confidence: float = 0.95) -> pd.DataFrame:
     """Table 3: relative spread of the SA parameters across participants per condition [%].
 
     relative_spread_pct = 100 * SD / mean of the participants' SA values, with the sample SD
-    (ddof = 1; the thesis does not say which SD it used). Also returns mean, sd, n_participants.
+    (ddof = 1; the thesis does not say which SD it used). Also returns mean, sd,
+    n_participants. With the SA rows' ``se_<p>`` (:func:`sa_intervals`): ``within_share_pct``,
+    the share of the SA variance that is the SA's own run scatter (100 mean(se^2) / SD^2),
+    and ``relative_spread_between_pct`` = 100 sqrt(max(0, SD^2 - mean(se^2))) / mean, the
+    spread between participants only. With ``n_bootstrap`` > 0: percentile bootstrap CIs over
+    participants (``ci_low_pct``, ``ci_high_pct``; ``between_ci_low_pct``,
+    ``between_ci_high_pct``), numpy, seeded by ``seed``.
     """
+    columns = ["condition", "parameter", "relative_spread_pct", "ci_low_pct", "ci_high_pct",
+               "relative_spread_between_pct", "between_ci_low_pct", "between_ci_high_pct",
+               "within_share_pct", "mean", "sd", "n_participants"]
     rows = []
-    for condition, grp in sa.groupby("condition", sort=True):
-        for p in parameters:
+    a = 100 * (1 - confidence) / 2
+    for c_i, (condition, grp) in enumerate(sa.groupby("condition", sort=True)):
+        for p_i, p in enumerate(parameters):
             values = grp[p].to_numpy(dtype=float)
+            se2 = (grp[f"se_{p}"].to_numpy(float) ** 2 if f"se_{p}" in grp
+                   else np.full(values.size, np.nan))
             mean = float(np.mean(values))
             sd = float(np.std(values, ddof=1)) if values.size > 1 else float("nan")
-            rows.append({"condition": condition, "parameter": p,
-                         "relative_spread_pct": 100.0 * sd / mean if mean else float("nan"),
-                         "mean": mean, "sd": sd, "n_participants": int(values.size)})
-    return pd.DataFrame(rows, columns=["condition", "parameter", "relative_spread_pct", "mean",
-                                       "sd", "n_participants"])
+            row = {"condition": condition, "parameter": p,
+                   "relative_spread_pct": 100.0 * sd / mean if mean else float("nan"),
+                   "mean": mean, "sd": sd, "n_participants": int(values.size)}
+            between = _between_spread(values[None, :], se2[None, :])[0]
+            row["relative_spread_between_pct"] = float(between)
+            row["within_share_pct"] = (float(100 * np.nanmean(se2) / sd ** 2)
+                                       if sd and np.isfinite(se2).any() else np.nan)
+            row.update(ci_low_pct=np.nan, ci_high_pct=np.nan, between_ci_low_pct=np.nan,
+                       between_ci_high_pct=np.nan)
+            if n_bootstrap > 0 and values.size > 2:
+                rng = np.random.default_rng([seed, c_i, p_i])
+                idx = rng.integers(0, values.size, (n_bootstrap, values.size))
+                x = values[idx]
+                total = 100 * np.std(x, axis=1, ddof=1) / np.mean(x, axis=1)
+                row["ci_low_pct"], row["ci_high_pct"] = map(float, np.percentile(total,
+                                                                                 [a, 100 - a]))
+                if np.isfinite(se2).all():
+                    b = _between_spread(x, se2[idx])
+                    row["between_ci_low_pct"], row["between_ci_high_pct"] = map(
+                        float, np.percentile(b, [a, 100 - a]))
+            rows.append(row)
+    return pd.DataFrame(rows, columns=columns)
+
+
+def _between_spread(values: np.ndarray, se2: np.ndarray) -> np.ndarray:
+    """100 sqrt(max(0, var - mean se^2)) / mean per row of (B, N) samples [%]: the relative
+    spread between participants once the SA's own run scatter is taken out."""
+    import warnings
+
+    with np.errstate(invalid="ignore", divide="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # no se: "mean of empty slice", NaN
+        var = np.var(values, axis=-1, ddof=1) - np.nanmean(se2, axis=-1)
+        return 100 * np.sqrt(np.maximum(var, 0.0)) / np.mean(values, axis=-1)
 
 
 # --------------------------------------------------------------------------------------------
@@ -677,8 +718,8 @@ def mixedlm_variance_components(values, groups) -> tuple[float, float, float, bo
             float(result.scale), bool(result.converged))
 
 
-def shrink(group_means, counts, sigma2_between: float, sigma2_within: float
-           ) -> dict[str, np.ndarray | float]:
+def shrink(group_means, counts, sigma2_between: float, sigma2_within: float,
+           sigma2_change: float = 0.0) -> dict[str, np.ndarray | float]:
     """Empirical-Bayes (BLUP) estimates of the group means of a one-way random-effects model.
 
     With the variance components given: weight of a group's own mean
@@ -690,20 +731,25 @@ def shrink(group_means, counts, sigma2_between: float, sigma2_within: float
     Limits: s_b^2 >> s_w^2 / n_i gives lambda_i -> 1 (the group's own mean, SA);
     s_b^2 = 0 gives lambda_i = 0 and every theta_i = the run-weighted grand mean (OSFA).
     Returns weight, estimate, se (sqrt PEV) per group and the centre ``mu``.
+
+    ``sigma2_change`` s_c^2: the variance of a participant's change to the session the model
+    is for (issue 25: PP aims at the next session). The own-mean weight becomes
+    lambda_i = s_b^2 / (s_b^2 + s_w^2 / n_i + s_c^2) and the PEV of the next session's value
+    lambda_i (s_w^2 / n_i + s_c^2) + (1 - lambda_i)^2 / sum w_i; s_c^2 = 0 is the model above.
     """
     ybar = np.asarray(group_means, dtype=float)
     n = np.asarray(counts, dtype=float)
-    sb, sw = float(sigma2_between), float(sigma2_within)
-    if sb == 0.0 and sw == 0.0:
+    sb, sw, sc = float(sigma2_between), float(sigma2_within), float(sigma2_change)
+    if sb == 0.0 and sw == 0.0 and sc == 0.0:
         lam = np.ones_like(ybar)
         return {"weight": lam, "estimate": ybar.copy(), "se": np.zeros_like(ybar),
                 "mu": float(np.mean(ybar))}
-    total = sb + sw / n
+    total = sb + sw / n + sc
     w = 1.0 / total
     mu = float(np.sum(w * ybar) / np.sum(w))
     lam = sb / total
     est = mu + lam * (ybar - mu)
-    pev = lam * sw / n + (1.0 - lam) ** 2 / np.sum(w)
+    pev = lam * (sw / n + sc) + (1.0 - lam) ** 2 / np.sum(w)
     return {"weight": lam, "estimate": est, "se": np.sqrt(pev), "mu": mu}
 
 
@@ -743,7 +789,8 @@ def pooled_components(values, groups, min_participants: int = PP_MIN_PARTICIPANT
 
 
 PP_COMPONENT_COLUMNS = ["condition", "parameter", "scale", "method", "mu", "between_var",
-                        "within_var", "n_participants", "n_runs", "n_runs_left_out", "reason"]
+                        "within_var", "change_var", "change_factor", "target",
+                        "n_participants", "n_runs", "n_runs_left_out", "reason"]
 
 
 def pp_usable_runs(fits: pd.DataFrame, structure: str, lower=None, upper=None,
@@ -817,20 +864,92 @@ def leave_one_participant_out(sa: pd.DataFrame, parameters: Sequence[str],
                                        "n_participants"])
 
 
-def pp_weights(counts, between, within) -> np.ndarray:
-    """Own-run weights lambda = s_b^2 / (s_b^2 + s_w^2 / n) of :func:`shrink`, broadcast over
-    ``counts`` (runs per participant) and the variance components; 1 where the within
-    variance is unknown (NaN: no replicate, PP = SA) or both components are 0."""
+def pp_weights(counts, between, within, change=0.0) -> np.ndarray:
+    """Own-run weights lambda = s_b^2 / (s_b^2 + s_w^2 / n + s_c^2) of :func:`shrink`,
+    broadcast over ``counts`` (runs per participant) and the variance components (``change``
+    s_c^2, default 0); 1 where the within variance is unknown (NaN: no replicate, PP = SA) or
+    every component is 0."""
     n = np.asarray(counts, dtype=float)
     sb, sw = np.asarray(between, dtype=float), np.asarray(within, dtype=float)
+    sc = np.asarray(change, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
-        lam = sb / (sb + sw / n)
+        lam = sb / (sb + sw / n + sc)
     return np.where(np.isnan(sw) | np.isnan(sb) | ~np.isfinite(lam), 1.0, lam)
+
+
+#: ``model.pp_target``: what PP's weights are for. ``next_session`` (default): a session-change
+#: variance s_c^2 = f s_b^2 in the weights, f chosen by cross-validation over participants
+#: (:func:`change_factor_by_cv`); ``identification_session``: s_c^2 = 0 (the within-session
+#: scatter alone, issue 15).
+PP_TARGETS = ("next_session", "identification_session")
+#: Default grid of the factor f of s_c^2 = f s_b^2 (config ``model.pp_change_factors``).
+PP_CHANGE_FACTORS = tuple(round(0.1 * i, 1) for i in range(31))
+
+
+def _eq6(U, A, H) -> np.ndarray:
+    """Eq. 6 [%] over the last axis (lines): 100 (1 - sum |U - H A|^2 / sum |U|^2)."""
+    return 100.0 * (1.0 - np.sum(np.abs(U - H * A) ** 2, axis=-1)
+                    / np.sum(np.abs(U) ** 2, axis=-1))
+
+
+def change_factor_by_cv(fits: pd.DataFrame, frf: pd.DataFrame, structure: str,
+                        between, within, factors=PP_CHANGE_FACTORS) -> tuple[float, pd.DataFrame]:
+    """The factor f of PP's session-change variance s_c^2 = f s_b^2 (per parameter), chosen by
+    cross-validation over participants on the identification session (issue 25).
+
+    Each participant's runs (of one condition, in run order) are split into a first and a
+    second half. PP is built from the first halves (:func:`pp_estimate`, centre the mean of the
+    *other* participants' first halves, weights :func:`pp_weights` with the pooled ``between``
+    and ``within`` variances per parameter on the pooling scale and s_c^2 = f s_b^2) and scored
+    by Eq. 6 on the participant's second-half runs (their FRF lines in ``frf``): the mean over
+    participants of their mean reduction. The f of the highest score is chosen (the smallest
+    on a tie). Participants with fewer than two runs are left out. Returns (f, scores: factor,
+    score_pct); f = 0 and no scores without two such participants.
+    """
+    names = list(STRUCTURES[structure])
+    parts = []
+    for pid, g in fits.sort_values(["session", "run"]).groupby("participant_id", sort=True):
+        if len(g) < 2:
+            continue
+        half = len(g) // 2
+        first, second = g.iloc[:half], g.iloc[half:]
+        lines = []
+        for r in second.itertuples():
+            f = frf[(frf["participant_id"] == pid) & (frf["session"] == r.session)
+                    & (frf["run"] == r.run)].sort_values("omega")
+            if len(f):
+                lines.append(f)
+        if not lines:
+            continue
+        parts.append((first[names].to_numpy(float).mean(axis=0), half, lines))
+    columns = ["factor", "score_pct"]
+    if len(parts) < 2:
+        return 0.0, pd.DataFrame(columns=columns)
+    sa = np.stack([p[0] for p in parts])  # (N, P)
+    counts = np.array([p[1] for p in parts], float)[:, None]
+    omega = parts[0][2][0]["omega"].to_numpy(float)
+    sb, sw = np.asarray(between, float)[None, :], np.asarray(within, float)[None, :]
+    scores = []
+    for factor in factors:
+        lam = pp_weights(counts, sb, sw, float(factor) * sb)
+        theta = pp_estimate(sa, lam, leave_one_out=True)
+        H = batch_response(structure, theta, omega, jac=False)[0]  # (N, K)
+        per_pid = []
+        for i, (_, _, lines) in enumerate(parts):
+            U = np.stack([f["U_re"].to_numpy() + 1j * f["U_im"].to_numpy() for f in lines])
+            A = np.stack([f["A_re"].to_numpy() + 1j * f["A_im"].to_numpy() for f in lines])
+            per_pid.append(float(np.mean(_eq6(U, A, H[i][None, :]))))
+        scores.append({"factor": float(factor), "score_pct": float(np.mean(per_pid))})
+    table = pd.DataFrame(scores, columns=columns)
+    best = float(table.loc[table["score_pct"].idxmax(), "factor"])
+    return best, table
 
 
 def partial_pooling(fits: pd.DataFrame, structure: str, included=None,
                     min_participants: int = PP_MIN_PARTICIPANTS, usable=None,
-                    with_lopo: bool = False) -> tuple[pd.DataFrame, pd.DataFrame]:
+                    with_lopo: bool = False, frf: pd.DataFrame | None = None,
+                    target: str = "identification_session",
+                    change_factors=PP_CHANGE_FACTORS) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Partially pooled (PP) models per participant and condition (issue 15).
 
     Per condition and parameter a one-way random-effects model of the run parameters on the
@@ -849,6 +968,10 @@ def partial_pooling(fits: pd.DataFrame, structure: str, included=None,
     (default all); runs outside ``usable`` (default: :func:`pp_usable_runs` without bounds, a
     non-positive log-scale parameter) are left out as well and counted in ``n_runs_left_out``.
 
+    ``target`` (:data:`PP_TARGETS`) ``next_session`` with the identification FRFs ``frf``:
+    the weights include a session-change variance s_c^2 = f s_b^2, f of ``change_factors``
+    chosen per condition by :func:`change_factor_by_cv` (components ``change_var``,
+    ``change_factor``); else s_c^2 = 0.
     ``with_lopo``: also the rows of level ``PP_lopo``, the same weights with the centre the
     mean of the other participants' SA (:func:`pp_estimate` with ``leave_one_out``; their
     ``se_<name>`` are PP's).
@@ -879,22 +1002,33 @@ def partial_pooling(fits: pd.DataFrame, structure: str, included=None,
                        for j in range(len(names))], axis=1) if ids.size else X[:0]
         part: dict[str, dict] = {}
         methods = []
+        comps = [pooled_components(Z[:, j], pids, min_participants) for j in range(len(names))
+                 ] if ids.size else []
+        pooled = [c for c in comps if c["method"] not in (PP_NO_REPLICATE, PP_ONE_PARTICIPANT)]
+        factor = 0.0
+        if target == "next_session" and frf is not None and len(pooled) == len(names) and comps:
+            factor, _ = change_factor_by_cv(
+                fits[sel], frf[frf["condition"] == condition], structure,
+                [c["between"] for c in comps], [c["within"] for c in comps], change_factors)
         for j, name in enumerate(names):
             if not ids.size:
                 continue
-            comp = pooled_components(Z[:, j], pids, min_participants)
+            comp = comps[j]
             ybar = np.bincount(g, weights=Z[:, j], minlength=ids.size) / counts
+            change = factor * comp["between"] if comp in pooled else np.nan
             if comp["method"] in (PP_NO_REPLICATE, PP_ONE_PARTICIPANT):
                 res = {"weight": np.ones(ids.size), "estimate": ybar,
                        "se": np.full(ids.size, np.nan), "mu": comp["mu"]}
             else:
-                res = shrink(ybar, counts, comp["between"], comp["within"])
+                res = shrink(ybar, counts, comp["between"], comp["within"], change)
             part[name] = res
             methods.append(comp["method"])
             comp_rows.append({"condition": condition, "parameter": name,
                               "scale": pooling_scale(structure)[j], "method": comp["method"],
                               "mu": comp["mu"], "between_var": comp["between"],
-                              "within_var": comp["within"], "n_participants": int(ids.size),
+                              "within_var": comp["within"], "change_var": change,
+                              "change_factor": factor if comp in pooled else np.nan,
+                              "target": target, "n_participants": int(ids.size),
                               "n_runs": int(Z.shape[0]), "n_runs_left_out": left_out,
                               "reason": comp["reason"]})
         if not ids.size:
@@ -957,8 +1091,9 @@ def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str,
                  low_vaf_pct: float = 70.0, include_failed: bool = False, included=None,
                  pp_min_participants: int = PP_MIN_PARTICIPANTS, bounds=None,
                  bound_tolerance: float = 0.001, diagnosed: pd.DataFrame | None = None,
-                 osfa_exclude_diagnosed: bool = True, interval_confidence: float = 0.95
-                 ) -> dict[str, pd.DataFrame]:
+                 osfa_exclude_diagnosed: bool = True, interval_confidence: float = 0.95,
+                 pp_target: str = "next_session", pp_change_factors=PP_CHANGE_FACTORS,
+                 n_bootstrap: int = 0, seed: int = 1) -> dict[str, pd.DataFrame]:
     """Run, SA, OSFA and PP models of a cohort and the VAF of each on every identification run.
 
     Failed fits (:func:`classify_fits` with ``low_vaf_pct`` and ``include_failed``) are kept out
@@ -983,7 +1118,9 @@ def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str,
     (:func:`mark_diagnosed`). The SA rows of ``models`` carry ``se_<p>`` and the
     ``interval_confidence`` CIs ``ci_low_<p>``, ``ci_high_<p>`` from their runs
     (:func:`sa_intervals`); the PP rows their prediction SE and normal CIs
-    (:func:`normal_intervals`).
+    (:func:`normal_intervals`). ``pp_target``, ``pp_change_factors``: PP's weights
+    (:func:`partial_pooling`: for the next session by default). ``n_bootstrap``, ``seed``:
+    the bootstrap CIs over participants of Table 3 (:func:`relative_spread`).
     """
     names = STRUCTURES[structure]
     if len(fits) and set(fits["structure"]) != {structure}:
@@ -1007,7 +1144,8 @@ def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str,
     lower, upper = bounds if bounds is not None else (None, None)
     usable = pp_usable_runs(fits, structure, lower, upper, bound_tolerance)
     pp_both, pp_components = partial_pooling(fits, structure, mask, pp_min_participants,
-                                             usable, with_lopo=True)
+                                             usable, with_lopo=True, frf=frf, target=pp_target,
+                                             change_factors=pp_change_factors)
     pp = pp_both[pp_both["level"] == "PP"].reset_index(drop=True)
     pp_lopo = pp_both[pp_both["level"] == "PP_lopo"].reset_index(drop=True)
     pool = ~sa["diagnosed"].to_numpy(bool) if osfa_exclude_diagnosed else None
@@ -1071,7 +1209,8 @@ def build_models(frf: pd.DataFrame, fits: pd.DataFrame, structure: str,
         "run_parameters": run_parameters,
         "models": models,
         "model_vaf": model_vaf,
-        "relative_spread": relative_spread(with_spec_parameters(sa, structure)),
+        "relative_spread": relative_spread(sa_spec, SPEC_PARAMETERS, n_bootstrap, seed,
+                                           interval_confidence),
         "pp_components": pp_components,
         "left_out": left_out_runs(fits, sa, osfa, names),
         "sa": sa,
@@ -1141,8 +1280,10 @@ def leave_one_run_out(fits: pd.DataFrame, structure: str, included=None,
             sa_k = np.stack([np.bincount(g, weights=X[keep, j]) / counts
                              for j in range(len(names))], axis=1)
             c = comp.loc[condition].loc[names]
+            change = (c["change_var"].fillna(0.0).to_numpy()[None, :] if "change_var" in c
+                      else 0.0)
             lam = pp_weights(counts[:, None], c["between_var"].to_numpy()[None, :],
-                             c["within_var"].to_numpy()[None, :])
+                             c["within_var"].to_numpy()[None, :], change)
             me = int(np.searchsorted(k_ids, pid))
             theta = pp_estimate(sa_k, lam)[me]
             out[(*key, "PP")] = dict(zip(names, map(float, theta), strict=True))

@@ -64,7 +64,7 @@ HYPOTHESIS_COLUMNS = [
 ]
 CORRELATION_COLUMNS = [
     "analysis", "session", "condition", "x", "y", "n", "r", "p_value", "ci_low", "ci_high",
-    "p_holm", "significant_holm", "reason",
+    "boot_ci_low", "boot_ci_high", "p_holm", "significant_holm", "reason",
 ]
 NOT_TESTED = "not tested"
 
@@ -223,6 +223,30 @@ def pearson(x, y, confidence: float = 0.95) -> dict:
     return out
 
 
+def bootstrap_r_ci(x, y, n_resamples: int, seed, confidence: float = 0.95
+                   ) -> tuple[float, float]:
+    """Percentile bootstrap CI of Pearson r over participants (pairs resampled together;
+    numpy, vectorised, seeded): no bivariate normality assumed, unlike the Fisher-z CI.
+    Resamples with a constant variable are dropped; NaN with fewer than 4 pairs."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    keep = ~(np.isnan(x) | np.isnan(y))
+    x, y = x[keep], y[keep]
+    if x.size < MIN_N_CORRELATION or n_resamples <= 0 or np.ptp(x) == 0 or np.ptp(y) == 0:
+        return np.nan, np.nan
+    idx = np.random.default_rng(seed).integers(0, x.size, (n_resamples, x.size))
+    xs, ys = x[idx], y[idx]
+    xs = xs - xs.mean(axis=1, keepdims=True)
+    ys = ys - ys.mean(axis=1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = (xs * ys).sum(axis=1) / np.sqrt((xs ** 2).sum(axis=1) * (ys ** 2).sum(axis=1))
+    r = r[np.isfinite(r)]
+    if r.size == 0:
+        return np.nan, np.nan
+    a = 100 * (1 - confidence) / 2
+    low, high = np.percentile(r, [a, 100 - a])
+    return float(low), float(high)
+
+
 def holm(p_values, alpha: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
     """Holm step-down adjusted p-values and rejections; NaN p-values stay NaN and are not counted."""
     p = np.asarray(p_values, dtype=float)
@@ -251,8 +275,13 @@ def correlation_table(
     identification_session: str,
     evaluation_session: str,
     alpha: float = 0.05,
+    n_bootstrap: int = 0,
+    seed: int = 1,
 ) -> pd.DataFrame:
     """Table 4 and the correlations behind Appendix C, one row per (analysis, condition, x, y).
+
+    ``boot_ci_low``/``boot_ci_high``: the 1 - alpha percentile bootstrap CI of r over
+    participants (:func:`bootstrap_r_ci`, ``n_bootstrap`` resamples, seeded per row).
 
     Analyses (each is one Holm family, corrected over all its conditions):
     ``table4`` (identification session: BDFT share and anthropometrics vs BDFT share and SA
@@ -265,11 +294,13 @@ def correlation_table(
     specs += [("session_change", f"{identification_session} - {evaluation_session}",
                ("days_between", "bdft_change_pct"))]
     rows = []
-    for analysis, session, (x, y) in specs:
-        for condition in conditions:
+    for i, (analysis, session, (x, y)) in enumerate(specs):
+        for j, condition in enumerate(conditions):
             data = between[between["condition"] == condition]
+            low, high = bootstrap_r_ci(data[x], data[y], n_bootstrap, [seed, i, j], 1 - alpha)
             rows.append({"analysis": analysis, "session": session, "condition": condition,
-                         "x": x, "y": y, **pearson(data[x], data[y])})
+                         "x": x, "y": y, **pearson(data[x], data[y], 1 - alpha),
+                         "boot_ci_low": low, "boot_ci_high": high})
     table = pd.DataFrame(rows)
     table["p_holm"] = np.nan
     table["significant_holm"] = False
@@ -1333,7 +1364,7 @@ SESSION_CHANGE_COLUMNS = ["participant_id", "condition", "bdft_identification_pc
 def between_subject_analysis(
     people: pd.DataFrame, sessions: pd.DataFrame, sa_models: pd.DataFrame, fits: pd.DataFrame,
     pursuit: pd.DataFrame | None, conditions: Sequence[str], identification: str,
-    evaluation: str, alpha: float = 0.05,
+    evaluation: str, alpha: float = 0.05, n_bootstrap: int = 0, seed: int = 1,
 ) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     """Table 4 and Appendix C from the cohort's tables; returns (between, correlations, change).
 
@@ -1346,6 +1377,7 @@ def between_subject_analysis(
     ev = session_bdft(pursuit, evaluation) if pursuit is not None else None
     days = days_between_sessions(sessions, identification, evaluation) if ev is not None else None
     between = between_subject_table(people, sa_models, ident, ev, days, conditions)
-    correlations = correlation_table(between, conditions, identification, evaluation, alpha)
+    correlations = correlation_table(between, conditions, identification, evaluation, alpha,
+                                     n_bootstrap, seed)
     change = between[SESSION_CHANGE_COLUMNS].copy()
     return between, correlations, change

@@ -201,10 +201,13 @@ rule plot_cross_run:
 
 # Identification-run budget (issue 15): for n = 1 ... runs per condition, the SA, PP and OSFA
 # models rebuilt from n of each participant's run fits (every subset, or run_budget.max_draws
-# seeded draws; no fit is rerun) and Eq. 6 on the evaluation session, or, without one, on the
-# participant's held-out identification runs. Table: mean over draws of the cohort median of
-# the participants' mean reduction, with the spread across draws; summary: the n at which each
-# model comes within run_budget.tolerance_pp of its all-runs value.
+# seeded draws; no fit is rerun; OSFA and PP centred without the participant by default,
+# cancellation.centres; PP with the cohort's pooled variance components) and Eq. 6 on the
+# evaluation session, or, without one, on the participant's held-out identification runs.
+# Table: the median over participants of their mean over all subsets, with a bootstrap CI over
+# participants (run_budget.n_bootstrap, confidence), the mean and 10th percentile, and the
+# spread across draws; summary: the n at which each model comes within run_budget.tolerance_pp
+# of its all-runs value.
 RUN_BUDGET_OUTPUTS = [
     "results/{cohort}/cancellation/run_budget.tsv",
     "results/{cohort}/cancellation/run_budget_summary.tsv",
@@ -217,6 +220,8 @@ rule run_budget:
     input:
         validated=validated,
         run_parameters="results/{cohort}/identification/run_parameters.tsv",
+        # PP's pooled variance components (for every n: PP at one run pools too)
+        pp_components="results/{cohort}/identification/pp_components.tsv",
         frf=identification_tables("frf"),
         # the evaluation features, for a cohort with an evaluation session (else none)
         features=lambda wc: (

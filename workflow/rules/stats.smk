@@ -5,9 +5,10 @@
 
 # Between-subject variability (IV.A.3, Table 4). Per participant and condition, the BDFT share
 # sigma^2_u_fd / sigma^2_u is the mean over the identification runs; the SA parameters come from
-# identification/models.tsv; BMI = weight / height^2 [kg/m^2]. Pearson r with a two-sided p and a
-# 95 % Fisher-z confidence interval for every pair of Table 4, and a Holm correction over the
-# table (both conditions). With an evaluation session, also the evaluation-day BDFT against the
+# identification/models.tsv; BMI = weight / height^2 [kg/m^2]. Pearson r with a two-sided p, a
+# 95 % Fisher-z confidence interval and a percentile bootstrap CI over participants
+# (stats.n_bootstrap, seeded by stats.seed) for every pair of Table 4, and a Holm correction
+# over the table (both conditions). With an evaluation session, also the evaluation-day BDFT against the
 # anthropometric measures (Figs. C-2, C-4) and the change of BDFT between the sessions against
 # the days between them (Figs. C-7, C-8, session dates from sub-XX_sessions.tsv).
 rule between_subject_stats:
@@ -43,6 +44,8 @@ rule between_subject_stats:
         conditions=conditions(),
         sessions=config["sessions"],
         alpha=config["stats"]["alpha"],
+        n_bootstrap=config["stats"]["n_bootstrap"],
+        seed=config["stats"]["seed"],
         code=code_digest("../scripts/between_subject_stats.py"),
     script:
         "../scripts/between_subject_stats.py"

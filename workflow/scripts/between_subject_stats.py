@@ -20,6 +20,7 @@ with rule_logging(snakemake) as log:
     between, correlations, change = stats.between_subject_analysis(
         people, sessions, read_tsv(snakemake.input.models), fits, pursuit, p.conditions,
         p.sessions["identification"], p.sessions["evaluation"], p.alpha,
+        n_bootstrap=p.n_bootstrap, seed=p.seed,
     )
     for _, row in correlations[correlations["reason"] != ""].iterrows():
         log.warning("%s %s %s-%s: %s", row["analysis"], row["condition"], row["x"], row["y"],

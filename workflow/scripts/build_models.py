@@ -47,7 +47,11 @@ with rule_logging(snakemake) as log:
                               bound_tolerance=snakemake.params.bound_tolerance,
                               diagnosed=diagnosed,
                               osfa_exclude_diagnosed=snakemake.params.osfa_exclude_diagnosed,
-                              interval_confidence=snakemake.params.interval_confidence)
+                              interval_confidence=snakemake.params.interval_confidence,
+                              pp_target=snakemake.params.pp_target,
+                              pp_change_factors=snakemake.params.pp_change_factors,
+                              n_bootstrap=snakemake.params.n_bootstrap,
+                              seed=snakemake.params.seed)
     for row in diagnosed.itertuples():
         log.warning("%s %s diagnosed (%s): %s", row.participant_id, row.condition, row.checks,
                     "left out of the OSFA" if snakemake.params.osfa_exclude_diagnosed

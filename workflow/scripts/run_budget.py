@@ -37,7 +37,9 @@ with rule_logging(snakemake) as log:
     table = budget.run_budget(fits, lines, p.structure, list(p.conditions), p.evaluation,
                               max_draws=cfg["max_draws"], seed=cfg["seed"], included=included,
                               usable=usable, log=log,
-                              leave_one_out=p.centres == "leave_one_participant_out")
+                              leave_one_out=p.centres == "leave_one_participant_out",
+                              components=pd.read_csv(snakemake.input.pp_components, sep="\t"),
+                              n_bootstrap=cfg["n_bootstrap"], confidence=cfg["confidence"])
     summary = budget.budget_summary(table, cfg["tolerance_pp"])
     table.to_csv(snakemake.output.budget, sep="\t", index=False, float_format="%.10g")
     summary.to_csv(snakemake.output.summary, sep="\t", index=False, float_format="%.10g")
