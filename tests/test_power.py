@@ -61,12 +61,19 @@ def test_osfa_reduction_is_the_cohorts_own_osfa():
             assert got[r, j] == pytest.approx(np.mean(per_run), rel=1e-10)
 
 
-def test_h2_detected_follows_signed_rank():
+def test_h2_detected_follows_the_sign_test():
+    from scipy.stats import binomtest
+
     rng = np.random.default_rng(3)
     d = rng.normal(1.0, 2.0, size=(50, 9))
     got = power.h2_detected(d, 0.05)
-    expected = [stats.signed_rank(x, "greater")["p_value"] < 0.05 for x in d]
+    expected = [binomtest(int((x > 0).sum()), x.size, 0.5, "greater").pvalue < 0.05 for x in d]
     assert got.tolist() == expected
+    # two conditions: Holm over them, as stats.h2_rows
+    rows, overall = power.h2_decisions({"HOR": d, "VER": d}, 0.05)
+    p = np.array([binomtest(int((x > 0).sum()), x.size, 0.5, "greater").pvalue for x in d])
+    assert (rows[:, 0] == "accepted").tolist() == (2 * p < 0.05).tolist()
+    assert ((overall == "accepted") == (2 * p < 0.05)).all()
 
 
 def test_draw_cohorts_distinct_seeded_and_independent_of_the_grid():
@@ -96,14 +103,16 @@ def test_split_runs_first_half_identifies():
 
 def test_large_effect_gives_power_one_but_not_at_n4():
     # noise-free runs identified exactly: SA cancels 100 %, the OSFA of different people less,
-    # so every member is better under SA. The exact one-sided signed-rank p of n all-positive
-    # differences is 2^-n: 0.0625 for n = 4 (never below 0.05), 0.031 for n = 5.
+    # so every member is better under SA. The sign test's p of n all-positive differences is
+    # 2^-n, Holm over the two conditions 2 x 2^-n: 0.125 at n = 4, 0.0625 at n = 5 (never
+    # below 0.05), 0.031 at n = 6.
     pool = constructed_pool(40)
     np.testing.assert_allclose(pool.sa_reduction, 100.0)
-    table = power.power_table({"HOR": pool, "VER": pool}, [4, 5, 8, 12], 200, seed=1, alpha=0.05)
+    table = power.power_table({"HOR": pool, "VER": pool}, [4, 5, 6, 12], 200, seed=1,
+                              alpha=0.05)
     p = table.set_index(["condition", "n_participants"])["power"]
-    assert p[("HOR", 4)] == 0.0
-    for n in (5, 8, 12):
+    assert p[("HOR", 4)] == 0.0 and p[("HOR", 5)] == 0.0
+    for n in (6, 12):
         for c in ("HOR", "VER", "both", "both_none_worse"):
             assert p[(c, n)] == 1.0
 
@@ -118,20 +127,37 @@ def test_identical_participants_give_no_detection():
 
 
 def test_null_differences_are_detected_at_about_alpha():
-    # symmetric differences with median 0: the one-sided test's false-positive rate is alpha
+    # differences with median 0: the sign test's false-positive rate is P(X >= 15 | 20, 1/2)
+    # = 0.0207, the largest binomial tail at most alpha (the exact test is conservative)
+    from scipy.stats import binom
+
     rng = np.random.default_rng(7)
     hits = power.h2_detected(rng.standard_normal((2000, 20)), 0.05)
     low, high = power.proportion_ci(int(hits.sum()), hits.size, confidence=0.999)
-    assert low <= 0.05 <= high
+    assert low <= binom.sf(14, 20, 0.5) <= high and high < 0.05
 
 
 def test_power_grows_with_n_for_a_moderate_effect():
     pool = constructed_pool(150, spread=0.3, noise=0.3, sa_error=0.1, seed=11)
     table = power.power_table({"HOR": pool}, [5, 8, 12, 20, 30], 300, seed=2, alpha=0.05)
     p = table[table["condition"] == "HOR"].sort_values("n_participants")["power"].to_numpy()
-    assert 0.05 < p[0] < 0.9 and p[-1] > 0.9, p  # a moderate effect, not a trivial one
+    # a moderate effect, not a trivial one (measured 0.16 at N = 5, 0.82 at N = 30); the sign
+    # test's discreteness lets power dip a little between some N (8 -> 12: 0.31 -> 0.27)
+    assert 0.05 < p[0] < 0.9 and p[-1] > 0.75, p
     assert np.all(np.diff(p) > -0.05), p
     assert (table["ci_low"] <= table["power"]).all() and (table["power"] <= table["ci_high"]).all()
+
+
+def test_power_ci_resamples_the_pool():
+    """With pool_resamples the CI is the spread of the power over bootstrap pools: it brackets
+    the power, is seeded, and is at least as wide as the Monte-Carlo binomial CI here."""
+    pool = constructed_pool(60, spread=0.3, noise=0.3, sa_error=0.1, seed=11)
+    table = power.power_table({"HOR": pool}, [12], 200, seed=2, alpha=0.05, pool_resamples=30)
+    row = table[table["condition"] == "HOR"].iloc[0]
+    assert row["ci_low"] <= row["power"] <= row["ci_high"] and row["pool_resamples"] == 30
+    assert row["ci_high"] - row["ci_low"] >= row["mc_ci_high"] - row["mc_ci_low"]
+    again = power.power_table({"HOR": pool}, [12], 200, seed=2, alpha=0.05, pool_resamples=30)
+    pd.testing.assert_frame_equal(table, again)
 
 
 def test_combined_rows_are_bounded_by_the_conditions_and_deterministic():
@@ -172,7 +198,7 @@ def test_simulator_config_of_the_pool():
                                   "evaluation": "split", "options": {"population": {"between_scale": 2}}})
     assert sim["n_participants"] == 50 and sim["evaluation_session"] is False
     assert sim["options"]["parameter_source"] == "population"
-    assert sim["options"]["session2"] == {"gain_change_override": {}}
+    assert "session2" not in sim["options"]  # the design's heavy tail (its override) is kept
     assert sim["options"]["population"] == {"between_scale": 2}
 
 

@@ -3,8 +3,9 @@
 Planning stage (docs/planning.md, rules in workflow/rules/planning.smk). The question: for a
 design, how likely is a study of N participants to detect that individualised subject-average
 (SA) models cancel more biodynamic feedthrough than the one-size-fits-all (OSFA) model, with the
-test the pipeline uses (:func:`bdft.stats.h2_rows`: per condition a paired one-sided Wilcoxon
-signed-rank test of the per-participant mean Eq. 6 reductions, SA - OSFA, at ``alpha``)?
+test the pipeline uses (:func:`bdft.stats.h2_rows`: per condition a paired one-sided sign test
+of the per-participant mean Eq. 6 reductions, SA - OSFA, Holm over the conditions, at
+``alpha``)?
 
 Method (pool resampling):
 
@@ -21,15 +22,16 @@ Method (pool resampling):
    member's SA and OSFA reduction is Eq. 6 in the frequency domain (exact continuous model at the
    disturbance lines, as ``cancellation/pursuit.tsv``), averaged over the member's evaluation
    runs (:func:`bdft.stats.pursuit_means`).
-3. H2 is decided per cohort and condition with :func:`bdft.stats.signed_rank` (alternative
-   "greater", detected iff tested and p < alpha, the per-condition rule of
-   :func:`bdft.stats.h2_rows`). Power is the fraction of cohorts with a detection, with a
-   binomial CI (:func:`statsmodels.stats.proportion.proportion_confint`).
+3. H2 is decided per cohort by the rule of :func:`bdft.stats.h2_rows` (:func:`h2_decisions`:
+   the sign tests of :mod:`bdft.decisions`, Holm over the conditions). Power is the fraction
+   of cohorts with the condition (or the hypothesis) accepted. Its CI resamples the pool too
+   (``pool_resamples`` bootstrap pools); the binomial CI of the Monte-Carlo error alone
+   (:func:`statsmodels.stats.proportion.proportion_confint`) is kept beside it.
 
-Approximation: the cohorts are drawn without replacement from one finite pool, so cohorts of the
-same N share members and the CI covers only the Monte-Carlo error given the pool, not the
-pool's own sampling error. With P >> N the overlap between two cohorts is small (expected
-N^2/P members); power at N close to P would be biased towards the pool's own verdict.
+The pool's members' fits are classified and failed fits left out of their SA, as in
+build_models; the design's heavy tail (the session-2 gain-change override) is kept. Cohorts of
+the same N share members (expected overlap N^2/P); power at N close to P would be biased
+towards the pool's own verdict.
 """
 
 from __future__ import annotations
@@ -47,10 +49,10 @@ the identification session (first runs of each condition identify, the rest eval
 
 BASE_SIMULATOR_OPTIONS = {
     "parameter_source": "population",
-    # the sub-18 override of the default design is one thesis participant, not a population trait
-    "session2": {"gain_change_override": {}},
 }
-"""Simulator options of every pool, under the power block's ``options``."""
+"""Simulator options of every pool, under the power block's ``options``. The design's
+session-2 gain-change override (the heavy tail of the thesis' sub-18) is kept (issue 25): a
+pool without its tail overstates the power of the test the cohort is decided by."""
 
 BOTH = "both"
 """Row of :func:`power_table`: H2 detected in every condition (same cohorts)."""
@@ -59,8 +61,9 @@ BOTH_NONE_WORSE = "both_none_worse"
 condition: the full "accepted" of :func:`bdft.stats.h2_rows`."""
 
 POWER_COLUMNS = ["design", "evaluation", "condition", "n_participants", "n_cohorts",
-                 "n_detected", "power", "ci_low", "ci_high", "alpha", "ci_method", "pool_size",
-                 "median_difference_pp", "mean_fraction_worse"]
+                 "n_detected", "power", "ci_low", "ci_high", "mc_ci_low", "mc_ci_high",
+                 "pool_resamples", "alpha", "ci_method", "pool_size", "median_difference_pp",
+                 "mean_fraction_worse"]
 LINE_COLUMNS = ["participant_id", "session", "run", "condition", "k", "omega", "U_re", "U_im",
                 "A_re", "A_im"]
 
@@ -174,6 +177,10 @@ def pool_participant(participant_dir, participant_id: str, config: Mapping, eval
         lines = _lines_from_frf(frf_eval)
     _, fits = identification.identify_participant(runs, ident, log=log)
     names = models.STRUCTURES[ident.fit.structure]
+    # failed fits classified and kept out of the average, as build_models does (issue 25)
+    averaging = config.get("averaging", {})
+    fits = models.classify_fits(fits, names, float(averaging.get("low_vaf_pct", 70.0)),
+                                bool(averaging.get("include_failed", False)))
     sa = models.subject_average(fits, names)
     if evaluation == "session":
         step = config.get("step", {})
@@ -322,14 +329,29 @@ def draw_cohorts(pool_size: int, n: int, n_cohorts: int, seed: int) -> np.ndarra
 
 
 def h2_detected(differences: np.ndarray, alpha: float) -> np.ndarray:
-    """(R,) bool: H2 detected in each cohort (row of SA - OSFA ``differences``) by the
-    per-condition rule of :func:`bdft.stats.h2_rows`: :func:`bdft.stats.signed_rank` with
-    alternative "greater" tested (n >= 3, not all zero) and p < alpha."""
-    out = np.zeros(len(differences), dtype=bool)
-    for r, d in enumerate(np.asarray(differences, dtype=float)):
-        test = stats.signed_rank(d, "greater")
-        out[r] = not test["reason"] and test["p_value"] < alpha
-    return out
+    """(R,) bool: H2 accepted in each cohort (row of SA - OSFA ``differences``) of one
+    condition alone: the sign test of median > 0 at ``alpha`` (:func:`bdft.decisions.h2_row_p`;
+    with several conditions :func:`h2_decisions` adds Holm)."""
+    from bdft import decisions
+
+    d = np.asarray(differences, dtype=float)[..., None]
+    n = np.sum(np.isfinite(d), axis=-2)[..., 0]
+    p = decisions.sign_test_p(d, 0.0, "greater")[..., 0]
+    return (n >= stats.MIN_N_TEST) & (p < alpha)
+
+
+def h2_decisions(differences: Mapping[str, np.ndarray], alpha: float,
+                 margin_pp: float = stats.H2_MARGIN_PP) -> tuple[np.ndarray, np.ndarray]:
+    """H2 decided per cohort as the cohort is (:func:`bdft.stats.h2_rows`): the sign tests of
+    :func:`bdft.decisions.h2_row_p` on each condition's SA - OSFA ``differences`` (R, N), Holm
+    over the conditions. Returns (row outcomes (R, conditions), outcome (R,))."""
+    from bdft import decisions
+
+    d = np.stack([np.asarray(v, dtype=float) for v in differences.values()], axis=-1)
+    n = np.sum(np.isfinite(d), axis=-2)
+    _, _, rows, overall = decisions.decide(*decisions.h2_row_p(d, margin_pp), alpha,
+                                           min_n=stats.MIN_N_TEST, n=n)
+    return rows, overall
 
 
 def proportion_ci(count: int, nobs: int, confidence: float = 0.95, method: str = "wilson"):
@@ -344,13 +366,31 @@ def proportion_ci(count: int, nobs: int, confidence: float = 0.95, method: str =
     return low, high
 
 
+def _detections(pools, conditions, members, alpha, margin_pp):
+    """Per condition the cohorts' acceptance (Holm over the conditions), every condition's
+    (the hypothesis accepted), the members worse under SA and the cohorts' median difference."""
+    diffs = {c: pools[c].differences(members) for c in conditions}
+    rows, overall = h2_decisions(diffs, alpha, margin_pp)
+    detected = {c: rows[:, j] == "accepted" for j, c in enumerate(conditions)}
+    worse = {c: diffs[c] < 0 for c in conditions}
+    medians = {c: np.median(diffs[c], axis=1) for c in conditions}
+    return detected, overall == "accepted", worse, medians
+
+
 def power_table(pools: Mapping[str, Pool], n_grid: Sequence[int], n_cohorts: int, seed: int,
                 alpha: float, design: str = "", evaluation: str = "session",
-                ci_method: str = "wilson", log=None) -> pd.DataFrame:
-    """Power of H2 per N and condition, plus the rows ``both`` (detected in every condition)
+                ci_method: str = "wilson", log=None, margin_pp: float = stats.H2_MARGIN_PP,
+                pool_resamples: int = 0) -> pd.DataFrame:
+    """Power of H2 per N and condition, plus the rows ``both`` (H2 accepted: every condition)
     and ``both_none_worse`` (and no member worse under SA in any condition).
 
-    The same cohorts (member indices) serve every condition. Columns :data:`POWER_COLUMNS`;
+    H2 is decided per cohort by the rule the cohort is decided by (:func:`h2_decisions`: sign
+    tests, Holm over the conditions, ``margin_pp``). The same cohorts (member indices) serve
+    every condition. ``mc_ci_low``/``mc_ci_high``: the binomial (``ci_method``) CI of the
+    Monte-Carlo error given the pool. ``ci_low``/``ci_high``: with ``pool_resamples`` > 0 the
+    percentile interval of the power over that many bootstrap pools (the pool's members
+    resampled with replacement, new cohorts drawn from each: the pool's own sampling error
+    too; issue 25), else the binomial CI. Columns :data:`POWER_COLUMNS`;
     ``median_difference_pp``: median over cohorts of the cohort's median SA - OSFA difference;
     ``mean_fraction_worse``: mean over cohorts of the fraction of members worse under SA
     (for the combined rows, worse in any condition).
@@ -360,14 +400,21 @@ def power_table(pools: Mapping[str, Pool], n_grid: Sequence[int], n_cohorts: int
     rows = []
     for n in sorted({int(x) for x in n_grid}):
         members = draw_cohorts(pool_size, n, n_cohorts, seed)
-        detected, worse, medians = {}, {}, {}
-        for c in conditions:
-            d = pools[c].differences(members)
-            detected[c] = h2_detected(d, alpha)
-            worse[c] = d < 0
-            medians[c] = np.median(d, axis=1)
+        detected, all_detected, worse, medians = _detections(pools, conditions, members, alpha,
+                                                             margin_pp)
         any_worse = np.any([worse[c] for c in conditions], axis=0)  # (R, N)
-        all_detected = np.all([detected[c] for c in conditions], axis=0)
+        resampled = {c: [] for c in [*conditions, BOTH, BOTH_NONE_WORSE]}
+        rng = np.random.default_rng([int(seed), int(n), 25])
+        for _ in range(int(pool_resamples)):
+            boot = rng.integers(0, pool_size, pool_size)
+            # distinct pool slots; a member resampled twice may sit twice in a cohort
+            m = boot[draw_cohorts(pool_size, n, n_cohorts, int(rng.integers(2**31)))]
+            det_b, all_b, worse_b, _ = _detections(pools, conditions, m, alpha, margin_pp)
+            for c in conditions:
+                resampled[c].append(det_b[c].mean())
+            resampled[BOTH].append(all_b.mean())
+            none = ~np.any([worse_b[c] for c in conditions], axis=0).any(axis=1)
+            resampled[BOTH_NONE_WORSE].append((all_b & none).mean())
         outcomes = {c: (detected[c], float(np.median(medians[c])), float(worse[c].mean()))
                     for c in conditions}
         mean_median = float(np.median(np.mean([medians[c] for c in conditions], axis=0)))
@@ -376,11 +423,16 @@ def power_table(pools: Mapping[str, Pool], n_grid: Sequence[int], n_cohorts: int
                                      float(any_worse.mean()))
         for c, (hit, med, frac) in outcomes.items():
             k = int(hit.sum())
-            low, high = proportion_ci(k, len(hit), method=ci_method)
+            mc_low, mc_high = proportion_ci(k, len(hit), method=ci_method)
+            low, high = ((float(np.percentile(resampled[c], 2.5)),
+                          float(np.percentile(resampled[c], 97.5)))
+                         if pool_resamples else (mc_low, mc_high))
             rows.append({"design": design, "evaluation": evaluation, "condition": c,
                          "n_participants": n, "n_cohorts": len(hit), "n_detected": k,
-                         "power": k / len(hit), "ci_low": low, "ci_high": high, "alpha": alpha,
-                         "ci_method": ci_method, "pool_size": pool_size,
+                         "power": k / len(hit), "ci_low": min(low, k / len(hit)),
+                         "ci_high": max(high, k / len(hit)), "mc_ci_low": mc_low,
+                         "mc_ci_high": mc_high, "pool_resamples": int(pool_resamples),
+                         "alpha": alpha, "ci_method": ci_method, "pool_size": pool_size,
                          "median_difference_pp": med, "mean_fraction_worse": frac})
         if log is not None:
             log.info("N = %d: %s", n, ", ".join(f"{c} {outcomes[c][0].mean():.3f}" for c in outcomes))
@@ -392,13 +444,16 @@ def power_table(pools: Mapping[str, Pool], n_grid: Sequence[int], n_cohorts: int
 
 def pool_summary(pools: Mapping[str, Pool], alpha: float) -> pd.DataFrame:
     """The whole pool as one cohort (its own OSFA): per condition the median SA and OSFA
-    reductions, the median SA - OSFA difference, the fraction worse under SA and the H2 test."""
+    reductions, the median SA - OSFA difference, the fraction worse under SA and the H2 sign
+    test's p (median > 0)."""
+    from bdft import decisions
+
     rows = []
     for c, pool in pools.items():
         everyone = np.arange(len(pool.ids))[None, :]
         osfa = pool.osfa_reduction(everyone)[0]
         d = pool.sa_reduction - osfa
-        test = stats.signed_rank(d, "greater")
+        test = {"p_value": float(decisions.sign_test_p(d[:, None], 0.0, "greater")[0])}
         rows.append({"condition": c, "n_participants": len(pool.ids),
                      "median_sa_reduction_pct": float(np.median(pool.sa_reduction)),
                      "median_osfa_reduction_pct": float(np.median(osfa)),
@@ -573,15 +628,18 @@ def runs_power_table(pools: Mapping[str, RunPool], n_grid: Sequence[int],
                      runs_grid: Sequence[int], n_cohorts: int, seed: int, alpha: float,
                      model_names: Sequence[str] = POWER_MODELS, design: str = "",
                      evaluation: str = "session", ci_method: str = "wilson",
-                     log=None) -> pd.DataFrame:
+                     log=None, margin_pp: float = stats.H2_MARGIN_PP,
+                     leave_one_out: bool = True) -> pd.DataFrame:
     """Power of "model beats OSFA" (model SA or PP) per N participants, n identification runs
     and condition, plus the row ``both`` (detected in every condition).
 
     For each N the cohorts of :func:`draw_cohorts` (the same for every n and condition); for
     each n every member's model is rebuilt from n random runs (:func:`draw_run_subsets`,
     seeded by (seed, N, n, condition)): SA(n), the cohort's OSFA(n) and PP(n) of
-    :func:`bdft.budget.subset_models` (method-of-moments shrinkage within the cohort); Eq. 6 on
-    the member's evaluation runs; the test of :func:`signed_rank_detected` on model - OSFA.
+    :func:`bdft.budget.subset_models` (method-of-moments shrinkage within the cohort; OSFA and
+    PP centred without the member, ``leave_one_out``, as the cancellation); Eq. 6 on the
+    member's evaluation runs; H2's rule on model - OSFA (:func:`h2_decisions`, Holm over the
+    conditions; ``both``: the hypothesis accepted).
     Columns :data:`RUNS_POWER_COLUMNS`.
     """
     from bdft import budget
@@ -594,11 +652,13 @@ def runs_power_table(pools: Mapping[str, RunPool], n_grid: Sequence[int],
         for n_runs in sorted({int(x) for x in runs_grid}):
             detected: dict[str, dict[str, np.ndarray]] = {m: {} for m in model_names}
             medians: dict[str, dict[str, np.ndarray]] = {m: {} for m in model_names}
+            diffs: dict[str, dict[str, np.ndarray]] = {}
             for ci, c in enumerate(conditions):
                 pool = pools[c]
                 theta = pool.theta[members]  # (R, N, Rmax, P)
                 chosen = draw_run_subsets(pool.runs[members], n_runs, [seed, n, n_runs, ci])
-                built = budget.subset_models(theta, chosen, pool.structure, pool.usable[members])
+                built = budget.subset_models(theta, chosen, pool.structure, pool.usable[members],
+                                             leave_one_out)
                 red = {}
                 for level in {*model_names, "OSFA"}:
                     X = built[level].reshape(-1, theta.shape[-1])
@@ -608,12 +668,18 @@ def runs_power_table(pools: Mapping[str, RunPool], n_grid: Sequence[int],
                                             axis=-1)
                 for m in model_names:
                     d = red[m] - red["OSFA"]
-                    detected[m][c] = signed_rank_detected(d, alpha)
+                    diffs.setdefault(m, {})[c] = d
                     medians[m][c] = np.median(d, axis=1)
+            accepted = {}
+            for m in model_names:
+                rows_m, overall = h2_decisions(diffs[m], alpha, margin_pp)
+                accepted[m] = overall == "accepted"
+                for j, c in enumerate(conditions):
+                    detected[m][c] = rows_m[:, j] == "accepted"
             for m in model_names:
                 outcomes = {c: (detected[m][c], float(np.median(medians[m][c])))
                             for c in conditions}
-                outcomes[BOTH] = (np.all([detected[m][c] for c in conditions], axis=0),
+                outcomes[BOTH] = (accepted[m],
                                   float(np.median(np.mean([medians[m][c] for c in conditions],
                                                           axis=0))))
                 for c, (hit, med) in outcomes.items():

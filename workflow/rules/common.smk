@@ -436,6 +436,8 @@ def participant_analysis_settings():
     (bdft.power.pool_participant) takes it: validation, identification and step settings."""
     return {
         **identification_settings(),
+        # which fits enter the pool members' SA (their failed fits are left out)
+        "averaging": averaging_settings(),
         "qc": config["qc"],
         "sessions": config["sessions"],
         "step": step_timing(),

@@ -127,6 +127,7 @@ rule power_analysis:
         conditions=list(config["conditions"]),
         structure=config["model"]["structure"],
         alpha=config["stats"]["alpha"],
+        h2_margin_pp=config["hypotheses"]["h2_margin_pp"],
         bounds=config["model"]["structures"][config["model"]["structure"]],
         bound_tolerance=config["fit"]["bound_tolerance"],
         code=code_digest("../scripts/power_analysis.py"),

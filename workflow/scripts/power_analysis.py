@@ -18,7 +18,8 @@ with rule_logging(snakemake) as log:
     table = power.power_table(
         pools, block["n_participants"], block["n_cohorts"], block["seed"], snakemake.params.alpha,
         design=block["design"], evaluation=block["evaluation"], ci_method=block["ci_method"],
-        log=log)
+        log=log, margin_pp=snakemake.params.h2_margin_pp,
+        pool_resamples=block["pool_resamples"])
     log.info("power table in %.1f s", time.perf_counter() - started)
     io.write_tsv(table, snakemake.output.power)
     io.write_tsv(power.pool_summary(pools, snakemake.params.alpha), snakemake.output.pool_summary)
@@ -35,7 +36,8 @@ with rule_logging(snakemake) as log:
     runs_table = power.runs_power_table(
         run_pools, block["n_participants"], runs_grid, block["n_cohorts"], block["seed"],
         snakemake.params.alpha, model_names=block["models"], design=block["design"],
-        evaluation=block["evaluation"], ci_method=block["ci_method"], log=log)
+        evaluation=block["evaluation"], ci_method=block["ci_method"], log=log,
+        margin_pp=snakemake.params.h2_margin_pp)
     log.info("power table by runs in %.1f s", time.perf_counter() - started)
     io.write_tsv(runs_table, snakemake.output.power_runs)
     power.plot_runs_power(runs_table, snakemake.output.runs_figure, target=block["target_power"])
