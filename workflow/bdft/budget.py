@@ -374,8 +374,8 @@ def budget_figure(table: pd.DataFrame, summary: pd.DataFrame, title: str = ""):
         fig.text(0.01, 0.005, f"Held out: a participant's runs not fitted, {R - 1} at n = 1 down "
                  f"to 1 at n = {R - 1}; the evaluation set changes with n, so OSFA's curve moves "
                  "too.", fontsize=7.5, color="0.35", va="bottom")
-    fig.suptitle(title or "Identification-run budget: line = median over participants (each "
-                 "the mean over all subsets of n runs), band = 95 % CI over participants, star = "
-                 "first n within tolerance of all runs", fontsize=9)
+    fig.suptitle(title or "Identification-run budget. Line: median over participants of their "
+                 "mean over every subset of n runs;\nband: 95 % bootstrap CI over participants; "
+                 "star: first n within tolerance of all runs", fontsize=9)
     fig.tight_layout(rect=(0, 0.04 if ev == "held_out" else 0, 1, 1))
     return fig

@@ -929,18 +929,17 @@ def change_factor_by_cv(fits: pd.DataFrame, frf: pd.DataFrame, structure: str,
     counts = np.array([p[1] for p in parts], float)[:, None]
     omega = parts[0][2][0]["omega"].to_numpy(float)
     sb, sw = np.asarray(between, float)[None, :], np.asarray(within, float)[None, :]
-    scores = []
-    for factor in factors:
-        lam = pp_weights(counts, sb, sw, float(factor) * sb)
-        theta = pp_estimate(sa, lam, leave_one_out=True)
-        H = batch_response(structure, theta, omega, jac=False)[0]  # (N, K)
-        per_pid = []
-        for i, (_, _, lines) in enumerate(parts):
-            U = np.stack([f["U_re"].to_numpy() + 1j * f["U_im"].to_numpy() for f in lines])
-            A = np.stack([f["A_re"].to_numpy() + 1j * f["A_im"].to_numpy() for f in lines])
-            per_pid.append(float(np.mean(_eq6(U, A, H[i][None, :]))))
-        scores.append({"factor": float(factor), "score_pct": float(np.mean(per_pid))})
-    table = pd.DataFrame(scores, columns=columns)
+    spectra = [(np.stack([f["U_re"].to_numpy() + 1j * f["U_im"].to_numpy() for f in lines]),
+                np.stack([f["A_re"].to_numpy() + 1j * f["A_im"].to_numpy() for f in lines]))
+               for _, _, lines in parts]
+    fs = np.asarray(list(factors), float)
+    lam = pp_weights(counts[None], sb[None], sw[None], fs[:, None, None] * sb[None])
+    theta = pp_estimate(np.broadcast_to(sa, lam.shape), lam, leave_one_out=True)  # (F, N, P)
+    H = batch_response(structure, theta.reshape(-1, sa.shape[1]), omega, jac=False)[0]
+    H = H.reshape(fs.size, len(parts), omega.size)
+    per_pid = np.stack([np.mean(_eq6(U[None], A[None], H[:, i, None, :]), axis=-1)
+                        for i, (U, A) in enumerate(spectra)], axis=1)  # (F, N)
+    table = pd.DataFrame({"factor": fs, "score_pct": per_pid.mean(axis=1)}, columns=columns)
     best = float(table.loc[table["score_pct"].idxmax(), "factor"])
     return best, table
 

@@ -107,11 +107,13 @@ def section_pooling(ctx: ReportContext) -> Section:
                               for r in g.itertuples())
             bits.append(f"{cond} within {g['tolerance_pp'].iloc[0]:g} pp of all runs: {reach}")
     if budget is not None and not budget.empty:
-        parts.append(details("cancellation/run_budget.tsv: every n (mean over draws of the "
-                             "cohort median, spread across draws)",
+        parts.append(details("cancellation/run_budget.tsv: every n (median over participants "
+                             "of their mean over every subset of n runs, 95 % bootstrap CI over "
+                             "participants; mean, 10th percentile; spread across draws)",
                              table_block(budget, max_rows=120, decimals={
-                                 "reduction_pct": 2, "sd_across_draws_pp": 2, "q05_pct": 2,
-                                 "q95_pct": 2})))
+                                 c: 2 for c in ("reduction_pct", "ci_low_pct", "ci_high_pct",
+                                                "mean_pct", "q10_pct", "sd_across_draws_pp",
+                                                "q05_pct", "q95_pct")})))
     verdict = "; ".join(bits) if bits else "no PP models in this cohort's tables"
     if not bits:
         kind = "bad"
