@@ -359,10 +359,10 @@ def test_the_withdrawn_h3_threshold_is_a_setting():
                                        large_pct=50.0)
     high, _ = stats.evaluate_hypotheses(pursuit, steps, ["HOR", "VER"], n_bootstrap=200,
                                         large_pct=70.0)
-    # a 60 % median is "large" at 50 %, not at 70 %: only the withdrawn rule's column changes
-    assert row(high, "H3", "HOR", "SA")["verdict_previous_rule"] == "rejected"
-    assert row(low, "H3", "HOR", "SA")["verdict_previous_rule"] != "rejected"
+    # issue 25: verdict_previous_rule is the round-one rule, which the threshold of the
+    # withdrawn (round-zero) rule does not reach; the setting stays valid and changes nothing
     pd.testing.assert_series_equal(low["verdict"], high["verdict"])
+    pd.testing.assert_series_equal(low["verdict_previous_rule"], high["verdict_previous_rule"])
 
 
 # --------------------------------------------------------------------------------------------

@@ -181,7 +181,7 @@ def scorecard_rows(ctx: ReportContext) -> list[dict]:
     # H1-H3
     hyp = ctx.table("stats/hypotheses")
     thesis_v = thesis_verdicts(ctx.paper.get("hypotheses_verdicts"))
-    statements = {"H1": "pursuit cancellation up to 88 %",  # the thesis' words
+    statements = {"H1": "pursuit cancellation up to 88 %",
                   "H2": "individual (SA) models cancel better than OSFA",
                   "H3": "cancellation ineffective in the step task"}
     for h, text in statements.items():
@@ -409,8 +409,8 @@ def _hypothesis_statements(settings: dict | None) -> dict[str, str]:
     expected = float(s.get("h1_expected_reduction_pct", 88.0))
     margin = float(s.get("h1_margin_pp", 4.0))
     return {
-        "H1": f"H1: the pursuit cancellation reaches {expected:g} % (median shown above "
-              f"{expected - margin:g} %)",
+        "H1": f"H1: the pursuit cancellation reaches {expected:g} % (one-sided lower bound of "
+              f"the median ≥ {expected - margin:g} %)",
         "H2": "H2: individual (SA) models cancel better than the one-size-fits-all (OSFA) model",
         "H3": "H3: the cancellation is ineffective in the step task, compared with the "
               "pursuit task",

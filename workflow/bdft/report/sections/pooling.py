@@ -31,11 +31,14 @@ def section_pooling(ctx: ReportContext) -> Section:
         parts.append(h3("Variance components of the PP models (pooling scale: log G, log ω, "
                         "log ζ, τ)"))
         parts.append(table_block(
-            comp, ["condition", "parameter", "scale", "method", "between_var", "within_var",
-                   "n_participants", "n_runs", "n_runs_left_out", "reason"],
-            decimals={"between_var": 5, "within_var": 5},
+            comp, [c for c in ("condition", "parameter", "scale", "method", "between_var",
+                               "within_var", "change_var", "change_factor", "n_participants",
+                               "n_runs", "n_runs_left_out", "reason") if c in comp.columns],
+            decimals={"between_var": 5, "within_var": 5, "change_var": 5, "change_factor": 1},
             headers={"between_var": "between-participant variance",
-                     "within_var": "within-participant variance"},
+                     "within_var": "within-participant variance",
+                     "change_var": "session-change variance",
+                     "change_factor": "change factor f (CV)"},
             caption=prose("pooling", "components_caption")))
     else:
         kind = "bad"
