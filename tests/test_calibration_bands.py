@@ -34,7 +34,10 @@ TABLES = {
 KNOWN_OUTSIDE: dict[tuple[str, str, str], str] = {
     ("fig11_vaf_iqr", "HOR", "OSFA"): "8.3 %: noise-free truth gives 8.4 %, expected 8.1 +- 0.8 %",
     ("fig11_vaf_iqr", "VER", "OSFA"): "10.4 %: unreachable with Appendix B (noise-free 9.1-9.5 %)",
-    ("verdict", "H2", "both"): "accepted (HOR p = 0.041) under issue 13's rules, not tuned",
+    ("verdict", "H1", "both"): "partially accepted under issue 25's three-outcome rule (OSFA "
+                               "rows inconclusive: 13 of 18 above 84 %, Holm p = 0.096), not tuned",
+    ("verdict", "H2", "both"): "inconclusive under issue 25's sign tests (HOR p = 0.24, VER "
+                               "p = 0.048, Holm 0.096), not tuned",
 }
 
 

@@ -25,15 +25,23 @@ def test_sign_test_p_exact_binomial_tails_and_ties_dropped():
         decisions.sign_test_p(x, 0.0, "two-sided")
 
 
-def test_holm_adjust_by_hand_and_against_statsmodels():
-    from statsmodels.stats.multitest import multipletests
+def _holm_loop(p):
+    """Holm (1979) step-down, one family, the textbook loop."""
+    order = np.argsort(p)
+    out, running = np.empty(len(p)), 0.0
+    for j, i in enumerate(order):
+        running = max(running, min(1.0, (len(p) - j) * p[i]))
+        out[i] = running
+    return out
 
+
+def test_holm_adjust_by_hand_and_against_the_step_down_loop():
     assert decisions.holm_adjust([0.01, 0.04, 0.03]).tolist() == pytest.approx([0.03, 0.06, 0.06])
     out = decisions.holm_adjust([0.01, np.nan, 0.04])
     assert out[0] == pytest.approx(0.02) and np.isnan(out[1]) and out[2] == pytest.approx(0.04)
     rng = np.random.default_rng(0)
     p = rng.uniform(0, 0.2, size=(50, 4))
-    expected = np.array([multipletests(r, method="holm")[1] for r in p])
+    expected = np.array([_holm_loop(r) for r in p])
     assert np.allclose(decisions.holm_adjust(p), expected)
 
 

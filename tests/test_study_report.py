@@ -327,10 +327,13 @@ def test_the_hypotheses_section_defaults_are_the_thesis_values():
     defaults = config_of(THESIS_SIM)["hypotheses"]
     assert defaults == {"h1_expected_reduction_pct": 88.0, "h1_margin_pp": stats.H1_MARGIN_PP,
                         "h2b_margin_pp": stats.H2B_MARGIN_PP,
+                        "h2_margin_pp": stats.H2_MARGIN_PP, "h3_margin_pp": stats.H3_MARGIN_PP,
+                        "margin_sensitivity_pp": list(stats.SENSITIVITY_MARGINS_PP),
+                        "decision_cohorts": 2000,
                         "h3_large_reduction_pct": stats.PURSUIT_LARGE_REDUCTION_PCT,
                         "min_participants": stats.MIN_N_TEST}
-    assert (stats.H1_MARGIN_PP, stats.H2B_MARGIN_PP, stats.PURSUIT_LARGE_REDUCTION_PCT,
-            stats.MIN_N_TEST) == (4.0, 2.0, 50.0, 3)
+    assert (stats.H1_MARGIN_PP, stats.H2B_MARGIN_PP, stats.H2_MARGIN_PP, stats.H3_MARGIN_PP,
+            stats.PURSUIT_LARGE_REDUCTION_PCT, stats.MIN_N_TEST) == (4.0, 2.0, 4.0, 4.0, 50.0, 3)
     assert not {"h1_expected_reduction_pct", "h1_margin_pp", "h2b_margin_pp"} & set(
         config_of(THESIS_SIM)["stats"])
 
