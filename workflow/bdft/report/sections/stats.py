@@ -65,16 +65,19 @@ def section_between_subject(ctx: ReportContext) -> Section:
         table4 = corr[corr["analysis"] == "table4"] if "analysis" in corr.columns else corr
         others = corr[corr["analysis"] != "table4"] if "analysis" in corr.columns else None
         table4 = table4_compare(table4, ctx.paper.get("table4_correlations"))
-        cols = ["condition", "x", "y", "n", "r", "ci_low", "ci_high", "p_value", "p_holm",
-                "thesis r (Table 4)", "reason"]
+        cols = ["condition", "x", "y", "n", "r", "ci_low", "ci_high", "boot_ci_low",
+                "boot_ci_high", "p_value", "p_holm", "thesis r (Table 4)", "reason"]
         cols = [c for c in cols if c in table4.columns
                 and not (c == "reason" and table4[c].isna().all())]
         shown = readable_variables(table4[cols])
         key = table4["x"].astype(str).eq("bdft_identification_pct").to_numpy()
         table_args = dict(paper_columns=["thesis r (Table 4)"], max_rows=120,
                           headers={"x": "row variable", "y": "column variable",
-                                   "ci_low": "r CI low", "ci_high": "r CI high"},
-                          decimals={"ci_low": 2, "ci_high": 2})
+                                   "ci_low": "r CI low", "ci_high": "r CI high",
+                                   "boot_ci_low": "r bootstrap CI low",
+                                   "boot_ci_high": "r bootstrap CI high"},
+                          decimals={"ci_low": 2, "ci_high": 2, "boot_ci_low": 2,
+                                    "boot_ci_high": 2})
         parts.append(h3("Pearson correlations (Table 4), identification session: "
                         "BDFT share vs the SA parameters"))
         parts.append(table_block(
