@@ -140,15 +140,20 @@ def test_run_budget(run_rule):
         assert sorted(d["n_runs"].unique()) == list(range(1, runs + 1))
         # with all runs there is one draw, and SA and OSFA are the models of models.tsv: the
         # budget's value is pursuit.tsv's median of participant means (same Eq. 6, 1e-6 pp)
-        for model in ("SA", "OSFA"):
+        # (OSFA and PP with the participant left out, as the cancellation; PP with the cohort's
+        # pooled components of pp_components.tsv, as models.tsv)
+        for model in ("SA", "OSFA", "PP"):
             last = d[(d["model"] == model) & (d["n_runs"] == runs)].iloc[0]
             assert last["n_draws"] == 1 and last["sd_across_draws_pp"] == 0
             means = pursuit[(pursuit["condition"] == cond) & (pursuit["model"] == model)] \
                 .groupby("participant_id")["reduction_pct"].mean()
             assert abs(last["reduction_pct"] - float(np.median(means))) < 1e-6
-        # n = 1: PP has no replicate to pool and is SA
+        # n = 1: no replicate in a draw, but PP pools with the cohort's pooled within variance:
+        # PP(1) is not SA(1)
         first = d[d["n_runs"] == 1].set_index("model")["reduction_pct"]
-        assert abs(first["PP"] - first["SA"]) < 1e-9
+        assert abs(first["PP"] - first["SA"]) > 1e-6
+        assert (d["ci_low_pct"] <= d["reduction_pct"]).all()
+        assert (d["reduction_pct"] <= d["ci_high_pct"]).all()
     summary = read(workdir, "run_budget_summary.tsv")
     assert len(summary) == 3 * len(CONDITIONS)
     assert (summary["n_runs_within_tolerance"] <= summary["n_runs_all"]).all()
