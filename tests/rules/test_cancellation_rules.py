@@ -67,9 +67,10 @@ def test_cancel_evaluation_pursuit(run_rule):
         c = conditions[row["condition"]]
         U = np.fft.rfft(log[c["input"]].to_numpy()[w])[lines]
         A = np.fft.rfft(log[c["acceleration"]].to_numpy()[w])[lines]
-        m = table[(table["level"] == row["model"]) & (table["condition"] == row["condition"])]
-        if row["model"] in ("SA", "PP"):
-            m = m[m["participant_id"] == row["participant_id"]]
+        # the default cancellation.centres: OSFA and PP with the participant left out
+        level = {"OSFA": "OSFA_lopo", "PP": "PP_lopo"}.get(row["model"], row["model"])
+        m = table[(table["level"] == level) & (table["condition"] == row["condition"])
+                  & (table["participant_id"] == row["participant_id"])]
         omega = 2 * np.pi * lines / (w.stop - w.start) * r["sampling_frequency"]
         H = models.frequency_response(STRUCTURE, m.iloc[0], omega)
         expected = 100 * (1 - np.sum(np.abs(U - H * A) ** 2) / np.sum(np.abs(U) ** 2))
@@ -139,15 +140,20 @@ def test_run_budget(run_rule):
         assert sorted(d["n_runs"].unique()) == list(range(1, runs + 1))
         # with all runs there is one draw, and SA and OSFA are the models of models.tsv: the
         # budget's value is pursuit.tsv's median of participant means (same Eq. 6, 1e-6 pp)
-        for model in ("SA", "OSFA"):
+        # (OSFA and PP with the participant left out, as the cancellation; PP with the cohort's
+        # pooled components of pp_components.tsv, as models.tsv)
+        for model in ("SA", "OSFA", "PP"):
             last = d[(d["model"] == model) & (d["n_runs"] == runs)].iloc[0]
             assert last["n_draws"] == 1 and last["sd_across_draws_pp"] == 0
             means = pursuit[(pursuit["condition"] == cond) & (pursuit["model"] == model)] \
                 .groupby("participant_id")["reduction_pct"].mean()
             assert abs(last["reduction_pct"] - float(np.median(means))) < 1e-6
-        # n = 1: PP has no replicate to pool and is SA
+        # n = 1: no replicate in a draw, but PP pools with the cohort's pooled within variance:
+        # PP(1) is not SA(1)
         first = d[d["n_runs"] == 1].set_index("model")["reduction_pct"]
-        assert abs(first["PP"] - first["SA"]) < 1e-9
+        assert abs(first["PP"] - first["SA"]) > 1e-6
+        assert (d["ci_low_pct"] <= d["reduction_pct"]).all()
+        assert (d["reduction_pct"] <= d["ci_high_pct"]).all()
     summary = read(workdir, "run_budget_summary.tsv")
     assert len(summary) == 3 * len(CONDITIONS)
     assert (summary["n_runs_within_tolerance"] <= summary["n_runs_all"]).all()

@@ -436,6 +436,8 @@ def participant_analysis_settings():
     (bdft.power.pool_participant) takes it: validation, identification and step settings."""
     return {
         **identification_settings(),
+        # which fits enter the pool members' SA (their failed fits are left out)
+        "averaging": averaging_settings(),
         "qc": config["qc"],
         "sessions": config["sessions"],
         "step": step_timing(),
@@ -532,6 +534,7 @@ def final_targets():
                 f"{base}/validation/recovery_summary.tsv",
                 f"{base}/validation/recovery.png",
                 f"{base}/validation/cost_comparison.tsv",
+                f"{base}/validation/model_coverage.tsv",
             ]
             if has_evaluation(cohort):
                 # the thesis bands the simulator was calibrated to, and where this cohort lands
@@ -607,6 +610,8 @@ REPORT_TABLES = [
     "stats/session_change.tsv",
     "stats/hypotheses.tsv",
     "stats/mixed_model.tsv",
+    "stats/decision_rules.tsv",
+    "stats/margin_sensitivity.tsv",
 ]
 REPORT_EVALUATION_TABLES = [
     "cancellation/pursuit.tsv",

@@ -31,11 +31,14 @@ def section_pooling(ctx: ReportContext) -> Section:
         parts.append(h3("Variance components of the PP models (pooling scale: log G, log ω, "
                         "log ζ, τ)"))
         parts.append(table_block(
-            comp, ["condition", "parameter", "scale", "method", "between_var", "within_var",
-                   "n_participants", "n_runs", "n_runs_left_out", "reason"],
-            decimals={"between_var": 5, "within_var": 5},
+            comp, [c for c in ("condition", "parameter", "scale", "method", "between_var",
+                               "within_var", "change_var", "change_factor", "n_participants",
+                               "n_runs", "n_runs_left_out", "reason") if c in comp.columns],
+            decimals={"between_var": 5, "within_var": 5, "change_var": 5, "change_factor": 1},
             headers={"between_var": "between-participant variance",
-                     "within_var": "within-participant variance"},
+                     "within_var": "within-participant variance",
+                     "change_var": "session-change variance",
+                     "change_factor": "change factor f (CV)"},
             caption=prose("pooling", "components_caption")))
     else:
         kind = "bad"
@@ -107,11 +110,13 @@ def section_pooling(ctx: ReportContext) -> Section:
                               for r in g.itertuples())
             bits.append(f"{cond} within {g['tolerance_pp'].iloc[0]:g} pp of all runs: {reach}")
     if budget is not None and not budget.empty:
-        parts.append(details("cancellation/run_budget.tsv: every n (mean over draws of the "
-                             "cohort median, spread across draws)",
+        parts.append(details("cancellation/run_budget.tsv: every n (median over participants "
+                             "of their mean over every subset of n runs, 95 % bootstrap CI over "
+                             "participants; mean, 10th percentile; spread across draws)",
                              table_block(budget, max_rows=120, decimals={
-                                 "reduction_pct": 2, "sd_across_draws_pp": 2, "q05_pct": 2,
-                                 "q95_pct": 2})))
+                                 c: 2 for c in ("reduction_pct", "ci_low_pct", "ci_high_pct",
+                                                "mean_pct", "q10_pct", "sd_across_draws_pp",
+                                                "q05_pct", "q95_pct")})))
     verdict = "; ".join(bits) if bits else "no PP models in this cohort's tables"
     if not bits:
         kind = "bad"
