@@ -44,8 +44,12 @@ def test_identification_covers_both_participants_and_conditions(tiny_workflow):
     assert counts.to_dict() == {(p, c): 4 for p in ("sub-01", "sub-02") for c in ("HOR", "VER")}
     assert set(runs["session"]) == {"ses-1"}
     models = read(tiny_workflow, "identification/models.tsv")
-    assert sorted(models["level"].unique()) == ["OSFA", "PP", "SA"]
+    assert sorted(models["level"].unique()) == ["OSFA", "OSFA_lopo", "PP", "PP_lopo", "SA"]
     assert (models["level"] == "SA").sum() == 4 and (models["level"] == "OSFA").sum() == 2
+    # the centres that leave each participant out: one per participant and condition
+    lopo = models[models["level"] == "OSFA_lopo"]
+    assert sorted(zip(lopo["participant_id"], lopo["condition"], strict=True)) == [
+        (p, c) for p in ("sub-01", "sub-02") for c in ("HOR", "VER")]
 
 
 def test_pursuit_cancellation_has_every_evaluation_run_and_model(tiny_workflow):

@@ -73,6 +73,10 @@ READERS: dict[str, set[str]] = {
     # the bounds: the fit's, and which parameters are at a bound for the pooled models
     "model.structures.gain_msd_delay": FIT | {"build_models", "run_budget"},
     "model.pp_min_participants": {"build_models"},
+    # PP's weights for the next session and the models' intervals
+    "model.pp_target": {"build_models"},
+    "model.pp_change_factors": {"build_models"},
+    "models.interval_confidence": {"build_models"},
     "model.structures.mass_spring_damper_delay": set(),  # not the active structure
     "fit.n_starts": FIT,
     "fit.seed": FIT,
@@ -90,17 +94,27 @@ READERS: dict[str, set[str]] = {
     "cancellation.delay_mismatch_ms": {"cancel_evaluation"},
     "cancellation.adaptive_forgetting": {"cancel_evaluation"},
     "cancellation.colour_scale_pct": {"plot_cross_run"},
+    # which OSFA and PP centres cancel a participant (leave-one-participant-out by default)
+    "cancellation.centres": {"cancel_evaluation", "cross_run_matrices", "run_budget"},
     "hypotheses.h1_expected_reduction_pct": {"test_hypotheses", "scorecard"},
     "hypotheses.h1_margin_pp": {"test_hypotheses", "scorecard"},
     "hypotheses.h2b_margin_pp": {"test_hypotheses", "scorecard"},
     "hypotheses.h3_large_reduction_pct": {"test_hypotheses", "scorecard"},
     "hypotheses.min_participants": {"test_hypotheses", "scorecard"},
+    # the decision rules: margins, their sensitivity and the simulated cohorts
+    "hypotheses.h2_margin_pp": {"test_hypotheses", "scorecard"},
+    "hypotheses.h3_margin_pp": {"test_hypotheses", "scorecard"},
+    "hypotheses.margin_sensitivity_pp": {"test_hypotheses", "scorecard"},
+    "hypotheses.decision_cohorts": {"test_hypotheses", "scorecard"},
     "run_budget.max_draws": {"run_budget"},
     "run_budget.seed": {"run_budget"},
     "run_budget.tolerance_pp": {"run_budget"},
+    "run_budget.confidence": {"run_budget"},
+    "run_budget.n_bootstrap": {"run_budget"},
     "stats.alpha": {"test_hypotheses", "between_subject_stats"},
-    "stats.n_bootstrap": {"test_hypotheses"},
-    "stats.seed": {"test_hypotheses"},
+    # the bootstraps of Table 4 and Table 3 (build_models) and of the hypotheses
+    "stats.n_bootstrap": {"test_hypotheses", "build_models", "between_subject_stats"},
+    "stats.seed": {"test_hypotheses", "build_models", "between_subject_stats"},
     "validation.recovery_thresholds": {"recovery_check"},
     "validation.recovery_p95_limits.G": {"recovery_check"},
     "validation.recovery_p95_limits.omega": {"recovery_check"},

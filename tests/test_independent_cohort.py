@@ -206,8 +206,10 @@ def test_pursuit_reduction_equals_an_independent_recomputation(independent):
         axis = {"HOR": "y", "VER": "z"}[row.condition]
         U = np.fft.rfft(df[f"touch_{axis}"].to_numpy()[-N_WIN:])[DIST_N]
         A = np.fft.rfft(df[f"accel_{axis}"].to_numpy()[-N_WIN:])[DIST_N]
-        who = row.participant_id if row.model == "SA" else "all"
-        m = models[(models["level"] == row.model) & (models["participant_id"] == who)
+        # the OSFA a participant is cancelled with leaves that participant out (the default
+        # cancellation.centres)
+        level = "SA" if row.model == "SA" else "OSFA_lopo"
+        m = models[(models["level"] == level) & (models["participant_id"] == row.participant_id)
                    & (models["condition"] == row.condition)].iloc[0]
         residual = U - eq4(omega, m.G, m.omega, m.zeta, m.tau) * A
         expected = (1 - np.sum(np.abs(residual) ** 2) / np.sum(np.abs(U) ** 2)) * 100  # Eq. 6
