@@ -66,6 +66,9 @@ rule html_report:
             category="Report",
             labels={"cohort": "{cohort}", "file": "gallery.html"},
         ),
+        # the files the two pages link: the gallery's PNGs and every figure's other formats
+        # (figures.formats), so that report/ works copied alone (`bdft bundle` zips it)
+        files=directory("results/{cohort}/report/figures"),
     log:
         "results/{cohort}/logs/html_report/html_report.log",
     benchmark:

@@ -20,7 +20,9 @@ with rule_logging(snakemake) as log:
     scorecard = report.read_scorecard(snakemake.input.scorecard)
     log.info("scorecard: %d claims", len(scorecard))
     page_dir = Path(snakemake.output.html).parent
-    figures = report.load_figures(snakemake.input.figures, page_dir)
+    # the files the pages link (the gallery's PNGs, every figure's SVG/PDF) are put inside the
+    # report's folder, so that it works copied alone (bdft bundle)
+    figures = report.load_figures(snakemake.input.figures, page_dir, snakemake.output.files)
     log.info("figures: %s", {k: len(v) for k, v in sorted(figures.items())})
     paper_dirs = {os.path.dirname(p) for p in snakemake.input.paper}
     paper = {}

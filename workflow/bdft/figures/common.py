@@ -48,12 +48,38 @@ def plain_log_ticks(*axes) -> None:
         axis.set_minor_formatter(FuncFormatter(label))
 
 
+#: The PNG text chunk that holds a figure's smallest text in pixels of the PNG
+#: (:func:`min_text_px`): the report sizes a figure so that this text is readable on screen.
+MIN_TEXT_KEY = "bdft-min-text-px"
+
+
+def min_text_pt(fig) -> float:
+    """The size [pt] of the smallest visible, non-empty text of ``fig`` (titles, labels, tick
+    labels, legends, annotations); nan without text."""
+    from matplotlib.text import Text
+
+    sizes = [t.get_fontsize() for t in fig.findobj(Text)
+             if t.get_visible() and t.get_text().strip()
+             and (t.axes is None or t.axes.get_visible())]
+    return float(min(sizes)) if sizes else float("nan")
+
+
+def min_text_px(fig, dpi: float) -> float:
+    """:func:`min_text_pt` in pixels of an image written at ``dpi``."""
+    return min_text_pt(fig) * dpi / 72.0
+
+
 def save_figure(fig, png_path, dpi: int = 120, svg: bool = False) -> list[Path]:
     """Write ``fig`` as PNG (and, with ``svg``, as SVG beside it: same name, ``.svg``), without
-    date metadata so the same figure gives the same bytes; close it. Returns the files."""
+    date metadata so the same figure gives the same bytes; close it. The PNG holds its
+    smallest text in pixels (text chunk :data:`MIN_TEXT_KEY`). Returns the files."""
     png_path = Path(png_path)
     without_layout_engine(fig)
-    fig.savefig(png_path, dpi=dpi, metadata={"Software": None})
+    smallest = min_text_px(fig, dpi)
+    meta = {"Software": None}
+    if np.isfinite(smallest):
+        meta[MIN_TEXT_KEY] = f"{smallest:.1f}"
+    fig.savefig(png_path, dpi=dpi, metadata=meta)
     written = [png_path]
     if svg:
         svg_path = png_path.with_suffix(".svg")

@@ -20,6 +20,10 @@ from bdft import models  # noqa: E402
 from bdft.figures.common import plain_log_ticks  # noqa: E402
 
 COLOURS = {"SA": "#1f77b4", "OSFA": "#ff7f0e", "PP": "#d62728", "run": "#7f7f7f"}
+#: The parameters' names in a panel title (mathtext, as in the axis labels).
+PARAMETER_NAMES = {"G": r"$G_{BDFT}$", "omega": r"$\omega_{BDFT}$", "zeta": r"$\zeta_{BDFT}$",
+                   "tau": r"$\tau_{BDFT}$"}
+
 PARAMETER_LABELS = {
     "G": r"$G_{BDFT}$ [mm/(m/s$^2$)]",
     "omega": r"$\omega_{BDFT}$ [rad/s]",
@@ -258,12 +262,12 @@ def parameter_figure(model_table: pd.DataFrame, conditions: list[str]):
 
 
 def _recovery_verdict(row) -> str:
-    """'pass', or 'FAIL:' and the checks of the recovery summary row that failed."""
-    if bool(row["pass"]):
-        return "pass"
-    names = {"pass_p95": "95th pct", "pass_coverage": "coverage", "pass_gross": "gross failure"}
-    failed = [text for key, text in names.items() if key in row and not bool(row[key])]
-    return "FAIL: " + ", ".join(failed) if failed else "FAIL"
+    """'pass', or 'FAIL' and what failed, in the words of bdft.validation.recovery_failures
+    (the report's headline prints the same)."""
+    from bdft.validation import recovery_failures
+
+    why = recovery_failures(dict(row))
+    return "FAIL: " + "; ".join(why) if why else "pass"
 
 
 def _coverage_text(row) -> str:
@@ -311,10 +315,20 @@ def recovery_figure(recovery: pd.DataFrame, summary: pd.DataFrame):
             row = summ.loc[p]
             band = (f" [{100 * row['coverage_low']:.0f}-{100 * row['coverage_high']:.0f}]"
                     if "coverage_low" in row else "")
-            ax.set_title(f"95th pct |err| {row['p95_abs_error']:.3g} {row['unit']}"
-                         f" (limit {row['p95_limit']:.3g})\n"
-                         f"SE coverage {_coverage_text(row)}{band}\n"
-                         f"{_recovery_verdict(row)} (averaged runs)", fontsize=9)
+            verdict = _recovery_verdict(row)
+            passed = verdict == "pass"
+            # one line of title: the parameter and its state; the numbers in a box below
+            short = [] if passed else [
+                next((k for k in ("95th pct |error|", "SE coverage", "gross failure") if k in w),
+                     "threshold") for w in verdict.removeprefix("FAIL: ").split("; ")]
+            ax.set_title(f"{PARAMETER_NAMES[p]}: "
+                         + ("pass" if passed else f"FAIL ({', '.join(short)})"), fontsize=10,
+                         color="#1b5e20" if passed else "#b03a2e", fontweight="bold")
+            ax.text(0.98, 0.02,
+                    f"95th pct |error| {row['p95_abs_error']:.3g} {row['unit']} "
+                    f"(limit {row['p95_limit']:.3g})\nSE coverage {_coverage_text(row)}{band}",
+                    transform=ax.transAxes, ha="right", va="bottom", fontsize=7.5,
+                    bbox={"boxstyle": "round,pad=0.3", "fc": "white", "ec": "0.7", "alpha": 0.9})
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=8, loc="upper left")
     for ax in axes[1:]:
@@ -323,6 +337,13 @@ def recovery_figure(recovery: pd.DataFrame, summary: pd.DataFrame):
         rings = [(h, lab) for h, lab in zip(*ax.get_legend_handles_labels(), strict=True)
                  if lab == "gross failure"]
         if rings:
-            ax.legend(*zip(*rings, strict=True), fontsize=8, loc="lower right")
+            ax.legend(*zip(*rings, strict=True), fontsize=8, loc="upper left")
+    from bdft.validation import recovery_state
+
+    passed, state = recovery_state(summary)
+    # the overall state, in the words of the report's headline (without the reasons, which
+    # the panels give)
+    fig.suptitle(f"Parameter recovery against the simulator's truth: {state.split(' (')[0]}",
+                 fontsize=11, color="#1b5e20" if passed else "#b03a2e")
     fig.tight_layout()
     return fig

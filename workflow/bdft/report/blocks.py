@@ -14,6 +14,7 @@ from markupsafe import Markup
 
 from .format import (
     LONG_TABLE_ROWS,
+    MAX_INLINE_ROWS,
     VARIABLE_LABELS,
     column_decimals,
     fmt_paper,
@@ -28,16 +29,22 @@ TEMPLATE_DIR = Path(__file__).resolve().parent.parent / "templates"
 def table_block(df: pd.DataFrame | None, columns: Sequence[str] | None = None, *,
                 caption: str = "", paper_columns: Iterable[str] = (), max_rows: int = 60,
                 headers: dict[str, str] | None = None, empty: str = "none",
-                decimals: dict[str, int] | None = None, align_right: Iterable[str] = ()) -> dict:
+                decimals: dict[str, int] | None = None, align_right: Iterable[str] = (),
+                source: str = "") -> dict:
     """A DataFrame as a table block: formatted header and cell texts with their CSS classes.
 
     ``paper_columns`` are shaded as thesis values (shown as transcribed); rows beyond
     ``max_rows`` are summarised in a note (the full table is in the TSV next to the report).
-    ``decimals`` overrides the decimals of columns (default :func:`column_decimals`).
+    A table of more than :data:`MAX_INLINE_ROWS` rows is collapsed behind a ``<details>``
+    (``collapsed``: its summary line), so that no table inline is longer. A column that mixes
+    numbers and text (e.g. the calibration's ``reached``) has its numbers rounded as a numeric
+    column's.
+    ``decimals`` overrides the decimals of columns (default :func:`column_decimals`);
+    ``source`` names the TSV file that holds the rows left out.
     The markup is in ``templates/macros.html.j2`` (macro ``table``).
     """
     out = {"kind": "table", "empty": None, "caption": caption, "head": [], "rows": [],
-           "more": 0}
+           "more": 0, "collapsed": "", "source": source}
     if df is None:
         return {**out, "empty": empty}
     if columns is not None:
@@ -52,8 +59,14 @@ def table_block(df: pd.DataFrame | None, columns: Sequence[str] | None = None, *
     numeric = {c: is_numeric_column(df[c]) or c in set(align_right) for c in cols}
     decimals = dict(decimals or {})
     for c in cols:
-        if is_numeric_column(df[c]) and c not in decimals and c not in paper_columns:
+        if c in decimals or c in paper_columns:
+            continue
+        if is_numeric_column(df[c]):
             decimals[c] = column_decimals(c, df[c])
+        elif df[c].dtype == object:  # numbers written as text beside words: round them alike
+            as_number = pd.to_numeric(df[c], errors="coerce")
+            if as_number.notna().any():
+                decimals[c] = column_decimals(c, as_number.dropna())
     for record in df.head(max_rows).itertuples(index=False, name=None):
         cells = []
         for c, v in zip(cols, record, strict=True):
@@ -62,6 +75,9 @@ def table_block(df: pd.DataFrame | None, columns: Sequence[str] | None = None, *
             cells.append({"text": text, "cls": " ".join(classes)})
         out["rows"].append(cells)
     out["more"] = max(0, len(df) - max_rows)
+    if len(df) > MAX_INLINE_ROWS:
+        out["collapsed"] = (f"Show the table ({len(df)} rows"
+                            + (f", the first {max_rows} here" if out["more"] else "") + ")")
     return out
 
 

@@ -19,8 +19,7 @@ SECTIONS: tuple[tuple[str, str, str], ...] = (
     ("gain-sweep", "Step task: gain sweep", "IV.C.2, Fig. 18"),
     ("between-subject", "Between-subject variability", "IV.A.3, Table 4, App. C"),
     ("hypotheses", "Hypotheses H1-H3", "III.G, V"),
-    ("pooling", "Extension: partially pooled models and the identification-run budget",
-     "not in the thesis"),
+    ("pooling", "Extension: partially pooled models and the identification-run budget", ""),
 )
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import base64
 import os
 import re
+import shutil
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,7 +25,7 @@ class Figure:
     ``inline``: inlined in index.html, else (a per-participant figure) shown on the gallery
     page by reference, so that neither the page nor the report job grows with the cohort;
     ``href`` and ``svg``: the PNG and the SVG beside it relative to the report page ('' when
-    unknown / none).
+    unknown / none); ``formats`` every other format of it, e.g. (("SVG", href), ("PDF", href)).
     """
 
     name: str
@@ -34,6 +35,9 @@ class Figure:
     stage: str = ""
     path: str = ""
     inline: bool = True
+    #: The figure's other formats, (label, href) e.g. ("PDF", "figures/stats/x.pdf"), linked
+    #: under it; the files live in the report's folder.
+    formats: tuple[tuple[str, str], ...] = ()
 
     def read(self) -> bytes:
         """The PNG bytes (from ``png`` or the file)."""
@@ -45,6 +49,14 @@ class Figure:
             return png_size(self.png)
         with open(self.path, "rb") as f:
             return png_size(f.read(24))
+
+    def min_text_px(self) -> float:
+        """The figure's smallest text in pixels of the PNG, as the figure module wrote it
+        (bdft.figures.common.MIN_TEXT_KEY); nan when the PNG does not say."""
+        if self.png is not None:
+            return png_text_px(self.png)
+        with open(self.path, "rb") as f:
+            return png_text_px(f.read(65536))
 
     @property
     def anchor(self) -> str:
@@ -89,6 +101,44 @@ def png_size(png: bytes) -> tuple[int, int]:
     return (int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big"))
 
 
+#: The PNG text chunk of a figure's smallest text (bdft.figures.common.MIN_TEXT_KEY).
+MIN_TEXT_KEY = b"bdft-min-text-px"
+#: The width [px] of a figure in the page's two-column grid, and across the page, at a window
+#: of 1400 px (templates/report.css: main 1180 px, the grid's gaps and paddings).
+HALF_WIDTH_PX, FULL_WIDTH_PX = 515, 1060
+#: The smallest text a figure may show on screen [px].
+MIN_SCREEN_TEXT_PX = 9.0
+
+
+def png_text_px(png: bytes) -> float:
+    """The value of the :data:`MIN_TEXT_KEY` text chunk before the image data; nan if none."""
+    pos = 8
+    while pos + 8 <= len(png):
+        length = int.from_bytes(png[pos:pos + 4], "big")
+        kind = png[pos + 4:pos + 8]
+        if kind in (b"IDAT", b"IEND"):
+            break
+        if kind == b"tEXt":
+            key, _, value = png[pos + 8:pos + 8 + length].partition(b"\0")
+            if key == MIN_TEXT_KEY:
+                try:
+                    return float(value)
+                except ValueError:
+                    return float("nan")
+        pos += 12 + length
+    return float("nan")
+
+
+def display_width(width: int, text_px: float) -> int:
+    """The width [px] to show a figure of ``width`` pixels at, so that its smallest text
+    (``text_px`` pixels of the PNG) is at least :data:`MIN_SCREEN_TEXT_PX` on screen: half the
+    page when that suffices, else the whole page (never above the PNG's own width)."""
+    half = min(width, HALF_WIDTH_PX)
+    if not (text_px > 0) or text_px * half / width >= MIN_SCREEN_TEXT_PX:
+        return half
+    return min(width, FULL_WIDTH_PX)
+
+
 class DataURI:
     """The ``data:`` URI of a figure, made when the template writes it (``__html__``): with
     :func:`write_report` streaming the page, one figure's bytes are in memory at a time."""
@@ -108,12 +158,17 @@ class DataURI:
 def figure_data(fig: Figure, section: str = "") -> dict:
     """One figure for the templates: caption, image source (inlined PNG or the file), links.
 
-    A wide figure (aspect > 1.9) spans the grid."""
+    A figure spans the grid when it is wide (aspect > 1.9) or when its smallest text would
+    be below :data:`MIN_SCREEN_TEXT_PX` at half the page (:func:`display_width`)."""
     cap = figure_caption(fig.name, section)
     w, h = fig.size() if fig.inline else (0, 0)
+    text = fig.min_text_px() if fig.inline else float("nan")
+    wide = bool(h and (w / h > 1.9 or display_width(w, text) > HALF_WIDTH_PX))
     return {"name": fig.name, "caption": cap, "anchor": fig.anchor,
             "src": DataURI(fig) if fig.inline else fig.href,
-            "href": fig.href, "svg": fig.svg, "wide": bool(h and w / h > 1.9)}
+            "href": fig.href, "svg": fig.svg, "wide": wide,
+            "text_px": f"{text:.1f}" if text == text else "",
+            "formats": list(fig.formats)}
 
 
 def figure_group(name: str) -> str:
@@ -145,17 +200,37 @@ def gallery_groups(figures: Sequence[Figure], section: str = "") -> list[dict]:
             for g, conds in groups.items()]
 
 
+#: Figures that support a section rather than show its thesis result (substring of the
+#: name; a section id: all of its figures): shown, at the size they need, behind a "More
+#: figures" summary, so that the page stays short.
+SECONDARY_FIGURES = ("delay", "cross_run", "step_trace", "section:between-subject")
+
+
+def is_secondary(name: str, section: str = "") -> bool:
+    """Whether a figure goes behind the section's "More figures" (:data:`SECONDARY_FIGURES`)."""
+    stem = Path(name).stem.lower()
+    return any(w == f"section:{section}" if w.startswith("section:") else w in stem
+               for w in SECONDARY_FIGURES)
+
+
 def figures_block(figures: Sequence[Figure], section: str = "",
                   optional: bool = False) -> dict:
     """A grid of figures, or a note when the stage wrote none (none if ``optional``).
 
-    Per-participant figures (``group/<condition>/<participant>.png``) are not on the page: a
-    link leads to their group on the gallery page (:data:`GALLERY_PAGE`).
+    The section's thesis figures are shown, the others (:data:`SECONDARY_FIGURES`) behind a
+    "More figures" summary. Per-participant figures (``group/<condition>/<participant>.png``)
+    are not on the page: a link leads to their group on the gallery page
+    (:data:`GALLERY_PAGE`).
     """
-    main = [figure_data(f, section) for f in figures if f.inline]
+    shown = [f for f in figures if f.inline]
+    main = [figure_data(f, section) for f in shown if not is_secondary(f.name, section)]
+    more = [figure_data(f, section) for f in shown if is_secondary(f.name, section)]
     links = [{"caption": g["caption"], "n": g["n"], "href": f"{GALLERY_PAGE}#{g['id']}"}
              for g in gallery_groups(figures, section)]
-    return {"kind": "figures", "main": main, "optional": optional, "groups": links}
+    return {"kind": "figures", "main": main, "more": more, "optional": optional,
+            "groups": links,
+            "more_summary": "More figures: " + "; ".join(dict.fromkeys(
+                re.sub(r" \([A-Z0-9_]+\)$", "", f["caption"]) for f in more)) if more else ""}
 
 
 def figures_html(figures: Sequence[Figure], section: str = "") -> Markup:
@@ -237,14 +312,34 @@ def stage_and_name(path: Path) -> tuple[str, str]:
     return (path.parent.name, path.name)
 
 
-def load_figures(paths: Iterable[str | os.PathLike], page_dir: str | os.PathLike | None = None
-                 ) -> dict[str, list[Figure]]:
+#: The formats a figure may have beside its PNG (config figures.formats), in link order.
+OTHER_FORMATS = ("svg", "pdf")
+
+
+def place_file(source: Path, target: Path) -> None:
+    """``source`` at ``target`` (directories made): a hard link where the file system allows
+    one (no bytes copied), else a copy."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    if target.exists():
+        target.unlink()
+    try:
+        os.link(source, target)
+    except OSError:
+        shutil.copyfile(source, target)
+
+
+def load_figures(paths: Iterable[str | os.PathLike], page_dir: str | os.PathLike | None = None,
+                 files_dir: str | os.PathLike | None = None) -> dict[str, list[Figure]]:
     """PNG files (or directories of them) under ``<stage>/figures/`` grouped by section.
 
-    A figure's name is its path below ``figures/`` (e.g. ``HOR/psd.png``). No file is read
+    A figure's name is its path below ``figures/`` (e.g. ``HOR/psd.png``). No PNG is read
     here: figures shown on index.html are inlined while the page is written, per-participant
     figures are linked from the gallery page. ``page_dir``: the report page's directory, for
-    the links to the PNG and SVG files.
+    the links. ``files_dir`` (inside ``page_dir``): where the files the pages link are put,
+    ``<stage>/<name>``: every per-participant PNG and every figure's other formats
+    (:data:`OTHER_FORMATS` beside its PNG), so that the report's folder copied alone keeps
+    every image and link (:func:`place_file`). Without it the links lead to the files where
+    the stages wrote them.
     """
     files: list[Path] = []
     for p in paths:
@@ -261,10 +356,22 @@ def load_figures(paths: Iterable[str | os.PathLike], page_dir: str | os.PathLike
             return ""
         return Path(os.path.relpath(path, page_dir)).as_posix()
 
+    def linked(path: Path, stage: str, name: str) -> str:
+        if files_dir is None:
+            return rel(path)
+        target = Path(files_dir) / stage / Path(name).with_suffix(path.suffix)
+        place_file(path, target)
+        return rel(target)
+
     for (stage, name) in sorted(named, key=lambda sn: (sn[0], figure_sort_key(sn[1]))):
         path = named[stage, name]
-        svg = path.with_suffix(".svg")
-        fig = Figure(name=name, path=str(path), inline=not figure_group(name), href=rel(path),
-                     svg=rel(svg) if svg.exists() and page_dir is not None else "", stage=stage)
+        inline = not figure_group(name)
+        others = tuple((ext.upper(), linked(path.with_suffix(f".{ext}"), stage, name))
+                       for ext in OTHER_FORMATS if path.with_suffix(f".{ext}").exists()
+                       and page_dir is not None)
+        href = rel(path) if inline or page_dir is None else linked(path, stage, name)
+        fig = Figure(name=name, path=str(path), inline=inline, href=href,
+                     svg=next((h for k, h in others if k == "SVG"), ""), stage=stage,
+                     formats=others)
         out.setdefault(figure_section(stage, name), []).append(fig)
     return out

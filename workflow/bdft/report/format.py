@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Sequence
 
 import numpy as np
@@ -79,11 +80,19 @@ EXTENSION_MODELS = ("run", "adaptive")
 EXTENSION = "not in the thesis (extension)"
 
 
-NOT_STATED = "not stated as a number in the thesis"
+#: The one wording of a value the thesis does not give (as a number or at all).
+NOT_STATED = "not in the thesis"
 
 
-#: Tables longer than this are collapsed behind a one-line summary.
+#: Tables longer than this are collapsed behind a one-line summary (:func:`long_table`).
 LONG_TABLE_ROWS = 15
+#: No table shown inline has more rows: a longer one is collapsed behind a ``<details>``
+#: (bdft.report.blocks.table_block), the first ``max_rows`` of it, the rest in its TSV.
+MAX_INLINE_ROWS = 30
+
+#: A number written as text with more digits than any column prints (e.g. a cell of a column
+#: that mixes numbers and words): rounded as a number. Shorter ones ("2.2", a version) stay.
+NUMBER_TEXT = re.compile(r"[-+]?\d+\.\d{5,}(?:[eE][-+]?\d+)?")
 
 
 #: Column -> decimals (columns not listed: see :func:`fmt_value`).
@@ -151,6 +160,8 @@ def fmt_value(value, column: str = "", decimals: int | None = None) -> str:
             a = abs(v)
             decimals = 0 if v.is_integer() and a < 1e6 else 1 if a >= 100 else 2 if a >= 1 else 3
         return f"{v:.{decimals}f}"
+    if isinstance(value, str) and NUMBER_TEXT.fullmatch(value.strip()):
+        return fmt_value(float(value), column, decimals)
     return str(value)
 
 

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pandas as pd
 
 from ..blocks import (
@@ -56,49 +55,14 @@ def section_validation(ctx: ReportContext) -> Section | None:
 
 
 def recovery_flag(rec: pd.DataFrame) -> dict | None:
-    """A flag naming the rows of the recovery summary that fail their threshold (``pass``)."""
+    """The self-check's state (bdft.validation.recovery_state, the words validation/recovery.png
+    stamps): a paragraph when every parameter passes, else a flag naming each failure."""
     if "pass" not in rec.columns:
         return None
-    failed = rec[~_as_bool(rec["pass"])]
-    if failed.empty:
-        return para(prose("checks", "recovery_passed"))
-    params = failed[failed.get("parameter", pd.Series("", index=failed.index)) != "all"] \
-        if "parameter" in failed else failed
-    reasons = [f"{row['parameter']}: {'; '.join(recovery_reasons(row))}"
-               for row in params.to_dict("records")] if "parameter" in failed else []
-    what = ", ".join(reasons) if reasons else ", ".join(str(v) for v in failed.index)
-    return flag(f"{len(params)} of {int((rec.get('parameter') != 'all').sum())} parameters "
-                f"outside a recovery threshold: {what}.")
+    from bdft.validation import recovery_state
 
-
-def recovery_reasons(row: dict) -> list[str]:
-    """Why a recovery summary row fails, with its numbers, e.g. 'coverage 131/135 = 97.04 %
-    outside 92-97 %'."""
-    def failed(key):
-        return key in row and not _as_bool(pd.Series([row[key]])).iloc[0]
-
-    out = []
-    if failed("pass_p95"):
-        out.append(f"95th pct |error| {row['p95_abs_error']:.3g} {row['unit']} above "
-                   f"{row['p95_limit']:.3g}")
-    if failed("pass_coverage"):
-        n = row.get("n_with_se")
-        count = (f"{int(round(row['coverage'] * n))}/{int(n)} = "
-                 if n is not None and np.isfinite(n) and np.isfinite(row["coverage"]) else "")
-        ci = (f" (binomial 95 % CI {100 * row['coverage_ci_low']:.1f}-"
-              f"{100 * row['coverage_ci_high']:.1f} %)"
-              if np.isfinite(row.get("coverage_ci_low", np.nan)) else "")
-        chance = ""
-        nominal = row.get("coverage_nominal", np.nan)
-        if ci and np.isfinite(nominal) and row["coverage_ci_low"] <= nominal \
-                <= row["coverage_ci_high"]:
-            chance = (f", which contains the nominal {100 * nominal:.0f} %: consistent with "
-                      "calibrated SEs and a binomial draw of which runs miss")
-        out.append(f"SE coverage {count}{100 * row['coverage']:.2f} %{ci} outside "
-                   f"{100 * row['coverage_low']:.0f}-{100 * row['coverage_high']:.0f} %{chance}")
-    if failed("pass_gross"):
-        out.append(f"{int(row['n_gross_in_average'])} gross failure(s) in an average")
-    return out or ["fails"]
+    passed, state = recovery_state(rec)
+    return para(state + ".") if passed else flag(state + ".")
 
 
 def section_estimation(ctx: ReportContext) -> Section:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pandas as pd
 
 from ..blocks import Section, flag, h3, kv, note, para, prose, table_block
@@ -13,10 +14,34 @@ from ..scorecard import NOT_TESTED, headline_counts, scorecard_of, scorecard_rul
 from ..summaries import design_table, qc_repairs
 
 
+def cohort_size(ctx: ReportContext) -> int | None:
+    """N: the participants of the run index (qc/run_index.tsv), else those simulated."""
+    index = ctx.table("qc/run_index")
+    if index is not None and "participant_id" in index.columns:
+        return int(index["participant_id"].astype(str).nunique())
+    n = (ctx.source.get("simulate") or {}).get("n_participants")
+    return int(n) if n else None
+
+
+def design_text(ctx: ReportContext) -> str:
+    """The design in a few words: the sessions of the run index, the runs, the conditions."""
+    index = ctx.table("qc/run_index")
+    parts = []
+    if index is not None and "session" in index.columns:
+        sessions = sorted(index["session"].astype(str).unique())
+        parts.append(f"sessions {', '.join(sessions)}, {len(index)} runs")
+    parts.append("with an evaluation session" if ctx.has_evaluation
+                 else "no evaluation session")
+    conds = ", ".join(ctx.config.get("conditions", {}) or ())
+    if conds:
+        parts.append(f"conditions {conds}")
+    return "; ".join(parts)
+
+
 def origin_text(ctx: ReportContext) -> str:
     """The headline's first line: simulated (a ``simulate:`` section in the config; the
     simulator was calibrated to the thesis, so agreement is not independent evidence) or
-    measured, and where the logs come from."""
+    measured, its N and design, and where the logs come from."""
     src = ctx.source
     if ctx.simulated:
         sim = src.get("simulate") or {}
@@ -28,7 +53,107 @@ def origin_text(ctx: ReportContext) -> str:
         source = f"raw logs in {src['raw_dir']}"
     else:
         source = "source not stated"
-    return prose("scorecard", "origin", simulated=ctx.simulated, source=source)
+    return prose("scorecard", "origin", simulated=ctx.simulated, source=source,
+                 n=cohort_size(ctx) or "–", design=design_text(ctx))
+
+
+#: The hypotheses of the headline, and the statistic of each (stats/hypotheses.tsv).
+HEADLINE_HYPOTHESES = ("H1", "H2", "H2b", "H3")
+#: The unit printed after an estimate, from the end of its estimand.
+ESTIMAND_UNITS = (("[percentage points]", " pp"), ("[%]", " %"), ("[-]", ""))
+
+
+def _estimand_unit(estimand: str) -> str:
+    return next((u for k, u in ESTIMAND_UNITS if k in str(estimand)), "")
+
+
+def _num(v, decimals: int) -> str:
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        return "–"
+    return f"{v:.{decimals}f}" if np.isfinite(v) else "–"
+
+
+def hypothesis_intervals(hyp: pd.DataFrame | None, hypothesis: str) -> list[str]:
+    """The estimates of a hypothesis with their 95 % intervals, one text per condition and
+    model row of stats/hypotheses.tsv (e.g. "HOR SA 92.2 % [89.0, 93.4]"); the pooled row
+    ("both") when it has an estimate."""
+    if hyp is None or not {"hypothesis", "estimate"} <= set(hyp):
+        return []
+    rows = hyp[hyp["hypothesis"].astype(str) == hypothesis]
+    out = []
+    for r in rows.to_dict("records"):
+        est = pd.to_numeric(pd.Series([r.get("estimate")]), errors="coerce").iloc[0]
+        if not np.isfinite(est):
+            continue
+        unit = _estimand_unit(r.get("estimand", ""))
+        d = 2 if unit == "" or abs(est) < 10 and unit == " pp" else 1
+        label = f"{r.get('condition', '')} {r.get('model', '')}".strip()
+        label = "pooled" if str(r.get("condition")) == "both" else label
+        out.append(f"{label} {_num(est, d)}{unit} [{_num(r.get('ci_low'), d)}, "
+                   f"{_num(r.get('ci_high'), d)}]")
+    return out
+
+
+def hypothesis_headline(ctx: ReportContext, rows: list[dict]) -> list[dict]:
+    """One line per hypothesis: this cohort's verdict (the scorecard's rows, report/
+    scorecard.tsv), the thesis' verdict and whether they agree (a replication), the estimates
+    with their 95 % intervals (stats/hypotheses.tsv) and what the statistic means."""
+    hyp = ctx.table("stats/hypotheses")
+    by_id = {r["id"]: r for r in rows}
+    out = []
+    for h in HEADLINE_HYPOTHESES:
+        r = by_id.get(h)
+        verdict = (r["cohort"] if ctx.replication else r["outcome"]) if r else ""
+        if r is None:  # H2b is an extension: no scorecard row, its verdict from the table
+            from ..scorecard import hypothesis_verdict
+
+            verdict = hypothesis_verdict(hyp, h) if ctx.has_evaluation else ""
+            if not verdict:
+                continue
+        out.append({"id": h, "claim": r["claim"] if r else HYPOTHESIS_CLAIMS.get(h, h),
+                    "verdict": verdict, "thesis": r["thesis"] if r and ctx.replication else "",
+                    "outcome": r["outcome"] if r and ctx.replication else "",
+                    "reason": r["reason"] if r else "",
+                    "intervals": "; ".join(hypothesis_intervals(hyp, h)) or "–",
+                    "meaning": prose("scorecard", "statistic", hypothesis=h)})
+    return out
+
+
+#: Claims of hypotheses with no scorecard row (extensions of the thesis).
+HYPOTHESIS_CLAIMS = {"H2b": "H2b (extension): partially pooled (PP) models cancel at least as "
+                            "well as SA"}
+
+
+def decision_rules_block(ctx: ReportContext) -> dict | None:
+    """PLACE OF THE OPERATING CHARACTERISTICS of each verdict: how often each decision rule
+    gives each outcome over simulated cohorts (stats/decision_rules.tsv: hypothesis, scenario,
+    n_cohorts, outcome, share). Rendered when that table is an input of the report, left out
+    otherwise."""
+    rules = ctx.table("stats/decision_rules")
+    need = {"hypothesis", "scenario", "n_cohorts", "outcome", "share"}
+    if rules is None or rules.empty or not need <= set(rules.columns):
+        return None
+    wide = rules.pivot_table(index=["hypothesis", "scenario", "n_cohorts"], columns="outcome",
+                             values="share", aggfunc="first").reset_index()
+    wide.columns = [str(c) for c in wide.columns]
+    outcomes = [c for c in wide.columns if c not in ("hypothesis", "scenario", "n_cohorts")]
+    return table_block(wide, decimals=dict.fromkeys(outcomes, 2),
+                       caption=prose("scorecard", "decision_rules_caption"),
+                       source="stats/decision_rules.tsv")
+
+
+def self_check(ctx: ReportContext) -> dict | None:
+    """A simulated cohort's self-check in the words of validation/recovery.png
+    (bdft.validation.recovery_state); None for a measured cohort or without the table."""
+    rec = ctx.table("validation/recovery_summary")
+    if not ctx.simulated or rec is None or "pass" not in rec.columns:
+        return None
+    from bdft.validation import recovery_state
+
+    passed, state = recovery_state(rec)
+    return {"passed": passed, "text": state}
 
 
 def section_scorecard(ctx: ReportContext) -> Section:
@@ -45,10 +170,13 @@ def section_scorecard(ctx: ReportContext) -> Section:
                     no=counts["no"], assessed=counts["assessed"], not_tested=not_tested,
                     n_not_tested=counts[NOT_TESTED], n_na=counts["n/a"])
     return Section("scorecard", "Headline: does this cohort reproduce the thesis?",
-                   ref="IV, V", template="sections/scorecard.html.j2", nav="Scorecard",
-                   data={"rows": rows, "counts": counts, "rule": scorecard_rule(),
-                         "paper_label": PAPER_LABEL, "origin": origin_text(ctx),
-                         "summary": summary})
+                   ref="IV, V", template="sections/scorecard.html.j2", nav="Headline",
+                   data={"rows": [r for r in rows if r["section"] != "hypotheses"],
+                         "hypotheses": hypothesis_headline(ctx, rows), "counts": counts,
+                         "rule": scorecard_rule(), "paper_label": PAPER_LABEL,
+                         "origin": origin_text(ctx), "summary": summary,
+                         "self_check": self_check(ctx),
+                         "decision_rules": decision_rules_block(ctx)})
 
 
 def section_study_headline(ctx: ReportContext) -> Section:
@@ -70,7 +198,11 @@ def section_study_headline(ctx: ReportContext) -> Section:
     differences = "; ".join(ctx.design_differences) or "its design is not the thesis'"
     return Section("scorecard", "Headline: this study's results", ref="III.G, IV",
                    template="sections/study.html.j2", nav="Headline",
-                   data={"rows": rows, "origin": origin_text(ctx),
+                   data={"rows": [r for r in rows if r["section"] != "hypotheses"],
+                         "hypotheses": hypothesis_headline(ctx, rows),
+                         "self_check": self_check(ctx),
+                         "decision_rules": decision_rules_block(ctx),
+                         "origin": origin_text(ctx),
                          "intro": prose("scorecard", "study_intro", differences=differences),
                          "decisions": prose("scorecard", "study_decisions",
                                             decisions=decisions or "none"),
