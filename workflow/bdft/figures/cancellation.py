@@ -14,7 +14,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.colors import LinearSegmentedColormap, Normalize, TwoSlopeNorm  # noqa: E402
 
-from bdft.figures.common import place_labels  # noqa: E402
+from bdft.figures.common import participant_label, place_labels  # noqa: E402
 
 COLOURS = {
     "raw": "#2ca02c", "SA": "#1f77b4", "OSFA": "#ff7f0e", "PP": "#d62728", "adaptive": "#7f7f7f",
@@ -39,14 +39,25 @@ def _finish(fig, ax, title):
 def psd_figure(psd: pd.DataFrame, condition: str):
     """Fig. 13: subject-averaged power of raw and cancelled input per DFT bin."""
     d = psd[psd["condition"] == condition].sort_values("omega")
-    fig, ax = plt.subplots(figsize=(8, 4.8))
+    d = d.reset_index(drop=True)
+    fig, ax = plt.subplots(figsize=(8, 5.6))
     lines = d[d["is_disturbance"].astype(bool)]
     targets = d[d["is_target"].astype(bool)]
-    for name in ("raw", *[m for m in MODELS if m in d]):
-        ax.plot(d["omega"], d[name], color=COLOURS[name], lw=0.6, alpha=0.55)
-        ax.plot(lines["omega"], lines[name], "o", color=COLOURS[name], ms=5,
-                label=LABELS[name] + " (at disturbance lines)")
-    ax.plot(targets["omega"], targets["raw"], "^", color=COLOURS["target"], ms=8,
+    # each series' continuous spectrum (line) and its disturbance lines (marker) under one
+    # legend entry; the markers differ in shape and size, and the SA markers (drawn last,
+    # hollow) stay visible where PP and OSFA sit on the same power
+    names = ("raw", *[m for m in ("OSFA", "PP", "adaptive", "SA") if m in d])
+    marker = {"raw": ("o", 6), "OSFA": ("s", 6), "PP": ("D", 5), "adaptive": ("v", 6),
+              "SA": ("o", 9)}
+    for name in names:
+        shape, size = marker.get(name, ("o", 5))
+        hollow = name == "SA"
+        ax.plot(d["omega"], d[name], color=COLOURS[name], lw=0.7, alpha=0.6, zorder=2,
+                marker=shape, ms=size, markevery=lines.index.map(d.index.get_loc).tolist(),
+                mfc="none" if hollow else COLOURS[name], mew=1.5 if hollow else 0.8,
+                label=LABELS[name] + " (line: spectrum, marker: disturbance line)"
+                if name == "raw" else LABELS[name])
+    ax.plot(targets["omega"], targets["raw"], "^", color=COLOURS["target"], ms=8, zorder=5,
             label="raw input at target lines")
     for w in lines["omega"]:
         ax.axvline(w, color="k", lw=0.4, ls=":", alpha=0.5)
@@ -55,7 +66,9 @@ def psd_figure(psd: pd.DataFrame, condition: str):
     ax.set_xlabel("frequency ω [rad/s] (dotted: disturbance lines)")
     ax.set_ylabel("power per DFT bin [mm²]")
     n = int(d["n_participants"].max()) if "n_participants" in d and len(d) else 0
-    ax.legend(fontsize=7, loc="lower left")
+    # below the axes: a legend inside would cover the low-frequency power or the targets
+    ax.legend(fontsize=8.5, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2,
+              frameon=False)
     return _finish(fig, ax, f"{condition}: input power, mean of {n} participants (evaluation)")
 
 
@@ -80,12 +93,12 @@ def reduction_figure(pursuit: pd.DataFrame, condition: str,
         if v is not None and model in COLOURS:
             ax.axhline(v, color=COLOURS[model], ls="--", lw=1.2,
                        label=f"thesis median {model}: {v:g} %")
-    ax.set_xticks(x, [p.replace("sub-", "") for p in pids], fontsize=8)
-    ax.set_xlabel("participant (sub-…)")
+    ax.set_xticks(x, [participant_label(p) for p in pids], fontsize=9)
+    ax.set_xlabel("participant")
     ax.set_ylabel("reduction of disturbance-line variance, Eq. 6 [%]")
     lo = np.nanmin(d["reduction_pct"]) if len(d) else 0.0
     ax.set_ylim(max(min(lo - 5, 50.0), -100.0), 100.0)
-    ax.legend(fontsize=8, loc="lower left")
+    ax.legend(fontsize=9, loc="lower left")
     return _finish(fig, ax, f"{condition}: pursuit cancellation (band: ±1 SD across runs)")
 
 
@@ -101,13 +114,13 @@ def bdft_sessions_figure(sessions: pd.DataFrame, condition: str):
     ax.set_xlim(lo - pad, hi + pad)
     ax.set_ylim(lo - pad, hi + pad)
     ax.set_aspect("equal")
-    ax.set_xlabel("σ²u_fd/σ²u, identification session [%]")
-    ax.set_ylabel("σ²u_fd/σ²u, evaluation session [%]")
-    ax.legend(fontsize=8, loc="upper left")
+    ax.set_xlabel(r"$\sigma^2_{u,fd}/\sigma^2_u$, identification session [%]")
+    ax.set_ylabel(r"$\sigma^2_{u,fd}/\sigma^2_u$, evaluation session [%]")
+    ax.legend(fontsize=9, loc="upper left")
     _finish(fig, ax, f"{condition}: BDFT share per participant (mean of runs)")
     # after the layout: the labels are placed in the final display coordinates
     place_labels(ax, d["identification_pct"].to_numpy(), d["evaluation_pct"].to_numpy(),
-                 [p.replace("sub-", "") for p in d["participant_id"]])
+                 [participant_label(p) for p in d["participant_id"]], fontsize=8)
     return fig
 
 
@@ -175,7 +188,7 @@ def cross_run_figure(mean: pd.DataFrame, condition: str, scale=None):
     d = mean[mean["condition"] == condition]
     cmap, norm, scale_text = fitted_colour_scale(d["change_pct"], scale)
     fig, axes = plt.subplots(1, 2, figsize=(13, 6.4), sharey=True, layout="constrained")
-    titles = {"share": "ordered by feedthrough share σ²e_fd/σ²e (1 = highest)",
+    titles = {"share": r"ordered by feedthrough share $\sigma^2_{e,fd}/\sigma^2_e$ (1 = highest)",
               "run": "ordered by run (1 = first run)"}
     image = None
     for k, (ax, ordering) in enumerate(zip(axes, ("share", "run"), strict=True)):
@@ -204,7 +217,7 @@ def cross_run_figure(mean: pd.DataFrame, condition: str, scale=None):
                  f"\n(mean of {n} participants; -100 % = perfect cancellation)")
     if image is not None:
         cb = fig.colorbar(image, ax=axes, shrink=0.85, pad=0.02)
-        cb.set_label(f"Δσ²e_fd [%]\n(colour scale {scale_text})")
+        cb.set_label(r"$\Delta\sigma^2_{e,fd}$ [%]" + f"\n(colour scale {scale_text})")
     return fig
 
 

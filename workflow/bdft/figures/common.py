@@ -4,6 +4,7 @@ overlap, and the thesis' values (resources/paper/reported_values.tsv) to mark on
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import matplotlib
@@ -18,6 +19,13 @@ from matplotlib.layout_engine import PlaceHolderLayoutEngine  # noqa: E402
 #: Offsets (points) tried in turn for a point label: right-up first, then around the point.
 LABEL_OFFSETS = ((3, 3), (3, -9), (-10, 3), (-10, -9), (6, -3), (-14, -3), (0, 7), (0, -12),
                  (8, 8), (-16, 8), (8, -14), (-16, -14), (12, -3), (-20, -3))
+
+
+def participant_label(participant_id: str) -> str:
+    """'sub-07' -> '7': the participant number every figure labels a participant with (the
+    thesis' way); other ids unchanged."""
+    tail = re.sub(r"^sub-", "", str(participant_id))
+    return str(int(tail)) if tail.isdigit() else tail
 
 
 def without_layout_engine(fig):

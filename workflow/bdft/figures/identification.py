@@ -105,7 +105,7 @@ def bode_figure(
     ax_m.set_ylabel(r"$|H_{BDFT}|$ [mm/(m/s$^2$)]")
     ax_p.set_ylabel(r"$\angle H_{BDFT}$ [deg]")
     ax_p.set_xlabel(r"$\omega$ [rad/s]")
-    ax_m.legend(fontsize=8, ncol=2, loc="lower left")
+    ax_m.legend(fontsize=9, ncol=2, loc="lower left")
     ax_m.set_title(f"{participant_id}, {condition}: FRF (error bars 1 SD) and "
                    f"{' and '.join(curves) or 'no'} model{'s' if len(curves) != 1 else ''}")
     fig.subplots_adjust(left=0.1, right=0.98, bottom=0.08, top=0.95, hspace=0.08)
@@ -210,19 +210,22 @@ def vaf_figure(model_vaf: pd.DataFrame, conditions: list[str]):
             for p, d in zip(pos, data, strict=True):
                 ax.scatter(p + rng.uniform(-0.05, 0.05, d.size), d, s=5, color="black",
                            alpha=0.35, zorder=3)
-                if d.size:
-                    ax.text(p, 100.6, f"{np.median(d):.1f}", ha="center", va="bottom",
-                            fontsize=6.5, color=COLOURS[level])
+                if d.size:  # the median above the plot area, clear of the whiskers
+                    ax.annotate(f"{np.median(d):.1f}", (p, 1.0), xycoords=("data", "axes fraction"),
+                                xytext=(0, 3), textcoords="offset points", ha="center",
+                                va="bottom", fontsize=8, color="black",
+                                bbox={"boxstyle": "square,pad=0.1", "fc": COLOURS[level],
+                                      "alpha": 0.25, "ec": "none"})
             ax.plot([], [], "s", color=COLOURS[level], alpha=0.6, ms=10, label=f"{level} model")
         ax.set_xticks(range(len(conditions)), conditions)
         ax.set_xlim(-0.6, len(conditions) - 0.4)
         ax.grid(True, axis="y", alpha=0.3)
-        ax.set_title(f"{title} (medians on top)", fontsize=9)
+        ax.set_title(f"{title} (medians above the boxes)", fontsize=9, pad=16)
     axes[0][0].set_ylabel("VAF [%] (disturbance-frequency part of the input)")
     if len(shown):
         axes[0][0].set_ylim(max(min(shown.min() - 3, 80.0), -100.0), 102.5)
     axes[0][0].legend(loc="lower left", fontsize=8)
-    fig.suptitle("Fig. 11: model validation (one point per run)", fontsize=10)
+    fig.suptitle("Model validation: VAF of every identification run", fontsize=10)
     fig.tight_layout()
     return fig
 
@@ -253,7 +256,7 @@ def parameter_figure(model_table: pd.DataFrame, conditions: list[str]):
     for level in levels:
         axes[0].plot([], [], "s", color=COLOURS[level], alpha=0.6, ms=10,
                      label=f"{level} models (dots: participants)")
-    fig.suptitle("Fig. 12: SA" + (" and PP" if "PP" in levels else "")
+    fig.suptitle("SA" + (" and PP" if "PP" in levels else "")
                  + " model parameters (boxes) and OSFA values (red diamonds)", fontsize=10)
     fig.tight_layout(rect=(0, 0.07, 1, 1))
     handles, labels = axes[0].get_legend_handles_labels()

@@ -8,8 +8,6 @@ not change r) from ``stats/correlations.tsv``.
 
 from __future__ import annotations
 
-import re
-
 import matplotlib
 
 matplotlib.use("Agg")
@@ -18,7 +16,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from bdft.figures.common import label_axes  # noqa: E402
+from bdft.figures.common import label_axes, participant_label  # noqa: E402
 from bdft.stats import (  # noqa: E402
     ANTHROPOMETRICS,
     MIN_N_CORRELATION,
@@ -46,12 +44,6 @@ def label_points(fig, fontsize: float = 7) -> None:
     """Label the points of every axes of ``fig`` drawn by :func:`scatter_labelled`, each label
     placed clear of the other labels and points (:func:`bdft.figures.common.place_labels`)."""
     label_axes(fig, PENDING_LABELS, fontsize=fontsize)
-
-
-def participant_label(participant_id: str) -> str:
-    """'sub-07' -> '7' (the thesis labels points by participant number); other ids unchanged."""
-    tail = re.sub(r"^sub-", "", participant_id)
-    return str(int(tail)) if tail.isdigit() else tail
 
 
 def correlation_text(correlations: pd.DataFrame, condition: str, x: str, y: str) -> str:

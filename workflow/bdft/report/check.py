@@ -19,7 +19,7 @@ MAX_INLINE_ROWS = 30
 MAX_DECIMALS = 7
 #: References to the project's tracker, which mean nothing to a reader of the report.
 TRACKER = re.compile(r"\b(?:issue|pull request|PR)\s*#?\d+|(?<![\w&])#\d+\b", re.IGNORECASE)
-LONG_DECIMAL = re.compile(r"\d\.\d{%d,}" % MAX_DECIMALS)
+LONG_DECIMAL = re.compile(rf"\d\.\d{{{MAX_DECIMALS},}}")
 #: The one wording of a value the thesis does not give (bdft.report.format.NOT_STATED).
 OTHER_WORDINGS = ("not stated as a number", "not stated in the thesis")
 

@@ -104,8 +104,8 @@ def png_size(png: bytes) -> tuple[int, int]:
 #: The PNG text chunk of a figure's smallest text (bdft.figures.common.MIN_TEXT_KEY).
 MIN_TEXT_KEY = b"bdft-min-text-px"
 #: The width [px] of a figure in the page's two-column grid, and across the page, at a window
-#: of 1400 px (templates/report.css: main 1180 px, the grid's gaps and paddings).
-HALF_WIDTH_PX, FULL_WIDTH_PX = 515, 1060
+#: of 1400 px (templates/report.css: main 1340 px, the grid's gaps and paddings).
+HALF_WIDTH_PX, FULL_WIDTH_PX = 595, 1220
 #: The smallest text a figure may show on screen [px].
 MIN_SCREEN_TEXT_PX = 9.0
 

@@ -7,6 +7,7 @@ import pandas as pd
 
 from ..blocks import (
     Section,
+    details,
     explained_table,
     flag,
     h3,
@@ -19,6 +20,7 @@ from ..blocks import (
 from ..context import ReportContext
 from ..format import _as_bool
 from ..summaries import gross_failure_rows
+from .common import collapse_rest
 
 
 def section_validation(ctx: ReportContext) -> Section | None:
@@ -42,9 +44,9 @@ def section_validation(ctx: ReportContext) -> Section | None:
         judged = calibration[calibration["in_band"].notna()] if "in_band" in calibration \
             else None
         inside = _as_bool(judged["in_band"]) if judged is not None else None
-        blocks += [h3("What is built in, and what is therefore not independent evidence"),
-                   *[para(p.replace("*", "").replace("`", ""))
-                     for p in BUILT_IN_NOTE.split("\n\n") if p.strip()],
+        blocks += [details("What is built in, and what is therefore not independent evidence",
+                           *[para(p.replace("*", "").replace("`", ""))
+                             for p in BUILT_IN_NOTE.split("\n\n") if p.strip()]),
                    h3("Calibration: the thesis bands the simulator's inputs were tuned to"),
                    para(prose("checks", "calibration_reached", reached=int(inside.sum()),
                               bands=len(judged)) if inside is not None
@@ -100,5 +102,7 @@ def section_estimation(ctx: ReportContext) -> Section:
                    table_block(costs, max_rows=20)]
     if not blocks:
         blocks = [para(prose("checks", "no_tables"))]
+    else:
+        blocks = collapse_rest(blocks)
     blocks.insert(0, note(prose("checks", "estimation_intro")))
     return Section("estimation", "Estimation checks", blocks=blocks, nav="Estimation checks")

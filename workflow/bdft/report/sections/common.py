@@ -27,10 +27,26 @@ def assemble(verdict: str, kind: str, parts: Sequence[dict],
              figures: Sequence[Figure], optional: bool = False, main: int = 2,
              section: str = "") -> list[dict]:
     """A section's blocks: the verdict first, the main comparison table (the first ``main``
-    parts), the figures, then the rest (details and lists). ``optional``: no note when no
-    figures."""
+    parts), the figures, then the rest: its warnings (flags) in view, everything else
+    collapsed behind one summary that names its tables (:func:`collapse_rest`).
+    ``optional``: no note when no figures."""
     return ([verdict_block(verdict, kind), *parts[:main],
-             figures_block(figures, section, optional), *parts[main:]])
+             figures_block(figures, section, optional), *collapse_rest(parts[main:])])
+
+
+def collapse_rest(parts: Sequence[dict]) -> list[dict]:
+    """The further blocks of a section: the warnings (flags) stay in view, the rest goes
+    behind one ``<details>`` whose summary names its sub-headings and collapsed tables, so that
+    a section is its verdict, its thesis comparison and its figures at first sight."""
+    parts = [p for p in parts if p is not None]
+    flags = [p for p in parts if p.get("kind") == "flag"]
+    rest = [p for p in parts if p.get("kind") != "flag"]
+    if not any(p.get("kind") in ("table", "h3", "details", "group") for p in rest):
+        return [*flags, *rest]
+    names = [p["text"] if p["kind"] == "h3" else p["summary"].split(" (")[0]
+             for p in rest if p.get("kind") in ("h3", "details")]
+    summary = "More tables: " + "; ".join(dict.fromkeys(names)) if names else "More tables"
+    return [*flags, details(summary, *rest)]
 
 
 def make_section(section_id: str, blocks: list[dict]) -> Section:

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pandas as pd
 
-from ..blocks import Section, flag, h3, kv, note, para, prose, table_block
+from ..blocks import Section, details, flag, h3, kv, note, para, prose, table_block
 from ..context import ReportContext
 from ..format import PAPER_LABEL, fmt_value
 from ..scorecard import NOT_TESTED, headline_counts, scorecard_of, scorecard_rule
@@ -259,10 +259,11 @@ def section_provenance(ctx: ReportContext) -> Section:
     blocks = [
         kv(items),
         h3("Design found (qc/run_index.tsv)"), design_intro,
-        table_block(design, empty="no runs"),
+        details("Runs per participant, session and condition",
+                table_block(design, empty="no runs")),
         h3("Excluded runs (qc/excluded_runs.tsv)"), *excl,
         *qc_repair_blocks(run_index, ctx.config.get("qc", {})),
-        h3("Software"), table_block(versions, empty="unknown"),
+        details("Software versions", table_block(versions, empty="unknown")),
     ]
     return Section("provenance", "Provenance", blocks=blocks)
 
@@ -281,11 +282,14 @@ def qc_repair_blocks(run_index: pd.DataFrame | None, qc: dict) -> list[dict]:
     elif repairs.empty:
         blocks.append(para(prose("provenance", "no_repair")))
     else:
+        # the warnings summarised: how many, the worst value, the limit; the list collapsed
         n_lift = int((repairs["n_liftoffs"] > 0).sum())
         n_edge = int((repairs["edge_fraction"] > 0).sum())
         blocks.append(flag(prose(
             "provenance", "repairs", n_lift=n_lift,
             liftoff_s=fmt_value(float(repairs["liftoff_s"].sum())), n_edge=n_edge,
-            edge_pct=fmt_value(100 * float(repairs["edge_fraction"].max())))))
-        blocks.append(table_block(repairs, max_rows=200))
+            edge_pct=fmt_value(100 * float(repairs["edge_fraction"].max()), "", 2),
+            edge_limit=fmt_value(100 * qc.get("max_edge_fraction", 0.02)))))
+        blocks.append(details(f"Every repaired or flagged run ({len(repairs)}, "
+                              "qc/run_index.tsv)", table_block(repairs, max_rows=300)))
     return blocks

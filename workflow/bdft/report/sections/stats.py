@@ -129,11 +129,17 @@ def section_hypotheses(ctx: ReportContext) -> Section:
         first = ["hypothesis", "condition", "model", "estimand", "estimate", "ci_low", "ci_high",
                  "p_value", "n", "verdict", "thesis verdict"]
         cols = [c for c in first if c in hyp.columns]
+        # the thesis' hypotheses in view; the sensitivity variants ("H3 (SD pooled)") below
+        variant = hyp["hypothesis"].astype(str).str.contains(" (", regex=False)
         parts.append(h3("Tests (stats/hypotheses.tsv)"))
-        parts.append(table_block(hyp[cols], paper_columns=["thesis verdict"],
+        parts.append(table_block(hyp.loc[~variant, cols], paper_columns=["thesis verdict"],
                                 caption=prose("stats", "hypotheses_caption",
                                               paper_label=PAPER_LABEL if ctx.replication
                                               else "")))
+        if variant.any():
+            parts.append(details(f"Sensitivity variants of the tests ({int(variant.sum())} rows)",
+                                 table_block(hyp.loc[variant, cols],
+                                             paper_columns=["thesis verdict"])))
         detail = [c for c in ("hypothesis", "condition", "model", "test", "alternative",
                               "statistic", "shapiro_p", "assumptions", "detail") if c in hyp.columns]
         if len(detail) > 3:
