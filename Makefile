@@ -6,7 +6,7 @@ CORES ?= all
 STAMP := $(VENV)/.installed
 LOCK := requirements.lock
 
-.PHONY: all test test-heavy lint bench test-slurm install lock clean report
+.PHONY: all test test-heavy lint bench test-slurm install lock clean report bundle
 
 all: $(STAMP)
 	$(BIN)/snakemake --cores $(CORES)
@@ -57,6 +57,12 @@ lint: $(STAMP)
 # makes every measurement of docs/bench.md.
 bench: $(STAMP)
 	$(BIN)/python tools/bench.py --readme $(if $(MAKE_TEST_S),--make-test-s $(MAKE_TEST_S))
+
+# One file to send: a cohort's report folder (index.html, gallery.html, the figures they link)
+# zipped, after `make all` (`make bundle COHORT=<name>` for another cohort).
+COHORT ?= khoshnewiszadeh2020
+bundle: $(STAMP)
+	$(BIN)/bdft bundle results/$(COHORT)/report -o results/$(COHORT)/$(COHORT)_report.zip
 
 test-slurm: $(STAMP)
 	bash tests/slurm/run_slurm_test.sh

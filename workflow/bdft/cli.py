@@ -4,6 +4,7 @@
     bdft simulate RAW_DIR TRUTH_DIR [--design NAME] [--seed N] [--n-participants N] [--force]
     bdft plot-run RAW_DIR sub-01 ses-1 7 [--out FILE.png]
     bdft example-import DIR [--touch-in-mat] [--mat-version 7.3]
+    bdft bundle results/<cohort>/report [-o report.zip]
 
 A mistake of the user (a participant or run that is not there, a missing directory, an invalid
 config or argument) is reported in one line on stderr with exit status 2; ``--debug`` shows the
@@ -666,6 +667,62 @@ def _add_validate(subparsers) -> None:
 
 
 # --------------------------------------------------------------------------------------------
+# bdft bundle
+
+
+BUNDLE_DESCRIPTION = """\
+Zip a cohort's report (results/<cohort>/report: index.html, gallery.html and the figures
+they link) into one file to send or archive. The folder is self-contained: the pages link
+nothing outside it, which is checked first (a link that leaves the folder or a missing file
+is an error, and nothing is written). The archive holds the folder as report/, its files in
+sorted order with a fixed date, so the same report gives the same bytes.
+"""
+
+
+def cmd_bundle(args) -> int:
+    import zipfile
+
+    from bdft.report.check import outside_links
+
+    folder = Path(args.report)
+    if (folder / "report" / "index.html").is_file():
+        folder = folder / "report"  # results/<cohort> given
+    page = folder / "index.html"
+    if not page.is_file():
+        raise UserError(f"{folder} is not a report folder (no index.html; run snakemake first)")
+    broken = [f"{p.name}: {ref}" for p in (page, folder / "gallery.html") if p.is_file()
+              for ref in outside_links(p, folder)]
+    if broken:
+        raise UserError(f"{folder} is not self-contained, {len(broken)} link(s) lead outside it "
+                        f"or to no file, e.g. {broken[0]}")
+    out = Path(args.out or f"{folder.resolve().parent.name}_report.zip")
+    files = sorted(p for p in folder.rglob("*") if p.is_file())
+    tmp = out.with_name(out.name + ".part")
+    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for f in files:
+            info = zipfile.ZipInfo(f"report/{f.relative_to(folder).as_posix()}",
+                                   date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, f.read_bytes())
+    tmp.replace(out)
+    print(f"wrote {out}: {len(files)} files of {folder} ({out.stat().st_size / 1e6:.1f} MB)")
+    return 0
+
+
+def _add_bundle(subparsers) -> None:
+    p = _subcommand(subparsers, "bundle", "zip a cohort's report folder into one file",
+                    BUNDLE_DESCRIPTION)
+    p.add_argument("report", metavar="REPORT_DIR",
+                   help="the report folder, e.g. results/khoshnewiszadeh2020/report (or the "
+                        "cohort's results folder)")
+    p.add_argument("-o", "--out", metavar="FILE.zip",
+                   help="archive to write (default: <cohort>_report.zip)")
+    _add_debug(p)
+    p.set_defaults(func=cmd_bundle)
+
+
+# --------------------------------------------------------------------------------------------
 # bdft propose-forcing
 
 
@@ -851,6 +908,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_validate(subparsers)
     _add_propose_forcing(subparsers)
     _add_example_import(subparsers)
+    _add_bundle(subparsers)
     return parser
 
 
