@@ -45,16 +45,20 @@ def _user_errors() -> tuple[type[BaseException], ...]:
 
     from bdft import io, signals
 
-    return (UserError, io.RawDataError, signals.DesignError, jsonschema.ValidationError,
-            yaml.YAMLError, OSError)
+    return (UserError, io.RawDataError, io.ConfigError, signals.DesignError,
+            jsonschema.ValidationError, yaml.YAMLError, OSError)
 
 
 def _one_line(exc: BaseException) -> str:
     import jsonschema
 
+    from bdft import io
+
     if isinstance(exc, jsonschema.ValidationError):
         where = "/".join(str(p) for p in exc.absolute_path) or "(top level)"
         return f"invalid config at {where}: {exc.message}"
+    if isinstance(exc, io.ConfigError):
+        return "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
     if isinstance(exc, OSError) and exc.filename is not None:
         return f"{exc.filename}: {exc.strerror or exc}"
     text = str(exc).strip() or type(exc).__name__
@@ -77,6 +81,8 @@ def load_config(path: str | None) -> dict:
             raise UserError(f"config file {path} is not a YAML mapping")
     config = copy.deepcopy(config)
     config.setdefault("cohorts", {"cli": {"raw_dir": "."}})
+    # a wrong setting named with what is allowed and the file (bdft.io.config_error_text)
+    io.check_config(config, str(SCHEMA), [path] if path else [])
     with open(SCHEMA) as fh:
         schema = json.load(fh)
     return io.validate_with_defaults(config, schema)
@@ -87,6 +93,29 @@ def _raw_dir(path: str) -> Path:
     if not raw.is_dir():
         raise UserError(f"raw data directory {path} does not exist")
     return raw
+
+
+def participant_label(value: str, raw_dir: str | None = None) -> str:
+    """A participant as the user may type it, as its directory name: ``sub-07`` as is, a
+    number (``7``, ``07``) as the ``sub-*`` of ``raw_dir`` with that number (``sub-07`` or
+    ``sub-7``), else ``sub-07`` (two digits, the layout's convention, docs/spec.md); the same
+    for every command that takes a participant."""
+    value = value.strip()
+    if value.startswith("sub-") or not value.isdigit():
+        return value
+    candidates = [f"sub-{int(value):02d}", f"sub-{value}", f"sub-{int(value)}"]
+    if raw_dir is not None:
+        for c in candidates:
+            if (Path(raw_dir) / c).is_dir():
+                return c
+    return candidates[0]
+
+
+def session_label(value: str) -> str:
+    """A session as the user may type it: ``ses-1`` as is, ``1`` as ``ses-1``; the same for
+    every command that takes a session."""
+    value = value.strip()
+    return value if value.startswith("ses-") else f"ses-{value}"
 
 
 def _participant_dir(raw_dir: str, participant: str) -> Path:
@@ -501,10 +530,6 @@ fit, and so also cancels step-task runs.
 """
 
 
-def _session_label(value: str) -> str:
-    return value if value.startswith("ses-") else f"ses-{value}"
-
-
 def _run_number(value: str) -> int:
     try:
         number = int(value.removeprefix("run-"))
@@ -539,7 +564,7 @@ def cmd_plot_run(args) -> int:
 
     config = load_config(args.config)
     settings = identification.IdentificationSettings.from_config(config)
-    session = _session_label(args.session)
+    session = session_label(args.session)
     runs = io.list_participant_runs(_participant_dir(args.raw_dir, args.participant),
                                     args.participant)
     match = runs[(runs["session"] == session) & (runs["run"] == args.run)]
@@ -648,9 +673,18 @@ def cmd_validate(args) -> int:
     if args.json:
         print(json.dumps(result, indent=2))
     else:
-        for level in ("errors", "warnings"):
-            for issue in result[level]:
-                print(f"{level[:-1].upper()} {issue['file']}: {issue['problem']}")
+        for issue in result["errors"]:
+            print(f"ERROR {issue['file']}: {issue['problem']}")
+        # the warnings by kind (how many, the worst, the limit); every one with --verbose
+        if args.verbose:
+            for issue in result["warnings"]:
+                print(f"WARNING {issue['file']}: {issue['problem']}")
+        else:
+            lines = io.warning_lines(result["summary"]["warning_kinds"])
+            for line in lines:
+                print(f"WARNING {line}")
+            if lines:
+                print("  (--verbose lists every warning with its file)")
         s = result["summary"]
         print(f"{s['raw_dir']}: {s['participants']} participants, {s['runs']} runs "
               f"({s['runs_ok']} valid), {s['errors']} error(s), {s['warnings']} warning(s)")
@@ -662,6 +696,8 @@ def _add_validate(subparsers) -> None:
                     "check a cohort's raw data (spec section 2) without the workflow",
                     cmd_validate.__doc__ + "\nSee docs/import.md.", raw_dir=COHORT_DIR_HELP)
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("-v", "--verbose", action="store_true",
+                   help="list every warning with its file (default: a summary per kind)")
     _finish(p, cmd_validate, "workflow config (qc, signals, conditions, sessions; default: the "
                              "thesis' settings)")
 
@@ -863,7 +899,8 @@ def _subcommand(subparsers, name: str, summary: str, description: str, raw_dir: 
     if raw_dir is not None:
         p.add_argument("raw_dir", metavar="RAW_DIR", help=raw_dir)
     if participant:
-        p.add_argument("participant", metavar="PARTICIPANT", help="participant id, e.g. sub-01")
+        p.add_argument("participant", metavar="PARTICIPANT",
+                       help="participant id, e.g. sub-07 (or 7)")
     return p
 
 
@@ -914,6 +951,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    # short ids (7 -> sub-07, 1 -> ses-1) are read the same way by every command
+    if getattr(args, "participant", None) is not None:
+        args.participant = participant_label(args.participant, getattr(args, "raw_dir", None))
+    if getattr(args, "session", None) is not None:
+        args.session = session_label(args.session)
     try:
         return args.func(args)
     except _user_errors() as exc:

@@ -127,6 +127,86 @@ def validate_with_defaults(document: dict, schema: dict) -> dict:
     return document
 
 
+class ConfigError(ValueError):
+    """An invalid workflow config, in a few lines a person reads (:func:`config_error_text`)."""
+
+
+def _schema_at(schema: dict, path) -> dict:
+    """The part of ``schema`` that describes the config value at ``path`` (keys)."""
+    node = schema
+    for key in path:
+        props = node.get("properties", {})
+        if key in props:
+            node = props[key]
+        elif isinstance(node.get("additionalProperties"), dict):
+            node = node["additionalProperties"]
+        else:
+            return {}
+    return node
+
+
+def _defined_in(path, files) -> str:
+    """The first of the YAML ``files`` that sets the config key ``path``, else ''."""
+    import yaml
+
+    for f in files:
+        try:
+            with open(f) as fh:
+                node = yaml.safe_load(fh) or {}
+        except (OSError, yaml.YAMLError):
+            continue
+        for key in path:
+            if not isinstance(node, dict) or key not in node:
+                break
+            node = node[key]
+        else:
+            return str(f)
+    return ""
+
+
+def config_error_text(error, schema: dict, files=(), schema_file: str = "") -> str:
+    """A jsonschema error of a workflow config as at most three lines: the key, what is wrong
+    and what is allowed, the file that sets it (of ``files``, else "--config"), and the schema
+    that documents every setting."""
+    path = [str(p) for p in error.absolute_path]
+    if error.validator == "additionalProperties":
+        allowed = sorted(_schema_at(schema, path).get("properties", {}))
+        extra = sorted(set(error.instance) - set(allowed)) if isinstance(error.instance, dict) \
+            else []
+        key_path = path + extra[:1]
+        where = ".".join(path) or "the top level"
+        what = (f"{'.'.join(key_path)}: unknown setting"
+                + (f" (and {', '.join(extra[1:])})" if len(extra) > 1 else "")
+                + f"; {where} allows: {', '.join(allowed)}")
+    else:
+        key_path = path
+        node = _schema_at(schema, path)
+        allowed = (f"; allowed: {', '.join(map(str, node['enum']))}" if "enum" in node
+                   else f"; expected: {node['type']}" if "type" in node else "")
+        message = error.message if len(error.message) <= 160 else error.message[:157] + "..."
+        what = f"{'.'.join(path) or 'the config'}: {message}{allowed}"
+    source = _defined_in(key_path[:1] and key_path, files) or "--config or the defaults"
+    lines = [f"invalid config: {what}", f"  set in {source}"]
+    if schema_file:
+        lines.append(f"  every setting is documented in {schema_file}")
+    return "\n".join(lines)
+
+
+def check_config(config: dict, schema_file: str, files=()) -> None:
+    """Raise :class:`ConfigError` (:func:`config_error_text`) when ``config`` does not follow
+    the JSON schema ``schema_file``; ``files``: the YAML files it was read from."""
+    import json
+
+    import jsonschema
+
+    with open(schema_file) as fh:
+        schema = json.load(fh)
+    error = jsonschema.exceptions.best_match(
+        jsonschema.Draft202012Validator(schema).iter_errors(config))
+    if error is not None:
+        raise ConfigError(config_error_text(error, schema, files, schema_file))
+
+
 def read_sidecar(path) -> dict:
     """Read a run's ``_beh.json`` sidecar (a JSON object)."""
     try:
@@ -985,6 +1065,8 @@ def judge_cohort(raw_dir, settings: dict | None = None,
     root = Path(raw_dir)
     errors, warnings, seen = [], [], set()
     n_runs = n_ok = 0
+    qc = settings.get("qc", {})
+    window = float(settings.get("signals", {}).get("measurement_time_s", 0.0))
 
     def add(target, path, problem, **ids):
         key = (str(path), problem)
@@ -1019,14 +1101,47 @@ def judge_cohort(raw_dir, settings: dict | None = None,
             if row["n_liftoffs"]:
                 add(warnings, row["log_path"], f"{int(row['n_liftoffs'])} lift-off(s) totalling "
                                               f"{row['liftoff_s']:.3g} s bridged in the "
-                                              f"measurement window", **ids)
+                                              f"measurement window", **ids,
+                    kind="bridged lift-offs", value=float(row["liftoff_s"]), unit="s",
+                    limit=float(qc.get("max_liftoff_fraction", 0.01)) * window)
             if row["edge_fraction"]:
                 add(warnings, row["log_path"], f"touch at the screen edge (clipped) for "
                                               f"{100 * row['edge_fraction']:.3g} % of the "
-                                              f"measurement window", **ids)
+                                              f"measurement window", **ids,
+                    kind="touch at the screen edge", value=100 * float(row["edge_fraction"]),
+                    unit="%", limit=100 * float(qc.get("max_edge_fraction", 0.02)))
     summary = {"raw_dir": str(root), "participants": len(dirs), "runs": n_runs, "runs_ok": n_ok,
-               "errors": len(errors), "warnings": len(warnings)}
+               "errors": len(errors), "warnings": len(warnings),
+               "warning_kinds": warning_summary(warnings)}
     return {"errors": errors, "warnings": warnings, "summary": summary}
+
+
+def warning_summary(warnings: list[dict]) -> list[dict]:
+    """The warnings of :func:`judge_cohort` by kind: how many, the worst value and the limit
+    it is judged against (``{"kind", "n", "worst", "limit", "unit"}``), in order of kind."""
+    kinds: dict[str, list[dict]] = {}
+    for w in warnings:
+        kinds.setdefault(w.get("kind", w["problem"]), []).append(w)
+    out = []
+    for kind, ws in kinds.items():
+        values = [w["value"] for w in ws if "value" in w]
+        out.append({"kind": kind, "n": len(ws), "worst": max(values) if values else None,
+                    "limit": ws[0].get("limit"), "unit": ws[0].get("unit", "")})
+    return out
+
+
+def warning_lines(summary: list[dict]) -> list[str]:
+    """:func:`warning_summary` as one line per kind, e.g. "283 run(s) with touch at the screen
+    edge: worst 0.635 % of the window (limit 2 %)"."""
+    lines = []
+    for k in summary:
+        text = f"{k['n']} run(s) with {k['kind']}"
+        if k["worst"] is not None:
+            text += f": worst {k['worst']:.3g} {k['unit']}"
+            if k["limit"] is not None:
+                text += f" (limit {k['limit']:.3g} {k['unit']})"
+        lines.append(text)
+    return lines
 
 
 # --------------------------------------------------------------------------------------------

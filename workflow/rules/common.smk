@@ -21,6 +21,22 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
+# A wrong setting is named in a few lines (its key, what is allowed, the file that sets it)
+# before Snakemake's validation, which would print the whole schema; that then fills in the
+# defaults.
+from bdft.io import ConfigError, check_config
+
+try:
+    check_config(
+        config,
+        os.path.normpath(
+            os.path.join(workflow.current_basedir, "..", "schemas", "config.schema.json")
+        ),
+        workflow.configfiles,
+    )
+except ConfigError as error:
+    logger.error(str(error))
+    raise SystemExit(1) from None
 validate(config, schema="../schemas/config.schema.json")
 # Snakemake reads a JSON schema with OrderedDict mappings, and the defaults it fills in are
 # those: plain dicts (the same keys in the same order), so that params read as from YAML.
@@ -63,6 +79,18 @@ def announce_cohorts():
 announce_cohorts()
 
 
+def check_raw_dirs():
+    """A cohort whose raw_dir is not a directory stops the run with one line naming it."""
+    for cohort in run_cohorts():
+        root = cohort_source(cohort).get("raw_dir")
+        if root is not None and not os.path.isdir(root):
+            logger.error(
+                f"bdft: cohort {cohort}: raw_dir {root} is not a directory "
+                "(config cohorts.<name>.raw_dir: the folder of sub-*/ses-*/ logs)"
+            )
+            raise SystemExit(1)
+
+
 def cohort_source(cohort):
     return config["cohorts"][cohort]
 
@@ -76,6 +104,9 @@ def raw_dir(cohort):
     if is_simulated(cohort) or is_imported(cohort):
         return f"results/{cohort}/raw"
     return os.path.normpath(cohort_source(cohort)["raw_dir"])
+
+
+check_raw_dirs()
 
 
 # --- cohorts imported from a lab's own export (issue 12; rules in import.smk) ---------------
