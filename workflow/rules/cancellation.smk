@@ -151,7 +151,7 @@ rule plot_cancellation:
         # the thesis' values marked on Fig. 14, 17 and 18
         paper=os.path.join(PAPER_DIR, "reported_values.tsv"),
     output:
-        **cancellation_figures(CANCELLATION_FIGURES),
+        **with_formats(cancellation_figures(CANCELLATION_FIGURES)),
     log:
         "results/{cohort}/logs/plot_cancellation/plot_cancellation.log",
     benchmark:
@@ -163,7 +163,7 @@ rule plot_cancellation:
         mem_mb=1000,
         runtime=10,
     params:
-        svg=config["figures"]["svg"],
+        figures=figure_settings(),
         conditions=conditions(),
         dwell_s=config["step"]["dwell_s"],
         code=code_digest("../scripts/plot_cancellation.py"),
@@ -177,7 +177,7 @@ rule plot_cross_run:
         validated=validated,
         cross_run="results/{cohort}/cancellation/cross_run_mean.tsv",
     output:
-        **cancellation_figures(CROSS_RUN_FIGURE),
+        **with_formats(cancellation_figures(CROSS_RUN_FIGURE)),
     log:
         "results/{cohort}/logs/plot_cross_run/plot_cross_run.log",
     benchmark:
@@ -189,7 +189,7 @@ rule plot_cross_run:
         mem_mb=1000,
         runtime=10,
     params:
-        svg=config["figures"]["svg"],
+        figures=figure_settings(),
         conditions=conditions(),
         colour_scale=config["cancellation"]["colour_scale_pct"],
         code=code_digest("../scripts/plot_cancellation.py"),
@@ -225,6 +225,7 @@ rule run_budget:
             else []
         ),
     output:
+        **other_formats("figure", "results/{cohort}/cancellation/figures/run_budget.png"),
         budget="results/{cohort}/cancellation/run_budget.tsv",
         summary="results/{cohort}/cancellation/run_budget_summary.tsv",
         figure=report(
@@ -252,7 +253,7 @@ rule run_budget:
         run_budget=config["run_budget"],
         bounds=config["model"]["structures"][config["model"]["structure"]],
         bound_tolerance=config["fit"]["bound_tolerance"],
-        svg=config["figures"]["svg"],
+        figures=figure_settings(),
         code=code_digest("../scripts/run_budget.py"),
     script:
         "../scripts/run_budget.py"

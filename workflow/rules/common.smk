@@ -519,6 +519,31 @@ def report_settings(cohort):
 from bdft.report.provenance import config_digest
 
 
+def figure_settings():
+    """The param ``figures`` of every figure rule: the formats each figure is written in, its
+    print widths and the smallest text at print size (bdft.figures.common.save_figure)."""
+    return dict(config["figures"])
+
+
+def other_formats(name, png):
+    """The declared outputs of a figure's other formats (config figures.formats beside the
+    PNG ``png``, named <name>_<format>): every file a figure rule writes is an output."""
+    return {
+        f"{name}_{fmt}": str(png)[: -len(".png")] + f".{fmt}"
+        for fmt in config["figures"]["formats"]
+        if fmt != "png"
+    }
+
+
+def with_formats(outputs):
+    """A figure rule's named outputs and, beside each PNG, its other formats (other_formats)."""
+    out = dict(outputs)
+    for name, path in outputs.items():
+        if str(path).endswith(".png"):
+            out.update(other_formats(name, path))
+    return out
+
+
 def cancellation_figures(figures):
     """The cancellation figures of a rule, every condition's, as report() outputs with
     {cohort}, named <figure>_<condition> (``figures``: name -> (report category, label,

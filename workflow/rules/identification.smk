@@ -157,16 +157,21 @@ rule plot_bode:
         frf="results/{cohort}/identification/batches/{batch}_frf.tsv",
         models="results/{cohort}/identification/models.tsv",
     output:
-        **{
-            f"bode_{c}": report(
-                f"results/{{cohort}}/identification/figures/bode/{c}/{{batch}}.png",
-                caption="../../report/identification_bode.rst",
-                category="Identification",
-                subcategory=c,
-                labels={"participants": "batch {batch}", "figure": "Bode plots, SA models"},
-            )
-            for c in conditions()
-        },
+        **with_formats(
+            {
+                f"bode_{c}": report(
+                    f"results/{{cohort}}/identification/figures/bode/{c}/{{batch}}.png",
+                    caption="../../report/identification_bode.rst",
+                    category="Identification",
+                    subcategory=c,
+                    labels={
+                        "participants": "batch {batch}",
+                        "figure": "Bode plots, SA models",
+                    },
+                )
+                for c in conditions()
+            }
+        ),
     log:
         "results/{cohort}/logs/plot_bode/{batch}.log",
     benchmark:
@@ -181,7 +186,7 @@ rule plot_bode:
         participants=batch_members,
         structure=config["model"]["structure"],
         conditions=conditions(),
-        svg=config["figures"]["svg"],
+        figures=figure_settings(),
         code=code_digest("../scripts/plot_bode.py"),
     script:
         "../scripts/plot_bode.py"
@@ -280,16 +285,23 @@ rule plot_identification:
         model_vaf="results/{cohort}/identification/model_vaf.tsv",
         run_parameters="results/{cohort}/identification/run_parameters.tsv",
     output:
-        **{
-            f"fig6_{c}": report(
-                f"results/{{cohort}}/identification/figures/fig6_bode_{c}.png",
-                caption="../../report/identification_fig6.rst",
-                category="Identification",
-                subcategory=c,
-                labels={"participant": "first", "figure": "Fig. 6 Bode plot, SA and OSFA"},
-            )
-            for c in conditions()
-        },
+        **with_formats(
+            {
+                f"fig6_{c}": report(
+                    f"results/{{cohort}}/identification/figures/fig6_bode_{c}.png",
+                    caption="../../report/identification_fig6.rst",
+                    category="Identification",
+                    subcategory=c,
+                    labels={
+                        "participant": "first",
+                        "figure": "Fig. 6 Bode plot, SA and OSFA",
+                    },
+                )
+                for c in conditions()
+            }
+        ),
+        **other_formats("vaf", "results/{cohort}/identification/figures/vaf.png"),
+        **other_formats("parameters", "results/{cohort}/identification/figures/parameters.png"),
         vaf=report(
             "results/{cohort}/identification/figures/vaf.png",
             caption="../../report/identification_vaf.rst",
@@ -315,7 +327,7 @@ rule plot_identification:
         mem_mb=2000,
         runtime=20,
     params:
-        svg=config["figures"]["svg"],
+        figures=figure_settings(),
         structure=config["model"]["structure"],
         conditions=list(config["conditions"]),
         first_participant=lambda wc: participants(wc.cohort)[0],

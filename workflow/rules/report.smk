@@ -88,7 +88,8 @@ rule html_report:
         # the checkout whose git commit the provenance shows (the job runs git, not the parse):
         # the directory of its requirements.lock
         workflow_root=lambda wildcards, input: os.path.dirname(input.lock),
-        svg=config["figures"]["svg"],
+        # the figures' other formats, which the report puts in report/figures and links
+        formats=config["figures"]["formats"],
         code=code_digest("../scripts/html_report.py"),
     script:
         "../scripts/html_report.py"

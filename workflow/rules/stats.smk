@@ -125,16 +125,18 @@ rule plot_stats:
         between="results/{cohort}/stats/between_subject.tsv",
         correlations="results/{cohort}/stats/correlations.tsv",
     output:
-        **{
-            name: report(
-                f"results/{{cohort}}/stats/figures/{name}_{{condition}}.png",
-                caption=f"../../report/{caption}",
-                category="Between-subject variability",
-                subcategory="{condition}",
-                labels={"figure": label, "session": session},
-            )
-            for name, (caption, label, session) in STATS_FIGURE_KINDS.items()
-        },
+        **with_formats(
+            {
+                name: report(
+                    f"results/{{cohort}}/stats/figures/{name}_{{condition}}.png",
+                    caption=f"../../report/{caption}",
+                    category="Between-subject variability",
+                    subcategory="{condition}",
+                    labels={"figure": label, "session": session},
+                )
+                for name, (caption, label, session) in STATS_FIGURE_KINDS.items()
+            }
+        ),
     log:
         "results/{cohort}/logs/plot_stats/{condition}.log",
     benchmark:
@@ -146,7 +148,7 @@ rule plot_stats:
         mem_mb=1500,
         runtime=10,
     params:
-        svg=config["figures"]["svg"],
+        figures=figure_settings(),
         sessions=config["sessions"],
         code=code_digest("../scripts/plot_stats.py"),
     script:

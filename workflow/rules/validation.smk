@@ -50,6 +50,7 @@ rule recovery_check:
         pseudo_truth="results/{cohort}/validation/pseudo_truth.tsv",
         estimates="results/{cohort}/identification/run_parameters.tsv",
     output:
+        **other_formats("figure", "results/{cohort}/validation/recovery.png"),
         recovery="results/{cohort}/validation/recovery.tsv",
         summary="results/{cohort}/validation/recovery_summary.tsv",
         figure=report(
@@ -77,6 +78,7 @@ rule recovery_check:
         stop_on_gross_failure=config["validation"]["stop_on_gross_failure"],
         coverage_band=config["validation"]["coverage_band"],
         confidence=config["validation"]["confidence"],
+        figures=figure_settings(),
         code=code_digest("../scripts/recovery_check.py"),
     script:
         "../scripts/recovery_check.py"

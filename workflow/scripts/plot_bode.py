@@ -2,6 +2,7 @@
 condition, from the identification's tables (each run fitted once, in identify_batch) and the
 participants' SA models (models.tsv)."""
 
+import numpy as np
 import pandas as pd
 from bdft import models
 from bdft.figures import identification as figures
@@ -20,7 +21,12 @@ with rule_logging(snakemake) as log:
         sa_models = {r["participant_id"]: {n: float(r[own[n]]) for n in names}
                      for r in rows.to_dict("records")}
         points = frf[frf["condition"] == condition] if len(frf) else frf
+        # the axes of every batch alike: the SA models of the whole cohort (models.tsv)
+        omega = np.logspace(np.log10(points["omega"].min() / 1.5),
+                            np.log10(points["omega"].max() * 1.5), 200) if len(points) \
+            else np.logspace(-1, 1.5, 200)
+        limits = figures.bode_limits(sa_models, p.structure, omega)
         fig = figures.bode_grid_figure(points, sa_models, p.structure, condition,
-                                       list(p.participants))
-        save_figure(fig, snakemake.output[f"bode_{condition}"], dpi=110, svg=bool(p.svg))
+                                       list(p.participants), limits=limits)
+        save_figure(fig, snakemake.output[f"bode_{condition}"], dpi=110, settings=p.figures)
     log.info("Bode plots of %s, %s", ", ".join(p.participants), ", ".join(p.conditions))

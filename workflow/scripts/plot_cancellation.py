@@ -1,7 +1,8 @@
 """Rules plot_cancellation and plot_cross_run: the figures of every condition.
 
 The thesis' values of Fig. 14, 17 and 18 (resources/paper/reported_values.tsv, input
-``paper``) are marked on those figures; with params.svg an SVG is written beside every PNG.
+``paper``) are marked on those figures; params.figures: the formats written beside every PNG
+and the print widths (bdft.figures.common.save_figure).
 """
 
 import functools
@@ -10,6 +11,9 @@ import pandas as pd
 from bdft.figures import cancellation as figures
 from bdft.figures.common import save_figure, thesis_value
 from bdft.runtime import rule_logging
+
+#: The print width of each figure (a single or a double column); the others: double.
+PRESETS = {"bdft_sessions": "single", "gain_sweep": "single"}
 
 
 @functools.cache
@@ -25,7 +29,7 @@ with rule_logging(snakemake) as log:
 
         def save(fig, name, condition=condition):
             save_figure(fig, snakemake.output[f"{name}_{condition}"], dpi=120,
-                        svg=bool(snakemake.params.svg))
+                        settings=snakemake.params.figures, preset=PRESETS.get(name, "double"))
 
         def thesis(quantity, models, condition=condition):
             return {m: thesis_value(paper, quantity, condition, m) for m in models}

@@ -9,7 +9,7 @@ from bdft.runtime import participant_files, rule_logging
 
 with rule_logging(snakemake) as log:
     structure = snakemake.params.structure
-    svg = bool(snakemake.params.svg)
+    settings = snakemake.params.figures
     conditions = list(snakemake.params.conditions)
     names = list(models.STRUCTURES[structure])
     own = models.native_columns(structure)
@@ -29,10 +29,11 @@ with rule_logging(snakemake) as log:
         d = first[first["condition"] == cond] if len(first) else first
         fig = figs.bode_figure(d, params_of("SA", pid, cond), params_of("OSFA", "all", cond),
                                structure, pid, cond, pp_params=params_of("PP", pid, cond))
-        save_figure(fig, snakemake.output[f"fig6_{cond}"], dpi=110, svg=svg)
+        save_figure(fig, snakemake.output[f"fig6_{cond}"], dpi=110, settings=settings)
     log.info("Fig. 6: %s, %d conditions", pid, len(conditions))
     vaf = pd.read_csv(snakemake.input.model_vaf, sep="\t", dtype={"participant_id": str})
-    save_figure(figs.vaf_figure(vaf, conditions), snakemake.output.vaf, dpi=120, svg=svg)
+    save_figure(figs.vaf_figure(vaf, conditions), snakemake.output.vaf, dpi=120,
+                settings=settings)
     save_figure(figs.parameter_figure(table, conditions), snakemake.output.parameters, dpi=120,
-                svg=svg)
+                settings=settings)
     log.info("Fig. 11 and Fig. 12 written")

@@ -7,7 +7,7 @@ from bdft.runtime import rule_logging
 
 
 def save(fig, path):
-    save_figure(fig, path, dpi=150, svg=bool(snakemake.params.svg))
+    save_figure(fig, path, dpi=150, settings=snakemake.params.figures)
 
 
 with rule_logging(snakemake) as log:

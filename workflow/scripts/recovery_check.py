@@ -1,9 +1,9 @@
 """Rule recovery_check: identification estimates vs the simulator's truth (bdft.validation)."""
 
-import matplotlib.pyplot as plt
 import pandas as pd
 from bdft import io, validation
 from bdft.figures import identification as figs
+from bdft.figures.common import save_figure
 from bdft.runtime import rule_logging
 
 with rule_logging(snakemake) as log:
@@ -28,9 +28,8 @@ with rule_logging(snakemake) as log:
                  row["unit"], row["coverage"], row["coverage_of_truth"], row["median_abs_z"],
                  row["n_gross"],
                  row["n_gross_in_average"], "pass" if row["pass"] else "FAIL")
-    fig = figs.recovery_figure(recovery, summary)
-    fig.savefig(snakemake.output.figure, dpi=120)
-    plt.close(fig)
+    save_figure(figs.recovery_figure(recovery, summary), snakemake.output.figure, dpi=120,
+                settings=p.figures)
     bad = recovery[(recovery["gross_failure"] != "") & recovery["in_average"]]
     if len(bad) and p.stop_on_gross_failure:
         raise ValueError(

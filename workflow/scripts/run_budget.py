@@ -45,4 +45,4 @@ with rule_logging(snakemake) as log:
                  row.n_runs_all, row.reduction_all_pct, row.tolerance_pp,
                  row.n_runs_within_tolerance)
     save_figure(budget.budget_figure(table, summary), snakemake.output.figure, dpi=120,
-                svg=bool(p.svg))
+                settings=p.figures)

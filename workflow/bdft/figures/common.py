@@ -77,11 +77,50 @@ def min_text_px(fig, dpi: float) -> float:
     return min_text_pt(fig) * dpi / 72.0
 
 
-def save_figure(fig, png_path, dpi: int = 120, svg: bool = False) -> list[Path]:
-    """Write ``fig`` as PNG (and, with ``svg``, as SVG beside it: same name, ``.svg``), without
-    date metadata so the same figure gives the same bytes; close it. The PNG holds its
-    smallest text in pixels (text chunk :data:`MIN_TEXT_KEY`). Returns the files."""
+#: The print settings when a caller gives none (the config's defaults, figures: in
+#: workflow/schemas/config.schema.json).
+DEFAULT_FIGURE_SETTINGS = {"formats": ["png"], "print_width_mm": {"single": 89, "double": 183},
+                           "min_print_pt": 7}
+
+
+def print_text_pt(fig, width_mm: float) -> float:
+    """The smallest text of ``fig`` [pt] when the figure is printed ``width_mm`` wide."""
+    return min_text_pt(fig) * (width_mm / 25.4) / fig.get_figwidth()
+
+
+def fit_print_size(fig, preset: str, settings: dict | None = None) -> float:
+    """Enlarge every text of ``fig`` by one factor so that, printed at the width of
+    ``preset`` ("single" or "double" column, ``settings["print_width_mm"]``), none is below
+    ``settings["min_print_pt"]``; the layout is redone. Returns the factor (1: unchanged)."""
+    from matplotlib.text import Text
+
+    settings = {**DEFAULT_FIGURE_SETTINGS, **(settings or {})}
+    width = float(settings["print_width_mm"][preset])
+    smallest = print_text_pt(fig, width)
+    if not np.isfinite(smallest) or smallest >= settings["min_print_pt"]:
+        return 1.0
+    factor = float(settings["min_print_pt"]) / smallest * 1.001
+    for t in fig.findobj(Text):
+        t.set_fontsize(t.get_fontsize() * factor)
+    engine = fig.get_layout_engine()
+    if engine is None or isinstance(engine, PlaceHolderLayoutEngine):
+        fig.tight_layout()
+    return factor
+
+
+def save_figure(fig, png_path, dpi: int = 120, svg: bool = False,
+                settings: dict | None = None, preset: str = "double") -> list[Path]:
+    """Write ``fig`` as PNG and the other formats of ``settings["formats"]`` (svg, pdf) beside
+    it (same name), without date metadata so the same figure gives the same bytes; close it.
+    The figure is first fitted to its print width (:func:`fit_print_size`, ``preset``: a
+    single or double column); the PNG holds its smallest text in pixels (text chunk
+    :data:`MIN_TEXT_KEY`). ``svg``: also an SVG (as ``formats`` with svg). Returns the files."""
     png_path = Path(png_path)
+    settings = {**DEFAULT_FIGURE_SETTINGS, **(settings or {})}
+    formats = [f for f in settings["formats"] if f != "png"]
+    if svg and "svg" not in formats:
+        formats.append("svg")
+    fit_print_size(fig, preset, settings)
     without_layout_engine(fig)
     smallest = min_text_px(fig, dpi)
     meta = {"Software": None}
@@ -89,10 +128,15 @@ def save_figure(fig, png_path, dpi: int = 120, svg: bool = False) -> list[Path]:
         meta[MIN_TEXT_KEY] = f"{smallest:.1f}"
     fig.savefig(png_path, dpi=dpi, metadata=meta)
     written = [png_path]
-    if svg:
-        svg_path = png_path.with_suffix(".svg")
-        fig.savefig(svg_path, format="svg", metadata={"Date": None, "Creator": None})
-        written.append(svg_path)
+    for fmt in formats:
+        path = png_path.with_suffix(f".{fmt}")
+        # fixed ids of the SVG's elements (svg.hashsalt) and no dates: the same figure gives
+        # the same bytes
+        with matplotlib.rc_context({"svg.hashsalt": "bdft"}):
+            fig.savefig(path, format=fmt, metadata={"Creator": None, "Date": None}
+                        if fmt == "svg" else {"Creator": None, "Producer": None,
+                                              "CreationDate": None})
+        written.append(path)
     plt.close(fig)
     return written
 

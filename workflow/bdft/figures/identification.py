@@ -112,11 +112,33 @@ def bode_figure(
     return fig
 
 
+def bode_limits(sa_models: dict, structure: str, omega: np.ndarray) -> tuple[tuple, tuple]:
+    """Axis limits ((mag_lo, mag_hi), (phase_lo, phase_hi) [deg]) that hold the SA model of
+    every participant of ``sa_models`` over ``omega`` with a margin (x 2.5 in magnitude, 40
+    deg in phase): the same for every batch figure of a cohort, so that the gallery's Bode
+    plots compare across batches."""
+    mags, phases = [], []
+    for params in sa_models.values():
+        if params is None:
+            continue
+        h = models.frequency_response(structure, params, omega)
+        mags.append(np.abs(h))
+        phases.append(np.degrees(np.unwrap(np.angle(h))))
+    if not mags:
+        return (None, None), (None, None)
+    mag, ph = np.concatenate(mags), np.concatenate(phases)
+    return ((float(mag.min()) / 2.5, float(mag.max()) * 2.5),
+            (float(ph.min()) - 40.0, float(ph.max()) + 40.0))
+
+
 def bode_grid_figure(frf: pd.DataFrame, sa_models: dict, structure: str, condition: str,
-                     participants: list[str], columns: int = 5):
+                     participants: list[str], columns: int = 5,
+                     limits: tuple[tuple, tuple] | None = None):
     """The Bode plots of several participants in one condition, side by side on shared axes
     (so that participants compare at a glance): per participant its runs' FRF points (error
-    bars 1 SD) and its SA model (``sa_models``: participant -> parameters or None)."""
+    bars 1 SD) and its SA model (``sa_models``: participant -> parameters or None).
+    ``limits``: the magnitude and phase limits (:func:`bode_limits` of the whole cohort, so
+    that every batch's figure has the same axes); default: this batch's data."""
     n = max(len(participants), 1)
     ncols = min(columns, n)
     nrows = -(-n // ncols)
@@ -163,6 +185,11 @@ def bode_grid_figure(frf: pd.DataFrame, sa_models: dict, structure: str, conditi
         if i % ncols:  # shared axes: the values once, on the left of each row
             ax_m.tick_params(which="both", labelleft=False)
             ax_p.tick_params(which="both", labelleft=False)
+    if limits is not None:
+        (m_lo, m_hi), (p_lo, p_hi) = limits
+        if m_lo is not None:
+            mag_axes[0].set_ylim(m_lo, m_hi)
+            phase_axes[0].set_ylim(p_lo, p_hi)
     fig.suptitle(f"{condition}: FRF of each run (grey, error bars 1 SD)"
                  + (" and SA model (blue)" if "SA" in drew else ""), fontsize=11)
     width, height = fig.get_size_inches()

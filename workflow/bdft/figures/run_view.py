@@ -22,6 +22,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from bdft import cancel, fit, frf, identification, io, models, signals  # noqa: E402
+from bdft.figures.common import plain_log_ticks  # noqa: E402
 
 EXCERPT_S = 10.0
 """Length [s] of the stretch of the measurement window that the cancellation panel shows."""
@@ -174,18 +175,30 @@ def run_view_figure(view: RunView):
     cancellation over a stretch of the window; (f) the input's line amplitudes at the
     disturbance lines with and without cancellation (Eq. 6 in the title).
 
-    Returns the Figure; ``fig.axes`` are a, b, c, d, e, f and then the contact axis of b.
+    A run without an FRF (no motion on the axis) has one line saying why in place of (c)-(d),
+    a run without a cancellation no (e)-(f): no empty panels. Log axes are ticked 1, 2, 5.
+
+    Returns the Figure; ``fig.axes`` are a, b, c, d, e, f (those drawn) and then the contact
+    axis of b.
     """
-    fig = plt.figure(figsize=(11.0, 11.5))
-    grid = fig.add_gridspec(4, 2, height_ratios=[1.2, 0.8, 1.1, 1.1], hspace=0.6, wspace=0.25,
-                            left=0.08, right=0.92, top=0.93, bottom=0.05)
+    # no empty panels: a run without an FRF gets one line saying why instead of (c)-(d), a run
+    # without a cancellation no (e)-(f)
+    has_frf, has_cancel = view.frf is not None, view.cancelled is not None
+    ratios = [1.2, 0.8, 1.1 if has_frf else 0.25] + ([1.1] if has_cancel else [])
+    fig = plt.figure(figsize=(11.0, 11.5 * sum(ratios) / 4.2 + 0.4 * (not has_cancel)))
+    grid = fig.add_gridspec(len(ratios), 2, height_ratios=ratios, hspace=0.6, wspace=0.25,
+                            left=0.08, right=0.92, top=1 - 0.7 / fig.get_figheight(),
+                            bottom=0.55 / fig.get_figheight())
     fig.suptitle(view.title, fontsize=12)
     ax_tr = fig.add_subplot(grid[0, :])
     ax_acc = fig.add_subplot(grid[1, :], sharex=ax_tr)
-    ax_mag = fig.add_subplot(grid[2, 0])
-    ax_ph = fig.add_subplot(grid[2, 1], sharex=ax_mag)
-    ax_ex = fig.add_subplot(grid[3, 0])
-    ax_ln = fig.add_subplot(grid[3, 1])
+    if has_frf:
+        ax_mag = fig.add_subplot(grid[2, 0])
+        ax_ph = fig.add_subplot(grid[2, 1], sharex=ax_mag)
+    else:
+        ax_mag, ax_ph = fig.add_subplot(grid[2, :]), None
+    ax_ex = fig.add_subplot(grid[3, 0]) if has_cancel else None
+    ax_ln = fig.add_subplot(grid[3, 1]) if has_cancel else None
     t = view.time
 
     _shade_window(ax_tr, view)
@@ -216,26 +229,20 @@ def run_view_figure(view: RunView):
     ax_acc.legend(handles, [h.get_label() for h in handles], fontsize=7, ncol=3,
                   loc="lower right", bbox_to_anchor=(1.0, 1.0), frameon=False)
 
-    if view.frf is None:
-        _blank_pair((ax_mag, "(c) FRF magnitude"), (ax_ph, "(d) FRF phase"),
-                    view.note or "no FRF")
+    if not has_frf:
+        _blank(ax_mag, view.note or "no FRF")
+        ax_mag.set_title("(c) FRF and cancellation", fontsize=10, loc="left")
     else:
         _frf_panels(ax_mag, ax_ph, view)
+        plain_log_ticks(ax_mag.xaxis, ax_mag.yaxis, ax_ph.xaxis)
+        if not has_cancel:
+            ax_mag.text(0.0, -0.32, view.note or "no model: no cancellation",
+                        transform=ax_mag.transAxes, fontsize=9, color="0.3")
 
-    if view.cancelled is None:
-        _blank_pair((ax_ex, "(e) cancellation (Eq. 1)"),
-                    (ax_ln, "(f) input at the disturbance lines"),
-                    view.note or "no model: no cancellation")
-    else:
+    if has_cancel:
         _cancel_panels(ax_ex, ax_ln, view)
+        plain_log_ticks(ax_ln.xaxis, ax_ln.yaxis)
     return fig
-
-
-def _blank_pair(first, second, why: str) -> None:
-    """Two (axes, title) panels with nothing to show: titled, the first saying why."""
-    for (ax, title), text in ((first, why), (second, "")):
-        _blank(ax, text)
-        ax.set_title(title, fontsize=10, loc="left")
 
 
 def _frf_panels(ax_mag, ax_ph, view: RunView) -> None:
