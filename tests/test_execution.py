@@ -45,6 +45,8 @@ RECOVERY = {"recovery_check", "cost_comparison"}
 # html_report's. Keys left out: cohorts and run_cohorts (they define the DAG, not a job's
 # settings) and power.* (the planning rules, not in the analysis DAG: they take the power
 # block whole).
+FIGURE_RULES = {"plot_bode", "plot_identification", "plot_cancellation", "plot_cross_run",
+                "plot_stats", "run_budget", "recovery_check"}
 READERS: dict[str, set[str]] = {
     "on_invalid_run": ANALYSIS_OF_A_PARTICIPANT,
     "signals.measurement_time_s": {"simulate_cohort", "analyse_participant", "identify_batch",
@@ -135,8 +137,12 @@ READERS: dict[str, set[str]] = {
     # the batches of a large cohort (tests/test_batching.py): the tiny cohort is not batched
     "batching.above": set(),
     "batching.size": set(),
-    "figures.svg": {"plot_bode", "plot_identification", "plot_cancellation",
-                    "plot_cross_run", "plot_stats", "run_budget"},
+    # every figure rule writes its formats and fits its print width; the report copies the
+    # other formats into report/figures
+    "figures.formats": FIGURE_RULES | {"html_report"},
+    "figures.print_width_mm.single": FIGURE_RULES,
+    "figures.print_width_mm.double": FIGURE_RULES,
+    "figures.min_print_pt": FIGURE_RULES,
 }
 INACTIVE = {"model.structures.mass_spring_damper_delay"}
 # how the participants' analysis is divided into jobs: no result and no report depends on it
@@ -166,6 +172,8 @@ def changed_value(key: str, sub: dict, current):
     """A valid value of the setting other than ``current``."""
     if key == "conditions":
         return {"HOR": current["HOR"]}
+    if key == "figures.formats":
+        return [*current, "svg"]
     if key == "signals.forcing":  # another design file: Table 1 with k = 6 as printed
         return str(REPO / "resources" / "design" / "table1_forcing_as_printed.tsv")
     if key.startswith("model.structures."):

@@ -64,7 +64,8 @@ def test_reduction_figure_plots_participant_means_and_thesis_lines():
     assert "thesis median OSFA: 88 %" in legend_texts(ax)
     assert ax.get_title().startswith("HOR: pursuit cancellation")
     assert "[%]" in ax.get_ylabel() and "participant" in ax.get_xlabel()
-    assert [t.get_text() for t in ax.get_xticklabels()] == ["01", "02", "03"]
+    # participants by number, as in every figure (bdft.figures.common.participant_label)
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["1", "2", "3"]
 
 
 def test_reduction_figure_without_thesis_values_has_no_thesis_line():
@@ -87,7 +88,7 @@ def test_bdft_sessions_labels_do_not_overlap():
     ax = fig.axes[0]
     np.testing.assert_allclose(ax.collections[0].get_offsets()[:, 0], ident)
     texts = [t for t in ax.texts if t.get_text().isdigit()]
-    assert sorted(t.get_text() for t in texts) == [f"{i:02d}" for i in range(1, n + 1)]
+    assert sorted(t.get_text() for t in texts) == sorted(str(i) for i in range(1, n + 1))
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
     boxes = [t.get_window_extent(renderer) for t in texts]
@@ -231,7 +232,8 @@ def test_vaf_figure_boxes_per_model_and_condition():
     assert ys == [[91, 92, 93], [91, 92, 93], [81, 82, 83], [81, 82, 83]]
     assert legend_texts(ax) == ["SA model", "OSFA model"]
     assert [t.get_text() for t in ax.get_xticklabels()] == ["HOR", "VER"]
-    assert "VAF [%]" in ax.get_ylabel() and "Fig. 11" in fig.get_suptitle()
+    # the report's caption numbers the figure; the figure itself carries no "Fig. 11:"
+    assert "VAF [%]" in ax.get_ylabel() and "Fig." not in fig.get_suptitle()
 
 
 def test_bode_figure_plots_the_model_response():

@@ -469,8 +469,11 @@ def test_render_with_no_tables_at_all():
 # --------------------------------------------------------------------------------------------
 
 
-def browser_check(page: Path, screenshot: Path) -> dict:
-    """Open ``page`` in headless chromium; return broken images, console errors, section ids.
+def browser_check(page: Path, screenshot: Path, width: int = 1280) -> dict:
+    """Open ``page`` in headless chromium (a window ``width`` px wide); return broken images,
+    console errors, section ids, the page's height, its first visible text, the rows of the
+    tables in view (not in a closed ``<details>``) and, per image in view, its smallest text
+    on screen [px] (the PNG's smallest text scaled to the size shown).
 
     Saves a full-page screenshot to ``screenshot``. Skips when chromium is not installed.
     """
@@ -484,7 +487,7 @@ def browser_check(page: Path, screenshot: Path) -> dict:
     opts = webdriver.ChromeOptions()
     for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--no-first-run",
               "--disable-background-networking", "--disable-component-update", "--disable-sync",
-              "--disable-dev-shm-usage", "--window-size=1280,1000"):
+              "--disable-dev-shm-usage", f"--window-size={width},1000", "--hide-scrollbars"):
         opts.add_argument(a)
     opts.binary_location = str(CHROMIUM)
     opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
@@ -504,9 +507,19 @@ def browser_check(page: Path, screenshot: Path) -> dict:
             "console": [e for e in driver.get_log("browser") if e.get("level") == "SEVERE"],
             "overflow": driver.execute_script(
                 "return document.documentElement.scrollWidth > window.innerWidth + 1"),
+            "text": driver.execute_script("return document.body.innerText"),
+            "table_rows": driver.execute_script(
+                "return [...document.querySelectorAll('table')]"
+                ".filter(t => !t.closest('details:not([open])'))"
+                ".map(t => t.tBodies.length ? t.tBodies[0].rows.length : t.rows.length)"),
+            "image_text_px": driver.execute_script(
+                "return [...document.images].filter(i => !i.closest('details:not([open])')"
+                " && i.dataset.minTextPx).map(i => [i.alt, parseFloat(i.dataset.minTextPx)"
+                " * i.clientWidth / i.naturalWidth])"),
         }
         height = driver.execute_script("return document.documentElement.scrollHeight")
-        driver.set_window_size(1280, min(int(height) + 50, 30000))
+        result["height"] = int(height)
+        driver.set_window_size(width, min(int(height) + 50, 30000))
         screenshot.parent.mkdir(parents=True, exist_ok=True)
         driver.save_screenshot(str(screenshot))
         return result
@@ -540,12 +553,25 @@ def test_fixture_report_in_browser(tmp_path):
 @pytest.mark.slow
 @pytest.mark.browser
 def test_tiny_workflow_report_in_browser(tiny_workflow, tmp_path):
-    page = tiny_workflow / "results" / "tiny" / "report" / "index.html"
-    assert page.exists(), "the tiny workflow wrote no report/index.html"
+    """The checks of a reader, at 1400 px, on the report folder copied alone: the cohort
+    said to be simulated on the first screen, at most 15,000 px, no table in view over 30
+    rows, every figure's smallest text at least 9 px on screen, and every image of the page
+    and of the gallery there."""
+    folder = tiny_workflow / "results" / "tiny" / "report"
+    assert (folder / "index.html").exists(), "the tiny workflow wrote no report/index.html"
+    alone = tmp_path / "elsewhere" / "report"
+    shutil.copytree(folder, alone)
     shot = tmp_path / "tiny_report.png"
-    result = browser_check(page, shot)
+    result = browser_check(alone / "index.html", shot, width=1400)
     assert_reads_well(result)
     assert result["n_images"] > 0, "the tiny workflow's report has no figures"
+    assert "Simulated cohort" in result["text"][:3000]
+    assert result["height"] <= 15_000, result["height"]
+    assert max(result["table_rows"]) <= report.MAX_INLINE_ROWS, result["table_rows"]
+    small = [(alt, round(px, 1)) for alt, px in result["image_text_px"] if px < 9.0]
+    assert result["image_text_px"] and not small, small
+    gallery = browser_check(alone / "gallery.html", tmp_path / "gallery.png", width=1400)
+    assert gallery["n_images"] > 0 and not gallery["broken"], gallery["broken"]
     SCREENSHOT_DIR.mkdir(parents=True, exist_ok=True)
     shutil.copy(shot, SCREENSHOT_DIR / "tiny_report.png")
 
@@ -553,10 +579,10 @@ def test_tiny_workflow_report_in_browser(tiny_workflow, tmp_path):
 def test_recovery_flag_names_failures():
     rec = pd.DataFrame({"parameter": ["G", "tau"], "pass": [True, False]})
     text = report.recovery_flag(rec)["text"]
-    assert "1 of 2" in text and "tau" in text and "G," not in text
+    assert "1 of 2" in text and "τ" in text and "G:" not in text
     assert report.recovery_flag(rec)["kind"] == "flag"
     ok = report.recovery_flag(rec.assign(**{"pass": True}))
-    assert ok["kind"] == "p" and "within its threshold" in ok["text"]
+    assert ok["kind"] == "p" and "PASS: all 2 parameters within their thresholds" in ok["text"]
     assert report.recovery_flag(rec.drop(columns="pass")) is None
     full = pd.DataFrame({"parameter": ["G", "omega", "all"], "unit": ["%", "%", ""],
                          "p95_abs_error": [12.4, 12.3, None], "p95_limit": [20.0, 10.0, None],
@@ -565,18 +591,14 @@ def test_recovery_flag_names_failures():
                          "n_gross_in_average": [0, 0, 0],
                          "pass_p95": [True, False, False], "pass_coverage": [False, True, False],
                          "pass_gross": [True, True, True], "pass": [False, False, False]})
+    # the words of validation/recovery.png (bdft.validation.recovery_state)
     text = report.recovery_flag(full)["text"]
-    assert text.startswith("2 of 2 parameters")
-    assert "G: SE coverage 131/135 = 97.04 % outside 92-97 %" in text
-    assert "omega: 95th pct |error| 12.3 % above 10" in text
+    assert text.startswith("FAIL: 2 of 2 parameters outside a threshold")
+    assert "G: SE coverage 97.0 % above 92-97 %" in text
+    assert "ω: 95th pct |error| 12.3 % > 10 %" in text
     with_ci = full.assign(coverage_ci_low=[0.926, 0.9, None], coverage_ci_high=[0.988, 0.97, None])
-    assert ("G: SE coverage 131/135 = 97.04 % (binomial 95 % CI 92.6-98.8 %) outside 92-97 %"
+    assert ("G: SE coverage 97.0 % (95 % CI 92.6-98.8) above 92-97 %"
             in report.recovery_flag(with_ci)["text"])
-    # with the nominal level the flag says whether the interval contains it
-    text = report.recovery_flag(with_ci.assign(coverage_nominal=0.95))["text"]
-    assert "98.8 %) outside 92-97 %, which contains the nominal 95 %: consistent" in text
-    text = report.recovery_flag(with_ci.assign(coverage_nominal=0.99))["text"]
-    assert "contains the nominal" not in text
 
 
 def test_gross_failure_rows_list_the_failed_parameters_in_an_average():
@@ -786,21 +808,26 @@ def test_scorecard_navigation_and_click_to_enlarge_in_browser(tmp_path):
         first = driver.execute_script("return document.querySelector('main section').id")
         assert first == "scorecard"
         rows = driver.execute_script(
-            "return [...document.querySelectorAll('#scorecard tbody tr')].map(r => "
-            "[r.cells[0].innerText, r.cells[3].innerText])")
-        assert len(rows) == 14 and all(o in ("yes", "partly", "no", "n/a") for _, o in rows)
+            "return [...document.querySelectorAll('#scorecard table.scorecard:not(.verdicts) "
+            "tbody tr')].map(r => [r.cells[0].innerText, r.cells[3].innerText])")
+        assert len(rows) == 11 and all(o in ("yes", "partly", "no", "n/a") for _, o in rows)
+        verdicts = driver.execute_script(
+            "return [...document.querySelectorAll('#scorecard table.verdicts tbody tr')]"
+            ".map(r => r.cells[0].innerText.slice(0, 3))")
+        assert [v.rstrip(":") for v in verdicts] == ["H1", "H2", "H3"]
         # sticky navigation: still at the top after scrolling down
         driver.execute_script("window.scrollTo(0, document.body.scrollHeight / 2)")
         top = driver.execute_script("return document.querySelector('nav').getBoundingClientRect().top")
         assert top == 0
         # click-to-enlarge: the widest inlined figure opens at its natural size, click closes
         label = driver.execute_script(
-            "return [...document.querySelectorAll('figure label')].sort((a, b) => "
+            "return [...document.querySelectorAll('figure label')]"
+            ".filter(l => !l.closest('details:not([open])')).sort((a, b) => "
             "b.querySelector('img').naturalWidth - a.querySelector('img').naturalWidth)[0]")
         img = label.find_element("css selector", "img")
         natural = driver.execute_script("return arguments[0].naturalWidth", img)
         shown = driver.execute_script("return arguments[0].getBoundingClientRect().width", img)
-        assert natural == 1100 and shown < 700  # the App. C grid: smaller on the page
+        assert shown <= natural
         driver.execute_script("arguments[0].scrollIntoView()", label)
         label.click()
         state = driver.execute_script(

@@ -306,9 +306,12 @@ def recovery_failures(row: dict) -> list[str]:
                    f"{row['p95_limit']:.3g}{unit}")
     if failed("pass_coverage"):
         side = "above" if row["coverage"] > row["coverage_high"] else "below"
-        out.append(f"SE coverage {100 * row['coverage']:.1f} % (95 % CI "
-                   f"{100 * row['coverage_ci_low']:.1f}-{100 * row['coverage_ci_high']:.1f}) "
-                   f"{side} {100 * row['coverage_low']:.0f}-{100 * row['coverage_high']:.0f} %")
+        lo, hi = row.get("coverage_ci_low", np.nan), row.get("coverage_ci_high", np.nan)
+        ci = (f" (95 % CI {100 * lo:.1f}-{100 * hi:.1f})"
+              if lo is not None and hi is not None and np.isfinite(lo) and np.isfinite(hi)
+              else "")
+        out.append(f"SE coverage {100 * row['coverage']:.1f} %{ci} {side} "
+                   f"{100 * row['coverage_low']:.0f}-{100 * row['coverage_high']:.0f} %")
     if failed("pass_gross"):
         out.append(f"{int(row['n_gross_in_average'])} gross failure(s) in an average")
     if not out and failed("pass"):

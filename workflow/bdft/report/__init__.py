@@ -25,6 +25,8 @@ Modules (a newcomer's map):
 - :mod:`.sections`: one builder per section (data only; a section is a list of blocks).
 - :mod:`.page`: the sections in page order, ``index.html`` and ``gallery.html``.
 - :mod:`.provenance`: digests, versions, the git commit and the date (standard library only).
+- :mod:`.check`: what a reader checks without a browser: tables in view, long decimals, tracker
+  references, links that leave the report's folder (standard library only; ``bdft bundle``).
 
 Design:
 
@@ -69,7 +71,7 @@ import types
 #: The modules whose public names ``bdft.report`` offers, searched in this order.
 MODULES = (
     "format", "blocks", "figures", "context", "summaries", "paper", "scorecard", "inputs",
-    "provenance", "replication", "sections.common", "sections.headline", "sections.identification",
+    "provenance", "replication", "check", "sections.common", "sections.headline", "sections.identification",
     "sections.cancellation", "sections.stats", "sections.checks", "sections.pooling", "page",
 )
 

@@ -86,9 +86,10 @@ NOT_STATED = "not in the thesis"
 
 #: Tables longer than this are collapsed behind a one-line summary (:func:`long_table`).
 LONG_TABLE_ROWS = 15
-#: No table shown inline has more rows: a longer one is collapsed behind a ``<details>``
-#: (bdft.report.blocks.table_block), the first ``max_rows`` of it, the rest in its TSV.
-MAX_INLINE_ROWS = 30
+#: No table shown inline has more rows (bdft.report.check): a longer one is collapsed behind
+#: a ``<details>`` (bdft.report.blocks.table_block), the first ``max_rows`` of it, the rest in
+#: its TSV.
+from .check import MAX_INLINE_ROWS  # noqa: E402, F401 (re-exported: bdft.report.blocks)
 
 #: A number written as text with more digits than any column prints (e.g. a cell of a column
 #: that mixes numbers and words): rounded as a number. Shorter ones ("2.2", a version) stay.
