@@ -283,9 +283,11 @@ def endpoint_sd_figure(endpoints: pd.DataFrame, condition: str,
     names = {}
     if {"endpoint_y_mm", "endpoint_z_mm"} <= set(d):
         pos = d.drop_duplicates("endpoint").set_index("endpoint")
-        names = {e: f"\n(y {pos.at[e, 'endpoint_y_mm']:.0f}, z {pos.at[e, 'endpoint_z_mm']:.0f} mm)"
+        names = {e: f"\ny {pos.at[e, 'endpoint_y_mm']:.0f}, z {pos.at[e, 'endpoint_z_mm']:.0f}"
                  for e in pos.index if np.isfinite(pos.at[e, "endpoint_y_mm"])}
     ax.set_xticks(range(len(locations)), [f"endpoint {e}{names.get(e, '')}" for e in locations])
+    if names:
+        ax.set_xlabel("endpoint (position y, z [mm])")
     by_value: dict[float, list[str]] = {}
     for c, v in (thesis or {}).items():
         if v is not None:

@@ -247,12 +247,13 @@ def vaf_figure(model_vaf: pd.DataFrame, conditions: list[str]):
         ax.set_xticks(range(len(conditions)), conditions)
         ax.set_xlim(-0.6, len(conditions) - 0.4)
         ax.grid(True, axis="y", alpha=0.3)
-        ax.set_title(f"{title} (medians above the boxes)", fontsize=9, pad=16)
-    axes[0][0].set_ylabel("VAF [%] (disturbance-frequency part of the input)")
+        ax.set_title(f"{title} (medians above the boxes)", fontsize=9, pad=22)
+    axes[0][0].set_ylabel("VAF [%]")
     if len(shown):
         axes[0][0].set_ylim(max(min(shown.min() - 3, 80.0), -100.0), 102.5)
     axes[0][0].legend(loc="lower left", fontsize=8)
-    fig.suptitle("Model validation: VAF of every identification run", fontsize=10)
+    fig.suptitle("Model validation: VAF of the disturbance-frequency part of the input, every "
+                 "identification run", fontsize=10)
     fig.tight_layout()
     return fig
 
@@ -285,9 +286,10 @@ def parameter_figure(model_table: pd.DataFrame, conditions: list[str]):
                      label=f"{level} models (dots: participants)")
     fig.suptitle("SA" + (" and PP" if "PP" in levels else "")
                  + " model parameters (boxes) and OSFA values (red diamonds)", fontsize=10)
-    fig.tight_layout(rect=(0, 0.07, 1, 1))
     handles, labels = axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8, frameon=False)
+    # the legend below the axes, in the layout (constrained: it makes room for it)
+    fig.set_layout_engine("constrained")
+    fig.legend(handles, labels, loc="outside lower center", ncol=3, fontsize=8, frameon=False)
     return fig
 
 
@@ -313,7 +315,9 @@ def recovery_figure(recovery: pd.DataFrame, summary: pd.DataFrame):
     give the 95th percentile of |error| against the truth and the SE coverage of the
     pseudo-true value (bdft.validation.recovery_summary) with their limits; a red ring marks a
     gross failure of that parameter (column ``gross_failure``, where present)."""
-    fig, axes = plt.subplots(1, 4, figsize=(13, 4.1))
+    # a double-column figure (7.2 in): 2 x 2 panels
+    fig, axes = plt.subplots(2, 2, figsize=(7.2, 7.4))
+    axes = axes.ravel()
     conds = sorted(recovery["condition"].unique())
     colours = plt.get_cmap("tab10")
     summ = summary.set_index("parameter")
@@ -352,15 +356,15 @@ def recovery_figure(recovery: pd.DataFrame, summary: pd.DataFrame):
                 next((k for k in ("95th pct |error|", "SE coverage", "gross failure") if k in w),
                      "threshold") for w in verdict.removeprefix("FAIL: ").split("; ")]
             ax.set_title(f"{PARAMETER_NAMES[p]}: "
-                         + ("pass" if passed else f"FAIL ({', '.join(short)})"), fontsize=10,
+                         + ("pass" if passed else f"FAIL ({', '.join(short)})"), fontsize=9,
                          color="#1b5e20" if passed else "#b03a2e", fontweight="bold")
             ax.text(0.98, 0.02,
                     f"95th pct |error| {row['p95_abs_error']:.3g} {row['unit']} "
                     f"(limit {row['p95_limit']:.3g})\nSE coverage {_coverage_text(row)}{band}",
-                    transform=ax.transAxes, ha="right", va="bottom", fontsize=7.5,
+                    transform=ax.transAxes, ha="right", va="bottom", fontsize=7,
                     bbox={"boxstyle": "round,pad=0.3", "fc": "white", "ec": "0.7", "alpha": 0.9})
         ax.grid(True, alpha=0.3)
-    axes[0].legend(fontsize=8, loc="upper left")
+    axes[0].legend(fontsize=7.5, loc="upper left")
     for ax in axes[1:]:
         # another panel's legend only for its gross-failure ring (bottom right: the rings lie
         # off the diagonal, where an estimate ran far above its truth, e.g. to a bound)
@@ -373,7 +377,7 @@ def recovery_figure(recovery: pd.DataFrame, summary: pd.DataFrame):
     passed, state = recovery_state(summary)
     # the overall state, in the words of the report's headline (without the reasons, which
     # the panels give)
-    fig.suptitle(f"Parameter recovery against the simulator's truth: {state.split(' (')[0]}",
-                 fontsize=11, color="#1b5e20" if passed else "#b03a2e")
+    fig.suptitle(f"Parameter recovery against the simulator's truth:\n{state.split(' (')[0]}",
+                 fontsize=10, color="#1b5e20" if passed else "#b03a2e")
     fig.tight_layout()
     return fig

@@ -95,8 +95,8 @@ def bdft_vs_anthropometrics(between: pd.DataFrame, correlations: pd.DataFrame, c
     data = between[between["condition"] == condition].sort_values("participant_id")
     fig, axes = plt.subplots(1, len(ANTHROPOMETRICS), figsize=(11, 3.9), sharey=True,
                              layout="constrained")
-    fig.suptitle(f"BDFT share vs anthropometric measures, {session_label}, condition {condition} "
-                 "(Eq. C.1-normalised)")
+    fig.suptitle(f"BDFT share vs anthropometric measures, {session_label}, condition "
+                 f"{condition}\n(Eq. C.1-normalised)")
     if data[bdft].isna().all():
         for ax in axes:
             ax.set_axis_off()
@@ -118,8 +118,8 @@ def parameters_vs_bdft(between: pd.DataFrame, correlations: pd.DataFrame, condit
     columns = ["bdft_identification_pct", *ANTHROPOMETRICS]
     fig, axes = plt.subplots(len(PARAMETERS), len(columns), figsize=(11, 10.5), sharex=True,
                              sharey=True, layout="constrained")
-    fig.suptitle(f"SA model parameters vs BDFT share (identification session) and anthropometric "
-                 f"measures, condition {condition} (Eq. C.1-normalised)")
+    fig.suptitle(f"SA model parameters vs BDFT share (identification session) and "
+                 f"anthropometric measures,\ncondition {condition} (Eq. C.1-normalised)")
     labels = data["participant_id"].map(participant_label).to_numpy()
     for i, parameter in enumerate(PARAMETERS):
         y = min_max_normalise(data[parameter])
