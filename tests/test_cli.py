@@ -97,8 +97,10 @@ def test_invalid_config_names_the_key(cohort, tmp_path, capsys):
     bad.write_text("frf: {remnant_bins_each_side: many}\n")
     assert cli.main(["identify", str(cohort / "raw"), "sub-01", "--config", str(bad)]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("bdft identify: error: invalid config at frf/remnant_bins_each_side: ")
-    assert err.count("\n") == 1
+    # the key, what is wrong and allowed, the file, in one line
+    assert err.startswith("bdft identify: error: invalid config: frf.remnant_bins_each_side: "
+                          "'many' is not of type 'integer'")
+    assert f"set in {bad}" in err and err.count("\n") == 1
 
 
 def test_bad_arguments_are_one_line_and_exit_2(capsys):

@@ -518,10 +518,14 @@ def test_judge_cohort_lists_every_problem_with_its_file(cohort):
                              (sidecar.name, "invalid JSON")])
     assert [(Path(w["file"]).name, w["problem"]) for w in result["warnings"]] == [
         (log_y.name, "1 lift-off(s) totalling 0.1 s bridged in the measurement window")]
+    kinds = result["summary"].pop("warning_kinds")
     assert result["summary"] == {"raw_dir": str(cohort), "participants": 2,
                                  "runs": 2 * len(factory.DESIGN),
                                  "runs_ok": 2 * len(factory.DESIGN) - 2, "errors": 2,
                                  "warnings": 1}
+    # the warnings by kind: how many, the worst, the limit (bdft validate prints these)
+    assert [(k["kind"], k["n"], k["unit"]) for k in kinds] == [("bridged lift-offs", 1, "s")]
+    assert kinds[0]["worst"] == pytest.approx(0.1, abs=0.01)
 
 
 # --------------------------------------------------------------------------------------------

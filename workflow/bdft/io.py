@@ -1065,8 +1065,8 @@ def judge_cohort(raw_dir, settings: dict | None = None,
     root = Path(raw_dir)
     errors, warnings, seen = [], [], set()
     n_runs = n_ok = 0
-    qc = settings.get("qc", {})
-    window = float(settings.get("signals", {}).get("measurement_time_s", 0.0))
+    qc = (settings or {}).get("qc", {})
+    window = float((settings or {}).get("signals", {}).get("measurement_time_s", 0.0))
 
     def add(target, path, problem, **ids):
         key = (str(path), problem)
@@ -1103,13 +1103,15 @@ def judge_cohort(raw_dir, settings: dict | None = None,
                                               f"{row['liftoff_s']:.3g} s bridged in the "
                                               f"measurement window", **ids,
                     kind="bridged lift-offs", value=float(row["liftoff_s"]), unit="s",
-                    limit=float(qc.get("max_liftoff_fraction", 0.01)) * window)
+                    limit=float(qc["max_liftoff_fraction"]) * window
+                    if "max_liftoff_fraction" in qc and window else None)
             if row["edge_fraction"]:
                 add(warnings, row["log_path"], f"touch at the screen edge (clipped) for "
                                               f"{100 * row['edge_fraction']:.3g} % of the "
                                               f"measurement window", **ids,
                     kind="touch at the screen edge", value=100 * float(row["edge_fraction"]),
-                    unit="%", limit=100 * float(qc.get("max_edge_fraction", 0.02)))
+                    unit="%", limit=100 * float(qc["max_edge_fraction"])
+                    if "max_edge_fraction" in qc else None)
     summary = {"raw_dir": str(root), "participants": len(dirs), "runs": n_runs, "runs_ok": n_ok,
                "errors": len(errors), "warnings": len(warnings),
                "warning_kinds": warning_summary(warnings)}

@@ -22,6 +22,7 @@ import pandas as pd
 from scipy.special import ndtri
 
 from bdft import models
+from bdft.selfcheck import recovery_failures, recovery_state  # noqa: F401 (their home)
 
 KEYS = ["participant_id", "session", "run", "condition"]
 PARAMETERS = models.SPEC_PARAMETERS
@@ -230,7 +231,8 @@ def recovery_summary(recovery: pd.DataFrame, p95_limits: dict, gross_error: dict
     share lands just beyond it by chance) and no gross failure in an average.
     ``median_limits`` (the earlier fixed limits) are reported as ``median_limit`` but are not
     part of the pass rule. The ``all`` row: pass when every parameter passes; n_gross counts
-    runs. Its state in words, as the figure and the report print it: :func:`recovery_state`.
+    runs. Its state in words, as the figure and the report print it:
+    :func:`bdft.selfcheck.recovery_state`.
     """
     if "gross_failure" in recovery:  # as recovery.tsv holds it (read back: empty is NaN)
         gross = pd.Series(["" if pd.isna(v) else str(v) for v in recovery["gross_failure"]],
@@ -289,49 +291,6 @@ def recovery_summary(recovery: pd.DataFrame, p95_limits: dict, gross_error: dict
         "pass_gross": bool(table["pass_gross"].all()), "pass": bool(table["pass"].all()),
     })
     return pd.DataFrame(rows)
-
-
-def recovery_failures(row: dict) -> list[str]:
-    """Why a parameter row of :func:`recovery_summary` fails, each reason in words with its
-    numbers (e.g. "95th pct |error| 12.5 % > 10 %"); empty when it passes. The figure
-    (validation/recovery.png) and the report print these same words."""
-    def failed(key):
-        v = row.get(key, True)
-        return not (v is True or str(v).strip().lower() in ("true", "1", "yes"))
-
-    unit = f" {row['unit']}" if row.get("unit") else ""
-    out = []
-    if failed("pass_p95"):
-        out.append(f"95th pct |error| {row['p95_abs_error']:.3g}{unit} > "
-                   f"{row['p95_limit']:.3g}{unit}")
-    if failed("pass_coverage"):
-        side = "above" if row["coverage"] > row["coverage_high"] else "below"
-        lo, hi = row.get("coverage_ci_low", np.nan), row.get("coverage_ci_high", np.nan)
-        ci = (f" (95 % CI {100 * lo:.1f}-{100 * hi:.1f})"
-              if lo is not None and hi is not None and np.isfinite(lo) and np.isfinite(hi)
-              else "")
-        out.append(f"SE coverage {100 * row['coverage']:.1f} %{ci} {side} "
-                   f"{100 * row['coverage_low']:.0f}-{100 * row['coverage_high']:.0f} %")
-    if failed("pass_gross"):
-        out.append(f"{int(row['n_gross_in_average'])} gross failure(s) in an average")
-    if not out and failed("pass"):
-        out.append("fails")
-    return out
-
-
-def recovery_state(summary: pd.DataFrame) -> tuple[bool, str]:
-    """(passed, the self-check's state in words) of a :func:`recovery_summary` table: "PASS:
-    every parameter within its thresholds" or "FAIL: 2 of 4 parameters outside a threshold
-    (omega: 95th pct |error| 12.5 % > 10 %; ...)"; the words the figure stamps."""
-    rows = [r for r in summary.to_dict("records") if r.get("parameter") != "all"]
-    failed = [(r["parameter"], recovery_failures(r)) for r in rows]
-    failed = [(p, why) for p, why in failed if why]
-    if not failed:
-        return True, f"PASS: all {len(rows)} parameters within their thresholds"
-    names = {"G": "G", "omega": "ω", "zeta": "ζ", "tau": "τ"}
-    return False, (f"FAIL: {len(failed)} of {len(rows)} parameters outside a threshold ("
-                   + "; ".join(f"{names.get(p, p)}: {', '.join(why)}" for p, why in failed)
-                   + ")")
 
 
 def coverage_interval(covered: int, n: int, confidence: float = 0.95) -> tuple[float, float]:

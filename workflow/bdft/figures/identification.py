@@ -294,9 +294,9 @@ def parameter_figure(model_table: pd.DataFrame, conditions: list[str]):
 
 
 def _recovery_verdict(row) -> str:
-    """'pass', or 'FAIL' and what failed, in the words of bdft.validation.recovery_failures
+    """'pass', or 'FAIL' and what failed, in the words of bdft.selfcheck.recovery_failures
     (the report's headline prints the same)."""
-    from bdft.validation import recovery_failures
+    from bdft.selfcheck import recovery_failures
 
     why = recovery_failures(dict(row))
     return "FAIL: " + "; ".join(why) if why else "pass"
@@ -372,7 +372,7 @@ def recovery_figure(recovery: pd.DataFrame, summary: pd.DataFrame):
                  if lab == "gross failure"]
         if rings:
             ax.legend(*zip(*rings, strict=True), fontsize=8, loc="upper left")
-    from bdft.validation import recovery_state
+    from bdft.selfcheck import recovery_state
 
     passed, state = recovery_state(summary)
     # the overall state, in the words of the report's headline (without the reasons, which

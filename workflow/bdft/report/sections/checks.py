@@ -57,11 +57,11 @@ def section_validation(ctx: ReportContext) -> Section | None:
 
 
 def recovery_flag(rec: pd.DataFrame) -> dict | None:
-    """The self-check's state (bdft.validation.recovery_state, the words validation/recovery.png
+    """The self-check's state (bdft.selfcheck.recovery_state, the words validation/recovery.png
     stamps): a paragraph when every parameter passes, else a flag naming each failure."""
     if "pass" not in rec.columns:
         return None
-    from bdft.validation import recovery_state
+    from bdft.selfcheck import recovery_state
 
     passed, state = recovery_state(rec)
     return para(state + ".") if passed else flag(state + ".")

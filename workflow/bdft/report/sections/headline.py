@@ -146,11 +146,11 @@ def decision_rules_block(ctx: ReportContext) -> dict | None:
 
 def self_check(ctx: ReportContext) -> dict | None:
     """A simulated cohort's self-check in the words of validation/recovery.png
-    (bdft.validation.recovery_state); None for a measured cohort or without the table."""
+    (bdft.selfcheck.recovery_state); None for a measured cohort or without the table."""
     rec = ctx.table("validation/recovery_summary")
     if not ctx.simulated or rec is None or "pass" not in rec.columns:
         return None
-    from bdft.validation import recovery_state
+    from bdft.selfcheck import recovery_state
 
     passed, state = recovery_state(rec)
     return {"passed": passed, "text": state}
