@@ -46,10 +46,14 @@ def test_validate_lists_every_error_and_exits_1(tmp_path):
     assert len(errors) == 2
     assert any(str(log) in e and "missing column(s) touch_y" in e for e in errors)
     assert any(str(sidecar) in e and "invalid JSON" in e for e in errors)
+    # the warnings summarised per kind (how many, the worst, the limit), --verbose lists them
     warnings = [line for line in lines if line.startswith("WARNING ")]
-    assert warnings == [f"WARNING {lifted}: 1 lift-off(s) totalling 0.2 s bridged in the "
-                        f"measurement window"]
+    assert len(warnings) == 1 and warnings[0].startswith(
+        "WARNING 1 run(s) with bridged lift-offs: worst 0.2 s (limit ")
     assert lines[-1].endswith("2 error(s), 1 warning(s)")
+    verbose = bdft("validate", raw, "--verbose").stdout.strip().splitlines()
+    assert [line for line in verbose if line.startswith("WARNING ")] == [
+        f"WARNING {lifted}: 1 lift-off(s) totalling 0.2 s bridged in the measurement window"]
 
     proc = bdft("validate", raw, "--json")
     assert proc.returncode == 1
@@ -93,8 +97,8 @@ def test_import_command_writes_a_valid_cohort(tmp_path):
     assert proc.returncode == 0, proc.stdout
     assert "0 error(s)" in proc.stdout
     # the export's lift-offs are bridged, its edge clip counted: both reported as warnings
-    assert "lift-off(s) totalling" in proc.stdout
-    assert "touch at the screen edge" in proc.stdout
+    assert "run(s) with bridged lift-offs" in proc.stdout
+    assert "run(s) with touch at the screen edge" in proc.stdout
 
 
 def test_import_command_names_a_corrupt_file(tmp_path):

@@ -261,7 +261,7 @@ def test_a_study_report_has_no_word_of_reproducing(tmp_path):
         assert "reproduc" not in html_text.lower()
         assert "<title>BDFT study report: fake</title>" in html_text
         head = _paragraphs(_headline(html_text))
-        assert head[0].startswith("Simulated cohort:")
+        assert head[0].startswith("Simulated cohort")
         assert "signals.measurement_time_s 40.96, the thesis' 81.92" in head[1]
         if not evaluation:
             assert head[2] == ("Hypotheses: H1 not tested (no evaluation session), H2 not "
@@ -294,15 +294,15 @@ def test_a_replication_counts_not_tested_apart(tmp_path):
 
 @pytest.mark.parametrize(("source", "first"), [
     ({"simulate": {"design": "khoshnewiszadeh2020", "seed": 11}},
-     "Simulated cohort: its logs were built by the workflow's simulator (bdft.simulate, design "
-     "khoshnewiszadeh2020, seed 11), which was calibrated to the thesis, so agreement with the "
-     "thesis is not independent evidence."),
+     "Simulated cohort (no evaluation session; conditions HOR): its logs were built by the "
+     "workflow's simulator (bdft.simulate, design khoshnewiszadeh2020, seed 11), which was "
+     "calibrated to the thesis, so agreement with the thesis is not independent evidence."),
     ({"raw_dir": "/data/lab"},
-     "Measured cohort: its logs were recorded in an experiment (raw logs in /data/lab), not "
-     "simulated."),
+     "Measured cohort (no evaluation session; conditions HOR): its logs were recorded in an "
+     "experiment (raw logs in /data/lab), not simulated."),
     ({"import": {"runs": "runs.tsv", "format": "format.yaml"}},
-     "Measured cohort: its logs were recorded in an experiment (a lab export imported with the "
-     "run sheet runs.tsv), not simulated."),
+     "Measured cohort (no evaluation session; conditions HOR): its logs were recorded in an "
+     "experiment (a lab export imported with the run sheet runs.tsv), not simulated."),
 ])
 def test_the_first_line_says_simulated_or_measured(source, first):
     """Decided from the config's source (a ``simulate:`` section), for both kinds of report."""
@@ -384,12 +384,15 @@ def test_the_tiny_cohort_is_a_replication_with_untested_hypotheses(tiny_workflow
     page = (base / "index.html").read_text(encoding="utf-8")
     assert "<title>BDFT reproduction report: tiny</title>" in page
     head = _paragraphs(_headline(page))
-    assert head[0].startswith("Simulated cohort: its logs were built by the workflow's "
-                              "simulator (bdft.simulate, design khoshnewiszadeh2020, seed 7)")
+    assert head[0].startswith("Simulated cohort of 2 participants (sessions ses-1, ses-2")
+    assert "its logs were built by the workflow's simulator (bdft.simulate, design " \
+           "khoshnewiszadeh2020, seed 7)" in head[0]
+    # then the self-check in the words of validation/recovery.png, then the key numbers
+    assert head[1].startswith("Self-check against the simulator's truth")
     n_na = int((card["verdict"] == "n/a").sum())
     assessed = len(card) - 3 - n_na
     assert re.match(rf"\d+ of {assessed} assessed claims reproduced, \d+ partly, \d+ not; "
-                    r"3 not tested \(H1: not tested in this cohort: n = 2 < 3", head[1]), head[1]
+                    r"3 not tested \(H1: not tested in this cohort: n = 2 < 3", head[2]), head[2]
 
 
 def test_a_study_through_the_workflow_gets_a_study_report(tiny_workflow, tmp_path):
@@ -417,6 +420,6 @@ def test_a_study_through_the_workflow_gets_a_study_report(tiny_workflow, tmp_pat
     assert "reproduc" not in page.lower()
     assert "<title>BDFT study report: tiny</title>" in page
     head = _paragraphs(_headline(page))
-    assert head[0].startswith("Simulated cohort:")
+    assert head[0].startswith("Simulated cohort of 2 participants")
     assert "signals.measurement_time_s 40.96, the thesis' 81.92" in head[1]
     assert head[2].startswith("Hypotheses: H1 not tested (n = 2 < 3 participants")

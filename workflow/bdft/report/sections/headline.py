@@ -54,7 +54,7 @@ def origin_text(ctx: ReportContext) -> str:
     else:
         source = "source not stated"
     return prose("scorecard", "origin", simulated=ctx.simulated, source=source,
-                 n=cohort_size(ctx) or "–", design=design_text(ctx))
+                 n=cohort_size(ctx) or "", design=design_text(ctx))
 
 
 #: The hypotheses of the headline, and the statistic of each (stats/hypotheses.tsv).
