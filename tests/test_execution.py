@@ -145,6 +145,8 @@ READERS: dict[str, set[str]] = {
     "figures.min_print_pt": FIGURE_RULES,
 }
 INACTIVE = {"model.structures.mass_spring_damper_delay"}
+# settings that add declared outputs (each further figure format is a file of every figure rule)
+ADDS_OUTPUTS = {"figures.formats"}
 # how the participants' analysis is divided into jobs: no result and no report depends on it
 EXECUTION = {"batching.above", "batching.size"}
 NOT_JOB_SETTINGS = ("cohorts", "run_cohorts", "power")
@@ -304,6 +306,14 @@ def test_a_changed_setting_reruns_exactly_the_rules_that_read_it(settings_matrix
     readers of the key that have no other reader upstream."""
     result = settings_matrix[key]
     assert result["error"] is None, result["error"]
+    if key in ADDS_OUTPUTS:
+        # another format is another declared output: every figure rule reruns for its
+        # missing files, and the report, which copies them into report/figures, reruns too
+        missing = {job["rule"] for job in result["jobs"]
+                   if "Missing output files" in job["reason"]}
+        assert missing == READERS[key] - {"html_report"} & set(upstream), result["jobs"]
+        assert "html_report" in {job["rule"] for job in result["jobs"]}
+        return
     marked = {job["rule"] for job in result["jobs"] if "Params have changed" in job["reason"]}
     # the report shows every setting but the inactive model structure's (only the active
     # structure's bounds are in its provenance)

@@ -592,7 +592,20 @@ def final_targets():
             if has_evaluation(cohort):
                 # the thesis bands the simulator was calibrated to, and where this cohort lands
                 targets.append(f"{base}/validation/calibration.tsv")
-    return targets
+    # every figure's other formats (figures.formats): requested, so that a format added to
+    # the config is written by the next run
+    return targets + with_other_formats(targets)
+
+
+def with_other_formats(files):
+    """The other formats (config figures.formats) of the PNG files among ``files``."""
+    return [
+        f[: -len(".png")] + f".{fmt}"
+        for f in files
+        if f.endswith(".png")
+        for fmt in config["figures"]["formats"]
+        if fmt != "png"
+    ]
 
 
 def table_targets():
@@ -731,6 +744,8 @@ def report_inputs(wildcards):
         "tables": [t for t in tables if _producible(t) or os.path.exists(t)],
         "fits": [f for f in fits if _producible(f) or os.path.exists(f)],
         "figures": report_figures(cohort),
+        # the figures' other formats: the report puts them into report/figures and links them
+        "figure_formats": with_other_formats(report_figures(cohort)),
         "paper": paper,
     }
 
