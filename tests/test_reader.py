@@ -149,6 +149,7 @@ def test_fit_print_size_leaves_a_figure_with_large_enough_text():
     factor = common.fit_print_size(fig2, "single")
     # 8 pt on a 7-inch figure printed 3.5 inches wide is 4 pt: enlarged by 7 / 4
     assert factor == pytest.approx(1.75, rel=0.01) and common.print_text_pt(fig2, 89) >= 7.0
+    assert ax2.title.get_fontsize() == pytest.approx(14.0, rel=0.01)  # raised to the floor
     plt.close("all")
 
 

@@ -28,5 +28,7 @@ with rule_logging(snakemake) as log:
         limits = figures.bode_limits(sa_models, p.structure, omega)
         fig = figures.bode_grid_figure(points, sa_models, p.structure, condition,
                                        list(p.participants), limits=limits)
-        save_figure(fig, snakemake.output[f"bode_{condition}"], dpi=110, settings=p.figures)
+        # a grid of many participants for the gallery (the screen), not a figure for print
+        save_figure(fig, snakemake.output[f"bode_{condition}"], dpi=110, settings=p.figures,
+                    preset=None)
     log.info("Bode plots of %s, %s", ", ".join(p.participants), ", ".join(p.conditions))

@@ -13,7 +13,7 @@ from bdft.figures.common import save_figure, thesis_value
 from bdft.runtime import rule_logging
 
 #: The print width of each figure (a single or a double column); the others: double.
-PRESETS = {"bdft_sessions": "single", "gain_sweep": "single"}
+PRESETS = {"bdft_sessions": "single"}
 
 
 @functools.cache

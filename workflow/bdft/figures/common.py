@@ -89,9 +89,11 @@ def print_text_pt(fig, width_mm: float) -> float:
 
 
 def fit_print_size(fig, preset: str, settings: dict | None = None) -> float:
-    """Enlarge every text of ``fig`` by one factor so that, printed at the width of
-    ``preset`` ("single" or "double" column, ``settings["print_width_mm"]``), none is below
-    ``settings["min_print_pt"]``; the layout is redone. Returns the factor (1: unchanged)."""
+    """Raise every text of ``fig`` that, printed at the width of ``preset`` ("single" or
+    "double" column, ``settings["print_width_mm"]``), would be below
+    ``settings["min_print_pt"]`` to that size (larger texts, e.g. titles, are kept); a figure
+    laid out by tight_layout is laid out again. Returns the factor of its smallest text
+    (1: unchanged)."""
     from matplotlib.text import Text
 
     settings = {**DEFAULT_FIGURE_SETTINGS, **(settings or {})}
@@ -99,28 +101,34 @@ def fit_print_size(fig, preset: str, settings: dict | None = None) -> float:
     smallest = print_text_pt(fig, width)
     if not np.isfinite(smallest) or smallest >= settings["min_print_pt"]:
         return 1.0
-    factor = float(settings["min_print_pt"]) / smallest * 1.001
+    # the size on the figure that prints at min_print_pt
+    floor = float(settings["min_print_pt"]) * fig.get_figwidth() / (width / 25.4) * 1.001
+    factor = floor / min_text_pt(fig)
     for t in fig.findobj(Text):
-        t.set_fontsize(t.get_fontsize() * factor)
-    engine = fig.get_layout_engine()
-    if engine is None or isinstance(engine, PlaceHolderLayoutEngine):
+        if t.get_fontsize() < floor:
+            t.set_fontsize(floor)
+    # a figure laid out by tight_layout is laid out again (a constrained layout redoes itself
+    # when drawn; a figure placed by hand keeps its placement)
+    if isinstance(fig.get_layout_engine(), PlaceHolderLayoutEngine):
         fig.tight_layout()
     return factor
 
 
 def save_figure(fig, png_path, dpi: int = 120, svg: bool = False,
-                settings: dict | None = None, preset: str = "double") -> list[Path]:
+                settings: dict | None = None, preset: str | None = "double") -> list[Path]:
     """Write ``fig`` as PNG and the other formats of ``settings["formats"]`` (svg, pdf) beside
     it (same name), without date metadata so the same figure gives the same bytes; close it.
     The figure is first fitted to its print width (:func:`fit_print_size`, ``preset``: a
-    single or double column); the PNG holds its smallest text in pixels (text chunk
+    single or double column; None: not fitted, a figure for the screen only); the PNG holds
+    its smallest text in pixels (text chunk
     :data:`MIN_TEXT_KEY`). ``svg``: also an SVG (as ``formats`` with svg). Returns the files."""
     png_path = Path(png_path)
     settings = {**DEFAULT_FIGURE_SETTINGS, **(settings or {})}
     formats = [f for f in settings["formats"] if f != "png"]
     if svg and "svg" not in formats:
         formats.append("svg")
-    fit_print_size(fig, preset, settings)
+    if preset is not None:  # None: a figure for the screen only (the gallery's Bode grids)
+        fit_print_size(fig, preset, settings)
     without_layout_engine(fig)
     smallest = min_text_px(fig, dpi)
     meta = {"Software": None}

@@ -114,7 +114,7 @@ def bode_figure(
 
 def bode_limits(sa_models: dict, structure: str, omega: np.ndarray) -> tuple[tuple, tuple]:
     """Axis limits ((mag_lo, mag_hi), (phase_lo, phase_hi) [deg]) that hold the SA model of
-    every participant of ``sa_models`` over ``omega`` with a margin (x 2.5 in magnitude, 40
+    every participant of ``sa_models`` over ``omega`` with a margin (x 1.6 in magnitude, 30
     deg in phase): the same for every batch figure of a cohort, so that the gallery's Bode
     plots compare across batches."""
     mags, phases = [], []
@@ -127,8 +127,8 @@ def bode_limits(sa_models: dict, structure: str, omega: np.ndarray) -> tuple[tup
     if not mags:
         return (None, None), (None, None)
     mag, ph = np.concatenate(mags), np.concatenate(phases)
-    return ((float(mag.min()) / 2.5, float(mag.max()) * 2.5),
-            (float(ph.min()) - 40.0, float(ph.max()) + 40.0))
+    return ((float(mag.min()) / 1.6, float(mag.max()) * 1.6),
+            (float(ph.min()) - 30.0, float(ph.max()) + 30.0))
 
 
 def bode_grid_figure(frf: pd.DataFrame, sa_models: dict, structure: str, condition: str,
