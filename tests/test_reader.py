@@ -287,3 +287,23 @@ def test_tiny_figures_hold_their_smallest_text(tiny_workflow):
     for png in pngs:
         text = figures.png_text_px(png.read_bytes()[:65536])
         assert np.isfinite(text), png
+
+
+def test_the_report_folder_holds_the_files_its_pages_link(tmp_path):
+    """load_figures with the report's folder: the gallery's PNGs and every figure's SVG and PDF
+    are put there and linked relative to the page; the inlined figures are not copied."""
+    stage = tmp_path / "results" / "c" / "identification" / "figures"
+    (stage / "bode" / "HOR").mkdir(parents=True)
+    for name in ("vaf.png", "vaf.svg", "vaf.pdf", "bode/HOR/n0.png", "bode/HOR/n0.svg"):
+        (stage / name).write_bytes(b"\x89PNG\r\n\x1a\n" + b"\0" * 16)
+    page_dir = tmp_path / "results" / "c" / "report"
+    page_dir.mkdir()
+    loaded = figures.load_figures([stage], page_dir, page_dir / "figures")
+    by_name = {f.name: f for fs in loaded.values() for f in fs}
+    assert by_name["vaf.png"].formats == (("SVG", "figures/identification/vaf.svg"),
+                                          ("PDF", "figures/identification/vaf.pdf"))
+    assert by_name["bode/HOR/n0.png"].href == "figures/identification/bode/HOR/n0.png"
+    for rel in ("identification/vaf.svg", "identification/vaf.pdf",
+                "identification/bode/HOR/n0.png", "identification/bode/HOR/n0.svg"):
+        assert (page_dir / "figures" / rel).is_file(), rel
+    assert not (page_dir / "figures" / "identification" / "vaf.png").exists()
