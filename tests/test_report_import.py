@@ -27,8 +27,10 @@ def test_qc_repairs_lists_only_repaired_valid_runs():
     html = _text(report.qc_repair_blocks(index, {"max_liftoff_s": 0.25,
                                                  "max_liftoff_fraction": 0.01,
                                                  "max_edge_fraction": 0.02}))
-    assert "1 run(s) with bridged lift-offs (0.250 s in all), 1 run(s) with the touch at the " \
-           "screen edge (at most 0.400 % of a window)" in html
+    # summarised: how many, the worst, the limit (the list collapsed)
+    assert "1 run(s) with bridged lift-offs (0.250 s in all); 1 run(s) with the touch at the " \
+           "screen edge, the worst 0.40 % of a window (limit 2 %)." in html
+    assert "<details><summary>Every repaired or flagged run (2, qc/run_index.tsv)" in html
     clean = _text(report.qc_repair_blocks(run_index(runs=[(0, 0.0, 0.0, "ok")]), {}))
     assert "No run needed a repair" in clean
 
