@@ -4,6 +4,7 @@
     bdft simulate RAW_DIR TRUTH_DIR [--design NAME] [--seed N] [--n-participants N] [--force]
     bdft plot-run RAW_DIR sub-01 ses-1 7 [--out FILE.png]
     bdft example-import DIR [--touch-in-mat] [--mat-version 7.3]
+    bdft bundle results/<cohort>/report [-o report.zip]
 
 A mistake of the user (a participant or run that is not there, a missing directory, an invalid
 config or argument) is reported in one line on stderr with exit status 2; ``--debug`` shows the
@@ -44,16 +45,20 @@ def _user_errors() -> tuple[type[BaseException], ...]:
 
     from bdft import io, signals
 
-    return (UserError, io.RawDataError, signals.DesignError, jsonschema.ValidationError,
-            yaml.YAMLError, OSError)
+    return (UserError, io.RawDataError, io.ConfigError, signals.DesignError,
+            jsonschema.ValidationError, yaml.YAMLError, OSError)
 
 
 def _one_line(exc: BaseException) -> str:
     import jsonschema
 
+    from bdft import io
+
     if isinstance(exc, jsonschema.ValidationError):
         where = "/".join(str(p) for p in exc.absolute_path) or "(top level)"
         return f"invalid config at {where}: {exc.message}"
+    if isinstance(exc, io.ConfigError):
+        return "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
     if isinstance(exc, OSError) and exc.filename is not None:
         return f"{exc.filename}: {exc.strerror or exc}"
     text = str(exc).strip() or type(exc).__name__
@@ -76,6 +81,8 @@ def load_config(path: str | None) -> dict:
             raise UserError(f"config file {path} is not a YAML mapping")
     config = copy.deepcopy(config)
     config.setdefault("cohorts", {"cli": {"raw_dir": "."}})
+    # a wrong setting named with what is allowed and the file (bdft.io.config_error_text)
+    io.check_config(config, str(SCHEMA), [path] if path else [])
     with open(SCHEMA) as fh:
         schema = json.load(fh)
     return io.validate_with_defaults(config, schema)
@@ -86,6 +93,29 @@ def _raw_dir(path: str) -> Path:
     if not raw.is_dir():
         raise UserError(f"raw data directory {path} does not exist")
     return raw
+
+
+def participant_label(value: str, raw_dir: str | None = None) -> str:
+    """A participant as the user may type it, as its directory name: ``sub-07`` as is, a
+    number (``7``, ``07``) as the ``sub-*`` of ``raw_dir`` with that number (``sub-07`` or
+    ``sub-7``), else ``sub-07`` (two digits, the layout's convention, docs/spec.md); the same
+    for every command that takes a participant."""
+    value = value.strip()
+    if value.startswith("sub-") or not value.isdigit():
+        return value
+    candidates = [f"sub-{int(value):02d}", f"sub-{value}", f"sub-{int(value)}"]
+    if raw_dir is not None:
+        for c in candidates:
+            if (Path(raw_dir) / c).is_dir():
+                return c
+    return candidates[0]
+
+
+def session_label(value: str) -> str:
+    """A session as the user may type it: ``ses-1`` as is, ``1`` as ``ses-1``; the same for
+    every command that takes a session."""
+    value = value.strip()
+    return value if value.startswith("ses-") else f"ses-{value}"
 
 
 def _participant_dir(raw_dir: str, participant: str) -> Path:
@@ -500,10 +530,6 @@ fit, and so also cancels step-task runs.
 """
 
 
-def _session_label(value: str) -> str:
-    return value if value.startswith("ses-") else f"ses-{value}"
-
-
 def _run_number(value: str) -> int:
     try:
         number = int(value.removeprefix("run-"))
@@ -538,7 +564,7 @@ def cmd_plot_run(args) -> int:
 
     config = load_config(args.config)
     settings = identification.IdentificationSettings.from_config(config)
-    session = _session_label(args.session)
+    session = session_label(args.session)
     runs = io.list_participant_runs(_participant_dir(args.raw_dir, args.participant),
                                     args.participant)
     match = runs[(runs["session"] == session) & (runs["run"] == args.run)]
@@ -647,9 +673,18 @@ def cmd_validate(args) -> int:
     if args.json:
         print(json.dumps(result, indent=2))
     else:
-        for level in ("errors", "warnings"):
-            for issue in result[level]:
-                print(f"{level[:-1].upper()} {issue['file']}: {issue['problem']}")
+        for issue in result["errors"]:
+            print(f"ERROR {issue['file']}: {issue['problem']}")
+        # the warnings by kind (how many, the worst, the limit); every one with --verbose
+        if args.verbose:
+            for issue in result["warnings"]:
+                print(f"WARNING {issue['file']}: {issue['problem']}")
+        else:
+            lines = io.warning_lines(result["summary"]["warning_kinds"])
+            for line in lines:
+                print(f"WARNING {line}")
+            if lines:
+                print("  (--verbose lists every warning with its file)")
         s = result["summary"]
         print(f"{s['raw_dir']}: {s['participants']} participants, {s['runs']} runs "
               f"({s['runs_ok']} valid), {s['errors']} error(s), {s['warnings']} warning(s)")
@@ -661,8 +696,66 @@ def _add_validate(subparsers) -> None:
                     "check a cohort's raw data (spec section 2) without the workflow",
                     cmd_validate.__doc__ + "\nSee docs/import.md.", raw_dir=COHORT_DIR_HELP)
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("-v", "--verbose", action="store_true",
+                   help="list every warning with its file (default: a summary per kind)")
     _finish(p, cmd_validate, "workflow config (qc, signals, conditions, sessions; default: the "
                              "thesis' settings)")
+
+
+# --------------------------------------------------------------------------------------------
+# bdft bundle
+
+
+BUNDLE_DESCRIPTION = """\
+Zip a cohort's report (results/<cohort>/report: index.html, gallery.html and the figures
+they link) into one file to send or archive. The folder is self-contained: the pages link
+nothing outside it, which is checked first (a link that leaves the folder or a missing file
+is an error, and nothing is written). The archive holds the folder as report/, its files in
+sorted order with a fixed date, so the same report gives the same bytes.
+"""
+
+
+def cmd_bundle(args) -> int:
+    import zipfile
+
+    from bdft.report.check import outside_links
+
+    folder = Path(args.report)
+    if (folder / "report" / "index.html").is_file():
+        folder = folder / "report"  # results/<cohort> given
+    page = folder / "index.html"
+    if not page.is_file():
+        raise UserError(f"{folder} is not a report folder (no index.html; run snakemake first)")
+    broken = [f"{p.name}: {ref}" for p in (page, folder / "gallery.html") if p.is_file()
+              for ref in outside_links(p, folder)]
+    if broken:
+        raise UserError(f"{folder} is not self-contained, {len(broken)} link(s) lead outside it "
+                        f"or to no file, e.g. {broken[0]}")
+    out = Path(args.out or f"{folder.resolve().parent.name}_report.zip")
+    files = sorted(p for p in folder.rglob("*") if p.is_file())
+    tmp = out.with_name(out.name + ".part")
+    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for f in files:
+            info = zipfile.ZipInfo(f"report/{f.relative_to(folder).as_posix()}",
+                                   date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, f.read_bytes())
+    tmp.replace(out)
+    print(f"wrote {out}: {len(files)} files of {folder} ({out.stat().st_size / 1e6:.1f} MB)")
+    return 0
+
+
+def _add_bundle(subparsers) -> None:
+    p = _subcommand(subparsers, "bundle", "zip a cohort's report folder into one file",
+                    BUNDLE_DESCRIPTION)
+    p.add_argument("report", metavar="REPORT_DIR",
+                   help="the report folder, e.g. results/khoshnewiszadeh2020/report (or the "
+                        "cohort's results folder)")
+    p.add_argument("-o", "--out", metavar="FILE.zip",
+                   help="archive to write (default: <cohort>_report.zip)")
+    _add_debug(p)
+    p.set_defaults(func=cmd_bundle)
 
 
 # --------------------------------------------------------------------------------------------
@@ -806,7 +899,8 @@ def _subcommand(subparsers, name: str, summary: str, description: str, raw_dir: 
     if raw_dir is not None:
         p.add_argument("raw_dir", metavar="RAW_DIR", help=raw_dir)
     if participant:
-        p.add_argument("participant", metavar="PARTICIPANT", help="participant id, e.g. sub-01")
+        p.add_argument("participant", metavar="PARTICIPANT",
+                       help="participant id, e.g. sub-07 (or 7)")
     return p
 
 
@@ -851,11 +945,17 @@ def build_parser() -> argparse.ArgumentParser:
     _add_validate(subparsers)
     _add_propose_forcing(subparsers)
     _add_example_import(subparsers)
+    _add_bundle(subparsers)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    # short ids (7 -> sub-07, 1 -> ses-1) are read the same way by every command
+    if getattr(args, "participant", None) is not None:
+        args.participant = participant_label(args.participant, getattr(args, "raw_dir", None))
+    if getattr(args, "session", None) is not None:
+        args.session = session_label(args.session)
     try:
         return args.func(args)
     except _user_errors() as exc:

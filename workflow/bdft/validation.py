@@ -22,6 +22,7 @@ import pandas as pd
 from scipy.special import ndtri
 
 from bdft import models
+from bdft.selfcheck import recovery_failures, recovery_state  # noqa: F401 (their home)
 
 KEYS = ["participant_id", "session", "run", "condition"]
 PARAMETERS = models.SPEC_PARAMETERS
@@ -224,11 +225,14 @@ def recovery_summary(recovery: pd.DataFrame, p95_limits: dict, gross_error: dict
     a calibrated estimator lands outside a 92-97 % band by chance in about a quarter of the
     cohorts), n_with_se, median_abs_z (calibrated: 0.674), mean_z and sd_z (0 and 1), n_gross
     (all runs; the table's ``gross_failure`` column, else :func:`gross_failures` with
-    ``gross_z``) and n_gross_in_average; pass = p95 <=
-    ``p95_limits[p]`` and coverage
-    within ``coverage_band`` and no gross failure in an average. ``median_limits`` (issue 4's
-    fixed limits) are reported as ``median_limit`` but are not part of the pass rule. The
-    ``all`` row: pass when every parameter passes; n_gross counts runs.
+    ``gross_z``) and n_gross_in_average; pass = p95 <= ``p95_limits[p]``, the coverage
+    consistent with ``coverage_band`` (its 95 % Wilson interval overlaps the band: a coverage
+    is failed only when the runs show it outside the band, not when a calibrated estimator's
+    share lands just beyond it by chance) and no gross failure in an average.
+    ``median_limits`` (the earlier fixed limits) are reported as ``median_limit`` but are not
+    part of the pass rule. The ``all`` row: pass when every parameter passes; n_gross counts
+    runs. Its state in words, as the figure and the report print it:
+    :func:`bdft.selfcheck.recovery_state`.
     """
     if "gross_failure" in recovery:  # as recovery.tsv holds it (read back: empty is NaN)
         gross = pd.Series(["" if pd.isna(v) else str(v) for v in recovery["gross_failure"]],
@@ -256,7 +260,7 @@ def recovery_summary(recovery: pd.DataFrame, p95_limits: dict, gross_error: dict
         n_gross_avg = int(np.sum(is_gross & used))
         p95 = float(np.percentile(err_used, 95)) if len(err_used) else np.nan
         ok_p95 = bool(p95 <= float(p95_limits[p]))
-        ok_cov = bool(low <= coverage <= high)
+        ok_cov = bool(ci_high >= low and ci_low <= high) if np.isfinite(coverage) else False
         rows.append({
             "parameter": p, "unit": unit, "n_runs": int(len(recovery)),
             "n_in_average": int(used.sum()),

@@ -21,6 +21,22 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
+# A wrong setting is named in a few lines (its key, what is allowed, the file that sets it)
+# before Snakemake's validation, which would print the whole schema; that then fills in the
+# defaults.
+from bdft.io import ConfigError, check_config
+
+try:
+    check_config(
+        config,
+        os.path.normpath(
+            os.path.join(workflow.current_basedir, "..", "schemas", "config.schema.json")
+        ),
+        workflow.configfiles,
+    )
+except ConfigError as error:
+    logger.error(str(error))
+    raise SystemExit(1) from None
 validate(config, schema="../schemas/config.schema.json")
 # Snakemake reads a JSON schema with OrderedDict mappings, and the defaults it fills in are
 # those: plain dicts (the same keys in the same order), so that params read as from YAML.
@@ -63,6 +79,18 @@ def announce_cohorts():
 announce_cohorts()
 
 
+def check_raw_dirs():
+    """A cohort whose raw_dir is not a directory stops the run with one line naming it."""
+    for cohort in run_cohorts():
+        root = cohort_source(cohort).get("raw_dir")
+        if root is not None and not os.path.isdir(root):
+            logger.error(
+                f"bdft: cohort {cohort}: raw_dir {root} is not a directory "
+                "(config cohorts.<name>.raw_dir: the folder of sub-*/ses-*/ logs)"
+            )
+            raise SystemExit(1)
+
+
 def cohort_source(cohort):
     return config["cohorts"][cohort]
 
@@ -76,6 +104,9 @@ def raw_dir(cohort):
     if is_simulated(cohort) or is_imported(cohort):
         return f"results/{cohort}/raw"
     return os.path.normpath(cohort_source(cohort)["raw_dir"])
+
+
+check_raw_dirs()
 
 
 # --- cohorts imported from a lab's own export (issue 12; rules in import.smk) ---------------
@@ -490,6 +521,31 @@ def report_settings(cohort):
 from bdft.report.provenance import config_digest
 
 
+def figure_settings():
+    """The param ``figures`` of every figure rule: the formats each figure is written in, its
+    print widths and the smallest text at print size (bdft.figures.common.save_figure)."""
+    return dict(config["figures"])
+
+
+def other_formats(name, png):
+    """The declared outputs of a figure's other formats (config figures.formats beside the
+    PNG ``png``, named <name>_<format>): every file a figure rule writes is an output."""
+    return {
+        f"{name}_{fmt}": str(png)[: -len(".png")] + f".{fmt}"
+        for fmt in config["figures"]["formats"]
+        if fmt != "png"
+    }
+
+
+def with_formats(outputs):
+    """A figure rule's named outputs and, beside each PNG, its other formats (other_formats)."""
+    out = dict(outputs)
+    for name, path in outputs.items():
+        if str(path).endswith(".png"):
+            out.update(other_formats(name, path))
+    return out
+
+
 def cancellation_figures(figures):
     """The cancellation figures of a rule, every condition's, as report() outputs with
     {cohort}, named <figure>_<condition> (``figures``: name -> (report category, label,
@@ -539,7 +595,20 @@ def final_targets():
             if has_evaluation(cohort):
                 # the thesis bands the simulator was calibrated to, and where this cohort lands
                 targets.append(f"{base}/validation/calibration.tsv")
-    return targets
+    # every figure's other formats (figures.formats): requested, so that a format added to
+    # the config is written by the next run
+    return targets + with_other_formats(targets)
+
+
+def with_other_formats(files):
+    """The other formats (config figures.formats) of the PNG files among ``files``."""
+    return [
+        f[: -len(".png")] + f".{fmt}"
+        for f in files
+        if f.endswith(".png")
+        for fmt in config["figures"]["formats"]
+        if fmt != "png"
+    ]
 
 
 def table_targets():
@@ -680,6 +749,8 @@ def report_inputs(wildcards):
         "tables": [t for t in tables if _producible(t) or os.path.exists(t)],
         "fits": [f for f in fits if _producible(f) or os.path.exists(f)],
         "figures": report_figures(cohort),
+        # the figures' other formats: the report puts them into report/figures and links them
+        "figure_formats": with_other_formats(report_figures(cohort)),
         "paper": paper,
     }
 

@@ -66,6 +66,9 @@ rule html_report:
             category="Report",
             labels={"cohort": "{cohort}", "file": "gallery.html"},
         ),
+        # the files the two pages link: the gallery's PNGs and every figure's other formats
+        # (figures.formats), so that report/ works copied alone (`bdft bundle` zips it)
+        files=directory("results/{cohort}/report/figures"),
     log:
         "results/{cohort}/logs/html_report/html_report.log",
     benchmark:
@@ -85,7 +88,8 @@ rule html_report:
         # the checkout whose git commit the provenance shows (the job runs git, not the parse):
         # the directory of its requirements.lock
         workflow_root=lambda wildcards, input: os.path.dirname(input.lock),
-        svg=config["figures"]["svg"],
+        # the figures' other formats, which the report puts in report/figures and links
+        formats=config["figures"]["formats"],
         code=code_digest("../scripts/html_report.py"),
     script:
         "../scripts/html_report.py"

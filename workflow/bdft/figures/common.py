@@ -4,6 +4,7 @@ overlap, and the thesis' values (resources/paper/reported_values.tsv) to mark on
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import matplotlib
@@ -18,6 +19,13 @@ from matplotlib.layout_engine import PlaceHolderLayoutEngine  # noqa: E402
 #: Offsets (points) tried in turn for a point label: right-up first, then around the point.
 LABEL_OFFSETS = ((3, 3), (3, -9), (-10, 3), (-10, -9), (6, -3), (-14, -3), (0, 7), (0, -12),
                  (8, 8), (-16, 8), (8, -14), (-16, -14), (12, -3), (-20, -3))
+
+
+def participant_label(participant_id: str) -> str:
+    """'sub-07' -> '7': the participant number every figure labels a participant with (the
+    thesis' way); other ids unchanged."""
+    tail = re.sub(r"^sub-", "", str(participant_id))
+    return str(int(tail)) if tail.isdigit() else tail
 
 
 def without_layout_engine(fig):
@@ -48,17 +56,95 @@ def plain_log_ticks(*axes) -> None:
         axis.set_minor_formatter(FuncFormatter(label))
 
 
-def save_figure(fig, png_path, dpi: int = 120, svg: bool = False) -> list[Path]:
-    """Write ``fig`` as PNG (and, with ``svg``, as SVG beside it: same name, ``.svg``), without
-    date metadata so the same figure gives the same bytes; close it. Returns the files."""
+#: The PNG text chunk that holds a figure's smallest text in pixels of the PNG
+#: (:func:`min_text_px`): the report sizes a figure so that this text is readable on screen.
+MIN_TEXT_KEY = "bdft-min-text-px"
+
+
+def min_text_pt(fig) -> float:
+    """The size [pt] of the smallest visible, non-empty text of ``fig`` (titles, labels, tick
+    labels, legends, annotations); nan without text."""
+    from matplotlib.text import Text
+
+    sizes = [t.get_fontsize() for t in fig.findobj(Text)
+             if t.get_visible() and t.get_text().strip()
+             and (t.axes is None or t.axes.get_visible())]
+    return float(min(sizes)) if sizes else float("nan")
+
+
+def min_text_px(fig, dpi: float) -> float:
+    """:func:`min_text_pt` in pixels of an image written at ``dpi``."""
+    return min_text_pt(fig) * dpi / 72.0
+
+
+#: The print settings when a caller gives none (the config's defaults, figures: in
+#: workflow/schemas/config.schema.json).
+DEFAULT_FIGURE_SETTINGS = {"formats": ["png"], "print_width_mm": {"single": 89, "double": 183},
+                           "min_print_pt": 7}
+
+
+def print_text_pt(fig, width_mm: float) -> float:
+    """The smallest text of ``fig`` [pt] when the figure is printed ``width_mm`` wide."""
+    return min_text_pt(fig) * (width_mm / 25.4) / fig.get_figwidth()
+
+
+def fit_print_size(fig, preset: str, settings: dict | None = None) -> float:
+    """Raise every text of ``fig`` that, printed at the width of ``preset`` ("single" or
+    "double" column, ``settings["print_width_mm"]``), would be below
+    ``settings["min_print_pt"]`` to that size (larger texts, e.g. titles, are kept); a figure
+    laid out by tight_layout is laid out again. Returns the factor of its smallest text
+    (1: unchanged)."""
+    from matplotlib.text import Text
+
+    settings = {**DEFAULT_FIGURE_SETTINGS, **(settings or {})}
+    width = float(settings["print_width_mm"][preset])
+    smallest = print_text_pt(fig, width)
+    if not np.isfinite(smallest) or smallest >= settings["min_print_pt"]:
+        return 1.0
+    # the size on the figure that prints at min_print_pt
+    floor = float(settings["min_print_pt"]) * fig.get_figwidth() / (width / 25.4) * 1.001
+    factor = floor / min_text_pt(fig)
+    for t in fig.findobj(Text):
+        if t.get_fontsize() < floor:
+            t.set_fontsize(floor)
+    # a figure laid out by tight_layout is laid out again (a constrained layout redoes itself
+    # when drawn; a figure placed by hand keeps its placement)
+    if isinstance(fig.get_layout_engine(), PlaceHolderLayoutEngine):
+        fig.tight_layout()
+    return factor
+
+
+def save_figure(fig, png_path, dpi: int = 120, svg: bool = False,
+                settings: dict | None = None, preset: str | None = "double") -> list[Path]:
+    """Write ``fig`` as PNG and the other formats of ``settings["formats"]`` (svg, pdf) beside
+    it (same name), without date metadata so the same figure gives the same bytes; close it.
+    The figure is first fitted to its print width (:func:`fit_print_size`, ``preset``: a
+    single or double column; None: not fitted, a figure for the screen only); the PNG holds
+    its smallest text in pixels (text chunk
+    :data:`MIN_TEXT_KEY`). ``svg``: also an SVG (as ``formats`` with svg). Returns the files."""
     png_path = Path(png_path)
+    settings = {**DEFAULT_FIGURE_SETTINGS, **(settings or {})}
+    formats = [f for f in settings["formats"] if f != "png"]
+    if svg and "svg" not in formats:
+        formats.append("svg")
+    if preset is not None:  # None: a figure for the screen only (the gallery's Bode grids)
+        fit_print_size(fig, preset, settings)
     without_layout_engine(fig)
-    fig.savefig(png_path, dpi=dpi, metadata={"Software": None})
+    smallest = min_text_px(fig, dpi)
+    meta = {"Software": None}
+    if np.isfinite(smallest):
+        meta[MIN_TEXT_KEY] = f"{smallest:.1f}"
+    fig.savefig(png_path, dpi=dpi, metadata=meta)
     written = [png_path]
-    if svg:
-        svg_path = png_path.with_suffix(".svg")
-        fig.savefig(svg_path, format="svg", metadata={"Date": None, "Creator": None})
-        written.append(svg_path)
+    for fmt in formats:
+        path = png_path.with_suffix(f".{fmt}")
+        # fixed ids of the SVG's elements (svg.hashsalt) and no dates: the same figure gives
+        # the same bytes
+        with matplotlib.rc_context({"svg.hashsalt": "bdft"}):
+            fig.savefig(path, format=fmt, metadata={"Creator": None, "Date": None}
+                        if fmt == "svg" else {"Creator": None, "Producer": None,
+                                              "CreationDate": None})
+        written.append(path)
     plt.close(fig)
     return written
 

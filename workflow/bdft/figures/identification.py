@@ -20,6 +20,10 @@ from bdft import models  # noqa: E402
 from bdft.figures.common import plain_log_ticks  # noqa: E402
 
 COLOURS = {"SA": "#1f77b4", "OSFA": "#ff7f0e", "PP": "#d62728", "run": "#7f7f7f"}
+#: The parameters' names in a panel title (mathtext, as in the axis labels).
+PARAMETER_NAMES = {"G": r"$G_{BDFT}$", "omega": r"$\omega_{BDFT}$", "zeta": r"$\zeta_{BDFT}$",
+                   "tau": r"$\tau_{BDFT}$"}
+
 PARAMETER_LABELS = {
     "G": r"$G_{BDFT}$ [mm/(m/s$^2$)]",
     "omega": r"$\omega_{BDFT}$ [rad/s]",
@@ -101,18 +105,40 @@ def bode_figure(
     ax_m.set_ylabel(r"$|H_{BDFT}|$ [mm/(m/s$^2$)]")
     ax_p.set_ylabel(r"$\angle H_{BDFT}$ [deg]")
     ax_p.set_xlabel(r"$\omega$ [rad/s]")
-    ax_m.legend(fontsize=8, ncol=2, loc="lower left")
+    ax_m.legend(fontsize=9, ncol=2, loc="lower left")
     ax_m.set_title(f"{participant_id}, {condition}: FRF (error bars 1 SD) and "
                    f"{' and '.join(curves) or 'no'} model{'s' if len(curves) != 1 else ''}")
     fig.subplots_adjust(left=0.1, right=0.98, bottom=0.08, top=0.95, hspace=0.08)
     return fig
 
 
+def bode_limits(sa_models: dict, structure: str, omega: np.ndarray) -> tuple[tuple, tuple]:
+    """Axis limits ((mag_lo, mag_hi), (phase_lo, phase_hi) [deg]) that hold the SA model of
+    every participant of ``sa_models`` over ``omega`` with a margin (x 1.6 in magnitude, 30
+    deg in phase): the same for every batch figure of a cohort, so that the gallery's Bode
+    plots compare across batches."""
+    mags, phases = [], []
+    for params in sa_models.values():
+        if params is None:
+            continue
+        h = models.frequency_response(structure, params, omega)
+        mags.append(np.abs(h))
+        phases.append(np.degrees(np.unwrap(np.angle(h))))
+    if not mags:
+        return (None, None), (None, None)
+    mag, ph = np.concatenate(mags), np.concatenate(phases)
+    return ((float(mag.min()) / 1.6, float(mag.max()) * 1.6),
+            (float(ph.min()) - 30.0, float(ph.max()) + 30.0))
+
+
 def bode_grid_figure(frf: pd.DataFrame, sa_models: dict, structure: str, condition: str,
-                     participants: list[str], columns: int = 5):
+                     participants: list[str], columns: int = 5,
+                     limits: tuple[tuple, tuple] | None = None):
     """The Bode plots of several participants in one condition, side by side on shared axes
     (so that participants compare at a glance): per participant its runs' FRF points (error
-    bars 1 SD) and its SA model (``sa_models``: participant -> parameters or None)."""
+    bars 1 SD) and its SA model (``sa_models``: participant -> parameters or None).
+    ``limits``: the magnitude and phase limits (:func:`bode_limits` of the whole cohort, so
+    that every batch's figure has the same axes); default: this batch's data."""
     n = max(len(participants), 1)
     ncols = min(columns, n)
     nrows = -(-n // ncols)
@@ -159,6 +185,11 @@ def bode_grid_figure(frf: pd.DataFrame, sa_models: dict, structure: str, conditi
         if i % ncols:  # shared axes: the values once, on the left of each row
             ax_m.tick_params(which="both", labelleft=False)
             ax_p.tick_params(which="both", labelleft=False)
+    if limits is not None:
+        (m_lo, m_hi), (p_lo, p_hi) = limits
+        if m_lo is not None:
+            mag_axes[0].set_ylim(m_lo, m_hi)
+            phase_axes[0].set_ylim(p_lo, p_hi)
     fig.suptitle(f"{condition}: FRF of each run (grey, error bars 1 SD)"
                  + (" and SA model (blue)" if "SA" in drew else ""), fontsize=11)
     width, height = fig.get_size_inches()
@@ -206,19 +237,23 @@ def vaf_figure(model_vaf: pd.DataFrame, conditions: list[str]):
             for p, d in zip(pos, data, strict=True):
                 ax.scatter(p + rng.uniform(-0.05, 0.05, d.size), d, s=5, color="black",
                            alpha=0.35, zorder=3)
-                if d.size:
-                    ax.text(p, 100.6, f"{np.median(d):.1f}", ha="center", va="bottom",
-                            fontsize=6.5, color=COLOURS[level])
+                if d.size:  # the median above the plot area, clear of the whiskers
+                    ax.annotate(f"{np.median(d):.1f}", (p, 1.0), xycoords=("data", "axes fraction"),
+                                xytext=(0, 3), textcoords="offset points", ha="center",
+                                va="bottom", fontsize=8, color="black",
+                                bbox={"boxstyle": "square,pad=0.1", "fc": COLOURS[level],
+                                      "alpha": 0.25, "ec": "none"})
             ax.plot([], [], "s", color=COLOURS[level], alpha=0.6, ms=10, label=f"{level} model")
         ax.set_xticks(range(len(conditions)), conditions)
         ax.set_xlim(-0.6, len(conditions) - 0.4)
         ax.grid(True, axis="y", alpha=0.3)
-        ax.set_title(f"{title} (medians on top)", fontsize=9)
-    axes[0][0].set_ylabel("VAF [%] (disturbance-frequency part of the input)")
+        ax.set_title(f"{title} (medians above the boxes)", fontsize=9, pad=22)
+    axes[0][0].set_ylabel("VAF [%]")
     if len(shown):
         axes[0][0].set_ylim(max(min(shown.min() - 3, 80.0), -100.0), 102.5)
     axes[0][0].legend(loc="lower left", fontsize=8)
-    fig.suptitle("Fig. 11: model validation (one point per run)", fontsize=10)
+    fig.suptitle("Model validation: VAF of the disturbance-frequency part of the input, every "
+                 "identification run", fontsize=10)
     fig.tight_layout()
     return fig
 
@@ -249,21 +284,22 @@ def parameter_figure(model_table: pd.DataFrame, conditions: list[str]):
     for level in levels:
         axes[0].plot([], [], "s", color=COLOURS[level], alpha=0.6, ms=10,
                      label=f"{level} models (dots: participants)")
-    fig.suptitle("Fig. 12: SA" + (" and PP" if "PP" in levels else "")
+    fig.suptitle("SA" + (" and PP" if "PP" in levels else "")
                  + " model parameters (boxes) and OSFA values (red diamonds)", fontsize=10)
-    fig.tight_layout(rect=(0, 0.07, 1, 1))
     handles, labels = axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8, frameon=False)
+    # the legend below the axes, in the layout (constrained: it makes room for it)
+    fig.set_layout_engine("constrained")
+    fig.legend(handles, labels, loc="outside lower center", ncol=3, fontsize=8, frameon=False)
     return fig
 
 
 def _recovery_verdict(row) -> str:
-    """'pass', or 'FAIL:' and the checks of the recovery summary row that failed."""
-    if bool(row["pass"]):
-        return "pass"
-    names = {"pass_p95": "95th pct", "pass_coverage": "coverage", "pass_gross": "gross failure"}
-    failed = [text for key, text in names.items() if key in row and not bool(row[key])]
-    return "FAIL: " + ", ".join(failed) if failed else "FAIL"
+    """'pass', or 'FAIL' and what failed, in the words of bdft.selfcheck.recovery_failures
+    (the report's headline prints the same)."""
+    from bdft.selfcheck import recovery_failures
+
+    why = recovery_failures(dict(row))
+    return "FAIL: " + "; ".join(why) if why else "pass"
 
 
 def _coverage_text(row) -> str:
@@ -279,7 +315,9 @@ def recovery_figure(recovery: pd.DataFrame, summary: pd.DataFrame):
     give the 95th percentile of |error| against the truth and the SE coverage of the
     pseudo-true value (bdft.validation.recovery_summary) with their limits; a red ring marks a
     gross failure of that parameter (column ``gross_failure``, where present)."""
-    fig, axes = plt.subplots(1, 4, figsize=(13, 4.1))
+    # a double-column figure (7.2 in): 2 x 2 panels
+    fig, axes = plt.subplots(2, 2, figsize=(7.2, 7.4))
+    axes = axes.ravel()
     conds = sorted(recovery["condition"].unique())
     colours = plt.get_cmap("tab10")
     summ = summary.set_index("parameter")
@@ -311,18 +349,35 @@ def recovery_figure(recovery: pd.DataFrame, summary: pd.DataFrame):
             row = summ.loc[p]
             band = (f" [{100 * row['coverage_low']:.0f}-{100 * row['coverage_high']:.0f}]"
                     if "coverage_low" in row else "")
-            ax.set_title(f"95th pct |err| {row['p95_abs_error']:.3g} {row['unit']}"
-                         f" (limit {row['p95_limit']:.3g})\n"
-                         f"SE coverage {_coverage_text(row)}{band}\n"
-                         f"{_recovery_verdict(row)} (averaged runs)", fontsize=9)
+            verdict = _recovery_verdict(row)
+            passed = verdict == "pass"
+            # one line of title: the parameter and its state; the numbers in a box below
+            short = [] if passed else [
+                next((k for k in ("95th pct |error|", "SE coverage", "gross failure") if k in w),
+                     "threshold") for w in verdict.removeprefix("FAIL: ").split("; ")]
+            ax.set_title(f"{PARAMETER_NAMES[p]}: "
+                         + ("pass" if passed else f"FAIL ({', '.join(short)})"), fontsize=9,
+                         color="#1b5e20" if passed else "#b03a2e", fontweight="bold")
+            ax.text(0.98, 0.02,
+                    f"95th pct |error| {row['p95_abs_error']:.3g} {row['unit']} "
+                    f"(limit {row['p95_limit']:.3g})\nSE coverage {_coverage_text(row)}{band}",
+                    transform=ax.transAxes, ha="right", va="bottom", fontsize=7,
+                    bbox={"boxstyle": "round,pad=0.3", "fc": "white", "ec": "0.7", "alpha": 0.9})
         ax.grid(True, alpha=0.3)
-    axes[0].legend(fontsize=8, loc="upper left")
+    axes[0].legend(fontsize=7.5, loc="upper left")
     for ax in axes[1:]:
         # another panel's legend only for its gross-failure ring (bottom right: the rings lie
         # off the diagonal, where an estimate ran far above its truth, e.g. to a bound)
         rings = [(h, lab) for h, lab in zip(*ax.get_legend_handles_labels(), strict=True)
                  if lab == "gross failure"]
         if rings:
-            ax.legend(*zip(*rings, strict=True), fontsize=8, loc="lower right")
+            ax.legend(*zip(*rings, strict=True), fontsize=8, loc="upper left")
+    from bdft.selfcheck import recovery_state
+
+    passed, state = recovery_state(summary)
+    # the overall state, in the words of the report's headline (without the reasons, which
+    # the panels give)
+    fig.suptitle(f"Parameter recovery against the simulator's truth:\n{state.split(' (')[0]}",
+                 fontsize=10, color="#1b5e20" if passed else "#b03a2e")
     fig.tight_layout()
     return fig

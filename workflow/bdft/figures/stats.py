@@ -8,8 +8,6 @@ not change r) from ``stats/correlations.tsv``.
 
 from __future__ import annotations
 
-import re
-
 import matplotlib
 
 matplotlib.use("Agg")
@@ -18,7 +16,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from bdft.figures.common import label_axes  # noqa: E402
+from bdft.figures.common import label_axes, participant_label  # noqa: E402
 from bdft.stats import (  # noqa: E402
     ANTHROPOMETRICS,
     MIN_N_CORRELATION,
@@ -46,12 +44,6 @@ def label_points(fig, fontsize: float = 7) -> None:
     """Label the points of every axes of ``fig`` drawn by :func:`scatter_labelled`, each label
     placed clear of the other labels and points (:func:`bdft.figures.common.place_labels`)."""
     label_axes(fig, PENDING_LABELS, fontsize=fontsize)
-
-
-def participant_label(participant_id: str) -> str:
-    """'sub-07' -> '7' (the thesis labels points by participant number); other ids unchanged."""
-    tail = re.sub(r"^sub-", "", participant_id)
-    return str(int(tail)) if tail.isdigit() else tail
 
 
 def correlation_text(correlations: pd.DataFrame, condition: str, x: str, y: str) -> str:
@@ -103,8 +95,8 @@ def bdft_vs_anthropometrics(between: pd.DataFrame, correlations: pd.DataFrame, c
     data = between[between["condition"] == condition].sort_values("participant_id")
     fig, axes = plt.subplots(1, len(ANTHROPOMETRICS), figsize=(11, 3.9), sharey=True,
                              layout="constrained")
-    fig.suptitle(f"BDFT share vs anthropometric measures, {session_label}, condition {condition} "
-                 "(Eq. C.1-normalised)")
+    fig.suptitle(f"BDFT share vs anthropometric measures, {session_label}, condition "
+                 f"{condition}\n(Eq. C.1-normalised)")
     if data[bdft].isna().all():
         for ax in axes:
             ax.set_axis_off()
@@ -126,8 +118,8 @@ def parameters_vs_bdft(between: pd.DataFrame, correlations: pd.DataFrame, condit
     columns = ["bdft_identification_pct", *ANTHROPOMETRICS]
     fig, axes = plt.subplots(len(PARAMETERS), len(columns), figsize=(11, 10.5), sharex=True,
                              sharey=True, layout="constrained")
-    fig.suptitle(f"SA model parameters vs BDFT share (identification session) and anthropometric "
-                 f"measures, condition {condition} (Eq. C.1-normalised)")
+    fig.suptitle(f"SA model parameters vs BDFT share (identification session) and "
+                 f"anthropometric measures,\ncondition {condition} (Eq. C.1-normalised)")
     labels = data["participant_id"].map(participant_label).to_numpy()
     for i, parameter in enumerate(PARAMETERS):
         y = min_max_normalise(data[parameter])
