@@ -172,13 +172,12 @@ def test_budget_table_has_intervals_over_participants():
     assert one["PP"] != one["SA"]
 
 
-def test_budget_summary_of_a_model_without_values_is_empty():
+def test_budget_summary_leaves_out_a_model_without_values():
     # a cohort of one participant has no leave-one-out centre: its OSFA rows are NaN at every n
     table = pd.DataFrame({"condition": "HOR", "model": ["SA"] * 3 + ["OSFA"] * 3,
                           "evaluation": "ses-2", "n_runs": [1, 2, 3] * 2,
                           "reduction_pct": [80.0, 85.0, 86.0, np.nan, np.nan, np.nan]})
-    summary = budget.budget_summary(table, tolerance_pp=2.0).set_index("model")
-    assert summary.loc["SA", "n_runs_within_tolerance"] == 2
-    assert summary.loc["SA", "reduction_all_pct"] == 86.0
-    assert pd.isna(summary.loc["OSFA", "n_runs_within_tolerance"])
-    assert np.isnan(summary.loc["OSFA", "reduction_all_pct"])
+    summary = budget.budget_summary(table, tolerance_pp=2.0)
+    assert summary["model"].tolist() == ["SA"]
+    assert summary["n_runs_within_tolerance"].tolist() == [2]
+    assert summary["reduction_all_pct"].tolist() == [86.0]

@@ -59,7 +59,8 @@ def test_scorecard_rule(run_rule, tiny_workflow):
     # the page renders the file: the same outcome in the same order
     page = (tiny_workflow / TARGET).read_text(encoding="utf-8")
     shown = re.findall(r'<td class="outcome [a-z]+"(?: title="[^"]*")?>([^<]+)</td>', page)
-    assert shown == table["verdict"].tolist()
+    # the headline's H2b row (an extension, not a claim of the thesis) has no scorecard row
+    assert [s for s in shown if s != "extension"] == table["verdict"].tolist()
 
 
 @pytest.mark.slow
@@ -76,15 +77,19 @@ def test_html_report_rule(run_rule, tiny_workflow):
     assert not re.search(r'<(?:link|script)\b', page)
     assert not re.search(r'\s(?:src|href)="(?:https?:)?//', page)
     # every figure the stages wrote is on index.html (inlined) or on the gallery (linked)
-    figures = sorted((workdir / "results/tiny").glob("*/figures/**/*.png"))
+    figures = sorted(f for f in (workdir / "results/tiny").glob("*/figures/**/*.png")
+                     if not f.relative_to(workdir / "results/tiny").parts[0] == "report")
     per_participant = [f for f in figures if "/bode/" in f.as_posix()]
     assert len(per_participant) == 2  # 1 identification batch x 2 conditions
     assert len(sources) == len(figures) - len(per_participant)
+    # the gallery links copies inside report/ (the folder works alone), the same bytes
     gallery = (workdir / GALLERY).read_text(encoding="utf-8")
     linked = re.findall(r'<img[^>]*\ssrc="([^"]*)"', gallery)
     page_dir = (workdir / TARGET).parent
-    assert sorted((page_dir / s).resolve() for s in linked) == sorted(
-        p.resolve() for p in per_participant)
+    copies = sorted((page_dir / s).resolve() for s in linked)
+    assert all(page_dir.resolve() in c.parents for c in copies), copies
+    assert sorted(c.read_bytes() for c in copies) == sorted(
+        p.read_bytes() for p in per_participant)
     assert "gallery.html#identification-bode" in page
     # provenance: the simulator seed of the tiny config, the config digest, commit, versions
     assert "simulator seed" in page and ">7<" in page

@@ -309,16 +309,12 @@ def run_budget(fits: pd.DataFrame, lines: pd.DataFrame, structure: str,
 
 def budget_summary(table: pd.DataFrame, tolerance_pp: float = 2.0) -> pd.DataFrame:
     """Per condition and model: the all-runs value (largest n) and the smallest n whose
-    reduction is within ``tolerance_pp`` percentage points of it (:data:`SUMMARY_COLUMNS`);
-    empty (NA) for a model with no value at any n."""
+    reduction is within ``tolerance_pp`` percentage points of it (:data:`SUMMARY_COLUMNS`); no
+    row for a model with no value at any n."""
     rows = []
     for (cond, model, ev), g in table.groupby(["condition", "model", "evaluation"], sort=False):
         g = g[g["reduction_pct"].notna()].sort_values("n_runs")
         if g.empty:  # no value at any n (a cohort of one has no leave-one-out centre)
-            rows.append({"condition": cond, "model": model, "evaluation": ev,
-                         "n_runs_all": pd.NA, "reduction_all_pct": np.nan,
-                         "tolerance_pp": float(tolerance_pp),
-                         "n_runs_within_tolerance": pd.NA, "reduction_at_n_pct": np.nan})
             continue
         last = g.iloc[-1]
         close = g[np.abs(g["reduction_pct"] - last["reduction_pct"]) <= tolerance_pp]

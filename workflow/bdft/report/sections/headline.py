@@ -135,11 +135,17 @@ def decision_rules_block(ctx: ReportContext) -> dict | None:
     need = {"hypothesis", "scenario", "n_cohorts", "outcome", "share"}
     if rules is None or rules.empty or not need <= set(rules.columns):
         return None
-    wide = rules.pivot_table(index=["hypothesis", "scenario", "n_cohorts"], columns="outcome",
-                             values="share", aggfunc="first").reset_index()
+    # a hypothesis not tested in this cohort (too few participants) has no simulated cohorts
+    rules = rules[pd.to_numeric(rules["n_cohorts"], errors="coerce").fillna(0) > 0]
+    if rules.empty:
+        return None
+    wide = rules.assign(share=100 * rules["share"].astype(float)).pivot_table(
+        index=["hypothesis", "scenario", "n_cohorts"], columns="outcome", values="share",
+        aggfunc="first", sort=False).reset_index()
     wide.columns = [str(c) for c in wide.columns]
     outcomes = [c for c in wide.columns if c not in ("hypothesis", "scenario", "n_cohorts")]
-    return table_block(wide, decimals=dict.fromkeys(outcomes, 2),
+    wide = wide.rename(columns={c: f"{c} [%]" for c in outcomes})
+    return table_block(wide, decimals={f"{c} [%]": 1 for c in outcomes},
                        caption=prose("scorecard", "decision_rules_caption"),
                        source="stats/decision_rules.tsv")
 
