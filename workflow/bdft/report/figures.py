@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import base64
+import math
 import os
 import re
 import shutil
@@ -132,11 +133,15 @@ def png_text_px(png: bytes) -> float:
 def display_width(width: int, text_px: float) -> int:
     """The width [px] to show a figure of ``width`` pixels at, so that its smallest text
     (``text_px`` pixels of the PNG) is at least :data:`MIN_SCREEN_TEXT_PX` on screen: half the
-    page when that suffices, else the whole page (never above the PNG's own width)."""
+    page when that suffices, else the width the text needs, at most the whole page (never
+    above the PNG's own width)."""
     half = min(width, HALF_WIDTH_PX)
     if not (text_px > 0) or text_px * half / width >= MIN_SCREEN_TEXT_PX:
         return half
-    return min(width, FULL_WIDTH_PX)
+    # across the page, but no wider than the text needs (a pixel to spare for rounding), so
+    # that a figure is not taller than it has to be
+    needed = math.ceil(MIN_SCREEN_TEXT_PX * width / text_px) + 1
+    return min(width, FULL_WIDTH_PX, max(needed, half))
 
 
 class DataURI:
@@ -163,10 +168,13 @@ def figure_data(fig: Figure, section: str = "") -> dict:
     cap = figure_caption(fig.name, section)
     w, h = fig.size() if fig.inline else (0, 0)
     text = fig.min_text_px() if fig.inline else float("nan")
-    wide = bool(h and (w / h > 1.9 or display_width(w, text) > HALF_WIDTH_PX))
+    shown = display_width(w, text) if h else 0
+    wide = bool(h and (w / h > 1.9 or shown > HALF_WIDTH_PX))
     return {"name": fig.name, "caption": cap, "anchor": fig.anchor,
             "src": DataURI(fig) if fig.inline else fig.href,
             "href": fig.href, "svg": fig.svg, "wide": wide,
+            # a figure across the page is shown as wide as its text needs
+            "width_px": shown if wide and shown > HALF_WIDTH_PX else 0,
             "text_px": f"{text:.1f}" if text == text else "",
             "formats": list(fig.formats)}
 

@@ -123,11 +123,13 @@ def decision_rule_blocks(ctx: ReportContext) -> list[dict]:
             index=["hypothesis", "scenario", "n_cohorts"], columns="outcome", values="share",
             aggfunc="first", sort=False).reset_index()
         wide.columns.name = None
-        parts.append(h3("Operating characteristics of the decision rules "
-                        "(stats/decision_rules.tsv)"))
-        parts.append(table_block(wide, caption=prose("stats", "decision_rules_caption"),
-                                 decimals={c: 1 for c in wide.columns
-                                           if c not in ("hypothesis", "scenario", "n_cohorts")}))
+        # the headline shows the same table: here it is one click away
+        parts.append(details("Operating characteristics of the decision rules "
+                             "(stats/decision_rules.tsv; also in the headline)",
+                             table_block(wide, caption=prose("stats", "decision_rules_caption"),
+                                         decimals={c: 1 for c in wide.columns
+                                                   if c not in ("hypothesis", "scenario",
+                                                                "n_cohorts")})))
     sens = ctx.table("stats/margin_sensitivity")
     if sens is not None and not sens.empty:
         wide = sens.assign(margin=[f"δ = {float(m):g} pp" for m in sens["margin_pp"]]).pivot(
