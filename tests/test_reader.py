@@ -69,7 +69,9 @@ def test_outside_links_of_a_page(tmp_path):
 def test_a_figure_is_shown_wide_enough_for_its_smallest_text():
     # 9 px text at half the page needs text_px * 595 / width >= 9
     assert figures.display_width(1000, 16.0) == figures.HALF_WIDTH_PX
-    assert figures.display_width(1650, 14.6) == figures.FULL_WIDTH_PX
+    # across the page only as wide as 9 px text needs: ceil(9 x 1650 / 14.6) + 1 = 1019 px
+    assert figures.display_width(1650, 14.6) == 1019
+    assert figures.display_width(2000, 9.5) == figures.FULL_WIDTH_PX  # needs 1896 px
     assert figures.display_width(400, 12.0) == 400  # never above its own width
     assert figures.display_width(1000, float("nan")) == figures.HALF_WIDTH_PX
 
