@@ -182,6 +182,13 @@ def test_a_wrong_config_key_names_the_key_what_is_allowed_and_the_file(tmp_path)
         cli.load_config(str(wrong_type))
 
 
+def error_lines(proc) -> list[str]:
+    """What a dry run printed, without Snakemake's profile line and bdft's cohort line."""
+    return [line for line in (proc.stdout + proc.stderr).splitlines()
+            if line.strip() and not line.startswith(("Using workflow specific profile",
+                                                     "bdft: cohorts"))]
+
+
 def test_a_wrong_config_key_in_the_workflow_is_three_lines(tmp_path):
     from shared_runs import snakemake
 
@@ -189,9 +196,7 @@ def test_a_wrong_config_key_in_the_workflow_is_three_lines(tmp_path):
     bad.write_text("cohorts:\n  x:\n    raw_dir: .\nfit:\n  n_startz: 5\n")
     proc = snakemake(tmp_path, "--dry-run", configfile=bad, check=False)
     assert proc.returncode != 0
-    lines = [line for line in (proc.stdout + proc.stderr).splitlines()
-             if line.strip() and not line.startswith(("Using workflow specific profile",
-                                                       "bdft: cohorts"))]
+    lines = error_lines(proc)
     assert len(lines) <= 5, lines
     assert any("fit.n_startz" in line and "n_starts" in line for line in lines)
     assert any(str(bad) in line for line in lines)
@@ -204,9 +209,7 @@ def test_a_missing_raw_dir_is_one_line(tmp_path):
     config.write_text("cohorts:\n  x:\n    raw_dir: /no/such/raw\nrun_cohorts: [x]\n")
     proc = snakemake(tmp_path, "--dry-run", configfile=config, check=False)
     assert proc.returncode != 0
-    lines = [line for line in (proc.stdout + proc.stderr).splitlines()
-             if line.strip() and not line.startswith(("Using workflow specific profile",
-                                                       "bdft: cohorts"))]
+    lines = error_lines(proc)
     assert len(lines) == 1 and "/no/such/raw" in lines[0], lines
 
 

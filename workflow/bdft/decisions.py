@@ -217,34 +217,35 @@ def complete_rows(values: np.ndarray) -> np.ndarray:
     return values[~np.isnan(values).any(axis=1)]
 
 
+def _resampled_scenarios(values: np.ndarray, null_median: float, row_p: Callable,
+                         alpha: float, n_cohorts: int) -> dict[str, Callable]:
+    """The two scenarios of a hypothesis whose rows are decided on ``values`` (n, k) alone:
+    null, every row's median shifted to ``null_median``; alternative, the observed values.
+    Each maps a numpy Generator to the outcomes of ``n_cohorts`` resampled cohorts, decided
+    by ``row_p`` (cohorts -> acceptance and rejection p of every row)."""
+
+    def run(sample):
+        def simulate(rng):
+            return decide(*row_p(resample_cohorts(sample, n_cohorts, rng)), alpha)[3]
+        return simulate
+
+    return {NULL: run(shift_to_median(values, null_median)), ALTERNATIVE: run(values)}
+
+
 def h1_scenarios(x: np.ndarray, threshold: float, alpha: float, n_cohorts: int
                  ) -> dict[str, Callable]:
     """H1's scenarios from the cohort's per-participant reductions ``x`` (n, k): null, every
     row's median at ``threshold`` (expected - delta); alternative, the observed values."""
-    x = complete_rows(x)
-
-    def run(values):
-        def simulate(rng):
-            cohorts = resample_cohorts(values, n_cohorts, rng)
-            return decide(*h1_row_p(cohorts, threshold), alpha)[3]
-        return simulate
-
-    return {NULL: run(shift_to_median(x, threshold)), ALTERNATIVE: run(x)}
+    return _resampled_scenarios(complete_rows(x), threshold,
+                                lambda cohorts: h1_row_p(cohorts, threshold), alpha, n_cohorts)
 
 
 def h2_scenarios(d: np.ndarray, margin_pp: float, alpha: float, n_cohorts: int
                  ) -> dict[str, Callable]:
     """H2's scenarios from the per-participant SA - OSFA differences ``d`` (n, k): null, every
     condition's median difference 0 (no gain); alternative, the observed differences."""
-    d = complete_rows(d)
-
-    def run(values):
-        def simulate(rng):
-            cohorts = resample_cohorts(values, n_cohorts, rng)
-            return decide(*h2_row_p(cohorts, margin_pp), alpha)[3]
-        return simulate
-
-    return {NULL: run(shift_to_median(d, 0.0)), ALTERNATIVE: run(d)}
+    return _resampled_scenarios(complete_rows(d), 0.0,
+                                lambda cohorts: h2_row_p(cohorts, margin_pp), alpha, n_cohorts)
 
 
 def h3_scenarios(step: np.ndarray, pursuit: np.ndarray, margin_pp: float, alpha: float,
