@@ -20,13 +20,16 @@ install: $(STAMP)
 # 10 s against pip's 30-50 s; pip installs uv itself, at a pinned version). Where bytecode cannot be
 # written at import (PYTHONDONTWRITEBYTECODE, as in many container images) every job would
 # compile what it imports again, so everything is compiled here once: by compileall on every
-# core (about 14 s on two) rather than by pip one file at a time (about 22 s more).
+# core rather than by pip one file at a time (about 22 s more). The packages' own test suites,
+# pip and setuptools are never imported by a job or a test: left out, compiling takes about
+# two thirds of the CPU time (about 25 CPU-s on two cores).
 $(STAMP): pyproject.toml $(LOCK)
 	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet uv==$(UV_VERSION)
 	$(BIN)/uv pip install --python $(BIN)/python --quiet --require-hashes --no-deps -r $(LOCK)
 	$(BIN)/uv pip install --python $(BIN)/python --quiet --no-deps -e .
-	$(BIN)/python -m compileall -q -j 0 $(VENV)/lib workflow/bdft > /dev/null
+	$(BIN)/python -m compileall -q -j 0 -x '/(tests|pip|setuptools)/' $(VENV)/lib workflow/bdft \
+		> /dev/null
 	touch $(STAMP)
 
 # Refresh the lock (and the conda env's pins, workflow/envs/bdft.yaml) after a change of

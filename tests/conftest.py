@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import shutil
+from collections import Counter
 from pathlib import Path
 
 # one BLAS thread per process, before numpy loads: the xdist workers, the commands they start and
@@ -50,13 +51,33 @@ def pytest_collection_modifyitems(session, config, items):
     for item in items:
         info = getattr(item, "_fixtureinfo", None)
         defs = info.name2fixturedefs.values() if info else ()
-        if any(d and d[-1].scope in ("module", "class") for d in defs):
+        if item.get_closest_marker("xdist_group") is None and any(
+                d and d[-1].scope in ("module", "class") for d in defs):
             item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+    # the tests that need a shared run last (a stable sort): while the runs are built in the
+    # background, the workers run the others instead of waiting for them, the workflow runs
+    # of their own first
+    # (the largest groups of those first: one worker runs a group's tests one after another)
+    groups = Counter(group_of(item) for item in items)
+
+    def order(item):
+        needs_run = any(f in SHARED for f in getattr(item, "fixturenames", ()))
+        group = group_of(item)
+        return (needs_run, -groups[group] if needs_run and group else 0,
+                item.get_closest_marker("slow") is None)
+
+    items.sort(key=order)
     wanted = {SHARED[f] for item in items for f in getattr(item, "fixturenames", ())
               if f in SHARED}
     root = shared_root(config._tmp_path_factory)
     for name in sorted(wanted):
         start_in_background(name, root)
+
+
+def group_of(item) -> str | None:
+    """The xdist group of ``item`` (its marker ``xdist_group``), None without one."""
+    mark = item.get_closest_marker("xdist_group")
+    return (mark.args[0] if mark.args else mark.kwargs.get("name")) if mark else None
 
 
 @pytest.fixture(scope="session")

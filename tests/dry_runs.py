@@ -38,6 +38,8 @@ def cache_snakefile_parsing() -> None:
     import snakemake.workflow
 
     parse = snakemake.workflow.parse
+    if getattr(parse, "cached", False):  # once per process
+        return
     cache: dict = {}
 
     def cached_parse(snakefile, workflow, rulecount=0, linemap=None, **kwargs):
@@ -56,6 +58,7 @@ def cache_snakefile_parsing() -> None:
         linemap.update(filled)
         return code, count
 
+    cached_parse.cached = True
     snakemake.workflow.parse = cached_parse
 
 

@@ -49,21 +49,48 @@ def snakemake_in_process(args: list[str], cwd: Path | None = None
     start and Snakemake's imports (about 1.5 CPU-s) for every call. The jobs still run in
     processes of their own, with the tests' environment; the working directory and the
     environment are restored afterwards."""
+    from dry_runs import cache_snakefile_parsing
+    from snakemake.cli import main
+
+    # each Snakefile is translated to Python once per process (a third of a dry run's time)
+    cache_snakefile_parsing()
+    return command_in_process("snakemake", main, args, cwd=cwd, environ=ENV)
+
+
+def bdft(*args) -> subprocess.CompletedProcess:
+    """The command ``bdft ARGS``: by its entry point (``bdft.cli.main``) in this process, the
+    command's output and exit status without a Python start and the package's imports (about
+    1.5 CPU-s) for every call; a process of its own if BDFT_TESTS_SUBPROCESS is set."""
+    args = [str(a) for a in args]
+    if os.environ.get("BDFT_TESTS_SUBPROCESS"):
+        return subprocess.run([str(Path(sys.executable).with_name("bdft")), *args],
+                              capture_output=True, text=True)
+    from bdft import cli
+
+    return command_in_process("bdft", cli.main, args)
+
+
+def command_in_process(name: str, main, args: list[str], cwd: Path | None = None,
+                       environ: dict | None = None) -> subprocess.CompletedProcess:
+    """``main(args)``, a command's entry point, in this process as the command ``name``
+    would run: its exit status (the value returned or the ``SystemExit`` raised) and what it
+    wrote to stdout and stderr, taken at the file-descriptor level so that the output of the
+    processes it starts is there too. The working directory and the environment (updated by
+    ``environ``) are restored afterwards."""
     import contextlib
     import tempfile
-
-    from snakemake.cli import main
 
     saved_cwd, saved_env = os.getcwd(), dict(os.environ)
     saved_fds = os.dup(1), os.dup(2)
     code = 0
     with tempfile.TemporaryDirectory() as folder:
-        # the jobs write to the inherited descriptors 1 and 2, Snakemake to sys.stdout and
-        # sys.stderr: both go to the same two files, in append mode, as they would in a process
+        # the started processes write to the inherited descriptors 1 and 2, the command to
+        # sys.stdout and sys.stderr: both go to the same two files, in append mode, as they
+        # would in a process
         paths = Path(folder) / "stdout", Path(folder) / "stderr"
         streams = [open(path, "a", buffering=1) for path in paths]  # noqa: SIM115
         try:
-            os.environ.update(ENV)
+            os.environ.update(environ or {})
             if cwd is not None:
                 os.chdir(cwd)
             sys.stdout.flush()
@@ -72,7 +99,7 @@ def snakemake_in_process(args: list[str], cwd: Path | None = None
             os.dup2(streams[1].fileno(), 2)
             with contextlib.redirect_stdout(streams[0]), contextlib.redirect_stderr(streams[1]):
                 try:
-                    main(list(args))
+                    code = main(list(args)) or 0
                 except SystemExit as exit_:
                     code = (exit_.code if isinstance(exit_.code, int)
                             else int(exit_.code is not None))
@@ -89,7 +116,7 @@ def snakemake_in_process(args: list[str], cwd: Path | None = None
             os.environ.clear()
             os.environ.update(saved_env)
         stdout, stderr = (path.read_text(errors="replace") for path in paths)
-    return subprocess.CompletedProcess(["snakemake", *args], code, stdout, stderr)
+    return subprocess.CompletedProcess([name, *args], code, stdout, stderr)
 
 
 def run_snakemake(cmd: list[str], cwd: Path | None = None,
@@ -122,7 +149,7 @@ def _build_sim3(path: Path) -> None:
 
     config = path / "sim3.yaml"
     config.write_text(yaml.safe_dump(SIM3_CONFIG))
-    snakemake(path, "results/sim3/raw", configfile=config)
+    snakemake(path, "results/sim3/truth/simulation.json", configfile=config)
 
 
 def _build_module_host(path: Path) -> None:

@@ -158,7 +158,7 @@ def smk_rules() -> dict[str, str]:
     rules = {}
     for smk in sorted(RULES.glob("*.smk")):
         for line in smk.read_text().splitlines():
-            m = re.match(r"^(?:local)?(?:rule|checkpoint) (\w+):", line)
+            m = re.match(r"^\s*(?:local)?(?:rule|checkpoint) (\w+):", line)
             if m:
                 rules[m.group(1)] = smk.name
     return rules

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import cohort_factory as factory
@@ -12,13 +10,9 @@ import lab_export
 import numpy as np
 import yaml
 from bdft import io, simulate
+from shared_runs import bdft
 
 REPO = Path(__file__).resolve().parents[1]
-BDFT = str(Path(sys.executable).with_name("bdft"))
-
-
-def bdft(*args) -> subprocess.CompletedProcess:
-    return subprocess.run([BDFT, *map(str, args)], capture_output=True, text=True)
 
 
 def test_validate_valid_cohort_exits_0_with_a_summary(tmp_path):

@@ -5,24 +5,18 @@ participants mapping, and ``bdft example-import`` (bdft.labexample) imported and
 from __future__ import annotations
 
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 from bdft import cli, io, labexample, labimport, simulate
+from shared_runs import bdft
 
-BDFT = str(Path(sys.executable).with_name("bdft"))
 CONFIG = cli.load_config(None)
 CHECKS = {k: CONFIG[k] for k in ("qc", "signals", "conditions")}
 VERSIONS = ["5", pytest.param("7.3", marks=pytest.mark.skipif(
     __import__("importlib").util.find_spec("h5py") is None, reason="h5py is not installed"))]
-
-
-def bdft(*args) -> subprocess.CompletedProcess:
-    return subprocess.run([BDFT, *map(str, args)], capture_output=True, text=True)
 
 
 # --------------------------------------------------------------------------------------------

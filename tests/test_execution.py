@@ -101,7 +101,6 @@ READERS: dict[str, set[str]] = {
     "hypotheses.h1_expected_reduction_pct": {"test_hypotheses", "scorecard"},
     "hypotheses.h1_margin_pp": {"test_hypotheses", "scorecard"},
     "hypotheses.h2b_margin_pp": {"test_hypotheses", "scorecard"},
-    "hypotheses.h3_large_reduction_pct": {"test_hypotheses", "scorecard"},
     "hypotheses.min_participants": {"test_hypotheses", "scorecard"},
     # the decision rules: margins, their sensitivity and the simulated cohorts
     "hypotheses.h2_margin_pp": {"test_hypotheses", "scorecard"},
@@ -158,9 +157,15 @@ READERS: dict[str, set[str]] = {
     "figures.print_width_mm.double": FIGURE_RULES,
     "figures.min_print_pt": FIGURE_RULES,
 }
+# the figure rules whose files the report's pages link (common.smk REPORT_FIGURE_RULES)
+REPORT_FIGURE_RULES = {"plot_identification", "plot_bode", "plot_cross_run", "run_budget",
+                       "plot_cancellation", "plot_stats"}
 INACTIVE = {"model.structures.mass_spring_damper_delay"}
 # settings that add declared outputs (each further figure format is a file of every figure rule)
 ADDS_OUTPUTS = {"figures.formats"}
+# settings in the names of a simulated cohort's raw files (the session labels): the simulation
+# writes other files
+RENAMES_RAW_FILES = {"sessions.identification", "sessions.evaluation"}
 # how the participants' analysis is divided into jobs: no result and no report depends on it
 EXECUTION = {"batching.above", "batching.size"}
 NOT_JOB_SETTINGS = ("cohorts", "run_cohorts", "power")
@@ -322,10 +327,13 @@ def test_a_changed_setting_reruns_exactly_the_rules_that_read_it(settings_matrix
     assert result["error"] is None, result["error"]
     if key in ADDS_OUTPUTS:
         # another format is another declared output: every figure rule reruns for its
-        # missing files, and the report, which copies them into report/figures, reruns too
+        # missing files, and so do the report folder's copies of them (rules
+        # report_files_<figure rule>) and the report, which links them
         missing = {job["rule"] for job in result["jobs"]
                    if "Missing output files" in job["reason"]}
-        assert missing == READERS[key] - {"html_report"} & set(upstream), result["jobs"]
+        copies = {r for r in missing if r.startswith("report_files_")}
+        assert missing - copies == READERS[key] - {"html_report"} & set(upstream), result["jobs"]
+        assert copies == {f"report_files_{r}" for r in READERS[key] & REPORT_FIGURE_RULES}, copies
         assert "html_report" in {job["rule"] for job in result["jobs"]}
         return
     marked = {job["rule"] for job in result["jobs"] if "Params have changed" in job["reason"]}
@@ -333,11 +341,20 @@ def test_a_changed_setting_reruns_exactly_the_rules_that_read_it(settings_matrix
     # structure's bounds are in its provenance)
     readers = READERS[key] | ({"html_report"} if key not in INACTIVE | EXECUTION else set())
     in_dag = {r for r in readers if r in upstream}
+    if key in RENAMES_RAW_FILES:
+        # the simulation's files have other names: it reruns for them (missing), and there is
+        # no record of them whose params could be compared, so the readers below it are the
+        # first whose params changed
+        missing = {job["rule"] for job in result["jobs"]
+                   if "Missing output files" in job["reason"]}
+        assert "simulate_cohort" in missing, result["jobs"]
+        in_dag -= {"simulate_cohort"}
     first = {r for r in in_dag if not (upstream[r] & in_dag)}
     assert marked == first
     assert in_dag or not readers, f"no reader of {key} in the tiny workflow"
 
 
+@pytest.mark.xdist_group("settings_matrix")  # the matrix's worker: it is computed once
 def test_the_settings_matrix_sees_what_the_command_line_sees(tiny_workflow, tmp_path,
                                                              settings_matrix):
     """The one-process dry runs mark the same rules as ``snakemake --dry-run`` (one key)."""
@@ -385,7 +402,26 @@ def test_an_edited_script_makes_its_rule_alone_out_of_date(tiny_workflow, tmp_pa
 
 # --- the package's code (bdft.codeversion; every script rule's param code) ------------------
 
-RULE_BLOCK = re.compile(r"^rule (\w+):\n(.*?)(?=^\S|\Z)", flags=re.M | re.S)
+RULE_LINE = re.compile(r"^( *)rule (\w+):$")
+
+
+def rule_blocks(text: str) -> list[tuple[str, str]]:
+    """(name, body) of every ``rule NAME:`` of a rule file, also of a rule defined in a loop
+    (indented): its body the lines indented deeper, with the rule's own indent removed."""
+    lines = text.splitlines()
+    blocks = []
+    for i, line in enumerate(lines):
+        m = RULE_LINE.match(line)
+        if m is None:
+            continue
+        indent = len(m.group(1))
+        body = []
+        for following in lines[i + 1:]:
+            if following.strip() and len(following) - len(following.lstrip()) <= indent:
+                break
+            body.append(following[indent:])
+        blocks.append((m.group(2), "\n".join(body) + "\n"))
+    return blocks
 
 
 def rule_scripts() -> dict[str, str]:
@@ -393,7 +429,7 @@ def rule_scripts() -> dict[str, str]:
     such rule declares the param ``code=code_digest(<the same script>)``."""
     scripts = {}
     for path in sorted((REPO / "workflow/rules").glob("*.smk")):
-        for name, body in RULE_BLOCK.findall(path.read_text()):
+        for name, body in rule_blocks(path.read_text()):
             script = re.search(r'^    script:\n\s+"([^"]+)"', body, flags=re.M)
             if script is None:
                 continue
@@ -406,7 +442,8 @@ def rule_scripts() -> dict[str, str]:
 def test_every_script_rule_declares_its_code():
     scripts = rule_scripts()
     assert {"identify_batch", "analyse_participant", "cost_comparison", "html_report",
-            "validation_complete"} <= set(scripts)
+            "validation_complete", "simulate_cohort", "import_participant",
+            "report_files"} <= set(scripts)
 
 
 # An edit of bdft/fit.py that changes its code, and one that changes only comments, a docstring

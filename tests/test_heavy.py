@@ -51,7 +51,7 @@ def large(tmp_path_factory):
     """91 simulated participants; the first 90 as a raw cohort, identified in its batches."""
     tmp = tmp_path_factory.mktemp("large")
     sim_config = write_config(tmp / "sim.yaml", {"sim": {"simulate": SIMULATE}})
-    snakemake(tmp / "sim", "results/sim/raw", configfile=sim_config)
+    snakemake(tmp / "sim", "results/sim/truth/simulation.json", configfile=sim_config)
     sim = tmp / "sim/results/sim/raw"
     everyone = sorted(p.name for p in sim.glob("sub-*"))
     assert len(everyone) == N + 1

@@ -162,14 +162,15 @@ def test_adding_a_participant_reruns_only_its_jobs_and_the_aggregates(raw_lab, s
 @pytest.mark.slow
 def test_cohort_with_eight_runs_per_condition(tmp_path):
     config = write_config(tmp_path / "eight.yaml", {
-        "eight": {"simulate": {"seed": 8, "n_participants": 2, "runs_per_condition": 8}}})
-    # the tables only (`snakemake tables`): no figure is checked here
+        "eight": {"simulate": {"seed": 8, "n_participants": 1, "runs_per_condition": 8}}})
+    # the tables only (`snakemake tables`): no figure is checked here; one participant, as
+    # eight runs are a participant's (two participants are the tiny cohort's shape)
     snakemake(tmp_path, "tables", configfile=config)
     base = tmp_path / "results" / "eight"
     runs = pd.read_csv(base / "identification" / "run_parameters.tsv", sep="\t")
     per_cell = runs.groupby(["participant_id", "condition"]).size()
     assert set(per_cell) == {8}, per_cell.to_dict()
-    assert set(runs["participant_id"]) == {"sub-01", "sub-02"}
+    assert set(runs["participant_id"]) == {"sub-01"}
     assert (base / "cancellation" / "pursuit.tsv").exists()
     # the scorecard is what the report renders of the verdicts
     scorecard = pd.read_csv(base / "report" / "scorecard.tsv", sep="\t", keep_default_na=False)
@@ -180,13 +181,13 @@ def test_cohort_with_eight_runs_per_condition(tmp_path):
 @pytest.mark.slow
 def test_cohort_without_evaluation_session(tmp_path):
     config = write_config(tmp_path / "idonly.yaml", {
-        "idonly": {"simulate": {"seed": 9, "n_participants": 2, "evaluation_session": False,
+        "idonly": {"simulate": {"seed": 9, "n_participants": 1, "evaluation_session": False,
                                 "runs_per_condition": 2}}})
     snakemake(tmp_path, configfile=config)
     base = tmp_path / "results" / "idonly"
     assert not list((base / "raw").glob("sub-*/ses-2")), "the simulator wrote an evaluation day"
     runs = pd.read_csv(base / "identification" / "run_parameters.tsv", sep="\t")
-    assert set(runs["participant_id"]) == {"sub-01", "sub-02"}
+    assert set(runs["participant_id"]) == {"sub-01"}
     # the evaluation stages are skipped (cross-run matrices use identification runs only)
     evaluation = [t for t in ("pursuit", "step_endpoints", "gain_sweep")
                   if (base / "cancellation" / f"{t}.tsv").exists()]

@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import gzip
 import json
-import subprocess
 
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import REPO, snakemake
+from conftest import snakemake
 from scipy import optimize
+from shared_runs import bdft as _bdft
 from test_independent_cohort import bdft_response, eq4
 
 FS = 100.0
@@ -154,11 +154,6 @@ def test_a_design_declared_by_its_forcing_file_is_analysed_as_well_as_a_plain_po
         # with 1e-4 relative for the two optimisers' stopping tolerances
         assert err_pipeline <= 1.1 * err_plain + 1e-4, (name, err_pipeline, err_plain)
         assert err_pipeline < 0.10, (name, err_pipeline)
-
-
-def _bdft(*args):
-    return subprocess.run([str(REPO / ".venv/bin/bdft"), *map(str, args)],
-                          capture_output=True, text=True)
 
 
 def test_propose_forcing_recovers_the_declared_design(lab, tmp_path):

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from conftest import copy_raw_lab, snakemake
+from conftest import copy_raw_lab, copy_results, snakemake
 from test_incremental import parse_dry_run
 
 pytestmark = pytest.mark.xdist_group("never_stale")
@@ -116,3 +116,54 @@ def test_an_unlisted_participant_stops_the_run_before_its_batch_is_identified(co
     assert "participants.tsv" in log
     assert not (results / "qc/participants/sub-02.tsv").exists()
     assert fits.stat().st_mtime_ns == before  # its batch was not identified again
+
+
+# --- a simulated cohort: its raw logs and the report's figure copies are declared outputs ---
+
+
+def test_no_file_of_a_simulated_cohort_is_untracked(tiny_workflow):
+    """The whole DAG of the shared tiny run (its raw logs, truth, tables, figures and the
+    report's folder): ``--list-untracked`` lists nothing under results/tiny/ but logs and
+    benchmarks."""
+    listed = snakemake(tiny_workflow, "--list-untracked").stdout.split()
+    results = [f for f in listed if f.startswith("results/tiny/")
+               and not f.startswith(("results/tiny/logs/", "results/tiny/benchmarks/"))]
+    assert not results, f"result files no job declares: {results[:20]}"
+    # the files the gallery links are there, as declared outputs of their own rule
+    gallery = sorted((tiny_workflow / "results/tiny/report/figures").rglob("*.png"))
+    assert gallery, "no figure in report/figures"
+
+
+def test_a_deleted_raw_log_reruns_the_simulation(tiny_workflow, tmp_path):
+    """A raw log of a simulated cohort deleted (in a copy of the tiny run): the simulation is
+    scheduled for it, and run (for that file alone: the simulation's job only) it writes the
+    same bytes again; then that target has nothing to do."""
+    copy_results(tiny_workflow, tmp_path)
+    rel = "results/tiny/raw/sub-02/ses-2/beh"
+    log = sorted((tmp_path / rel).glob("*_task-step_acq-y_run-*_beh.tsv.gz"))[0]
+    original = (tiny_workflow / rel / log.name).read_bytes()
+    log.unlink()
+    target = str(log.relative_to(tmp_path))
+    jobs = parse_dry_run(snakemake(tmp_path, target, "--dry-run").stdout)
+    assert [(j["rule"], j["reason"]) for j in jobs] == [
+        ("simulate_cohort", f"Missing output files: {target}")], jobs
+    # the whole default target: the simulation and everything downstream of it
+    everything = parse_dry_run(snakemake(tmp_path, "--dry-run").stdout)
+    assert "simulate_cohort" in {j["rule"] for j in everything}
+    assert "html_report" in {j["rule"] for j in everything}
+    snakemake(tmp_path, target)
+    assert log.read_bytes() == original
+    assert not parse_dry_run(snakemake(tmp_path, target, "--dry-run").stdout)
+
+
+def test_a_deleted_report_copy_reruns_its_copy_job(tiny_workflow, tmp_path):
+    """A file of report/figures deleted (in a copy of the tiny run): the job of the rule that
+    places it is scheduled for it."""
+    copy_results(tiny_workflow, tmp_path)
+    copy = sorted((tmp_path / "results/tiny/report/figures").rglob("*.png"))[0]
+    copy.unlink()
+    jobs = parse_dry_run(snakemake(tmp_path, "--dry-run").stdout)
+    missing = [j for j in jobs if j["reason"].startswith("Missing output files")]
+    assert [j["rule"] for j in missing] == ["report_files_plot_bode"], missing
+    assert str(copy.relative_to(tmp_path)) in missing[0]["reason"]
+    assert "html_report" in {j["rule"] for j in jobs}

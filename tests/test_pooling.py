@@ -234,3 +234,38 @@ def test_change_factor_by_cv_follows_what_the_second_half_does():
     _, comp = models.partial_pooling(fits, "gain_msd_delay", min_participants=100)
     assert (comp["change_factor"] == 0.0).all() and (comp["target"] == "identification_session"
                                                      ).all()
+
+
+def test_pp_lopo_prediction_se_matches_its_monte_carlo_error():
+    """PP_lopo's own SE (issue 25): lambda_i ybar_i + (1 - lambda_i) m_-i, m_-i the mean of the
+    other groups' means, predicts mu + b_i with the PEV of lopo_prediction_se, not PP's (whose
+    GLS centre contains the group). 40 000 simulated cohorts of 4 unequal groups with a
+    session effect: the Monte-Carlo MSE within 3 % (its own SE is under 1 %); PP's formula is
+    off by more than 10 % here."""
+    sb2, sw2, sc2, mu = 0.04, 0.4, 0.02, 1.5
+    counts = np.array([1.0, 2.0, 3.0, 6.0])
+    rng = np.random.default_rng(25)
+    R, k = 40000, counts.size
+    b = rng.normal(0.0, np.sqrt(sb2), (R, k))
+    ybar = mu + b + rng.normal(0.0, np.sqrt(sc2), (R, k)) + rng.normal(
+        0.0, np.sqrt(sw2 / counts), (R, k))
+    lam = models.pp_weights(counts, sb2, sw2, sc2)
+    estimate = models.pp_estimate(ybar[..., None], lam[:, None], leave_one_out=True)[..., 0]
+    mse = np.mean((estimate - (mu + b)) ** 2, axis=0)
+    se = models.lopo_prediction_se(counts, sb2, sw2, sc2)
+    assert se ** 2 == pytest.approx(mse, rel=0.03)
+    pp_se = models.shrink(ybar[0], counts, sb2, sw2, sc2)["se"]
+    assert (se > pp_se).all() and np.max(np.abs(pp_se ** 2 / mse - 1)) > 0.1
+    assert np.isnan(models.lopo_prediction_se([3.0], sb2, sw2)).all()
+
+
+def test_pp_lopo_rows_carry_their_own_standard_errors():
+    fits = cohort_fits(sb_rel=0.15, sw_rel=0.15)
+    pp, _ = models.partial_pooling(fits, "gain_msd_delay", with_lopo=True)
+    own = pp[pp["level"] == "PP"].set_index("participant_id")
+    lopo = pp[pp["level"] == "PP_lopo"].set_index("participant_id").loc[own.index]
+    for p in PARAMS:  # log-scale parameters: SE / value is the pooling-scale SE
+        lopo_rel, own_rel = ((lopo[f"se_{p}"], own[f"se_{p}"]) if p == "tau" else
+                             (lopo[f"se_{p}"] / lopo[p], own[f"se_{p}"] / own[p]))
+        assert (lopo[f"weight_{p}"] == own[f"weight_{p}"]).all()
+        assert (lopo_rel > own_rel).all(), p

@@ -211,28 +211,40 @@ def test_power_rules_on_a_tiny_pool(tmp_path, evaluation):
     config.write_text(
         "cohorts: {tiny: {simulate: {design: khoshnewiszadeh2020, seed: 7, n_participants: 2}}}\n"
         "run_cohorts: [tiny]\n"
-        f"power: {{name: tinypool, evaluation: {evaluation}, pool_size: 6, n_cohorts: 15, "
-        "n_participants: [4, 6], seed: 3}\n"
+        f"power: {{name: tinypool, evaluation: {evaluation}, pool_size: 4, n_cohorts: 15, "
+        "n_participants: [3, 4], seed: 3}\n"
     )
     snakemake(tmp_path, "results/planning/tinypool/power.tsv", configfile=config)
     out = tmp_path / "results/planning/tinypool"
+    # every file of the planning stage is a declared output, but the pool's logs: one
+    # directory output (planning.smk: declared one by one they would slow every command)
+    listed = snakemake(tmp_path, "results/planning/tinypool/power.tsv", "--list-untracked",
+                       configfile=config).stdout.split()
+    untracked = [f for f in listed if f.startswith("results/planning/tinypool/")
+                 and not f.startswith(("results/planning/tinypool/logs/",
+                                       "results/planning/tinypool/benchmarks/",
+                                       "results/planning/tinypool/pool/raw/"))]
+    assert not untracked, untracked[:10]
+    assert len(list((out / "pool/raw").rglob("*_beh.tsv.gz"))) == 4 * (
+        42 if evaluation == "session" else 16)
     table = pd.read_csv(out / "power.tsv", sep="\t")
     assert set(table["condition"]) == {"HOR", "VER", "both", "both_none_worse"}
-    assert set(table["n_participants"]) == {4, 6}
+    assert set(table["n_participants"]) == {3, 4}
     assert (table["n_cohorts"] == 15).all() and (table["alpha"] == 0.05).all()
     assert (table["evaluation"] == evaluation).all()
-    assert table.loc[table["n_participants"] == 4, "power"].eq(0).all()  # p >= 1/16
+    # a one-sided sign test of 3 participants has p >= 1/8, of 4 p >= 1/16: never below 0.05
+    assert table["power"].eq(0).all()
     assert (out / "power.png").stat().st_size > 10_000
     lines = pd.read_csv(out / "pool/lines.tsv", sep="\t")
     sessions = set(lines["session"])
     assert sessions == ({"ses-2"} if evaluation == "session" else {"ses-1"})
     sa = pd.read_csv(out / "pool/sa.tsv", sep="\t")
-    assert sa["participant_id"].nunique() == 6
+    assert sa["participant_id"].nunique() == 4
     assert set(sa["n_runs"]) == ({4} if evaluation == "session" else {2})
     summary = pd.read_csv(out / "pool_summary.tsv", sep="\t")
     assert list(summary["condition"]) == ["HOR", "VER"]
     # a cohort of the whole pool: its median difference is the summary's
-    whole = table[(table["n_participants"] == 6) & table["condition"].isin(["HOR", "VER"])]
+    whole = table[(table["n_participants"] == 4) & table["condition"].isin(["HOR", "VER"])]
     np.testing.assert_allclose(whole["median_difference_pp"].to_numpy(),
                                summary["median_difference_pp"].to_numpy())
     # PP and the identification runs as design variables: every run count up to the pool's
@@ -243,8 +255,9 @@ def test_power_rules_on_a_tiny_pool(tmp_path, evaluation):
     assert set(runs["n_runs"]) == set(range(1, int(sa["n_runs"].min()) + 1))
     assert set(runs["condition"]) == {"HOR", "VER", "both"}
     one = runs[runs["n_runs"] == 1].pivot_table(index=["condition", "n_participants"],
-                                                columns="model", values="n_detected")
-    assert (one["SA"] == one["PP"]).all()  # one run: nothing to pool, PP is SA
+                                                columns="model", values="median_difference_pp")
+    # one run: PP pools with the cohort's within variance from all runs, so it is not SA
+    assert (one["SA"] != one["PP"]).all()
     assert (out / "power_runs.png").stat().st_size > 10_000
 
 
@@ -275,15 +288,21 @@ def test_signed_rank_detected_follows_signed_rank():
     assert got.tolist() == expected
 
 
-def test_runs_power_rises_with_runs_and_pp_equals_sa_with_one_run():
+def test_runs_power_rises_with_runs_and_pp_pools_at_one_run():
     pools = {"HOR": constructed_run_pool(60, seed=1), "VER": constructed_run_pool(60, seed=2)}
     table = power.runs_power_table(pools, [8, 14], [1, 3, 6], 120, seed=3, alpha=0.05)
     assert set(table["model"]) == {"SA", "PP"} and set(table["condition"]) == {"HOR", "VER", "both"}
     both = table[table["condition"] == "both"].set_index(["model", "n_runs", "n_participants"])
-    # with one run PP has no replicate and is SA: the same detections, cohort by cohort
-    sa1 = table[(table.model == "SA") & (table.n_runs == 1)]["n_detected"].to_numpy()
-    pp1 = table[(table.model == "PP") & (table.n_runs == 1)]["n_detected"].to_numpy()
-    assert (sa1 == pp1).all()
+    # one run: PP shrinks the noisy SA(1) with the cohort's variance components from all runs
+    # (power.cohort_components, as the run budget), and beats OSFA far more often than SA(1)
+    # does (HOR 0.43 vs 0.07 at N = 14; 120 cohorts: Monte-Carlo SE <= 0.046)
+    for c in ("HOR", "VER", "both"):
+        one = table[(table.condition == c) & (table.n_runs == 1)].set_index(
+            ["model", "n_participants"])["power"]
+        assert one[("PP", 14)] > one[("SA", 14)] + 0.2, c
+    between, within, change = power.cohort_components(pools["HOR"], np.array([[0, 1, 2, 3]]))
+    assert between.shape == within.shape == (1, 4) and (within > 0).all()
+    assert (change == 0).all()
     # within 25 % of the spread: SA(1) is a noisy estimate, SA(6) a good one; power rises with
     # n by far more than the Monte-Carlo error (120 cohorts: SE <= 0.046)
     for m in ("SA", "PP"):

@@ -7,6 +7,8 @@ the browser is not installed (``.ci/run`` installs it).
 
 from __future__ import annotations
 
+import atexit
+import functools
 import io
 import os
 import re
@@ -42,6 +44,7 @@ CONFIG = {
 # --------------------------------------------------------------------------------------------
 
 
+@functools.cache  # the same bytes every time: drawn once per process, not per fake cohort
 def _png(title: str, seed: int, big: bool = False) -> bytes:
     import matplotlib
 
@@ -469,6 +472,29 @@ def test_render_with_no_tables_at_all():
 # --------------------------------------------------------------------------------------------
 
 
+_BROWSER = []
+
+
+def _browser():
+    """This process's headless chromium, started at the first page and shared by the later
+    ones (a start costs about a CPU-second); it quits when the process ends."""
+    if not _BROWSER:
+        webdriver = pytest.importorskip("selenium.webdriver")
+        from selenium.webdriver.chrome.service import Service
+
+        opts = webdriver.ChromeOptions()
+        for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--no-first-run",
+                  "--disable-background-networking", "--disable-component-update",
+                  "--disable-sync", "--disable-dev-shm-usage", "--window-size=1280,1000",
+                  "--hide-scrollbars"):
+            opts.add_argument(a)
+        opts.binary_location = str(CHROMIUM)
+        opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+        _BROWSER.append(webdriver.Chrome(service=Service(str(CHROMEDRIVER)), options=opts))
+        atexit.register(_BROWSER[0].quit)
+    return _BROWSER[0]
+
+
 def browser_check(page: Path, screenshot: Path, width: int = 1280) -> dict:
     """Open ``page`` in headless chromium (a window ``width`` px wide); return broken images,
     console errors, section ids, the page's height, its first visible text, the rows of the
@@ -481,17 +507,8 @@ def browser_check(page: Path, screenshot: Path, width: int = 1280) -> dict:
     if missing:
         pytest.skip(f"chromium not installed: {', '.join(missing)} missing "
                     "(apt-get install chromium chromium-driver)")
-    webdriver = pytest.importorskip("selenium.webdriver")
-    from selenium.webdriver.chrome.service import Service
-
-    opts = webdriver.ChromeOptions()
-    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--no-first-run",
-              "--disable-background-networking", "--disable-component-update", "--disable-sync",
-              "--disable-dev-shm-usage", f"--window-size={width},1000", "--hide-scrollbars"):
-        opts.add_argument(a)
-    opts.binary_location = str(CHROMIUM)
-    opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    driver = webdriver.Chrome(service=Service(str(CHROMEDRIVER)), options=opts)
+    driver = _browser()
+    driver.set_window_size(width, 1000)
     try:
         driver.get(page.resolve().as_uri())
         result = {
@@ -524,7 +541,8 @@ def browser_check(page: Path, screenshot: Path, width: int = 1280) -> dict:
         driver.save_screenshot(str(screenshot))
         return result
     finally:
-        driver.quit()
+        driver.get("about:blank")
+        driver.get_log("browser")  # this page's messages stay with it
 
 
 def assert_reads_well(result: dict, expect_images: int | None = None) -> None:
@@ -774,19 +792,13 @@ def test_custom_section_template_hook(tmp_path):
 
 
 def _driver():
+    """The shared headless chromium (:func:`_browser`) in a window of 1280 x 900 px."""
     missing = [str(p) for p in (CHROMIUM, CHROMEDRIVER) if not p.exists()]
     if missing:
         pytest.skip(f"chromium not installed: {', '.join(missing)} missing")
-    webdriver = pytest.importorskip("selenium.webdriver")
-    from selenium.webdriver.chrome.service import Service
-
-    opts = webdriver.ChromeOptions()
-    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--no-first-run",
-              "--disable-background-networking", "--disable-component-update", "--disable-sync",
-              "--disable-dev-shm-usage", "--window-size=1280,900"):
-        opts.add_argument(a)
-    opts.binary_location = str(CHROMIUM)
-    return webdriver.Chrome(service=Service(str(CHROMEDRIVER)), options=opts)
+    driver = _browser()
+    driver.set_window_size(1280, 900)
+    return driver
 
 
 def _write_pages(tmp_path: Path) -> Path:
@@ -841,7 +853,7 @@ def test_scorecard_navigation_and_click_to_enlarge_in_browser(tmp_path):
         link = driver.execute_script("return document.querySelector('p.gallery-link a').href")
         assert link.endswith("gallery.html#identification-bode")
     finally:
-        driver.quit()
+        driver.get("about:blank")
 
 
 @pytest.mark.browser
@@ -870,7 +882,7 @@ def test_gallery_page_in_browser(tmp_path):
         back = driver.execute_script("return document.querySelector('nav a').href")
         assert back.endswith("/report/index.html")
     finally:
-        driver.quit()
+        driver.get("about:blank")
 
 
 def test_every_prose_text_the_sections_use_is_in_a_template():

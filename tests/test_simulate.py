@@ -523,3 +523,22 @@ def test_session2_shrink_and_condition_scale(tmp_path):
     for p in simulate.PARAMS:
         np.testing.assert_allclose(day2[day2.condition == "HOR"][p], stats[("HOR", p)])
         np.testing.assert_allclose(day2[day2.condition == "VER"][p], ab1.at["VER", p])
+
+
+def test_raw_files_names_every_file_the_simulator_writes(cohort, tmp_path):
+    """bdft.simulate.raw_files (the simulation rule's declared outputs, from the design alone)
+    is exactly what simulate_cohort writes into raw/, for the default design and for the
+    Mobertz-like one (another run order, surge runs, no evaluation session)."""
+    raw, _ = cohort
+    written = sorted(str(p.relative_to(raw)) for p in raw.rglob("*") if p.is_file())
+    declared = simulate.raw_files({"seed": 7, "n_participants": 2}, ANALYSIS)
+    assert sorted(declared) == written
+    assert len(declared) == 1 + 2 * (1 + 2 * 42)
+    # another seed draws another run order: other file names
+    assert set(simulate.raw_files({"seed": 8, "n_participants": 2}, ANALYSIS)) != set(declared)
+    sim = {"seed": 3, "n_participants": 1, "design": "mobertz2017", "runs_per_condition": 1,
+           "evaluation_session": False}
+    analysis = {**ANALYSIS, "conditions": MOBERTZ_CONDITIONS}
+    raw2, _ = _simulate(tmp_path, sim, analysis)
+    assert sorted(simulate.raw_files(sim, analysis)) == sorted(
+        str(p.relative_to(raw2)) for p in raw2.rglob("*") if p.is_file())

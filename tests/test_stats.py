@@ -540,8 +540,36 @@ def test_h2b_pp_worse_than_the_margin_in_one_condition_is_partially_accepted():
     assert row(hyp, "H2b", "HOR")["verdict"] == "accepted"
     ver = row(hyp, "H2b", "VER")
     assert ver["verdict"] == "rejected" and ver["estimate"] == pytest.approx(-4.0, abs=0.5)
-    assert "sub-01" in ver["detail"]  # listed as worse by more than the margin
+    # every participant worse by more than the 2 pp margin: rejection shown by the sign test
+    assert "18 worse under PP by more than the margin" in ver["detail"]
+    assert ver["p_reject"] == pytest.approx(0.5 ** 18)
     assert row(hyp, "H2b", "both")["verdict"] == "partially accepted"
+
+
+def test_h2b_at_the_margin_is_inconclusive_and_the_rule_is_the_sign_test():
+    """PP - SA spread around -2 pp (the margin): neither direction shown, inconclusive (the
+    Wilcoxon rule of round one had no such outcome). The acceptance p is the sign test's."""
+    pursuit = with_pp(pursuit_cohort(sa=91.0, osfa=88.0, noise=0.3), {"HOR": -2.0, "VER": -2.0},
+                      noise=3.0)
+    hyp, _ = run_hypotheses(pursuit, step_cohort())
+    for condition in CONDITIONS:
+        r = row(hyp, "H2b", condition)
+        assert r["verdict"] == "inconclusive", condition
+        assert r["threshold"] == -2.0 and "sign tests" in r["test"]
+        above = int(r["statistic"])
+        assert r["p_value"] == pytest.approx(stats_binom_sf(above - 1, 18))
+        # the round-one Wilcoxon rule had two outcomes only
+        assert r["verdict_previous_rule"] in ("accepted", "rejected")
+    assert row(hyp, "H2b", "both")["verdict"] == "inconclusive"
+    from bdft import decisions
+    d = np.array([[-1.0], [-1.5], [0.5], [-3.0], [1.0]])  # 4 of 5 above -2
+    pa, pr = decisions.h2b_row_p(d, 2.0)
+    assert pa[0] == pytest.approx(6 / 32) and pr[0] == pytest.approx(31 / 32)
+
+
+def stats_binom_sf(k, n):
+    from scipy.stats import binom
+    return float(binom.sf(k, n, 0.5))
 
 
 def test_h2b_without_pp_rows_is_not_tested():

@@ -330,10 +330,9 @@ def test_the_hypotheses_section_defaults_are_the_thesis_values():
                         "h2_margin_pp": stats.H2_MARGIN_PP, "h3_margin_pp": stats.H3_MARGIN_PP,
                         "margin_sensitivity_pp": list(stats.SENSITIVITY_MARGINS_PP),
                         "decision_cohorts": 2000,
-                        "h3_large_reduction_pct": stats.PURSUIT_LARGE_REDUCTION_PCT,
                         "min_participants": stats.MIN_N_TEST}
     assert (stats.H1_MARGIN_PP, stats.H2B_MARGIN_PP, stats.H2_MARGIN_PP, stats.H3_MARGIN_PP,
-            stats.PURSUIT_LARGE_REDUCTION_PCT, stats.MIN_N_TEST) == (4.0, 2.0, 4.0, 4.0, 50.0, 3)
+            stats.MIN_N_TEST) == (4.0, 2.0, 4.0, 4.0, 3)
     assert not {"h1_expected_reduction_pct", "h1_margin_pp", "h2b_margin_pp"} & set(
         config_of(THESIS_SIM)["stats"])
 
@@ -343,7 +342,7 @@ def test_min_participants_decides_what_is_tested():
     pursuit, steps = pursuit_cohort(n=6, sa=91.0, osfa=88.0), step_cohort(n=6)
     default, _ = stats.evaluate_hypotheses(pursuit, steps, ["HOR", "VER"], n_bootstrap=200)
     explicit, _ = stats.evaluate_hypotheses(pursuit, steps, ["HOR", "VER"], n_bootstrap=200,
-                                            min_n=3, large_pct=50.0)
+                                            min_n=3)
     pd.testing.assert_frame_equal(default, explicit)  # the defaults are the thesis' rule
     assert (row(default, "H1", "HOR", "SA")["verdict"] != "not tested")
     assert row(default, "H1", "HOR", "SA")["n"] == 6
@@ -356,21 +355,25 @@ def test_min_participants_decides_what_is_tested():
     assert "6 participants < 7" in mixed["reason"].iloc[0]
 
 
-def test_the_withdrawn_h3_threshold_is_a_setting():
-    pursuit, steps = pursuit_cohort(n=6, sa=60.0, osfa=60.0), step_cohort(n=6, ratio=1.0)
-    low, _ = stats.evaluate_hypotheses(pursuit, steps, ["HOR", "VER"], n_bootstrap=200,
-                                       large_pct=50.0)
-    high, _ = stats.evaluate_hypotheses(pursuit, steps, ["HOR", "VER"], n_bootstrap=200,
-                                        large_pct=70.0)
-    # issue 25: verdict_previous_rule is the round-one rule, which the threshold of the
-    # withdrawn (round-zero) rule does not reach; the setting stays valid and changes nothing
-    pd.testing.assert_series_equal(low["verdict"], high["verdict"])
-    pd.testing.assert_series_equal(low["verdict_previous_rule"], high["verdict_previous_rule"])
-
-
-# --------------------------------------------------------------------------------------------
-# The workflow: the shared tiny run (tests/shared_runs.py), a replication of two participants
-# --------------------------------------------------------------------------------------------
+def test_the_withdrawn_h3_threshold_is_deprecated_and_dropped_with_a_message():
+    """hypotheses.h3_large_reduction_pct (the round-zero H3 rule's "large" pursuit reduction)
+    was inert since issue 25: an old config that sets it stays valid, the key is removed and a
+    message names it; a config without it gets no message."""
+    old = {"cohorts": THESIS_SIM, "hypotheses": {"h3_large_reduction_pct": 70.0,
+                                                 "h1_margin_pp": 3.0}}
+    schema = str(REPO / "workflow/schemas/config.schema.json")
+    messages = io.check_config(old, schema)
+    assert len(messages) == 1 and "hypotheses.h3_large_reduction_pct" in messages[0]
+    assert "deprecated and ignored" in messages[0]
+    assert old["hypotheses"] == {"h1_margin_pp": 3.0}
+    assert io.check_config({"cohorts": THESIS_SIM}, schema) == []
+    assert "h3_large_reduction_pct" not in config_of(THESIS_SIM)["hypotheses"]
+    with pytest.raises(io.ConfigError, match="h3_large_reduction_pct"):
+        # without the deprecation step the schema itself no longer knows the key
+        import jsonschema
+        errors = jsonschema.Draft202012Validator(SCHEMA).iter_errors(
+            {"cohorts": THESIS_SIM, "hypotheses": {"h3_large_reduction_pct": 70.0}})
+        raise io.ConfigError("; ".join(e.message for e in errors))
 
 
 def test_the_tiny_cohort_is_a_replication_with_untested_hypotheses(tiny_workflow):

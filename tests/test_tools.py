@@ -14,7 +14,8 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 TOOLS = REPO / "tools"
-NAMES = ("bench", "calibrate_simulator", "coverage_over_seeds", "noise_free_vaf", "pin_conda_env")
+NAMES = ("bench", "calibrate_simulator", "coverage_over_seeds", "noise_free_vaf", "pin_conda_env",
+         "pp_next_session")
 
 
 def load(name: str):
@@ -218,3 +219,40 @@ def test_bench_draws_the_scaling_figure_with_the_current_rules(tmp_path):
     path = tmp_path / "docs" / "bench_scaling.png"
     bench.plot_scaling(timed, rules, path, cores=2)
     assert path.read_bytes().startswith(b"\x89PNG")
+
+
+def _day2_cohort(day2_at_centre: bool):
+    """6 participants, 4 runs each, exact FRF lines on day 2: at the participant's own SA, or
+    (``day2_at_centre``) at the mean of the others' SA (a full regression to the mean)."""
+    from bdft import models
+
+    omega = np.linspace(2.0, 20.0, 10)
+    centre = np.array([20.0, 6.0, 0.6, 0.1])
+    sa = np.stack([centre * np.array([1 + 0.15 * (i - 2.5), 1 + 0.05 * (i - 2.5), 1.0, 1.0])
+                   for i in range(6)])
+    truth = models.leave_one_out_mean(sa) if day2_at_centre else sa
+    A = np.exp(1j * np.linspace(0, 2, omega.size))[None, None, :] * np.ones((6, 2, 1))
+    U = models.batch_response("gain_msd_delay", truth, omega, jac=False)[0][:, None, :] * A
+    return {"ids": [f"sub-{i}" for i in range(6)], "sa": sa, "counts": np.full(6, 4.0),
+            "between": np.array([0.02, 0.002, 0.001, 0.001]), "within": np.full(4, 0.001),
+            "change": np.zeros(4), "U": U, "A": A, "omega": omega,
+            "structure": "gain_msd_delay"}
+
+
+def test_pp_next_session_chooses_from_the_other_participants_day_2():
+    """Day 2 at the own SA: SA reduces everything (100 %) and every shrinkage loses, so the
+    choice over the other participants' day 2 is the least shrinkage (f = 0, lambda = 1).
+    Day 2 at the others' centre: the most shrinkage wins (f = 3, lambda = the grid's least)."""
+    tool = load("pp_next_session")
+    own = tool.variants(_day2_cohort(False))
+    assert own["SA_rebuilt"][0] == pytest.approx(np.full(6, 100.0))
+    assert own["pp_f_other_sessions"][2] == "f 0-0"
+    assert own["common_lambda_log"][2] == "lambda 1-1"
+    assert (own["PP_rebuilt"][0] < 100.0).all()  # PP at f = 0 still shrinks a little
+    centre = tool.variants(_day2_cohort(True))
+    assert centre["pp_f_other_sessions"][2] == "f 3-3"
+    assert centre["common_lambda_log"][2] == f"lambda {tool.LAMBDAS[0]:g}-{tool.LAMBDAS[0]:g}"
+    assert centre["pp_f_other_sessions"][0].mean() > centre["SA_rebuilt"][0].mean()
+    # the choice for participant i ignores i's own score
+    scores = np.array([[10.0, 0.0, 0.0], [0.0, 5.0, 5.0]])
+    assert list(tool.others_choice(scores)) == [1, 0, 0]

@@ -32,19 +32,26 @@ from bdft import validation  # noqa: E402
 COHORT = "khoshnewiszadeh2020"
 
 
-def run_seed(workdir: Path, seed: int, cores: int) -> Path:
-    """The default study simulated with ``seed`` and checked; returns its recovery.tsv."""
+def run_default_study(workdir: Path, seed: int, cores: int, targets: list[str]) -> Path:
+    """The default study simulated with ``seed`` in ``workdir/seed<seed>``, analysed by the
+    workflow up to ``targets`` (paths relative to that directory); returns the directory."""
     config = yaml.safe_load((REPO / "config.yaml").read_text())
     config["cohorts"][COHORT]["simulate"]["seed"] = seed
     work = workdir / f"seed{seed}"
     work.mkdir(parents=True, exist_ok=True)
     path = work / "config.yaml"
     path.write_text(yaml.safe_dump(config, sort_keys=False))
-    base = f"results/{COHORT}/validation"
     subprocess.run([str(Path(sys.executable).parent / "snakemake"), "--snakefile",
                     str(REPO / "Snakefile"), "--directory", str(work), "--cores", str(cores),
-                    f"{base}/recovery.tsv", f"{base}/cost_comparison.tsv",
-                    "--configfile", str(path), "--quiet", "rules"], check=True)
+                    *targets, "--configfile", str(path), "--quiet", "rules"], check=True)
+    return work
+
+
+def run_seed(workdir: Path, seed: int, cores: int) -> Path:
+    """The default study simulated with ``seed`` and checked; returns its recovery.tsv."""
+    base = f"results/{COHORT}/validation"
+    work = run_default_study(workdir, seed, cores,
+                             [f"{base}/recovery.tsv", f"{base}/cost_comparison.tsv"])
     return work / base / "recovery.tsv"
 
 

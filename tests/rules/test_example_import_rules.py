@@ -18,7 +18,8 @@ def test_example_export_through_the_import_rules(tmp_path):
     config.write_text(f"cohorts:\n  ex:\n    import: {{runs: {sheet}, format: "
                       f"{sheet.parent / 'format.yaml'}, participants: participants.csv}}\n"
                       f"run_cohorts: [ex]\n")
-    snakemake(tmp_path, "results/ex/raw/participants.tsv", "results/ex/raw/sub-01",
+    snakemake(tmp_path, "results/ex/raw/participants.tsv",
+              "results/ex/raw/sub-01/sub-01_sessions.tsv",
               configfile=config)
     raw = tmp_path / "results/ex/raw"
     table = pd.read_csv(raw / "participants.tsv", sep="\t", dtype=str)

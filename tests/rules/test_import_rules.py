@@ -4,6 +4,7 @@ vertical touch axis."""
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import lab_export
@@ -11,6 +12,7 @@ import pandas as pd
 import pytest
 from bdft import cli, io, labimport, simulate
 from conftest import snakemake
+from test_incremental import parse_dry_run
 
 CONFIG = cli.load_config(None)
 
@@ -33,20 +35,40 @@ def config(tmp_path: Path, sheet: Path, exclude: bool = True) -> Path:
     return path
 
 
-def test_import_then_identify_and_diagnose(tmp_path, export):
-    snakemake(tmp_path, "results/lab/identification/models.tsv", configfile=config(tmp_path, export))
-    raw = tmp_path / "results/lab/raw"
+@pytest.fixture(scope="module")
+def imported(tmp_path_factory, export) -> Path:
+    """The export imported and identified to its models (read-only: copy it to change it)."""
+    work = tmp_path_factory.mktemp("imported")
+    snakemake(work, "results/lab/identification/models.tsv", configfile=config(work, export))
+    return work
+
+
+def test_import_then_identify_and_diagnose(tmp_path, imported, export):
+    raw = imported / "results/lab/raw"
     # the rules wrote what `bdft import` writes, byte for byte
     labimport.import_cohort(export, export.parent / "format.yaml", tmp_path / "direct")
-    # (Snakemake marks a directory output with a hidden .snakemake_timestamp)
-    written = sorted(p.relative_to(raw) for p in raw.rglob("*")
-                     if p.is_file() and not p.name.startswith("."))
+    written = sorted(p.relative_to(raw) for p in raw.rglob("*") if p.is_file())
     assert written == sorted(p.relative_to(tmp_path / "direct")
                              for p in (tmp_path / "direct").rglob("*") if p.is_file())
     for rel in written:
         assert (raw / rel).read_bytes() == (tmp_path / "direct" / rel).read_bytes(), rel
+    # every imported file is a declared output: none untracked, and a deleted log is imported
+    # again by its participant's job (and only that job has it missing) in a run of the tables
+    # (on a copy: the shared import stays whole)
+    work = tmp_path / "work"
+    shutil.copytree(imported, work, symlinks=True)
+    cfg = config(work, export)
+    listed = snakemake(work, "tables", "--list-untracked", configfile=cfg).stdout.split()
+    assert not [f for f in listed if f.startswith("results/lab/raw/")], listed
+    log = sorted((work / "results/lab/raw/sub-01").rglob("*_beh.tsv.gz"))[0]
+    log.unlink()
+    jobs = parse_dry_run(snakemake(work, "tables", "--dry-run", configfile=cfg).stdout)
+    # (the tables beyond models.tsv were never built: their jobs have missing outputs too)
+    missing = [j for j in jobs if j["reason"].startswith("Missing output files: results/lab/raw/")]
+    assert [j["rule"] for j in missing] == ["import_participant_lab_sub_01"], missing
+    assert str(log.relative_to(work)) in missing[0]["reason"]
     # tolerant QC: the export's lift-offs bridged and recorded, the edge clip counted
-    index = io.load_run_index(tmp_path / "results/lab/qc/run_index.tsv")
+    index = io.load_run_index(imported / "results/lab/qc/run_index.tsv")
     assert (index["status"] == "ok").all()
     lifted = index[index["n_liftoffs"] > 0]
     assert len(lifted) == 1 and lifted["n_liftoffs"].iloc[0] == 2
@@ -54,12 +76,12 @@ def test_import_then_identify_and_diagnose(tmp_path, export):
     clipped = index[index["training"]].sort_values(["participant_id", "run"]).iloc[0]
     assert clipped["edge_fraction"] == pytest.approx(0.3 / 81.92, abs=0.03 / 81.92)
     # the flipped participant is diagnosed, named with the cause, and left out of the OSFA
-    diag = pd.read_csv(tmp_path / "results/lab/identification/diagnostics.tsv", sep="\t")
+    diag = pd.read_csv(imported / "results/lab/identification/diagnostics.tsv", sep="\t")
     assert set(diag["participant_id"]) == {"sub-02"}
     assert set(diag["condition"]) == {"VER"}
     flips = diag[diag["check"] == "touch_opposite_target"]
     assert flips["likely_cause"].str.startswith("flipped touch axis: touch_z").all()
-    models = pd.read_csv(tmp_path / "results/lab/identification/models.tsv", sep="\t",
+    models = pd.read_csv(imported / "results/lab/identification/models.tsv", sep="\t",
                          keep_default_na=False)
     sa = models[models["level"] == "SA"].set_index(["participant_id", "condition"])
     assert sa["diagnosed"].astype(str).tolist().count("True") == 1
@@ -72,9 +94,13 @@ def test_import_then_identify_and_diagnose(tmp_path, export):
     assert int(osfa.loc["HOR", "n_participants"]) == 2
 
 
-def test_osfa_keeps_diagnosed_participants_when_configured(tmp_path, export):
-    snakemake(tmp_path, "results/lab/identification/models.tsv",
-              configfile=config(tmp_path, export, exclude=False))
+def test_osfa_keeps_diagnosed_participants_when_configured(tmp_path, imported, export):
+    # the imported cohort with the other setting: only the models are built again
+    shutil.copytree(imported, tmp_path, dirs_exist_ok=True, symlinks=True)
+    proc = snakemake(tmp_path, "results/lab/identification/models.tsv",
+                     configfile=config(tmp_path, export, exclude=False))
+    listing = proc.stdout + proc.stderr
+    assert "rule build_models:" in listing and "rule import_participant_" not in listing
     models = pd.read_csv(tmp_path / "results/lab/identification/models.tsv", sep="\t",
                          keep_default_na=False)
     osfa = models[models["level"] == "OSFA"].set_index("condition")
@@ -93,7 +119,7 @@ def test_corrupt_source_stops_the_import_naming_the_file(tmp_path, export):
     original = bad.read_bytes()
     try:
         bad.write_bytes(original[: len(original) // 3])  # truncated
-        proc = snakemake(tmp_path, "results/lab/raw/sub-01", configfile=config(tmp_path, export),
+        proc = snakemake(tmp_path, "results/lab/raw/sub-01/sub-01_sessions.tsv", configfile=config(tmp_path, export),
                          check=False)
         assert proc.returncode != 0
         log = (tmp_path / "results/lab/logs/import_participant/sub-01.log").read_text()

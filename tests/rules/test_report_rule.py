@@ -18,6 +18,7 @@ import pytest
 from bdft import report
 from bdft.report import inputs, scorecard
 from conftest import REPO, SNAKEMAKE, TINY_CONFIG
+from shared_runs import ENV
 
 TARGET = "results/tiny/report/index.html"
 GALLERY = "results/tiny/report/gallery.html"
@@ -131,11 +132,17 @@ def _run_report(workdir: Path, environ: dict) -> subprocess.CompletedProcess:
     return proc
 
 
+GENERATED = re.compile(r"<dt>generated</dt><dd>([^<]+)</dd>")
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("epoch", ["1700000000", None], ids=["SOURCE_DATE_EPOCH", "newest-input"])
 def test_html_report_is_deterministic(tiny_workflow, tmp_path, epoch):
-    """Same inputs give the same page in two fresh copies; without SOURCE_DATE_EPOCH the date
-    is the newest input's modification time (copy2 keeps the mtimes), not the time of the run."""
+    """Same inputs give the same page in a fresh copy as in the shared tiny run (made with
+    SOURCE_DATE_EPOCH=1700000000, tests/shared_runs.py); without SOURCE_DATE_EPOCH the date
+    is the newest input's modification time (copy2 keeps the mtimes), not the time of the
+    run, and the rest of the page is the same."""
+    assert ENV["SOURCE_DATE_EPOCH"] == "1700000000"
     env = {k: v for k, v in os.environ.items() if k != "SOURCE_DATE_EPOCH"}
     env.update(PYTHONHASHSEED="0", MPLBACKEND="Agg")
     if epoch:
@@ -149,22 +156,25 @@ def test_html_report_is_deterministic(tiny_workflow, tmp_path, epoch):
     # inputs from the checkout itself: the thesis tables and the software lock
     paper = max(p.stat().st_mtime for p in [*(REPO / "resources/paper").glob("*.tsv"),
                                             REPO / "requirements.lock"])
-    pages = []
-    for name in ("a", "b"):
-        workdir = tmp_path / name
-        shutil.copytree(tiny_workflow / "results", workdir / "results", copy_function=shutil.copy2)
-        for t in (TARGET, GALLERY):
-            (workdir / t).unlink()
-        for f in (workdir / "results").rglob("*"):
-            if f.is_file():
-                t = f.stat().st_mtime - day
-                os.utime(f, (t, t))
-        os.utime(workdir / "results/tiny/identification/figures/vaf.png", (newest, newest))
-        _run_report(workdir, env)
-        pages.append(((workdir / TARGET).read_text(encoding="utf-8"),
-                      (workdir / GALLERY).read_text(encoding="utf-8")))
-    assert pages[0] == pages[1]
-    generated = re.search(r"<dt>generated</dt><dd>([^<]+)</dd>", pages[0][0]).group(1)
+    workdir = tmp_path / "fresh"
+    shutil.copytree(tiny_workflow / "results", workdir / "results", copy_function=shutil.copy2)
+    for t in (TARGET, GALLERY):
+        (workdir / t).unlink()
+    for f in (workdir / "results").rglob("*"):
+        if f.is_file():
+            t = f.stat().st_mtime - day
+            os.utime(f, (t, t))
+    os.utime(workdir / "results/tiny/identification/figures/vaf.png", (newest, newest))
+    _run_report(workdir, env)
+    page, gallery = ((workdir / t).read_text(encoding="utf-8") for t in (TARGET, GALLERY))
+    shared = [(tiny_workflow / t).read_text(encoding="utf-8") for t in (TARGET, GALLERY)]
+    generated = GENERATED.search(page).group(1)
+    if epoch:
+        assert [page, gallery] == shared
+    else:  # only the date differs (in the pages' provenance and footers)
+        date = GENERATED.search(shared[0]).group(1)
+        assert [page.replace(generated, ""), gallery.replace(generated, "")] == [
+            text.replace(date, "") for text in shared]
     expected = dt.datetime.fromtimestamp(int(epoch) if epoch else max(newest, paper), tz=dt.UTC)
     assert generated == expected.strftime("%Y-%m-%d %H:%M UTC")
     if not epoch and time.time() - max(newest, paper) > 120:

@@ -11,7 +11,8 @@ from conftest import REPO, snakemake
 
 
 def test_simulate_cohort_rule(tmp_path):
-    snakemake(tmp_path, "results/tiny/raw", "--allowed-rules", "simulate_cohort")
+    snakemake(tmp_path, "results/tiny/truth/simulation.json", "--allowed-rules",
+              "simulate_cohort")
     raw = tmp_path / "results" / "tiny" / "raw"
     truth = tmp_path / "results" / "tiny" / "truth"
     people = pd.read_csv(raw / "participants.tsv", sep="\t")
@@ -30,7 +31,8 @@ def test_simulate_cohort_rule(tmp_path):
 
 
 def test_simulate_cohort_writes_true_dynamics(tmp_path):
-    snakemake(tmp_path, "results/tiny/raw", "--allowed-rules", "simulate_cohort")
+    snakemake(tmp_path, "results/tiny/truth/simulation.json", "--allowed-rules",
+              "simulate_cohort")
     truth = tmp_path / "results" / "tiny" / "truth"
     frf = pd.read_csv(truth / "true_frf.tsv", sep="\t")
     assert list(frf.columns) == ["participant_id", "session", "run", "condition", "input", "k",

@@ -82,7 +82,8 @@ def load_config(path: str | None) -> dict:
     config = copy.deepcopy(config)
     config.setdefault("cohorts", {"cli": {"raw_dir": "."}})
     # a wrong setting named with what is allowed and the file (bdft.io.config_error_text)
-    io.check_config(config, str(SCHEMA), [path] if path else [])
+    for message in io.check_config(config, str(SCHEMA), [path] if path else []):
+        print(f"warning: {message}", file=sys.stderr)
     with open(SCHEMA) as fh:
         schema = json.load(fh)
     return io.validate_with_defaults(config, schema)

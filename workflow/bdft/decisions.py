@@ -128,6 +128,13 @@ def h2_row_p(d, margin_pp) -> tuple[np.ndarray, np.ndarray]:
     return sign_test_p(d, 0.0, "greater"), sign_test_p(d, margin_pp, "less")
 
 
+def h2b_row_p(d, margin_pp) -> tuple[np.ndarray, np.ndarray]:
+    """H2b per condition (non-inferiority of PP to SA): accept if the median of PP - SA
+    > -``margin_pp`` (PP not worse by the margin), reject if it is < -``margin_pp`` (PP worse by
+    more than the margin). ``d``: per-participant PP - SA [pp], shape (..., n, k)."""
+    return sign_test_p(d, -margin_pp, "greater"), sign_test_p(d, -margin_pp, "less")
+
+
 def h3_row_p(step, contrast, margin_pp) -> tuple[np.ndarray, np.ndarray]:
     """H3 per condition x model, two questions on the per-participant values:
 

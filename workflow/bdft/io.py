@@ -192,19 +192,45 @@ def config_error_text(error, schema: dict, files=(), schema_file: str = "") -> s
     return "\n".join(lines)
 
 
-def check_config(config: dict, schema_file: str, files=()) -> None:
+#: Settings that were withdrawn: (section, key) -> why. A config that still sets one stays
+#: valid; :func:`drop_deprecated` removes the key and says so.
+DEPRECATED_SETTINGS = {
+    ("hypotheses", "h3_large_reduction_pct"): (
+        "the 'large' pursuit reduction of H3's withdrawn round-zero rule; no rule has used it "
+        "since issue 25 (H3 is decided by the non-superiority of the step cancellation, "
+        "hypotheses.h3_margin_pp, and the paired contrast with the pursuit task)"),
+}
+
+
+def drop_deprecated(config: dict) -> list[str]:
+    """Remove the :data:`DEPRECATED_SETTINGS` that ``config`` sets (in place); returns one
+    message per key removed, naming the key and why it is ignored."""
+    messages = []
+    for (section, key), why in DEPRECATED_SETTINGS.items():
+        block = config.get(section)
+        if isinstance(block, dict) and key in block:
+            del block[key]
+            messages.append(f"config {section}.{key} is deprecated and ignored: {why}. "
+                            f"Remove it from your config.")
+    return messages
+
+
+def check_config(config: dict, schema_file: str, files=()) -> list[str]:
     """Raise :class:`ConfigError` (:func:`config_error_text`) when ``config`` does not follow
-    the JSON schema ``schema_file``; ``files``: the YAML files it was read from."""
+    the JSON schema ``schema_file``; ``files``: the YAML files it was read from. Deprecated
+    settings are removed first (:func:`drop_deprecated`); returns their messages."""
     import json
 
     import jsonschema
 
     with open(schema_file) as fh:
         schema = json.load(fh)
+    deprecated = drop_deprecated(config)
     error = jsonschema.exceptions.best_match(
         jsonschema.Draft202012Validator(schema).iter_errors(config))
     if error is not None:
         raise ConfigError(config_error_text(error, schema, files, schema_file))
+    return deprecated
 
 
 def read_sidecar(path) -> dict:

@@ -753,6 +753,28 @@ def shrink(group_means, counts, sigma2_between: float, sigma2_within: float,
     return {"weight": lam, "estimate": est, "se": np.sqrt(pev), "mu": mu}
 
 
+def lopo_prediction_se(counts, sigma2_between: float, sigma2_within: float,
+                       sigma2_change: float = 0.0) -> np.ndarray:
+    """Prediction SE of PP_lopo (:func:`pp_estimate` with ``leave_one_out``) per group, on the
+    pooling scale, the components treated as known (issue 25).
+
+    PP_lopo_i = lambda_i ybar_i + (1 - lambda_i) m_-i, m_-i the unweighted mean of the *other*
+    groups' means, which is independent of group i's data. Its prediction-error variance is
+    that of :func:`shrink` with the centre known, lambda_i (s_w^2 / n_i + s_c^2), plus
+    (1 - lambda_i)^2 Var(m_-i), Var(m_-i) = sum_{j != i} (s_b^2 + s_w^2 / n_j + s_c^2) / (N - 1)^2
+    (the GLS centre of PP instead adds (1 - lambda_i)^2 / sum w). Larger than PP's SE: the
+    centre averages N - 1 groups with equal weights. NaN for a group alone.
+    """
+    n = np.asarray(counts, dtype=float)
+    sb, sw, sc = float(sigma2_between), float(sigma2_within), float(sigma2_change)
+    total = sb + sw / n + sc
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = np.where(total > 0, sb / total, 1.0)
+        others = (np.sum(total) - total) / (n.size - 1) ** 2
+        pev = lam * (sw / n + sc) + (1.0 - lam) ** 2 * others
+    return np.where(n.size > 1, np.sqrt(pev), np.nan)
+
+
 def pooled_components(values, groups, min_participants: int = PP_MIN_PARTICIPANTS
                       ) -> dict:
     """Variance components of one parameter, estimator chosen deterministically.
@@ -973,7 +995,7 @@ def partial_pooling(fits: pd.DataFrame, structure: str, included=None,
     ``change_factor``); else s_c^2 = 0.
     ``with_lopo``: also the rows of level ``PP_lopo``, the same weights with the centre the
     mean of the other participants' SA (:func:`pp_estimate` with ``leave_one_out``; their
-    ``se_<name>`` are PP's).
+    ``se_<name>`` of their own, :func:`lopo_prediction_se`).
 
     Returns (pp, components): pp has level ``PP``, participant_id, condition, the structure's
     parameters, se_<name>, weight_<name> (lambda_i: 1 = own runs only, 0 = population only),
@@ -1017,9 +1039,12 @@ def partial_pooling(fits: pd.DataFrame, structure: str, included=None,
             change = factor * comp["between"] if comp in pooled else np.nan
             if comp["method"] in (PP_NO_REPLICATE, PP_ONE_PARTICIPANT):
                 res = {"weight": np.ones(ids.size), "estimate": ybar,
-                       "se": np.full(ids.size, np.nan), "mu": comp["mu"]}
+                       "se": np.full(ids.size, np.nan), "mu": comp["mu"],
+                       "se_lopo": np.full(ids.size, np.nan)}
             else:
                 res = shrink(ybar, counts, comp["between"], comp["within"], change)
+                res["se_lopo"] = lopo_prediction_se(counts, comp["between"], comp["within"],
+                                                    change)
             part[name] = res
             methods.append(comp["method"])
             comp_rows.append({"condition": condition, "parameter": name,
@@ -1045,7 +1070,7 @@ def partial_pooling(fits: pd.DataFrame, structure: str, included=None,
                     row[n] = float(theta[i, j])
                 for j, (n, scale) in enumerate(zip(names, pooling_scale(structure),
                                                    strict=True)):
-                    se = float(part[n]["se"][i])
+                    se = float(part[n]["se" if level == "PP" else "se_lopo"][i])
                     row[f"se_{n}"] = se * float(theta[i, j]) if scale == "log" else se
                 for n in names:
                     row[f"weight_{n}"] = float(part[n]["weight"][i])

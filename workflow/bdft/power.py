@@ -520,13 +520,18 @@ def plot_power(table: pd.DataFrame, path, target: float = 0.8, title: str = "",
     ax.set_xticks(sorted(table["n_participants"].unique()))
     ax.grid(alpha=0.3)
     ax.set_title(title or f"H2 power, design {r['design']} ({r['evaluation']} evaluation), "
-                 f"one-sided paired Wilcoxon, alpha = {r['alpha']:g}", fontsize=9, loc="left")
+                 f"paired sign tests, Holm over the conditions, alpha = {r['alpha']:g}",
+                 fontsize=9, loc="left")
     ax.legend(fontsize=7.5, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+    resamples = int(r["pool_resamples"]) if "pool_resamples" in r and pd.notna(
+        r["pool_resamples"]) else 0
+    band = (f"95 % CI over {resamples} bootstrap pools" if resamples else
+            f"95 % {CI_NAMES.get(r['ci_method'], r['ci_method'])} CI")
     note = (f"{int(r['n_cohorts'])} cohorts per N drawn from a pool of {int(r['pool_size'])} "
-            f"simulated participants; bands: 95 % {CI_NAMES.get(r['ci_method'], r['ci_method'])} "
-            "CI of the power.")
-    if table["n_participants"].min() <= 4:
-        note += "\nN = 4: the exact one-sided signed-rank p is at least 1/16, never below 0.05."
+            f"simulated participants; bands: {band} of the power.")
+    if table["n_participants"].min() <= 5:
+        note += ("\nN < 6: the exact one-sided sign test's p is at least 2^-N (1/32 at N = 5), "
+                 "doubled by Holm: never below 0.05.")
     ax.text(1.02, 0.0, note, transform=ax.transAxes, fontsize=7, color="0.35", va="bottom",
             wrap=True)
     fig.tight_layout()
@@ -624,6 +629,19 @@ def signed_rank_detected(differences: np.ndarray, alpha: float) -> np.ndarray:
     return out
 
 
+def cohort_components(pool: RunPool, members: np.ndarray) -> tuple:
+    """PP's variance components (between, within, change 0) per parameter on the pooling scale
+    for each cohort (rows of ``members`` (R, N)), from all of its members' usable runs: as the
+    workflow's ``pp_components.tsv`` from the whole identification session, which the run budget
+    uses for every n, so that PP(1) pools too (method of moments,
+    :func:`bdft.models.moment_variance_components_batch`). Shapes (R, P)."""
+    theta = pool.theta[members]
+    full = pool.usable[members] & np.isfinite(theta).all(axis=-1)
+    Z = models.to_pooling_scale(pool.structure, np.where(np.isfinite(theta), theta, 1.0))
+    _, between, within = models.moment_variance_components_batch(Z, full)
+    return between, within, np.zeros_like(between)
+
+
 def runs_power_table(pools: Mapping[str, RunPool], n_grid: Sequence[int],
                      runs_grid: Sequence[int], n_cohorts: int, seed: int, alpha: float,
                      model_names: Sequence[str] = POWER_MODELS, design: str = "",
@@ -636,8 +654,9 @@ def runs_power_table(pools: Mapping[str, RunPool], n_grid: Sequence[int],
     For each N the cohorts of :func:`draw_cohorts` (the same for every n and condition); for
     each n every member's model is rebuilt from n random runs (:func:`draw_run_subsets`,
     seeded by (seed, N, n, condition)): SA(n), the cohort's OSFA(n) and PP(n) of
-    :func:`bdft.budget.subset_models` (method-of-moments shrinkage within the cohort; OSFA and
-    PP centred without the member, ``leave_one_out``, as the cancellation); Eq. 6 on the
+    :func:`bdft.budget.subset_models` (shrinkage with the cohort's variance components from all
+    its members' runs, :func:`cohort_components`, as the run budget: PP(1) is not SA(1); OSFA
+    and PP centred without the member, ``leave_one_out``, as the cancellation); Eq. 6 on the
     member's evaluation runs; H2's rule on model - OSFA (:func:`h2_decisions`, Holm over the
     conditions; ``both``: the hypothesis accepted).
     Columns :data:`RUNS_POWER_COLUMNS`.
@@ -658,7 +677,7 @@ def runs_power_table(pools: Mapping[str, RunPool], n_grid: Sequence[int],
                 theta = pool.theta[members]  # (R, N, Rmax, P)
                 chosen = draw_run_subsets(pool.runs[members], n_runs, [seed, n, n_runs, ci])
                 built = budget.subset_models(theta, chosen, pool.structure, pool.usable[members],
-                                             leave_one_out)
+                                             leave_one_out, cohort_components(pool, members))
                 red = {}
                 for level in {*model_names, "OSFA"}:
                     X = built[level].reshape(-1, theta.shape[-1])
@@ -729,12 +748,13 @@ def plot_runs_power(table: pd.DataFrame, path, target: float = 0.8) -> None:
         ax.grid(alpha=0.3)
         ax.set_xticks(sorted(table["n_participants"].unique()))
         ax.tick_params(axis="x", labelsize=7)
-    axes[0][0].set_ylabel("P(model beats OSFA): one-sided paired Wilcoxon")
+    axes[0][0].set_ylabel("P(model beats OSFA), H2's rule")
     axes[0][0].set_ylim(-0.02, 1.02)
     axes[0][-1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     r = table.iloc[0]
     fig.suptitle(f"Power of SA and PP against OSFA by participants N and identification runs n "
-                 f"(design {r['design']}, {int(r['n_cohorts'])} cohorts per N from a pool of "
+                 f"(paired sign tests, Holm over the conditions)\n(design {r['design']}, "
+                 f"{int(r['n_cohorts'])} cohorts per N from a pool of "
                  f"{int(r['pool_size'])}, alpha = {r['alpha']:g}; dash-dot: {target:.0%})",
                  fontsize=8.5)
     fig.tight_layout()

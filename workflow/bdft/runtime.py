@@ -65,3 +65,45 @@ def participant_files(paths, kind: str) -> list[str]:
     if folders:
         raise ValueError(f"{folders[0]}: a directory where {kind} files were expected")
     return files
+
+
+def clear_folder(folder) -> None:
+    """Remove ``folder`` and everything in it (a folder that one job writes whole, e.g. a
+    simulated cohort's raw/): no file of an earlier run that this run does not write again
+    (a run of another design, a participant dropped) is left beside the new ones."""
+    import shutil
+    from pathlib import Path
+
+    if Path(folder).is_dir():
+        shutil.rmtree(folder)
+
+
+def check_declared(folder, declared) -> None:
+    """Every file under ``folder`` is one of ``declared`` (a job's outputs): a file that the
+    job wrote but did not declare would be invisible to Snakemake (never rerun when deleted,
+    never removed on a failure). Raises ValueError naming the first such files."""
+    from pathlib import Path
+
+    wanted = {Path(p).resolve() for p in declared}
+    extra = sorted(str(p) for p in Path(folder).rglob("*") if p.is_file()
+                   and p.resolve() not in wanted)
+    if extra:
+        raise ValueError(f"{folder}: {len(extra)} file(s) written that the rule does not declare "
+                         f"as outputs, e.g. {', '.join(extra[:3])}")
+
+
+def place_file(source, target) -> None:
+    """``source`` at ``target`` (directories made): a hard link where the file system allows
+    one (no bytes copied), else a copy."""
+    import os
+    import shutil
+    from pathlib import Path
+
+    target = Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    if target.exists():
+        target.unlink()
+    try:
+        os.link(source, target)
+    except OSError:
+        shutil.copyfile(source, target)

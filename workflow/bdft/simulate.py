@@ -1423,6 +1423,39 @@ class _LogRecords:
 # --------------------------------------------------------------------------------------------
 
 
+def _sessions(analysis_config: dict) -> dict:
+    """The identification and evaluation session labels of the analysis config."""
+    return {"identification": "ses-1", "evaluation": "ses-2",
+            **(analysis_config.get("sessions") or {})}
+
+
+def cohort_design(sim_config: dict, analysis_config: dict) -> pd.DataFrame:
+    """The realised run order of a simulated cohort (:func:`build_design` with the cohort's
+    ``simulate`` block and the analysis config's sessions), each run's log file name beside it
+    (column ``file``, relative to the raw directory, spec section 2)."""
+    design = build_design(sim_config.get("design", "khoshnewiszadeh2020"),
+                          int(sim_config.get("n_participants", 18)), int(sim_config["seed"]),
+                          sim_config.get("runs_per_condition"),
+                          bool(sim_config.get("evaluation_session", True)),
+                          _sessions(analysis_config))
+    return design.assign(
+        file=[f"{r.participant_id}/{r.session}/beh/{r.participant_id}_{r.session}_task-{r.task}"
+              f"_acq-{r.axis}_run-{r.run:02d}_beh.tsv.gz" for r in design.itertuples()])
+
+
+def raw_files(sim_config: dict, analysis_config: dict) -> list[str]:
+    """Every file :func:`simulate_cohort` writes into the raw directory, relative to it:
+    ``participants.tsv``, each participant's sessions file, every run's log and sidecar. From
+    the design alone (nothing is simulated): the declared outputs of rule simulate_cohort."""
+    design = cohort_design(sim_config, analysis_config)
+    files = ["participants.tsv"]
+    files += [f"{p}/{p}_sessions.tsv" for p in participant_ids(
+        int(sim_config.get("n_participants", 18)))]
+    for log in design["file"]:
+        files += [log, log[: -len(".tsv.gz")] + ".json"]
+    return files
+
+
 def simulate_cohort(sim_config: dict, raw_dir, truth_dir, analysis_config: dict) -> None:
     """Write a simulated cohort (spec section 2) to ``raw_dir`` and its truth to ``truth_dir``.
 
@@ -1442,8 +1475,7 @@ def simulate_cohort(sim_config: dict, raw_dir, truth_dir, analysis_config: dict)
     rpc = sim_config.get("runs_per_condition")
     evaluation = bool(sim_config.get("evaluation_session", True))
     sig = analysis_config.get("signals", {}) or {}
-    sessions = {"identification": "ses-1", "evaluation": "ses-2",
-                **(analysis_config.get("sessions") or {})}
+    sessions = _sessions(analysis_config)
     conditions = analysis_config.get("conditions") or {
         "HOR": {"motion_axis": "y", "input": "touch_y"},
         "VER": {"motion_axis": "z", "input": "touch_z"}}
@@ -1453,7 +1485,7 @@ def simulate_cohort(sim_config: dict, raw_dir, truth_dir, analysis_config: dict)
     if tm > opts["apparatus"]["run_duration_s"]:
         raise ValueError("measurement_time_s is longer than the run")
 
-    design = build_design(design_name, n, seed, rpc, evaluation, sessions)
+    design = cohort_design(sim_config, analysis_config)
     people = draw_participants(n, seed, opts)
     table = appendix_b()
     stats = population_statistics(table)
@@ -1510,9 +1542,6 @@ def simulate_cohort(sim_config: dict, raw_dir, truth_dir, analysis_config: dict)
         true_frf = true_frf.sort_values(["participant_id", "session", "run", "condition", "k"])
     write_tsv(true_frf, truth_dir / "true_frf.tsv")
     (truth_dir / "README.md").write_text(TRUTH_README)
-    design = design.assign(
-        file=[f"{r.participant_id}/{r.session}/beh/{r.participant_id}_{r.session}_task-{r.task}"
-              f"_acq-{r.axis}_run-{r.run:02d}_beh.tsv.gz" for r in design.itertuples()])
     write_tsv(design, truth_dir / "design.tsv")
     write_tsv(people, truth_dir / "participants.tsv")
     doc = {

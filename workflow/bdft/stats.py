@@ -46,10 +46,6 @@ MIN_N_CORRELATION = 4
 #: Fewest participants for a test, a bootstrap CI or the mixed model: the default of config
 #: ``hypotheses.min_participants`` (the ``min_n`` of the tests below).
 MIN_N_TEST = 3
-#: Previous H3 rule only (column ``verdict_previous_rule``): the pursuit cancellation counted as
-#: "large" when its median reduction (Eq. 6) was at least this [%] (default of config
-#: ``hypotheses.h3_large_reduction_pct``).
-PURSUIT_LARGE_REDUCTION_PCT = 50.0
 #: H1 margin delta [percentage points] (default of config ``hypotheses.h1_margin_pp``): accepted when the one-sided 95 % lower confidence bound
 #: of the median reduction is at least expected - delta. Default 4 pp: the 88 % expectation is
 #: the mean SA VAF of Mobertz' data (87.87 %, SD 3.92 % across subjects, Part I III.B), which the
@@ -782,9 +778,57 @@ at most this much of Eq. 6 against SA (issue 15's tolerance for "as good as").""
 
 
 def h2b_rows(means: pd.DataFrame, conditions: Sequence[str], alpha: float = 0.05,
-             margin_pp: float = H2B_MARGIN_PP, n_bootstrap: int = 5000,
-             seed: int = 1, min_n: int = MIN_N_TEST) -> list[dict]:
+             margin_pp: float = H2B_MARGIN_PP, min_n: int = MIN_N_TEST) -> list[dict]:
     """H2b: the partially pooled (PP) models cancel at least as well as the SA models.
+
+    The three-outcome rule of H1-H3 (:mod:`bdft.decisions`, issue 25), as a non-inferiority
+    question. Estimand per condition: the median over participants of PP - SA (their mean
+    reductions, Eq. 6) [percentage points]. Accepted if the sign test shows the median
+    > -``margin_pp`` (PP not worse than SA by the margin or more), else rejected if it shows
+    the median < -``margin_pp`` (PP worse by more than the margin), else inconclusive; each
+    direction Holm-adjusted over the conditions (:func:`bdft.decisions.h2b_row_p`). CI: the
+    order-statistic CI of the median. The superiority sign test (median > 0) is in the detail.
+    ``means``: :func:`pursuit_means` with models SA and PP.
+    """
+    from bdft import decisions
+
+    keys = [(c, "PP - SA") for c in conditions]
+    _, pp = _wide(means[means["model"] == "PP"], "reduction_pct", [(c,) for c in conditions],
+                  ["condition"])
+    _, sa = _wide(means[means["model"] == "SA"], "reduction_pct", [(c,) for c in conditions],
+                  ["condition"])
+    d = pp - sa
+    pa, pr = decisions.h2b_row_p(d, margin_pp)
+    superiority = decisions.sign_test_p(d, 0.0, "greater")
+
+    def describe(j, v):
+        low, high = median_ci(v, 1 - alpha)
+        worse = int(np.sum(v < -margin_pp))
+        return dict(
+            estimand="median over participants of PP - SA mean reduction_pct "
+                     "[percentage points]",
+            estimate=float(np.median(v)) if v.size else np.nan, ci_low=low, ci_high=high,
+            threshold=-margin_pp, margin_pp=margin_pp, statistic=float(np.sum(v > -margin_pp)),
+            test=f"paired sign tests of PP - SA: > -{margin_pp:g} pp (accept, non-inferior), "
+                 f"< -{margin_pp:g} pp (reject), Holm over the conditions",
+            alternative="greater (accept) / less (reject)",
+            detail=[f"statistic = participants with PP - SA > -{margin_pp:g} pp; {worse} worse "
+                    f"under PP by more than the margin (down to "
+                    f"{float(np.min(v)) if v.size else np.nan:+.1f} pp); mean "
+                    f"{float(np.mean(v)) if v.size else np.nan:+.2f} pp",
+                    f"superiority (median PP - SA > 0) sign test p = "
+                    f"{_fmt(float(superiority[j]))}",
+                    f"rule: accepted if median > -{margin_pp:g} pp is shown, else rejected if "
+                    f"median < -{margin_pp:g} pp is shown, else inconclusive"])
+
+    return _decided("H2b", keys, d, pa, pr, alpha, min_n, False, describe)
+
+
+def h2b_rows_round_one(means: pd.DataFrame, conditions: Sequence[str], alpha: float = 0.05,
+                       margin_pp: float = H2B_MARGIN_PP, n_bootstrap: int = 5000,
+                       seed: int = 1, min_n: int = MIN_N_TEST) -> list[dict]:
+    """H2b by the round-one rule (before issue 25; ``verdict_previous_rule`` of
+    :func:`h2b_rows`): the partially pooled (PP) models cancel at least as well as the SA models.
 
     The same kind of test as H2 (:func:`h2_rows_round_one`), as a non-inferiority test: per condition a
     paired one-sided Wilcoxon signed-rank test of PP - SA + ``margin_pp`` on the
@@ -864,21 +908,8 @@ def step_means(step: pd.DataFrame, value: str = "sd_mm") -> pd.DataFrame:
     return participant_means(table, "sd_mm", ["condition", "cancellation", "participant_id"])
 
 
-def _h3_previous_verdict(test, low, high, pursuit_median, large_pct) -> str:
-    """The withdrawn H3 rule: ratio CI vs 1 and a fixed "large" pursuit reduction threshold."""
-    large = pursuit_median >= large_pct
-    if test["reason"] or np.isnan(low):
-        return NOT_TESTED
-    if low >= 1 and large:
-        return "accepted"
-    if high >= 1 and large:
-        return "partially accepted"
-    return "rejected"
-
-
 def h3_rows_round_one(steps: pd.DataFrame, pursuit: pd.DataFrame, conditions: Sequence[str],
-            alpha: float = 0.05, n_bootstrap: int = 5000, seed: int = 1,
-            large_pct: float = PURSUIT_LARGE_REDUCTION_PCT, hypothesis: str = "H3",
+            alpha: float = 0.05, n_bootstrap: int = 5000, seed: int = 1, hypothesis: str = "H3",
             sd_definition: str = "", min_n: int = MIN_N_TEST) -> list[dict]:
     """H3: model cancellation is ineffective on the step task compared with the pursuit task.
 
@@ -894,8 +925,7 @@ def h3_rows_round_one(steps: pd.DataFrame, pursuit: pd.DataFrame, conditions: Se
     the step cancellation significantly reduces the endpoint SD (step p < alpha: effective on
     the step task too); **partially accepted** when neither is shown (ineffective on the step
     task, but not shown effective on the pursuit task either). Row "both":
-    :func:`combine_verdicts`. The withdrawn rule (ratio CI vs 1 and a fixed 50 % "large"
-    pursuit reduction) is in ``verdict_previous_rule``. ``hypothesis`` and ``sd_definition``
+    :func:`combine_verdicts`. ``hypothesis`` and ``sd_definition``
     label the rows (the same test on another endpoint SD definition).
     """
     rows = []
@@ -929,8 +959,6 @@ def h3_rows_round_one(steps: pd.DataFrame, pursuit: pd.DataFrame, conditions: Se
                 + (f", endpoint SD {sd_definition}" if sd_definition else ""),
                 estimate=float(np.median(ratio)) if ratio.size else np.nan, ci_low=low,
                 ci_high=high, p_value=step_test["p_value"], verdict=verdict,
-                verdict_previous_rule=_h3_previous_verdict(test, low, high, pursuit_median,
-                                                           large_pct),
                 test=f"paired Wilcoxon signed-rank (SD {model} vs SD off, one-sided) and "
                      f"one-sample Wilcoxon of the pursuit reduction > 0",
                 alternative="less", statistic=step_test["statistic"], n=int(ratio.size),
@@ -1234,7 +1262,6 @@ def evaluate_hypotheses(pursuit: pd.DataFrame | None, steps: pd.DataFrame | None
                         conditions: Sequence[str], expected_pct: float = 88.0, alpha: float = 0.05,
                         n_bootstrap: int = 5000, seed: int = 1, margin_pp: float = H1_MARGIN_PP,
                         h2b_margin_pp: float = H2B_MARGIN_PP,
-                        large_pct: float = PURSUIT_LARGE_REDUCTION_PCT,
                         min_n: int = MIN_N_TEST, h2_margin_pp: float = H2_MARGIN_PP,
                         h3_margin_pp: float = H3_MARGIN_PP,
                         ) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -1245,8 +1272,7 @@ def evaluate_hypotheses(pursuit: pd.DataFrame | None, steps: pd.DataFrame | None
     ``hypotheses`` section (the thesis' values by default): ``expected_pct`` H1's expected
     reduction (``h1_expected_reduction_pct``), ``margin_pp`` H1's delta (``h1_margin_pp``),
     ``h2_margin_pp`` and ``h3_margin_pp`` the margins of H2 and H3, ``h2b_margin_pp`` H2b's
-    non-inferiority margin, ``large_pct`` the withdrawn H3 rule's "large" pursuit reduction
-    (``h3_large_reduction_pct``) and ``min_n`` the fewest participants of a test
+    non-inferiority margin and ``min_n`` the fewest participants of a test
     (``min_participants``: with fewer, "not tested"). ``verdict_previous_rule`` is the
     round-one rule's verdict (:func:`h1_rows_round_one` ...; ``n_bootstrap``, ``seed`` their
     bootstrap). H3 is decided on the configured endpoint SD (``sd_mm``); when ``steps`` carries
@@ -1276,11 +1302,13 @@ def evaluate_hypotheses(pursuit: pd.DataFrame | None, steps: pd.DataFrame | None
         sd = step_means(steps, column)
         rows += _previous(
             h3_rows(sd, means, conditions, alpha, h3_margin_pp, hypothesis, label, min_n),
-            h3_rows_round_one(sd, means, conditions, alpha, n_bootstrap, seed, large_pct,
+            h3_rows_round_one(sd, means, conditions, alpha, n_bootstrap, seed,
                               hypothesis=hypothesis, sd_definition=label, min_n=min_n))
     if (pursuit["model"] == "PP").any():
-        rows += h2b_rows(pursuit_means(pursuit, ("SA", "PP")), conditions, alpha,
-                         h2b_margin_pp, n_bootstrap, seed, min_n)
+        pp_means = pursuit_means(pursuit, ("SA", "PP"))
+        rows += _previous(h2b_rows(pp_means, conditions, alpha, h2b_margin_pp, min_n),
+                          h2b_rows_round_one(pp_means, conditions, alpha, h2b_margin_pp,
+                                             n_bootstrap, seed, min_n))
     else:
         rows += h2b_not_tested_rows(conditions, "no PP model in cancellation/pursuit.tsv")
     return hypotheses_table(rows), mixed_model_table(fit)

@@ -8,6 +8,7 @@ import glob
 import json
 import os
 import re
+from pathlib import Path
 from types import SimpleNamespace
 
 from snakemake.logging import logger
@@ -27,13 +28,15 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 from bdft.io import ConfigError, check_config
 
 try:
-    check_config(
+    # a deprecated setting is removed with a warning (bdft.io.DEPRECATED_SETTINGS)
+    for message in check_config(
         config,
         os.path.normpath(
             os.path.join(workflow.current_basedir, "..", "schemas", "config.schema.json")
         ),
         workflow.configfiles,
-    )
+    ):
+        logger.warning(message)
 except ConfigError as error:
     logger.error(str(error))
     raise SystemExit(1) from None
@@ -99,6 +102,44 @@ def is_simulated(cohort):
     return "simulate" in cohort_source(cohort)
 
 
+def one_of(names):
+    """A wildcard constraint that matches exactly the ``names`` (none: matches nothing)."""
+    return "|".join(re.escape(n) for n in names) or "(?!)"
+
+
+def rule_name_part(name):
+    """``name`` (a cohort, a participant) as a part of a rule's name: letters, digits, _."""
+    return re.sub(r"\W", "_", name)
+
+
+def simulated_cohorts():
+    """The config's simulated cohorts (each has a simulation rule of its own, simulate.smk)."""
+    return [c for c in config["cohorts"] if is_simulated(c)]
+
+
+def simulate_rule_name(cohort):
+    """The name of a simulated cohort's simulation rule: simulate_cohort, or with several
+    simulated cohorts in the config simulate_cohort_<cohort>."""
+    if len(simulated_cohorts()) == 1:
+        return "simulate_cohort"
+    return f"simulate_cohort_{rule_name_part(cohort)}"
+
+
+_RAW_FILES = {}
+
+
+def simulated_raw_files(cohort):
+    """The files the simulator writes into a simulated cohort's raw/, relative to it, from the
+    design of its simulate block (bdft.simulate.raw_files): the simulation rule's outputs."""
+    if cohort not in _RAW_FILES:
+        from bdft import simulate
+
+        _RAW_FILES[cohort] = simulate.raw_files(
+            cohort_source(cohort)["simulate"], {"sessions": config["sessions"]}
+        )
+    return _RAW_FILES[cohort]
+
+
 def raw_dir(cohort):
     """Directory of the cohort's raw logs (spec section 2)."""
     if is_simulated(cohort) or is_imported(cohort):
@@ -156,13 +197,49 @@ def imported_source_files(wildcards):
     return sorted(files)
 
 
-def imported_cohort_files(cohort):
-    """What the cohort-level check of an imported cohort reads: the imported participants.tsv
-    and every participant's directory (outputs of import.smk)."""
+def run_file_name(participant, session, task, axis, run):
+    """A run's log, relative to the raw directory (spec section 2)."""
+    return (
+        f"{participant}/{session}/beh/{participant}_{session}_task-{task}_acq-{axis}"
+        f"_run-{int(run):02d}_beh.tsv.gz"
+    )
+
+
+def imported_raw_files(cohort, participant):
+    """The files the import of one participant writes, relative to the raw directory: its
+    sessions file and, for every run of the sheet, the log and the sidecar (named from the
+    sheet's participant_id, session, task, axis and run: the import rule's outputs). A row
+    that cannot be named (a column empty, run not an integer) declares nothing: the import job
+    stops on it with the sheet's row (bdft.labimport.check_sheet_rows)."""
+    files = [f"{participant}/{participant}_sessions.tsv"]
+    for row in import_sheet_rows(cohort, participant):
+        try:
+            log = run_file_name(
+                participant, row["session"], row["task"], row["axis"], int(row["run"])
+            )
+        except (KeyError, ValueError):
+            continue
+        files += [log, log[: -len(".tsv.gz")] + ".json"]
+    return sorted(set(files))
+
+
+def declared_raw_files(cohort, participant=None):
+    """The raw files of a cohort the workflow writes itself (simulated or imported), with the
+    raw directory; one participant's only when ``participant`` is given (not participants.tsv).
+    None for a raw_dir cohort (its files are the lab's)."""
     root = raw_dir(cohort)
-    return [os.path.join(root, "participants.tsv")] + [
-        os.path.join(root, p) for p in participants(cohort)
-    ]
+    if is_simulated(cohort):
+        files = simulated_raw_files(cohort)
+        if participant is not None:
+            files = [f for f in files if f.startswith(f"{participant}/")]
+    elif is_imported(cohort):
+        people = participants(cohort) if participant is None else [participant]
+        files = [f for p in people for f in imported_raw_files(cohort, p)]
+        if participant is None:
+            files = ["participants.tsv"] + files
+    else:
+        return None
+    return [f"{root}/{f}" for f in files]
 
 
 def truth_dir(cohort):
@@ -214,23 +291,64 @@ def has_evaluation(cohort):
 
 
 def participant_raw_inputs(wildcards):
-    """Raw files one participant's job reads (never another participant's)."""
+    """Raw files one participant's job reads (never another participant's). Of a simulated
+    cohort its sessions file stands for them (simulated_stand_ins)."""
     if is_simulated(wildcards.cohort):
-        return [raw_dir(wildcards.cohort)]
-    if is_imported(wildcards.cohort):
-        return [os.path.join(raw_dir(wildcards.cohort), wildcards.participant)]
+        return simulated_stand_ins(wildcards.cohort, [wildcards.participant])
+    declared = declared_raw_files(wildcards.cohort, wildcards.participant)
+    if declared is not None:
+        return declared
     root = os.path.join(raw_dir(wildcards.cohort), wildcards.participant)
     return sorted(
         f for f in glob.glob(os.path.join(root, "**", "*"), recursive=True) if os.path.isfile(f)
     )
 
 
+def simulated_stand_ins(cohort, people):
+    """The inputs that stand for the raw logs of ``people`` of a simulated cohort: their
+    sessions files (the first outputs of the simulation, after participants.tsv). The one
+    simulation job writes every file of raw/ (a deleted one reruns it, and then all are new),
+    so a participant's sessions file is as new as its logs; and Snakemake finds the job of a
+    requested file by trying the rule's outputs in turn, so each of the cohort's 1,531 logs as
+    an input would cost the DAG about 3 s of CPU, growing with the square of the cohort."""
+    root = raw_dir(cohort)
+    return [f"{root}/{p}/{p}_sessions.tsv" for p in people]
+
+
+def missing_raw_targets(cohort):
+    """Targets that get a deleted raw file of a cohort the workflow writes itself (simulated
+    or imported) written again: Snakemake reruns a job for a missing output only when the
+    output is requested by the run's target (a missing intermediate file is left missing while
+    what was made from it is up to date). The job writes all of its files, so one missing file
+    of each job is enough: the simulation's first missing file, and each imported
+    participant's (and the imported participants.tsv). Requesting every raw file instead
+    would cost the DAG a search of the simulation's outputs per file (0.7 CPU-s for the 1,531
+    files of the default cohort, growing with the square of its size); present files add
+    nothing (their job is in the DAG through the stand-ins either way)."""
+    root = raw_dir(cohort)
+    if is_simulated(cohort):
+        groups = [[f"{root}/{f}" for f in simulated_raw_files(cohort)]]
+    elif is_imported(cohort):
+        groups = [[f"{root}/participants.tsv"]] + [
+            [f"{root}/{f}" for f in imported_raw_files(cohort, p)] for p in participants(cohort)
+        ]
+    else:
+        return []
+    missing = [next((f for f in files if not os.path.exists(f)), None) for files in groups]
+    return [f for f in missing if f is not None]
+
+
 def cohort_raw_inputs(wildcards):
-    """What the cohort-level check reads: the directory listing and the participant tables."""
+    """What the cohort-level check reads: the directory listing and the participant tables
+    (participants.tsv and the sessions files)."""
     if is_simulated(wildcards.cohort):
-        return [raw_dir(wildcards.cohort)]
-    if is_imported(wildcards.cohort):
-        return imported_cohort_files(wildcards.cohort)
+        return [f"{raw_dir(wildcards.cohort)}/participants.tsv"] + simulated_stand_ins(
+            wildcards.cohort, participants(wildcards.cohort)
+        )
+    declared = declared_raw_files(wildcards.cohort)
+    if declared is not None:
+        tables = ("participants.tsv", "_sessions.tsv")
+        return [f for f in declared if f.endswith(tables)]
     root = raw_dir(wildcards.cohort)
     files = [os.path.join(root, "participants.tsv")]
     files += sorted(glob.glob(os.path.join(root, "sub-*", "sub-*_sessions.tsv")))
@@ -294,9 +412,9 @@ def batch_raw_inputs(wildcards):
 
 def identification_raw_inputs(wildcards):
     """Raw files an identification batch reads: its participants' files of the identification
-    session (all of them for a simulated or imported cohort: its raw directories)."""
+    session (of a simulated cohort their sessions files, simulated_stand_ins)."""
     files = batch_raw_inputs(wildcards)
-    if is_simulated(wildcards.cohort) or is_imported(wildcards.cohort):
+    if is_simulated(wildcards.cohort):
         return files
     session = config["sessions"]["identification"]
     return [f for f in files if f"{os.sep}{session}{os.sep}" in f]
@@ -581,6 +699,9 @@ def final_targets():
         targets += [p.format(cohort=cohort) for p in IDENTIFICATION_OUTPUTS]
         targets += batch_figures(IDENTIFICATION_BATCH_OUTPUTS, cohort)
         targets += participant_results(cohort)
+        targets += missing_raw_targets(cohort)
+        # the report folder's copies of the files its pages link (rules report_files_*)
+        targets += report_files(cohort)
         targets += [p.format(cohort=cohort) for p in CANCELLATION_OUTPUTS]
         if has_evaluation(cohort):
             targets += [p.format(cohort=cohort) for p in CANCELLATION_EVALUATION_OUTPUTS]
@@ -617,6 +738,7 @@ def table_targets():
     html_report do not run)."""
     tables = [t for t in final_targets() if t.endswith((".tsv", ".npz"))]
     for cohort in run_cohorts():
+        tables += missing_raw_targets(cohort)
         tables += report_inputs(SimpleNamespace(cohort=cohort))["tables"]
         tables.append(f"results/{cohort}/report/scorecard.tsv")
     return sorted(set(tables))
@@ -708,9 +830,19 @@ REPORT_FIGURE_RULES = {
 }
 
 
+_OUTPUT_INDEX = {}
+
+
 def _producible(path):
-    """Whether a rule of this workflow (other than html_report) can write ``path``."""
-    return any(r.name != "html_report" and r.is_producer(path) for r in workflow.rules)
+    """Whether a rule of this workflow (not html_report) can write ``path``, by the rules
+    whose outputs' fixed parts fit the path (Snakemake's own index of them, built once the
+    rules are defined), then those that write it."""
+    from snakemake.output_index import OutputIndex
+
+    rules_now = list(workflow.rules)
+    if _OUTPUT_INDEX.get("n") != len(rules_now):
+        _OUTPUT_INDEX.update(n=len(rules_now), index=OutputIndex(rules_now))
+    return any(r.name != "html_report" for r in _OUTPUT_INDEX["index"].match_producers(path))
 
 
 def report_figures(cohort):
@@ -726,6 +858,46 @@ def report_figures(cohort):
             files += batch_figures(patterns, cohort)
         else:
             files += [p.format(cohort=cohort, condition=c) for p in patterns for c in conditions()]
+    return sorted(set(files))
+
+
+def report_links(rule):
+    """The files of a figure rule of REPORT_FIGURE_RULES that the report's pages link, and so
+    keep a copy of in report/figures (bdft.report.figures.load_figures): name -> (the rule's
+    output, the copy), as patterns with the rule's wildcards. A figure of a per-participant
+    group (the gallery's Bode plots) as its PNG; every figure as its other formats
+    (figures.formats)."""
+    from bdft.report.figures import figure_group, report_file, stage_and_name
+
+    links = {}
+    for key, png in getattr(rules, rule).output.items():
+        png = str(png)
+        if not png.endswith(".png"):
+            continue
+        files = [png] if figure_group(stage_and_name(Path(png))[1]) else []
+        files += [png[: -len(".png")] + f".{f}" for f in config["figures"]["formats"] if f != "png"]
+        for f in files:
+            links[f"{key}_{f.rsplit('.', 1)[1]}"] = (f, str(report_file(REPORT_FILES, f)))
+    return links
+
+
+# the report's own folder of the files its pages link (rules report_files_*, report.smk)
+REPORT_FILES = "results/{cohort}/report/figures"
+
+
+def report_files(cohort):
+    """Every file of report/figures of a cohort (the outputs of the rules report_files_*):
+    the links of the figure rules of REPORT_FIGURE_RULES that run for the cohort."""
+    files = []
+    for rule, scope in REPORT_FIGURE_RULES.items():
+        if scope == "evaluation" and not has_evaluation(cohort):
+            continue
+        for _, target in report_links(rule).values():
+            files += [
+                target.format(cohort=cohort, batch=b, condition=c)
+                for b in batches(cohort)
+                for c in conditions()
+            ]
     return sorted(set(files))
 
 
@@ -751,6 +923,8 @@ def report_inputs(wildcards):
         "figures": report_figures(cohort),
         # the figures' other formats: the report puts them into report/figures and links them
         "figure_formats": with_other_formats(report_figures(cohort)),
+        # the report folder's copies of the files the pages link (rules report_files_*)
+        "files": report_files(cohort),
         "paper": paper,
     }
 

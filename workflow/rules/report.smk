@@ -45,6 +45,45 @@ rule scorecard:
         "../scripts/scorecard.py"
 
 
+# The report folder's copies of the files its pages link (the gallery's PNGs and every figure's
+# other formats, figures.formats: common.smk report_links), so that report/ works copied alone
+# (`bdft bundle` zips it): each a declared output, placed (hard-linked where the file system
+# allows) by one job per job of the figure rule, with its wildcards: rule report_files_<rule>
+# for each rule of the figure registry REPORT_FIGURE_RULES that has such files.
+for _figure_rule in REPORT_FIGURE_RULES:
+    _links = report_links(_figure_rule)
+    if not _links:
+        continue
+    # the figure rule's wildcards besides the cohort ({batch}, {condition}): one job per its job
+    _each = [
+        f"{{{w}}}"
+        for w in getattr(rules, _figure_rule).output[0].get_wildcard_names()
+        if w != "cohort"
+    ]
+
+    rule report_files:
+        name:
+            f"report_files_{_figure_rule}"
+        input:
+            **{k: source for k, (source, _) in _links.items()},
+        output:
+            **{k: target for k, (_, target) in _links.items()},
+        log:
+            f"{os.path.join('results/{cohort}/logs/report_files', _figure_rule, *_each)}.log",
+        benchmark:
+            f"{os.path.join('results/{cohort}/benchmarks/report_files', _figure_rule, *_each)}.tsv"
+        conda:
+            "../envs/bdft.yaml"
+        threads: 1
+        resources:
+            mem_mb=200,
+            runtime=5,
+        params:
+            code=code_digest("../scripts/report_files.py"),
+        script:
+            "../scripts/report_files.py"
+
+
 rule html_report:
     input:
         unpack(report_inputs),
@@ -66,9 +105,6 @@ rule html_report:
             category="Report",
             labels={"cohort": "{cohort}", "file": "gallery.html"},
         ),
-        # the files the two pages link: the gallery's PNGs and every figure's other formats
-        # (figures.formats), so that report/ works copied alone (`bdft bundle` zips it)
-        files=directory("results/{cohort}/report/figures"),
     log:
         "results/{cohort}/logs/html_report/html_report.log",
     benchmark:
@@ -88,8 +124,10 @@ rule html_report:
         # the checkout whose git commit the provenance shows (the job runs git, not the parse):
         # the directory of its requirements.lock
         workflow_root=lambda wildcards, input: os.path.dirname(input.lock),
-        # the figures' other formats, which the report puts in report/figures and links
+        # the figures' other formats, which the report links in report/figures
         formats=config["figures"]["formats"],
+        # the folder of the files the pages link (input files: rules report_files_*)
+        files_dir=lambda wildcards: REPORT_FILES.format(cohort=wildcards.cohort),
         code=code_digest("../scripts/html_report.py"),
     script:
         "../scripts/html_report.py"

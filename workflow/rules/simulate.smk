@@ -4,35 +4,48 @@
 
 # The simulated cohort in the raw-data contract (spec section 2) and, beside it, its truth
 # (true parameters per run, realised design, seed and options); only validation reads truth/.
-rule simulate_cohort:
-    output:
-        raw=directory("results/{cohort}/raw"),
-        # truth/ as its files (not directory()): recovery_check reads truth/run_parameters.tsv
-        truth=multiext(
-            "results/{cohort}/truth/",
-            "run_parameters.tsv",
-            "design.tsv",
-            "true_frf.tsv",
-            "README.md",
-            "participants.tsv",
-            "simulation.json",
-        ),
-    log:
-        "results/{cohort}/logs/simulate_cohort/simulate_cohort.log",
-    benchmark:
-        "results/{cohort}/benchmarks/simulate_cohort.tsv"
-    conda:
-        "../envs/bdft.yaml"
-    threads: 2
-    resources:
-        mem_mb=1500,
-        runtime=20,
-    params:
-        simulate=lambda wc: config["cohorts"][wc.cohort]["simulate"],
-        analysis=simulation_settings(),
-        code=code_digest("../scripts/simulate_cohort.py"),
-    script:
-        "../scripts/simulate_cohort.py"
+# Every file of raw/ is a declared output: participants.tsv, each participant's sessions file,
+# every run's log and sidecar, named from the cohort's design (bdft.simulate.raw_files, from
+# the simulate block alone, nothing simulated while the DAG is built). A cohort's file names
+# are its own (the run order is drawn per participant), so each simulated cohort has a rule of
+# its own: `simulate_cohort` when the config has one simulated cohort, else
+# `simulate_cohort_<cohort>`. One job per cohort (the simulator is vectorised over it).
+for _cohort in simulated_cohorts():
+
+    rule simulate_cohort:
+        name:
+            simulate_rule_name(_cohort)
+        output:
+            raw=[f"results/{{cohort}}/raw/{f}" for f in simulated_raw_files(_cohort)],
+            # truth/ as its files: recovery_check reads truth/run_parameters.tsv
+            truth=multiext(
+                "results/{cohort}/truth/",
+                "run_parameters.tsv",
+                "design.tsv",
+                "true_frf.tsv",
+                "README.md",
+                "participants.tsv",
+                "simulation.json",
+            ),
+        log:
+            "results/{cohort}/logs/simulate_cohort/simulate_cohort.log",
+        benchmark:
+            "results/{cohort}/benchmarks/simulate_cohort.tsv"
+        wildcard_constraints:
+            cohort=re.escape(_cohort),
+        conda:
+            "../envs/bdft.yaml"
+        threads: 2
+        resources:
+            mem_mb=1500,
+            runtime=20,
+        params:
+            simulate=lambda wc: config["cohorts"][wc.cohort]["simulate"],
+            raw_dir=lambda wc: raw_dir(wc.cohort),
+            analysis=simulation_settings(),
+            code=code_digest("../scripts/simulate_cohort.py"),
+        script:
+            "../scripts/simulate_cohort.py"
 
 
 # Calibration table of the simulator (issue 14): what this run's analysis reached against the

@@ -17,7 +17,7 @@ def participant_dirs(raw):
 
 
 with rule_logging(snakemake) as log:
-    raw = snakemake.input.raw
+    raw = snakemake.params.raw_dir
     block = snakemake.params.power
     pids = participant_dirs(raw)
     analyse = partial(power.pool_participant, config=dict(snakemake.params.analysis),

@@ -20,9 +20,18 @@ with rule_logging(snakemake) as log:
     scorecard = report.read_scorecard(snakemake.input.scorecard)
     log.info("scorecard: %d claims", len(scorecard))
     page_dir = Path(snakemake.output.html).parent
-    # the files the pages link (the gallery's PNGs, every figure's SVG/PDF) are put inside the
-    # report's folder, so that it works copied alone (bdft bundle)
-    figures = report.load_figures(snakemake.input.figures, page_dir, snakemake.output.files)
+    # the files the pages link (the gallery's PNGs, every figure's SVG/PDF) are in the
+    # report's folder (input files: rules report_files_*), so that it works copied alone
+    files_dir = Path(snakemake.params.files_dir)
+    figures = report.load_figures(snakemake.input.figures, page_dir, files_dir, place=False)
+    # a file of an earlier run that no page links any more (a participant removed): not kept
+    linked = {Path(f).resolve() for f in snakemake.input.files}
+    stale = [p for p in files_dir.rglob("*") if p.is_file() and p.resolve() not in linked] \
+        if files_dir.is_dir() else []
+    for path in stale:
+        path.unlink()
+    if stale:
+        log.info("removed %d file(s) of report/figures that no page links", len(stale))
     log.info("figures: %s", {k: len(v) for k, v in sorted(figures.items())})
     paper_dirs = {os.path.dirname(p) for p in snakemake.input.paper}
     paper = {}

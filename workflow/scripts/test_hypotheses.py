@@ -21,7 +21,7 @@ with rule_logging(snakemake) as log:
         pursuit, steps, p.conditions, expected_pct=h["h1_expected_reduction_pct"],
         alpha=p.stats["alpha"], n_bootstrap=p.stats["n_bootstrap"], seed=p.stats["seed"],
         margin_pp=h["h1_margin_pp"], h2b_margin_pp=h["h2b_margin_pp"],
-        large_pct=h["h3_large_reduction_pct"], min_n=h["min_participants"],
+        min_n=h["min_participants"],
         h2_margin_pp=h["h2_margin_pp"], h3_margin_pp=h["h3_margin_pp"],
     )
     margins = dict(expected_pct=h["h1_expected_reduction_pct"], alpha=p.stats["alpha"],

@@ -7,13 +7,13 @@ import base64
 import math
 import os
 import re
-import shutil
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from markupsafe import Markup
 
+from ..runtime import place_file
 from .blocks import render_block
 
 
@@ -324,20 +324,16 @@ def stage_and_name(path: Path) -> tuple[str, str]:
 OTHER_FORMATS = ("svg", "pdf")
 
 
-def place_file(source: Path, target: Path) -> None:
-    """``source`` at ``target`` (directories made): a hard link where the file system allows
-    one (no bytes copied), else a copy."""
-    target.parent.mkdir(parents=True, exist_ok=True)
-    if target.exists():
-        target.unlink()
-    try:
-        os.link(source, target)
-    except OSError:
-        shutil.copyfile(source, target)
+def report_file(files_dir: str | os.PathLike, path: str | os.PathLike) -> Path:
+    """Where the report's folder keeps its copy of the figure file ``path``
+    (``.../<stage>/figures/<name>``): ``files_dir/<stage>/<name>``."""
+    stage, name = stage_and_name(Path(path))
+    return Path(files_dir) / stage / name
 
 
 def load_figures(paths: Iterable[str | os.PathLike], page_dir: str | os.PathLike | None = None,
-                 files_dir: str | os.PathLike | None = None) -> dict[str, list[Figure]]:
+                 files_dir: str | os.PathLike | None = None,
+                 place: bool = True) -> dict[str, list[Figure]]:
     """PNG files (or directories of them) under ``<stage>/figures/`` grouped by section.
 
     A figure's name is its path below ``figures/`` (e.g. ``HOR/psd.png``). No PNG is read
@@ -347,7 +343,8 @@ def load_figures(paths: Iterable[str | os.PathLike], page_dir: str | os.PathLike
     ``<stage>/<name>``: every per-participant PNG and every figure's other formats
     (:data:`OTHER_FORMATS` beside its PNG), so that the report's folder copied alone keeps
     every image and link (:func:`place_file`). Without it the links lead to the files where
-    the stages wrote them.
+    the stages wrote them. ``place``: put the files there; else they are there already
+    (the workflow's rules report_files_*, :func:`report_file`), and a missing one is an error.
     """
     files: list[Path] = []
     for p in paths:
@@ -368,7 +365,10 @@ def load_figures(paths: Iterable[str | os.PathLike], page_dir: str | os.PathLike
         if files_dir is None:
             return rel(path)
         target = Path(files_dir) / stage / Path(name).with_suffix(path.suffix)
-        place_file(path, target)
+        if place:
+            place_file(path, target)
+        elif not target.is_file():
+            raise FileNotFoundError(f"{target}: the report's copy of {path} is missing")
         return rel(target)
 
     for (stage, name) in sorted(named, key=lambda sn: (sn[0], figure_sort_key(sn[1]))):
