@@ -495,6 +495,18 @@ def _browser():
     return _BROWSER[0]
 
 
+def _wait_for_images(driver, timeout_s: float = 10.0) -> None:
+    """Load every image now (lazy thumbnails included) and wait until each has loaded or failed:
+    a lazily loaded image not yet fetched is not broken, only late."""
+    import time
+
+    driver.execute_script("document.querySelectorAll('img').forEach(i => i.loading = 'eager')")
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and not driver.execute_script(
+            "return [...document.images].every(i => i.complete)"):
+        time.sleep(0.05)
+
+
 def browser_check(page: Path, screenshot: Path, width: int = 1280) -> dict:
     """Open ``page`` in headless chromium (a window ``width`` px wide); return broken images,
     console errors, section ids, the page's height, its first visible text, the rows of the
@@ -511,6 +523,7 @@ def browser_check(page: Path, screenshot: Path, width: int = 1280) -> dict:
     driver.set_window_size(width, 1000)
     try:
         driver.get(page.resolve().as_uri())
+        _wait_for_images(driver)
         result = {
             "broken": driver.execute_script(
                 "return [...document.images].filter(i => !(i.complete && i.naturalWidth > 0))"
@@ -862,15 +875,7 @@ def test_gallery_page_in_browser(tmp_path):
     driver = _driver()
     try:
         driver.get((page_dir / "gallery.html").as_uri() + "#identification-bode")
-        driver.execute_script("document.querySelectorAll('img').forEach(i => i.loading = 'eager')")
-        driver.execute_script("window.scrollTo(0, document.body.scrollHeight)")
-        import time
-
-        for _ in range(50):  # wait for the lazily loaded thumbnails (local files)
-            if driver.execute_script(
-                    "return [...document.images].every(i => i.complete && i.naturalWidth > 0)"):
-                break
-            time.sleep(0.1)
+        _wait_for_images(driver)
         result = driver.execute_script(
             "return [document.images.length, [...document.images].filter(i => !(i.complete && "
             "i.naturalWidth > 0)).length, document.querySelectorAll('section h3').length]")
