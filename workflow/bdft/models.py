@@ -483,7 +483,9 @@ def sa_intervals(run_parameters: pd.DataFrame, include=None,
     covers the mean over those runs of what the estimator converges to; under model mismatch
     that is the pseudo-true value, not the truth (docs/statistics.md). NaN with one run.
     """
-    from scipy.stats import t as student_t
+    # scipy.special's t quantile (what scipy.stats.t.ppf computes): scipy.stats' import is
+    # half a second of every build_models job
+    from scipy.special import stdtrit
 
     names = list(parameters)
     table = run_parameters
@@ -496,7 +498,7 @@ def sa_intervals(run_parameters: pd.DataFrame, include=None,
     mean = grouped[names].mean()
     se = sd.div(np.sqrt(n), axis=0)
     with np.errstate(invalid="ignore"):
-        q = pd.Series(student_t.ppf(0.5 + confidence / 2, n.to_numpy() - 1), index=n.index)
+        q = pd.Series(stdtrit(n.to_numpy() - 1.0, 0.5 + confidence / 2), index=n.index)
     out = pd.DataFrame(index=n.index)
     for p in names:
         out[f"se_{p}"] = se[p].where(n > 1)
@@ -509,10 +511,10 @@ def normal_intervals(table: pd.DataFrame, parameters: Sequence[str] = SPEC_PARAM
                      confidence: float = 0.95) -> pd.DataFrame:
     """``table`` with ``ci_low_<p>``, ``ci_high_<p>`` = p -+ z se_<p> (the PP rows: their
     prediction-error SE, :func:`shrink`); NaN where se_<p> is."""
-    from scipy.stats import norm
+    from scipy.special import ndtri  # scipy.stats.norm.ppf without scipy.stats' import
 
     out = table.copy()
-    z = float(norm.ppf(0.5 + confidence / 2))
+    z = float(ndtri(0.5 + confidence / 2))
     for p in parameters:
         se = out[f"se_{p}"] if f"se_{p}" in out else np.nan
         out[f"ci_low_{p}"] = out[p] - z * se
