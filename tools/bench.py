@@ -435,6 +435,8 @@ def baseline_rows(args, root: Path) -> list[dict]:
         env = dict(ENV, PYTHONPATH=str(tree / "workflow"))
         subprocess.run(cmd, env=env, check=True)
         table = pd.read_csv(tree / "results/bench/bench.tsv", sep="\t")
+        # a bench that already names its tree ("this tree") is named by the revision instead
+        table = table.drop(columns="version", errors="ignore")
         table.insert(1, "version", args.against)
         return table.to_dict("records")
     finally:
