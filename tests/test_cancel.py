@@ -252,6 +252,21 @@ def test_features_round_trip_and_cohort_tables(tmp_path):
     assert nomotion < off  # the no-motion run is the motion run without its feedthrough
     assert optimum.iloc[0]["G_opt"] == pytest.approx(5.0, abs=25.0 * 1.25 / 25 + 1e-9)
     assert set(trace["condition"]) == {"HOR"}
+    # a design whose step runs have no motion (a lab's own; the cohort of tests/cohort_factory)
+    # has no sweep: each table is written with the columns it has when it has rows, and reads
+    # back as a table without rows (a header-less file cannot be read: the scorecard failed)
+    still = [r for r in runs if r["kind"] == "nomotion"]
+    tables = cancel.step_tables({"sub-01": still}, table, STRUCTURE, conditions, 0.999, 1.25, 26)
+    for full, empty in zip((ep, sweep, optimum, trace), tables[:4], strict=True):
+        if empty is tables[0]:
+            assert len(empty) and set(empty["cancellation"]) == {"nomotion"}
+            continue
+        assert empty.empty and list(empty.columns) == list(full.columns)
+        path = tmp_path / "empty.tsv"
+        empty.to_csv(path, sep="\t", index=False)
+        assert list(pd.read_csv(path, sep="\t").columns) == list(full.columns)
+    assert list(cancel.step_tables({}, table, STRUCTURE, conditions, 0.999, 1.25, 26)[0].columns
+                ) == list(ep.columns)
 
 
 def _rls_loop(y, phi, lam, theta0, p0):

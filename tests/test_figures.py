@@ -345,3 +345,39 @@ def test_recovery_figure_rings_the_gross_failures():
     for ax in (fig.axes[2], fig.axes[3]):
         assert not [c for c in ax.collections if c.get_label() == "gross failure"]
         assert ax.get_legend() is None
+
+
+def test_a_condition_without_evaluation_runs_gets_a_figure_that_says_so():
+    """A lab's design whose evaluation session covers one condition only, and whose step runs
+    are without motion (tests/cohort_factory's cohort): every cancellation figure of the other
+    condition is drawn, saying what is missing, from the tables with their columns and no row
+    (bdft.cancel.step_tables); before, psd_figure stopped the rule (log axes without data)."""
+    from bdft import cancel
+
+    tables = {
+        "psd": pd.DataFrame(columns=["condition", "k", "omega", "is_disturbance", "is_target",
+                                     "raw", "SA", "OSFA", "PP", "adaptive", "target",
+                                     "n_participants"]),
+        "pursuit": pd.DataFrame(columns=["participant_id", "run", "condition", "model",
+                                         "reduction_pct"]),
+        "sessions": pd.DataFrame(columns=["participant_id", "condition", "session",
+                                          "bdft_share_pct"]),
+        "delay": pd.DataFrame(columns=["participant_id", "condition", "model",
+                                       "delay_mismatch_ms", "reduction_pct"]),
+        "endpoints": pd.DataFrame(columns=list(cancel.ENDPOINT_COLUMNS)),
+        "sweep": pd.DataFrame(columns=list(cancel.SWEEP_COLUMNS)),
+        "optimum": pd.DataFrame(columns=list(cancel.OPTIMUM_COLUMNS)),
+    }
+    figures = [
+        cancellation.psd_figure(tables["psd"], "VER"),
+        cancellation.reduction_figure(tables["pursuit"], "VER"),
+        cancellation.bdft_sessions_figure(tables["sessions"], "VER"),
+        cancellation.delay_figure(tables["delay"], "VER"),
+        cancellation.endpoint_sd_figure(tables["endpoints"], "VER"),
+        cancellation.gain_sweep_figure(tables["sweep"], tables["optimum"], "VER"),
+    ]
+    for fig in figures:
+        texts = [t.get_text() for t in fig.axes[0].texts]
+        assert any(t.startswith("no ") and "of this condition" in t for t in texts), texts
+        assert fig.axes[0].get_title().startswith("VER:")
+        plt.close(fig)

@@ -284,3 +284,14 @@ def test_hypothesis_verdicts_show_their_decision_rule_and_margin_sensitivity():
     study = by_id(scorecard.compute_scorecard(tables, {}, ["HOR"], has_evaluation=True,
                                               replication=False))
     assert study["H1"]["outcome"] == "partially accepted" and study["H1"]["note"] == note
+
+
+def test_a_cohort_without_a_gain_sweep_has_no_optimum():
+    """cancellation/gain_optimum.tsv without rows (no step run under motion): no optimum, no
+    error (the scorecard stopped on it: the first row of an empty table)."""
+    from bdft import cancel
+    from bdft.report import summaries
+
+    empty = summaries.gain_optimum(pd.DataFrame(columns=list(cancel.OPTIMUM_COLUMNS)),
+                                   pd.DataFrame(columns=list(cancel.SWEEP_COLUMNS)))
+    assert empty.empty and {"condition", "G", "sd_mm", "decrease_pct"} <= set(empty.columns)

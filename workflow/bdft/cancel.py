@@ -700,6 +700,18 @@ def read_cohort_features(paths) -> CohortFeatures:
 MODEL_LEVELS = ("SA", "OSFA", "PP")
 ADAPTIVE = "adaptive"
 
+#: The columns of step_tables' tables (step_endpoints, gain_sweep, gain_optimum, step_trace.tsv):
+#: also those of a table without rows.
+ENDPOINT_COLUMNS = ("participant_id", "run", "condition", "endpoint", "endpoint_y_mm",
+                    "endpoint_z_mm", "cancellation", "sd_mm", *ENDPOINT_SD_COLUMNS.values(),
+                    "n_windows")
+SWEEP_COLUMNS = ("condition", "G", "G_factor", "sd_mm", "sd_across_runs_mm", "n_participants",
+                 *ENDPOINT_SD_COLUMNS.values())
+OPTIMUM_COLUMNS = ("condition", "endpoint_sd", "G_opt", "sd_opt_mm", "sd_off_mm",
+                   "change_vs_off_pct")
+TRACE_COLUMNS = ("condition", "participant_id", "run", "time", "target", "raw", "endpoint",
+                 *MODEL_LEVELS, ADAPTIVE)
+
 
 #: ``cancellation.centres``: the OSFA and PP models a participant is cancelled with.
 #: ``leave_one_participant_out`` (default): OSFA_lopo and PP_lopo of identification/models.tsv,
@@ -990,13 +1002,16 @@ def step_tables(
                                        "sd_mm": sds[endpoint_sd_definition][i],
                                        **{ENDPOINT_SD_COLUMNS[d]: sds[d][i] for d in sds}})
                 runs_store.append((pid, cond, int(r["run"])))
-    endpoints = pd.DataFrame(ep_rows)
+    endpoints = pd.DataFrame(ep_rows) if ep_rows else pd.DataFrame(columns=list(ENDPOINT_COLUMNS))
     if not endpoints.empty:
         endpoints = endpoints.sort_values(
             ["participant_id", "run", "condition", "endpoint", "cancellation"]
         ).reset_index(drop=True)
     per_run = pd.DataFrame(sweep_rows)
-    sweep = pd.DataFrame()
+    # a design without step runs under motion has no sweep: its tables are written with their
+    # columns and no row, which every later stage reads as "no data" (a file without a header
+    # cannot be read as a table)
+    sweep = pd.DataFrame(columns=list(SWEEP_COLUMNS))
     if not per_run.empty:
         per_run["position"] = per_run.groupby(["participant_id", "condition", "G"])["run"].rank(
             method="first").astype(int)
@@ -1012,7 +1027,7 @@ def step_tables(
         sweep = sweep.reset_index()[[*keys, "sd_mm", "sd_across_runs_mm", "n_participants",
                                      *ENDPOINT_SD_COLUMNS.values()]]
         sweep = sweep.sort_values(["condition", "G"]).reset_index(drop=True)
-    optimum = pd.DataFrame()
+    optimum = pd.DataFrame(columns=list(OPTIMUM_COLUMNS))
     if not sweep.empty:
         parts = []
         for d in (endpoint_sd_definition,
@@ -1039,7 +1054,7 @@ def _typical_trace(endpoints: pd.DataFrame, runs_store: list, features: Mapping,
     lookup = model_lookup(models_table, structure, centres)
     parts = []
     if endpoints.empty:
-        return pd.DataFrame()
+        return pd.DataFrame(columns=list(TRACE_COLUMNS))
     off = endpoints[endpoints["cancellation"] == "off"]
     for cond, d in off.groupby("condition", sort=True):
         per_pid = d.groupby("participant_id")["sd_mm"].mean().sort_index()
@@ -1073,7 +1088,7 @@ def _typical_trace(endpoints: pd.DataFrame, runs_store: list, features: Mapping,
             part[level] = r["u"] - y
         part[ADAPTIVE] = u_ad
         parts.append(part)
-    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
+    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=list(TRACE_COLUMNS))
 
 
 def cross_run_tables(frf: pd.DataFrame, fits: pd.DataFrame, models_table: pd.DataFrame,

@@ -190,7 +190,8 @@ def gain_optimum(optimum: pd.DataFrame | None, sweep: pd.DataFrame | None) -> pd
     """Per condition: the optimal OSFA gain, the SD there and with cancellation off, and the
     decrease [%] (cancellation/gain_optimum.tsv; computed from the sweep if it is absent)."""
     if optimum is not None and {"condition", "G_opt", "sd_opt_mm", "sd_off_mm"} <= set(optimum):
-        if "endpoint_sd" in optimum:  # one row per definition: the configured one comes first
+        if "endpoint_sd" in optimum and len(optimum):
+            # one row per definition: the configured one comes first
             optimum = optimum[optimum["endpoint_sd"] == optimum["endpoint_sd"].iloc[0]]
         out = pd.DataFrame({"condition": optimum["condition"].astype(str),
                             "G": optimum["G_opt"].astype(float),
