@@ -261,10 +261,13 @@ def test_features_round_trip_and_cohort_tables(tmp_path):
         if empty is tables[0]:
             assert len(empty) and set(empty["cancellation"]) == {"nomotion"}
             continue
-        assert empty.empty and list(empty.columns) == list(full.columns)
+        # the trace has a column per model level the cohort has (here no PP): its empty form
+        # has every level's
+        assert empty.empty and set(full.columns) <= set(empty.columns)
+        assert empty is tables[3] or list(empty.columns) == list(full.columns)
         path = tmp_path / "empty.tsv"
         empty.to_csv(path, sep="\t", index=False)
-        assert list(pd.read_csv(path, sep="\t").columns) == list(full.columns)
+        assert list(pd.read_csv(path, sep="\t").columns) == list(empty.columns)
     assert list(cancel.step_tables({}, table, STRUCTURE, conditions, 0.999, 1.25, 26)[0].columns
                 ) == list(ep.columns)
 
