@@ -92,7 +92,8 @@ def as_written(table: pd.DataFrame) -> pd.DataFrame:
 
 
 def plausibility_checks(frf_table: pd.DataFrame, fits: pd.DataFrame, reference: pd.DataFrame,
-                        settings: dict, conditions: dict, structure: str) -> pd.DataFrame:
+                        settings: dict, conditions: dict, structure: str,
+                        written: bool = False) -> pd.DataFrame:
     """The plausibility checks (:func:`bdft.diagnostics.plausibility_diagnostics`) of one
     participant's identified runs, on the tables as written (10 significant digits), as the
     cohort's tables hold them: one row per fired check (diagnostics.tsv).
@@ -100,12 +101,15 @@ def plausibility_checks(frf_table: pd.DataFrame, fits: pd.DataFrame, reference: 
     ``frf_table``, ``fits``: of :func:`bdft.identification.identify_participant`, the fits
     with ``input_target_correlation`` (:func:`bdft.diagnostics.with_input_target_correlation`);
     ``reference``: the thesis' Appendix B; ``settings``: config ``diagnostics``;
-    ``conditions``: config ``conditions``; ``structure``: the model structure.
+    ``conditions``: config ``conditions``; ``structure``: the model structure; ``written``:
+    the two tables are already as written (:func:`as_written`).
     """
     if not (len(fits) and len(frf_table)):
         return pd.DataFrame(columns=list(diagnostics.DIAGNOSTIC_COLUMNS))
+    if not written:
+        fits, frf_table = as_written(fits), as_written(frf_table)
     return diagnostics.plausibility_diagnostics(
-        models.with_spec_parameters(as_written(fits), structure), as_written(frf_table), None,
+        models.with_spec_parameters(fits, structure), frf_table, None,
         reference, dict(settings), dict(conditions))
 
 
@@ -156,11 +160,14 @@ def identify_batch(participants: list[str], params, outputs, appendix_b: str, lo
                                                             strict=True):
         # for the plausibility checks (below), which read no log
         fits = diagnostics.with_input_target_correlation(fits, windows)
-        # plausibility checks of every run (flipped axis, unit error, clock offset)
+        # the tables as the batch's files hold them, taken once: the plausibility checks of
+        # every run (flipped axis, unit error, clock offset) read them as the cohort's do
+        frf_table, fits = (as_written(t) if len(t) else t for t in (frf_table, fits))
         checks = plausibility_checks(frf_table, fits, reference, params["diagnostics"],
-                                     conditions, settings.fit.structure)
+                                     conditions, settings.fit.structure, written=True)
         for kind, table in (("frf", frf_table), ("fits", fits), ("diagnostics", checks)):
-            tables[kind].append(as_written(table) if len(table) else table)
+            tables[kind].append(table if kind != "diagnostics" or not len(table)
+                                else as_written(table))
         log.info("%s: %d runs identified, %d plausibility checks fired", participant, len(fits),
                  len(checks))
     for kind, parts in tables.items():
