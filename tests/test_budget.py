@@ -181,3 +181,16 @@ def test_budget_summary_leaves_out_a_model_without_values():
     assert summary["model"].tolist() == ["SA"]
     assert summary["n_runs_within_tolerance"].tolist() == [2]
     assert summary["reduction_all_pct"].tolist() == [86.0]
+
+
+def test_a_cohort_without_a_budget_gets_a_figure_that_says_why():
+    """One identification run per condition and no evaluation session (tests/cohort_factory's
+    identification day): the budget has no row, and its figure says what it needs (the rule
+    stopped on it before: no panel to draw)."""
+    import matplotlib.pyplot as plt
+
+    fig = budget.budget_figure(pd.DataFrame(columns=budget.BUDGET_COLUMNS),
+                               pd.DataFrame(columns=budget.SUMMARY_COLUMNS))
+    texts = [t.get_text() for t in fig.axes[0].texts]
+    assert len(fig.axes) == 1 and any(t.startswith("no run budget") for t in texts), texts
+    plt.close(fig)

@@ -341,9 +341,19 @@ def budget_figure(table: pd.DataFrame, summary: pd.DataFrame, title: str = ""):
     from bdft.figures.identification import COLOURS
 
     conds = list(dict.fromkeys(table["condition"]))
-    fig, axes = plt.subplots(1, max(len(conds), 1), figsize=(3.2 + 3.4 * len(conds), 4.4),
+    fig, axes = plt.subplots(1, max(len(conds), 1), figsize=(3.2 + 3.4 * max(len(conds), 1), 4.4),
                              sharey=True, squeeze=False)
     offsets = {"SA": -0.08, "PP": 0.0, "OSFA": 0.08}
+    if not conds:  # one identification run per condition and no evaluation session
+        ax = axes[0][0]
+        ax.text(0.5, 0.5, "no run budget: it needs an evaluation session\nor at least two "
+                "identification runs per condition", ha="center", va="center",
+                transform=ax.transAxes, fontsize=10)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        fig.suptitle(title or "Identification-run budget", fontsize=10)
+        fig.tight_layout()
+        return fig
     for ax, cond in zip(axes[0], conds, strict=True):
         d = table[table["condition"] == cond]
         for model in BUDGET_MODELS:
