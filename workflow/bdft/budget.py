@@ -338,6 +338,7 @@ def budget_figure(table: pd.DataFrame, summary: pd.DataFrame, title: str = ""):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from bdft.figures.common import no_data
     from bdft.figures.identification import COLOURS
 
     conds = list(dict.fromkeys(table["condition"]))
@@ -345,15 +346,9 @@ def budget_figure(table: pd.DataFrame, summary: pd.DataFrame, title: str = ""):
                              sharey=True, squeeze=False)
     offsets = {"SA": -0.08, "PP": 0.0, "OSFA": 0.08}
     if not conds:  # one identification run per condition and no evaluation session
-        ax = axes[0][0]
-        ax.text(0.5, 0.5, "no run budget: it needs an evaluation session\nor at least two "
-                "identification runs per condition", ha="center", va="center",
-                transform=ax.transAxes, fontsize=10)
-        ax.set_xticks([])
-        ax.set_yticks([])
         fig.suptitle(title or "Identification-run budget", fontsize=10)
-        fig.tight_layout()
-        return fig
+        return no_data(fig, axes[0][0], None, "no run budget: it needs an evaluation "
+                       "session\nor at least two identification runs per condition", fontsize=10)
     for ax, cond in zip(axes[0], conds, strict=True):
         d = table[table["condition"] == cond]
         for model in BUDGET_MODELS:

@@ -14,7 +14,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.colors import LinearSegmentedColormap, Normalize, TwoSlopeNorm  # noqa: E402
 
-from bdft.figures.common import participant_label, place_labels  # noqa: E402
+from bdft.figures.common import no_data, participant_label, place_labels  # noqa: E402
 
 COLOURS = {
     "raw": "#2ca02c", "SA": "#1f77b4", "OSFA": "#ff7f0e", "PP": "#d62728", "adaptive": "#7f7f7f",
@@ -36,17 +36,6 @@ def _finish(fig, ax, title):
     return fig
 
 
-def _no_data(fig, ax, title, message):
-    """``fig`` with ``message`` in place of the data: a condition the cohort has no run of for
-    this figure (its evaluation session, or its step runs, cover other conditions only)."""
-    ax.text(0.5, 0.5, message, ha="center", va="center", transform=ax.transAxes, fontsize=11)
-    ax.set_xticks([])
-    ax.set_yticks([])
-    ax.set_title(title)
-    fig.tight_layout()
-    return fig
-
-
 NO_PURSUIT = "no evaluation pursuit run of this condition"
 
 
@@ -56,7 +45,7 @@ def psd_figure(psd: pd.DataFrame, condition: str):
     d = d.reset_index(drop=True)
     fig, ax = plt.subplots(figsize=(8, 5.6))
     if d.empty:
-        return _no_data(fig, ax, f"{condition}: input power (evaluation)", NO_PURSUIT)
+        return no_data(fig, ax, f"{condition}: input power (evaluation)", NO_PURSUIT)
     lines = d[d["is_disturbance"].astype(bool)]
     targets = d[d["is_target"].astype(bool)]
     # each series' continuous spectrum (line) and its disturbance lines (marker) under one
@@ -96,7 +85,7 @@ def reduction_figure(pursuit: pd.DataFrame, condition: str,
     d = pursuit[pursuit["condition"] == condition]
     fig, ax = plt.subplots(figsize=(8, 4.5))
     if d.empty:
-        return _no_data(fig, ax, f"{condition}: BDFT reduction (Eq. 6)", NO_PURSUIT)
+        return no_data(fig, ax, f"{condition}: BDFT reduction (Eq. 6)", NO_PURSUIT)
     pids = sorted(d["participant_id"].unique())
     x = np.arange(len(pids))
     for model in [m for m in MODELS if m in set(d["model"])]:
@@ -125,7 +114,7 @@ def bdft_sessions_figure(sessions: pd.DataFrame, condition: str):
     d = sessions[sessions["condition"] == condition].dropna()
     fig, ax = plt.subplots(figsize=(5.5, 5.2))
     if d.empty:
-        return _no_data(fig, ax, f"{condition}: BDFT share per session", NO_PURSUIT)
+        return no_data(fig, ax, f"{condition}: BDFT share per session", NO_PURSUIT)
     ax.scatter(d["identification_pct"], d["evaluation_pct"], color=COLOURS["SA"], zorder=3)
     vals = np.concatenate([d["identification_pct"], d["evaluation_pct"]]) if len(d) else [0, 1]
     lo, hi = float(np.min(vals)), float(np.max(vals))
@@ -149,7 +138,7 @@ def delay_figure(delay: pd.DataFrame, condition: str):
     d = delay[delay["condition"] == condition]
     fig, ax = plt.subplots(figsize=(9, 4.5))
     if d.empty:
-        return _no_data(fig, ax, f"{condition}: model delay mismatch", NO_PURSUIT)
+        return no_data(fig, ax, f"{condition}: model delay mismatch", NO_PURSUIT)
     for model in [m for m in MODELS if m in set(d["model"])]:
         per = d[d["model"] == model].groupby(["delay_mismatch_ms", "participant_id"])[
             "reduction_pct"].mean().groupby("delay_mismatch_ms")
@@ -290,7 +279,7 @@ def endpoint_sd_figure(endpoints: pd.DataFrame, condition: str,
     locations = sorted(per["endpoint"].unique())
     fig, ax = plt.subplots(figsize=(11, 4.8))
     if d.empty:
-        return _no_data(fig, ax, f"{condition}: step-task endpoint variation", "no step run of this condition")
+        return no_data(fig, ax, f"{condition}: step-task endpoint variation", "no step run of this condition")
     width = 0.8 / max(len(order), 1)
     for i, c in enumerate(order):
         data = [per[(per["cancellation"] == c) & (per["endpoint"] == e)]["sd_mm"].to_numpy()
@@ -335,7 +324,7 @@ def gain_sweep_figure(sweep: pd.DataFrame, optimum: pd.DataFrame, condition: str
     d = sweep[sweep["condition"] == condition].sort_values("G")
     fig, ax = plt.subplots(figsize=(7, 4.5))
     if d.empty:  # a design without step runs under motion (cancellation/gain_sweep.tsv empty)
-        return _no_data(fig, ax, f"{condition}: step task, OSFA gain sweep",
+        return no_data(fig, ax, f"{condition}: step task, OSFA gain sweep",
                         "no step run under motion of this condition:\nno gain to sweep")
     ax.plot(d["G"], d["sd_mm"], color=COLOURS["OSFA"], lw=1.5, label="mean endpoint SD")
     band = d["sd_across_runs_mm"].fillna(0.0)

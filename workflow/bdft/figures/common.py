@@ -41,6 +41,19 @@ def without_layout_engine(fig):
     return fig
 
 
+def no_data(fig, ax, title: str | None, message: str, fontsize: float = 11):
+    """``fig`` with ``message`` in place of the data of ``ax`` (e.g. a condition the cohort has
+    no run of for this figure), titled ``title`` (None: the caller titles it), laid out."""
+    ax.text(0.5, 0.5, message, ha="center", va="center", transform=ax.transAxes,
+            fontsize=fontsize)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    if title is not None:
+        ax.set_title(title)
+    fig.tight_layout()
+    return fig
+
+
 def plain_log_ticks(*axes) -> None:
     """Tick labels of log-scaled ``axes`` (matplotlib Axis objects) as plain numbers: the
     decades and the 2 and 5 of each (0.2, 0.5, 1, 2, 5, 10, 20), instead of powers of ten
