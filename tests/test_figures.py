@@ -321,6 +321,33 @@ def test_appendix_c_grid_labels_do_not_overlap():
         assert not clash, f"{ax.get_ylabel()} / {ax.get_xlabel()}: overlapping labels {clash}"
 
 
+def test_appendix_c_grid_keeps_its_panels_when_r_is_not_computed():
+    # a pilot of two participants: every panel says why r is missing. The reason is wrapped to
+    # its panel and kept out of the layout (a one-line note ran across the next panels, and in
+    # the layout it made the constrained layout give up)
+    n = 2
+    between = pd.DataFrame({"participant_id": ["sub-01", "sub-02"], "condition": "HOR",
+                            "bdft_identification_pct": [1.2, 1.8], "height_cm": [170, 185],
+                            "weight_kg": [70, 85], "bmi": [24.2, 24.8], "G": [20, 30],
+                            "omega": [6, 8], "zeta": [0.6, 0.8], "tau": [0.09, 0.11]})
+    reason = "r not computed: n = 2 < 4 (Fisher-z CI needs n > 3)"
+    pairs = [(x, y) for y in ("G", "omega", "zeta", "tau")
+             for x in ("bdft_identification_pct", "height_cm", "weight_kg", "bmi")]
+    correlations = pd.DataFrame({"condition": "HOR", "x": [x for x, _ in pairs],
+                                 "y": [y for _, y in pairs], "r": np.nan, "n": n,
+                                 "reason": reason})
+    fig = stats_figures.parameters_vs_bdft(between, correlations, "HOR")
+    fig.canvas.draw()
+    widths = [ax.get_position().width for ax in fig.axes]
+    assert min(widths) > 0.15, widths  # four columns of about 0.2 each
+    notes = [t for ax in fig.axes for t in ax.texts if t.get_text().startswith("r not")]
+    assert len(notes) == 16
+    renderer = fig.canvas.get_renderer()
+    for ax, note in zip(fig.axes, notes, strict=True):  # each note inside its own panel
+        box, panel = note.get_window_extent(renderer), ax.get_window_extent(renderer)
+        assert box.x1 <= panel.x1 + 1, (box, panel)
+
+
 def test_recovery_figure_rings_the_gross_failures():
     """Two runs per condition, one omega estimate run to its bound (a gross failure): the omega
     panel rings exactly that point and names the ring in its legend; the other panels have

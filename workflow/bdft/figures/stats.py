@@ -8,6 +8,8 @@ not change r) from ``stats/correlations.tsv``.
 
 from __future__ import annotations
 
+import textwrap
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -78,10 +80,14 @@ def scatter_labelled(ax, x, y, labels, note: str = "") -> None:
         ax.text(0.5, 0.5, "no complete pairs", ha="center", va="center", transform=ax.transAxes)
     if note:
         significant = "*" in note
-        ax.text(0.02, 0.98, note, ha="left", va="top", fontsize=7, transform=ax.transAxes,
-                fontweight="bold" if significant else "normal",
-                bbox={"facecolor": "#fde9e7" if significant else "white",
-                      "edgecolor": "0.8", "alpha": 0.9, "pad": 2})
+        # a reason (r not computed) is wrapped to the panel; the note is kept out of the
+        # layout, so that a long one cannot squeeze the panels to nothing
+        text = ax.text(0.02, 0.98, textwrap.fill(note, 34) if "\n" not in note else note,
+                       ha="left", va="top", fontsize=7, transform=ax.transAxes,
+                       fontweight="bold" if significant else "normal",
+                       bbox={"facecolor": "#fde9e7" if significant else "white",
+                             "edgecolor": "0.8", "alpha": 0.9, "pad": 2})
+        text.set_in_layout(False)
 
 
 def _no_data(fig, message: str):
