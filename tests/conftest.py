@@ -67,6 +67,8 @@ def pytest_collection_modifyitems(session, config, items):
                 item.get_closest_marker("slow") is None)
 
     items.sort(key=order)
+    if config.option.collectonly:  # nothing runs: no run to build
+        return
     wanted = {SHARED[f] for item in items for f in getattr(item, "fixturenames", ())
               if f in SHARED}
     root = shared_root(config._tmp_path_factory)
