@@ -1,7 +1,8 @@
 """Never stale (issue 23): on a raw cohort, whatever a user changes is caught by the first run.
 
 One raw cohort (two participants' simulated logs, copied), analysed to its tables, then changed the ways a
-lab changes a cohort; after each change one run, then a dry run that has nothing to do:
+lab changes a cohort; after each change one run (the replaced log, the edited table and the
+deleted result share theirs), then a dry run that has nothing to do:
 
 - every result file is a declared output (``--list-untracked`` lists none under
   ``results/<cohort>/`` but logs and benchmarks);
@@ -54,9 +55,20 @@ def test_every_result_file_is_a_declared_output(cohort):
     assert not nothing_to_do(cohort["work"], cohort["config"])
 
 
-def test_a_replaced_log_and_an_edited_table_are_caught_by_the_first_run(cohort):
+@pytest.fixture(scope="module")
+def changed(cohort):
+    """Three changes a lab makes, caught by one run of ``tables``: an evaluation log replaced,
+    ``participants.tsv`` edited, and an identification table deleted. Returns the dry run
+    before that run (its jobs), and the digests and bytes before and after it.
+
+    The replaced log is of the evaluation day and the edited cell (age) is read by no
+    identification, so the deleted fits table is missing for its own reason alone: its job
+    must be scheduled as "Missing output files" and write the same bytes again (one run for
+    both checks: each run of the tables costs about 15 CPU-s)."""
     raw, work, config, results = (cohort[k] for k in ("raw", "work", "config", "results"))
-    before = digest(results / "cancellation/pursuit.tsv")
+    pursuit = results / "cancellation/pursuit.tsv"
+    fits = results / "identification/batches/n0_fits.tsv"
+    state = {"pursuit_before": digest(pursuit), "fits_before": fits.read_bytes()}
     # an evaluation log replaced: the touch of a pursuit run with motion, 2 % smaller (still
     # on the screen)
     log = sorted((raw / "sub-02/ses-2/beh").glob("*task-pursuit_acq-y_run-*_beh.tsv.gz"))[0]
@@ -68,24 +80,31 @@ def test_a_replaced_log_and_an_edited_table_are_caught_by_the_first_run(cohort):
     people = pd.read_csv(raw / "participants.tsv", sep="\t", dtype=str, keep_default_na=False)
     people.loc[people["participant_id"] == "sub-01", "age"] = "41"
     people.to_csv(raw / "participants.tsv", sep="\t", index=False)
-
-    snakemake(work, "tables", configfile=config)
-    assert digest(results / "cancellation/pursuit.tsv") != before
-    assert not nothing_to_do(work, config)
-
-
-def test_a_deleted_result_reruns_its_job(cohort):
-    work, config, results = cohort["work"], cohort["config"], cohort["results"]
-    fits = results / "identification/batches/n0_fits.tsv"
-    before = fits.read_bytes()
+    # and a result deleted
     fits.unlink()
     dry = snakemake(work, "tables", "--dry-run", configfile=config)
-    jobs = parse_dry_run(dry.stdout)
-    assert ("identify_batch", "n0") in {(j["rule"], j["wildcards"].get("batch")) for j in jobs}, (
-        dry.stdout[-3000:], dry.stderr[-3000:])
+    state["dry_run"], state["dry_run_text"] = parse_dry_run(dry.stdout), dry.stdout[-3000:]
     snakemake(work, "tables", configfile=config)
-    assert fits.read_bytes() == before  # the same identification again
-    assert not nothing_to_do(work, config)
+    state["pursuit_after"], state["fits_after"] = digest(pursuit), fits.read_bytes()
+    state["left"] = nothing_to_do(work, config)
+    return state
+
+
+def test_a_replaced_log_and_an_edited_table_are_caught_by_the_first_run(changed):
+    assert changed["pursuit_after"] != changed["pursuit_before"]
+    assert not changed["left"]
+
+
+def test_a_deleted_result_reruns_its_job(changed):
+    target = "results/lab/identification/batches/n0_fits.tsv"
+    reasons = [j["reason"] for j in changed["dry_run"]
+               if (j["rule"], j["wildcards"].get("batch")) == ("identify_batch", "n0")]
+    assert reasons, changed["dry_run_text"]
+    # scheduled because the file is missing (not only because its inputs were rewritten)
+    missing = reasons[0].partition("Missing output files: ")[2].split(";")[0].split(", ")
+    assert target in missing, reasons
+    assert changed["fits_after"] == changed["fits_before"]  # the same identification again
+    assert not changed["left"]
 
 
 def test_a_removed_participant_leaves_every_aggregate(cohort):
