@@ -146,6 +146,24 @@ def copy_results(source: Path, destination: Path) -> None:
     shutil.copytree(source / "results", destination / "results", copy_function=copy)
 
 
+def rule_alone(tiny_workflow: Path, directory: Path, rule: str, targets: list[str],
+               extra_args: tuple[str, ...] = ()) -> Path:
+    """Copy ``results/`` of the tiny run into ``directory``, remove ``targets`` and run only
+    ``rule`` to rebuild them; returns ``directory``."""
+    copy_results(tiny_workflow, directory)
+    for target in targets:
+        path = directory / target
+        if path.is_dir():
+            shutil.rmtree(path)
+        elif path.exists():
+            path.unlink()
+    snakemake(directory, *targets, "--allowed-rules", rule, "--rerun-triggers", "mtime",
+              *extra_args)
+    for target in targets:
+        assert (directory / target).exists(), f"{rule} did not write {target}"
+    return directory
+
+
 @pytest.fixture()
 def run_rule(tiny_workflow, tmp_path):
     """Run one rule alone on copies of its inputs from the tiny workflow.
@@ -156,17 +174,22 @@ def run_rule(tiny_workflow, tmp_path):
     """
 
     def _run(rule: str, targets: list[str], extra_args: tuple[str, ...] = ()) -> Path:
-        copy_results(tiny_workflow, tmp_path)
-        for target in targets:
-            path = tmp_path / target
-            if path.is_dir():
-                shutil.rmtree(path)
-            elif path.exists():
-                path.unlink()
-        snakemake(tmp_path, *targets, "--allowed-rules", rule, "--rerun-triggers", "mtime",
-                  *extra_args)
-        for target in targets:
-            assert (tmp_path / target).exists(), f"{rule} did not write {target}"
-        return tmp_path
+        return rule_alone(tiny_workflow, tmp_path, rule, targets, extra_args)
+
+    return _run
+
+
+@pytest.fixture(scope="module")
+def run_rule_once(tiny_workflow, tmp_path_factory):
+    """``run_rule`` for the tests of a module that check different outputs of one rule: the
+    rule runs alone once, for every output the module names (``targets``), and each test
+    reads the directory. Returns ``run(rule, targets)``."""
+    runs: dict[str, Path] = {}
+
+    def _run(rule: str, targets: list[str]) -> Path:
+        if rule not in runs:
+            runs[rule] = rule_alone(tiny_workflow, tmp_path_factory.mktemp(rule), rule,
+                                    targets)
+        return runs[rule]
 
     return _run

@@ -17,6 +17,13 @@ SWEEP_POINTS = TINY["cancellation"]["gain_sweep_points"]
 PARTICIPANTS = ("sub-01", "sub-02")
 
 
+# the tables of cancel_evaluation, written by one run of the rule alone (run_rule_once) that
+# the pursuit and the step test both read
+EVALUATION_TABLES = [f"{OUT}/{n}.tsv" for n in (
+    "pursuit", "delay_sensitivity", "pursuit_psd", "bdft_sessions", "step_endpoints",
+    "gain_sweep", "gain_optimum", "step_trace")]
+
+
 def read(workdir, name):
     return pd.read_csv(workdir / OUT / name, sep="\t")
 
@@ -37,10 +44,8 @@ def test_cross_run_matrices(run_rule):
     assert mean["n_participants"].max() == len(PARTICIPANTS)
 
 
-def test_cancel_evaluation_pursuit(run_rule):
-    targets = [f"{OUT}/{n}.tsv" for n in ("pursuit", "delay_sensitivity", "pursuit_psd",
-                                          "bdft_sessions")]
-    workdir = run_rule("cancel_evaluation", targets)
+def test_cancel_evaluation_pursuit(run_rule_once):
+    workdir = run_rule_once("cancel_evaluation", EVALUATION_TABLES)
     pursuit = read(workdir, "pursuit.tsv")
     assert set(pursuit["model"]) == {"SA", "OSFA", "PP", "adaptive"}
     fixed = pursuit[pursuit["model"] != "adaptive"]
@@ -83,10 +88,8 @@ def test_cancel_evaluation_pursuit(run_rule):
     assert len(sessions) == len(PARTICIPANTS) * len(CONDITIONS)
 
 
-def test_cancel_evaluation_step(run_rule):
-    targets = [f"{OUT}/{n}.tsv" for n in ("step_endpoints", "gain_sweep", "gain_optimum",
-                                          "step_trace")]
-    workdir = run_rule("cancel_evaluation", targets)
+def test_cancel_evaluation_step(run_rule_once):
+    workdir = run_rule_once("cancel_evaluation", EVALUATION_TABLES)
     ep = read(workdir, "step_endpoints.tsv")
     assert set(ep["cancellation"]) == {"nomotion", "off", "SA", "OSFA", "PP", "adaptive"}
     assert (ep["sd_mm"] > 0).all()

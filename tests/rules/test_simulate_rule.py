@@ -10,11 +10,19 @@ import pytest
 from conftest import REPO, snakemake
 
 
-def test_simulate_cohort_rule(tmp_path):
-    snakemake(tmp_path, "results/tiny/truth/simulation.json", "--allowed-rules",
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory):
+    """The tiny config's simulate_cohort run alone once, in an empty directory; both tests of
+    what it wrote read it."""
+    directory = tmp_path_factory.mktemp("simulate_cohort")
+    snakemake(directory, "results/tiny/truth/simulation.json", "--allowed-rules",
               "simulate_cohort")
-    raw = tmp_path / "results" / "tiny" / "raw"
-    truth = tmp_path / "results" / "tiny" / "truth"
+    return directory
+
+
+def test_simulate_cohort_rule(simulated):
+    raw = simulated / "results" / "tiny" / "raw"
+    truth = simulated / "results" / "tiny" / "truth"
     people = pd.read_csv(raw / "participants.tsv", sep="\t")
     assert list(people["participant_id"]) == ["sub-01", "sub-02"]
     for pid in ("sub-01", "sub-02"):
@@ -25,15 +33,13 @@ def test_simulate_cohort_rule(tmp_path):
     assert {"HOR", "VER"} <= set(tp["condition"])
     doc = json.loads((truth / "simulation.json").read_text())
     assert doc["seed"] == 7 and doc["n_participants"] == 2
-    assert (tmp_path / "results/tiny/logs/simulate_cohort/simulate_cohort.log").exists()
-    assert (tmp_path / "results/tiny/benchmarks/simulate_cohort.tsv").exists()
+    assert (simulated / "results/tiny/logs/simulate_cohort/simulate_cohort.log").exists()
+    assert (simulated / "results/tiny/benchmarks/simulate_cohort.tsv").exists()
     assert not any(p.name == "truth" for p in raw.rglob("*"))
 
 
-def test_simulate_cohort_writes_true_dynamics(tmp_path):
-    snakemake(tmp_path, "results/tiny/truth/simulation.json", "--allowed-rules",
-              "simulate_cohort")
-    truth = tmp_path / "results" / "tiny" / "truth"
+def test_simulate_cohort_writes_true_dynamics(simulated):
+    truth = simulated / "results" / "tiny" / "truth"
     frf = pd.read_csv(truth / "true_frf.tsv", sep="\t")
     assert list(frf.columns) == ["participant_id", "session", "run", "condition", "input", "k",
                                  "omega", "H_re", "H_im", "H_registered_re", "H_registered_im"]
