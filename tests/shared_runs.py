@@ -42,19 +42,19 @@ def snakemake(workdir: Path, *args: str, configfile: Path = TINY_CONFIG, check: 
     return run_snakemake(cmd, check=check)
 
 
-def snakemake_in_process(args: list[str], cwd: Path | None = None
+def snakemake_in_process(args: list[str], cwd: Path | None = None, unset: tuple[str, ...] = ()
                          ) -> subprocess.CompletedProcess:
     """``snakemake ARGS`` (in ``cwd``) by Snakemake's own command-line entry point, in this
     process: the same arguments, output and exit status as the command, without a Python
     start and Snakemake's imports (about 1.5 CPU-s) for every call. The jobs still run in
-    processes of their own, with the tests' environment; the working directory and the
-    environment are restored afterwards."""
+    processes of their own, with the tests' environment (without the variables ``unset``);
+    the working directory and the environment are restored afterwards."""
     from dry_runs import cache_snakefile_parsing
     from snakemake.cli import main
 
     # each Snakefile is translated to Python once per process (a third of a dry run's time)
     cache_snakefile_parsing()
-    return command_in_process("snakemake", main, args, cwd=cwd, environ=ENV)
+    return command_in_process("snakemake", main, args, cwd=cwd, environ=ENV, unset=unset)
 
 
 def bdft(*args) -> subprocess.CompletedProcess:
@@ -71,12 +71,13 @@ def bdft(*args) -> subprocess.CompletedProcess:
 
 
 def command_in_process(name: str, main, args: list[str], cwd: Path | None = None,
-                       environ: dict | None = None) -> subprocess.CompletedProcess:
+                       environ: dict | None = None, unset: tuple[str, ...] = ()
+                       ) -> subprocess.CompletedProcess:
     """``main(args)``, a command's entry point, in this process as the command ``name``
     would run: its exit status (the value returned or the ``SystemExit`` raised) and what it
     wrote to stdout and stderr, taken at the file-descriptor level so that the output of the
     processes it starts is there too. The working directory and the environment (updated by
-    ``environ``) are restored afterwards."""
+    ``environ``, then without ``unset``) are restored afterwards."""
     import contextlib
     import tempfile
 
@@ -91,6 +92,8 @@ def command_in_process(name: str, main, args: list[str], cwd: Path | None = None
         streams = [open(path, "a", buffering=1) for path in paths]  # noqa: SIM115
         try:
             os.environ.update(environ or {})
+            for variable in unset:
+                os.environ.pop(variable, None)
             if cwd is not None:
                 os.chdir(cwd)
             sys.stdout.flush()

@@ -17,8 +17,8 @@ import pandas as pd
 import pytest
 from bdft import report
 from bdft.report import inputs, scorecard
-from conftest import REPO, SNAKEMAKE, TINY_CONFIG
-from shared_runs import ENV
+from conftest import REPO, TINY_CONFIG
+from shared_runs import ENV, snakemake_in_process
 
 TARGET = "results/tiny/report/index.html"
 GALLERY = "results/tiny/report/gallery.html"
@@ -123,11 +123,17 @@ def test_html_report_script_reads_no_config():
     assert "snakemake.params.settings" in script
 
 
-def _run_report(workdir: Path, environ: dict) -> subprocess.CompletedProcess:
-    cmd = [SNAKEMAKE, "--snakefile", str(REPO / "Snakefile"), "--directory", str(workdir),
-           "--configfile", str(TINY_CONFIG), "--cores", "1", "--nolock", TARGET, GALLERY,
-           "--allowed-rules", "html_report", "--rerun-triggers", "mtime"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=environ)
+def _run_report(workdir: Path, epoch: str | None) -> subprocess.CompletedProcess:
+    """html_report alone in ``workdir``, with SOURCE_DATE_EPOCH=``epoch`` or without it."""
+    args = ["--snakefile", str(REPO / "Snakefile"), "--directory", str(workdir),
+            "--configfile", str(TINY_CONFIG), "--cores", "1", "--nolock", TARGET, GALLERY,
+            "--allowed-rules", "html_report", "--rerun-triggers", "mtime"]
+    if epoch:
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setitem(ENV, "SOURCE_DATE_EPOCH", epoch)
+            proc = snakemake_in_process(args)
+    else:
+        proc = snakemake_in_process(args, unset=("SOURCE_DATE_EPOCH",))
     assert proc.returncode == 0, proc.stderr[-6000:]
     return proc
 
@@ -143,10 +149,6 @@ def test_html_report_is_deterministic(tiny_workflow, tmp_path, epoch):
     is the newest input's modification time (copy2 keeps the mtimes), not the time of the
     run, and the rest of the page is the same."""
     assert ENV["SOURCE_DATE_EPOCH"] == "1700000000"
-    env = {k: v for k, v in os.environ.items() if k != "SOURCE_DATE_EPOCH"}
-    env.update(PYTHONHASHSEED="0", MPLBACKEND="Agg")
-    if epoch:
-        env["SOURCE_DATE_EPOCH"] = epoch
     # every copied file is moved back by a day (order kept), and a figure (a leaf input: only
     # the report reads it) made the newest of them: the date of the page then differs from the
     # time of the run, unless the checkout's own inputs are newer still
@@ -165,7 +167,7 @@ def test_html_report_is_deterministic(tiny_workflow, tmp_path, epoch):
             t = f.stat().st_mtime - day
             os.utime(f, (t, t))
     os.utime(workdir / "results/tiny/identification/figures/vaf.png", (newest, newest))
-    _run_report(workdir, env)
+    _run_report(workdir, epoch)
     page, gallery = ((workdir / t).read_text(encoding="utf-8") for t in (TARGET, GALLERY))
     shared = [(tiny_workflow / t).read_text(encoding="utf-8") for t in (TARGET, GALLERY)]
     generated = GENERATED.search(page).group(1)
