@@ -80,14 +80,16 @@ def scatter_labelled(ax, x, y, labels, note: str = "") -> None:
         ax.text(0.5, 0.5, "no complete pairs", ha="center", va="center", transform=ax.transAxes)
     if note:
         significant = "*" in note
-        # a reason (r not computed) is wrapped to the panel; the note is kept out of the
-        # layout, so that a long one cannot squeeze the panels to nothing
-        text = ax.text(0.02, 0.98, textwrap.fill(note, 34) if "\n" not in note else note,
+        # a reason (r not computed: one long line) is wrapped to the panel and kept out of
+        # the layout: 16 of them in the layout squeezed the panels until the constrained
+        # layout gave up. The r-and-p notes stay in the layout, which makes room for them.
+        reason = "\n" not in note
+        text = ax.text(0.02, 0.98, textwrap.fill(note, 34) if reason else note,
                        ha="left", va="top", fontsize=7, transform=ax.transAxes,
                        fontweight="bold" if significant else "normal",
                        bbox={"facecolor": "#fde9e7" if significant else "white",
                              "edgecolor": "0.8", "alpha": 0.9, "pad": 2})
-        text.set_in_layout(False)
+        text.set_in_layout(not reason)
 
 
 def _no_data(fig, message: str):
