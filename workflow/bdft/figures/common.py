@@ -171,8 +171,9 @@ def _overlap(a, b) -> float:
 
 def place_labels(ax, x, y, labels, fontsize: float = 7, draw: bool = True, **kwargs) -> list:
     """Label points without overlaps: each label takes the first offset of
-    :data:`LABEL_OFFSETS` whose box overlaps no label placed before and no other point (the
-    least overlapping one if every offset collides). Returns the annotations.
+    :data:`LABEL_OFFSETS` whose box overlaps no label placed before, no other point and no text
+    already in the axes (a note in its corner; the least overlapping offset if every one
+    collides). Returns the annotations.
 
     The figure is drawn first so that the boxes are in final coordinates (layout and aspect
     applied); ``draw=False`` when the caller has just drawn it (:func:`label_axes`: one draw
@@ -186,6 +187,9 @@ def place_labels(ax, x, y, labels, fontsize: float = 7, draw: bool = True, **kwa
     r = 3.0 * fig.dpi / 72.0  # marker radius in pixels (s = 20 scatter markers)
     point_boxes = [matplotlib.transforms.Bbox([[px - r, py - r], [px + r, py + r]])
                    for px, py in pts]
+    # the texts already in the axes (e.g. a panel's note in its corner) are obstacles too
+    notes = [(t.get_bbox_patch() or t).get_window_extent(renderer) for t in ax.texts
+             if t.get_visible()]
     placed, out = [], []
     # densest points first: they have the fewest free places
     order = np.argsort([-sum(math.dist(p, q) < 25 for q in pts) for p in pts], kind="stable")
@@ -196,7 +200,7 @@ def place_labels(ax, x, y, labels, fontsize: float = 7, draw: bool = True, **kwa
                               textcoords="offset points", fontsize=fontsize, **kwargs)
             ann.set_in_layout(False)  # a label must not move the axes it was placed in
             box = ann.get_window_extent(renderer).expanded(1.05, 1.1)
-            cost = sum(_overlap(box, b) for b in placed)
+            cost = sum(_overlap(box, b) for b in placed) + sum(_overlap(box, b) for b in notes)
             cost += sum(_overlap(box, b) for j, b in enumerate(point_boxes) if j != i)
             if best is None or cost < best[0]:
                 if best is not None:
