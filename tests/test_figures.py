@@ -111,6 +111,25 @@ def test_place_labels_separates_coincident_points():
     assert not any(boxes[i].overlaps(boxes[j]) for i in range(3) for j in range(i + 1, 3))
 
 
+def test_place_labels_keeps_clear_of_a_note_in_the_axes():
+    # a note in the upper-left corner and a point just below and right of it: the first
+    # offset (up and right) would run into the note; the label must take a free one
+    fig, ax = plt.subplots(figsize=(3, 3))
+    ax.set_xlim(0, 2)
+    ax.set_ylim(0, 2)
+    note = ax.text(0.02, 0.98, "a note of some width\nin two lines", ha="left", va="top",
+                   transform=ax.transAxes, fontsize=7, bbox={"pad": 2})
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    box = note.get_bbox_patch().get_window_extent(renderer)
+    x, y = ax.transData.inverted().transform((box.x0 + 20, box.y0 - 4))
+    ax.scatter([x], [y])
+    (ann,) = common.place_labels(ax, np.array([x]), np.array([y]), ["12"])
+    fig.canvas.draw()
+    assert not ann.get_window_extent(renderer).overlaps(
+        note.get_bbox_patch().get_window_extent(renderer))
+
+
 # --- cross-run heat map ----------------------------------------------------------------------
 
 
