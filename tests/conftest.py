@@ -183,13 +183,15 @@ def run_rule(tiny_workflow, tmp_path):
 def run_rule_once(tiny_workflow, tmp_path_factory):
     """``run_rule`` for the tests of a module that check different outputs of one rule: the
     rule runs alone once, for every output the module names (``targets``), and each test
-    reads the directory. Returns ``run(rule, targets)``."""
-    runs: dict[str, Path] = {}
+    reads the directory. Returns ``run(rule, targets)``; every call for a rule must name the
+    same targets (a run for other targets would not be the one the test asked for)."""
+    runs: dict[str, tuple[list[str], Path]] = {}
 
     def _run(rule: str, targets: list[str]) -> Path:
         if rule not in runs:
-            runs[rule] = rule_alone(tiny_workflow, tmp_path_factory.mktemp(rule), rule,
-                                    targets)
-        return runs[rule]
+            runs[rule] = (list(targets), rule_alone(
+                tiny_workflow, tmp_path_factory.mktemp(rule), rule, targets))
+        assert runs[rule][0] == list(targets), f"{rule}: run for {runs[rule][0]}"
+        return runs[rule][1]
 
     return _run

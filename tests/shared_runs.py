@@ -42,19 +42,21 @@ def snakemake(workdir: Path, *args: str, configfile: Path = TINY_CONFIG, check: 
     return run_snakemake(cmd, check=check)
 
 
-def snakemake_in_process(args: list[str], cwd: Path | None = None, unset: tuple[str, ...] = ()
-                         ) -> subprocess.CompletedProcess:
+def snakemake_in_process(args: list[str], cwd: Path | None = None, environ: dict | None = None,
+                         unset: tuple[str, ...] = ()) -> subprocess.CompletedProcess:
     """``snakemake ARGS`` (in ``cwd``) by Snakemake's own command-line entry point, in this
     process: the same arguments, output and exit status as the command, without a Python
     start and Snakemake's imports (about 1.5 CPU-s) for every call. The jobs still run in
-    processes of their own, with the tests' environment (without the variables ``unset``);
-    the working directory and the environment are restored afterwards."""
+    processes of their own, with the tests' environment (updated by ``environ``, without the
+    variables ``unset``); the working directory and the environment are restored
+    afterwards."""
     from dry_runs import cache_snakefile_parsing
     from snakemake.cli import main
 
     # each Snakefile is translated to Python once per process (a third of a dry run's time)
     cache_snakefile_parsing()
-    return command_in_process("snakemake", main, args, cwd=cwd, environ=ENV, unset=unset)
+    return command_in_process("snakemake", main, args, cwd=cwd,
+                              environ={**ENV, **(environ or {})}, unset=unset)
 
 
 def bdft(*args) -> subprocess.CompletedProcess:

@@ -128,12 +128,8 @@ def _run_report(workdir: Path, epoch: str | None) -> subprocess.CompletedProcess
     args = ["--snakefile", str(REPO / "Snakefile"), "--directory", str(workdir),
             "--configfile", str(TINY_CONFIG), "--cores", "1", "--nolock", TARGET, GALLERY,
             "--allowed-rules", "html_report", "--rerun-triggers", "mtime"]
-    if epoch:
-        with pytest.MonkeyPatch.context() as patch:
-            patch.setitem(ENV, "SOURCE_DATE_EPOCH", epoch)
-            proc = snakemake_in_process(args)
-    else:
-        proc = snakemake_in_process(args, unset=("SOURCE_DATE_EPOCH",))
+    proc = (snakemake_in_process(args, environ={"SOURCE_DATE_EPOCH": epoch}) if epoch
+            else snakemake_in_process(args, unset=("SOURCE_DATE_EPOCH",)))
     assert proc.returncode == 0, proc.stderr[-6000:]
     return proc
 
