@@ -4,6 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 CORES ?= all
 STAMP := $(VENV)/.installed
+COMPILED := $(VENV)/.compiled
 LOCK := requirements.lock
 UV_VERSION := 0.13.15
 
@@ -13,30 +14,48 @@ all: $(STAMP)
 	$(BIN)/snakemake --cores $(CORES)
 	$(BIN)/snakemake --cores 1 --report results/khoshnewiszadeh2020/snakemake-report.html
 
-install: $(STAMP)
+# Python writes the bytecode of what it imports (its default) in every target: a module is
+# compiled at its first import, once, where PYTHONDONTWRITEBYTECODE (set in many container
+# images, and on this machine) would have every job compile what it imports again.
+unexport PYTHONDONTWRITEBYTECODE
+
+# uv into the venv: by the machine's pip (a venv without a pip of its own is made in 0.1 s
+# against 4 s), or by the venv's own pip where the machine's Python has none.
+define install_uv
+	$(PYTHON) -m pip --python $(BIN)/python install --quiet --disable-pip-version-check \
+		uv==$(UV_VERSION) 2> /dev/null || { $(BIN)/python -m ensurepip --default-pip > /dev/null \
+		&& $(BIN)/python -m pip install --quiet uv==$(UV_VERSION); }
+endef
 
 # The exact versions and hashes of requirements.lock (every package, test and Slurm tools
-# included), then the package itself without resolving anything again. uv installs them (about
-# 10 s against pip's 30-50 s; pip installs uv itself, at a pinned version). Where bytecode cannot be
-# written at import (PYTHONDONTWRITEBYTECODE, as in many container images) every job would
-# compile what it imports again, so everything is compiled here once: by compileall on every
-# core rather than by pip one file at a time (about 22 s more). The packages' own test suites,
-# pip and setuptools are never imported by a job or a test: left out, compiling takes about
-# two thirds of the CPU time (about 25 CPU-s on two cores).
+# included), then the package itself without resolving anything again. uv installs them (a few
+# seconds against pip's 30-50 s) and compiles nothing: `make all` and `make test` compile what they
+# import, the first time they import it (about 3,000 of the 5,800 files; compiling all at
+# install took 8.5 s of `make test`'s wall time).
 $(STAMP): pyproject.toml $(LOCK)
-	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet uv==$(UV_VERSION)
+	test -d $(VENV) || $(PYTHON) -m venv --without-pip $(VENV)
+	$(install_uv)
 	$(BIN)/uv pip install --python $(BIN)/python --quiet --require-hashes --no-deps -r $(LOCK)
 	$(BIN)/uv pip install --python $(BIN)/python --quiet --no-deps -e .
+	touch $(STAMP)
+
+# `make install` prepares the venv for the commands run outside make (.venv/bin/snakemake,
+# .venv/bin/bdft), which may run where bytecode is not written: then each job would compile
+# what it imports, every time. So everything a job or a command could import is compiled here
+# once, on every core (about 16 CPU-s); the packages' own test suites, pip and setuptools are
+# never imported and are left out.
+install: $(COMPILED)
+
+$(COMPILED): $(STAMP)
 	$(BIN)/python -m compileall -q -j 0 -x '/(tests|pip|setuptools)/' $(VENV)/lib workflow/bdft \
 		> /dev/null
-	touch $(STAMP)
+	touch $(COMPILED)
 
 # Refresh the lock (and the conda env's pins, workflow/envs/bdft.yaml) after a change of
 # pyproject.toml's dependencies: the newest versions that satisfy it, for Python 3.11 on Linux.
 lock:
-	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet uv
+	test -d $(VENV) || $(PYTHON) -m venv --without-pip $(VENV)
+	$(install_uv)
 	$(BIN)/uv pip compile pyproject.toml --extra test --extra slurm --generate-hashes \
 		--python-version 3.11 --python-platform x86_64-unknown-linux-gnu --no-header --quiet \
 		-o $(LOCK)
