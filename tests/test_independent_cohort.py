@@ -17,6 +17,7 @@ Checks:
 
 from __future__ import annotations
 
+import functools
 import gzip
 import json
 
@@ -66,16 +67,26 @@ def bdft_response(accel_fine, t_fine, G, w, z, tau):
     return np.interp(t_fine - tau, t_fine, y)
 
 
+# the 1 kHz time base of a run, from 40 s before it starts (the transients' run-in)
+T_FINE = np.arange(-40.0, RUN_S, 1e-3)
+
+
+@functools.cache
+def fine_acceleration() -> np.ndarray:
+    """The cabin acceleration on :data:`T_FINE`, the same for every run with motion (computed
+    once: 25 ms a run, 180 runs)."""
+    return acceleration(T_FINE)
+
+
 def run_log(rng, axis, params, run):
     """One 90 s pursuit run at 100 Hz; motion along ``axis`` ('y', 'z') or none."""
-    pre = 40.0
-    t_fine = np.arange(-pre, RUN_S, 1e-3)
+    t_fine = T_FINE
     t = np.arange(int(RUN_S * FS)) / FS
     accel = {"y": np.zeros(t.size), "z": np.zeros(t.size)}
     sign = (1, -1)[run % 2], (1, -1)[(run // 2) % 2]
     touch = {"y": target(t - 0.25, "y", sign[0]), "z": target(t - 0.25, "z", sign[1])}
     if axis in accel:
-        a_fine = acceleration(t_fine)
+        a_fine = fine_acceleration()
         fd = bdft_response(a_fine, t_fine, *params)
         pick = np.searchsorted(t_fine, t - 1e-9)
         accel[axis] = np.round(a_fine[pick], 6)
