@@ -32,8 +32,8 @@ __all__ = ["REPO", "SNAKEMAKE", "TINY_CONFIG", "snakemake"]
 
 # fixture -> the shared run it waits for
 SHARED = {"tiny_workflow": "tiny_workflow", "run_rule": "tiny_workflow", "sim3_raw": "sim3",
-          "module_host": "module_host", "raw_lab": "raw_lab",
-          "raw_lab_run": "raw_lab"}
+          "module_host": "module_host", "raw_lab_run": "raw_lab",
+          "arrival_and_departure": "raw_lab"}
 # the simulator's inputs: a rule under test never writes them, so its copy may link them
 LINKED = ("raw", "truth")
 
@@ -122,10 +122,55 @@ def copy_raw_lab(run: Path, destination: Path) -> dict:
             "config": destination / "study.yaml", "results": destination / "results" / "lab"}
 
 
-@pytest.fixture()
-def raw_lab(raw_lab_run, tmp_path) -> dict:
-    """This test's own copy of the analysed raw cohort ``lab`` (``copy_raw_lab``)."""
-    return copy_raw_lab(raw_lab_run, tmp_path / "raw_lab")
+#: the members of the raw cohort ``lab`` in ``arrival_and_departure``: who stays, who leaves,
+#: and who arrives (sim3's third participant)
+STAYS, LEAVES, ARRIVES = "sub-01", "sub-02", "sub-03"
+
+
+@pytest.fixture(scope="session")
+def arrival_and_departure(raw_lab_run, sim3_raw, tmp_path_factory) -> dict:
+    """The raw cohort ``lab`` (sub-01, sub-02 analysed to its tables) after a change of its
+    members, caught by one run of its tables: sim3's sub-03 arrives (its logs and its row of
+    participants.tsv) and sub-02 leaves (its logs and its row removed).
+
+    Returns the copy (``copy_raw_lab``) with what was taken before the change:
+    ``participants`` (the raw_dir's), ``per_participant_rules`` (of a forced dry run) and
+    ``before`` (the modification times of the outputs of sub-01's and sub-02's
+    per-participant jobs), ``up_to_date`` (a dry run had nothing to do); and after it:
+    ``jobs`` (the dry run of the change) and ``left`` (the dry run after its run).
+
+    test_incremental checks the arrival (only sub-03's jobs and the aggregates run), and
+    test_never_stale the departure (no aggregate names sub-02): one run for both, as each run
+    of the tables costs about 12 CPU-s. Their tests share an xdist group, so it is built once.
+    """
+    import pandas as pd
+    from test_incremental import job_participant, parse_dry_run
+
+    lab = copy_raw_lab(raw_lab_run, tmp_path_factory.mktemp("arrival_and_departure") / "lab")
+    work, raw, config = lab["work"], lab["raw"], lab["config"]
+
+    def dry_run(*args: str) -> list[dict]:
+        return parse_dry_run(snakemake(work, "tables", "--dry-run", *args,
+                                       configfile=config).stdout)
+
+    lab["participants"] = sorted(p.name for p in raw.glob("sub-*"))
+    old_jobs = [j for j in dry_run("--forceall") if job_participant(j) in (STAYS, LEAVES)]
+    lab["per_participant_rules"] = {j["rule"] for j in old_jobs}
+    # what the per-participant jobs wrote (cohort-level jobs may also write per-participant
+    # files, e.g. figures with the cohort's OSFA model: those are aggregates and may change)
+    lab["before"] = {work / out: (work / out).stat().st_mtime_ns
+                     for j in old_jobs for out in j["output"]}
+    lab["up_to_date"] = not dry_run()
+    shutil.copytree(sim3_raw / ARRIVES, raw / ARRIVES)
+    shutil.rmtree(raw / LEAVES)
+    table = pd.read_csv(sim3_raw / "participants.tsv", sep="\t", dtype=str,
+                        keep_default_na=False)
+    table[table["participant_id"].isin([STAYS, ARRIVES])].to_csv(
+        raw / "participants.tsv", sep="\t", index=False)
+    lab["jobs"] = dry_run()
+    snakemake(work, "tables", configfile=config)
+    lab["left"] = dry_run()
+    return lab
 
 
 def copy_results(source: Path, destination: Path) -> None:

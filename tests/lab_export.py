@@ -156,7 +156,10 @@ def write_lab_export(raw_dir, out_dir, seed: int = 12, kinds=KINDS, liftoff_runs
             files.mkdir(exist_ok=True)
             if kind == "csv":
                 touch.to_csv(files / f"{stem}_touch.csv", index=False)
-                motion.to_csv(files / f"{stem}_motion.csv.gz", index=False)
+                # the fastest gzip level (any level reads the same; the default 9 took a
+                # third of the export's time)
+                motion.to_csv(files / f"{stem}_motion.csv.gz", index=False,
+                              compression={"method": "gzip", "compresslevel": 1})
                 row.update(path=f"files/{stem}_touch.csv", path_touch=f"files/{stem}_touch.csv",
                            path_motion=f"files/{stem}_motion.csv.gz")
             elif kind in ("mat5", "mat73"):

@@ -2,7 +2,8 @@
 
 - Adding a participant's logs to an analysed raw_dir cohort schedules (``snakemake --dry-run``)
   only that participant's per-participant jobs plus the cohort-level aggregates; running it
-  leaves every other participant's outputs untouched.
+  leaves every other participant's outputs untouched (the same change removes another
+  participant: test_never_stale checks the aggregates without it).
 - A cohort with 8 identification runs per condition, and one without an evaluation session,
   run through the whole DAG.
 """
@@ -16,7 +17,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import yaml
-from conftest import TINY_CONFIG, snakemake
+from conftest import ARRIVES, LEAVES, STAYS, TINY_CONFIG, snakemake
 
 PARTICIPANT = re.compile(r"sub-[A-Za-z0-9]+")
 RULE_LINE = re.compile(r"^(?:local)?rule (\w+):$")
@@ -116,47 +117,33 @@ job      count
 
 
 @pytest.mark.slow
-def test_adding_a_participant_reruns_only_its_jobs_and_the_aggregates(raw_lab, sim3_raw):
+@pytest.mark.xdist_group("never_stale")  # the worker that builds arrival_and_departure
+def test_adding_a_participant_reruns_only_its_jobs_and_the_aggregates(arrival_and_departure):
     # the shared raw cohort: sub-01 and sub-02 of the simulated sim3, analysed to its tables
-    # (`snakemake tables`: no figure is checked here); sim3's sub-03 arrives later
-    sim, work, raw, config = sim3_raw, raw_lab["work"], raw_lab["raw"], raw_lab["config"]
-    everyone = sorted(p.name for p in sim.glob("sub-*"))
-    old, new = everyone[:2], everyone[2]
-    assert sorted(p.name for p in raw.glob("sub-*")) == old
-    old_jobs = [j for j in parse_dry_run(
-        snakemake(work, "tables", "--dry-run", "--forceall", configfile=config).stdout)
-        if job_participant(j) in old]
-    per_participant_rules = {j["rule"] for j in old_jobs}
-    assert per_participant_rules, "no per-participant jobs in the DAG"
-    # what the per-participant jobs wrote (cohort-level jobs may also write per-participant
-    # files, e.g. figures with the cohort's OSFA model: those are aggregates and may change)
-    before = {work / out: (work / out).stat().st_mtime_ns for j in old_jobs for out in j["output"]}
-    assert not parse_dry_run(snakemake(work, "tables", "--dry-run", configfile=config).stdout), \
-        "the analysed cohort is not up to date"
+    # (`snakemake tables`: no figure is checked here); sim3's sub-03 arrives later, in the
+    # same change as sub-02 leaves (conftest.arrival_and_departure)
+    lab = arrival_and_departure
+    old, new = [STAYS, LEAVES], ARRIVES
+    assert lab["participants"] == old
+    assert lab["per_participant_rules"], "no per-participant jobs in the DAG"
+    assert lab["up_to_date"], "the analysed cohort is not up to date"
 
-    # the new participant's logs arrive: its directory and its row of participants.tsv
-    shutil.copytree(sim / new, raw / new)
-    table = pd.read_csv(sim / "participants.tsv", sep="\t", dtype=str, keep_default_na=False)
-    table[table["participant_id"].isin(everyone)].to_csv(raw / "participants.tsv", sep="\t",
-                                                          index=False)
-
-    jobs = parse_dry_run(snakemake(work, "tables", "--dry-run", configfile=config).stdout)
-    scheduled = {(j["rule"], job_participant(j)) for j in jobs}
+    scheduled = {(j["rule"], job_participant(j)) for j in lab["jobs"]}
     others = sorted(f"{rule} {p}" for rule, p in scheduled if p in old)
     assert not others, f"jobs of the participants already analysed were scheduled: {others}"
     new_rules = {rule for rule, p in scheduled if p == new}
-    assert new_rules == per_participant_rules, (
+    assert new_rules == lab["per_participant_rules"], (
         f"the new participant's jobs {sorted(new_rules)} differ from the per-participant "
-        f"rules {sorted(per_participant_rules)}")
+        f"rules {sorted(lab['per_participant_rules'])}")
     aggregates = {rule for rule, p in scheduled if p is None}
     assert aggregates, "no cohort-level aggregate was scheduled"
 
-    snakemake(work, "tables", configfile=config)
-    changed = sorted(str(f.relative_to(work)) for f, t in before.items()
+    work = lab["work"]
+    changed = sorted(str(f.relative_to(work)) for f, t in lab["before"].items()
                      if f.stat().st_mtime_ns != t)
     assert not changed, f"outputs of the other participants' jobs were rewritten: {changed}"
     assert outputs_by_participant(work, "lab").get(new), "nothing written for the new participant"
-    assert not parse_dry_run(snakemake(work, "tables", "--dry-run", configfile=config).stdout)
+    assert not lab["left"]
 
 
 @pytest.mark.slow

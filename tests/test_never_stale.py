@@ -9,7 +9,8 @@ deleted result share theirs), then a dry run that has nothing to do:
 - an evaluation log replaced and ``participants.tsv`` edited in one go: the cancellation
   tables change in that same run;
 - a deleted identification table reruns the job that writes it;
-- a removed participant leaves every aggregate;
+- a removed participant leaves every aggregate (removed in the change that adds another to a
+  copy of its own: conftest.arrival_and_departure, whose arrival test_incremental checks);
 - a participant with logs but no row in participants.tsv stops the run with a message naming
   the table, and nothing is identified for its batch.
 """
@@ -23,7 +24,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from conftest import copy_raw_lab, copy_results, snakemake
+from conftest import ARRIVES, LEAVES, STAYS, copy_raw_lab, copy_results, snakemake
 from test_incremental import parse_dry_run
 
 pytestmark = pytest.mark.xdist_group("never_stale")
@@ -107,33 +108,32 @@ def test_a_deleted_result_reruns_its_job(changed):
     assert not changed["left"]
 
 
-def test_a_removed_participant_leaves_every_aggregate(cohort):
-    raw, work, config, results = (cohort[k] for k in ("raw", "work", "config", "results"))
-    shutil.rmtree(raw / "sub-02")
-    people = pd.read_csv(raw / "participants.tsv", sep="\t", dtype=str, keep_default_na=False)
-    people[people["participant_id"] != "sub-02"].to_csv(raw / "participants.tsv", sep="\t",
-                                                         index=False)
-    snakemake(work, "tables", configfile=config)
-    assert not nothing_to_do(work, config)
+def test_a_removed_participant_leaves_every_aggregate(arrival_and_departure):
+    # sub-02 leaves in the same change as sim3's sub-03 arrives (conftest.arrival_and_departure;
+    # test_incremental checks the arrival)
+    lab = arrival_and_departure
+    assert lab["participants"] == [STAYS, LEAVES]
+    assert not lab["left"]
     for table in ("qc/run_index.tsv", "identification/run_parameters.tsv",
                   "identification/models.tsv", "identification/batches/n0_fits.tsv",
                   "cancellation/pursuit.tsv"):
-        ids = set(pd.read_csv(results / table, sep="\t", dtype=str)["participant_id"])
-        assert "sub-02" not in ids, table
+        ids = set(pd.read_csv(lab["results"] / table, sep="\t", dtype=str)["participant_id"])
+        assert LEAVES not in ids, table
+        assert {STAYS, ARRIVES} <= ids, (table, ids)  # models.tsv also has the cohort's "all"
 
 
 def test_an_unlisted_participant_stops_the_run_before_its_batch_is_identified(cohort,
                                                                                sim3_raw):
     raw, work, config, results = (cohort[k] for k in ("raw", "work", "config", "results"))
-    shutil.copytree(sim3_raw / "sub-02", raw / "sub-02")  # its logs back, but no table row
+    shutil.copytree(sim3_raw / ARRIVES, raw / ARRIVES)  # its logs, but no table row
     fits = results / "identification/batches/n0_fits.tsv"
     before = fits.stat().st_mtime_ns
     proc = snakemake(work, "tables", configfile=config, check=False)
     assert proc.returncode != 0
-    log = (results / "logs/analyse_participant/sub-02.log").read_text()
-    assert "participant sub-02 has logs but is not listed in" in log
+    log = (results / f"logs/analyse_participant/{ARRIVES}.log").read_text()
+    assert f"participant {ARRIVES} has logs but is not listed in" in log
     assert "participants.tsv" in log
-    assert not (results / "qc/participants/sub-02.tsv").exists()
+    assert not (results / f"qc/participants/{ARRIVES}.tsv").exists()
     assert fits.stat().st_mtime_ns == before  # its batch was not identified again
 
 
