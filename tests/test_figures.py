@@ -427,3 +427,20 @@ def test_a_condition_without_evaluation_runs_gets_a_figure_that_says_so():
         assert any(t.startswith("no ") and "of this condition" in t for t in texts), texts
         assert fig.axes[0].get_title().startswith("VER:")
         plt.close(fig)
+
+
+def test_correlation_note_says_whether_r_was_computed():
+    correlations = pd.DataFrame({
+        "condition": "HOR", "x": ["height_cm", "bmi"], "y": ["G", "G"], "r": [0.7712, np.nan],
+        "ci_low": [0.4711, np.nan], "ci_high": [0.9102, np.nan], "p_value": [0.000213, np.nan],
+        "p_holm": [0.00711, np.nan], "significant_holm": [True, False], "n": [18, 2],
+        "reason": ["", "r not computed: n = 2 < 4 (Fisher-z CI needs n > 3)"]})
+    note = stats_figures.correlation_note(correlations, "HOR", "G", "height_cm")  # either order
+    assert note == stats_figures.CorrelationNote(
+        "r = 0.77 [0.47, 0.91] *\np = 0.00021, Holm p = 0.0071, n = 18", computed=True,
+        significant=True)
+    reason = stats_figures.correlation_note(correlations, "HOR", "bmi", "G")
+    assert reason == stats_figures.CorrelationNote(
+        "r not computed: n = 2 < 4 (Fisher-z CI needs n > 3)")
+    assert stats_figures.correlation_note(correlations, "VER", "bmi", "G") == \
+        stats_figures.CorrelationNote()

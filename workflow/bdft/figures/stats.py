@@ -9,6 +9,7 @@ not change r) from ``stats/correlations.tsv``.
 from __future__ import annotations
 
 import textwrap
+from dataclasses import dataclass
 
 import matplotlib
 
@@ -48,23 +49,40 @@ def label_points(fig, fontsize: float = 7) -> None:
     label_axes(fig, PENDING_LABELS, fontsize=fontsize)
 
 
-def correlation_text(correlations: pd.DataFrame, condition: str, x: str, y: str) -> str:
-    """'r = 0.77 [0.47, 0.91] / p = 0.0002, Holm p = 0.007, n = 18' for the pair (either order),
-    with a trailing ' *' when significant after the Holm correction; or the reason for NaN."""
+@dataclass(frozen=True)
+class CorrelationNote:
+    """What a panel says of a pair's correlation: ``text`` (empty: the pair is not in the
+    table), whether r was ``computed`` (``text`` gives r, its CI and p; else the reason why
+    not) and whether it is ``significant`` after the Holm correction."""
+
+    text: str = ""
+    computed: bool = False
+    significant: bool = False
+
+
+def correlation_note(correlations: pd.DataFrame, condition: str, x: str, y: str
+                     ) -> CorrelationNote:
+    """The pair's (either order) note: 'r = 0.77 [0.47, 0.91] / p = 0.0002, Holm p = 0.007,
+    n = 18', with a trailing ' *' when significant after the Holm correction; or the reason
+    for a NaN r."""
     c = correlations[(correlations["condition"] == condition)
                      & (((correlations["x"] == x) & (correlations["y"] == y))
                         | ((correlations["x"] == y) & (correlations["y"] == x)))]
     if c.empty:
-        return ""
+        return CorrelationNote()
     row = c.iloc[0]
     if np.isnan(row["r"]):
-        return str(row["reason"]) if isinstance(row["reason"], str) else "r not computed"
-    star = " *" if bool(row["significant_holm"]) else ""
-    return (f"r = {row['r']:.2f} [{row['ci_low']:.2f}, {row['ci_high']:.2f}]{star}\n"
-            f"p = {row['p_value']:.2g}, Holm p = {row['p_holm']:.2g}, n = {int(row['n'])}")
+        return CorrelationNote(str(row["reason"]) if isinstance(row["reason"], str)
+                               else "r not computed")
+    significant = bool(row["significant_holm"])
+    star = " *" if significant else ""
+    return CorrelationNote(
+        f"r = {row['r']:.2f} [{row['ci_low']:.2f}, {row['ci_high']:.2f}]{star}\n"
+        f"p = {row['p_value']:.2g}, Holm p = {row['p_holm']:.2g}, n = {int(row['n'])}",
+        computed=True, significant=significant)
 
 
-def scatter_labelled(ax, x, y, labels, note: str = "") -> None:
+def scatter_labelled(ax, x, y, labels, note: CorrelationNote = CorrelationNote()) -> None:
     """Points (x, y) in [0, 1]^2, each labelled, with ``note`` in the upper-left corner."""
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     ok = ~(np.isnan(x) | np.isnan(y))
@@ -78,18 +96,16 @@ def scatter_labelled(ax, x, y, labels, note: str = "") -> None:
     ax.grid(True, alpha=0.3)
     if not ok.any():
         ax.text(0.5, 0.5, "no complete pairs", ha="center", va="center", transform=ax.transAxes)
-    if note:
-        significant = "*" in note
+    if note.text:
         # a reason (r not computed: one long line) is wrapped to the panel and kept out of
         # the layout: 16 of them in the layout squeezed the panels until the constrained
         # layout gave up. The r-and-p notes stay in the layout, which makes room for them.
-        reason = "\n" not in note
-        text = ax.text(0.02, 0.98, textwrap.fill(note, 34) if reason else note,
+        text = ax.text(0.02, 0.98, note.text if note.computed else textwrap.fill(note.text, 34),
                        ha="left", va="top", fontsize=7, transform=ax.transAxes,
-                       fontweight="bold" if significant else "normal",
-                       bbox={"facecolor": "#fde9e7" if significant else "white",
+                       fontweight="bold" if note.significant else "normal",
+                       bbox={"facecolor": "#fde9e7" if note.significant else "white",
                              "edgecolor": "0.8", "alpha": 0.9, "pad": 2})
-        text.set_in_layout(not reason)
+        text.set_in_layout(note.computed)
 
 
 def _no_data(fig, message: str):
@@ -113,7 +129,7 @@ def bdft_vs_anthropometrics(between: pd.DataFrame, correlations: pd.DataFrame, c
     y = min_max_normalise(data[bdft])
     for ax, measure in zip(axes, ANTHROPOMETRICS, strict=True):
         scatter_labelled(ax, min_max_normalise(data[measure]), y, labels,
-                         correlation_text(correlations, condition, measure, bdft))
+                         correlation_note(correlations, condition, measure, bdft))
         ax.set_xlabel(f"normalised {LABELS[measure]} [-]")
     axes[0].set_ylabel(f"normalised {LABELS[bdft]} [-]")
     label_points(fig)
@@ -134,7 +150,7 @@ def parameters_vs_bdft(between: pd.DataFrame, correlations: pd.DataFrame, condit
         for j, column in enumerate(columns):
             ax = axes[i, j]
             scatter_labelled(ax, min_max_normalise(data[column]), y, labels,
-                             correlation_text(correlations, condition, column, parameter))
+                             correlation_note(correlations, condition, column, parameter))
             if i == len(PARAMETERS) - 1:
                 ax.set_xlabel(f"normalised {LABELS[column]} [-]")
             if j == 0:
@@ -169,7 +185,7 @@ def session_change(between: pd.DataFrame, correlations: pd.DataFrame, condition:
         grid = np.linspace(x[ok].min(), x[ok].max(), 2)
         ax.plot(grid, intercept + slope * grid, color="C1", lw=1.2, label="least-squares line")
         ax.legend(loc="upper right", fontsize=8)
-    note = correlation_text(correlations, condition, "days_between", "bdft_change_pct")
+    note = correlation_note(correlations, condition, "days_between", "bdft_change_pct").text
     ax.text(0.02, 0.98, note, ha="left", va="top", fontsize=8, transform=ax.transAxes,
             bbox={"facecolor": "white", "edgecolor": "0.8", "alpha": 0.9, "pad": 2})
     low, high = np.nanmin(y), np.nanmax(y)
