@@ -26,6 +26,7 @@ from shared_runs import (  # noqa: E402
     build,
     snakemake,
     start_in_background,
+    write_participants_table,
 )
 
 __all__ = ["REPO", "SNAKEMAKE", "TINY_CONFIG", "snakemake"]
@@ -143,7 +144,6 @@ def arrival_and_departure(raw_lab_run, sim3_raw, tmp_path_factory) -> dict:
     test_never_stale the departure (no aggregate names sub-02): one run for both, as each run
     of the tables costs about 12 CPU-s. Their tests share an xdist group, so it is built once.
     """
-    import pandas as pd
     from test_incremental import job_participant, parse_dry_run
 
     lab = copy_raw_lab(raw_lab_run, tmp_path_factory.mktemp("arrival_and_departure") / "lab")
@@ -163,10 +163,7 @@ def arrival_and_departure(raw_lab_run, sim3_raw, tmp_path_factory) -> dict:
     lab["up_to_date"] = not dry_run()
     shutil.copytree(sim3_raw / ARRIVES, raw / ARRIVES)
     shutil.rmtree(raw / LEAVES)
-    table = pd.read_csv(sim3_raw / "participants.tsv", sep="\t", dtype=str,
-                        keep_default_na=False)
-    table[table["participant_id"].isin([STAYS, ARRIVES])].to_csv(
-        raw / "participants.tsv", sep="\t", index=False)
+    write_participants_table(sim3_raw, raw, [STAYS, ARRIVES])
     lab["jobs"] = dry_run()
     snakemake(work, "tables", configfile=config)
     lab["left"] = dry_run()

@@ -181,10 +181,19 @@ def _build_module_host(path: Path) -> None:
 RAW_LAB_PARTICIPANTS = ("sub-01", "sub-02")
 
 
+def write_participants_table(source: Path, dest: Path, keep) -> None:
+    """``dest/participants.tsv``: the rows of ``source/participants.tsv`` of the participants
+    ``keep`` (every cell as written)."""
+    import pandas as pd
+
+    table = pd.read_csv(source / "participants.tsv", sep="\t", dtype=str, keep_default_na=False)
+    table[table["participant_id"].isin(list(keep))].to_csv(dest / "participants.tsv", sep="\t",
+                                                            index=False)
+
+
 def _build_raw_lab(path: Path) -> None:
     import shutil
 
-    import pandas as pd
     import yaml
 
     sim = build("sim3", path.parent) / "results" / "sim3" / "raw"
@@ -192,9 +201,7 @@ def _build_raw_lab(path: Path) -> None:
     raw.mkdir()
     for participant in RAW_LAB_PARTICIPANTS:
         shutil.copytree(sim / participant, raw / participant)
-    table = pd.read_csv(sim / "participants.tsv", sep="\t", dtype=str, keep_default_na=False)
-    table[table["participant_id"].isin(RAW_LAB_PARTICIPANTS)].to_csv(
-        raw / "participants.tsv", sep="\t", index=False)
+    write_participants_table(sim, raw, RAW_LAB_PARTICIPANTS)
     settings = yaml.safe_load(TINY_CONFIG.read_text())
     settings.update({"cohorts": {"lab": {"raw_dir": "raw"}}, "run_cohorts": ["lab"]})
     (path / "study.yaml").write_text(yaml.safe_dump(settings))

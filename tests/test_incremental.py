@@ -18,6 +18,7 @@ import pandas as pd
 import pytest
 import yaml
 from conftest import ARRIVES, LEAVES, STAYS, TINY_CONFIG, snakemake
+from shared_runs import write_participants_table
 
 PARTICIPANT = re.compile(r"sub-[A-Za-z0-9]+")
 RULE_LINE = re.compile(r"^(?:local)?rule (\w+):$")
@@ -75,9 +76,7 @@ def copy_participants(source: Path, dest: Path, keep: list[str]) -> None:
     dest.mkdir(parents=True, exist_ok=True)
     for p in keep:
         shutil.copytree(source / p, dest / p)
-    table = pd.read_csv(source / "participants.tsv", sep="\t", dtype=str, keep_default_na=False)
-    table[table["participant_id"].isin(keep)].to_csv(dest / "participants.tsv", sep="\t",
-                                                      index=False)
+    write_participants_table(source, dest, keep)
 
 
 def outputs_by_participant(workdir: Path, cohort: str) -> dict[str, dict[Path, int]]:

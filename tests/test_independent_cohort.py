@@ -80,15 +80,14 @@ def fine_acceleration() -> np.ndarray:
 
 def run_log(rng, axis, params, run):
     """One 90 s pursuit run at 100 Hz; motion along ``axis`` ('y', 'z') or none."""
-    t_fine = T_FINE
     t = np.arange(int(RUN_S * FS)) / FS
     accel = {"y": np.zeros(t.size), "z": np.zeros(t.size)}
     sign = (1, -1)[run % 2], (1, -1)[(run // 2) % 2]
     touch = {"y": target(t - 0.25, "y", sign[0]), "z": target(t - 0.25, "z", sign[1])}
     if axis in accel:
         a_fine = fine_acceleration()
-        fd = bdft_response(a_fine, t_fine, *params)
-        pick = np.searchsorted(t_fine, t - 1e-9)
+        fd = bdft_response(a_fine, T_FINE, *params)
+        pick = np.searchsorted(T_FINE, t - 1e-9)
         accel[axis] = np.round(a_fine[pick], 6)
         touch[axis] = touch[axis] + fd[pick]
     for ax in ("y", "z"):
