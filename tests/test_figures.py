@@ -340,6 +340,34 @@ def test_appendix_c_grid_labels_do_not_overlap():
         assert not clash, f"{ax.get_ylabel()} / {ax.get_xlabel()}: overlapping labels {clash}"
 
 
+def test_appendix_c_grids_of_one_participant_are_one_note():
+    # Eq. C.1 of a single value is undefined: instead of 16 (or 3) panels that each say "no
+    # complete pairs", one note that says why and where the values are
+    between = pd.DataFrame({"participant_id": ["sub-01"], "condition": "HOR",
+                            "bdft_identification_pct": [1.2], "bdft_evaluation_pct": [np.nan],
+                            "height_cm": [170], "weight_kg": [70], "bmi": [24.2], "G": [20],
+                            "omega": [6], "zeta": [0.6], "tau": [0.09]})
+    correlations = pd.DataFrame(columns=["condition", "x", "y", "r", "reason"])
+    grids = [stats_figures.parameters_vs_bdft(between, correlations, "HOR"),
+             stats_figures.bdft_vs_anthropometrics(between, correlations, "HOR",
+                                                   "bdft_identification_pct", "ses-1")]
+    for fig in grids:
+        assert not fig.axes
+        texts = [t.get_text() for t in fig.texts]
+        assert any("needs at least 2, and condition HOR has 1" in t for t in texts), texts
+        plt.close(fig)
+    # no BDFT of the session says so first, whatever the cohort's size
+    fig = stats_figures.bdft_vs_anthropometrics(between, correlations, "HOR",
+                                                "bdft_evaluation_pct", "ses-2")
+    assert [t.get_text() for t in fig.texts][-1] == "No ses-2 BDFT for this cohort"
+    plt.close(fig)
+    # two participants keep the grid (test below)
+    two = pd.concat([between, between.assign(participant_id="sub-02", G=30)])
+    fig = stats_figures.parameters_vs_bdft(two, correlations, "HOR")
+    assert len(fig.axes) == 16
+    plt.close(fig)
+
+
 def test_appendix_c_grid_keeps_its_panels_when_r_is_not_computed():
     # a pilot of two participants: every panel says why r is missing. The reason is wrapped to
     # its panel and kept out of the layout (a one-line note ran across the next panels, and in

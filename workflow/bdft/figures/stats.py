@@ -113,18 +113,43 @@ def _no_data(fig, message: str):
     return fig
 
 
+#: Eq. C.1 scales each variable over the participants of a condition: fewer than this many
+#: leave every normalised value undefined (max x = min x).
+MIN_N_NORMALISED = 2
+
+
+def too_few_to_normalise(data: pd.DataFrame, condition: str, title: str, width: float):
+    """A figure ``width`` inches wide of one note instead of a grid of empty panels, when the
+    condition has fewer than :data:`MIN_N_NORMALISED` participants (Eq. C.1 is undefined for
+    every variable); None when it has enough."""
+    n = data["participant_id"].nunique()
+    if n >= MIN_N_NORMALISED:
+        return None
+    fig = plt.figure(figsize=(width, 3.2))
+    fig.suptitle(title)
+    return _no_data(fig, f"Eq. C.1 normalises each variable over the participants: it needs "
+                         f"at least {MIN_N_NORMALISED}, and condition {condition} has {n}.\n"
+                         f"The values of the {'one participant' if n == 1 else 'cohort'} are "
+                         f"in stats/between_subject.tsv.")
+
+
 def bdft_vs_anthropometrics(between: pd.DataFrame, correlations: pd.DataFrame, condition: str,
                             bdft: str, session_label: str):
     """Figures C-1 to C-4: normalised BDFT share (``bdft`` column) against height, weight, BMI."""
     data = between[between["condition"] == condition].sort_values("participant_id")
+    title = (f"BDFT share vs anthropometric measures, {session_label}, condition "
+             f"{condition}\n(Eq. C.1-normalised)")
+    if data[bdft].isna().all():
+        fig = plt.figure(figsize=(11, 3.2))
+        fig.suptitle(title)
+        return _no_data(fig, f"No {session_label} BDFT for this cohort")
+    # one participant: a note, not three empty panels
+    note = too_few_to_normalise(data, condition, title, width=11)
+    if note is not None:
+        return note
     fig, axes = plt.subplots(1, len(ANTHROPOMETRICS), figsize=(11, 3.9), sharey=True,
                              layout="constrained")
-    fig.suptitle(f"BDFT share vs anthropometric measures, {session_label}, condition "
-                 f"{condition}\n(Eq. C.1-normalised)")
-    if data[bdft].isna().all():
-        for ax in axes:
-            ax.set_axis_off()
-        return _no_data(fig, f"No {session_label} BDFT for this cohort")
+    fig.suptitle(title)
     labels = data["participant_id"].map(participant_label).to_numpy()
     y = min_max_normalise(data[bdft])
     for ax, measure in zip(axes, ANTHROPOMETRICS, strict=True):
@@ -140,10 +165,15 @@ def parameters_vs_bdft(between: pd.DataFrame, correlations: pd.DataFrame, condit
     """Figures C-5/C-6: normalised SA parameters against BDFT share and anthropometric measures."""
     data = between[between["condition"] == condition].sort_values("participant_id")
     columns = ["bdft_identification_pct", *ANTHROPOMETRICS]
+    title = (f"SA model parameters vs BDFT share (identification session) and "
+             f"anthropometric measures,\ncondition {condition} (Eq. C.1-normalised)")
+    # one participant: a note, not sixteen empty panels
+    note = too_few_to_normalise(data, condition, title, width=11)
+    if note is not None:
+        return note
     fig, axes = plt.subplots(len(PARAMETERS), len(columns), figsize=(11, 10.5), sharex=True,
                              sharey=True, layout="constrained")
-    fig.suptitle(f"SA model parameters vs BDFT share (identification session) and "
-                 f"anthropometric measures,\ncondition {condition} (Eq. C.1-normalised)")
+    fig.suptitle(title)
     labels = data["participant_id"].map(participant_label).to_numpy()
     for i, parameter in enumerate(PARAMETERS):
         y = min_max_normalise(data[parameter])
