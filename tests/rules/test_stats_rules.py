@@ -75,7 +75,10 @@ def test_test_hypotheses(run_rule):
 
 
 def test_plot_stats(run_rule, tiny_workflow):
-    targets = [f"{STATS}/figures/{name}_{condition}.png" for condition in CONDITIONS
+    # one job of the rule (its first condition; the others are the same code with another
+    # wildcard, drawn by the tiny run itself)
+    condition = CONDITIONS[0]
+    targets = [f"{STATS}/figures/{name}_{condition}.png"
                for name in ("bdft_identification", "bdft_evaluation", "parameters",
                             "session_change")]
     extra = ()
@@ -86,3 +89,7 @@ def test_plot_stats(run_rule, tiny_workflow):
     for target in targets:
         data = (workdir / target).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, target
+        # the smallest text is recorded for the report (figures.common.MIN_TEXT_KEY), and the
+        # rule alone draws what the whole run drew: the same bytes
+        assert b"bdft-min-text-px" in data, target
+        assert data == (tiny_workflow / target).read_bytes(), target
