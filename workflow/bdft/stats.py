@@ -539,9 +539,6 @@ def mixed_model(means: pd.DataFrame, conditions: Sequence[str],
     Keys: terms (DataFrame), contrasts (dict condition -> (estimate, se, low, high, z, p)),
     between_var, within_var, converged, n_obs, n_groups, reason.
     """
-    # MixedLM.from_formula is statsmodels.formula.api.mixedlm, without importing every model
-    from statsmodels.regression.mixed_linear_model import MixedLM
-
     data = means[means["model"].isin(MODELS) & means["condition"].isin(conditions)].copy()
     n_groups = int(data["participant_id"].nunique())
     out = {"terms": pd.DataFrame(), "contrasts": {}, "between_var": np.nan,
@@ -550,6 +547,10 @@ def mixed_model(means: pd.DataFrame, conditions: Sequence[str],
     if n_groups < min_n:
         out["reason"] = f"{n_groups} participants < {min_n}: mixed model not fitted"
         return out
+    # imported only for a fit (about 1 CPU-s of a job's start): MixedLM.from_formula is
+    # statsmodels.formula.api.mixedlm, without importing every model
+    from statsmodels.regression.mixed_linear_model import MixedLM
+
     levels = [c for c in conditions if c in set(data["condition"])]
     data["model"] = pd.Categorical(data["model"], categories=["OSFA", "SA"])
     data["condition"] = pd.Categorical(data["condition"], categories=levels)
