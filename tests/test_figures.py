@@ -361,6 +361,10 @@ def test_appendix_c_grids_of_one_participant_are_one_note():
                                                 "bdft_evaluation_pct", "ses-2")
     assert [t.get_text() for t in fig.texts][-1] == "No ses-2 BDFT for this cohort"
     plt.close(fig)
+    # a condition without participants says so
+    fig = stats_figures.parameters_vs_bdft(between, correlations, "VER")
+    assert "condition VER has none." in fig.texts[-1].get_text()
+    plt.close(fig)
     # two participants keep the grid (test below)
     two = pd.concat([between, between.assign(participant_id="sub-02", G=30)])
     fig = stats_figures.parameters_vs_bdft(two, correlations, "HOR")

@@ -127,10 +127,11 @@ def too_few_to_normalise(data: pd.DataFrame, condition: str, title: str, width: 
         return None
     fig = plt.figure(figsize=(width, 3.2))
     fig.suptitle(title)
+    where = ("\nThe values of the one participant are in stats/between_subject.tsv."
+             if n == 1 else "")
     return _no_data(fig, f"Eq. C.1 normalises each variable over the participants: it needs "
-                         f"at least {MIN_N_NORMALISED}, and condition {condition} has {n}.\n"
-                         f"The values of the {'one participant' if n == 1 else 'cohort'} are "
-                         f"in stats/between_subject.tsv.")
+                         f"at least {MIN_N_NORMALISED}, and condition {condition} has "
+                         f"{n or 'none'}.{where}")
 
 
 def bdft_vs_anthropometrics(between: pd.DataFrame, correlations: pd.DataFrame, condition: str,
