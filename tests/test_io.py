@@ -590,3 +590,36 @@ def test_write_run_log_round_trip_and_identical_bytes(tmp_path):
         np.testing.assert_array_equal(run[name].to_numpy(dtype=float), q / 10**decimals)
     assert io.read_sidecar(log.with_name(log.name.replace(".tsv.gz", ".json"))) == sidecar
     assert gzip.decompress(log.read_bytes()) == io.format_table(columns)
+
+
+def test_folder_archive_is_deterministic_and_extracts_to_the_same_files(tmp_path):
+    folder = tmp_path / "raw"
+    (folder / "sub-01" / "ses-1").mkdir(parents=True)
+    (folder / "participants.tsv").write_text("participant_id\nsub-01\n")
+    (folder / "sub-01" / "ses-1" / "run-01_beh.tsv.gz").write_bytes(b"\x1f\x8b payload")
+    first, second = tmp_path / "a.tar", tmp_path / "b.tar"
+    io.write_folder_archive(folder, first)
+    import os
+
+    os.utime(folder / "participants.tsv", (1, 1))  # another mtime: the same bytes
+    io.write_folder_archive(folder, second)
+    assert first.read_bytes() == second.read_bytes()
+    assert not list(tmp_path.glob("*.partial"))
+    out = io.extract_folder_archive(first, tmp_path / "out")
+    files = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file())
+    assert files == ["participants.tsv", "sub-01/ses-1/run-01_beh.tsv.gz"]
+    assert (out / "sub-01/ses-1/run-01_beh.tsv.gz").read_bytes() == b"\x1f\x8b payload"
+
+
+def test_folder_archive_refuses_a_member_outside_its_folder(tmp_path):
+    import tarfile
+    from io import BytesIO
+
+    bad = tmp_path / "bad.tar"
+    with tarfile.open(bad, "w") as tar:
+        info = tarfile.TarInfo("../escape.txt")
+        info.size = 1
+        tar.addfile(info, BytesIO(b"x"))
+    with pytest.raises(io.RawDataError, match="bad.tar.*unsafe member"):
+        io.extract_folder_archive(bad, tmp_path / "out")
+    assert not (tmp_path / "escape.txt").exists()

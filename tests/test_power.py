@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import tarfile
+
 import numpy as np
 import pandas as pd
 import pytest
 from bdft import cancel, models, power, signals, stats
 from conftest import snakemake
+from test_incremental import parse_dry_run
 
 STRUCTURE = "gain_msd_delay"
 OMEGA = 2 * np.pi * signals.disturbance_bins() / signals.MEASUREMENT_TIME_S
@@ -216,17 +219,30 @@ def test_power_rules_on_a_tiny_pool(tmp_path, evaluation):
     )
     snakemake(tmp_path, "results/planning/tinypool/power.tsv", configfile=config)
     out = tmp_path / "results/planning/tinypool"
-    # every file of the planning stage is a declared output, but the pool's logs: one
-    # directory output (planning.smk: declared one by one they would slow every command)
+    # every file of the planning stage is a declared output: the pool's logs are one archive
+    # (planning.smk: declared one by one they would slow every command), and no folder of
+    # them is left beside it
     listed = snakemake(tmp_path, "results/planning/tinypool/power.tsv", "--list-untracked",
                        configfile=config).stdout.split()
     untracked = [f for f in listed if f.startswith("results/planning/tinypool/")
                  and not f.startswith(("results/planning/tinypool/logs/",
-                                       "results/planning/tinypool/benchmarks/",
-                                       "results/planning/tinypool/pool/raw/"))]
+                                       "results/planning/tinypool/benchmarks/"))]
     assert not untracked, untracked[:10]
-    assert len(list((out / "pool/raw").rglob("*_beh.tsv.gz"))) == 4 * (
+    assert sorted(p.name for p in (out / "pool").iterdir()) == [
+        "fits.tsv", "lines.tsv", "raw.tar", "sa.tsv", "truth"]
+    with tarfile.open(out / "pool/raw.tar") as tar:
+        members = tar.getnames()
+    assert members == sorted(members) and "participants.tsv" in members
+    assert sum(m.endswith("_beh.tsv.gz") for m in members) == 4 * (
         42 if evaluation == "session" else 16)
+    # a deleted archive is a missing output: asked for (an intermediate: the tables made from
+    # it stay valid), the pool is simulated again. A file deleted inside a directory output
+    # would have been asked for in vain.
+    (out / "pool/raw.tar").unlink()
+    again = parse_dry_run(snakemake(tmp_path, "results/planning/tinypool/pool/raw.tar",
+                                    "--dry-run", configfile=config).stdout)
+    assert any(j["rule"] == "simulate_power_pool" and "Missing output files" in j["reason"]
+               for j in again), again
     table = pd.read_csv(out / "power.tsv", sep="\t")
     assert set(table["condition"]) == {"HOR", "VER", "both", "both_none_worse"}
     assert set(table["n_participants"]) == {3, 4}

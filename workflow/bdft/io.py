@@ -1051,6 +1051,45 @@ def excluded_runs(index: pd.DataFrame) -> pd.DataFrame:
     return table.sort_values(["participant_id", "session", "run"], kind="stable").reset_index(drop=True)
 
 
+def write_folder_archive(folder, archive) -> None:
+    """``folder`` (e.g. a simulated cohort's raw/ layout) as one uncompressed tar file
+    ``archive``, its files in sorted order with fixed owners and times: the same folder gives
+    the same bytes. Written beside ``archive`` first and moved into place, so a failed write
+    leaves no archive. One file a job can declare as its output where the folder holds
+    thousands."""
+    import os
+    import tarfile
+
+    folder, archive = Path(folder), Path(archive)
+    partial = archive.with_name(archive.name + ".partial")
+    try:
+        with tarfile.open(partial, "w", format=tarfile.PAX_FORMAT) as tar:
+            for path in sorted(p for p in folder.rglob("*") if p.is_file()):
+                info = tar.gettarinfo(str(path), arcname=path.relative_to(folder).as_posix())
+                info.mtime, info.uid, info.gid, info.uname, info.gname = 0, 0, 0, "", ""
+                info.mode = 0o644
+                with open(path, "rb") as fh:
+                    tar.addfile(info, fh)
+        os.replace(partial, archive)
+    finally:
+        partial.unlink(missing_ok=True)
+
+
+def extract_folder_archive(archive, folder) -> Path:
+    """The files of a :func:`write_folder_archive` tar file under ``folder``; returns it. A
+    member outside the folder (an absolute or ``..`` path) is refused with the archive's
+    name."""
+    import tarfile
+
+    folder = Path(folder)
+    with tarfile.open(archive) as tar:
+        try:
+            tar.extractall(folder, filter="data")
+        except tarfile.FilterError as error:
+            raise RawDataError(str(archive), f"unsafe member: {error}") from error
+    return folder
+
+
 def write_tsv(table: pd.DataFrame, path) -> None:
     """Write a table as the workflow's TSV (docs/ARCHITECTURE.md conventions)."""
     table.to_csv(path, sep="\t", index=False, float_format="%.10g")

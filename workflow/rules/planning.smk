@@ -18,10 +18,11 @@ POWER_NAME = re.escape(POWER["name"])
 # written beside the pool but nothing of the planning stage reads it.
 rule simulate_power_pool:
     output:
-        # one directory: the pool's logs are a planning intermediate that only
-        # analyse_power_pool reads, written and replaced as a whole; declared one by one
-        # (10,201 files of the default pool) they cost every snakemake command 0.5 CPU-s
-        raw=directory("results/planning/{name}/pool/raw"),
+        # one archive of the pool's raw logs (spec section 2 layout inside): a planning
+        # intermediate that only analyse_power_pool reads, written and replaced as a whole;
+        # declared one by one (10,201 files of the default pool) they would cost every
+        # snakemake command 0.5 CPU-s
+        raw="results/planning/{name}/pool/raw.tar",
         truth=multiext(
             "results/planning/{name}/pool/truth/",
             "run_parameters.tsv",
@@ -45,7 +46,6 @@ rule simulate_power_pool:
         runtime=30,
     params:
         power=POWER,
-        raw_dir=lambda wc: f"results/planning/{wc.name}/pool/raw",
         truth_dir=lambda wc: f"results/planning/{wc.name}/pool/truth",
         analysis=simulation_settings(),
         code=code_digest("../scripts/simulate_power_pool.py"),
@@ -59,7 +59,7 @@ rule simulate_power_pool:
 # condition with power.evaluation split).
 rule analyse_power_pool:
     input:
-        raw="results/planning/{name}/pool/raw",
+        raw="results/planning/{name}/pool/raw.tar",
     output:
         sa="results/planning/{name}/pool/sa.tsv",
         lines="results/planning/{name}/pool/lines.tsv",
@@ -78,7 +78,6 @@ rule analyse_power_pool:
         runtime=60,
     params:
         power=POWER,
-        raw_dir=lambda wc: f"results/planning/{wc.name}/pool/raw",
         analysis=participant_analysis_settings(),
         code=code_digest("../scripts/analyse_power_pool.py"),
     script:

@@ -1,7 +1,8 @@
 """Rule analyse_power_pool: SA parameters, run fits and evaluation line spectra of every pool
-participant."""
+participant (the raw logs of pool/raw.tar)."""
 
 import os
+import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
 from functools import partial
@@ -16,8 +17,8 @@ def participant_dirs(raw):
                   if d.startswith("sub-") and os.path.isdir(os.path.join(raw, d)))
 
 
-with rule_logging(snakemake) as log:
-    raw = snakemake.params.raw_dir
+with rule_logging(snakemake) as log, tempfile.TemporaryDirectory(prefix="bdft-pool-") as tmp:
+    raw = str(io.extract_folder_archive(snakemake.input.raw, tmp))
     block = snakemake.params.power
     pids = participant_dirs(raw)
     analyse = partial(power.pool_participant, config=dict(snakemake.params.analysis),
