@@ -12,9 +12,9 @@ with rule_logging(snakemake) as log:
     sim["options"] = {**sim["options"], "n_jobs": snakemake.threads}
     log.info("pool: %s", sim)
     archive = Path(snakemake.output.raw)
-    # the logs are written to a folder of this job's own beside the archive, then packed:
-    # thousands of files become one declared output, and a failed job leaves neither
-    with tempfile.TemporaryDirectory(dir=archive.parent, prefix=".raw-") as folder:
+    # the logs are written to a temporary folder of this job's own, then packed: thousands of
+    # files become one declared output, and a failed or killed job leaves none under results/
+    with tempfile.TemporaryDirectory(prefix="bdft-pool-") as folder:
         simulate.simulate_cohort(sim, folder, snakemake.params.truth_dir,
                                  snakemake.params.analysis)
         io.write_folder_archive(folder, archive)

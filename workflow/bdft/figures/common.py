@@ -200,7 +200,7 @@ def place_labels(ax, x, y, labels, fontsize: float = 7, draw: bool = True, **kwa
                               textcoords="offset points", fontsize=fontsize, **kwargs)
             ann.set_in_layout(False)  # a label must not move the axes it was placed in
             box = ann.get_window_extent(renderer).expanded(1.05, 1.1)
-            cost = sum(_overlap(box, b) for b in placed) + sum(_overlap(box, b) for b in notes)
+            cost = sum(_overlap(box, b) for b in (*placed, *notes))
             cost += sum(_overlap(box, b) for j, b in enumerate(point_boxes) if j != i)
             if best is None or cost < best[0]:
                 if best is not None:

@@ -118,20 +118,26 @@ def _no_data(fig, message: str):
 MIN_N_NORMALISED = 2
 
 
-def too_few_to_normalise(data: pd.DataFrame, condition: str, title: str, width: float):
-    """A figure ``width`` inches wide of one note instead of a grid of empty panels, when the
-    condition has fewer than :data:`MIN_N_NORMALISED` participants (Eq. C.1 is undefined for
-    every variable); None when it has enough."""
+def note_figure(title: str, message: str, width: float = 11):
+    """A figure ``width`` inches wide of ``title`` and one ``message``, no axes: what an
+    Appendix C grid shows when it has nothing to plot."""
+    fig = plt.figure(figsize=(width, 3.2))
+    fig.suptitle(title)
+    return _no_data(fig, message)
+
+
+def too_few_to_normalise(data: pd.DataFrame, condition: str, title: str):
+    """A :func:`note_figure` instead of a grid of empty panels, when the condition has fewer
+    than :data:`MIN_N_NORMALISED` participants (Eq. C.1 is undefined for every variable);
+    None when it has enough."""
     n = data["participant_id"].nunique()
     if n >= MIN_N_NORMALISED:
         return None
-    fig = plt.figure(figsize=(width, 3.2))
-    fig.suptitle(title)
     where = ("\nThe values of the one participant are in stats/between_subject.tsv."
              if n == 1 else "")
-    return _no_data(fig, f"Eq. C.1 normalises each variable over the participants: it needs "
-                         f"at least {MIN_N_NORMALISED}, and condition {condition} has "
-                         f"{n or 'none'}.{where}")
+    return note_figure(title, f"Eq. C.1 normalises each variable over the participants: it "
+                              f"needs at least {MIN_N_NORMALISED}, and condition {condition} "
+                              f"has {n or 'none'}.{where}")
 
 
 def bdft_vs_anthropometrics(between: pd.DataFrame, correlations: pd.DataFrame, condition: str,
@@ -141,11 +147,9 @@ def bdft_vs_anthropometrics(between: pd.DataFrame, correlations: pd.DataFrame, c
     title = (f"BDFT share vs anthropometric measures, {session_label}, condition "
              f"{condition}\n(Eq. C.1-normalised)")
     if data[bdft].isna().all():
-        fig = plt.figure(figsize=(11, 3.2))
-        fig.suptitle(title)
-        return _no_data(fig, f"No {session_label} BDFT for this cohort")
+        return note_figure(title, f"No {session_label} BDFT for this cohort")
     # one participant: a note, not three empty panels
-    note = too_few_to_normalise(data, condition, title, width=11)
+    note = too_few_to_normalise(data, condition, title)
     if note is not None:
         return note
     fig, axes = plt.subplots(1, len(ANTHROPOMETRICS), figsize=(11, 3.9), sharey=True,
@@ -169,7 +173,7 @@ def parameters_vs_bdft(between: pd.DataFrame, correlations: pd.DataFrame, condit
     title = (f"SA model parameters vs BDFT share (identification session) and "
              f"anthropometric measures,\ncondition {condition} (Eq. C.1-normalised)")
     # one participant: a note, not sixteen empty panels
-    note = too_few_to_normalise(data, condition, title, width=11)
+    note = too_few_to_normalise(data, condition, title)
     if note is not None:
         return note
     fig, axes = plt.subplots(len(PARAMETERS), len(columns), figsize=(11, 10.5), sharex=True,
